@@ -1,0 +1,3 @@
+"""Imports every built-in team module so that each registers itself."""
+
+import ai.random_team  # noqa: F401

@@ -1,0 +1,9 @@
+"""The tactical RTS: squads of marines on a grid (Lau 2012)."""
+
+from arena.games import register
+from arena.games.rts.config import RtsConfig, Squad, UnitType
+from arena.games.rts.rules import ACTION_NAMES, NUM_ACTIONS, TARGETED_HOLD, Rts, RtsState
+
+RTS_V1 = register(Rts())
+
+__all__ = ["ACTION_NAMES", "NUM_ACTIONS", "RTS_V1", "TARGETED_HOLD", "Rts", "RtsConfig", "RtsState", "Squad", "UnitType"]

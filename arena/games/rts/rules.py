@@ -1,0 +1,396 @@
+"""The rules of the tactical RTS (`rts_v1`), as pure functions over struct-of-arrays states.
+
+Actions per marine: ``0 HOLD`` (stay; fire at the nearest enemy in range if the weapon is
+ready; ties go to the lowest hp, then the lowest id) and ``1..8`` = move N, NE, E, SE, S, SW, W,
+NW.  A hold may name its target: action ``9 + t`` holds and fires at unit ``t`` when ``t`` is a
+living enemy in range (else it falls back to the default choice).  The learners' interface is
+the 9 fixed actions; the encoded holds serve scripted and human teams.
+
+Tick phases: validate; combat from the tick's starting positions, all damage at once; deaths;
+movement in a random order drawn from the tick's generator (a step off the map or into an
+occupied cell fails); cooldowns tick down; end check.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arena.games.base import ConfigError, Event, Game, Outcome, le_bytes
+from arena.games.config import config_to_data
+from arena.games.rts.config import RtsConfig
+from arena.games.scenarios import packaged_scenarios
+
+ACTION_NAMES = ("HOLD", "N", "NE", "E", "SE", "S", "SW", "W", "NW")
+NUM_ACTIONS = len(ACTION_NAMES)
+TARGETED_HOLD = NUM_ACTIONS
+"""Action ``TARGETED_HOLD + t`` is a hold that fires at unit t."""
+DX = (0, 0, 1, 1, 1, 0, -1, -1, -1)
+DY = (0, -1, -1, 0, 1, 1, 1, 0, -1)
+
+
+@dataclass(frozen=True, eq=False)
+class RtsStatic:
+    """Per-unit facts fixed for a whole game, shared (never copied) by all its states."""
+
+    team: np.ndarray
+    unit_type: tuple[str, ...]
+    max_hp: np.ndarray
+    damage: np.ndarray
+    range2: np.ndarray
+    reload: np.ndarray
+    config_digest: bytes
+
+
+@dataclass(frozen=True, eq=False)
+class RtsState:
+    """One moment of an RTS game.  Arrays are indexed by unit id and never mutated."""
+
+    config: RtsConfig
+    static: RtsStatic
+    tick: int
+    x: np.ndarray
+    y: np.ndarray
+    hp: np.ndarray
+    cooldown: np.ndarray
+    outcome: Outcome | None
+
+
+def _static(config: RtsConfig) -> RtsStatic:
+    team, kinds = [], []
+    for t, squad in enumerate(config.squads):
+        team += [t] * squad.count
+        kinds += [squad.unit] * squad.count
+    types = [config.unit_types[k] for k in kinds]
+    digest = hashlib.blake2b(json.dumps(config_to_data(config), sort_keys=True).encode(), digest_size=16).digest()
+    return RtsStatic(
+        team=np.array(team, dtype=np.int64),
+        unit_type=tuple(kinds),
+        max_hp=np.array([u.max_hp for u in types], dtype=np.int64),
+        damage=np.array([u.damage for u in types], dtype=np.int64),
+        # Squared range, floored: a cell at distance d is in range iff d*d <= range2.
+        range2=np.array([int(u.range * u.range + 1e-9) for u in types], dtype=np.int64),
+        reload=np.array([u.cooldown for u in types], dtype=np.int64),
+        config_digest=digest,
+    )
+
+
+class Rts(Game[RtsConfig, RtsState]):
+    """The tactical RTS of Lau (2012): squads of marines on a 240 x 240 grid."""
+
+    name = "rts"
+    version = 1
+    config_type = RtsConfig
+    action_names = ACTION_NAMES
+
+    def scenarios(self) -> dict[str, dict[str, Any]]:
+        return packaged_scenarios(Path(__file__).parent, self.name)
+
+    def num_units(self, config: RtsConfig) -> int:
+        return config.squads[0].count + config.squads[1].count
+
+    def num_actions(self, config: RtsConfig) -> int:
+        return NUM_ACTIONS
+
+    def unit_teams(self, config: RtsConfig) -> np.ndarray:
+        return np.repeat(np.arange(2), [config.squads[0].count, config.squads[1].count])
+
+    def initial_state(self, config: RtsConfig, seed: int) -> RtsState:
+        from arena.games.base import TickRng
+
+        rng = TickRng(seed).for_setup()
+        xs: list[int] = []
+        ys: list[int] = []
+        taken: set[tuple[int, int]] = set()
+        for squad in config.squads:
+            x0, y0, w, h = squad.spawn
+            cells = [(x0 + i % w, y0 + i // w) for i in range(w * h)]
+            cells = [c for c in cells if c not in taken]
+            for k in rng.choice(len(cells), size=squad.count, replace=False).tolist():
+                xs.append(cells[k][0])
+                ys.append(cells[k][1])
+                taken.add(cells[k])
+        static = _static(config)
+        return RtsState(
+            config=config,
+            static=static,
+            tick=0,
+            x=np.array(xs, dtype=np.int64),
+            y=np.array(ys, dtype=np.int64),
+            hp=static.max_hp.copy(),
+            cooldown=np.zeros(len(xs), dtype=np.int64),
+            outcome=None,
+        )
+
+    # -- the step ------------------------------------------------------------------------------
+    def _extra_legal(self, state: RtsState, joint: np.ndarray) -> np.ndarray:
+        targeted = joint >= TARGETED_HOLD
+        if not targeted.any():
+            return targeted
+        target = np.where(targeted, joint - TARGETED_HOLD, 0)
+        n = joint.shape[0]
+        ok = targeted & (target < n) & (state.hp > 0)
+        return ok & (state.static.team != state.static.team[np.minimum(target, n - 1)])
+
+    def _encoded_action_in_range(self, state: RtsState, action: int) -> bool:
+        return TARGETED_HOLD <= action < TARGETED_HOLD + len(state.x)
+
+    def _illegal_reason(self, state: RtsState, unit: int, action: int) -> str:
+        if action >= TARGETED_HOLD and state.static.team[action - TARGETED_HOLD] == state.static.team[unit]:
+            return "target is not an enemy"
+        return "action not legal for this unit now"
+
+    def _step(self, s: RtsState, joint: np.ndarray, rng: np.random.Generator, events: list[Event]) -> RtsState:
+        st = s.static
+        hp = s.hp
+        alive = hp > 0
+        cooldown = s.cooldown
+
+        # Combat: every living holder with a ready weapon and a target in range fires.
+        ready = alive & ((joint == 0) | (joint >= TARGETED_HOLD)) & (cooldown == 0)
+        if ready.any():
+            hp, cooldown = self._combat(s, joint, np.flatnonzero(ready), alive, events)
+            alive_after = hp > 0
+            for unit in np.flatnonzero(alive & ~alive_after).tolist():
+                events.append({"type": "death", "unit": unit, "team": int(st.team[unit])})
+            alive = alive_after
+
+        # Movement, in a random order; a marine killed this tick does not move.
+        moving = alive & (joint >= 1) & (joint < TARGETED_HOLD)
+        x, y = s.x, s.y
+        if moving.any():
+            x, y = self._move(s, joint, np.flatnonzero(moving), alive, rng)
+
+        cooldown = np.maximum(cooldown - 1, 0)
+        tick = s.tick + 1
+        outcome = self._end_check(s.config, st, hp, tick)
+        if outcome is not None:
+            events.append({"type": "game_over", **outcome.to_data()})
+        return RtsState(s.config, st, tick, x, y, hp, cooldown, outcome)
+
+    def _combat(self, s: RtsState, joint: np.ndarray, shooters: np.ndarray, alive: np.ndarray, events: list[Event]):
+        st = s.static
+        n = len(s.x)
+        dx = s.x[shooters, None] - s.x[None, :]
+        dy = s.y[shooters, None] - s.y[None, :]
+        d2 = dx * dx + dy * dy
+        valid = (d2 <= st.range2[shooters, None]) & alive[None, :] & (st.team[shooters, None] != st.team[None, :])
+        has_target = valid.any(axis=1)
+        if not has_target.any():
+            return s.hp, s.cooldown
+        # Nearest first, then lowest hp, then lowest id: one integer key per candidate.
+        key = (d2 * 10_001 + s.hp[None, :]) * n + np.arange(n)[None, :]
+        key = np.where(valid, key, np.iinfo(np.int64).max)
+        target = key.argmin(axis=1)
+        named = joint[shooters] >= TARGETED_HOLD
+        if named.any():
+            rows = np.flatnonzero(named)
+            wanted = joint[shooters[rows]] - TARGETED_HOLD
+            in_range = valid[rows, wanted]
+            target[rows[in_range]] = wanted[in_range]
+        firing = shooters[has_target]
+        target = target[has_target]
+        damage = st.damage[firing]
+        hp = s.hp - np.bincount(target, weights=damage, minlength=n).astype(np.int64)
+        hp = np.maximum(hp, 0)
+        cooldown = s.cooldown.copy()
+        cooldown[firing] = st.reload[firing]
+        teams = st.team[firing].tolist()
+        for unit, team, tgt, dmg in zip(firing.tolist(), teams, target.tolist(), damage.tolist()):
+            events.append({"type": "shot", "unit": unit, "team": team, "target": tgt, "damage": dmg})
+        return hp, cooldown
+
+    def _move(self, s: RtsState, joint: np.ndarray, movers: np.ndarray, alive: np.ndarray, rng: np.random.Generator):
+        width, height = s.config.width, s.config.height
+        xs = s.x.tolist()
+        ys = s.y.tolist()
+        occupied = {xs[i] * height + ys[i] for i in np.flatnonzero(alive).tolist()}
+        actions = joint.tolist()
+        for i in movers[rng.permutation(len(movers))].tolist():
+            a = actions[i]
+            nx = xs[i] + DX[a]
+            ny = ys[i] + DY[a]
+            if 0 <= nx < width and 0 <= ny < height:
+                cell = nx * height + ny
+                if cell not in occupied:
+                    occupied.discard(xs[i] * height + ys[i])
+                    occupied.add(cell)
+                    xs[i] = nx
+                    ys[i] = ny
+        return np.array(xs, dtype=np.int64), np.array(ys, dtype=np.int64)
+
+    @staticmethod
+    def _end_check(config: RtsConfig, st: RtsStatic, hp: np.ndarray, tick: int) -> Outcome | None:
+        alive = hp > 0
+        counts = (int(np.count_nonzero(alive & (st.team == 0))), int(np.count_nonzero(alive & (st.team == 1))))
+        if counts[0] == 0 or counts[1] == 0:
+            winner = None if counts[0] == counts[1] else (0 if counts[0] else 1)
+            return Outcome(winner, counts, "elimination")
+        if tick >= config.max_ticks:
+            if counts[0] != counts[1]:
+                return Outcome(0 if counts[0] > counts[1] else 1, counts, "max_ticks")
+            totals = (int(hp[st.team == 0].sum()), int(hp[st.team == 1].sum()))
+            winner = None if totals[0] == totals[1] else (0 if totals[0] > totals[1] else 1)
+            return Outcome(winner, counts, "max_ticks")
+        return None
+
+    # -- reading a state -----------------------------------------------------------------------
+    def legal_actions(self, state: RtsState) -> np.ndarray:
+        mask = np.zeros((len(state.x), NUM_ACTIONS), dtype=bool)
+        mask[:, 0] = True
+        if state.outcome is None:
+            mask[state.hp > 0] = True
+        return mask
+
+    def config(self, state: RtsState) -> RtsConfig:
+        return state.config
+
+    def tick(self, state: RtsState) -> int:
+        return state.tick
+
+    def alive(self, state: RtsState) -> np.ndarray:
+        return state.hp > 0
+
+    def is_terminal(self, state: RtsState) -> bool:
+        return state.outcome is not None
+
+    def outcome(self, state: RtsState) -> Outcome | None:
+        return state.outcome
+
+    def observe(self, state: RtsState, team: int | None) -> dict[str, Any]:
+        st = state.static
+        view: dict[str, Any] = {
+            "game": self.rules_id,
+            "tick": state.tick,
+            "team": team,
+            "width": state.config.width,
+            "height": state.config.height,
+            "unit_team": st.team,
+            "unit_type": st.unit_type,
+            "x": state.x,
+            "y": state.y,
+            "hp": state.hp,
+            "max_hp": st.max_hp,
+            "cooldown": state.cooldown,
+            "alive": state.hp > 0,
+            "range2": st.range2,
+            "done": state.outcome is not None,
+        }
+        if team is not None:
+            units = np.flatnonzero(st.team == team)
+            view["units"] = units
+            view["mask"] = self.legal_actions(state)[units]
+        return view
+
+    def render_text(self, state: RtsState) -> str:
+        st = state.static
+        alive = state.hp > 0
+        lines = [f"rts tick {state.tick}" + (f"  over: {state.outcome.to_data()}" if state.outcome else "")]
+        for team in (0, 1):
+            mine = alive & (st.team == team)
+            lines.append(f"team {team}: {int(mine.sum())} alive, {int(state.hp[mine].sum())} hp")
+        cell = 8
+        cols, rows = -(-state.config.width // cell), -(-state.config.height // cell)
+        grid = [["."] * cols for _ in range(rows)]
+        for i in np.flatnonzero(alive).tolist():
+            r, c = int(state.y[i]) // cell, int(state.x[i]) // cell
+            mark = "A" if st.team[i] == 0 else "b"
+            grid[r][c] = mark if grid[r][c] in (".", mark) else "*"
+        lines.append(f"map ({cell} x {cell} cells per character; A team 0, b team 1, * both)")
+        lines += ["".join(row) for row in grid]
+        lines.append("unit team   x   y  hp cd")
+        for i in range(len(state.x)):
+            status = f"{int(state.hp[i]):3d} {int(state.cooldown[i]):2d}" if alive[i] else "dead"
+            lines.append(f"{i:4d} {int(st.team[i]):4d} {int(state.x[i]):3d} {int(state.y[i]):3d} {status}")
+        return "\n".join(lines) + "\n"
+
+    def rewards(self, prev: RtsState, state: RtsState, events: list[Event]) -> np.ndarray:
+        taken = (prev.hp - state.hp).astype(np.float64)
+        team = state.static.team
+        lost = np.array([taken[team == 0].sum(), taken[team == 1].sum()])
+        reward = (lost[::-1] - lost) / state.config.reward_hp_scale
+        return reward + self._terminal_bonus(state)
+
+    def local_rewards(self, prev: RtsState, state: RtsState, events: list[Event]) -> np.ndarray:
+        taken = (prev.hp - state.hp).astype(np.float64)
+        dealt = np.zeros(len(state.x))
+        for event in events:
+            if event["type"] == "shot":
+                dealt[event["unit"]] += event["damage"]
+        reward = (dealt - taken) / state.config.reward_hp_scale
+        return reward + self._terminal_bonus(state)[state.static.team]
+
+    def _terminal_bonus(self, state: RtsState) -> np.ndarray:
+        bonus = np.zeros(2)
+        if state.outcome is not None and state.outcome.winner is not None:
+            bonus[state.outcome.winner] = state.config.win_bonus
+            bonus[1 - state.outcome.winner] = -state.config.win_bonus
+        return bonus
+
+    def statistics(self, events: list[Event], stats: dict[str, Any] | None) -> dict[str, Any]:
+        if stats is None:
+            stats = {"shots": [0, 0], "damage": [0, 0], "kills": [0, 0], "invalid_actions": 0}
+        for event in events:
+            kind = event["type"]
+            if kind == "shot":
+                team = event["team"]
+                stats["shots"][team] += 1
+                stats["damage"][team] += event["damage"]
+            elif kind == "death":
+                stats["kills"][1 - event["team"]] += 1
+            elif kind == "invalid_action":
+                stats["invalid_actions"] += 1
+        return stats
+
+    # -- plain data ----------------------------------------------------------------------------
+    def state_to_data(self, state: RtsState) -> dict[str, Any]:
+        return {
+            "tick": state.tick,
+            "x": state.x.tolist(),
+            "y": state.y.tolist(),
+            "hp": state.hp.tolist(),
+            "cooldown": state.cooldown.tolist(),
+            "outcome": state.outcome.to_data() if state.outcome else None,
+        }
+
+    def state_from_data(self, config: RtsConfig, data: dict[str, Any]) -> RtsState:
+        static = _static(config)
+        n = len(static.team)
+        try:
+            arrays = {k: np.array(data[k], dtype=np.int64) for k in ("x", "y", "hp", "cooldown")}
+            tick = int(data["tick"])
+            outcome = data.get("outcome")
+            outcome = Outcome(outcome["winner"], tuple(outcome["score"]), outcome["reason"]) if outcome else None
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise ConfigError("state", f"malformed rts state: {exc!r}") from None
+        for key, array in arrays.items():
+            if array.shape != (n,):
+                raise ConfigError(f"state.{key}", f"expected {n} values, got shape {array.shape}")
+        if ((arrays["x"] < 0) | (arrays["x"] >= config.width) | (arrays["y"] < 0) | (arrays["y"] >= config.height)).any():
+            raise ConfigError("state", "a unit stands off the map")
+        if (arrays["hp"] < 0).any() or (arrays["hp"] > static.max_hp).any():
+            raise ConfigError("state.hp", "hp must lie in 0..max_hp")
+        living = arrays["hp"] > 0
+        cells = arrays["x"][living] * config.height + arrays["y"][living]
+        if len(np.unique(cells)) != len(cells):
+            raise ConfigError("state", "two living units share a cell")
+        return RtsState(config, static, tick, arrays["x"], arrays["y"], arrays["hp"], arrays["cooldown"], outcome)
+
+    def _hash_parts(self, state: RtsState) -> list[bytes | int]:
+        outcome = state.outcome
+        return [
+            state.static.config_digest,
+            state.tick,
+            le_bytes(state.x, "i4"),
+            le_bytes(state.y, "i4"),
+            le_bytes(state.hp, "i4"),
+            le_bytes(state.cooldown, "i4"),
+            -2 if outcome is None else (-1 if outcome.winner is None else outcome.winner),
+        ]
+
+
