@@ -24,9 +24,8 @@ def register(game: Game) -> Game:
 
 
 def _load_builtin() -> None:
-    if not _GAMES:
-        import arena.games.rts  # noqa: F401  (registers rts_v1)
-        import arena.games.soccer  # noqa: F401  (registers soccer_v1)
+    import arena.games.rts  # noqa: F401  (registers rts_v1)
+    import arena.games.soccer  # noqa: F401  (registers soccer_v1)
 
 
 def get_game(name: str) -> Game:

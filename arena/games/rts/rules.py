@@ -132,17 +132,20 @@ class Rts(Game[RtsConfig, RtsState]):
         targeted = joint >= TARGETED_HOLD
         if not targeted.any():
             return targeted
-        target = np.where(targeted, joint - TARGETED_HOLD, 0)
         n = joint.shape[0]
-        ok = targeted & (target < n) & (state.hp > 0)
-        return ok & (state.static.team != state.static.team[np.minimum(target, n - 1)])
+        target = np.minimum(np.where(targeted, joint - TARGETED_HOLD, 0), n - 1)
+        team = state.static.team
+        return targeted & (joint - TARGETED_HOLD < n) & (state.hp > 0) & (state.hp[target] > 0) & (team != team[target])
 
     def _encoded_action_in_range(self, state: RtsState, action: int) -> bool:
         return TARGETED_HOLD <= action < TARGETED_HOLD + len(state.x)
 
     def _illegal_reason(self, state: RtsState, unit: int, action: int) -> str:
-        if action >= TARGETED_HOLD and state.static.team[action - TARGETED_HOLD] == state.static.team[unit]:
-            return "target is not an enemy"
+        if action >= TARGETED_HOLD:
+            target = action - TARGETED_HOLD
+            if state.static.team[target] == state.static.team[unit]:
+                return "target is not an enemy"
+            return "target is dead"
         return "action not legal for this unit now"
 
     def _step(self, s: RtsState, joint: np.ndarray, rng: np.random.Generator, events: list[Event]) -> RtsState:

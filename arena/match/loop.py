@@ -1,0 +1,320 @@
+"""The one match loop: teams -> actions (under time budgets) -> step -> frame -> sinks.
+
+Every use of Arena (the CLI, the server, tournaments, training evaluations, human games) plays
+matches through `Match`.  A sink receives the header once, every frame, and the result; replay
+writers and the live hub are sinks.  A frame is the one schema shared by live streams and
+replay files:
+
+    {"tick": k, "actions": [one int per unit], "events": [...], "state": <state data at tick k>,
+     "hash": <canonical state hash>, "decision_ms": [team 0, team 1]}
+
+Frame k carries the joint action applied at tick k - 1 and the state it produced; the header
+carries the state at the first tick.  Re-simulating a match needs only the header and the
+actions.  Frames hold nothing measured by a clock, so a match's frames are a function of its
+setup; the result keeps wall-clock figures apart, under ``"timing"``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol, Sequence
+
+import numpy as np
+
+import arena
+from ai.registry import make_team
+from ai.team import MatchInfo, Team
+from arena.games import Game, TickRng, get_game
+from arena.games.base import NOOP, Event, Outcome
+from arena.match.actions import MalformedReply, sanitize_actions
+from arena.match.runner import TeamRunner, TimeBudget
+from arena.seeding import derive_seed
+
+FRAME_FORMAT = "arena-frames/1"
+
+
+class Sink(Protocol):
+    """Receives a match as it is played.  `finish` may return fields to add to the result."""
+
+    def start(self, header: dict[str, Any]) -> None: ...
+
+    def frame(self, frame: dict[str, Any]) -> None: ...
+
+    def finish(self, result: dict[str, Any]) -> dict[str, Any] | None: ...
+
+
+@dataclass
+class MatchSetup:
+    """Everything a match is a function of (plus the teams' own code)."""
+
+    game: str
+    """A game family (``"rts"``) or an exact rules id (``"rts_v1"``)."""
+    teams: tuple[str, str]
+    """The two teams' spec strings: team 0 then team 1."""
+    scenario: str | None = None
+    seed: int = 0
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Config overrides on top of the scenario."""
+    budget: TimeBudget = field(default_factory=TimeBudget)
+    ticks_per_second: float | None = None
+    """None plays headless, as fast as possible; else the real-time tick rate."""
+    strict: bool = False
+    """Raise on an illegal action instead of playing the unit's no-op."""
+    start_time: str | None = None
+    """The wall-clock start recorded in the header (ISO 8601); default now."""
+    initial_state: dict[str, Any] | None = None
+    """Start from this state data instead of the scenario's start (forking a replay)."""
+    forked_from: dict[str, Any] | None = None
+    """Where `initial_state` came from, recorded in the header."""
+
+
+class Match:
+    """One match.  Build it, then `run()` it (on any thread); `stop()` ends it early."""
+
+    def __init__(self, setup: MatchSetup, sinks: Sequence[Sink] = (), teams: Sequence[Team] | None = None):
+        self.setup = setup
+        self.game: Game = get_game(setup.game)
+        self.scenario = setup.scenario or next(iter(self.game.scenarios()))
+        self.config = self.game.make_config(self.scenario, setup.overrides)
+        if setup.initial_state is not None:
+            self.state = self.game.state_from_data(self.config, setup.initial_state)
+        else:
+            self.state = self.game.initial_state(self.config, setup.seed)
+        self.teams = list(teams) if teams is not None else [make_team(spec, self.game.name) for spec in setup.teams]
+        self.specs = [getattr(t, "spec", "") or spec for t, spec in zip(self.teams, setup.teams)]
+        self.sinks = list(sinks)
+        self.sink_errors: list[str] = []
+        self.lateness_ms: list[float] = []
+        self._stop = threading.Event()
+        self._stop_reason = "stopped"
+        self.header = self._header()
+
+    def _header(self) -> dict[str, Any]:
+        start = self.setup.start_time or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        return {
+            "format": FRAME_FORMAT,
+            "game": self.game.name,
+            "rules": self.game.rules_id,
+            "scenario": self.scenario,
+            "config": self.game.config_to_data(self.config),
+            "teams": list(self.specs),
+            "seed": self.setup.seed,
+            "software": f"arena {arena.__version__}",
+            "start_time": start,
+            "ticks_per_second": self.setup.ticks_per_second,
+            "unit_teams": self.game.unit_teams(self.config).tolist(),
+            "num_actions": self.game.num_actions(self.config),
+            "action_names": list(self.game.action_names),
+            "initial": {"state": self.game.state_to_data(self.state), "hash": self.game.state_hash(self.state)},
+            "forked_from": self.setup.forked_from,
+        }
+
+    def stop(self, reason: str = "stopped") -> None:
+        """Ask the match to end after the current tick (thread-safe)."""
+        self._stop_reason = reason
+        self._stop.set()
+
+    # -- playing -------------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Play the match to its end and return the result as plain data."""
+        game, setup = self.game, self.setup
+        started = time.perf_counter()
+        runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
+        units = [tuple(game.team_units(self.config, t).tolist()) for t in (0, 1)]
+        tick_rng = TickRng(setup.seed)
+        game_stats: dict[str, Any] | None = None
+        forfeit: dict[str, Any] | None = None
+        learners = [r for r in runners if getattr(r.team, "learns", False)]
+        engine_seconds = 0.0
+        self._emit("start", self.header)
+        try:
+            for runner in runners:
+                fault = self._reset_team(runner, units)
+                if fault:
+                    forfeit = forfeit or self._fault(runner, fault, [])
+            period = 1.0 / setup.ticks_per_second if setup.ticks_per_second else 0.0
+            next_tick_at = time.perf_counter()
+            while forfeit is None and not game.is_terminal(self.state) and not self._stop.is_set():
+                if period:
+                    next_tick_at = self._wait_for(next_tick_at, period)
+                events: list[Event] = []
+                joint = np.full(game.num_units(self.config), NOOP, dtype=np.int64)
+                for runner in runners:
+                    forfeit = self._ask(runner, units[runner.index], joint, events) or forfeit
+                engine_start = time.perf_counter()
+                prev = self.state
+                self.state, step_events = game.step(prev, joint, tick_rng.for_tick(game.tick(prev)), strict=setup.strict)
+                engine_seconds += time.perf_counter() - engine_start
+                events += step_events
+                if learners:
+                    self._give_rewards(learners, prev, step_events)
+                game_stats = game.statistics(events, game_stats)
+                if self.sinks:
+                    self._emit("frame", {
+                        "tick": game.tick(self.state),
+                        "actions": joint.tolist(),
+                        "events": events,
+                        "state": game.state_to_data(self.state),
+                        "hash": game.state_hash(self.state),
+                    })
+            result = self._result(runners, game_stats, forfeit, time.perf_counter() - started, engine_seconds)
+            for runner in runners:
+                runner.call(runner.team.end, result, budget_s=setup.budget.setup_s, use_bank=False)
+        finally:
+            for runner in runners:
+                runner.close()
+        for sink in list(self.sinks):
+            try:
+                extra = sink.finish(result)
+            except Exception as exc:
+                self._sink_failed(sink, exc)
+                continue
+            if extra:
+                result.update(extra)
+        if self.sink_errors:
+            result["sink_errors"] = list(self.sink_errors)
+        return result
+
+    def _wait_for(self, due: float, period: float) -> float:
+        now = time.perf_counter()
+        if now < due:
+            self._stop.wait(due - now)
+            now = time.perf_counter()
+        self.lateness_ms.append((now - due) * 1000)
+        # A loop that fell behind does not sprint to catch up: it re-anchors on now.
+        return max(due + period, now)
+
+    def _reset_team(self, runner: TeamRunner, units: list[tuple[int, ...]]) -> str | None:
+        team = runner.index
+        info = MatchInfo(
+            game=self.game.name,
+            rules=self.game.rules_id,
+            scenario=self.scenario,
+            config=self.config,
+            team=team,
+            units=units[team],
+            num_actions=self.game.num_actions(self.config),
+            action_names=tuple(self.game.action_names),
+            opponent=self.specs[1 - team],
+        )
+        seed = derive_seed(self.setup.seed, 1 + team)
+        return runner.call(runner.team.reset, info, seed, budget_s=self.setup.budget.setup_s, use_bank=False).fault
+
+    def _ask(self, runner: TeamRunner, units: tuple[int, ...], joint: np.ndarray, events: list[Event]) -> dict[str, Any] | None:
+        """Get one team's actions into `joint`; returns a forfeit record if the team forfeits."""
+        if runner.disabled:
+            return None
+        observation = _read_only(self.game.observe(self.state, runner.index))
+        answer = runner.act(observation)
+        if answer.fault is None:
+            try:
+                actions = sanitize_actions(answer.value, units, runner.index, events)
+            except MalformedReply as exc:
+                answer.fault = f"malformed reply: {exc}"
+            else:
+                joint[list(units)] = actions
+                return None
+        return self._fault(runner, answer.fault, events)
+
+    def _fault(self, runner: TeamRunner, reason: str, events: list[Event]) -> dict[str, Any] | None:
+        runner.faults += 1
+        events.append({"type": "team_fault", "team": runner.index, "reason": reason, "faults": runner.faults})
+        if runner.faults < self.setup.budget.max_faults:
+            return None
+        if self.setup.budget.on_max_faults == "noop":
+            runner.disabled = True
+            events.append({"type": "team_disabled", "team": runner.index, "reason": reason})
+            return None
+        events.append({"type": "forfeit", "team": runner.index, "reason": reason})
+        return {"team": runner.index, "reason": reason}
+
+    def _give_rewards(self, learners: list[TeamRunner], prev: Any, events: list[Event]) -> None:
+        team_rewards = self.game.rewards(prev, self.state, events)
+        unit_rewards = self.game.local_rewards(prev, self.state, events)
+        done = self.game.is_terminal(self.state)
+        for runner in learners:
+            mine = self.game.team_units(self.config, runner.index)
+            runner.call(runner.team.reward, float(team_rewards[runner.index]), unit_rewards[mine], done,
+                        budget_s=self.setup.budget.tick_ms / 1000, use_bank=True)
+
+    def _result(self, runners: list[TeamRunner], game_stats: dict[str, Any] | None, forfeit: dict[str, Any] | None,
+                seconds: float, engine_seconds: float) -> dict[str, Any]:
+        game = self.game
+        outcome: Outcome | None = game.outcome(self.state)
+        ticks = game.tick(self.state)
+        if forfeit is not None:
+            winner, reason = 1 - forfeit["team"], "forfeit"
+            score = list(outcome.score) if outcome else _live_score(game, self.state)
+        elif outcome is not None:
+            winner, reason, score = outcome.winner, outcome.reason, list(outcome.score)
+        else:
+            winner, reason, score = None, self._stop_reason, _live_score(game, self.state)
+        team_seconds = sum(r.decision_seconds for r in runners)
+        return {
+            "game": game.name,
+            "rules": game.rules_id,
+            "scenario": self.scenario,
+            "teams": list(self.specs),
+            "seed": self.setup.seed,
+            "winner": winner,
+            "score": score,
+            "ticks": ticks,
+            "end_reason": reason,
+            "forfeit": forfeit,
+            "stats": {
+                "teams": [r.counts() for r in runners],
+                "game": game_stats or game.statistics([], None),
+            },
+            "timing": {
+                "teams": [r.timing() for r in runners],
+                "seconds": round(seconds, 4),
+                "engine_seconds": round(engine_seconds, 4),
+                "team_seconds": round(team_seconds, 4),
+            },
+            "replay": None,
+            "final_hash": game.state_hash(self.state),
+        }
+
+    # -- sinks ---------------------------------------------------------------------------------
+    def _emit(self, method: str, payload: dict[str, Any]) -> None:
+        for sink in list(self.sinks):
+            try:
+                getattr(sink, method)(payload)
+            except Exception as exc:
+                self._sink_failed(sink, exc)
+
+    def _sink_failed(self, sink: Sink, exc: Exception) -> None:
+        """A failing sink is detached and reported in the result; the match goes on."""
+        self.sink_errors.append(f"{type(sink).__name__}: {type(exc).__name__}: {exc}")
+        if sink in self.sinks:
+            self.sinks.remove(sink)
+
+
+def _live_score(game: Game, state: Any) -> list[int]:
+    view = game.observe(state, None)
+    if "score" in view:
+        return [int(v) for v in view["score"]]
+    alive = view["alive"]
+    teams = view["unit_team"]
+    return [int(np.count_nonzero(alive & (teams == t))) for t in (0, 1)]
+
+
+def _read_only(observation: dict[str, Any]) -> dict[str, Any]:
+    """Views of the observation's arrays that a team cannot write through into the state."""
+    view = {}
+    for key, value in observation.items():
+        if isinstance(value, np.ndarray):
+            value = value.view()
+            value.flags.writeable = False
+        view[key] = value
+    return view
+
+
+def play_match(game: str, teams: Sequence[str], *, scenario: str | None = None, seed: int = 0,
+               sinks: Sequence[Sink] = (), **options: Any) -> dict[str, Any]:
+    """Play one match and return its result: the short form of `Match(MatchSetup(...)).run()`."""
+    setup = MatchSetup(game=game, teams=(teams[0], teams[1]), scenario=scenario, seed=seed, **options)
+    return Match(setup, sinks).run()
