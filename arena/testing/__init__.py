@@ -44,8 +44,8 @@ def _check_state(game: Game, state: Any, where: str) -> None:
     config = game.config(state)
     n = game.num_units(config)
     view = game.observe(state, None)
-    alive = np.asarray(view["alive"], dtype=bool)
-    _require(alive.shape == (n,), f"{where}: spectator view 'alive' has shape {alive.shape}, expected ({n},)")
+    alive = np.asarray(game.alive(state), dtype=bool)
+    _require(alive.shape == (n,), f"{where}: alive() has shape {alive.shape}, expected ({n},)")
     x, y = np.asarray(view["x"]), np.asarray(view["y"])
     cells = list(zip(x[alive].tolist(), y[alive].tolist()))
     _require(len(set(cells)) == len(cells), f"{where}: two living units share a cell")
@@ -144,13 +144,14 @@ def _resume_matches(game: Game, config: Any, seed: int, max_ticks: int, at: int)
 
 
 def check_game(game: str | Game, scenarios: Iterable[str] | None = None, *, seeds: Iterable[int] = (0, 1, 2),
-               max_ticks: int = 300, check_every: int = 1) -> dict[str, Any]:
-    """Random playouts of every scenario (or those given), checking every game invariant."""
+               max_ticks: int = 300, check_every: int = 1, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Random playouts of every scenario (or those given, with config `overrides`), checking
+    every game invariant; `check_every` spaces out the costlier whole-state checks."""
     game = get_game(game) if isinstance(game, str) else game
     names = list(scenarios) if scenarios is not None else list(game.scenarios())
     report: dict[str, Any] = {"game": game.rules_id, "scenarios": {}}
     for name in names:
-        config = game.make_config(name)
+        config = game.make_config(name, overrides)
         ticks = 0
         started = time.perf_counter()
         for seed in seeds:
