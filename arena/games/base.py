@@ -113,8 +113,6 @@ class Game(ABC, Generic[ConfigT, StateT]):
     """The rules version; bumped whenever a rule changes so old replays are refused clearly."""
     config_type: type
     """The frozen dataclass holding every parameter of the rules."""
-    action_names: tuple[str, ...]
-    """Names of the fixed actions (RTS has more encoded actions, see its module)."""
 
     @property
     def rules_id(self) -> str:
@@ -154,6 +152,10 @@ class Game(ABC, Generic[ConfigT, StateT]):
     @abstractmethod
     def num_actions(self, config: ConfigT) -> int:
         """Size of each unit's discrete action space (what the legal-action masks cover)."""
+
+    @abstractmethod
+    def action_names(self, config: ConfigT) -> tuple[str, ...]:
+        """The name of every action 0..num_actions-1 (the RTS also has encoded targeted holds)."""
 
     @abstractmethod
     def unit_teams(self, config: ConfigT) -> np.ndarray:

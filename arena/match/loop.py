@@ -107,7 +107,7 @@ class Match:
             "ticks_per_second": self.setup.ticks_per_second,
             "unit_teams": self.game.unit_teams(self.config).tolist(),
             "num_actions": self.game.num_actions(self.config),
-            "action_names": list(self.game.action_names),
+            "action_names": list(self.game.action_names(self.config)),
             "initial": {"state": self.game.state_to_data(self.state), "hash": self.game.state_hash(self.state)},
             "forked_from": self.setup.forked_from,
         }
@@ -197,7 +197,7 @@ class Match:
             team=team,
             units=units[team],
             num_actions=self.game.num_actions(self.config),
-            action_names=tuple(self.game.action_names),
+            action_names=self.game.action_names(self.config),
             opponent=self.specs[1 - team],
         )
         seed = derive_seed(self.setup.seed, 1 + team)

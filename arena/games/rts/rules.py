@@ -86,7 +86,6 @@ class Rts(Game[RtsConfig, RtsState]):
     name = "rts"
     version = 1
     config_type = RtsConfig
-    action_names = ACTION_NAMES
 
     def scenarios(self) -> dict[str, dict[str, Any]]:
         return packaged_scenarios(Path(__file__).parent, self.name)
@@ -96,6 +95,9 @@ class Rts(Game[RtsConfig, RtsState]):
 
     def num_actions(self, config: RtsConfig) -> int:
         return NUM_ACTIONS
+
+    def action_names(self, config: RtsConfig) -> tuple[str, ...]:
+        return ACTION_NAMES
 
     def unit_teams(self, config: RtsConfig) -> np.ndarray:
         return np.repeat(np.arange(2), [config.squads[0].count, config.squads[1].count])

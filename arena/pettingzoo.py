@@ -1,0 +1,508 @@
+"""A PettingZoo `ParallelEnv` over any Arena game: one agent per unit.
+
+    from arena.pettingzoo import parallel_env
+    env = parallel_env("rts", "10v10", opponent="random")
+    observations, infos = env.reset(seed=7)
+    observations, rewards, terminations, truncations, infos = env.step({a: 0 for a in env.agents})
+
+Agents are named ``team{t}_{k}`` (k counts the units of team t in unit-id order).  Without an
+`opponent` both teams' units are agents; with one (any team spec string, e.g. ``"random"``) only
+team 0's units are agents and the opponent plays team 1.
+
+Observations are ``{"observation": float32 vector, "action_mask": int8 vector}``.  The vector is
+built generically from ``game.observe(state, team)``, key by key in sorted order, so it works for
+every game whose `observe` follows the contract (numeric scalars and arrays; per-unit arrays have
+one entry per unit id):
+
+* booleans become 0/1;
+* a unit-team array (``unit_team`` or any key ending in ``_team``) becomes "same team as the
+  observer" flags (in the spectator view: the raw 0/1 team);
+* a key ``k`` with a ``max_k`` companion becomes ``k / max_k``; ``x``/``*_x`` and ``y``/``*_y``
+  are divided by the map's ``width``/``height``; ``tick`` by the config's ``max_ticks``
+  (all three clipped to [0, 1]);
+* a scalar key ending in ``holder``, ``carrier`` or ``owner`` (a unit id, or -1/None for
+  nobody) becomes a one-hot over the units;
+* any other number is divided by a fixed scale, ``max(1, max |value|)`` over the game's initial
+  state (so constants such as ``max_hp`` land near 1); these entries are unbounded in the space;
+* strings and None are skipped, and so are ``units``, ``mask``, ``team``, ``game`` and the
+  ``width``/``height`` divisors.
+
+Each agent's vector ends with an "is me" one-hot over all units and its own team (0 or 1).
+`state()` is the spectator view (``observe(state, None)``) flattened by the same rules.
+
+A unit's agent is terminated on the step it dies; when the game ends every remaining agent is
+terminated.  The game's own ``max_ticks`` end (which the `max_ticks` argument overrides) is part of
+the rules (it decides the winner, and ``tick / max_ticks`` is observed), so it is a termination,
+not a truncation; truncations are always False.
+"""
+
+from __future__ import annotations
+
+import operator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+    from pettingzoo import ParallelEnv
+except ImportError as exc:  # pragma: no cover - exercised by a test that hides the packages
+    raise ImportError(
+        "arena.pettingzoo needs the optional packages pettingzoo and gymnasium "
+        f"({exc}); install them with: pip install arena[pettingzoo]"
+    ) from exc
+
+from arena.games import NOOP, Game, TickRng, get_game
+from arena.match.actions import MalformedReply, sanitize_actions
+from arena.seeding import derive_seed
+
+__all__ = ["ArenaParallelEnv", "parallel_env"]
+
+_SKIPPED_KEYS = frozenset({"units", "mask", "team", "game"})
+_UNIT_ID_SUFFIXES = ("holder", "carrier", "owner")
+"""Scalar keys that hold a unit id (or -1/None): encoded as a one-hot over the units."""
+_INT64 = np.iinfo(np.int64)
+
+
+def parallel_env(
+    game: str,
+    scenario: str | None = None,
+    opponent: str | None = None,
+    *,
+    max_ticks: int | None = None,
+    reward: str = "team",
+    render_mode: str | None = None,
+    config_overrides: dict | None = None,
+) -> "ArenaParallelEnv":
+    """A PettingZoo parallel env of `game` (``"rts"``, ``"soccer"`` or a rules id) and `scenario`.
+
+    `opponent` is a team spec string playing team 1 (then only team 0's units are agents);
+    `max_ticks` overrides the config's; `reward` is ``"team"`` (each agent gets its team's
+    reward) or ``"local"`` (the game's per-unit rewards); `render_mode` is None or ``"ansi"``;
+    `config_overrides` are merged into the scenario's config.
+    """
+    return ArenaParallelEnv(
+        game,
+        scenario,
+        opponent,
+        max_ticks=max_ticks,
+        reward=reward,
+        render_mode=render_mode,
+        config_overrides=config_overrides,
+    )
+
+
+# -- flattening observations --------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Field:
+    key: str
+    kind: str  # "bool", "team", "ratio", "tick", "holder", "scaled"
+    shape: tuple[int, ...]
+    size: int
+    divisor: str | None = None  # the key (or config attribute) a "ratio" field is divided by
+    scale: float = 1.0
+
+
+def _numeric(value: Any) -> np.ndarray | None:
+    """`value` as a numeric numpy array (bools kept), or None when it is not numeric."""
+    if value is None or isinstance(value, (str, bytes)):
+        return None
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):
+        return None
+    if array.dtype.kind not in "biuf":
+        return None
+    return array
+
+
+class _Flattener:
+    """The fixed layout of one kind of view (a team's, or the spectator's) and its encoder."""
+
+    def __init__(self, sample: dict[str, Any], num_units: int, config: Any, team_view: bool):
+        self.num_units = num_units
+        self.team_view = team_view
+        self.fields: list[_Field] = []
+        self._config_divisors: dict[str, float] = {}
+        divisor_keys: set[str] = set()
+        candidates: list[tuple[str, np.ndarray | None]] = []
+        for key in sorted(sample):
+            if key in _SKIPPED_KEYS:
+                continue
+            value = sample[key]
+            if key.endswith(_UNIT_ID_SUFFIXES) and (value is None or np.ndim(value) == 0):
+                candidates.append((key, None))
+                continue
+            array = _numeric(value)
+            if array is not None:
+                candidates.append((key, array))
+        for key, array in candidates:
+            if array is None:
+                self.fields.append(_Field(key, "holder", (), num_units))
+                continue
+            divisor = self._divisor(key, sample, config)
+            if array.dtype.kind == "b":
+                kind = "bool"
+            elif key == "unit_team" or key.endswith("_team"):
+                kind = "team"
+            elif key == "tick" and getattr(config, "max_ticks", None):
+                kind, divisor = "tick", "max_ticks"
+                self._config_divisors["max_ticks"] = float(config.max_ticks)
+                divisor_keys.add("max_ticks")
+            elif divisor is not None:
+                kind = "ratio"
+                divisor_keys.add(divisor)
+            else:
+                kind = "scaled"
+            scale = 1.0
+            if kind == "scaled":
+                finite = array[np.isfinite(array)] if array.dtype.kind == "f" else array
+                scale = max(1.0, float(np.abs(finite).max())) if finite.size else 1.0
+            self.fields.append(_Field(key, kind, array.shape, int(array.size), divisor, scale))
+        # A scalar only used to normalise others (width, height) carries no information.
+        self.fields = [
+            f for f in self.fields if not (f.key in divisor_keys and f.shape == () and f.kind == "scaled")
+        ]
+        low, high = [], []
+        for f in self.fields:
+            bounded = f.kind != "scaled"
+            low.append(np.full(f.size, 0.0 if bounded else -np.inf, dtype=np.float32))
+            high.append(np.full(f.size, 1.0 if bounded else np.inf, dtype=np.float32))
+        if team_view:  # "is me" one-hot and the agent's own team
+            low.append(np.zeros(num_units + 1, dtype=np.float32))
+            high.append(np.ones(num_units + 1, dtype=np.float32))
+        self.low = np.concatenate(low) if low else np.zeros(0, dtype=np.float32)
+        self.high = np.concatenate(high) if high else np.zeros(0, dtype=np.float32)
+        self.size = int(self.low.shape[0])
+        self.base_size = self.size - (num_units + 1 if team_view else 0)
+
+    def _divisor(self, key: str, sample: dict[str, Any], config: Any) -> str | None:
+        candidates = [f"max_{key}"]
+        if key == "x" or key.endswith("_x"):
+            candidates.append("width")
+        if key == "y" or key.endswith("_y"):
+            candidates.append("height")
+        for name in candidates:
+            if name in sample and _numeric(sample[name]) is not None:
+                return name
+            value = getattr(config, name, None)
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
+                self._config_divisors[name] = float(value)
+                return name
+        return None
+
+    def space(self) -> spaces.Box:
+        return spaces.Box(self.low, self.high, shape=(self.size,), dtype=np.float32)
+
+    def encode(self, view: dict[str, Any], team: int | None) -> np.ndarray:
+        """The view's features (without the per-agent tail), float32, fixed size."""
+        out = np.zeros(self.base_size, dtype=np.float64)
+        at = 0
+        for f in self.fields:
+            value = view.get(f.key)
+            if f.kind == "holder":
+                holder = _as_int(value)
+                if holder is not None and 0 <= holder < self.num_units:
+                    out[at + holder] = 1.0
+                at += f.size
+                continue
+            array = _numeric(value)
+            if array is None:  # a field that is None in this state: zeros
+                at += f.size
+                continue
+            if array.size != f.size:
+                raise ValueError(
+                    f"observe() key {f.key!r} has {array.size} values, but {f.size} in the initial state"
+                )
+            values = array.reshape(-1).astype(np.float64)
+            if f.kind == "team":
+                values = (values == team).astype(np.float64) if team is not None else np.clip(values, 0.0, 1.0)
+            elif f.kind in ("ratio", "tick"):
+                if f.divisor in view and f.kind == "ratio":
+                    divisor = np.asarray(view[f.divisor], dtype=np.float64).reshape(-1)
+                else:
+                    divisor = np.float64(self._config_divisors[f.divisor])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    values = np.where(divisor > 0, values / np.where(divisor > 0, divisor, 1.0), 0.0)
+                values = np.clip(values, 0.0, 1.0)
+            elif f.kind == "scaled":
+                values = values / f.scale
+            out[at:at + f.size] = values
+            at += f.size
+        return out.astype(np.float32)
+
+
+def _as_int(value: Any) -> int | None:
+    """An integer from an int-like value (ints, numpy ints, integral floats), else None."""
+    if value is None or isinstance(value, (bool, np.bool_)):
+        return None
+    try:
+        return operator.index(value)
+    except TypeError:
+        pass
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return int(number) if np.isfinite(number) and number.is_integer() else None
+
+
+def _read_only(view: dict[str, Any]) -> dict[str, Any]:
+    """Views of an observation's arrays that a team cannot write through into the state."""
+    out = {}
+    for key, value in view.items():
+        if isinstance(value, np.ndarray):
+            value = value.view()
+            value.flags.writeable = False
+        out[key] = value
+    return out
+
+
+def _opponent_actions(reply: Any, units: tuple[int, ...], team: int) -> list[int]:
+    """A Team's `act` reply as one action per unit, by the match loop's rules
+    (`arena.match.actions.sanitize_actions`); a reply that is garbage as a whole is all no-ops."""
+    try:
+        return sanitize_actions(reply, units, team, [])
+    except MalformedReply:
+        return [NOOP] * len(units)
+
+
+# -- the env ------------------------------------------------------------------------------------
+class ArenaParallelEnv(ParallelEnv):
+    """A PettingZoo parallel env over one Arena game and scenario (see the module docstring)."""
+
+    def __init__(
+        self,
+        game: str,
+        scenario: str | None = None,
+        opponent: str | None = None,
+        *,
+        max_ticks: int | None = None,
+        reward: str = "team",
+        render_mode: str | None = None,
+        config_overrides: dict | None = None,
+    ):
+        from arena.games.scenarios import resolve_scenario
+
+        self.game: Game = get_game(game)
+        if reward not in ("team", "local"):
+            raise ValueError(f"reward must be 'team' or 'local', got {reward!r}")
+        self.metadata = {"name": self.game.rules_id, "render_modes": ["ansi"], "is_parallelizable": True}
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        overrides = dict(config_overrides or {})
+        if max_ticks is not None:
+            overrides["max_ticks"] = max_ticks
+        self.scenario = str(resolve_scenario(self.game, scenario).get("name", scenario or ""))
+        self.config = self.game.make_config(scenario, overrides)
+        self.reward_mode = reward
+        self.render_mode = render_mode
+        self.opponent_spec = opponent
+
+        g, config = self.game, self.config
+        self.num_units = g.num_units(config)
+        self.num_actions = g.num_actions(config)
+        self.unit_teams = np.asarray(g.unit_teams(config), dtype=np.int64)
+        controlled = (0,) if opponent is not None else (0, 1)
+        self._agent_unit: dict[str, int] = {}
+        for team in controlled:
+            for k, unit in enumerate(g.team_units(config, team).tolist()):
+                self._agent_unit[f"team{team}_{k}"] = int(unit)
+        self._agent_team = {a: int(self.unit_teams[u]) for a, u in self._agent_unit.items()}
+        self.possible_agents = list(self._agent_unit)
+        self.agents: list[str] = []
+
+        self.opponent = None
+        self._opponent_units = tuple(int(u) for u in g.team_units(config, 1))
+        if opponent is not None:
+            from ai.registry import make_team
+
+            self.opponent = make_team(opponent, g.name)
+
+        # The layouts are fixed from the initial state of seed 0 (shapes and scales only).
+        sample = g.initial_state(config, 0)
+        self._team_flat = _Flattener(g.observe(sample, 0), self.num_units, config, team_view=True)
+        check = _Flattener(g.observe(sample, 1), self.num_units, config, team_view=True)
+        if [(f.key, f.kind, f.size) for f in check.fields] != [(f.key, f.kind, f.size) for f in self._team_flat.fields]:
+            raise ValueError(f"{g.rules_id}: observe() gives the two teams differently shaped views")
+        self._spectator_flat = _Flattener(g.observe(sample, None), self.num_units, config, team_view=False)
+        obs_box = self._team_flat.space()
+        mask_box = spaces.Box(0, 1, shape=(self.num_actions,), dtype=np.int8)
+        self.observation_spaces = {
+            a: spaces.Dict({"observation": obs_box, "action_mask": mask_box}) for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Discrete(self.num_actions) for a in self.possible_agents}
+        self.state_space = self._spectator_flat.space()
+
+        self._state: Any = None
+        self._rng: TickRng | None = None
+        self._base_seed: int | None = None
+        self._episode = 0
+        self._closed = False
+        self.match_seed: int | None = None
+        """The seed of the current match (give it to `game.initial_state` to replay it)."""
+
+    # -- spaces ---------------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    # -- the loop -------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start a match; `seed` is the match seed.  Without one, a fresh seed is drawn the first
+        time, and later resets continue deterministically from the last seed given."""
+        if seed is not None:
+            self._base_seed, self._episode = int(seed), 0
+            match_seed = self._base_seed
+        elif self._base_seed is None:
+            self._base_seed, self._episode = int(np.random.SeedSequence().entropy), 0
+            match_seed = self._base_seed
+        else:
+            self._episode += 1
+            match_seed = int(np.random.SeedSequence([self._base_seed, self._episode]).generate_state(1, np.uint64)[0])
+        self.match_seed = match_seed
+        g = self.game
+        self._state = g.initial_state(self.config, match_seed)
+        self._rng = TickRng(match_seed)
+        self.agents = list(self.possible_agents)
+        if self.opponent is not None:
+            from ai.team import MatchInfo
+
+            info = MatchInfo(
+                game=g.name,
+                rules=g.rules_id,
+                scenario=self.scenario,
+                config=self.config,
+                team=1,
+                units=self._opponent_units,
+                num_actions=self.num_actions,
+                action_names=g.action_names(self.config),
+                opponent="pettingzoo",
+            )
+            # The seed the match loop gives team 1 of a match with this seed.
+            self.opponent.reset(info, derive_seed(match_seed, 2))
+        views = self._views()
+        return self._observations(self.agents, views), self._infos(self.agents, views)
+
+    def step(self, actions: dict[str, Any]):
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.agents:
+            return {}, {}, {}, {}, {}
+        g, prev = self.game, self._state
+        joint = np.zeros(self.num_units, dtype=np.int64)
+        for agent, action in (actions or {}).items():
+            if agent in self._agent_unit and agent in self.agents:
+                value = _as_int(action)
+                if value is not None and _INT64.min <= value <= _INT64.max:
+                    joint[self._agent_unit[agent]] = value
+        if self.opponent is not None:
+            reply = self.opponent.act(_read_only(g.observe(prev, 1)))
+            joint[list(self._opponent_units)] = _opponent_actions(reply, self._opponent_units, 1)
+        state, events = g.step(prev, joint, self._rng.for_tick(g.tick(prev)))
+        self._state = state
+        terminal = g.is_terminal(state)
+        alive = np.asarray(g.alive(state), dtype=bool)
+        team_rewards = np.asarray(g.rewards(prev, state, events), dtype=np.float64)
+        local = None
+        if self.reward_mode == "local" or (self.opponent is not None and self.opponent.learns):
+            local = np.asarray(g.local_rewards(prev, state, events), dtype=np.float64)
+        if self.opponent is not None:
+            if self.opponent.learns:
+                self.opponent.reward(float(team_rewards[1]), local[list(self._opponent_units)], terminal)
+            if terminal:
+                outcome = g.outcome(state)
+                self.opponent.end({  # the main fields of the match loop's result
+                    "game": g.name,
+                    "rules": g.rules_id,
+                    "scenario": self.scenario,
+                    "teams": ["pettingzoo", self.opponent.spec],
+                    "seed": self.match_seed,
+                    "winner": outcome.winner if outcome is not None else None,
+                    "score": list(outcome.score) if outcome is not None else None,
+                    "ticks": g.tick(state),
+                    "end_reason": outcome.reason if outcome is not None else None,
+                })
+
+        stepped = list(self.agents)
+        rewards, terminations, truncations = {}, {}, {}
+        for agent in stepped:
+            unit = self._agent_unit[agent]
+            if self.reward_mode == "team":
+                rewards[agent] = float(team_rewards[self._agent_team[agent]])
+            else:
+                rewards[agent] = float(local[unit])
+            terminations[agent] = bool(terminal or not alive[unit])
+            truncations[agent] = False
+        views = self._views()
+        observations = self._observations(stepped, views)
+        infos = self._infos(stepped, views)
+        if terminal:
+            outcome = g.outcome(state)
+            data = outcome.to_data() if outcome is not None else None
+            for agent in stepped:
+                infos[agent]["outcome"] = data
+        self.agents = [a for a in stepped if not terminations[a]]
+        return observations, rewards, terminations, truncations, infos
+
+    # -- views ----------------------------------------------------------------------------------
+    def _views(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Per team with agents: its encoded features and its legal-action masks by unit id."""
+        legal = np.asarray(self.game.legal_actions(self._state), dtype=bool)
+        views = {}
+        for team in sorted(set(self._agent_team.values())):
+            features = self._team_flat.encode(self.game.observe(self._state, team), team)
+            views[team] = (features, legal)
+        return views
+
+    def _observations(self, agents: list[str], views) -> dict[str, dict[str, np.ndarray]]:
+        out = {}
+        base = self._team_flat.base_size
+        for agent in agents:
+            team, unit = self._agent_team[agent], self._agent_unit[agent]
+            features, legal = views[team]
+            vector = np.zeros(self._team_flat.size, dtype=np.float32)
+            vector[:base] = features
+            vector[base + unit] = 1.0
+            vector[-1] = float(team)
+            out[agent] = {"observation": vector, "action_mask": legal[unit].astype(np.int8)}
+        return out
+
+    def _infos(self, agents: list[str], views) -> dict[str, dict[str, Any]]:
+        infos = {}
+        for agent in agents:
+            team, unit = self._agent_team[agent], self._agent_unit[agent]
+            infos[agent] = {
+                "unit": unit,
+                "team": team,
+                "action_mask": views[team][1][unit].astype(np.int8),
+            }
+        return infos
+
+    def state(self) -> np.ndarray:
+        """The spectator's view of the match, flattened: a vector in `state_space`."""
+        if self._state is None:
+            raise RuntimeError("call reset() before state()")
+        return self._spectator_flat.encode(self.game.observe(self._state, None), None)
+
+    @property
+    def game_state(self) -> Any:
+        """The engine's current state object (for debugging and replays)."""
+        return self._state
+
+    def render(self) -> str | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() was called without a render_mode; use render_mode='ansi'")
+            return None
+        if self._state is None:
+            raise RuntimeError("call reset() before render()")
+        return self.game.render_text(self._state)
+
+    def close(self) -> None:
+        if self.opponent is not None and not self._closed:
+            self._closed = True
+            self.opponent.close()
