@@ -39,6 +39,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from-replay", metavar="FILE", help="start from a state of this replay instead of the scenario's start")
     p.add_argument("--at-tick", type=int, default=None, help="with --from-replay: the tick to fork from (default: the last)")
 
+    p = sub.add_parser("serve", help="serve live matches and replays to the browser")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback only)")
+    p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--replay-dir", default="runs/replays", help="where replays are written and read")
+    p.add_argument("--no-replay", action="store_true", help="do not write replays of the server's matches")
+    p.add_argument("--demo", action="store_true", help="play demo matches back to back")
+    p.add_argument("--max-matches", type=int, default=8, help="live matches at once (default 8)")
+
     import replays.cli
 
     replays.cli.add_commands(sub)
@@ -127,7 +135,29 @@ def _family(game: str) -> str:
 def cmd_match(args: argparse.Namespace) -> int:
     from arena.match import Match
 
-    match = Match(match_setup_from_args(args))
+    setup = match_setup_from_args(args)
+    if args.from_replay:
+        import replays
+
+        with replays.open(args.from_replay) as replay:
+            header = replay.header
+            if args.game not in (header["game"], header["rules"]):
+                raise ArenaError(f"--from-replay: {args.from_replay} is a {header['rules']} replay, not {args.game}")
+            tick = replay.ticks if args.at_tick is None else args.at_tick
+            setup.initial_state = replay.state_data_at(tick)
+            setup.game = header["rules"]
+            setup.scenario = args.scenario or header["scenario"]
+            # The replay's full config, so the forked state fits; --max-ticks still applies on top.
+            setup.overrides = {**header["config"], **setup.overrides}
+            setup.forked_from = {"replay": str(args.from_replay), "tick": tick}
+    elif args.at_tick is not None:
+        raise ArenaError("--at-tick needs --from-replay FILE")
+    sinks = []
+    if not args.no_replay:
+        from replays import ReplayWriter
+
+        sinks.append(ReplayWriter(args.replay_dir))
+    match = Match(setup, sinks)
     result = match.run()
     if args.json:
         print(json.dumps(result, sort_keys=True))
@@ -166,6 +196,28 @@ def format_result(result: dict[str, Any]) -> str:
     if result.get("replay"):
         lines.append(f"  replay: {result['replay']}")
     return "\n".join(lines)
+
+
+@command("serve")
+def cmd_serve(args: argparse.Namespace) -> int:
+    import asyncio
+    import logging
+    from pathlib import Path
+
+    from web_viewer.server import ArenaServer, ServerOptions
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    logging.getLogger("websockets").setLevel(logging.WARNING)
+    options = ServerOptions(host=args.host, port=args.port, replay_dir=Path(args.replay_dir), demo=args.demo,
+                            write_replays=not args.no_replay, max_matches=args.max_matches)
+    server = ArenaServer(options)
+    print(f"arena: serving on http://{args.host}:{args.port}/" + ("  (demo matches running: /watch/demo)" if args.demo else ""),
+          flush=True)
+    try:
+        asyncio.run(server.serve())
+    except OSError as exc:
+        raise ArenaError(f"cannot serve on {args.host}:{args.port}: {exc.strerror or exc}") from None
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import datetime as _dt
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Protocol, Sequence
 
@@ -87,7 +88,11 @@ class Match:
         self.specs = [getattr(t, "spec", "") or spec for t, spec in zip(self.teams, setup.teams)]
         self.sinks = list(sinks)
         self.sink_errors: list[str] = []
-        self.lateness_ms: list[float] = []
+        self.lateness_ms: deque[float] = deque(maxlen=4096)
+        """How late each real-time tick started against its schedule (the newest ticks)."""
+        self.runners: list[TeamRunner] = []
+        self.last_tick_at = time.monotonic()
+        """When the newest tick finished (monotonic clock): a live server watches it for stalls."""
         self._stop = threading.Event()
         self._stop_reason = "stopped"
         self.header = self._header()
@@ -122,7 +127,8 @@ class Match:
         """Play the match to its end and return the result as plain data."""
         game, setup = self.game, self.setup
         started = time.perf_counter()
-        runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
+        self.last_tick_at = time.monotonic()
+        runners = self.runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
         units = [tuple(game.team_units(self.config, t).tolist()) for t in (0, 1)]
         tick_rng = TickRng(setup.seed)
         game_stats: dict[str, Any] | None = None
@@ -152,6 +158,7 @@ class Match:
                 if learners:
                     self._give_rewards(learners, prev, step_events)
                 game_stats = game.statistics(events, game_stats)
+                self.last_tick_at = time.monotonic()
                 if self.sinks:
                     self._emit("frame", {
                         "tick": game.tick(self.state),

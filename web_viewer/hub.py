@@ -1,0 +1,136 @@
+"""The fan-out of live matches to spectators, as plain objects with no I/O (sans-I/O).
+
+A `Channel` holds one match's header, its newest frame and its spectators.  Each `Spectator` has
+an outbox of at most one frame: publishing a frame to a spectator who has not taken the previous
+one replaces it (conflation), keeping the events of the skipped frames so the spectator's event
+feed loses nothing.  Control messages (header, stats, result) queue apart, bounded.  The socket
+shell (`web_viewer.server`) only moves messages from outboxes to sockets and reports stalls; so
+a slow or stalled spectator costs the match nothing, and the logic is tested without sockets.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from typing import Any, Callable
+
+MAX_SKIPPED_EVENTS = 500
+MAX_CONTROL_MESSAGES = 16
+
+
+def encode(message: dict[str, Any]) -> str:
+    """The one JSON encoding of a message, done once per tick for every spectator."""
+    return json.dumps(message, separators=(",", ":"))
+
+
+class Spectator:
+    """One spectator's outbox.  `wake` is called whenever something arrives."""
+
+    def __init__(self, wake: Callable[[], None] = lambda: None):
+        self.wake = wake
+        self._control: deque[str] = deque(maxlen=MAX_CONTROL_MESSAGES)
+        self._frame: dict[str, Any] | None = None
+        self._frame_text: str | None = None
+        self._skipped: list[dict[str, Any]] = []
+        self.frames_offered = 0
+        self.frames_sent = 0
+        self.frames_conflated = 0
+        self.sending_since: float | None = None
+        """When the shell started the send that has not finished yet (None when idle)."""
+
+    def offer_control(self, text: str) -> None:
+        self._control.append(text)
+        self.wake()
+
+    def offer_frame(self, frame: dict[str, Any], text: str) -> None:
+        self.frames_offered += 1
+        if self._frame is not None:
+            self.frames_conflated += 1
+            room = MAX_SKIPPED_EVENTS - len(self._skipped)
+            if room > 0:
+                self._skipped.extend(self._frame["events"][:room])
+        self._frame, self._frame_text = frame, text
+        self.wake()
+
+    def take(self) -> str | None:
+        """The next message to send (control messages first), or None when the outbox is empty."""
+        if self._control:
+            return self._control.popleft()
+        if self._frame is None:
+            return None
+        frame, text = self._frame, self._frame_text
+        self._frame = self._frame_text = None
+        self.frames_sent += 1
+        if self._skipped:
+            skipped, self._skipped = self._skipped, []
+            return encode({"type": "frame", "frame": {**frame, "skipped_events": skipped}})
+        return text
+
+    def stalled_for(self, now: float) -> float:
+        """Seconds the current send has been blocked (0 when idle)."""
+        return 0.0 if self.sending_since is None else now - self.sending_since
+
+
+class Channel:
+    """One live match's stream: header, newest frame, spectators."""
+
+    def __init__(self, match_id: str):
+        self.match_id = match_id
+        self.header_text: str | None = None
+        self.latest: tuple[dict[str, Any], str] | None = None
+        self.result_text: str | None = None
+        self.spectators: set[Spectator] = set()
+
+    def publish_header(self, header: dict[str, Any]) -> None:
+        self.header_text = encode({"type": "header", "header": header})
+        for spectator in self.spectators:
+            spectator.offer_control(self.header_text)
+
+    def publish_frame(self, frame: dict[str, Any], text: str | None = None) -> None:
+        """Offer a frame to every spectator; `text` is its encoding, made once by the caller."""
+        text = text or encode({"type": "frame", "frame": frame})
+        self.latest = (frame, text)
+        for spectator in self.spectators:
+            spectator.offer_frame(frame, text)
+
+    def publish_control(self, message: dict[str, Any]) -> None:
+        text = encode(message)
+        if message.get("type") == "result":
+            self.result_text = text
+        for spectator in self.spectators:
+            spectator.offer_control(text)
+
+    def subscribe(self, wake: Callable[[], None] = lambda: None) -> Spectator:
+        """A new spectator, primed with the header and the newest frame (late joiners see the
+        full current state at once), and the result if the match is over."""
+        spectator = Spectator(wake)
+        if self.header_text:
+            spectator.offer_control(self.header_text)
+        if self.latest:
+            spectator.offer_frame(*self.latest)
+        if self.result_text:
+            spectator.offer_control(self.result_text)
+        self.spectators.add(spectator)
+        return spectator
+
+    def unsubscribe(self, spectator: Spectator) -> None:
+        self.spectators.discard(spectator)
+
+    def stalled(self, now: float, limit_s: float) -> list[Spectator]:
+        """Spectators whose send has been blocked longer than `limit_s`: to be dropped."""
+        return [s for s in self.spectators if s.stalled_for(now) > limit_s]
+
+
+class FloodGuard:
+    """Counts a client's messages in a sliding window (lila: 50 per 20 s for watchers)."""
+
+    def __init__(self, limit: int = 50, window_s: float = 20.0):
+        self.limit = limit
+        self.window_s = window_s
+        self._times: deque[float] = deque()
+
+    def allow(self, now: float) -> bool:
+        while self._times and now - self._times[0] > self.window_s:
+            self._times.popleft()
+        self._times.append(now)
+        return len(self._times) <= self.limit

@@ -1,0 +1,606 @@
+"""`arena serve`: one process serving the pages, replay files, the API and the websockets.
+
+Matches run on threads of their own (the tick loop never waits for a socket); their frames go
+through `web_viewer.hub` to the spectators' outboxes, which one task per connection drains.  A
+spectator whose send stays blocked past `stall_limit_s` is dropped.  Routes and messages are
+documented in docs/live-protocol.md.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import http
+import json
+import logging
+import mimetypes
+import re
+import secrets
+import sys
+import threading
+import time
+import urllib.parse
+from dataclasses import dataclass, field
+from email.utils import formatdate
+from pathlib import Path
+from typing import Any
+
+from websockets.asyncio.server import ServerConnection, serve
+from websockets.datastructures import Headers
+from websockets.exceptions import ConnectionClosed
+from websockets.http11 import Request, Response
+
+from arena.games.base import ArenaError
+from arena.match import Match, MatchSetup
+from web_viewer.hub import Channel, FloodGuard, Spectator, encode
+
+log = logging.getLogger("arena.serve")
+
+STATIC = Path(__file__).parent / "static"
+REPLAY_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,200}\.mcap$")
+MATCH_ID = re.compile(r"^[A-Za-z0-9_-]{1,40}$")
+SPECTATOR_MAX_BYTES = 4096
+PLAYER_MAX_BYTES = 16384
+CLOSE_UNSUPPORTED = 1003
+CLOSE_POLICY = 1008
+CLOSE_TOO_BIG = 1009
+CLOSE_NOT_FOUND = 4404
+
+DEMO_MATCHES = [
+    ("rts", "10v10", ("scripted", "aggressive"), 20.0),
+    ("soccer", "4v4", ("scripted", "defensive"), 10.0),
+    ("rts", "10v13", ("scripted", "unpredictable"), 20.0),
+    ("soccer", "8v8", ("scripted", "aggressive"), 10.0),
+]
+
+
+@dataclass
+class ServerOptions:
+    """How `arena serve` runs."""
+
+    host: str = "127.0.0.1"
+    port: int = 8765
+    replay_dir: Path = Path("runs/replays")
+    demo: bool = False
+    write_replays: bool = True
+    max_matches: int = 8
+    max_connections_per_address: int = 1024
+    stall_limit_s: float = 5.0
+    finished_kept: int = 20
+
+
+@dataclass
+class LiveMatch:
+    """A match the server runs, with its stream."""
+
+    id: str
+    match: Match
+    channel: Channel
+    ticks_per_second: float
+    thread: threading.Thread | None = None
+    tick: int = 0
+    score: list[int] = field(default_factory=lambda: [0, 0])
+    result: dict[str, Any] | None = None
+    finished_at: float | None = None
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "game": self.match.game.name,
+            "scenario": self.match.scenario,
+            "teams": list(self.match.specs),
+            "tick": self.tick,
+            "max_ticks": self.match.config.max_ticks,
+            "score": self.score,
+            "ticks_per_second": self.ticks_per_second,
+            "status": "finished" if self.result is not None else "running",
+            "winner": self.result["winner"] if self.result else None,
+            "watch": f"/watch/{self.id}",
+            "spectators": len(self.channel.spectators),
+        }
+
+
+class ChannelSink:
+    """The match-loop sink that feeds a `Channel`: encodes each frame once, on the match thread,
+    and hands it to the event loop."""
+
+    def __init__(self, live: LiveMatch, loop: asyncio.AbstractEventLoop):
+        self.live = live
+        self.loop = loop
+        self._last_stats = 0.0
+
+    def start(self, header: dict[str, Any]) -> None:
+        self.loop.call_soon_threadsafe(self.live.channel.publish_header, header)
+
+    def frame(self, frame: dict[str, Any]) -> None:
+        live = self.live
+        live.tick = frame["tick"]
+        live.score = _score_of(live.match, frame)
+        self.loop.call_soon_threadsafe(live.channel.publish_frame, frame, encode({"type": "frame", "frame": frame}))
+        now = time.monotonic()
+        if now - self._last_stats >= 1.0:
+            self._last_stats = now
+            stats = {"type": "stats", "teams": [{**r.timing(), "faults": r.faults} for r in live.match.runners]}
+            self.loop.call_soon_threadsafe(live.channel.publish_control, stats)
+
+    def finish(self, result: dict[str, Any]) -> None:
+        self.loop.call_soon_threadsafe(self.live.channel.publish_control, {"type": "result", "result": result})
+
+
+def _score_of(match: Match, frame: dict[str, Any]) -> list[int]:
+    state = frame["state"]
+    if "score" in state:
+        return list(state["score"])
+    teams = match.header["unit_teams"]
+    return [sum(1 for hp, t in zip(state["hp"], teams) if hp > 0 and t == side) for side in (0, 1)]
+
+
+class ArenaServer:
+    """The live server: matches, their channels, and the HTTP and websocket routes."""
+
+    def __init__(self, options: ServerOptions):
+        self.options = options
+        self.matches: dict[str, LiveMatch] = {}
+        self.dropped_spectators = 0
+        self.started_at = time.monotonic()
+        self._next_id = 0
+        self._lock = threading.Lock()
+        self._connections: dict[str, int] = {}
+        self._sockets: dict[Spectator, ServerConnection] = {}
+        self._lobby_version = 0
+        self._lobby_cache: tuple[float, int, dict[str, Any]] | None = None
+        self.demo_id: str | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._server: Any = None
+        self._stopping = threading.Event()
+        self._replay_entries: dict[tuple[str, float, int], dict[str, Any]] = {}
+        self._replay_events: dict[tuple[str, float, int], list[dict[str, Any]]] = {}
+        self.static_files = {p.name: p for p in STATIC.glob("*") if p.is_file()} if STATIC.is_dir() else {}
+        self.port: int | None = None
+
+    # -- matches -------------------------------------------------------------------------------
+    def start_match(self, game: str, scenario: str | None, teams: tuple[str, str], ticks_per_second: float,
+                    seed: int | None = None, overrides: dict[str, Any] | None = None, team_objects: list | None = None) -> LiveMatch:
+        """Start a real-time match on its own thread; `ArenaError` for a bad game, scenario or team."""
+        if not 0.1 <= ticks_per_second <= 200:
+            raise ArenaError(f"ticks_per_second must lie in 0.1..200, got {ticks_per_second}")
+        running = sum(1 for m in self.matches.values() if m.result is None)
+        if running >= self.options.max_matches:
+            raise ArenaError(f"the server already runs {running} matches (at most {self.options.max_matches})")
+        setup = MatchSetup(game=game, teams=teams, scenario=scenario, seed=seed if seed is not None else secrets.randbelow(2**31),
+                           overrides=overrides or {}, ticks_per_second=ticks_per_second)
+        sinks = []
+        if self.options.write_replays:
+            from replays import ReplayWriter
+
+            sinks.append(ReplayWriter(self.options.replay_dir))
+        match = Match(setup, sinks, team_objects)
+        with self._lock:
+            self._next_id += 1
+            match_id = f"m{self._next_id}"
+        live = LiveMatch(match_id, match, Channel(match_id), ticks_per_second)
+        match.sinks.append(ChannelSink(live, self._loop))
+        live.thread = threading.Thread(target=self._run_match, args=(live,), name=f"match-{match_id}", daemon=True)
+        self.matches[match_id] = live
+        live.thread.start()
+        self._touch_lobby()
+        return live
+
+    def _run_match(self, live: LiveMatch) -> None:
+        try:
+            live.result = live.match.run()
+        except Exception as exc:  # a bug in a match must not take the server down
+            log.exception("match %s crashed", live.id)
+            live.result = {"winner": None, "end_reason": f"crashed: {type(exc).__name__}: {exc}", "score": live.score}
+        live.finished_at = time.monotonic()
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.call_soon_threadsafe(self._match_finished, live)
+
+    def _match_finished(self, live: LiveMatch) -> None:
+        finished = sorted((m for m in self.matches.values() if m.finished_at), key=lambda m: m.finished_at)
+        for old in finished[: max(0, len(finished) - self.options.finished_kept)]:
+            if not old.channel.spectators:
+                self.matches.pop(old.id, None)
+        self._touch_lobby()
+
+    def _demo_loop(self) -> None:
+        index = 0
+        while not self._stopping.is_set():
+            game, scenario, teams, rate = DEMO_MATCHES[index % len(DEMO_MATCHES)]
+            index += 1
+            try:
+                live = self.start_match(game, scenario, teams, rate, seed=index)
+            except ArenaError as exc:
+                log.warning("demo match not started: %s", exc)
+                self._stopping.wait(5)
+                continue
+            self.demo_id = live.id
+            live.thread.join()
+            self._stopping.wait(3)
+
+    def _touch_lobby(self) -> None:
+        self._lobby_version += 1
+
+    # -- health --------------------------------------------------------------------------------
+    def health(self) -> tuple[bool, dict[str, Any]]:
+        running = [m for m in self.matches.values() if m.result is None]
+        samples = sorted(x for m in running for x in list(m.match.lateness_ms)[-1000:])
+        p99 = samples[min(len(samples) - 1, int(len(samples) * 0.99))] if samples else 0.0
+        now = time.monotonic()
+        stalled = [m.id for m in running if now - m.match.last_tick_at > max(2.0, 2.0 / m.ticks_per_second)]
+        body = {
+            "ok": not stalled,
+            "matches": len(running),
+            "spectators": sum(len(m.channel.spectators) for m in self.matches.values()),
+            "tick_lateness_ms_p99": round(p99, 3),
+            "dropped_spectators": self.dropped_spectators,
+            "stalled_matches": stalled,
+            "uptime_s": round(now - self.started_at, 1),
+        }
+        return not stalled, body
+
+    # -- HTTP ------------------------------------------------------------------------------------
+    async def process_request(self, connection: ServerConnection, request: Request) -> Response | None:
+        address = _address(connection)
+        if self._connections.get(address, 0) >= self.options.max_connections_per_address:
+            return _text(http.HTTPStatus.TOO_MANY_REQUESTS, "too many connections from your address\n")
+        parts = urllib.parse.urlsplit(request.path)
+        path = parts.path
+        if path.startswith("/ws/"):
+            return None
+        try:
+            return await self._route(path, urllib.parse.parse_qs(parts.query))
+        except Exception:
+            log.exception("error serving %s", request.path[:200])
+            return _text(http.HTTPStatus.INTERNAL_SERVER_ERROR, "internal error\n")
+
+    async def _route(self, path: str, query: dict[str, list[str]]) -> Response:
+        if path == "/":
+            return self._static("index.html")
+        if path.startswith("/watch/"):
+            match_id = path[len("/watch/"):]
+            if match_id != "demo" and match_id not in self.matches:
+                return _text(http.HTTPStatus.NOT_FOUND, "no such match\n")
+            return self._static("view.html")
+        if path.startswith("/replay/"):
+            if self.replay_path(urllib.parse.unquote(path[len("/replay/"):])) is None:
+                return _text(http.HTTPStatus.NOT_FOUND, "no such replay\n")
+            return self._static("view.html")
+        if path.startswith("/static/"):
+            return self._static(path[len("/static/"):])
+        if path == "/healthz":
+            ok, body = self.health()
+            return _json(body, http.HTTPStatus.OK if ok else http.HTTPStatus.SERVICE_UNAVAILABLE)
+        if path == "/api/matches":
+            return _json({"matches": [m.summary() for m in self.matches.values()]})
+        if path == "/api/replays":
+            return _json({"replays": await asyncio.to_thread(self.list_replays)})
+        if path.startswith("/api/replays/"):
+            return await self._replay_api(path[len("/api/replays/"):], query)
+        if path.startswith("/replays/"):
+            replay = self.replay_path(urllib.parse.unquote(path[len("/replays/"):]))
+            if replay is None:
+                return _text(http.HTTPStatus.NOT_FOUND, "no such replay\n")
+            data = await asyncio.to_thread(replay.read_bytes)
+            return _response(http.HTTPStatus.OK, data, "application/octet-stream")
+        return _text(http.HTTPStatus.NOT_FOUND, "not found\n")
+
+    def _static(self, name: str) -> Response:
+        path = self.static_files.get(name)
+        if path is None:
+            return _text(http.HTTPStatus.NOT_FOUND, "not found\n")
+        kind = mimetypes.guess_type(name)[0] or "application/octet-stream"
+        if name.endswith(".js"):
+            kind = "text/javascript"
+        return _response(http.HTTPStatus.OK, path.read_bytes(), f"{kind}; charset=utf-8")
+
+    def replay_path(self, name: str) -> Path | None:
+        """The replay file of that name inside the replay folder, or None (never outside it)."""
+        if not REPLAY_NAME.match(name):
+            return None
+        folder = self.options.replay_dir.resolve()
+        candidate = folder / name
+        if candidate.is_symlink() or not candidate.is_file() or candidate.resolve().parent != folder:
+            return None
+        return candidate
+
+    async def _replay_api(self, rest: str, query: dict[str, list[str]]) -> Response:
+        name, _, what = urllib.parse.unquote(rest).partition("/")
+        path = self.replay_path(name)
+        if path is None:
+            return _json({"error": "no such replay"}, http.HTTPStatus.NOT_FOUND)
+        try:
+            if what == "":
+                return _json(await asyncio.to_thread(self._replay_meta, path))
+            if what == "frames":
+                start = _int_arg(query, "from", 0)
+                end = _int_arg(query, "to", start + 999)
+                if end < start or end - start >= 1000:
+                    return _json({"error": "ask for 1 to 1000 ticks: from <= to < from + 1000"}, http.HTTPStatus.BAD_REQUEST)
+                return _json({"frames": await asyncio.to_thread(self._replay_frames, path, start, end)})
+            if what == "events":
+                return _json({"events": await asyncio.to_thread(self._replay_events, path)})
+        except ValueError as exc:
+            return _json({"error": str(exc)}, http.HTTPStatus.BAD_REQUEST)
+        except ArenaError as exc:
+            return _json({"error": str(exc)}, http.HTTPStatus.UNPROCESSABLE_ENTITY)
+        return _json({"error": "unknown replay route"}, http.HTTPStatus.NOT_FOUND)
+
+    def _replay_meta(self, path: Path) -> dict[str, Any]:
+        import replays
+
+        with replays.open(path) as replay:
+            first = replay.header.get("initial", {}).get("state", {}).get("tick", 0)
+            return {"header": replay.header, "result": replay.result, "ticks": replay.ticks, "first_tick": first}
+
+    def _replay_frames(self, path: Path, start: int, end: int) -> list[dict[str, Any]]:
+        import replays
+
+        with replays.open(path) as replay:
+            return list(replay.frames(start_tick=start, end_tick=end))
+
+    def _replay_events(self, path: Path) -> list[dict[str, Any]]:
+        import replays
+
+        stat = path.stat()
+        key = (path.name, stat.st_mtime, stat.st_size)
+        if key not in self._replay_events:
+            wanted = {"death", "goal", "shot", "interception", "tackle", "forfeit", "team_fault", "game_over"}
+            with replays.open(path) as replay:
+                self._replay_events[key] = [{"tick": f["tick"], **e} for f in replay.frames()
+                                            for e in f["events"] if e["type"] in wanted]
+        return self._replay_events[key]
+
+    def list_replays(self) -> list[dict[str, Any]]:
+        """Finished replays in the replay folder, newest first (headers are cached by mtime)."""
+        import replays
+
+        folder = self.options.replay_dir
+        entries = []
+        for path in folder.glob("*.mcap") if folder.is_dir() else []:
+            try:
+                stat = path.stat()
+            except OSError:
+                continue
+            key = (path.name, stat.st_mtime, stat.st_size)
+            entry = self._replay_entries.get(key)
+            if entry is None:
+                try:
+                    with replays.open(path) as replay:
+                        header, result, ticks = replay.header, replay.result or {}, replay.ticks
+                    entry = {"file": path.name, "size": stat.st_size, "mtime": stat.st_mtime, "game": header.get("game"),
+                             "scenario": header.get("scenario"), "teams": header.get("teams"),
+                             "winner": result.get("winner"), "score": result.get("score"), "ticks": ticks}
+                except ArenaError as exc:
+                    entry = {"file": path.name, "size": stat.st_size, "mtime": stat.st_mtime, "error": str(exc)}
+                self._replay_entries[key] = entry
+            entries.append(entry)
+        return sorted(entries, key=lambda e: e["mtime"], reverse=True)
+
+    # -- websockets ------------------------------------------------------------------------------
+    async def handler(self, connection: ServerConnection) -> None:
+        address = _address(connection)
+        self._connections[address] = self._connections.get(address, 0) + 1
+        try:
+            path = urllib.parse.urlsplit(connection.request.path).path
+            if path == "/ws/lobby":
+                await self._lobby(connection)
+            elif path.startswith("/ws/watch/"):
+                await self._watch(connection, path[len("/ws/watch/"):])
+            else:
+                await connection.close(CLOSE_NOT_FOUND, "unknown endpoint")
+        except ConnectionClosed:
+            pass
+        finally:
+            self._connections[address] -= 1
+            if not self._connections[address]:
+                del self._connections[address]
+
+    async def _messages(self, connection: ServerConnection, max_bytes: int):
+        """Incoming text messages, parsed; bad ones get an error reply or close the connection."""
+        guard = FloodGuard()
+        async for message in connection:
+            if not guard.allow(time.monotonic()):
+                log.info("closing a flooding client %s", _address(connection))
+                await connection.close(CLOSE_POLICY, "too many messages")
+                return
+            if isinstance(message, bytes):
+                await connection.close(CLOSE_UNSUPPORTED, "binary frames are not accepted")
+                return
+            if len(message.encode()) > max_bytes:
+                await connection.close(CLOSE_TOO_BIG, f"messages are limited to {max_bytes} bytes")
+                return
+            try:
+                data = json.loads(message)
+            except (ValueError, RecursionError):
+                data = None
+            if not isinstance(data, dict) or not isinstance(data.get("type"), str):
+                log.info("malformed message from %s", _address(connection))
+                await connection.send(encode({"type": "error", "message": "messages are JSON objects with a \"type\""}))
+                continue
+            yield data
+
+    async def _lobby(self, connection: ServerConnection) -> None:
+        sender = asyncio.create_task(self._lobby_pushes(connection))
+        try:
+            async for message in self._messages(connection, SPECTATOR_MAX_BYTES):
+                if message["type"] == "start_match":
+                    await connection.send(encode(self._start_from_lobby(message)))
+                elif message["type"] != "ping":
+                    await connection.send(encode({"type": "error", "message": f"unknown message type {message['type'][:40]!r}"}))
+        finally:
+            sender.cancel()
+
+    def _start_from_lobby(self, message: dict[str, Any]) -> dict[str, Any]:
+        teams = message.get("teams")
+        rate = message.get("ticks_per_second", 10)
+        if not (isinstance(teams, list) and len(teams) == 2 and all(isinstance(t, str) and len(t) < 200 for t in teams)):
+            return {"type": "error", "message": "teams must be a list of two team specs"}
+        if not isinstance(message.get("game"), str) or not isinstance(rate, (int, float)) or isinstance(rate, bool):
+            return {"type": "error", "message": "game must be a name and ticks_per_second a number"}
+        scenario = message.get("scenario")
+        if scenario is not None and (not isinstance(scenario, str) or scenario.endswith(".toml")):
+            return {"type": "error", "message": "scenario must be the name of a scenario"}
+        try:
+            live = self.start_match(message["game"], scenario, (teams[0], teams[1]), float(rate))
+        except ArenaError as exc:
+            return {"type": "error", "message": str(exc)}
+        return {"type": "match_started", "id": live.id, "watch": f"/watch/{live.id}"}
+
+    def lobby_message(self) -> dict[str, Any]:
+        from ai.registry import list_teams
+        from arena.games import list_games
+
+        games = {}
+        for game in list_games():
+            teams = sorted({e.name for e in list_teams(game.name) if e.name not in ("process", "human")})
+            games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams})
+        return {"type": "lobby", "matches": [m.summary() for m in self.matches.values()],
+                "replays": self.list_replays()[:50], "games": games}
+
+    async def _lobby_text(self) -> str:
+        """The lobby message, rebuilt at most every half second whoever asks."""
+        now = time.monotonic()
+        cached = self._lobby_cache
+        if cached is None or now - cached[0] > 0.5 or cached[1] != self._lobby_version:
+            cached = self._lobby_cache = (now, self._lobby_version, encode(await asyncio.to_thread(self.lobby_message)))
+        return cached[2]
+
+    async def _lobby_pushes(self, connection: ServerConnection) -> None:
+        """Push the lobby on connect, then each second while it changes or matches run."""
+        seen = -1
+        while True:
+            if seen != self._lobby_version or any(m.result is None for m in self.matches.values()):
+                seen = self._lobby_version
+                await connection.send(await self._lobby_text())
+            await asyncio.sleep(1.0)
+
+    async def _watch(self, connection: ServerConnection, match_id: str) -> None:
+        if match_id == "demo" and self.demo_id:
+            match_id = self.demo_id
+        live = self.matches.get(match_id) if MATCH_ID.match(match_id) else None
+        if live is None:
+            await connection.send(encode({"type": "error", "message": f"no live match {match_id[:40]!r}"}))
+            await connection.close(CLOSE_NOT_FOUND, "unknown match")
+            return
+        wake = asyncio.Event()
+        spectator = live.channel.subscribe(wake.set)
+        self._sockets[spectator] = connection
+        pump = asyncio.create_task(self._pump(connection, spectator, wake))
+        try:
+            async for message in self._messages(connection, SPECTATOR_MAX_BYTES):
+                if message["type"] != "ping":
+                    await connection.send(encode({"type": "error", "message": "spectators cannot send commands to a match"}))
+        finally:
+            pump.cancel()
+            live.channel.unsubscribe(spectator)
+            self._sockets.pop(spectator, None)
+
+    async def _pump(self, connection: ServerConnection, spectator: Spectator, wake: asyncio.Event) -> None:
+        while True:
+            text = spectator.take()
+            if text is None:
+                wake.clear()
+                await wake.wait()
+                continue
+            spectator.sending_since = time.monotonic()
+            await connection.send(text)
+            spectator.sending_since = None
+
+    async def _watchdog(self) -> None:
+        """Drop spectators whose sends stay blocked: a client that stopped reading."""
+        while True:
+            await asyncio.sleep(0.5)
+            now = time.monotonic()
+            for live in list(self.matches.values()):
+                for spectator in live.channel.stalled(now, self.options.stall_limit_s):
+                    connection = self._sockets.pop(spectator, None)
+                    live.channel.unsubscribe(spectator)
+                    self.dropped_spectators += 1
+                    log.info("dropped a stalled spectator of %s", live.id)
+                    if connection is not None and connection.transport is not None:
+                        connection.transport.abort()
+
+    # -- running ---------------------------------------------------------------------------------
+    async def serve(self, ready: threading.Event | None = None) -> None:
+        """Serve until `stop()`; sets `ready` (and `port`) once listening."""
+        import replays
+
+        self._loop = asyncio.get_running_loop()
+        # Match threads wake on schedule; a short GIL switch interval lets them take the GIL
+        # from the fan-out promptly (the default 5 ms would show up as tick lateness).
+        sys.setswitchinterval(0.0005)
+        self._stop_future = self._loop.create_future()
+        self.options.replay_dir.mkdir(parents=True, exist_ok=True)
+        for line in replays.salvage_dir(self.options.replay_dir):
+            log.info("salvaged: %s", line)
+        watchdog = asyncio.create_task(self._watchdog())
+        async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
+                         max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
+                         server_header="arena") as server:
+            self._server = server
+            self.port = server.sockets[0].getsockname()[1]
+            if self.options.demo:
+                threading.Thread(target=self._demo_loop, name="demo", daemon=True).start()
+            if ready is not None:
+                ready.set()
+            await self._stop_future
+        watchdog.cancel()
+        for live in list(self.matches.values()):
+            live.match.stop("server shutdown")
+        for live in list(self.matches.values()):
+            if live.thread is not None:
+                live.thread.join(timeout=5)
+
+    def stop(self) -> None:
+        """Stop serving (thread-safe): running matches end with reason 'server shutdown'."""
+        self._stopping.set()
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.call_soon_threadsafe(lambda: self._stop_future.done() or self._stop_future.set_result(None))
+
+
+def start_in_thread(options: ServerOptions) -> ArenaServer:
+    """Run a server on a background thread (for tests and benchmarks); returns once it listens."""
+    server = ArenaServer(options)
+    ready = threading.Event()
+    thread = threading.Thread(target=lambda: asyncio.run(server.serve(ready)), name="arena-serve", daemon=True)
+    thread.start()
+    if not ready.wait(10):
+        raise RuntimeError("the server did not start within 10 s")
+    server.thread = thread  # type: ignore[attr-defined]
+    return server
+
+
+def _address(connection: ServerConnection) -> str:
+    try:
+        return str(connection.remote_address[0])
+    except (TypeError, IndexError):
+        return "?"
+
+
+def _int_arg(query: dict[str, list[str]], key: str, default: int) -> int:
+    values = query.get(key)
+    if not values:
+        return default
+    if not re.fullmatch(r"-?\d{1,9}", values[0]):
+        raise ValueError(f"{key} must be an integer")
+    return int(values[0])
+
+
+def _response(status: http.HTTPStatus, body: bytes, content_type: str) -> Response:
+    headers = Headers([
+        ("Date", formatdate(usegmt=True)),
+        ("Connection", "close"),
+        ("Content-Length", str(len(body))),
+        ("Content-Type", content_type),
+        ("Cache-Control", "no-cache"),
+        ("X-Content-Type-Options", "nosniff"),
+    ])
+    return Response(status.value, status.phrase, headers, body)
+
+
+def _text(status: http.HTTPStatus, text: str) -> Response:
+    return _response(status, text.encode(), "text/plain; charset=utf-8")
+
+
+def _json(body: Any, status: http.HTTPStatus = http.HTTPStatus.OK) -> Response:
+    return _response(status, json.dumps(body).encode(), "application/json")
