@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 import urllib.parse
+from collections import deque
 from dataclasses import dataclass, field
 from email.utils import formatdate
 from pathlib import Path
@@ -30,8 +31,9 @@ from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
 from arena.games.base import ArenaError
-from arena.match import Match, MatchSetup
+from arena.match import MatchSetup
 from web_viewer.hub import Channel, FloodGuard, Spectator, encode
+from web_viewer.live import MatchProcess, check_setup
 
 log = logging.getLogger("arena.serve")
 
@@ -70,68 +72,66 @@ class ServerOptions:
 
 @dataclass
 class LiveMatch:
-    """A match the server runs, with its stream."""
+    """A match the server runs in its own process, with its stream."""
 
     id: str
-    match: Match
-    channel: Channel
+    game: str
+    scenario: str
+    teams: list[str]
+    max_ticks: int
     ticks_per_second: float
-    thread: threading.Thread | None = None
+    channel: Channel
+    process: MatchProcess | None = None
     tick: int = 0
     score: list[int] = field(default_factory=lambda: [0, 0])
+    unit_teams: list[int] = field(default_factory=list)
     result: dict[str, Any] | None = None
+    started_at: float = field(default_factory=time.monotonic)
+    last_frame_at: float = field(default_factory=time.monotonic)
     finished_at: float | None = None
+    lateness_ms: deque = field(default_factory=lambda: deque(maxlen=1000))
+    done: threading.Event = field(default_factory=threading.Event)
 
     def summary(self) -> dict[str, Any]:
         return {
             "id": self.id,
-            "game": self.match.game.name,
-            "scenario": self.match.scenario,
-            "teams": list(self.match.specs),
+            "game": self.game,
+            "scenario": self.scenario,
+            "teams": self.teams,
             "tick": self.tick,
-            "max_ticks": self.match.config.max_ticks,
+            "max_ticks": self.max_ticks,
             "score": self.score,
             "ticks_per_second": self.ticks_per_second,
             "status": "finished" if self.result is not None else "running",
-            "winner": self.result["winner"] if self.result else None,
+            "winner": self.result.get("winner") if self.result else None,
             "watch": f"/watch/{self.id}",
             "spectators": len(self.channel.spectators),
         }
 
-
-class ChannelSink:
-    """The match-loop sink that feeds a `Channel`: encodes each frame once, on the match thread,
-    and hands it to the event loop."""
-
-    def __init__(self, live: LiveMatch, loop: asyncio.AbstractEventLoop):
-        self.live = live
-        self.loop = loop
-        self._last_stats = 0.0
-
-    def start(self, header: dict[str, Any]) -> None:
-        self.loop.call_soon_threadsafe(self.live.channel.publish_header, header)
-
-    def frame(self, frame: dict[str, Any]) -> None:
-        live = self.live
-        live.tick = frame["tick"]
-        live.score = _score_of(live.match, frame)
-        self.loop.call_soon_threadsafe(live.channel.publish_frame, frame, encode({"type": "frame", "frame": frame}))
-        now = time.monotonic()
-        if now - self._last_stats >= 1.0:
-            self._last_stats = now
-            stats = {"type": "stats", "teams": [{**r.timing(), "faults": r.faults} for r in live.match.runners]}
-            self.loop.call_soon_threadsafe(live.channel.publish_control, stats)
-
-    def finish(self, result: dict[str, Any]) -> None:
-        self.loop.call_soon_threadsafe(self.live.channel.publish_control, {"type": "result", "result": result})
-
-
-def _score_of(match: Match, frame: dict[str, Any]) -> list[int]:
-    state = frame["state"]
-    if "score" in state:
-        return list(state["score"])
-    teams = match.header["unit_teams"]
-    return [sum(1 for hp, t in zip(state["hp"], teams) if hp > 0 and t == side) for side in (0, 1)]
+    def receive(self, message: dict[str, Any], text: str) -> None:
+        """One message from the match process (on the event loop)."""
+        kind = message["type"]
+        if kind == "frame":
+            frame = message["frame"]
+            self.tick = frame["tick"]
+            self.last_frame_at = time.monotonic()
+            state = frame["state"]
+            if "score" in state:
+                self.score = list(state["score"])
+            else:
+                self.score = [sum(1 for hp, t in zip(state["hp"], self.unit_teams) if hp > 0 and t == side) for side in (0, 1)]
+            self.channel.publish_frame(frame, text)
+        elif kind == "header":
+            self.unit_teams = message["header"]["unit_teams"]
+            self.channel.publish_header(message["header"])
+        elif kind == "health":
+            self.lateness_ms.extend(message["lateness_ms"])
+        else:
+            if kind == "result":
+                self.result = message["result"]
+                self.finished_at = time.monotonic()
+                self.done.set()
+            self.channel.publish_control(message)
 
 
 class ArenaServer:
@@ -159,7 +159,7 @@ class ArenaServer:
 
     # -- matches -------------------------------------------------------------------------------
     def start_match(self, game: str, scenario: str | None, teams: tuple[str, str], ticks_per_second: float,
-                    seed: int | None = None, overrides: dict[str, Any] | None = None, team_objects: list | None = None) -> LiveMatch:
+                    seed: int | None = None, overrides: dict[str, Any] | None = None) -> LiveMatch:
         """Start a real-time match on its own thread; `ArenaError` for a bad game, scenario or team."""
         if not 0.1 <= ticks_per_second <= 200:
             raise ArenaError(f"ticks_per_second must lie in 0.1..200, got {ticks_per_second}")
@@ -168,32 +168,28 @@ class ArenaServer:
             raise ArenaError(f"the server already runs {running} matches (at most {self.options.max_matches})")
         setup = MatchSetup(game=game, teams=teams, scenario=scenario, seed=seed if seed is not None else secrets.randbelow(2**31),
                            overrides=overrides or {}, ticks_per_second=ticks_per_second)
-        sinks = []
-        if self.options.write_replays:
-            from replays import ReplayWriter
-
-            sinks.append(ReplayWriter(self.options.replay_dir))
-        match = Match(setup, sinks, team_objects)
+        family, scenario_name, config = check_setup(setup)
         with self._lock:
             self._next_id += 1
             match_id = f"m{self._next_id}"
-        live = LiveMatch(match_id, match, Channel(match_id), ticks_per_second)
-        match.sinks.append(ChannelSink(live, self._loop))
-        live.thread = threading.Thread(target=self._run_match, args=(live,), name=f"match-{match_id}", daemon=True)
+        live = LiveMatch(match_id, family, scenario_name, list(teams), config.max_ticks, ticks_per_second, Channel(match_id))
+        loop = self._loop
+
+        def deliver(message: dict[str, Any], text: str) -> None:
+            if not loop.is_closed():
+                loop.call_soon_threadsafe(self._deliver, live, message, text)
+
+        replay_dir = str(self.options.replay_dir) if self.options.write_replays else None
+        live.process = MatchProcess(setup, replay_dir, deliver)
         self.matches[match_id] = live
-        live.thread.start()
+        live.process.start()
         self._touch_lobby()
         return live
 
-    def _run_match(self, live: LiveMatch) -> None:
-        try:
-            live.result = live.match.run()
-        except Exception as exc:  # a bug in a match must not take the server down
-            log.exception("match %s crashed", live.id)
-            live.result = {"winner": None, "end_reason": f"crashed: {type(exc).__name__}: {exc}", "score": live.score}
-        live.finished_at = time.monotonic()
-        if self._loop is not None and not self._loop.is_closed():
-            self._loop.call_soon_threadsafe(self._match_finished, live)
+    def _deliver(self, live: LiveMatch, message: dict[str, Any], text: str) -> None:
+        live.receive(message, text)
+        if message["type"] == "result":
+            self._match_finished(live)
 
     def _match_finished(self, live: LiveMatch) -> None:
         finished = sorted((m for m in self.matches.values() if m.finished_at), key=lambda m: m.finished_at)
@@ -214,7 +210,8 @@ class ArenaServer:
                 self._stopping.wait(5)
                 continue
             self.demo_id = live.id
-            live.thread.join()
+            while not live.done.wait(0.5) and not self._stopping.is_set():
+                pass
             self._stopping.wait(3)
 
     def _touch_lobby(self) -> None:
@@ -223,10 +220,13 @@ class ArenaServer:
     # -- health --------------------------------------------------------------------------------
     def health(self) -> tuple[bool, dict[str, Any]]:
         running = [m for m in self.matches.values() if m.result is None]
-        samples = sorted(x for m in running for x in list(m.match.lateness_ms)[-1000:])
+        samples = sorted(x for m in running for x in m.lateness_ms)
         p99 = samples[min(len(samples) - 1, int(len(samples) * 0.99))] if samples else 0.0
         now = time.monotonic()
-        stalled = [m.id for m in running if now - m.match.last_tick_at > max(2.0, 2.0 / m.ticks_per_second)]
+        # A match that has not sent a frame for 2 s (or two periods, for slow ones) has stalled;
+        # the first 15 s of a match are spent starting its process and resetting its teams.
+        stalled = [m.id for m in running if now - m.started_at > 15
+                   and now - m.last_frame_at > max(2.0, 2.0 / m.ticks_per_second)]
         body = {
             "ok": not stalled,
             "matches": len(running),
@@ -545,11 +545,11 @@ class ArenaServer:
                 ready.set()
             await self._stop_future
         watchdog.cancel()
-        for live in list(self.matches.values()):
-            live.match.stop("server shutdown")
-        for live in list(self.matches.values()):
-            if live.thread is not None:
-                live.thread.join(timeout=5)
+        running = [m for m in self.matches.values() if m.result is None and m.process is not None]
+        for live in running:
+            live.process.stop("server shutdown")
+        for live in running:
+            await asyncio.to_thread(live.process.join, 10)
 
     def stop(self) -> None:
         """Stop serving (thread-safe): running matches end with reason 'server shutdown'."""

@@ -55,8 +55,10 @@ async def receive(ws, kind, timeout=5.0):
 
 
 def test_health_reports_matches_spectators_and_lateness(server):
-    start(server)
-    time.sleep(0.3)
+    live = start(server)
+    deadline = time.monotonic() + 10
+    while live.tick < 60 and time.monotonic() < deadline:
+        time.sleep(0.1)
     status, body = get(server, "/healthz")
     health = json.loads(body)
     assert status == 200 and health["ok"] is True
@@ -206,8 +208,8 @@ def test_a_spectator_that_never_reads_is_dropped_and_others_keep_receiving(serve
 
 def test_stopping_the_server_ends_its_matches(server):
     live = start(server, tps=20, max_ticks=5000)
-    time.sleep(0.2)
+    time.sleep(1.0)
     server.stop()
-    server.thread.join(10)
-    live.thread.join(5)
+    server.thread.join(15)
+    assert live.done.wait(5)
     assert live.result["end_reason"] == "server shutdown"

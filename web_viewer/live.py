@@ -1,0 +1,148 @@
+"""Live matches in processes of their own, so the tick loop never shares a GIL with the fan-out.
+
+The server starts each live match in a child process (`multiprocessing`, spawn).  The child plays
+the match in real time, writes its replay, and sends every message of the live protocol
+(header, frame, stats, result), already JSON-encoded once, up a pipe; every second it also sends
+a ``health`` message with its tick lateness.  The parent reads the pipe on a thread and hands the
+messages to the event loop.  Down the pipe go ``stop`` (and, for human seats, commands).
+
+A team that hangs, leaks or crashes the interpreter takes down its match process, never the
+server; and a child whose parent dies stops its match, so the replay is still finished.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import signal
+import threading
+import time
+from typing import Any, Callable
+
+from arena.match import Match, MatchSetup
+from web_viewer.hub import encode
+
+_CONTEXT = multiprocessing.get_context("spawn")
+
+
+def check_setup(setup: MatchSetup) -> tuple[str, str, Any]:
+    """Resolve a setup's game, scenario, config and teams in the parent, so that a bad request
+    is an `ArenaError` at once rather than a crashed process; returns (game, scenario, config)."""
+    from ai.registry import make_team
+    from arena.games import get_game
+
+    game = get_game(setup.game)
+    scenario = setup.scenario or next(iter(game.scenarios()))
+    config = game.make_config(scenario, setup.overrides)
+    for spec in setup.teams:
+        make_team(spec, game.name).close()
+    return game.name, scenario, config
+
+
+class MatchProcess:
+    """The parent's handle on one match process.  `on_message(message, text)` runs on a reader
+    thread for every message the child sends."""
+
+    def __init__(self, setup: MatchSetup, replay_dir: str | None, on_message: Callable[[dict[str, Any], str], None]):
+        self.setup = setup
+        self.on_message = on_message
+        self._conn, child_conn = _CONTEXT.Pipe(duplex=True)
+        self._send_lock = threading.Lock()
+        self.process = _CONTEXT.Process(target=_child_main, args=(setup, replay_dir, child_conn), daemon=True,
+                                        name="arena-match")
+        self.result: dict[str, Any] | None = None
+
+    def start(self) -> None:
+        self.process.start()
+        threading.Thread(target=self._read, name="match-reader", daemon=True).start()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                text = self._conn.recv_bytes().decode()
+            except (EOFError, OSError):
+                break
+            message = json.loads(text)
+            if message.get("type") == "result":
+                self.result = message["result"]
+            self.on_message(message, text)
+        self.process.join(timeout=5)
+        if self.result is None:
+            self.result = {"winner": None, "end_reason": f"crashed: the match process exited with code {self.process.exitcode}",
+                           "score": [0, 0], "ticks": 0}
+            self.on_message({"type": "result", "result": self.result}, encode({"type": "result", "result": self.result}))
+
+    def send(self, message: dict[str, Any]) -> bool:
+        """Send a control message to the match; False if it is gone."""
+        with self._send_lock:
+            try:
+                self._conn.send_bytes(encode(message).encode())
+                return True
+            except (OSError, ValueError):
+                return False
+
+    def stop(self, reason: str = "stopped") -> None:
+        self.send({"type": "stop", "reason": reason})
+
+    def join(self, timeout: float) -> None:
+        self.process.join(timeout)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(1)
+
+
+class _PipeSink:
+    """The child's sink: every message encoded once and sent up the pipe."""
+
+    def __init__(self, conn: Any, match: "Match"):
+        self.conn = conn
+        self.match = match
+        self._last_health = time.monotonic()
+        self._lateness_sent = 0
+
+    def _send(self, message: dict[str, Any]) -> None:
+        self.conn.send_bytes(encode(message).encode())
+
+    def start(self, header: dict[str, Any]) -> None:
+        self._send({"type": "header", "header": header})
+
+    def frame(self, frame: dict[str, Any]) -> None:
+        self._send({"type": "frame", "frame": frame})
+        now = time.monotonic()
+        if now - self._last_health >= 1.0:
+            self._last_health = now
+            self._send({"type": "stats", "teams": [{**r.timing(), "faults": r.faults} for r in self.match.runners]})
+            lateness = list(self.match.lateness_ms)
+            self._send({"type": "health", "lateness_ms": [round(x, 3) for x in lateness[-min(len(lateness), 200):]]})
+
+    def finish(self, result: dict[str, Any]) -> None:
+        return None
+
+
+def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when matches stop
+    sinks: list[Any] = []
+    if replay_dir is not None:
+        from replays import ReplayWriter
+
+        sinks.append(ReplayWriter(replay_dir))
+    match = Match(setup, sinks)
+    pipe_sink = _PipeSink(conn, match)
+    match.sinks.insert(0, pipe_sink)
+
+    def listen() -> None:
+        while True:
+            try:
+                message = json.loads(conn.recv_bytes())
+            except (EOFError, OSError, ValueError):
+                match.stop("server gone")
+                return
+            if message.get("type") == "stop":
+                match.stop(str(message.get("reason", "stopped")))
+
+    threading.Thread(target=listen, name="control", daemon=True).start()
+    result = match.run()
+    try:
+        conn.send_bytes(encode({"type": "result", "result": result}).encode())
+    except OSError:
+        pass  # the parent is gone; the replay is written all the same
