@@ -45,6 +45,12 @@ def register_team(name: str, games: Iterable[str], doc: str = "") -> Callable[[T
     return decorate
 
 
+def unregister_team(name: str) -> None:
+    """Remove a team from every game (for tests and plugins that clean up after themselves)."""
+    for key in [k for k in _TEAMS if k[0] == name]:
+        del _TEAMS[key]
+
+
 def _load_builtin() -> None:
     import ai.builtin  # noqa: F401  (registers the built-in teams)
 
