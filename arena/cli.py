@@ -39,6 +39,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from-replay", metavar="FILE", help="start from a state of this replay instead of the scenario's start")
     p.add_argument("--at-tick", type=int, default=None, help="with --from-replay: the tick to fork from (default: the last)")
 
+    p = sub.add_parser("tournament", help="play a round robin, gauntlet or Swiss tournament (resumable)",
+                       description="Play a tournament from a TOML file (docs/tournaments.md) or from flags; "
+                                   "flags override the file's fields.")
+    p.add_argument("file", nargs="?", help="a tournament TOML file")
+    p.add_argument("--name", help="the tournament's name (default: the file's stem, or GAME-SCENARIO-FORMAT)")
+    p.add_argument("--game", help="rts or soccer (or an exact rules id)")
+    p.add_argument("--scenario", help="a scenario name or the path of a scenario TOML file")
+    p.add_argument("--teams", nargs="+", metavar="TEAM", help="two or more team spec strings")
+    p.add_argument("--format", choices=("round_robin", "gauntlet", "swiss"), help="the schedule (default round_robin)")
+    p.add_argument("--games", type=int, help="matches per pairing, even: each seed is played from both sides (default 2)")
+    p.add_argument("--rounds", type=int, help="swiss: the number of rounds (default ceil(log2(teams)))")
+    p.add_argument("--challenger", help="gauntlet: the team that plays every other (default the first)")
+    p.add_argument("--seed", type=int, help="the tournament seed (default 0)")
+    p.add_argument("--max-ticks", type=int, help="override the scenario's max_ticks")
+    p.add_argument("--tick-ms", type=float, help="per-team time budget per tick (default 100)")
+    p.add_argument("--bank-s", type=float, help="per-team overage bank per match (default 10)")
+    p.add_argument("--max-faults", type=int, help="faults before a team forfeits (default 3)")
+    p.add_argument("--runner", choices=("serial", "pool", "ray"), default="pool", help="where matches run (default pool)")
+    p.add_argument("--workers", type=int, help="worker processes (default: one per core; ray: the cluster's CPUs)")
+    p.add_argument("--address", help="with --runner ray: the Ray cluster to connect to (default: start a local one)")
+    p.add_argument("--match-timeout", type=float, help="pool: kill a match still running after this many seconds")
+    p.add_argument("--out", help="the tournament folder (default runs/tournaments/NAME)")
+    p.add_argument("--resume", action="store_true", help="continue the tournament in --out, keeping its results")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object (no progress bar)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="show a progress bar on stderr (default: when stderr is a terminal and not --json)")
+
     p = sub.add_parser("serve", help="serve live matches and replays to the browser")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback only)")
     p.add_argument("--port", type=int, default=8765)
@@ -46,6 +73,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-replay", action="store_true", help="do not write replays of the server's matches")
     p.add_argument("--demo", action="store_true", help="play demo matches back to back")
     p.add_argument("--max-matches", type=int, default=8, help="live matches at once (default 8)")
+
+    p = sub.add_parser("train", help="train a learning team against an opponent")
+    p.add_argument("--game", required=True)
+    p.add_argument("--scenario", required=True)
+    p.add_argument("--learner", required=True, help="cgrl, cg, unary or independent")
+    p.add_argument("--opponent", required=True, help="the opponent's team spec")
+    p.add_argument("--episodes", type=int, required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="the run's folder: team.npz, curve.csv, run.json, checkpoint.npz")
+    p.add_argument("--eval-every", type=int, default=0, help="episodes between greedy evaluations (default: 20 in all)")
+    p.add_argument("--eval-matches", type=int, default=10, help="matches per evaluation (default 10)")
+    p.add_argument("--max-ticks", type=int, help="override the scenario's max_ticks")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a learner hyperparameter, e.g. --set alpha=0.05 (see ai/learners/config.py)")
+    p.add_argument("--json", action="store_true", help="print the run's summary as JSON")
 
     import replays.cli
 
@@ -196,6 +239,98 @@ def format_result(result: dict[str, Any]) -> str:
     if result.get("replay"):
         lines.append(f"  replay: {result['replay']}")
     return "\n".join(lines)
+
+
+@command("train")
+def cmd_train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ai.learners.config import LearnerConfig
+    from ai.learners.train import TrainSetup, train
+    from arena.games import get_game
+    from arena.games.config import config_from_data
+
+    game = get_game(args.game)
+    game.make_config(args.scenario)
+    values: dict[str, Any] = {}
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ArenaError(f"--set takes KEY=VALUE, got {item!r}")
+        values[key] = json.loads(raw) if raw not in ("exact", "maxplus", "auto") else raw
+    learner_config = config_from_data(LearnerConfig, values)
+    setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
+                       episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,
+                       eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config)
+    from ai.registry import make_team
+
+    make_team(args.opponent, game.name)
+    bar = _progress_bar(args.episodes, disable=args.json)
+
+    def progress(done: int, total: int, row: dict[str, Any]) -> None:
+        bar.update(done - bar.n)
+        bar.set_postfix(win=f"{row['win_rate']:.2f}", diff=f"{row['score_diff']:+.2f}")
+
+    try:
+        summary = train(setup, resume=args.resume, progress=progress)
+    finally:
+        bar.close()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        last = summary["curve"][-1]
+        print(f"trained {args.learner} for {args.episodes} episodes: greedy win rate {last['win_rate']:.2f}, "
+              f"score difference {last['score_diff']:+.2f}, {summary['weights']} weights")
+        print(f"team file: {summary['team']}   (use it as --teams \"{args.learner}(path={summary['team']})\")")
+    return 0
+
+
+def _progress_bar(total: int, disable: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="episode", disable=disable, dynamic_ncols=True)
+
+
+@command("tournament")
+def cmd_tournament(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from arena.tournament import leaderboard_text, load_plan, make_runner, plan_from_data, read_plan, run_tournament
+
+    overrides = {"max_ticks": args.max_ticks} if args.max_ticks is not None else None
+    budget = {k: v for k, v in (("tick_ms", args.tick_ms), ("bank_s", args.bank_s), ("max_faults", args.max_faults))
+              if v is not None} or None
+    changes = {"name": args.name, "game": args.game, "scenario": args.scenario, "teams": args.teams,
+               "format": args.format, "games": args.games, "rounds": args.rounds, "challenger": args.challenger,
+               "seed": args.seed, "overrides": overrides, "budget": budget}
+    if args.address and args.runner != "ray":
+        raise ArenaError("--address is for --runner ray")
+    if args.file:
+        plan = load_plan(args.file, **changes)
+    elif args.resume and args.out and not args.game and not args.teams:
+        plan = read_plan(args.out)
+    else:
+        if not args.game or not args.teams:
+            raise ArenaError("give a tournament TOML file, or --game and --teams (or --resume --out DIR)")
+        if args.name is None:
+            from replays.writer import slug
+
+            scenario = Path(args.scenario).stem if args.scenario else "default"
+            changes["name"] = slug(f"{args.game}-{scenario}-{args.format or 'round_robin'}", 60)
+        plan = plan_from_data({k: v for k, v in changes.items() if v is not None})
+    out = Path(args.out) if args.out else Path("runs/tournaments") / plan.name
+    progress = args.progress if args.progress is not None else (not args.json and sys.stderr.isatty())
+    runner = make_runner(args.runner, args.workers, address=args.address, match_timeout_s=args.match_timeout)
+    try:
+        summary = run_tournament(plan, out, runner, resume=args.resume, progress=progress)
+    finally:
+        runner.close()
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+    else:
+        print(leaderboard_text(summary))
+        print(f"results: {out / 'results.jsonl'}; leaderboard: {summary['files']['markdown']}")
+    return 0
 
 
 @command("serve")

@@ -1,0 +1,83 @@
+"""What a learner knows of a game: features, the coordination graph and coordination constraints.
+
+A `Domain` turns one observation into a `Decision`: for the team's units (agents), the legal
+actions, the unary features of every (agent, action), the state's coordination graph (edges
+between agents that should coordinate now) with the pair features of every (edge, action pair),
+the coordination constraints that *could* be applied in this state, and the top-level features
+that the two-level learners use to choose which constraints to apply.
+
+Features are built from the game's predicates (see `ai.learners.rts_domain` and
+`ai.learners.soccer_domain`) and are relational: the same feature means the same thing for every
+agent and every edge, so one weight per feature can be shared across agents (the propositional
+variant keeps one weight vector per agent instead).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ConstraintInstance:
+    """One coordination constraint grounded in one state.
+
+    `kind` is ``"unary"`` (`agents` has one agent, `allowed` has shape (A,)) or ``"pair"``
+    (two agents, `allowed` (A, A)).  `cc` is the index of the constraint in the domain's
+    `constraint_names`, i.e. which top-level switch turns it on.
+    """
+
+    cc: int
+    kind: str
+    agents: tuple[int, ...]
+    allowed: np.ndarray
+
+
+@dataclass
+class Decision:
+    """Everything a learner needs of one state to choose and to learn a joint action."""
+
+    units: np.ndarray
+    """The team's unit ids; agent k is units[k]."""
+    mask: np.ndarray
+    """(N, A) legal actions."""
+    unary: np.ndarray
+    """(N, A, Ku) features of each agent taking each action."""
+    edges: np.ndarray
+    """(E, 2) agent indices of the coordination graph's edges in this state."""
+    pair: np.ndarray
+    """(E, A, A, Kp) features of each edge's action pairs."""
+    constraints: list[ConstraintInstance] = field(default_factory=list)
+    top: np.ndarray = field(default_factory=lambda: np.ones(1))
+    """(Kt,) state features for the top level's choice of constraints."""
+    alive: np.ndarray | None = None
+    """(N,) agents that can act (the others only have the no-op)."""
+    positions: np.ndarray | None = None
+    """(N, 2) agent positions, for communication graphs of the distributed learners."""
+
+
+class Domain(Protocol):
+    """The features and constraints of one game, for one team."""
+
+    unary_names: tuple[str, ...]
+    pair_names: tuple[str, ...]
+    constraint_names: tuple[str, ...]
+    constraint_kinds: tuple[str, ...]
+    """``"unary"`` or ``"pair"`` for each constraint name."""
+    top_names: tuple[str, ...]
+
+    def decide(self, observation: dict[str, Any]) -> Decision: ...
+
+
+def joint_features(decision: Decision, joint: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """phi(s, a) split into its unary part (N, Ku) and pair part (E, Kp), for a joint action."""
+    agents = np.arange(len(joint))
+    unary = decision.unary[agents, joint]
+    if len(decision.edges):
+        i, j = decision.edges[:, 0], decision.edges[:, 1]
+        pair = decision.pair[np.arange(len(i)), joint[i], joint[j]]
+    else:
+        pair = np.zeros((0, decision.pair.shape[-1]))
+    return unary, pair

@@ -1,0 +1,303 @@
+"""The centralized linear learners, each a `Team`: independent SARSA, the coordination-graph
+learner, the two-level learner with unary constraints only, and CGRL.
+
+Bottom level: ``Q(s, a) = sum_i w_u . phi_u(s, i, a_i) + sum_(i,j) in E(s) w_p . phi_p(s, i, j, a_i, a_j)``
+(relational: one weight per feature shared by all agents and edges; or one vector per agent and
+per agent pair).  The joint action maximises Q subject to the legal masks and the active
+coordination constraints (exact variable elimination or anytime max-plus); exploration draws a
+joint action uniformly from those that satisfy the active constraints.
+
+Top level (the two-level learners): one switch per coordination-constraint type that has an
+instance in the state; ``Q_T(s, b) = w_0 . psi(s) + sum_c b_c w_c . psi(s)``, epsilon-greedy per
+switch.  Both levels learn by linear SARSA(0) from the team reward, with normalised steps
+``alpha * delta * phi / (|phi|^2 + 1)``.  (The thesis names SARSA; eligibility traces are left
+out: this is the variant implemented.)
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ai.learners import selection
+from ai.learners.config import LearnerConfig
+from ai.learners.domain import Decision, joint_features
+from ai.team import MatchInfo, Team
+
+FORMAT = "arena-linear-learner/1"
+
+
+def problem_from(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pair: np.ndarray,
+                 active: list) -> selection.CoordinationProblem:
+    """The constrained coordination problem of one state: payoffs, legal masks and active CCs."""
+    masks = np.array(mask, dtype=bool)
+    pair_constraints: dict[tuple[int, int], np.ndarray] = {}
+    for cc in active:
+        if cc.kind == "unary":
+            masks[cc.agents[0]] &= cc.allowed
+        else:
+            key = (int(cc.agents[0]), int(cc.agents[1]))
+            previous = pair_constraints.get(key)
+            pair_constraints[key] = cc.allowed if previous is None else previous & cc.allowed
+    payoffs = {(int(i), int(j)): q_pair[e] for e, (i, j) in enumerate(edges.tolist())}
+    return selection.CoordinationProblem(n_actions=[mask.shape[1]] * mask.shape[0], unary=list(q_unary),
+                                         edges=payoffs, pair_constraints=pair_constraints, masks=list(masks))
+
+
+def make_domain(game: str, config: Any):
+    """The learning domain of a game (features and constraints)."""
+    if game == "rts":
+        from ai.learners.rts_domain import RtsDomain
+
+        return RtsDomain()
+    if game == "soccer":
+        from ai.learners.soccer_domain import SoccerDomain
+
+        return SoccerDomain(shoot_range=config.shoot_range)
+    raise ValueError(f"no learning domain for {game}")
+
+
+class LinearLearner(Team):
+    """One of the four centralized learners, chosen by `kind` (see `ai.learners.config.LEARNERS`)."""
+
+    learns = True
+
+    def __init__(self, kind: str = "cgrl", config: LearnerConfig | None = None, seed: int = 0):
+        self.kind = kind
+        self.config = config or LearnerConfig()
+        self.training = False
+        self.episode = 0
+        self.weights: dict[str, np.ndarray] | None = None
+        self.game = ""
+        self.team_size = 0
+        self._rng = np.random.default_rng(seed)
+        self._pending: dict[str, Any] | None = None
+        self._reward = 0.0
+        self.messages = 0
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def reset(self, info: MatchInfo, seed: int) -> None:
+        super().reset(info, seed)
+        self.domain = make_domain(info.game, info.config)
+        if self.weights is None:
+            self.game = info.game
+            self.team_size = len(info.units)
+            self.weights = self._fresh_weights(len(info.units))
+        elif info.game != self.game or len(info.units) != self.team_size:
+            raise ValueError(f"these weights were learned for {self.game} with {self.team_size} units, "
+                             f"not {info.game} with {len(info.units)}")
+        self._rng = np.random.default_rng(seed)
+        self._pending = None
+        self._reward = 0.0
+
+    def _fresh_weights(self, n: int) -> dict[str, np.ndarray]:
+        d = self.domain
+        ku, kp, kt, kc = len(d.unary_names), len(d.pair_names), len(d.top_names), len(d.constraint_names)
+        if self.kind == "independent" or not self.config.relational:
+            weights = {"unary": np.zeros((n, ku)), "pair": np.zeros((n, n, kp))}
+        else:
+            weights = {"unary": np.zeros(ku), "pair": np.zeros(kp)}
+        if self.kind in ("unary", "cgrl"):
+            weights["top"] = np.zeros((kc + 1, kt))
+        return weights
+
+    def allowed_constraints(self) -> list[int]:
+        """The constraint types this learner may switch on."""
+        if self.kind == "cgrl":
+            return list(range(len(self.domain.constraint_names)))
+        if self.kind == "unary":
+            return [c for c, kind in enumerate(self.domain.constraint_kinds) if kind == "unary"]
+        return []
+
+    def weight_count(self) -> int:
+        return int(sum(w.size for w in self.weights.values())) if self.weights else 0
+
+    # -- values ----------------------------------------------------------------------------------
+    def _unary_values(self, decision: Decision) -> np.ndarray:
+        w = self.weights["unary"]
+        return decision.unary @ w if w.ndim == 1 else np.einsum("nak,nk->na", decision.unary, w)
+
+    def _pair_values(self, decision: Decision) -> np.ndarray:
+        w = self.weights["pair"]
+        if w.ndim == 1:
+            return decision.pair @ w
+        per_edge = w[decision.edges[:, 0], decision.edges[:, 1]]  # (E, Kp)
+        return np.einsum("eabk,ek->eab", decision.pair, per_edge)
+
+    def _q(self, decision: Decision, joint: np.ndarray) -> float:
+        unary, pair = joint_features(decision, joint)
+        w = self.weights
+        value = float((unary @ w["unary"]).sum()) if w["unary"].ndim == 1 else float((unary * w["unary"]).sum())
+        if self.kind != "independent" and len(pair):
+            if w["pair"].ndim == 1:
+                value += float((pair @ w["pair"]).sum())
+            else:
+                value += float((pair * w["pair"][decision.edges[:, 0], decision.edges[:, 1]]).sum())
+        return value
+
+    # -- choosing --------------------------------------------------------------------------------
+    def act(self, observation: dict[str, Any]) -> np.ndarray:
+        decision = self.domain.decide(observation)
+        epsilon = self.config.epsilon_at(self.episode) if self.training else 0.0
+        if self.kind == "independent":
+            joint = self._independent(decision, epsilon)
+            switches = None
+        else:
+            switches = self._choose_switches(decision) if self.kind in ("unary", "cgrl") else None
+            joint, switches = self._choose_joint(decision, switches, epsilon)
+        if self.training:
+            self._learn(decision, joint, switches, terminal=False)
+        return joint
+
+    def _independent(self, decision: Decision, epsilon: float) -> np.ndarray:
+        values = np.where(decision.mask, self._unary_values(decision), -np.inf)
+        joint = np.empty(len(values), dtype=np.int64)
+        for i, row in enumerate(values):
+            legal = np.flatnonzero(decision.mask[i])
+            if self._rng.random() < epsilon:
+                joint[i] = self._rng.choice(legal)
+            else:
+                best = np.flatnonzero(row == row.max())
+                joint[i] = best[0] if len(best) == 1 else self._rng.choice(best)
+        return joint
+
+    def _choose_switches(self, decision: Decision) -> dict[int, bool]:
+        present = sorted({c.cc for c in decision.constraints} & set(self.allowed_constraints()))
+        top = self.weights["top"]
+        switches = {}
+        for c in present:
+            value = float(top[c + 1] @ decision.top)
+            on = value > 0 or (value == 0 and self._rng.random() < 0.5)
+            if self.training and self._rng.random() < self.config.epsilon_top:
+                on = not on
+            switches[c] = on
+        return switches
+
+    def _choose_joint(self, decision: Decision, switches: dict[int, bool] | None,
+                      epsilon: float) -> tuple[np.ndarray, dict[int, bool] | None]:
+        q_unary = self._unary_values(decision)
+        q_pair = self._pair_values(decision) if len(decision.edges) else np.zeros((0,) + decision.pair.shape[1:3])
+        active = [c for c in decision.constraints if switches and switches.get(c.cc)]
+        problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, active)
+        joint = self._select(problem, epsilon, len(decision.units))
+        if joint is None and active:
+            # The active constraints cannot all hold here: play without them (and learn that).
+            switches = {c: False for c in switches}
+            problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, [])
+            joint = self._select(problem, epsilon, len(decision.units))
+        if joint is None:
+            joint = np.zeros(len(decision.units), dtype=np.int64)
+        return np.asarray(joint, dtype=np.int64), switches
+
+    def _select(self, problem: Any, epsilon: float, agents: int) -> np.ndarray | None:
+        if epsilon and self._rng.random() < epsilon:
+            return selection.sample_feasible(problem, self._rng)
+        method = self.config.selection
+        if method == "exact" or (method == "auto" and agents <= 5):
+            joint, _ = selection.solve_exact(problem)
+            return joint
+        joint, _ = selection.solve_maxplus(problem, self._rng, iterations=self.config.maxplus_iterations)
+        return joint
+
+    # -- learning --------------------------------------------------------------------------------
+    def reward(self, team_reward: float, unit_rewards: np.ndarray, done: bool) -> None:
+        if not self.training:
+            return
+        self._reward += team_reward
+        if done:
+            self._learn(None, None, None, terminal=True)
+
+    def _learn(self, decision: Decision | None, joint: np.ndarray | None, switches: dict[int, bool] | None,
+               terminal: bool) -> None:
+        """SARSA(0) for the previous step, now that the next action (or the end) is known."""
+        previous = self._pending
+        reward, self._reward = self._reward, 0.0
+        gamma = self.config.gamma
+        if previous is not None:
+            if self.kind == "independent":
+                nxt = None if terminal else self._unary_values(decision)[np.arange(len(joint)), joint]
+                self._update_independent(previous, reward, nxt, gamma)
+            else:
+                next_q = 0.0 if terminal else self._q(decision, joint)
+                delta = reward + gamma * next_q - self._q(previous["decision"], previous["joint"])
+                self._update_bottom(previous["decision"], previous["joint"], delta)
+                if "top" in self.weights and previous["switches"] is not None:
+                    next_top = 0.0 if terminal else self._top_value(decision, switches)
+                    delta_top = reward + gamma * next_top - self._top_value(previous["decision"], previous["switches"])
+                    self._update_top(previous["decision"], previous["switches"], delta_top)
+        self._pending = None if terminal else {"decision": decision, "joint": joint, "switches": switches}
+
+    def _update_bottom(self, decision: Decision, joint: np.ndarray, delta: float) -> None:
+        unary, pair = joint_features(decision, joint)
+        w = self.weights
+        if w["unary"].ndim == 1:
+            phi_u, phi_p = unary.sum(axis=0), pair.sum(axis=0) if len(pair) else np.zeros_like(w["pair"])
+            step = self.config.alpha * delta / (phi_u @ phi_u + phi_p @ phi_p + 1.0)
+            w["unary"] += step * phi_u
+            w["pair"] += step * phi_p
+        else:
+            norm = float((unary * unary).sum() + (pair * pair).sum()) + 1.0
+            step = self.config.alpha * delta / norm
+            w["unary"] += step * unary
+            if len(pair):
+                np.add.at(w["pair"], (decision.edges[:, 0], decision.edges[:, 1]), step * pair)
+
+    def _update_independent(self, previous: dict[str, Any], reward: float, next_values: np.ndarray | None,
+                            gamma: float) -> None:
+        decision, joint = previous["decision"], previous["joint"]
+        phi = decision.unary[np.arange(len(joint)), joint]          # (N, Ku)
+        q = (phi * self.weights["unary"]).sum(axis=1)
+        target = reward + (0.0 if next_values is None else gamma * next_values)
+        step = self.config.alpha * (target - q) / ((phi * phi).sum(axis=1) + 1.0)
+        self.weights["unary"] += step[:, None] * phi
+
+    def _top_value(self, decision: Decision, switches: dict[int, bool]) -> float:
+        top = self.weights["top"]
+        return float(top[0] @ decision.top + sum(top[c + 1] @ decision.top for c, on in switches.items() if on))
+
+    def _update_top(self, decision: Decision, switches: dict[int, bool], delta: float) -> None:
+        rows = [0] + [c + 1 for c, on in switches.items() if on]
+        step = self.config.alpha_top * delta / (len(rows) * float(decision.top @ decision.top) + 1.0)
+        for row in rows:
+            self.weights["top"][row] += step * decision.top
+
+    def end(self, result: dict[str, Any]) -> None:
+        self._pending = None
+
+    # -- files -----------------------------------------------------------------------------------
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> None:
+        """Write the learned team (weights and what they mean) atomically to an .npz file."""
+        from dataclasses import asdict
+
+        path = Path(path)
+        meta = {"format": FORMAT, "kind": self.kind, "game": self.game, "team_size": self.team_size,
+                "config": asdict(self.config), "episode": self.episode, "weight_count": self.weight_count(),
+                "features": {"unary": list(self.domain.unary_names), "pair": list(self.domain.pair_names),
+                             "top": list(self.domain.top_names), "constraints": list(self.domain.constraint_names)},
+                **(extra or {})}
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as handle:
+            np.savez(handle, meta=np.array(json.dumps(meta)), **{f"w_{k}": v for k, v in self.weights.items()})
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "LinearLearner":
+        """A learner from a saved team file (greedy, not training)."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                weights = {k[2:]: data[k].copy() for k in data.files if k.startswith("w_")}
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"cannot read team file {path}: {exc}") from None
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"{path} is not an Arena learner file")
+        learner = cls(meta["kind"], LearnerConfig(**meta["config"]))
+        learner.weights = weights
+        learner.game = meta["game"]
+        learner.team_size = meta["team_size"]
+        learner.episode = meta["episode"]
+        learner.meta = meta
+        return learner

@@ -1,0 +1,229 @@
+"""Grid soccer as a learning domain: predicates, features and coordination constraints.
+
+Everything is seen from the team's own attacking direction ("forward" is east for team 0, west
+for team 1), so one set of weights serves either side.  The coordination constraints:
+
+- ``no_bad_pass`` (from the thesis): the carrier does not pass along a lane an opponent stands
+  on (it would be intercepted).  Some states need a risky pass, so whether to apply it is
+  learned by the top level.
+- ``shoot_when_close`` (unary): a carrier in the goal mouth, at most 2 columns from the goal line
+  with a clear row, shoots.
+- ``no_collision`` (pair): two teammates do not step into the same cell.
+- ``one_presser`` (pair): when the opponents have the ball, two teammates near its carrier do not
+  both close in on it (one presses, the other covers).
+
+``no_bad_pass`` and ``shoot_when_close`` form the "unary constraints only" set.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ai.learners.domain import ConstraintInstance, Decision
+from arena.games.soccer.rules import bresenham
+
+DX = np.array([0, 0, 1, 0, -1], dtype=np.int64)
+DY = np.array([0, -1, 0, 1, 0], dtype=np.int64)
+SHOOT = 5
+PASS = 6
+MAX_NEIGHBOURS = 3
+
+
+class SoccerDomain:
+    """Features and CCs of grid soccer for one team."""
+
+    unary_names = (
+        "stay", "move", "shoot_p", "shoot_blocked", "shoot_hopeless", "pass_free", "pass_advance", "pass_blocked",
+        "dribble_forward", "dribble_to_mouth", "dribble_pressure", "dribble_into_opponent", "dribble_score",
+        "support_open", "support_forward", "spacing", "press", "tackle", "goal_side",
+    )
+    pair_names = ("same_cell", "both_chase", "crowd", "pass_and_run")
+    constraint_names = ("no_bad_pass", "shoot_when_close", "no_collision", "one_presser")
+    constraint_kinds = ("unary", "unary", "pair", "pair")
+    top_names = ("bias", "possession", "ball_forward", "score_diff", "carrier_pressed")
+
+    def __init__(self, shoot_range: int = 4):
+        self.shoot_range = shoot_range
+
+    def decide(self, obs: dict[str, Any]) -> Decision:
+        team = int(obs["team"])
+        units = np.asarray(obs["units"], dtype=np.int64)
+        n = len(units)
+        mask = np.asarray(obs["mask"], dtype=bool)
+        n_actions = mask.shape[1]
+        width, height = int(obs["width"]), int(obs["height"])
+        x = np.asarray(obs["x"], dtype=np.int64)
+        y = np.asarray(obs["y"], dtype=np.int64)
+        sign = 1 if team == 0 else -1
+        goal_x = width if team == 0 else -1
+        own_goal_x = -1 if team == 0 else width
+        lo, hi = int(obs["goal_rows"][0]), int(obs["goal_rows"][1])
+        holder = int(obs["ball_holder"])
+        teams = np.asarray(obs["unit_team"])
+        we_have = teams[holder] == team
+        foes = np.flatnonzero(teams != team)
+        foe_cells = {(int(x[f]), int(y[f])) for f in foes}
+        own_cells = {(int(x[u]), int(y[u])) for u in units}
+
+        px, py = x[units], y[units]
+        nx = np.clip(px[:, None] + DX[None, :], -1, width)
+        ny = np.clip(py[:, None] + DY[None, :], 0, height - 1)
+        f = np.zeros((n, n_actions, len(self.unary_names)))
+        f[:, 0, 0] = 1.0
+        f[:, 1:5, 1] = 1.0
+        forward = np.zeros(5)
+        forward[2], forward[4] = sign, -sign
+        hx, hy = int(x[holder]), int(y[holder])
+        dist_ball = np.abs(px - hx) + np.abs(py - hy)
+        dist_ball_next = np.abs(nx - hx) + np.abs(ny - hy)
+        teammates_d = np.abs(px[:, None] - px[None, :]) + np.abs(py[:, None] - py[None, :])
+        np.fill_diagonal(teammates_d, 99)
+        nearest_mate = teammates_d.min(axis=1)
+        lane_free = {}
+        for k in range(n):
+            unit = int(units[k])
+            if unit == holder:
+                self._carrier_features(f[k], k, units, px, py, nx, ny, forward, foe_cells, goal_x, lo, hi, sign, width, lane_free)
+                continue
+            moves = slice(1, 5)
+            if we_have:
+                cx, cy = hx, hy
+                free_now = self._lane_clear(cx, cy, int(px[k]), int(py[k]), foe_cells)
+                for a in range(1, 5):
+                    tx, ty = int(nx[k, a]), int(ny[k, a])
+                    f[k, a, 13] = float(self._lane_clear(cx, cy, tx, ty, foe_cells)) - float(free_now)
+                f[k, moves, 14] = forward[1:5]
+            else:
+                f[k, moves, 16] = np.clip(dist_ball[k] - dist_ball_next[k, 1:5], -1, 1)
+                for a in range(1, 5):
+                    if (int(nx[k, a]), int(ny[k, a])) == (hx, hy):
+                        f[k, a, 17] = 1.0
+                # goal side: closer to the line from the ball to the middle of our goal mouth
+                mid_y = (lo + hi) / 2
+                f[k, moves, 18] = np.clip(self._off_line(px[k], py[k], hx, hy, own_goal_x, mid_y)
+                                          - self._off_line(nx[k, 1:5], ny[k, 1:5], hx, hy, own_goal_x, mid_y), -1, 1)
+            mates_next = np.abs(nx[k, 1:5, None] - np.delete(px, k)[None, :]) + np.abs(ny[k, 1:5, None] - np.delete(py, k)[None, :])
+            f[k, moves, 15] = np.clip(mates_next.min(axis=1) - nearest_mate[k], -1, 1) * (nearest_mate[k] < 3)
+
+        edges = self._edges(n, teammates_d)
+        pair = self._pair_features(edges, units, nx, ny, dist_ball, dist_ball_next, holder, we_have, forward, n_actions)
+        constraints = self._constraints(units, px, py, nx, ny, holder, we_have, lane_free, foe_cells, goal_x, lo, hi,
+                                        dist_ball, dist_ball_next, edges, n_actions)
+        pressed = float(any(abs(int(x[foe]) - hx) + abs(int(y[foe]) - hy) <= 1 for foe in foes)) if we_have else 0.0
+        top = np.array([1.0, float(we_have), (sign * (hx - (width - 1) / 2)) / width + 0.5,
+                        float(np.clip((obs["score"][team] - obs["score"][1 - team]) / 3, -1, 1)), pressed])
+        positions = np.stack([px, py], axis=1).astype(np.float64)
+        return Decision(units, mask, f, edges, pair, constraints, top, np.ones(n, dtype=bool), positions)
+
+    def _carrier_features(self, row, k, units, px, py, nx, ny, forward, foe_cells, goal_x, lo, hi, sign, width, lane_free):
+        cx, cy = int(px[k]), int(py[k])
+        d = abs(goal_x - cx)
+        blocked = any((fx, cy) in foe_cells for fx in range(min(cx, goal_x) + 1, max(cx, goal_x)))
+        in_mouth = lo <= cy <= hi
+        if blocked:
+            row[SHOOT, 3] = 1.0
+        elif in_mouth and d <= self.shoot_range:
+            row[SHOOT, 2] = 1.0 - (d - 1) / self.shoot_range
+        else:
+            row[SHOOT, 4] = 1.0
+        mates = [m for m in range(len(units)) if m != k]
+        for j, m in enumerate(mates):
+            clear = self._lane_clear(cx, cy, int(px[m]), int(py[m]), foe_cells)
+            lane_free[m] = clear
+            action = PASS + j
+            if clear:
+                row[action, 5] = 1.0
+                row[action, 6] = sign * (int(px[m]) - cx) / width
+            else:
+                row[action, 7] = 1.0
+        for a in range(1, 5):
+            tx, ty = int(nx[k, a]), int(ny[k, a])
+            row[a, 8] = forward[a]
+            if not in_mouth:
+                row[a, 9] = float(abs(ty - (lo + hi) / 2) < abs(cy - (lo + hi) / 2))
+            row[a, 10] = sum((tx + ex, ty + ey) in foe_cells for ex, ey in ((1, 0), (-1, 0), (0, 1), (0, -1))) / 2
+            row[a, 11] = float((tx, ty) in foe_cells)
+            row[a, 12] = float(tx == goal_x and lo <= ty <= hi)
+
+    @staticmethod
+    def _lane_clear(x0: int, y0: int, x1: int, y1: int, foe_cells: set) -> bool:
+        return not any(cell in foe_cells for cell in bresenham(x0, y0, x1, y1))
+
+    @staticmethod
+    def _off_line(x, y, bx, by, gx, gy):
+        """Distance of points (x, y) from the segment's line ball -> goal centre, normalised."""
+        lx, ly = gx - bx, gy - by
+        norm = max(1e-9, float(np.hypot(lx, ly)))
+        return np.abs((np.asarray(x) - bx) * ly - (np.asarray(y) - by) * lx) / norm / 3.0
+
+    @staticmethod
+    def _edges(n: int, teammates_d: np.ndarray) -> np.ndarray:
+        chosen = set()
+        for k in range(n):
+            for m in np.argsort(teammates_d[k], kind="stable")[:MAX_NEIGHBOURS].tolist():
+                chosen.add((min(k, m), max(k, m)))
+        return np.array(sorted(chosen), dtype=np.int64).reshape(-1, 2)
+
+    def _pair_features(self, edges, units, nx, ny, dist_ball, dist_ball_next, holder, we_have, forward, n_actions):
+        g = np.zeros((len(edges), n_actions, n_actions, len(self.pair_names)))
+        if not len(edges):
+            return g
+        i, j = edges[:, 0], edges[:, 1]
+        m = slice(0, 5)
+        g[:, m, m, 0] = (nx[i][:, :, None] == nx[j][:, None, :]) & (ny[i][:, :, None] == ny[j][:, None, :])
+        if not we_have:
+            closer_i = (dist_ball_next[i] < dist_ball[i][:, None]).astype(float)
+            closer_j = (dist_ball_next[j] < dist_ball[j][:, None]).astype(float)
+            g[:, m, m, 1] = closer_i[:, :, None] * closer_j[:, None, :]
+        near = np.abs(nx[i][:, :, None] - nx[j][:, None, :]) + np.abs(ny[i][:, :, None] - ny[j][:, None, :])
+        g[:, m, m, 2] = near < 2
+        for e, (a, b) in enumerate(edges.tolist()):
+            for passer, receiver, flip in ((a, b, False), (b, a, True)):
+                if int(units[passer]) != holder:
+                    continue
+                j_index = receiver - (receiver > passer)
+                action = PASS + j_index
+                for move in (2, 4):
+                    if forward[move] > 0:
+                        if flip:
+                            g[e, move, action, 3] = 1.0
+                        else:
+                            g[e, action, move, 3] = 1.0
+        return g
+
+    def _constraints(self, units, px, py, nx, ny, holder, we_have, lane_free, foe_cells, goal_x, lo, hi,
+                     dist_ball, dist_ball_next, edges, n_actions) -> list[ConstraintInstance]:
+        found = []
+        for k, unit in enumerate(units.tolist()):
+            if unit != holder:
+                continue
+            allowed = np.ones(n_actions, dtype=bool)
+            mates = [m for m in range(len(units)) if m != k]
+            for j, m in enumerate(mates):
+                if not lane_free.get(m, True):
+                    allowed[PASS + j] = False
+            if not allowed.all():
+                found.append(ConstraintInstance(0, "unary", (k,), allowed))
+            cx, cy = int(px[k]), int(py[k])
+            clear = not any((fx, cy) in foe_cells for fx in range(min(cx, goal_x) + 1, max(cx, goal_x)))
+            if lo <= cy <= hi and abs(goal_x - cx) <= 2 and clear:
+                only_shoot = np.zeros(n_actions, dtype=bool)
+                only_shoot[SHOOT] = True
+                found.append(ConstraintInstance(1, "unary", (k,), only_shoot))
+        for a, b in edges.tolist():
+            same = (nx[a][:5, None] == nx[b][None, :5]) & (ny[a][:5, None] == ny[b][None, :5])
+            same[0, 0] = False
+            if same.any():
+                allowed = np.ones((n_actions, n_actions), dtype=bool)
+                allowed[:5, :5] = ~same
+                found.append(ConstraintInstance(2, "pair", (a, b), allowed))
+            if not we_have and dist_ball[a] <= 3 and dist_ball[b] <= 3:
+                closer_a = np.zeros(n_actions, dtype=bool)
+                closer_b = np.zeros(n_actions, dtype=bool)
+                closer_a[:5] = dist_ball_next[a] < dist_ball[a]
+                closer_b[:5] = dist_ball_next[b] < dist_ball[b]
+                allowed = ~(closer_a[:, None] & closer_b[None, :])
+                found.append(ConstraintInstance(3, "pair", (a, b), allowed))
+        return found

@@ -1,0 +1,56 @@
+"""The learners as registered teams: `cgrl`, `cg`, `unary`, `independent` (both games).
+
+`cgrl(path=runs/train/x/team.npz)` loads a trained team file; `cgrl:soccer_4v4` (that is,
+`cgrl(name=soccer_4v4)`) loads one shipped with Arena from `ai/learners/trained/`; `cgrl` alone
+is an untrained learner (what training starts from).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ai.learners.linear import LinearLearner
+from ai.registry import register_team
+
+TRAINED = Path(__file__).parent / "trained"
+
+
+def _learner(kind: str, path: str | None, name: str | None, seed: int) -> LinearLearner:
+    if path and name:
+        raise ValueError("give path or name, not both")
+    if name:
+        file = TRAINED / f"{kind}_{name}.npz"
+        if not file.exists():
+            shipped = sorted(p.stem.removeprefix(kind + "_") for p in TRAINED.glob(f"{kind}_*.npz"))
+            raise ValueError(f"no shipped {kind} team {name!r} (shipped: {', '.join(shipped) or 'none'})")
+        path = str(file)
+    if path:
+        learner = LinearLearner.load(path)
+        if learner.kind != kind:
+            raise ValueError(f"{path} holds a {learner.kind} team, not {kind}")
+        return learner
+    return LinearLearner(kind, seed=seed)
+
+
+@register_team("cgrl", games=("rts", "soccer"))
+def cgrl(path: str | None = None, name: str | None = None, seed: int = 0) -> LinearLearner:
+    """Coordination guided RL: learned choice of coordination constraints, then constrained joint action."""
+    return _learner("cgrl", path, name, seed)
+
+
+@register_team("cg", games=("rts", "soccer"))
+def coordination_graph(path: str | None = None, name: str | None = None, seed: int = 0) -> LinearLearner:
+    """Single-level coordination-graph SARSA with max-plus (no constraints)."""
+    return _learner("cg", path, name, seed)
+
+
+@register_team("unary", games=("rts", "soccer"))
+def unary_only(path: str | None = None, name: str | None = None, seed: int = 0) -> LinearLearner:
+    """Two-level learner with unary constraints only."""
+    return _learner("unary", path, name, seed)
+
+
+@register_team("independent", games=("rts", "soccer"))
+def independent(path: str | None = None, name: str | None = None, seed: int = 0) -> LinearLearner:
+    """Independent SARSA learners, one per unit (no coordination)."""
+    return _learner("independent", path, name, seed)

@@ -1,0 +1,129 @@
+"""The learning domains, the linear learners, training, checkpoints and team files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ai.learners.linear import LinearLearner, problem_from
+from ai.learners.rts_domain import RtsDomain
+from ai.learners.selection import is_feasible
+from ai.learners.soccer_domain import SoccerDomain
+from ai.learners.train import TrainSetup, train
+from ai.registry import make_team
+from ai.team import MatchInfo
+from arena.games import TickRng, get_game
+from arena.match import play_match
+
+
+def rts_state(units, max_ticks=500):
+    rts = get_game("rts")
+    counts = [sum(1 for u in units if u[0] == t) for t in (0, 1)]
+    squads = [{"count": counts[0], "spawn": [0, 0, 20, 20]}, {"count": counts[1], "spawn": [100, 0, 20, 20]}]
+    config = rts.make_config("10v10", {"squads": squads, "max_ticks": max_ticks})
+    data = {"tick": 0, "x": [u[1] for u in units], "y": [u[2] for u in units], "hp": [u[3] for u in units],
+            "cooldown": [0] * len(units), "outcome": None}
+    return rts, rts.state_from_data(config, data)
+
+
+def test_the_thesis_alignment_constraint_allows_15_of_81_joint_actions():
+    # Two marines side by side, one enemy due north just out of range (16 < d <= 26).
+    rts, state = rts_state([(0, 100, 120, 40), (0, 102, 120, 40), (1, 101, 100, 40)])
+    decision = RtsDomain().decide(rts.observe(state, 0))
+    align = [c for c in decision.constraints if RtsDomain.constraint_names[c.cc] == "align"]
+    assert len(align) == 1
+    allowed = align[0].allowed
+    assert allowed.sum() == 15
+    NW, W, SW, NE, E, SE = 8, 7, 6, 2, 3, 4
+    expected = {(a, b) for a in (NW, W, SW, 0) for b in (NE, E, SE, 0)} - {(0, 0)}
+    assert {tuple(p) for p in np.argwhere(allowed)} == expected
+
+
+def test_rts_features_see_fire_and_kiting():
+    rts, state = rts_state([(0, 100, 100, 40), (1, 110, 100, 40)])
+    decision = RtsDomain().decide(rts.observe(state, 0))
+    names = RtsDomain.unary_names
+    assert decision.unary[0, 0, names.index("fire")] == 1.0
+    assert [RtsDomain.constraint_names[c.cc] for c in decision.constraints] == ["fire_when_ready"]
+
+
+def test_soccer_no_bad_pass_forbids_a_blocked_lane():
+    soccer = get_game("soccer")
+    config = soccer.make_config("4v4")
+    # Team 0 carrier 0 at (2, 4); teammate 1 at (6, 4) behind opponent 4 at (4, 4); teammates 2, 3 free.
+    data = {"tick": 0, "x": [2, 6, 2, 1, 4, 9, 10, 11], "y": [4, 4, 1, 6, 4, 1, 6, 3], "ball_holder": 0,
+            "score": [0, 0], "outcome": None}
+    state = soccer.state_from_data(config, {**soccer.state_to_data(soccer.initial_state(config, 0)), **data})
+    decision = SoccerDomain(config.shoot_range).decide(soccer.observe(state, 0))
+    bad = [c for c in decision.constraints if SoccerDomain.constraint_names[c.cc] == "no_bad_pass"]
+    assert len(bad) == 1 and bad[0].agents == (0,)
+    assert not bad[0].allowed[6] and bad[0].allowed[7] and bad[0].allowed[8]  # PASS_1 (to unit 1) is blocked
+
+
+@pytest.mark.parametrize("game, scenario", [("rts", "10v10"), ("soccer", "4v4"), ("soccer", "8v8")])
+def test_active_constraints_always_hold_in_the_chosen_joint_action(game, scenario):
+    g = get_game(game)
+    config = g.make_config(scenario, {"squads": [{"count": 10, "spawn": [100, 110, 10, 20]},
+                                                 {"count": 10, "spawn": [114, 110, 10, 20]}]} if game == "rts" else {})
+    learner = LinearLearner("cgrl", seed=3)
+    info = MatchInfo(game, g.rules_id, scenario, config, 0, tuple(g.team_units(config, 0).tolist()),
+                     g.num_actions(config), g.action_names(config))
+    learner.reset(info, seed=3)
+    state, rng, policy = g.initial_state(config, 3), TickRng(3), np.random.default_rng(0)
+    checked = 0
+    for _ in range(60):
+        if g.is_terminal(state):
+            break
+        obs = g.observe(state, 0)
+        decision = learner.domain.decide(obs)
+        switches = {c.cc: True for c in decision.constraints}
+        joint, used = learner._choose_joint(decision, switches, epsilon=0.0)
+        active = [c for c in decision.constraints if used and used.get(c.cc)]
+        problem = problem_from(decision.mask, np.zeros(decision.mask.shape), decision.edges,
+                               np.zeros((len(decision.edges),) + decision.mask.shape[1:] * 2), active)
+        assert is_feasible(problem, joint)
+        checked += bool(active)
+        mask = g.legal_actions(state)
+        other = (mask.cumsum(1) <= (policy.random(len(mask)) * mask.sum(1)).astype(int)[:, None]).sum(1)
+        other[g.team_units(config, 0)] = joint
+        state, _ = g.step(state, other, rng.for_tick(state.tick))
+    assert checked > 5
+
+
+@pytest.mark.parametrize("kind", ["cgrl", "cg", "unary", "independent"])
+def test_training_learns_saves_and_loads(tmp_path, kind):
+    summary = train(TrainSetup("soccer", "4v4", kind, "aggressive", episodes=2, seed=1, out=tmp_path,
+                               eval_every=1, eval_matches=1, max_ticks=60))
+    assert len(summary["curve"]) == 2
+    team = LinearLearner.load(summary["team"])
+    assert team.kind == kind and team.weight_count() == summary["weights"] > 0
+    assert any(np.abs(w).sum() > 0 for w in team.weights.values()), "training changed no weight"
+    result = play_match("soccer", [f"{kind}(path={summary['team']})", "random"], overrides={"max_ticks": 30})
+    assert result["ticks"] == 30 and result["forfeit"] is None
+    with open(tmp_path / "curve.csv") as handle:
+        assert handle.readline().startswith("episode,win_rate")
+
+
+def test_a_resumed_run_ends_where_an_uninterrupted_run_ends(tmp_path):
+    def setup(out, episodes):
+        return TrainSetup("rts", "10v10", "cgrl", "aggressive", episodes=episodes, seed=4, out=out,
+                          eval_every=2, eval_matches=1, max_ticks=80)
+
+    train(setup(tmp_path / "whole", 4))
+    train(setup(tmp_path / "split", 2))
+    train(setup(tmp_path / "split", 4), resume=True)
+    whole, split = LinearLearner.load(tmp_path / "whole" / "team.npz"), LinearLearner.load(tmp_path / "split" / "team.npz")
+    for key in whole.weights:
+        np.testing.assert_array_equal(whole.weights[key], split.weights[key])
+    curve = lambda p: [{k: v for k, v in row.items() if k not in ("seconds_per_episode", "ticks_per_second")}
+                       for row in json.loads((p / "run.json").read_text())["curve"]]
+    assert curve(tmp_path / "whole") == curve(tmp_path / "split")
+
+
+def test_learner_specs_and_errors(tmp_path):
+    assert make_team("cgrl", "rts").kind == "cgrl"
+    with pytest.raises(Exception, match="no shipped cgrl team 'nonesuch'"):
+        make_team("cgrl:nonesuch", "rts")
+    (tmp_path / "junk.npz").write_bytes(b"not a team")
+    with pytest.raises(Exception, match="cannot read team file"):
+        make_team(f"cgrl(path={tmp_path / 'junk.npz'})", "rts")
