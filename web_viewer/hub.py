@@ -48,7 +48,8 @@ class Spectator:
             self.frames_conflated += 1
             room = MAX_SKIPPED_EVENTS - len(self._skipped)
             if room > 0:
-                self._skipped.extend(self._frame["events"][:room])
+                tick = self._frame["tick"]
+                self._skipped.extend({**event, "tick": tick} for event in self._frame["events"][:room])
         self._frame, self._frame_text = frame, text
         self.wake()
 

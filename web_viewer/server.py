@@ -153,7 +153,7 @@ class ArenaServer:
         self._server: Any = None
         self._stopping = threading.Event()
         self._replay_entries: dict[tuple[str, float, int], dict[str, Any]] = {}
-        self._replay_events: dict[tuple[str, float, int], list[dict[str, Any]]] = {}
+        self._events_cache: dict[tuple[str, float, int], list[dict[str, Any]]] = {}
         self.static_files = {p.name: p for p in STATIC.glob("*") if p.is_file()} if STATIC.is_dir() else {}
         self.port: int | None = None
 
@@ -343,12 +343,12 @@ class ArenaServer:
 
         stat = path.stat()
         key = (path.name, stat.st_mtime, stat.st_size)
-        if key not in self._replay_events:
+        if key not in self._events_cache:
             wanted = {"death", "goal", "shot", "interception", "tackle", "forfeit", "team_fault", "game_over"}
             with replays.open(path) as replay:
-                self._replay_events[key] = [{"tick": f["tick"], **e} for f in replay.frames()
+                self._events_cache[key] = [{"tick": f["tick"], **e} for f in replay.frames()
                                             for e in f["events"] if e["type"] in wanted]
-        return self._replay_events[key]
+        return self._events_cache[key]
 
     def list_replays(self) -> list[dict[str, Any]]:
         """Finished replays in the replay folder, newest first (headers are cached by mtime)."""

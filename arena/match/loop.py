@@ -6,7 +6,7 @@ writers and the live hub are sinks.  A frame is the one schema shared by live st
 replay files:
 
     {"tick": k, "actions": [one int per unit], "events": [...], "state": <state data at tick k>,
-     "hash": <canonical state hash>, "decision_ms": [team 0, team 1]}
+     "hash": <canonical state hash>}
 
 Frame k carries the joint action applied at tick k - 1 and the state it produced; the header
 carries the state at the first tick.  Re-simulating a match needs only the header and the

@@ -32,7 +32,7 @@ def test_a_slow_spectator_is_conflated_to_the_newest_frame_and_keeps_the_skipped
     channel.publish_frame(frame(3))
     message = json.loads(slow.take())
     assert message["frame"]["tick"] == 3
-    assert message["frame"]["skipped_events"] == [{"type": "death", "unit": 3}, {"type": "shot", "unit": 1}]
+    assert message["frame"]["skipped_events"] == [{"type": "death", "unit": 3, "tick": 1}, {"type": "shot", "unit": 1, "tick": 2}]
     assert slow.frames_conflated == 2 and slow.take() is None
 
 

@@ -1,0 +1,90 @@
+"""Decision time of the learners, and their training throughput.
+
+Decision time: CGRL (constraints active) answering greedy `act` calls on the states of real
+matches against `aggressive` (RTS 10 v 10: squads that fight; soccer 4 v 4), median and p99 in ms.
+Training throughput: ticks per second of `arena train`'s inner loop (learning on, exploration
+on) for the same settings.  `--json` prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from ai.learners.linear import LinearLearner  # noqa: E402
+from ai.learners.train import TrainSetup, _match  # noqa: E402
+from arena.match import Match, MatchSetup, TimeBudget  # noqa: E402
+
+CASES = {"rts_10v10": ("rts", "10v10"), "soccer_4v4": ("soccer", "4v4")}
+
+
+class Timed(LinearLearner):
+    """CGRL whose `act` calls are timed, with every constraint switched on."""
+
+    def __init__(self) -> None:
+        super().__init__("cgrl", seed=0)
+        self.times: list[float] = []
+
+    def _choose_switches(self, decision):
+        return {c.cc: True for c in decision.constraints}
+
+    def act(self, observation):
+        start = time.perf_counter()
+        joint = super().act(observation)
+        self.times.append(time.perf_counter() - start)
+        return joint
+
+
+def decision_times(game: str, scenario: str, matches: int) -> list[float]:
+    learner = Timed()
+    for seed in range(matches):
+        setup = MatchSetup(game=game, teams=("cgrl", "aggressive"), scenario=scenario, seed=seed,
+                           budget=TimeBudget(enforce=False))
+        from ai.registry import make_team
+
+        Match(setup, teams=[learner, make_team("aggressive", game)]).run()
+    return learner.times[5:]
+
+
+def train_ticks_per_second(game: str, scenario: str, seconds: float) -> float:
+    setup = TrainSetup(game, scenario, "cgrl", "aggressive", episodes=10**6, seed=1, out=Path("/nonexistent"))
+    learner = LinearLearner("cgrl", seed=1)
+    ticks, start, episode = 0, time.perf_counter(), 0
+    while time.perf_counter() - start < seconds:
+        learner.training, learner.episode = True, episode
+        ticks += _match(setup, learner, episode)["ticks"]
+        episode += 1
+    return ticks / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--matches", type=int, default=3, help="matches whose decisions are timed (default 3)")
+    parser.add_argument("--seconds", type=float, default=20.0, help="training time per case (default 20)")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    figures = {}
+    for key, (game, scenario) in CASES.items():
+        times = np.array(decision_times(game, scenario, args.matches)) * 1000
+        figures[f"{key}_median_ms"] = round(float(statistics.median(times)), 3)
+        figures[f"{key}_p99_ms"] = round(float(np.percentile(times, 99)), 3)
+        figures[f"{key}_decisions"] = int(len(times))
+        figures[f"{key}_train_ticks_per_s"] = round(train_ticks_per_second(game, scenario, args.seconds), 1)
+    figures["targets"] = {"rts_10v10_median_ms": 2.0, "rts_10v10_p99_ms": 10.0}
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for key, value in figures.items():
+            print(f"{key:30s} {value}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,113 @@
+// Shared helpers of the lobby and the view: colours, names, URLs, the game model of a header.
+
+export const TEAM_COLORS = ['#4da3ff', '#ff5e5b'];
+export const TEAM_COLORS_DIM = ['rgba(77,163,255,0.28)', 'rgba(255,94,91,0.28)'];
+export const TEAM_NAMES = ['blue', 'red'];
+export const DEFAULT_TICKS_PER_SECOND = 10;
+
+/** The websocket URL of a path on this page's host (wss:// under https). */
+export function wsUrl(path) {
+  const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
+  return `${proto}//${location.host}${path}`;
+}
+
+/** GET a JSON document; throws an Error naming the status on failure. */
+export async function fetchJSON(url, options) {
+  const response = await fetch(url, options);
+  if (!response.ok) {
+    let detail = '';
+    try {
+      const body = await response.json();
+      detail = body.error || body.message || '';
+    } catch (_) { /* not JSON */ }
+    throw new Error(`${url}: HTTP ${response.status}${detail ? ` (${detail})` : ''}`);
+  }
+  return response.json();
+}
+
+/** A tiny element builder: el('a', {href: '/x', class: 'y'}, 'text', child). */
+export function el(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [key, value] of Object.entries(attrs || {})) {
+    if (value === undefined || value === null || value === false) continue;
+    if (key === 'class') node.className = value;
+    else if (key === 'dataset') Object.assign(node.dataset, value);
+    else if (key.startsWith('on') && typeof value === 'function') node.addEventListener(key.slice(2), value);
+    else node.setAttribute(key, value === true ? '' : String(value));
+  }
+  for (const child of children.flat(Infinity)) {
+    if (child === undefined || child === null || child === false) continue;
+    node.append(child instanceof Node ? child : document.createTextNode(String(child)));
+  }
+  return node;
+}
+
+/** A team's display name: its colour, then the spec string. */
+export function teamLabel(team, specs) {
+  const spec = specs && specs[team];
+  return spec ? `${TEAM_NAMES[team]} (${spec})` : TEAM_NAMES[team];
+}
+
+/** A score pair as text ("3 – 1"); '' when unknown. */
+export function scoreText(score) {
+  if (!Array.isArray(score) || score.length !== 2) return '';
+  return `${score[0]} – ${score[1]}`;
+}
+
+/** The winner of a result or summary in words. */
+export function winnerText(winner) {
+  if (winner === 0 || winner === 1) return `${TEAM_NAMES[winner]} wins`;
+  if (winner === null) return 'draw';
+  return '';
+}
+
+/** The facts of a match fixed by its header: the units' teams and kinds, the field, the rate. */
+export function buildModel(header) {
+  const config = header.config || {};
+  const unitTeams = header.unit_teams || [];
+  const units = unitTeams.map((team, id) => ({ id, team, kind: 'player', index: id }));
+  if (header.game === 'rts') {
+    let id = 0;
+    (config.squads || []).forEach((squad) => {
+      const type = (config.unit_types || {})[squad.unit] || {};
+      for (let k = 0; k < squad.count && id < units.length; k += 1, id += 1) {
+        Object.assign(units[id], {
+          kind: squad.unit,
+          index: k,
+          maxHp: type.max_hp ?? 40,
+          range: type.range ?? 16,
+          damage: type.damage,
+          reload: type.cooldown,
+          isSuper: squad.unit !== 'marine',
+        });
+      }
+    });
+  } else if (header.game === 'soccer') {
+    const n = config.players || Math.floor(units.length / 2);
+    units.forEach((u) => { u.index = u.id - u.team * n; });
+  }
+  const tps = Number(header.ticks_per_second) > 0 ? Number(header.ticks_per_second) : DEFAULT_TICKS_PER_SECOND;
+  return {
+    game: header.game,
+    header,
+    config,
+    units,
+    width: config.width || 1,
+    height: config.height || 1,
+    maxTicks: config.max_ticks || null,
+    tps,
+    teams: header.teams || ['', ''],
+  };
+}
+
+/** A unit in words: "marine 4 (blue)", "super marine 12 (red)", "blue 2" for soccer. */
+export function unitName(model, id) {
+  const unit = model.units[id];
+  if (!unit) return `unit ${id}`;
+  if (model.game === 'soccer') return `${TEAM_NAMES[unit.team]} ${id}`;
+  return `${unit.kind.replace(/_/g, ' ')} ${id} (${TEAM_NAMES[unit.team]})`;
+}
+
+export function clamp(v, lo, hi) {
+  return v < lo ? lo : v > hi ? hi : v;
+}

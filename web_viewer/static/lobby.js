@@ -1,0 +1,213 @@
+// The lobby: live matches and replays from /ws/lobby, and a form that starts a match.
+
+import { el, wsUrl, TEAM_COLORS, scoreText, winnerText } from './common.js';
+
+const $ = (id) => document.getElementById(id);
+const DEFAULT_RATE = { rts: 20, soccer: 10 };
+
+let socket = null;
+let retryMs = 500;
+let games = {};
+let gamesKey = '';
+let pendingStart = false;
+let rateEdited = false;
+
+window.arenaLobby = { connected: false, matches: [], replays: [], updates: 0 };
+
+function connect() {
+  setStatus('connecting', 'connecting…');
+  const ws = new WebSocket(wsUrl('/ws/lobby'));
+  socket = ws;
+  ws.addEventListener('open', () => {
+    retryMs = 500;
+    window.arenaLobby.connected = true;
+    setStatus('live', 'connected');
+  });
+  ws.addEventListener('message', (event) => {
+    let message;
+    try {
+      message = JSON.parse(event.data);
+    } catch (_) {
+      return;
+    }
+    receive(message);
+  });
+  ws.addEventListener('close', () => {
+    if (socket !== ws) return;
+    window.arenaLobby.connected = false;
+    if (pendingStart) startFailed('the connection dropped before the match started; try again');
+    setStatus('reconnecting', `disconnected — retrying in ${(retryMs / 1000).toFixed(1)} s`);
+    setTimeout(connect, retryMs);
+    retryMs = Math.min(retryMs * 2, 8000);
+  });
+}
+
+function setStatus(state, text) {
+  const node = $('lobby-status');
+  node.dataset.state = state;
+  node.textContent = text;
+}
+
+function receive(message) {
+  switch (message.type) {
+    case 'lobby':
+      window.arenaLobby.updates += 1;
+      renderMatches(message.matches || []);
+      renderReplays(message.replays || []);
+      if (message.games) setGames(message.games);
+      break;
+    case 'match_started':
+      pendingStart = false;
+      if (message.watch) location.href = message.watch;
+      break;
+    case 'error':
+      if (pendingStart) startFailed(message.message || 'the server refused the match');
+      else console.warn('lobby:', message.message);
+      break;
+    default:
+      break;
+  }
+}
+
+// -- live matches ------------------------------------------------------------------------------
+function teamsCell(teams) {
+  return el('td', { class: 'teams' },
+    el('span', { class: 'team-tag t0' }, (teams && teams[0]) || '?'),
+    el('span', { class: 'vs' }, ' vs '),
+    el('span', { class: 'team-tag t1' }, (teams && teams[1]) || '?'));
+}
+
+function renderMatches(matches) {
+  window.arenaLobby.matches = matches;
+  const body = $('matches');
+  const sorted = [...matches].sort((a, b) => (a.status === b.status ? 0 : a.status === 'running' ? -1 : 1));
+  body.replaceChildren(...sorted.map((m) => {
+    const watch = m.watch || `/watch/${encodeURIComponent(m.id)}`;
+    const score = m.game === 'rts' ? `${scoreText(m.score)} alive` : scoreText(m.score);
+    const status = m.status === 'finished' ? (winnerText(m.winner) || 'finished') : 'running';
+    const tick = m.max_ticks ? `${m.tick} / ${m.max_ticks}` : String(m.tick ?? '');
+    return el('tr', { class: `match-row ${m.status || ''}`, dataset: { id: m.id } },
+      el('td', {}, el('a', { href: watch, class: 'watch-link' }, m.game || '?')),
+      el('td', {}, m.scenario || ''),
+      teamsCell(m.teams),
+      el('td', { class: 'num' }, tick),
+      el('td', { class: 'num' }, score),
+      el('td', {}, el('span', { class: `status ${m.status || ''}` }, status)),
+      el('td', {}, el('a', { href: watch, class: 'button small' }, m.status === 'finished' ? 'view' : 'watch')));
+  }));
+  $('matches-empty').hidden = matches.length > 0;
+  $('matches-table').hidden = matches.length === 0;
+}
+
+// -- replays -----------------------------------------------------------------------------------
+function when(mtime) {
+  const date = typeof mtime === 'number' ? new Date(mtime * 1000) : new Date(mtime);
+  if (Number.isNaN(date.getTime())) return '';
+  const today = new Date();
+  const sameDay = date.toDateString() === today.toDateString();
+  return sameDay ? date.toLocaleTimeString() : date.toLocaleString();
+}
+
+function size(bytes) {
+  if (typeof bytes !== 'number') return '';
+  if (bytes < 1024) return `${bytes} B`;
+  if (bytes < 1024 * 1024) return `${(bytes / 1024).toFixed(0)} KiB`;
+  return `${(bytes / 1024 / 1024).toFixed(1)} MiB`;
+}
+
+function mtimeValue(r) {
+  return typeof r.mtime === 'number' ? r.mtime : Date.parse(r.mtime) / 1000 || 0;
+}
+
+function renderReplays(replays) {
+  window.arenaLobby.replays = replays;
+  const body = $('replays');
+  const sorted = [...replays].sort((a, b) => mtimeValue(b) - mtimeValue(a));
+  body.replaceChildren(...sorted.map((r) => {
+    const href = `/replay/${encodeURIComponent(r.file)}`;
+    const result = r.error ? el('span', { class: 'error' }, 'unreadable')
+      : el('span', { class: r.winner === 0 ? 't0' : r.winner === 1 ? 't1' : '' },
+        [winnerText(r.winner), scoreText(r.score)].filter(Boolean).join(' '));
+    return el('tr', { class: 'replay-row', dataset: { file: r.file } },
+      el('td', {}, el('a', { href, class: 'replay-link', title: r.file }, when(r.mtime) || r.file)),
+      el('td', {}, r.game || ''),
+      el('td', {}, r.scenario || ''),
+      teamsCell(r.teams),
+      el('td', {}, result),
+      el('td', { class: 'num' }, r.ticks ?? ''),
+      el('td', { class: 'num muted' }, size(r.size)));
+  }));
+  $('replays-empty').hidden = replays.length > 0;
+  $('replays-table').hidden = replays.length === 0;
+}
+
+// -- the start form ----------------------------------------------------------------------------
+const names = (list) => (list || []).map((x) => (typeof x === 'string' ? x : x.name)).filter(Boolean);
+
+function fill(select, values, preferred) {
+  const keep = select.value;
+  select.replaceChildren(...values.map((v) => el('option', { value: v }, v)));
+  const pick = [keep, ...(preferred || [])].find((v) => values.includes(v));
+  if (pick) select.value = pick;
+}
+
+function setGames(map) {
+  const key = JSON.stringify(map);
+  if (key === gamesKey) return;
+  gamesKey = key;
+  games = map;
+  fill($('f-game'), Object.keys(games), ['rts']);
+  gameChanged();
+}
+
+function gameChanged() {
+  const game = $('f-game').value;
+  const entry = games[game] || {};
+  const teams = names(entry.teams);
+  fill($('f-scenario'), names(entry.scenarios));
+  fill($('f-team0'), teams, ['scripted', teams[0]]);
+  fill($('f-team1'), teams, ['aggressive', teams[1], teams[0]]);
+  if (!rateEdited && DEFAULT_RATE[game]) $('f-tps').value = String(DEFAULT_RATE[game]);
+}
+
+function startFailed(text) {
+  pendingStart = false;
+  $('f-submit').disabled = false;
+  const node = $('start-error');
+  node.textContent = text;
+  node.hidden = false;
+}
+
+function submit(event) {
+  event.preventDefault();
+  const error = $('start-error');
+  error.hidden = true;
+  const rate = Number($('f-tps').value);
+  if (!(rate > 0)) {
+    startFailed('ticks per second must be a positive number');
+    return;
+  }
+  if (!socket || socket.readyState !== WebSocket.OPEN) {
+    startFailed('not connected to the server yet');
+    return;
+  }
+  pendingStart = true;
+  $('f-submit').disabled = true;
+  socket.send(JSON.stringify({
+    type: 'start_match',
+    game: $('f-game').value,
+    scenario: $('f-scenario').value || null,
+    teams: [$('f-team0').value, $('f-team1').value],
+    ticks_per_second: rate,
+  }));
+  setTimeout(() => { if (pendingStart) startFailed('no answer from the server'); }, 10000);
+}
+
+$('f-game').addEventListener('change', gameChanged);
+$('f-tps').addEventListener('input', () => { rateEdited = true; });
+$('start-form').addEventListener('submit', submit);
+document.querySelectorAll('.swatch.t0').forEach((n) => { n.style.background = TEAM_COLORS[0]; });
+document.querySelectorAll('.swatch.t1').forEach((n) => { n.style.background = TEAM_COLORS[1]; });
+$('matches-table').hidden = true;
+$('replays-table').hidden = true;
+connect();

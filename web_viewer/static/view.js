@@ -1,0 +1,576 @@
+// The match view: one page for live matches (/watch/<id>) and replays (/replay/<file>).
+//
+// Both modes feed the same drawing code from frames; a live match shows the newest frame, a
+// replay a playback cursor over frames loaded in chunks.  Unit positions are blended between
+// the previous and the current frame on every animation frame.
+//
+// Test hook: window.arenaView = {tick, mode, game, unitsDrawn, selected, lastEventJump, ready,
+// glyphs, playing, error}, refreshed on every drawn frame, and the canvas's data-tick attribute.
+
+import { buildModel, clamp, TEAM_COLORS } from './common.js';
+import { describeEvents, frameEvents, JUMP_KINDS } from './events.js';
+import { Hud } from './hud.js';
+import { LiveSource } from './live_source.js';
+import { ReplaySource } from './replay_source.js';
+import { RtsRenderer } from './draw_rts.js';
+import { SoccerRenderer } from './draw_soccer.js';
+
+const $ = (id) => document.getElementById(id);
+const RECENT_TICKS = 30;
+const FEED_LINES = 80;
+const SPEEDS = [0.25, 0.5, 1, 2, 4, 8, 16];
+const ICON_PLAY = '<svg viewBox="0 0 16 16" width="16" height="16"><path d="M4 2l10 6-10 6z" fill="currentColor"/></svg>';
+const ICON_PAUSE = '<svg viewBox="0 0 16 16" width="16" height="16"><path d="M3 2h4v12H3zM9 2h4v12H9z" fill="currentColor"/></svg>';
+
+const hook = {
+  tick: null, mode: null, game: null, unitsDrawn: 0, selected: null, lastEventJump: null, ready: false, error: null,
+};
+window.arenaView = hook;
+
+class View {
+  constructor() {
+    this.canvas = $('canvas');
+    this.ctx = this.canvas.getContext('2d');
+    this.model = null;
+    this.renderer = null;
+    this.hud = null;
+    this.source = null;
+    this.selected = null;
+    this.hits = [];
+    this.options = { fit: true, ranges: false };
+    this.shown = null; // {prev, cur}: the frames on screen
+    this.lastNow = null;
+    this.lastTickDrawn = null;
+    this.snapCamera = true;
+    // live
+    this.arrivedAt = 0;
+    this.periodMs = 100;
+    this.feed = [];
+    this.feedVersion = 0;
+    // replay
+    this.pos = 0;
+    this.playing = false;
+    this.speed = 1;
+    this.lastJumpAt = 0;
+    this.resize();
+    new ResizeObserver(() => this.resize()).observe($('stage'));
+    window.addEventListener('resize', () => this.resize());
+    this.canvas.addEventListener('click', (e) => this.click(e));
+    $('opt-fit').addEventListener('change', (e) => { this.options.fit = e.target.checked; });
+    $('opt-ranges').addEventListener('change', (e) => { this.options.ranges = e.target.checked; });
+    window.addEventListener('keydown', (e) => this.key(e));
+    requestAnimationFrame((now) => this.frame(now));
+  }
+
+  resize() {
+    const stage = $('stage');
+    const w = Math.max(1, stage.clientWidth);
+    const h = Math.max(1, stage.clientHeight);
+    const dpr = window.devicePixelRatio || 1;
+    this.w = w;
+    this.h = h;
+    this.dpr = dpr;
+    this.canvas.style.width = `${w}px`;
+    this.canvas.style.height = `${h}px`;
+    const bw = Math.round(w * dpr);
+    const bh = Math.round(h * dpr);
+    if (this.canvas.width !== bw || this.canvas.height !== bh) {
+      this.canvas.width = bw;
+      this.canvas.height = bh;
+    }
+  }
+
+  setup(header, mode) {
+    this.model = buildModel(header);
+    hook.game = this.model.game;
+    hook.mode = mode;
+    if (this.model.game === 'rts') this.renderer = new RtsRenderer(this.model);
+    else if (this.model.game === 'soccer') this.renderer = new SoccerRenderer(this.model);
+    else throw new Error(`this viewer cannot draw the game ${JSON.stringify(header.game)}`);
+    this.hud = new Hud(this.model, mode);
+    $('opt-fit-wrap').hidden = this.model.game !== 'rts';
+    $('opt-ranges-wrap').hidden = this.model.game !== 'rts';
+    $('options').hidden = this.model.game !== 'rts';
+    this.snapCamera = true;
+    this.shown = null;
+    this.lastTickDrawn = null;
+  }
+
+  fail(text, fatal = true) {
+    hook.error = text;
+    const box = document.createElement('div');
+    box.className = 'stage-error';
+    const p = document.createElement('p');
+    p.textContent = text;
+    const a = document.createElement('a');
+    a.href = '/';
+    a.textContent = 'back to the lobby';
+    box.append(p, a);
+    if (this.hud) this.hud.setMessage(null, box);
+    else {
+      const node = $('message');
+      node.hidden = false;
+      node.replaceChildren(box);
+    }
+    if (fatal) console.error(text);
+  }
+
+  // -- live ------------------------------------------------------------------------------------
+  startLive(matchId) {
+    hook.mode = 'live';
+    this.mode = 'live';
+    $('mode-badge').textContent = 'LIVE';
+    $('mode-badge').className = 'badge live';
+    this.source = new LiveSource(matchId, {
+      onHeader: (header) => {
+        if (this.model && this.model.header.start_time === header.start_time && this.model.header.seed === header.seed) return;
+        try {
+          this.setup(header, 'live');
+        } catch (err) {
+          this.fail(String(err.message || err));
+          return;
+        }
+        this.feed = [];
+        this.feedVersion += 1;
+        this.hud.setMessage('waiting for the first frame…');
+        this.hud.setConnection(this.connection || '');
+      },
+      onFrame: (frame) => this.liveFrame(frame),
+      onStats: (msg) => this.hud && this.hud.setStats(msg.teams, 'Decision time (live)'),
+      onResult: (result) => this.liveResult(result),
+      onError: (message, fatal) => {
+        if (fatal) this.fail(`Match not found: ${message}`);
+        else console.warn('server:', message);
+      },
+      onStatus: (status) => {
+        if (this.result && status === 'ended') return; // keep "match over" and the replay link
+        this.connection = status;
+        if (this.hud) this.hud.setConnection(status);
+        else $('connection').textContent = status;
+      },
+    });
+    this.source.connect();
+  }
+
+  liveFrame(frame) {
+    if (!this.model) return;
+    const now = performance.now();
+    const cur = this.shown && this.shown.cur;
+    if (cur && frame.tick <= cur.tick) {
+      // The newest frame again (a reconnect): nothing new to blend or to list.
+      if (frame.tick === cur.tick) this.shown.cur = frame;
+      return;
+    }
+    if (cur) {
+      const interval = now - this.arrivedAt;
+      const nominal = 1000 / this.model.tps;
+      // Blend over the measured frame interval (bounded), so bursts and stalls stay smooth.
+      this.periodMs = clamp(0.7 * this.periodMs + 0.3 * interval, nominal * 0.5, nominal * 2);
+    } else {
+      this.periodMs = 1000 / this.model.tps;
+    }
+    this.shown = { prev: cur || null, cur: frame };
+    this.arrivedAt = now;
+    const lines = describeEvents(this.model, frame.tick, frameEvents(frame));
+    if (lines.length) {
+      this.feed = lines.reverse().concat(this.feed).slice(0, FEED_LINES);
+      this.feedVersion += 1;
+    }
+    this.hud.setMessage(null);
+  }
+
+  liveResult(result) {
+    if (!this.hud) return;
+    this.result = result;
+    this.hud.setBanner({ winner: result.winner, score: result.score, reason: result.end_reason });
+    if (result.stats && result.timing) {
+      const teams = (result.timing.teams || []).map((t, i) => ({ ...t, faults: result.stats.teams?.[i]?.faults }));
+      this.hud.setStats(teams, 'Decision time (match)');
+    }
+    const replay = typeof result.replay === 'string' ? result.replay.split(/[\\/]/).pop() : null;
+    if (replay) {
+      const link = $('connection');
+      link.replaceChildren();
+      const a = document.createElement('a');
+      a.href = `/replay/${encodeURIComponent(replay)}`;
+      a.textContent = 'match over · watch the replay';
+      link.append(a);
+      return;
+    }
+    this.hud.setConnection('match over');
+  }
+
+  // -- replay ----------------------------------------------------------------------------------
+  async startReplay(file) {
+    hook.mode = 'replay';
+    this.mode = 'replay';
+    $('mode-badge').textContent = 'REPLAY';
+    $('mode-badge').className = 'badge replay';
+    const source = new ReplaySource(file);
+    this.source = source;
+    try {
+      await source.open();
+      this.setup(source.header, 'replay');
+    } catch (err) {
+      this.fail(`Cannot open the replay ${file}: ${err.message || err}`);
+      return;
+    }
+    const params = new URLSearchParams(location.search);
+    const asked = params.has('tick') ? Number.parseInt(params.get('tick'), 10) : NaN;
+    this.pos = Number.isFinite(asked) ? clamp(asked, source.firstTick, source.lastTick) : source.firstTick;
+    this.playing = !Number.isFinite(asked);
+    if (params.has('speed')) {
+      const speed = Number(params.get('speed'));
+      if (SPEEDS.includes(speed)) this.speed = speed;
+    }
+    $('speed').value = String(this.speed);
+    this.setupControls();
+    this.hud.setMessage('loading frames…');
+    if (source.result) {
+      const r = source.result;
+      const teams = (r.timing?.teams || []).map((t, i) => ({ ...t, faults: r.stats?.teams?.[i]?.faults }));
+      this.hud.setStats(teams.length ? teams : null, 'Decision time (match)');
+    }
+    source.ensure(Math.floor(this.pos), 200).catch(() => {});
+    await source.loadEvents();
+    this.drawScrubMarks();
+    this.feedVersion += 1;
+  }
+
+  setupControls() {
+    const source = this.source;
+    $('controls').hidden = false;
+    const scrub = $('scrub');
+    scrub.min = String(source.firstTick);
+    scrub.max = String(source.lastTick);
+    scrub.value = String(Math.floor(this.pos));
+    scrub.addEventListener('input', () => this.seek(Number(scrub.value)));
+    $('btn-play').addEventListener('click', () => this.togglePlay());
+    $('btn-back').addEventListener('click', () => this.step(-1));
+    $('btn-fwd').addEventListener('click', () => this.step(1));
+    $('btn-prev-event').addEventListener('click', () => this.jump(-1));
+    $('btn-next-event').addEventListener('click', () => this.jump(1));
+    $('speed').addEventListener('change', (e) => { this.speed = Number(e.target.value) || 1; e.target.blur(); });
+    this.updateControls();
+  }
+
+  drawScrubMarks() {
+    const source = this.source;
+    const marks = $('scrub-marks');
+    marks.replaceChildren();
+    const span = Math.max(1, source.lastTick - source.firstTick);
+    const seen = new Set();
+    for (const e of source.events) {
+      if (!JUMP_KINDS.has(e.type)) continue;
+      const key = `${e.tick}|${e.type}`;
+      if (seen.has(key) || seen.size > 600) continue;
+      seen.add(key);
+      const mark = document.createElement('span');
+      mark.className = `mark mark-${e.type}`;
+      mark.style.left = `${(100 * (e.tick - source.firstTick)) / span}%`;
+      // A kill is coloured by the killing side, a goal by the scoring side.
+      const side = e.type === 'death' ? 1 - e.team : e.team;
+      if (side === 0 || side === 1) mark.style.background = TEAM_COLORS[side];
+      mark.title = `tick ${e.tick}: ${e.type}`;
+      marks.append(mark);
+    }
+  }
+
+  updateControls() {
+    if (this.mode !== 'replay') return;
+    const tick = Math.floor(this.pos);
+    const button = $('btn-play');
+    if (button.dataset.playing !== String(this.playing)) {
+      button.dataset.playing = String(this.playing);
+      button.innerHTML = this.playing ? ICON_PAUSE : ICON_PLAY;
+      button.setAttribute('aria-label', this.playing ? 'pause' : 'play');
+      button.classList.toggle('playing', this.playing);
+    }
+    const scrub = $('scrub');
+    if (document.activeElement !== scrub || !this.scrubbing) scrub.value = String(tick);
+    $('scrub-label').textContent = `${tick} / ${this.source.lastTick}`;
+  }
+
+  writeUrl() {
+    if (this.mode !== 'replay') return;
+    const params = new URLSearchParams(location.search);
+    params.set('tick', String(Math.floor(this.pos)));
+    const url = `${location.pathname}?${params.toString()}${location.hash}`;
+    if (url !== `${location.pathname}${location.search}${location.hash}`) history.replaceState(null, '', url);
+  }
+
+  togglePlay(force) {
+    if (this.mode !== 'replay') return;
+    const play = force === undefined ? !this.playing : force;
+    if (play && Math.floor(this.pos) >= this.source.lastTick) this.pos = this.source.firstTick;
+    this.playing = play;
+    if (!play) {
+      this.pos = Math.floor(this.pos);
+      this.writeUrl();
+    }
+    this.updateControls();
+  }
+
+  seek(tick) {
+    if (this.mode !== 'replay') return;
+    const source = this.source;
+    this.pos = clamp(Math.round(tick), source.firstTick, source.lastTick);
+    source.ensure(this.pos, 200).catch(() => {});
+    this.writeUrl();
+    this.updateControls();
+  }
+
+  step(delta) {
+    if (this.mode !== 'replay') return;
+    this.playing = false;
+    this.seek(Math.floor(this.pos) + delta);
+  }
+
+  jump(direction) {
+    if (this.mode !== 'replay') return;
+    const ticks = this.source.jumpTicks();
+    let from = Math.floor(this.pos);
+    // Pressing "previous" again soon after a jump while playing goes on to the one before.
+    const last = hook.lastEventJump;
+    if (direction < 0 && this.playing && last && performance.now() - this.lastJumpAt < 1500) from = Math.min(from, last.tick);
+    let target = null;
+    if (direction > 0) target = ticks.find((t) => t > from);
+    else for (let i = ticks.length - 1; i >= 0; i -= 1) if (ticks[i] < from) { target = ticks[i]; break; }
+    if (target === null || target === undefined) {
+      this.flash(direction > 0 ? 'no later kill or goal' : 'no earlier kill or goal');
+      return;
+    }
+    const types = this.source.eventsAt(target).filter((e) => JUMP_KINDS.has(e.type)).map((e) => e.type);
+    const kinds = [...new Set(types.length ? types : (this.source.eventsByTick.get(target) || []).map((e) => e.type))];
+    hook.lastEventJump = { from: Math.floor(this.pos), tick: target, direction, types: kinds };
+    this.lastJumpAt = performance.now();
+    this.seek(target);
+  }
+
+  flash(text) {
+    const node = $('scrub-label');
+    node.dataset.note = text;
+    node.classList.add('note');
+    clearTimeout(this.flashTimer);
+    this.flashTimer = setTimeout(() => node.classList.remove('note'), 1200);
+  }
+
+  key(e) {
+    if (e.ctrlKey || e.metaKey || e.altKey) return;
+    const tag = e.target && e.target.tagName;
+    if (tag === 'SELECT' || (tag === 'INPUT' && e.target.type !== 'range' && e.target.type !== 'checkbox')) return;
+    const replay = this.mode === 'replay';
+    let handled = true;
+    switch (e.key) {
+      case ' ':
+      case 'k':
+        if (replay) this.togglePlay(); else handled = false;
+        break;
+      case 'ArrowLeft':
+        if (replay) this.step(e.shiftKey ? -10 : -1); else handled = false;
+        break;
+      case 'ArrowRight':
+        if (replay) this.step(e.shiftKey ? 10 : 1); else handled = false;
+        break;
+      case 'PageUp':
+      case '[':
+        if (replay) this.jump(-1); else handled = false;
+        break;
+      case 'PageDown':
+      case ']':
+        if (replay) this.jump(1); else handled = false;
+        break;
+      case 'Home':
+        if (replay) this.seek(this.source.firstTick); else handled = false;
+        break;
+      case 'End':
+        if (replay) this.seek(this.source.lastTick); else handled = false;
+        break;
+      case '+':
+      case '=':
+      case '-': {
+        if (!replay) { handled = false; break; }
+        const i = SPEEDS.indexOf(this.speed);
+        this.speed = SPEEDS[clamp(i + (e.key === '-' ? -1 : 1), 0, SPEEDS.length - 1)];
+        $('speed').value = String(this.speed);
+        break;
+      }
+      case 'f':
+        if (this.model && this.model.game === 'rts') {
+          this.options.fit = !this.options.fit;
+          $('opt-fit').checked = this.options.fit;
+        }
+        break;
+      case 'r':
+        if (this.model && this.model.game === 'rts') {
+          this.options.ranges = !this.options.ranges;
+          $('opt-ranges').checked = this.options.ranges;
+        }
+        break;
+      case 'Escape':
+        this.selected = null;
+        break;
+      default:
+        handled = false;
+    }
+    if (handled) e.preventDefault();
+  }
+
+  click(e) {
+    const rect = this.canvas.getBoundingClientRect();
+    const x = e.clientX - rect.left;
+    const y = e.clientY - rect.top;
+    let best = null;
+    let bestD = Infinity;
+    for (const hit of this.hits) {
+      const d = Math.hypot(hit.x - x, hit.y - y);
+      if (d <= hit.r + 6 && d < bestD) { best = hit.id; bestD = d; }
+    }
+    this.selected = best;
+  }
+
+  // -- the animation frame ---------------------------------------------------------------------
+  /** The frames to draw now and the blend between them. */
+  pick(now) {
+    if (this.mode === 'live') {
+      if (!this.shown) return null;
+      const alpha = this.shown.prev ? clamp((now - this.arrivedAt) / this.periodMs, 0, 1) : 1;
+      return { prev: this.shown.prev, cur: this.shown.cur, alpha };
+    }
+    const source = this.source;
+    if (!source || !this.model) return null;
+    const dt = this.lastNow === null ? 0 : Math.min(now - this.lastNow, 250);
+    if (this.playing) {
+      const next = Math.min(this.pos + (dt / 1000) * this.model.tps * this.speed, source.lastTick);
+      const t = Math.floor(next);
+      if (source.has(t)) {
+        this.pos = next;
+        this.buffering = false;
+      } else {
+        this.buffering = true;
+        source.ensure(t, 200).catch(() => {});
+      }
+      if (this.pos >= source.lastTick) {
+        this.playing = false;
+        this.pos = source.lastTick;
+        this.writeUrl();
+      }
+    }
+    const tick = Math.floor(this.pos);
+    const cur = source.get(tick);
+    if (!cur) {
+      source.ensure(tick, 200).catch(() => {});
+      return this.shown ? { ...this.shown, alpha: 1, stale: true } : null;
+    }
+    if (tick !== this.prefetchedAt) {
+      this.prefetchedAt = tick;
+      const ahead = Math.ceil(this.model.tps * this.speed * 15);
+      source.ensure(tick, ahead).catch(() => {});
+    }
+    const prev = source.get(tick - 1);
+    const alpha = this.playing && prev ? this.pos - tick : 1;
+    this.shown = { prev, cur };
+    return { prev, cur, alpha };
+  }
+
+  recent(tick) {
+    const out = [];
+    for (let t = tick - RECENT_TICKS + 1; t <= tick; t += 1) {
+      let events;
+      if (this.mode === 'replay') events = this.source.eventsAt(t);
+      else {
+        const f = this.source.get(t);
+        events = f ? frameEvents(f) : null;
+      }
+      if (events && events.length) out.push({ tick: t, events });
+    }
+    return out;
+  }
+
+  replayFeed(tick) {
+    const source = this.source;
+    const lines = [];
+    // Walk back tick by tick through loaded frames; beyond them, through the event index.
+    let t = tick;
+    const floor = Math.max(source.firstTick, tick - 2000);
+    while (t >= floor && lines.length < FEED_LINES) {
+      const events = source.eventsAt(t);
+      if (events.length) lines.push(...describeEvents(this.model, t, events).reverse());
+      t -= 1;
+    }
+    return lines.slice(0, FEED_LINES);
+  }
+
+  frame(now) {
+    requestAnimationFrame((n) => this.frame(n));
+    const pick = this.pick(now);
+    const dt = this.lastNow === null ? 0 : (now - this.lastNow) / 1000;
+    this.lastNow = now;
+    if (!pick || !this.renderer) return;
+    const ctx = this.ctx;
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+    const tick = pick.cur.tick;
+    const scene = {
+      prev: pick.prev,
+      cur: pick.cur,
+      alpha: pick.alpha,
+      tick,
+      recent: this.recent(tick),
+      options: this.options,
+      selected: this.selected,
+      snapCamera: this.snapCamera,
+    };
+    let drawn;
+    try {
+      drawn = this.renderer.draw(ctx, this.w, this.h, scene, dt);
+    } catch (err) {
+      this.fail(`drawing failed: ${err.message || err}`);
+      this.renderer = null;
+      throw err;
+    }
+    this.snapCamera = false;
+    this.hits = drawn.hits;
+
+    const hud = this.hud;
+    if (tick !== this.lastTickDrawn) {
+      this.lastTickDrawn = tick;
+      hud.setTick(tick);
+      hud.updateScoreboard(pick.cur);
+      const outcome = pick.cur.state && pick.cur.state.outcome;
+      if (outcome) hud.setBanner(outcome);
+      else if (this.mode === 'replay' || !this.result) hud.setBanner(null);
+      this.canvas.dataset.tick = String(tick);
+      if (this.mode === 'replay') {
+        hud.setMessage(null);
+        if (Array.isArray(pick.cur.decision_ms)) {
+          const r = this.source.result;
+          const teams = (r?.timing?.teams || [{}, {}]).map((t, i) => ({ ...t, faults: r?.stats?.teams?.[i]?.faults }));
+          hud.setStats(teams, 'Decision time', pick.cur.decision_ms);
+        }
+      }
+    }
+    if (this.mode === 'replay') {
+      hud.setFeed(this.replayFeed(tick), `${tick}|${this.feedVersion}|${this.source.frames.size}`);
+      this.updateControls();
+      $('stage').classList.toggle('buffering', Boolean(this.buffering || pick.stale));
+    } else {
+      hud.setFeed(this.feed, this.feedVersion);
+    }
+    hud.updateSelection(this.selected, pick.cur);
+
+    hook.tick = tick;
+    hook.unitsDrawn = drawn.unitsDrawn;
+    hook.glyphs = drawn.hits; // [{id, x, y, r}] in CSS pixels from the canvas's top left
+    hook.selected = this.selected;
+    hook.playing = this.mode === 'replay' ? this.playing : null;
+    hook.ready = true;
+  }
+}
+
+const view = new View();
+const path = location.pathname;
+const live = path.match(/^\/watch\/([^/]+)\/?$/);
+const replay = path.match(/^\/replay\/([^/]+)\/?$/);
+if (live) view.startLive(decodeURIComponent(live[1]));
+else if (replay) view.startReplay(decodeURIComponent(replay[1]));
+else view.fail(`Nothing to show at ${path}: open /watch/<match id> or /replay/<file>.`);
