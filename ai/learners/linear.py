@@ -197,7 +197,7 @@ class LinearLearner(Team):
             return selection.sample_feasible(problem, self._rng)
         method = self.config.selection
         if method == "exact" or (method == "auto" and agents <= 5):
-            joint, _ = selection.solve_exact(problem)
+            joint, _ = selection.solve_exact(problem, rng=self._rng)  # random tie-breaks: no bias to action 0
             return joint
         joint, _ = selection.solve_maxplus(problem, self._rng, iterations=self.config.maxplus_iterations)
         return joint

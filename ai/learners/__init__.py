@@ -1,0 +1,1 @@
+"""Learning teams and their parts: features, coordination graphs, constrained selection, trainers."""
