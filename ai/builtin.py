@@ -10,3 +10,4 @@ import ai.soccer.defensive  # noqa: F401
 import ai.soccer.scripted  # noqa: F401
 import ai.rts.scripted  # noqa: F401
 import ai.learners.teams  # noqa: F401
+import ai.human  # noqa: F401

@@ -137,8 +137,15 @@ def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any) -> None:
             except (EOFError, OSError, ValueError):
                 match.stop("server gone")
                 return
-            if message.get("type") == "stop":
+            kind = message.get("type")
+            if kind == "stop":
                 match.stop(str(message.get("reason", "stopped")))
+            elif kind == "pause":
+                match.pause(bool(message.get("paused")))
+            elif kind == "command":
+                team = match.teams[int(message["seat"])]
+                if hasattr(team, "push"):
+                    team.push(message["command"])
 
     threading.Thread(target=listen, name="control", daemon=True).start()
     result = match.run()

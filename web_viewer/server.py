@@ -91,6 +91,11 @@ class LiveMatch:
     finished_at: float | None = None
     lateness_ms: deque = field(default_factory=lambda: deque(maxlen=1000))
     done: threading.Event = field(default_factory=threading.Event)
+    seats: dict[int, str] = field(default_factory=dict)
+    """Human seats: team index -> the token that commands it."""
+    players: dict[int, int] = field(default_factory=dict)
+    """Human seats: team index -> connections holding it now."""
+    paused: bool = False
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -106,6 +111,8 @@ class LiveMatch:
             "winner": self.result.get("winner") if self.result else None,
             "watch": f"/watch/{self.id}",
             "spectators": len(self.channel.spectators),
+            "human_seats": sorted(self.seats),
+            "paused": self.paused,
         }
 
     def receive(self, message: dict[str, Any], text: str) -> None:
@@ -225,7 +232,7 @@ class ArenaServer:
         now = time.monotonic()
         # A match that has not sent a frame for 2 s (or two periods, for slow ones) has stalled;
         # the first 15 s of a match are spent starting its process and resetting its teams.
-        stalled = [m.id for m in running if now - m.started_at > 15
+        stalled = [m.id for m in running if now - m.started_at > 15 and not m.paused
                    and now - m.last_frame_at > max(2.0, 2.0 / m.ticks_per_second)]
         body = {
             "ok": not stalled,
@@ -256,8 +263,8 @@ class ArenaServer:
     async def _route(self, path: str, query: dict[str, list[str]]) -> Response:
         if path == "/":
             return self._static("index.html")
-        if path.startswith("/watch/"):
-            match_id = path[len("/watch/"):]
+        if path.startswith("/watch/") or path.startswith("/play/"):
+            match_id = path.split("/", 2)[2]
             if match_id != "demo" and match_id not in self.matches:
                 return _text(http.HTTPStatus.NOT_FOUND, "no such match\n")
             return self._static("view.html")
@@ -386,6 +393,9 @@ class ArenaServer:
                 await self._lobby(connection)
             elif path.startswith("/ws/watch/"):
                 await self._watch(connection, path[len("/ws/watch/"):])
+            elif path.startswith("/ws/play/"):
+                query = urllib.parse.parse_qs(urllib.parse.urlsplit(connection.request.path).query)
+                await self._play(connection, path[len("/ws/play/"):], (query.get("token") or [""])[0])
             else:
                 await connection.close(CLOSE_NOT_FOUND, "unknown endpoint")
         except ConnectionClosed:
@@ -395,9 +405,10 @@ class ArenaServer:
             if not self._connections[address]:
                 del self._connections[address]
 
-    async def _messages(self, connection: ServerConnection, max_bytes: int):
-        """Incoming text messages, parsed; bad ones get an error reply or close the connection."""
-        guard = FloodGuard()
+    async def _messages(self, connection: ServerConnection, max_bytes: int, limit: int = 50):
+        """Incoming text messages, parsed; bad ones get an error reply or close the connection.
+        More than `limit` messages in 20 s is a flood (lila: 50 for watchers)."""
+        guard = FloodGuard(limit=limit)
         async for message in connection:
             if not guard.allow(time.monotonic()):
                 log.info("closing a flooding client %s", _address(connection))
@@ -425,6 +436,8 @@ class ArenaServer:
             async for message in self._messages(connection, SPECTATOR_MAX_BYTES):
                 if message["type"] == "start_match":
                     await connection.send(encode(self._start_from_lobby(message)))
+                elif message["type"] == "play":
+                    await connection.send(encode(self._play_from_lobby(message)))
                 elif message["type"] != "ping":
                     await connection.send(encode({"type": "error", "message": f"unknown message type {message['type'][:40]!r}"}))
         finally:
@@ -445,6 +458,89 @@ class ArenaServer:
         except ArenaError as exc:
             return {"type": "error", "message": str(exc)}
         return {"type": "match_started", "id": live.id, "watch": f"/watch/{live.id}"}
+
+    def start_human_match(self, game: str, scenario: str | None, opponent: str, *, side: int = 0,
+                          ticks_per_second: float | None = None, assist: str = "scripted", name: str = "human",
+                          seed: int | None = None, overrides: dict[str, Any] | None = None) -> tuple[LiveMatch, int, str]:
+        """A real-time match with a human seat; returns the match, the seat and its token."""
+        from arena.games import get_game
+
+        family = get_game(game).name
+        if side not in (0, 1):
+            raise ArenaError("side must be 0 or 1")
+        if not re.fullmatch(r"[A-Za-z0-9_-]{1,32}", name):
+            raise ArenaError("a player name is 1 to 32 letters, digits, '-' or '_'")
+        rate = ticks_per_second or (10.0 if family == "rts" else 5.0)
+        human = f"human(name={name}, assist={_quote(assist)})"
+        teams = (human, opponent) if side == 0 else (opponent, human)
+        live = self.start_match(game, scenario, teams, rate, seed=seed, overrides=overrides)
+        token = secrets.token_urlsafe(24)
+        live.seats[side] = token
+        return live, side, token
+
+    def _play_from_lobby(self, message: dict[str, Any]) -> dict[str, Any]:
+        fields = {k: message.get(k) for k in ("game", "scenario", "opponent", "assist", "name")}
+        if not all(isinstance(v, str) and len(v) < 200 for k, v in fields.items() if k in ("game", "opponent")):
+            return {"type": "error", "message": "play needs a game and an opponent team spec"}
+        if any(v is not None and not (isinstance(v, str) and len(v) < 200) for v in fields.values()):
+            return {"type": "error", "message": "scenario, assist and name must be strings"}
+        side = message.get("side", 0)
+        rate = message.get("ticks_per_second")
+        if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool)):
+            return {"type": "error", "message": "ticks_per_second must be a number"}
+        try:
+            live, seat, token = self.start_human_match(
+                fields["game"], fields["scenario"], fields["opponent"], side=side if isinstance(side, int) else -1,
+                ticks_per_second=float(rate) if rate is not None else None, assist=fields["assist"] or "scripted",
+                name=fields["name"] or "human")
+        except ArenaError as exc:
+            return {"type": "error", "message": str(exc)}
+        return {"type": "seat", "id": live.id, "seat": seat, "token": token,
+                "play": f"/play/{live.id}?token={token}", "watch": f"/watch/{live.id}"}
+
+    async def _play(self, connection: ServerConnection, match_id: str, token: str) -> None:
+        """A human player: the spectator stream plus commands for its seat."""
+        from ai.human import validate_command
+
+        live = self.matches.get(match_id) if MATCH_ID.match(match_id) else None
+        seat = next((s for s, t in live.seats.items() if secrets.compare_digest(t, token)), None) if live else None
+        if live is None or seat is None or live.result is not None:
+            log.info("refused a player for %s: %s", match_id[:40], "no such match" if live is None else "bad token or over")
+            await connection.send(encode({"type": "error", "message": "no such seat: the match is over, or the token is wrong"}))
+            await connection.close(4403, "no such seat")
+            return
+        await connection.send(encode({"type": "seat", "seat": seat, "game": live.game}))
+        wake = asyncio.Event()
+        spectator = live.channel.subscribe(wake.set)
+        self._sockets[spectator] = connection
+        pump = asyncio.create_task(self._pump(connection, spectator, wake))
+        live.players[seat] = live.players.get(seat, 0) + 1
+        live.process.send({"type": "command", "seat": seat, "command": {"type": "presence", "connected": True}})
+        try:
+            async for message in self._messages(connection, PLAYER_MAX_BYTES, limit=300):
+                kind = message["type"]
+                if kind == "ping":
+                    continue
+                if kind == "pause":
+                    if len(live.seats) > 1:
+                        await connection.send(encode({"type": "error", "message": "no pausing while another human plays"}))
+                        continue
+                    live.paused = bool(message.get("paused"))
+                    live.process.send({"type": "pause", "paused": live.paused})
+                    live.channel.publish_control({"type": "paused", "paused": live.paused})
+                    continue
+                problem = validate_command(live.game, message)
+                if problem:
+                    await connection.send(encode({"type": "error", "message": problem}))
+                    continue
+                live.process.send({"type": "command", "seat": seat, "command": message})
+        finally:
+            pump.cancel()
+            live.channel.unsubscribe(spectator)
+            self._sockets.pop(spectator, None)
+            live.players[seat] -= 1
+            if not live.players[seat] and live.process is not None:
+                live.process.send({"type": "command", "seat": seat, "command": {"type": "presence", "connected": False}})
 
     def lobby_message(self) -> dict[str, Any]:
         from ai.registry import list_teams
@@ -568,6 +664,11 @@ def start_in_thread(options: ServerOptions) -> ArenaServer:
         raise RuntimeError("the server did not start within 10 s")
     server.thread = thread  # type: ignore[attr-defined]
     return server
+
+
+def _quote(spec: str) -> str:
+    """A team spec as one quoted argument of another spec."""
+    return '"' + spec.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def _address(connection: ServerConnection) -> str:

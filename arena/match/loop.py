@@ -95,6 +95,7 @@ class Match:
         """When the newest tick finished (monotonic clock): a live server watches it for stalls."""
         self._stop = threading.Event()
         self._stop_reason = "stopped"
+        self._paused = threading.Event()
         self.header = self._header()
 
     def _header(self) -> dict[str, Any]:
@@ -122,6 +123,17 @@ class Match:
         self._stop_reason = reason
         self._stop.set()
 
+    def pause(self, paused: bool) -> None:
+        """Hold (or release) a real-time match between ticks (thread-safe); no effect headless."""
+        if paused:
+            self._paused.set()
+        else:
+            self._paused.clear()
+
+    @property
+    def paused(self) -> bool:
+        return self._paused.is_set()
+
     # -- playing -------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Play the match to its end and return the result as plain data."""
@@ -145,6 +157,12 @@ class Match:
             next_tick_at = time.perf_counter()
             while forfeit is None and not game.is_terminal(self.state) and not self._stop.is_set():
                 if period:
+                    if self._paused.is_set():
+                        while self._paused.is_set() and not self._stop.is_set():
+                            self._stop.wait(0.02)
+                        next_tick_at = time.perf_counter()
+                        self.last_tick_at = time.monotonic()
+                        continue
                     next_tick_at = self._wait_for(next_tick_at, period)
                 events: list[Event] = []
                 joint = np.full(game.num_units(self.config), NOOP, dtype=np.int64)
