@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runner", choices=("serial", "pool", "ray"), default="pool", help="where matches run (default pool)")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core; ray: the cluster's CPUs)")
     p.add_argument("--address", help="with --runner ray: the Ray cluster to connect to (default: start a local one)")
-    p.add_argument("--match-timeout", type=float, help="pool: kill a match still running after this many seconds")
+    p.add_argument("--match-timeout", type=float, help="pool, ray: kill a match still running after this many seconds")
     p.add_argument("--out", help="the tournament folder (default runs/tournaments/NAME)")
     p.add_argument("--resume", action="store_true", help="continue the tournament in --out, keeping its results")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object (no progress bar)")

@@ -1,0 +1,19 @@
+"""Replays: every match written to one MCAP file, readable, seekable, verifiable, crash-safe.
+
+    writer = ReplayWriter("runs/replays")          # a match sink
+    Match(setup, sinks=[writer]).run()             # -> result["replay"], the file's path
+    with replays.open(path) as replay:             # header, result, ticks, frames(), state_at()
+        state = replay.state_at(9000)
+    replays.verify(path)                           # re-simulate and compare every state hash
+    replays.salvage("x.mcap.part")                 # a killed writer's partial file -> x.mcap
+    replays.salvage_dir("runs/replays")            # every *.mcap.part there (server start)
+
+The file layout is described in `replays.schema`.
+"""
+
+from replays.reader import Replay, ReplayError, open
+from replays.salvage import salvage, salvage_dir
+from replays.verify import VerifyReport, verify
+from replays.writer import ReplayWriter
+
+__all__ = ["Replay", "ReplayError", "ReplayWriter", "VerifyReport", "open", "salvage", "salvage_dir", "verify"]

@@ -1,0 +1,591 @@
+"""Writing replays: `ReplayWriter`, the match sink, over `McapFile`, a lean MCAP encoder.
+
+`McapFile` writes standard MCAP.  It uses the `mcap` package's record classes for the records
+written once, and packs the hot ones (Message, Chunk, MessageIndex) itself with `struct`: the
+stock `mcap.writer.Writer` spends ~15 us per message, about a tenth of a whole RTS tick.  Layout:
+magic, header, then the schemas, channels and the header metadata *outside* chunks (so that a file
+cut anywhere after its first kilobytes still names its channels and holds its match header), then
+zstd chunks each followed by its message indexes, then the summary (schemas, channels, statistics,
+chunk and metadata indexes, summary offsets) and the footer.  The tests read every file back with
+the real `mcap` reader.  Compression and writing (which release the GIL) can run on a helper thread.
+
+`ReplayWriter` closes a chunk (and flushes it to the OS) once per second of game time, so a killed
+process loses at most that much; it writes ``<name>.mcap.part`` and renames it to ``<name>.mcap``
+when the match is finished.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import errno
+import json
+import os
+import queue
+import re
+import struct
+import threading
+import weakref
+import zlib
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from replays.schema import (
+    CHANNELS,
+    METADATA_HEADER,
+    METADATA_RESULT,
+    REPLAY_FORMAT,
+    TOPIC_FRAMES,
+    TOPIC_HEADER,
+    TOPIC_LOG,
+    TOPIC_RESULT,
+    TOPIC_SCENE,
+    ns_per_tick,
+    schema_bytes,
+    ticks_per_game_second,
+    to_metadata,
+)
+
+try:
+    import zstandard
+except ImportError:  # pragma: no cover - zstandard comes with mcap's usual install
+    zstandard = None
+
+MAGIC = b"\x89MCAP0\r\n"
+_MESSAGE = struct.Struct("<BQHIQQ")
+"""A Message record's opcode, length, channel id, sequence, log time and publish time."""
+_MESSAGE_OVERHEAD = 2 + 4 + 8 + 8
+_CHUNK_HEAD = struct.Struct("<QQQII")
+"""A Chunk record's start time, end time, uncompressed size, uncompressed CRC, compression name length."""
+LIBRARY = "arena-replays/1"
+MAX_CHUNK_BYTES = 4 * 1024 * 1024
+"""A chunk is closed early (at a tick boundary) when it grows past this."""
+
+REALTIME_SCENE_HZ = 10.0
+HEADLESS_SCENE_HZ = 2.0
+"""Default Foxglove scene rates, per second of game time (headless: 10 ticks per second)."""
+
+_ENCODE = json.JSONEncoder(separators=(",", ":"), check_circular=False, allow_nan=False).encode
+"""The one JSON encoder of the hot path: compact, and no NaN (which is not JSON)."""
+
+
+def encode_json(value: Any) -> bytes:
+    """A message body as compact JSON bytes."""
+    return _ENCODE(value).encode()
+
+
+def _worker(jobs: queue.Queue[Any], errors: list[BaseException]) -> None:
+    """The background writer: runs (fn, args) jobs in order until it gets None."""
+    while True:
+        job = jobs.get()
+        try:
+            if job is None:
+                return
+            if not errors:
+                fn, args = job
+                fn(*args)
+        except BaseException as exc:  # surfaced to the match thread at its next call
+            errors.append(exc)
+        finally:
+            jobs.task_done()
+
+
+class McapFile:
+    """A minimal, fast MCAP writer: schemas/channels/metadata outside chunks, zstd chunks, a full summary.
+
+    With `background=True`, compressing a chunk and writing it (the work that releases the GIL)
+    run on a helper thread, in order; `flush` first waits for the previous flush to be on disk, so
+    at most one chunk is ever in flight.  A failure there is raised by the next call here.
+    """
+
+    def __init__(self, stream: IO[bytes], *, profile: str = REPLAY_FORMAT, compression_level: int = 1,
+                 background: bool = False):
+        self._stream = stream
+        self._rb = RecordBuilder()
+        self._offset = 0
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._message_counts: dict[int, int] = {}
+        self._message_count = 0
+        self._start_time: int | None = None
+        self._end_time = 0
+        self._compressor = zstandard.ZstdCompressor(level=compression_level) if zstandard is not None else None
+        self._jobs: queue.Queue[Any] | None = None
+        self._errors: list[BaseException] = []
+        if background:
+            self._jobs = queue.Queue()
+            threading.Thread(target=_worker, args=(self._jobs, self._errors), name="replay-writer",
+                             daemon=True).start()
+            weakref.finalize(self, self._jobs.put, None)
+        self._reset_chunk()
+        self._write(MAGIC)
+        Header(profile=profile, library=LIBRARY).write(self._rb)
+        self._write(self._rb.end())
+
+    # -- running work inline or on the helper thread --------------------------------------------
+    def _do(self, fn: Any, *args: Any) -> None:
+        if self._errors:
+            raise self._errors[0]
+        if self._jobs is None:
+            fn(*args)
+        else:
+            self._jobs.put((fn, args))
+
+    def wait(self) -> None:
+        """Block until everything handed to the helper thread is written (and raise its error)."""
+        if self._jobs is not None:
+            self._jobs.join()
+        if self._errors:
+            raise self._errors[0]
+
+    def close(self) -> None:
+        """Stop the helper thread (after the work it has); the stream stays open."""
+        if self._jobs is not None:
+            jobs, self._jobs = self._jobs, None
+            jobs.put(None)
+            jobs.join()
+
+    def _write(self, data: bytes) -> None:
+        self._do(self._write_now, data)
+
+    def _write_now(self, data: bytes) -> None:
+        self._stream.write(data)
+        self._offset += len(data)
+
+    def _reset_chunk(self) -> None:
+        self._parts: list[bytes] = []
+        self._chunk_bytes = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+        self._chunk_messages: dict[int, list[tuple[int, int]]] = {}
+
+    # -- the data section ----------------------------------------------------------------------
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        schema.write(self._rb)
+        self._write(self._rb.end())
+        return schema.id
+
+    def add_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str] | None = None) -> int:
+        channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata=dict(metadata or {}))
+        self._channels.append(channel)
+        channel.write(self._rb)
+        self._write(self._rb.end())
+        return channel.id
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record, written outside chunks (the open chunk is closed first)."""
+        if self._parts:
+            self.flush_chunk()
+        Metadata(name=name, metadata={k: data[k] for k in sorted(data)}).write(self._rb)
+        self._do(self._write_metadata, name, self._rb.end())
+
+    def _write_metadata(self, name: str, record: bytes) -> None:
+        self._metadata_indexes.append(MetadataIndex(offset=self._offset, length=len(record), name=name))
+        self._write_now(record)
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, sequence: int = 0) -> None:
+        """Add a message to the open chunk (publish time = log time)."""
+        if not self._parts or log_time < self._chunk_start:
+            self._chunk_start = log_time
+        self._chunk_end = max(self._chunk_end, log_time)
+        index = self._chunk_messages.get(channel_id)
+        if index is None:
+            index = self._chunk_messages[channel_id] = []
+        index.append((log_time, self._chunk_bytes))
+        head = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_OVERHEAD + len(data), channel_id, sequence & 0xFFFFFFFF,
+                             log_time, log_time)
+        self._parts.append(head)
+        self._parts.append(data)
+        self._chunk_bytes += len(head) + len(data)
+
+    @property
+    def chunk_bytes(self) -> int:
+        """Uncompressed bytes in the open chunk."""
+        return self._chunk_bytes
+
+    def flush_chunk(self) -> None:
+        """Close the open chunk (if it holds any message): it is written with its message indexes."""
+        if not self._parts:
+            return
+        self._do(self._write_chunk, self._parts, self._chunk_start, self._chunk_end, self._chunk_messages)
+        self._reset_chunk()
+
+    def _write_chunk(self, parts: list[bytes], start: int, end: int, messages: dict[int, list[tuple[int, int]]]) -> None:
+        data = b"".join(parts)
+        if self._compressor is not None:
+            compression, payload = b"zstd", self._compressor.compress(data)
+        else:  # pragma: no cover
+            compression, payload = b"", data
+        # The Chunk and MessageIndex records are packed here (the record classes' field-by-field
+        # writes cost more than the compression); their layout is the MCAP spec's.
+        body = _CHUNK_HEAD.pack(start, end, len(data), zlib.crc32(data), len(compression))
+        tail = compression + struct.pack("<Q", len(payload))
+        chunk_length = 9 + len(body) + len(tail) + len(payload)
+        chunk_offset = self._offset
+        blobs = [struct.pack("<BQ", Opcode.CHUNK, chunk_length - 9), body, tail, payload]
+        position = chunk_offset + chunk_length
+        index_start = position
+        offsets: dict[int, int] = {}
+        for channel_id in sorted(messages):
+            records = messages[channel_id]
+            n = len(records)
+            flat = [v for pair in records for v in pair]
+            record = struct.pack(f"<BQHI{2 * n}Q", Opcode.MESSAGE_INDEX, 6 + 16 * n, channel_id, 16 * n, *flat)
+            blobs.append(record)
+            offsets[channel_id] = position
+            position += len(record)
+            self._message_counts[channel_id] = self._message_counts.get(channel_id, 0) + n
+            self._message_count += n
+        self._write_now(b"".join(blobs))
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=start, message_end_time=end,
+            chunk_start_offset=chunk_offset, chunk_length=chunk_length,
+            message_index_offsets=offsets, message_index_length=position - index_start,
+            compression=compression.decode(), compressed_size=len(payload), uncompressed_size=len(data)))
+        if self._start_time is None or start < self._start_time:
+            self._start_time = start
+        self._end_time = max(self._end_time, end)
+
+    def flush(self, after: Any = None) -> None:
+        """Close the open chunk and hand everything to the OS (then call `after`, e.g. an fsync).
+
+        In the background mode this first waits for the previous flush to complete, so that a
+        crash never loses more than the chunk being written and the one being filled.
+        """
+        self.wait()
+        self.flush_chunk()
+        self._do(self._flush_now, after)
+
+    def _flush_now(self, after: Any) -> None:
+        self._stream.flush()
+        if after is not None:
+            after()
+
+    # -- the end -------------------------------------------------------------------------------
+    def finish(self) -> None:
+        """Write the summary and the footer; the file is then complete (the stream stays open)."""
+        self.flush_chunk()
+        self.wait()
+        self.close()
+        rb = self._rb
+        DataEnd(data_section_crc=0).write(rb)
+        self._write(rb.end())
+        summary_start = self._offset
+        summary = RecordBuilder()
+        groups: list[SummaryOffset] = []
+
+        def group(opcode: int, records: list[Any]) -> None:
+            if not records:
+                return
+            start = summary.count
+            for record in records:
+                record.write(summary)
+            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                        group_length=summary.count - start))
+
+        group(Opcode.SCHEMA, self._schemas)
+        group(Opcode.CHANNEL, self._channels)
+        group(Opcode.STATISTICS, [Statistics(
+            message_count=self._message_count, schema_count=len(self._schemas), channel_count=len(self._channels),
+            attachment_count=0, metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=self._start_time or 0, message_end_time=self._end_time,
+            channel_message_counts={k: self._message_counts[k] for k in sorted(self._message_counts)})])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = summary_start + summary.count
+        for offset in groups:
+            offset.write(summary)
+        summary_data = summary.end()
+        crc = zlib.crc32(summary_data)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start if summary_data else 0,
+                                     summary_offset_start), crc)
+        self._write(summary_data)
+        Footer(summary_start=summary_start if summary_data else 0, summary_offset_start=summary_offset_start,
+               summary_crc=crc).write(rb)
+        self._write(rb.end())
+        self._write(MAGIC)
+        self._stream.flush()
+
+
+def start_channels(mcap: McapFile) -> dict[str, int]:
+    """Register every replay schema and channel (always in the same order); topic -> channel id."""
+    ids = {}
+    for topic, schema in CHANNELS:
+        schema_id = mcap.add_schema(schema["title"], "jsonschema", schema_bytes(schema))
+        ids[topic] = mcap.add_channel(topic, "json", schema_id)
+    return ids
+
+
+# -- naming ------------------------------------------------------------------------------------
+
+def slug(text: str, limit: int = 24) -> str:
+    """A short, filename-safe form of a team spec, scenario or game name."""
+    text = re.sub(r"[^A-Za-z0-9_.]+", "-", str(text)).strip("-.")
+    text = re.sub(r"-{2,}", "-", text)
+    return text[:limit].rstrip("-.") or "x"
+
+
+def _compact_time(start_time: Any) -> str:
+    try:
+        moment = _dt.datetime.fromisoformat(str(start_time))
+        if moment.tzinfo is not None:
+            moment = moment.astimezone(_dt.UTC)
+            return moment.strftime("%Y%m%dT%H%M%SZ")
+        return moment.strftime("%Y%m%dT%H%M%S")
+    except (TypeError, ValueError):
+        return slug(str(start_time), 20) if start_time else "notime"
+
+
+def _scenario_name(scenario: Any) -> str:
+    text = str(scenario or "default")
+    if text.endswith(".toml") or "/" in text or "\\" in text:
+        text = re.split(r"[/\\]", text)[-1]
+        text = text.removesuffix(".toml")
+    return text
+
+
+def replay_name(header: dict[str, Any]) -> str:
+    """``<time>_<game>_<scenario>_<team0>-vs-<team1>_seed<seed>`` (time first, so names sort by date)."""
+    teams = list(header.get("teams") or ["team0", "team1"])
+    name = "_".join([
+        _compact_time(header.get("start_time")),
+        slug(header.get("game") or "game", 12),
+        slug(_scenario_name(header.get("scenario")), 20),
+        f"{slug(teams[0])}-vs-{slug(teams[1])}",
+        f"seed{header.get('seed', 0)}",
+    ])
+    if header.get("forked_from"):
+        name += f"_fork{header['forked_from'].get('tick', '')}"
+    return name
+
+
+def _taken(directory: Path, stem: str) -> bool:
+    return (directory / f"{stem}.mcap").exists() or (directory / f"{stem}.mcap.part").exists()
+
+
+def unique_stem(directory: Path, stem: str) -> str:
+    """`stem`, or `stem-2`, `stem-3`, ... : the first that names neither a replay nor a partial one."""
+    if not _taken(directory, stem):
+        return stem
+    n = 2
+    while _taken(directory, f"{stem}-{n}"):
+        n += 1
+    return f"{stem}-{n}"
+
+
+def publish(part: Path, final: Path) -> Path:
+    """Move a finished ``.part`` file to its final name without ever replacing an existing file."""
+    directory, stem = final.parent, final.name.removesuffix(".mcap")
+    target = final
+    n = 1
+    while True:
+        try:
+            os.link(part, target)
+        except FileExistsError:
+            n += 1
+            target = directory / f"{stem}-{n}.mcap"
+            continue
+        except OSError as exc:
+            if exc.errno not in (errno.EPERM, errno.EXDEV, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK):
+                raise
+            # A filesystem without hard links: rename after checking (racy, but never silent).
+            while target.exists():
+                n += 1
+                target = directory / f"{stem}-{n}.mcap"
+            os.replace(part, target)
+            return target
+        os.unlink(part)
+        return target
+
+
+# -- the sink ----------------------------------------------------------------------------------
+
+_TIMING_STATS = ("seconds", "engine_seconds", "team_seconds")
+_TIMING_TEAM_STATS = ("decision_ms_mean", "decision_ms_max", "bank_left_s")
+
+
+def strip_timings(result: dict[str, Any]) -> dict[str, Any]:
+    """The result without wall-clock measurements (so the same match gives the same bytes)."""
+    out = {k: v for k, v in result.items() if k not in ("replay", "sink_errors", "timing")}
+    stats = out.get("stats")
+    if isinstance(stats, dict):
+        stats = {k: v for k, v in stats.items() if k not in _TIMING_STATS}
+        teams = stats.get("teams")
+        if isinstance(teams, list):
+            stats["teams"] = [{k: v for k, v in t.items() if k not in _TIMING_TEAM_STATS} if isinstance(t, dict) else t
+                              for t in teams]
+        out["stats"] = stats
+    return out
+
+
+class ReplayWriter:
+    """A match sink writing one MCAP replay into `directory`.
+
+    The file is named from the header (see `replay_name`; `name=` overrides the stem) and never
+    replaces an existing file.  By default wall-clock figures (the result's ``"timing"``, and
+    `decision_ms` in frames from loops that send it) are left out so that the same match gives
+    byte-identical files; `timings=True` keeps them.  Foxglove scenes are written `scene_hz` times per second of game
+    time, and always at the first and the last tick.  The default, None, is 10 Hz for a real-time
+    match and 2 Hz (every 5th tick) for a headless one, where a scene every tick would cost about
+    as much as the rest of the recording (see bench/replays.py); `scene_hz=0` writes none.
+    `events_as_log=False` skips the foxglove.Log messages.  `background=True` compresses and writes
+    chunks on a helper thread: it only pays on a machine with an idle core (with every core busy,
+    as in a tournament, the thread's GIL hand-offs cost more than they save), so it is off by
+    default.  `finish` returns ``{"replay": path}``.
+    """
+
+    def __init__(self, directory: str | os.PathLike[str], *, name: str | None = None, timings: bool = False,
+                 scene_hz: float | None = None, events_as_log: bool = True, compression_level: int = 1,
+                 fsync: bool = False, background: bool = False):
+        self.directory = Path(directory)
+        self.background = background
+        self.name = name
+        self.timings = timings
+        self.scene_hz = scene_hz
+        self.events_as_log = events_as_log
+        self.compression_level = compression_level
+        self.fsync = fsync
+        self.path: Path | None = None
+        """The final path (``.mcap``) once finished; `part_path` while writing."""
+        self.part_path: Path | None = None
+        self.ticks_written = 0
+        self._file: IO[bytes] | None = None
+        self._mcap: McapFile | None = None
+        self._last_frame: dict[str, Any] | None = None
+        self._last_scene_tick = -1
+
+    # -- Sink ----------------------------------------------------------------------------------
+    def start(self, header: dict[str, Any]) -> None:
+        from arena.games import get_game
+
+        self.header = header
+        self.game = get_game(header["rules"])
+        self._ns = ns_per_tick(header.get("ticks_per_second"))
+        per_second = ticks_per_game_second(header.get("ticks_per_second"))
+        self._flush_every = per_second
+        hz = self.scene_hz
+        if hz is None:
+            hz = REALTIME_SCENE_HZ if header.get("ticks_per_second") else HEADLESS_SCENE_HZ
+        self._scene_every = max(1, int(round(per_second / hz))) if hz > 0 else 0
+        config = self.game.config_from_data(header["config"])
+        self.first_tick = self.game.tick(self.game.state_from_data(config, header["initial"]["state"]))
+        self._scene = None
+        if self._scene_every:
+            from replays.foxglove import scene_builder
+
+            self._scene = scene_builder(self.game, header)
+        self._log_name = f"arena.{self.game.name}"
+
+        self.directory.mkdir(parents=True, exist_ok=True)
+        stem = self.name or replay_name(header)
+        while True:
+            stem = unique_stem(self.directory, stem)
+            part = self.directory / f"{stem}.mcap.part"
+            try:
+                self._file = open(part, "xb")
+            except FileExistsError:
+                continue  # another writer took the name between the check and the open
+            break
+        self.part_path = part
+        self._final = self.directory / f"{stem}.mcap"
+        mcap = self._mcap = McapFile(self._file, compression_level=self.compression_level,
+                                     background=self.background)
+        self._channels = start_channels(mcap)
+        mcap.add_metadata(METADATA_HEADER, to_metadata(header, METADATA_HEADER))
+        t = self.first_tick * self._ns
+        mcap.add_message(self._channels[TOPIC_HEADER], t, encode_json(header), self.first_tick)
+        if self._scene is not None:
+            self._write_scene(self.first_tick, header["initial"]["state"])
+        self._last_flush_tick = self.first_tick
+        self._flush()
+
+    def frame(self, frame: dict[str, Any]) -> None:
+        mcap = self._mcap
+        if mcap is None:
+            return
+        tick = frame["tick"]
+        t = tick * self._ns
+        if not self.timings and "decision_ms" in frame:
+            frame = {k: v for k, v in frame.items() if k != "decision_ms"}
+        mcap.add_message(self._channels[TOPIC_FRAMES], t, encode_json(frame), tick)
+        self._last_frame = frame
+        self.ticks_written += 1
+        if self._scene is not None and tick % self._scene_every == 0:
+            self._write_scene(tick, frame["state"])
+        events = frame["events"]
+        if events and self.events_as_log:
+            from replays.foxglove import log_message
+
+            log = self._channels[TOPIC_LOG]
+            for event in events:
+                mcap.add_message(log, t, log_message(t, tick, event, self._log_name), tick)
+        if tick - self._last_flush_tick >= self._flush_every or mcap.chunk_bytes > MAX_CHUNK_BYTES:
+            self._last_flush_tick = tick
+            self._flush()
+
+    def finish(self, result: dict[str, Any]) -> dict[str, Any] | None:
+        mcap = self._mcap
+        if mcap is None:
+            return None
+        last = self._last_frame
+        tick = last["tick"] if last is not None else self.first_tick
+        if self._scene is not None and last is not None and self._last_scene_tick != tick:
+            self._write_scene(tick, last["state"])
+        stored = dict(result) if self.timings else strip_timings(result)
+        stored.pop("replay", None)
+        mcap.add_message(self._channels[TOPIC_RESULT], tick * self._ns, encode_json(stored), tick)
+        mcap.flush_chunk()
+        mcap.add_metadata(METADATA_RESULT, to_metadata(stored, METADATA_RESULT))
+        mcap.finish()
+        self._close_file()
+        self.path = publish(self.part_path, self._final)
+        self._mcap = None
+        return {"replay": str(self.path)}
+
+    # -- helpers -------------------------------------------------------------------------------
+    def _write_scene(self, tick: int, state: dict[str, Any]) -> None:
+        data = self._scene(tick, tick * self._ns, state)
+        if data is not None:
+            self._mcap.add_message(self._channels[TOPIC_SCENE], tick * self._ns, data, tick)
+            self._last_scene_tick = tick
+
+    def _flush(self) -> None:
+        file = self._file
+        self._mcap.flush(after=(lambda: os.fsync(file.fileno())) if self.fsync else None)
+
+    def _close_file(self) -> None:
+        if self._file is not None:
+            if self.fsync:
+                os.fsync(self._file.fileno())
+            self._file.close()
+            self._file = None
+
+    def abort(self) -> None:
+        """Stop writing, leaving the ``.part`` file as it is (for `replays.salvage`)."""
+        if self._mcap is not None:
+            try:
+                self._mcap.flush()
+                self._mcap.wait()
+            finally:
+                self._mcap.close()
+                self._close_file()
+                self._mcap = None
