@@ -48,9 +48,9 @@ CLOSE_TOO_BIG = 1009
 CLOSE_NOT_FOUND = 4404
 
 DEMO_MATCHES = [
-    ("rts", "10v10", ("scripted", "aggressive"), 20.0),
+    ("rts", "10v10", ("scripted", "aggressive"), 10.0),
     ("soccer", "4v4", ("scripted", "defensive"), 10.0),
-    ("rts", "10v13", ("scripted", "unpredictable"), 20.0),
+    ("rts", "10v13", ("scripted", "unpredictable"), 10.0),
     ("soccer", "8v8", ("scripted", "aggressive"), 10.0),
 ]
 
@@ -510,10 +510,7 @@ class ArenaServer:
             await connection.close(4403, "no such seat")
             return
         await connection.send(encode({"type": "seat", "seat": seat, "game": live.game}))
-        wake = asyncio.Event()
-        spectator = live.channel.subscribe(wake.set)
-        self._sockets[spectator] = connection
-        pump = asyncio.create_task(self._pump(connection, spectator, wake))
+        spectator, pump = self._subscribe(connection, live)
         live.players[seat] = live.players.get(seat, 0) + 1
         live.process.send({"type": "command", "seat": seat, "command": {"type": "presence", "connected": True}})
         try:
@@ -578,10 +575,7 @@ class ArenaServer:
             await connection.send(encode({"type": "error", "message": f"no live match {match_id[:40]!r}"}))
             await connection.close(CLOSE_NOT_FOUND, "unknown match")
             return
-        wake = asyncio.Event()
-        spectator = live.channel.subscribe(wake.set)
-        self._sockets[spectator] = connection
-        pump = asyncio.create_task(self._pump(connection, spectator, wake))
+        spectator, pump = self._subscribe(connection, live)
         try:
             async for message in self._messages(connection, SPECTATOR_MAX_BYTES):
                 if message["type"] != "ping":
@@ -590,6 +584,15 @@ class ArenaServer:
             pump.cancel()
             live.channel.unsubscribe(spectator)
             self._sockets.pop(spectator, None)
+
+    def _subscribe(self, connection: ServerConnection, live: LiveMatch) -> tuple[Spectator, asyncio.Task]:
+        """A new spectator of `live` on this connection, and the task that feeds it."""
+        wake = asyncio.Event()
+        spectator = live.channel.subscribe(wake.set)
+        if live.paused:
+            spectator.offer_control(encode({"type": "paused", "paused": True}))
+        self._sockets[spectator] = connection
+        return spectator, asyncio.create_task(self._pump(connection, spectator, wake))
 
     async def _pump(self, connection: ServerConnection, spectator: Spectator, wake: asyncio.Event) -> None:
         while True:

@@ -1,7 +1,11 @@
-// Drawing the RTS: the map, marines, hp bars, shots, deaths, range circles, a minimap.
+// Drawing the RTS: the map, marines, hp bars, shots, deaths, range circles, a minimap; for a
+// player also the selection, order markers and the drag box.
 //
 // `draw(ctx, w, h, scene, dt)` draws one animation frame from two game frames (the previous and
 // the current one, positions blended by `scene.alpha`); live and replay views call it alike.
+// The camera is "fit to units" (eased), the whole map, or manual (wheel zoom, panning, centring
+// on a group).  `transform` is the one of the last drawn frame: `toWorld` maps a canvas point
+// with it, so clicks hit what is on screen.
 
 import { TEAM_COLORS, TEAM_COLORS_DIM, clamp } from './common.js';
 
@@ -10,11 +14,67 @@ const SHOT_TRAIL_TICKS = 2;
 const FIT_MARGIN_CELLS = 10;
 const FIT_MIN_SPAN = 40;
 const CAMERA_TIME_CONSTANT_S = 0.35;
+const MIN_SCALE = 0.5; // px per cell
+const MAX_SCALE = 40;
+const MARKER_MS = 900;
+const SELECTED_COLOR = '#6dff8a';
 
 export class RtsRenderer {
   constructor(model) {
     this.model = model;
     this.camera = null; // {x, y, logScale}: the world point at the canvas centre, log(px per cell)
+    this.manual = false; // the camera stays where the viewer put it
+    this.transform = null; // {s, ox, oy}: canvas px = o + world * s, as last drawn
+    this.minimap = null; // {x, y, w, h, k}: where the minimap was last drawn
+    this.w = 1;
+    this.h = 1;
+  }
+
+  /** A canvas point (CSS px) in map coordinates (cells, fractional), by the last drawn frame. */
+  toWorld(px, py) {
+    const t = this.transform;
+    if (!t) return null;
+    return { x: (px - t.ox) / t.s, y: (py - t.oy) / t.s };
+  }
+
+  /** The map point under a canvas point on the minimap, or null when it is not on the minimap. */
+  minimapToWorld(px, py) {
+    const m = this.minimap;
+    if (!m || px < m.x || py < m.y || px > m.x + m.w || py > m.y + m.h) return null;
+    return { x: (px - m.x) / m.k, y: (py - m.y) / m.k };
+  }
+
+  /** Zoom by `factor` keeping the map point under (px, py) in place; the camera turns manual. */
+  zoomAt(px, py, factor) {
+    if (!this.camera || !this.transform) return;
+    const world = this.toWorld(px, py);
+    const logScale = Math.log(clamp(Math.exp(this.camera.logScale) * factor, MIN_SCALE, MAX_SCALE));
+    const s = Math.exp(logScale);
+    this.camera = { x: world.x - (px - this.w / 2) / s, y: world.y - (py - this.h / 2) / s, logScale };
+    this.manual = true;
+    this.updateTransform();
+  }
+
+  /** Move the camera by a distance in canvas px; manual. */
+  panBy(dx, dy) {
+    if (!this.camera) return;
+    const s = Math.exp(this.camera.logScale);
+    this.camera = { ...this.camera, x: this.camera.x + dx / s, y: this.camera.y + dy / s };
+    this.manual = true;
+    this.updateTransform();
+  }
+
+  /** Put a map point at the centre of the canvas at the current zoom; manual. */
+  centreOn(x, y) {
+    if (!this.camera) return;
+    this.camera = { ...this.camera, x, y };
+    this.manual = true;
+    this.updateTransform();
+  }
+
+  updateTransform() {
+    const s = Math.exp(this.camera.logScale);
+    this.transform = { s, ox: this.w / 2 - this.camera.x * s, oy: this.h / 2 - this.camera.y * s };
   }
 
   /** Where every unit is drawn this animation frame: blended positions (cell centres). */
@@ -74,6 +134,7 @@ export class RtsRenderer {
   }
 
   updateCamera(box, w, h, dt, snap) {
+    if (this.camera && this.manual && !snap) return;
     const scale = Math.min(w / (box.x1 - box.x0), h / (box.y1 - box.y0));
     const target = { x: (box.x0 + box.x1) / 2, y: (box.y0 + box.y1) / 2, logScale: Math.log(Math.max(scale, 1e-6)) };
     if (!this.camera || snap) {
@@ -89,10 +150,15 @@ export class RtsRenderer {
   draw(ctx, w, h, scene, dt) {
     const model = this.model;
     const pos = this.positions(scene);
-    this.updateCamera(this.targetBox(scene, pos, w, h), w, h, dt, scene.snapCamera);
-    const s = Math.exp(this.camera.logScale);
-    const ox = w / 2 - this.camera.x * s;
-    const oy = h / 2 - this.camera.y * s;
+    const play = scene.play || null;
+    if (scene.options.fit) this.manual = false;
+    // While the player drags a selection box the camera holds still under it.
+    const hold = play && play.holdCamera;
+    if (!hold || !this.camera) this.updateCamera(this.targetBox(scene, pos, w, h), w, h, dt, scene.snapCamera);
+    this.w = w;
+    this.h = h;
+    this.updateTransform();
+    const { s, ox, oy } = this.transform;
     const sx = (x) => ox + x * s;
     const sy = (y) => oy + y * s;
     const state = scene.cur.state;
@@ -118,6 +184,8 @@ export class RtsRenderer {
       ctx.stroke();
     }
     ctx.setLineDash([]);
+    const selection = play && play.selection;
+    const groupOf = (play && play.groupOf) || null;
 
     // The dead: a faint cross where each lies, and a bright fading one for a fresh death.
     const fresh = new Map();
@@ -187,6 +255,16 @@ export class RtsRenderer {
       hits.push({ id: i, x, y, r });
       if (x < -r || y < -r || x > w + r || y > h + r) continue;
       drawn += 1;
+      if (selection && selection.has(i)) {
+        // The selection circle, under the unit (RTS convention).
+        ctx.fillStyle = 'rgba(109,255,138,0.18)';
+        ctx.strokeStyle = SELECTED_COLOR;
+        ctx.lineWidth = 2;
+        ctx.beginPath();
+        ctx.arc(x, y, r + (u.isSuper ? 5 : 3.5), 0, Math.PI * 2);
+        ctx.fill();
+        ctx.stroke();
+      }
       ctx.fillStyle = TEAM_COLORS[u.team];
       ctx.beginPath();
       ctx.arc(x, y, r, 0, Math.PI * 2);
@@ -225,10 +303,68 @@ export class RtsRenderer {
         ctx.textBaseline = 'middle';
         ctx.fillText(String(i), x, y + 0.5);
       }
+      const group = groupOf && groupOf.get(i);
+      if (group && s >= 4) {
+        ctx.font = '700 10px system-ui, sans-serif';
+        ctx.textAlign = 'left';
+        ctx.textBaseline = 'middle';
+        ctx.fillStyle = 'rgba(0,0,0,0.75)';
+        ctx.fillText(String(group), x + r + 2.5, y + r * 0.6 + 0.5);
+        ctx.fillStyle = selection && selection.has(i) ? SELECTED_COLOR : '#d9dee6';
+        ctx.fillText(String(group), x + r + 2, y + r * 0.6);
+      }
     }
 
-    if (scene.options.fit) this.drawMinimap(ctx, w, h, s, pos, state);
-    return { unitsDrawn: drawn, hits };
+    if (play) this.drawOrders(ctx, s, sx, sy, pos, state, play);
+
+    this.minimap = null;
+    if (scene.options.fit || this.manual) this.drawMinimap(ctx, w, h, s, pos, state);
+    return { unitsDrawn: drawn, hits, transform: { ...this.transform } };
+  }
+
+  /** Fresh order markers (a ring closing on the move target, a red one on the attacked unit)
+   * and the selection box being dragged. */
+  drawOrders(ctx, s, sx, sy, pos, state, play) {
+    const now = performance.now();
+    for (const m of play.markers || []) {
+      const age = (now - m.at) / MARKER_MS;
+      if (age < 0 || age >= 1) continue;
+      const fade = 1 - age;
+      let x; let y; let color;
+      if (m.kind === 'attack') {
+        if (!(state.hp[m.target] > 0)) continue;
+        x = sx(pos.xs[m.target]);
+        y = sy(pos.ys[m.target]);
+        color = `rgba(255,90,80,${fade})`;
+      } else {
+        x = sx(m.x + 0.5);
+        y = sy(m.y + 0.5);
+        color = `rgba(109,255,138,${fade})`;
+      }
+      const r = clamp(0.9 * s, 6, 18) * (0.5 + 1.1 * fade);
+      ctx.strokeStyle = color;
+      ctx.lineWidth = 2;
+      ctx.beginPath();
+      ctx.arc(x, y, r, 0, Math.PI * 2);
+      ctx.stroke();
+      if (m.kind !== 'attack') {
+        const c = clamp(0.4 * s, 3, 7);
+        ctx.beginPath();
+        ctx.moveTo(x - c, y); ctx.lineTo(x + c, y);
+        ctx.moveTo(x, y - c); ctx.lineTo(x, y + c);
+        ctx.stroke();
+      }
+    }
+    const box = play.dragBox;
+    if (box) {
+      const x = Math.min(box.x0, box.x1); const y = Math.min(box.y0, box.y1);
+      const bw = Math.abs(box.x1 - box.x0); const bh = Math.abs(box.y1 - box.y0);
+      ctx.fillStyle = 'rgba(109,255,138,0.08)';
+      ctx.fillRect(x, y, bw, bh);
+      ctx.strokeStyle = 'rgba(109,255,138,0.9)';
+      ctx.lineWidth = 1;
+      ctx.strokeRect(Math.round(x) + 0.5, Math.round(y) + 0.5, Math.round(bw), Math.round(bh));
+    }
   }
 
   drawMap(ctx, w, h, s, sx, sy) {
@@ -268,6 +404,7 @@ export class RtsRenderer {
     const mx = w - mw - 12;
     const my = h - mh - 12;
     const k = mw / width;
+    this.minimap = { x: mx, y: my, w: mw, h: mh, k };
     ctx.fillStyle = 'rgba(10,13,18,0.85)';
     ctx.fillRect(mx - 1, my - 1, mw + 2, mh + 2);
     ctx.strokeStyle = 'rgba(255,255,255,0.3)';

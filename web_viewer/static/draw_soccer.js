@@ -1,10 +1,12 @@
 // Drawing the grid soccer: the field, goal mouths, players with their ids, the ball, passes,
-// shots as arrows, a goal flash.  Same calling convention as draw_rts.js.
+// shots as arrows, a goal flash; for a player also the controlled player's marker and the pass
+// keys (1..N) of its team.  Same calling convention as draw_rts.js.
 
 import { TEAM_COLORS, clamp } from './common.js';
 
 const TRAIL_TICKS = 3;
 const GOAL_FLASH_TICKS = 15;
+const CONTROLLED_COLOR = '#9dff6a';
 
 export class SoccerRenderer {
   constructor(model) {
@@ -166,6 +168,7 @@ export class SoccerRenderer {
     let drawn = 0;
     const hits = [];
     const r = clamp(s * 0.36, 5, 40);
+    const play = scene.play || null;
     for (let i = 0; i < n; i += 1) {
       const u = model.units[i];
       const x = sx(pos.xs[i]);
@@ -200,6 +203,28 @@ export class SoccerRenderer {
       ctx.textAlign = 'center';
       ctx.textBaseline = 'middle';
       ctx.fillText(String(i), x, y + 1);
+      if (play && u.team === play.seat) {
+        if (i === play.controlled) {
+          ctx.strokeStyle = CONTROLLED_COLOR;
+          ctx.lineWidth = 3;
+          ctx.beginPath();
+          ctx.arc(x, y, r + 5.5, 0, Math.PI * 2);
+          ctx.stroke();
+          // A pointer above the head.
+          const t = clamp(r * 0.45, 5, 14);
+          const top = y - r - 9;
+          ctx.fillStyle = CONTROLLED_COLOR;
+          ctx.beginPath();
+          ctx.moveTo(x, top);
+          ctx.lineTo(x - t, top - t * 1.3);
+          ctx.lineTo(x + t, top - t * 1.3);
+          ctx.closePath();
+          ctx.fill();
+        }
+        // On the side away from where the ball sits (ahead of the carrier, toward its goal).
+        const side = u.team === 0 ? -1 : 1;
+        keycap(ctx, String(u.index + 1), x + side * r * 0.8, y + r * 0.8, clamp(r * 0.55, 9, 18), i === play.controlled);
+      }
     }
 
     // The ball: at its holder, gliding from the previous holder on a pass.
@@ -268,6 +293,27 @@ function arrow(ctx, x0, y0, x1, y1, color, width, head, dash) {
   ctx.lineTo(x1 - ux * head + uy * head * 0.55, y1 - uy * head - ux * head * 0.55);
   ctx.closePath();
   ctx.fill();
+}
+
+/** The pass key of a player: a small key cap at its lower right. */
+function keycap(ctx, text, x, y, size, bright) {
+  const w = size * 1.15;
+  const h = size * 1.15;
+  const x0 = x - w / 2;
+  const y0 = y - h / 2 + size * 0.2;
+  ctx.fillStyle = bright ? CONTROLLED_COLOR : '#f4f1de';
+  ctx.strokeStyle = 'rgba(0,0,0,0.7)';
+  ctx.lineWidth = 1.2;
+  ctx.beginPath();
+  if (ctx.roundRect) ctx.roundRect(x0, y0, w, h, size * 0.22);
+  else ctx.rect(x0, y0, w, h);
+  ctx.fill();
+  ctx.stroke();
+  ctx.fillStyle = '#0b0e13';
+  ctx.font = `800 ${Math.round(size * 0.85)}px system-ui, sans-serif`;
+  ctx.textAlign = 'center';
+  ctx.textBaseline = 'middle';
+  ctx.fillText(text, x0 + w / 2, y0 + h / 2 + 0.5);
 }
 
 function xMark(ctx, x, y, r, color) {

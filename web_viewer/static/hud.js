@@ -114,6 +114,26 @@ export class Hud {
     el('dl', {}, rows.map(([k, v]) => [el('dt', {}, k), el('dd', {}, v)])));
   }
 
+  /** Several selected units (a player's RTS selection): how many, their hp, their ids. */
+  updateSquad(ids, frame) {
+    const node = $('selection');
+    const state = frame && frame.state;
+    if (!state) return;
+    const key = `squad|${ids}|${ids.map((id) => state.hp[id])}`;
+    if (key === this.lastSelectionKey) return;
+    this.lastSelectionKey = key;
+    const units = ids.map((id) => this.model.units[id]).filter(Boolean);
+    const team = units.length ? units[0].team : 0;
+    const hp = ids.reduce((a, id) => a + Math.max(0, state.hp[id] || 0), 0);
+    const maxHp = units.reduce((a, u) => a + (u.maxHp || 0), 0);
+    const kinds = [...new Set(units.map((u) => u.kind.replace(/_/g, ' ')))];
+    node.className = 'selection';
+    node.replaceChildren(el('div', { class: 'sel-title' },
+      el('span', { class: 'swatch', style: `background:${TEAM_COLORS[team]}` }),
+      `${ids.length} ${kinds.length === 1 ? kinds[0] : 'unit'}s selected`),
+    el('dl', {}, [['hp', `${hp} / ${maxHp}`], ['ids', ids.join(', ')]].map(([k, v]) => [el('dt', {}, k), el('dd', {}, v)])));
+  }
+
   /** Decision times per team: [{decision_ms_mean, decision_ms_max, faults}, ...]. */
   setStats(teams, title, perTick) {
     $('stats-title').textContent = title || 'Decision time';

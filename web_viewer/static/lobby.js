@@ -1,16 +1,21 @@
-// The lobby: live matches and replays from /ws/lobby, and a form that starts a match.
+// The lobby: live matches and replays from /ws/lobby, a form that takes a seat in a new match
+// (`play`, then the returned /play/<id>?token=... page), and a form that starts a match to watch.
 
 import { el, wsUrl, TEAM_COLORS, scoreText, winnerText } from './common.js';
 
 const $ = (id) => document.getElementById(id);
 const DEFAULT_RATE = { rts: 20, soccer: 10 };
+const PLAY_RATE = { rts: 10, soccer: 5 }; // the server's defaults for a human seat
+const NAME = /^[A-Za-z0-9_-]{1,32}$/;
 
 let socket = null;
 let retryMs = 500;
 let games = {};
 let gamesKey = '';
 let pendingStart = false;
+let pendingPlay = false;
 let rateEdited = false;
+let playRateEdited = false;
 
 window.arenaLobby = { connected: false, matches: [], replays: [], updates: 0 };
 
@@ -36,6 +41,7 @@ function connect() {
     if (socket !== ws) return;
     window.arenaLobby.connected = false;
     if (pendingStart) startFailed('the connection dropped before the match started; try again');
+    if (pendingPlay) playFailed('the connection dropped before the match started; try again');
     setStatus('reconnecting', `disconnected — retrying in ${(retryMs / 1000).toFixed(1)} s`);
     setTimeout(connect, retryMs);
     retryMs = Math.min(retryMs * 2, 8000);
@@ -60,8 +66,14 @@ function receive(message) {
       pendingStart = false;
       if (message.watch) location.href = message.watch;
       break;
+    case 'seat':
+      pendingPlay = false;
+      if (message.play) location.href = message.play;
+      break;
     case 'error':
-      if (pendingStart) startFailed(message.message || 'the server refused the match');
+      // Answers come in order; only one form waits at a time.
+      if (pendingPlay) playFailed(message.message || 'the server refused the match');
+      else if (pendingStart) startFailed(message.message || 'the server refused the match');
       else console.warn('lobby:', message.message);
       break;
     default:
@@ -158,6 +170,65 @@ function setGames(map) {
   games = map;
   fill($('f-game'), Object.keys(games), ['rts']);
   gameChanged();
+  fill($('p-game'), Object.keys(games), ['rts']);
+  playGameChanged();
+}
+
+// -- the play form -----------------------------------------------------------------------------
+function playGameChanged() {
+  const game = $('p-game').value;
+  const entry = games[game] || {};
+  // Every entry is a team spec string: built-ins, and trained agents like "cgrl:rts_10v10".
+  const teams = names(entry.teams);
+  fill($('p-scenario'), names(entry.scenarios));
+  fill($('p-opponent'), teams, ['scripted', teams[0]]);
+  fill($('p-assist'), teams, ['scripted', teams[0]]);
+  $('p-assist-wrap').hidden = game !== 'soccer';
+  if (!playRateEdited && PLAY_RATE[game]) $('p-tps').value = String(PLAY_RATE[game]);
+}
+
+function playFailed(text) {
+  pendingPlay = false;
+  $('p-submit').disabled = false;
+  const node = $('play-error');
+  node.textContent = text;
+  node.hidden = false;
+}
+
+function submitPlay(event) {
+  event.preventDefault();
+  $('play-error').hidden = true;
+  const rate = Number($('p-tps').value);
+  const name = $('p-name').value.trim() || 'human';
+  if (!(rate > 0)) {
+    playFailed('ticks per second must be a positive number');
+    return;
+  }
+  if (!NAME.test(name)) {
+    playFailed('a player name is 1 to 32 letters, digits, "-" or "_"');
+    return;
+  }
+  if (!socket || socket.readyState !== WebSocket.OPEN) {
+    playFailed('not connected to the server yet');
+    return;
+  }
+  if (pendingStart) return;
+  try { localStorage.setItem('arena.name', name); } catch (_) { /* private mode */ }
+  pendingPlay = true;
+  $('p-submit').disabled = true;
+  const game = $('p-game').value;
+  const message = {
+    type: 'play',
+    game,
+    scenario: $('p-scenario').value || null,
+    opponent: $('p-opponent').value,
+    side: Number($('p-side').value) === 1 ? 1 : 0,
+    ticks_per_second: rate,
+    name,
+  };
+  if (game === 'soccer' && $('p-assist').value) message.assist = $('p-assist').value;
+  socket.send(JSON.stringify(message));
+  setTimeout(() => { if (pendingPlay) playFailed('no answer from the server'); }, 10000);
 }
 
 function gameChanged() {
@@ -191,6 +262,7 @@ function submit(event) {
     startFailed('not connected to the server yet');
     return;
   }
+  if (pendingPlay) return;
   pendingStart = true;
   $('f-submit').disabled = true;
   socket.send(JSON.stringify({
@@ -206,6 +278,13 @@ function submit(event) {
 $('f-game').addEventListener('change', gameChanged);
 $('f-tps').addEventListener('input', () => { rateEdited = true; });
 $('start-form').addEventListener('submit', submit);
+$('p-game').addEventListener('change', playGameChanged);
+$('p-tps').addEventListener('input', () => { playRateEdited = true; });
+$('play-form').addEventListener('submit', submitPlay);
+try {
+  const saved = localStorage.getItem('arena.name');
+  if (saved && NAME.test(saved)) $('p-name').value = saved;
+} catch (_) { /* private mode */ }
 document.querySelectorAll('.swatch.t0').forEach((n) => { n.style.background = TEAM_COLORS[0]; });
 document.querySelectorAll('.swatch.t1').forEach((n) => { n.style.background = TEAM_COLORS[1]; });
 $('matches-table').hidden = true;

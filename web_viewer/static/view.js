@@ -1,29 +1,40 @@
-// The match view: one page for live matches (/watch/<id>) and replays (/replay/<file>).
+// The match view: one page for live matches (/watch/<id>), replays (/replay/<file>) and playing a
+// seat (/play/<id>?token=...: the live view over /ws/play, plus the controls of play.js).
 //
 // Both modes feed the same drawing code from frames; a live match shows the newest frame, a
 // replay a playback cursor over frames loaded in chunks.  Unit positions are blended between
 // the previous and the current frame on every animation frame.
 //
-// Test hook: window.arenaView = {tick, mode, game, unitsDrawn, selected, lastEventJump, ready,
-// glyphs, playing, error}, refreshed on every drawn frame, and the canvas's data-tick attribute.
+// Test hook: window.arenaView = {tick, mode ('live' | 'replay' | 'play'), game, unitsDrawn,
+// selected, lastEventJump, ready, glyphs, playing, error, camera ({s, ox, oy}: canvas px = o +
+// cell * s), lastState (the newest frame's state), events (the last live events, with their
+// tick), paused, seat (null for a spectator), selection (RTS: the selected unit ids), controlled
+// (soccer: the player the seat controls), sentCommands, lastCommand, shareLink (once copied)},
+// refreshed on every drawn frame, and the canvas's data-tick attribute.
 
-import { buildModel, clamp, TEAM_COLORS } from './common.js';
+import { buildModel, clamp, el, fetchJSON, TEAM_COLORS, TEAM_NAMES } from './common.js';
 import { describeEvents, frameEvents, JUMP_KINDS } from './events.js';
 import { Hud } from './hud.js';
 import { LiveSource } from './live_source.js';
 import { ReplaySource } from './replay_source.js';
 import { RtsRenderer } from './draw_rts.js';
 import { SoccerRenderer } from './draw_soccer.js';
+import { controlsHelp, RtsControls, SoccerControls } from './play.js';
 
 const $ = (id) => document.getElementById(id);
 const RECENT_TICKS = 30;
 const FEED_LINES = 80;
+const EVENTS_KEPT = 400;
+const TOAST_MS = 3500;
+const PAN_PX = 60;
 const SPEEDS = [0.25, 0.5, 1, 2, 4, 8, 16];
 const ICON_PLAY = '<svg viewBox="0 0 16 16" width="16" height="16"><path d="M4 2l10 6-10 6z" fill="currentColor"/></svg>';
 const ICON_PAUSE = '<svg viewBox="0 0 16 16" width="16" height="16"><path d="M3 2h4v12H3zM9 2h4v12H9z" fill="currentColor"/></svg>';
 
 const hook = {
   tick: null, mode: null, game: null, unitsDrawn: 0, selected: null, lastEventJump: null, ready: false, error: null,
+  camera: null, lastState: null, events: [], paused: false, seat: null, selection: [], controlled: null,
+  sentCommands: 0, lastCommand: null,
 };
 window.arenaView = hook;
 
@@ -52,14 +63,44 @@ class View {
     this.playing = false;
     this.speed = 1;
     this.lastJumpAt = 0;
+    // playing
+    this.seat = null;
+    this.controls = null;
+    this.paused = false;
+    this.events = [];
     this.resize();
     new ResizeObserver(() => this.resize()).observe($('stage'));
     window.addEventListener('resize', () => this.resize());
     this.canvas.addEventListener('click', (e) => this.click(e));
-    $('opt-fit').addEventListener('change', (e) => { this.options.fit = e.target.checked; });
+    this.canvas.addEventListener('mousedown', (e) => this.mousedown(e));
+    window.addEventListener('mousemove', (e) => this.mousemove(e));
+    window.addEventListener('mouseup', (e) => this.mouseup(e));
+    this.canvas.addEventListener('contextmenu', (e) => { if (this.controls) e.preventDefault(); });
+    this.canvas.addEventListener('wheel', (e) => this.wheel(e), { passive: false });
+    $('opt-fit').addEventListener('change', (e) => this.setFit(e.target.checked));
     $('opt-ranges').addEventListener('change', (e) => { this.options.ranges = e.target.checked; });
     window.addEventListener('keydown', (e) => this.key(e));
+    window.addEventListener('keyup', (e) => this.keyup(e));
+    window.addEventListener('blur', () => this.controls && this.controls.blur());
     requestAnimationFrame((now) => this.frame(now));
+  }
+
+  /** Canvas coordinates (CSS px from its top left) of a mouse event. */
+  point(e) {
+    const rect = this.canvas.getBoundingClientRect();
+    return { x: e.clientX - rect.left, y: e.clientY - rect.top };
+  }
+
+  setFit(fit) {
+    this.options.fit = fit;
+    $('opt-fit').checked = fit;
+    if (this.renderer && 'manual' in this.renderer) this.renderer.manual = false;
+  }
+
+  /** The RTS camera leaves "fit to units" for a manual one (zoom, pan, centring). */
+  setManualCamera() {
+    this.options.fit = false;
+    $('opt-fit').checked = false;
   }
 
   resize() {
@@ -83,7 +124,7 @@ class View {
   setup(header, mode) {
     this.model = buildModel(header);
     hook.game = this.model.game;
-    hook.mode = mode;
+    hook.mode = this.playMode ? 'play' : mode;
     if (this.model.game === 'rts') this.renderer = new RtsRenderer(this.model);
     else if (this.model.game === 'soccer') this.renderer = new SoccerRenderer(this.model);
     else throw new Error(`this viewer cannot draw the game ${JSON.stringify(header.game)}`);
@@ -94,6 +135,153 @@ class View {
     this.snapCamera = true;
     this.shown = null;
     this.lastTickDrawn = null;
+    if (this.seat !== null) this.startPlaying();
+  }
+
+  // -- playing ---------------------------------------------------------------------------------
+  /** The seat is known and the header read: make the controls and the play panel. */
+  startPlaying() {
+    if (!this.model || this.seat === null || (this.controls && this.controls.seat === this.seat)) return;
+    const self = this;
+    const host = {
+      model: this.model,
+      send: (command) => this.send(command),
+      toast: (text, kind) => this.toast(text, kind),
+      frame: () => (this.shown ? this.shown.cur : null),
+      inspect: (id) => { this.selected = id; },
+      setManualCamera: () => this.setManualCamera(),
+      get hits() { return self.hits; },
+      get renderer() { return self.renderer; },
+    };
+    this.controls = this.model.game === 'rts' ? new RtsControls(host, this.seat)
+      : this.model.game === 'soccer' ? new SoccerControls(host, this.seat) : null;
+    if (!this.controls) {
+      this.fail(`there are no browser controls for ${this.model.game}`);
+      return;
+    }
+    hook.seat = this.seat;
+    const side = $('play-side');
+    side.textContent = TEAM_NAMES[this.seat];
+    side.style.color = TEAM_COLORS[this.seat];
+    $('play-help').replaceChildren(...controlsHelp(this.model.game).map(([keys, what]) => [
+      el('dt', {}, keys.split(/(\s*\/\s*|,\s*)/).map((k) => (/^[\s/,]+$/.test(k) || !k ? k : el('kbd', {}, k)))),
+      el('dd', {}, what)]).flat());
+    $('play-panel').hidden = false;
+    const help = $('play-help-box');
+    try { help.open = localStorage.getItem('arena.helpClosed') !== '1'; } catch (_) { /* private mode */ }
+    help.addEventListener('toggle', () => {
+      try { localStorage.setItem('arena.helpClosed', help.open ? '0' : '1'); } catch (_) { /* private mode */ }
+    });
+    // Keys belong to the game: a clicked button or summary must not keep the focus (Space, Tab).
+    $('play-panel').addEventListener('click', (e) => {
+      const target = e.target.closest('button, summary');
+      if (target) setTimeout(() => target.blur(), 0);
+    });
+    $('mode-badge').textContent = 'PLAYING';
+    $('mode-badge').className = 'badge live play';
+    this.canvas.classList.add(`play-${this.model.game}`);
+  }
+
+  /** Send a command of the seat; counts it, and says so when it cannot go out. */
+  send(command) {
+    if (!this.source || typeof this.source.send !== 'function') return false;
+    if (!this.source.send(command)) {
+      this.toast(this.source.open ? 'too many commands: slow down a little' : 'not connected: the command was not sent');
+      return false;
+    }
+    hook.sentCommands = this.source.sent;
+    hook.lastCommand = command;
+    return true;
+  }
+
+  togglePause() {
+    if (this.seat === null) {
+      this.toast('only the player can pause', 'info');
+      return;
+    }
+    this.send({ type: 'pause', paused: !this.paused });
+  }
+
+  setPaused(paused) {
+    this.paused = paused;
+    hook.paused = paused;
+    const node = $('paused');
+    node.hidden = !paused;
+    node.textContent = this.seat !== null ? 'PAUSED · P to resume' : 'PAUSED by the player';
+    const button = $('btn-pause');
+    if (button) button.textContent = paused ? 'resume' : 'pause';
+  }
+
+  /** A short note over the stage (server errors, hints); never an alert. */
+  toast(text, kind = 'error') {
+    const box = $('toasts');
+    const last = box.lastElementChild;
+    if (last && last.textContent === text) {
+      clearTimeout(last.timer);
+      last.timer = setTimeout(() => last.remove(), TOAST_MS);
+      return;
+    }
+    const node = el('div', { class: `toast ${kind}` }, text);
+    box.append(node);
+    while (box.children.length > 3) box.firstElementChild.remove();
+    node.timer = setTimeout(() => node.remove(), TOAST_MS);
+  }
+
+  /** Late joiners learn the paused state from the match list (the stream only tells changes). */
+  async readPaused(matchId) {
+    try {
+      const list = await fetchJSON('/api/matches');
+      const match = (list.matches || []).find((m) => m.id === matchId);
+      if (match && typeof match.paused === 'boolean' && match.paused !== this.paused) this.setPaused(match.paused);
+    } catch (_) { /* the stream will tell */ }
+  }
+
+  shareLink() {
+    const url = `${location.origin}/watch/${encodeURIComponent(this.matchId)}`;
+    const done = () => this.toast(`spectator link copied: ${url}`, 'info');
+    const fallback = () => {
+      const area = el('textarea', { readonly: true });
+      area.value = url;
+      document.body.append(area);
+      area.select();
+      let ok = false;
+      try { ok = document.execCommand('copy'); } catch (_) { ok = false; }
+      area.remove();
+      if (ok) done();
+      else this.toast(`copy this spectator link: ${url}`, 'info');
+    };
+    hook.shareLink = url;
+    if (navigator.clipboard && window.isSecureContext) navigator.clipboard.writeText(url).then(done, fallback);
+    else fallback();
+  }
+
+  // -- mouse -----------------------------------------------------------------------------------
+  mousedown(e) {
+    if (!this.controls) return;
+    if (document.activeElement && document.activeElement !== document.body) document.activeElement.blur();
+    const { x, y } = this.point(e);
+    if (this.controls.mousedown(e, x, y)) e.preventDefault();
+  }
+
+  mousemove(e) {
+    if (!this.controls) return;
+    const { x, y } = this.point(e);
+    this.controls.mousemove(x, y);
+  }
+
+  mouseup(e) {
+    if (!this.controls) return;
+    const { x, y } = this.point(e);
+    this.controls.mouseup(e, x, y);
+  }
+
+  wheel(e) {
+    if (!this.model || this.model.game !== 'rts' || !this.renderer || this.mode === 'replay' && !this.renderer.camera) return;
+    e.preventDefault();
+    const { x, y } = this.point(e);
+    const delta = e.deltaMode === 1 ? e.deltaY * 33 : e.deltaY;
+    this.setManualCamera();
+    this.renderer.zoomAt(x, y, Math.exp(-clamp(delta, -300, 300) * 0.0015));
   }
 
   fail(text, fatal = true) {
@@ -116,12 +304,24 @@ class View {
   }
 
   // -- live ------------------------------------------------------------------------------------
-  startLive(matchId) {
-    hook.mode = 'live';
+  startLive(matchId, token = null) {
+    hook.mode = token === null ? 'live' : 'play';
+    this.playMode = token !== null;
     this.mode = 'live';
+    this.matchId = matchId;
     $('mode-badge').textContent = 'LIVE';
     $('mode-badge').className = 'badge live';
+    if (token !== null) {
+      $('btn-share').addEventListener('click', () => this.shareLink());
+      $('btn-pause').addEventListener('click', () => this.togglePause());
+    }
+    this.readPaused(matchId);
     this.source = new LiveSource(matchId, {
+      onSeat: (message) => {
+        this.seat = message.seat === 0 || message.seat === 1 ? message.seat : null;
+        this.startPlaying();
+      },
+      onPaused: (paused) => this.setPaused(paused),
       onHeader: (header) => {
         if (this.model && this.model.header.start_time === header.start_time && this.model.header.seed === header.seed) return;
         try {
@@ -134,21 +334,33 @@ class View {
         this.feedVersion += 1;
         this.hud.setMessage('waiting for the first frame…');
         this.hud.setConnection(this.connection || '');
+        if (this.controls) {
+          $('mode-badge').textContent = 'PLAYING';
+          $('mode-badge').className = 'badge live play';
+        }
       },
       onFrame: (frame) => this.liveFrame(frame),
       onStats: (msg) => this.hud && this.hud.setStats(msg.teams, 'Decision time (live)'),
       onResult: (result) => this.liveResult(result),
-      onError: (message, fatal) => {
-        if (fatal) this.fail(`Match not found: ${message}`);
-        else console.warn('server:', message);
+      onError: (message, fatal, what) => {
+        if (fatal && what === 'seat') this.fail(`Cannot play this seat: ${message}. Start a new game from the lobby.`);
+        else if (fatal) this.fail(`Match not found: ${message}`);
+        else {
+          console.warn('server:', message);
+          this.toast(`server: ${message}`);
+        }
       },
       onStatus: (status) => {
         if (this.result && status === 'ended') return; // keep "match over" and the replay link
+        if (status === 'live' && this.connection && this.connection !== 'live' && this.connection !== 'connecting') {
+          this.readPaused(matchId);
+        }
+        if (status === 'live' && this.controls) this.controls.resync();
         this.connection = status;
         if (this.hud) this.hud.setConnection(status);
         else $('connection').textContent = status;
       },
-    });
+    }, token);
     this.source.connect();
   }
 
@@ -171,7 +383,10 @@ class View {
     }
     this.shown = { prev: cur || null, cur: frame };
     this.arrivedAt = now;
-    const lines = describeEvents(this.model, frame.tick, frameEvents(frame));
+    const events = frameEvents(frame);
+    for (const e of events) this.events.push(e.tick === undefined ? { tick: frame.tick, ...e } : e);
+    if (this.events.length > EVENTS_KEPT) this.events.splice(0, this.events.length - EVENTS_KEPT);
+    const lines = describeEvents(this.model, frame.tick, events);
     if (lines.length) {
       this.feed = lines.reverse().concat(this.feed).slice(0, FEED_LINES);
       this.feedVersion += 1;
@@ -182,6 +397,8 @@ class View {
   liveResult(result) {
     if (!this.hud) return;
     this.result = result;
+    // /watch/demo follows the server's demo: the next demo match starts a few seconds later.
+    if (this.matchId === 'demo') setTimeout(() => window.location.reload(), 6000);
     this.hud.setBanner({ winner: result.winner, score: result.score, reason: result.end_reason });
     if (result.stats && result.timing) {
       const teams = (result.timing.teams || []).map((t, i) => ({ ...t, faults: result.stats.teams?.[i]?.faults }));
@@ -356,10 +573,22 @@ class View {
   }
 
   key(e) {
-    if (e.ctrlKey || e.metaKey || e.altKey) return;
     const tag = e.target && e.target.tagName;
-    if (tag === 'SELECT' || (tag === 'INPUT' && e.target.type !== 'range' && e.target.type !== 'checkbox')) return;
+    if (tag === 'SELECT' || tag === 'TEXTAREA' || (tag === 'INPUT' && e.target.type !== 'range' && e.target.type !== 'checkbox')) return;
+    if (this.controls) {
+      if (this.controls.key(e)) {
+        e.preventDefault();
+        return;
+      }
+      if (!e.ctrlKey && !e.metaKey && !e.altKey && (e.key === 'p' || e.key === 'P')) {
+        e.preventDefault();
+        if (!e.repeat) this.togglePause();
+        return;
+      }
+    }
+    if (e.ctrlKey || e.metaKey || e.altKey) return;
     const replay = this.mode === 'replay';
+    const rtsLive = !replay && this.model && this.model.game === 'rts' && this.renderer && this.renderer.camera;
     let handled = true;
     switch (e.key) {
       case ' ':
@@ -367,10 +596,16 @@ class View {
         if (replay) this.togglePlay(); else handled = false;
         break;
       case 'ArrowLeft':
-        if (replay) this.step(e.shiftKey ? -10 : -1); else handled = false;
+        if (replay) this.step(e.shiftKey ? -10 : -1); else if (rtsLive) this.pan(-PAN_PX, 0); else handled = false;
         break;
       case 'ArrowRight':
-        if (replay) this.step(e.shiftKey ? 10 : 1); else handled = false;
+        if (replay) this.step(e.shiftKey ? 10 : 1); else if (rtsLive) this.pan(PAN_PX, 0); else handled = false;
+        break;
+      case 'ArrowUp':
+        if (rtsLive) this.pan(0, -PAN_PX); else handled = false;
+        break;
+      case 'ArrowDown':
+        if (rtsLive) this.pan(0, PAN_PX); else handled = false;
         break;
       case 'PageUp':
       case '[':
@@ -396,10 +631,7 @@ class View {
         break;
       }
       case 'f':
-        if (this.model && this.model.game === 'rts') {
-          this.options.fit = !this.options.fit;
-          $('opt-fit').checked = this.options.fit;
-        }
+        if (this.model && this.model.game === 'rts') this.setFit(!this.options.fit);
         break;
       case 'r':
         if (this.model && this.model.game === 'rts') {
@@ -416,7 +648,17 @@ class View {
     if (handled) e.preventDefault();
   }
 
+  keyup(e) {
+    if (this.controls && this.controls.keyup(e)) e.preventDefault();
+  }
+
+  pan(dx, dy) {
+    this.setManualCamera();
+    this.renderer.panBy(dx, dy);
+  }
+
   click(e) {
+    if (this.controls && this.model && this.model.game === 'rts') return; // the controls select
     const rect = this.canvas.getBoundingClientRect();
     const x = e.clientX - rect.left;
     const y = e.clientY - rect.top;
@@ -519,7 +761,12 @@ class View {
       options: this.options,
       selected: this.selected,
       snapCamera: this.snapCamera,
+      play: null,
     };
+    if (this.controls) {
+      this.controls.prune(pick.cur.state);
+      scene.play = this.controls.scene();
+    }
     let drawn;
     try {
       drawn = this.renderer.draw(ctx, this.w, this.h, scene, dt);
@@ -530,6 +777,11 @@ class View {
     }
     this.snapCamera = false;
     this.hits = drawn.hits;
+    if (drawn.transform) hook.camera = drawn.transform;
+    else if (this.renderer.layout) {
+      const { s, sx, sy } = this.renderer.layout(this.w, this.h);
+      hook.camera = { s, ox: sx(0), oy: sy(0) };
+    }
 
     const hud = this.hud;
     if (tick !== this.lastTickDrawn) {
@@ -556,13 +808,24 @@ class View {
     } else {
       hud.setFeed(this.feed, this.feedVersion);
     }
-    hud.updateSelection(this.selected, pick.cur);
+    const squad = this.controls && this.controls.selection ? [...this.controls.selection].sort((a, b) => a - b) : [];
+    if (this.selected === null && squad.length > 1) hud.updateSquad(squad, pick.cur);
+    else hud.updateSelection(this.selected, pick.cur);
+    if (this.controls) {
+      const status = this.controls.groupsText();
+      const node = $('play-status');
+      if (node.textContent !== status) node.textContent = status;
+      hook.selection = squad;
+      hook.controlled = scene.play.controlled ?? null;
+    }
 
     hook.tick = tick;
     hook.unitsDrawn = drawn.unitsDrawn;
     hook.glyphs = drawn.hits; // [{id, x, y, r}] in CSS pixels from the canvas's top left
     hook.selected = this.selected;
     hook.playing = this.mode === 'replay' ? this.playing : null;
+    hook.lastState = this.mode === 'live' && this.source.newest ? this.source.newest.state : pick.cur.state;
+    hook.events = this.events;
     hook.ready = true;
   }
 }
@@ -571,6 +834,10 @@ const view = new View();
 const path = location.pathname;
 const live = path.match(/^\/watch\/([^/]+)\/?$/);
 const replay = path.match(/^\/replay\/([^/]+)\/?$/);
+const play = path.match(/^\/play\/([^/]+)\/?$/);
+const token = new URLSearchParams(location.search).get('token');
 if (live) view.startLive(decodeURIComponent(live[1]));
 else if (replay) view.startReplay(decodeURIComponent(replay[1]));
+else if (play && token) view.startLive(decodeURIComponent(play[1]), token);
+else if (play) view.fail('This play link has no seat token: start a game from the lobby, or watch the match instead.');
 else view.fail(`Nothing to show at ${path}: open /watch/<match id> or /replay/<file>.`);
