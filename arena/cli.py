@@ -90,6 +90,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a learner hyperparameter, e.g. --set alpha=0.05 (see ai/learners/config.py)")
     p.add_argument("--json", action="store_true", help="print the run's summary as JSON")
 
+    p = sub.add_parser("play", help="play against a team in a pygame window, locally or on a server seat",
+                       description="Play a real-time match against a team in a pygame-ce window (--game ...), or join a "
+                                   "server seat (--connect URL) or watch a server match (--watch URL).")
+    p.add_argument("--game", help="rts or soccer: play locally")
+    p.add_argument("--scenario", help="a scenario name or the path of a scenario TOML file")
+    p.add_argument("--vs", default="scripted", metavar="TEAM", help="the opponent's team spec (default scripted)")
+    p.add_argument("--side", type=int, choices=(0, 1), default=0, help="your team: 0 (blue, west) or 1 (red, east)")
+    p.add_argument("--ticks-per-second", type=float, default=None, help="the tick rate (default 10 for rts, 5 for soccer)")
+    p.add_argument("--assist", default="scripted", metavar="TEAM",
+                   help="the team that runs the soccer players you do not control (default scripted)")
+    p.add_argument("--name", default="human", help="your name in the team spec (letters, digits, - and _)")
+    p.add_argument("--seed", type=int, default=None, help="the match seed (default random)")
+    add_replay_arguments(p)
+    p.add_argument("--connect", metavar="URL", help="join a server seat: ws://HOST:PORT/ws/play/ID?token=T or the page's "
+                                                    "http://HOST:PORT/play/ID?token=T")
+    p.add_argument("--watch", metavar="URL", help="watch a server match: ws://HOST:PORT/ws/watch/ID or http://HOST:PORT/watch/ID")
+    p.add_argument("--size", default="1280x800", help="the window size (default 1280x800; the window is resizable)")
+
     import replays.cli
 
     replays.cli.add_commands(sub)
@@ -352,6 +370,43 @@ def cmd_serve(args: argparse.Namespace) -> int:
         asyncio.run(server.serve())
     except OSError as exc:
         raise ArenaError(f"cannot serve on {args.host}:{args.port}: {exc.strerror or exc}") from None
+    return 0
+
+
+@command("play")
+def cmd_play(args: argparse.Namespace) -> int:
+    try:
+        from web_viewer import pygame_client
+    except ImportError as exc:
+        raise ArenaError(f"arena play needs pygame-ce ({exc}): pip install pygame-ce") from None
+
+    url = args.connect or args.watch
+    if args.connect and args.watch:
+        raise ArenaError("give --connect URL or --watch URL, not both")
+    if url:
+        if args.game:
+            raise ArenaError("--game plays locally; with --connect or --watch the server's match decides the game")
+        mode = pygame_client.websocket_url(url)[1]
+        if args.connect and mode != "play":
+            raise ArenaError(f"--connect needs a play URL (/play/<id>?token=...), got {url!r}; use --watch to watch")
+        result, error = pygame_client.play_remote(url, size=args.size)
+        if result:
+            print(format_result(result))
+        elif error:
+            raise ArenaError(error)
+        else:
+            print("arena: left the match" + (" (the server keeps the seat for 30 s: reconnect with the same URL)"
+                                            if mode == "play" else ""))
+        return 0
+    if not args.game:
+        raise ArenaError("give --game to play locally (e.g. --game rts --vs scripted), or --connect URL to join a server seat")
+    result = pygame_client.play_local(
+        args.game, args.scenario, args.vs, side=args.side, ticks_per_second=args.ticks_per_second, assist=args.assist,
+        name=args.name, seed=args.seed, replay_dir=None if args.no_replay else args.replay_dir, size=args.size)
+    if result is None:
+        print("arena: the match did not run")
+        return 1
+    print(format_result(result))
     return 0
 
 

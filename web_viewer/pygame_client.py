@@ -649,6 +649,7 @@ class RemoteSource:
                 return
             if self._closing.is_set():
                 break
+            self.sink.set(status="reconnecting" if not first else "connecting")
             now = time.monotonic()
             gone_since = gone_since or now
             if now - gone_since > self.reconnect_s:
@@ -1290,7 +1291,7 @@ class Controller:
             return []
         if kind != pygame.KEYDOWN:
             return []
-        shift, ctrl = self._mods(event)
+        ctrl = self._mods(event)[1]
         if key in DIRECTION_KEYS and not ctrl:
             self.held = [d for d in self.held if d != key] + [key]
             return self._sync_direction()
