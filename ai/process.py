@@ -80,7 +80,8 @@ class ProcessTeam(Team):
         except OSError as exc:
             raise BotError(f"cannot start {self.argv[0]!r}: {exc.strerror or exc}") from None
         os.set_blocking(self.proc.stdin.fileno(), False)
-        threading.Thread(target=self._drain_stderr, args=(self.proc.stderr,), daemon=True).start()
+        self._stderr_reader = threading.Thread(target=self._drain_stderr, args=(self.proc.stderr,), daemon=True)
+        self._stderr_reader.start()
 
     def _drain_stderr(self, stream: Any) -> None:
         kept = 0
@@ -98,7 +99,15 @@ class ProcessTeam(Team):
             pass  # the pipe closed under us: the bot is gone
 
     def _why_dead(self) -> str:
-        code = self.proc.poll() if self.proc else None
+        """Why the bot stopped answering; gives an exiting bot a moment to be reaped and its last
+        words on stderr to be read, so the reason names them."""
+        code = None
+        if self.proc is not None:
+            try:
+                code = self.proc.wait(timeout=0.5)
+            except subprocess.TimeoutExpired:
+                pass
+            self._stderr_reader.join(timeout=0.5)
         tail = f": {self._stderr_tail[-1]}" if self._stderr_tail else ""
         if code is None:
             return f"bot closed its output{tail}"

@@ -55,7 +55,7 @@ except ImportError as exc:  # pragma: no cover - exercised by a test that hides 
     ) from exc
 
 from arena.games import NOOP, Game, TickRng, get_game
-from arena.match.actions import MalformedReply, sanitize_actions
+from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
 __all__ = ["ArenaParallelEnv", "parallel_env"]
@@ -249,17 +249,6 @@ def _as_int(value: Any) -> int | None:
     return int(number) if np.isfinite(number) and number.is_integer() else None
 
 
-def _read_only(view: dict[str, Any]) -> dict[str, Any]:
-    """Views of an observation's arrays that a team cannot write through into the state."""
-    out = {}
-    for key, value in view.items():
-        if isinstance(value, np.ndarray):
-            value = value.view()
-            value.flags.writeable = False
-        out[key] = value
-    return out
-
-
 def _opponent_actions(reply: Any, units: tuple[int, ...], team: int) -> list[int]:
     """A Team's `act` reply as one action per unit, by the match loop's rules
     (`arena.match.actions.sanitize_actions`); a reply that is garbage as a whole is all no-ops."""
@@ -401,7 +390,7 @@ class ArenaParallelEnv(ParallelEnv):
                 if value is not None and _INT64.min <= value <= _INT64.max:
                     joint[self._agent_unit[agent]] = value
         if self.opponent is not None:
-            reply = self.opponent.act(_read_only(g.observe(prev, 1)))
+            reply = self.opponent.act(read_only_observation(g.observe(prev, 1)))
             joint[list(self._opponent_units)] = _opponent_actions(reply, self._opponent_units, 1)
         state, events = g.step(prev, joint, self._rng.for_tick(g.tick(prev)))
         self._state = state

@@ -65,7 +65,6 @@ class SoccerDomain:
         we_have = teams[holder] == team
         foes = np.flatnonzero(teams != team)
         foe_cells = {(int(x[f]), int(y[f])) for f in foes}
-        own_cells = {(int(x[u]), int(y[u])) for u in units}
 
         px, py = x[units], y[units]
         nx = np.clip(px[:, None] + DX[None, :], -1, width)

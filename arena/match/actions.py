@@ -62,6 +62,17 @@ def sanitize_actions(reply: Any, units: Sequence[int], team: int, events: list[E
     return actions
 
 
+def read_only_observation(observation: dict[str, Any]) -> dict[str, Any]:
+    """Views of an observation's arrays that a team cannot write through into the state."""
+    view = {}
+    for key, value in observation.items():
+        if isinstance(value, np.ndarray):
+            value = value.view()
+            value.flags.writeable = False
+        view[key] = value
+    return view
+
+
 def _put(actions: list[int], k: int, unit: int, value: Any, team: int, events: list[Event]) -> None:
     action = _as_action(value)
     if action is None:

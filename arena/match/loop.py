@@ -30,7 +30,7 @@ from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import Game, TickRng, get_game
 from arena.games.base import NOOP, Event, Outcome
-from arena.match.actions import MalformedReply, sanitize_actions
+from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
 from arena.match.runner import TeamRunner, TimeBudget
 from arena.seeding import derive_seed
 
@@ -232,7 +232,7 @@ class Match:
         """Get one team's actions into `joint`; returns a forfeit record if the team forfeits."""
         if runner.disabled:
             return None
-        observation = _read_only(self.game.observe(self.state, runner.index))
+        observation = read_only_observation(self.game.observe(self.state, runner.index))
         answer = runner.act(observation)
         if answer.fault is None:
             try:
@@ -325,17 +325,6 @@ def _live_score(game: Game, state: Any) -> list[int]:
     alive = view["alive"]
     teams = view["unit_team"]
     return [int(np.count_nonzero(alive & (teams == t))) for t in (0, 1)]
-
-
-def _read_only(observation: dict[str, Any]) -> dict[str, Any]:
-    """Views of the observation's arrays that a team cannot write through into the state."""
-    view = {}
-    for key, value in observation.items():
-        if isinstance(value, np.ndarray):
-            value = value.view()
-            value.flags.writeable = False
-        view[key] = value
-    return view
 
 
 def play_match(game: str, teams: Sequence[str], *, scenario: str | None = None, seed: int = 0,

@@ -1,6 +1,5 @@
 """Every registered game and scenario passes the shipped conformance suite, and the goldens hold."""
 
-import json
 import os
 import subprocess
 import sys
