@@ -1,0 +1,85 @@
+"""The Ray runner on a local two-CPU Ray (the optional ``ray`` extra; required when CI=true)."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+FAULTY = str(HERE / "faulty_teams.py")
+
+if importlib.util.find_spec("ray") is None:
+    if os.environ.get("CI") == "true":
+        pytest.fail("ray is not installed, but CI must run the Ray runner tests (pip install -e '.[test]')",
+                    pytrace=False)
+    pytest.skip("ray is not installed (the optional 'ray' extra: pip install 'arena[ray]')", allow_module_level=True)
+
+pytestmark = pytest.mark.slow  # starting Ray takes a few seconds
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="error")
+    yield ray
+    ray.shutdown()
+
+
+def _plan(**changes):
+    from arena.tournament import plan_from_data
+
+    data = {"name": "t", "game": "soccer", "scenario": "4v4", "teams": ["random", "scripted"], "games": 2, "seed": 3,
+            "overrides": {"max_ticks": 30}, "budget": {"tick_ms": 1000.0, "bank_s": 60.0}}
+    data.update(changes)
+    return plan_from_data(data)
+
+
+def test_a_two_match_tournament_on_ray_matches_the_serial_one(ray_local, tmp_path):
+    from arena.tournament import RayRunner, SerialRunner, run_tournament
+
+    plan = _plan()
+    runner = RayRunner()
+    assert runner.workers == 2
+    on_ray = run_tournament(plan, tmp_path / "ray", runner, progress=False)
+    runner.close()  # Ray was started by the fixture: the runner leaves it running
+    assert ray_local.is_initialized()
+    serial = run_tournament(plan, tmp_path / "serial", SerialRunner(), progress=False)
+    assert on_ray["matches_played"] == 2 and on_ray["status"] == "finished"
+    assert on_ray["standings"] == serial["standings"] and on_ray["matrix"] == serial["matrix"]
+    assert on_ray["runner"] == "ray (2 workers)"
+    assert len(list((tmp_path / "ray" / "replays").glob("*.mcap"))) == 2
+
+
+def test_a_crashed_ray_worker_is_retried_then_its_team_loses(ray_local, tmp_path):
+    from arena.tournament import RayRunner, run_tournament
+    from arena.tournament.results import read_results
+
+    plan = _plan(teams=["random", "worker_killer"], modules=[FAULTY])
+    summary = run_tournament(plan, tmp_path, RayRunner(), progress=False)
+    assert summary["matches_failed"] == 2 and summary["status"] == "finished"
+    for record in read_results(tmp_path / "results.jsonl"):
+        assert record["attempts"] == 2 and record["failed"].startswith("ray: WorkerCrashedError")
+        assert record["winner"] == "random"
+    assert summary["standings"][0]["team"] == "random"
+
+
+def test_a_hung_ray_task_is_cancelled_after_the_match_timeout(ray_local, tmp_path):
+    import dataclasses
+    import time
+
+    from arena.match.runner import TimeBudget
+    from arena.tournament import RayRunner, run_tournament
+    from arena.tournament.results import read_results
+
+    plan = dataclasses.replace(_plan(teams=["random", "sleeper"], modules=[FAULTY]), budget=TimeBudget(enforce=False))
+    started = time.monotonic()
+    summary = run_tournament(plan, tmp_path, RayRunner(match_timeout_s=1.0), progress=False)
+    assert time.monotonic() - started < 60
+    for record in read_results(tmp_path / "results.jsonl"):
+        assert record["failed"].startswith("timed out after 1 s") and record["attempts"] == 2
+        assert record["winner"] == "random"
+    assert summary["standings"][0]["team"] == "random"
