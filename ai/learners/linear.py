@@ -7,9 +7,12 @@ per agent pair).  The joint action maximises Q subject to the legal masks and th
 coordination constraints (exact variable elimination or anytime max-plus); exploration draws a
 joint action uniformly from those that satisfy the active constraints.
 
-Top level (the two-level learners): one switch per coordination-constraint type that has an
-instance in the state; ``Q_T(s, b) = w_0 . psi(s) + sum_c b_c w_c . psi(s)``, epsilon-greedy per
-switch.  Both levels learn by linear SARSA(0) from the team reward, with normalised steps
+Top level (the two-level learners): one switch per coordination-constraint type the learner may
+use; ``Q_T(s, b) = w_0 . psi(s) + sum_c b_c w_c . psi(s)``, epsilon-greedy per switch, a switch
+whose value is exactly 0 (untrained) on: constraints start as guidance and the learner learns
+which to drop.  A choice lasts `top_period` ticks, a semi-MDP step (the thesis's preliminaries
+cover SMDPs): ``delta_T = R + gamma^k Q_T(s', b') - Q_T(s, b)`` with R the discounted reward of
+those k ticks.  Both levels learn by linear SARSA(0) from the team reward, with normalised steps
 ``alpha * delta * phi / (|phi|^2 + 1)``.  (The thesis names SARSA; eligibility traces are left
 out: this is the variant implemented.)
 """
@@ -92,6 +95,7 @@ class LinearLearner(Team):
         self._rng = np.random.default_rng(seed)
         self._pending = None
         self._reward = 0.0
+        self._top: dict[str, Any] | None = None
 
     def _fresh_weights(self, n: int) -> dict[str, np.ndarray]:
         d = self.domain
@@ -144,13 +148,22 @@ class LinearLearner(Team):
         epsilon = self.config.epsilon_at(self.episode) if self.training else 0.0
         if self.kind == "independent":
             joint = self._independent(decision, epsilon)
-            switches = None
         else:
-            switches = self._choose_switches(decision) if self.kind in ("unary", "cgrl") else None
-            joint, switches = self._choose_joint(decision, switches, epsilon)
+            switches = self._top_level(decision) if self.kind in ("unary", "cgrl") else None
+            joint, _ = self._choose_joint(decision, switches, epsilon)
         if self.training:
-            self._learn(decision, joint, switches, terminal=False)
+            self._learn(decision, joint, terminal=False)
         return joint
+
+    def _top_level(self, decision: Decision) -> dict[int, bool]:
+        """The constraint switches in force: kept for `top_period` ticks, then chosen again."""
+        if self._top is None or self._top["age"] >= self.config.top_period:
+            switches = self._choose_switches(decision)
+            if self.training:
+                self._learn_top(decision, switches, terminal=False)
+            self._top = {"decision": decision, "switches": switches, "age": 0, "reward": 0.0, "discount": 1.0}
+        self._top["age"] += 1
+        return self._top["switches"]
 
     def _independent(self, decision: Decision, epsilon: float) -> np.ndarray:
         values = np.where(decision.mask, self._unary_values(decision), -np.inf)
@@ -165,12 +178,11 @@ class LinearLearner(Team):
         return joint
 
     def _choose_switches(self, decision: Decision) -> dict[int, bool]:
-        present = sorted({c.cc for c in decision.constraints} & set(self.allowed_constraints()))
         top = self.weights["top"]
         switches = {}
-        for c in present:
+        for c in self.allowed_constraints():
             value = float(top[c + 1] @ decision.top)
-            on = value > 0 or (value == 0 and self._rng.random() < 0.5)
+            on = value >= 0
             if self.training and self._rng.random() < self.config.epsilon_top:
                 on = not on
             switches[c] = on
@@ -207,11 +219,25 @@ class LinearLearner(Team):
         if not self.training:
             return
         self._reward += team_reward
+        if self._top is not None:
+            self._top["reward"] += self._top["discount"] * team_reward
+            self._top["discount"] *= self.config.gamma
         if done:
-            self._learn(None, None, None, terminal=True)
+            self._learn(None, None, terminal=True)
+            if self._top is not None:
+                self._learn_top(None, None, terminal=True)
+                self._top = None
 
-    def _learn(self, decision: Decision | None, joint: np.ndarray | None, switches: dict[int, bool] | None,
-               terminal: bool) -> None:
+    def _learn_top(self, decision: Decision | None, switches: dict[int, bool] | None, terminal: bool) -> None:
+        """SMDP SARSA for the previous top-level choice, now that the next (or the end) is known."""
+        previous = self._top
+        if previous is None:
+            return
+        next_value = 0.0 if terminal else self._top_value(decision, switches)
+        delta = previous["reward"] + previous["discount"] * next_value - self._top_value(previous["decision"], previous["switches"])
+        self._update_top(previous["decision"], previous["switches"], delta)
+
+    def _learn(self, decision: Decision | None, joint: np.ndarray | None, terminal: bool) -> None:
         """SARSA(0) for the previous step, now that the next action (or the end) is known."""
         previous = self._pending
         reward, self._reward = self._reward, 0.0
@@ -224,11 +250,7 @@ class LinearLearner(Team):
                 next_q = 0.0 if terminal else self._q(decision, joint)
                 delta = reward + gamma * next_q - self._q(previous["decision"], previous["joint"])
                 self._update_bottom(previous["decision"], previous["joint"], delta)
-                if "top" in self.weights and previous["switches"] is not None:
-                    next_top = 0.0 if terminal else self._top_value(decision, switches)
-                    delta_top = reward + gamma * next_top - self._top_value(previous["decision"], previous["switches"])
-                    self._update_top(previous["decision"], previous["switches"], delta_top)
-        self._pending = None if terminal else {"decision": decision, "joint": joint, "switches": switches}
+        self._pending = None if terminal else {"decision": decision, "joint": joint}
 
     def _update_bottom(self, decision: Decision, joint: np.ndarray, delta: float) -> None:
         unary, pair = joint_features(decision, joint)
@@ -266,6 +288,7 @@ class LinearLearner(Team):
 
     def end(self, result: dict[str, Any]) -> None:
         self._pending = None
+        self._top = None
 
     # -- files -----------------------------------------------------------------------------------
     def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> None:

@@ -14,6 +14,11 @@ linear value function and the coordination constraints (CCs):
   range steps away from that enemy (focus of the built-in `scripted` tactic).
 - ``advance_when_idle`` (unary): a marine with no enemy near its range closes in.
 - ``shelter_wounded`` (unary): a badly wounded marine near the enemy backs off.
+- ``wait_when_far`` (unary): a marine whose nearest enemy is far (beyond range + 8) holds or
+  closes up on its squad: the squad stays compact and lets the enemy come.
+- ``charge_when_near`` (unary): a marine whose nearest enemy is near but out of range closes in,
+  so the compact squad meets the enemy together (a hand-written "wait, then charge" of these two
+  beats `aggressive` about 9 times in 10 with the 9 plain actions).
 
 The unary CCs alone are the "unary constraints only" baseline; CGRL may switch on all of them.
 """
@@ -33,18 +38,21 @@ STEP_LENGTH = np.hypot(DX, DY)
 NEIGHBOURS = 2
 """Each marine's coordination-graph edges go to its nearest teammates (at most this many)."""
 EDGE_RADIUS = 12.0
+CONTACT = 8.0
+"""An enemy within range + CONTACT cells is near: the fight is about to start."""
 
 
 class RtsDomain:
     """Features and CCs of the tactical RTS for one team."""
 
     unary_names = (
-        "hold", "move", "fire", "hold_cooling_in_range", "hold_idle", "approach", "kite",
-        "retreat_wounded", "threat_after", "in_range_after", "threat_after_wounded", "cohesion", "blocked_move",
+        "hold", "move", "fire", "hold_cooling_in_range", "hold_far", "hold_near", "approach_far", "approach_near",
+        "kite", "retreat_wounded", "threat_after", "in_range_after", "threat_after_wounded", "cohesion", "blocked_move",
     )
     pair_names = ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming")
-    constraint_names = ("align", "fire_when_ready", "kite_when_cooling", "advance_when_idle", "shelter_wounded")
-    constraint_kinds = ("pair", "unary", "unary", "unary", "unary")
+    constraint_names = ("align", "fire_when_ready", "kite_when_cooling", "advance_when_idle", "shelter_wounded",
+                        "wait_when_far", "charge_when_near")
+    constraint_kinds = ("pair", "unary", "unary", "unary", "unary", "unary", "unary")
     top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged")
 
     def decide(self, obs: dict[str, Any]) -> Decision:
@@ -92,7 +100,7 @@ class RtsDomain:
         cx, cy = px.mean(), py.mean()
         dc = np.hypot(px - cx, py - cy)
         dc_next = np.hypot(nx - cx, ny - cy)
-        cohesion = np.where(dc[:, None] > 8, np.clip((dc[:, None] - dc_next) / 1.5, -1, 1), 0.0)
+        cohesion = np.where(dc[:, None] > 2.5, np.clip((dc[:, None] - dc_next) / 1.5, -1, 1), 0.0)
         occupied = {(int(a), int(b)) for a, b in zip(x[np.asarray(obs["alive"])], y[np.asarray(obs["alive"])])}
         blocked = np.zeros((len(me), A))
         for k in range(len(me)):
@@ -106,20 +114,25 @@ class RtsDomain:
         f[:, :, 1] = move
         f[:, :, 2] = hold * (ready & in_range)[:, None]
         f[:, :, 3] = hold * (~ready & in_range)[:, None]
-        f[:, :, 4] = hold * (~in_range)[:, None]
-        f[:, :, 5] = move * -delta * (~in_range)[:, None]
-        f[:, :, 6] = move * delta * (~ready & in_range)[:, None]
-        f[:, :, 7] = move * delta * wounded[:, None]
-        f[:, :, 8] = threat
-        f[:, :, 9] = reach_after
-        f[:, :, 10] = threat * wounded[:, None]
-        f[:, :, 11] = move * cohesion
-        f[:, :, 12] = blocked
+        far = dn > my_range + CONTACT
+        near = ~in_range & ~far
+        f[:, :, 4] = hold * far[:, None]
+        f[:, :, 5] = hold * near[:, None]
+        f[:, :, 6] = move * -delta * far[:, None]
+        f[:, :, 7] = move * -delta * near[:, None]
+        f[:, :, 8] = move * delta * (~ready & in_range)[:, None]
+        f[:, :, 9] = move * delta * wounded[:, None]
+        f[:, :, 10] = threat
+        f[:, :, 11] = reach_after
+        f[:, :, 12] = threat * wounded[:, None]
+        f[:, :, 13] = move * cohesion
+        f[:, :, 14] = blocked
         unary[live] = f
 
         edges, pair = self._pairs(live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range)
+        closer_up = dc_next < dc[:, None] - 0.3
         constraints = self._constraints(live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded,
-                                        my_range, edges, mask)
+                                        my_range, edges, closer_up, dc)
         return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions)
 
     def _pairs(self, live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range):
@@ -155,7 +168,7 @@ class RtsDomain:
         return live[local], g
 
     def _constraints(self, live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded, my_range,
-                     edges, mask) -> list[ConstraintInstance]:
+                     edges, closer_up, dc) -> list[ConstraintInstance]:
         found: list[ConstraintInstance] = []
         position = {int(agent): k for k, agent in enumerate(live)}
         for a_i, a_j in edges.tolist():
@@ -189,6 +202,11 @@ class RtsDomain:
                 found.append(ConstraintInstance(3, "unary", (agent,), moves & (dn_next[k] < dn[k])))
             if wounded[k] and dn[k] <= my_range[k] + 2:
                 found.append(ConstraintInstance(4, "unary", (agent,), moves & (dn_next[k] > dn[k])))
+            if dn[k] > my_range[k] + CONTACT:
+                gather = hold_only | (moves & closer_up[k]) if dc[k] > 2.5 else hold_only
+                found.append(ConstraintInstance(5, "unary", (agent,), gather))
+            elif not in_range[k]:
+                found.append(ConstraintInstance(6, "unary", (agent,), moves & (dn_next[k] < dn[k])))
         return found
 
     def _top(self, obs, units, alive, foes, x, y, hp, max_hp) -> np.ndarray:
