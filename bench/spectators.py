@@ -49,7 +49,7 @@ def health(port: int) -> dict:
 async def start_match(port: int, rate: float, ticks: int) -> str:
     async with connect(f"ws://127.0.0.1:{port}/ws/lobby") as lobby:
         await lobby.send(json.dumps({"type": "start_match", "game": "rts", "scenario": "10v10",
-                                     "teams": ["random", "random"], "ticks_per_second": rate}))
+                                     "teams": ["random", "random"], "ticks_per_second": rate, "max_ticks": ticks}))
         while True:
             message = json.loads(await lobby.recv())
             if message["type"] == "match_started":
@@ -86,10 +86,14 @@ async def run(clients: int, seconds: float, port: int, rate: float) -> dict:
         tasks.append(asyncio.create_task(spectate(port, match_id, stop_at, counts)))
         if k % 50 == 49:
             await asyncio.sleep(0.05)
+    await asyncio.sleep(max(0.0, stop_at - time.monotonic() - 1.0))
+    state = await asyncio.to_thread(health, port)  # while the match still runs
+    if not state["matches"]:
+        raise SystemExit("the match ended before the measurement: raise its max_ticks")
     await asyncio.gather(*tasks, return_exceptions=True)
     received = sum(c[0] for c in counts)
     expected = sum(c[1] for c in counts)
-    return {"connected": len(counts), "frames_received_pct": round(100 * received / max(1, expected), 2)}
+    return {"connected": len(counts), "frames_received_pct": round(100 * received / max(1, expected), 2)}, state
 
 
 def main() -> None:
@@ -112,10 +116,9 @@ def main() -> None:
                 time.sleep(0.1)
         cpu_before, _ = process_figures(server.pid)
         started = time.monotonic()
-        figures = asyncio.run(run(args.clients, args.seconds, port, args.rate))
+        figures, state = asyncio.run(run(args.clients, args.seconds, port, args.rate))
         elapsed = time.monotonic() - started
         cpu_after, rss = process_figures(server.pid)
-        state = health(port)
         figures.update({
             "clients": args.clients,
             "seconds": args.seconds,

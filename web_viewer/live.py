@@ -112,8 +112,10 @@ class _PipeSink:
         if now - self._last_health >= 1.0:
             self._last_health = now
             self._send({"type": "stats", "teams": [{**r.timing(), "faults": r.faults} for r in self.match.runners]})
-            lateness = list(self.match.lateness_ms)
-            self._send({"type": "health", "lateness_ms": [round(x, 3) for x in lateness[-min(len(lateness), 200):]]})
+            fresh = min(self.match.lateness_count - self._lateness_sent, len(self.match.lateness_ms))
+            self._lateness_sent = self.match.lateness_count
+            samples = list(self.match.lateness_ms)[-fresh:] if fresh > 0 else []
+            self._send({"type": "health", "lateness_ms": [round(x, 3) for x in samples]})
 
     def finish(self, result: dict[str, Any]) -> None:
         return None

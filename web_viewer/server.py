@@ -453,8 +453,13 @@ class ArenaServer:
         scenario = message.get("scenario")
         if scenario is not None and (not isinstance(scenario, str) or scenario.endswith(".toml")):
             return {"type": "error", "message": "scenario must be the name of a scenario"}
+        max_ticks = message.get("max_ticks")
+        if max_ticks is not None and not (isinstance(max_ticks, int) and not isinstance(max_ticks, bool)
+                                          and 1 <= max_ticks <= 1_000_000):
+            return {"type": "error", "message": "max_ticks must be an integer from 1 to 1000000"}
+        overrides = {"max_ticks": max_ticks} if max_ticks else None
         try:
-            live = self.start_match(message["game"], scenario, (teams[0], teams[1]), float(rate))
+            live = self.start_match(message["game"], scenario, (teams[0], teams[1]), float(rate), overrides=overrides)
         except ArenaError as exc:
             return {"type": "error", "message": str(exc)}
         return {"type": "match_started", "id": live.id, "watch": f"/watch/{live.id}"}

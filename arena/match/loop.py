@@ -90,6 +90,8 @@ class Match:
         self.sink_errors: list[str] = []
         self.lateness_ms: deque[float] = deque(maxlen=4096)
         """How late each real-time tick started against its schedule (the newest ticks)."""
+        self.lateness_count = 0
+        """Ticks timed so far (`lateness_ms` keeps only the newest)."""
         self.runners: list[TeamRunner] = []
         self.last_tick_at = time.monotonic()
         """When the newest tick finished (monotonic clock): a live server watches it for stalls."""
@@ -209,6 +211,7 @@ class Match:
             self._stop.wait(due - now)
             now = time.perf_counter()
         self.lateness_ms.append((now - due) * 1000)
+        self.lateness_count += 1
         # A loop that fell behind does not sprint to catch up: it re-anchors on now.
         return max(due + period, now)
 
