@@ -80,7 +80,9 @@ def evaluate(setup: TrainSetup, learner: LinearLearner, matches: int) -> dict[st
 
 
 def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int, dict], None] | None = None) -> dict[str, Any]:
-    """Run (or resume) a training run; writes `team.npz`, `curve.csv` and `run.json` in `setup.out`."""
+    """Run (or resume) a training run; writes in `setup.out`: `team.npz` (the final policy),
+    `best.npz` (the policy of the best evaluation so far: score difference, then win rate),
+    `curve.csv`, `run.json` and `checkpoint.npz`."""
     out = Path(setup.out)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint, state_file = out / "checkpoint.npz", out / "run.json"
@@ -112,6 +114,10 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
                    "seconds_per_episode": elapsed / max(1, window_episodes),
                    "ticks_per_second": window_ticks / max(1e-9, elapsed)}
             state["curve"].append({k: round(float(v), 6) for k, v in row.items()})
+            quality = [row["score_diff"], row["win_rate"]]
+            if state.get("best") is None or quality > state["best"]["quality"]:
+                state["best"] = {"episode": done, "quality": quality}
+                learner.save(out / "best.npz", extra={"trained": _setup_data(setup), "best_of": done})
             state["seconds"] += elapsed
             state["ticks"] += window_ticks
             state["episode"] = done
@@ -123,7 +129,8 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             window_start, window_ticks, window_reward, window_episodes = time.perf_counter(), 0, 0.0, 0
     learner.training = False
     learner.save(out / "team.npz", extra={"trained": _setup_data(setup)})
-    return {"out": str(out), "team": str(out / "team.npz"), "curve": state["curve"], "weights": learner.weight_count(),
+    return {"out": str(out), "team": str(out / "team.npz"), "best": str(out / "best.npz"),
+            "best_episode": state["best"]["episode"], "curve": state["curve"], "weights": learner.weight_count(),
             "seconds": round(state["seconds"], 2), "ticks": state["ticks"]}
 
 
