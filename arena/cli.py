@@ -108,6 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--watch", metavar="URL", help="watch a server match: ws://HOST:PORT/ws/watch/ID or http://HOST:PORT/watch/ID")
     p.add_argument("--size", default="1280x800", help="the window size (default 1280x800; the window is resizable)")
 
+    p = sub.add_parser("ratings", help="rate the players of a folder of replays (humans by their name)")
+    p.add_argument("replay_dir", nargs="?", default="runs/replays")
+    p.add_argument("--game", help="only matches of this game")
+    p.add_argument("--scenario", help="only matches of this scenario")
+    p.add_argument("--json", action="store_true")
+
     import replays.cli
 
     replays.cli.add_commands(sub)
@@ -257,6 +263,21 @@ def format_result(result: dict[str, Any]) -> str:
     if result.get("replay"):
         lines.append(f"  replay: {result['replay']}")
     return "\n".join(lines)
+
+
+@command("ratings")
+def cmd_ratings(args: argparse.Namespace) -> int:
+    from arena.tournament.replay_ratings import rate_replays
+
+    summary = rate_replays(args.replay_dir, args.game, args.scenario)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{summary['matches_played']} rated matches in {args.replay_dir}")
+    for rank, row in enumerate(summary["standings"], 1):
+        print(f"{rank:3d}. {row['team']:36s} {row['rating']:7.2f} +- {row['uncertainty']:5.2f}   "
+              f"{row['wins']}-{row['draws']}-{row['losses']}")
+    return 0
 
 
 @command("train")
