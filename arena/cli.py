@@ -72,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replay-dir", default="runs/replays", help="where replays are written and read")
     p.add_argument("--no-replay", action="store_true", help="do not write replays of the server's matches")
     p.add_argument("--demo", action="store_true", help="play demo matches back to back")
+    p.add_argument("--tournament-dir", default="runs/tournaments", help="tournaments listed in the lobby")
     p.add_argument("--max-matches", type=int, default=8, help="live matches at once (default 8)")
 
     p = sub.add_parser("train", help="train a learning team against an opponent")
@@ -383,7 +384,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
     options = ServerOptions(host=args.host, port=args.port, replay_dir=Path(args.replay_dir), demo=args.demo,
-                            write_replays=not args.no_replay, max_matches=args.max_matches)
+                            write_replays=not args.no_replay, max_matches=args.max_matches,
+                            tournament_dir=Path(args.tournament_dir))
     server = ArenaServer(options)
     print(f"arena: serving on http://{args.host}:{args.port}/" + ("  (demo matches running: /watch/demo)" if args.demo else ""),
           flush=True)

@@ -62,6 +62,8 @@ class ServerOptions:
     host: str = "127.0.0.1"
     port: int = 8765
     replay_dir: Path = Path("runs/replays")
+    tournament_dir: Path = Path("runs/tournaments")
+    """The lobby lists the tournaments in this folder (running and finished, with standings)."""
     demo: bool = False
     write_replays: bool = True
     max_matches: int = 8
@@ -279,6 +281,10 @@ class ArenaServer:
             return _json(body, http.HTTPStatus.OK if ok else http.HTTPStatus.SERVICE_UNAVAILABLE)
         if path == "/api/matches":
             return _json({"matches": [m.summary() for m in self.matches.values()]})
+        if path == "/api/tournaments":
+            from arena.tournament import list_tournaments
+
+            return _json({"tournaments": await asyncio.to_thread(list_tournaments, self.options.tournament_dir)})
         if path == "/api/replays":
             return _json({"replays": await asyncio.to_thread(self.list_replays)})
         if path.startswith("/api/replays/"):
@@ -552,8 +558,11 @@ class ArenaServer:
         for game in list_games():
             teams = sorted({e.name for e in list_teams(game.name) if e.name not in ("process", "human")})
             games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams})
+        from arena.tournament import list_tournaments
+
         return {"type": "lobby", "matches": [m.summary() for m in self.matches.values()],
-                "replays": self.list_replays()[:50], "games": games}
+                "replays": self.list_replays()[:50], "games": games,
+                "tournaments": list_tournaments(self.options.tournament_dir)[:20]}
 
     async def _lobby_text(self) -> str:
         """The lobby message, rebuilt at most every half second whoever asks."""

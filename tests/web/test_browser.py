@@ -261,3 +261,26 @@ def test_replay_of_a_missing_file_says_so(server, page):
     # The server answers 404 for the page itself; the view would say so if it were served.
     page.goto(base(server) + "/replay/missing.mcap")
     assert "no such replay" in page.inner_text("body")
+
+
+def test_lobby_lists_tournaments_with_their_standings(browser, tmp_path):
+    from arena.cli import main
+    from web_viewer.server import ServerOptions, start_in_thread
+
+    folder = tmp_path / "tournaments"
+    assert main(["tournament", "--game", "soccer", "--teams", "random", "aggressive", "--games", "2", "--max-ticks", "30",
+                 "--workers", "1", "--name", "ladder", "--out", str(folder / "ladder"), "--json"]) == 0
+    server = start_in_thread(ServerOptions(port=0, replay_dir=tmp_path / "replays", tournament_dir=folder))
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        page = context.new_page()
+        page.set_default_timeout(TIMEOUT_MS)
+        page.goto(base(server) + "/")
+        row = page.locator('#tournaments tr[data-name="ladder"]')
+        row.wait_for()
+        text = row.inner_text()
+        assert "finished" in text and "2 / 2" in text and "aggressive" in text and "random" in text
+    finally:
+        context.close()
+        server.stop()
+        server.thread.join(10)

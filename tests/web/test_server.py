@@ -213,3 +213,26 @@ def test_stopping_the_server_ends_its_matches(server):
     server.thread.join(15)
     assert live.done.wait(5)
     assert live.result["end_reason"] == "server shutdown"
+
+
+def test_the_lobby_and_the_api_list_tournaments_with_standings(tmp_path):
+    from arena.cli import main
+
+    folder = tmp_path / "tournaments"
+    assert main(["tournament", "--game", "soccer", "--teams", "random", "aggressive", "--games", "2", "--max-ticks", "30",
+                 "--workers", "1", "--name", "ladder", "--out", str(folder / "ladder"), "--json"]) == 0
+    server = start_in_thread(ServerOptions(port=0, replay_dir=tmp_path / "replays", tournament_dir=folder))
+    try:
+        listed = json.loads(get(server, "/api/tournaments")[1])["tournaments"]
+        assert [t["status"] for t in listed] == ["finished"]
+        assert {s["team"] for s in listed[0]["standings"]} == {"random", "aggressive"}
+
+        async def scenario():
+            async with connect(ws_url(server, "/ws/lobby")) as ws:
+                lobby = await receive(ws, "lobby")
+                assert lobby["tournaments"][0]["matches_played"] == 2
+
+        asyncio.run(scenario())
+    finally:
+        server.stop()
+        server.thread.join(10)

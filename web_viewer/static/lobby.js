@@ -60,6 +60,7 @@ function receive(message) {
       window.arenaLobby.updates += 1;
       renderMatches(message.matches || []);
       renderReplays(message.replays || []);
+      renderTournaments(message.tournaments || []);
       if (message.games) setGames(message.games);
       break;
     case 'match_started':
@@ -151,6 +152,23 @@ function renderReplays(replays) {
   }));
   $('replays-empty').hidden = replays.length > 0;
   $('replays-table').hidden = replays.length === 0;
+}
+
+// -- tournaments -------------------------------------------------------------------------------
+function renderTournaments(tournaments) {
+  window.arenaLobby.tournaments = tournaments;
+  $('tournaments').replaceChildren(...tournaments.map((t) => {
+    const leaders = (t.standings || []).slice(0, 3)
+      .map((s) => `${s.team} ${Number(s.rating).toFixed(1)} ± ${Number(s.uncertainty).toFixed(1)} (${s.wins}-${s.draws}-${s.losses})`);
+    return el('tr', { class: 'tournament-row', dataset: { name: t.name } },
+      el('td', { title: t.path || '' }, t.name),
+      el('td', { class: t.status === 'running' ? 'live' : t.status === 'error' ? 'error' : '' }, t.error ? `error: ${t.error}` : t.status),
+      el('td', {}, [t.game, t.scenario].filter(Boolean).join(' ')),
+      el('td', { class: 'num' }, `${t.matches_played ?? 0} / ${t.matches_planned ?? '?'}`),
+      el('td', {}, leaders.join(' · ')));
+  }));
+  $('tournaments-empty').hidden = tournaments.length > 0;
+  $('tournaments-table').hidden = tournaments.length === 0;
 }
 
 // -- the start form ----------------------------------------------------------------------------
@@ -289,4 +307,5 @@ document.querySelectorAll('.swatch.t0').forEach((n) => { n.style.background = TE
 document.querySelectorAll('.swatch.t1').forEach((n) => { n.style.background = TEAM_COLORS[1]; });
 $('matches-table').hidden = true;
 $('replays-table').hidden = true;
+$('tournaments-table').hidden = true;
 connect();
