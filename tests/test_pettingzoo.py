@@ -189,15 +189,9 @@ def _test_registrations():
 
 
 def _soccer(size: str) -> str:
-    """The soccer scenario named like `size` ("4v4", "8v8"); skips while soccer is not there."""
-    try:
-        game = get_game("soccer")
-    except Exception as exc:  # the soccer engine is not written yet
-        pytest.skip(f"soccer is not available: {exc}")
-    names = [n for n in game.scenarios() if size in n]
-    if not names:
-        pytest.skip(f"no soccer scenario named like {size!r} (known: {', '.join(game.scenarios())})")
-    return sorted(names, key=len)[0]
+    """The soccer scenario `size` ("4v4", "8v8"), checked to exist."""
+    assert size in get_game("soccer").scenarios()
+    return size
 
 
 CASES = [

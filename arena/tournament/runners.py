@@ -22,6 +22,8 @@ SIGINT (the tournament's process stops them) and exit when the tournament's proc
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import concurrent.futures as cf
 import dataclasses
 import multiprocessing
@@ -352,14 +354,15 @@ def play_job(job: MatchJob) -> dict[str, Any]:
     return record
 
 
-class Runner:
+class Runner(ABC):
     """Plays match jobs; `run` yields their records as they finish."""
 
     name = "runner"
     workers = 1
 
+    @abstractmethod
     def run(self, jobs: Sequence[MatchJob]) -> Iterator[dict[str, Any]]:
-        raise NotImplementedError
+        """Play `jobs`, yielding each record as its match finishes (in any order)."""
 
     def describe(self) -> str:
         return f"{self.name} ({self.workers} worker{'s' if self.workers != 1 else ''})"

@@ -11,19 +11,10 @@ from ai.team import MatchInfo
 from arena.games import TickRng, get_game
 from arena.games.rts.rules import NUM_ACTIONS, TARGETED_HOLD
 from arena.match import TimeBudget, play_match
+from arena.match.actions import read_only_observation
 
 RTS_TEAMS = ("aggressive", "unpredictable", "defensive", "scripted")
 FAST = TimeBudget(enforce=False)
-
-
-def _read_only(observation: dict) -> dict:
-    view = {}
-    for key, value in observation.items():
-        if isinstance(value, np.ndarray):
-            value = value.view()
-            value.flags.writeable = False
-        view[key] = value
-    return view
 
 
 def _check_actions(actions, observation: dict) -> None:
@@ -62,7 +53,7 @@ def test_actions_are_legal_on_every_scenario(name: str, scenario: str) -> None:
         while not game.is_terminal(state):
             joint = np.zeros(game.num_units(config), dtype=np.int64)
             for t, team in enumerate(teams):
-                observation = _read_only(game.observe(state, t))
+                observation = read_only_observation(game.observe(state, t))
                 actions = team.act(observation)
                 if t == side:
                     _check_actions(actions, observation)
