@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import errno
+import functools
 import json
 import os
 import queue
@@ -326,11 +327,17 @@ class McapFile:
         self._stream.flush()
 
 
+@functools.cache
+def _encoded_schemas() -> tuple[tuple[str, str, bytes], ...]:
+    """(topic, schema title, schema bytes) of every channel, encoded once per process."""
+    return tuple((topic, schema["title"], schema_bytes(schema)) for topic, schema in CHANNELS)
+
+
 def start_channels(mcap: McapFile) -> dict[str, int]:
     """Register every replay schema and channel (always in the same order); topic -> channel id."""
     ids = {}
-    for topic, schema in CHANNELS:
-        schema_id = mcap.add_schema(schema["title"], "jsonschema", schema_bytes(schema))
+    for topic, title, encoded in _encoded_schemas():
+        schema_id = mcap.add_schema(title, "jsonschema", encoded)
         ids[topic] = mcap.add_channel(topic, "json", schema_id)
     return ids
 

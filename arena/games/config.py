@@ -8,6 +8,7 @@ the field's metadata, so `config_from_data` can reject unknown keys and impossib
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import types
 import typing
@@ -24,8 +25,27 @@ def param(default: Any, doc: str, *, min: float | None = None, max: float | None
     return dataclasses.field(default=default, metadata=metadata, **kwargs)
 
 
+_BUILT: dict[tuple[type, str], Any] = {}
+"""Configs already built from the same data (configs are frozen: one object serves every match)."""
+
+
 def config_from_data(cls: type, data: Any, path: str = "") -> Any:
     """Build the dataclass `cls` from plain data, checking keys, types and bounds."""
+    if not path:
+        try:
+            key = (cls, json.dumps(data, sort_keys=True))
+        except (TypeError, ValueError):
+            key = None
+        if key is not None and key in _BUILT:
+            return _BUILT[key]
+        config = _build(cls, data, path)
+        if key is not None and len(_BUILT) < 1024:
+            _BUILT[key] = config
+        return config
+    return _build(cls, data, path)
+
+
+def _build(cls: type, data: Any, path: str) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(path or cls.__name__, f"expected a table of fields, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}

@@ -8,6 +8,7 @@ wherever a scenario name is expected.
 
 from __future__ import annotations
 
+import copy
 import os
 import tomllib
 from pathlib import Path
@@ -19,8 +20,23 @@ if TYPE_CHECKING:
     from arena.games.base import Game
 
 
+_LOADED: dict[tuple[str, int, int], dict[str, Any]] = {}
+"""Scenario files already parsed, by (path, modification time, size)."""
+
+
 def load_scenario_file(path: Path) -> dict[str, Any]:
     """Read one scenario file; a malformed one is a `ConfigError` naming the file."""
+    try:
+        stat = path.stat()
+    except OSError as exc:
+        raise ConfigError(str(path), f"cannot read scenario: {exc}") from None
+    key = (str(path), stat.st_mtime_ns, stat.st_size)
+    if key not in _LOADED:
+        _LOADED[key] = _parse_scenario_file(path)
+    return copy.deepcopy(_LOADED[key])
+
+
+def _parse_scenario_file(path: Path) -> dict[str, Any]:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
