@@ -35,12 +35,18 @@ FORMAT = "arena-linear-learner/1"
 
 def problem_from(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pair: np.ndarray,
                  active: list) -> selection.CoordinationProblem:
-    """The constrained coordination problem of one state: payoffs, legal masks and active CCs."""
+    """The constrained coordination problem of one state: payoffs, legal masks and active CCs.
+
+    Unary constraints apply in the order of their constraint index, each only if it leaves the
+    agent an action: two switched-on constraints that contradict each other for one agent (wait
+    vs advance) then cost that agent the later one, not the whole team all its guidance."""
     masks = np.array(mask, dtype=bool)
     pair_constraints: dict[tuple[int, int], np.ndarray] = {}
-    for cc in active:
+    for cc in sorted(active, key=lambda c: c.cc):
         if cc.kind == "unary":
-            masks[cc.agents[0]] &= cc.allowed
+            narrowed = masks[cc.agents[0]] & cc.allowed
+            if narrowed.any():
+                masks[cc.agents[0]] = narrowed
         else:
             key = (int(cc.agents[0]), int(cc.agents[1]))
             previous = pair_constraints.get(key)
@@ -189,20 +195,18 @@ class LinearLearner(Team):
         return switches
 
     def _choose_joint(self, decision: Decision, switches: dict[int, bool] | None,
-                      epsilon: float) -> tuple[np.ndarray, dict[int, bool] | None]:
+                      epsilon: float) -> tuple[np.ndarray, list]:
+        """The joint action, and the constraint instances it was chosen under: all those switched
+        on, or, when they cannot hold together, the unary ones alone, or none."""
         q_unary = self._unary_values(decision)
         q_pair = self._pair_values(decision) if len(decision.edges) else np.zeros((0,) + decision.pair.shape[1:3])
         active = [c for c in decision.constraints if switches and switches.get(c.cc)]
-        problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, active)
-        joint = self._select(problem, epsilon, len(decision.units))
-        if joint is None and active:
-            # The active constraints cannot all hold here: play without them (and learn that).
-            switches = {c: False for c in switches}
-            problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, [])
+        for applied in (active, [c for c in active if c.kind == "unary"], []):
+            problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, applied)
             joint = self._select(problem, epsilon, len(decision.units))
-        if joint is None:
-            joint = np.zeros(len(decision.units), dtype=np.int64)
-        return np.asarray(joint, dtype=np.int64), switches
+            if joint is not None:
+                return np.asarray(joint, dtype=np.int64), applied
+        return np.zeros(len(decision.units), dtype=np.int64), []
 
     def _select(self, problem: Any, epsilon: float, agents: int) -> np.ndarray | None:
         if epsilon and self._rng.random() < epsilon:

@@ -7,7 +7,7 @@ import pytest
 
 from ai.learners.linear import LinearLearner, problem_from
 from ai.learners.rts_domain import RtsDomain
-from ai.learners.selection import is_feasible
+from ai.learners.selection import count_feasible, is_feasible
 from ai.learners.soccer_domain import SoccerDomain
 from ai.learners.train import TrainSetup, train
 from ai.registry import make_team
@@ -77,12 +77,15 @@ def test_active_constraints_always_hold_in_the_chosen_joint_action(game, scenari
         obs = g.observe(state, 0)
         decision = learner.domain.decide(obs)
         switches = {c.cc: True for c in decision.constraints}
-        joint, used = learner._choose_joint(decision, switches, epsilon=0.0)
-        active = [c for c in decision.constraints if used and used.get(c.cc)]
-        problem = problem_from(decision.mask, np.zeros(decision.mask.shape), decision.edges,
-                               np.zeros((len(decision.edges),) + decision.mask.shape[1:] * 2), active)
+        joint, applied = learner._choose_joint(decision, switches, epsilon=0.0)
+        zeros_pair = np.zeros((len(decision.edges),) + decision.mask.shape[1:] * 2)
+        problem = problem_from(decision.mask, np.zeros(decision.mask.shape), decision.edges, zeros_pair, applied)
         assert is_feasible(problem, joint)
-        checked += bool(active)
+        everything = problem_from(decision.mask, np.zeros(decision.mask.shape), decision.edges, zeros_pair,
+                                  decision.constraints)
+        if count_feasible(everything):
+            assert len(applied) == len(decision.constraints), "a feasible set of constraints was not all applied"
+        checked += bool(applied)
         mask = g.legal_actions(state)
         other = (mask.cumsum(1) <= (policy.random(len(mask)) * mask.sum(1)).astype(int)[:, None]).sum(1)
         other[g.team_units(config, 0)] = joint
