@@ -109,6 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--watch", metavar="URL", help="watch a server match: ws://HOST:PORT/ws/watch/ID or http://HOST:PORT/watch/ID")
     p.add_argument("--size", default="1280x800", help="the window size (default 1280x800; the window is resizable)")
 
+    p = sub.add_parser("experiment", help="run a thesis experiment: every learner x seeds, curves, plot, summary")
+    p.add_argument("name", help="soccer-4v4-random, soccer-4v4-defensive, soccer-4v4-aggressive, rts-10v10-aggressive, "
+                                "rts-10v13-unpredictable, rts-10v13-aggressive, rts-10v13-super")
+    p.add_argument("--out", required=True, help="the experiment's folder (a killed run resumes from it)")
+    p.add_argument("--budget", default="full", choices=("full", "smoke"), help="smoke: the same code, tiny (for CI)")
+    p.add_argument("--workers", type=int, default=None, help="parallel training processes (default: one per core)")
+    p.add_argument("--learners", nargs="+", default=None, help="a subset of: independent cg unary cgrl")
+    p.add_argument("--json", action="store_true")
+
     p = sub.add_parser("ratings", help="rate the players of a folder of replays (humans by their name)")
     p.add_argument("replay_dir", nargs="?", default="runs/replays")
     p.add_argument("--game", help="only matches of this game")
@@ -264,6 +273,27 @@ def format_result(result: dict[str, Any]) -> str:
     if result.get("replay"):
         lines.append(f"  replay: {result['replay']}")
     return "\n".join(lines)
+
+
+@command("experiment")
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from ai.learners.config import LEARNERS
+    from ai.learners.experiment import run_experiment
+
+    learners = tuple(args.learners or LEARNERS)
+    unknown = [name for name in learners if name not in LEARNERS]
+    if unknown:
+        raise ArenaError(f"unknown learner {unknown[0]!r} (known: {', '.join(LEARNERS)})")
+    summary = run_experiment(args.name, args.out, budget=args.budget, workers=args.workers, learners=learners,
+                             progress=None if args.json else lambda line: print(line, flush=True))
+    if args.json:
+        print(json.dumps({k: v for k, v in summary.items()}))
+    else:
+        from ai.learners.experiment import summary_markdown
+
+        print(summary_markdown(summary))
+        print(f"curves, plot and summary in {args.out}")
+    return 0
 
 
 @command("ratings")
