@@ -556,7 +556,10 @@ class ArenaServer:
 
         games = {}
         for game in list_games():
+            from ai.learners.teams import shipped_specs
+
             teams = sorted({e.name for e in list_teams(game.name) if e.name not in ("process", "human")})
+            teams += shipped_specs(game.name)
             games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams})
         from arena.tournament import list_tournaments
 

@@ -15,6 +15,16 @@ from ai.registry import register_team
 TRAINED = Path(__file__).parent / "trained"
 
 
+def shipped_specs(game: str) -> list[str]:
+    """The spec strings of the trained teams shipped for `game` (e.g. ``cgrl:soccer_4v4``)."""
+    specs = []
+    for path in sorted(TRAINED.glob("*.npz")):
+        kind, _, name = path.stem.partition("_")
+        if name.startswith(game + "_"):
+            specs.append(f"{kind}:{name}")
+    return specs
+
+
 def _learner(kind: str, path: str | None, name: str | None, seed: int) -> LinearLearner:
     if path and name:
         raise ValueError("give path or name, not both")

@@ -130,3 +130,17 @@ def test_learner_specs_and_errors(tmp_path):
     (tmp_path / "junk.npz").write_bytes(b"not a team")
     with pytest.raises(Exception, match="cannot read team file"):
         make_team(f"cgrl(path={tmp_path / 'junk.npz'})", "rts")
+
+
+def test_the_shipped_soccer_team_loads_by_name_and_beats_aggressive():
+    from ai.learners.teams import shipped_specs
+    from arena.match import TimeBudget
+
+    assert "cgrl:soccer_4v4" in shipped_specs("soccer")
+    wins = 0
+    for seed in range(6):
+        side = seed % 2
+        teams = ["cgrl:soccer_4v4", "aggressive"] if side == 0 else ["aggressive", "cgrl:soccer_4v4"]
+        result = play_match("soccer", teams, scenario="4v4", seed=10_000 + seed, budget=TimeBudget(enforce=False))
+        wins += result["winner"] == side
+    assert wins >= 4, f"the shipped team won {wins} of 6 against aggressive"
