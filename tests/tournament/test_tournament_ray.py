@@ -15,7 +15,7 @@ if importlib.util.find_spec("ray") is None:
     if os.environ.get("CI") == "true":
         pytest.fail("ray is not installed, but CI must run the Ray runner tests (pip install -e '.[test]')",
                     pytrace=False)
-    pytest.skip("ray is not installed (the optional 'ray' extra: pip install 'arena[ray]')", allow_module_level=True)
+    pytest.skip(reason="ray is not installed (the optional ray extra: pip install 'arena[ray]')", allow_module_level=True)
 
 pytestmark = pytest.mark.slow  # starting Ray takes a few seconds
 

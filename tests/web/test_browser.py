@@ -38,7 +38,7 @@ def _needs_a_browser():
         message = f"browser tests need Chromium and Playwright: {REASON}"
         if os.environ.get("CI") == "true":
             pytest.fail(message + " (CI=true: not skipping)", pytrace=False)
-        pytest.skip(message)
+        pytest.skip(reason=message)
 
 
 class DeathTicks:
