@@ -7,38 +7,12 @@ is drawn without comparing pixels.  Without Chromium or Playwright they skip, un
 
 from __future__ import annotations
 
-import os
-import shutil
-
 import pytest
 
 from arena.match import play_match
 
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run"]
 TIMEOUT_MS = 15_000
-
-
-def _unavailable() -> str | None:
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "playwright (Python) is not installed"
-    if not shutil.which("chromium"):
-        return "no chromium on PATH"
-    return None
-
-
-REASON = _unavailable()
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _needs_a_browser():
-    if REASON is not None:
-        message = f"browser tests need Chromium and Playwright: {REASON}"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message + " (CI=true: not skipping)", pytrace=False)
-        pytest.skip(reason=message)
+pytestmark = pytest.mark.usefixtures("needs_a_browser")
 
 
 class DeathTicks:
@@ -86,14 +60,6 @@ def server(replay):
     server.thread.join(10)
 
 
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=shutil.which("chromium"), headless=True, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture

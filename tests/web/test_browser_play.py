@@ -10,36 +10,11 @@ or Playwright they skip, unless CI=true.
 from __future__ import annotations
 
 import math
-import os
-import shutil
 
 import pytest
 
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run"]
 TIMEOUT_MS = 20_000
-
-
-def _unavailable() -> str | None:
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "playwright (Python) is not installed"
-    if not shutil.which("chromium"):
-        return "no chromium on PATH"
-    return None
-
-
-REASON = _unavailable()
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _needs_a_browser():
-    if REASON is not None:
-        message = f"browser tests need Chromium and Playwright: {REASON}"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message + " (CI=true: not skipping)", pytrace=False)
-        pytest.skip(reason=message)
+pytestmark = pytest.mark.usefixtures("needs_a_browser")
 
 
 @pytest.fixture(scope="module")
@@ -52,14 +27,6 @@ def server(tmp_path_factory):
     server.thread.join(15)
 
 
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=shutil.which("chromium"), headless=True, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture
