@@ -50,8 +50,10 @@ class RtsDomain:
         "kite", "retreat_wounded", "threat_after", "in_range_after", "threat_after_wounded", "cohesion", "blocked_move",
     )
     pair_names = ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming")
-    constraint_names = ("align", "fire_when_ready", "kite_when_cooling", "advance_when_idle", "shelter_wounded",
-                        "wait_when_far", "charge_when_near")
+    # Unary constraints that contradict each other for one agent apply in this order (see
+    # `ai.learners.linear.problem_from`): patience before the plain advance.
+    constraint_names = ("align", "fire_when_ready", "wait_when_far", "charge_when_near", "kite_when_cooling",
+                        "shelter_wounded", "advance_when_idle")
     constraint_kinds = ("pair", "unary", "unary", "unary", "unary", "unary", "unary")
     top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged")
 
@@ -189,24 +191,24 @@ class RtsDomain:
             outward_j = (along > 0.38 * STEP_LENGTH) | (np.arange(A) == 0)
             allowed = outward_i[:, None] & outward_j[None, :]
             allowed[0, 0] = False
-            found.append(ConstraintInstance(0, "pair", (a_i, a_j), allowed))
+            found.append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), allowed))
         for k, agent in enumerate(live.tolist()):
             hold_only = np.zeros(A, dtype=bool)
             hold_only[0] = True
             moves = np.arange(A) > 0
             if ready[k] and in_range[k]:
-                found.append(ConstraintInstance(1, "unary", (agent,), hold_only))
+                found.append(ConstraintInstance(CC["fire_when_ready"], "unary", (agent,), hold_only))
             if not ready[k] and in_range[k] and dn[k] < my_range[k] - 2:
-                found.append(ConstraintInstance(2, "unary", (agent,), moves & (dn_next[k] > dn[k])))
+                found.append(ConstraintInstance(CC["kite_when_cooling"], "unary", (agent,), moves & (dn_next[k] > dn[k])))
             if dn[k] > my_range[k] + 6:
-                found.append(ConstraintInstance(3, "unary", (agent,), moves & (dn_next[k] < dn[k])))
+                found.append(ConstraintInstance(CC["advance_when_idle"], "unary", (agent,), moves & (dn_next[k] < dn[k])))
             if wounded[k] and dn[k] <= my_range[k] + 2:
-                found.append(ConstraintInstance(4, "unary", (agent,), moves & (dn_next[k] > dn[k])))
+                found.append(ConstraintInstance(CC["shelter_wounded"], "unary", (agent,), moves & (dn_next[k] > dn[k])))
             if dn[k] > my_range[k] + CONTACT:
                 gather = hold_only | (moves & closer_up[k]) if dc[k] > 2.5 else hold_only
-                found.append(ConstraintInstance(5, "unary", (agent,), gather))
+                found.append(ConstraintInstance(CC["wait_when_far"], "unary", (agent,), gather))
             elif not in_range[k]:
-                found.append(ConstraintInstance(6, "unary", (agent,), moves & (dn_next[k] < dn[k])))
+                found.append(ConstraintInstance(CC["charge_when_near"], "unary", (agent,), moves & (dn_next[k] < dn[k])))
         return found
 
     def _top(self, obs, units, alive, foes, x, y, hp, max_hp) -> np.ndarray:
@@ -227,3 +229,7 @@ class RtsDomain:
             gap,
             engaged,
         ])
+
+
+CC = {name: index for index, name in enumerate(RtsDomain.constraint_names)}
+"""Constraint index by name."""
