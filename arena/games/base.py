@@ -237,23 +237,25 @@ class Game(ABC, Generic[ConfigT, StateT]):
         """Boolean mask (num_units, num_actions); a dead unit or a finished game allows only the no-op."""
 
     # -- reading a state -----------------------------------------------------------------------
-    @abstractmethod
+    # A state carries its `config`, its `tick` and its `outcome` (None until the game ends); a
+    # game whose states are shaped otherwise overrides these four readers.
     def config(self, state: StateT) -> ConfigT:
         """The config a state was built with."""
+        return state.config  # type: ignore[attr-defined]
 
-    @abstractmethod
-    def tick(self, state: StateT) -> int: ...
+    def tick(self, state: StateT) -> int:
+        return state.tick  # type: ignore[attr-defined]
+
+    def is_terminal(self, state: StateT) -> bool:
+        return state.outcome is not None  # type: ignore[attr-defined]
+
+    def outcome(self, state: StateT) -> Outcome | None:
+        """The outcome of a terminal state, else None."""
+        return state.outcome  # type: ignore[attr-defined]
 
     @abstractmethod
     def alive(self, state: StateT) -> np.ndarray:
         """Boolean per unit."""
-
-    @abstractmethod
-    def is_terminal(self, state: StateT) -> bool: ...
-
-    @abstractmethod
-    def outcome(self, state: StateT) -> Outcome | None:
-        """The outcome of a terminal state, else None."""
 
     @abstractmethod
     def observe(self, state: StateT, team: int | None) -> dict[str, Any]:

@@ -252,20 +252,8 @@ class Rts(Game[RtsConfig, RtsState]):
             mask[state.hp > 0] = True
         return mask
 
-    def config(self, state: RtsState) -> RtsConfig:
-        return state.config
-
-    def tick(self, state: RtsState) -> int:
-        return state.tick
-
     def alive(self, state: RtsState) -> np.ndarray:
         return state.hp > 0
-
-    def is_terminal(self, state: RtsState) -> bool:
-        return state.outcome is not None
-
-    def outcome(self, state: RtsState) -> Outcome | None:
-        return state.outcome
 
     def observe(self, state: RtsState, team: int | None) -> dict[str, Any]:
         st = state.static

@@ -342,20 +342,8 @@ class Soccer(Game[SoccerConfig, SoccerState]):
             return state.static.over_mask.copy()
         return state.static.masks[state.ball_holder].copy()
 
-    def config(self, state: SoccerState) -> SoccerConfig:
-        return state.config
-
-    def tick(self, state: SoccerState) -> int:
-        return state.tick
-
     def alive(self, state: SoccerState) -> np.ndarray:
         return state.static.alive
-
-    def is_terminal(self, state: SoccerState) -> bool:
-        return state.outcome is not None
-
-    def outcome(self, state: SoccerState) -> Outcome | None:
-        return state.outcome
 
     def observe(self, state: SoccerState, team: int | None) -> dict[str, Any]:
         """The view of a team (or of spectators): arrays are the state's own, read-only."""
