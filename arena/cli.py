@@ -113,7 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", help="soccer-4v4-random, soccer-4v4-defensive, soccer-4v4-aggressive, rts-10v10-aggressive, "
                                 "rts-10v13-unpredictable, rts-10v13-aggressive, rts-10v13-super")
     p.add_argument("--out", required=True, help="the experiment's folder (a killed run resumes from it)")
-    p.add_argument("--budget", default="full", choices=("full", "smoke"), help="smoke: the same code, tiny (for CI)")
+    p.add_argument("--budget", default="full", choices=("full", "report", "smoke"),
+                   help="report: 40%% of the episodes; smoke: the same code, tiny (for CI)")
     p.add_argument("--workers", type=int, default=None, help="parallel training processes (default: one per core)")
     p.add_argument("--learners", nargs="+", default=None, help="a subset of: independent cg unary cgrl")
     p.add_argument("--json", action="store_true")

@@ -34,7 +34,7 @@ class Timed(LinearLearner):
         self.times: list[float] = []
 
     def _choose_switches(self, decision):
-        return {c.cc: True for c in decision.constraints}
+        return {c.cc: True for c in decision.constraints}, {c.cc: 0.0 for c in decision.constraints}
 
     def act(self, observation):
         start = time.perf_counter()

@@ -37,22 +37,32 @@ class Setting:
     episodes: int
     metric: str = "score_diff"
     """The curve's measure: goal difference (soccer) or living-marine difference (RTS)."""
+    max_ticks: int | None = None
+    """Episode length, if shorter than the scenario's (the budget's own limit wins)."""
+    learner_settings: tuple[tuple[str, Any], ...] = ()
+    """`LearnerConfig` fields that differ from the defaults, the same for every learner."""
 
+
+_SOCCER = (("alpha", 0.03), ("alpha_top", 0.03))
+"""Soccer's value estimates oscillate with the default steps; these made `cgrl:soccer_4v4`."""
+_RTS = (("alpha", 0.05), ("alpha_top", 0.02))
+"""Smaller steps than the defaults, the top level's smallest: these made `cgrl:rts_10v10`."""
 
 SETTINGS = {
-    "soccer-4v4-random": Setting("soccer", "4v4", "random", 1000),
-    "soccer-4v4-defensive": Setting("soccer", "4v4", "defensive", 1500),
-    "soccer-4v4-aggressive": Setting("soccer", "4v4", "aggressive", 1500),
-    "rts-10v10-aggressive": Setting("rts", "10v10", "aggressive", 800),
-    "rts-10v13-unpredictable": Setting("rts", "10v13", "unpredictable", 800),
-    "rts-10v13-aggressive": Setting("rts", "10v13", "aggressive", 800),
-    "rts-10v13-super": Setting("rts", "10v13_super", "unpredictable", 800),
+    "soccer-4v4-random": Setting("soccer", "4v4", "random", 1000, max_ticks=200, learner_settings=_SOCCER),
+    "soccer-4v4-defensive": Setting("soccer", "4v4", "defensive", 1500, max_ticks=200, learner_settings=_SOCCER),
+    "soccer-4v4-aggressive": Setting("soccer", "4v4", "aggressive", 1500, max_ticks=200, learner_settings=_SOCCER),
+    "rts-10v10-aggressive": Setting("rts", "10v10", "aggressive", 800, learner_settings=_RTS),
+    "rts-10v13-unpredictable": Setting("rts", "10v13", "unpredictable", 800, learner_settings=_RTS),
+    "rts-10v13-aggressive": Setting("rts", "10v13", "aggressive", 800, learner_settings=_RTS),
+    "rts-10v13-super": Setting("rts", "10v13_super", "unpredictable", 800, learner_settings=_RTS),
 }
 
 
 @dataclass(frozen=True)
 class Budget:
-    """How much of a setting to run: `full` for the report, `smoke` for CI."""
+    """How much of a setting to run: `full` as the thesis-sized run, `report` (the same with 40% of the
+    episodes and half the evaluations, what fits a 2-core machine in a session), `smoke` for CI."""
 
     episodes: int | None
     """None: the setting's own episode count."""
@@ -60,10 +70,13 @@ class Budget:
     eval_matches: int
     max_ticks: int | None
     seeds: int
+    share: float = 1.0
+    """Of the setting's episodes, when `episodes` is None."""
 
 
 BUDGETS = {
     "full": Budget(None, 20, 20, None, 5),
+    "report": Budget(None, 10, 10, None, 5, share=0.4),
     "smoke": Budget(4, 2, 2, 40, 5),
 }
 
@@ -94,7 +107,7 @@ def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers:
     if budget not in BUDGETS:
         raise ArenaError(f"unknown budget {budget!r} (known: {', '.join(BUDGETS)})")
     setting, plan = SETTINGS[name], BUDGETS[budget]
-    episodes = plan.episodes or setting.episodes
+    episodes = plan.episodes or max(1, round(setting.episodes * plan.share))
     out = Path(out)
     jobs = []
     for learner in learners:
@@ -102,7 +115,8 @@ def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers:
             folder = out / "runs" / learner / f"seed{seed}"
             setup = TrainSetup(setting.game, setting.scenario, learner, setting.opponent, episodes, seed, folder,
                                eval_every=max(1, episodes // plan.evaluations), eval_matches=plan.eval_matches,
-                               max_ticks=plan.max_ticks, learner_config=LearnerConfig())
+                               max_ticks=plan.max_ticks or setting.max_ticks,
+                               learner_config=LearnerConfig(**dict(setting.learner_settings)))
             if (folder / "team.npz").exists():
                 continue
             jobs.append((setup, (folder / "run.json").exists()))

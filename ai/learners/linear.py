@@ -8,11 +8,16 @@ coordination constraints (exact variable elimination or anytime max-plus); explo
 joint action uniformly from those that satisfy the active constraints.
 
 Top level (the two-level learners): one switch per coordination-constraint type the learner may
-use; ``Q_T(s, b) = w_0 . psi(s) + sum_c b_c w_c . psi(s)``, epsilon-greedy per switch, a switch
-whose value is exactly 0 (untrained) on: constraints start as guidance and the learner learns
-which to drop.  A choice lasts `top_period` ticks, a semi-MDP step (the thesis's preliminaries
-cover SMDPs): ``delta_T = R + gamma^k Q_T(s', b') - Q_T(s, b)`` with R the discounted reward of
-those k ticks.  Both levels learn by linear SARSA(0) from the team reward, with normalised steps
+use; ``Q_T(s, b) = w_0 . psi(s) + sum_c (b_c - pi_c) w_c . psi(s)``, where pi_c is the probability
+that the policy turns switch c on.  Centring keeps the state's value in w_0: with plain b_c, a
+switch that is nearly always on is indistinguishable from the bias, so it shares every state's
+value and a losing team switches off its best constraints.  w_c . psi(s) is then the advantage of
+switch c being on, greedy per switch (a switch whose value is exactly 0, untrained, is on:
+constraints start as guidance and the learner learns which to drop), and with probability
+epsilon_top one switch, chosen at random, flipped to explore.  A choice lasts `top_period` ticks, a
+semi-MDP step (the thesis's preliminaries cover SMDPs): ``delta_T = R + gamma^k Q_T(s', b') -
+Q_T(s, b)`` with R the discounted reward of those k ticks.  Both levels learn by linear SARSA(0)
+from the team reward, with normalised steps
 ``alpha * delta * phi / (|phi|^2 + 1)``.  (The thesis names SARSA; eligibility traces are left
 out: this is the variant implemented.)
 """
@@ -164,10 +169,11 @@ class LinearLearner(Team):
     def _top_level(self, decision: Decision) -> dict[int, bool]:
         """The constraint switches in force: kept for `top_period` ticks, then chosen again."""
         if self._top is None or self._top["age"] >= self.config.top_period:
-            switches = self._choose_switches(decision)
+            switches, centred = self._choose_switches(decision)
             if self.training:
-                self._learn_top(decision, switches, terminal=False)
-            self._top = {"decision": decision, "switches": switches, "age": 0, "reward": 0.0, "discount": 1.0}
+                self._learn_top(decision, centred, terminal=False)
+            self._top = {"decision": decision, "switches": switches, "centred": centred, "age": 0, "reward": 0.0,
+                         "discount": 1.0}
         self._top["age"] += 1
         return self._top["switches"]
 
@@ -183,16 +189,20 @@ class LinearLearner(Team):
                 joint[i] = best[0] if len(best) == 1 else self._rng.choice(best)
         return joint
 
-    def _choose_switches(self, decision: Decision) -> dict[int, bool]:
+    def _choose_switches(self, decision: Decision) -> tuple[dict[int, bool], dict[int, float]]:
+        """The switches, and each switch's centred indicator: on (1) or off (0) minus the
+        probability that the policy turns it on."""
         top = self.weights["top"]
-        switches = {}
-        for c in self.allowed_constraints():
-            value = float(top[c + 1] @ decision.top)
-            on = value >= 0
-            if self.training and self._rng.random() < self.config.epsilon_top:
-                on = not on
-            switches[c] = on
-        return switches
+        greedy = {c: float(top[c + 1] @ decision.top) >= 0 for c in self.allowed_constraints()}
+        switches = dict(greedy)
+        flip = self.config.epsilon_top / max(1, len(greedy)) if self.training else 0.0
+        if switches and self.training and self._rng.random() < self.config.epsilon_top:
+            # Explore one switch at a time: flipping each independently would, with many
+            # constraints, disturb most choices and train the bottom level under random guidance.
+            flipped = list(switches)[int(self._rng.integers(len(switches)))]
+            switches[flipped] = not switches[flipped]
+        centred = {c: float(on) - ((1.0 - flip) if greedy[c] else flip) for c, on in switches.items()}
+        return switches, centred
 
     def _choose_joint(self, decision: Decision, switches: dict[int, bool] | None,
                       epsilon: float) -> tuple[np.ndarray, list]:
@@ -232,14 +242,14 @@ class LinearLearner(Team):
                 self._learn_top(None, None, terminal=True)
                 self._top = None
 
-    def _learn_top(self, decision: Decision | None, switches: dict[int, bool] | None, terminal: bool) -> None:
+    def _learn_top(self, decision: Decision | None, centred: dict[int, float] | None, terminal: bool) -> None:
         """SMDP SARSA for the previous top-level choice, now that the next (or the end) is known."""
         previous = self._top
         if previous is None:
             return
-        next_value = 0.0 if terminal else self._top_value(decision, switches)
-        delta = previous["reward"] + previous["discount"] * next_value - self._top_value(previous["decision"], previous["switches"])
-        self._update_top(previous["decision"], previous["switches"], delta)
+        next_value = 0.0 if terminal else self._top_value(decision, centred)
+        delta = previous["reward"] + previous["discount"] * next_value - self._top_value(previous["decision"], previous["centred"])
+        self._update_top(previous["decision"], previous["centred"], delta)
 
     def _learn(self, decision: Decision | None, joint: np.ndarray | None, terminal: bool) -> None:
         """SARSA(0) for the previous step, now that the next action (or the end) is known."""
@@ -280,15 +290,15 @@ class LinearLearner(Team):
         step = self.config.alpha * (target - q) / ((phi * phi).sum(axis=1) + 1.0)
         self.weights["unary"] += step[:, None] * phi
 
-    def _top_value(self, decision: Decision, switches: dict[int, bool]) -> float:
+    def _top_value(self, decision: Decision, centred: dict[int, float]) -> float:
         top = self.weights["top"]
-        return float(top[0] @ decision.top + sum(top[c + 1] @ decision.top for c, on in switches.items() if on))
+        return float(top[0] @ decision.top + sum(x * (top[c + 1] @ decision.top) for c, x in centred.items()))
 
-    def _update_top(self, decision: Decision, switches: dict[int, bool], delta: float) -> None:
-        rows = [0] + [c + 1 for c, on in switches.items() if on]
-        step = self.config.alpha_top * delta / (len(rows) * float(decision.top @ decision.top) + 1.0)
-        for row in rows:
-            self.weights["top"][row] += step * decision.top
+    def _update_top(self, decision: Decision, centred: dict[int, float], delta: float) -> None:
+        scale = np.array([1.0] + list(centred.values()))
+        rows = [0] + [c + 1 for c in centred]
+        step = self.config.alpha_top * delta / (float(scale @ scale) * float(decision.top @ decision.top) + 1.0)
+        self.weights["top"][rows] += step * scale[:, None] * decision.top[None, :]
 
     def end(self, result: dict[str, Any]) -> None:
         self._pending = None

@@ -14,11 +14,19 @@ linear value function and the coordination constraints (CCs):
   range steps away from that enemy (focus of the built-in `scripted` tactic).
 - ``advance_when_idle`` (unary): a marine with no enemy near its range closes in.
 - ``shelter_wounded`` (unary): a badly wounded marine near the enemy backs off.
-- ``wait_when_far`` (unary): a marine whose nearest enemy is far (beyond range + 8) holds or
-  closes up on its squad: the squad stays compact and lets the enemy come.
+- ``wait_when_far`` (unary): a marine whose nearest enemy is far (beyond range + 8) holds, or,
+  away from its squad, takes the one step that most closes up on it: the squad gathers compact
+  and lets the enemy come (holding in the spawn formation instead wins none of 20 against
+  `aggressive`; any closing-up step, 10 of 20; the best step, 14).
 - ``charge_when_near`` (unary): a marine whose nearest enemy is near but out of range closes in,
   so the compact squad meets the enemy together (a hand-written "wait, then charge" of these two
   beats `aggressive` about 9 times in 10 with the 9 plain actions).
+
+- ``keep_spacing`` (pair): two coordinated marines near or in the fight, not yet adjacent, do not
+  step next to each other: a spread squad brings more guns to bear and blocks itself less (a
+  fixed weight against crowding wins 19 of 20 against `aggressive`, one for it 9).
+- ``stand_ground`` (unary): a marine in range whose weapon cools down (and is not too close to
+  kite) holds its firing position.
 
 The unary CCs alone are the "unary constraints only" baseline; CGRL may switch on all of them.
 """
@@ -48,14 +56,21 @@ class RtsDomain:
     unary_names = (
         "hold", "move", "fire", "hold_cooling_in_range", "hold_far", "hold_near", "approach_far", "approach_near",
         "kite", "retreat_wounded", "threat_after", "in_range_after", "threat_after_wounded", "cohesion", "blocked_move",
+        # Action-independent state features: they cannot change a choice, but they carry the value
+        # of the state, so the action features above learn how much better one action is than
+        # another instead of how good the states are in which it is usually taken.
+        "live", "state_far", "state_near", "state_in_range", "state_wounded", "state_threatened",
+        "own_strength", "enemy_strength",
     )
-    pair_names = ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming")
+    pair_names = ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming",
+                  # action-independent, as for the unary features: the value of the pair's situation
+                  "edge", "close_now", "edge_engaged")
     # Unary constraints that contradict each other for one agent apply in this order (see
     # `ai.learners.linear.problem_from`): patience before the plain advance.
-    constraint_names = ("align", "fire_when_ready", "wait_when_far", "charge_when_near", "kite_when_cooling",
-                        "shelter_wounded", "advance_when_idle")
-    constraint_kinds = ("pair", "unary", "unary", "unary", "unary", "unary", "unary")
-    top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged")
+    constraint_names = ("align", "keep_spacing", "fire_when_ready", "wait_when_far", "charge_when_near", "kite_when_cooling",
+                        "stand_ground", "shelter_wounded", "advance_when_idle")
+    constraint_kinds = ("pair", "pair", "unary", "unary", "unary", "unary", "unary", "unary", "unary")
+    top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged", "far_share", "near_share")
 
     def decide(self, obs: dict[str, Any]) -> Decision:
         units = np.asarray(obs["units"], dtype=np.int64)
@@ -129,12 +144,20 @@ class RtsDomain:
         f[:, :, 12] = threat * wounded[:, None]
         f[:, :, 13] = move * cohesion
         f[:, :, 14] = blocked
+        f[:, :, 15] = 1.0
+        f[:, :, 16] = far[:, None]
+        f[:, :, 17] = near[:, None]
+        f[:, :, 18] = in_range[:, None]
+        f[:, :, 19] = wounded[:, None]
+        f[:, :, 20] = (d_now <= foe_range[None, :]).sum(axis=1)[:, None] / 4.0
+        f[:, :, 21] = top[3]
+        f[:, :, 22] = top[4]
         unary[live] = f
 
         edges, pair = self._pairs(live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range)
         closer_up = dc_next < dc[:, None] - 0.3
         constraints = self._constraints(live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded,
-                                        my_range, edges, closer_up, dc)
+                                        my_range, edges, closer_up, dc, dc_next, nx, ny, near)
         return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions)
 
     def _pairs(self, live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range):
@@ -167,14 +190,21 @@ class RtsDomain:
         g[..., 4] = d_after < 2.0
         oncoming = (nearest[i] == nearest[j]) & (dn[i] > my_range[i]) & (dn[i] <= my_range[i] + 8)
         g[..., 5] = np.clip(d_after - gap[i, j][:, None, None], -1, 1) * oncoming[:, None, None]
+        g[..., 6] = 1.0
+        g[..., 7] = (gap[i, j] < 2.0)[:, None, None]
+        g[..., 8] = (in_range[i] | in_range[j])[:, None, None]
         return live[local], g
 
     def _constraints(self, live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded, my_range,
-                     edges, closer_up, dc) -> list[ConstraintInstance]:
+                     edges, closer_up, dc, dc_next, nx, ny, near) -> list[ConstraintInstance]:
         found: list[ConstraintInstance] = []
         position = {int(agent): k for k, agent in enumerate(live)}
         for a_i, a_j in edges.tolist():
             i, j = position[a_i], position[a_j]
+            fighting = (near[i] or in_range[i]) and (near[j] or in_range[j])
+            if fighting and np.hypot(px[i] - px[j], py[i] - py[j]) >= 2.0:
+                d_after = np.hypot(nx[i][:, None] - nx[j][None, :], ny[i][:, None] - ny[j][None, :])
+                found.append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), d_after >= 2.0))
             if nearest[i] != nearest[j]:
                 continue
             e = nearest[i]
@@ -200,12 +230,17 @@ class RtsDomain:
                 found.append(ConstraintInstance(CC["fire_when_ready"], "unary", (agent,), hold_only))
             if not ready[k] and in_range[k] and dn[k] < my_range[k] - 2:
                 found.append(ConstraintInstance(CC["kite_when_cooling"], "unary", (agent,), moves & (dn_next[k] > dn[k])))
+            elif not ready[k] and in_range[k]:
+                found.append(ConstraintInstance(CC["stand_ground"], "unary", (agent,), hold_only))
             if dn[k] > my_range[k] + 6:
                 found.append(ConstraintInstance(CC["advance_when_idle"], "unary", (agent,), moves & (dn_next[k] < dn[k])))
             if wounded[k] and dn[k] <= my_range[k] + 2:
                 found.append(ConstraintInstance(CC["shelter_wounded"], "unary", (agent,), moves & (dn_next[k] > dn[k])))
             if dn[k] > my_range[k] + CONTACT:
-                gather = hold_only | (moves & closer_up[k]) if dc[k] > 2.5 else hold_only
+                gather = hold_only
+                if dc[k] > 2.5 and closer_up[k].any():
+                    gather = np.zeros(A, dtype=bool)
+                    gather[int(np.argmin(np.where(closer_up[k], dc_next[k], np.inf)))] = True
                 found.append(ConstraintInstance(CC["wait_when_far"], "unary", (agent,), gather))
             elif not in_range[k]:
                 found.append(ConstraintInstance(CC["charge_when_near"], "unary", (agent,), moves & (dn_next[k] < dn[k])))
@@ -215,11 +250,15 @@ class RtsDomain:
         own = units[alive]
         n_own, n_foe = max(1, len(units)), max(1, int(np.count_nonzero(np.asarray(obs["unit_team"]) != obs["team"])))
         gap = 1.0
-        engaged = 0.0
+        engaged = far_share = near_share = 0.0
         if len(own) and len(foes):
             d = np.hypot(x[own][:, None] - x[foes][None, :], y[own][:, None] - y[foes][None, :])
             gap = min(1.0, float(d.min()) / 100.0)
-            engaged = float((d <= np.sqrt(np.asarray(obs["range2"])[own])[:, None]).any(axis=1).mean())
+            reach = np.sqrt(np.asarray(obs["range2"])[own])
+            nearest = d.min(axis=1)
+            engaged = float((nearest <= reach).mean())
+            far_share = float((nearest > reach + CONTACT).mean())
+            near_share = 1.0 - engaged - far_share
         return np.array([
             1.0,
             len(own) / n_own,
@@ -228,6 +267,8 @@ class RtsDomain:
             float(hp[foes].sum() / max(1.0, max_hp[foes].sum() if len(foes) else 1.0)),
             gap,
             engaged,
+            far_share,
+            near_share,
         ])
 
 

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from ai.learners.config import LearnerConfig
 from ai.learners.linear import LinearLearner, problem_from
 from ai.learners.rts_domain import RtsDomain
 from ai.learners.selection import count_feasible, is_feasible
@@ -13,7 +14,7 @@ from ai.learners.train import TrainSetup, train
 from ai.registry import make_team
 from ai.team import MatchInfo
 from arena.games import TickRng, get_game
-from arena.match import play_match
+from arena.match import Match, MatchSetup, TimeBudget, play_match
 
 
 def rts_state(units, max_ticks=500):
@@ -144,3 +145,33 @@ def test_the_shipped_soccer_team_loads_by_name_and_beats_aggressive():
         result = play_match("soccer", teams, scenario="4v4", seed=10_000 + seed, budget=TimeBudget(enforce=False))
         wins += result["winner"] == side
     assert wins >= 4, f"the shipped team won {wins} of 6 against aggressive"
+
+
+def test_keep_spacing_forbids_stepping_next_to_a_teammate_and_stand_ground_holds():
+    # Two marines 3 cells apart, both near an enemy to the east (out of range, within contact).
+    rts, state = rts_state([(0, 100, 120, 40), (0, 100, 123, 40), (1, 122, 121, 40)])
+    decision = RtsDomain().decide(rts.observe(state, 0))
+    names = RtsDomain.constraint_names
+    spacing = [c for c in decision.constraints if names[c.cc] == "keep_spacing"]
+    assert len(spacing) == 1
+    allowed = spacing[0].allowed
+    S, N = 5, 1  # marine 0 stepping south and marine 1 north would leave them adjacent
+    assert not allowed[S, N] and allowed[0, 0] and allowed[N, S]
+    # In range with the weapon cooling, not close enough to kite: hold the firing position.
+    data = {**rts.state_to_data(state), "x": [100, 100, 114], "y": [120, 140, 120], "cooldown": [2, 0, 0]}
+    decision = RtsDomain().decide(rts.observe(rts.state_from_data(state.config, data), 0))
+    stand = [c for c in decision.constraints if names[c.cc] == "stand_ground"]
+    assert len(stand) == 1 and stand[0].agents == (0,) and stand[0].allowed.tolist() == [True] + [False] * 8
+
+
+def test_the_top_level_keeps_a_losing_teams_value_out_of_its_switches():
+    """A switch that the policy never flips carries no value of its own (its centred indicator is
+    0): the state's value, here a losing one, goes to the bias row, not to the constraints."""
+    learner = LinearLearner("cgrl", LearnerConfig(epsilon_top=0.0, alpha_top=0.1), seed=1)
+    learner.training = True
+    setup = MatchSetup(game="rts", teams=("cgrl", "aggressive"), scenario="10v10", seed=4,
+                       overrides={"max_ticks": 200}, budget=TimeBudget(enforce=False))
+    Match(setup, teams=[learner, make_team("aggressive", "rts")]).run()
+    top = learner.weights["top"]
+    assert np.abs(top[0]).sum() > 0
+    assert not np.abs(top[1:]).any()
