@@ -118,13 +118,13 @@ class RtsDomain:
         dc = np.hypot(px - cx, py - cy)
         dc_next = np.hypot(nx - cx, ny - cy)
         cohesion = np.where(dc[:, None] > 2.5, np.clip((dc[:, None] - dc_next) / 1.5, -1, 1), 0.0)
-        occupied = {(int(a), int(b)) for a, b in zip(x[np.asarray(obs["alive"])], y[np.asarray(obs["alive"])])}
-        blocked = np.zeros((len(me), A))
-        for k in range(len(me)):
-            for a in range(1, A):
-                tx, ty = px[k] + DX[a], py[k] + DY[a]
-                if not (0 <= tx < width and 0 <= ty < height) or (int(tx), int(ty)) in occupied:
-                    blocked[k, a] = 1.0
+        living = np.asarray(obs["alive"])
+        tx, ty = px[:, None].astype(np.int64) + DX[None, :], py[:, None].astype(np.int64) + DY[None, :]
+        off_map = (tx < 0) | (tx >= width) | (ty < 0) | (ty >= height)
+        cell = lambda cx, cy: cy * int(width) + cx  # noqa: E731
+        taken = np.isin(cell(tx, ty), cell(x[living].astype(np.int64), y[living].astype(np.int64)))
+        blocked = (off_map | taken).astype(np.float64)
+        blocked[:, 0] = 0.0
 
         f = np.zeros((len(me), A, len(self.unary_names)))
         f[:, :, 0] = hold
