@@ -1,8 +1,9 @@
 """Turning whatever a team returned into one int per unit, with a reason for everything refused.
 
 A team's reply is either a sequence aligned with its ``observation["units"]`` or a mapping
-``{unit_id: action}``.  Anything else is garbage: the team plays its no-op this tick and the
-reply counts as a fault.  Bad single entries (a string, NaN, a huge integer, a unit the team
+``{unit_id: action}`` with at most one entry per unit.  Anything else is garbage: the team plays
+its no-op this tick and the reply counts as a fault.  Sizes are checked before anything is read,
+so a huge reply costs no more than a small one.  Bad single entries (a string, NaN, a huge integer, a unit the team
 does not own) become that unit's no-op with an ``invalid_action`` event and are not faults.
 """
 
@@ -40,13 +41,16 @@ def sanitize_actions(reply: Any, units: Sequence[int], team: int, events: list[E
     """One action per unit of `units` from a team's `reply`; raises `MalformedReply` on garbage."""
     actions = [NOOP] * len(units)
     if isinstance(reply, np.ndarray):
-        if reply.ndim != 1:
+        if reply.shape != (len(units),):
             raise MalformedReply(f"expected a flat array of {len(units)} actions, got shape {reply.shape}")
         reply = reply.tolist()
     if isinstance(reply, Mapping):
+        if len(reply) > len(units):
+            raise MalformedReply(f"expected at most {len(units)} entries in a {{unit: action}} map, got {len(reply)}")
         position = {u: k for k, u in enumerate(units)}
         for key, value in reply.items():
-            unit = _as_action(key) if not isinstance(key, str) else (int(key) if key.isdigit() and len(key) < 10 else None)
+            unit = _as_action(key) if not isinstance(key, str) else (
+                int(key) if key.isascii() and key.isdigit() and len(key) < 10 else None)
             if unit is None or unit not in position:
                 events.append({"type": "invalid_action", "team": team, "unit": None, "action": _short(value),
                                "reason": f"unit {_short(key)} is not one of this team's units"})

@@ -30,8 +30,8 @@ from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import Game, TickRng, get_game
 from arena.games.base import NOOP, Event, Outcome
-from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
-from arena.match.runner import TeamRunner, TimeBudget
+from arena.match.actions import read_only_observation
+from arena.match.runner import END_S, TeamRunner, TimeBudget
 from arena.seeding import derive_seed
 
 FRAME_FORMAT = "arena-frames/1"
@@ -92,6 +92,11 @@ class Match:
         """How late each real-time tick started against its schedule (the newest ticks)."""
         self.lateness_count = 0
         """Ticks timed so far (`lateness_ms` keeps only the newest)."""
+        self.late_tick_overrun_ms: deque[float] = deque(maxlen=4096)
+        """For each tick in which a team took longer than its tick budget (the newest ticks): how
+        long after that team's deadline (budget + bank) the tick finished; negative when before."""
+        self.late_tick_count = 0
+        """Such late ticks so far."""
         self.runners: list[TeamRunner] = []
         self.last_tick_at = time.monotonic()
         """When the newest tick finished (monotonic clock): a live server watches it for stalls."""
@@ -151,8 +156,7 @@ class Match:
         engine_seconds = 0.0
         self._emit("start", self.header)
         try:
-            for runner in runners:
-                fault = self._reset_team(runner, units)
+            for runner, fault in zip(runners, self._reset_teams(runners, units)):
                 if fault:
                     forfeit = forfeit or self._fault(runner, fault, [])
             period = 1.0 / setup.ticks_per_second if setup.ticks_per_second else 0.0
@@ -166,10 +170,10 @@ class Match:
                         self.last_tick_at = time.monotonic()
                         continue
                     next_tick_at = self._wait_for(next_tick_at, period)
+                tick_start = time.perf_counter()
                 events: list[Event] = []
                 joint = np.full(game.num_units(self.config), NOOP, dtype=np.int64)
-                for runner in runners:
-                    forfeit = self._ask(runner, units[runner.index], joint, events) or forfeit
+                forfeit, late_deadline = self._ask_teams(runners, units, joint, events)
                 engine_start = time.perf_counter()
                 prev = self.state
                 self.state, step_events = game.step(prev, joint, tick_rng.for_tick(game.tick(prev)), strict=setup.strict)
@@ -187,12 +191,18 @@ class Match:
                         "state": game.state_to_data(self.state),
                         "hash": game.state_hash(self.state),
                     })
-            result = self._result(runners, game_stats, forfeit, time.perf_counter() - started, engine_seconds)
-            for runner in runners:
-                runner.call(runner.team.end, result, budget_s=setup.budget.setup_s, use_bank=False)
+                if late_deadline is not None:
+                    self.late_tick_overrun_ms.append((time.perf_counter() - tick_start - late_deadline) * 1000)
+                    self.late_tick_count += 1
+            teardown_start = time.perf_counter()
+            result = self._result(runners, game_stats, forfeit, teardown_start - started, engine_seconds)
+            ending = [(r, r.submit(r.team.end, result, budget_s=END_S, use_bank=False)) for r in runners if not r.disabled]
+            for runner, call in ending:
+                runner.collect(call)
         finally:
             for runner in runners:
                 runner.close()
+        result["timing"]["teardown_seconds"] = round(time.perf_counter() - teardown_start, 4)
         for sink in list(self.sinks):
             try:
                 extra = sink.finish(result)
@@ -215,37 +225,50 @@ class Match:
         # A loop that fell behind does not sprint to catch up: it re-anchors on now.
         return max(due + period, now)
 
-    def _reset_team(self, runner: TeamRunner, units: list[tuple[int, ...]]) -> str | None:
-        team = runner.index
-        info = MatchInfo(
-            game=self.game.name,
-            rules=self.game.rules_id,
-            scenario=self.scenario,
-            config=self.config,
-            team=team,
-            units=units[team],
-            num_actions=self.game.num_actions(self.config),
-            action_names=self.game.action_names(self.config),
-            opponent=self.specs[1 - team],
-        )
-        seed = derive_seed(self.setup.seed, 1 + team)
-        return runner.call(runner.team.reset, info, seed, budget_s=self.setup.budget.setup_s, use_bank=False).fault
+    def _reset_teams(self, runners: list[TeamRunner], units: list[tuple[int, ...]]) -> list[str | None]:
+        """Reset both teams at once; the fault of each, or None."""
+        calls = []
+        for runner in runners:
+            team = runner.index
+            info = MatchInfo(
+                game=self.game.name,
+                rules=self.game.rules_id,
+                scenario=self.scenario,
+                config=self.config,
+                team=team,
+                units=units[team],
+                num_actions=self.game.num_actions(self.config),
+                action_names=self.game.action_names(self.config),
+                opponent=self.specs[1 - team],
+            )
+            seed = derive_seed(self.setup.seed, 1 + team)
+            calls.append(runner.submit(runner.team.reset, info, seed, budget_s=self.setup.budget.setup_s, use_bank=False))
+        return [runner.collect(call).fault for runner, call in zip(runners, calls)]
 
-    def _ask(self, runner: TeamRunner, units: tuple[int, ...], joint: np.ndarray, events: list[Event]) -> dict[str, Any] | None:
-        """Get one team's actions into `joint`; returns a forfeit record if the team forfeits."""
-        if runner.disabled:
-            return None
-        observation = read_only_observation(self.game.observe(self.state, runner.index))
-        answer = runner.act(observation)
-        if answer.fault is None:
-            try:
-                actions = sanitize_actions(answer.value, units, runner.index, events)
-            except MalformedReply as exc:
-                answer.fault = f"malformed reply: {exc}"
+    def _ask_teams(self, runners: list[TeamRunner], units: list[tuple[int, ...]], joint: np.ndarray,
+                   events: list[Event]) -> tuple[dict[str, Any] | None, float | None]:
+        """Ask every active team at once and put their actions into `joint`.
+
+        Returns a forfeit record if a team forfeits, and the latest deadline (seconds after the
+        asking began) of the teams that took longer than their tick budget, or None."""
+        asked = []
+        for runner in runners:
+            if not runner.disabled:
+                observation = read_only_observation(self.game.observe(self.state, runner.index))
+                asked.append((runner, runner.submit_act(observation, units[runner.index])))
+        forfeit = None
+        late_deadline = None
+        for runner, call in asked:
+            answer = runner.collect_act(call)
+            if answer.seconds > call.budget_s:
+                late_deadline = max(late_deadline or 0.0, call.deadline_s)
+            if answer.fault is None:
+                actions, team_events = answer.value
+                joint[list(units[runner.index])] = actions
+                events += team_events
             else:
-                joint[list(units)] = actions
-                return None
-        return self._fault(runner, answer.fault, events)
+                forfeit = self._fault(runner, answer.fault, events) or forfeit
+        return forfeit, late_deadline
 
     def _fault(self, runner: TeamRunner, reason: str, events: list[Event]) -> dict[str, Any] | None:
         runner.faults += 1
@@ -254,6 +277,7 @@ class Match:
             return None
         if self.setup.budget.on_max_faults == "noop":
             runner.disabled = True
+            runner.close()  # a bot process is killed now, not left running (or spinning) to the end
             events.append({"type": "team_disabled", "team": runner.index, "reason": reason})
             return None
         events.append({"type": "forfeit", "team": runner.index, "reason": reason})
@@ -264,6 +288,8 @@ class Match:
         unit_rewards = self.game.local_rewards(prev, self.state, events)
         done = self.game.is_terminal(self.state)
         for runner in learners:
+            if runner.disabled:
+                continue
             mine = self.game.team_units(self.config, runner.index)
             runner.call(runner.team.reward, float(team_rewards[runner.index]), unit_rewards[mine], done,
                         budget_s=self.setup.budget.tick_ms / 1000, use_bank=True)
