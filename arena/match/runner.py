@@ -56,6 +56,7 @@ class _Worker:
         self.busy = False
         self.stopped_by: BaseException | None = None
         """What ended the thread when something other than `stop` did (an exception raised into it)."""
+        self._in_flight: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -66,6 +67,7 @@ class _Worker:
     def submit(self, fn: Callable, args: tuple) -> queue.SimpleQueue:
         box: queue.SimpleQueue = queue.SimpleQueue()
         self.busy = True
+        self._in_flight = box
         self._requests.put((fn, args, box))
         return box
 
@@ -73,7 +75,6 @@ class _Worker:
         self._requests.put(None)
 
     def _run(self) -> None:
-        item = None
         try:
             while True:
                 item = self._requests.get()
@@ -87,11 +88,11 @@ class _Worker:
                     outcome = (False, exc)
                 self.busy = False
                 box.put((*outcome, time.perf_counter() - start))
-                item = None
         except BaseException as exc:  # raised into this thread from outside (a "kill") between calls
             self.stopped_by = exc
-            if item is not None:
-                item[2].put((False, _WorkerStopped(exc), 0.0))
+            # It may have struck as a request was being taken: answer the newest call, which
+            # nobody reads any more if it was answered already.
+            self._in_flight.put((False, _WorkerStopped(exc), 0.0))
 
 
 class _WorkerStopped(RuntimeError):
