@@ -1,19 +1,24 @@
 """`process(cmd=...)`: a team run as a separate program that speaks JSON lines (docs/bot-protocol.md).
 
-The program runs in its own process group with an address-space cap; every exchange (write,
-drain, read) has a deadline; replies are capped in size without buffering more; stderr is kept
-up to 1 MiB for error messages.  Closing the team kills the whole process group and reaps it,
-which takes well under a second even when the bot's pipes are full.
+The program runs in its own process group, with caps on its address space and on how many
+processes it runs at once (`ai.process_cap`); every exchange (write, drain, read) has a deadline;
+replies are capped in size without buffering more; of its stderr the last lines are kept, for
+the reasons of faults.  Closing the team kills the whole process group (and every process of the
+bot's cgroup) and reaps it, which takes well under a second even when the bot's pipes are full.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
+import resource
 import select
 import shlex
 import signal
 import subprocess
+import sys
+import termios
 import threading
 import time
 from collections import deque
@@ -21,15 +26,54 @@ from typing import Any
 
 import numpy as np
 
+from ai.process_cap import ProcessCap
 from ai.registry import register_team
 from ai.team import MatchInfo, Team
 from arena.games.config import config_to_data
 
 PROTOCOL_VERSION = 1
+STDERR_CAP = 1 << 20
+"""Bytes of standard error a bot may write in one run (one match); then the pipe is closed."""
+_OUT_OF_MEMORY = ("MemoryError", "Cannot allocate memory", "bad_alloc", "out of memory")
 
 
 class BotError(RuntimeError):
     """The bot process broke the protocol, exited, or did not answer in time."""
+
+
+class OversizedInteger:
+    """What a JSON integer too long to be an action reads as (Python converts at most 4,300 digits)."""
+
+    __slots__ = ("digits",)
+
+    def __init__(self, digits: int):
+        self.digits = digits
+
+    def __repr__(self) -> str:
+        return f"<integer of {self.digits} digits>"
+
+
+def _read_int(text: str) -> int | OversizedInteger:
+    return int(text) if len(text) <= 20 else OversizedInteger(len(text.lstrip("-")))
+
+
+def decode_reply(line: bytes) -> Any:
+    """The actions in one reply line: the ``"actions"`` of an object, or the line's value itself.
+
+    Raises `BotError` for a line that is not JSON (nested too deep for Python counts as not JSON).
+    An integer too long to convert reads as an `OversizedInteger`, so it is one bad entry, not a
+    bad reply."""
+    try:
+        reply = json.loads(line, parse_int=_read_int)
+    except RecursionError:
+        raise BotError("reply is not JSON: nested deeper than it can be read (RecursionError)") from None
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise BotError(f"reply is not JSON: {str(exc)[:80]}") from None
+    if isinstance(reply, dict):
+        if "actions" not in reply:
+            raise BotError("reply has no \"actions\"")
+        return reply["actions"]
+    return reply
 
 
 def _jsonable(value: Any) -> Any:
@@ -42,139 +86,284 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"cannot encode {type(value).__name__}")
 
 
+class _Bot:
+    """One run of the bot program: its process, its process cap, what is buffered of its output.
+
+    Exchanges hold a reference to it, so its pipes stay open (their fds cannot be reused by
+    another bot) until the last exchange using them has returned."""
+
+    def __init__(self, proc: subprocess.Popen, cap: ProcessCap):
+        self.proc = proc
+        self.cap = cap
+        self.buffer = b""
+        self.discarding = False
+        self.ended = False
+        self.stderr_tail: deque[str] = deque(maxlen=5)
+        self.stderr_over_cap = False
+        self.death: str | None = None
+        """Why the bot stopped, once known (see `ProcessTeam._why_dead`)."""
+        try:
+            self.pidfd = os.fdopen(os.pidfd_open(proc.pid), "rb", buffering=0)
+        except (AttributeError, OSError):
+            self.pidfd = None  # no pidfd (old kernel, not Linux): exits are seen on the pipes only
+        self.stderr_reader = threading.Thread(target=self._drain_stderr, daemon=True)
+        self.stderr_reader.start()
+
+    def watched(self, fd: int) -> list[int]:
+        """`fd` and, when there is one, the fd that becomes readable when the bot exits."""
+        return [fd] if self.pidfd is None else [fd, self.pidfd.fileno()]
+
+    def _drain_stderr(self) -> None:
+        seen = 0
+        partial = b""
+        stream = self.proc.stderr
+        try:
+            while chunk := stream.read(65536):
+                seen += len(chunk)
+                lines = (partial + chunk).split(b"\n")
+                partial = lines.pop()[-200:]
+                for line in lines:
+                    if line.strip():
+                        self.stderr_tail.append(line[-200:].decode("utf-8", "replace"))
+                if seen > STDERR_CAP:
+                    # Past the cap the pipe is closed: the bot's next writes to it fail (EPIPE)
+                    # rather than keep a thread of the server reading a flood.
+                    self.stderr_over_cap = True
+                    stream.close()
+                    return
+        except (OSError, ValueError):
+            return  # the pipe closed under us: the bot is gone
+        if partial.strip():  # last words without a newline
+            self.stderr_tail.append(partial.decode("utf-8", "replace"))
+
+    def stderr_settled(self, timeout: float) -> None:
+        """Wait (briefly) until what the bot wrote to stderr has been read into the tail."""
+        deadline = time.monotonic() + timeout
+        pending = bytearray(4)
+        while self.stderr_reader.is_alive() and time.monotonic() < deadline:
+            try:
+                fcntl.ioctl(self.proc.stderr.fileno(), termios.FIONREAD, pending)
+            except (OSError, ValueError):
+                return
+            if not int.from_bytes(pending, sys.byteorder):
+                time.sleep(0.002)  # the reader may still be splitting its last chunk
+                return
+            time.sleep(0.002)
+
+    def exit_code(self, wait_s: float) -> int | None:
+        """The leader's exit status (negative: killed by that signal), waiting up to `wait_s`;
+        looked at without reaping, so the process group cannot be reused before `terminate`."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            if self.proc.returncode is not None:
+                return self.proc.returncode
+            try:
+                info = os.waitid(os.P_PID, self.proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)
+            except ChildProcessError:
+                return self.proc.returncode
+            if info is not None:
+                return -info.si_status if info.si_code in (os.CLD_KILLED, os.CLD_DUMPED) else info.si_status
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.005)
+
+    def terminate(self) -> None:
+        """Kill every process of the bot and reap it; at most about a second, even with full pipes."""
+        deadline = time.monotonic() + 1.0
+        if self.ended:
+            self.exit_code(0.1)  # a bot told the match is over may exit by itself
+        pgid = self.proc.pid
+        try:
+            os.killpg(pgid, signal.SIGKILL)  # before reaping the leader: its pgid cannot be reused yet
+        except (ProcessLookupError, PermissionError):
+            pass
+        self.cap.kill_members()
+        try:
+            self.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass  # unkillable (uninterruptible sleep): leave it to init rather than hang
+        # The other processes of the group now belong to init, which reaps them in its own time:
+        # wait until none of them is still running, so that nothing of the bot outlives the match.
+        while time.monotonic() < deadline and self._running_members():
+            try:
+                os.killpg(pgid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            self.cap.kill_members()
+            time.sleep(0.002)
+        self.cap.remove(deadline)
+
+    def _running_members(self) -> bool:
+        """Whether a process of the bot's group (or cgroup) is still running (not a zombie)."""
+        if self.cap.group is not None:
+            return bool(self.cap.members())
+        try:
+            os.killpg(self.proc.pid, 0)
+        except (ProcessLookupError, PermissionError):
+            return False
+        return any(state != "Z" for state in _group_states(self.proc.pid))
+
+
+def _group_states(pgid: int) -> list[str]:
+    """The states (R, S, Z, ...) of the processes in process group `pgid`, from /proc."""
+    states = []
+    try:
+        entries = os.scandir("/proc")
+    except OSError:
+        return ["?"]  # no /proc: cannot tell, assume running (the wait is bounded)
+    for entry in entries:
+        if entry.name.isdigit():
+            try:
+                with open(f"{entry.path}/stat", "rb") as stat:
+                    fields = stat.read().rsplit(b")", 1)[1].split()
+            except (OSError, IndexError):
+                continue
+            if int(fields[2]) == pgid:
+                states.append(fields[0].decode())
+    return states
+
+
 @register_team("process", games=("rts", "soccer"))
 class ProcessTeam(Team):
     """A team run as a separate program speaking JSON lines on stdin/stdout."""
 
     def __init__(self, cmd: str, cwd: str | None = None, memory_mb: int = 512, max_reply_kb: int = 64,
-                 timeout_s: float = 30.0):
+                 timeout_s: float = 30.0, max_processes: int = 64):
         if not cmd.strip():
             raise ValueError("cmd is empty")
         self.argv = shlex.split(cmd)
         self.cwd = cwd
-        self.memory_bytes = int(memory_mb) << 20
+        self.memory_mb = int(memory_mb)
         self.max_reply = int(max_reply_kb) << 10
         self.timeout_s = float(timeout_s)
-        self.proc: subprocess.Popen | None = None
-        self._buffer = b""
-        self._discarding = False
-        self._stderr_tail: deque[str] = deque(maxlen=5)
+        self.max_processes = int(max_processes)
+        self.pid: int | None = None
+        """The process id of the newest run of the bot (also its process group id)."""
+        self.process_cap: str | None = None
+        """How the process cap of the newest run is enforced: "cgroup", "rlimit" or None."""
+        self._bot: _Bot | None = None
         self._lock = threading.Lock()
 
     # -- the process -------------------------------------------------------------------------
-    def _start(self) -> None:
-        memory = self.memory_bytes
+    def _start(self) -> _Bot:
+        memory = self.memory_mb << 20
+        cap = ProcessCap(self.max_processes)
 
         def limit_resources() -> None:  # runs in the child between fork and exec
-            import resource
-
+            cap.enter_in_child()
             if memory > 0:
                 resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
             resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
 
         try:
-            self.proc = subprocess.Popen(
+            proc = subprocess.Popen(
                 self.argv, cwd=self.cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                 start_new_session=True, preexec_fn=limit_resources, bufsize=0, close_fds=True,
             )
-        except OSError as exc:
-            raise BotError(f"cannot start {self.argv[0]!r}: {exc.strerror or exc}") from None
-        os.set_blocking(self.proc.stdin.fileno(), False)
-        self._stderr_reader = threading.Thread(target=self._drain_stderr, args=(self.proc.stderr,), daemon=True)
-        self._stderr_reader.start()
+        except (OSError, subprocess.SubprocessError) as exc:
+            cap.remove(time.monotonic())
+            raise BotError(f"cannot start {self.argv[0]!r}: {getattr(exc, 'strerror', None) or exc}") from None
+        os.set_blocking(proc.stdin.fileno(), False)
+        self.pid, self.process_cap = proc.pid, cap.mode
+        return _Bot(proc, cap)
 
-    def _drain_stderr(self, stream: Any) -> None:
-        kept = 0
-        partial = b""
-        try:
-            while chunk := stream.read(65536):
-                if kept < 1 << 20:
-                    kept += len(chunk)
-                    lines = (partial + chunk).split(b"\n")
-                    partial = lines.pop()[-200:]
-                    for line in lines:
-                        if line.strip():
-                            self._stderr_tail.append(line[-200:].decode("utf-8", "replace"))
-        except (OSError, ValueError):
-            pass  # the pipe closed under us: the bot is gone
-
-    def _why_dead(self) -> str:
-        """Why the bot stopped answering; gives an exiting bot a moment to be reaped and its last
-        words on stderr to be read, so the reason names them."""
-        code = None
-        if self.proc is not None:
-            try:
-                code = self.proc.wait(timeout=0.5)
-            except subprocess.TimeoutExpired:
-                pass
-            self._stderr_reader.join(timeout=0.5)
-        tail = f": {self._stderr_tail[-1]}" if self._stderr_tail else ""
+    def _why_dead(self, bot: _Bot) -> str:
+        """Why the bot stopped answering; gives an exiting bot a moment to be seen exiting and its
+        last words on stderr to be read, so the reason names them (and the cap it hit)."""
+        if bot.death is not None:
+            return bot.death
+        code = bot.exit_code(0.5)
+        bot.stderr_settled(0.1)
+        tail = list(bot.stderr_tail)
         if code is None:
-            return f"bot closed its output{tail}"
-        if code < 0:
-            return f"bot was killed by signal {-code}{tail}"
-        return f"bot exited with code {code}{tail}"
+            reason = "bot closed its output"
+        elif code < 0:
+            reason = f"bot was killed by signal {-code}"
+        else:
+            reason = f"bot exited with code {code}"
+        if self.memory_mb > 0 and any(word in line for line in tail for word in _OUT_OF_MEMORY):
+            reason += f" (its address space is capped at {self.memory_mb} MiB)"
+        if bot.cap.refused_forks():
+            reason += f" (it reached its cap of {self.max_processes} processes)"
+        if bot.stderr_over_cap:
+            reason += f" (it wrote more than {STDERR_CAP >> 20} MiB to stderr, which was then closed)"
+        if tail:
+            reason += f": {tail[-1]}"
+        if code is not None:
+            bot.death = reason
+        return reason
 
-    def _send(self, message: dict[str, Any], deadline: float) -> None:
+    def _send(self, bot: _Bot, message: dict[str, Any], deadline: float) -> None:
         data = (json.dumps(message, default=_jsonable, separators=(",", ":")) + "\n").encode()
-        fd = self.proc.stdin.fileno()
+        fd = bot.proc.stdin.fileno()
+        exited = bot.watched(fd)[1:]
         while data:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise BotError("bot is not reading its input")
-            _, writable, _ = select.select([], [fd], [], remaining)
+            readable, writable, _ = select.select(exited, [fd], [], remaining)
+            if readable:  # the bot exited (while other processes of it may keep the pipe open)
+                raise BotError(self._why_dead(bot))
             if not writable:
                 continue
             try:
                 data = data[os.write(fd, data):]
             except BlockingIOError:
                 continue
-            except (BrokenPipeError, OSError):
-                raise BotError(self._why_dead()) from None
+            except OSError:  # BrokenPipeError: the bot is gone
+                raise BotError(self._why_dead(bot)) from None
 
-    def _receive(self, deadline: float) -> Any:
-        fd = self.proc.stdout.fileno()
+    def _receive(self, bot: _Bot, deadline: float) -> bytes:
+        """The next reply line: at most `max_reply` bytes are buffered of a line, a longer one is
+        refused and the rest of it dropped as it arrives."""
+        fd = bot.proc.stdout.fileno()
+        watched = bot.watched(fd)
         while True:
-            newline = self._buffer.find(b"\n")
+            newline = bot.buffer.find(b"\n")
             if newline >= 0:
-                line, self._buffer = self._buffer[:newline], self._buffer[newline + 1:]
-                if self._discarding:
-                    self._discarding = False
+                line, bot.buffer = bot.buffer[:newline], bot.buffer[newline + 1:]
+                if bot.discarding:
+                    bot.discarding = False
                     continue
+                if len(line) > self.max_reply:
+                    raise BotError(f"reply longer than {self.max_reply >> 10} KiB")
                 if line.strip():
-                    return _parse_reply(line)
+                    return line
                 continue
-            if len(self._buffer) > self.max_reply:
-                self._buffer = b""
-                self._discarding = True
+            if bot.discarding:
+                bot.buffer = b""
+            elif len(bot.buffer) > self.max_reply:
+                bot.buffer = b""
+                bot.discarding = True
                 raise BotError(f"reply longer than {self.max_reply >> 10} KiB")
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise BotError("no reply in time")
-            readable, _, _ = select.select([fd], [], [], remaining)
-            if not readable:
-                continue
-            chunk = os.read(fd, 65536)
-            if not chunk:
-                raise BotError(self._why_dead())
-            if self._discarding and b"\n" not in chunk:
-                continue
-            self._buffer += chunk
+            readable, _, _ = select.select(watched, [], [], remaining)
+            if fd in readable:
+                chunk = os.read(fd, 65536)
+                if not chunk:
+                    raise BotError(self._why_dead(bot))
+                bot.buffer += chunk
+            elif readable:  # the bot exited, while other processes of it keep the pipe open
+                raise BotError(self._why_dead(bot))
 
-    def _exchange(self, message: dict[str, Any]) -> Any:
-        if self.proc is None:
+    def _exchange(self, message: dict[str, Any]) -> bytes:
+        bot = self._bot
+        if bot is None:
             raise BotError("bot is not running")
         deadline = time.monotonic() + self.timeout_s
-        self._buffer = self._buffer if self._discarding else b""  # drop unsolicited output
-        self._send(message, deadline)
-        return self._receive(deadline)
+        if not bot.discarding:
+            bot.buffer = b""  # drop unsolicited output
+        self._send(bot, message, deadline)
+        return self._receive(bot, deadline)
 
     # -- the Team interface ------------------------------------------------------------------
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
         self.close()
-        self._start()
-        reply = self._exchange({
+        self._bot = self._start()
+        line = self._exchange({
             "type": "start",
             "protocol": PROTOCOL_VERSION,
             "game": info.game,
@@ -187,47 +376,27 @@ class ProcessTeam(Team):
             "config": config_to_data(info.config),
             "seed": seed,
         })
+        try:
+            reply = json.loads(line)
+        except (ValueError, RecursionError):
+            reply = line
         if not (isinstance(reply, dict) and reply.get("type") == "ready"):
             raise BotError(f"expected {{\"type\": \"ready\"}} after start, got {str(reply)[:80]}")
 
     def act(self, observation: dict[str, Any]) -> Any:
-        reply = self._exchange({"type": "observation", **observation})
-        if isinstance(reply, dict):
-            if "actions" not in reply:
-                raise BotError("reply has no \"actions\"")
-            return reply["actions"]
-        return reply
+        return decode_reply(self._exchange({"type": "observation", **observation}))
 
     def end(self, result: dict[str, Any]) -> None:
-        if self.proc is not None and self.proc.poll() is None:
+        bot = self._bot
+        if bot is not None and bot.exit_code(0.0) is None:
+            bot.ended = True
             try:
-                self._send({"type": "end", "result": result}, time.monotonic() + 0.2)
+                self._send(bot, {"type": "end", "result": result}, time.monotonic() + 0.2)
             except BotError:
                 pass  # a bot that cannot take the result is closed anyway
 
     def close(self) -> None:
         with self._lock:
-            proc, self.proc = self.proc, None
-        if proc is None:
-            return
-        # The pipes are left to close with the Popen object: a worker thread may still be
-        # blocked on them, and closing an fd under it could let a reused fd be read.
-        try:
-            proc.wait(timeout=0.1)
-        except subprocess.TimeoutExpired:
-            pass
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-        try:
-            proc.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:
-            pass  # unkillable (uninterruptible sleep): leave it to init rather than hang
-
-
-def _parse_reply(line: bytes) -> Any:
-    try:
-        return json.loads(line)
-    except (ValueError, RecursionError) as exc:
-        raise BotError(f"reply is not JSON: {str(exc)[:80]}") from None
+            bot, self._bot = self._bot, None
+        if bot is not None:
+            bot.terminate()

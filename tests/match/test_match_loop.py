@@ -213,7 +213,7 @@ def test_a_hanging_subprocess_bot_is_killed_with_its_process_group():
 
     def reset(info, seed):
         original_reset(info, seed)
-        holder["pid"] = team.proc.pid
+        holder["pid"] = team.pid
 
     team.reset = reset
     result, recorder = run([team, RandomTeam()])
