@@ -302,6 +302,17 @@ def test_a_fork_bomb_is_held_at_the_process_cap(policy):
     assert_nothing_left(team.pid)
 
 
+@pytest.mark.skipif(enforcement() != "cgroup", reason="only a cgroup knows the processes that left the bot's group")
+def test_a_child_that_left_the_bot_process_group_is_killed_too(tmp_path):
+    pid_file = tmp_path / "daemon.pid"
+    team = make_team(f"process(cmd='{sys.executable} {BOTS / 'matrix_bot.py'} daemon 2 {pid_file}')", "rts")
+    result, frames, match = play(team, "forfeit")
+    assert_policy(result, frames, "forfeit", "bot exited with code 4", 2, every_fault=True)
+    daemon = int(pid_file.read_text())
+    assert [p["state"] for p in processes() if p["pid"] == daemon] in ([], ["Z"])
+    assert_nothing_left(team.pid)
+
+
 def test_both_teams_late_in_the_same_tick_cost_one_deadline():
     """Both teams are asked at once: two sleepers cost the tick one deadline, not two."""
     sleeper = InSleep(3)

@@ -1,6 +1,6 @@
 """A JSON-lines bot that plays HOLD until a tick, then misbehaves in one chosen way.
 
-    python matrix_bot.py MODE FROM_TICK
+    python matrix_bot.py MODE FROM_TICK [PID_FILE]
 
 MODE (what happens from tick FROM_TICK on):
   play        never misbehaves (the test kills it from outside)
@@ -14,6 +14,8 @@ MODE (what happens from tick FROM_TICK on):
   alloc       allocates 2 GiB (and touches it)
   forkbomb    forks until fork fails; the children sleep.  A safety stop at 1,024 forks keeps this
               bot from hurting the machine if no process cap applies.
+  daemon      starts a child that leaves the process group (setsid) and sleeps for a minute,
+              writes its pid to PID_FILE, then exits with status 4
 """
 
 import json
@@ -22,6 +24,7 @@ import sys
 import time
 
 mode, from_tick = sys.argv[1], int(sys.argv[2])
+pid_file = sys.argv[3] if len(sys.argv) > 3 else None
 
 
 def reply(units):
@@ -64,6 +67,15 @@ def misbehave(message):
                 forked += 1
         finally:
             print(f"matrix_bot: forked {forked} processes", file=sys.stderr, flush=True)
+    elif mode == "daemon":
+        child = os.fork()
+        if child == 0:
+            os.setsid()
+            time.sleep(60)
+            os._exit(0)
+        with open(pid_file, "w") as out:
+            out.write(str(child))
+        sys.exit(4)
 
 
 for line in sys.stdin:
