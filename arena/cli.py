@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a learning team against an opponent")
     p.add_argument("--game", required=True)
     p.add_argument("--scenario", required=True)
-    p.add_argument("--learner", required=True, help="cgrl, cg, unary or independent")
+    p.add_argument("--learner", required=True, help="cgrl, cg, unary, independent, distcgrl or distrel")
     p.add_argument("--opponent", required=True, help="the opponent's team spec")
     p.add_argument("--episodes", type=int, required=True)
     p.add_argument("--seed", type=int, default=0)
@@ -111,11 +111,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("experiment", help="run a thesis experiment: every learner x seeds, curves, plot, summary")
     p.add_argument("name", help="soccer-4v4-random, soccer-4v4-defensive, soccer-4v4-aggressive, rts-10v10-aggressive, "
-                                "rts-10v13-unpredictable, rts-10v13-aggressive, rts-10v13-super")
+                                "rts-10v13-unpredictable, rts-10v13-aggressive, rts-10v13-super; distributed: "
+                                "soccer-8v8-defensive, soccer-8v8-aggressive, rts-10v10-unpredictable, "
+                                "rts-10v10-aggressive-distributed, soccer-8v8-relational, rts-10v10-relational")
     p.add_argument("--out", required=True, help="the experiment's folder (a killed run resumes from it)")
     p.add_argument("--budget", default="full", choices=("full", "smoke"), help="smoke: the same code, tiny (for CI)")
     p.add_argument("--workers", type=int, default=None, help="parallel training processes (default: one per core)")
-    p.add_argument("--learners", nargs="+", default=None, help="a subset of: independent cg unary cgrl")
+    p.add_argument("--learners", nargs="+", default=None,
+                   help="learners to run (default: the setting's): independent cg unary cgrl distcgrl distrel")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("ratings", help="rate the players of a folder of replays (humans by their name)")
@@ -277,13 +280,9 @@ def format_result(result: dict[str, Any]) -> str:
 
 @command("experiment")
 def cmd_experiment(args: argparse.Namespace) -> int:
-    from ai.learners.config import LEARNERS
     from ai.learners.experiment import run_experiment
 
-    learners = tuple(args.learners or LEARNERS)
-    unknown = [name for name in learners if name not in LEARNERS]
-    if unknown:
-        raise ArenaError(f"unknown learner {unknown[0]!r} (known: {', '.join(LEARNERS)})")
+    learners = tuple(args.learners) if args.learners else None
     summary = run_experiment(args.name, args.out, budget=args.budget, workers=args.workers, learners=learners,
                              progress=None if args.json else lambda line: print(line, flush=True))
     if args.json:
@@ -327,7 +326,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         key, sep, raw = item.partition("=")
         if not sep:
             raise ArenaError(f"--set takes KEY=VALUE, got {item!r}")
-        values[key] = json.loads(raw) if raw not in ("exact", "maxplus", "auto") else raw
+        try:
+            values[key] = json.loads(raw)
+        except ValueError:
+            values[key] = raw  # a bare word: exact, maxplus, cg, ...
     learner_config = config_from_data(LearnerConfig, values)
     setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
                        episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,

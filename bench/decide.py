@@ -3,7 +3,9 @@
 Decision time: CGRL (constraints active) answering greedy `act` calls on the states of real
 matches against `aggressive` (RTS 10 v 10: squads that fight; soccer 4 v 4), median and p99 in ms.
 Training throughput: ticks per second of `arena train`'s inner loop (learning on, exploration
-on) for the same settings.  `--json` prints one JSON object.
+on) for the same settings.  The distributed learners (`distcgrl`, `distrel`, untrained: every
+constraint switched on, ties going to "on") answer the same RTS 10 v 10 matches: their decision
+times and the messages their agents exchange per tick.  `--json` prints one JSON object.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from ai.learners.distributed import DistributedLearner  # noqa: E402
 from ai.learners.linear import LinearLearner  # noqa: E402
 from ai.learners.train import TrainSetup, _match  # noqa: E402
 from arena.match import Match, MatchSetup, TimeBudget  # noqa: E402
@@ -43,8 +46,22 @@ class Timed(LinearLearner):
         return joint
 
 
-def decision_times(game: str, scenario: str, matches: int) -> list[float]:
-    learner = Timed()
+class TimedDistributed(DistributedLearner):
+    """A distributed learner whose `act` calls are timed."""
+
+    def __init__(self, kind: str) -> None:
+        super().__init__(kind, seed=0)
+        self.times: list[float] = []
+
+    def act(self, observation):
+        start = time.perf_counter()
+        joint = super().act(observation)
+        self.times.append(time.perf_counter() - start)
+        return joint
+
+
+def decision_times(game: str, scenario: str, matches: int, learner: LinearLearner | None = None) -> list[float]:
+    learner = learner or Timed()
     for seed in range(matches):
         setup = MatchSetup(game=game, teams=("cgrl", "aggressive"), scenario=scenario, seed=seed,
                            budget=TimeBudget(enforce=False))
@@ -78,6 +95,12 @@ def main() -> None:
         figures[f"{key}_p99_ms"] = round(float(np.percentile(times, 99)), 3)
         figures[f"{key}_decisions"] = int(len(times))
         figures[f"{key}_train_ticks_per_s"] = round(train_ticks_per_second(game, scenario, args.seconds), 1)
+    for kind in ("distcgrl", "distrel"):
+        learner = TimedDistributed(kind)
+        times = np.array(decision_times("rts", "10v10", args.matches, learner)) * 1000
+        figures[f"rts_10v10_{kind}_median_ms"] = round(float(statistics.median(times)), 3)
+        figures[f"rts_10v10_{kind}_p99_ms"] = round(float(np.percentile(times, 99)), 3)
+        figures[f"rts_10v10_{kind}_messages_per_tick"] = round(learner.network.total / max(1, learner.decisions), 1)
     figures["targets"] = {"rts_10v10_median_ms": 2.0, "rts_10v10_p99_ms": 10.0}
     if args.json:
         print(json.dumps(figures))

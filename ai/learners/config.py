@@ -7,9 +7,15 @@ from dataclasses import dataclass
 from arena.games.base import ConfigError
 from arena.games.config import param
 
-LEARNERS = ("independent", "cg", "unary", "cgrl")
+CENTRALIZED = ("independent", "cg", "unary", "cgrl")
 """independent SARSA learners; the single-level coordination-graph learner (max-plus, no CCs);
 the two-level learner with unary constraints only; CGRL (two levels, learned CC selection)."""
+DISTRIBUTED = ("distcgrl", "distrel")
+"""DistCGRL (per-agent weights, local rewards, max-plus among current neighbours); distributed
+relational TD (the same, with relational features and weights combined over live links)."""
+LEARNERS = CENTRALIZED + DISTRIBUTED
+COMM_RADIUS = {"rts": 12.0, "soccer": 5.0}
+"""The distributed learners' default communication radius per game, in cells (Euclidean)."""
 
 
 @dataclass(frozen=True)
@@ -27,10 +33,22 @@ class LearnerConfig:
     selection: str = param("auto", "joint-action selection: exact, maxplus, or auto (exact for <= 5 agents)")
     maxplus_iterations: int = param(8, "max-plus message-passing iterations", min=1, max=1000)
     relational: bool = param(True, "share one weight per feature over agents (false: one weight vector per agent)")
+    comm_radius: float = param(0.0, "distributed learners: agents within this distance (cells) talk; 0: the game's "
+                                    "default (rts 12, soccer 5)", min=0.0, max=1e9)
+    share_every: int = param(1, "distrel: ticks between two exchanges of learned weights with the neighbours", min=1,
+                             max=1_000_000)
+    distributed_base: str = param("cgrl", "distributed learners: cgrl (two levels, learned CC switches) or cg "
+                                          "(single level: max-plus among neighbours, no CCs)")
 
     def __post_init__(self) -> None:
         if self.selection not in ("auto", "exact", "maxplus"):
             raise ConfigError("selection", f"must be auto, exact or maxplus, got {self.selection!r}")
+        if self.distributed_base not in ("cgrl", "cg"):
+            raise ConfigError("distributed_base", f"must be cgrl or cg, got {self.distributed_base!r}")
+
+    def radius_for(self, game: str) -> float:
+        """The communication radius of the distributed learners in `game`."""
+        return self.comm_radius or COMM_RADIUS.get(game, 0.0)
 
     def epsilon_at(self, episode: int) -> float:
         """The bottom-level exploration rate of a training episode."""

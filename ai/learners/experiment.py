@@ -1,11 +1,13 @@
 """The thesis's experiments: every learner x several seeds on one setting, in parallel workers.
 
-`run_experiment("soccer-4v4-defensive", out)` trains each learner (independent, cg, unary,
-cgrl) with each seed through `ai.learners.train` (so every run is reproducible, checkpointed and
-resumable), then writes in `out`: `curves.csv` (every evaluation of every run), `curve.png` (the
-mean learning curve of each learner with its 95% confidence band), and `summary.md` /
-`summary.json` (area under the curve, final performance with its 95% interval, learned weights,
-seconds per episode).  A run that finished is not run again; a killed experiment resumes.
+`run_experiment("soccer-4v4-defensive", out)` trains each learner of the setting (the centralized
+settings: independent, cg, unary, cgrl; the distributed ones: cgrl, distcgrl, distrel, or the
+distributed learners alone, relational against propositional) with each seed through
+`ai.learners.train` (so every run is reproducible, checkpointed and resumable), then writes in
+`out`: `curves.csv` (every evaluation of every run), `curve.png` (the mean learning curve of each
+learner with its 95% confidence band), and `summary.md` / `summary.json` (area under the curve,
+final performance with its 95% interval, learned weights, seconds per episode, messages between
+agents per tick).  A run that finished is not run again; a killed experiment resumes.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ai.learners.config import LEARNERS, LearnerConfig
+from ai.learners.config import CENTRALIZED, LEARNERS, LearnerConfig
 from ai.learners.train import TrainSetup, train
 from arena.games.base import ArenaError
 
@@ -37,6 +39,12 @@ class Setting:
     episodes: int
     metric: str = "score_diff"
     """The curve's measure: goal difference (soccer) or living-marine difference (RTS)."""
+    learners: tuple[str, ...] = CENTRALIZED
+    """The learners compared (the default of `run_experiment`)."""
+
+
+CENTRALIZED_VS_DISTRIBUTED = ("cgrl", "distcgrl", "distrel")
+RELATIONAL_VS_PROPOSITIONAL = ("distcgrl", "distrel")
 
 
 SETTINGS = {
@@ -47,6 +55,14 @@ SETTINGS = {
     "rts-10v13-unpredictable": Setting("rts", "10v13", "unpredictable", 800),
     "rts-10v13-aggressive": Setting("rts", "10v13", "aggressive", 800),
     "rts-10v13-super": Setting("rts", "10v13_super", "unpredictable", 800),
+    # Distributed [thesis, chapters 5 and 6]: centralized CGRL against DistCGRL and distributed
+    # relational TD; then the distributed learners alone, relational against propositional.
+    "soccer-8v8-defensive": Setting("soccer", "8v8", "defensive", 1000, learners=CENTRALIZED_VS_DISTRIBUTED),
+    "soccer-8v8-aggressive": Setting("soccer", "8v8", "aggressive", 1000, learners=CENTRALIZED_VS_DISTRIBUTED),
+    "rts-10v10-unpredictable": Setting("rts", "10v10", "unpredictable", 800, learners=CENTRALIZED_VS_DISTRIBUTED),
+    "rts-10v10-aggressive-distributed": Setting("rts", "10v10", "aggressive", 800, learners=CENTRALIZED_VS_DISTRIBUTED),
+    "soccer-8v8-relational": Setting("soccer", "8v8", "defensive", 1000, learners=RELATIONAL_VS_PROPOSITIONAL),
+    "rts-10v10-relational": Setting("rts", "10v10", "unpredictable", 800, learners=RELATIONAL_VS_PROPOSITIONAL),
 }
 
 
@@ -87,13 +103,18 @@ def _run_one(args: tuple[TrainSetup, bool]) -> dict[str, Any]:
 
 
 def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,
-                   learners: tuple[str, ...] = LEARNERS, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run (or resume) every learner x seed of a setting and write its curves, plot and summary."""
+                   learners: tuple[str, ...] | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run (or resume) every learner (default: the setting's) x seed of a setting and write its
+    curves, plot and summary."""
     if name not in SETTINGS:
         raise ArenaError(f"unknown experiment {name!r} (known: {', '.join(SETTINGS)})")
     if budget not in BUDGETS:
         raise ArenaError(f"unknown budget {budget!r} (known: {', '.join(BUDGETS)})")
     setting, plan = SETTINGS[name], BUDGETS[budget]
+    learners = tuple(learners or setting.learners)
+    unknown = [learner for learner in learners if learner not in LEARNERS]
+    if unknown:
+        raise ArenaError(f"unknown learner {unknown[0]!r} (known: {', '.join(LEARNERS)})")
     episodes = plan.episodes or setting.episodes
     out = Path(out)
     jobs = []
@@ -132,7 +153,8 @@ def summarize(name: str, out: Path, learners: tuple[str, ...], seeds: int) -> di
             meta = json.loads(str(np.load(folder / "team.npz")["meta"]))
             curve = state["curve"]
             runs.append({"curve": curve, "weights": meta["weight_count"],
-                         "seconds_per_episode": state["seconds"] / max(1, state["episode"])})
+                         "seconds_per_episode": state["seconds"] / max(1, state["episode"]),
+                         "messages_per_tick": np.mean([row.get("messages_per_tick", 0.0) for row in curve])})
             rows += [{"setting": name, "learner": learner, "seed": seed, **row} for row in curve]
         episodes = np.array([row["episode"] for row in runs[0]["curve"]])
         values = np.array([[row[setting.metric] for row in run["curve"]] for run in runs])
@@ -146,6 +168,7 @@ def summarize(name: str, out: Path, learners: tuple[str, ...], seeds: int) -> di
             "final_win_rate": round(float(wins[:, -1].mean()), 3),
             "weights": int(runs[0]["weights"]),
             "seconds_per_episode": round(float(np.mean([r["seconds_per_episode"] for r in runs])), 4),
+            "messages_per_tick": round(float(np.mean([r["messages_per_tick"] for r in runs])), 2),
             "episodes": episodes.tolist(), "mean": values.mean(axis=0).round(4).tolist(),
             "ci95": [round(interval95(values[:, k]), 4) for k in range(values.shape[1])],
         })
@@ -161,12 +184,12 @@ def summarize(name: str, out: Path, learners: tuple[str, ...], seeds: int) -> di
 def summary_markdown(summary: dict[str, Any]) -> str:
     lines = [f"### {summary['experiment']}: {summary['game']} {summary['scenario']} vs {summary['opponent']}",
              "", f"{summary['seeds']} seeds; measure: {summary['metric']} of the greedy policy.", "",
-             "| learner | area under curve | final (95% CI) | final win rate | weights | s / episode |",
-             "|---|---|---|---|---|---|"]
+             "| learner | area under curve | final (95% CI) | final win rate | weights | s / episode | messages / tick |",
+             "|---|---|---|---|---|---|---|"]
     for row in summary["learners"]:
         lines.append(f"| {row['learner']} | {row['auc']:+.2f} ± {row['auc_ci95']:.2f} | {row['final']:+.2f} ± "
                      f"{row['final_ci95']:.2f} | {row['final_win_rate']:.2f} | {row['weights']} | "
-                     f"{row['seconds_per_episode']:.3f} |")
+                     f"{row['seconds_per_episode']:.3f} | {row.get('messages_per_tick', 0.0):.1f} |")
     return "\n".join(lines) + "\n"
 
 

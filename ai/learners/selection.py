@@ -714,7 +714,7 @@ class _Compiled:
                 return _NEG_INF
         return v
 
-    def polish(self, joint: np.ndarray, tol: float, passes: int) -> np.ndarray:
+    def polish(self, joint: np.ndarray, tol: float, passes: int, counts: dict[str, int] | None = None) -> np.ndarray:
         """Sequential best-response (iterated conditional modes) from a feasible joint action.
 
         Each agent in turn switches to its best action given the others' (the constraints make
@@ -729,6 +729,8 @@ class _Compiled:
         _, var_groups = self._structs()
         joint = joint.copy()
         for _ in range(passes):
+            if counts is not None:
+                counts["polish"] += 1
             changed = False
             for i in range(self.n):
                 ds = self._in_dir[i]
@@ -881,6 +883,7 @@ def solve_maxplus(
     tol: float = 1e-9,
     fallback: str = "auto",
     polish: int = 3,
+    stats: dict[str, int] | None = None,
 ) -> tuple[np.ndarray | None, float]:
     """Approximate constrained maximisation by max-plus; ``(joint, value)`` or ``(None, -inf)``.
 
@@ -910,6 +913,9 @@ def solve_maxplus(
       to its best action given the others, only on a gain larger than ``tol``) on the returned
       joint; the value never decreases and feasibility is kept.  0 disables it.
     * ``tol``: absolute tolerance for belief ties, message convergence and polishing gains.
+    * ``stats``: if given, a dict whose counters ``sweeps`` (message-passing sweeps, decimation's
+      included), ``polish`` (best-response passes) and ``fallback`` (1 if the fallback ran) are
+      increased, for learners that account for the messages of a distributed max-plus.
 
     Exact on acyclic factor graphs when ``iterations`` is at least the graph's diameter (ties are
     resolved by decimation); approximate, but always feasible, on loopy ones.
@@ -925,6 +931,9 @@ def solve_maxplus(
     if (UT.max(axis=0) == _NEG_INF).any():
         return None, _NEG_INF
     best_joint, best_value = None, _NEG_INF
+    counts = {"sweeps": 0, "polish": 0, "fallback": 0} if stats is None else stats
+    for key in ("sweeps", "polish", "fallback"):
+        counts.setdefault(key, 0)
 
     def keep(joint: np.ndarray, value: float) -> None:
         nonlocal best_joint, best_value
@@ -950,6 +959,7 @@ def solve_maxplus(
         state = decode(MT, repair=True) if iterations <= 0 else None
         for t in range(max(0, iterations)):
             MT, dead, converged = cp.iterate(MT, UT, damping, tol)
+            counts["sweeps"] += 1
             if dead:
                 return None, _NEG_INF
             last = converged or t == iterations - 1
@@ -978,6 +988,7 @@ def solve_maxplus(
                 dead = False
                 for _ in range(max(1, iterations)):
                     MT, dead, converged = cp.iterate(MT, UT, damping, tol)
+                    counts["sweeps"] += 1
                     if dead or converged:
                         break
                 if dead:
@@ -993,6 +1004,7 @@ def solve_maxplus(
                         break
 
         if best_joint is None:
+            counts["fallback"] += 1
             if fallback == "auto":
                 fallback = "exact" if _exact_cost(problem) <= _AUTO_EXACT_BUDGET else "search"
             if fallback == "exact":
@@ -1002,7 +1014,7 @@ def solve_maxplus(
             if best_joint is None:
                 return None, _NEG_INF
         if polish > 0:
-            best_joint = cp.polish(best_joint, tol, polish)
+            best_joint = cp.polish(best_joint, tol, polish, counts)
     return best_joint, joint_value(problem, best_joint)
 
 

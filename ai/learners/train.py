@@ -18,13 +18,16 @@ from typing import Any, Callable
 import numpy as np
 
 from ai.learners.config import LEARNERS, LearnerConfig
+from ai.learners.distributed import load_learner, make_learner
 from ai.learners.linear import LinearLearner
 from ai.registry import make_team
 from arena.games.base import ArenaError
 from arena.match import Match, MatchSetup, TimeBudget
 from arena.seeding import derive_seed
 
-CURVE_FIELDS = ("episode", "win_rate", "draw_rate", "score_diff", "mean_reward", "seconds_per_episode", "ticks_per_second")
+CURVE_FIELDS = ("episode", "win_rate", "draw_rate", "score_diff", "mean_reward", "seconds_per_episode", "ticks_per_second",
+                "messages_per_tick")
+"""`messages_per_tick`: the messages between agents of a distributed learner (0 for the others)."""
 
 
 @dataclass
@@ -87,22 +90,24 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
     out.mkdir(parents=True, exist_ok=True)
     checkpoint, state_file = out / "checkpoint.npz", out / "run.json"
     if resume and checkpoint.exists() and state_file.exists():
-        learner = LinearLearner.load(checkpoint)
+        learner = load_learner(checkpoint)
         state = json.loads(state_file.read_text())
         if state["setup"]["learner"] != setup.learner or state["setup"]["game"] != setup.game:
             raise ArenaError(f"{out} holds a run of {state['setup']['learner']} on {state['setup']['game']}")
     else:
         if not resume and state_file.exists():
             raise ArenaError(f"{out} already holds a run: pass --resume to continue it, or choose another --out")
-        learner = LinearLearner(setup.learner, setup.learner_config, seed=setup.seed)
+        learner = make_learner(setup.learner, setup.learner_config, seed=setup.seed)
         state = {"setup": _setup_data(setup), "episode": 0, "curve": [], "seconds": 0.0, "ticks": 0}
     start_episode = state["episode"]
     window_start, window_ticks, window_reward = time.perf_counter(), 0, 0.0
-    window_episodes = 0
+    window_episodes = window_messages = 0
     for episode in range(start_episode, setup.episodes):
         learner.training = True
         learner.episode = episode
+        messages_before = learner.messages
         result = _match(setup, learner, derive_seed(setup.seed, 1, episode))
+        window_messages += learner.messages - messages_before
         window_ticks += result["ticks"]
         window_episodes += 1
         window_reward += result["score"][0] - result["score"][1]
@@ -112,7 +117,8 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             row = {"episode": done, **evaluate(setup, learner, setup.eval_matches),
                    "mean_reward": window_reward / max(1, window_episodes),
                    "seconds_per_episode": elapsed / max(1, window_episodes),
-                   "ticks_per_second": window_ticks / max(1e-9, elapsed)}
+                   "ticks_per_second": window_ticks / max(1e-9, elapsed),
+                   "messages_per_tick": window_messages / max(1, window_ticks)}
             state["curve"].append({k: round(float(v), 6) for k, v in row.items()})
             quality = [row["score_diff"], row["win_rate"]]
             if state.get("best") is None or quality > state["best"]["quality"]:
@@ -127,6 +133,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             if progress:
                 progress(done, setup.episodes, row)
             window_start, window_ticks, window_reward, window_episodes = time.perf_counter(), 0, 0.0, 0
+            window_messages = 0
     learner.training = False
     learner.save(out / "team.npz", extra={"trained": _setup_data(setup)})
     return {"out": str(out), "team": str(out / "team.npz"), "best": str(out / "best.npz"),

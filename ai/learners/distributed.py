@@ -1,0 +1,497 @@
+"""The distributed learners: DistCGRL (`distcgrl`) and distributed relational TD (`distrel`).
+
+No learner component lives in one place (see ``/work/shared/design/LEARNERS.md``, "Distributed
+variants").  Each agent (a live unit of the team) keeps its own weights, sees its local
+features, receives its own local reward (the game's ``unit_rewards``) and talks only to its
+current neighbours: the agents within the communication radius (`LearnerConfig.comm_radius`, by
+default 12 cells in the RTS and 5 in soccer).  The communication graph is recomputed every tick
+from the agents' positions; it may split into groups that cannot reach each other, and dead
+agents leave it.  Everything that passes between two agents goes through the `Network`, which
+delivers only along the tick's live links and counts the messages.
+
+Bottom level (joint action).  Agent i's local value is its unary term plus its half of every
+incident coordination edge, ``Q_i(s, a) = w_u^i . phi_u(i, a_i) + sum_(j in N_i) w_p^i . phi_ij(a_i, a_j)``,
+where N_i are its coordination-graph neighbours (the domain's edges) that it can talk to; the
+edge payoff ``q_ij = w_p^i . phi_ij + w_p^j . phi_ij`` is the sum of the two agents' halves, so
+``sum_i Q_i`` is the team's coordination-graph value.  Each tick the linked agents exchange their
+halves, then every group maximises its value by max-plus (`selection.solve_maxplus`, with its
+decimation and feasibility guarantee) over its own agents and links only, under the coordination
+constraints its agents switched on, and the agents announce their actions to their neighbours.
+With probability epsilon a group explores instead: a joint action drawn uniformly from those
+that satisfy its constraints.  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
+updates only its own weights, with its own reward, ``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``,
+by the normalised step of the centralized learners; an agent that dies takes a terminal update.
+
+Top level (`distributed_base="cgrl"`, the default).  Each agent switches the coordination
+constraint types on or off for itself, every `top_period` ticks, from local top-level features
+(the domain's top features, the share of teammates it can talk to, and which constraints concern
+it now).  A unary constraint applies when its agent switched it on; a pair constraint when both
+agents did and they are linked.  So the pair switches are coordinated: agent i's local value
+``Q_T^i = w_0^i . psi_i + sum_(c unary) b_ic w_c^i . psi_i + sum_(c pair) b_ic agree_ic w_c^i . psi_i``
+(``agree_ic``: the share of its neighbours that switched c on) sums over the group to pair
+payoffs on the links, and the group chooses its pair switches by max-plus among neighbours too
+(exact ties go to "on": untrained constraints start as guidance).  The switches explore by
+flips (`epsilon_top`) and learn by SMDP SARSA per agent from the agent's discounted local reward.
+With ``distributed_base="cg"`` there is no top level and no constraint: the single-level
+coordinated learner, distributed.
+
+`distcgrl` is propositional: agent i keeps a separate pair weight vector for every teammate it
+may meet.  `distrel` is relational: *internal generalisation* (agent i has one pair weight vector,
+shared over its interactions with all its neighbours) and *external generalisation* (while
+training, every `share_every` ticks each agent replaces every weight by the mean of its own and
+its current neighbours', received over the live links).
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from ai.learners import selection
+from ai.learners.config import DISTRIBUTED, LearnerConfig
+from ai.learners.domain import ConstraintInstance, Decision
+from ai.learners.linear import LinearLearner, problem_from
+from ai.team import MatchInfo
+
+SWITCH_ON_TIE = 1e-6
+"""A top-level preference per switched-on constraint, far above the solver's tie tolerance, so
+that switches whose values are exactly equal (untrained) come out on."""
+
+
+# -- the communication graph ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class CommunicationGraph:
+    """Who can talk to whom in one tick: links between live agents within the radius."""
+
+    links: np.ndarray
+    """(L, 2) agent pairs (i < j), sorted."""
+    neighbours: tuple[tuple[int, ...], ...]
+    """Each agent's linked agents (a dead agent has none)."""
+    groups: tuple[tuple[int, ...], ...]
+    """The connected components of the live agents, each sorted, in order of their first agent."""
+    alive: np.ndarray
+
+    @property
+    def pairs(self) -> frozenset[tuple[int, int]]:
+        return frozenset(map(tuple, self.links.tolist()))
+
+    def linked(self, i: int, j: int) -> bool:
+        return j in self.neighbours[i]
+
+
+def communication_graph(positions: np.ndarray, alive: np.ndarray, radius: float) -> CommunicationGraph:
+    """The links (Euclidean distance at most `radius`) and groups of the live agents."""
+    alive = np.asarray(alive, dtype=bool)
+    positions = np.asarray(positions, dtype=np.float64)
+    n = len(alive)
+    if positions.shape != (n, 2):
+        raise ValueError(f"positions: shape {positions.shape}, expected ({n}, 2)")
+    live = np.flatnonzero(alive)
+    gap = np.hypot(*(positions[live][:, None, :] - positions[live][None, :, :]).transpose(2, 0, 1))
+    a, b = np.nonzero(np.triu(gap <= radius, k=1))
+    links = np.stack([live[a], live[b]], axis=1).reshape(-1, 2).astype(np.int64)
+    neighbours: list[list[int]] = [[] for _ in range(n)]
+    for i, j in links.tolist():
+        neighbours[i].append(j)
+        neighbours[j].append(i)
+    groups, seen = [], set()
+    for start in live.tolist():
+        if start in seen:
+            continue
+        seen.add(start)
+        group, queue = [], deque([start])
+        while queue:
+            k = queue.popleft()
+            group.append(k)
+            for m in neighbours[k]:
+                if m not in seen:
+                    seen.add(m)
+                    queue.append(m)
+        groups.append(tuple(sorted(group)))
+    return CommunicationGraph(links, tuple(tuple(sorted(x)) for x in neighbours), tuple(groups), alive)
+
+
+class Network:
+    """The one channel between agents: messages along the live links of the current tick.
+
+    `exchange` sends one message each way along every given pair, `rounds` times, and refuses a
+    pair that is not linked this tick.  `total` and `by_kind` count the messages; set `log` to a
+    list to record every exchange as ``(tick, kind, sender, receiver, messages)``.
+    """
+
+    def __init__(self) -> None:
+        self.total = 0
+        self.by_kind: Counter[str] = Counter()
+        self.log: list[tuple[int, str, int, int, int]] | None = None
+        self.tick = 0
+        self._links: frozenset[tuple[int, int]] = frozenset()
+
+    def begin(self, graph: CommunicationGraph, tick: int) -> None:
+        self._links, self.tick = graph.pairs, tick
+
+    def exchange(self, kind: str, pairs: Iterable[tuple[int, int]], rounds: int = 1) -> None:
+        pairs = [(int(i), int(j)) for i, j in pairs]
+        if rounds <= 0 or not pairs:
+            return
+        for i, j in pairs:
+            if (min(i, j), max(i, j)) not in self._links:
+                raise RuntimeError(f"tick {self.tick}: agents {i} and {j} are not linked, {kind} cannot pass")
+        count = 2 * len(pairs) * rounds
+        self.total += count
+        self.by_kind[kind] += count
+        if self.log is not None:
+            for i, j in pairs:
+                self.log += [(self.tick, kind, i, j, rounds), (self.tick, kind, j, i, rounds)]
+
+
+# -- the learners --------------------------------------------------------------------------------
+class DistributedLearner(LinearLearner):
+    """`distcgrl` (per-agent propositional weights) or `distrel` (relational, weights shared with
+    the neighbours); see the module docs."""
+
+    def __init__(self, kind: str = "distcgrl", config: LearnerConfig | None = None, seed: int = 0):
+        if kind not in DISTRIBUTED:
+            raise ValueError(f"unknown distributed learner {kind!r} (known: {', '.join(DISTRIBUTED)})")
+        super().__init__(kind, config, seed)
+        self.network = Network()
+        self.decisions = 0
+
+    @property
+    def relational(self) -> bool:
+        return self.kind == "distrel"
+
+    @property
+    def two_level(self) -> bool:
+        return self.config.distributed_base == "cgrl"
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def reset(self, info: MatchInfo, seed: int) -> None:
+        super().reset(info, seed)
+        n = len(info.units)
+        self.radius = self.config.radius_for(info.game)
+        self._agent_rngs = [np.random.default_rng([seed, k]) for k in range(n)]
+        self._rewards = np.zeros(n)
+
+    def top_feature_names(self) -> tuple[str, ...]:
+        """An agent's local top-level features."""
+        d = self.domain
+        return tuple(d.top_names) + ("neighbour_share",) + tuple(f"has_{c}" for c in d.constraint_names)
+
+    def _fresh_weights(self, n: int) -> dict[str, np.ndarray]:
+        d = self.domain
+        ku, kp = len(d.unary_names), len(d.pair_names)
+        weights = {"unary": np.zeros((n, ku)), "pair": np.zeros((n, kp) if self.relational else (n, n, kp))}
+        if self.two_level:
+            weights["top"] = np.zeros((n, len(d.constraint_names) + 1, len(self.top_feature_names())))
+        return weights
+
+    def allowed_constraints(self) -> list[int]:
+        return list(range(len(self.domain.constraint_names))) if self.two_level else []
+
+    def weight_count(self) -> int:
+        """The learned weights (a propositional agent has no pair weights for itself)."""
+        if not self.weights:
+            return 0
+        unused = 0 if self.relational else self.weights["pair"].shape[0] * self.weights["pair"].shape[2]
+        return int(sum(w.size for w in self.weights.values())) - unused
+
+    # -- choosing --------------------------------------------------------------------------------
+    def act(self, observation: dict[str, Any]) -> np.ndarray:
+        decision = self.domain.decide(observation)
+        alive = np.ones(len(decision.units), dtype=bool) if decision.alive is None else np.asarray(decision.alive, bool)
+        graph = communication_graph(decision.positions, alive, self.radius)
+        tick = int(observation.get("tick", self.decisions))
+        self.network.begin(graph, tick)
+        epsilon = self.config.epsilon_at(self.episode) if self.training else 0.0
+        switches = self._top_level(decision, graph) if self.two_level else None
+        joint, _, reach = self.choose_joint(decision, graph, switches, epsilon)
+        if self.training:
+            self._learn_bottom(self._step_record(decision, graph, joint, reach), terminal=False)
+            if self.relational and tick % self.config.share_every == 0:
+                self._share(graph)
+        self.decisions += 1
+        self.messages = self.network.total
+        return joint
+
+    def choose_joint(self, decision: Decision, graph: CommunicationGraph, switches: np.ndarray | None,
+                     epsilon: float) -> tuple[np.ndarray, list[ConstraintInstance], np.ndarray]:
+        """The joint action, the constraint instances it was chosen under, and the coordination
+        edges (indices into ``decision.edges``) whose agents could talk.  Each group of the
+        communication graph chooses by itself, from its agents' weights only."""
+        self.network.begin(graph, self.network.tick)
+        w = self.weights
+        mask = np.asarray(decision.mask, dtype=bool)
+        q_unary = np.einsum("nak,nk->na", decision.unary, w["unary"])
+        edges = np.asarray(decision.edges, dtype=np.int64).reshape(-1, 2)
+        reach = np.array([e for e, (i, j) in enumerate(edges.tolist()) if graph.linked(i, j)], dtype=np.int64)
+        payoff = np.zeros((0,) + mask.shape[1:] * 2)
+        if len(reach):
+            i, j = edges[reach, 0], edges[reach, 1]
+            own, other = (w["pair"][i], w["pair"][j]) if self.relational else (w["pair"][i, j], w["pair"][j, i])
+            table = decision.pair[reach]
+            payoff = np.einsum("eabk,ek->eab", table, own) + np.einsum("eabk,ek->eab", table, other)
+            self.network.exchange("half", edges[reach])
+        active = [c for c in decision.constraints if switches is not None and self._instance_on(c, switches, graph)]
+        joint = np.array([int(np.argmax(row)) for row in mask], dtype=np.int64)  # the dead: their only action
+        applied: list[ConstraintInstance] = []
+        group_of = {agent: g for g, members in enumerate(graph.groups) for agent in members}
+        for g, members in enumerate(graph.groups):
+            mine = [k for k, e in enumerate(reach.tolist()) if group_of[int(edges[e, 0])] == g]
+            instances = [c for c in active if group_of.get(int(c.agents[0])) == g]
+            chosen, used = self._solve_group(list(members), mask, q_unary, edges[reach[mine]] if mine else
+                                             np.zeros((0, 2), dtype=np.int64), payoff[mine], instances, epsilon)
+            joint[list(members)] = chosen
+            applied += used
+            if mine:
+                self.network.exchange("action", edges[reach[mine]])
+        return joint, applied, reach
+
+    @staticmethod
+    def _instance_on(instance: ConstraintInstance, switches: np.ndarray, graph: CommunicationGraph) -> bool:
+        agents = [int(a) for a in instance.agents]
+        if not all(graph.alive[a] and switches[a, instance.cc] for a in agents):
+            return False
+        return instance.kind == "unary" or graph.linked(agents[0], agents[1])
+
+    def _solve_group(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray,
+                     payoff: np.ndarray, instances: list[ConstraintInstance], epsilon: float
+                     ) -> tuple[np.ndarray, list[ConstraintInstance]]:
+        """One group's joint action: max-plus over its links (or its agents alone when nothing
+        couples them), exploring with probability epsilon; constraints that cannot hold together
+        fall back to the unary ones alone, then to none, as in the centralized learners."""
+        leader = self._agent_rngs[members[0]]
+        explore = bool(epsilon) and leader.random() < epsilon
+        if not len(edges) and not any(c.kind == "pair" for c in instances):
+            return self._alone(members, mask, q_unary, instances, explore), instances
+        local = {agent: k for k, agent in enumerate(members)}
+        local_edges = np.array([[local[int(i)], local[int(j)]] for i, j in edges.tolist()], dtype=np.int64).reshape(-1, 2)
+        tiers = (instances, [c for c in instances if c.kind == "unary"], [])
+        for k, applied in enumerate(tiers):
+            if k and len(applied) == len(tiers[k - 1]):
+                continue
+            remapped = [ConstraintInstance(c.cc, c.kind, tuple(local[int(a)] for a in c.agents), c.allowed) for c in applied]
+            problem = problem_from(mask[members], q_unary[members], local_edges, payoff, remapped)
+            pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
+            if explore:
+                joint = selection.sample_feasible(problem, leader)
+                self.network.exchange("explore", pairs)  # one sweep of counts in, one of samples out
+            else:
+                stats: dict[str, int] = {}
+                joint, _ = selection.solve_maxplus(problem, leader, iterations=self.config.maxplus_iterations, stats=stats)
+                self.network.exchange("maxplus", pairs, stats["sweeps"] + stats["polish"] + stats["fallback"])
+            if joint is not None:
+                return np.asarray(joint, dtype=np.int64), applied
+        return np.array([int(np.argmax(mask[a])) for a in members], dtype=np.int64), []
+
+    def _alone(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray,
+               instances: list[ConstraintInstance], explore: bool) -> np.ndarray:
+        """Agents with nothing to coordinate: each its best (or a random) action under its own
+        unary constraints, applied in constraint order while they leave it an action."""
+        chosen = np.empty(len(members), dtype=np.int64)
+        for k, agent in enumerate(members):
+            allowed = mask[agent].copy()
+            for c in sorted((c for c in instances if int(c.agents[0]) == agent), key=lambda c: c.cc):
+                if (allowed & c.allowed).any():
+                    allowed &= c.allowed
+            rng = self._agent_rngs[agent]
+            legal = np.flatnonzero(allowed)
+            if explore:
+                chosen[k] = rng.choice(legal)
+            else:
+                values = q_unary[agent, legal]
+                best = legal[values >= values.max() - 1e-9]
+                chosen[k] = best[0] if len(best) == 1 else rng.choice(best)
+        return chosen
+
+    # -- the top level ---------------------------------------------------------------------------
+    def _top_level(self, decision: Decision, graph: CommunicationGraph) -> np.ndarray:
+        """Every agent's constraint switches (N, C): kept `top_period` ticks, then chosen again."""
+        if self._top is None or self._top["age"] >= self.config.top_period:
+            psi = self._local_top(decision, graph)
+            switches, agree = self._choose_switches_among_neighbours(graph, psi)
+            if self.training:
+                self._learn_top({"psi": psi, "switches": switches, "agree": agree, "alive": graph.alive}, terminal=False)
+            self._top = {"psi": psi, "switches": switches, "agree": agree, "alive": graph.alive.copy(), "age": 0,
+                         "reward": np.zeros(len(psi)), "discount": 1.0}
+        self._top["age"] += 1
+        return self._top["switches"]
+
+    def _local_top(self, decision: Decision, graph: CommunicationGraph) -> np.ndarray:
+        n, kt = len(decision.units), len(decision.top)
+        psi = np.zeros((n, len(self.top_feature_names())))
+        psi[:, :kt] = decision.top
+        psi[:, kt] = [len(x) / max(1, n - 1) for x in graph.neighbours]
+        for c in decision.constraints:
+            psi[list(c.agents), kt + 1 + c.cc] = 1.0
+        psi[~graph.alive] = 0.0
+        return psi
+
+    def _choose_switches_among_neighbours(self, graph: CommunicationGraph, psi: np.ndarray
+                                          ) -> tuple[np.ndarray, np.ndarray]:
+        """Unary switches: each agent alone; pair switches: max-plus in each group, over its links."""
+        kinds = np.array(self.domain.constraint_kinds)
+        pair_cc = np.flatnonzero(kinds == "pair")
+        values = np.einsum("nck,nk->nc", self.weights["top"][:, 1:], psi)     # (N, C)
+        switches = values >= 0
+        switches[:, pair_cc] = True                                          # alone: irrelevant, on
+        bits = (np.arange(2 ** len(pair_cc))[:, None] >> np.arange(len(pair_cc))) & 1
+        half = values[:, pair_cc] / np.maximum(1, [len(x) for x in graph.neighbours])[:, None]
+        for members in graph.groups:
+            if len(members) < 2 or not len(pair_cc):
+                continue
+            links = [(i, j) for i, j in graph.links.tolist() if i in members]
+            local = {agent: k for k, agent in enumerate(members)}
+            problem = selection.CoordinationProblem(
+                n_actions=[len(bits)] * len(members), unary=[SWITCH_ON_TIE * bits.sum(axis=1)] * len(members),
+                edges={(local[i], local[j]): (bits * (half[i] + half[j])) @ bits.T for i, j in links})
+            self.network.exchange("top_half", links)
+            stats: dict[str, int] = {}
+            chosen, _ = selection.solve_maxplus(problem, self._agent_rngs[members[0]],
+                                                iterations=self.config.maxplus_iterations, stats=stats)
+            self.network.exchange("top_maxplus", links, stats["sweeps"] + stats["polish"] + stats["fallback"])
+            for k, agent in enumerate(members):
+                switches[agent, pair_cc] = bits[chosen[k]].astype(bool)
+        if self.training:
+            for agent in np.flatnonzero(graph.alive).tolist():
+                flips = self._agent_rngs[agent].random(len(kinds)) < self.config.epsilon_top
+                switches[agent] ^= flips
+        switches[~graph.alive] = False
+        self.network.exchange("switches", graph.links)
+        agree = np.zeros(switches.shape)
+        for agent, near in enumerate(graph.neighbours):
+            if near:
+                agree[agent, pair_cc] = switches[list(near)][:, pair_cc].mean(axis=0)
+        return switches, agree
+
+    def _top_coefficients(self, switches: np.ndarray, agree: np.ndarray) -> np.ndarray:
+        """(N, C + 1): how much each row of an agent's top weights counts in its Q_T."""
+        pair = np.array(self.domain.constraint_kinds) == "pair"
+        coef = np.ones((len(switches), switches.shape[1] + 1))
+        coef[:, 1:] = switches * np.where(pair[None, :], agree, 1.0)
+        return coef
+
+    def _top_values(self, choice: dict[str, Any]) -> np.ndarray:
+        coef = self._top_coefficients(choice["switches"], choice["agree"])
+        return np.einsum("nr,nrk,nk->n", coef, self.weights["top"], choice["psi"])
+
+    def _learn_top(self, choice: dict[str, Any] | None, terminal: bool) -> None:
+        """SMDP SARSA of every agent's previous top-level choice, from its own discounted reward."""
+        previous = self._top
+        if previous is None:
+            return
+        after = np.zeros(len(previous["psi"])) if terminal else self._top_values(choice) * choice["alive"]
+        delta = previous["reward"] + previous["discount"] * after - self._top_values(previous)
+        coef = self._top_coefficients(previous["switches"], previous["agree"])
+        psi = previous["psi"]
+        step = self.config.alpha_top * delta / ((coef ** 2).sum(axis=1) * (psi ** 2).sum(axis=1) + 1.0)
+        step *= previous["alive"]
+        self.weights["top"] += step[:, None, None] * coef[:, :, None] * psi[:, None, :]
+
+    # -- the bottom level ------------------------------------------------------------------------
+    def _step_record(self, decision: Decision, graph: CommunicationGraph, joint: np.ndarray,
+                     reach: np.ndarray) -> dict[str, Any]:
+        """What each agent remembers of its step: its features and its coordination edges'."""
+        n = len(joint)
+        feat_u = decision.unary[np.arange(n), joint] * graph.alive[:, None]
+        edges = np.asarray(decision.edges, dtype=np.int64).reshape(-1, 2)[reach] if len(reach) else np.zeros((0, 2), np.int64)
+        if len(edges):
+            feat_p = decision.pair[reach, joint[edges[:, 0]], joint[edges[:, 1]]]
+        else:
+            feat_p = np.zeros((0, decision.pair.shape[-1]))
+        return {"alive": graph.alive.copy(), "feat_u": feat_u, "edges": edges, "feat_p": feat_p}
+
+    def _agent_values(self, step: dict[str, Any]) -> np.ndarray:
+        """Q_i of every agent at a remembered step, with its current weights."""
+        w = self.weights
+        q = np.einsum("nk,nk->n", step["feat_u"], w["unary"])
+        if len(step["edges"]):
+            a, b = step["edges"][:, 0], step["edges"][:, 1]
+            f = step["feat_p"]
+            own, other = (w["pair"][a], w["pair"][b]) if self.relational else (w["pair"][a, b], w["pair"][b, a])
+            np.add.at(q, a, np.einsum("ek,ek->e", f, own))
+            np.add.at(q, b, np.einsum("ek,ek->e", f, other))
+        return q * step["alive"]
+
+    def _learn_bottom(self, step: dict[str, Any] | None, terminal: bool) -> None:
+        """Agent-based SARSA(0) for the previous step, now that the next one (or the end) is known."""
+        previous = self._pending
+        rewards, self._rewards = self._rewards, np.zeros_like(self._rewards)
+        if previous is not None:
+            after = np.zeros(len(rewards)) if terminal else self._agent_values(step) * step["alive"]
+            delta = (rewards + self.config.gamma * after - self._agent_values(previous)) * previous["alive"]
+            self._update_bottom_agents(previous, delta)
+        self._pending = None if terminal else step
+
+    def _update_bottom_agents(self, step: dict[str, Any], delta: np.ndarray) -> None:
+        w = self.weights
+        feat_u, edges, f = step["feat_u"], step["edges"], step["feat_p"]
+        norm = (feat_u * feat_u).sum(axis=1) + 1.0
+        a, b = (edges[:, 0], edges[:, 1]) if len(edges) else (np.zeros(0, np.int64),) * 2
+        if self.relational:
+            summed = np.zeros((len(delta), f.shape[1]))
+            np.add.at(summed, a, f)
+            np.add.at(summed, b, f)
+            norm += (summed * summed).sum(axis=1)
+        else:
+            squares = (f * f).sum(axis=1)
+            np.add.at(norm, a, squares)
+            np.add.at(norm, b, squares)
+        step_size = self.config.alpha * delta / norm
+        w["unary"] += step_size[:, None] * feat_u
+        if self.relational:
+            w["pair"] += step_size[:, None] * summed
+        elif len(edges):
+            np.add.at(w["pair"], (a, b), step_size[a, None] * f)
+            np.add.at(w["pair"], (b, a), step_size[b, None] * f)
+
+    def _share(self, graph: CommunicationGraph) -> None:
+        """External generalisation: each linked agent takes the mean of its and its neighbours' weights."""
+        if not len(graph.links):
+            return
+        n = len(graph.alive)
+        mix = np.eye(n)
+        mix[graph.links[:, 0], graph.links[:, 1]] = 1.0
+        mix[graph.links[:, 1], graph.links[:, 0]] = 1.0
+        mix /= mix.sum(axis=1, keepdims=True)
+        self.network.exchange("weights", graph.links)
+        for key, weights in self.weights.items():
+            weights[...] = (mix @ weights.reshape(n, -1)).reshape(weights.shape)
+
+    # -- rewards ---------------------------------------------------------------------------------
+    def reward(self, team_reward: float, unit_rewards: np.ndarray, done: bool) -> None:
+        if not self.training:
+            return
+        local = np.asarray(unit_rewards, dtype=np.float64)
+        self._rewards += local
+        if self._top is not None:
+            self._top["reward"] += self._top["discount"] * local
+            self._top["discount"] *= self.config.gamma
+        if done:
+            self._learn_bottom(None, terminal=True)
+            if self._top is not None:
+                self._learn_top(None, terminal=True)
+                self._top = None
+
+    # -- files -----------------------------------------------------------------------------------
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> None:
+        """The centralized learners' file format, with the agents' local top-level features."""
+        local = {"top_features": list(self.top_feature_names()), "messages_per_tick":
+                 round(self.network.total / max(1, self.decisions), 3)}
+        super().save(path, extra={"distributed": local, **(extra or {})})
+
+
+def make_learner(kind: str, config: LearnerConfig | None = None, seed: int = 0) -> LinearLearner:
+    """An untrained learner of any kind (see `ai.learners.config.LEARNERS`)."""
+    if kind in DISTRIBUTED:
+        return DistributedLearner(kind, config, seed)
+    return LinearLearner(kind, config, seed)
+
+
+def load_learner(path: str | Path) -> LinearLearner:
+    """A learner of any kind from its saved team file (greedy, not training)."""
+    learner = LinearLearner.load(path)
+    return DistributedLearner.load(path) if learner.kind in DISTRIBUTED else learner
