@@ -5,7 +5,7 @@ matches against `aggressive` (RTS 10 v 10: squads that fight; soccer 4 v 4), med
 Training throughput: ticks per second of `arena train`'s inner loop (learning on, exploration
 on) for the same settings.  The distributed learners (`distcgrl`, `distrel`, untrained: every
 constraint switched on, ties going to "on") answer the same RTS 10 v 10 matches: their decision
-times and the messages their agents exchange per tick.  `--json` prints one JSON object.
+times, the messages their agents exchange per tick, and their training throughput.  `--json` prints one JSON object.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ai.learners.distributed import DistributedLearner  # noqa: E402
+from ai.learners.distributed import DistributedLearner, make_learner  # noqa: E402
 from ai.learners.linear import LinearLearner  # noqa: E402
 from ai.learners.train import TrainSetup, _match  # noqa: E402
 from arena.match import Match, MatchSetup, TimeBudget  # noqa: E402
@@ -71,15 +71,16 @@ def decision_times(game: str, scenario: str, matches: int, learner: LinearLearne
     return learner.times[5:]
 
 
-def train_ticks_per_second(game: str, scenario: str, seconds: float) -> float:
-    setup = TrainSetup(game, scenario, "cgrl", "aggressive", episodes=10**6, seed=1, out=Path("/nonexistent"))
-    learner = LinearLearner("cgrl", seed=1)
+def train_ticks_per_second(game: str, scenario: str, seconds: float, kind: str = "cgrl") -> tuple[float, float]:
+    """Training ticks per second, and the messages between agents per training tick."""
+    setup = TrainSetup(game, scenario, kind, "aggressive", episodes=10**6, seed=1, out=Path("/nonexistent"))
+    learner = make_learner(kind, seed=1)
     ticks, start, episode = 0, time.perf_counter(), 0
     while time.perf_counter() - start < seconds:
         learner.training, learner.episode = True, episode
         ticks += _match(setup, learner, episode)["ticks"]
         episode += 1
-    return ticks / (time.perf_counter() - start)
+    return ticks / (time.perf_counter() - start), learner.messages / max(1, ticks)
 
 
 def main() -> None:
@@ -94,13 +95,17 @@ def main() -> None:
         figures[f"{key}_median_ms"] = round(float(statistics.median(times)), 3)
         figures[f"{key}_p99_ms"] = round(float(np.percentile(times, 99)), 3)
         figures[f"{key}_decisions"] = int(len(times))
-        figures[f"{key}_train_ticks_per_s"] = round(train_ticks_per_second(game, scenario, args.seconds), 1)
+        figures[f"{key}_train_ticks_per_s"] = round(train_ticks_per_second(game, scenario, args.seconds)[0], 1)
     for kind in ("distcgrl", "distrel"):
         learner = TimedDistributed(kind)
         times = np.array(decision_times("rts", "10v10", args.matches, learner)) * 1000
         figures[f"rts_10v10_{kind}_median_ms"] = round(float(statistics.median(times)), 3)
         figures[f"rts_10v10_{kind}_p99_ms"] = round(float(np.percentile(times, 99)), 3)
+        figures[f"rts_10v10_{kind}_decisions"] = int(len(times))
         figures[f"rts_10v10_{kind}_messages_per_tick"] = round(learner.network.total / max(1, learner.decisions), 1)
+        ticks_per_s, messages = train_ticks_per_second("rts", "10v10", args.seconds, kind)
+        figures[f"rts_10v10_{kind}_train_ticks_per_s"] = round(ticks_per_s, 1)
+        figures[f"rts_10v10_{kind}_train_messages_per_tick"] = round(messages, 1)
     figures["targets"] = {"rts_10v10_median_ms": 2.0, "rts_10v10_p99_ms": 10.0}
     if args.json:
         print(json.dumps(figures))

@@ -597,3 +597,15 @@ def test_marines_sized_problem():
     assert is_feasible(p, j2) and v2 <= value + 1e-9
     assert all(is_feasible(p, s) for s in sample_feasible(p, rng, size=50))
     assert 0 < count_feasible(p) < 9**10
+
+
+def test_maxplus_counts_its_sweeps_polish_passes_and_fallbacks():
+    rng = np.random.default_rng(5)
+    chain = CoordinationProblem(n_actions=[3, 3, 3], unary=[rng.normal(size=3) for _ in range(3)],
+                                edges={(0, 1): rng.normal(size=(3, 3)), (1, 2): rng.normal(size=(3, 3))})
+    stats: dict[str, int] = {}
+    joint, _ = solve_maxplus(chain, np.random.default_rng(0), iterations=6, stats=stats)
+    assert joint is not None and 1 <= stats["sweeps"] <= 6 and stats["polish"] >= 1 and stats["fallback"] == 0
+    again = dict(stats)
+    solve_maxplus(chain, np.random.default_rng(0), iterations=6, stats=stats)
+    assert stats == {k: 2 * v for k, v in again.items()}, "the counters add up over calls"
