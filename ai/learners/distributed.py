@@ -21,6 +21,11 @@ With probability epsilon a group explores instead: a joint action drawn uniforml
 that satisfy its constraints.  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
 updates only its own weights, with its own reward, ``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``,
 by the normalised step of the centralized learners; an agent that dies takes a terminal update.
+(A choice: agent i's "half" of an edge is its own contribution ``w_p^i . phi_ij``, exactly half
+of ``q_ij`` when the two agents' weights agree, rather than ``q_ij / 2`` itself, so that Q_i and
+its TD error depend on agent i's weights alone.)  An agent's features are those of its own
+action and of its incident edges, computed from the observation it sees (both games are fully
+observable); in soccer the game gives every player the team's reward as its local reward.
 
 Top level (`distributed_base="cgrl"`, the default).  Each agent switches the coordination
 constraint types on or off for itself, every `top_period` ticks, from local top-level features
@@ -35,6 +40,14 @@ flips (`epsilon_top`) and learn by SMDP SARSA per agent from the agent's discoun
 With ``distributed_base="cg"`` there is no top level and no constraint: the single-level
 coordinated learner, distributed.
 
+Messages (counted in `Network.by_kind`): per coordination edge and tick, the two halves
+(``half``) and the two actions (``action``); per edge of a group's problem, two per max-plus
+sweep (``maxplus``: `solve_maxplus` reports its sweeps, decimation's included, its
+best-response passes and a fallback, each counted as one round along the group's links) or one
+round for an exploration draw (``explore``); at a top-level choice, per link, the halves of the
+switch payoffs (``top_half``), the max-plus rounds (``top_maxplus``) and the switches
+(``switches``); for `distrel`'s sharing, the weight vectors (``weights``).
+
 `distcgrl` is propositional: agent i keeps a separate pair weight vector for every teammate it
 may meet.  `distrel` is relational: *internal generalisation* (agent i has one pair weight vector,
 shared over its interactions with all its neighbours) and *external generalisation* (while
@@ -46,6 +59,7 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -75,7 +89,7 @@ class CommunicationGraph:
     """The connected components of the live agents, each sorted, in order of their first agent."""
     alive: np.ndarray
 
-    @property
+    @cached_property
     def pairs(self) -> frozenset[tuple[int, int]]:
         return frozenset(map(tuple, self.links.tolist()))
 
@@ -91,7 +105,8 @@ def communication_graph(positions: np.ndarray, alive: np.ndarray, radius: float)
     if positions.shape != (n, 2):
         raise ValueError(f"positions: shape {positions.shape}, expected ({n}, 2)")
     live = np.flatnonzero(alive)
-    gap = np.hypot(*(positions[live][:, None, :] - positions[live][None, :, :]).transpose(2, 0, 1))
+    offset = positions[live][:, None, :] - positions[live][None, :, :]
+    gap = np.hypot(offset[..., 0], offset[..., 1])
     a, b = np.nonzero(np.triu(gap <= radius, k=1))
     links = np.stack([live[a], live[b]], axis=1).reshape(-1, 2).astype(np.int64)
     neighbours: list[list[int]] = [[] for _ in range(n)]
@@ -172,6 +187,11 @@ class DistributedLearner(LinearLearner):
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
         n = len(info.units)
+        for key, fresh in self._fresh_weights(n).items():
+            if key not in self.weights or self.weights[key].shape != fresh.shape:
+                raise ValueError(f"these {self.kind} weights do not fit this domain: {key!r} has shape "
+                                 f"{self.weights[key].shape if key in self.weights else None}, expected {fresh.shape} "
+                                 f"(were the game's features changed since they were learned?)")
         self.radius = self.config.radius_for(info.game)
         self._agent_rngs = [np.random.default_rng([seed, k]) for k in range(n)]
         self._rewards = np.zeros(n)

@@ -276,6 +276,10 @@ def test_a_saved_team_loads_with_its_weights_and_plays_the_same(tmp_path, kind):
         make_team(f"{kind}(path={path}, base=cg)", "rts")
     with pytest.raises(Exception, match="must be cgrl or cg"):
         make_team(f"{kind}(base=sarsa)", "rts")
+    stale = load_learner(path)
+    stale.weights["unary"] = stale.weights["unary"][:, :-1]  # as if the domain had gained a feature since
+    with pytest.raises(ValueError, match="do not fit this domain"):
+        stale.reset(info_for(rts, config, "10v10"), seed=0)
 
 
 def test_relational_weights_do_not_grow_with_the_neighbours():
