@@ -168,7 +168,8 @@ def test_messages_pass_only_between_current_neighbours():
     learner.act = act  # the match calls this wrapper: it notes the true links first
     setup = MatchSetup(game="rts", teams=("distrel", "aggressive"), scenario="10v10", seed=4,
                        overrides={"max_ticks": 120}, budget=TimeBudget(enforce=False))
-    Match(setup, teams=[learner, make_team("aggressive", "rts")]).run()
+    result = Match(setup, teams=[learner, make_team("aggressive", "rts")]).run()
+    assert result["forfeit"] is None and learner.decisions == result["ticks"], "the learner failed to answer"
     log = learner.network.log
     assert log and sum(entry[4] for entry in log) == learner.network.total
     for tick, kind, sender, receiver, _ in log:
