@@ -29,6 +29,8 @@ class LearnerConfig:
     epsilon_final: float = param(0.02, "exploration rate after the decay", min=0.0, max=1.0)
     epsilon_decay_episodes: int = param(500, "episodes over which exploration decays linearly", min=1)
     epsilon_top: float = param(0.1, "top level: probability of flipping one constraint switch, chosen at random, per choice", min=0.0, max=1.0)
+    switch_prior: float = param(0.5, "initial advantage of each constraint switch (its top-level bias weight): "
+                                "constraints start as guidance and are dropped on evidence, not on noise", min=-100.0, max=100.0)
     top_period: int = param(5, "ticks a top-level choice of constraints lasts (a semi-MDP step)", min=1, max=10_000)
     selection: str = param("auto", "joint-action selection: exact, maxplus, or auto (exact for <= 5 agents)")
     maxplus_iterations: int = param(8, "max-plus message-passing iterations", min=1, max=1000)

@@ -207,6 +207,7 @@ class DistributedLearner(LinearLearner):
         weights = {"unary": np.zeros((n, ku)), "pair": np.zeros((n, kp) if self.relational else (n, n, kp))}
         if self.two_level:
             weights["top"] = np.zeros((n, len(d.constraint_names) + 1, len(self.top_feature_names())))
+            weights["top"][:, 1:, d.top_names.index("bias")] = self.config.switch_prior
         return weights
 
     def allowed_constraints(self) -> list[int]:

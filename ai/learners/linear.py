@@ -117,6 +117,7 @@ class LinearLearner(Team):
             weights = {"unary": np.zeros(ku), "pair": np.zeros(kp)}
         if self.kind in ("unary", "cgrl"):
             weights["top"] = np.zeros((kc + 1, kt))
+            weights["top"][1:, d.top_names.index("bias")] = self.config.switch_prior
         return weights
 
     def allowed_constraints(self) -> list[int]:

@@ -169,9 +169,12 @@ def test_the_top_level_keeps_a_losing_teams_value_out_of_its_switches():
     0): the state's value, here a losing one, goes to the bias row, not to the constraints."""
     learner = LinearLearner("cgrl", LearnerConfig(epsilon_top=0.0, alpha_top=0.1), seed=1)
     learner.training = True
+    learner.reset(MatchInfo("rts", "", "10v10", get_game("rts").make_config("10v10"), 0, tuple(range(10)), 9, ()), 0)
+    switches_before = learner.weights["top"][1:].copy()
     setup = MatchSetup(game="rts", teams=("cgrl", "aggressive"), scenario="10v10", seed=4,
                        overrides={"max_ticks": 200}, budget=TimeBudget(enforce=False))
     Match(setup, teams=[learner, make_team("aggressive", "rts")]).run()
     top = learner.weights["top"]
     assert np.abs(top[0]).sum() > 0
-    assert not np.abs(top[1:]).any()
+    assert np.array_equal(top[1:], switches_before)
+    assert (switches_before[:, 0] == LearnerConfig().switch_prior).all()
