@@ -133,18 +133,21 @@ def test_learner_specs_and_errors(tmp_path):
         make_team(f"cgrl(path={tmp_path / 'junk.npz'})", "rts")
 
 
-def test_the_shipped_soccer_team_loads_by_name_and_beats_aggressive():
+@pytest.mark.parametrize("game, scenario, spec, matches, least", [("soccer", "4v4", "cgrl:soccer_4v4", 6, 4),
+                                                                  ("rts", "10v10", "cgrl:rts_10v10", 12, 8)])
+def test_the_shipped_teams_load_by_name_and_beat_aggressive(game, scenario, spec, matches, least):
+    """Sides alternate; the 100-match figures are in ai/learners/trained/README.md."""
     from ai.learners.teams import shipped_specs
     from arena.match import TimeBudget
 
-    assert "cgrl:soccer_4v4" in shipped_specs("soccer")
+    assert spec in shipped_specs(game)
     wins = 0
-    for seed in range(6):
+    for seed in range(matches):
         side = seed % 2
-        teams = ["cgrl:soccer_4v4", "aggressive"] if side == 0 else ["aggressive", "cgrl:soccer_4v4"]
-        result = play_match("soccer", teams, scenario="4v4", seed=10_000 + seed, budget=TimeBudget(enforce=False))
+        teams = [spec, "aggressive"] if side == 0 else ["aggressive", spec]
+        result = play_match(game, teams, scenario=scenario, seed=10_000 + seed, budget=TimeBudget(enforce=False))
         wins += result["winner"] == side
-    assert wins >= 4, f"the shipped team won {wins} of 6 against aggressive"
+    assert wins >= least, f"the shipped team won {wins} of {matches} against aggressive"
 
 
 def test_keep_spacing_forbids_stepping_next_to_a_teammate_and_stand_ground_holds():

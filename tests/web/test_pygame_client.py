@@ -302,7 +302,7 @@ def test_missing_shipped_opponent_is_one_clear_error(tmp_path):
     from ai.spec import SpecError
 
     with pytest.raises(SpecError, match="no shipped cgrl team"):
-        LocalSource.create("rts", "10v10", "cgrl:rts_10v10", replay_dir=tmp_path)
+        LocalSource.create("rts", "10v10", "cgrl:rts_nonesuch", replay_dir=tmp_path)
 
 
 def headless(game, scenario, max_ticks):
