@@ -289,6 +289,17 @@ def test_play_local_returns_the_result_and_the_replay(tmp_path):
     assert Path(result["replay"]).is_file()
 
 
+def test_play_rts_against_the_shipped_trained_team(tmp_path):
+    """`arena play --game rts --scenario 10v10 --vs cgrl:rts_10v10`, for a few ticks."""
+    from web_viewer.pygame_client import play_local
+
+    result = play_local("rts", "10v10", "cgrl:rts_10v10", ticks_per_second=50, seed=2, replay_dir=tmp_path,
+                        size="800x600", until=lambda c: c.scene is not None and c.scene.tick >= 10)
+    assert result["end_reason"] == "human quit" and result["ticks"] >= 10
+    assert result["teams"][1] == "cgrl(name=rts_10v10)"
+    assert Path(result["replay"]).is_file()
+
+
 def test_urls():
     assert websocket_url("http://h:8765/play/m3?token=abc") == ("ws://h:8765/ws/play/m3?token=abc", "play")
     assert websocket_url("https://h/watch/m3") == ("wss://h/ws/watch/m3", "watch")
