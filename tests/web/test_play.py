@@ -88,7 +88,11 @@ def test_a_lone_human_can_pause(server):
 def test_the_lobby_offers_a_seat(server):
     async def scenario():
         async with connect(f"ws://127.0.0.1:{server.port}/ws/lobby") as lobby:
-            await receive(lobby, "lobby")
+            offered = (await receive(lobby, "lobby"))["games"]
+            assert "cgrl:rts_10v10" in offered["rts"]["teams"] and "cgrl:soccer_4v4" in offered["soccer"]["teams"]
+            await lobby.send(json.dumps({"type": "play", "game": "rts", "scenario": "10v10", "opponent": "cgrl:rts_10v10"}))
+            seat = await receive(lobby, "seat")
+            assert server.matches[seat["id"]].ticks_per_second == 10.0
             await lobby.send(json.dumps({"type": "play", "game": "soccer", "scenario": "4v4", "opponent": "aggressive"}))
             seat = await receive(lobby, "seat")
             assert seat["play"] == f"/play/{seat['id']}?token={seat['token']}"
