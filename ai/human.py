@@ -54,7 +54,8 @@ def validate_command(game: str, command: Any) -> str | None:
     if game == "soccer":
         if kind == "input":
             direction = command.get("direction")
-            return None if direction is None or direction in DIRECTIONS else "direction must be N, E, S, W or null"
+            valid = direction is None or (isinstance(direction, str) and direction in DIRECTIONS)
+            return None if valid else "direction must be N, E, S, W or null"
         if kind == "kick":
             if command.get("action") == "shoot":
                 return None
@@ -123,11 +124,12 @@ class HumanTeam(Team):
                         else:
                             self.orders[unit] = command
             elif kind == "input":
-                self.direction = DIRECTIONS.get(command["direction"]) if command["direction"] else None
+                self.direction = DIRECTIONS.get(command.get("direction"))  # absent or null: stand still
             elif kind == "kick":
                 self.kick = command
             elif kind == "switch":
-                self.controlled = command["unit"] if command["unit"] in self.own else None
+                unit = command.get("unit")  # absent or null: the own player nearest the ball
+                self.controlled = unit if unit in self.own else None
 
     def act(self, observation: dict[str, Any]) -> np.ndarray:
         self._drain()

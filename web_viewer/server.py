@@ -42,6 +42,14 @@ REPLAY_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,200}\.mcap$")
 MATCH_ID = re.compile(r"^[A-Za-z0-9_-]{1,40}$")
 SPECTATOR_MAX_BYTES = 4096
 PLAYER_MAX_BYTES = 16384
+SPECTATOR_MESSAGES = 50
+PLAYER_MESSAGES = 300
+"""Messages a connection may send in 20 s (lila: 50 for watchers, 100 for players)."""
+MAX_MESSAGE_DEPTH = 32
+"""Objects and lists in a client message nest at most this deep (real ones: 3)."""
+CLIENT_TEAM_EXCLUDED = ("process", "human")
+"""Teams a client cannot start: `process` runs a program of the client's choosing, `human` seats
+are handed out by the lobby's `play`."""
 CLOSE_UNSUPPORTED = 1003
 CLOSE_POLICY = 1008
 CLOSE_TOO_BIG = 1009
@@ -411,7 +419,7 @@ class ArenaServer:
             if not self._connections[address]:
                 del self._connections[address]
 
-    async def _messages(self, connection: ServerConnection, max_bytes: int, limit: int = 50):
+    async def _messages(self, connection: ServerConnection, max_bytes: int, limit: int = SPECTATOR_MESSAGES):
         """Incoming text messages, parsed; bad ones get an error reply or close the connection.
         More than `limit` messages in 20 s is a flood (lila: 50 for watchers)."""
         guard = FloodGuard(limit=limit)
@@ -434,6 +442,9 @@ class ArenaServer:
                 log.info("malformed message from %s", _address(connection))
                 await connection.send(encode({"type": "error", "message": "messages are JSON objects with a \"type\""}))
                 continue
+            if _nested_deeper(data, MAX_MESSAGE_DEPTH):
+                await connection.send(encode({"type": "error", "message": f"messages are nested at most {MAX_MESSAGE_DEPTH} deep"}))
+                continue
             yield data
 
     async def _lobby(self, connection: ServerConnection) -> None:
@@ -454,10 +465,13 @@ class ArenaServer:
         rate = message.get("ticks_per_second", 10)
         if not (isinstance(teams, list) and len(teams) == 2 and all(isinstance(t, str) and len(t) < 200 for t in teams)):
             return {"type": "error", "message": "teams must be a list of two team specs"}
+        problem = next(filter(None, (client_team_problem(t) for t in teams)), None)
+        if problem:
+            return {"type": "error", "message": problem}
         if not isinstance(message.get("game"), str) or not isinstance(rate, (int, float)) or isinstance(rate, bool):
             return {"type": "error", "message": "game must be a name and ticks_per_second a number"}
         scenario = message.get("scenario")
-        if scenario is not None and (not isinstance(scenario, str) or scenario.endswith(".toml")):
+        if not _is_scenario_name(scenario):
             return {"type": "error", "message": "scenario must be the name of a scenario"}
         max_ticks = message.get("max_ticks")
         if max_ticks is not None and not (isinstance(max_ticks, int) and not isinstance(max_ticks, bool)
@@ -474,6 +488,7 @@ class ArenaServer:
                           ticks_per_second: float | None = None, assist: str = "scripted", name: str = "human",
                           seed: int | None = None, overrides: dict[str, Any] | None = None) -> tuple[LiveMatch, int, str]:
         """A real-time match with a human seat; returns the match, the seat and its token."""
+        from ai.registry import make_team
         from arena.games import get_game
 
         family = get_game(game).name
@@ -481,6 +496,7 @@ class ArenaServer:
             raise ArenaError("side must be 0 or 1")
         if not re.fullmatch(r"[A-Za-z0-9_-]{1,32}", name):
             raise ArenaError("a player name is 1 to 32 letters, digits, '-' or '_'")
+        make_team(assist, family).close()  # else a bad assist would only fail in the match process
         rate = ticks_per_second or (10.0 if family == "rts" else 5.0)
         human = f"human(name={name}, assist={_quote(assist)})"
         teams = (human, opponent) if side == 0 else (opponent, human)
@@ -495,6 +511,11 @@ class ArenaServer:
             return {"type": "error", "message": "play needs a game and an opponent team spec"}
         if any(v is not None and not (isinstance(v, str) and len(v) < 200) for v in fields.values()):
             return {"type": "error", "message": "scenario, assist and name must be strings"}
+        problem = client_team_problem(fields["opponent"]) or client_team_problem(fields["assist"] or "scripted")
+        if problem:
+            return {"type": "error", "message": problem}
+        if not _is_scenario_name(fields["scenario"]):
+            return {"type": "error", "message": "scenario must be the name of a scenario"}
         side = message.get("side", 0)
         rate = message.get("ticks_per_second")
         if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool)):
@@ -514,7 +535,8 @@ class ArenaServer:
         from ai.human import validate_command
 
         live = self.matches.get(match_id) if MATCH_ID.match(match_id) else None
-        seat = next((s for s, t in live.seats.items() if secrets.compare_digest(t, token)), None) if live else None
+        seat = next((s for s, t in live.seats.items() if secrets.compare_digest(t.encode(), token.encode())), None) \
+            if live else None
         if live is None or seat is None or live.result is not None:
             log.info("refused a player for %s: %s", match_id[:40], "no such match" if live is None else "bad token or over")
             await connection.send(encode({"type": "error", "message": "no such seat: the match is over, or the token is wrong"}))
@@ -525,7 +547,7 @@ class ArenaServer:
         live.players[seat] = live.players.get(seat, 0) + 1
         live.process.send({"type": "command", "seat": seat, "command": {"type": "presence", "connected": True}})
         try:
-            async for message in self._messages(connection, PLAYER_MAX_BYTES, limit=300):
+            async for message in self._messages(connection, PLAYER_MAX_BYTES, limit=PLAYER_MESSAGES):
                 kind = message["type"]
                 if kind == "ping":
                     continue
@@ -596,7 +618,8 @@ class ArenaServer:
         try:
             async for message in self._messages(connection, SPECTATOR_MAX_BYTES):
                 if message["type"] != "ping":
-                    await connection.send(encode({"type": "error", "message": "spectators cannot send commands to a match"}))
+                    await connection.send(encode({"type": "error", "message": "spectators cannot send commands to a "
+                                                  f"match (got {message['type'][:40]!r})"}))
         finally:
             pump.cancel()
             live.channel.unsubscribe(spectator)
@@ -684,6 +707,44 @@ def start_in_thread(options: ServerOptions) -> ArenaServer:
         raise RuntimeError("the server did not start within 10 s")
     server.thread = thread  # type: ignore[attr-defined]
     return server
+
+
+def client_team_problem(spec: str) -> str | None:
+    """Why a team spec sent by a client may not run here, or None.  Clients pick among the teams
+    the lobby lists: no `process` or `human`, no files (`path`, `cmd`); a `name` argument is a
+    plain word (a learner looks it up among its shipped teams); any other argument is a number."""
+    from ai.spec import parse_spec
+
+    try:
+        parsed = parse_spec(spec)
+    except ArenaError as exc:
+        return str(exc)
+    if parsed.name in CLIENT_TEAM_EXCLUDED:
+        return f"team {parsed.name!r} cannot be started by a client (the lobby lists the teams that can)"
+    for key, value in parsed.args:
+        if key == "name" and isinstance(value, str) and re.fullmatch(r"[A-Za-z0-9_]{1,60}", value):
+            continue
+        if isinstance(value, (int, float)):
+            continue
+        return f"team argument {key}={value!r} cannot be given by a client (numbers only, and a shipped team's name)"
+    return None
+
+
+def _is_scenario_name(scenario: Any) -> bool:
+    """None (the default) or a name: clients do not name scenario files on the server's disk."""
+    return scenario is None or (isinstance(scenario, str) and not scenario.endswith(".toml"))
+
+
+def _nested_deeper(value: Any, limit: int) -> bool:
+    """Whether objects and lists in `value` nest deeper than `limit` (without recursion)."""
+    stack = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > limit:
+            return True
+        children = item.values() if isinstance(item, dict) else item
+        stack.extend((child, depth + 1) for child in children if isinstance(child, (dict, list)))
+    return False
 
 
 def _quote(spec: str) -> str:
