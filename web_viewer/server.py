@@ -9,6 +9,7 @@ documented in docs/live-protocol.md.
 from __future__ import annotations
 
 import asyncio
+import functools
 import http
 import json
 import logging
@@ -53,7 +54,9 @@ are handed out by the lobby's `play`."""
 CLOSE_UNSUPPORTED = 1003
 CLOSE_POLICY = 1008
 CLOSE_TOO_BIG = 1009
+CLOSE_NO_SEAT = 4403
 CLOSE_NOT_FOUND = 4404
+"""Close codes; docs/live-protocol.md lists these and those the websocket layer sends."""
 
 DEMO_MATCHES = [
     ("rts", "10v10", ("scripted", "aggressive"), 10.0),
@@ -76,6 +79,10 @@ class ServerOptions:
     write_replays: bool = True
     max_matches: int = 8
     max_connections_per_address: int = 1024
+    """Open TCP connections (websockets and plain HTTP) one address may hold; the next are answered
+    HTTP 429, and beyond twice as many they are dropped unanswered.  1024 lets one address (a
+    classroom behind a NAT, `bench/spectators.py`, the 1,000-connection storm test) hold a
+    thousand spectators while one client alone cannot use up the process's file descriptors."""
     stall_limit_s: float = 5.0
     finished_kept: int = 20
 
@@ -162,6 +169,7 @@ class ArenaServer:
         self._next_id = 0
         self._lock = threading.Lock()
         self._connections: dict[str, int] = {}
+        """Open TCP connections by address (see `_CountedConnection`)."""
         self._sockets: dict[Spectator, ServerConnection] = {}
         self._lobby_version = 0
         self._lobby_cache: tuple[float, int, dict[str, Any]] | None = None
@@ -257,10 +265,12 @@ class ArenaServer:
 
     # -- HTTP ------------------------------------------------------------------------------------
     async def process_request(self, connection: ServerConnection, request: Request) -> Response | None:
-        address = _address(connection)
-        if self._connections.get(address, 0) >= self.options.max_connections_per_address:
+        if not getattr(connection, "admitted", True):
             return _text(http.HTTPStatus.TOO_MANY_REQUESTS, "too many connections from your address\n")
-        parts = urllib.parse.urlsplit(request.path)
+        try:
+            parts = urllib.parse.urlsplit(request.path)
+        except ValueError:  # e.g. "//[x": a netloc that is not a valid IPv6 address
+            return _text(http.HTTPStatus.BAD_REQUEST, "malformed request path\n")
         path = parts.path
         if path.startswith("/ws/"):
             return None
@@ -398,9 +408,23 @@ class ArenaServer:
         return sorted(entries, key=lambda e: e["mtime"], reverse=True)
 
     # -- websockets ------------------------------------------------------------------------------
+    def _admit(self, connection: "_CountedConnection") -> None:
+        """Count a new TCP connection; refuse it over the address's cap, drop it over twice that."""
+        cap = self.options.max_connections_per_address
+        already = self._connections.get(connection.address, 0)
+        self._connections[connection.address] = already + 1
+        connection.admitted = already < cap
+        if already >= 2 * cap:
+            connection.transport.abort()
+
+    def _release(self, connection: "_CountedConnection") -> None:
+        left = self._connections[connection.address] - 1
+        if left:
+            self._connections[connection.address] = left
+        else:
+            del self._connections[connection.address]
+
     async def handler(self, connection: ServerConnection) -> None:
-        address = _address(connection)
-        self._connections[address] = self._connections.get(address, 0) + 1
         try:
             path = urllib.parse.urlsplit(connection.request.path).path
             if path == "/ws/lobby":
@@ -414,10 +438,6 @@ class ArenaServer:
                 await connection.close(CLOSE_NOT_FOUND, "unknown endpoint")
         except ConnectionClosed:
             pass
-        finally:
-            self._connections[address] -= 1
-            if not self._connections[address]:
-                del self._connections[address]
 
     async def _messages(self, connection: ServerConnection, max_bytes: int, limit: int = SPECTATOR_MESSAGES):
         """Incoming text messages, parsed; bad ones get an error reply or close the connection.
@@ -540,7 +560,7 @@ class ArenaServer:
         if live is None or seat is None or live.result is not None:
             log.info("refused a player for %s: %s", match_id[:40], "no such match" if live is None else "bad token or over")
             await connection.send(encode({"type": "error", "message": "no such seat: the match is over, or the token is wrong"}))
-            await connection.close(4403, "no such seat")
+            await connection.close(CLOSE_NO_SEAT, "no such seat")
             return
         await connection.send(encode({"type": "seat", "seat": seat, "game": live.game}))
         spectator, pump = self._subscribe(connection, live)
@@ -675,7 +695,7 @@ class ArenaServer:
         watchdog = asyncio.create_task(self._watchdog())
         async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
                          max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
-                         server_header="arena") as server:
+                         server_header="arena", create_connection=functools.partial(_CountedConnection, self)) as server:
             self._server = server
             self.port = server.sockets[0].getsockname()[1]
             if self.options.demo:
@@ -695,6 +715,27 @@ class ArenaServer:
         self._stopping.set()
         if self._loop is not None and not self._loop.is_closed():
             self._loop.call_soon_threadsafe(lambda: self._stop_future.done() or self._stop_future.set_result(None))
+
+
+class _CountedConnection(ServerConnection):
+    """A connection counted against its address's cap from the TCP accept to the close, so that
+    connections still in their handshake (or never sending one) count too."""
+
+    def __init__(self, arena: ArenaServer, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.arena = arena
+        self.address = "?"
+        self.admitted = False
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        super().connection_made(transport)
+        peer = transport.get_extra_info("peername")
+        self.address = str(peer[0]) if isinstance(peer, tuple) and peer else "?"
+        self.arena._admit(self)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        super().connection_lost(exc)
+        self.arena._release(self)
 
 
 def start_in_thread(options: ServerOptions) -> ArenaServer:
