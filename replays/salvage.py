@@ -196,7 +196,8 @@ def salvage_dir(directory: str | os.PathLike[str], *, older_than_s: float = 0.0)
 
     Returns one report per file: `salvage`'s, or ``{"source": ..., "error": ...}`` for a file that
     could not be salvaged (it is left in place).  Files modified less than `older_than_s` seconds
-    ago are skipped (a writer may still own them).
+    ago are skipped (a writer may still own them), and so are symlinks: a link could point
+    anywhere, and its salvage would copy what it points at into the folder.
     """
     folder = Path(directory)
     if not folder.is_dir():
@@ -204,6 +205,9 @@ def salvage_dir(directory: str | os.PathLike[str], *, older_than_s: float = 0.0)
     reports: list[dict[str, Any]] = []
     now = time.time()
     for part in sorted(folder.glob("*.mcap.part")):
+        if part.is_symlink():
+            reports.append({"source": str(part), "error": f"{part}: a symlink (left alone)"})
+            continue
         try:
             if older_than_s and now - part.stat().st_mtime < older_than_s:
                 continue

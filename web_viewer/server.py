@@ -39,8 +39,9 @@ from web_viewer.live import MatchProcess, check_setup
 log = logging.getLogger("arena.serve")
 
 STATIC = Path(__file__).parent / "static"
-REPLAY_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,200}\.mcap$")
-MATCH_ID = re.compile(r"^[A-Za-z0-9_-]{1,40}$")
+REPLAY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,200}\.mcap")
+MATCH_ID = re.compile(r"[A-Za-z0-9_-]{1,40}")
+"""Both are used with fullmatch: `$` would let a name end in a newline."""
 SPECTATOR_MAX_BYTES = 4096
 PLAYER_MAX_BYTES = 16384
 SPECTATOR_MESSAGES = 50
@@ -326,7 +327,7 @@ class ArenaServer:
 
     def replay_path(self, name: str) -> Path | None:
         """The replay file of that name inside the replay folder, or None (never outside it)."""
-        if not REPLAY_NAME.match(name):
+        if not REPLAY_NAME.fullmatch(name):
             return None
         folder = self.options.replay_dir.resolve()
         candidate = folder / name
@@ -382,12 +383,15 @@ class ArenaServer:
         return self._events_cache[key]
 
     def list_replays(self) -> list[dict[str, Any]]:
-        """Finished replays in the replay folder, newest first (headers are cached by mtime)."""
+        """Finished replays in the replay folder that `replay_path` serves (no symlinks), newest
+        first (headers are cached by mtime)."""
         import replays
 
         folder = self.options.replay_dir
         entries = []
         for path in folder.glob("*.mcap") if folder.is_dir() else []:
+            if self.replay_path(path.name) is None:
+                continue
             try:
                 stat = path.stat()
             except OSError:
@@ -554,7 +558,7 @@ class ArenaServer:
         """A human player: the spectator stream plus commands for its seat."""
         from ai.human import validate_command
 
-        live = self.matches.get(match_id) if MATCH_ID.match(match_id) else None
+        live = self.matches.get(match_id) if MATCH_ID.fullmatch(match_id) else None
         seat = next((s for s, t in live.seats.items() if secrets.compare_digest(t.encode(), token.encode())), None) \
             if live else None
         if live is None or seat is None or live.result is not None:
@@ -629,7 +633,7 @@ class ArenaServer:
     async def _watch(self, connection: ServerConnection, match_id: str) -> None:
         if match_id == "demo" and self.demo_id:
             match_id = self.demo_id
-        live = self.matches.get(match_id) if MATCH_ID.match(match_id) else None
+        live = self.matches.get(match_id) if MATCH_ID.fullmatch(match_id) else None
         if live is None:
             await connection.send(encode({"type": "error", "message": f"no live match {match_id[:40]!r}"}))
             await connection.close(CLOSE_NOT_FOUND, "unknown match")
