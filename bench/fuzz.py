@@ -535,6 +535,8 @@ class Corpus:
 # -- running ---------------------------------------------------------------------------------------
 @dataclass
 class Outcome:
+    """What the server answered one batch's connection."""
+
     batch: Batch
     http_status: int | None = None
     close: int | None = None
@@ -783,8 +785,9 @@ def start_targets(server: arena_server.ArenaServer, seed: int) -> Targets:
     return Targets(watch, {"rts": (rts, rts_token), "soccer": (soccer, soccer_token)}, (stale, stale_token))
 
 
-async def watch_frames(port: int, match_id: str, stop: asyncio.Event, gaps: list[float]) -> None:
-    """A well-behaved spectator: records the gaps between the frames it receives."""
+async def spectate(port: int, match_id: str, stop: asyncio.Event, gaps: list[float], faults: dict[str, list[int]]) -> None:
+    """A well-behaved spectator: records the gaps between the frames it receives, and the teams'
+    fault counts from the match's stats messages."""
     from websockets.asyncio.client import connect
 
     async with connect(f"ws://127.0.0.1:{port}/ws/watch/{match_id}", compression=None, max_size=None) as ws:
@@ -799,6 +802,8 @@ async def watch_frames(port: int, match_id: str, stop: asyncio.Event, gaps: list
                 if last is not None:
                     gaps.append(now - last)
                 last = now
+            elif text.startswith('{"type":"stats"'):
+                faults[match_id] = [team["faults"] for team in json.loads(text)["teams"]]
 
 
 async def run_corpus(port: int, batches: Iterator[Batch], targets: Targets, seed: int,
@@ -830,28 +835,32 @@ def fuzz(server: arena_server.ArenaServer, frames: int, seed: int, concurrency: 
             generated.append(batch)
             yield batch
 
-    async def main() -> tuple[list[Outcome], list[float], float]:
+    gaps: list[float] = []
+    faults_by_match: dict[str, list[int]] = {}
+
+    async def main() -> tuple[list[Outcome], float]:
         stop = asyncio.Event()
-        gaps: list[float] = []
-        spectator = asyncio.create_task(watch_frames(server.port, targets.watch.id, stop, gaps))
+        spectators = [asyncio.create_task(spectate(server.port, m.id, stop, gaps if m is targets.watch else [],
+                                                   faults_by_match)) for m in matches]
         await asyncio.sleep(0.5)
         started = time.monotonic()
         outcomes = await run_corpus(server.port, recorded(corpus.batches(frames)), targets, seed, concurrency)
         elapsed = time.monotonic() - started
-        await asyncio.sleep(1.5)  # the matches report their lateness once a second
+        await asyncio.sleep(1.5)  # the matches report their lateness and stats once a second
         stop.set()
-        await spectator
-        return outcomes, gaps, elapsed
+        await asyncio.gather(*spectators)
+        return outcomes, elapsed
 
     with ServerFaults(server) as faults, SchedulingCanary() as canary:
-        outcomes, gaps, elapsed = asyncio.run(main())
+        outcomes, elapsed = asyncio.run(main())
         for live, _ in targets.seats.values():
             live.process.send({"type": "pause", "paused": False})
     lateness = {m.id: list(m.lateness_ms)[before[m.id]:] for m in matches}
     watched = lateness[targets.watch.id]
     all_samples = sorted(x for samples in lateness.values() for x in samples)
     sent = sum(b.frames for b in generated)
-    closes = Counter(str(o.http_status and f"HTTP {o.http_status}" or o.close) for o in outcomes)
+    closes = Counter("client's code echoed" if o.batch.probes and o.batch.probes[-1].kind == "client_close"
+                     else f"HTTP {o.http_status}" if o.http_status else str(o.close) for o in outcomes)
     kinds = Counter(p.kind for b in generated for p in b.probes)
     return {
         "seed": seed,
@@ -874,6 +883,7 @@ def fuzz(server: arena_server.ArenaServer, frames: int, seed: int, concurrency: 
         "canary_oversleep_ms_max": canary.worst_ms,
         "spectator_frame_gap_ms_max": round(1000 * max(gaps, default=0.0), 1),
         "spectator_frames": len(gaps) + 1,
+        "team_faults": faults_by_match,
         "matches_ended": {m.id: {k: m.result.get(k) for k in ("end_reason", "forfeit", "faults") if k in m.result} for m in matches if m.result is not None},
     }
 

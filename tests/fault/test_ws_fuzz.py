@@ -86,10 +86,10 @@ def test_ten_thousand_hostile_frames_get_documented_answers_and_no_tick_is_late(
     assert report["server_faults"] == []
     assert not marker.exists(), "a team spec from a client ran a program"
     assert report["matches_ended"] == {}, "a fuzzed match ended (a crash or a forfeit)"
+    assert len(report["team_faults"]) == 3 and all(f == [0, 0] for f in report["team_faults"].values()), \
+        "a command made a team fail"
     closes = {int(code) for code in report["closes"] if code.isdigit() and int(code) >= 1000}
-    assert {1002, 1003, 1007, 1008, 1009, 4403, 4404} <= closes
-    client_echoes = {code for code in closes if 3000 <= code < 4400 or 4405 <= code < 5000}
-    assert closes - client_echoes <= documented_close_codes()
+    assert {1000, 1002, 1003, 1007, 1008, 1009, 4403, 4404} <= closes <= documented_close_codes()
     # Tick lateness as the server records it from the matches' health messages; beyond a period
     # only as far as a bare process beside them was held up too (the machine's own stalls).
     assert report["lateness_samples"] >= 10
