@@ -12,9 +12,11 @@ may appear in any answer, the lobby's listing over the websocket included.
 from __future__ import annotations
 
 import asyncio
+import importlib.util
 import json
 import random
 import socket
+import sys
 import urllib.parse
 from pathlib import Path
 
@@ -25,6 +27,20 @@ from arena.match import Match, MatchSetup
 from replays import ReplayWriter
 from web_viewer import server as arena_server
 from web_viewer.server import ServerOptions, start_in_thread
+
+def _load_fuzz_faults():
+    """`ServerFaults` from bench/fuzz.py: what the server logs as a failure."""
+    path = Path(__file__).resolve().parents[2] / "bench" / "fuzz.py"
+    spec = importlib.util.spec_from_file_location("arena_bench_fuzz", path)
+    module = sys.modules.get(spec.name)
+    if module is None:
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module
+        spec.loader.exec_module(module)
+    return module.ServerFaults
+
+
+fuzz_faults = _load_fuzz_faults()
 
 ROUTES = ["/replays/", "/api/replays/", "/replay/", "/static/", "/watch/", "/play/", "/"]
 ROUTE_SUFFIXES = {"/api/replays/": ["", "/frames?from=0&to=5", "/events"]}
@@ -173,3 +189,24 @@ def test_no_path_reaches_a_file_outside_the_replay_and_static_folders(traversal_
     assert sorted(p.name for p in (root / "replays").iterdir() if not p.is_symlink()) == ["good.mcap"]
     assert (root / "outside" / "outside.mcap").read_bytes() == outside
 
+
+
+def test_hostile_queries_on_the_replay_api_get_json_answers_never_a_server_error(traversal_site):
+    server, _, _ = traversal_site
+    rng = random.Random(77)
+    values = ["", "0", "-1", "5", "999", "1000", "-999999999", "999999999", "9999999999", "1e3", "0x10", "1.5", "%00",
+              "%ff", "NaN", "--1", "+5", "%20" + "7", "1;2", "[1]", "%2e%2e%2f", "a" * 3000]
+    targets = [f"/api/replays/good.mcap/frames?from={rng.choice(values)}&to={rng.choice(values)}" for _ in range(80)]
+    targets += [f"/api/replays/good.mcap/frames?from={rng.choice(values)}&from={rng.choice(values)}" for _ in range(10)]
+    targets += ["/api/replays/good.mcap/frames?" + "&".join(f"k{k}=v" for k in range(500)),
+                "/api/replays/good.mcap/frames?from", "/api/replays/good.mcap/frames?=&=&&", "/api/replays/good.mcap/nonesuch",
+                "/api/replays/good.mcap/events?from=1", "/healthz?x=%00", "/api/matches?%ff=%fe", "/api/replays?" + "a" * 7000,
+                "//[x/replays/good.mcap", "//[::1]/replays/good.mcap", "//host:99999/healthz", "*"]
+    with fuzz_faults(server) as faults:
+        for target in targets:
+            status, answer = raw_get(server.port, target.encode())
+            body = answer.split(b"\r\n\r\n", 1)[1] if status else b""
+            assert status in (200, 400, 404, 414), (target[:100], status)
+            if status in (200, 400) and b"application/json" in answer.split(b"\r\n\r\n", 1)[0]:
+                json.loads(body)
+    assert faults.records == []

@@ -32,10 +32,13 @@ PROTOCOL_DOC = ROOT / "docs" / "live-protocol.md"
 
 
 def _load_fuzz():
+    """bench/fuzz.py as a module (shared with tests/fault/test_traversal.py)."""
     spec = importlib.util.spec_from_file_location("arena_bench_fuzz", ROOT / "bench" / "fuzz.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up by name
-    spec.loader.exec_module(module)
+    module = sys.modules.get(spec.name)
+    if module is None:
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # dataclasses look their module up by name
+        spec.loader.exec_module(module)
     return module
 
 
