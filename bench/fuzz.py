@@ -855,6 +855,10 @@ def fuzz(server: arena_server.ArenaServer, frames: int, seed: int, concurrency: 
         outcomes, elapsed = asyncio.run(main())
         for live, _ in targets.seats.values():
             live.process.send({"type": "pause", "paused": False})
+    # Every connection the fuzz opened is gone from the server soon after (no leaked slots).
+    deadline = time.monotonic() + arena_server.CLOSING_TIMEOUT_S + 2
+    while server._connections and time.monotonic() < deadline:
+        time.sleep(0.05)
     lateness = {m.id: list(m.lateness_ms)[before[m.id]:] for m in matches}
     watched = lateness[targets.watch.id]
     all_samples = sorted(x for samples in lateness.values() for x in samples)
@@ -883,6 +887,7 @@ def fuzz(server: arena_server.ArenaServer, frames: int, seed: int, concurrency: 
         "canary_oversleep_ms_max": canary.worst_ms,
         "spectator_frame_gap_ms_max": round(1000 * max(gaps, default=0.0), 1),
         "spectator_frames": len(gaps) + 1,
+        "connections_left": sum(server._connections.values()),
         "team_faults": faults_by_match,
         "matches_ended": {m.id: {k: m.result.get(k) for k in ("end_reason", "forfeit", "faults") if k in m.result} for m in matches if m.result is not None},
     }

@@ -58,6 +58,10 @@ CLOSE_TOO_BIG = 1009
 CLOSE_NO_SEAT = 4403
 CLOSE_NOT_FOUND = 4404
 """Close codes; docs/live-protocol.md lists these and those the websocket layer sends."""
+CLOSING_TIMEOUT_S = 2.0
+"""How long a closing connection waits for the client's side of the close before dropping it (the
+websocket layer's default, 10 s, kept connections of vanished clients open that long: once it
+stops reading a client's frames it does not see the client's TCP close)."""
 
 DEMO_MATCHES = [
     ("rts", "10v10", ("scripted", "aggressive"), 10.0),
@@ -699,7 +703,8 @@ class ArenaServer:
         watchdog = asyncio.create_task(self._watchdog())
         async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
                          max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
-                         server_header="arena", create_connection=functools.partial(_CountedConnection, self)) as server:
+                         close_timeout=CLOSING_TIMEOUT_S, server_header="arena",
+                         create_connection=functools.partial(_CountedConnection, self)) as server:
             self._server = server
             self.port = server.sockets[0].getsockname()[1]
             if self.options.demo:

@@ -87,6 +87,7 @@ def test_ten_thousand_hostile_frames_get_documented_answers_and_no_tick_is_late(
     assert set(report["by_endpoint"]) == {"lobby", "watch", "play-rts", "play-soccer", "handshake"}
     assert report["mismatches"] == []
     assert report["server_faults"] == []
+    assert report["connections_left"] == 0, "connections of clients long gone are still open"
     assert not marker.exists(), "a team spec from a client ran a program"
     assert report["matches_ended"] == {}, "a fuzzed match ended (a crash or a forfeit)"
     assert len(report["team_faults"]) == 3 and all(f == [0, 0] for f in report["team_faults"].values()), \
@@ -196,6 +197,14 @@ def test_a_storm_of_1000_connections_then_500_dropped_ones_leaves_the_match_on_t
 
     async def scenario():
         async with connect(f"ws://127.0.0.1:{server.port}/ws/watch/{live.id}") as watcher:
+            frames_at: list[float] = []
+
+            async def watch() -> None:
+                async for text in watcher:
+                    if text.startswith('{"type":"frame"'):
+                        frames_at.append(time.monotonic())
+
+            watching = asyncio.create_task(watch())
             started = time.monotonic()
             storm = await asyncio.gather(*(_handshake(server.port, f"/ws/watch/{live.id}", rng) for _ in range(1000)))
             connect_s = time.monotonic() - started
@@ -206,14 +215,16 @@ def test_a_storm_of_1000_connections_then_500_dropped_ones_leaves_the_match_on_t
             noticed_s = await _wait_for(lambda: spectators() == 501, 10)
             status, body = health(server)
             assert status == 200 and body["ok"] and body["spectators"] == 501
-            frame = json.loads(await asyncio.wait_for(watcher.recv(), 5))
-            assert frame["type"] in ("frame", "stats", "header")
             for _, _, writer in storm[500:]:
                 _drop(writer, reset=False)
             await _wait_for(lambda: spectators() == 1, 10)
             await asyncio.sleep(1.5)  # the match reports its lateness once a second
             async with connect(f"ws://127.0.0.1:{server.port}/ws/watch/{live.id}") as late:
                 assert json.loads(await asyncio.wait_for(late.recv(), 5))["type"] == "header"
+            watching.cancel()
+            # The well-behaved spectator kept receiving the match all along.
+            gaps = [b - a for a, b in zip([started] + frames_at, frames_at)]
+            assert len(frames_at) >= 0.5 * fuzz.RATE * (time.monotonic() - started) and max(gaps) < 2.0, gaps
             return connect_s, noticed_s
 
     with fuzz.ServerFaults(server) as faults, fuzz.SchedulingCanary() as canary:
