@@ -269,8 +269,8 @@ class ArenaServer:
         return not stalled, body
 
     # -- HTTP ------------------------------------------------------------------------------------
-    async def process_request(self, connection: ServerConnection, request: Request) -> Response | None:
-        if not getattr(connection, "admitted", True):
+    async def process_request(self, connection: "_CountedConnection", request: Request) -> Response | None:
+        if not connection.admitted:
             return _text(http.HTTPStatus.TOO_MANY_REQUESTS, "too many connections from your address\n")
         try:
             parts = urllib.parse.urlsplit(request.path)
