@@ -9,6 +9,7 @@ documented in docs/live-protocol.md.
 from __future__ import annotations
 
 import asyncio
+import functools
 import http
 import json
 import logging
@@ -38,14 +39,29 @@ from web_viewer.live import MatchProcess, check_setup
 log = logging.getLogger("arena.serve")
 
 STATIC = Path(__file__).parent / "static"
-REPLAY_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,200}\.mcap$")
-MATCH_ID = re.compile(r"^[A-Za-z0-9_-]{1,40}$")
+REPLAY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,200}\.mcap")
+MATCH_ID = re.compile(r"[A-Za-z0-9_-]{1,40}")
+"""Both are used with fullmatch: `$` would let a name end in a newline."""
 SPECTATOR_MAX_BYTES = 4096
 PLAYER_MAX_BYTES = 16384
+SPECTATOR_MESSAGES = 50
+PLAYER_MESSAGES = 300
+"""Messages a connection may send in 20 s (lila: 50 for watchers, 100 for players)."""
+MAX_MESSAGE_DEPTH = 32
+"""Objects and lists in a client message nest at most this deep (real ones: 3)."""
+CLIENT_TEAM_EXCLUDED = ("process", "human")
+"""Teams a client cannot start: `process` runs a program of the client's choosing, `human` seats
+are handed out by the lobby's `play`."""
 CLOSE_UNSUPPORTED = 1003
 CLOSE_POLICY = 1008
 CLOSE_TOO_BIG = 1009
+CLOSE_NO_SEAT = 4403
 CLOSE_NOT_FOUND = 4404
+"""Close codes; docs/live-protocol.md lists these and those the websocket layer sends."""
+CLOSING_TIMEOUT_S = 2.0
+"""How long a closing connection waits for the client's side of the close before dropping it (the
+websocket layer's default, 10 s, kept connections of vanished clients open that long: once it
+stops reading a client's frames it does not see the client's TCP close)."""
 
 DEMO_MATCHES = [
     ("rts", "10v10", ("scripted", "aggressive"), 10.0),
@@ -68,6 +84,10 @@ class ServerOptions:
     write_replays: bool = True
     max_matches: int = 8
     max_connections_per_address: int = 1024
+    """Open TCP connections (websockets and plain HTTP) one address may hold; the next are answered
+    HTTP 429, and beyond twice as many they are dropped unanswered.  1024 lets one address (a
+    classroom behind a NAT, `bench/spectators.py`, the 1,000-connection storm test) hold a
+    thousand spectators while one client alone cannot use up the process's file descriptors."""
     stall_limit_s: float = 5.0
     finished_kept: int = 20
 
@@ -154,6 +174,7 @@ class ArenaServer:
         self._next_id = 0
         self._lock = threading.Lock()
         self._connections: dict[str, int] = {}
+        """Open TCP connections by address (see `_CountedConnection`)."""
         self._sockets: dict[Spectator, ServerConnection] = {}
         self._lobby_version = 0
         self._lobby_cache: tuple[float, int, dict[str, Any]] | None = None
@@ -248,11 +269,13 @@ class ArenaServer:
         return not stalled, body
 
     # -- HTTP ------------------------------------------------------------------------------------
-    async def process_request(self, connection: ServerConnection, request: Request) -> Response | None:
-        address = _address(connection)
-        if self._connections.get(address, 0) >= self.options.max_connections_per_address:
+    async def process_request(self, connection: "_CountedConnection", request: Request) -> Response | None:
+        if not connection.admitted:
             return _text(http.HTTPStatus.TOO_MANY_REQUESTS, "too many connections from your address\n")
-        parts = urllib.parse.urlsplit(request.path)
+        try:
+            parts = urllib.parse.urlsplit(request.path)
+        except ValueError:  # e.g. "//[x": a netloc that is not a valid IPv6 address
+            return _text(http.HTTPStatus.BAD_REQUEST, "malformed request path\n")
         path = parts.path
         if path.startswith("/ws/"):
             return None
@@ -308,7 +331,7 @@ class ArenaServer:
 
     def replay_path(self, name: str) -> Path | None:
         """The replay file of that name inside the replay folder, or None (never outside it)."""
-        if not REPLAY_NAME.match(name):
+        if not REPLAY_NAME.fullmatch(name):
             return None
         folder = self.options.replay_dir.resolve()
         candidate = folder / name
@@ -364,12 +387,15 @@ class ArenaServer:
         return self._events_cache[key]
 
     def list_replays(self) -> list[dict[str, Any]]:
-        """Finished replays in the replay folder, newest first (headers are cached by mtime)."""
+        """Finished replays in the replay folder that `replay_path` serves (no symlinks), newest
+        first (headers are cached by mtime)."""
         import replays
 
         folder = self.options.replay_dir
         entries = []
         for path in folder.glob("*.mcap") if folder.is_dir() else []:
+            if self.replay_path(path.name) is None:
+                continue
             try:
                 stat = path.stat()
             except OSError:
@@ -390,9 +416,23 @@ class ArenaServer:
         return sorted(entries, key=lambda e: e["mtime"], reverse=True)
 
     # -- websockets ------------------------------------------------------------------------------
+    def _admit(self, connection: "_CountedConnection") -> None:
+        """Count a new TCP connection; refuse it over the address's cap, drop it over twice that."""
+        cap = self.options.max_connections_per_address
+        already = self._connections.get(connection.address, 0)
+        self._connections[connection.address] = already + 1
+        connection.admitted = already < cap
+        if already >= 2 * cap:
+            connection.transport.abort()
+
+    def _release(self, connection: "_CountedConnection") -> None:
+        left = self._connections[connection.address] - 1
+        if left:
+            self._connections[connection.address] = left
+        else:
+            del self._connections[connection.address]
+
     async def handler(self, connection: ServerConnection) -> None:
-        address = _address(connection)
-        self._connections[address] = self._connections.get(address, 0) + 1
         try:
             path = urllib.parse.urlsplit(connection.request.path).path
             if path == "/ws/lobby":
@@ -406,12 +446,8 @@ class ArenaServer:
                 await connection.close(CLOSE_NOT_FOUND, "unknown endpoint")
         except ConnectionClosed:
             pass
-        finally:
-            self._connections[address] -= 1
-            if not self._connections[address]:
-                del self._connections[address]
 
-    async def _messages(self, connection: ServerConnection, max_bytes: int, limit: int = 50):
+    async def _messages(self, connection: ServerConnection, max_bytes: int, limit: int = SPECTATOR_MESSAGES):
         """Incoming text messages, parsed; bad ones get an error reply or close the connection.
         More than `limit` messages in 20 s is a flood (lila: 50 for watchers)."""
         guard = FloodGuard(limit=limit)
@@ -434,6 +470,9 @@ class ArenaServer:
                 log.info("malformed message from %s", _address(connection))
                 await connection.send(encode({"type": "error", "message": "messages are JSON objects with a \"type\""}))
                 continue
+            if _nested_deeper(data, MAX_MESSAGE_DEPTH):
+                await connection.send(encode({"type": "error", "message": f"messages are nested at most {MAX_MESSAGE_DEPTH} deep"}))
+                continue
             yield data
 
     async def _lobby(self, connection: ServerConnection) -> None:
@@ -454,10 +493,13 @@ class ArenaServer:
         rate = message.get("ticks_per_second", 10)
         if not (isinstance(teams, list) and len(teams) == 2 and all(isinstance(t, str) and len(t) < 200 for t in teams)):
             return {"type": "error", "message": "teams must be a list of two team specs"}
+        problem = next(filter(None, (client_team_problem(t) for t in teams)), None)
+        if problem:
+            return {"type": "error", "message": problem}
         if not isinstance(message.get("game"), str) or not isinstance(rate, (int, float)) or isinstance(rate, bool):
             return {"type": "error", "message": "game must be a name and ticks_per_second a number"}
         scenario = message.get("scenario")
-        if scenario is not None and (not isinstance(scenario, str) or scenario.endswith(".toml")):
+        if not _is_scenario_name(scenario):
             return {"type": "error", "message": "scenario must be the name of a scenario"}
         max_ticks = message.get("max_ticks")
         if max_ticks is not None and not (isinstance(max_ticks, int) and not isinstance(max_ticks, bool)
@@ -474,6 +516,7 @@ class ArenaServer:
                           ticks_per_second: float | None = None, assist: str = "scripted", name: str = "human",
                           seed: int | None = None, overrides: dict[str, Any] | None = None) -> tuple[LiveMatch, int, str]:
         """A real-time match with a human seat; returns the match, the seat and its token."""
+        from ai.registry import make_team
         from arena.games import get_game
 
         family = get_game(game).name
@@ -481,6 +524,7 @@ class ArenaServer:
             raise ArenaError("side must be 0 or 1")
         if not re.fullmatch(r"[A-Za-z0-9_-]{1,32}", name):
             raise ArenaError("a player name is 1 to 32 letters, digits, '-' or '_'")
+        make_team(assist, family).close()  # else a bad assist would only fail in the match process
         rate = ticks_per_second or (10.0 if family == "rts" else 5.0)
         human = f"human(name={name}, assist={_quote(assist)})"
         teams = (human, opponent) if side == 0 else (opponent, human)
@@ -495,6 +539,11 @@ class ArenaServer:
             return {"type": "error", "message": "play needs a game and an opponent team spec"}
         if any(v is not None and not (isinstance(v, str) and len(v) < 200) for v in fields.values()):
             return {"type": "error", "message": "scenario, assist and name must be strings"}
+        problem = client_team_problem(fields["opponent"]) or client_team_problem(fields["assist"] or "scripted")
+        if problem:
+            return {"type": "error", "message": problem}
+        if not _is_scenario_name(fields["scenario"]):
+            return {"type": "error", "message": "scenario must be the name of a scenario"}
         side = message.get("side", 0)
         rate = message.get("ticks_per_second")
         if rate is not None and (not isinstance(rate, (int, float)) or isinstance(rate, bool)):
@@ -513,19 +562,20 @@ class ArenaServer:
         """A human player: the spectator stream plus commands for its seat."""
         from ai.human import validate_command
 
-        live = self.matches.get(match_id) if MATCH_ID.match(match_id) else None
-        seat = next((s for s, t in live.seats.items() if secrets.compare_digest(t, token)), None) if live else None
+        live = self.matches.get(match_id) if MATCH_ID.fullmatch(match_id) else None
+        seat = next((s for s, t in live.seats.items() if secrets.compare_digest(t.encode(), token.encode())), None) \
+            if live else None
         if live is None or seat is None or live.result is not None:
             log.info("refused a player for %s: %s", match_id[:40], "no such match" if live is None else "bad token or over")
             await connection.send(encode({"type": "error", "message": "no such seat: the match is over, or the token is wrong"}))
-            await connection.close(4403, "no such seat")
+            await connection.close(CLOSE_NO_SEAT, "no such seat")
             return
         await connection.send(encode({"type": "seat", "seat": seat, "game": live.game}))
         spectator, pump = self._subscribe(connection, live)
         live.players[seat] = live.players.get(seat, 0) + 1
         live.process.send({"type": "command", "seat": seat, "command": {"type": "presence", "connected": True}})
         try:
-            async for message in self._messages(connection, PLAYER_MAX_BYTES, limit=300):
+            async for message in self._messages(connection, PLAYER_MAX_BYTES, limit=PLAYER_MESSAGES):
                 kind = message["type"]
                 if kind == "ping":
                     continue
@@ -587,7 +637,7 @@ class ArenaServer:
     async def _watch(self, connection: ServerConnection, match_id: str) -> None:
         if match_id == "demo" and self.demo_id:
             match_id = self.demo_id
-        live = self.matches.get(match_id) if MATCH_ID.match(match_id) else None
+        live = self.matches.get(match_id) if MATCH_ID.fullmatch(match_id) else None
         if live is None:
             await connection.send(encode({"type": "error", "message": f"no live match {match_id[:40]!r}"}))
             await connection.close(CLOSE_NOT_FOUND, "unknown match")
@@ -596,7 +646,8 @@ class ArenaServer:
         try:
             async for message in self._messages(connection, SPECTATOR_MAX_BYTES):
                 if message["type"] != "ping":
-                    await connection.send(encode({"type": "error", "message": "spectators cannot send commands to a match"}))
+                    await connection.send(encode({"type": "error", "message": "spectators cannot send commands to a "
+                                                  f"match (got {message['type'][:40]!r})"}))
         finally:
             pump.cancel()
             live.channel.unsubscribe(spectator)
@@ -652,7 +703,8 @@ class ArenaServer:
         watchdog = asyncio.create_task(self._watchdog())
         async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
                          max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
-                         server_header="arena") as server:
+                         close_timeout=CLOSING_TIMEOUT_S, server_header="arena",
+                         create_connection=functools.partial(_CountedConnection, self)) as server:
             self._server = server
             self.port = server.sockets[0].getsockname()[1]
             if self.options.demo:
@@ -674,6 +726,27 @@ class ArenaServer:
             self._loop.call_soon_threadsafe(lambda: self._stop_future.done() or self._stop_future.set_result(None))
 
 
+class _CountedConnection(ServerConnection):
+    """A connection counted against its address's cap from the TCP accept to the close, so that
+    connections still in their handshake (or never sending one) count too."""
+
+    def __init__(self, arena: ArenaServer, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.arena = arena
+        self.address = "?"
+        self.admitted = False
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        super().connection_made(transport)
+        peer = transport.get_extra_info("peername")
+        self.address = str(peer[0]) if isinstance(peer, tuple) and peer else "?"
+        self.arena._admit(self)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        super().connection_lost(exc)
+        self.arena._release(self)
+
+
 def start_in_thread(options: ServerOptions) -> ArenaServer:
     """Run a server on a background thread (for tests and benchmarks); returns once it listens."""
     server = ArenaServer(options)
@@ -684,6 +757,44 @@ def start_in_thread(options: ServerOptions) -> ArenaServer:
         raise RuntimeError("the server did not start within 10 s")
     server.thread = thread  # type: ignore[attr-defined]
     return server
+
+
+def client_team_problem(spec: str) -> str | None:
+    """Why a team spec sent by a client may not run here, or None.  Clients pick among the teams
+    the lobby lists: no `process` or `human`, no files (`path`, `cmd`); a `name` argument is a
+    plain word (a learner looks it up among its shipped teams); any other argument is a number."""
+    from ai.spec import parse_spec
+
+    try:
+        parsed = parse_spec(spec)
+    except ArenaError as exc:
+        return str(exc)
+    if parsed.name in CLIENT_TEAM_EXCLUDED:
+        return f"team {parsed.name!r} cannot be started by a client (the lobby lists the teams that can)"
+    for key, value in parsed.args:
+        if key == "name" and isinstance(value, str) and re.fullmatch(r"[A-Za-z0-9_]{1,60}", value):
+            continue
+        if isinstance(value, (int, float)):
+            continue
+        return f"team argument {key}={value!r} cannot be given by a client (numbers only, and a shipped team's name)"
+    return None
+
+
+def _is_scenario_name(scenario: Any) -> bool:
+    """None (the default) or a name: clients do not name scenario files on the server's disk."""
+    return scenario is None or (isinstance(scenario, str) and not scenario.endswith(".toml"))
+
+
+def _nested_deeper(value: Any, limit: int) -> bool:
+    """Whether objects and lists in `value` nest deeper than `limit` (without recursion)."""
+    stack = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > limit:
+            return True
+        children = item.values() if isinstance(item, dict) else item
+        stack.extend((child, depth + 1) for child in children if isinstance(child, (dict, list)))
+    return False
 
 
 def _quote(spec: str) -> str:
