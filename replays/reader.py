@@ -6,12 +6,18 @@ that holds it, and nothing before it.
 
 Anything wrong with a file (missing, not MCAP, cut off, corrupt, not an Arena replay, recorded with
 rules this Arena does not have) raises `ReplayError` with one clear line; nothing here writes.
+That holds for hostile files too: every length and offset in a file is checked against the file
+before anything is read or allocated, a chunk claiming more than `MAX_CHUNK_BYTES` decompressed
+is refused, and every chunk's CRC is checked as it is decoded (the summary's when the file is
+opened).  `Replay.check()` (and `replays.check(path)`) also checks the CRC of the whole data
+section, which covers the header and the schemas as well; the server checks it before serving a
+file.  A truncated or damaged file therefore gives the frames before the damage or a
+`ReplayError`, never a hang or a `MemoryError`.
 """
 
 from __future__ import annotations
 
 import builtins
-import inspect
 import io
 import json
 import os
@@ -21,11 +27,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from mcap.reader import SeekingReader
+from mcap.data_stream import ReadDataStream
 from mcap.records import (
     AttachmentIndex,
     Channel,
     ChunkIndex,
+    Message,
+    Metadata,
     MetadataIndex,
     Schema,
     Statistics,
@@ -43,10 +51,27 @@ from replays.schema import (
     ns_per_tick,
 )
 
+try:
+    import zstandard
+except ImportError:  # pragma: no cover - zstandard comes with mcap's usual install
+    zstandard = None
+
 MAGIC = b"\x89MCAP0\r\n"
 _FOOTER = struct.Struct("<BQQQI")
 """A Footer record: opcode, length (20), summary start, summary offset start, summary CRC."""
+_RECORD = struct.Struct("<BQ")
+"""Every record starts with its opcode and the length of its body."""
+_CHUNK_HEAD = struct.Struct("<QQQII")
+"""A Chunk's start time, end time, uncompressed size, uncompressed CRC, compression name length."""
+_MESSAGE_HEAD = struct.Struct("<HIQQ")
+"""A Message's channel id, sequence, log time and publish time (its data follows)."""
+_DATA_END = struct.Struct("<BQI")
+"""A DataEnd record: opcode, length (4), the CRC of the data section before it."""
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0C, 0x0F
 _HEADER_KEYS = ("game", "rules", "config", "teams", "seed", "initial")
+
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
+"""The most a chunk may hold decompressed; the writer closes its chunks at 4 MiB (plus one tick)."""
 
 
 class ReplayError(ArenaError):
@@ -65,7 +90,8 @@ def _describe(exc: BaseException) -> str:
 def _parse_summary(data: bytes) -> Summary:
     """The records of a summary section (read in one piece) as an `mcap.summary.Summary`."""
     summary = Summary()
-    for record in StreamReader(io.BytesIO(data + _FOOTER.pack(0x02, 20, 0, 0, 0) + MAGIC), skip_magic=True).records:
+    stream = io.BytesIO(data + _FOOTER.pack(0x02, 20, 0, 0, 0) + MAGIC)
+    for record in StreamReader(stream, skip_magic=True, record_size_limit=len(data) + 64).records:
         if isinstance(record, Schema):
             summary.schemas[record.id] = record
         elif isinstance(record, Channel):
@@ -81,34 +107,73 @@ def _parse_summary(data: bytes) -> Summary:
     return summary
 
 
-class _Reader(SeekingReader):
-    """The stock seeking reader, given the summary section parsed from one read (not field by field)."""
+def decode_chunk(compression: str, payload: bytes, uncompressed_size: int, uncompressed_crc: int) -> bytes:
+    """A chunk's records, decompressed and CRC-checked; raises `ValueError` on any damage.
 
-    def __init__(self, stream: Any, summary: Summary):
-        super().__init__(stream, validate_crcs=True)
-        self._arena_summary = summary
+    The size a zstd frame declares must be the chunk's own, and at most `MAX_CHUNK_BYTES`, before
+    any memory is set aside for it (a flipped bit there would otherwise ask for terabytes).
+    """
+    if not 0 <= uncompressed_size <= MAX_CHUNK_BYTES:
+        raise ValueError(f"a chunk claims {uncompressed_size} bytes decompressed (at most {MAX_CHUNK_BYTES})")
+    if compression == "zstd":
+        if zstandard is None:  # pragma: no cover
+            raise ValueError("the zstandard package is needed to read zstd chunks")
+        try:
+            declared = zstandard.frame_content_size(payload)
+            if declared not in (-1, uncompressed_size):
+                raise ValueError(f"a chunk's zstd frame declares {declared} bytes, the chunk {uncompressed_size}")
+            data = zstandard.ZstdDecompressor().decompress(payload, max_output_size=uncompressed_size)
+        except zstandard.ZstdError as exc:
+            raise ValueError(f"a chunk does not decompress: {exc}") from None
+    elif compression == "":
+        data = payload
+    else:
+        raise ValueError(f"unsupported chunk compression {compression[:20]!r}")
+    if len(data) != uncompressed_size:
+        raise ValueError(f"a chunk decompresses to {len(data)} bytes, not {uncompressed_size}")
+    if uncompressed_crc and zlib.crc32(data) != uncompressed_crc:
+        raise ValueError("a chunk fails its CRC check")
+    return data
 
-    def get_summary(self) -> Summary:  # type: ignore[override]
-        return self._arena_summary
+
+def chunk_records(data: bytes) -> Iterator[Message | Schema | Channel]:
+    """The messages (and any schemas and channels) of a decoded chunk, in file order."""
+    position, end = 0, len(data)
+    while position < end:
+        if end - position < _RECORD.size:
+            raise ValueError("a chunk ends inside a record")
+        opcode, length = _RECORD.unpack_from(data, position)
+        start = position + _RECORD.size
+        position = start + length
+        if position > end:
+            raise ValueError("a record runs past the end of its chunk")
+        if opcode == _OP_MESSAGE:
+            if length < _MESSAGE_HEAD.size:
+                raise ValueError("a message record is too short")
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, start)
+            yield Message(channel_id=channel_id, sequence=sequence, log_time=log_time, publish_time=publish_time,
+                          data=data[start + _MESSAGE_HEAD.size:position])
+        elif opcode == _OP_SCHEMA:
+            yield Schema.read(ReadDataStream(io.BytesIO(data[start:position])))
+        elif opcode == _OP_CHANNEL:
+            yield Channel.read(ReadDataStream(io.BytesIO(data[start:position])))
 
 
-_NEW_BOUNDS = "starting_at" in inspect.signature(SeekingReader.iter_messages).parameters
-"""mcap >= 1.6 names time bounds starting_at / ending_at; older versions start_time / end_time."""
-
-
-def _time_bounds(start: int | None, end_inclusive: int | None) -> dict[str, int]:
-    bounds: dict[str, int] = {}
-    if _NEW_BOUNDS:
-        if start is not None:
-            bounds["starting_at"] = start
-        if end_inclusive is not None:
-            bounds["ending_at"] = end_inclusive
-    else:  # pragma: no cover - older mcap
-        if start is not None:
-            bounds["start_time"] = start
-        if end_inclusive is not None:
-            bounds["end_time"] = end_inclusive + 1
-    return bounds
+def parse_chunk(body: bytes) -> tuple[int, int, bytes]:
+    """A Chunk record's body -> (message start time, message end time, its decoded records)."""
+    if len(body) < _CHUNK_HEAD.size + 8:
+        raise ValueError("a chunk record is too short")
+    start_time, end_time, size, crc, name_length = _CHUNK_HEAD.unpack_from(body, 0)
+    at = _CHUNK_HEAD.size
+    if name_length > len(body) - at - 8:
+        raise ValueError("a chunk's compression name runs past the chunk")
+    compression = body[at:at + name_length].decode("utf-8", "replace")
+    at += name_length
+    (payload_length,) = struct.unpack_from("<Q", body, at)
+    at += 8
+    if payload_length != len(body) - at:
+        raise ValueError("a chunk's payload length does not match its record")
+    return start_time, end_time, decode_chunk(compression, body[at:], size, crc)
 
 
 def open(path: str | os.PathLike[str]) -> Replay:
@@ -131,7 +196,7 @@ class Replay:
             raise ReplayError(f"{self.path}: cannot open: {_describe(exc)}") from None
         try:
             self._load()
-        except ReplayError:
+        except (ReplayError, MemoryError):
             self.close()
             raise
         except Exception as exc:
@@ -163,12 +228,14 @@ class Replay:
                 raise ReplayError(f"{self.path}: corrupt replay (the summary section fails its CRC check)")
         end = summary_offset_start if summary_start < summary_offset_start <= footer_at else footer_at
         summary_obj = _parse_summary(summary[: end - summary_start])
-        f.seek(0)
-        self._reader = _Reader(f, summary_obj)
         self._summary = summary_obj
+        self._data_end = summary_start
+        """Where the data section (and the DataEnd record closing it) ends: every chunk and metadata
+        record lies before it."""
         topics = {channel.topic: channel.id for channel in summary_obj.channels.values()}
         metadata: dict[str, dict[str, str]] = {}
-        for record in self._reader.iter_metadata():
+        for index in summary_obj.metadata_indexes:
+            record = Metadata.read(ReadDataStream(io.BytesIO(self._record_at(index.offset, index.length, _OP_METADATA))))
             metadata.setdefault(record.name, record.metadata)
         if METADATA_HEADER not in metadata or TOPIC_FRAMES not in topics:
             raise ReplayError(f"{self.path}: an MCAP file, but not an Arena replay (no arena header or frames)")
@@ -216,15 +283,76 @@ class Replay:
         """The frames from `start_tick` to `end_tick`, both inclusive (default: all), in tick order."""
         if end_tick is not None and (end_tick < 0 or (start_tick is not None and end_tick < start_tick)):
             return
-        bounds = _time_bounds(None if start_tick is None else max(0, int(start_tick)) * self.ns_per_tick,
-                              None if end_tick is None else int(end_tick) * self.ns_per_tick)
+        start = None if start_tick is None else max(0, int(start_tick)) * self.ns_per_tick
+        end = None if end_tick is None else int(end_tick) * self.ns_per_tick
+        channel = self._frames_channel
+        chunks = sorted((c for c in self._summary.chunk_indexes
+                         if (channel in c.message_index_offsets or not c.message_index_offsets)
+                         and (start is None or c.message_end_time >= start)
+                         and (end is None or c.message_start_time <= end)),
+                        key=lambda c: (c.message_start_time, c.chunk_start_offset))
         try:
-            for _, _, message in self._reader.iter_messages(topics=[TOPIC_FRAMES], **bounds):
-                yield json.loads(message.data)
-        except ReplayError:
+            for group in _overlapping(chunks):
+                messages = [m for c in group for m in self._chunk_records(c)
+                            if isinstance(m, Message) and m.channel_id == channel
+                            and (start is None or m.log_time >= start) and (end is None or m.log_time <= end)]
+                messages.sort(key=lambda m: m.log_time)
+                for message in messages:
+                    frame = json.loads(message.data)
+                    if not isinstance(frame, dict) or "state" not in frame:
+                        raise ReplayError(f"{self.path}: corrupt replay data: a frame at "
+                                          f"{message.log_time} ns is not a frame object")
+                    yield frame
+        except (ReplayError, MemoryError):
             raise
         except Exception as exc:
             raise ReplayError(f"{self.path}: corrupt replay data: {_describe(exc)}") from None
+
+    def check(self) -> None:
+        """Check the CRC of the whole data section (header, schemas, every chunk); `ReplayError` if damaged.
+
+        This reads the whole file (`open` checks the summary's CRC, and `frames` each chunk's as it
+        decodes it).  A file whose writer left the data section's CRC out (zero) has every chunk
+        decoded instead.
+        """
+        try:
+            (crc,) = struct.unpack("<I", self._record_at(self._data_end - _DATA_END.size, _DATA_END.size, _OP_DATA_END))
+            if crc:
+                f, remaining, actual = self._file, self._data_end - _DATA_END.size, 0
+                f.seek(0)
+                while remaining > 0:
+                    block = f.read(min(remaining, 1 << 20))
+                    if not block:
+                        raise ValueError("the file ended while reading it")
+                    actual = zlib.crc32(block, actual)
+                    remaining -= len(block)
+                if actual != crc:
+                    raise ReplayError(f"{self.path}: corrupt replay (the data section fails its CRC check)")
+            else:
+                for chunk in self._summary.chunk_indexes:
+                    for _ in self._chunk_records(chunk):
+                        pass
+        except (ReplayError, MemoryError):
+            raise
+        except Exception as exc:
+            raise ReplayError(f"{self.path}: corrupt replay data: {_describe(exc)}") from None
+
+    def _record_at(self, offset: int, length: int, opcode: int) -> bytes:
+        """The body of the record of `opcode` that an index places at `offset` (`length` bytes in all)."""
+        if not (8 <= offset and _RECORD.size <= length and offset + length <= self._data_end):
+            raise ValueError(f"an index points outside the data section (offset {offset}, length {length})")
+        self._file.seek(offset)
+        record = self._file.read(length)
+        if len(record) != length:
+            raise ValueError("the file ended inside a record")
+        found, body_length = _RECORD.unpack_from(record, 0)
+        if found != opcode or body_length != length - _RECORD.size:
+            raise ValueError(f"an index points at no record of its kind (offset {offset})")
+        return record[_RECORD.size:]
+
+    def _chunk_records(self, index: ChunkIndex) -> Iterator[Message | Schema | Channel]:
+        _, _, data = parse_chunk(self._record_at(index.chunk_start_offset, index.chunk_length, _OP_CHUNK))
+        return chunk_records(data)
 
     def frame_at(self, tick: int) -> dict[str, Any]:
         """The frame of one tick (after the first: the first tick's state is in the header)."""
@@ -244,10 +372,10 @@ class Replay:
         """The game state object at `tick` (the first tick's comes from the header)."""
         if tick == self.first_tick:
             return self._initial
-        data = self.frame_at(tick)["state"]
+        data = self.frame_at(tick).get("state")
         try:
             return self.game.state_from_data(self.config, data)
-        except ArenaError as exc:
+        except (ArenaError, AttributeError, IndexError, KeyError, TypeError, ValueError) as exc:
             raise ReplayError(f"{self.path}: tick {tick}: corrupt state: {_describe(exc)}") from None
 
     def initial_state(self) -> Any:
@@ -291,6 +419,27 @@ class Replay:
 
     def __repr__(self) -> str:
         return f"<Replay {self.path.name} {self.header.get('rules')} ticks {self.first_tick}..{self.ticks}>"
+
+
+def check(path: str | os.PathLike[str]) -> None:
+    """Open a replay and check every CRC in it (see `Replay.check`); raises `ReplayError` if damaged."""
+    with open(path) as replay:
+        replay.check()
+
+
+def _overlapping(chunks: list[ChunkIndex]) -> Iterator[list[ChunkIndex]]:
+    """Chunks sorted by start time, in groups whose time ranges overlap (each chunk alone, in a
+    file written in tick order), so that merging a group's messages gives log-time order."""
+    group: list[ChunkIndex] = []
+    group_end = 0
+    for chunk in chunks:
+        if group and chunk.message_start_time > group_end:
+            yield group
+            group = []
+        group_end = max(group_end, chunk.message_end_time) if group else chunk.message_end_time
+        group.append(chunk)
+    if group:
+        yield group
 
 
 def _game_for(rules: str, path: Path) -> Any:

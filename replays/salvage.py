@@ -1,7 +1,8 @@
 """Salvage: turn a partial replay (a killed writer's ``*.mcap.part``) into a valid replay.
 
-The partial file is read with the MCAP stream reader record by record, checking every chunk's CRC,
-up to the first record that is cut off or damaged.  Everything before it is kept: the header (a
+The partial file is read with the MCAP stream reader record by record, checking every chunk's CRC
+(and decompressing it with the reader's bounds, `replays.reader.decode_chunk`), up to the first
+record that is cut off or damaged.  Everything before it is kept: the header (a
 metadata record written before any chunk), and every frame of an unbroken run of ticks with the
 scene and log messages of those ticks.  A complete new file (summary and chunk index included, so
 it seeks like any replay) is written beside it, read back and checked, and only then published
@@ -11,16 +12,17 @@ under the final name (never replacing a file); the ``.part`` file is removed aft
 from __future__ import annotations
 
 import builtins
+import io
 import json
 import os
 import time
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Footer, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from replays.reader import MAGIC, ReplayError, _describe, _game_for
+from replays.reader import MAGIC, ReplayError, _describe, _game_for, chunk_records, decode_chunk
 from replays.reader import open as open_replay
 from replays.schema import (
     METADATA_HEADER,
@@ -56,17 +58,26 @@ def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
     except OSError as exc:
         raise ReplayError(f"{path}: cannot open: {_describe(exc)}") from None
     with f:
-        if f.read(8) != MAGIC:
-            raise ReplayError(f"{path}: not an MCAP file (nothing to salvage)")
-        f.seek(0)
-        complete, stopped = False, None
-        try:
-            for record in StreamReader(f, validate_crcs=True).records:
-                records.append(record)
-                if isinstance(record, Footer):
-                    complete = True
-        except Exception as exc:  # a cut-off or damaged record: keep what came before it
-            stopped = _describe(exc)
+        # Read whole: reads from memory never set aside more than the file holds, whatever a
+        # damaged length field asks for (a partial file is a few MiB).
+        data = f.read()
+    if data[:8] != MAGIC:
+        raise ReplayError(f"{path}: not an MCAP file (nothing to salvage)")
+    complete, stopped = False, None
+    try:
+        for record in StreamReader(io.BytesIO(data), emit_chunks=True, validate_crcs=True,
+                                   record_size_limit=len(data)).records:
+            if isinstance(record, Chunk):
+                records += list(chunk_records(decode_chunk(record.compression, record.data, record.uncompressed_size,
+                                                           record.uncompressed_crc)))
+                continue
+            records.append(record)
+            if isinstance(record, Footer):
+                complete = True
+    except MemoryError:
+        raise
+    except Exception as exc:  # a cut-off or damaged record: keep what came before it
+        stopped = _describe(exc)
     return records, complete, stopped
 
 

@@ -3,7 +3,8 @@
 The match loop steps ``game.step(state, actions, TickRng(seed).for_tick(tick))`` and records the
 joint action it passed in (before the engine's own validation turned illegal actions into
 no-ops), so re-simulating in the lenient mode reproduces every tick.  The first tick whose hash
-differs is reported; nothing after a divergence is meaningful.
+differs is reported; nothing after a divergence is meaningful.  The file's CRCs are checked
+first (`Replay.check`): a damaged file is a `ReplayError`, not a divergence.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ def verify(replay: str | os.PathLike[str] | Replay) -> VerifyReport:
 
 
 def _verify(replay: Replay) -> VerifyReport:
+    replay.check()
     game, header = replay.game, replay.header
     state = replay.initial_state()
     tick = replay.first_tick

@@ -6,8 +6,10 @@ stock `mcap.writer.Writer` spends ~15 us per message, about a tenth of a whole R
 magic, header, then the schemas, channels and the header metadata *outside* chunks (so that a file
 cut anywhere after its first kilobytes still names its channels and holds its match header), then
 zstd chunks each followed by its message indexes, then the summary (schemas, channels, statistics,
-chunk and metadata indexes, summary offsets) and the footer.  The tests read every file back with
-the real `mcap` reader.  Compression and writing (which release the GIL) can run on a helper thread.
+chunk and metadata indexes, summary offsets) and the footer.  Every CRC of the format is written:
+each chunk's, the summary's and the data section's (so that damage anywhere before the summary,
+the header and schemas included, is found).  The tests read every file back with the real `mcap`
+reader.  Compression and writing (which release the GIL) can run on a helper thread.
 
 `ReplayWriter` closes a chunk (and flushes it to the OS) once per second of game time, so a killed
 process loses at most that much; it writes ``<name>.mcap.part`` and renames it to ``<name>.mcap``
@@ -118,6 +120,8 @@ class McapFile:
         self._stream = stream
         self._rb = RecordBuilder()
         self._offset = 0
+        self._data_crc = 0
+        """The CRC-32 of every byte written so far (all of them belong to the data section until `finish`)."""
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._metadata_indexes: list[MetadataIndex] = []
@@ -168,6 +172,7 @@ class McapFile:
     def _write_now(self, data: bytes) -> None:
         self._stream.write(data)
         self._offset += len(data)
+        self._data_crc = zlib.crc32(data, self._data_crc)
 
     def _reset_chunk(self) -> None:
         self._parts: list[bytes] = []
@@ -288,7 +293,7 @@ class McapFile:
         self.wait()
         self.close()
         rb = self._rb
-        DataEnd(data_section_crc=0).write(rb)
+        DataEnd(data_section_crc=self._data_crc).write(rb)
         self._write(rb.end())
         summary_start = self._offset
         summary = RecordBuilder()

@@ -163,6 +163,7 @@ class ArenaServer:
         self._stopping = threading.Event()
         self._replay_entries: dict[tuple[str, float, int], dict[str, Any]] = {}
         self._events_cache: dict[tuple[str, float, int], list[dict[str, Any]]] = {}
+        self._damage: dict[tuple[str, int, int], str | None] = {}
         self.static_files = {p.name: p for p in STATIC.glob("*") if p.is_file()} if STATIC.is_dir() else {}
         self.port: int | None = None
 
@@ -293,6 +294,9 @@ class ArenaServer:
             replay = self.replay_path(urllib.parse.unquote(path[len("/replays/"):]))
             if replay is None:
                 return _text(http.HTTPStatus.NOT_FOUND, "no such replay\n")
+            damage = await asyncio.to_thread(self.replay_damage, replay)
+            if damage:
+                return _text(http.HTTPStatus.UNPROCESSABLE_ENTITY, damage + "\n")
             data = await asyncio.to_thread(replay.read_bytes)
             return _response(http.HTTPStatus.OK, data, "application/octet-stream")
         return _text(http.HTTPStatus.NOT_FOUND, "not found\n")
@@ -321,6 +325,9 @@ class ArenaServer:
         path = self.replay_path(name)
         if path is None:
             return _json({"error": "no such replay"}, http.HTTPStatus.NOT_FOUND)
+        damage = await asyncio.to_thread(self.replay_damage, path)
+        if damage:
+            return _json({"error": damage}, http.HTTPStatus.UNPROCESSABLE_ENTITY)
         try:
             if what == "":
                 return _json(await asyncio.to_thread(self._replay_meta, path))
@@ -337,6 +344,25 @@ class ArenaServer:
         except ArenaError as exc:
             return _json({"error": str(exc)}, http.HTTPStatus.UNPROCESSABLE_ENTITY)
         return _json({"error": "unknown replay route"}, http.HTTPStatus.NOT_FOUND)
+
+    def replay_damage(self, path: Path) -> str | None:
+        """Why a replay file must not be served (it fails a CRC check, or is no replay), or None.
+
+        Every CRC of the file is checked once per version of it (name, mtime, size)."""
+        import replays
+
+        try:
+            stat = path.stat()
+        except OSError as exc:
+            return f"{path.name}: cannot read: {exc.strerror or exc}"
+        key = (path.name, stat.st_mtime_ns, stat.st_size)
+        if key not in self._damage:
+            try:
+                replays.check(path)
+                self._damage[key] = None
+            except ArenaError as exc:
+                self._damage[key] = str(exc)
+        return self._damage[key]
 
     def _replay_meta(self, path: Path) -> dict[str, Any]:
         import replays

@@ -103,18 +103,18 @@ def test_reader(recorded):
 
 def test_seek_uses_the_chunk_index(long_replay, monkeypatch):
     decoded = []
-    real = mcap.reader.breakup_chunk
+    real = replays.reader.parse_chunk
 
-    def counting(chunk, validate_crc=False):
-        decoded.append(chunk.message_start_time)
-        return real(chunk, validate_crc=validate_crc)
+    def counting(body):
+        decoded.append(body[:8])
+        return real(body)
 
-    monkeypatch.setattr(mcap.reader, "breakup_chunk", counting)
+    monkeypatch.setattr(replays.reader, "parse_chunk", counting)
     with replays.open(long_replay["path"]) as replay:
         assert replay.ticks == 1000
         state = replay.state_at(900)
     assert replay.game.state_hash(state) == long_replay["frames"][899]["hash"]
-    assert len(decoded) <= 2, f"decoded {len(decoded)} chunks to reach tick 900"
+    assert 1 <= len(decoded) <= 2, f"decoded {len(decoded)} chunks to reach tick 900"
 
 
 def test_same_match_twice_gives_byte_identical_files(tmp_path):
