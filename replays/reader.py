@@ -47,6 +47,8 @@ from replays.schema import (
     METADATA_RESULT,
     METADATA_SALVAGED,
     TOPIC_FRAMES,
+    TOPIC_HEADER,
+    TOPIC_RESULT,
     from_metadata,
     ns_per_tick,
 )
@@ -69,6 +71,7 @@ _DATA_END = struct.Struct("<BQI")
 """A DataEnd record: opcode, length (4), the CRC of the data section before it."""
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0C, 0x0F
 _HEADER_KEYS = ("game", "rules", "config", "teams", "seed", "initial")
+_UNREAD = object()
 
 MAX_CHUNK_BYTES = 64 * 1024 * 1024
 """The most a chunk may hold decompressed; the writer closes its chunks at 4 MiB (plus one tick)."""
@@ -237,12 +240,20 @@ class Replay:
         for index in summary_obj.metadata_indexes:
             record = Metadata.read(ReadDataStream(io.BytesIO(self._record_at(index.offset, index.length, _OP_METADATA))))
             metadata.setdefault(record.name, record.metadata)
-        if METADATA_HEADER not in metadata or TOPIC_FRAMES not in topics:
+        self._metadata = metadata
+        self._topics = topics
+        # The header and the result are read from their messages, which chunk CRCs protect; their
+        # metadata copies (for other MCAP tools) are the fallback.
+        raw_header = self._message_data(TOPIC_HEADER, last=False)
+        if (raw_header is None and METADATA_HEADER not in metadata) or TOPIC_FRAMES not in topics:
             raise ReplayError(f"{self.path}: an MCAP file, but not an Arena replay (no arena header or frames)")
         try:
-            header = from_metadata(metadata[METADATA_HEADER], METADATA_HEADER)
+            header = json.loads(raw_header) if raw_header is not None else from_metadata(metadata[METADATA_HEADER],
+                                                                                         METADATA_HEADER)
         except ValueError as exc:
             raise ReplayError(f"{self.path}: corrupt replay header: {_describe(exc)}") from None
+        if not isinstance(header, dict):
+            raise ReplayError(f"{self.path}: corrupt replay header (not a JSON object)")
         missing = [k for k in _HEADER_KEYS if k not in header]
         if missing or not isinstance(header.get("rules"), str) or not isinstance(header.get("initial"), dict):
             raise ReplayError(f"{self.path}: corrupt replay header (missing {', '.join(missing) or 'rules'})")
@@ -265,18 +276,49 @@ class Replay:
         """The last tick in the file."""
         stats = summary_obj.statistics
         self.frame_count: int = stats.channel_message_counts.get(self._frames_channel, 0) if stats else 0
-        self.result: dict[str, Any] | None = None
-        if METADATA_RESULT in metadata:
-            try:
-                self.result = from_metadata(metadata[METADATA_RESULT], METADATA_RESULT)
-            except ValueError as exc:
-                raise ReplayError(f"{self.path}: corrupt replay result: {_describe(exc)}") from None
+        self._result: Any = _UNREAD
         self.salvaged: dict[str, Any] | None = None
         if METADATA_SALVAGED in metadata:
             try:
                 self.salvaged = {k: json.loads(v) for k, v in metadata[METADATA_SALVAGED].items()}
             except ValueError:
                 self.salvaged = dict(metadata[METADATA_SALVAGED])
+
+    @property
+    def result(self) -> dict[str, Any] | None:
+        """The match's result; None in a file whose match did not finish (read on first use)."""
+        if self._result is _UNREAD:
+            try:
+                raw = self._message_data(TOPIC_RESULT, last=True)
+                if raw is not None:
+                    result = json.loads(raw)
+                elif METADATA_RESULT in self._metadata:
+                    result = from_metadata(self._metadata[METADATA_RESULT], METADATA_RESULT)
+                else:
+                    result = None
+            except (ReplayError, MemoryError):
+                raise
+            except Exception as exc:
+                raise ReplayError(f"{self.path}: corrupt replay result: {_describe(exc)}") from None
+            if result is not None and not isinstance(result, dict):
+                raise ReplayError(f"{self.path}: corrupt replay result (not a JSON object)")
+            self._result = result
+        return self._result
+
+    def _message_data(self, topic: str, last: bool) -> bytes | None:
+        """The first (or last) message of a topic, from the one chunk that holds it; None if none does."""
+        channel = self._topics.get(topic)
+        chunks = [c for c in self._summary.chunk_indexes if channel is not None and channel in c.message_index_offsets]
+        if not chunks:
+            return None
+        if last:
+            chunk = max(chunks, key=lambda c: (c.message_end_time, c.chunk_start_offset))
+        else:
+            chunk = min(chunks, key=lambda c: (c.message_start_time, c.chunk_start_offset))
+        messages = [m for m in self._chunk_records(chunk) if isinstance(m, Message) and m.channel_id == channel]
+        if not messages:
+            raise ValueError(f"the chunk index promises a {topic} message that its chunk does not hold")
+        return (max if last else min)(messages, key=lambda m: m.log_time).data
 
     # -- reading -------------------------------------------------------------------------------
     def frames(self, start_tick: int | None = None, end_tick: int | None = None) -> Iterator[dict[str, Any]]:

@@ -2,9 +2,11 @@
 
 The partial file is read with the MCAP stream reader record by record, checking every chunk's CRC
 (and decompressing it with the reader's bounds, `replays.reader.decode_chunk`), up to the first
-record that is cut off or damaged.  Everything before it is kept: the header (a
-metadata record written before any chunk), and every frame of an unbroken run of ticks with the
-scene and log messages of those ticks.  A complete new file (summary and chunk index included, so
+record that is cut off or damaged.  Everything before it is kept: the header, and every frame of
+an unbroken run of ticks with the scene and log messages of those ticks.  The header and the
+result are taken from their messages, which chunk CRCs protect, when those survive (a partial
+file has no CRC over its metadata records); the header metadata record, written before any
+chunk, is the fallback.  A complete new file (summary and chunk index included, so
 it seeks like any replay) is written beside it, read back and checked, and only then published
 under the final name (never replacing a file); the ``.part`` file is removed after that.
 """
@@ -81,6 +83,14 @@ def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
     return records, complete, stopped
 
 
+def _result_of(message: Message | None) -> dict[str, Any] | None:
+    try:
+        result = json.loads(message.data) if message is not None else None
+    except ValueError:
+        return None
+    return result if isinstance(result, dict) else None
+
+
 def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | None = None,
             remove_partial: bool = True) -> dict[str, Any]:
     """Rebuild `path` into a valid replay of its complete ticks; returns what it did.
@@ -102,14 +112,13 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
 
     header: dict[str, Any] | None = None
     try:
-        if METADATA_HEADER in metadata:
+        first = next((m for m in messages if topic_of[m.channel_id] == TOPIC_HEADER), None)
+        if first is not None:
+            header = json.loads(first.data)
+            if isinstance(header, dict):
+                metadata[METADATA_HEADER] = to_metadata(header, METADATA_HEADER)
+        elif METADATA_HEADER in metadata:
             header = from_metadata(metadata[METADATA_HEADER], METADATA_HEADER)
-        else:
-            first = next((m for m in messages if topic_of[m.channel_id] == TOPIC_HEADER), None)
-            if first is not None:
-                header = json.loads(first.data)
-                if isinstance(header, dict):
-                    metadata[METADATA_HEADER] = to_metadata(header, METADATA_HEADER)
     except ValueError as exc:
         raise ReplayError(f"{source}: cannot salvage: its header is damaged ({_describe(exc)})") from None
     if not isinstance(header, dict) or "rules" not in header or "initial" not in header:
@@ -139,7 +148,8 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
     limit = last_tick * ns
     kept = [m for m in messages
             if id(m) in run or (topic_of[m.channel_id] != TOPIC_FRAMES and m.log_time <= limit)]
-    has_result = any(topic_of[m.channel_id] == TOPIC_RESULT for m in kept)
+    result = _result_of(next((m for m in kept if topic_of[m.channel_id] == TOPIC_RESULT), None))
+    has_result = result is not None
     ticks_kept = last_tick - first_tick
 
     target = Path(output) if output is not None else _output_for(source)
@@ -163,8 +173,8 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
                     flushed_at = m.log_time
                 mcap.add_message(channel_ids[m.channel_id], m.log_time, m.data, m.sequence)
             mcap.flush_chunk()
-            if has_result and METADATA_RESULT in metadata:
-                mcap.add_metadata(METADATA_RESULT, metadata[METADATA_RESULT])
+            if result is not None:
+                mcap.add_metadata(METADATA_RESULT, to_metadata(result, METADATA_RESULT))
             mcap.add_metadata(METADATA_SALVAGED, {
                 "source": json.dumps(source.name),
                 "ticks_kept": json.dumps(ticks_kept),

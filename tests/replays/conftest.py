@@ -14,6 +14,7 @@ from mcap.writer import Writer
 import arena.games.rts  # noqa: F401  (registers rts_v1 even if another game cannot be imported)
 from arena.match import Match, MatchSetup, TimeBudget
 from replays import ReplayWriter
+from replays.schema import from_metadata, to_metadata
 
 START = "2025-01-01T12:00:00+00:00"
 
@@ -76,7 +77,8 @@ def read_all(path: Path) -> dict[str, Any]:
 
 def rewrite(source: Path, target: Path, *, frame: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
             metadata: Callable[[str, dict[str, str]], dict[str, str]] | None = None) -> Path:
-    """Copy a replay with the real mcap writer, passing each frame and metadata record through a function."""
+    """Copy a replay with the real mcap writer, passing each frame and metadata record through a function
+    (the header's metadata function changes its message too)."""
     with open(source, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -94,6 +96,9 @@ def rewrite(source: Path, target: Path, *, frame: Callable[[dict[str, Any]], dic
             data = message.data
             if frame is not None and channel.topic == "/arena/frames":
                 data = json.dumps(frame(json.loads(data))).encode()
+            if metadata is not None and channel.topic == "/arena/header":  # the header's other copy
+                header = from_metadata(metadata("arena", to_metadata(json.loads(data), "arena")), "arena")
+                data = json.dumps(header).encode()
             writer.add_message(channel_ids[channel.id], message.log_time, data, message.publish_time, message.sequence)
         writer.finish()
     return target
