@@ -279,6 +279,9 @@ class Game(ABC, Generic[ConfigT, StateT]):
         """Fold one tick's events into running per-game statistics (start with `stats=None`)."""
 
     # -- plain data and hashing ----------------------------------------------------------------
+    # A state is an immutable value, so a snapshot is the state itself; `state_to_data` gives it as
+    # plain data (files, the wire), and states pickle and deepcopy.  Restored any of these ways it
+    # continues exactly like the original (`arena.testing.check_game` checks all three).
     @abstractmethod
     def state_to_data(self, state: StateT) -> dict[str, Any]:
         """The state as JSON-ready plain data, without the config (it travels separately)."""

@@ -8,7 +8,9 @@ message naming what broke, and return a small report when everything holds.
 
 from __future__ import annotations
 
+import copy
 import json
+import pickle
 import time
 from typing import Any, Iterable
 
@@ -120,27 +122,39 @@ def _playout(game: Game, config: Any, seed: int, max_ticks: int, junk_rate: floa
     return hashes
 
 
+SNAPSHOTS = {
+    "state_to_data -> JSON -> state_from_data": lambda game, config, state: game.state_from_data(
+        config, json.loads(json.dumps(game.state_to_data(state)))),
+    "pickle": lambda game, config, state: pickle.loads(pickle.dumps(state)),
+    "copy.deepcopy": lambda game, config, state: copy.deepcopy(state),
+}
+"""The ways a state can be kept and restored (states are immutable, so keeping the object works too):
+plain data for files and the wire, pickle for other processes, deepcopy."""
+
+
 def _resume_matches(game: Game, config: Any, seed: int, max_ticks: int, at: int) -> None:
-    """Snapshot at tick `at`, restore, continue: the hashes equal the uninterrupted run's."""
+    """Snapshot at tick `at` in every way of `SNAPSHOTS`, restore, continue: the hashes equal the
+    uninterrupted run's."""
     tick_rng = TickRng(seed)
     policy = np.random.default_rng(seed)
     state = game.initial_state(config, seed)
     joints, hashes, snapshot = [], [], None
     while not game.is_terminal(state) and game.tick(state) < max_ticks:
         if game.tick(state) == at:
-            snapshot = json.dumps(game.state_to_data(state))
+            snapshot = {name: snap(game, config, state) for name, snap in SNAPSHOTS.items()}
         joint = _random_joint(game, state, policy, 0.0)
         joints.append(joint)
         state, _ = game.step(state, joint, tick_rng.for_tick(game.tick(state)))
         hashes.append(game.state_hash(state))
     if snapshot is None:
         return
-    fresh_rng = TickRng(seed)
-    state = game.state_from_data(config, json.loads(snapshot))
-    for joint, expected in zip(joints[at:], hashes[at:]):
-        state, _ = game.step(state, joint, fresh_rng.for_tick(game.tick(state)))
-        _require(game.state_hash(state) == expected,
-                 f"seed {seed}: restored at tick {at}, diverged at tick {game.tick(state)}")
+    for name, restored in snapshot.items():
+        fresh_rng = TickRng(seed)
+        state = restored
+        for joint, expected in zip(joints[at:], hashes[at:]):
+            state, _ = game.step(state, joint, fresh_rng.for_tick(game.tick(state)))
+            _require(game.state_hash(state) == expected,
+                     f"seed {seed}: restored ({name}) at tick {at}, diverged at tick {game.tick(state)}")
 
 
 def check_game(game: str | Game, scenarios: Iterable[str] | None = None, *, seeds: Iterable[int] = (0, 1, 2),
