@@ -4,16 +4,17 @@ a `ReplayError`, within 1 s, never a hang or a `MemoryError`; the server serves 
 The golden files are real replays of short seeded matches (RTS and soccer), recorded by the
 fixture.  The sweeps run in worker subprocesses, one per file, with an address-space cap (so an
 allocation of more than `MEMORY_HEADROOM` is a `MemoryError`, which the readers must not cause),
-a per-case alarm (a case over `CASE_LIMIT_S` fails as a hang), and a progress file naming the case
-under way, so that a worker stuck in C code is killed by the parent and the case reported.
+per-case alarms (a case using more than `CASE_LIMIT_S` of CPU, or blocked for `WALL_LIMIT_S`, fails
+as a hang: CPU time, because this shared machine's wall clock says more about its load than about
+the reader), and a progress file naming the case under way, so that a worker stuck where no signal
+reaches it is killed by the parent and the case reported.
 
 Every truncation goes through `replays.open` (it must refuse the file) and, from the end of the
 shared schema block on, `replays.salvage`, whose output must hold exactly the frames of the chunks
 that were complete, with the original header.  In the summary section (after the data section,
 where a cut removes nothing but the index) salvage runs every `SUMMARY_STRIDE`-th byte and at
-every record boundary; run this file as a script for the exhaustive sweep and bigger figures:
-
-    python tests/fault/test_replay_corruption.py --summary-stride 1 --flips 10000
+every record boundary; `bench/replay_corruption.py --summary-stride 1 --flips 10000` runs the
+exhaustive sweep and prints its figures.
 """
 
 from __future__ import annotations
@@ -39,7 +40,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
 CASE_LIMIT_S = 1.0
-"""The floor: every read of a damaged file ends within this."""
+"""The floor: every read of a damaged file ends within this much CPU time."""
+WALL_LIMIT_S = 20.0
+"""A case that waits this long (in wall time) without using the CPU is a hang too."""
 WORKER_TIMEOUT_S = 240.0
 MEMORY_HEADROOM = 512 << 20
 """A worker may allocate this much beyond what it holds at its start; more is a MemoryError."""
@@ -90,11 +93,11 @@ def layout(data: bytes) -> list[tuple[int, int, int]]:
 # -- the worker (runs in a subprocess) -------------------------------------------------------------
 
 class CaseTimeout(BaseException):
-    """A case ran past CASE_LIMIT_S (a BaseException, so no `except Exception` in the code swallows it)."""
+    """A case ran past its limit (a BaseException, so no `except Exception` in the code swallows it)."""
 
 
 def _on_alarm(signum: int, frame: Any) -> None:
-    raise CaseTimeout()
+    raise CaseTimeout("CPU" if signum == signal.SIGPROF else "wall")
 
 
 def _cap_memory() -> None:
@@ -144,6 +147,8 @@ class Sweep:
         self.failures: list[str] = []
         self.counts: dict[str, int] = {}
         self.slowest = (0.0, "")
+        """The case that used the most CPU: (seconds, case)."""
+        self.slowest_wall = 0.0
         self.progress = os.open(spec["progress"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
 
     def fail(self, case: str, what: str) -> None:
@@ -155,21 +160,25 @@ class Sweep:
 
     def run_case(self, case: str, fn: Any, *args: Any) -> None:
         os.pwrite(self.progress, case.encode().ljust(80), 0)
-        started = time.perf_counter()
-        signal.setitimer(signal.ITIMER_REAL, CASE_LIMIT_S)
+        started, started_cpu = time.perf_counter(), time.process_time()
+        signal.setitimer(signal.ITIMER_PROF, CASE_LIMIT_S)
+        signal.setitimer(signal.ITIMER_REAL, self.spec.get("wall_limit_s", WALL_LIMIT_S))
         try:
             fn(case, *args)
-        except CaseTimeout:
-            self.fail(case, f"took more than {CASE_LIMIT_S} s (a hang)")
+        except CaseTimeout as exc:
+            limit = f"{CASE_LIMIT_S} s of CPU" if str(exc) == "CPU" else f"{self.spec.get('wall_limit_s', WALL_LIMIT_S)} s"
+            self.fail(case, f"took more than {limit} (a hang)")
         except BaseException as exc:  # noqa: BLE001 - anything undocumented is the finding
             self.fail(case, f"undocumented {type(exc).__name__}: {str(exc)[:200]}")
         finally:
+            signal.setitimer(signal.ITIMER_PROF, 0)
             signal.setitimer(signal.ITIMER_REAL, 0)
             if self.out.exists():
                 self.out.unlink()
-        took = time.perf_counter() - started
-        if took > self.slowest[0]:
-            self.slowest = (took, case)
+        cpu, wall = time.process_time() - started_cpu, time.perf_counter() - started
+        if cpu > self.slowest[0]:
+            self.slowest = (cpu, case)
+        self.slowest_wall = max(self.slowest_wall, wall)
 
     def _error(self, exc: Exception, case: str, what: str) -> None:
         """A ReplayError must be one line, and never a disguised MemoryError."""
@@ -323,8 +332,8 @@ class Sweep:
         return patches
 
     def report(self) -> dict[str, Any]:
-        return {"failures": self.failures, "counts": self.counts, "slowest_s": round(self.slowest[0], 4),
-                "slowest_case": self.slowest[1],
+        return {"failures": self.failures, "counts": self.counts, "slowest_cpu_s": round(self.slowest[0], 4),
+                "slowest_case": self.slowest[1], "slowest_wall_s": round(self.slowest_wall, 4),
                 "max_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
 
 
@@ -333,6 +342,7 @@ def worker_main() -> None:
     spec = json.loads(Path(sys.argv[1]).read_text())
     sys.path.insert(0, str(ROOT))
     signal.signal(signal.SIGALRM, _on_alarm)
+    signal.signal(signal.SIGPROF, _on_alarm)
     sweep = Sweep(spec)
     exec(spec.get("inject", ""))  # the harness's own tests plant a hang here
     _cap_memory()
@@ -410,7 +420,7 @@ def test_every_truncation_gives_the_complete_chunks_or_a_replay_error(golden, tm
         counts = report["counts"]
         assert counts["salvaged"] > 1000 and counts.get("salvage refused", 0) > 0
         assert counts["salvage at cuts"] + counts["open-only cuts"] == len(path.read_bytes())
-        assert report["slowest_s"] < CASE_LIMIT_S
+        assert report["slowest_cpu_s"] < CASE_LIMIT_S
 
 
 @pytest.mark.slow
@@ -422,25 +432,30 @@ def test_flipped_bits_and_hostile_lengths_give_a_prefix_or_a_replay_error(golden
         counts = report["counts"]
         assert counts["flips"] == FLIPS and counts["hostile fields"] > 100
         assert counts["salvaged"] > 0 and counts["open refused"] > 0 and counts["opened"] > 0
-        assert report["slowest_s"] < CASE_LIMIT_S
+        assert report["slowest_cpu_s"] < CASE_LIMIT_S
 
 
-# A reader stuck in Python code (the alarm ends the case) and one stuck where no signal reaches
-# it (the alarm is blocked, as in a long C call: the parent kills the worker).
-HANG_IN_PYTHON = "import time, replays; replays.open = lambda path: time.sleep(3600)"
-HANG_IN_C = ("import signal, time, replays; "
-             "replays.open = lambda path: (signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM}), time.sleep(3600))")
+# Readers that hang: one spinning (the CPU alarm ends the case), one waiting (the wall alarm), one
+# where no signal reaches it (the alarms are blocked, as in a long C call: the parent kills it).
+HANGS = {
+    "spinning": "import replays; replays.open = lambda path: [None for _ in iter(int, 1)]",
+    "waiting": "import time, replays; replays.open = lambda path: time.sleep(3600)",
+    "unreachable": "import signal, time, replays; replays.open = lambda path: "
+                   "(signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM, signal.SIGPROF}), time.sleep(3600))",
+}
 
 
-@pytest.mark.parametrize("hang", [HANG_IN_PYTHON, HANG_IN_C], ids=["python", "blocked-signals"])
+@pytest.mark.parametrize("hang", list(HANGS))
 def test_the_harness_fails_a_hanging_reader_and_names_the_case(golden, tmp_path, hang):
-    spec = {**specs_for(golden[:1], tmp_path, "truncations")[0], "max_cases": 2, "inject": hang}
-    if hang is HANG_IN_PYTHON:
-        (report,) = run_workers([spec])
-        assert len(report["failures"]) == 2 and "took more than 1.0 s (a hang)" in report["failures"][0]
-    else:
+    spec = {**specs_for(golden[:1], tmp_path, "truncations")[0], "max_cases": 1, "inject": HANGS[hang],
+            "wall_limit_s": 1.0 if hang == "waiting" else WALL_LIMIT_S}
+    if hang == "unreachable":
         with pytest.raises(pytest.fail.Exception, match=rf"hung at: cut at {len(golden[0].read_bytes()) - 1}"):
-            run_workers([spec], timeout_s=4.0)
+            run_workers([spec], timeout_s=6.0)
+        return
+    (report,) = run_workers([spec])
+    limit = "1.0 s of CPU" if hang == "spinning" else "1.0 s"
+    assert report["failures"] == [f"rts cut at {len(golden[0].read_bytes()) - 1}: took more than {limit} (a hang)"]
 
 
 # -- the server ----------------------------------------------------------------------------------------
@@ -507,21 +522,3 @@ def test_the_server_serves_no_damaged_replay_and_keeps_serving(golden, tmp_path)
         server.stop()
         server.thread.join(10)
 
-
-if __name__ == "__main__":
-    import argparse
-    import tempfile
-
-    parser = argparse.ArgumentParser(description="The replay corruption sweeps at any size; prints figures.")
-    parser.add_argument("--summary-stride", type=int, default=SUMMARY_STRIDE, help="1: salvage at every cut")
-    parser.add_argument("--flips", type=int, default=FLIPS)
-    args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
-        files = record_golden(work / "golden")
-        for mode in ("truncations", "flips"):
-            started = time.perf_counter()
-            found = run_workers(specs_for(files, work, mode, summary_stride=args.summary_stride, flips=args.flips))
-            for path, report in zip(files, found):
-                print(json.dumps({"mode": mode, "file": path.parent.name, "bytes": path.stat().st_size, **report}))
-            print(f"{mode}: {time.perf_counter() - started:.1f} s")
