@@ -22,6 +22,7 @@ import io
 import json
 import os
 import struct
+import threading
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,7 +30,6 @@ from typing import Any
 
 from mcap.data_stream import ReadDataStream
 from mcap.records import (
-    AttachmentIndex,
     Channel,
     ChunkIndex,
     Message,
@@ -38,7 +38,6 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 
 from arena.games.base import ArenaError
@@ -90,24 +89,61 @@ def _describe(exc: BaseException) -> str:
     return text if len(text) <= 160 else text[:157] + "..."
 
 
+def records(data: bytes, start: int = 8, end: int | None = None) -> Iterator[tuple[int, int, bytes]]:
+    """(offset, opcode, body) of each record of ``data[start:end]`` in order; `ValueError` at one cut off.
+
+    Lengths are checked against the data before anything is sliced, so a damaged length field
+    can end the walk but never make it read (or set aside) more than the data holds.
+    """
+    end = len(data) if end is None else end
+    position = start
+    while position < end:
+        if end - position < _RECORD.size:
+            raise ValueError(f"the data ends inside the record at byte {position}")
+        opcode, length = _RECORD.unpack_from(data, position)
+        body = position + _RECORD.size
+        if length > end - body:
+            raise ValueError(f"the record at byte {position} claims {length} bytes; {end - body} are left")
+        yield position, opcode, data[body:body + length]
+        position = body + length
+
+
+_RECORD_TYPES = {_OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_METADATA: Metadata, 0x08: ChunkIndex,
+                 0x0B: Statistics, 0x0D: MetadataIndex}
+
+
+def read_record(opcode: int, body: bytes) -> Any:
+    """The body of a Schema, Channel, Metadata, ChunkIndex, Statistics or MetadataIndex record as
+    its `mcap.records` object (read from memory: a damaged inner length cannot over-read)."""
+    return _RECORD_TYPES[opcode].read(ReadDataStream(io.BytesIO(body)))
+
+
+def message(body: bytes) -> Message:
+    """A Message record's body as an `mcap.records.Message`."""
+    if len(body) < _MESSAGE_HEAD.size:
+        raise ValueError("a message record is too short")
+    channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(body, 0)
+    return Message(channel_id=channel_id, sequence=sequence, log_time=log_time, publish_time=publish_time,
+                   data=body[_MESSAGE_HEAD.size:])
+
+
 def _parse_summary(data: bytes) -> Summary:
-    """The records of a summary section (read in one piece) as an `mcap.summary.Summary`."""
+    """The records of a summary section (read in one piece) that a `Replay` uses, as a `Summary`."""
     summary = Summary()
-    stream = io.BytesIO(data + _FOOTER.pack(0x02, 20, 0, 0, 0) + MAGIC)
-    for record in StreamReader(stream, skip_magic=True, record_size_limit=len(data) + 64).records:
-        if isinstance(record, Schema):
-            summary.schemas[record.id] = record
-        elif isinstance(record, Channel):
-            summary.channels[record.id] = record
-        elif isinstance(record, ChunkIndex):
-            summary.chunk_indexes.append(record)
-        elif isinstance(record, MetadataIndex):
-            summary.metadata_indexes.append(record)
-        elif isinstance(record, AttachmentIndex):
-            summary.attachment_indexes.append(record)
-        elif isinstance(record, Statistics):
-            summary.statistics = record
+    for _, opcode, body in records(data, 0):
+        if opcode == _OP_CHANNEL:
+            channel = read_record(opcode, body)
+            summary.channels[channel.id] = channel
+        elif opcode == 0x08:
+            summary.chunk_indexes.append(read_record(opcode, body))
+        elif opcode == 0x0D:
+            summary.metadata_indexes.append(read_record(opcode, body))
+        elif opcode == 0x0B:
+            summary.statistics = read_record(opcode, body)
     return summary
+
+
+_DECOMPRESSORS = threading.local()
 
 
 def decode_chunk(compression: str, payload: bytes, uncompressed_size: int, uncompressed_crc: int) -> bytes:
@@ -125,7 +161,10 @@ def decode_chunk(compression: str, payload: bytes, uncompressed_size: int, uncom
             declared = zstandard.frame_content_size(payload)
             if declared not in (-1, uncompressed_size):
                 raise ValueError(f"a chunk's zstd frame declares {declared} bytes, the chunk {uncompressed_size}")
-            data = zstandard.ZstdDecompressor().decompress(payload, max_output_size=uncompressed_size)
+            decompressor = getattr(_DECOMPRESSORS, "zstd", None)
+            if decompressor is None:  # one per thread: a decompressor is not safe to share
+                decompressor = _DECOMPRESSORS.zstd = zstandard.ZstdDecompressor()
+            data = decompressor.decompress(payload, max_output_size=uncompressed_size)
         except zstandard.ZstdError as exc:
             raise ValueError(f"a chunk does not decompress: {exc}") from None
     elif compression == "":
@@ -141,25 +180,11 @@ def decode_chunk(compression: str, payload: bytes, uncompressed_size: int, uncom
 
 def chunk_records(data: bytes) -> Iterator[Message | Schema | Channel]:
     """The messages (and any schemas and channels) of a decoded chunk, in file order."""
-    position, end = 0, len(data)
-    while position < end:
-        if end - position < _RECORD.size:
-            raise ValueError("a chunk ends inside a record")
-        opcode, length = _RECORD.unpack_from(data, position)
-        start = position + _RECORD.size
-        position = start + length
-        if position > end:
-            raise ValueError("a record runs past the end of its chunk")
+    for _, opcode, body in records(data, 0):
         if opcode == _OP_MESSAGE:
-            if length < _MESSAGE_HEAD.size:
-                raise ValueError("a message record is too short")
-            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, start)
-            yield Message(channel_id=channel_id, sequence=sequence, log_time=log_time, publish_time=publish_time,
-                          data=data[start + _MESSAGE_HEAD.size:position])
-        elif opcode == _OP_SCHEMA:
-            yield Schema.read(ReadDataStream(io.BytesIO(data[start:position])))
-        elif opcode == _OP_CHANNEL:
-            yield Channel.read(ReadDataStream(io.BytesIO(data[start:position])))
+            yield message(body)
+        elif opcode in (_OP_SCHEMA, _OP_CHANNEL):
+            yield read_record(opcode, body)
 
 
 def parse_chunk(body: bytes) -> tuple[int, int, bytes]:

@@ -1,8 +1,8 @@
 """Salvage: turn a partial replay (a killed writer's ``*.mcap.part``) into a valid replay.
 
-The partial file is read with the MCAP stream reader record by record, checking every chunk's CRC
-(and decompressing it with the reader's bounds, `replays.reader.decode_chunk`), up to the first
-record that is cut off or damaged.  Everything before it is kept: the header, and every frame of
+The partial file is read record by record (`replays.reader.records`, which checks every length
+against the file), decompressing and CRC-checking every chunk (`replays.reader.parse_chunk`) and
+the data section's CRC if the file has one, up to the first record that is cut off or damaged.  Everything before it is kept: the header, and every frame of
 an unbroken run of ticks with the scene and log messages of those ticks.  The header and the
 result are taken from their messages, which chunk CRCs protect, when those survive (a partial
 file has no CRC over its metadata records); the header metadata record, written before any
@@ -14,17 +14,28 @@ under the final name (never replacing a file); the ``.part`` file is removed aft
 from __future__ import annotations
 
 import builtins
-import io
 import json
 import os
+import struct
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.opcode import Opcode
+from mcap.records import Channel, Message, Metadata, Schema
 
-from replays.reader import MAGIC, ReplayError, _describe, _game_for, chunk_records, decode_chunk
+from replays.reader import (
+    MAGIC,
+    ReplayError,
+    _describe,
+    _game_for,
+    chunk_records,
+    message,
+    parse_chunk,
+    read_record,
+)
+from replays.reader import records as walk
 from replays.reader import open as open_replay
 from replays.schema import (
     METADATA_HEADER,
@@ -52,7 +63,7 @@ def _output_for(source: Path) -> Path:
 
 def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
     """Every intact record of a (possibly cut) MCAP file; whether its footer was reached; why it stopped."""
-    records: list[Any] = []
+    found: list[Any] = []
     try:
         f = builtins.open(path, "rb")
     except FileNotFoundError:
@@ -60,32 +71,35 @@ def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
     except OSError as exc:
         raise ReplayError(f"{path}: cannot open: {_describe(exc)}") from None
     with f:
-        # Read whole: reads from memory never set aside more than the file holds, whatever a
-        # damaged length field asks for (a partial file is a few MiB).
-        data = f.read()
+        data = f.read()  # a partial file is a few MiB
     if data[:8] != MAGIC:
         raise ReplayError(f"{path}: not an MCAP file (nothing to salvage)")
     complete, stopped = False, None
     try:
-        for record in StreamReader(io.BytesIO(data), emit_chunks=True, validate_crcs=True,
-                                   record_size_limit=len(data)).records:
-            if isinstance(record, Chunk):
-                records += list(chunk_records(decode_chunk(record.compression, record.data, record.uncompressed_size,
-                                                           record.uncompressed_crc)))
-                continue
-            records.append(record)
-            if isinstance(record, Footer):
+        for offset, opcode, body in walk(data):
+            if opcode == Opcode.CHUNK:
+                found += list(chunk_records(parse_chunk(body)[2]))
+            elif opcode == Opcode.MESSAGE:
+                found.append(message(body))
+            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
+                found.append(read_record(opcode, body))
+            elif opcode == Opcode.DATA_END:
+                (crc,) = struct.unpack_from("<I", body)
+                if crc and zlib.crc32(data[:offset]) != crc:
+                    raise ValueError("the data section fails its CRC check")
+            elif opcode == Opcode.FOOTER:
                 complete = True
+                break
     except MemoryError:
         raise
     except Exception as exc:  # a cut-off or damaged record: keep what came before it
         stopped = _describe(exc)
-    return records, complete, stopped
+    return found, complete, stopped
 
 
-def _result_of(message: Message | None) -> dict[str, Any] | None:
+def _result_of(record: Message | None) -> dict[str, Any] | None:
     try:
-        result = json.loads(message.data) if message is not None else None
+        result = json.loads(record.data) if record is not None else None
     except ValueError:
         return None
     return result if isinstance(result, dict) else None

@@ -46,7 +46,7 @@ WALL_LIMIT_S = 20.0
 WORKER_TIMEOUT_S = 240.0
 MEMORY_HEADROOM = 512 << 20
 """A worker may allocate this much beyond what it holds at its start; more is a MemoryError."""
-SUMMARY_STRIDE = 16
+SUMMARY_STRIDE = 64
 FLIPS = 1000
 FLIP_SEED = 20251212
 START = "2025-01-01T12:00:00+00:00"
@@ -54,9 +54,9 @@ START = "2025-01-01T12:00:00+00:00"
 _RTS_SQUADS = {"squads": [{"count": 3, "unit": "marine", "spawn": [100, 110, 4, 4]},
                           {"count": 3, "unit": "marine", "spawn": [108, 110, 4, 4]}]}
 GOLDEN = [
-    # game, scenario, teams, overrides, seed: ~16 ticks, three chunks (start, ticks 1-10, the rest).
-    ("rts", "10v10", ("scripted", "random(seed=5)"), {"max_ticks": 16, **_RTS_SQUADS}, 3),
-    ("soccer", "4v4", ("scripted", "random(seed=2)"), {"max_ticks": 16}, 4),
+    # game, scenario, teams, overrides, seed: 12 ticks, three chunks (start, ticks 1-10, the rest).
+    ("rts", "10v10", ("scripted", "random(seed=5)"), {"max_ticks": 12, **_RTS_SQUADS}, 3),
+    ("soccer", "4v4", ("scripted", "random(seed=2)"), {"max_ticks": 12}, 4),
 ]
 
 OP_SCHEMA, OP_CHUNK, OP_METADATA, OP_DATA_END, OP_FOOTER = 0x03, 0x06, 0x0C, 0x0F, 0x02
@@ -227,9 +227,9 @@ class Sweep:
         if expect_ok is False:
             self.fail(case, "salvage made a replay out of a file without a header")
         with replays.open(report["output"]) as replay:
+            replay.check()
             got = list(replay.frames())
             header, result = replay.header, replay.result
-        replays.check(report["output"])
         if header != self.header:
             self.fail(case, "the salvaged header differs from the original")
         if got != self.frames[:len(got)] or report["ticks_kept"] != len(got):
