@@ -12,7 +12,9 @@ is refused, and every chunk's CRC is checked as it is decoded (the summary's whe
 opened).  `Replay.check()` (and `replays.check(path)`) also checks the CRC of the whole data
 section, which covers the header and the schemas as well; the server checks it before serving a
 file.  A truncated or damaged file therefore gives the frames before the damage or a
-`ReplayError`, never a hang or a `MemoryError`.
+`ReplayError`, never a hang or a `MemoryError`.  The header and the result are read from their
+messages (`/arena/header`, `/arena/result`), which chunk CRCs protect, not from their metadata
+copies, which only `check` covers.
 """
 
 from __future__ import annotations
