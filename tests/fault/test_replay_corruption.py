@@ -112,8 +112,11 @@ class Sweep:
     def __init__(self, spec: dict[str, Any]):
         import replays
         from mcap.data_stream import ReadDataStream
+        from mcap.reader import make_reader
         from mcap.records import Channel, Chunk
         from mcap.stream_reader import breakup_chunk
+
+        from replays.schema import from_metadata
 
         self.replays = replays
         self.spec = spec
@@ -122,10 +125,15 @@ class Sweep:
         self.work = Path(spec["work"])
         self.work.mkdir(parents=True, exist_ok=True)
         self.out = self.work / "out.mcap"
+        # What the intact file holds, read by mcap's own reader (and by ours, which must agree).
+        with open(self.golden, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            self.frames = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/arena/frames"])]
+            metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        self.header = from_metadata(metadata["arena"], "arena")
+        self.result = from_metadata(metadata["arena.result"], "arena.result")
         with replays.open(self.golden) as replay:
-            self.header, self.result = replay.header, replay.result
-            self.frames = list(replay.frames())
-            self.ticks = replay.ticks
+            assert (replay.header, replay.result, list(replay.frames())) == (self.header, self.result, self.frames)
         self.records = layout(self.data)
         # Expected salvage outcomes, from the record layout and mcap's own chunk decoder.
         channels = {}
