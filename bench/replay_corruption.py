@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "fault"))
 
-import test_replay_corruption as sweeps  # noqa: E402
+import test_replay_corruption as sweeps
 
 
 def main() -> None:

@@ -35,8 +35,8 @@ from replays.reader import (
     parse_chunk,
     read_record,
 )
-from replays.reader import records as walk
 from replays.reader import open as open_replay
+from replays.reader import records as walk
 from replays.schema import (
     METADATA_HEADER,
     METADATA_RESULT,

@@ -160,7 +160,7 @@ def test_kill_9_of_a_match_loses_at_most_one_second_of_ticks(tmp_path):
                 directory.mkdir()
                 # Every fifth kill is of the live server's match process, the rest of `arena match`.
                 results[i] = _kill_live_match(directory, delay) if i % 5 == 4 else _kill_cli_match(directory, bot, delay)
-        except BaseException as exc:  # noqa: BLE001 - re-raised on the test's thread
+        except BaseException as exc:  # re-raised on the test's thread
             errors.append(exc)
 
     # Real-time matches mostly wait: four at a time still leave the machine's two cores room.
@@ -204,6 +204,10 @@ def _tournament(out: Path, resume: bool, runner: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _outcome(record: dict[str, Any]) -> tuple:
+    return record["teams"], record["seed"], record["winner"], record["score"], record["ticks"], record["final_hash"]
+
+
 def _lines(path: Path) -> int:
     try:
         return path.read_bytes().count(b"\n")
@@ -213,10 +217,9 @@ def _lines(path: Path) -> int:
 
 @pytest.mark.slow
 def test_a_tournament_killed_20_times_and_resumed_ends_with_the_uninterrupted_standings(tmp_path):
+    import replays
     from arena.tournament import SerialRunner, read_plan, run_tournament
     from arena.tournament.results import read_results
-
-    import replays
 
     rng = random.Random(SEED)
     out = tmp_path / "killed"
@@ -260,8 +263,7 @@ def test_a_tournament_killed_20_times_and_resumed_ends_with_the_uninterrupted_st
     whole = run_tournament(plan, tmp_path / "whole", SerialRunner(), progress=False)
     assert resumed["standings"] == whole["standings"]
     assert resumed["matrix"] == whole["matrix"] and resumed["sides"] == whole["sides"]
-    outcome = lambda r: (r["teams"], r["seed"], r["winner"], r["score"], r["ticks"], r["final_hash"])  # noqa: E731
-    expected = {r["id"]: outcome(r) for r in read_results(tmp_path / "whole" / "results.jsonl")}
-    assert {r["id"]: outcome(r) for r in records} == expected
+    expected = {r["id"]: _outcome(r) for r in read_results(tmp_path / "whole" / "results.jsonl")}
+    assert {r["id"]: _outcome(r) for r in records} == expected
     print(f"results recorded at each kill: {seen_counts[1:]}")
     assert seen_counts[-1] < PLANNED and len(set(seen_counts)) > KILLS // 2

@@ -110,12 +110,12 @@ class Sweep:
     """One golden file's cases, each timed, capped and checked; failures are collected, not raised."""
 
     def __init__(self, spec: dict[str, Any]):
-        import replays
         from mcap.data_stream import ReadDataStream
         from mcap.reader import make_reader
         from mcap.records import Channel, Chunk
         from mcap.stream_reader import breakup_chunk
 
+        import replays
         from replays.schema import from_metadata
 
         self.replays = replays
@@ -176,7 +176,7 @@ class Sweep:
         except CaseTimeout as exc:
             limit = f"{CASE_LIMIT_S} s of CPU" if str(exc) == "CPU" else f"{self.spec.get('wall_limit_s', WALL_LIMIT_S)} s"
             self.fail(case, f"took more than {limit} (a hang)")
-        except BaseException as exc:  # noqa: BLE001 - anything undocumented is the finding
+        except BaseException as exc:  # anything undocumented is the finding
             self.fail(case, f"undocumented {type(exc).__name__}: {str(exc)[:200]}")
         finally:
             signal.setitimer(signal.ITIMER_PROF, 0)
@@ -477,9 +477,8 @@ def _get(port: int, path: str) -> tuple[int, bytes]:
 
 
 def test_the_server_serves_no_damaged_replay_and_keeps_serving(golden, tmp_path):
-    from web_viewer.server import ServerOptions, start_in_thread
-
     import replays
+    from web_viewer.server import ServerOptions, start_in_thread
 
     folder = tmp_path / "replays"
     folder.mkdir()

@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import jsonschema
-import mcap.reader
 import pytest
 from conftest import START, record, setup
 
