@@ -71,6 +71,7 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")
 _DATA_END = struct.Struct("<BQI")
 """A DataEnd record: opcode, length (4), the CRC of the data section before it."""
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0C, 0x0F
+_OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA_INDEX = 0x08, 0x0B, 0x0D
 _HEADER_KEYS = ("game", "rules", "config", "teams", "seed", "initial")
 _UNREAD = object()
 
@@ -110,8 +111,8 @@ def records(data: bytes, start: int = 8, end: int | None = None) -> Iterator[tup
         position = body + length
 
 
-_RECORD_TYPES = {_OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_METADATA: Metadata, 0x08: ChunkIndex,
-                 0x0B: Statistics, 0x0D: MetadataIndex}
+_RECORD_TYPES = {_OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_METADATA: Metadata, _OP_CHUNK_INDEX: ChunkIndex,
+                 _OP_STATISTICS: Statistics, _OP_METADATA_INDEX: MetadataIndex}
 
 
 def read_record(opcode: int, body: bytes) -> Any:
@@ -136,11 +137,11 @@ def _parse_summary(data: bytes) -> Summary:
         if opcode == _OP_CHANNEL:
             channel = read_record(opcode, body)
             summary.channels[channel.id] = channel
-        elif opcode == 0x08:
+        elif opcode == _OP_CHUNK_INDEX:
             summary.chunk_indexes.append(read_record(opcode, body))
-        elif opcode == 0x0D:
+        elif opcode == _OP_METADATA_INDEX:
             summary.metadata_indexes.append(read_record(opcode, body))
-        elif opcode == 0x0B:
+        elif opcode == _OP_STATISTICS:
             summary.statistics = read_record(opcode, body)
     return summary
 
@@ -265,7 +266,7 @@ class Replay:
         topics = {channel.topic: channel.id for channel in summary_obj.channels.values()}
         metadata: dict[str, dict[str, str]] = {}
         for index in summary_obj.metadata_indexes:
-            record = Metadata.read(ReadDataStream(io.BytesIO(self._record_at(index.offset, index.length, _OP_METADATA))))
+            record = read_record(_OP_METADATA, self._record_at(index.offset, index.length, _OP_METADATA))
             metadata.setdefault(record.name, record.metadata)
         self._metadata = metadata
         self._topics = topics

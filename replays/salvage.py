@@ -1,14 +1,15 @@
 """Salvage: turn a partial replay (a killed writer's ``*.mcap.part``) into a valid replay.
 
 The partial file is read record by record (`replays.reader.records`, which checks every length
-against the file), decompressing and CRC-checking every chunk (`replays.reader.parse_chunk`) and
-the data section's CRC if the file has one, up to the first record that is cut off or damaged.  Everything before it is kept: the header, and every frame of
-an unbroken run of ticks with the scene and log messages of those ticks.  The header and the
-result are taken from their messages, which chunk CRCs protect, when those survive (a partial
-file has no CRC over its metadata records); the header metadata record, written before any
-chunk, is the fallback.  A complete new file (summary and chunk index included, so
-it seeks like any replay) is written beside it, read back and checked, and only then published
-under the final name (never replacing a file); the ``.part`` file is removed after that.
+against the file), decompressing and CRC-checking every chunk (`replays.reader.parse_chunk`), and
+checking the data section's CRC if the file got that far, up to the first record that is cut off
+or damaged.  Everything before it is kept: the header, and every frame of an unbroken run of
+ticks with the scene and log messages of those ticks.  The header and the result are taken from
+their messages, which chunk CRCs protect, when those survive (a partial file has no CRC over its
+metadata records); the header metadata record, written before any chunk, is the fallback.  A
+complete new file (summary and chunk index included, so it seeks like any replay) is written
+beside it, read back and checked, and only then published under the final name (never replacing
+a file); the ``.part`` file is removed after that.
 """
 
 from __future__ import annotations
