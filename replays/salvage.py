@@ -1,11 +1,15 @@
 """Salvage: turn a partial replay (a killed writer's ``*.mcap.part``) into a valid replay.
 
-The partial file is read with the MCAP stream reader record by record, checking every chunk's CRC,
-up to the first record that is cut off or damaged.  Everything before it is kept: the header (a
-metadata record written before any chunk), and every frame of an unbroken run of ticks with the
-scene and log messages of those ticks.  A complete new file (summary and chunk index included, so
-it seeks like any replay) is written beside it, read back and checked, and only then published
-under the final name (never replacing a file); the ``.part`` file is removed after that.
+The partial file is read record by record (`replays.reader.records`, which checks every length
+against the file), decompressing and CRC-checking every chunk (`replays.reader.parse_chunk`), and
+checking the data section's CRC if the file got that far, up to the first record that is cut off
+or damaged.  Everything before it is kept: the header, and every frame of an unbroken run of
+ticks with the scene and log messages of those ticks.  The header and the result are taken from
+their messages, which chunk CRCs protect, when those survive (a partial file has no CRC over its
+metadata records); the header metadata record, written before any chunk, is the fallback.  A
+complete new file (summary and chunk index included, so it seeks like any replay) is written
+beside it, read back and checked, and only then published under the final name (never replacing
+a file); the ``.part`` file is removed after that.
 """
 
 from __future__ import annotations
@@ -13,15 +17,27 @@ from __future__ import annotations
 import builtins
 import json
 import os
+import struct
 import time
+import zlib
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.opcode import Opcode
+from mcap.records import Channel, Message, Metadata, Schema
 
-from replays.reader import MAGIC, ReplayError, _describe, _game_for
+from replays.reader import (
+    MAGIC,
+    ReplayError,
+    _describe,
+    _game_for,
+    chunk_records,
+    message,
+    parse_chunk,
+    read_record,
+)
 from replays.reader import open as open_replay
+from replays.reader import records as walk
 from replays.schema import (
     METADATA_HEADER,
     METADATA_RESULT,
@@ -48,7 +64,7 @@ def _output_for(source: Path) -> Path:
 
 def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
     """Every intact record of a (possibly cut) MCAP file; whether its footer was reached; why it stopped."""
-    records: list[Any] = []
+    found: list[Any] = []
     try:
         f = builtins.open(path, "rb")
     except FileNotFoundError:
@@ -56,18 +72,38 @@ def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
     except OSError as exc:
         raise ReplayError(f"{path}: cannot open: {_describe(exc)}") from None
     with f:
-        if f.read(8) != MAGIC:
-            raise ReplayError(f"{path}: not an MCAP file (nothing to salvage)")
-        f.seek(0)
-        complete, stopped = False, None
-        try:
-            for record in StreamReader(f, validate_crcs=True).records:
-                records.append(record)
-                if isinstance(record, Footer):
-                    complete = True
-        except Exception as exc:  # a cut-off or damaged record: keep what came before it
-            stopped = _describe(exc)
-    return records, complete, stopped
+        data = f.read()  # a partial file is a few MiB
+    if data[:8] != MAGIC:
+        raise ReplayError(f"{path}: not an MCAP file (nothing to salvage)")
+    complete, stopped = False, None
+    try:
+        for offset, opcode, body in walk(data):
+            if opcode == Opcode.CHUNK:
+                found += list(chunk_records(parse_chunk(body)[2]))
+            elif opcode == Opcode.MESSAGE:
+                found.append(message(body))
+            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
+                found.append(read_record(opcode, body))
+            elif opcode == Opcode.DATA_END:
+                (crc,) = struct.unpack_from("<I", body)
+                if crc and zlib.crc32(data[:offset]) != crc:
+                    raise ValueError("the data section fails its CRC check")
+            elif opcode == Opcode.FOOTER:
+                complete = True
+                break
+    except MemoryError:
+        raise
+    except Exception as exc:  # a cut-off or damaged record: keep what came before it
+        stopped = _describe(exc)
+    return found, complete, stopped
+
+
+def _result_of(record: Message | None) -> dict[str, Any] | None:
+    try:
+        result = json.loads(record.data) if record is not None else None
+    except ValueError:
+        return None
+    return result if isinstance(result, dict) else None
 
 
 def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | None = None,
@@ -91,14 +127,13 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
 
     header: dict[str, Any] | None = None
     try:
-        if METADATA_HEADER in metadata:
+        first = next((m for m in messages if topic_of[m.channel_id] == TOPIC_HEADER), None)
+        if first is not None:
+            header = json.loads(first.data)
+            if isinstance(header, dict):
+                metadata[METADATA_HEADER] = to_metadata(header, METADATA_HEADER)
+        elif METADATA_HEADER in metadata:
             header = from_metadata(metadata[METADATA_HEADER], METADATA_HEADER)
-        else:
-            first = next((m for m in messages if topic_of[m.channel_id] == TOPIC_HEADER), None)
-            if first is not None:
-                header = json.loads(first.data)
-                if isinstance(header, dict):
-                    metadata[METADATA_HEADER] = to_metadata(header, METADATA_HEADER)
     except ValueError as exc:
         raise ReplayError(f"{source}: cannot salvage: its header is damaged ({_describe(exc)})") from None
     if not isinstance(header, dict) or "rules" not in header or "initial" not in header:
@@ -128,7 +163,8 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
     limit = last_tick * ns
     kept = [m for m in messages
             if id(m) in run or (topic_of[m.channel_id] != TOPIC_FRAMES and m.log_time <= limit)]
-    has_result = any(topic_of[m.channel_id] == TOPIC_RESULT for m in kept)
+    result = _result_of(next((m for m in kept if topic_of[m.channel_id] == TOPIC_RESULT), None))
+    has_result = result is not None
     ticks_kept = last_tick - first_tick
 
     target = Path(output) if output is not None else _output_for(source)
@@ -152,8 +188,8 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
                     flushed_at = m.log_time
                 mcap.add_message(channel_ids[m.channel_id], m.log_time, m.data, m.sequence)
             mcap.flush_chunk()
-            if has_result and METADATA_RESULT in metadata:
-                mcap.add_metadata(METADATA_RESULT, metadata[METADATA_RESULT])
+            if result is not None:
+                mcap.add_metadata(METADATA_RESULT, to_metadata(result, METADATA_RESULT))
             mcap.add_metadata(METADATA_SALVAGED, {
                 "source": json.dumps(source.name),
                 "ticks_kept": json.dumps(ticks_kept),
