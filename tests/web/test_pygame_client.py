@@ -279,24 +279,19 @@ def test_a_forged_token_is_an_error_in_the_window(server, windows):
     assert "no such seat" in client.scene.error and client.scene.status == "closed"
 
 
-def test_play_local_returns_the_result_and_the_replay(tmp_path):
+@pytest.mark.parametrize("game, scenario, vs, opponent", [
+    ("soccer", "4v4", "random", "random"),
+    # `arena play --game rts --scenario 10v10 --vs cgrl:rts_10v10`, the shipped trained team
+    ("rts", "10v10", "cgrl:rts_10v10", "cgrl(name=rts_10v10)"),
+])
+def test_play_local_returns_the_result_and_the_replay(tmp_path, game, scenario, vs, opponent):
     from web_viewer.pygame_client import play_local
 
-    result = play_local("soccer", "4v4", "random", ticks_per_second=50, seed=1, replay_dir=tmp_path,
+    result = play_local(game, scenario, vs, ticks_per_second=50, seed=1, replay_dir=tmp_path,
                         size="800x600", until=lambda c: c.scene is not None and c.scene.tick >= 10)
     assert result["end_reason"] == "human quit" and result["ticks"] >= 10
     assert result["teams"][0] == 'human(name=human, assist="scripted")'
-    assert Path(result["replay"]).is_file()
-
-
-def test_play_rts_against_the_shipped_trained_team(tmp_path):
-    """`arena play --game rts --scenario 10v10 --vs cgrl:rts_10v10`, for a few ticks."""
-    from web_viewer.pygame_client import play_local
-
-    result = play_local("rts", "10v10", "cgrl:rts_10v10", ticks_per_second=50, seed=2, replay_dir=tmp_path,
-                        size="800x600", until=lambda c: c.scene is not None and c.scene.tick >= 10)
-    assert result["end_reason"] == "human quit" and result["ticks"] >= 10
-    assert result["teams"][1] == "cgrl(name=rts_10v10)"
+    assert result["teams"][1] == opponent
     assert Path(result["replay"]).is_file()
 
 
