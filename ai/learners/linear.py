@@ -61,17 +61,23 @@ def problem_from(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pai
                                          edges=payoffs, pair_constraints=pair_constraints, masks=list(masks))
 
 
-def make_domain(game: str, config: Any):
-    """The learning domain of a game (features and constraints)."""
+def domain_class(game: str) -> type:
+    """The class of a game's learning domain (its feature and constraint names)."""
     if game == "rts":
         from ai.learners.rts_domain import RtsDomain
 
-        return RtsDomain()
+        return RtsDomain
     if game == "soccer":
         from ai.learners.soccer_domain import SoccerDomain
 
-        return SoccerDomain(shoot_range=config.shoot_range)
+        return SoccerDomain
     raise ValueError(f"no learning domain for {game}")
+
+
+def make_domain(game: str, config: Any):
+    """The learning domain of a game (features and constraints)."""
+    domain = domain_class(game)
+    return domain(shoot_range=config.shoot_range) if game == "soccer" else domain()
 
 
 class LinearLearner(Team):
@@ -122,14 +128,22 @@ class LinearLearner(Team):
 
     def allowed_constraints(self) -> list[int]:
         """The constraint types this learner may switch on."""
+        kinds = getattr(self, "domain", None) or domain_class(self.game)
         if self.kind == "cgrl":
-            return list(range(len(self.domain.constraint_names)))
+            return list(range(len(kinds.constraint_kinds)))
         if self.kind == "unary":
-            return [c for c, kind in enumerate(self.domain.constraint_kinds) if kind == "unary"]
+            return [c for c, kind in enumerate(kinds.constraint_kinds) if kind == "unary"]
         return []
 
     def weight_count(self) -> int:
-        return int(sum(w.size for w in self.weights.values())) if self.weights else 0
+        """The learned weights: the top level's rows of constraints this learner never switches on
+        (`unary` has no pair constraints) stay at their prior and are not counted."""
+        if not self.weights:
+            return 0
+        count = sum(w.size for name, w in self.weights.items() if name != "top")
+        if "top" in self.weights:
+            count += (1 + len(self.allowed_constraints())) * self.weights["top"].shape[-1]
+        return int(count)
 
     # -- values ----------------------------------------------------------------------------------
     def _unary_values(self, decision: Decision) -> np.ndarray:
