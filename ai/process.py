@@ -5,10 +5,15 @@ processes it runs at once (`ai.process_cap`); every exchange (write, drain, read
 replies are capped in size without buffering more; of its stderr the last lines are kept, for
 the reasons of faults.  Closing the team kills the whole process group (and every process of the
 bot's cgroup) and reaps it, which takes well under a second even when the bot's pipes are full.
+A bot also dies with the thread that started it (Linux: ``PR_SET_PDEATHSIG``), so a match
+process killed or crashed mid-match (SIGKILL, the OOM killer, a segfault) takes its bots along
+instead of leaving them running; in a match that thread is the team's worker, which ends after
+the team is closed.
 """
 
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import json
 import os
@@ -35,6 +40,11 @@ PROTOCOL_VERSION = 1
 STDERR_CAP = 1 << 20
 """Bytes of standard error a bot may write in one run (one match); then the pipe is closed."""
 _OUT_OF_MEMORY = ("MemoryError", "Cannot allocate memory", "bad_alloc", "out of memory")
+_PR_SET_PDEATHSIG = 1
+try:
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl  # loaded here: the child only calls it
+except (OSError, AttributeError):  # not Linux
+    _prctl = None
 
 
 class BotError(RuntimeError):
@@ -249,7 +259,13 @@ class ProcessTeam(Team):
         memory = self.memory_mb << 20
         cap = ProcessCap(self.max_processes)
 
+        parent = os.getpid()
+
         def limit_resources() -> None:  # runs in the child between fork and exec
+            if _prctl is not None:
+                _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+                if os.getppid() != parent:  # the parent died before the death signal was set
+                    os._exit(1)
             cap.enter_in_child()
             if memory > 0:
                 resource.setrlimit(resource.RLIMIT_AS, (memory, memory))

@@ -93,11 +93,8 @@ class ProcessCap:
 
     def kill_members(self) -> None:
         """SIGKILL every process in the bot's cgroup (those that left its process group too)."""
-        for pid in self.members():
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+        if self.group is not None:
+            _kill_members(self.group)
 
     def remove(self, deadline: float) -> None:
         """Delete the cgroup once it is empty, trying until `deadline` (monotonic clock)."""
@@ -111,6 +108,18 @@ class ProcessCap:
                 return  # still busy (a process in uninterruptible sleep): left for the sweep
             self.kill_members()
             time.sleep(0.005)
+
+
+def _kill_members(group: Path) -> None:
+    try:
+        pids = [int(p) for p in (group / "cgroup.procs").read_text().split()]
+    except (OSError, ValueError):
+        return
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
 
 
 def _remove_dir(path: Path) -> bool:
@@ -160,12 +169,17 @@ def _lookup_pids_root() -> Path | None:
 
 
 def _sweep(root: Path) -> None:
+    """Delete the bot cgroups of processes that are gone, killing what still runs in them: what a
+    bot started, when its match process was killed before it could close the bot."""
     for group in root.glob("arena-bot-*-*"):
         try:
             owner = int(group.name.split("-")[2])
             os.kill(owner, 0)
         except ProcessLookupError:
-            _remove_dir(group)
+            deadline = time.monotonic() + 0.5
+            while not _remove_dir(group) and time.monotonic() < deadline:
+                _kill_members(group)
+                time.sleep(0.005)
         except (ValueError, PermissionError, IndexError):
             pass
 
@@ -189,6 +203,14 @@ def _threads_of_user(uid: int) -> int:
         if uid_line == str(uid) and threads:
             total += threads
     return total
+
+
+def sweep_stale() -> None:
+    """Kill what runs in the bot cgroups of processes that are gone, and delete those cgroups: a
+    server calls it when a match process died without closing its bots."""
+    root = _find_pids_root()
+    if root is not None:
+        _sweep(root)
 
 
 def enforcement() -> str | None:

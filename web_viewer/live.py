@@ -7,7 +7,9 @@ a ``health`` message with its tick lateness.  The parent reads the pipe on a thr
 messages to the event loop.  Down the pipe go ``stop`` (and, for human seats, commands).
 
 A team that hangs, leaks or crashes the interpreter takes down its match process, never the
-server; and a child whose parent dies stops its match, so the replay is still finished.
+server; a match process that dies takes its subprocess bots along (they die with it, and what
+they started is killed with their cgroups); and a child whose parent dies stops its match, so
+the replay is still finished.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import threading
 import time
 from typing import Any, Callable
 
+from ai.process_cap import sweep_stale
 from arena.match import Match, MatchSetup
 from web_viewer.hub import encode
 
@@ -68,6 +71,7 @@ class MatchProcess:
             self.on_message(message, text)
         self.process.join(timeout=5)
         if self.result is None:
+            sweep_stale()  # what its bots started: the bots themselves died with it (ai/process.py)
             self.result = {"winner": None, "end_reason": f"crashed: the match process exited with code {self.process.exitcode}",
                            "score": [0, 0], "ticks": 0}
             self.on_message({"type": "result", "result": self.result}, encode({"type": "result", "result": self.result}))

@@ -16,6 +16,7 @@ MODE (what happens from tick FROM_TICK on):
               bot from hurting the machine if no process cap applies.
   daemon      starts a child that leaves the process group (setsid) and sleeps for a minute,
               writes its pid to PID_FILE, then exits with status 4
+  fork_sleep  starts a child that sleeps for a minute, then stops answering and sleeps forever
 """
 
 import json
@@ -76,6 +77,11 @@ def misbehave(message):
         with open(pid_file, "w") as out:
             out.write(str(child))
         sys.exit(4)
+    elif mode == "fork_sleep":
+        if os.fork() == 0:
+            time.sleep(60)
+            os._exit(0)
+        time.sleep(3600)
 
 
 for line in sys.stdin:
