@@ -54,9 +54,14 @@ class MatchProcess:
         self.process = _CONTEXT.Process(target=_child_main, args=(setup, replay_dir, child_conn), daemon=True,
                                         name="arena-match")
         self.result: dict[str, Any] | None = None
+        self.pid: int | None = None
+        """The match process's id, once started."""
+        self._lifecycle = threading.Lock()
+        self._released = False
 
     def start(self) -> None:
         self.process.start()
+        self.pid = self.process.pid
         threading.Thread(target=self._read, name="match-reader", daemon=True).start()
 
     def _read(self) -> None:
@@ -75,6 +80,20 @@ class MatchProcess:
             self.result = {"winner": None, "end_reason": f"crashed: the match process exited with code {self.process.exitcode}",
                            "score": [0, 0], "ticks": 0}
             self.on_message({"type": "result", "result": self.result}, encode({"type": "result", "result": self.result}))
+        self._release()
+
+    def _release(self) -> None:
+        """Once the match process is gone: close the pipe and the process handle, and drop the
+        callback.  Left to the garbage collector, their fds (three a match) waited for a full
+        collection, because the callback usually refers back to the owner of this handle: a
+        server's fds grew by hundreds in 10 minutes."""
+        with self._send_lock:
+            self._conn.close()
+        with self._lifecycle:
+            if self.process.exitcode is not None:
+                self.process.close()
+                self._released = True
+        self.on_message = _ignore
 
     def send(self, message: dict[str, Any]) -> bool:
         """Send a control message to the match; False if it is gone."""
@@ -89,10 +108,18 @@ class MatchProcess:
         self.send({"type": "stop", "reason": reason})
 
     def join(self, timeout: float) -> None:
-        self.process.join(timeout)
-        if self.process.is_alive():
-            self.process.kill()
-            self.process.join(1)
+        """Wait for the match process to end, at most `timeout` s, then kill it."""
+        with self._lifecycle:
+            if self._released:
+                return
+            self.process.join(timeout)
+            if self.process.is_alive():
+                self.process.kill()
+                self.process.join(1)
+
+
+def _ignore(message: dict[str, Any], text: str) -> None:
+    return None
 
 
 class _PipeSink:

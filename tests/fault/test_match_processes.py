@@ -1,9 +1,14 @@
-"""A live match process that dies mid-match (SIGKILL, the OOM killer, a segfault) takes its
-subprocess bots along, and what they started: found by bench/soak.py, where the bots of killed
-match processes slept on for an hour."""
+"""Live match processes (web_viewer/live.py) leave nothing behind, found by bench/soak.py:
+
+- one that dies mid-match (SIGKILL, the OOM killer, a segfault) takes its subprocess bots along,
+  and what they started (the bots of killed match processes slept on for an hour);
+- one that ends leaves no fd in the server (three a match waited for a full garbage collection:
+  hundreds in a 10-minute soak).
+"""
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -58,10 +63,10 @@ def kill_while_the_bot_sleeps(mode):
     match.start()
     deadline = time.monotonic() + 30
     while not any(m["type"] == "frame" and m["frame"]["tick"] >= 3 for m in messages):
-        assert time.monotonic() < deadline and match.process.is_alive(), messages[-1:]
+        assert time.monotonic() < deadline and match.result is None, messages[-1:]
         time.sleep(0.02)
     time.sleep(0.3)  # the bot now sleeps; the match waits for it (its bank: 10 s)
-    pid = match.process.pid
+    pid = match.pid
     (bot,) = children(pid)
     grandchildren = children(bot)
     os.kill(pid, signal.SIGKILL)
@@ -92,3 +97,32 @@ def test_what_the_bot_started_is_killed_and_its_cgroup_removed():
     _, bot, grandchildren, match_pid = kill_while_the_bot_sleeps("fork_sleep")
     assert len(grandchildren) == 1
     assert wait_until_gone([bot, *grandchildren], match_pid) == ([], [])
+
+
+def test_finished_match_processes_leave_no_fd_behind():
+    def play():
+        finished, owner = [], {}
+        setup = MatchSetup(game="rts", teams=("scripted", "aggressive"), scenario="10v10", seed=1,
+                           overrides={"max_ticks": 5}, ticks_per_second=100)
+
+        def on_message(message, text):  # refers to the handle's owner, as the server's callback does
+            finished.append(message["type"] == "result" and owner["match"] is not None)
+
+        owner["match"] = MatchProcess(setup, None, on_message)
+        owner["match"].start()
+        deadline = time.monotonic() + 30
+        while not any(finished):
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        time.sleep(0.2)  # the reader thread releases the handle after the result
+
+    play()  # the first one starts multiprocessing's resource tracker (a pipe of its own)
+    gc.collect()
+    gc.disable()
+    try:
+        fds = len(os.listdir("/proc/self/fd"))
+        for _ in range(3):
+            play()
+        assert len(os.listdir("/proc/self/fd")) == fds
+    finally:
+        gc.enable()
