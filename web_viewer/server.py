@@ -167,12 +167,18 @@ class ArenaServer:
         self.port: int | None = None
 
     # -- matches -------------------------------------------------------------------------------
+    def live_matches(self) -> list[LiveMatch]:
+        """The matches kept, as a list: `start_match` (from any thread: the demo's, an operator's)
+        and `lobby_message` (on a worker thread) run beside the event loop, and iterating the dict
+        itself raised "dictionary changed size during iteration" there."""
+        return list(self.matches.values())
+
     def start_match(self, game: str, scenario: str | None, teams: tuple[str, str], ticks_per_second: float,
                     seed: int | None = None, overrides: dict[str, Any] | None = None) -> LiveMatch:
         """Start a real-time match on its own thread; `ArenaError` for a bad game, scenario or team."""
         if not 0.1 <= ticks_per_second <= 200:
             raise ArenaError(f"ticks_per_second must lie in 0.1..200, got {ticks_per_second}")
-        running = sum(1 for m in self.matches.values() if m.result is None)
+        running = sum(1 for m in self.live_matches() if m.result is None)
         if running >= self.options.max_matches:
             raise ArenaError(f"the server already runs {running} matches (at most {self.options.max_matches})")
         setup = MatchSetup(game=game, teams=teams, scenario=scenario, seed=seed if seed is not None else secrets.randbelow(2**31),
@@ -201,7 +207,7 @@ class ArenaServer:
             self._match_finished(live)
 
     def _match_finished(self, live: LiveMatch) -> None:
-        finished = sorted((m for m in self.matches.values() if m.finished_at), key=lambda m: m.finished_at)
+        finished = sorted((m for m in self.live_matches() if m.finished_at), key=lambda m: m.finished_at)
         for old in finished[: max(0, len(finished) - self.options.finished_kept)]:
             if not old.channel.spectators:
                 self.matches.pop(old.id, None)
@@ -228,7 +234,7 @@ class ArenaServer:
 
     # -- health --------------------------------------------------------------------------------
     def health(self) -> tuple[bool, dict[str, Any]]:
-        running = [m for m in self.matches.values() if m.result is None]
+        running = [m for m in self.live_matches() if m.result is None]
         samples = sorted(x for m in running for x in m.lateness_ms)
         p99 = samples[min(len(samples) - 1, int(len(samples) * 0.99))] if samples else 0.0
         now = time.monotonic()
@@ -239,7 +245,7 @@ class ArenaServer:
         body = {
             "ok": not stalled,
             "matches": len(running),
-            "spectators": sum(len(m.channel.spectators) for m in self.matches.values()),
+            "spectators": sum(len(m.channel.spectators) for m in self.live_matches()),
             "tick_lateness_ms_p99": round(p99, 3),
             "dropped_spectators": self.dropped_spectators,
             "stalled_matches": stalled,
@@ -280,7 +286,7 @@ class ArenaServer:
             ok, body = self.health()
             return _json(body, http.HTTPStatus.OK if ok else http.HTTPStatus.SERVICE_UNAVAILABLE)
         if path == "/api/matches":
-            return _json({"matches": [m.summary() for m in self.matches.values()]})
+            return _json({"matches": [m.summary() for m in self.live_matches()]})
         if path == "/api/tournaments":
             from arena.tournament import list_tournaments
 
@@ -563,7 +569,7 @@ class ArenaServer:
             games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams})
         from arena.tournament import list_tournaments
 
-        return {"type": "lobby", "matches": [m.summary() for m in self.matches.values()],
+        return {"type": "lobby", "matches": [m.summary() for m in self.live_matches()],
                 "replays": self.list_replays()[:50], "games": games,
                 "tournaments": list_tournaments(self.options.tournament_dir)[:20]}
 
@@ -579,7 +585,7 @@ class ArenaServer:
         """Push the lobby on connect, then each second while it changes or matches run."""
         seen = -1
         while True:
-            if seen != self._lobby_version or any(m.result is None for m in self.matches.values()):
+            if seen != self._lobby_version or any(m.result is None for m in self.live_matches()):
                 seen = self._lobby_version
                 await connection.send(await self._lobby_text())
             await asyncio.sleep(1.0)
@@ -627,7 +633,7 @@ class ArenaServer:
         while True:
             await asyncio.sleep(0.5)
             now = time.monotonic()
-            for live in list(self.matches.values()):
+            for live in self.live_matches():
                 for spectator in live.channel.stalled(now, self.options.stall_limit_s):
                     connection = self._sockets.pop(spectator, None)
                     live.channel.unsubscribe(spectator)
@@ -661,7 +667,7 @@ class ArenaServer:
                 ready.set()
             await self._stop_future
         watchdog.cancel()
-        running = [m for m in self.matches.values() if m.result is None and m.process is not None]
+        running = [m for m in self.live_matches() if m.result is None and m.process is not None]
         for live in running:
             live.process.stop("server shutdown")
         for live in running:
