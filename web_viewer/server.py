@@ -656,9 +656,12 @@ class ArenaServer:
         for line in replays.salvage_dir(self.options.replay_dir):
             log.info("salvaged: %s", line)
         watchdog = asyncio.create_task(self._watchdog())
+        # No permessage-deflate: it compresses every frame again for each connection (2.4x the
+        # CPU, RELIABILITY.md), and its zlib buffers, freed as spectators come and go, stayed in
+        # the heap: the server's RSS grew 9 KiB a connection (50 MB in a 10-minute soak).
         async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
                          max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
-                         server_header="arena") as server:
+                         compression=None, server_header="arena") as server:
             self._server = server
             self.port = server.sockets[0].getsockname()[1]
             if self.options.demo:
