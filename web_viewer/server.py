@@ -47,6 +47,10 @@ CLOSE_POLICY = 1008
 CLOSE_TOO_BIG = 1009
 CLOSE_NOT_FOUND = 4404
 
+EVENTS_CACHED = 32
+"""Replays whose event lists the server keeps (the newest asked for); it kept every one before,
+1.2 MB for 200 replays in a soak."""
+
 DEMO_MATCHES = [
     ("rts", "10v10", ("scripted", "aggressive"), 10.0),
     ("soccer", "4v4", ("scripted", "defensive"), 10.0),
@@ -362,12 +366,15 @@ class ArenaServer:
 
         stat = path.stat()
         key = (path.name, stat.st_mtime, stat.st_size)
-        if key not in self._events_cache:
+        events = self._events_cache.pop(key, None)
+        if events is None:
             wanted = {"death", "goal", "shot", "interception", "tackle", "forfeit", "team_fault", "game_over"}
             with replays.open(path) as replay:
-                self._events_cache[key] = [{"tick": f["tick"], **e} for f in replay.frames()
-                                            for e in f["events"] if e["type"] in wanted]
-        return self._events_cache[key]
+                events = [{"tick": f["tick"], **e} for f in replay.frames() for e in f["events"] if e["type"] in wanted]
+        self._events_cache[key] = events  # the newest last: the oldest goes first
+        while len(self._events_cache) > EVENTS_CACHED:
+            self._events_cache.pop(next(iter(self._events_cache)), None)
+        return events
 
     def list_replays(self) -> list[dict[str, Any]]:
         """Finished replays in the replay folder, newest first (headers are cached by mtime)."""
