@@ -63,6 +63,10 @@ CLOSING_TIMEOUT_S = 2.0
 websocket layer's default, 10 s, kept connections of vanished clients open that long: once it
 stops reading a client's frames it does not see the client's TCP close)."""
 
+EVENTS_CACHED = 32
+"""Replays whose event lists the server keeps (the newest asked for); it kept every one before,
+1.2 MB for 200 replays in a soak."""
+
 DEMO_MATCHES = [
     ("rts", "10v10", ("scripted", "aggressive"), 10.0),
     ("soccer", "4v4", ("scripted", "defensive"), 10.0),
@@ -189,12 +193,18 @@ class ArenaServer:
         self.port: int | None = None
 
     # -- matches -------------------------------------------------------------------------------
+    def live_matches(self) -> list[LiveMatch]:
+        """The matches kept, as a list: `start_match` (from any thread: the demo's, an operator's)
+        and `lobby_message` (on a worker thread) run beside the event loop, and iterating the dict
+        itself raised "dictionary changed size during iteration" there."""
+        return list(self.matches.values())
+
     def start_match(self, game: str, scenario: str | None, teams: tuple[str, str], ticks_per_second: float,
                     seed: int | None = None, overrides: dict[str, Any] | None = None) -> LiveMatch:
         """Start a real-time match on its own thread; `ArenaError` for a bad game, scenario or team."""
         if not 0.1 <= ticks_per_second <= 200:
             raise ArenaError(f"ticks_per_second must lie in 0.1..200, got {ticks_per_second}")
-        running = sum(1 for m in self.matches.values() if m.result is None)
+        running = sum(1 for m in self.live_matches() if m.result is None)
         if running >= self.options.max_matches:
             raise ArenaError(f"the server already runs {running} matches (at most {self.options.max_matches})")
         setup = MatchSetup(game=game, teams=teams, scenario=scenario, seed=seed if seed is not None else secrets.randbelow(2**31),
@@ -223,7 +233,7 @@ class ArenaServer:
             self._match_finished(live)
 
     def _match_finished(self, live: LiveMatch) -> None:
-        finished = sorted((m for m in self.matches.values() if m.finished_at), key=lambda m: m.finished_at)
+        finished = sorted((m for m in self.live_matches() if m.finished_at), key=lambda m: m.finished_at)
         for old in finished[: max(0, len(finished) - self.options.finished_kept)]:
             if not old.channel.spectators:
                 self.matches.pop(old.id, None)
@@ -250,7 +260,7 @@ class ArenaServer:
 
     # -- health --------------------------------------------------------------------------------
     def health(self) -> tuple[bool, dict[str, Any]]:
-        running = [m for m in self.matches.values() if m.result is None]
+        running = [m for m in self.live_matches() if m.result is None]
         samples = sorted(x for m in running for x in m.lateness_ms)
         p99 = samples[min(len(samples) - 1, int(len(samples) * 0.99))] if samples else 0.0
         now = time.monotonic()
@@ -261,7 +271,7 @@ class ArenaServer:
         body = {
             "ok": not stalled,
             "matches": len(running),
-            "spectators": sum(len(m.channel.spectators) for m in self.matches.values()),
+            "spectators": sum(len(m.channel.spectators) for m in self.live_matches()),
             "tick_lateness_ms_p99": round(p99, 3),
             "dropped_spectators": self.dropped_spectators,
             "stalled_matches": stalled,
@@ -304,7 +314,7 @@ class ArenaServer:
             ok, body = self.health()
             return _json(body, http.HTTPStatus.OK if ok else http.HTTPStatus.SERVICE_UNAVAILABLE)
         if path == "/api/matches":
-            return _json({"matches": [m.summary() for m in self.matches.values()]})
+            return _json({"matches": [m.summary() for m in self.live_matches()]})
         if path == "/api/tournaments":
             from arena.tournament import list_tournaments
 
@@ -405,12 +415,15 @@ class ArenaServer:
 
         stat = path.stat()
         key = (path.name, stat.st_mtime, stat.st_size)
-        if key not in self._events_cache:
+        events = self._events_cache.pop(key, None)
+        if events is None:
             wanted = {"death", "goal", "shot", "interception", "tackle", "forfeit", "team_fault", "game_over"}
             with replays.open(path) as replay:
-                self._events_cache[key] = [{"tick": f["tick"], **e} for f in replay.frames()
-                                            for e in f["events"] if e["type"] in wanted]
-        return self._events_cache[key]
+                events = [{"tick": f["tick"], **e} for f in replay.frames() for e in f["events"] if e["type"] in wanted]
+        self._events_cache[key] = events  # the newest last: the oldest goes first
+        while len(self._events_cache) > EVENTS_CACHED:
+            self._events_cache.pop(next(iter(self._events_cache)), None)
+        return events
 
     def list_replays(self) -> list[dict[str, Any]]:
         """Finished replays in the replay folder that `replay_path` serves (no symlinks), newest
@@ -639,7 +652,7 @@ class ArenaServer:
             games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams})
         from arena.tournament import list_tournaments
 
-        return {"type": "lobby", "matches": [m.summary() for m in self.matches.values()],
+        return {"type": "lobby", "matches": [m.summary() for m in self.live_matches()],
                 "replays": self.list_replays()[:50], "games": games,
                 "tournaments": list_tournaments(self.options.tournament_dir)[:20]}
 
@@ -655,7 +668,7 @@ class ArenaServer:
         """Push the lobby on connect, then each second while it changes or matches run."""
         seen = -1
         while True:
-            if seen != self._lobby_version or any(m.result is None for m in self.matches.values()):
+            if seen != self._lobby_version or any(m.result is None for m in self.live_matches()):
                 seen = self._lobby_version
                 await connection.send(await self._lobby_text())
             await asyncio.sleep(1.0)
@@ -704,7 +717,7 @@ class ArenaServer:
         while True:
             await asyncio.sleep(0.5)
             now = time.monotonic()
-            for live in list(self.matches.values()):
+            for live in self.live_matches():
                 for spectator in live.channel.stalled(now, self.options.stall_limit_s):
                     connection = self._sockets.pop(spectator, None)
                     live.channel.unsubscribe(spectator)
@@ -727,9 +740,12 @@ class ArenaServer:
         for line in replays.salvage_dir(self.options.replay_dir):
             log.info("salvaged: %s", line)
         watchdog = asyncio.create_task(self._watchdog())
+        # No permessage-deflate: it compresses every frame again for each connection (2.4x the
+        # CPU, RELIABILITY.md), and its zlib buffers, freed as spectators come and go, stayed in
+        # the heap: the server's RSS grew 9 KiB a connection (50 MB in a 10-minute soak).
         async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
                          max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
-                         close_timeout=CLOSING_TIMEOUT_S, server_header="arena",
+                         close_timeout=CLOSING_TIMEOUT_S, server_header="arena", compression=None,
                          create_connection=functools.partial(_CountedConnection, self)) as server:
             self._server = server
             self.port = server.sockets[0].getsockname()[1]
@@ -739,7 +755,7 @@ class ArenaServer:
                 ready.set()
             await self._stop_future
         watchdog.cancel()
-        running = [m for m in self.matches.values() if m.result is None and m.process is not None]
+        running = [m for m in self.live_matches() if m.result is None and m.process is not None]
         for live in running:
             live.process.stop("server shutdown")
         for live in running:
