@@ -1,18 +1,25 @@
 """Replay benchmark: the cost of recording a match, the size of a replay, and the time to seek in one.
 
-    python bench/replays.py [--json] [--ticks 2000] [--repeats 5]
+    python bench/replays.py [--json] [--repeats 15] [--ticks 2000] [--writer-repeats 40]
 
-* `overhead_pct`: per-tick wall time (throughput) of RTS 10 v 10 matches as every real match is
-  played (`scripted` vs `aggressive`, default time budgets: each team on its worker thread) with a
-  `ReplayWriter` sink against the same matches with no sink (the loop then builds no frames at
-  all, so this includes the loop's own frame building).  `random_inline_*` is the worst case:
-  `random` vs `random` called inline (`TimeBudget(enforce=False)`), where a tick costs least and
-  the writer's share is largest.  `null_sink_overhead_pct` is what the
-  loop's frame building alone costs (a sink that does nothing), `writer_only_overhead_pct` the
-  writer's own share, `cpu_overhead_pct` the same from the process's CPU time (the writer's helper
-  thread included).  Runs are interleaved and the fastest of `--repeats` is taken for each, to
-  keep machine noise out (on a busy shared machine the figures still wander: rerun it idle).
-* `bytes_per_tick`: the replay's size over its ticks.
+* `overhead_pct`: how much longer a tick takes (wall time, throughput) in RTS 10 v 10 matches played
+  as every real match is (`scripted` vs `aggressive`, default time budgets: each team on its
+  worker thread; 8 matches of about 80 ticks a run) with a `ReplayWriter` sink than in the same
+  matches with no sink (the loop then builds no frames at all, so this includes the loop's own
+  frame building, `null_sink_overhead_pct`: a sink that does nothing).  `random_inline_*` is the
+  worst case: one 2,000-tick match of `random` vs `random` called inline
+  (`TimeBudget(enforce=False)`), where a tick costs least and the writer's share is largest.
+  On a shared machine the CPU is taken away at random (steal), so the three kinds of run are
+  interleaved (in a rotating order) `--repeats` times and each repetition gives one ratio of
+  neighbouring runs: `overhead_pct` is the median ratio, `overhead_pct_range` the lowest and
+  highest, `overhead_pct_best` the ratio of the fastest runs of each kind; `cpu_*` the same
+  from the process's CPU time (which steal inflates less).
+* `writer_us_per_frame`, `writer_ms_per_file`: the writer alone, fed the recorded frames of
+  those matches (fastest of `--writer-repeats`, so nearly free of steal): its cost per frame,
+  and its fixed cost per file (start and finish: header, schemas, scene templates, summary,
+  naming and publishing the file).  `writer_estimate_pct` is what they add to the fastest
+  no-sink run: the writer's share of the overhead, measured without the noise.
+* `bytes_per_tick`: a replay's size over its ticks.
 * `seek_ms`: open a 10,000-tick replay and read the state at tick 9,000 (median of repeats).
 
 Targets: overhead <= 10 %, seek <= 50 ms.
@@ -28,6 +35,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -36,6 +44,7 @@ from arena.match import Match, MatchSetup, TimeBudget
 from replays import ReplayWriter
 
 START = "2025-01-01T00:00:00+00:00"
+KINDS = ("none", "null", "replay")
 
 
 class NullSink:
@@ -49,6 +58,18 @@ class NullSink:
         return None
 
 
+class Recorder:
+    def start(self, header):
+        self.header = header
+        self.frames = []
+
+    def frame(self, frame):
+        self.frames.append(frame)
+
+    def finish(self, result):
+        self.result = result
+
+
 REALISTIC = (("scripted", "aggressive"), True)
 WORST_CASE = (("random", "random"), False)
 
@@ -59,58 +80,106 @@ def _setup(ticks: int, seed: int = 0, teams: tuple = WORST_CASE) -> MatchSetup:
                       overrides={"max_ticks": ticks}, budget=TimeBudget(enforce=enforce), start_time=START)
 
 
-def _run(ticks: int, sinks: list, teams: tuple = WORST_CASE, matches: int = 1) -> tuple[float, float, int, dict]:
-    """(process CPU seconds, wall seconds, ticks, last result) of `matches` matches."""
+def _sinks(kind: str, directory: Path, scene_hz: float | None) -> list:
+    if kind == "null":
+        return [NullSink()]
+    if kind == "replay":
+        return [ReplayWriter(directory, scene_hz=scene_hz)]
+    return []
+
+
+def _run(kind: str, ticks: int, teams: tuple, matches: int, directory: Path,
+         scene_hz: float | None) -> tuple[float, float, int, int]:
+    """(process CPU seconds, wall seconds, ticks, replay bytes) of `matches` matches."""
     cpu_total = wall_total = 0.0
-    played = 0
+    played = size = 0
     for seed in range(matches):
-        match = Match(_setup(ticks, seed, teams), [s() if callable(s) else s for s in sinks])
+        match = Match(_setup(ticks, seed, teams), _sinks(kind, directory, scene_hz))
         cpu, wall = time.process_time(), time.perf_counter()
         result = match.run()
         cpu_total += time.process_time() - cpu
         wall_total += time.perf_counter() - wall
+        assert not result.get("sink_errors"), result["sink_errors"]
         played += result["ticks"]
         if result.get("replay"):
-            size = os.path.getsize(result["replay"])
+            size += os.path.getsize(result["replay"])
             os.unlink(result["replay"])
-            result["replay_bytes"] = size
-    return cpu_total, wall_total, played, result
+    return cpu_total, wall_total, played, size
+
+
+def _ratios(runs: dict[str, list[float]], kind: str) -> dict[str, Any]:
+    """Median, range and best-of overhead of `kind` over "none", from interleaved runs."""
+    paired = [(k / n - 1) * 100 for k, n in zip(runs[kind], runs["none"])]
+    return {
+        "median": round(statistics.median(paired), 1),
+        "range": [round(min(paired), 1), round(max(paired), 1)],
+        "best": round((min(runs[kind]) / min(runs["none"]) - 1) * 100, 1),
+    }
 
 
 def measure(ticks: int, repeats: int, directory: Path, scene_hz: float | None, teams: tuple = WORST_CASE,
-            matches: int = 1) -> dict:
-    kinds = ("none", "null", "replay")
-    cpu = {k: float("inf") for k in kinds}
-    wall = {k: float("inf") for k in kinds}
+            matches: int = 1) -> dict[str, Any]:
+    wall: dict[str, list[float]] = {k: [] for k in KINDS}
+    cpu: dict[str, list[float]] = {k: [] for k in KINDS}
     size = played = 0
-    _run(min(ticks, 200), [], teams)  # warm up imports and caches
+    _run("replay", min(ticks, 200), teams, 1, directory, scene_hz)  # warm up imports and caches
     for i in range(repeats):
-        for kind in kinds:
-            sinks: list = []
-            if kind == "null":
-                sinks = [NullSink()]
-            elif kind == "replay":
-                sinks = [lambda: ReplayWriter(directory, scene_hz=scene_hz)]
-            cpu_s, wall_s, played, result = _run(ticks, sinks, teams, matches)
-            cpu[kind] = min(cpu[kind], cpu_s / max(1, played))
-            wall[kind] = min(wall[kind], wall_s / max(1, played))
+        for kind in KINDS[i % 3:] + KINDS[:i % 3]:  # rotate, so that no kind always runs first
+            cpu_s, wall_s, played, replay_bytes = _run(kind, ticks, teams, matches, directory, scene_hz)
+            wall[kind].append(wall_s / max(1, played))
+            cpu[kind].append(cpu_s / max(1, played))
             if kind == "replay":
-                size = result["replay_bytes"] * matches
-    pct = lambda d, k: round((d[k] / d["none"] - 1) * 100, 1)
+                size = replay_bytes
+    replay, null, replay_cpu = _ratios(wall, "replay"), _ratios(wall, "null"), _ratios(cpu, "replay")
     return {
         "ticks": played,
-        "us_per_tick_no_sink": round(wall["none"] * 1e6, 1),
-        "us_per_tick_null_sink": round(wall["null"] * 1e6, 1),
-        "us_per_tick_replay": round(wall["replay"] * 1e6, 1),
-        "overhead_pct": pct(wall, "replay"),
-        "null_sink_overhead_pct": pct(wall, "null"),
-        "writer_only_overhead_pct": round((wall["replay"] - wall["null"]) / wall["none"] * 100, 1),
-        "cpu_overhead_pct": pct(cpu, "replay"),
+        "us_per_tick_no_sink": round(min(wall["none"]) * 1e6, 1),
+        "us_per_tick_no_sink_median": round(statistics.median(wall["none"]) * 1e6, 1),
+        "us_per_tick_null_sink": round(min(wall["null"]) * 1e6, 1),
+        "us_per_tick_replay": round(min(wall["replay"]) * 1e6, 1),
+        "overhead_pct": replay["median"],
+        "overhead_pct_range": replay["range"],
+        "overhead_pct_best": replay["best"],
+        "null_sink_overhead_pct": null["median"],
+        "cpu_overhead_pct": replay_cpu["median"],
+        "cpu_overhead_pct_range": replay_cpu["range"],
         "bytes_per_tick": round(size / max(1, played), 1),
     }
 
 
-def seek(directory: Path, repeats: int, scene_hz: float, ticks: int = 10_000, target: int = 9_000) -> dict:
+def writer_alone(repeats: int, directory: Path, scene_hz: float | None, teams: tuple, ticks: int,
+                 matches: int) -> dict[str, Any]:
+    """The writer fed recorded frames: its best time per frame and per file (start + finish)."""
+    recorded = []
+    for seed in range(matches):
+        recorder = Recorder()
+        Match(_setup(ticks, seed, teams), [recorder]).run()
+        recorded.append(recorder)
+    frames = sum(len(r.frames) for r in recorded)
+    per_frame = per_file = float("inf")
+    clock = time.perf_counter
+    for _ in range(repeats):
+        framing = fixed = 0.0
+        for r in recorded:
+            writer = ReplayWriter(directory, scene_hz=scene_hz)
+            a = clock()
+            writer.start(r.header)
+            b = clock()
+            for frame in r.frames:
+                writer.frame(frame)
+            c = clock()
+            writer.finish(r.result)
+            d = clock()
+            os.unlink(writer.path)
+            framing += c - b
+            fixed += (b - a) + (d - c)
+        per_frame = min(per_frame, framing / frames)
+        per_file = min(per_file, fixed / matches)
+    return {"writer_us_per_frame": round(per_frame * 1e6, 1), "writer_ms_per_file": round(per_file * 1e3, 3),
+            "writer_frames_per_file": round(frames / matches, 1)}
+
+
+def seek(directory: Path, repeats: int, scene_hz: float | None, ticks: int = 10_000, target: int = 9_000) -> dict:
     writer = ReplayWriter(directory, name="bench-seek", scene_hz=scene_hz)
     result = Match(_setup(ticks), [writer]).run()
     path = result["replay"]
@@ -133,19 +202,33 @@ def seek(directory: Path, repeats: int, scene_hz: float, ticks: int = 10_000, ta
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--ticks", type=int, default=2000, help="ticks per throughput match (default 2000)")
-    parser.add_argument("--repeats", type=int, default=5, help="repetitions; the fastest run counts (default 5)")
+    parser.add_argument("--ticks", type=int, default=2000, help="ticks of the worst-case match (default 2000)")
+    parser.add_argument("--repeats", type=int, default=15, help="interleaved repetitions of each kind of run (default 15)")
+    parser.add_argument("--writer-repeats", type=int, default=40,
+                        help="repetitions of the writer alone; the fastest counts (default 40)")
     parser.add_argument("--scene-hz", type=float, default=None,
                         help="foxglove scenes per second of game time (default: the writer's, 2 Hz headless; "
                              "10 = every tick of a headless match)")
     args = parser.parse_args(argv)
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="arena-bench-replays-") as tmp:
         from replays.writer import HEADLESS_SCENE_HZ
 
+        directory = Path(tmp)
+        realistic = measure(500, args.repeats, directory, args.scene_hz, REALISTIC, matches=8)
+        alone = writer_alone(args.writer_repeats, directory, args.scene_hz, REALISTIC, 500, matches=8)
+        worst = measure(args.ticks, args.repeats, directory, args.scene_hz)
+        worst_alone = writer_alone(max(1, args.writer_repeats // 4), directory, args.scene_hz, WORST_CASE,
+                                   args.ticks, matches=1)
         figures = {"scene_hz": HEADLESS_SCENE_HZ if args.scene_hz is None else args.scene_hz,
-                   **measure(500, args.repeats, Path(tmp), args.scene_hz, REALISTIC, matches=8),
-                   **{f"random_inline_{k}": v for k, v in measure(args.ticks, args.repeats, Path(tmp), args.scene_hz).items()},
-                   **seek(Path(tmp), args.repeats, args.scene_hz)}
+                   "load_average": [round(load_before, 1), round(os.getloadavg()[0], 1)],
+                   **realistic, **alone,
+                   **{f"random_inline_{k}": v for k, v in {**worst, **worst_alone}.items()},
+                   **seek(directory, args.repeats, args.scene_hz)}
+    for prefix in ("", "random_inline_"):
+        ticks_per_file = figures[f"{prefix}writer_frames_per_file"]
+        writer_us = figures[f"{prefix}writer_us_per_frame"] + figures[f"{prefix}writer_ms_per_file"] * 1000 / ticks_per_file
+        figures[f"{prefix}writer_estimate_pct"] = round(writer_us / figures[f"{prefix}us_per_tick_no_sink"] * 100, 1)
     figures["targets_met"] = figures["overhead_pct"] <= 10 and figures["seek_ms"] <= 50
     if args.json:
         print(json.dumps(figures, sort_keys=True))

@@ -14,8 +14,8 @@ one; every update repeats the map, so a seek in Foxglove draws a complete scene.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
+from json.encoder import encode_basestring_ascii as _json_string
 from typing import Any
 
 from arena.games.base import Game
@@ -70,10 +70,12 @@ class SceneBuilder:
     unit keeps its slot as a flat cube hidden below the ground, so the templates stay fixed.
     """
 
-    def __init__(self, game: Game, header: dict[str, Any]):
+    def __init__(self, game: Game, header: dict[str, Any], config: Any = None, state: Any = None):
         self.game = game
-        config = game.config_from_data(header["config"])
-        state = game.state_from_data(config, header["initial"]["state"])
+        if config is None:
+            config = game.config_from_data(header["config"])
+        if state is None:
+            state = game.state_from_data(config, header["initial"]["state"])
         view = game.observe(state, None)
         self.width = int(view.get("width", 0) or 0)
         self.height = int(view.get("height", 0) or 0)
@@ -206,25 +208,25 @@ class SceneBuilder:
 
 def event_text(event: dict[str, Any]) -> str:
     """One event as a short line: ``shot unit=3 team=0 target=15 damage=6``."""
-    parts = [str(event.get("type", "event"))]
-    for key, value in event.items():
-        if key != "type":
-            parts.append(f"{key}={value}")
-    return " ".join(parts)
+    return " ".join([str(event.get("type", "event")), *[f"{k}={v}" for k, v in event.items() if k != "type"]])
 
 
-def log_message(ns: int, tick: int, event: dict[str, Any], name: str) -> bytes:
-    """One event as a foxglove.Log message (JSON bytes)."""
-    level = EVENT_LEVELS.get(event.get("type"), LOG_INFO)
-    text = json.dumps(f"tick {tick}: {event_text(event)}")
-    return (f'{{"timestamp":{stamp(ns)},"level":{level},"message":{text},"name":"{name}","file":"","line":0}}'
-            .encode())
+def log_messages(ns: int, tick: int, events: list[dict[str, Any]], name: str) -> list[bytes]:
+    """The foxglove.Log messages of one tick's events (JSON bytes), one per event."""
+    head = f'{{"timestamp":{stamp(ns)},"level":'
+    tail = f',"name":{_json_string(name)},"file":"","line":0}}'
+    prefix = f"tick {tick}: "
+    levels = EVENT_LEVELS
+    return [f'{head}{levels.get(event.get("type"), LOG_INFO)},"message":{_json_string(prefix + event_text(event))}{tail}'
+            .encode() for event in events]
 
 
-def scene_builder(game: Game, header: dict[str, Any]) -> Callable[[int, int, dict[str, Any]], bytes | None] | None:
-    """The scene function for a match, or None when its game cannot be drawn."""
+def scene_builder(game: Game, header: dict[str, Any], config: Any = None,
+                  state: Any = None) -> Callable[[int, int, dict[str, Any]], bytes | None] | None:
+    """The scene function for a match, or None when its game cannot be drawn (`config` and
+    `state`, the header's as objects, are rebuilt from it when not given)."""
     try:
-        builder = SceneBuilder(game, header)
+        builder = SceneBuilder(game, header, config, state)
     except Exception:
         return None  # a game whose state this module does not understand simply has no scene
     return builder.scene if builder.drawable else None

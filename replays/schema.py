@@ -141,15 +141,19 @@ STRING_FIELDS = {
 """Fields stored unencoded in a metadata record (every other value is JSON)."""
 
 
+_CANONICAL = json.JSONEncoder(sort_keys=True, separators=(",", ":")).encode
+"""``json.dumps(value, sort_keys=True, separators=(",", ":"))``, without building an encoder per call."""
+
+
 def to_metadata(data: dict[str, Any], record: str) -> dict[str, str]:
-    """A dict as MCAP metadata (string values): string fields as they are, the rest as JSON."""
+    """A dict as MCAP metadata (string values): string fields as they are, the rest as canonical JSON."""
     strings = STRING_FIELDS.get(record, frozenset())
     out: dict[str, str] = {}
     for key, value in data.items():
         if key in strings and isinstance(value, str):
             out[key] = value
         else:
-            out[key] = json.dumps(value, sort_keys=True, separators=(",", ":"))
+            out[key] = _CANONICAL(value)
     return out
 
 

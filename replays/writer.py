@@ -1,8 +1,8 @@
 """Writing replays: `ReplayWriter`, the match sink, over `McapFile`, a lean MCAP encoder.
 
-`McapFile` writes standard MCAP.  It uses the `mcap` package's record classes for the records
-written once, and packs the hot ones (Message, Chunk, MessageIndex) itself with `struct`: the
-stock `mcap.writer.Writer` spends ~15 us per message, about a tenth of a whole RTS tick.  Layout:
+`McapFile` writes standard MCAP.  It packs every record itself with `struct` (the stock
+`mcap.writer.Writer` spends ~15 us per message, and its record classes ~30 us per record written
+once; the records every file starts with are packed once per process).  Layout:
 magic, header, then the schemas, channels and the header metadata *outside* chunks (so that a file
 cut anywhere after its first kilobytes still names its channels and holds its match header), then
 zstd chunks each followed by its message indexes, then the summary (schemas, channels, statistics,
@@ -32,21 +32,9 @@ import zlib
 from pathlib import Path
 from typing import IO, Any
 
-from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (
-    Channel,
-    ChunkIndex,
-    DataEnd,
-    Footer,
-    Header,
-    Metadata,
-    MetadataIndex,
-    Schema,
-    Statistics,
-    SummaryOffset,
-)
 
+from replays.foxglove import log_messages, scene_builder
 from replays.schema import (
     CHANNELS,
     METADATA_HEADER,
@@ -74,9 +62,56 @@ _MESSAGE = struct.Struct("<BQHIQQ")
 _MESSAGE_OVERHEAD = 2 + 4 + 8 + 8
 _CHUNK_HEAD = struct.Struct("<QQQII")
 """A Chunk record's start time, end time, uncompressed size, uncompressed CRC, compression name length."""
+_RECORD_HEAD = struct.Struct("<BQ")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_INDEX_ENTRY = struct.Struct("<HQ")
+"""A (channel id, u64) pair of a chunk index's offsets or the statistics' message counts."""
+_STATISTICS_HEAD = struct.Struct("<QHIIIIQQ")
 LIBRARY = "arena-replays/1"
 MAX_CHUNK_BYTES = 4 * 1024 * 1024
 """A chunk is closed early (at a tick boundary) when it grows past this."""
+
+# -- packing records (the layouts are the MCAP spec's; the tests read every file with the real
+# `mcap` reader, CRCs checked) ---------------------------------------------------------------------
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return _RECORD_HEAD.pack(opcode, len(body)) + body
+
+
+def _string(text: str) -> bytes:
+    data = text.encode()
+    return _U32.pack(len(data)) + data
+
+
+def _string_map(items: dict[str, str]) -> bytes:
+    body = b"".join([_string(k) + _string(v) for k, v in items.items()])
+    return _U32.pack(len(body)) + body
+
+
+def _index_map(items: dict[int, int]) -> bytes:
+    """A map<uint16, uint64> (its byte length first)."""
+    return _U32.pack(10 * len(items)) + b"".join([_INDEX_ENTRY.pack(k, v) for k, v in items.items()])
+
+
+@functools.lru_cache(maxsize=64)
+def _header_record(profile: str, library: str) -> bytes:
+    return _record(Opcode.HEADER, _string(profile) + _string(library))
+
+
+@functools.lru_cache(maxsize=64)
+def _schema_record(schema_id: int, name: str, encoding: str, data: bytes) -> bytes:
+    return _record(Opcode.SCHEMA, struct.pack("<H", schema_id) + _string(name) + _string(encoding)
+                   + _U32.pack(len(data)) + data)
+
+
+@functools.lru_cache(maxsize=64)
+def _channel_record(channel_id: int, schema_id: int, topic: str, message_encoding: str,
+                    metadata: tuple[tuple[str, str], ...]) -> bytes:
+    return _record(Opcode.CHANNEL, struct.pack("<HH", channel_id, schema_id) + _string(topic)
+                   + _string(message_encoding) + _string_map(dict(metadata)))
+
 
 REALTIME_SCENE_HZ = 10.0
 HEADLESS_SCENE_HZ = 2.0
@@ -118,19 +153,19 @@ class McapFile:
     def __init__(self, stream: IO[bytes], *, profile: str = REPLAY_FORMAT, compression_level: int = 1,
                  background: bool = False):
         self._stream = stream
-        self._rb = RecordBuilder()
         self._offset = 0
         self._data_crc = 0
         """The CRC-32 of every byte written so far (all of them belong to the data section until `finish`)."""
-        self._schemas: list[Schema] = []
-        self._channels: list[Channel] = []
-        self._metadata_indexes: list[MetadataIndex] = []
-        self._chunk_indexes: list[ChunkIndex] = []
+        # The summary's records, packed as they come.
+        self._schema_records: list[bytes] = []
+        self._channel_records: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
         self._message_counts: dict[int, int] = {}
         self._message_count = 0
         self._start_time: int | None = None
         self._end_time = 0
-        self._compressor = zstandard.ZstdCompressor(level=compression_level) if zstandard is not None else None
+        self._compression_level = compression_level
         self._jobs: queue.Queue[Any] | None = None
         self._errors: list[BaseException] = []
         if background:
@@ -139,9 +174,7 @@ class McapFile:
                              daemon=True).start()
             weakref.finalize(self, self._jobs.put, None)
         self._reset_chunk()
-        self._write(MAGIC)
-        Header(profile=profile, library=LIBRARY).write(self._rb)
-        self._write(self._rb.end())
+        self._write(MAGIC + _header_record(profile, LIBRARY))
 
     # -- running work inline or on the helper thread --------------------------------------------
     def _do(self, fn: Any, *args: Any) -> None:
@@ -179,49 +212,49 @@ class McapFile:
         self._chunk_bytes = 0
         self._chunk_start = 0
         self._chunk_end = 0
-        self._chunk_messages: dict[int, list[tuple[int, int]]] = {}
+        self._chunk_messages: dict[int, list[int]] = {}
 
     # -- the data section ----------------------------------------------------------------------
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
-        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
-        self._schemas.append(schema)
-        schema.write(self._rb)
-        self._write(self._rb.end())
-        return schema.id
+        schema_id = len(self._schema_records) + 1
+        record = _schema_record(schema_id, name, encoding, bytes(data))
+        self._schema_records.append(record)
+        self._write(record)
+        return schema_id
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str] | None = None) -> int:
-        channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
-                          schema_id=schema_id, metadata=dict(metadata or {}))
-        self._channels.append(channel)
-        channel.write(self._rb)
-        self._write(self._rb.end())
-        return channel.id
+        channel_id = len(self._channel_records) + 1
+        record = _channel_record(channel_id, schema_id, topic, message_encoding, tuple((metadata or {}).items()))
+        self._channel_records.append(record)
+        self._write(record)
+        return channel_id
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record, written outside chunks (the open chunk is closed first)."""
         if self._parts:
             self.flush_chunk()
-        Metadata(name=name, metadata={k: data[k] for k in sorted(data)}).write(self._rb)
-        self._do(self._write_metadata, name, self._rb.end())
+        record = _record(Opcode.METADATA, _string(name) + _string_map({k: data[k] for k in sorted(data)}))
+        self._do(self._write_metadata, name, record)
 
     def _write_metadata(self, name: str, record: bytes) -> None:
-        self._metadata_indexes.append(MetadataIndex(offset=self._offset, length=len(record), name=name))
+        self._metadata_indexes.append(_record(Opcode.METADATA_INDEX, _U64.pack(self._offset) + _U64.pack(len(record))
+                                              + _string(name)))
         self._write_now(record)
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, sequence: int = 0) -> None:
         """Add a message to the open chunk (publish time = log time)."""
         if not self._parts or log_time < self._chunk_start:
             self._chunk_start = log_time
-        self._chunk_end = max(self._chunk_end, log_time)
+        if log_time > self._chunk_end:
+            self._chunk_end = log_time
         index = self._chunk_messages.get(channel_id)
         if index is None:
             index = self._chunk_messages[channel_id] = []
-        index.append((log_time, self._chunk_bytes))
+        index += (log_time, self._chunk_bytes)
         head = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_OVERHEAD + len(data), channel_id, sequence & 0xFFFFFFFF,
                              log_time, log_time)
-        self._parts.append(head)
-        self._parts.append(data)
-        self._chunk_bytes += len(head) + len(data)
+        self._parts += (head, data)
+        self._chunk_bytes += 31 + len(data)
 
     @property
     def chunk_bytes(self) -> int:
@@ -235,41 +268,40 @@ class McapFile:
         self._do(self._write_chunk, self._parts, self._chunk_start, self._chunk_end, self._chunk_messages)
         self._reset_chunk()
 
-    def _write_chunk(self, parts: list[bytes], start: int, end: int, messages: dict[int, list[tuple[int, int]]]) -> None:
+    def _write_chunk(self, parts: list[bytes], start: int, end: int, messages: dict[int, list[int]]) -> None:
         data = b"".join(parts)
-        if self._compressor is not None:
-            compression, payload = b"zstd", self._compressor.compress(data)
+        compressor = _compressor(self._compression_level)  # this thread's: the helper thread has its own
+        if compressor is not None:
+            compression, payload = b"zstd", compressor.compress(data)
         else:  # pragma: no cover
             compression, payload = b"", data
-        # The Chunk and MessageIndex records are packed here (the record classes' field-by-field
-        # writes cost more than the compression); their layout is the MCAP spec's.
         body = _CHUNK_HEAD.pack(start, end, len(data), zlib.crc32(data), len(compression))
-        tail = compression + struct.pack("<Q", len(payload))
+        tail = compression + _U64.pack(len(payload))
         chunk_length = 9 + len(body) + len(tail) + len(payload)
         chunk_offset = self._offset
-        blobs = [struct.pack("<BQ", Opcode.CHUNK, chunk_length - 9), body, tail, payload]
+        blobs = [_RECORD_HEAD.pack(Opcode.CHUNK, chunk_length - 9), body, tail, payload]
         position = chunk_offset + chunk_length
         index_start = position
         offsets: dict[int, int] = {}
+        counts = self._message_counts
         for channel_id in sorted(messages):
-            records = messages[channel_id]
-            n = len(records)
-            flat = [v for pair in records for v in pair]
+            flat = messages[channel_id]
+            n = len(flat) // 2
             record = struct.pack(f"<BQHI{2 * n}Q", Opcode.MESSAGE_INDEX, 6 + 16 * n, channel_id, 16 * n, *flat)
             blobs.append(record)
             offsets[channel_id] = position
             position += len(record)
-            self._message_counts[channel_id] = self._message_counts.get(channel_id, 0) + n
+            counts[channel_id] = counts.get(channel_id, 0) + n
             self._message_count += n
         self._write_now(b"".join(blobs))
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=start, message_end_time=end,
-            chunk_start_offset=chunk_offset, chunk_length=chunk_length,
-            message_index_offsets=offsets, message_index_length=position - index_start,
-            compression=compression.decode(), compressed_size=len(payload), uncompressed_size=len(data)))
+        self._chunk_indexes.append(_record(Opcode.CHUNK_INDEX, b"".join([
+            struct.pack("<QQQQ", start, end, chunk_offset, chunk_length), _index_map(offsets),
+            _U64.pack(position - index_start), _U32.pack(len(compression)), compression,
+            struct.pack("<QQ", len(payload), len(data))])))
         if self._start_time is None or start < self._start_time:
             self._start_time = start
-        self._end_time = max(self._end_time, end)
+        if end > self._end_time:
+            self._end_time = end
 
     def flush(self, after: Any = None) -> None:
         """Close the open chunk and hand everything to the OS (then call `after`, e.g. an fsync).
@@ -292,44 +324,46 @@ class McapFile:
         self.flush_chunk()
         self.wait()
         self.close()
-        rb = self._rb
-        DataEnd(data_section_crc=self._data_crc).write(rb)
-        self._write(rb.end())
+        self._write(_record(Opcode.DATA_END, _U32.pack(self._data_crc)))
         summary_start = self._offset
-        summary = RecordBuilder()
-        groups: list[SummaryOffset] = []
-
-        def group(opcode: int, records: list[Any]) -> None:
+        statistics = _record(Opcode.STATISTICS, _STATISTICS_HEAD.pack(
+            self._message_count, len(self._schema_records), len(self._channel_records), 0,
+            len(self._metadata_indexes), len(self._chunk_indexes), self._start_time or 0, self._end_time)
+            + _index_map({k: self._message_counts[k] for k in sorted(self._message_counts)}))
+        groups = ((Opcode.SCHEMA, self._schema_records), (Opcode.CHANNEL, self._channel_records),
+                  (Opcode.STATISTICS, [statistics]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.METADATA_INDEX, self._metadata_indexes))
+        parts: list[bytes] = []
+        offsets: list[bytes] = []
+        position = summary_start
+        for opcode, records in groups:
             if not records:
-                return
-            start = summary.count
-            for record in records:
-                record.write(summary)
-            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                        group_length=summary.count - start))
-
-        group(Opcode.SCHEMA, self._schemas)
-        group(Opcode.CHANNEL, self._channels)
-        group(Opcode.STATISTICS, [Statistics(
-            message_count=self._message_count, schema_count=len(self._schemas), channel_count=len(self._channels),
-            attachment_count=0, metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=self._start_time or 0, message_end_time=self._end_time,
-            channel_message_counts={k: self._message_counts[k] for k in sorted(self._message_counts)})])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        summary_offset_start = summary_start + summary.count
-        for offset in groups:
-            offset.write(summary)
-        summary_data = summary.end()
-        crc = zlib.crc32(summary_data)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start if summary_data else 0,
-                                     summary_offset_start), crc)
-        self._write(summary_data)
-        Footer(summary_start=summary_start if summary_data else 0, summary_offset_start=summary_offset_start,
-               summary_crc=crc).write(rb)
-        self._write(rb.end())
-        self._write(MAGIC)
+                continue
+            group = b"".join(records)
+            parts.append(group)
+            offsets.append(_record(Opcode.SUMMARY_OFFSET, struct.pack("<BQQ", opcode, position, len(group))))
+            position += len(group)
+        summary_offset_start = position
+        summary = b"".join(parts + offsets)
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start if summary else 0,
+                                  summary_offset_start)
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._write(summary + footer_head + _U32.pack(crc) + MAGIC)
         self._stream.flush()
+
+
+_compressors = threading.local()
+
+
+def _compressor(level: int) -> Any:
+    """This thread's zstd compressor for `level` (a new one costs about as much as compressing a chunk)."""
+    if zstandard is None:  # pragma: no cover - zstandard comes with mcap's usual install
+        return None
+    cache = _compressors.__dict__.setdefault("by_level", {})
+    compressor = cache.get(level)
+    if compressor is None:
+        compressor = cache[level] = zstandard.ZstdCompressor(level=level)
+    return compressor
 
 
 @functools.cache
@@ -431,6 +465,24 @@ def publish(part: Path, final: Path) -> Path:
 
 # -- the sink ----------------------------------------------------------------------------------
 
+_CONFIGS: dict[tuple[str, str], Any] = {}
+"""(rules, canonical config JSON) -> config object (immutable): a process's matches share a few configs."""
+_SCENES: dict[tuple[Any, ...], Any] = {}
+"""(rules, canonical config JSON, initial state keys, unit teams) -> scene function, or None."""
+_MAX_CACHED = 64
+
+
+def _cached(cache: dict[Any, Any], key: Any, make: Any) -> Any:
+    try:
+        return cache[key]
+    except KeyError:
+        value = make()
+        if len(cache) >= _MAX_CACHED:
+            cache.clear()
+        cache[key] = value
+        return value
+
+
 _TIMING_STATS = ("seconds", "engine_seconds", "team_seconds")
 _TIMING_TEAM_STATS = ("decision_ms_mean", "decision_ms_max", "bank_left_s")
 
@@ -488,7 +540,9 @@ class ReplayWriter:
     # -- Sink ----------------------------------------------------------------------------------
     def start(self, header: dict[str, Any]) -> None:
         from arena.games import get_game
+        from arena.match.loop import frame_json
 
+        self._frame_json = frame_json
         self.header = header
         self.game = get_game(header["rules"])
         self._ns = ns_per_tick(header.get("ticks_per_second"))
@@ -498,13 +552,17 @@ class ReplayWriter:
         if hz is None:
             hz = REALTIME_SCENE_HZ if header.get("ticks_per_second") else HEADLESS_SCENE_HZ
         self._scene_every = max(1, int(round(per_second / hz))) if hz > 0 else 0
-        config = self.game.config_from_data(header["config"])
-        self.first_tick = self.game.tick(self.game.state_from_data(config, header["initial"]["state"]))
+        metadata = to_metadata(header, METADATA_HEADER)
+        game, rules, initial = self.game, self.game.rules_id, header["initial"]["state"]
+        config = _cached(_CONFIGS, (rules, metadata["config"]), lambda: game.config_from_data(header["config"]))
+        # Rebuilding the initial state checks the header (and gives the first tick's number).
+        state = game.state_from_data(config, initial)
+        self.first_tick = game.tick(state)
         self._scene = None
         if self._scene_every:
-            from replays.foxglove import scene_builder
-
-            self._scene = scene_builder(self.game, header)
+            # The scene's templates depend on the config (and the shape of the state data) alone.
+            key = (rules, metadata["config"], tuple(initial), metadata.get("unit_teams"))
+            self._scene = _cached(_SCENES, key, lambda: scene_builder(game, header, config, state))
         self._log_name = f"arena.{self.game.name}"
 
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -521,10 +579,12 @@ class ReplayWriter:
         self._final = self.directory / f"{stem}.mcap"
         mcap = self._mcap = McapFile(self._file, compression_level=self.compression_level,
                                      background=self.background)
-        self._channels = start_channels(mcap)
-        mcap.add_metadata(METADATA_HEADER, to_metadata(header, METADATA_HEADER))
+        channels = self._channels = start_channels(mcap)
+        self._frames_channel = channels[TOPIC_FRAMES]
+        self._log_channel = channels[TOPIC_LOG] if self.events_as_log else 0
+        mcap.add_metadata(METADATA_HEADER, metadata)
         t = self.first_tick * self._ns
-        mcap.add_message(self._channels[TOPIC_HEADER], t, encode_json(header), self.first_tick)
+        mcap.add_message(channels[TOPIC_HEADER], t, encode_json(header), self.first_tick)
         if self._scene is not None:
             self._write_scene(self.first_tick, header["initial"]["state"])
         self._last_flush_tick = self.first_tick
@@ -536,20 +596,21 @@ class ReplayWriter:
             return
         tick = frame["tick"]
         t = tick * self._ns
-        if not self.timings and "decision_ms" in frame:
+        if "decision_ms" in frame and not self.timings:
             frame = {k: v for k, v in frame.items() if k != "decision_ms"}
-        mcap.add_message(self._channels[TOPIC_FRAMES], t, encode_json(frame), tick)
+            data = encode_json(frame)
+        else:
+            data = self._frame_json(frame)  # shared with the other sinks (the live stream)
+        mcap.add_message(self._frames_channel, t, data, tick)
         self._last_frame = frame
         self.ticks_written += 1
         if self._scene is not None and tick % self._scene_every == 0:
             self._write_scene(tick, frame["state"])
         events = frame["events"]
-        if events and self.events_as_log:
-            from replays.foxglove import log_message
-
-            log = self._channels[TOPIC_LOG]
-            for event in events:
-                mcap.add_message(log, t, log_message(t, tick, event, self._log_name), tick)
+        if events and self._log_channel:
+            log = self._log_channel
+            for message in log_messages(t, tick, events, self._log_name):
+                mcap.add_message(log, t, message, tick)
         if tick - self._last_flush_tick >= self._flush_every or mcap.chunk_bytes > MAX_CHUNK_BYTES:
             self._last_flush_tick = tick
             self._flush()

@@ -11,12 +11,15 @@ replay files:
 Frame k carries the joint action applied at tick k - 1 and the state it produced; the header
 carries the state at the first tick.  Re-simulating a match needs only the header and the
 actions.  Frames hold nothing measured by a clock, so a match's frames are a function of its
-setup; the result keeps wall-clock figures apart, under ``"timing"``.
+setup; the result keeps wall-clock figures apart, under ``"timing"``.  Every sink gets the same
+frame object, so no sink may change it; a sink that needs the frame as JSON takes
+`frame_json(frame)`, which encodes each frame once however many sinks ask.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import threading
 import time
 from collections import deque
@@ -35,6 +38,24 @@ from arena.match.runner import END_S, TeamRunner, TimeBudget
 from arena.seeding import derive_seed
 
 FRAME_FORMAT = "arena-frames/1"
+
+_ENCODE = json.JSONEncoder(separators=(",", ":"), check_circular=False, allow_nan=False).encode
+_newest_frame_json: tuple[dict[str, Any], bytes] | None = None
+
+
+def frame_json(frame: dict[str, Any]) -> bytes:
+    """The frame as compact JSON bytes (no NaN: it is not JSON), encoded once for all the sinks.
+
+    The newest frame's encoding is kept, keyed by the frame object itself (which it keeps alive,
+    so the key cannot be reused); frames of matches on other threads only cost a miss.
+    """
+    global _newest_frame_json
+    cached = _newest_frame_json
+    if cached is not None and cached[0] is frame:
+        return cached[1]
+    data = _ENCODE(frame).encode()
+    _newest_frame_json = (frame, data)
+    return data
 
 
 class Sink(Protocol):
