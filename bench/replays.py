@@ -1,26 +1,29 @@
 """Replay benchmark: the cost of recording a match, the size of a replay, and the time to seek in one.
 
-    python bench/replays.py [--json] [--repeats 15] [--ticks 2000] [--writer-repeats 40]
+    python bench/replays.py [--json] [--rounds 120] [--worst-rounds 15] [--ticks 2000] [--writer-repeats 40]
 
-* `overhead_pct`: how much longer a tick takes (wall time, throughput) in RTS 10 v 10 matches played
-  as every real match is (`scripted` vs `aggressive`, default time budgets: each team on its
-  worker thread; 8 matches of about 80 ticks a run) with a `ReplayWriter` sink than in the same
-  matches with no sink (the loop then builds no frames at all, so this includes the loop's own
-  frame building, `null_sink_overhead_pct`: a sink that does nothing).  `random_inline_*` is the
-  worst case: one 2,000-tick match of `random` vs `random` called inline
-  (`TimeBudget(enforce=False)`), where a tick costs least and the writer's share is largest.
-  On a shared machine the CPU is taken away at random (steal), so the three kinds of run are
-  interleaved (in a rotating order) `--repeats` times and each repetition gives one ratio of
-  neighbouring runs: `overhead_pct` is the median ratio, `overhead_pct_range` the lowest and
-  highest, `overhead_pct_best` the ratio of the fastest runs of each kind; `cpu_*` the same
-  from the process's CPU time (which steal inflates less).
-* `writer_us_per_frame`, `writer_ms_per_file`: the writer alone, fed the recorded frames of
-  those matches (fastest of `--writer-repeats`, so nearly free of steal): its cost per frame,
-  and its fixed cost per file (start and finish: header, schemas, scene templates, summary,
-  naming and publishing the file).  `writer_estimate_pct` is what they add to the fastest
-  no-sink run: the writer's share of the overhead, measured without the noise.
+* `overhead_pct`: how much longer a tick takes (wall time: throughput) in RTS 10 v 10 matches
+  played as every real match is (`scripted` vs `aggressive`, default time budgets: each team on
+  its worker thread; about 80 ticks) with a `ReplayWriter` sink than in the same matches with no
+  sink (the loop then builds no frames at all, so this includes the loop's own frame building:
+  `null_sink_*`, a sink that does nothing).  `random_inline_*` is the worst case: a 2,000-tick
+  match of `random` vs `random` called inline (`TimeBudget(enforce=False)`), where a tick costs
+  least and the writer's share is largest.
+  On a shared machine the CPU is taken away at random (steal), by whole milliseconds, so the runs
+  are single matches, interleaved: each round plays one match of each kind (no sink, a null sink,
+  a replay) on the same seed (8 seeds in turn), the order rotating.  `overhead_pct` is the ratio
+  of the median times per tick, `overhead_pct_best` of the fastest, `_p10` of the tenth
+  percentiles; `cpu_*` the same from the process's CPU time (all threads), which steal inflates
+  less: its best and p10 are the steadiest figures.
+* `writer_us_per_frame`, `writer_ms_per_file`: the writer alone, fed the recorded frames of those
+  matches (fastest of `--writer-repeats`): its cost per frame, and its fixed cost per file (start
+  and finish: header, schemas, scene templates, summary, naming and publishing the file).
+  `writer_estimate_pct` is what they add to the fastest no-sink tick.  Inside a match the same
+  work costs more (the match's other work leaves the caches cold, and the machine is shared), so
+  this is a floor of the writer's share, not the overhead.
 * `bytes_per_tick`: a replay's size over its ticks.
-* `seek_ms`: open a 10,000-tick replay and read the state at tick 9,000 (median of repeats).
+* `seek_ms`: open a 10,000-tick replay and read the state at tick 9,000 (median of 15).
+* `load_average`: the 1-minute load average before and after the run.
 
 Targets: overhead <= 10 %, seek <= 50 ms.
 """
@@ -88,62 +91,63 @@ def _sinks(kind: str, directory: Path, scene_hz: float | None) -> list:
     return []
 
 
-def _run(kind: str, ticks: int, teams: tuple, matches: int, directory: Path,
-         scene_hz: float | None) -> tuple[float, float, int, int]:
-    """(process CPU seconds, wall seconds, ticks, replay bytes) of `matches` matches."""
-    cpu_total = wall_total = 0.0
-    played = size = 0
-    for seed in range(matches):
-        match = Match(_setup(ticks, seed, teams), _sinks(kind, directory, scene_hz))
-        cpu, wall = time.process_time(), time.perf_counter()
-        result = match.run()
-        cpu_total += time.process_time() - cpu
-        wall_total += time.perf_counter() - wall
-        assert not result.get("sink_errors"), result["sink_errors"]
-        played += result["ticks"]
-        if result.get("replay"):
-            size += os.path.getsize(result["replay"])
-            os.unlink(result["replay"])
-    return cpu_total, wall_total, played, size
+def _play(kind: str, ticks: int, teams: tuple, seed: int, directory: Path,
+          scene_hz: float | None) -> tuple[float, float, int, int]:
+    """(process CPU seconds, wall seconds, ticks, replay bytes) of one match."""
+    match = Match(_setup(ticks, seed, teams), _sinks(kind, directory, scene_hz))
+    cpu, wall = time.process_time(), time.perf_counter()
+    result = match.run()
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    assert not result.get("sink_errors"), result["sink_errors"]
+    size = 0
+    if result.get("replay"):
+        size = os.path.getsize(result["replay"])
+        os.unlink(result["replay"])
+    return cpu, wall, result["ticks"], size
 
 
-def _ratios(runs: dict[str, list[float]], kind: str) -> dict[str, Any]:
-    """Median, range and best-of overhead of `kind` over "none", from interleaved runs."""
-    paired = [(k / n - 1) * 100 for k, n in zip(runs[kind], runs["none"])]
-    return {
-        "median": round(statistics.median(paired), 1),
-        "range": [round(min(paired), 1), round(max(paired), 1)],
-        "best": round((min(runs[kind]) / min(runs["none"]) - 1) * 100, 1),
-    }
+def _quantile(values: list[float], q: float) -> float:
+    values = sorted(values)
+    return values[round(q * (len(values) - 1))]
 
 
-def measure(ticks: int, repeats: int, directory: Path, scene_hz: float | None, teams: tuple = WORST_CASE,
-            matches: int = 1) -> dict[str, Any]:
+def _overhead(per_tick: dict[str, list[float]], kind: str, q: float) -> float:
+    """The `q` quantile of `kind`'s seconds per tick over that of the runs without a sink, in %."""
+    return round((_quantile(per_tick[kind], q) / _quantile(per_tick["none"], q) - 1) * 100, 1)
+
+
+def measure(ticks: int, rounds: int, directory: Path, scene_hz: float | None, teams: tuple = WORST_CASE,
+            seeds: int = 1) -> dict[str, Any]:
+    """`rounds` rounds of one match of each kind (none, null, replay; the order rotating, the seed
+    cycling through `seeds`): time per tick, median and best, and the overheads over "none"."""
     wall: dict[str, list[float]] = {k: [] for k in KINDS}
     cpu: dict[str, list[float]] = {k: [] for k in KINDS}
-    size = played = 0
-    _run("replay", min(ticks, 200), teams, 1, directory, scene_hz)  # warm up imports and caches
-    for i in range(repeats):
+    played = {k: 0 for k in KINDS}
+    size = 0
+    _play("replay", min(ticks, 200), teams, 0, directory, scene_hz)  # warm up imports and caches
+    for i in range(rounds):
         for kind in KINDS[i % 3:] + KINDS[:i % 3]:  # rotate, so that no kind always runs first
-            cpu_s, wall_s, played, replay_bytes = _run(kind, ticks, teams, matches, directory, scene_hz)
-            wall[kind].append(wall_s / max(1, played))
-            cpu[kind].append(cpu_s / max(1, played))
-            if kind == "replay":
-                size = replay_bytes
-    replay, null, replay_cpu = _ratios(wall, "replay"), _ratios(wall, "null"), _ratios(cpu, "replay")
+            cpu_s, wall_s, ticks_played, replay_bytes = _play(kind, ticks, teams, i % seeds, directory, scene_hz)
+            wall[kind].append(wall_s / max(1, ticks_played))
+            cpu[kind].append(cpu_s / max(1, ticks_played))
+            played[kind] += ticks_played
+            size += replay_bytes
     return {
-        "ticks": played,
-        "us_per_tick_no_sink": round(min(wall["none"]) * 1e6, 1),
-        "us_per_tick_no_sink_median": round(statistics.median(wall["none"]) * 1e6, 1),
-        "us_per_tick_null_sink": round(min(wall["null"]) * 1e6, 1),
-        "us_per_tick_replay": round(min(wall["replay"]) * 1e6, 1),
-        "overhead_pct": replay["median"],
-        "overhead_pct_range": replay["range"],
-        "overhead_pct_best": replay["best"],
-        "null_sink_overhead_pct": null["median"],
-        "cpu_overhead_pct": replay_cpu["median"],
-        "cpu_overhead_pct_range": replay_cpu["range"],
-        "bytes_per_tick": round(size / max(1, played), 1),
+        "matches": rounds,
+        "ticks": round(played["replay"] / rounds, 1),
+        "us_per_tick_no_sink": round(statistics.median(wall["none"]) * 1e6, 1),
+        "us_per_tick_no_sink_best": round(min(wall["none"]) * 1e6, 1),
+        "us_per_tick_replay": round(statistics.median(wall["replay"]) * 1e6, 1),
+        "us_per_tick_replay_best": round(min(wall["replay"]) * 1e6, 1),
+        "overhead_pct": _overhead(wall, "replay", 0.5),
+        "overhead_pct_best": _overhead(wall, "replay", 0.0),
+        "overhead_pct_p10": _overhead(wall, "replay", 0.1),
+        "cpu_overhead_pct": _overhead(cpu, "replay", 0.5),
+        "cpu_overhead_pct_best": _overhead(cpu, "replay", 0.0),
+        "cpu_overhead_pct_p10": _overhead(cpu, "replay", 0.1),
+        "null_sink_overhead_pct": _overhead(wall, "null", 0.5),
+        "null_sink_cpu_overhead_pct_p10": _overhead(cpu, "null", 0.1),
+        "bytes_per_tick": round(size / max(1, played["replay"]), 1),
     }
 
 
@@ -203,7 +207,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--ticks", type=int, default=2000, help="ticks of the worst-case match (default 2000)")
-    parser.add_argument("--repeats", type=int, default=15, help="interleaved repetitions of each kind of run (default 15)")
+    parser.add_argument("--rounds", type=int, default=120,
+                        help="rounds of the realistic matches: one match of each kind a round (default 120)")
+    parser.add_argument("--worst-rounds", type=int, default=15,
+                        help="rounds of the worst-case 2,000-tick match (default 15)")
     parser.add_argument("--writer-repeats", type=int, default=40,
                         help="repetitions of the writer alone; the fastest counts (default 40)")
     parser.add_argument("--scene-hz", type=float, default=None,
@@ -215,20 +222,20 @@ def main(argv: list[str] | None = None) -> int:
         from replays.writer import HEADLESS_SCENE_HZ
 
         directory = Path(tmp)
-        realistic = measure(500, args.repeats, directory, args.scene_hz, REALISTIC, matches=8)
+        realistic = measure(500, args.rounds, directory, args.scene_hz, REALISTIC, seeds=8)
         alone = writer_alone(args.writer_repeats, directory, args.scene_hz, REALISTIC, 500, matches=8)
-        worst = measure(args.ticks, args.repeats, directory, args.scene_hz)
+        worst = measure(args.ticks, args.worst_rounds, directory, args.scene_hz)
         worst_alone = writer_alone(max(1, args.writer_repeats // 4), directory, args.scene_hz, WORST_CASE,
                                    args.ticks, matches=1)
         figures = {"scene_hz": HEADLESS_SCENE_HZ if args.scene_hz is None else args.scene_hz,
                    "load_average": [round(load_before, 1), round(os.getloadavg()[0], 1)],
                    **realistic, **alone,
                    **{f"random_inline_{k}": v for k, v in {**worst, **worst_alone}.items()},
-                   **seek(directory, args.repeats, args.scene_hz)}
+                   **seek(directory, 15, args.scene_hz)}
     for prefix in ("", "random_inline_"):
         ticks_per_file = figures[f"{prefix}writer_frames_per_file"]
         writer_us = figures[f"{prefix}writer_us_per_frame"] + figures[f"{prefix}writer_ms_per_file"] * 1000 / ticks_per_file
-        figures[f"{prefix}writer_estimate_pct"] = round(writer_us / figures[f"{prefix}us_per_tick_no_sink"] * 100, 1)
+        figures[f"{prefix}writer_estimate_pct"] = round(writer_us / figures[f"{prefix}us_per_tick_no_sink_best"] * 100, 1)
     figures["targets_met"] = figures["overhead_pct"] <= 10 and figures["seek_ms"] <= 50
     if args.json:
         print(json.dumps(figures, sort_keys=True))

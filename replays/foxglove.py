@@ -114,6 +114,23 @@ class SceneBuilder:
         self._x = [f"{x}.5" for x in range(w)]
         self._y = [f"{h - 1 - y}.5" for y in range(h)]
         self._heights: dict[tuple[int, int], tuple[str, str]] = {}
+        # The fast path joins each cube from pieces: head, x, y, and a tail holding the height.
+        self._cube_head = '{"pose":{"position":{"x":'
+        self._x_pieces = [f'{x},"y":' for x in self._x]
+        self._y_pieces = [f'{y},"z":' for y in self._y]
+        self._cube_tails = [
+            f'}},{_IDENTITY}}},"size":{{"x":{size},"y":{size},"z":%s}},"color":{_color(*color)}}}'
+            for color in TEAM_COLORS
+        ]
+        self._tails: list[dict[Any, str]] = []
+        """Per unit: hp -> the tail of its cube (units of one team and max hp share one table)."""
+        shared: dict[tuple[int, int], dict[Any, str]] = {}
+        for i, team in enumerate(self.unit_team):
+            self._tails.append(shared.setdefault((team, self.max_hp[i] if self.max_hp else 0), {}))
+        self._team_parts = []
+        for team in (0, 1):
+            before, after = _entity("%s", f"team{team}", cubes=["\0"]).split("\0")
+            self._team_parts.append((before.replace("%s", "", 1).removeprefix('{"timestamp":'), after))
         self._ball = None
         if "ball_holder" in data:
             ball = _box(0, 0, 1.3, 0.6, 0.6, 0.6, _color(1, 1, 1))
@@ -138,6 +155,13 @@ class SceneBuilder:
             self._heights[key] = cached
         return cached
 
+    def _tail(self, i: int, hp: Any) -> str:
+        """The tail of unit `i`'s cube at `hp` (cached in its table)."""
+        max_hp = self.max_hp
+        zc, zs = self._height(hp, max_hp[i] if max_hp else max(1, hp))
+        tail = self._tails[i][hp] = f"{zc}{self._cube_tails[self.unit_team[i]] % zs}"
+        return tail
+
     def _position(self, x: Any, y: Any) -> tuple[str, str]:
         if type(x) is int and type(y) is int and 0 <= x < self.width and 0 <= y < self.height:
             return self._x[x], self._y[y]
@@ -145,31 +169,27 @@ class SceneBuilder:
 
     def _units(self, t: str, xs: list[Any], ys: list[Any], hp: list[Any] | None, alive: list[int]) -> list[str]:
         """The two team entities.  The fast path needs int cells on the map (it falls back otherwise)."""
-        xt, yt = self._x, self._y
-        heights = self._heights
-        max_hp = self.max_hp
+        xt, yt, tails, head = self._x_pieces, self._y_pieces, self._tails, self._cube_head
         out = []
         try:
             if min(xs) < 0 or max(xs) >= self.width or min(ys) < 0 or max(ys) >= self.height:
                 raise IndexError
             for team in (0, 1):
-                args: list[str] = [t]
-                living = 0
-                for i in self._members[team]:
-                    if hp is None:
-                        zc, zs = "0.5", "1"
-                        living += 1
-                    else:
-                        h = hp[i]
-                        cached = heights.get((h, max_hp[i]) if max_hp else (h, h))
-                        zc, zs = cached or self._height(h, max_hp[i] if max_hp else max(1, h))
-                        living += h > 0
-                    args += (xt[xs[i]], yt[ys[i]], zc, zs)
-                alive[team] = living
-                out.append(self._teams[team] % tuple(args))
+                members = self._members[team]
+                if hp is None:
+                    still = self._cube_tails[team] % "1"
+                    cubes = [f"{head}{xt[xs[i]]}{yt[ys[i]]}0.5{still}" for i in members]
+                    alive[team] = len(members)
+                else:
+                    cubes = [f"{head}{xt[xs[i]]}{yt[ys[i]]}{tails[i].get(hp[i]) or self._tail(i, hp[i])}"
+                             for i in members]
+                    alive[team] = sum([hp[i] > 0 for i in members])
+                before, after = self._team_parts[team]
+                out.append(f'{{"timestamp":{t}{before}{",".join(cubes)}{after}')
             return out
         except (IndexError, TypeError):
             out = []
+        max_hp = self.max_hp
         for team in (0, 1):
             args = [t]
             alive[team] = 0

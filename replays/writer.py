@@ -60,6 +60,7 @@ MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE = struct.Struct("<BQHIQQ")
 """A Message record's opcode, length, channel id, sequence, log time and publish time."""
 _MESSAGE_OVERHEAD = 2 + 4 + 8 + 8
+_MESSAGE_OPCODE = int(Opcode.MESSAGE)
 _CHUNK_HEAD = struct.Struct("<QQQII")
 """A Chunk record's start time, end time, uncompressed size, uncompressed CRC, compression name length."""
 _RECORD_HEAD = struct.Struct("<BQ")
@@ -229,6 +230,20 @@ class McapFile:
         self._write(record)
         return channel_id
 
+    @property
+    def schema_count(self) -> int:
+        return len(self._schema_records)
+
+    @property
+    def channel_count(self) -> int:
+        return len(self._channel_records)
+
+    def add_packed(self, schemas: tuple[bytes, ...], channels: tuple[bytes, ...]) -> None:
+        """Add schema and channel records packed beforehand (their ids must follow on from this file's)."""
+        self._schema_records += schemas
+        self._channel_records += channels
+        self._write(b"".join(schemas + channels))
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record, written outside chunks (the open chunk is closed first)."""
         if self._parts:
@@ -251,7 +266,7 @@ class McapFile:
         if index is None:
             index = self._chunk_messages[channel_id] = []
         index += (log_time, self._chunk_bytes)
-        head = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_OVERHEAD + len(data), channel_id, sequence & 0xFFFFFFFF,
+        head = _MESSAGE.pack(_MESSAGE_OPCODE, _MESSAGE_OVERHEAD + len(data), channel_id, sequence & 0xFFFFFFFF,
                              log_time, log_time)
         self._parts += (head, data)
         self._chunk_bytes += 31 + len(data)
@@ -348,11 +363,17 @@ class McapFile:
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start if summary else 0,
                                   summary_offset_start)
         crc = zlib.crc32(footer_head, zlib.crc32(summary))
-        self._write(summary + footer_head + _U32.pack(crc) + MAGIC)
+        # Past the data section: no data CRC to keep, so the summary goes straight to the stream.
+        self._stream.write(summary)
+        self._stream.write(footer_head + _U32.pack(crc) + MAGIC)
         self._stream.flush()
 
 
 _compressors = threading.local()
+_FAST_HASH_LOG = 12
+"""The hash table of the fast zstd levels, in bits: a replay's chunks hold a second of game time
+(kilobytes), and zstd's default for them (2^14 entries, 64 KiB, which a match's other work has
+pushed out of the caches by the next chunk) costs more than it gains; the files are as small."""
 
 
 def _compressor(level: int) -> Any:
@@ -362,7 +383,11 @@ def _compressor(level: int) -> Any:
     cache = _compressors.__dict__.setdefault("by_level", {})
     compressor = cache.get(level)
     if compressor is None:
-        compressor = cache[level] = zstandard.ZstdCompressor(level=level)
+        params = zstandard.ZstdCompressionParameters.from_level(level)
+        if params.strategy <= 2:  # fast and dfast: levels up to 3 and the negative ones
+            params = zstandard.ZstdCompressionParameters.from_level(
+                level, hash_log=min(params.hash_log, _FAST_HASH_LOG), chain_log=min(params.chain_log, _FAST_HASH_LOG))
+        compressor = cache[level] = zstandard.ZstdCompressor(compression_params=params)
     return compressor
 
 
@@ -372,25 +397,50 @@ def _encoded_schemas() -> tuple[tuple[str, str, bytes], ...]:
     return tuple((topic, schema["title"], schema_bytes(schema)) for topic, schema in CHANNELS)
 
 
+@functools.cache
+def _replay_channels() -> tuple[tuple[bytes, ...], tuple[bytes, ...], dict[str, int]]:
+    """The schema and channel records of a replay (for a file with none yet), packed once per process."""
+    schemas, channels, ids = [], [], {}
+    for topic, title, encoded in _encoded_schemas():
+        schemas.append(_schema_record(len(schemas) + 1, title, "jsonschema", encoded))
+        ids[topic] = len(channels) + 1
+        channels.append(_channel_record(ids[topic], len(schemas), topic, "json", ()))
+    return tuple(schemas), tuple(channels), ids
+
+
 def start_channels(mcap: McapFile) -> dict[str, int]:
     """Register every replay schema and channel (always in the same order); topic -> channel id."""
-    ids = {}
-    for topic, title, encoded in _encoded_schemas():
-        schema_id = mcap.add_schema(title, "jsonschema", encoded)
-        ids[topic] = mcap.add_channel(topic, "json", schema_id)
-    return ids
+    if mcap.schema_count or mcap.channel_count:
+        ids = {}
+        for topic, title, encoded in _encoded_schemas():
+            schema_id = mcap.add_schema(title, "jsonschema", encoded)
+            ids[topic] = mcap.add_channel(topic, "json", schema_id)
+        return ids
+    schemas, channels, ids = _replay_channels()
+    mcap.add_packed(schemas, channels)
+    return dict(ids)
 
 
 # -- naming ------------------------------------------------------------------------------------
 
 def slug(text: str, limit: int = 24) -> str:
     """A short, filename-safe form of a team spec, scenario or game name."""
-    text = re.sub(r"[^A-Za-z0-9_.]+", "-", str(text)).strip("-.")
+    return _slug(str(text), limit)
+
+
+@functools.lru_cache(maxsize=256)
+def _slug(text: str, limit: int) -> str:
+    text = re.sub(r"[^A-Za-z0-9_.]+", "-", text).strip("-.")
     text = re.sub(r"-{2,}", "-", text)
     return text[:limit].rstrip("-.") or "x"
 
 
 def _compact_time(start_time: Any) -> str:
+    return _compact_time_of(str(start_time) if start_time else "")
+
+
+@functools.lru_cache(maxsize=256)
+def _compact_time_of(start_time: str) -> str:
     try:
         moment = _dt.datetime.fromisoformat(str(start_time))
         if moment.tzinfo is not None:
@@ -424,11 +474,12 @@ def replay_name(header: dict[str, Any]) -> str:
     return name
 
 
-def _taken(directory: Path, stem: str) -> bool:
-    return (directory / f"{stem}.mcap").exists() or (directory / f"{stem}.mcap.part").exists()
+def _taken(directory: str | os.PathLike[str], stem: str) -> bool:
+    base = os.path.join(directory, stem)
+    return os.path.exists(base + ".mcap") or os.path.exists(base + ".mcap.part")
 
 
-def unique_stem(directory: Path, stem: str) -> str:
+def unique_stem(directory: str | os.PathLike[str], stem: str) -> str:
     """`stem`, or `stem-2`, `stem-3`, ... : the first that names neither a replay nor a partial one."""
     if not _taken(directory, stem):
         return stem
@@ -438,9 +489,10 @@ def unique_stem(directory: Path, stem: str) -> str:
     return f"{stem}-{n}"
 
 
-def publish(part: Path, final: Path) -> Path:
+def publish(part: str | os.PathLike[str], final: str | os.PathLike[str]) -> Path:
     """Move a finished ``.part`` file to its final name without ever replacing an existing file."""
-    directory, stem = final.parent, final.name.removesuffix(".mcap")
+    final = os.fspath(final)
+    stem = final.removesuffix(".mcap")
     target = final
     n = 1
     while True:
@@ -448,19 +500,19 @@ def publish(part: Path, final: Path) -> Path:
             os.link(part, target)
         except FileExistsError:
             n += 1
-            target = directory / f"{stem}-{n}.mcap"
+            target = f"{stem}-{n}.mcap"
             continue
         except OSError as exc:
             if exc.errno not in (errno.EPERM, errno.EXDEV, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK):
                 raise
             # A filesystem without hard links: rename after checking (racy, but never silent).
-            while target.exists():
+            while os.path.exists(target):
                 n += 1
-                target = directory / f"{stem}-{n}.mcap"
+                target = f"{stem}-{n}.mcap"
             os.replace(part, target)
-            return target
+            return Path(target)
         os.unlink(part)
-        return target
+        return Path(target)
 
 
 # -- the sink ----------------------------------------------------------------------------------
@@ -565,18 +617,20 @@ class ReplayWriter:
             self._scene = _cached(_SCENES, key, lambda: scene_builder(game, header, config, state))
         self._log_name = f"arena.{self.game.name}"
 
-        self.directory.mkdir(parents=True, exist_ok=True)
+        directory = os.fspath(self.directory)
+        if not os.path.isdir(directory):
+            os.makedirs(directory, exist_ok=True)
         stem = self.name or replay_name(header)
         while True:
-            stem = unique_stem(self.directory, stem)
-            part = self.directory / f"{stem}.mcap.part"
+            stem = unique_stem(directory, stem)
+            part = os.path.join(directory, f"{stem}.mcap.part")
             try:
                 self._file = open(part, "xb")
             except FileExistsError:
                 continue  # another writer took the name between the check and the open
             break
-        self.part_path = part
-        self._final = self.directory / f"{stem}.mcap"
+        self.part_path = Path(part)
+        self._final = os.path.join(directory, f"{stem}.mcap")
         mcap = self._mcap = McapFile(self._file, compression_level=self.compression_level,
                                      background=self.background)
         channels = self._channels = start_channels(mcap)

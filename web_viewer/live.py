@@ -19,7 +19,7 @@ import threading
 import time
 from typing import Any, Callable
 
-from arena.match import Match, MatchSetup
+from arena.match import Match, MatchSetup, frame_json
 from web_viewer.hub import encode
 
 _CONTEXT = multiprocessing.get_context("spawn")
@@ -107,7 +107,8 @@ class _PipeSink:
         self._send({"type": "header", "header": header})
 
     def frame(self, frame: dict[str, Any]) -> None:
-        self._send({"type": "frame", "frame": frame})
+        # The frame's JSON is encoded once, for this message and the replay writer alike.
+        self.conn.send_bytes(b'{"type":"frame","frame":' + frame_json(frame) + b"}")
         now = time.monotonic()
         if now - self._last_health >= 1.0:
             self._last_health = now

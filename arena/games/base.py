@@ -11,6 +11,7 @@ every game's no-op.  Randomness comes only from the generator the caller passes 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -296,14 +297,13 @@ class Game(ABC, Generic[ConfigT, StateT]):
 
     def state_hash(self, state: StateT) -> str:
         """A canonical hash of the state: equal states hash equal on every run and platform."""
-        digest = hashlib.blake2b(self.rules_id.encode(), digest_size=16)
+        data = [self.rules_id.encode()]
         for part in self._hash_parts(state):
             if isinstance(part, bytes):
-                digest.update(len(part).to_bytes(4, "little"))
-                digest.update(part)
+                data += (len(part).to_bytes(4, "little"), part)
             else:
-                digest.update(int(part).to_bytes(8, "little", signed=True))
-        return digest.hexdigest()
+                data.append(int(part).to_bytes(8, "little", signed=True))
+        return hashlib.blake2b(b"".join(data), digest_size=16).hexdigest()
 
 
 def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
@@ -316,6 +316,11 @@ def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, An
     return merged
 
 
+@functools.cache
+def _little_endian(dtype: str) -> np.dtype:
+    return np.dtype(dtype).newbyteorder("<")
+
+
 def le_bytes(array: np.ndarray, dtype: str) -> bytes:
     """An array's bytes in a fixed little-endian dtype, for hashing."""
-    return np.ascontiguousarray(array, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()
+    return np.ascontiguousarray(array, dtype=_little_endian(dtype)).tobytes()
