@@ -1,0 +1,178 @@
+"""The writer's fast paths against the slow, obvious ways: records packed by hand against the mcap
+package's record classes, the shared frame JSON against plain `json`, the scene's fast path
+against its general one, and the caches keyed by config against a second config."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+
+import pytest
+from conftest import Recorder, record, setup
+from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Chunk, ChunkIndex, Footer, MessageIndex, Metadata, MetadataIndex, Statistics, SummaryOffset
+from mcap.stream_reader import StreamReader
+
+from arena.games import get_game
+from arena.match import Match, frame_json
+from replays import ReplayWriter
+from replays.foxglove import event_text, log_messages, scene_builder
+from replays.reader import decode_chunk, message, records
+from replays.schema import TOPIC_FRAMES, TOPIC_SCENE
+from replays.writer import MAGIC
+from web_viewer.hub import encode
+
+
+def repacked(data: bytes) -> bytes:
+    """The file rebuilt record by record with the mcap package's own record classes (CRCs checked)."""
+    out = bytearray(MAGIC)
+    for rec in StreamReader(io.BytesIO(data), emit_chunks=True, validate_crcs=True).records:
+        builder = RecordBuilder()
+        rec.write(builder)
+        out += builder.end()
+    return bytes(out + MAGIC)
+
+
+def _read(record_type, body: bytes):
+    return record_type.read(ReadDataStream(io.BytesIO(body)))
+
+
+def summary_from_data_section(data: bytes) -> dict:
+    """What the summary must say, worked out from the data section alone (every chunk decoded)."""
+    chunk_indexes, metadata_indexes, counts, times = [], [], {}, []
+    walk = list(records(data, 8, len(data) - 8))
+    for n, (offset, opcode, body) in enumerate(walk):
+        if opcode == Opcode.DATA_END:
+            break
+        if opcode == Opcode.METADATA:
+            metadata_indexes.append(MetadataIndex(offset=offset, length=9 + len(body), name=_read(Metadata, body).name))
+        if opcode != Opcode.CHUNK:
+            continue
+        chunk = _read(Chunk, body)
+        decoded = decode_chunk(chunk.compression, chunk.data, chunk.uncompressed_size, chunk.uncompressed_crc)
+        expected_index: dict[int, list[tuple[int, int]]] = {}
+        for at, inner_opcode, inner in records(decoded, 0):
+            assert inner_opcode == Opcode.MESSAGE
+            m = message(inner)
+            assert m.publish_time == m.log_time
+            expected_index.setdefault(m.channel_id, []).append((m.log_time, at))
+        index_offsets, index_bytes = {}, 0
+        for index_offset, index_opcode, index_body in walk[n + 1:]:
+            if index_opcode != Opcode.MESSAGE_INDEX:
+                break
+            index = _read(MessageIndex, index_body)
+            assert index.records == expected_index[index.channel_id]
+            index_offsets[index.channel_id] = index_offset
+            index_bytes += 9 + len(index_body)
+            counts[index.channel_id] = counts.get(index.channel_id, 0) + len(index.records)
+        assert sorted(index_offsets) == list(index_offsets) == sorted(expected_index)
+        log_times = [t for entries in expected_index.values() for t, _ in entries]
+        assert (chunk.message_start_time, chunk.message_end_time) == (min(log_times), max(log_times))
+        times += log_times
+        chunk_indexes.append(ChunkIndex(
+            message_start_time=min(log_times), message_end_time=max(log_times), chunk_start_offset=offset,
+            chunk_length=9 + len(body), message_index_offsets=index_offsets, message_index_length=index_bytes,
+            compression=chunk.compression, compressed_size=len(chunk.data), uncompressed_size=len(decoded)))
+    return {"chunk_indexes": chunk_indexes, "metadata_indexes": metadata_indexes, "counts": counts, "times": times}
+
+
+@pytest.mark.parametrize("options", [{}, {"scene_hz": 10, "timings": True}, {"scene_hz": 0, "events_as_log": False}])
+def test_every_record_is_packed_as_the_mcap_package_packs_it(tmp_path, options):
+    data = record(tmp_path, setup(35, unit_types={"marine": {"range": 400.0}}), **options)["path"].read_bytes()
+    assert repacked(data) == data
+
+
+def test_every_index_and_count_of_the_summary_is_what_the_data_section_holds(tmp_path):
+    data = record(tmp_path, setup(45, unit_types={"marine": {"range": 400.0}}))["path"].read_bytes()
+    expected = summary_from_data_section(data)
+    found = list(StreamReader(io.BytesIO(data), emit_chunks=True, validate_crcs=True).records)
+    footer = found[-1]
+    assert isinstance(footer, Footer)
+    summary = list(StreamReader(io.BytesIO(data[footer.summary_start:]), skip_magic=True).records)
+    assert [r for r in summary if isinstance(r, ChunkIndex)] == expected["chunk_indexes"]
+    assert [r for r in summary if isinstance(r, MetadataIndex)] == expected["metadata_indexes"]
+    (stats,) = [r for r in summary if isinstance(r, Statistics)]
+    assert stats.channel_message_counts == expected["counts"]
+    assert stats.message_count == sum(expected["counts"].values())
+    assert (stats.message_start_time, stats.message_end_time) == (min(expected["times"]), max(expected["times"]))
+    assert (stats.chunk_count, stats.metadata_count, stats.schema_count, stats.channel_count) == (
+        len(expected["chunk_indexes"]), len(expected["metadata_indexes"]), 5, 5)
+    # Each summary offset names the span of its group's records, and the footer where they start.
+    spans: dict[int, list[int]] = {}
+    for offset, opcode, body in records(data, footer.summary_start, len(data) - 8 - 29):  # up to the footer
+        spans.setdefault(opcode, [offset, 0])[1] += 9 + len(body)
+    offsets = [r for r in summary if isinstance(r, SummaryOffset)]
+    assert {o.group_opcode: [o.group_start, o.group_length] for o in offsets} == {
+        k: v for k, v in spans.items() if k != Opcode.SUMMARY_OFFSET}
+    assert footer.summary_offset_start == spans[Opcode.SUMMARY_OFFSET][0]
+
+
+def test_a_soccer_replay_packs_the_same_way(tmp_path):
+    from arena.match import MatchSetup, TimeBudget
+
+    soccer = MatchSetup(game="soccer", teams=("scripted", "random"), scenario="4v4", seed=2, overrides={"max_ticks": 40},
+                        budget=TimeBudget(enforce=False), start_time="2025-01-01T12:00:00+00:00")
+    result = Match(soccer, [ReplayWriter(tmp_path)]).run()
+    data = open(result["replay"], "rb").read()
+    assert repacked(data) == data
+
+
+def test_frame_json_is_the_plain_json_encoding_done_once(recorded):
+    frames = recorded["frames"]
+    for frame in frames[:30]:
+        data = frame_json(frame)
+        assert data == json.dumps(frame, separators=(",", ":")).encode()
+        assert frame_json(frame) is data  # a second sink gets the same bytes, not a new encoding
+    assert frame_json(frames[0]) is not frame_json(frames[1])
+    assert json.loads(frame_json(dict(frames[0]))) == frames[0]  # an equal but other dict is encoded anew
+    with pytest.raises(ValueError):
+        frame_json({**frames[0], "events": [{"type": "odd", "value": math.nan}]})  # NaN is not JSON
+
+
+def test_the_live_pipe_message_embeds_the_shared_frame_bytes(recorded):
+    frame = recorded["frames"][12]
+    live = b'{"type":"frame","frame":' + frame_json(frame) + b"}"
+    assert live == encode({"type": "frame", "frame": frame}).encode()
+
+
+def test_the_writer_stores_the_shared_frame_bytes(tmp_path, read_replay):
+    recorder = Recorder()
+    result = Match(setup(15), [recorder, ReplayWriter(tmp_path)]).run()
+    stored = [m[3] for m in read_replay(result["replay"])["messages"] if m[0] == TOPIC_FRAMES]
+    assert stored == [json.dumps(f, separators=(",", ":")).encode() for f in recorder.frames]
+
+
+def test_the_scene_fast_path_draws_what_the_general_path_draws(recorded):
+    game = get_game(recorded["header"]["rules"])
+    scene = scene_builder(game, recorded["header"])
+    for frame in recorded["frames"][::7]:
+        state = frame["state"]
+        fast = scene(frame["tick"], frame["tick"] * 10**8, state)
+        # Float cells take the general path (no table lookups); integral ones must draw the same.
+        floats = {**state, "x": [float(v) for v in state["x"]], "y": [float(v) for v in state["y"]]}
+        assert scene(frame["tick"], frame["tick"] * 10**8, floats) == fast
+
+
+def test_log_lines_are_the_events_as_json(recorded):
+    events = [e for f in recorded["frames"] for e in f["events"]][:20]
+    events += [{"type": "team_fault", "team": 1, "reason": 'said "ünïcode" {}'}, {"no": "type"}]
+    for event, message in zip(events, log_messages(4_200_000_000, 42, events, "arena.rts")):
+        log = json.loads(message)
+        assert log["timestamp"] == {"sec": 4, "nsec": 200_000_000}
+        assert log["message"] == f"tick 42: {event_text(event)}"
+        assert log["name"] == "arena.rts" and log["file"] == "" and log["line"] == 0
+        assert log["level"] == (3 if event.get("type") == "team_fault" else 2)
+    assert event_text({"type": "shot", "unit": 3, "team": 0}) == "shot unit=3 team=0"
+    assert event_text({"unit": 3, "type": "death"}) == "death unit=3"
+
+
+def test_configs_cached_by_one_writer_do_not_leak_into_a_match_of_another_config(tmp_path, read_replay):
+    scenes = {}
+    for width in (240, 300, 240):
+        path = record(tmp_path / str(width), setup(6, width=width))["path"]
+        scene = json.loads(next(m[3] for m in read_replay(path)["messages"] if m[0] == TOPIC_SCENE))
+        ground = next(e for e in scene["entities"] if e["id"] == "map")["cubes"][0]
+        scenes.setdefault(width, []).append(ground["size"]["x"])
+    assert scenes == {240: [240, 240], 300: [300]}
