@@ -9,11 +9,15 @@ zstd chunks each followed by its message indexes, then the summary (schemas, cha
 chunk and metadata indexes, summary offsets) and the footer.  Every CRC of the format is written:
 each chunk's, the summary's and the data section's (so that damage anywhere before the summary,
 the header and schemas included, is found).  The tests read every file back with the real `mcap`
-reader.  Compression and writing (which release the GIL) can run on a helper thread.
+reader, and a test checks every record and index against the `mcap` package's record classes.
+Compression and writing (which release the GIL) can run on a helper thread.
 
 `ReplayWriter` closes a chunk (and flushes it to the OS) once per second of game time, so a killed
 process loses at most that much; it writes ``<name>.mcap.part`` and renames it to ``<name>.mcap``
-when the match is finished.
+when the match is finished.  Its hot path does no validation and no copying: a frame's JSON is
+`arena.match.frame_json`, shared with the other sinks (a live match's stream encodes the same
+frame), and what a file's start costs once per config (the config object, the Foxglove scene
+templates) is cached per process, so a tournament's matches pay it once.
 """
 
 from __future__ import annotations
