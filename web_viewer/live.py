@@ -56,6 +56,8 @@ class MatchProcess:
         self.result: dict[str, Any] | None = None
         self.pid: int | None = None
         """The match process's id, once started."""
+        self.exitcode: int | None = None
+        """The match process's exit code (negative: killed by that signal), once it is gone."""
         self._lifecycle = threading.Lock()
         self._released = False
 
@@ -91,6 +93,7 @@ class MatchProcess:
             self._conn.close()
         with self._lifecycle:
             if self.process.exitcode is not None:
+                self.exitcode = self.process.exitcode
                 self.process.close()
                 self._released = True
         self.on_message = _ignore

@@ -129,14 +129,13 @@ def _kill_live_match(lane: Path, delay: float) -> tuple[int, Path]:
     try:
         assert first.wait(30), "the live match did not start"
         time.sleep(delay)
-        os.kill(live.process.pid, signal.SIGKILL)
-        live.process.join(5)
-        deadline = time.monotonic() + 5
-        while live.result is None and time.monotonic() < deadline:  # the reader drains the pipe, then reports
+        os.kill(live.pid, signal.SIGKILL)
+        deadline = time.monotonic() + 10
+        while live.exitcode is None and time.monotonic() < deadline:  # the reader drains the pipe, reports, releases
             time.sleep(0.01)
     finally:
         live.join(1)
-    assert live.process.exitcode == -signal.SIGKILL and "crashed" in live.result["end_reason"]
+    assert live.exitcode == -signal.SIGKILL and "crashed" in live.result["end_reason"]
     (part,) = (lane / "replays").glob("*.mcap.part")
     # The pipe is the first sink: a frame sent up it may not have reached the writer.
     return ticks[-1], part
