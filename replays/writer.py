@@ -15,9 +15,10 @@ Compression and writing (which release the GIL) can run on a helper thread.
 `ReplayWriter` closes a chunk (and flushes it to the OS) once per second of game time, so a killed
 process loses at most that much; it writes ``<name>.mcap.part`` and renames it to ``<name>.mcap``
 when the match is finished.  A frame costs no validation and no copy (unless its `decision_ms`
-must go): its JSON is `arena.match.frame_json`, shared with the other sinks (a live match's stream encodes the same
-frame), and what a file's start costs once per config (the config object, the Foxglove scene
-templates) is cached per process, so a tournament's matches pay it once.
+must go): its JSON is `arena.match.frame_json`, shared with the other sinks (a live match's
+stream encodes the same frame), and what a file's start costs once per config (the config
+object, the Foxglove scene templates) is cached per process, so a tournament's matches pay it
+once.
 """
 
 from __future__ import annotations
