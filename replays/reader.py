@@ -43,6 +43,7 @@ from mcap.records import (
 from mcap.summary import Summary
 
 from arena.games.base import ArenaError
+from replays.mcap_wire import CHUNK_HEAD, MAGIC
 from replays.schema import (
     METADATA_HEADER,
     METADATA_RESULT,
@@ -59,13 +60,10 @@ try:
 except ImportError:  # pragma: no cover - zstandard comes with mcap's usual install
     zstandard = None
 
-MAGIC = b"\x89MCAP0\r\n"
 _FOOTER = struct.Struct("<BQQQI")
 """A Footer record: opcode, length (20), summary start, summary offset start, summary CRC."""
 _RECORD = struct.Struct("<BQ")
 """Every record starts with its opcode and the length of its body."""
-_CHUNK_HEAD = struct.Struct("<QQQII")
-"""A Chunk's start time, end time, uncompressed size, uncompressed CRC, compression name length."""
 _MESSAGE_HEAD = struct.Struct("<HIQQ")
 """A Message's channel id, sequence, log time and publish time (its data follows)."""
 _DATA_END = struct.Struct("<BQI")
@@ -192,10 +190,10 @@ def chunk_records(data: bytes) -> Iterator[Message | Schema | Channel]:
 
 def parse_chunk(body: bytes) -> tuple[int, int, bytes]:
     """A Chunk record's body -> (message start time, message end time, its decoded records)."""
-    if len(body) < _CHUNK_HEAD.size + 8:
+    if len(body) < CHUNK_HEAD.size + 8:
         raise ValueError("a chunk record is too short")
-    start_time, end_time, size, crc, name_length = _CHUNK_HEAD.unpack_from(body, 0)
-    at = _CHUNK_HEAD.size
+    start_time, end_time, size, crc, name_length = CHUNK_HEAD.unpack_from(body, 0)
+    at = CHUNK_HEAD.size
     if name_length > len(body) - at - 8:
         raise ValueError("a chunk's compression name runs past the chunk")
     compression = body[at:at + name_length].decode("utf-8", "replace")

@@ -26,8 +26,8 @@ from typing import Any
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 
+from replays.mcap_wire import MAGIC
 from replays.reader import (
-    MAGIC,
     ReplayError,
     _describe,
     _game_for,

@@ -40,6 +40,7 @@ from typing import IO, Any
 from mcap.opcode import Opcode
 
 from replays.foxglove import log_messages, scene_builder
+from replays.mcap_wire import CHUNK_HEAD, MAGIC
 from replays.schema import (
     CHANNELS,
     METADATA_HEADER,
@@ -61,13 +62,10 @@ try:
 except ImportError:  # pragma: no cover - zstandard comes with mcap's usual install
     zstandard = None
 
-MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE = struct.Struct("<BQHIQQ")
 """A Message record's opcode, length, channel id, sequence, log time and publish time."""
 _MESSAGE_OVERHEAD = 2 + 4 + 8 + 8
 _MESSAGE_OPCODE = int(Opcode.MESSAGE)
-_CHUNK_HEAD = struct.Struct("<QQQII")
-"""A Chunk record's start time, end time, uncompressed size, uncompressed CRC, compression name length."""
 _RECORD_HEAD = struct.Struct("<BQ")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
@@ -295,7 +293,7 @@ class McapFile:
             compression, payload = b"zstd", compressor.compress(data)
         else:  # pragma: no cover
             compression, payload = b"", data
-        body = _CHUNK_HEAD.pack(start, end, len(data), zlib.crc32(data), len(compression))
+        body = CHUNK_HEAD.pack(start, end, len(data), zlib.crc32(data), len(compression))
         tail = compression + _U64.pack(len(payload))
         chunk_length = 9 + len(body) + len(tail) + len(payload)
         chunk_offset = self._offset
