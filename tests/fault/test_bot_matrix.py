@@ -78,6 +78,11 @@ LATE_MARGIN_MS = 25.0
 """Scheduling noise allowed on top of the floor: 2 cores shared with other jobs.  Asking the two
 teams one after the other (the bug this suite found) overran by a whole deadline, 150 ms."""
 TEARDOWN_S = 1.0
+
+pytestmark = pytest.mark.flaky(reruns=2, only_rerun=["late ticks over the deadline", "teardown took"])
+"""A wall-clock bound on a shared machine misses now and then (CI once saw one late tick of 80 ms
+while its neighbours were busy); a real regression, such as asking the teams one after the other,
+misses it every time, so a test fails only if three runs in a row miss it."""
 ORPHANS_REAPED_S = 5.0
 """This sandbox's init reaps orphans about every 2 s."""
 MAX_TICKS = 40
@@ -214,7 +219,7 @@ def assert_timing(match, result, late_expected):
     if late_expected:
         assert overruns, "a team overran its tick budget, but no late tick was recorded"
     assert max(overruns, default=0.0) <= LATE_FLOOR_MS + LATE_MARGIN_MS, f"late ticks over the deadline: {overruns}"
-    assert result["timing"]["teardown_seconds"] <= TEARDOWN_S
+    assert result["timing"]["teardown_seconds"] <= TEARDOWN_S, f"teardown took {result['timing']['teardown_seconds']} s"
 
 
 def assert_policy(result, frames, policy, reason, first_tick=None, every_fault=False):
