@@ -26,7 +26,6 @@ from __future__ import annotations
 import datetime as _dt
 import errno
 import functools
-import json
 import os
 import queue
 import re
@@ -38,6 +37,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from mcap.opcode import Opcode
+
+from arena.json_bytes import json_bytes
 
 from replays.foxglove import log_messages, scene_builder
 from replays.mcap_wire import CHUNK_HEAD, MAGIC
@@ -120,15 +121,6 @@ def _channel_record(channel_id: int, schema_id: int, topic: str, message_encodin
 REALTIME_SCENE_HZ = 10.0
 HEADLESS_SCENE_HZ = 2.0
 """Default Foxglove scene rates, per second of game time (headless: 10 ticks per second)."""
-
-_ENCODE = json.JSONEncoder(separators=(",", ":"), check_circular=False, allow_nan=False).encode
-"""The one JSON encoder of the hot path: compact, and no NaN (which is not JSON)."""
-
-
-def encode_json(value: Any) -> bytes:
-    """A message body as compact JSON bytes."""
-    return _ENCODE(value).encode()
-
 
 def _worker(jobs: queue.Queue[Any], errors: list[BaseException]) -> None:
     """The background writer: runs (fn, args) jobs in order until it gets None."""
@@ -641,7 +633,7 @@ class ReplayWriter:
         self._log_channel = channels[TOPIC_LOG] if self.events_as_log else 0
         mcap.add_metadata(METADATA_HEADER, metadata)
         t = self.first_tick * self._ns
-        mcap.add_message(channels[TOPIC_HEADER], t, encode_json(header), self.first_tick)
+        mcap.add_message(channels[TOPIC_HEADER], t, json_bytes(header), self.first_tick)
         if self._scene is not None:
             self._write_scene(self.first_tick, header["initial"]["state"])
         self._last_flush_tick = self.first_tick
@@ -655,7 +647,7 @@ class ReplayWriter:
         t = tick * self._ns
         if "decision_ms" in frame and not self.timings:
             frame = {k: v for k, v in frame.items() if k != "decision_ms"}
-            data = encode_json(frame)
+            data = json_bytes(frame)
         else:
             data = self._frame_json(frame)  # shared with the other sinks (the live stream)
         mcap.add_message(self._frames_channel, t, data, tick)
@@ -682,7 +674,7 @@ class ReplayWriter:
             self._write_scene(tick, last["state"])
         stored = dict(result) if self.timings else strip_timings(result)
         stored.pop("replay", None)
-        mcap.add_message(self._channels[TOPIC_RESULT], tick * self._ns, encode_json(stored), tick)
+        mcap.add_message(self._channels[TOPIC_RESULT], tick * self._ns, json_bytes(stored), tick)
         mcap.flush_chunk()
         mcap.add_metadata(METADATA_RESULT, to_metadata(stored, METADATA_RESULT))
         mcap.finish()

@@ -10,9 +10,10 @@ a slow or stalled spectator costs the match nothing, and the logic is tested wit
 
 from __future__ import annotations
 
-import json
 from collections import deque
 from typing import Any, Callable
+
+from arena.json_bytes import json_bytes
 
 MAX_SKIPPED_EVENTS = 500
 MAX_CONTROL_MESSAGES = 16
@@ -20,7 +21,7 @@ MAX_CONTROL_MESSAGES = 16
 
 def encode(message: dict[str, Any]) -> str:
     """The one JSON encoding of a message, done once per tick for every spectator."""
-    return json.dumps(message, separators=(",", ":"))
+    return json_bytes(message).decode()
 
 
 class Spectator:

@@ -19,7 +19,6 @@ frame object, so no sink may change it; a sink that needs the frame as JSON take
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import threading
 import time
 from collections import deque
@@ -33,18 +32,18 @@ from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import Game, TickRng, get_game
 from arena.games.base import NOOP, Event, Outcome
+from arena.json_bytes import json_bytes
 from arena.match.actions import read_only_observation
 from arena.match.runner import END_S, TeamRunner, TimeBudget
 from arena.seeding import derive_seed
 
 FRAME_FORMAT = "arena-frames/1"
 
-_ENCODE = json.JSONEncoder(separators=(",", ":"), check_circular=False, allow_nan=False).encode
 _newest_frame_json: tuple[dict[str, Any], bytes] | None = None
 
 
 def frame_json(frame: dict[str, Any]) -> bytes:
-    """The frame as compact JSON bytes (no NaN: it is not JSON), encoded once for all the sinks.
+    """The frame as compact JSON bytes (`arena.json_bytes`), encoded once for all the sinks.
 
     The newest frame's encoding is kept, keyed by the frame object itself (which it keeps alive,
     so the key cannot be reused); frames of matches on other threads only cost a miss.
@@ -53,7 +52,7 @@ def frame_json(frame: dict[str, Any]) -> bytes:
     cached = _newest_frame_json
     if cached is not None and cached[0] is frame:
         return cached[1]
-    data = _ENCODE(frame).encode()
+    data = json_bytes(frame)
     _newest_frame_json = (frame, data)
     return data
 

@@ -127,8 +127,8 @@ def test_frame_json_is_the_plain_json_encoding_done_once(recorded):
         assert frame_json(frame) is data  # a second sink gets the same bytes, not a new encoding
     assert frame_json(frames[0]) is not frame_json(frames[1])
     assert json.loads(frame_json(dict(frames[0]))) == frames[0]  # an equal but other dict is encoded anew
-    with pytest.raises(ValueError):
-        frame_json({**frames[0], "events": [{"type": "odd", "value": math.nan}]})  # NaN is not JSON
+    odd = json.loads(frame_json({**frames[0], "events": [{"type": "odd", "value": math.nan, "name": "Zoë"}]}))
+    assert odd["events"] == [{"type": "odd", "value": None, "name": "Zoë"}]  # JSON has no NaN token
 
 
 def test_the_live_pipe_message_embeds_the_shared_frame_bytes(recorded):
