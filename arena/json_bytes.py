@@ -5,17 +5,25 @@ orjson encodes a frame about 20 times faster than the standard library's `json` 
 is deterministic and, for ASCII text, byte-identical to ``json.dumps(value, separators=(",", ":"))``;
 other text is written as UTF-8 rather than ``\\u`` escapes.  NaN and infinities, which JSON has no
 token for, are written as ``null``; numpy scalars and arrays are written as numbers and lists.
+What orjson refuses but the standard library writes (integers beyond 64 bits, strings holding
+lone surrogates: both can come from a client's message that an error quotes back) falls back to
+the standard library.
 """
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import orjson
 
 _OPTIONS = orjson.OPT_SERIALIZE_NUMPY
+_FALLBACK = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode
 
 
 def json_bytes(value: Any) -> bytes:
     """`value` as compact JSON bytes (raises TypeError for what JSON cannot hold)."""
-    return orjson.dumps(value, option=_OPTIONS)
+    try:
+        return orjson.dumps(value, option=_OPTIONS)
+    except orjson.JSONEncodeError:
+        return _FALLBACK(value).encode()
