@@ -74,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demo", action="store_true", help="play demo matches back to back")
     p.add_argument("--tournament-dir", default="runs/tournaments", help="tournaments listed in the lobby")
     p.add_argument("--max-matches", type=int, default=8, help="live matches at once (default 8)")
+    p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                   help="run each match's tick loop under real-time scheduling where the OS allows it (default on)")
 
     p = sub.add_parser("train", help="train a learning team against an opponent")
     p.add_argument("--game", required=True)
@@ -418,7 +420,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     logging.getLogger("websockets").setLevel(logging.WARNING)
     options = ServerOptions(host=args.host, port=args.port, replay_dir=Path(args.replay_dir), demo=args.demo,
                             write_replays=not args.no_replay, max_matches=args.max_matches,
-                            tournament_dir=Path(args.tournament_dir))
+                            tournament_dir=Path(args.tournament_dir), realtime=args.realtime)
     server = ArenaServer(options)
     print(f"arena: serving on http://{args.host}:{args.port}/" + ("  (demo matches running: /watch/demo)" if args.demo else ""),
           flush=True)

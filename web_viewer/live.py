@@ -6,6 +6,9 @@ the match in real time, writes its replay, and sends every message of the live p
 a ``health`` message with its tick lateness.  The parent reads the pipe on a thread and hands the
 messages to the event loop.  Down the pipe go ``stop`` (and, for human seats, commands).
 
+The child's tick loop asks for real-time scheduling (`arena.match.realtime`) unless told not
+to, and says in its ``health`` messages whether it got it.
+
 A team that hangs, leaks or crashes the interpreter takes down its match process, never the
 server; a match process that dies takes its subprocess bots along (they die with it, and what
 they started is killed with their cgroups); and a child whose parent dies stops its match, so
@@ -23,6 +26,7 @@ from typing import Any, Callable
 
 from ai.process_cap import sweep_stale
 from arena.match import Match, MatchSetup, frame_json
+from arena.match.realtime import request_realtime
 from web_viewer.hub import encode
 
 _CONTEXT = multiprocessing.get_context("spawn")
@@ -44,14 +48,16 @@ def check_setup(setup: MatchSetup) -> tuple[str, str, Any]:
 
 class MatchProcess:
     """The parent's handle on one match process.  `on_message(message, text)` runs on a reader
-    thread for every message the child sends."""
+    thread for every message the child sends.  `realtime`: the child's loop asks for real-time
+    scheduling."""
 
-    def __init__(self, setup: MatchSetup, replay_dir: str | None, on_message: Callable[[dict[str, Any], str], None]):
+    def __init__(self, setup: MatchSetup, replay_dir: str | None, on_message: Callable[[dict[str, Any], str], None],
+                 realtime: bool = True):
         self.setup = setup
         self.on_message = on_message
         self._conn, child_conn = _CONTEXT.Pipe(duplex=True)
         self._send_lock = threading.Lock()
-        self.process = _CONTEXT.Process(target=_child_main, args=(setup, replay_dir, child_conn), daemon=True,
+        self.process = _CONTEXT.Process(target=_child_main, args=(setup, replay_dir, child_conn, realtime), daemon=True,
                                         name="arena-match")
         self.result: dict[str, Any] | None = None
         self.pid: int | None = None
@@ -128,9 +134,10 @@ def _ignore(message: dict[str, Any], text: str) -> None:
 class _PipeSink:
     """The child's sink: every message encoded once and sent up the pipe."""
 
-    def __init__(self, conn: Any, match: "Match"):
+    def __init__(self, conn: Any, match: "Match", realtime: bool):
         self.conn = conn
         self.match = match
+        self.realtime = realtime
         self._last_health = time.monotonic()
         self._lateness_sent = 0
 
@@ -150,13 +157,13 @@ class _PipeSink:
             fresh = min(self.match.lateness_count - self._lateness_sent, len(self.match.lateness_ms))
             self._lateness_sent = self.match.lateness_count
             samples = list(self.match.lateness_ms)[-fresh:] if fresh > 0 else []
-            self._send({"type": "health", "lateness_ms": [round(x, 3) for x in samples]})
+            self._send({"type": "health", "lateness_ms": [round(x, 3) for x in samples], "realtime": self.realtime})
 
     def finish(self, result: dict[str, Any]) -> None:
         return None
 
 
-def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any) -> None:
+def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any, realtime: bool) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when matches stop
     sinks: list[Any] = []
     if replay_dir is not None:
@@ -164,7 +171,7 @@ def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any) -> None:
 
         sinks.append(ReplayWriter(replay_dir))
     match = Match(setup, sinks)
-    pipe_sink = _PipeSink(conn, match)
+    pipe_sink = _PipeSink(conn, match, realtime=False)
     match.sinks.insert(0, pipe_sink)
 
     def listen() -> None:
@@ -185,6 +192,9 @@ def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any) -> None:
                     team.push(message["command"])
 
     threading.Thread(target=listen, name="control", daemon=True).start()
+    # Asked for last, on the loop's own thread: the threads started from here on (the teams'
+    # workers) run at normal priority.
+    pipe_sink.realtime = realtime and request_realtime()
     result = match.run()
     try:
         conn.send_bytes(encode({"type": "result", "result": result}).encode())

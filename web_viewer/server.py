@@ -94,6 +94,8 @@ class ServerOptions:
     thousand spectators while one client alone cannot use up the process's file descriptors."""
     stall_limit_s: float = 5.0
     finished_kept: int = 20
+    realtime: bool = True
+    """Match processes ask for real-time scheduling of their tick loops (arena/match/realtime.py)."""
 
 
 @dataclass
@@ -116,6 +118,8 @@ class LiveMatch:
     last_frame_at: float = field(default_factory=time.monotonic)
     finished_at: float | None = None
     lateness_ms: deque = field(default_factory=lambda: deque(maxlen=1000))
+    realtime: bool = False
+    """Whether the match process's tick loop got real-time scheduling (from its health messages)."""
     done: threading.Event = field(default_factory=threading.Event)
     seats: dict[int, str] = field(default_factory=dict)
     """Human seats: team index -> the token that commands it."""
@@ -159,6 +163,7 @@ class LiveMatch:
             self.channel.publish_header(message["header"])
         elif kind == "health":
             self.lateness_ms.extend(message["lateness_ms"])
+            self.realtime = bool(message.get("realtime"))
         else:
             if kind == "result":
                 self.result = message["result"]
@@ -221,7 +226,7 @@ class ArenaServer:
                 loop.call_soon_threadsafe(self._deliver, live, message, text)
 
         replay_dir = str(self.options.replay_dir) if self.options.write_replays else None
-        live.process = MatchProcess(setup, replay_dir, deliver)
+        live.process = MatchProcess(setup, replay_dir, deliver, realtime=self.options.realtime)
         self.matches[match_id] = live
         live.process.start()
         self._touch_lobby()
@@ -273,6 +278,7 @@ class ArenaServer:
             "matches": len(running),
             "spectators": sum(len(m.channel.spectators) for m in self.live_matches()),
             "tick_lateness_ms_p99": round(p99, 3),
+            "realtime_matches": sum(1 for m in running if m.realtime),
             "dropped_spectators": self.dropped_spectators,
             "stalled_matches": stalled,
             "uptime_s": round(now - self.started_at, 1),

@@ -63,7 +63,7 @@ def test_health_reports_matches_spectators_and_lateness(server):
     health = json.loads(body)
     assert status == 200 and health["ok"] is True
     assert health["matches"] == 1
-    assert {"spectators", "tick_lateness_ms_p99", "dropped_spectators"} <= set(health)
+    assert {"spectators", "tick_lateness_ms_p99", "dropped_spectators", "realtime_matches"} <= set(health)
     assert health["tick_lateness_ms_p99"] < 200
 
 
