@@ -148,6 +148,8 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=20.0, help="ticks per second of the match (default 20)")
     parser.add_argument("--client-processes", type=int, default=1,
                         help="processes the spectators are spread over (default 1)")
+    parser.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                        help="the server's --realtime (default on)")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--role", choices=["bench", "clients"], default="bench", help=argparse.SUPPRESS)
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
@@ -159,7 +161,8 @@ def main() -> None:
         return
     port = free_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "arena.cli", "serve", "--port", str(port), "--no-replay", "--max-matches", "4"],
+        [sys.executable, "-m", "arena.cli", "serve", "--port", str(port), "--no-replay", "--max-matches", "4",
+         "--realtime" if args.realtime else "--no-realtime"],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for _ in range(100):
@@ -178,6 +181,7 @@ def main() -> None:
             "seconds": args.seconds,
             "ticks_per_second": args.rate,
             "tick_lateness_ms_p99": state["tick_lateness_ms_p99"],
+            "realtime_matches": state["realtime_matches"],
             "dropped_spectators": state["dropped_spectators"],
             "server_cpu_pct": round(100 * (cpu_after - cpu_before) / elapsed, 1),
             "server_rss_mib": round(rss, 1),

@@ -1,9 +1,10 @@
 """The fan-out of live matches to spectators, as plain objects with no I/O (sans-I/O).
 
 A `Channel` holds one match's header, its newest frame and its spectators.  Each `Spectator` has
-an outbox of at most one frame: publishing a frame to a spectator who has not taken the previous
-one replaces it (conflation), keeping the events of the skipped frames so the spectator's event
-feed loses nothing.  Control messages (header, stats, result) queue apart, bounded.  The socket
+an outbox of at most `FRAME_BACKLOG` frames: a spectator that keeps up gets every frame, even
+when the server itself was held up for a moment and frames arrive in a burst; one that falls
+that far behind is conflated to the newest frame (its outbox replaced by that one), keeping the
+events of the skipped frames so the spectator's event feed loses nothing.  Control messages (header, stats, result) queue apart, bounded.  The socket
 shell (`web_viewer.server`) only moves messages from outboxes to sockets and reports stalls; so
 a slow or stalled spectator costs the match nothing, and the logic is tested without sockets.
 """
@@ -16,6 +17,10 @@ from typing import Any, Callable
 from arena.json_bytes import json_bytes
 
 MAX_SKIPPED_EVENTS = 500
+FRAME_BACKLOG = 8
+"""Frames a spectator may be behind before it is conflated: 0.4 s at 20 ticks/s.  With one, a
+server process held up 50 ms by a busy machine lost frames to every spectator (97.7% delivered
+to 100 clients that kept up; bench/spectators.py)."""
 MAX_CONTROL_MESSAGES = 16
 
 
@@ -30,8 +35,8 @@ class Spectator:
     def __init__(self, wake: Callable[[], None] = lambda: None):
         self.wake = wake
         self._control: deque[str] = deque(maxlen=MAX_CONTROL_MESSAGES)
-        self._frame: dict[str, Any] | None = None
-        self._frame_text: str | None = None
+        self._frames: deque[tuple[dict[str, Any], str]] = deque()
+        self._after_frames: deque[str] = deque(maxlen=MAX_CONTROL_MESSAGES)
         self._skipped: list[dict[str, Any]] = []
         self.frames_offered = 0
         self.frames_sent = 0
@@ -39,29 +44,34 @@ class Spectator:
         self.sending_since: float | None = None
         """When the shell started the send that has not finished yet (None when idle)."""
 
-    def offer_control(self, text: str) -> None:
-        self._control.append(text)
+    def offer_control(self, text: str, after_frames: bool = False) -> None:
+        """Queue a control message; `after_frames` (the result) waits for the frames queued before it."""
+        if after_frames:
+            self._after_frames.append(text)
+        else:
+            self._control.append(text)
         self.wake()
 
     def offer_frame(self, frame: dict[str, Any], text: str) -> None:
         self.frames_offered += 1
-        if self._frame is not None:
-            self.frames_conflated += 1
-            room = MAX_SKIPPED_EVENTS - len(self._skipped)
-            if room > 0:
-                tick = self._frame["tick"]
-                self._skipped.extend({**event, "tick": tick} for event in self._frame["events"][:room])
-        self._frame, self._frame_text = frame, text
+        if len(self._frames) >= FRAME_BACKLOG:
+            for behind, _ in self._frames:
+                self.frames_conflated += 1
+                room = MAX_SKIPPED_EVENTS - len(self._skipped)
+                if room > 0:
+                    tick = behind["tick"]
+                    self._skipped.extend({**event, "tick": tick} for event in behind["events"][:room])
+            self._frames.clear()
+        self._frames.append((frame, text))
         self.wake()
 
     def take(self) -> str | None:
         """The next message to send (control messages first), or None when the outbox is empty."""
         if self._control:
             return self._control.popleft()
-        if self._frame is None:
-            return None
-        frame, text = self._frame, self._frame_text
-        self._frame = self._frame_text = None
+        if not self._frames:
+            return self._after_frames.popleft() if self._after_frames else None
+        frame, text = self._frames.popleft()
         self.frames_sent += 1
         if self._skipped:
             skipped, self._skipped = self._skipped, []
@@ -97,10 +107,11 @@ class Channel:
 
     def publish_control(self, message: dict[str, Any]) -> None:
         text = encode(message)
-        if message.get("type") == "result":
+        final = message.get("type") == "result"
+        if final:
             self.result_text = text
         for spectator in self.spectators:
-            spectator.offer_control(text)
+            spectator.offer_control(text, after_frames=final)
 
     def subscribe(self, wake: Callable[[], None] = lambda: None) -> Spectator:
         """A new spectator, primed with the header and the newest frame (late joiners see the

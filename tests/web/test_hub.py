@@ -2,7 +2,7 @@
 
 import json
 
-from web_viewer.hub import MAX_SKIPPED_EVENTS, Channel, FloodGuard, encode
+from web_viewer.hub import FRAME_BACKLOG, MAX_SKIPPED_EVENTS, Channel, FloodGuard, encode
 
 
 def frame(tick, events=()):
@@ -24,16 +24,29 @@ def test_a_spectator_that_keeps_up_gets_every_frame_encoded_once():
     assert spectator.frames_conflated == 0 and len(wakes) == 4
 
 
+def test_a_burst_of_frames_within_the_backlog_is_delivered_whole():
+    channel = Channel("m1")
+    spectator = channel.subscribe()
+    for tick in range(1, FRAME_BACKLOG + 1):
+        channel.publish_frame(frame(tick))
+    taken = []
+    while (text := spectator.take()) is not None:
+        taken.append(json.loads(text)["frame"]["tick"])
+    assert taken == list(range(1, FRAME_BACKLOG + 1)) and spectator.frames_conflated == 0
+
+
 def test_a_slow_spectator_is_conflated_to_the_newest_frame_and_keeps_the_skipped_events():
     channel = Channel("m1")
     slow = channel.subscribe()
     channel.publish_frame(frame(1, [{"type": "death", "unit": 3}]))
     channel.publish_frame(frame(2, [{"type": "shot", "unit": 1}]))
-    channel.publish_frame(frame(3))
+    for tick in range(3, FRAME_BACKLOG + 1):
+        channel.publish_frame(frame(tick))
+    channel.publish_frame(frame(FRAME_BACKLOG + 1))  # one more than the backlog holds
     message = json.loads(slow.take())
-    assert message["frame"]["tick"] == 3
+    assert message["frame"]["tick"] == FRAME_BACKLOG + 1
     assert message["frame"]["skipped_events"] == [{"type": "death", "unit": 3, "tick": 1}, {"type": "shot", "unit": 1, "tick": 2}]
-    assert slow.frames_conflated == 2 and slow.take() is None
+    assert slow.frames_conflated == FRAME_BACKLOG and slow.take() is None
 
 
 def test_skipped_events_are_bounded():
@@ -60,13 +73,15 @@ def test_a_late_joiner_gets_the_header_and_the_current_state_at_once():
     assert sorted(kinds) == ["frame", "header", "result"]
 
 
-def test_control_messages_are_not_conflated_and_come_first():
+def test_control_messages_are_not_conflated_and_come_first_but_the_result_comes_last():
     channel = Channel("m1")
     spectator = channel.subscribe()
     channel.publish_frame(frame(1))
-    channel.publish_control({"type": "stats", "teams": []})
     channel.publish_control({"type": "result", "result": {}})
-    assert [json.loads(spectator.take())["type"] for _ in range(3)] == ["stats", "result", "frame"]
+    channel.publish_frame(frame(2))
+    channel.publish_control({"type": "stats", "teams": []})
+    assert [json.loads(spectator.take())["type"] for _ in range(4)] == ["stats", "frame", "frame", "result"]
+    assert spectator.take() is None
 
 
 def test_stalled_spectators_are_reported_after_the_limit():
