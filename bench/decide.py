@@ -6,6 +6,12 @@ Training throughput: ticks per second of `arena train`'s inner loop (learning on
 on) for the same settings.  The distributed learners (`distcgrl`, `distrel`, untrained: every
 constraint switched on, ties going to "on") answer the same RTS 10 v 10 matches: their decision
 times, the messages their agents exchange per tick, and their training throughput.  `--json` prints one JSON object.
+
+Everything runs on the main thread, which asks for real-time scheduling as live matches' loops do
+(`arena.match.realtime`; `realtime` in the output says whether it was granted), so that the
+figures measure the learners rather than the machine's other jobs: at load average 7 on this
+2-core machine the RTS p99 was 21.5 ms as a normal process and 2.1 ms under SCHED_FIFO.
+`--no-realtime` measures as a normal process.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from ai.learners.distributed import DistributedLearner, make_learner  # noqa: E4
 from ai.learners.linear import LinearLearner  # noqa: E402
 from ai.learners.train import TrainSetup, _match  # noqa: E402
 from arena.match import Match, MatchSetup, TimeBudget  # noqa: E402
+from arena.match.realtime import request_realtime  # noqa: E402
 
 CASES = {"rts_10v10": ("rts", "10v10"), "soccer_4v4": ("soccer", "4v4")}
 
@@ -87,9 +94,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--matches", type=int, default=3, help="matches whose decisions are timed (default 3)")
     parser.add_argument("--seconds", type=float, default=20.0, help="training time per case (default 20)")
+    parser.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                        help="ask for real-time scheduling (default on)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    figures = {}
+    figures: dict = {"realtime": args.realtime and request_realtime()}
     for key, (game, scenario) in CASES.items():
         times = np.array(decision_times(game, scenario, args.matches)) * 1000
         figures[f"{key}_median_ms"] = round(float(statistics.median(times)), 3)
