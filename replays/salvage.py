@@ -232,8 +232,9 @@ def salvage_dir(directory: str | os.PathLike[str], *, older_than_s: float = 0.0)
 
     Returns one report per file: `salvage`'s, or ``{"source": ..., "error": ...}`` for a file that
     could not be salvaged (it is left in place).  Files modified less than `older_than_s` seconds
-    ago are skipped (a writer may still own them), and so are symlinks: a link could point
-    anywhere, and its salvage would copy what it points at into the folder.
+    ago are skipped (a writer may still own them), and so are links, symbolic or hard (a file
+    with more than one name): a link could point anywhere, and its salvage would copy what it
+    points at into the folder.
     """
     folder = Path(directory)
     if not folder.is_dir():
@@ -245,6 +246,9 @@ def salvage_dir(directory: str | os.PathLike[str], *, older_than_s: float = 0.0)
             reports.append({"source": str(part), "error": f"{part}: a symlink (left alone)"})
             continue
         try:
+            if part.stat().st_nlink != 1:
+                reports.append({"source": str(part), "error": f"{part}: a hard link (left alone)"})
+                continue
             if older_than_s and now - part.stat().st_mtime < older_than_s:
                 continue
             reports.append(salvage(part))

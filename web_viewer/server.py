@@ -22,6 +22,7 @@ import time
 import urllib.parse
 from collections import deque
 from dataclasses import dataclass, field
+from stat import S_ISREG
 from email.utils import formatdate
 from pathlib import Path
 from typing import Any
@@ -350,12 +351,19 @@ class ArenaServer:
         return _response(http.HTTPStatus.OK, path.read_bytes(), f"{kind}; charset=utf-8")
 
     def replay_path(self, name: str) -> Path | None:
-        """The replay file of that name inside the replay folder, or None (never outside it)."""
+        """The replay file of that name inside the replay folder, or None (never outside it).
+
+        Links are refused: a symlink, and a hard link (a file with more than one name), which
+        could be a name in the folder for a file anywhere else on the same file system."""
         if not REPLAY_NAME.fullmatch(name):
             return None
         folder = self.options.replay_dir.resolve()
         candidate = folder / name
-        if candidate.is_symlink() or not candidate.is_file() or candidate.resolve().parent != folder:
+        try:
+            info = candidate.lstat()
+        except (OSError, ValueError):
+            return None
+        if not S_ISREG(info.st_mode) or info.st_nlink != 1 or candidate.resolve().parent != folder:
             return None
         return candidate
 

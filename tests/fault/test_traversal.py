@@ -4,7 +4,8 @@ A generated corpus (../ in every encoding: percent, double-percent, overlong UTF
 dots and slashes, backslashes; absolute paths; NUL and newlines; names too long for the file
 system; unicode, raw and encoded) against every route that names a file, and symlinks placed
 inside the replay folder that point outside it (to a secret file, a secret replay, /etc/passwd,
-a folder; one named *.mcap.part, which the server salvages at start).  Every answer must be a
+a folder; one named *.mcap.part, which the server salvages at start), and hard links to the
+secret replay (one a *.mcap.part).  Every answer must be a
 4xx (or, for request lines that are not HTTP, no answer at all), and no stretch of a secret file
 may appear in any answer, the lobby's listing over the websocket included.
 """
@@ -82,6 +83,8 @@ def traversal_site(tmp_path):
     }
     for name, target in links.items():
         (replays / name).symlink_to(target)
+    (replays / "hardlink.mcap").hardlink_to(outside)  # the same file system: a second name for it
+    (replays / "rescued-hard.mcap.part").hardlink_to(outside)
     server = start_in_thread(ServerOptions(port=0, replay_dir=replays))
     yield server, good, tmp_path
     server.stop()
@@ -109,7 +112,8 @@ def traversal_corpus(seed: int, absolute_secret: str) -> list[bytes]:
               "good.mcap/..%2f..%2fsecret.mcap", "./link.mcap", ".%2flink.mcap", "GOOD.MCAP", "good.mcap.", "good.mcap/",
               "good.mcap%2f..%2f..%2fsecret.mcap", "good.mcap%3f", "good.mcap%23"}
     symlinked = ["link.mcap", "abs.mcap", "passwd.mcap", "outside.mcap", "chain.mcap", "dirlink", "dirlink/outside.mcap",
-                 "dirlink%2foutside.mcap", "dirlink.mcap", "dirlink.mcap/outside.mcap", "rescued.mcap", "rescued.mcap.part"]
+                 "dirlink%2foutside.mcap", "dirlink.mcap", "dirlink.mcap/outside.mcap", "rescued.mcap", "rescued.mcap.part",
+                 "hardlink.mcap", "rescued-hard.mcap", "rescued-hard.mcap.part"]
     names |= {"a" * 202 + ".mcap", "a" * 300 + ".mcap", "b" * 4000 + ".mcap", "../" * 1000 + "secret.mcap",
               "%2e%2e%2f" * 900 + "secret.mcap", "x" * 9000}
     names |= {"%C3%A9.mcap", "%F0%9F%92%A5.mcap", "%ff%fe.mcap", "caf%C3%A9/../../secret.mcap", "%E2%80%AE.mcap"}
@@ -172,7 +176,7 @@ def test_no_path_reaches_a_file_outside_the_replay_and_static_folders(traversal_
         if any(leak in answer for leak in leaks) or outside[:64] in answer:
             failures.append((target[:120], "leaked a secret"))
     assert failures == []
-    # The listings do not follow symlinks out either, over HTTP or the lobby's websocket.
+    # The listings do not follow links out either, over HTTP or the lobby's websocket.
     status, listing = raw_get(server.port, b"/api/replays")
     files = {entry["file"] for entry in json.loads(listing.split(b"\r\n\r\n", 1)[1])["replays"]}
     assert status == 200 and files == {"good.mcap"}
@@ -185,8 +189,9 @@ def test_no_path_reaches_a_file_outside_the_replay_and_static_folders(traversal_
     text = asyncio.run(lobby()).encode()
     assert [r["file"] for r in json.loads(text)["replays"]] == ["good.mcap"]
     assert not any(leak in text for leak in leaks)
-    # The salvage at start left the symlinked *.mcap.part alone: nothing was copied in.
-    assert sorted(p.name for p in (root / "replays").iterdir() if not p.is_symlink()) == ["good.mcap"]
+    # The salvage at start left the linked *.mcap.part files alone: nothing was copied in.
+    kept = sorted(p.name for p in (root / "replays").iterdir() if not p.is_symlink())
+    assert kept == ["good.mcap", "hardlink.mcap", "rescued-hard.mcap.part"]
     assert (root / "outside" / "outside.mcap").read_bytes() == outside
 
 
