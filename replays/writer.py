@@ -582,6 +582,8 @@ class ReplayWriter:
         self._file: IO[bytes] | None = None
         self._mcap: McapFile | None = None
         self._last_frame: dict[str, Any] | None = None
+        self._pending: list[dict[str, Any]] = []
+        """Frames not written yet: they go into the chunk that is flushed next."""
         self._last_scene_tick = -1
 
     # -- Sink ----------------------------------------------------------------------------------
@@ -640,34 +642,46 @@ class ReplayWriter:
         self._flush()
 
     def frame(self, frame: dict[str, Any]) -> None:
-        mcap = self._mcap
-        if mcap is None:
+        # Frames wait until their chunk is due (frames are never changed by sinks), then are
+        # written in one go: the writer's code and data stay in the caches for the whole batch
+        # instead of being evicted by the engine and the teams between ticks.  A killed process
+        # loses no more for it: the chunk they go into is only flushed at that point anyway.
+        if self._mcap is None:
             return
-        tick = frame["tick"]
-        t = tick * self._ns
-        if "decision_ms" in frame and not self.timings:
-            frame = {k: v for k, v in frame.items() if k != "decision_ms"}
-            data = json_bytes(frame)
-        else:
-            data = self._frame_json(frame)  # shared with the other sinks (the live stream)
-        mcap.add_message(self._frames_channel, t, data, tick)
+        self._pending.append(frame)
         self._last_frame = frame
         self.ticks_written += 1
-        if self._scene is not None and tick % self._scene_every == 0:
-            self._write_scene(tick, frame["state"])
-        events = frame["events"]
-        if events and self._log_channel:
-            log = self._log_channel
-            for message in log_messages(t, tick, events, self._log_name):
-                mcap.add_message(log, t, message, tick)
-        if tick - self._last_flush_tick >= self._flush_every or mcap.chunk_bytes > MAX_CHUNK_BYTES:
-            self._last_flush_tick = tick
+        if frame["tick"] - self._last_flush_tick >= self._flush_every:
+            self._write_pending()
+            self._last_flush_tick = frame["tick"]
             self._flush()
+
+    def _write_pending(self) -> None:
+        """Write the frames waiting for their chunk, with their scenes and log lines."""
+        mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
+        for frame in self._pending:
+            tick = frame["tick"]
+            t = tick * ns
+            if "decision_ms" in frame and not self.timings:
+                data = json_bytes({k: v for k, v in frame.items() if k != "decision_ms"})
+            else:
+                data = self._frame_json(frame)  # shared with the other sinks (the live stream)
+            mcap.add_message(frames_channel, t, data, tick)
+            if self._scene is not None and tick % self._scene_every == 0:
+                self._write_scene(tick, frame["state"])
+            events = frame["events"]
+            if events and log:
+                for message in log_messages(t, tick, events, self._log_name):
+                    mcap.add_message(log, t, message, tick)
+            if mcap.chunk_bytes > MAX_CHUNK_BYTES:
+                self._flush()
+        self._pending.clear()
 
     def finish(self, result: dict[str, Any]) -> dict[str, Any] | None:
         mcap = self._mcap
         if mcap is None:
             return None
+        self._write_pending()
         last = self._last_frame
         tick = last["tick"] if last is not None else self.first_tick
         if self._scene is not None and last is not None and self._last_scene_tick != tick:
@@ -705,6 +719,7 @@ class ReplayWriter:
         """Stop writing, leaving the ``.part`` file as it is (for `replays.salvage`)."""
         if self._mcap is not None:
             try:
+                self._write_pending()
                 self._mcap.flush()
                 self._mcap.wait()
             finally:
