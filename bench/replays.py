@@ -24,6 +24,11 @@
 * `bytes_per_tick`: a replay's size over its ticks.
 * `seek_ms`: open a 10,000-tick replay and read the state at tick 9,000 (median of 15).
 * `load_average`: the 1-minute load average before and after the run.
+* `realtime`: whether the bench ran under SCHED_FIFO (`--realtime`, the default, where the OS
+  grants it; every thread of the bench inherits it).  Other jobs on the machine then no longer
+  preempt the matches: on this shared 2-core machine they had made the replay's share look twice
+  its size (17-21% at the tenth percentile as a normal process, 5-10% under SCHED_FIFO, in
+  alternating runs at load average 5), by evicting the writer's code and data between ticks.
 
 Targets: overhead <= 10 %, seek <= 50 ms.
 """
@@ -44,6 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import replays
 from arena.match import Match, MatchSetup, TimeBudget
+from arena.match.realtime import request_realtime
 from replays import ReplayWriter
 
 START = "2025-01-01T00:00:00+00:00"
@@ -216,7 +222,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scene-hz", type=float, default=None,
                         help="foxglove scenes per second of game time (default: the writer's, 2 Hz headless; "
                              "10 = every tick of a headless match)")
+    parser.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                        help="run every thread of the bench under real-time scheduling where granted (default on)")
     args = parser.parse_args(argv)
+    realtime = args.realtime and request_realtime(inherit=True)
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="arena-bench-replays-") as tmp:
         from replays.writer import HEADLESS_SCENE_HZ
@@ -227,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         worst = measure(args.ticks, args.worst_rounds, directory, args.scene_hz)
         worst_alone = writer_alone(max(1, args.writer_repeats // 4), directory, args.scene_hz, WORST_CASE,
                                    args.ticks, matches=1)
-        figures = {"scene_hz": HEADLESS_SCENE_HZ if args.scene_hz is None else args.scene_hz,
+        figures = {"realtime": realtime, "scene_hz": HEADLESS_SCENE_HZ if args.scene_hz is None else args.scene_hz,
                    "load_average": [round(load_before, 1), round(os.getloadavg()[0], 1)],
                    **realistic, **alone,
                    **{f"random_inline_{k}": v for k, v in {**worst, **worst_alone}.items()},

@@ -19,14 +19,20 @@ PRIORITY = 10
 """Low among real-time priorities: above every normal thread, below the kernel's own."""
 
 
-def request_realtime(priority: int = PRIORITY) -> bool:
-    """Run the calling thread under SCHED_FIFO at `priority` (children reset); False if refused."""
+def request_realtime(priority: int = PRIORITY, inherit: bool = False) -> bool:
+    """Run the calling thread under SCHED_FIFO at `priority`; False if refused.
+
+    The threads and processes it starts from then on run at normal priority, unless `inherit`
+    (for benchmarks whose every thread is trusted work: the figures then measure the code, not
+    the other jobs on the machine)."""
     setscheduler = getattr(os, "sched_setscheduler", None)
     policy = getattr(os, "SCHED_FIFO", None)
     if setscheduler is None or policy is None:
         return False
+    if not inherit:
+        policy |= getattr(os, "SCHED_RESET_ON_FORK", 0)
     try:
-        setscheduler(0, policy | getattr(os, "SCHED_RESET_ON_FORK", 0), os.sched_param(priority))
+        setscheduler(0, policy, os.sched_param(priority))
     except (OSError, ValueError):
         return False
     return True
