@@ -214,23 +214,35 @@ class _Bot:
         return any(state != "Z" for state in _group_states(self.proc.pid))
 
 
-def _group_states(pgid: int) -> list[str]:
-    """The states (R, S, Z, ...) of the processes in process group `pgid`, from /proc."""
-    states = []
+def process_table() -> list[tuple[int, str, int, int]] | None:
+    """(pid, state, parent pid, process group) of every process, from /proc; None without /proc."""
     try:
         entries = os.scandir("/proc")
     except OSError:
-        return ["?"]  # no /proc: cannot tell, assume running (the wait is bounded)
+        return None
+    table = []
     for entry in entries:
         if entry.name.isdigit():
             try:
                 with open(f"{entry.path}/stat", "rb") as stat:
                     fields = stat.read().rsplit(b")", 1)[1].split()
-            except (OSError, IndexError):
-                continue
-            if int(fields[2]) == pgid:
-                states.append(fields[0].decode())
-    return states
+                table.append((int(entry.name), fields[0].decode(), int(fields[1]), int(fields[2])))
+            except (OSError, IndexError, ValueError):
+                continue  # gone meanwhile
+    return table
+
+
+def child_pids(pid: int) -> list[int]:
+    """The processes whose parent is `pid` (zombies included)."""
+    return [child for child, _, parent, _ in process_table() or () if parent == pid]
+
+
+def _group_states(pgid: int) -> list[str]:
+    """The states (R, S, Z, ...) of the processes in process group `pgid`, from /proc."""
+    table = process_table()
+    if table is None:
+        return ["?"]  # no /proc: cannot tell, assume running (the wait is bounded)
+    return [state for _, state, _, group in table if group == pgid]
 
 
 @register_team("process", games=("rts", "soccer"))

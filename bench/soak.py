@@ -52,6 +52,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 BOTS = ROOT / "tests" / "fault" / "bots"
+
+from ai.process import child_pids  # noqa: E402
+
 TOKEN_VARIABLE = "ARENA_SOAK_RUN"
 """Every process of a run carries this variable (a fresh token) in its environment."""
 
@@ -119,19 +122,6 @@ def _loop_exception_handler(report: Report):
         report.write({"exception": {"source": "asyncio", "text": f"{context.get('message')}: {exc!r}"[:4000]}})
 
     return handle
-
-
-def _children(pid: int) -> list[int]:
-    found = []
-    for entry in os.scandir("/proc"):
-        if entry.name.isdigit():
-            try:
-                with open(f"{entry.path}/stat", "rb") as stat:
-                    if int(stat.read().rsplit(b")", 1)[1].split()[1]) == pid:
-                        found.append(int(entry.name))
-            except (OSError, IndexError, ValueError):
-                continue
-    return found
 
 
 def _running(pid: int) -> bool:
@@ -230,7 +220,7 @@ class Operator:
 
     def _bots_of(self, live) -> list[int]:
         pid = live.process.pid
-        return [p for p in _children(pid) if b"_bot.py" in _cmdline(p)]
+        return [p for p in child_pids(pid) if b"_bot.py" in _cmdline(p)]
 
     def _wait_for_tick(self, live, tick: int) -> bool:
         deadline = time.monotonic() + 30
@@ -412,7 +402,7 @@ def server_role(args: argparse.Namespace) -> int:
         "spectators": sum(len(m.channel.spectators) for m in server.matches.values()),
         "spectator_sockets": len(server._sockets),
         "connections": sum(server._connections.values()),
-        "match_processes": sum(b"resource_tracker" not in _cmdline(p) for p in _children(os.getpid())),
+        "match_processes": sum(b"resource_tracker" not in _cmdline(p) for p in child_pids(os.getpid())),
     }})
     while not stop.wait(0.5):
         pass
@@ -868,7 +858,7 @@ def run(args: argparse.Namespace) -> dict:
             samples.append({"t": time.monotonic() - began, **figures})
             with open(workdir / "samples.jsonl", "a") as out:
                 out.write(json.dumps(samples[-1]) + "\n")
-            max_descendants = max(max_descendants, len(_children(server.pid)))
+            max_descendants = max(max_descendants, len(child_pids(server.pid)))
             time.sleep(args.sample_s)
         elapsed = time.monotonic() - began
         sleep_lateness = sleeper.stop()
@@ -904,7 +894,7 @@ def run(args: argparse.Namespace) -> dict:
         except ProcessLookupError:
             pass
     cgroups_left = leftover_cgroups(match_pids)
-    own_zombies = [p for p in _children(os.getpid()) if not _running(p)]
+    own_zombies = [p for p in child_pids(os.getpid()) if not _running(p)]
 
     try:
         client_figures = json.loads((workdir / "clients.json").read_text())

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ai.process import BotError, ProcessTeam, decode_reply
+from ai.process import BotError, ProcessTeam, decode_reply, process_table
 from ai.process_cap import enforcement
 from ai.registry import make_team
 from ai.team import Team
@@ -189,17 +189,7 @@ def events(frames, kind, team=0):
 
 # -- processes, from /proc ---------------------------------------------------------------------
 def processes():
-    found = []
-    for entry in os.scandir("/proc"):
-        if entry.name.isdigit():
-            try:
-                with open(f"{entry.path}/stat", "rb") as stat:
-                    fields = stat.read().rsplit(b")", 1)[1].split()
-            except (OSError, IndexError):
-                continue
-            found.append({"pid": int(entry.name), "state": fields[0].decode(), "ppid": int(fields[1]),
-                          "pgid": int(fields[2])})
-    return found
+    return [{"pid": pid, "state": state, "ppid": ppid, "pgid": pgid} for pid, state, ppid, pgid in process_table()]
 
 
 def assert_nothing_left(pgid):

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from ai.process import child_pids
 from ai.process_cap import _find_pids_root, enforcement
 from arena.match import MatchSetup
 from web_viewer.live import MatchProcess
@@ -24,19 +25,6 @@ from web_viewer.live import MatchProcess
 BOTS = Path(__file__).parent / "bots"
 GONE_S = 2.0
 """The bot dies at once (a death signal); its children go when the server sweeps their cgroup."""
-
-
-def children(pid):
-    found = []
-    for entry in os.scandir("/proc"):
-        if entry.name.isdigit():
-            try:
-                with open(f"{entry.path}/stat", "rb") as stat:
-                    if int(stat.read().rsplit(b")", 1)[1].split()[1]) == pid:
-                        found.append(int(entry.name))
-            except (OSError, IndexError):
-                continue
-    return found
 
 
 def running(pid):
@@ -67,8 +55,8 @@ def kill_while_the_bot_sleeps(mode):
         time.sleep(0.02)
     time.sleep(0.3)  # the bot now sleeps; the match waits for it (its bank: 10 s)
     pid = match.pid
-    (bot,) = children(pid)
-    grandchildren = children(bot)
+    (bot,) = child_pids(pid)
+    grandchildren = child_pids(bot)
     os.kill(pid, signal.SIGKILL)
     deadline = time.monotonic() + 10
     while match.result is None:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from ai.process import child_pids
 from arena.match import MatchSetup
 from arena.match.realtime import request_realtime
 from web_viewer.live import MatchProcess
@@ -82,19 +83,6 @@ def tasks(pid: int) -> list[int]:
     return [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
 
 
-def children(pid: int) -> list[int]:
-    found = []
-    for entry in os.scandir("/proc"):
-        if entry.name.isdigit():
-            try:
-                with open(f"{entry.path}/stat", "rb") as stat:
-                    if int(stat.read().rsplit(b")", 1)[1].split()[1]) == pid:
-                        found.append(int(entry.name))
-            except (OSError, IndexError):
-                continue
-    return found
-
-
 @needs_realtime
 def test_a_live_match_loop_runs_fifo_and_its_bot_and_team_threads_do_not():
     match, messages = live_match(realtime=True, bot=True)
@@ -103,7 +91,7 @@ def test_a_live_match_loop_runs_fifo_and_its_bot_and_team_threads_do_not():
         assert policy(match.pid) == os.SCHED_FIFO  # the process's main thread plays the match
         others = [tid for tid in tasks(match.pid) if tid != match.pid]
         assert others and all(policy(tid) == os.SCHED_OTHER for tid in others)  # control, team workers
-        (bot,) = children(match.pid)
+        (bot,) = child_pids(match.pid)
         assert policy(bot) == os.SCHED_OTHER
     finally:
         match.stop()
