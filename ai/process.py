@@ -110,6 +110,8 @@ class _Bot:
         self.ended = False
         self.stderr_tail: deque[str] = deque(maxlen=5)
         self.stderr_over_cap = False
+        self.stderr_busy = False
+        """True while the stderr reader handles a chunk it has read (see `stderr_settled`)."""
         self.death: str | None = None
         """Why the bot stopped, once known (see `ProcessTeam._why_dead`)."""
         try:
@@ -127,8 +129,17 @@ class _Bot:
         seen = 0
         partial = b""
         stream = self.proc.stderr
+        readable = select.poll()
+        readable.register(stream.fileno(), select.POLLIN)
         try:
-            while chunk := stream.read(65536):
+            while True:
+                readable.poll()
+                # Marked before the read, so that `stderr_settled` never sees the pipe empty and
+                # the reader idle while a chunk it took is still being split into lines.
+                self.stderr_busy = True
+                chunk = stream.read(65536)
+                if not chunk:
+                    break
                 seen += len(chunk)
                 lines = (partial + chunk).split(b"\n")
                 partial = lines.pop()[-200:]
@@ -141,13 +152,17 @@ class _Bot:
                     self.stderr_over_cap = True
                     stream.close()
                     return
+                self.stderr_busy = False
+            if partial.strip():  # last words without a newline
+                self.stderr_tail.append(partial.decode("utf-8", "replace"))
         except (OSError, ValueError):
             return  # the pipe closed under us: the bot is gone
-        if partial.strip():  # last words without a newline
-            self.stderr_tail.append(partial.decode("utf-8", "replace"))
+        finally:
+            self.stderr_busy = False
 
     def stderr_settled(self, timeout: float) -> None:
-        """Wait (briefly) until what the bot wrote to stderr has been read into the tail."""
+        """Wait (briefly) until what the bot wrote to stderr has been read into the tail: until
+        nothing is left unread in the pipe and the reader is not splitting a chunk it took."""
         deadline = time.monotonic() + timeout
         pending = bytearray(4)
         while self.stderr_reader.is_alive() and time.monotonic() < deadline:
@@ -155,8 +170,7 @@ class _Bot:
                 fcntl.ioctl(self.proc.stderr.fileno(), termios.FIONREAD, pending)
             except (OSError, ValueError):
                 return
-            if not int.from_bytes(pending, sys.byteorder):
-                time.sleep(0.002)  # the reader may still be splitting its last chunk
+            if not int.from_bytes(pending, sys.byteorder) and not self.stderr_busy:
                 return
             time.sleep(0.002)
 
@@ -301,7 +315,7 @@ class ProcessTeam(Team):
         if bot.death is not None:
             return bot.death
         code = bot.exit_code(0.5)
-        bot.stderr_settled(0.1)
+        bot.stderr_settled(0.25)
         tail = list(bot.stderr_tail)
         if code is None:
             reason = "bot closed its output"

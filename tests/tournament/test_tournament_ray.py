@@ -77,11 +77,12 @@ def test_a_hung_ray_task_is_cancelled_after_the_match_timeout(ray_local, tmp_pat
 
     plan = dataclasses.replace(_plan(teams=["random", "sleeper"], modules=[FAULTY]), budget=TimeBudget(enforce=False))
     started = time.monotonic()
-    # 3 s: long enough that, on a loaded machine, the teams are built (and `random` reset) before
-    # the timeout, so that it falls on the sleeper's reset, as in a real hang.
-    summary = run_tournament(plan, tmp_path, RayRunner(match_timeout_s=3.0), progress=False)
-    assert time.monotonic() - started < 120  # the sleeper would hold each attempt for 600 s
+    # 10 s: long enough that, on a loaded machine, the teams are built (and `random` reset) before
+    # the timeout, so that it falls on the sleeper's reset, as in a real hang (3 s was not, once,
+    # in CI: the timeout fell while the teams were built, when no team is to blame).
+    summary = run_tournament(plan, tmp_path, RayRunner(match_timeout_s=10.0), progress=False)
+    assert time.monotonic() - started < 150  # the sleeper would hold each attempt for 600 s
     for record in read_results(tmp_path / "results.jsonl"):
-        assert record["failed"].startswith("timed out after 3 s") and record["attempts"] == 2
+        assert record["failed"].startswith("timed out after 10 s") and record["attempts"] == 2
         assert record["winner"] == "random"
     assert summary["standings"][0]["team"] == "random"
