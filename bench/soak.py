@@ -1021,15 +1021,11 @@ def print_text(figures: dict) -> None:
     for key, value in figures.items():
         if key not in skip:
             print(f"{key:36s} {value}")
-    print("unhandled exceptions by source:")
-    for key, value in figures["unhandled_by_source"].items():
-        print(f"  {key:34s} {value}")
-    print("bot match ends:")
-    for key, value in figures["bot_match_ends"].items():
-        print(f"  {key:34s} {value}")
-    print("clients:")
-    for key, value in figures["clients"].items():
-        print(f"  {key:34s} {value}")
+    for section, title in (("unhandled_by_source", "unhandled exceptions by source"),
+                           ("bot_match_ends", "bot match ends"), ("clients", "clients")):
+        print(f"{title}:")
+        for key, value in figures[section].items():
+            print(f"  {key:34s} {value}")
     print("targets (for 60 minutes):")
     for key, check in figures["targets"].items():
         print(f"  {key:34s} {check['value']} (target {check['target']}): {'pass' if check['pass'] else 'FAIL'}")
