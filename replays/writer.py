@@ -582,8 +582,8 @@ class ReplayWriter:
         self._file: IO[bytes] | None = None
         self._mcap: McapFile | None = None
         self._last_frame: dict[str, Any] | None = None
-        self._pending: list[dict[str, Any]] = []
-        """Frames not written yet: they go into the chunk that is flushed next."""
+        self._pending: list[tuple[dict[str, Any], bytes]] = []
+        """Frames not written yet, with their JSON: they go into the chunk that is flushed next."""
         self._last_scene_tick = -1
 
     # -- Sink ----------------------------------------------------------------------------------
@@ -648,7 +648,13 @@ class ReplayWriter:
         # loses no more for it: the chunk they go into is only flushed at that point anyway.
         if self._mcap is None:
             return
-        self._pending.append(frame)
+        # Encoded now: a live match's pipe has just encoded this frame, and only the newest
+        # frame's encoding is shared (`frame_json`).
+        if "decision_ms" in frame and not self.timings:
+            data = json_bytes({k: v for k, v in frame.items() if k != "decision_ms"})
+        else:
+            data = self._frame_json(frame)
+        self._pending.append((frame, data))
         self._last_frame = frame
         self.ticks_written += 1
         if frame["tick"] - self._last_flush_tick >= self._flush_every:
@@ -659,13 +665,9 @@ class ReplayWriter:
     def _write_pending(self) -> None:
         """Write the frames waiting for their chunk, with their scenes and log lines."""
         mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
-        for frame in self._pending:
+        for frame, data in self._pending:
             tick = frame["tick"]
             t = tick * ns
-            if "decision_ms" in frame and not self.timings:
-                data = json_bytes({k: v for k, v in frame.items() if k != "decision_ms"})
-            else:
-                data = self._frame_json(frame)  # shared with the other sinks (the live stream)
             mcap.add_message(frames_channel, t, data, tick)
             if self._scene is not None and tick % self._scene_every == 0:
                 self._write_scene(tick, frame["state"])
