@@ -35,8 +35,12 @@ agents did and they are linked.  So the pair switches are coordinated: agent i's
 ``Q_T^i = w_0^i . psi_i + sum_(c unary) b_ic w_c^i . psi_i + sum_(c pair) b_ic agree_ic w_c^i . psi_i``
 (``agree_ic``: the share of its neighbours that switched c on) sums over the group to pair
 payoffs on the links, and the group chooses its pair switches by max-plus among neighbours too
-(exact ties go to "on": untrained constraints start as guidance).  The switches explore by
-flips (`epsilon_top`) and learn by SMDP SARSA per agent from the agent's discounted local reward.
+(exact ties go to "on": untrained constraints start as guidance).  As in CGRL, ``b_ic`` enters
+``Q_T^i`` centred, ``b_ic - pi_ic`` with pi_ic the probability that the agent's policy turns it
+on, so that the state's value stays in ``w_0^i`` and a switch that is nearly always on does not
+absorb it; and each agent explores by flipping one of its switches, chosen at random, with
+probability `epsilon_top`.  The switches learn by SMDP SARSA per agent from the agent's
+discounted local reward.
 With ``distributed_base="cg"`` there is no top level and no constraint: the single-level
 coordinated learner, distributed.
 
@@ -333,11 +337,11 @@ class DistributedLearner(LinearLearner):
         """Every agent's constraint switches (N, C): kept `top_period` ticks, then chosen again."""
         if self._top is None or self._top["age"] >= self.config.top_period:
             psi = self._local_top(decision, graph)
-            switches, agree = self._choose_switches_among_neighbours(graph, psi)
+            switches, centred, agree = self._choose_switches_among_neighbours(graph, psi)
             if self.training:
-                self._learn_top({"psi": psi, "switches": switches, "agree": agree, "alive": graph.alive}, terminal=False)
-            self._top = {"psi": psi, "switches": switches, "agree": agree, "alive": graph.alive.copy(), "age": 0,
-                         "reward": np.zeros(len(psi)), "discount": 1.0}
+                self._learn_top({"psi": psi, "centred": centred, "agree": agree, "alive": graph.alive}, terminal=False)
+            self._top = {"psi": psi, "switches": switches, "centred": centred, "agree": agree,
+                         "alive": graph.alive.copy(), "age": 0, "reward": np.zeros(len(psi)), "discount": 1.0}
         self._top["age"] += 1
         return self._top["switches"]
 
@@ -352,8 +356,11 @@ class DistributedLearner(LinearLearner):
         return psi
 
     def _choose_switches_among_neighbours(self, graph: CommunicationGraph, psi: np.ndarray
-                                          ) -> tuple[np.ndarray, np.ndarray]:
-        """Unary switches: each agent alone; pair switches: max-plus in each group, over its links."""
+                                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every agent's switches (N, C), their centred indicators (on or off minus the probability
+        that the agent's policy turns them on) and, for pair switches, the share of the agent's
+        neighbours that switched them on.  Unary switches: each agent alone; pair switches:
+        max-plus in each group, over its links."""
         kinds = np.array(self.domain.constraint_kinds)
         pair_cc = np.flatnonzero(kinds == "pair")
         values = np.einsum("nck,nk->nc", self.weights["top"][:, 1:], psi)     # (N, C)
@@ -376,27 +383,34 @@ class DistributedLearner(LinearLearner):
             self.network.exchange("top_maxplus", links, stats["sweeps"] + stats["polish"] + stats["fallback"])
             for k, agent in enumerate(members):
                 switches[agent, pair_cc] = bits[chosen[k]].astype(bool)
+        greedy = switches.copy()
+        flip = self.config.epsilon_top / len(kinds) if self.training else 0.0
         if self.training:
+            # One switch at a time, as in CGRL: flipping each independently would disturb most
+            # choices and train the bottom level under random guidance.
             for agent in np.flatnonzero(graph.alive).tolist():
-                flips = self._agent_rngs[agent].random(len(kinds)) < self.config.epsilon_top
-                switches[agent] ^= flips
+                rng = self._agent_rngs[agent]
+                if rng.random() < self.config.epsilon_top:
+                    flipped = int(rng.integers(len(kinds)))
+                    switches[agent, flipped] = not switches[agent, flipped]
         switches[~graph.alive] = False
+        centred = (switches - np.where(greedy, 1.0 - flip, flip)) * graph.alive[:, None]
         self.network.exchange("switches", graph.links)
         agree = np.zeros(switches.shape)
         for agent, near in enumerate(graph.neighbours):
             if near:
                 agree[agent, pair_cc] = switches[list(near)][:, pair_cc].mean(axis=0)
-        return switches, agree
+        return switches, centred, agree
 
-    def _top_coefficients(self, switches: np.ndarray, agree: np.ndarray) -> np.ndarray:
+    def _top_coefficients(self, centred: np.ndarray, agree: np.ndarray) -> np.ndarray:
         """(N, C + 1): how much each row of an agent's top weights counts in its Q_T."""
         pair = np.array(self.domain.constraint_kinds) == "pair"
-        coef = np.ones((len(switches), switches.shape[1] + 1))
-        coef[:, 1:] = switches * np.where(pair[None, :], agree, 1.0)
+        coef = np.ones((len(centred), centred.shape[1] + 1))
+        coef[:, 1:] = centred * np.where(pair[None, :], agree, 1.0)
         return coef
 
     def _top_values(self, choice: dict[str, Any]) -> np.ndarray:
-        coef = self._top_coefficients(choice["switches"], choice["agree"])
+        coef = self._top_coefficients(choice["centred"], choice["agree"])
         return np.einsum("nr,nrk,nk->n", coef, self.weights["top"], choice["psi"])
 
     def _learn_top(self, choice: dict[str, Any] | None, terminal: bool) -> None:
@@ -406,7 +420,7 @@ class DistributedLearner(LinearLearner):
             return
         after = np.zeros(len(previous["psi"])) if terminal else self._top_values(choice) * choice["alive"]
         delta = previous["reward"] + previous["discount"] * after - self._top_values(previous)
-        coef = self._top_coefficients(previous["switches"], previous["agree"])
+        coef = self._top_coefficients(previous["centred"], previous["agree"])
         psi = previous["psi"]
         step = self.config.alpha_top * delta / ((coef ** 2).sum(axis=1) * (psi ** 2).sum(axis=1) + 1.0)
         step *= previous["alive"]

@@ -88,14 +88,14 @@ NEAR_AND_FAR = ([(100, 120, 40), (104, 120, 40), (108, 122, 40), (30, 200, 40)],
 FAR = 3
 
 
-def drive(kind, bonus=None, ticks=40):
+def drive(kind, bonus=None, ticks=40, config=None):
     """Train a learner on a trajectory that does not depend on it: both teams hold (and fire), so
     every run sees the same states; `bonus` adds to some agents' local rewards."""
-    rts, config, state = rts_state(*NEAR_AND_FAR)
-    learner = RecordingLearner(kind, LearnerConfig(epsilon=0.3, top_period=3), seed=7)
-    learner.reset(info_for(rts, config, "10v10"), seed=7)
+    rts, game_config, state = rts_state(*NEAR_AND_FAR)
+    learner = RecordingLearner(kind, config or LearnerConfig(epsilon=0.3, top_period=3), seed=7)
+    learner.reset(info_for(rts, game_config, "10v10"), seed=7)
     learner.training = True
-    units = rts.team_units(config, 0)
+    units = rts.team_units(game_config, 0)
     rng = TickRng(5)
     for _ in range(ticks):
         if rts.is_terminal(state):
@@ -146,6 +146,34 @@ def test_a_cut_off_agent_acts_and_learns_alone(kind):
         linked = drive(kind, bonus)
         assert not same(agent_weights(base, 1), agent_weights(linked, 1))
         assert same(agent_weights(base, FAR), agent_weights(linked, FAR))
+
+
+@pytest.mark.parametrize("kind", ["distcgrl", "distrel"])
+def test_the_top_level_keeps_the_agents_value_out_of_switches_they_never_flip(kind):
+    """As in CGRL: a switch the policy never flips has a centred indicator of 0, so what the agents
+    learn of their states' values goes to their bias rows, not to the constraints."""
+    learner = drive(kind, config=LearnerConfig(epsilon=0.3, top_period=3, epsilon_top=0.0))
+    prior = np.zeros_like(learner.weights["top"])
+    prior[:, 1:, learner.domain.top_names.index("bias")] = LearnerConfig().switch_prior
+    assert np.abs(learner.weights["top"][:, 0] - prior[:, 0]).sum() > 0
+    assert np.array_equal(learner.weights["top"][:, 1:], prior[:, 1:])
+
+
+def test_top_level_exploration_flips_one_switch_per_agent():
+    rts, config, state = rts_state(*NEAR_AND_FAR)
+    learner = DistributedLearner("distcgrl", LearnerConfig(epsilon_top=1.0), seed=3)
+    learner.reset(info_for(rts, config, "10v10"), seed=3)
+    decision = learner.domain.decide(rts.observe(state, 0))
+    graph = communication_graph(decision.positions, decision.alive, learner.radius)
+    learner.network.begin(graph, tick=0)
+    psi = learner._local_top(decision, graph)
+    greedy, centred_greedy, _ = learner._choose_switches_among_neighbours(graph, psi)
+    assert np.array_equal(centred_greedy, np.zeros_like(centred_greedy))  # greedy: on with probability 1
+    learner.training = True
+    explored, centred, _ = learner._choose_switches_among_neighbours(graph, psi)
+    assert ((explored != greedy).sum(axis=1) == 1).all()
+    flip = 1.0 / greedy.shape[1]
+    assert np.allclose(centred, explored - np.where(greedy, 1 - flip, flip))
 
 
 def test_messages_pass_only_between_current_neighbours():
