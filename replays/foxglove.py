@@ -232,13 +232,18 @@ def event_text(event: dict[str, Any]) -> str:
 
 
 def log_messages(ns: int, tick: int, events: list[dict[str, Any]], name: str) -> list[bytes]:
-    """The foxglove.Log messages of one tick's events (JSON bytes), one per event."""
+    """The foxglove.Log messages of one tick's events (JSON bytes): one per log level present, in
+    level order, each holding that level's events a line apiece (the first line says the tick).
+    One message a tick rather than one an event: a tick's shots make one row in Foxglove's log
+    panel, and the writer handles a third of the messages."""
     head = f'{{"timestamp":{stamp(ns)},"level":'
     tail = f',"name":{_json_string(name)},"file":"","line":0}}'
-    prefix = f"tick {tick}: "
     levels = EVENT_LEVELS
-    return [f'{head}{levels.get(event.get("type"), LOG_INFO)},"message":{_json_string(prefix + event_text(event))}{tail}'
-            .encode() for event in events]
+    by_level: dict[int, list[str]] = {}
+    for event in events:
+        by_level.setdefault(levels.get(event.get("type"), LOG_INFO), []).append(event_text(event))
+    return [f'{head}{level},"message":{_json_string(f"tick {tick}: " + chr(10).join(by_level[level]))}{tail}'.encode()
+            for level in sorted(by_level)]
 
 
 def scene_builder(game: Game, header: dict[str, Any], config: Any = None,

@@ -13,7 +13,8 @@ A replay is one MCAP file (``*.mcap``; ``*.mcap.part`` while it is being written
   applied at tick k-1, the events, the state data at tick k and its hash;
 * topic ``/arena/result`` (`arena.Result`): the result, at the last tick's time;
 * topic ``/arena/scene`` (`foxglove.SceneUpdate`) and ``/arena/log`` (`foxglove.Log`): the arena
-  drawn for Foxglove (units, ball, map) and one log line per event.
+  drawn for Foxglove (units, ball, map), and a tick's events as log messages (one per log level
+  present, an event a line).
 
 Every message is JSON (message encoding ``json``, schema encoding ``jsonschema``).  Message
 times derive from the tick alone: ``log_time = publish_time = tick * ns_per_tick`` with
@@ -80,7 +81,8 @@ HEADER_SCHEMA: dict[str, Any] = {
         "action_names": {"type": "array", "items": {"type": "string"}},
         "initial": {
             "type": "object",
-            "properties": {"state": {"type": "object"}, "hash": {"type": "string"}},
+            "properties": {"state": {"type": "object"}, "hash": {"type": "string"},
+                           "tick": {"type": "integer", "minimum": 0, "description": "the initial state's tick"}},
             "required": ["state", "hash"],
         },
         "forked_from": {

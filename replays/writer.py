@@ -604,14 +604,12 @@ class ReplayWriter:
         metadata = to_metadata(header, METADATA_HEADER)
         game, rules, initial = self.game, self.game.rules_id, header["initial"]["state"]
         config = _cached(_CONFIGS, (rules, metadata["config"]), lambda: game.config_from_data(header["config"]))
-        # Rebuilding the initial state checks the header (and gives the first tick's number).
-        state = game.state_from_data(config, initial)
-        self.first_tick = game.tick(state)
+        self.first_tick = int(header["initial"]["tick"])
         self._scene = None
         if self._scene_every:
             # The scene's templates depend on the config (and the shape of the state data) alone.
             key = (rules, metadata["config"], tuple(initial), metadata.get("unit_teams"))
-            self._scene = _cached(_SCENES, key, lambda: scene_builder(game, header, config, state))
+            self._scene = _cached(_SCENES, key, lambda: scene_builder(game, header, config))
         self._log_name = f"arena.{self.game.name}"
 
         directory = os.fspath(self.directory)

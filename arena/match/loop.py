@@ -141,7 +141,8 @@ class Match:
             "unit_teams": self.game.unit_teams(self.config).tolist(),
             "num_actions": self.game.num_actions(self.config),
             "action_names": list(self.game.action_names(self.config)),
-            "initial": {"state": self.game.state_to_data(self.state), "hash": self.game.state_hash(self.state)},
+            "initial": {"state": self.game.state_to_data(self.state), "hash": self.game.state_hash(self.state),
+                        "tick": self.game.tick(self.state)},
             "forked_from": self.setup.forked_from,
         }
 

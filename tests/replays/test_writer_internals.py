@@ -155,15 +155,21 @@ def test_the_scene_fast_path_draws_what_the_general_path_draws(recorded):
         assert scene(frame["tick"], frame["tick"] * 10**8, floats) == fast
 
 
-def test_log_lines_are_the_events_as_json(recorded):
+def test_log_messages_hold_a_ticks_events_one_message_per_level(recorded):
     events = [e for f in recorded["frames"] for e in f["events"]][:20]
-    events += [{"type": "team_fault", "team": 1, "reason": 'said "ünïcode" {}'}, {"no": "type"}]
-    for event, message in zip(events, log_messages(4_200_000_000, 42, events, "arena.rts")):
-        log = json.loads(message)
+    assert {e["type"] for e in events} <= {"shot", "death"}, "the test expects routine events first"
+    events += [{"type": "team_fault", "team": 1, "reason": 'said "ünïcode" {}'}, {"no": "type"},
+               {"type": "forfeit", "team": 1}]
+    logs = [json.loads(m) for m in log_messages(4_200_000_000, 42, events, "arena.rts")]
+    assert [log["level"] for log in logs] == [2, 3, 4]  # info, warning, error: in level order
+    info = [e for e in events if e.get("type") not in ("team_fault", "forfeit")]
+    assert logs[0]["message"] == "tick 42: " + "\n".join(event_text(e) for e in info)
+    assert logs[1]["message"] == f"tick 42: {event_text(events[20])}"
+    assert logs[2]["message"] == "tick 42: forfeit team=1"
+    for log in logs:
         assert log["timestamp"] == {"sec": 4, "nsec": 200_000_000}
-        assert log["message"] == f"tick 42: {event_text(event)}"
         assert log["name"] == "arena.rts" and log["file"] == "" and log["line"] == 0
-        assert log["level"] == (3 if event.get("type") == "team_fault" else 2)
+    assert log_messages(0, 1, [], "arena.rts") == []
     assert event_text({"type": "shot", "unit": 3, "team": 0}) == "shot unit=3 team=0"
     assert event_text({"unit": 3, "type": "death"}) == "death unit=3"
 
