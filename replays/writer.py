@@ -15,8 +15,9 @@ Compression and writing (which release the GIL) can run on a helper thread.
 `ReplayWriter` closes a chunk (and flushes it to the OS) once per second of game time, so a killed
 process loses at most that much; it writes ``<name>.mcap.part`` and renames it to ``<name>.mcap``
 when the match is finished.  A frame costs no validation and no copy (unless its `decision_ms`
-must go): its JSON is `arena.match.frame_json`, shared with the other sinks (a live match's
-stream encodes the same frame), and what a file's start costs once per config (the config
+must go): its JSON is the one `arena.match.frame_json` made for another sink (a live match's
+stream encodes the same frame) or, when no sink asked, is made with its chunk's other frames
+at the chunk's flush; and what a file's start costs once per config (the config
 object, the Foxglove scene templates) is cached per process, so a tournament's matches pay it
 once.
 """
@@ -582,16 +583,17 @@ class ReplayWriter:
         self._file: IO[bytes] | None = None
         self._mcap: McapFile | None = None
         self._last_frame: dict[str, Any] | None = None
-        self._pending: list[tuple[dict[str, Any], bytes]] = []
-        """Frames not written yet, with their JSON: they go into the chunk that is flushed next."""
+        self._pending: list[tuple[dict[str, Any], bytes | None]] = []
+        """Frames not written yet, with their JSON if another sink made it: they go into the chunk
+        that is flushed next."""
         self._last_scene_tick = -1
 
     # -- Sink ----------------------------------------------------------------------------------
     def start(self, header: dict[str, Any]) -> None:
         from arena.games import get_game
-        from arena.match.loop import frame_json
+        from arena.match.loop import encoded_frame
 
-        self._frame_json = frame_json
+        self._encoded_frame = encoded_frame
         self.header = header
         self.game = get_game(header["rules"])
         self._ns = ns_per_tick(header.get("ticks_per_second"))
@@ -641,18 +643,15 @@ class ReplayWriter:
 
     def frame(self, frame: dict[str, Any]) -> None:
         # Frames wait until their chunk is due (frames are never changed by sinks), then are
-        # written in one go: the writer's code and data stay in the caches for the whole batch
-        # instead of being evicted by the engine and the teams between ticks.  A killed process
-        # loses no more for it: the chunk they go into is only flushed at that point anyway.
+        # encoded and written in one go: the writer's code and data stay in the caches for the
+        # whole batch instead of being evicted by the engine and the teams between ticks.  A
+        # killed process loses no more for it: the chunk they go into is only flushed then anyway.
         if self._mcap is None:
             return
-        # Encoded now: a live match's pipe has just encoded this frame, and only the newest
-        # frame's encoding is shared (`frame_json`).
-        if "decision_ms" in frame and not self.timings:
-            data = json_bytes({k: v for k, v in frame.items() if k != "decision_ms"})
-        else:
-            data = self._frame_json(frame)
-        self._pending.append((frame, data))
+        # A live match's pipe has just encoded this frame: those bytes are taken now (only the
+        # newest frame's encoding is kept).  Timings to strip need an encoding of their own.
+        stripped = "decision_ms" in frame and not self.timings
+        self._pending.append((frame, None if stripped else self._encoded_frame(frame)))
         self._last_frame = frame
         self.ticks_written += 1
         if frame["tick"] - self._last_flush_tick >= self._flush_every:
@@ -663,9 +662,13 @@ class ReplayWriter:
     def _write_pending(self) -> None:
         """Write the frames waiting for their chunk, with their scenes and log lines."""
         mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
+        timings = self.timings
         for frame, data in self._pending:
             tick = frame["tick"]
             t = tick * ns
+            if data is None:
+                data = json_bytes(frame if timings or "decision_ms" not in frame
+                                  else {k: v for k, v in frame.items() if k != "decision_ms"})
             mcap.add_message(frames_channel, t, data, tick)
             if self._scene is not None and tick % self._scene_every == 0:
                 self._write_scene(tick, frame["state"])

@@ -57,6 +57,12 @@ def frame_json(frame: dict[str, Any]) -> bytes:
     return data
 
 
+def encoded_frame(frame: dict[str, Any]) -> bytes | None:
+    """The frame's JSON if a sink has already asked `frame_json` for it, else None (no encoding)."""
+    cached = _newest_frame_json
+    return cached[1] if cached is not None and cached[0] is frame else None
+
+
 class Sink(Protocol):
     """Receives a match as it is played.  `finish` may return fields to add to the result."""
 

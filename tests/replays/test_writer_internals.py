@@ -16,7 +16,7 @@ from mcap.records import Chunk, ChunkIndex, Footer, MessageIndex, Metadata, Meta
 from mcap.stream_reader import StreamReader
 
 from arena.games import get_game
-from arena.match import Match, frame_json
+from arena.match import Match, encoded_frame, frame_json
 from replays import ReplayWriter
 from replays.foxglove import event_text, log_messages, scene_builder
 from replays.reader import decode_chunk, message, records
@@ -126,6 +126,9 @@ def test_frame_json_is_the_plain_json_encoding_done_once(recorded):
         assert data == json.dumps(frame, separators=(",", ":")).encode()
         assert frame_json(frame) is data  # a second sink gets the same bytes, not a new encoding
     assert frame_json(frames[0]) is not frame_json(frames[1])
+    assert encoded_frame(frames[40]) is None  # nobody asked: nothing is encoded
+    data = frame_json(frames[40])
+    assert encoded_frame(frames[40]) is data and encoded_frame(frames[41]) is None
     assert json.loads(frame_json(dict(frames[0]))) == frames[0]  # an equal but other dict is encoded anew
     odd = json.loads(frame_json({**frames[0], "events": [{"type": "odd", "value": math.nan, "name": "Zoë"}]}))
     assert odd["events"] == [{"type": "odd", "value": None, "name": "Zoë"}]  # JSON has no NaN token
@@ -137,11 +140,32 @@ def test_the_live_pipe_message_embeds_the_shared_frame_bytes(recorded):
     assert live == encode({"type": "frame", "frame": frame}).encode()
 
 
-def test_the_writer_stores_the_shared_frame_bytes(tmp_path, read_replay):
-    recorder = Recorder()
-    result = Match(setup(15), [recorder, ReplayWriter(tmp_path)]).run()
+class Encoder(Recorder):
+    """Encodes every frame as the live pipe does, before the writer sees it."""
+
+    def frame(self, frame):
+        super().frame(frame)
+        self.encoded.append(frame_json(frame))
+
+    def start(self, header):
+        super().start(header)
+        self.encoded = []
+
+
+@pytest.mark.parametrize("first", [Recorder, Encoder])
+def test_the_writer_stores_each_frames_json_encoded_once(tmp_path, read_replay, first):
+    recorder = first()
+    writer = ReplayWriter(tmp_path)
+    taken = []
+    write_pending = writer._write_pending
+    writer._write_pending = lambda: (taken.extend(data for _, data in writer._pending), write_pending())
+    result = Match(setup(15), [recorder, writer]).run()
     stored = [m[3] for m in read_replay(result["replay"])["messages"] if m[0] == TOPIC_FRAMES]
     assert stored == [json.dumps(f, separators=(",", ":")).encode() for f in recorder.frames]
+    if first is Encoder:  # the pipe's bytes themselves, not a second encoding
+        assert all(a is b for a, b in zip(taken, recorder.encoded, strict=True))
+    else:  # encoded at the chunk's flush, not when the frame came
+        assert taken == [None] * len(stored)
 
 
 def test_the_scene_fast_path_draws_what_the_general_path_draws(recorded):
