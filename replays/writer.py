@@ -584,8 +584,8 @@ class ReplayWriter:
         self._mcap: McapFile | None = None
         self._last_frame: dict[str, Any] | None = None
         self._pending: list[tuple[dict[str, Any], bytes | None]] = []
-        """Frames not written yet, with their JSON if another sink made it: they go into the chunk
-        that is flushed next."""
+        """Frames not written yet (as they are stored), with their JSON if another sink made it:
+        they go into the chunk that is flushed next."""
         self._last_scene_tick = -1
 
     # -- Sink ----------------------------------------------------------------------------------
@@ -649,9 +649,10 @@ class ReplayWriter:
         if self._mcap is None:
             return
         # A live match's pipe has just encoded this frame: those bytes are taken now (only the
-        # newest frame's encoding is kept).  Timings to strip need an encoding of their own.
-        stripped = "decision_ms" in frame and not self.timings
-        self._pending.append((frame, None if stripped else self._encoded_frame(frame)))
+        # newest frame's encoding is kept).  A copy without the timings has no encoding yet.
+        stored = frame if self.timings or "decision_ms" not in frame else {
+            k: v for k, v in frame.items() if k != "decision_ms"}
+        self._pending.append((stored, self._encoded_frame(stored)))
         self._last_frame = frame
         self.ticks_written += 1
         if frame["tick"] - self._last_flush_tick >= self._flush_every:
@@ -662,14 +663,10 @@ class ReplayWriter:
     def _write_pending(self) -> None:
         """Write the frames waiting for their chunk, with their scenes and log lines."""
         mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
-        timings = self.timings
         for frame, data in self._pending:
             tick = frame["tick"]
             t = tick * ns
-            if data is None:
-                data = json_bytes(frame if timings or "decision_ms" not in frame
-                                  else {k: v for k, v in frame.items() if k != "decision_ms"})
-            mcap.add_message(frames_channel, t, data, tick)
+            mcap.add_message(frames_channel, t, data if data is not None else json_bytes(frame), tick)
             if self._scene is not None and tick % self._scene_every == 0:
                 self._write_scene(tick, frame["state"])
             events = frame["events"]
