@@ -16,8 +16,9 @@ frames before the damage or that error, never a hang or a `MemoryError` (see `re
 
 from replays.reader import Replay, ReplayError, check, open
 from replays.salvage import salvage, salvage_dir
+from replays.schema import READABLE_FORMATS, REPLAY_FORMAT
 from replays.verify import VerifyReport, verify
 from replays.writer import ReplayWriter
 
-__all__ = ["Replay", "ReplayError", "ReplayWriter", "VerifyReport", "check", "open", "salvage", "salvage_dir",
-           "verify"]
+__all__ = ["READABLE_FORMATS", "REPLAY_FORMAT", "Replay", "ReplayError", "ReplayWriter", "VerifyReport", "check",
+           "open", "salvage", "salvage_dir", "verify"]

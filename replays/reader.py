@@ -43,11 +43,12 @@ from mcap.records import (
 from mcap.summary import Summary
 
 from arena.games.base import ArenaError
-from replays.mcap_wire import CHUNK_HEAD, MAGIC
+from replays.mcap_wire import CHUNK_HEAD, MAGIC, read_profile
 from replays.schema import (
     METADATA_HEADER,
     METADATA_RESULT,
     METADATA_SALVAGED,
+    READABLE_FORMATS,
     TOPIC_FRAMES,
     TOPIC_HEADER,
     TOPIC_RESULT,
@@ -236,8 +237,11 @@ class Replay:
     def _load(self) -> None:
         f = self._file
         self.size = os.fstat(f.fileno()).st_size
-        if f.read(8) != MAGIC:
+        start = f.read(256)
+        if start[:8] != MAGIC:
             raise ReplayError(f"{self.path}: not an MCAP file (an Arena replay is an .mcap file)")
+        self.format = read_profile(start)
+        """The file's replay format (its MCAP profile), one of `READABLE_FORMATS`."""
         f.seek(max(0, self.size - 8))
         footer_size = _FOOTER.size
         if self.size < 8 + footer_size + 8 or f.read(8) != MAGIC:
@@ -273,6 +277,9 @@ class Replay:
         raw_header = self._message_data(TOPIC_HEADER, last=False)
         if (raw_header is None and METADATA_HEADER not in metadata) or TOPIC_FRAMES not in topics:
             raise ReplayError(f"{self.path}: an MCAP file, but not an Arena replay (no arena header or frames)")
+        if self.format not in READABLE_FORMATS:
+            raise ReplayError(f"{self.path}: replay format {self.format!r} is not one this Arena reads "
+                              f"({', '.join(READABLE_FORMATS)}); a newer Arena may have written it")
         try:
             header = json.loads(raw_header) if raw_header is not None else from_metadata(metadata[METADATA_HEADER],
                                                                                          METADATA_HEADER)

@@ -26,7 +26,7 @@ from typing import Any
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 
-from replays.mcap_wire import MAGIC
+from replays.mcap_wire import MAGIC, read_profile
 from replays.reader import (
     ReplayError,
     _describe,
@@ -42,6 +42,8 @@ from replays.schema import (
     METADATA_HEADER,
     METADATA_RESULT,
     METADATA_SALVAGED,
+    READABLE_FORMATS,
+    REPLAY_FORMAT,
     TOPIC_FRAMES,
     TOPIC_HEADER,
     TOPIC_RESULT,
@@ -62,8 +64,9 @@ def _output_for(source: Path) -> Path:
     return source.with_name(name + ".salvaged.mcap")
 
 
-def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
-    """Every intact record of a (possibly cut) MCAP file; whether its footer was reached; why it stopped."""
+def _read_records(path: Path) -> tuple[list[Any], bool, str | None, str | None]:
+    """Every intact record of a (possibly cut) MCAP file; whether its footer was reached; why it
+    stopped; its profile."""
     found: list[Any] = []
     try:
         f = builtins.open(path, "rb")
@@ -75,6 +78,7 @@ def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
         data = f.read()  # a partial file is a few MiB
     if data[:8] != MAGIC:
         raise ReplayError(f"{path}: not an MCAP file (nothing to salvage)")
+    profile = read_profile(data[:256])
     complete, stopped = False, None
     try:
         for offset, opcode, body in walk(data):
@@ -95,7 +99,7 @@ def _read_records(path: Path) -> tuple[list[Any], bool, str | None]:
         raise
     except Exception as exc:  # a cut-off or damaged record: keep what came before it
         stopped = _describe(exc)
-    return found, complete, stopped
+    return found, complete, stopped, profile
 
 
 def _result_of(record: Message | None) -> dict[str, Any] | None:
@@ -115,7 +119,10 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
     removed afterwards only when it is a ``.part`` file and `remove_partial`.
     """
     source = Path(path)
-    records, complete, stopped = _read_records(source)
+    records, complete, stopped, profile = _read_records(source)
+    if profile is not None and profile not in READABLE_FORMATS:
+        raise ReplayError(f"{source}: cannot salvage: replay format {profile!r} is not one this Arena reads "
+                          f"({', '.join(READABLE_FORMATS)})")
     schemas = {r.id: r for r in records if isinstance(r, Schema)}
     channels = {r.id: r for r in records if isinstance(r, Channel)}
     metadata: dict[str, dict[str, str]] = {}
@@ -173,7 +180,7 @@ def salvage(path: str | os.PathLike[str], *, output: str | os.PathLike[str] | No
     temp = target.with_name(f".{target.name}.{os.getpid()}.salvaging")
     try:
         with builtins.open(temp, "xb") as out:
-            mcap = McapFile(out)
+            mcap = McapFile(out, profile=profile or REPLAY_FORMAT)
             schema_ids = {sid: mcap.add_schema(s.name, s.encoding, s.data) for sid, s in sorted(schemas.items())}
             channel_ids = {cid: mcap.add_channel(c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), c.metadata)
                            for cid, c in sorted(channels.items())}

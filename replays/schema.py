@@ -27,8 +27,12 @@ from __future__ import annotations
 import json
 from typing import Any
 
-REPLAY_FORMAT = "arena-replay/1"
-"""The MCAP profile string of a replay file."""
+REPLAY_FORMAT = "arena-replay/2"
+"""The MCAP profile string of the replays this version writes.  Version 2 (2026-12-13) hashes a
+state's int64 arrays as they lie in memory, where version 1 converted them to int32 first."""
+READABLE_FORMATS = ("arena-replay/1", REPLAY_FORMAT)
+"""Profiles the reader opens; only `REPLAY_FORMAT` files can be verified (their hashes are this
+version's)."""
 
 TOPIC_HEADER = "/arena/header"
 TOPIC_FRAMES = "/arena/frames"

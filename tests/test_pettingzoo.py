@@ -20,6 +20,7 @@ with warnings.catch_warnings():  # pettingzoo.test imports a deprecated module o
 from ai.registry import register_team  # noqa: E402
 from ai.team import MatchInfo, Team  # noqa: E402
 from arena.games import Game, Outcome, TickRng, get_game, register  # noqa: E402
+from arena.games.base import hash_ints, le_array  # noqa: E402
 from arena.pettingzoo import parallel_env  # noqa: E402
 from arena.seeding import derive_seed  # noqa: E402
 
@@ -163,7 +164,7 @@ class ToyBall(Game):
         raise NotImplementedError
 
     def _hash_parts(self, state):
-        return [state.tick, state.x.tobytes(), state.y.tobytes(), -1 if state.holder is None else state.holder]
+        return [hash_ints(state.tick, -1 if state.holder is None else state.holder), le_array(state.x), le_array(state.y)]
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import struct
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
@@ -292,18 +293,17 @@ class Game(ABC, Generic[ConfigT, StateT]):
         """Rebuild a state from `state_to_data` output; raises `ConfigError` on malformed data."""
 
     @abstractmethod
-    def _hash_parts(self, state: StateT) -> list[bytes | int]:
-        """What defines a state, in a fixed order (arrays as bytes of fixed dtype, ints)."""
+    def _hash_parts(self, state: StateT) -> list[bytes | np.ndarray]:
+        """What defines a state, in a fixed order, as buffers: arrays through `le_array`, ints
+        through `hash_ints`.  Their sizes follow from the config, whose digest should be a part."""
 
     def state_hash(self, state: StateT) -> str:
-        """A canonical hash of the state: equal states hash equal on every run and platform."""
-        data = [self.rules_id.encode()]
-        for part in self._hash_parts(state):
-            if isinstance(part, bytes):
-                data += (len(part).to_bytes(4, "little"), part)
-            else:
-                data.append(int(part).to_bytes(8, "little", signed=True))
-        return hashlib.blake2b(b"".join(data), digest_size=16).hexdigest()
+        """A canonical hash of the state: equal states hash equal on every run and platform.
+
+        The parts are hashed as they lie in memory (a state's int64 arrays with no conversion),
+        because this runs every tick of every recorded match."""
+        return hashlib.blake2b(b"".join([self.rules_id.encode(), *self._hash_parts(state)]),
+                               digest_size=16).hexdigest()
 
 
 def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
@@ -318,9 +318,25 @@ def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, An
 
 @functools.cache
 def _little_endian(dtype: str) -> np.dtype:
-    return np.dtype(dtype).newbyteorder("<")
+    # np.dtype("<i8") is the very object of a native int64 array's dtype on a little-endian machine.
+    return np.dtype("<" + dtype)
 
 
-def le_bytes(array: np.ndarray, dtype: str) -> bytes:
-    """An array's bytes in a fixed little-endian dtype, for hashing."""
-    return np.ascontiguousarray(array, dtype=_little_endian(dtype)).tobytes()
+_INT64 = _little_endian("i8")
+
+
+def le_array(array: np.ndarray, dtype: np.dtype = _INT64) -> np.ndarray:
+    """`array` as a contiguous little-endian buffer of `dtype` (default int64), for hashing: the
+    array itself when it already is one (a state's arrays on a little-endian machine), else a
+    converted copy."""
+    if array.dtype is dtype and array.flags.c_contiguous:
+        return array
+    return np.ascontiguousarray(array, dtype=dtype.newbyteorder("<"))
+
+
+_INT64S = [struct.Struct(f"<{n}q") for n in range(17)]
+
+
+def hash_ints(*values: int) -> bytes:
+    """Up to 16 ints as 8 little-endian bytes each (signed), for hashing."""
+    return _INT64S[len(values)].pack(*values)

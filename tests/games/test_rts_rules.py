@@ -1,9 +1,12 @@
 """Hand-made positions for each RTS rule (rts_v1)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from arena.games import ConfigError, GameOverError, InvalidActionError, TickRng, get_game
+from arena.games.base import le_array
 from arena.games.rts import TARGETED_HOLD
 
 RTS = get_game("rts")
@@ -227,3 +230,13 @@ def test_state_hash_is_canonical():
     c = make_state([(0, 10, 10, 39, 0), (1, 20, 10, 40, 0)])
     assert RTS.state_hash(a) != RTS.state_hash(c)
     assert np.array_equal(a.x, b.x)
+
+
+def test_state_hash_does_not_depend_on_how_the_arrays_lie_in_memory():
+    """The hash reads a state's int64 arrays in place; arrays of another byte order, width or
+    stride (a hand-built state) are converted first, so the hash stays the same."""
+    a = make_state([(0, 10, 10, 40, 0), (1, 20, 10, 40, 0)])
+    for convert in (lambda v: v.astype(">i8"), lambda v: v.astype(np.int32), lambda v: np.repeat(v, 2)[::2]):
+        b = dataclasses.replace(a, x=convert(a.x), y=convert(a.y), hp=convert(a.hp), cooldown=convert(a.cooldown))
+        assert np.array_equal(b.x, a.x) and RTS.state_hash(b) == RTS.state_hash(a)
+    assert le_array(np.array([1, -2], dtype=">i8")).tobytes() == (1).to_bytes(8, "little") + (-2).to_bytes(8, "little", signed=True)

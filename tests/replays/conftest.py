@@ -76,17 +76,18 @@ def read_all(path: Path) -> dict[str, Any]:
 
 
 def rewrite(source: Path, target: Path, *, frame: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
-            metadata: Callable[[str, dict[str, str]], dict[str, str]] | None = None) -> Path:
+            metadata: Callable[[str, dict[str, str]], dict[str, str]] | None = None, profile: str | None = None) -> Path:
     """Copy a replay with the real mcap writer, passing each frame and metadata record through a function
-    (the header's metadata function changes its message too)."""
+    (the header's metadata function changes its message too); `profile` replaces the file's."""
     with open(source, "rb") as f:
         reader = make_reader(f)
+        profile = profile or reader.get_header().profile
         summary = reader.get_summary()
         records = list(reader.iter_messages(log_time_order=False))
         meta = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
     with open(target, "wb") as out:
         writer = Writer(out)
-        writer.start(profile="arena-replay/1", library="test-rewrite")
+        writer.start(profile=profile, library="test-rewrite")
         schema_ids = {sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in sorted(summary.schemas.items())}
         channel_ids = {cid: writer.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id], c.metadata)
                        for cid, c in sorted(summary.channels.items())}

@@ -132,3 +132,33 @@ def test_truncated_and_unknown_rules_files_are_one_line_errors(capsys, recorded,
     assert code == 2 and "recorded with rules rts_v9, which this Arena does not have" in err
     assert err.count("\n") == 1
     assert cut.read_bytes() == data[: len(data) // 2]
+
+
+def test_replay_formats(capsys, recorded, tmp_path, rewrite_replay):
+    """A version 1 replay (its hashes the old scheme's) reads but does not verify; an unknown
+    format is refused; each is one line."""
+    old = rewrite_replay(recorded["path"], tmp_path / "v1.mcap", profile="arena-replay/1")
+    code, out, _ = run(capsys, "replay", "info", old, "--json")
+    assert code == 0 and json.loads(out)["last_tick"] == recorded["result"]["ticks"]
+    code, out, _ = run(capsys, "replay", "dump", old, "--tick", "3")
+    assert code == 0 and "tick 3" in out
+    code, out, err = run(capsys, "replay", "verify", old)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "a arena-replay/1 replay, whose state hashes this Arena does not compute" in err
+    newer = rewrite_replay(recorded["path"], tmp_path / "v9.mcap", profile="arena-replay/9")
+    for action in ("info", "dump", "verify", "salvage"):
+        code, out, err = run(capsys, "replay", action, newer)
+        assert code == 2 and err.count("\n") == 1 and "'arena-replay/9' is not one this Arena reads" in err
+    assert newer.exists()
+
+
+def test_salvage_keeps_the_format(recorded, tmp_path, rewrite_replay):
+    old = rewrite_replay(recorded["path"], tmp_path / "v1.mcap", profile="arena-replay/1")
+    data = old.read_bytes()
+    part = tmp_path / "cut.mcap.part"
+    part.write_bytes(data[: len(data) * 3 // 4])
+    report = replays.salvage(part)
+    with replays.open(report["output"]) as salvaged:
+        assert salvaged.format == "arena-replay/1" and salvaged.ticks > 0
+    with replays.open(recorded["path"]) as current:
+        assert current.format == replays.REPLAY_FORMAT == "arena-replay/2"

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from arena.games.base import ConfigError, Event, Game, Outcome, le_bytes
+from arena.games.base import ConfigError, Event, Game, Outcome, hash_ints, le_array
 from arena.games.config import config_to_data
 from arena.games.rts.config import RtsConfig
 from arena.games.scenarios import packaged_scenarios
@@ -392,16 +392,15 @@ class Rts(Game[RtsConfig, RtsState]):
             raise ConfigError("state", "two living units share a cell")
         return RtsState(config, static, tick, arrays["x"], arrays["y"], arrays["hp"], arrays["cooldown"], outcome)
 
-    def _hash_parts(self, state: RtsState) -> list[bytes | int]:
+    def _hash_parts(self, state: RtsState) -> list[bytes | np.ndarray]:
         outcome = state.outcome
         return [
             state.static.config_digest,
-            state.tick,
-            le_bytes(state.x, "i4"),
-            le_bytes(state.y, "i4"),
-            le_bytes(state.hp, "i4"),
-            le_bytes(state.cooldown, "i4"),
-            -2 if outcome is None else (-1 if outcome.winner is None else outcome.winner),
+            hash_ints(state.tick, -2 if outcome is None else (-1 if outcome.winner is None else outcome.winner)),
+            le_array(state.x),
+            le_array(state.y),
+            le_array(state.hp),
+            le_array(state.cooldown),
         ]
 
 

@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from arena.games.base import ConfigError, Event, Game, Outcome, TickRng, le_bytes
+from arena.games.base import ConfigError, Event, Game, Outcome, TickRng, hash_ints, le_array
 from arena.games.config import config_to_data
 from arena.games.scenarios import packaged_scenarios
 from arena.games.soccer.config import SoccerConfig, auto_formation
@@ -541,18 +541,15 @@ class Soccer(Game[SoccerConfig, SoccerState]):
             raise ConfigError("state.outcome.winner", f"the score {score} gives winner {expected.winner}, not {data['winner']!r}")
         return expected
 
-    def _hash_parts(self, state: SoccerState) -> list[bytes | int]:
+    def _hash_parts(self, state: SoccerState) -> list[bytes | np.ndarray]:
         outcome = state.outcome
         return [
             state.static.config_digest,
-            state.tick,
-            le_bytes(state.x, "i4"),
-            le_bytes(state.y, "i4"),
-            state.ball_holder,
-            int(state.score[0]),
-            int(state.score[1]),
-            -2 if outcome is None else (-1 if outcome.winner is None else outcome.winner),
-            -1 if outcome is None else OUTCOME_REASONS.index(outcome.reason),
+            hash_ints(state.tick, state.ball_holder, state.score[0], state.score[1],
+                      -2 if outcome is None else (-1 if outcome.winner is None else outcome.winner),
+                      -1 if outcome is None else OUTCOME_REASONS.index(outcome.reason)),
+            le_array(state.x),
+            le_array(state.y),
         ]
 
 
