@@ -19,6 +19,8 @@ import orjson
 
 _OPTIONS = orjson.OPT_SERIALIZE_NUMPY
 _FALLBACK = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode
+_SORTED = _OPTIONS | orjson.OPT_SORT_KEYS
+_SORTED_FALLBACK = json.JSONEncoder(separators=(",", ":"), sort_keys=True).encode
 
 
 def json_bytes(value: Any) -> bytes:
@@ -27,3 +29,12 @@ def json_bytes(value: Any) -> bytes:
         return orjson.dumps(value, option=_OPTIONS)
     except orjson.JSONEncodeError:
         return _FALLBACK(value).encode()
+
+
+def canonical_json(value: Any) -> str:
+    """`value` as compact JSON text with every object's keys sorted: the same value always gives
+    the same text (replay metadata, cache keys)."""
+    try:
+        return orjson.dumps(value, option=_SORTED).decode()
+    except orjson.JSONEncodeError:
+        return _SORTED_FALLBACK(value)

@@ -14,6 +14,7 @@ one; every update repeats the map, so a seek in Foxglove draws a complete scene.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from json.encoder import encode_basestring_ascii as _json_string
 from typing import Any
@@ -228,7 +229,25 @@ class SceneBuilder:
 
 def event_text(event: dict[str, Any]) -> str:
     """One event as a short line: ``shot unit=3 team=0 target=15 damage=6``."""
+    keys = tuple(event)
+    template = _EVENT_TEMPLATES.get(keys)
+    if template is None:
+        template = _EVENT_TEMPLATES[keys] = _event_template(keys)
+    if template:
+        return template % event
     return " ".join([str(event.get("type", "event")), *[f"{k}={v}" for k, v in event.items() if k != "type"]])
+
+
+_EVENT_TEMPLATES: dict[tuple[str, ...], str] = {}
+"""An event's keys (in order) -> its line as a %-template filled from the event (a game's events
+come in a few shapes), or "" for keys a template cannot name."""
+
+
+def _event_template(keys: tuple[str, ...]) -> str:
+    if len(_EVENT_TEMPLATES) > 256 or any(not isinstance(k, str) or ")" in k for k in keys):
+        return ""
+    head = "%(type)s" if "type" in keys else "event"
+    return " ".join([head, *[f"{k.replace('%', '%%')}=%({k})s" for k in keys if k != "type"]])
 
 
 def log_messages(ns: int, tick: int, events: list[dict[str, Any]], name: str) -> list[bytes]:
@@ -236,14 +255,19 @@ def log_messages(ns: int, tick: int, events: list[dict[str, Any]], name: str) ->
     level order, each holding that level's events a line apiece (the first line says the tick).
     One message a tick rather than one an event: a tick's shots make one row in Foxglove's log
     panel, and the writer handles a third of the messages."""
-    head = f'{{"timestamp":{stamp(ns)},"level":'
-    tail = f',"name":{_json_string(name)},"file":"","line":0}}'
     levels = EVENT_LEVELS
     by_level: dict[int, list[str]] = {}
     for event in events:
         by_level.setdefault(levels.get(event.get("type"), LOG_INFO), []).append(event_text(event))
+    head = f'{{"timestamp":{stamp(ns)},"level":'
+    tail = _log_tail(name)
     return [f'{head}{level},"message":{_json_string(f"tick {tick}: " + chr(10).join(by_level[level]))}{tail}'.encode()
             for level in sorted(by_level)]
+
+
+@functools.lru_cache(maxsize=16)
+def _log_tail(name: str) -> str:
+    return f',"name":{_json_string(name)},"file":"","line":0}}'
 
 
 def scene_builder(game: Game, header: dict[str, Any], config: Any = None,

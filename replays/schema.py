@@ -27,6 +27,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from arena.json_bytes import canonical_json
+
 REPLAY_FORMAT = "arena-replay/2"
 """The MCAP profile string of the replays this version writes.  Version 2 (2026-12-13) hashes a
 state's int64 arrays as they lie in memory, where version 1 converted them to int32 first."""
@@ -147,10 +149,6 @@ STRING_FIELDS = {
 """Fields stored unencoded in a metadata record (every other value is JSON)."""
 
 
-_CANONICAL = json.JSONEncoder(sort_keys=True, separators=(",", ":")).encode
-"""``json.dumps(value, sort_keys=True, separators=(",", ":"))``, without building an encoder per call."""
-
-
 def to_metadata(data: dict[str, Any], record: str) -> dict[str, str]:
     """A dict as MCAP metadata (string values): string fields as they are, the rest as canonical JSON."""
     strings = STRING_FIELDS.get(record, frozenset())
@@ -159,7 +157,7 @@ def to_metadata(data: dict[str, Any], record: str) -> dict[str, str]:
         if key in strings and isinstance(value, str):
             out[key] = value
         else:
-            out[key] = _CANONICAL(value)
+            out[key] = canonical_json(value)
     return out
 
 

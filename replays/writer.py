@@ -638,8 +638,10 @@ class ReplayWriter:
         mcap.add_message(channels[TOPIC_HEADER], t, json_bytes(header), self.first_tick)
         if self._scene is not None:
             self._write_scene(self.first_tick, header["initial"]["state"])
+        # The header message and the first scene go into the first second's chunk: a chunk of
+        # their own would cost a second compression and write per file, and a process killed
+        # before that chunk is flushed has no complete tick to salvage anyway.
         self._last_flush_tick = self.first_tick
-        self._flush()
 
     def frame(self, frame: dict[str, Any]) -> None:
         # Frames wait until their chunk is due (frames are never changed by sinks), then are

@@ -52,11 +52,12 @@ FLIP_SEED = 20251212
 START = "2025-01-01T12:00:00+00:00"
 
 _RTS_SQUADS = {"squads": [{"count": 3, "unit": "marine", "spawn": [100, 110, 4, 4]},
-                          {"count": 3, "unit": "marine", "spawn": [108, 110, 4, 4]}]}
+                          {"count": 3, "unit": "marine", "spawn": [116, 110, 4, 4]}]}
 GOLDEN = [
-    # game, scenario, teams, overrides, seed: 12 ticks, three chunks (start, ticks 1-10, the rest).
-    ("rts", "10v10", ("scripted", "random(seed=5)"), {"max_ticks": 12, **_RTS_SQUADS}, 3),
-    ("soccer", "4v4", ("scripted", "random(seed=2)"), {"max_ticks": 12}, 4),
+    # game, scenario, teams, overrides, seed: 21 ticks, three chunks (the header and ticks 1-10,
+    # ticks 11-20, the last tick and the result).
+    ("rts", "10v10", ("scripted", "random(seed=5)"), {"max_ticks": 21, **_RTS_SQUADS}, 3),
+    ("soccer", "4v4", ("scripted", "random(seed=2)"), {"max_ticks": 21}, 4),
 ]
 
 OP_SCHEMA, OP_CHUNK, OP_METADATA, OP_DATA_END, OP_FOOTER = 0x03, 0x06, 0x0C, 0x0F, 0x02

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from arena.json_bytes import json_bytes
+from arena.json_bytes import canonical_json, json_bytes
 
 
 def test_it_gives_the_standard_librarys_compact_bytes_for_plain_data():
@@ -25,3 +25,10 @@ def test_what_orjson_refuses_falls_back_to_the_standard_library():
     assert json.loads(json_bytes({"big": 10**30, "text": "\udc80"})) == {"big": 10**30, "text": "\udc80"}
     with pytest.raises(TypeError):
         json_bytes({"a": {1, 2}})
+
+
+def test_canonical_json_sorts_keys_at_every_level():
+    value = {"b": {"z": 1, "a": [{"y": 2, "x": None}]}, "a": "Zoë", "n": np.int64(4)}
+    assert canonical_json(value) == '{"a":"Zoë","b":{"a":[{"x":null,"y":2}],"z":1},"n":4}'
+    # What orjson refuses (int keys, big ints) falls back to the standard library's sorted encoding.
+    assert canonical_json({2: "int keys", 1: 10**30}) == '{"1":1000000000000000000000000000000,"2":"int keys"}'

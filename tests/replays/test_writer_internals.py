@@ -198,6 +198,18 @@ def test_log_messages_hold_a_ticks_events_one_message_per_level(recorded):
     assert event_text({"unit": 3, "type": "death"}) == "death unit=3"
 
 
+@pytest.mark.parametrize("event, line", [
+    ({"type": "game_over", "winner": None, "score": [1, 2], "reason": "elimination"},
+     "game_over winner=None score=[1, 2] reason=elimination"),
+    ({"no": "type"}, "event no=type"),
+    ({"type": "odd", "100%": 0.5, "k)": "v", 7: True}, "odd 100%=0.5 k)=v 7=True"),
+    ({"type": "shot", "unit": 3, "team": 0, "target": 15, "damage": 6}, "shot unit=3 team=0 target=15 damage=6"),
+])
+def test_event_text_names_every_field(event, line):
+    assert event_text(event) == line
+    assert event_text(dict(event)) == line  # the second time from its cached template
+
+
 def test_configs_cached_by_one_writer_do_not_leak_into_a_match_of_another_config(tmp_path, read_replay):
     scenes = {}
     for width in (240, 300, 240):
