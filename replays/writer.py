@@ -14,12 +14,13 @@ Compression and writing (which release the GIL) can run on a helper thread.
 
 `ReplayWriter` closes a chunk (and flushes it to the OS) once per second of game time, so a killed
 process loses at most that much; it writes ``<name>.mcap.part`` and renames it to ``<name>.mcap``
-when the match is finished.  A frame costs no validation and no copy (unless its `decision_ms`
-must go): its JSON is the one `arena.match.frame_json` made for another sink (a live match's
-stream encodes the same frame) or, when no sink asked, is made with its chunk's other frames
-at the chunk's flush; and what a file's start costs once per config (the config
-object, the Foxglove scene templates) is cached per process, so a tournament's matches pay it
-once.
+when the match is finished.  Inside a tick it only keeps the loop's `TickRecord`: the frame
+(state data and hash) is built, encoded and written with its chunk's other frames at the
+chunk's flush, unless another sink built it already, in which case its JSON is the one
+`arena.match.frame_json` made (a live match's stream encodes the same frame).  A frame costs no
+validation and no copy (unless its `decision_ms` must go), and what a file's start costs once
+per config (the config object, the Foxglove scene templates) is cached per process, so a
+tournament's matches pay it once.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from typing import IO, Any
 from mcap.opcode import Opcode
 
 from arena.json_bytes import json_bytes
+from arena.match.loop import TickRecord, encoded_frame
 
 from replays.foxglove import log_messages, scene_builder
 from replays.mcap_wire import CHUNK_HEAD, MAGIC
@@ -324,6 +326,10 @@ class McapFile:
         self.flush_chunk()
         self._do(self._flush_now, after)
 
+    def flush_written(self) -> None:
+        """Hand what is written so far to the OS, leaving the open chunk open."""
+        self._do(self._flush_now, None)
+
     def _flush_now(self, after: Any) -> None:
         self._stream.flush()
         if after is not None:
@@ -583,17 +589,16 @@ class ReplayWriter:
         self._file: IO[bytes] | None = None
         self._mcap: McapFile | None = None
         self._last_frame: dict[str, Any] | None = None
-        self._pending: list[tuple[dict[str, Any], bytes | None]] = []
-        """Frames not written yet (as they are stored), with their JSON if another sink made it:
-        they go into the chunk that is flushed next."""
+        """The newest frame written (its state is the last scene's)."""
+        self._pending: list[tuple[TickRecord | dict[str, Any], bytes | None]] = []
+        """Ticks not written yet (records, or frames as they are stored), with the frame's JSON if
+        another sink made it: they go into the chunk that is flushed next."""
         self._last_scene_tick = -1
 
     # -- Sink ----------------------------------------------------------------------------------
     def start(self, header: dict[str, Any]) -> None:
         from arena.games import get_game
-        from arena.match.loop import encoded_frame
 
-        self._encoded_frame = encoded_frame
         self.header = header
         self.game = get_game(header["rules"])
         self._ns = ns_per_tick(header.get("ticks_per_second"))
@@ -638,34 +643,48 @@ class ReplayWriter:
         mcap.add_message(channels[TOPIC_HEADER], t, json_bytes(header), self.first_tick)
         if self._scene is not None:
             self._write_scene(self.first_tick, header["initial"]["state"])
-        # The header message and the first scene go into the first second's chunk: a chunk of
-        # their own would cost a second compression and write per file, and a process killed
-        # before that chunk is flushed has no complete tick to salvage anyway.
+        # The header message and the first scene go into the first second's chunk (a chunk of
+        # their own would cost a second compression and write per file); what is written is
+        # handed to the OS now, so that a process killed before that chunk leaves the header's
+        # metadata record: salvage makes it a replay of no tick.
         self._last_flush_tick = self.first_tick
+        mcap.flush_written()
 
-    def frame(self, frame: dict[str, Any]) -> None:
-        # Frames wait until their chunk is due (frames are never changed by sinks), then are
-        # encoded and written in one go: the writer's code and data stay in the caches for the
-        # whole batch instead of being evicted by the engine and the teams between ticks.  A
-        # killed process loses no more for it: the chunk they go into is only flushed then anyway.
+    def take_tick(self, record: TickRecord) -> None:
+        # Ticks wait until their chunk is due, then their frames are built (unless another sink
+        # built them already), encoded and written in one go: the code and data of all that
+        # stay in the caches for the whole batch instead of being evicted by the engine and the
+        # teams between ticks.  A killed process loses no more for it: the chunk they go into is
+        # only flushed then anyway.
         if self._mcap is None:
             return
-        # A live match's pipe has just encoded this frame: those bytes are taken now (only the
-        # newest frame's encoding is kept).  A copy without the timings has no encoding yet.
+        built = record.built_frame
+        self._hold(record, None if built is None else encoded_frame(built), record.tick)
+
+    def frame(self, frame: dict[str, Any]) -> None:
+        """Take a frame made elsewhere (a loop of another kind, a test): as `take_tick`, frame built."""
+        if self._mcap is None:
+            return
         stored = frame if self.timings or "decision_ms" not in frame else {
             k: v for k, v in frame.items() if k != "decision_ms"}
-        self._pending.append((stored, self._encoded_frame(stored)))
-        self._last_frame = frame
+        self._hold(stored, encoded_frame(stored), frame["tick"])
+
+    def _hold(self, item: TickRecord | dict[str, Any], data: bytes | None, tick: int) -> None:
+        # A live match's pipe has just encoded this frame: those bytes are taken now (only the
+        # newest frame's encoding is kept).
+        self._pending.append((item, data))
         self.ticks_written += 1
-        if frame["tick"] - self._last_flush_tick >= self._flush_every:
+        if tick - self._last_flush_tick >= self._flush_every:
             self._write_pending()
-            self._last_flush_tick = frame["tick"]
+            self._last_flush_tick = tick
             self._flush()
 
     def _write_pending(self) -> None:
-        """Write the frames waiting for their chunk, with their scenes and log lines."""
+        """Write the ticks waiting for their chunk: frames, scenes and log lines."""
         mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
-        for frame, data in self._pending:
+        frame = None
+        for item, data in self._pending:
+            frame = item if type(item) is dict else item.frame()
             tick = frame["tick"]
             t = tick * ns
             mcap.add_message(frames_channel, t, data if data is not None else json_bytes(frame), tick)
@@ -677,6 +696,8 @@ class ReplayWriter:
                     mcap.add_message(log, t, message, tick)
             if mcap.chunk_bytes > MAX_CHUNK_BYTES:
                 self._flush()
+        if frame is not None:
+            self._last_frame = frame
         self._pending.clear()
 
     def finish(self, result: dict[str, Any]) -> dict[str, Any] | None:

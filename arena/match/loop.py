@@ -14,6 +14,12 @@ actions.  Frames hold nothing measured by a clock, so a match's frames are a fun
 setup; the result keeps wall-clock figures apart, under ``"timing"``.  Every sink gets the same
 frame object, so no sink may change it; a sink that needs the frame as JSON takes
 `frame_json(frame)`, which encodes each frame once however many sinks ask.
+
+A sink that batches its writes (the replay writer) may define `take_tick(record)` instead of
+`frame`: it then gets each tick as a `TickRecord` (the state reached, the joint action, the
+events) and asks the record for its frame when it writes it.  Building a frame (the state as
+plain data and its hash) inside the tick, among the teams' and the engine's work, costs two to
+three times what it costs in a batch; the frame is the same object either way.
 """
 
 from __future__ import annotations
@@ -63,8 +69,49 @@ def encoded_frame(frame: dict[str, Any]) -> bytes | None:
     return cached[1] if cached is not None and cached[0] is frame else None
 
 
+class TickRecord:
+    """One tick as the loop played it; `frame()` builds its frame on the first ask, once.
+
+    A state is immutable and the loop never touches a tick's joint action or events after the
+    tick, so a record can wait (a replay writer holds a second of game time of them)."""
+
+    __slots__ = ("game", "state", "joint", "events", "_frame")
+
+    def __init__(self, game: Game, state: Any, joint: np.ndarray, events: list[Event]):
+        self.game = game
+        self.state = state
+        self.joint = joint
+        self.events = events
+        self._frame: dict[str, Any] | None = None
+
+    @property
+    def tick(self) -> int:
+        return self.game.tick(self.state)
+
+    def frame(self) -> dict[str, Any]:
+        """The frame of this tick (the same object on every call)."""
+        frame = self._frame
+        if frame is None:
+            game, state = self.game, self.state
+            frame = self._frame = {
+                "tick": game.tick(state),
+                "actions": self.joint.tolist(),
+                "events": self.events,
+                "state": game.state_to_data(state),
+                "hash": game.state_hash(state),
+            }
+        return frame
+
+    @property
+    def built_frame(self) -> dict[str, Any] | None:
+        """The frame if a sink has asked for it already, else None."""
+        return self._frame
+
+
 class Sink(Protocol):
-    """Receives a match as it is played.  `finish` may return fields to add to the result."""
+    """Receives a match as it is played.  `finish` may return fields to add to the result.
+
+    A sink may define ``take_tick(record: TickRecord)`` instead of `frame` (see the module's doc)."""
 
     def start(self, header: dict[str, Any]) -> None: ...
 
@@ -211,13 +258,7 @@ class Match:
                 game_stats = game.statistics(events, game_stats)
                 self.last_tick_at = time.monotonic()
                 if self.sinks:
-                    self._emit("frame", {
-                        "tick": game.tick(self.state),
-                        "actions": joint.tolist(),
-                        "events": events,
-                        "state": game.state_to_data(self.state),
-                        "hash": game.state_hash(self.state),
-                    })
+                    self._deliver(TickRecord(game, self.state, joint, events))
                 if late_deadline is not None:
                     self.late_tick_overrun_ms.append((time.perf_counter() - tick_start - late_deadline) * 1000)
                     self.late_tick_count += 1
@@ -360,6 +401,18 @@ class Match:
         }
 
     # -- sinks ---------------------------------------------------------------------------------
+    def _deliver(self, record: TickRecord) -> None:
+        """Hand a tick to every sink: the record to those that take records, its frame to the rest."""
+        for sink in list(self.sinks):
+            try:
+                take = getattr(sink, "take_tick", None)
+                if take is not None:
+                    take(record)
+                else:
+                    sink.frame(record.frame())
+            except Exception as exc:
+                self._sink_failed(sink, exc)
+
     def _emit(self, method: str, payload: dict[str, Any]) -> None:
         for sink in list(self.sinks):
             try:

@@ -154,6 +154,31 @@ def test_a_failing_sink_is_detached_and_reported():
     assert result["recorded_frames"] == 10
 
 
+def test_record_sinks_get_the_ticks_and_share_one_frame_with_frame_sinks():
+    """A sink with `take_tick` gets TickRecords, held as long as it likes; the frame a record builds
+    (late, after the match) is the very frame the frame sinks got during it."""
+    class Holder:
+        def start(self, header):
+            self.header = header
+            self.records = []
+
+        def take_tick(self, record):
+            self.records.append(record)
+
+        def finish(self, result):
+            pass
+
+    holder, late = Holder(), Holder()
+    result, recorder = run([RandomTeam(), RandomTeam()], max_ticks=12, sinks=[holder])
+    assert [r.tick for r in holder.records] == list(range(1, 13)) == [f["tick"] for f in recorder.frames]
+    assert all(r.frame() is f for r, f in zip(holder.records, recorder.frames))
+    # Alone, a record sink's frames are built only when asked, after the match here: the same data.
+    setup = MatchSetup(game="rts", teams=("a", "b"), scenario="10v10", seed=1, overrides={"max_ticks": 12}, budget=FAST)
+    Match(setup, [late], [RandomTeam(), RandomTeam()]).run()
+    assert all(r.built_frame is None for r in late.records)
+    assert [r.frame() for r in late.records] == recorder.frames
+
+
 def test_real_time_clock_paces_ticks():
     started = time.perf_counter()
     result, recorder = run([RandomTeam(), RandomTeam()], max_ticks=10, ticks_per_second=50)

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 import replays
-from replays import ReplayError
+from replays import ReplayError, ReplayWriter
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -72,6 +72,22 @@ def test_kill_9_then_salvage_keeps_every_complete_tick(tmp_path):
         assert replay.ticks == kept and replay.result is None
         assert [f["tick"] for f in replay.frames()] == list(range(1, kept + 1))
         assert replay.salvaged["ticks_kept"] == kept
+    assert replays.verify(report["output"]).ok
+
+
+def test_a_writer_killed_before_its_first_chunk_leaves_a_replay_of_no_tick(tmp_path):
+    """What is on disk right after the writer's start (before the first second's chunk) is
+    enough for salvage: the header, as a replay of the initial state."""
+    from arena.match import Match, MatchSetup
+
+    writer = ReplayWriter(tmp_path)
+    writer.start(Match(MatchSetup(game="rts", teams=("random", "random"), seed=1), []).header)
+    part = tmp_path / "killed.mcap.part"
+    part.write_bytes(writer.part_path.read_bytes())  # the bytes the OS has: what a SIGKILL leaves
+    report = replays.salvage(part)
+    assert (report["ticks_kept"], report["has_result"]) == (0, False)
+    with replays.open(report["output"]) as replay:
+        assert replay.ticks == 0 and replay.header["seed"] == 1
     assert replays.verify(report["output"]).ok
 
 

@@ -123,6 +123,31 @@ def test_same_match_twice_gives_byte_identical_files(tmp_path):
     assert a["path"].read_bytes() == b["path"].read_bytes()
 
 
+def test_the_same_bytes_whoever_builds_and_encodes_the_frames(tmp_path):
+    """The writer alone builds each frame from the loop's record at its chunk's flush; with a
+    frame sink before it the frames come built, and with one that encodes them (as a live
+    match's pipe does) they come encoded too.  All three files are the same bytes."""
+    from arena.match import frame_json
+
+    class Encoder:
+        def start(self, header):
+            pass
+
+        def frame(self, frame):
+            frame_json(frame)
+
+        def finish(self, result):
+            pass
+
+    files = []
+    for name, others in (("alone", []), ("built", [Encoder()])):
+        writer = ReplayWriter(tmp_path / name)
+        Match(setup(45, unit_types={"marine": {"range": 400.0}}), [*others, writer]).run()
+        files.append(writer.path.read_bytes())
+    files.append(record(tmp_path / "recorded", setup(45, unit_types={"marine": {"range": 400.0}}))["path"].read_bytes())
+    assert files[0] == files[1] == files[2]
+
+
 def test_the_background_writer_writes_the_same_bytes(tmp_path):
     a = record(tmp_path / "a", setup(45, unit_types={"marine": {"range": 400.0}}), background=False)
     b = record(tmp_path / "b", setup(45, unit_types={"marine": {"range": 400.0}}), background=True)
