@@ -5,8 +5,9 @@
 * `overhead_pct`: how much longer a tick takes (wall time: throughput) in RTS 10 v 10 matches
   played as every real match is (`scripted` vs `aggressive`, default time budgets: each team on
   its worker thread; about 80 ticks) with a `ReplayWriter` sink than in the same matches with no
-  sink (the loop then builds no frames at all, so this includes the loop's own frame building:
-  `null_sink_*`, a sink that does nothing).  `random_inline_*` is the worst case: a 2,000-tick
+  sink (the loop then builds no frames at all, so this includes building them: the writer takes
+  the loop's tick records and builds the frames at each chunk's flush; `null_sink_*` is a frame
+  sink that does nothing, for which the loop builds every frame inside its tick).  `random_inline_*` is the worst case: a 2,000-tick
   match of `random` vs `random` called inline (`TimeBudget(enforce=False)`), where a tick costs
   least and the writer's share is largest.
   On a shared machine the CPU is taken away at random (steal), by whole milliseconds, so the runs
