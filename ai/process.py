@@ -1,7 +1,7 @@
 """`process(cmd=...)`: a team run as a separate program that speaks JSON lines (docs/bot-protocol.md).
 
-The program runs in its own process group, with caps on its address space and on how many
-processes it runs at once (`ai.process_cap`); every exchange (write, drain, read) has a deadline;
+The program runs in its own process group, with caps on its address space, on the memory of all
+its processes together, and on how many processes it runs at once (`ai.process_cap`); every exchange (write, drain, read) has a deadline;
 replies are capped in size without buffering more; of its stderr the last lines are kept, for
 the reasons of faults.  Closing the team kills the whole process group (and every process of the
 bot's cgroup) and reaps it, which takes well under a second even when the bot's pipes are full.
@@ -277,13 +277,16 @@ class ProcessTeam(Team):
         """The process id of the newest run of the bot (also its process group id)."""
         self.process_cap: str | None = None
         """How the process cap of the newest run is enforced: "cgroup", "rlimit" or None."""
+        self.memory_cap: str | None = None
+        """How the newest run's memory cap for all its processes together is enforced: "cgroup"
+        or None (then each process's address space is capped, not their sum)."""
         self._bot: _Bot | None = None
         self._lock = threading.Lock()
 
     # -- the process -------------------------------------------------------------------------
     def _start(self) -> _Bot:
         memory = self.memory_mb << 20
-        cap = ProcessCap(self.max_processes)
+        cap = ProcessCap(self.max_processes, memory_bytes=memory)
 
         parent = os.getpid()
 
@@ -306,7 +309,7 @@ class ProcessTeam(Team):
             cap.remove(time.monotonic())
             raise BotError(f"cannot start {self.argv[0]!r}: {getattr(exc, 'strerror', None) or exc}") from None
         os.set_blocking(proc.stdin.fileno(), False)
-        self.pid, self.process_cap = proc.pid, cap.mode
+        self.pid, self.process_cap, self.memory_cap = proc.pid, cap.mode, cap.memory_mode
         return _Bot(proc, cap)
 
     def _why_dead(self, bot: _Bot) -> str:
@@ -325,6 +328,8 @@ class ProcessTeam(Team):
             reason = f"bot exited with code {code}"
         if self.memory_mb > 0 and any(word in line for line in tail for word in _OUT_OF_MEMORY):
             reason += f" (its address space is capped at {self.memory_mb} MiB)"
+        if bot.cap.memory_kills():
+            reason += f" (its processes together reached their memory cap of {self.memory_mb} MiB)"
         if bot.cap.refused_forks():
             reason += f" (it reached its cap of {self.max_processes} processes)"
         if bot.stderr_over_cap:

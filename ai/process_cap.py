@@ -1,6 +1,7 @@
-"""A cap on how many processes one subprocess bot may run at once (a fork bomb fails alone).
+"""Caps on one subprocess bot's processes: how many run at once (a fork bomb fails alone), and
+how much memory they hold together (a bot that forks 64 children of 500 MiB each fails alone).
 
-Two ways to enforce it, the first that works:
+The process cap has two ways to be enforced, the first that works:
 
 - ``"cgroup"``: a pids cgroup of the bot's own (cgroup v1 ``pids`` hierarchy, as root), under
   the server's own cgroup, with ``pids.max`` set to the cap.  The kernel refuses the fork that
@@ -12,6 +13,12 @@ Two ways to enforce it, the first that works:
 
 When neither applies (root without a writable pids cgroup) `mode` is None and the cap is not
 enforced.
+
+The memory cap is a memory cgroup of the bot's own (cgroup v1 ``memory``, as root), with
+``memory.limit_in_bytes`` (and, where swap is accounted, ``memory.memsw.limit_in_bytes``) set to
+it: when the bot's processes together reach it, the kernel's OOM killer kills one of them, and
+the group counts the kills so that the fault names the cap.  Without such a cgroup
+(`memory_mode` None) only the per-process address-space cap of `ai.process` applies.
 """
 
 from __future__ import annotations
@@ -24,31 +31,36 @@ import time
 from pathlib import Path
 
 _counter = itertools.count()
-_pids_root: Path | None | bool = False  # False: not looked up yet
+_roots: dict[str, Path | None] = {}
+"""Controller ("pids", "memory") -> this process's writable cgroup of it, or None; looked up once."""
 
 
 class ProcessCap:
-    """The process cap of one run of a bot: create it before starting the bot, call
-    `enter_in_child` between fork and exec, `remove` once the bot's processes are gone."""
+    """The caps of one run of a bot: create it before starting the bot, call `enter_in_child`
+    between fork and exec, `remove` once the bot's processes are gone.  `limit` processes at once
+    (0: no cap); `memory_bytes` for all of them together (0: none)."""
 
-    def __init__(self, limit: int):
+    def __init__(self, limit: int, memory_bytes: int = 0):
         self.limit = limit
+        self.memory_bytes = memory_bytes
         self.group: Path | None = None
+        """The bot's pids cgroup, if the process cap is enforced with one."""
+        self.memory_group: Path | None = None
         self._nproc: int | None = None
         self.mode: str | None = None
+        """How the process cap is enforced: "cgroup", "rlimit" or None."""
+        self.memory_mode: str | None = None
+        """How the memory cap of the bot's processes together is enforced: "cgroup" or None."""
+        if memory_bytes > 0:
+            self.memory_group = _make_group("memory", {"memory.limit_in_bytes": memory_bytes},
+                                            optional={"memory.memsw.limit_in_bytes": memory_bytes})
+            self.memory_mode = "cgroup" if self.memory_group is not None else None
         if limit <= 0:
             return
-        root = _find_pids_root()
-        if root is not None:
-            group = root / f"arena-bot-{os.getpid()}-{next(_counter)}"
-            try:
-                group.mkdir()
-                (group / "pids.max").write_text(str(limit))
-            except OSError:
-                _remove_dir(group)
-            else:
-                self.group, self.mode = group, "cgroup"
-                return
+        self.group = _make_group("pids", {"pids.max": limit})
+        if self.group is not None:
+            self.mode = "cgroup"
+            return
         if os.getuid() != 0:
             try:
                 self._nproc = _threads_of_user(os.getuid()) + limit
@@ -56,18 +68,36 @@ class ProcessCap:
                 return  # no /proc to count with
             self.mode = "rlimit"
 
+    @property
+    def groups(self) -> list[Path]:
+        """The bot's cgroups (each lists every process of the bot)."""
+        return [g for g in (self.group, self.memory_group) if g is not None]
+
     def enter_in_child(self) -> None:
-        """Runs in the child between fork and exec: join the cgroup, or set the rlimit."""
-        if self.group is not None:
-            fd = os.open(self.group / "cgroup.procs", os.O_WRONLY)
+        """Runs in the child between fork and exec: join the cgroups, or set the rlimit."""
+        for group in self.groups:
+            fd = os.open(group / "cgroup.procs", os.O_WRONLY)
             try:
                 os.write(fd, b"0")
             finally:
                 os.close(fd)
-        elif self._nproc is not None:
+        if self.group is None and self._nproc is not None:
             hard = resource.getrlimit(resource.RLIMIT_NPROC)[1]
             soft = self._nproc if hard == resource.RLIM_INFINITY else min(self._nproc, hard)
             resource.setrlimit(resource.RLIMIT_NPROC, (soft, hard))
+
+    def memory_kills(self) -> int:
+        """How many of the bot's processes the OOM killer killed at the memory cap (0 without a cgroup)."""
+        if self.memory_group is None:
+            return 0
+        try:
+            for line in (self.memory_group / "memory.oom_control").read_text().splitlines():
+                key, _, value = line.partition(" ")
+                if key == "oom_kill":
+                    return int(value)
+        except (OSError, ValueError):
+            pass
+        return 0
 
     def refused_forks(self) -> int:
         """How many forks the cap refused so far (known with a cgroup only; else 0)."""
@@ -84,30 +114,49 @@ class ProcessCap:
 
     def members(self) -> list[int]:
         """The processes in the bot's cgroup (empty without one)."""
-        if self.group is None:
-            return []
-        try:
-            return [int(p) for p in (self.group / "cgroup.procs").read_text().split()]
-        except (OSError, ValueError):
-            return []
+        for group in self.groups:
+            try:
+                return [int(p) for p in (group / "cgroup.procs").read_text().split()]
+            except (OSError, ValueError):
+                return []
+        return []
 
     def kill_members(self) -> None:
-        """SIGKILL every process in the bot's cgroup (those that left its process group too)."""
-        if self.group is not None:
-            _kill_members(self.group)
+        """SIGKILL every process in the bot's cgroups (those that left its process group too)."""
+        for group in self.groups:
+            _kill_members(group)
 
     def remove(self, deadline: float) -> None:
-        """Delete the cgroup once it is empty, trying until `deadline` (monotonic clock)."""
-        if self.group is None:
-            return
-        while True:
-            if _remove_dir(self.group):
+        """Delete the cgroups once they are empty, trying until `deadline` (monotonic clock)."""
+        while self.groups:
+            if self.group is not None and _remove_dir(self.group):
                 self.group = None
-                return
-            if time.monotonic() >= deadline:
+            if self.memory_group is not None and _remove_dir(self.memory_group):
+                self.memory_group = None
+            if not self.groups or time.monotonic() >= deadline:
                 return  # still busy (a process in uninterruptible sleep): left for the sweep
             self.kill_members()
             time.sleep(0.005)
+
+
+def _make_group(controller: str, settings: dict[str, int], optional: dict[str, int] | None = None) -> Path | None:
+    """A new bot cgroup under this process's own in the `controller` hierarchy, with `settings`
+    written (and those of `optional` that the kernel has), or None when that cannot be done."""
+    root = _find_root(controller)
+    if root is None:
+        return None
+    group = root / f"arena-bot-{os.getpid()}-{next(_counter)}"
+    try:
+        group.mkdir()
+        for name, value in settings.items():
+            (group / name).write_text(str(value))
+        for name, value in (optional or {}).items():
+            if (group / name).exists():
+                (group / name).write_text(str(value))
+    except OSError:
+        _remove_dir(group)
+        return None
+    return group
 
 
 def _kill_members(group: Path) -> None:
@@ -132,23 +181,26 @@ def _remove_dir(path: Path) -> bool:
     return True
 
 
+def _find_root(controller: str) -> Path | None:
+    """This process's own cgroup in a writable v1 `controller` hierarchy, or None; looked up
+    once, when the cgroups left behind by servers that are gone are swept too."""
+    if controller not in _roots:
+        root = _roots[controller] = _lookup_root(controller)
+        if root is not None:
+            _sweep(root)
+    return _roots[controller]
+
+
 def _find_pids_root() -> Path | None:
-    """This process's own cgroup in a writable v1 pids hierarchy, or None; looked up once, when
-    the cgroups left behind by servers that are gone are swept too."""
-    global _pids_root
-    if _pids_root is False:
-        _pids_root = _lookup_pids_root()
-        if _pids_root is not None:
-            _sweep(_pids_root)
-    return _pids_root
+    return _find_root("pids")
 
 
-def _lookup_pids_root() -> Path | None:
+def _lookup_root(controller: str) -> Path | None:
     if os.getuid() != 0:
         return None
     try:
         own = next((line.split(":", 2)[2] for line in Path("/proc/self/cgroup").read_text().splitlines()
-                    if "pids" in line.split(":", 2)[1].split(",")), None)
+                    if controller in line.split(":", 2)[1].split(",")), None)
         mounts = Path("/proc/self/mountinfo").read_text().splitlines()
     except (OSError, IndexError):
         return None
@@ -157,7 +209,7 @@ def _lookup_pids_root() -> Path | None:
     for line in mounts:
         fields, _, tail = line.partition(" - ")
         fields, tail = fields.split(), tail.split()
-        if len(tail) < 3 or tail[0] != "cgroup" or "pids" not in tail[2].split(","):
+        if len(tail) < 3 or tail[0] != "cgroup" or controller not in tail[2].split(","):
             continue
         mount_root, mount_point = fields[3], fields[4]
         if not own.startswith(mount_root):
@@ -208,9 +260,10 @@ def _threads_of_user(uid: int) -> int:
 def sweep_stale() -> None:
     """Kill what runs in the bot cgroups of processes that are gone, and delete those cgroups: a
     server calls it when a match process died without closing its bots."""
-    root = _find_pids_root()
-    if root is not None:
-        _sweep(root)
+    for controller in ("pids", "memory"):
+        root = _find_root(controller)
+        if root is not None:
+            _sweep(root)
 
 
 def enforcement() -> str | None:
@@ -218,3 +271,8 @@ def enforcement() -> str | None:
     if _find_pids_root() is not None:
         return "cgroup"
     return "rlimit" if os.getuid() != 0 and os.path.isdir("/proc") else None
+
+
+def memory_enforcement() -> str | None:
+    """How the memory cap of a bot's processes together would be enforced here: "cgroup" or None."""
+    return "cgroup" if _find_root("memory") is not None else None

@@ -54,7 +54,7 @@ import numpy as np
 import pytest
 
 from ai.process import BotError, ProcessTeam, decode_reply, process_table
-from ai.process_cap import enforcement
+from ai.process_cap import enforcement, memory_enforcement
 from ai.registry import make_team
 from ai.team import Team
 from arena.match import Match, MatchSetup, TimeBudget
@@ -294,6 +294,21 @@ def test_a_fork_bomb_is_held_at_the_process_cap(policy):
     reason = "(it reached its cap of 24 processes)" if team.process_cap == "cgroup" else "Resource temporarily unavailable"
     assert_policy(result, frames, policy, reason, 2, every_fault=True)
     assert_timing(match, result, late_expected=False)
+    assert_nothing_left(team.pid)
+
+
+@pytest.mark.skipif(memory_enforcement() is None,
+                    reason="no memory cgroup can be made here (root with the cgroup v1 memory hierarchy writable)")
+@pytest.mark.parametrize("policy", ["forfeit", "noop"])
+def test_children_holding_more_than_the_memory_cap_together_fail_the_bot(policy):
+    """Four children of 200 MiB each pass no process's address-space cap, but together they pass
+    the bot's memory cap of 512 MiB: the kernel kills one, and the fault names the cap."""
+    team = bot("alloc_children", 2)
+    result, frames, match = play(team, policy, tick_ms=10_000)
+    assert team.memory_cap == "cgroup"
+    reason = ("bot exited with code 5 (its processes together reached their memory cap of 512 MiB): "
+              "matrix_bot: a child was killed by signal 9")
+    assert_policy(result, frames, policy, reason, 2, every_fault=True)
     assert_nothing_left(team.pid)
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from ai.process import child_pids
-from ai.process_cap import _find_pids_root, enforcement
+from ai.process_cap import _find_root, enforcement
 from arena.match import MatchSetup
 from web_viewer.live import MatchProcess
 
@@ -36,8 +36,9 @@ def running(pid):
 
 
 def bot_groups(match_pid):
-    root = _find_pids_root()
-    return list(root.glob(f"arena-bot-{match_pid}-*")) if root is not None else []
+    """The bot cgroups (pids and memory) of a match process."""
+    roots = [r for r in (_find_root("pids"), _find_root("memory")) if r is not None]
+    return [group for root in roots for group in root.glob(f"arena-bot-{match_pid}-*")]
 
 
 def kill_while_the_bot_sleeps(mode):

@@ -12,6 +12,10 @@ MODE (what happens from tick FROM_TICK on):
   flood_err   writes 256 KiB to stderr every tick (and answers)
   no_stdin    stops reading its input and writes a reply every 5 ms forever
   alloc       allocates 2 GiB (and touches it)
+  alloc_children
+              starts four children that each allocate and touch 200 MiB (under the address-space
+              cap of each process) and then sleep, and waits for them: when one is killed (the
+              memory cap of the bot's processes together), exits with status 5 saying so
   forkbomb    forks until fork fails; the children sleep.  A safety stop at 1,024 forks keeps this
               bot from hurting the machine if no process cap applies.
   daemon      starts a child that leaves the process group (setsid) and sleeps for a minute,
@@ -58,6 +62,17 @@ def misbehave(message):
     elif mode == "alloc":
         block = bytearray(2 << 30)
         block[::4096] = b"x" * len(block[::4096])
+    elif mode == "alloc_children":
+        for _ in range(4):
+            if os.fork() == 0:
+                block = bytearray(200 << 20)
+                block[::4096] = b"x" * len(block[::4096])
+                time.sleep(60)
+                os._exit(0)
+        _, status = os.wait()
+        if os.WIFSIGNALED(status):
+            print(f"matrix_bot: a child was killed by signal {os.WTERMSIG(status)}", file=sys.stderr, flush=True)
+            sys.exit(5)
     elif mode == "forkbomb":
         forked = 0
         try:
