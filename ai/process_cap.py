@@ -88,29 +88,11 @@ class ProcessCap:
 
     def memory_kills(self) -> int:
         """How many of the bot's processes the OOM killer killed at the memory cap (0 without a cgroup)."""
-        if self.memory_group is None:
-            return 0
-        try:
-            for line in (self.memory_group / "memory.oom_control").read_text().splitlines():
-                key, _, value = line.partition(" ")
-                if key == "oom_kill":
-                    return int(value)
-        except (OSError, ValueError):
-            pass
-        return 0
+        return _counter_of(self.memory_group, "memory.oom_control", "oom_kill")
 
     def refused_forks(self) -> int:
         """How many forks the cap refused so far (known with a cgroup only; else 0)."""
-        if self.group is None:
-            return 0
-        try:
-            for line in (self.group / "pids.events").read_text().splitlines():
-                key, _, value = line.partition(" ")
-                if key == "max":
-                    return int(value)
-        except (OSError, ValueError):
-            pass
-        return 0
+        return _counter_of(self.group, "pids.events", "max")
 
     def members(self) -> list[int]:
         """The processes in the bot's cgroup (empty without one)."""
@@ -137,6 +119,20 @@ class ProcessCap:
                 return  # still busy (a process in uninterruptible sleep): left for the sweep
             self.kill_members()
             time.sleep(0.005)
+
+
+def _counter_of(group: Path | None, file: str, key: str) -> int:
+    """The count named `key` in a cgroup's ``key value`` lines file (0 without the group)."""
+    if group is None:
+        return 0
+    try:
+        for line in (group / file).read_text().splitlines():
+            name, _, value = line.partition(" ")
+            if name == key:
+                return int(value)
+    except (OSError, ValueError):
+        pass
+    return 0
 
 
 def _make_group(controller: str, settings: dict[str, int], optional: dict[str, int] | None = None) -> Path | None:
