@@ -658,6 +658,8 @@ class ReplayWriter:
         # only flushed then anyway.
         if self._mcap is None:
             return
+        # A live match's pipe may have just encoded this frame: those bytes are taken now (only
+        # the newest frame's encoding is kept).
         built = record.built_frame
         self._hold(record, None if built is None else encoded_frame(built), record.tick)
 
@@ -670,8 +672,6 @@ class ReplayWriter:
         self._hold(stored, encoded_frame(stored), frame["tick"])
 
     def _hold(self, item: TickRecord | dict[str, Any], data: bytes | None, tick: int) -> None:
-        # A live match's pipe has just encoded this frame: those bytes are taken now (only the
-        # newest frame's encoding is kept).
         self._pending.append((item, data))
         self.ticks_written += 1
         if tick - self._last_flush_tick >= self._flush_every:
@@ -684,7 +684,7 @@ class ReplayWriter:
         mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
         frame = None
         for item, data in self._pending:
-            frame = item if type(item) is dict else item.frame()
+            frame = item.frame() if isinstance(item, TickRecord) else item
             tick = frame["tick"]
             t = tick * ns
             mcap.add_message(frames_channel, t, data if data is not None else json_bytes(frame), tick)

@@ -316,13 +316,8 @@ def _deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, An
     return merged
 
 
-@functools.cache
-def _little_endian(dtype: str) -> np.dtype:
-    # np.dtype("<i8") is the very object of a native int64 array's dtype on a little-endian machine.
-    return np.dtype("<" + dtype)
-
-
-_INT64 = _little_endian("i8")
+_INT64 = np.dtype("<i8")
+"""On a little-endian machine, the very object that is a native int64 array's dtype."""
 
 
 def le_array(array: np.ndarray, dtype: np.dtype = _INT64) -> np.ndarray:
