@@ -11,7 +11,6 @@ every game's no-op.  Randomness comes only from the generator the caller passes 
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import struct
 from abc import ABC, abstractmethod
