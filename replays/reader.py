@@ -34,6 +34,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import (
     Channel,
     ChunkIndex,
+    Header,
     Message,
     Metadata,
     MetadataIndex,
@@ -43,7 +44,7 @@ from mcap.records import (
 from mcap.summary import Summary
 
 from arena.games.base import ArenaError
-from replays.mcap_wire import CHUNK_HEAD, MAGIC, read_profile
+from replays.mcap_wire import CHUNK_HEAD, MAGIC
 from replays.schema import (
     METADATA_HEADER,
     METADATA_RESULT,
@@ -70,7 +71,7 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")
 _DATA_END = struct.Struct("<BQI")
 """A DataEnd record: opcode, length (4), the CRC of the data section before it."""
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0C, 0x0F
-_OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA_INDEX = 0x08, 0x0B, 0x0D
+_OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA_INDEX, _OP_HEADER = 0x08, 0x0B, 0x0D, 0x01
 _HEADER_KEYS = ("game", "rules", "config", "teams", "seed", "initial")
 _UNREAD = object()
 
@@ -110,14 +111,24 @@ def records(data: bytes, start: int = 8, end: int | None = None) -> Iterator[tup
         position = body + length
 
 
-_RECORD_TYPES = {_OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_METADATA: Metadata, _OP_CHUNK_INDEX: ChunkIndex,
+_RECORD_TYPES = {_OP_HEADER: Header, _OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_METADATA: Metadata, _OP_CHUNK_INDEX: ChunkIndex,
                  _OP_STATISTICS: Statistics, _OP_METADATA_INDEX: MetadataIndex}
 
 
 def read_record(opcode: int, body: bytes) -> Any:
-    """The body of a Schema, Channel, Metadata, ChunkIndex, Statistics or MetadataIndex record as
-    its `mcap.records` object (read from memory: a damaged inner length cannot over-read)."""
+    """The body of a Header, Schema, Channel, Metadata, ChunkIndex, Statistics or MetadataIndex record
+    as its `mcap.records` object (read from memory: a damaged inner length cannot over-read)."""
     return _RECORD_TYPES[opcode].read(ReadDataStream(io.BytesIO(body)))
+
+
+def read_profile(data: bytes) -> str | None:
+    """The profile of the Header record after the magic at the start of a file's bytes (the first
+    few hundred suffice), or None when it is not there intact."""
+    try:
+        _, opcode, body = next(records(data))
+        return read_record(opcode, body).profile if opcode == _OP_HEADER else None
+    except Exception:  # cut off or damaged: no profile to name
+        return None
 
 
 def message(body: bytes) -> Message:

@@ -26,7 +26,7 @@ from typing import Any
 from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 
-from replays.mcap_wire import MAGIC, read_profile
+from replays.mcap_wire import MAGIC
 from replays.reader import (
     ReplayError,
     _describe,
@@ -34,6 +34,7 @@ from replays.reader import (
     chunk_records,
     message,
     parse_chunk,
+    read_profile,
     read_record,
 )
 from replays.reader import open as open_replay
