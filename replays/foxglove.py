@@ -229,25 +229,7 @@ class SceneBuilder:
 
 def event_text(event: dict[str, Any]) -> str:
     """One event as a short line: ``shot unit=3 team=0 target=15 damage=6``."""
-    keys = tuple(event)
-    template = _EVENT_TEMPLATES.get(keys)
-    if template is None:
-        template = _EVENT_TEMPLATES[keys] = _event_template(keys)
-    if template:
-        return template % event
     return " ".join([str(event.get("type", "event")), *[f"{k}={v}" for k, v in event.items() if k != "type"]])
-
-
-_EVENT_TEMPLATES: dict[tuple[str, ...], str] = {}
-"""An event's keys (in order) -> its line as a %-template filled from the event (a game's events
-come in a few shapes), or "" for keys a template cannot name."""
-
-
-def _event_template(keys: tuple[str, ...]) -> str:
-    if len(_EVENT_TEMPLATES) > 256 or any(not isinstance(k, str) or ")" in k for k in keys):
-        return ""
-    head = "%(type)s" if "type" in keys else "event"
-    return " ".join([head, *[f"{k.replace('%', '%%')}=%({k})s" for k in keys if k != "type"]])
 
 
 def log_messages(ns: int, tick: int, events: list[dict[str, Any]], name: str) -> list[bytes]:

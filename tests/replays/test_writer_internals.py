@@ -207,7 +207,7 @@ def test_log_messages_hold_a_ticks_events_one_message_per_level(recorded):
 ])
 def test_event_text_names_every_field(event, line):
     assert event_text(event) == line
-    assert event_text(dict(event)) == line  # the second time from its cached template
+    assert event_text(dict(event)) == line
 
 
 def test_configs_cached_by_one_writer_do_not_leak_into_a_match_of_another_config(tmp_path, read_replay):
