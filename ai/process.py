@@ -1,14 +1,14 @@
 """`process(cmd=...)`: a team run as a separate program that speaks JSON lines (docs/bot-protocol.md).
 
 The program runs in its own process group, with caps on its address space, on the memory of all
-its processes together, and on how many processes it runs at once (`ai.process_cap`); every exchange (write, drain, read) has a deadline;
-replies are capped in size without buffering more; of its stderr the last lines are kept, for
-the reasons of faults.  Closing the team kills the whole process group (and every process of the
-bot's cgroup) and reaps it, which takes well under a second even when the bot's pipes are full.
-A bot also dies with the thread that started it (Linux: ``PR_SET_PDEATHSIG``), so a match
-process killed or crashed mid-match (SIGKILL, the OOM killer, a segfault) takes its bots along
-instead of leaving them running; in a match that thread is the team's worker, which ends after
-the team is closed.
+its processes together, and on how many processes it runs at once (`ai.process_cap`); every
+exchange (write, drain, read) has a deadline; replies are capped in size without buffering more;
+of its stderr the last lines are kept, for the reasons of faults.  Closing the team kills the
+whole process group (and every process of the bot's cgroups) and reaps it, which takes well
+under a second even when the bot's pipes are full.  A bot also dies with the thread that
+started it (Linux: ``PR_SET_PDEATHSIG``), so a match process killed or crashed mid-match
+(SIGKILL, the OOM killer, a segfault) takes its bots along instead of leaving them running; in a
+match that thread is the team's worker, which ends after the team is closed.
 """
 
 from __future__ import annotations

@@ -42,7 +42,6 @@ class ProcessCap:
 
     def __init__(self, limit: int, memory_bytes: int = 0):
         self.limit = limit
-        self.memory_bytes = memory_bytes
         self.group: Path | None = None
         """The bot's pids cgroup, if the process cap is enforced with one."""
         self.memory_group: Path | None = None
@@ -96,12 +95,13 @@ class ProcessCap:
 
     def members(self) -> list[int]:
         """The processes in the bot's cgroup (empty without one)."""
-        for group in self.groups:
-            try:
-                return [int(p) for p in (group / "cgroup.procs").read_text().split()]
-            except (OSError, ValueError):
-                return []
-        return []
+        groups = self.groups
+        if not groups:
+            return []
+        try:
+            return [int(p) for p in (groups[0] / "cgroup.procs").read_text().split()]
+        except (OSError, ValueError):
+            return []
 
     def kill_members(self) -> None:
         """SIGKILL every process in the bot's cgroups (those that left its process group too)."""
@@ -110,15 +110,17 @@ class ProcessCap:
 
     def remove(self, deadline: float) -> None:
         """Delete the cgroups once they are empty, trying until `deadline` (monotonic clock)."""
-        while self.groups:
-            if self.group is not None and _remove_dir(self.group):
-                self.group = None
-            if self.memory_group is not None and _remove_dir(self.memory_group):
-                self.memory_group = None
+        while True:
+            self.group, self.memory_group = _still_there(self.group), _still_there(self.memory_group)
             if not self.groups or time.monotonic() >= deadline:
-                return  # still busy (a process in uninterruptible sleep): left for the sweep
+                return  # done, or still busy (a process in uninterruptible sleep): left for the sweep
             self.kill_members()
             time.sleep(0.005)
+
+
+def _still_there(group: Path | None) -> Path | None:
+    """`group` if it could not be deleted yet, else None."""
+    return None if group is None or _remove_dir(group) else group
 
 
 def _counter_of(group: Path | None, file: str, key: str) -> int:
