@@ -2,6 +2,7 @@
 
 import ai.random_team  # noqa: F401
 import ai.process  # noqa: F401
+import ai.sandbox.team  # noqa: F401
 import ai.rts.aggressive  # noqa: F401
 import ai.rts.defensive  # noqa: F401
 import ai.rts.unpredictable  # noqa: F401

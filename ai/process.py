@@ -273,6 +273,8 @@ class ProcessTeam(Team):
         self.max_reply = int(max_reply_kb) << 10
         self.timeout_s = float(timeout_s)
         self.max_processes = int(max_processes)
+        self.cpus = 0.0
+        """CPU cores the bot may use (0: no cap); `BotTeam` sets it from the bot's manifest."""
         self.pid: int | None = None
         """The process id of the newest run of the bot (also its process group id)."""
         self.process_cap: str | None = None
@@ -280,13 +282,24 @@ class ProcessTeam(Team):
         self.memory_cap: str | None = None
         """How the newest run's memory cap for all its processes together is enforced: "cgroup"
         or None (then each process's address space is capped, not their sum)."""
+        self.cpu_cap: str | None = None
+        """How the newest run's CPU cap is enforced: "cgroup", "cgroup2" or None."""
         self._bot: _Bot | None = None
         self._lock = threading.Lock()
 
     # -- the process -------------------------------------------------------------------------
+    def _launch(self) -> tuple[list[str], str | None, list[int]]:
+        """The command line, folder and inherited fds of the next run (`BotTeam` wraps the bot's
+        command in its sandbox here)."""
+        return self.argv, self.cwd, []
+
+    def _launched(self) -> None:
+        """Called once the process has started (or failed to): what `_launch` opened can close."""
+
     def _start(self) -> _Bot:
+        argv, cwd, fds = self._launch()
         memory = self.memory_mb << 20
-        cap = ProcessCap(self.max_processes, memory_bytes=memory)
+        cap = ProcessCap(self.max_processes, memory_bytes=memory, cpus=self.cpus)
 
         parent = os.getpid()
 
@@ -302,14 +315,17 @@ class ProcessTeam(Team):
 
         try:
             proc = subprocess.Popen(
-                self.argv, cwd=self.cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                start_new_session=True, preexec_fn=limit_resources, bufsize=0, close_fds=True,
+                argv, cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                start_new_session=True, preexec_fn=limit_resources, bufsize=0, close_fds=True, pass_fds=fds,
             )
         except (OSError, subprocess.SubprocessError) as exc:
             cap.remove(time.monotonic())
             raise BotError(f"cannot start {self.argv[0]!r}: {getattr(exc, 'strerror', None) or exc}") from None
+        finally:
+            self._launched()
         os.set_blocking(proc.stdin.fileno(), False)
         self.pid, self.process_cap, self.memory_cap = proc.pid, cap.mode, cap.memory_mode
+        self.cpu_cap = cap.cpu_mode
         return _Bot(proc, cap)
 
     def _why_dead(self, bot: _Bot) -> str:

@@ -19,6 +19,14 @@ The memory cap is a memory cgroup of the bot's own (cgroup v1 ``memory``, as roo
 it: when the bot's processes together reach it, the kernel's OOM killer kills one of them, and
 the group counts the kills so that the fault names the cap.  Without such a cgroup
 (`memory_mode` None) only the per-process address-space cap of `ai.process` applies.
+
+The CPU cap (`cpus`, in cores; sandboxed bots have one) is a cpu cgroup of the bot's own, with
+``cpu.cfs_quota_us`` set to that many periods: a bot spinning on every core gets that much CPU
+time and no more, so its opponent and the tick loop keep theirs.
+
+Where the host has a cgroup v2 hierarchy that delegates the memory, pids and cpu controllers to
+this process's cgroup, one v2 cgroup of the bot's own holds all three caps instead (``pids.max``,
+``memory.max`` with ``memory.swap.max`` 0, ``cpu.max``); then every mode reads "cgroup2".
 """
 
 from __future__ import annotations
@@ -32,7 +40,11 @@ from pathlib import Path
 
 _counter = itertools.count()
 _roots: dict[str, Path | None] = {}
-"""Controller ("pids", "memory") -> this process's writable cgroup of it, or None; looked up once."""
+"""Controller ("pids", "memory", "cpu", or "v2" for the unified hierarchy) -> this process's
+writable cgroup of it, or None; looked up once."""
+CPU_PERIOD_US = 100_000
+"""The period of the CPU cap: the bot's quota of CPU time is refilled every 100 ms."""
+V2_CONTROLLERS = ("memory", "pids", "cpu")
 
 
 class ProcessCap:
@@ -40,16 +52,27 @@ class ProcessCap:
     between fork and exec, `remove` once the bot's processes are gone.  `limit` processes at once
     (0: no cap); `memory_bytes` for all of them together (0: none)."""
 
-    def __init__(self, limit: int, memory_bytes: int = 0):
+    def __init__(self, limit: int, memory_bytes: int = 0, cpus: float = 0.0):
         self.limit = limit
         self.group: Path | None = None
         """The bot's pids cgroup, if the process cap is enforced with one."""
         self.memory_group: Path | None = None
+        self.cpu_group: Path | None = None
         self._nproc: int | None = None
         self.mode: str | None = None
-        """How the process cap is enforced: "cgroup", "rlimit" or None."""
+        """How the process cap is enforced: "cgroup", "cgroup2", "rlimit" or None."""
         self.memory_mode: str | None = None
-        """How the memory cap of the bot's processes together is enforced: "cgroup" or None."""
+        """How the memory cap of the bot's processes together is enforced: "cgroup", "cgroup2" or None."""
+        self.cpu_mode: str | None = None
+        """How the CPU cap is enforced: "cgroup", "cgroup2" or None."""
+        self._memory_events = ("memory.oom_control", "oom_kill")
+        if _find_root("v2") is not None:
+            self._enter_v2(limit, memory_bytes, cpus)
+            return
+        if cpus > 0:
+            self.cpu_group = _make_group("cpu", {"cpu.cfs_period_us": CPU_PERIOD_US,
+                                                 "cpu.cfs_quota_us": _quota_us(cpus)})
+            self.cpu_mode = "cgroup" if self.cpu_group is not None else None
         if memory_bytes > 0:
             self.memory_group = _make_group("memory", {"memory.limit_in_bytes": memory_bytes},
                                             optional={"memory.memsw.limit_in_bytes": memory_bytes})
@@ -67,10 +90,35 @@ class ProcessCap:
                 return  # no /proc to count with
             self.mode = "rlimit"
 
+    def _enter_v2(self, limit: int, memory_bytes: int, cpus: float) -> None:
+        settings: dict[str, int | str] = {}
+        if limit > 0:
+            settings["pids.max"] = limit
+        if memory_bytes > 0:
+            settings["memory.max"] = memory_bytes
+        if cpus > 0:
+            settings["cpu.max"] = f"{_quota_us(cpus)} {CPU_PERIOD_US}"
+        group = _make_group("v2", settings, optional={"memory.swap.max": 0} if memory_bytes > 0 else None)
+        if group is None:
+            return
+        self._memory_events = ("memory.events", "oom_kill")
+        if limit > 0:
+            self.group, self.mode = group, "cgroup2"
+        if memory_bytes > 0:
+            self.memory_group, self.memory_mode = group, "cgroup2"
+        if cpus > 0:
+            self.cpu_group, self.cpu_mode = group, "cgroup2"
+        if not (limit > 0 or memory_bytes > 0 or cpus > 0):
+            _remove_dir(group)
+
     @property
     def groups(self) -> list[Path]:
         """The bot's cgroups (each lists every process of the bot)."""
-        return [g for g in (self.group, self.memory_group) if g is not None]
+        found: list[Path] = []
+        for group in (self.group, self.memory_group, self.cpu_group):
+            if group is not None and group not in found:
+                found.append(group)
+        return found
 
     def enter_in_child(self) -> None:
         """Runs in the child between fork and exec: join the cgroups, or set the rlimit."""
@@ -87,7 +135,7 @@ class ProcessCap:
 
     def memory_kills(self) -> int:
         """How many of the bot's processes the OOM killer killed at the memory cap (0 without a cgroup)."""
-        return _counter_of(self.memory_group, "memory.oom_control", "oom_kill")
+        return _counter_of(self.memory_group, *self._memory_events)
 
     def refused_forks(self) -> int:
         """How many forks the cap refused so far (known with a cgroup only; else 0)."""
@@ -111,11 +159,17 @@ class ProcessCap:
     def remove(self, deadline: float) -> None:
         """Delete the cgroups once they are empty, trying until `deadline` (monotonic clock)."""
         while True:
-            self.group, self.memory_group = _still_there(self.group), _still_there(self.memory_group)
+            self.group, self.memory_group, self.cpu_group = (
+                _still_there(self.group), _still_there(self.memory_group), _still_there(self.cpu_group))
             if not self.groups or time.monotonic() >= deadline:
                 return  # done, or still busy (a process in uninterruptible sleep): left for the sweep
             self.kill_members()
             time.sleep(0.005)
+
+
+def _quota_us(cpus: float) -> int:
+    """The CPU time a bot of `cpus` cores gets per period (at least 1 ms, the kernel's minimum)."""
+    return max(1000, round(cpus * CPU_PERIOD_US))
 
 
 def _still_there(group: Path | None) -> Path | None:
@@ -137,7 +191,8 @@ def _counter_of(group: Path | None, file: str, key: str) -> int:
     return 0
 
 
-def _make_group(controller: str, settings: dict[str, int], optional: dict[str, int] | None = None) -> Path | None:
+def _make_group(controller: str, settings: dict[str, int | str],
+                optional: dict[str, int | str] | None = None) -> Path | None:
     """A new bot cgroup under this process's own in the `controller` hierarchy, with `settings`
     written (and those of `optional` that the kernel has), or None when that cannot be done."""
     root = _find_root(controller)
@@ -194,6 +249,8 @@ def _find_pids_root() -> Path | None:
 
 
 def _lookup_root(controller: str) -> Path | None:
+    if controller == "v2":
+        return _lookup_v2_root()
     if os.getuid() != 0:
         return None
     try:
@@ -215,6 +272,37 @@ def _lookup_root(controller: str) -> Path | None:
         path = Path(mount_point) / own[len(mount_root):].lstrip("/")
         if os.access(path, os.W_OK) and (path / "cgroup.procs").exists():
             return path
+    return None
+
+
+def _lookup_v2_root(mountinfo: str = "/proc/self/mountinfo", own_cgroup: str = "/proc/self/cgroup") -> Path | None:
+    """This process's own cgroup of a cgroup v2 hierarchy when it lets this process make child
+    groups with the memory, pids and cpu controllers (enabling them in its ``subtree_control``
+    if needed, which the kernel allows only where no process sits in the group itself)."""
+    try:
+        own = next((line[3:] for line in Path(own_cgroup).read_text().splitlines() if line.startswith("0::")), None)
+        mounts = Path(mountinfo).read_text().splitlines()
+    except OSError:
+        return None
+    if own is None:
+        return None
+    for line in mounts:
+        fields, _, tail = line.partition(" - ")
+        fields, tail = fields.split(), tail.split()
+        if not tail or tail[0] != "cgroup2" or len(fields) < 5 or not own.startswith(fields[3]):
+            continue
+        path = Path(fields[4]) / own[len(fields[3]):].lstrip("/")
+        try:
+            available = (path / "cgroup.controllers").read_text().split()
+            if not all(c in available for c in V2_CONTROLLERS) or not os.access(path, os.W_OK):
+                continue
+            enabled = (path / "cgroup.subtree_control").read_text().split()
+            missing = [c for c in V2_CONTROLLERS if c not in enabled]
+            if missing:
+                (path / "cgroup.subtree_control").write_text(" ".join(f"+{c}" for c in missing))
+        except OSError:
+            continue
+        return path
     return None
 
 
@@ -258,19 +346,30 @@ def _threads_of_user(uid: int) -> int:
 def sweep_stale() -> None:
     """Kill what runs in the bot cgroups of processes that are gone, and delete those cgroups: a
     server calls it when a match process died without closing its bots."""
-    for controller in ("pids", "memory"):
+    for controller in ("pids", "memory", "cpu", "v2"):
         root = _find_root(controller)
         if root is not None:
             _sweep(root)
 
 
 def enforcement() -> str | None:
-    """How a process cap would be enforced in this process: "cgroup", "rlimit" or None."""
+    """How a process cap would be enforced in this process: "cgroup", "cgroup2", "rlimit" or None."""
+    if _find_root("v2") is not None:
+        return "cgroup2"
     if _find_pids_root() is not None:
         return "cgroup"
     return "rlimit" if os.getuid() != 0 and os.path.isdir("/proc") else None
 
 
 def memory_enforcement() -> str | None:
-    """How the memory cap of a bot's processes together would be enforced here: "cgroup" or None."""
+    """How the memory cap of a bot's processes together would be enforced here: "cgroup", "cgroup2" or None."""
+    if _find_root("v2") is not None:
+        return "cgroup2"
     return "cgroup" if _find_root("memory") is not None else None
+
+
+def cpu_enforcement() -> str | None:
+    """How a bot's CPU cap would be enforced here: "cgroup", "cgroup2" or None."""
+    if _find_root("v2") is not None:
+        return "cgroup2"
+    return "cgroup" if _find_root("cpu") is not None else None
