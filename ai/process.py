@@ -26,6 +26,7 @@ import sys
 import termios
 import threading
 import time
+import warnings
 from collections import deque
 from typing import Any
 
@@ -45,6 +46,10 @@ try:
     _prctl = ctypes.CDLL(None, use_errno=True).prctl  # loaded here: the child only calls it
 except (OSError, AttributeError):  # not Linux
     _prctl = None
+
+
+class UnsandboxedBotWarning(UserWarning):
+    """A bot program runs unsandboxed, as the server's own user (`process(cmd=...)`)."""
 
 
 class BotError(RuntimeError):
@@ -261,12 +266,17 @@ def _group_states(pgid: int) -> list[str]:
 
 @register_team("process", games=("rts", "soccer"))
 class ProcessTeam(Team):
-    """A team run as a separate program speaking JSON lines on stdin/stdout."""
+    """A program speaking JSON lines on stdin/stdout, run unsandboxed (trusted local development).
+
+    Code nobody here wrote runs as `bot(path=DIR)` instead (`ai.sandbox`)."""
 
     def __init__(self, cmd: str, cwd: str | None = None, memory_mb: int = 512, max_reply_kb: int = 64,
                  timeout_s: float = 30.0, max_processes: int = 64):
         if not cmd.strip():
             raise ValueError("cmd is empty")
+        if type(self) is ProcessTeam:
+            warnings.warn("process(cmd=...) runs its program unsandboxed, as this user: for code you did not "
+                          "write, use bot(path=DIR)", UnsandboxedBotWarning, stacklevel=2)
         self.argv = shlex.split(cmd)
         self.cwd = cwd
         self.memory_mb = int(memory_mb)

@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("match", help="play one match and print its result")
     add_match_arguments(p)
+    add_unsafe_bots_argument(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--ticks-per-second", type=float, default=None, help="play in real time at this rate (default: headless)")
     add_replay_arguments(p)
@@ -65,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object (no progress bar)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar on stderr (default: when stderr is a terminal and not --json)")
+    add_unsafe_bots_argument(p)
 
     p = sub.add_parser("serve", help="serve live matches and replays to the browser")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback only)")
@@ -76,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-matches", type=int, default=8, help="live matches at once (default 8)")
     p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
                    help="run each match's tick loop under real-time scheduling where the OS allows it (default on)")
+    add_unsafe_bots_argument(p)
 
     p = sub.add_parser("train", help="train a learning team against an opponent")
     p.add_argument("--game", required=True)
@@ -99,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--game", help="rts or soccer: play locally")
     p.add_argument("--scenario", help="a scenario name or the path of a scenario TOML file")
     p.add_argument("--vs", default="scripted", metavar="TEAM", help="the opponent's team spec (default scripted)")
+    add_unsafe_bots_argument(p)
     p.add_argument("--side", type=int, choices=(0, 1), default=0, help="your team: 0 (blue, west) or 1 (red, east)")
     p.add_argument("--ticks-per-second", type=float, default=None, help="the tick rate (default 10 for rts, 5 for soccer)")
     p.add_argument("--assist", default="scripted", metavar="TEAM",
@@ -130,10 +134,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", help="only matches of this scenario")
     p.add_argument("--json", action="store_true")
 
+    p = sub.add_parser("bot", help="bot folders: check one before submitting it (docs/bot-protocol.md)")
+    bot_sub = p.add_subparsers(dest="bot_command", required=True, metavar="ACTION")
+    p = bot_sub.add_parser("check", help="validate DIR/bot.toml, build the bot in the sandbox, play a smoke match",
+                           description="Validate the manifest, run the build in the sandbox within its time limit, "
+                                       "play a short match, and print the build log, the first fault and the "
+                                       "decision times.  Exit status 0 when all went well, 1 otherwise.")
+    p.add_argument("dir", metavar="DIR", help="the bot folder (holding bot.toml)")
+    p.add_argument("--game", default="rts", help="the smoke match's game (default rts)")
+    p.add_argument("--scenario", help="the smoke match's scenario (default the game's first)")
+    p.add_argument("--vs", default="random", metavar="TEAM", help="the smoke match's opponent (default random)")
+    p.add_argument("--max-ticks", type=int, default=50, help="length of the smoke match (default 50 ticks)")
+    p.add_argument("--tick-ms", type=float, default=100.0, help="per-tick time budget (default 100)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    add_unsafe_bots_argument(p)
+
     import replays.cli
 
     replays.cli.add_commands(sub)
     return parser
+
+
+def add_unsafe_bots_argument(p: argparse.ArgumentParser) -> None:
+    """--unsafe-bots, for every command that runs bots."""
+    p.add_argument("--unsafe-bots", action="store_true",
+                   help="run bots even where they cannot be sandboxed, and allow process(cmd=...) entrants in "
+                        "tournaments (a warning says what is missing): for your own code only")
 
 
 def add_replay_arguments(p: argparse.ArgumentParser) -> None:
@@ -366,6 +393,29 @@ def _progress_bar(total: int, disable: bool) -> Any:
     return tqdm(total=total, unit="episode", disable=disable, dynamic_ncols=True)
 
 
+@command("bot")
+def cmd_bot(args: argparse.Namespace) -> int:
+    from ai.sandbox.check import check_bot, report_text
+
+    if args.max_ticks < 1:
+        raise ArenaError("--max-ticks must be at least 1")
+    report = check_bot(args.dir, game=args.game, scenario=args.scenario, opponent=args.vs, max_ticks=args.max_ticks,
+                       tick_ms=args.tick_ms, seed=args.seed)
+    print(json.dumps(report, sort_keys=True) if args.json else report_text(report))
+    return 0 if report["ok"] else 1
+
+
+def _refuse_unsandboxed_entrants(specs: Sequence[str], unsafe: bool) -> None:
+    """Tournaments take other people's code: a `process(cmd=...)` entrant runs unsandboxed, so it
+    needs --unsafe-bots (a `bot(path=DIR)` entrant is sandboxed)."""
+    from ai.spec import parse_spec
+
+    for spec in specs:
+        if parse_spec(spec).name == "process" and not unsafe:
+            raise ArenaError(f"entrant {spec!r} runs unsandboxed: tournaments take bot(path=DIR) entrants "
+                             "(or pass --unsafe-bots for your own code)")
+
+
 @command("tournament")
 def cmd_tournament(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -393,6 +443,7 @@ def cmd_tournament(args: argparse.Namespace) -> int:
             scenario = Path(args.scenario).stem if args.scenario else "default"
             changes["name"] = slug(f"{args.game}-{scenario}-{args.format or 'round_robin'}", 60)
         plan = plan_from_data({k: v for k, v in changes.items() if v is not None})
+    _refuse_unsandboxed_entrants([entrant.spec for entrant in plan.teams], args.unsafe_bots)
     out = Path(args.out) if args.out else Path("runs/tournaments") / plan.name
     progress = args.progress if args.progress is not None else (not args.json and sys.stderr.isatty())
     runner = make_runner(args.runner, args.workers, address=args.address, match_timeout_s=args.match_timeout)
@@ -471,7 +522,14 @@ def cmd_play(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    import warnings
+
+    warnings.showwarning = _one_line_warning
     try:
+        if getattr(args, "unsafe_bots", False):
+            from ai.sandbox.jail import allow_unsafe_bots
+
+            allow_unsafe_bots()
         return COMMANDS[args.command](args)
     except ArenaError as exc:
         print(f"arena: error: {exc}", file=sys.stderr)
@@ -481,6 +539,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+
+
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                      file: Any = None, line: str | None = None) -> None:
+    print(f"arena: warning: {message}", file=sys.stderr)
 
 
 if __name__ == "__main__":
