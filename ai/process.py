@@ -298,16 +298,16 @@ class ProcessTeam(Team):
         self._lock = threading.Lock()
 
     # -- the process -------------------------------------------------------------------------
-    def _launch(self) -> tuple[list[str], str | None, list[int]]:
-        """The command line, folder and inherited fds of the next run (`BotTeam` wraps the bot's
-        command in its sandbox here)."""
-        return self.argv, self.cwd, []
+    def _launch(self) -> tuple[list[str], str | None, list[int], dict[str, str] | None]:
+        """The command line, folder, inherited fds and environment (None: this process's) of the
+        next run (`BotTeam` wraps the bot's command in its sandbox here)."""
+        return self.argv, self.cwd, [], None
 
     def _launched(self) -> None:
         """Called once the process has started (or failed to): what `_launch` opened can close."""
 
     def _start(self) -> _Bot:
-        argv, cwd, fds = self._launch()
+        argv, cwd, fds, env = self._launch()
         memory = self.memory_mb << 20
         cap = ProcessCap(self.max_processes, memory_bytes=memory, cpus=self.cpus)
 
@@ -326,7 +326,7 @@ class ProcessTeam(Team):
         try:
             proc = subprocess.Popen(
                 argv, cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                start_new_session=True, preexec_fn=limit_resources, bufsize=0, close_fds=True, pass_fds=fds,
+                start_new_session=True, preexec_fn=limit_resources, bufsize=0, close_fds=True, pass_fds=fds, env=env,
             )
         except (OSError, subprocess.SubprocessError) as exc:
             cap.remove(time.monotonic())

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ai.process_cap import ProcessCap
-from ai.sandbox.jail import Jail
+from ai.sandbox.jail import BWRAP_ENVIRONMENT, Jail
 from ai.sandbox.manifest import BotManifest
 
 LOG_CAP = 256 << 10
@@ -124,7 +124,7 @@ def run_build(manifest: BotManifest, folder: Path, sandboxed: bool) -> BuildResu
     try:
         proc = subprocess.Popen(argv, cwd=None if jail else folder, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=limit_resources,
-                                close_fds=True, pass_fds=fds)
+                                close_fds=True, pass_fds=fds, env=BWRAP_ENVIRONMENT if jail else None)
     except OSError as exc:
         cap.remove(time.monotonic())
         return BuildResult(folder, False, "", 0.0, f"cannot start the build: {exc.strerror or exc}")

@@ -10,9 +10,10 @@ What a bot sees (`jail_argv`):
 - its own user, mount, pid, network, ipc, uts and cgroup namespaces (``--unshare-all``), as uid
   and gid 65534 with no capabilities, in a session of its own (no terminal to push input into);
 - read-only: /usr (and /bin, /lib..., as the host has them), the Python the server runs on, a
-  minimal /etc (the loader's cache and a passwd and group naming only the bot) and its own folder
-  at /bot; writable: a tmpfs at /tmp of ``scratch_mb``; a fresh /proc of its pid namespace, a
-  minimal /dev;
+  minimal /etc (the loader's cache and a passwd and group naming only the bot), its own folder
+  at /bot, and the root and /dev themselves; writable: a tmpfs at /tmp and one at /dev/shm, each
+  of ``scratch_mb`` (their pages count toward the bot's memory cgroup too); a fresh /proc of its
+  pid namespace (without /proc/sys), a minimal /dev (null, zero, full, random, urandom, tty, pts);
 - no network interface but its own loopback, which is down: no connection goes anywhere;
 - an environment of PATH, HOME, TMPDIR and LANG only;
 - the seccomp filter of `ai.sandbox.seccomp`.
@@ -42,6 +43,9 @@ BOT_DIR = "/bot"
 UNSAFE_ENV = "ARENA_UNSAFE_BOTS"
 """Set to 1 (by ``--unsafe-bots``) to run bots without the sandbox where it is not available;
 an environment variable so that it reaches the processes that play the matches."""
+BWRAP_ENVIRONMENT = {"PATH": "/usr/bin:/bin"}
+"""The environment bwrap itself runs with: its init process (pid 1 of the bot's pid namespace)
+keeps it, and the bot can read /proc/1/environ, so it must hold none of the server's."""
 _ETC_FILES = ("ld.so.cache", "ld.so.conf", "ld.so.conf.d", "localtime", "alternatives", "nsswitch.conf")
 _PASSWD = f"bot:x:{BOT_UID}:{BOT_UID}:bot:/tmp:/bin/sh\n".encode()
 _GROUP = f"bot:x:{BOT_UID}:\n".encode()
@@ -158,9 +162,13 @@ class Jail:
         folder_bind = "--bind" if self.writable_folder else "--ro-bind"
         argv = [bwrap, *_namespace_args(), *_system_mounts(),
                 "--ro-bind-data", str(passwd), "/etc/passwd", "--ro-bind-data", str(group), "/etc/group",
-                "--proc", "/proc", "--dev", "/dev",
+                # the kernel's settings are hidden: in its own namespaces the bot could write some
+                "--proc", "/proc", "--tmpfs", "/proc/sys", "--remount-ro", "/proc/sys", "--dev", "/dev",
                 "--size", str(self.scratch_mb << 20), "--tmpfs", "/tmp",
-                folder_bind, str(self.folder), BOT_DIR, "--chdir", BOT_DIR,
+                "--size", str(self.scratch_mb << 20), "--tmpfs", "/dev/shm",
+                folder_bind, str(self.folder), BOT_DIR,
+                # bwrap's root and /dev are tmpfs of its own: read-only too, once everything is mounted
+                "--remount-ro", "/dev", "--remount-ro", "/", "--chdir", BOT_DIR,
                 "--clearenv", "--setenv", "PATH", search_path(), "--setenv", "HOME", "/tmp",
                 "--setenv", "TMPDIR", "/tmp", "--setenv", "LANG", "C.UTF-8",
                 "--seccomp", str(seccomp), "--", *program]

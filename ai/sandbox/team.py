@@ -11,7 +11,7 @@ from pathlib import Path
 from ai.process import BotError, ProcessTeam
 from ai.registry import register_team
 from ai.sandbox.build import BuildResult, prepare
-from ai.sandbox.jail import Jail, require_sandbox
+from ai.sandbox.jail import BWRAP_ENVIRONMENT, Jail, require_sandbox
 from ai.sandbox.manifest import BotManifest, load_manifest
 
 SANDBOX_PROCESSES = 2
@@ -60,16 +60,16 @@ class BotTeam(ProcessTeam):
             self.build = prepare(self.manifest, sandboxed=self.sandboxed)
         return self.build
 
-    def _launch(self) -> tuple[list[str], str | None, list[int]]:
+    def _launch(self) -> tuple[list[str], str | None, list[int], dict[str, str] | None]:
         build = self.prepare()
         if not build.ok:
             last = next((line for line in reversed(build.log.splitlines()) if line.strip()), "")
             raise BotError(f"build failed: {build.reason}" + (f": {last[-200:]}" if last else ""))
         if not self.sandboxed:
-            return self.manifest.run_argv, str(build.folder), []
+            return self.manifest.run_argv, str(build.folder), [], None
         self._jail = Jail(build.folder, self.manifest.resources.scratch_mb)
         argv, fds = self._jail.command(self.manifest.run_argv)
-        return argv, None, fds
+        return argv, None, fds, BWRAP_ENVIRONMENT
 
     def _launched(self) -> None:
         if self._jail is not None:
