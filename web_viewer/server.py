@@ -663,6 +663,9 @@ class ArenaServer:
 
             teams = sorted({e.name for e in list_teams(game.name) if e.name not in ("process", "human")})
             teams += shipped_specs(game.name)
+            from ai.sandbox.team import installed_bots
+
+            teams += installed_bots()  # the sandboxed bot folders of the bots directory, as bot:NAME
             games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams})
         from arena.tournament import list_tournaments
 
