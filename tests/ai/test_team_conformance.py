@@ -8,7 +8,7 @@ import pytest
 from ai.registry import list_teams
 from arena.testing import ConformanceError, check_team
 
-BUILT_IN = [(e.name, e.game) for e in list_teams() if e.name not in ("process", "human")]
+BUILT_IN = [(e.name, e.game) for e in list_teams() if e.name not in ("process", "human", "bot")]
 EXAMPLE_BOT = Path(__file__).resolve().parents[2] / "examples" / "bots" / "nearest_enemy_bot.py"
 
 
@@ -20,6 +20,10 @@ def test_built_in_team_conforms(name, game):
 
 def test_the_example_subprocess_bot_conforms():
     check_team(f"process(cmd='{sys.executable} {EXAMPLE_BOT}')", "rts", ["10v10"], seeds=(0,), max_ticks=40)
+
+
+def test_the_example_bot_folder_conforms_in_the_sandbox(sandbox_host):
+    check_team(f"bot(path={EXAMPLE_BOT.parent / 'nearest'})", "rts", ["10v10"], seeds=(0,), max_ticks=40)
 
 
 @pytest.fixture
