@@ -10,7 +10,9 @@ asserts, at a larger size and without asserting:
   bot's pipe (`--pipe-items`): items per second and disagreements with the labels;
 - `--crash-matches` crash matches after a warm-up: growth of the RSS, threads and fds.
 
-`--json` prints one JSON object.
+`--sandbox on` plays the subprocess bots as sandboxed bot folders (`bot(path=DIR)`, the same
+scripts), `--sandbox both` plays the matrix and the pipe both ways in the same run, and prints
+the two side by side.  `--json` prints one JSON object.
 """
 
 from __future__ import annotations
@@ -20,10 +22,13 @@ import gc
 import importlib.util
 import json
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
+import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,8 +45,53 @@ def _load_matrix():
 m = _load_matrix()
 
 
-def running_left(pgid: int) -> int:
-    return len([p for p in m.processes() if p["pgid"] == pgid and p["state"] != "Z"])
+def running_left(team) -> int:
+    """Processes of the bot still running: its process group's, or for a sandboxed bot its
+    bwrap's (whose pid namespace holds the rest: nothing in it outlives bwrap's init)."""
+    folder = getattr(team, "manifest", None)
+    if folder is None:
+        return len([p for p in m.processes() if p["pgid"] == team.pid and p["state"] != "Z"])
+    needle = str(folder.folder).encode()
+    left = 0
+    for entry in os.scandir("/proc"):
+        try:
+            with open(f"{entry.path}/cmdline", "rb") as cmdline:
+                left += entry.name.isdigit() and needle in cmdline.read()
+        except OSError:
+            continue
+    return left
+
+
+_FOLDERS = Path(tempfile.mkdtemp(prefix="arena-bot-matrix-"))
+
+
+def _bot_folder(scripts: list[str], run: str, **resources) -> str:
+    """A sandboxed bot folder holding `scripts` of tests/fault/bots, run with `run`."""
+    folder = Path(tempfile.mkdtemp(dir=_FOLDERS))
+    for script in scripts:
+        shutil.copy(m.BOTS / script, folder / script)
+    limits = {"memory_mb": 512, "max_processes": 64, **resources}
+    (folder / "bot.toml").write_text(f'name = "matrix"\nrun = "{run}"\n[resources]\n'
+                                     + "".join(f"{k} = {v}\n" for k, v in limits.items()))
+    return f"bot(path={folder})"
+
+
+def sandboxed_bot(mode, from_tick, **args):
+    return m.make_team(_bot_folder(["matrix_bot.py"], f"python3 matrix_bot.py {mode} {from_tick}", **args), "rts")
+
+
+def sandboxed_garbage_bot(start, max_reply_kb=64):
+    spec = _bot_folder(["garbage_bot.py", "garbage_corpus.py"], f"python3 garbage_bot.py {m.CORPUS_SEED} {start}")
+    return m.make_team(spec[:-1] + f", max_reply_kb={max_reply_kb})", "rts")
+
+
+def use_sandbox(on: bool) -> None:
+    """Make the matrix's subprocess bots sandboxed bot folders (or plain processes again)."""
+    m.bot = sandboxed_bot if on else _PLAIN_BOT
+    m.garbage_bot = sandboxed_garbage_bot if on else _PLAIN_GARBAGE_BOT
+
+
+_PLAIN_BOT, _PLAIN_GARBAGE_BOT = m.bot, m.garbage_bot
 
 
 def cases():
@@ -78,7 +128,7 @@ def run_matrix(repeat: int) -> list[dict]:
             teardowns.append(result["timing"]["teardown_seconds"])
             faults += len(m.faults(frames))
             if isinstance(team, m.ProcessTeam):
-                left += running_left(team.pid)
+                left += running_left(team)
         rows.append({
             "case": name, "policy": policy, "matches": repeat, "faults": faults,
             "late_ticks": len(overruns),
@@ -151,8 +201,35 @@ def main() -> None:
     parser.add_argument("--corpus-items", type=int, default=m.garbage_corpus.SIZE, help="items read whole (default 10,000)")
     parser.add_argument("--pipe-items", type=int, default=10_000, help="items sent through a bot's pipe (default 10,000)")
     parser.add_argument("--crash-matches", type=int, default=200, help="crash matches for the leak figures (default 200)")
+    parser.add_argument("--sandbox", choices=("off", "on", "both"), default="off",
+                        help="subprocess bots unsandboxed, sandboxed (bot folders), or both in one run (default off)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    warnings.simplefilter("ignore")  # process(cmd=...)'s unsandboxed warning, once per bot
+    try:
+        modes = {"off": [False], "on": [True], "both": [False, True]}[args.sandbox]
+        runs = {}
+        for on in modes:
+            use_sandbox(on)
+            runs["sandbox_on" if on else "sandbox_off"] = run_once(args)
+    finally:
+        shutil.rmtree(_FOLDERS, ignore_errors=True)
+    if args.json:
+        print(json.dumps(runs if len(runs) > 1 else next(iter(runs.values()))))
+        return
+    for name, figures in runs.items():
+        print(f"== {name}")
+        print_figures(figures)
+    if len(runs) > 1:
+        print("== sandbox off -> on")
+        for key in runs["sandbox_off"]["summary"]:
+            print(f"{key:34s} {runs['sandbox_off']['summary'][key]} -> {runs['sandbox_on']['summary'][key]}")
+        print(f"{'pipe items_per_s':34s} {runs['sandbox_off']['pipe']['items_per_s']} -> "
+              f"{runs['sandbox_on']['pipe']['items_per_s']}")
+
+
+def run_once(args: argparse.Namespace) -> dict:
+    """Every figure of the matrix, with the subprocess bots as `use_sandbox` made them."""
     figures = {
         "process_cap": m.enforcement(),
         "matrix": run_matrix(args.repeat),
@@ -162,14 +239,20 @@ def main() -> None:
     }
     rows = figures["matrix"]
     overruns = [r["late_tick_over_deadline_ms_max"] for r in rows if r["late_tick_over_deadline_ms_max"] is not None]
+    bot_overruns = [r["late_tick_over_deadline_ms_max"] for r in rows
+                    if r["case"].startswith("bot:") and r["late_tick_over_deadline_ms_max"] is not None]
     figures["summary"] = {
         "late_tick_over_deadline_ms_max": max(overruns, default=None),
+        "bots_late_tick_over_deadline_ms_max": max(bot_overruns, default=None),
         "teardown_ms_max": max(r["teardown_ms_max"] for r in rows),
+        "bots_teardown_ms_max": max(r["teardown_ms_max"] for r in rows if r["case"].startswith("bot:")),
         "processes_left_running": sum(r["processes_left_running"] for r in rows),
     }
-    if args.json:
-        print(json.dumps(figures))
-        return
+    return figures
+
+
+def print_figures(figures: dict) -> None:
+    rows = figures["matrix"]
     print(f"process cap enforced by: {figures['process_cap']}")
     print(f"{'case':48s} {'policy':8s} {'late':>5s} {'over deadline ms':>17s} {'teardown ms':>12s} {'left':>5s}")
     for r in rows:

@@ -134,9 +134,11 @@ def _system_mounts() -> list[str]:
 
 
 def search_path() -> str:
-    """The PATH inside: the server's Python first, so that ``python`` is one the bot can run."""
+    """The PATH inside: the system's programs, then the server's Python, so that ``python3`` is
+    the system's where it has one (the host's own packages, not the server's) and the server's
+    otherwise."""
     prefix = Path(sys.base_prefix).resolve()
-    return ":".join(dict.fromkeys([f"{prefix}/bin", "/usr/local/bin", "/usr/bin", "/bin"]))
+    return ":".join(dict.fromkeys(["/usr/local/bin", "/usr/bin", "/bin", f"{prefix}/bin"]))
 
 
 class Jail:
