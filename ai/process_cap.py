@@ -262,8 +262,8 @@ def _lookup_root(controller: str) -> Path | None:
     if own is None:
         return None
     for line in mounts:
-        fields, _, tail = line.partition(" - ")
-        fields, tail = fields.split(), tail.split()
+        mount, _, source = line.partition(" - ")
+        fields, tail = mount.split(), source.split()
         if len(tail) < 3 or tail[0] != "cgroup" or controller not in tail[2].split(","):
             continue
         mount_root, mount_point = fields[3], fields[4]
@@ -287,8 +287,8 @@ def _lookup_v2_root(mountinfo: str = "/proc/self/mountinfo", own_cgroup: str = "
     if own is None:
         return None
     for line in mounts:
-        fields, _, tail = line.partition(" - ")
-        fields, tail = fields.split(), tail.split()
+        mount, _, source = line.partition(" - ")
+        fields, tail = mount.split(), source.split()
         if not tail or tail[0] != "cgroup2" or len(fields) < 5 or not own.startswith(fields[3]):
             continue
         path = Path(fields[4]) / own[len(fields[3]):].lstrip("/")

@@ -416,6 +416,22 @@ def _refuse_unsandboxed_entrants(specs: Sequence[str], unsafe: bool) -> None:
                              "(or pass --unsafe-bots for your own code)")
 
 
+def _build_bots(specs: Sequence[str], game: str) -> None:
+    """Build the `bot(...)` entrants now, once (the build cache keeps them), so that no match
+    spends its teams' setup time on a build; a failed build is a warning: that bot forfeits."""
+    from ai.registry import make_team
+    from ai.sandbox.team import BotTeam
+    from arena.games import get_game
+
+    for spec in specs:
+        team = make_team(spec, get_game(game).name)
+        if isinstance(team, BotTeam):
+            build = team.prepare()
+            if not build.ok:
+                print(f"arena: warning: {spec}: build failed: {build.reason} (it forfeits its matches)", file=sys.stderr)
+        team.close()
+
+
 @command("tournament")
 def cmd_tournament(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -444,6 +460,7 @@ def cmd_tournament(args: argparse.Namespace) -> int:
             changes["name"] = slug(f"{args.game}-{scenario}-{args.format or 'round_robin'}", 60)
         plan = plan_from_data({k: v for k, v in changes.items() if v is not None})
     _refuse_unsandboxed_entrants([entrant.spec for entrant in plan.teams], args.unsafe_bots)
+    _build_bots([entrant.spec for entrant in plan.teams if entrant.spec.startswith("bot")], plan.game)
     out = Path(args.out) if args.out else Path("runs/tournaments") / plan.name
     progress = args.progress if args.progress is not None else (not args.json and sys.stderr.isatty())
     runner = make_runner(args.runner, args.workers, address=args.address, match_timeout_s=args.match_timeout)

@@ -50,7 +50,7 @@ def observations(count: int) -> tuple[MatchInfo, list[dict[str, Any]]]:
     config = game.make_config("10v10")
     rng = np.random.default_rng(5)
     state = game.initial_state(config, seed=5)
-    seen = []
+    seen: list[dict[str, Any]] = []
     while len(seen) < count:
         if game.is_terminal(state):
             state = game.initial_state(config, seed=len(seen))
@@ -125,8 +125,8 @@ def main() -> None:
     if missing():
         sys.exit(f"bench/sandbox.py: this host cannot sandbox bots: {'; '.join(missing())}")
     info, seen = observations(args.ticks)
-    starts = {s: [] for s in (True, False)}
-    trips = {s: [] for s in (True, False)}
+    starts: dict[bool, list[float]] = {True: [], False: []}
+    trips: dict[bool, list[float]] = {True: [], False: []}
     for _ in range(2):  # interleaved, so that a change in the machine's load hits both alike
         for sandboxed in (True, False):
             starts[sandboxed] += measure_starts(sandboxed, info, args.starts // 2)

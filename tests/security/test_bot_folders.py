@@ -14,6 +14,7 @@ import pytest
 from ai.registry import make_team
 from ai.sandbox import jail
 from ai.sandbox.manifest import ManifestError, load_manifest
+from ai.sandbox.team import BotTeam
 from arena.cli import main
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "bots" / "nearest"
@@ -114,7 +115,7 @@ def test_a_host_that_cannot_sandbox_refuses_bots_unless_unsafe_bots_is_given(tmp
     assert "runs without a sandbox (--unsafe-bots)" in captured.err
     assert json.loads(captured.out)["ticks"] == 5
     team = make_team(spec, "rts")
-    assert team.sandboxed is False and team.cpus == 0.0
+    assert isinstance(team, BotTeam) and team.sandboxed is False and team.cpus == 0.0
 
 
 def test_tournaments_take_bot_folders_and_refuse_process_entrants(sandbox_host: None, tmp_path: Path,
@@ -143,7 +144,7 @@ def test_bot_name_picks_a_folder_of_the_bots_directory_and_a_lobby_client_may_as
     assert client_team_problem("bot:nearest") is None
     assert client_team_problem(f"bot(path={tmp_path})") is not None  # a client names no folder
     team = make_team("bot:nearest", "soccer")
-    assert team.manifest.name == "nearest" and team.sandboxed
+    assert isinstance(team, BotTeam) and team.manifest.name == "nearest" and team.sandboxed
     with pytest.raises(ValueError, match="not a plain word"):
         make_team("bot(name='../etc')", "rts")
 
