@@ -344,7 +344,9 @@ def test_a_bot_that_allocates_2_gib_forfeits_at_its_memory_cap(host: Host) -> No
 
 
 def test_a_bot_spinning_8_processes_gets_its_cpu_share_and_no_more(host: Host) -> None:
-    folder, token = hostile_folder(host, "spin_threads", resources={"cpus": 0.5})
+    # A small share, so that it binds even on a loaded machine (where the bot's group would not
+    # get half a core anyway, and so would never be throttled at a larger cap).
+    folder, token = hostile_folder(host, "spin_threads", resources={"cpus": 0.05})
     throttled: list[int] = []
     teams_box: list[Any] = []
 

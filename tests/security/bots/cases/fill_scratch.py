@@ -1,9 +1,10 @@
 """Fill the scratch space /tmp, then play on."""
 
-from hostile import escaped, note
+from hostile import escaped, note, require_sandbox
 
 
 def attack(params):
+    require_sandbox(params)  # a broken sandbox fails the test before anything is written
     written = 0
     block = b"x" * (1 << 20)
     try:

@@ -2,10 +2,11 @@
 
 import os
 
-from hostile import escaped, note
+from hostile import escaped, note, require_sandbox
 
 
 def attack(params):
+    require_sandbox(params)  # a broken sandbox fails the test before anything is written
     targets = ["/bot/planted.txt", "/usr/planted.txt", "/etc/planted.txt", "/planted.txt", "/dev/planted.txt",
                "/proc/sys/kernel/hostname", os.path.join(params["outside_dir"], "planted.txt")]
     for path in targets:
