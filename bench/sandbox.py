@@ -1,8 +1,8 @@
 """The sandbox's costs and its hostile suite, each beside the same bot unsandboxed (same run).
 
-- ``start_ms_p50``: starting a sandboxed bot, from nothing to its ``ready`` (cgroups, bwrap,
-  the seccomp filter, Python's own start-up), against ``start_ms_p50_unsandboxed``: the same bot
-  folder's command run as `process(cmd=...)` would;
+- ``start_ms_p50``: starting a sandboxed bot (examples/bots/nearest with the default caps), from
+  nothing to its ``ready`` (cgroups, bwrap, the seccomp filter, Python's own start-up), against
+  ``start_ms_p50_unsandboxed``: the same command run as `process(cmd=...)` runs it;
 - ``tick_overhead_ms_p99``: the p99 of a round trip (an RTS observation out, the actions back)
   sandboxed, minus the p99 of the same bot unsandboxed, over the same observations;
 - ``hostile_cases`` / ``hostile_cases_contained``: the cases of tests/security/test_hostile_bots.py
@@ -20,6 +20,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,20 @@ from ai.team import MatchInfo  # noqa: E402
 from arena.games import get_game  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "bots" / "nearest"
+
+
+def bench_folder() -> Path:
+    """The example bot with the server's default caps: its own manifest asks for half a core,
+    a quota that Python's start-up alone can run into, which would be the bot's choice measured,
+    not the sandbox's cost."""
+    folder = Path(tempfile.mkdtemp(prefix="arena-bench-sandbox-")) / "nearest"
+    folder.mkdir()
+    shutil.copy(EXAMPLE / "bot.py", folder / "bot.py")
+    (folder / "bot.toml").write_text('name = "nearest"\nrun = "python3 bot.py"\n')
+    return folder
+
+
+FOLDER = bench_folder()
 
 
 def match_info(game: Any, config: Any) -> MatchInfo:
@@ -64,9 +79,9 @@ def spec(sandboxed: bool) -> str:
     """The example bot folder sandboxed, or its command unsandboxed with the same interpreter
     (the ``python3`` of the sandbox's PATH, `ai.sandbox.jail.search_path`)."""
     if sandboxed:
-        return f"bot(path={EXAMPLE})"
+        return f"bot(path={FOLDER})"
     python = shutil.which("python3", path=search_path())
-    return f"process(cmd='{python} bot.py', cwd={EXAMPLE})"
+    return f"process(cmd='{python} bot.py', cwd={FOLDER})"
 
 
 def measure_starts(sandboxed: bool, info: MatchInfo, count: int) -> list[float]:
@@ -148,6 +163,7 @@ def main() -> None:
     if not args.no_hostile:
         cases, contained, seconds = run_hostile_suite()
         figures.update(hostile_cases=cases, hostile_cases_contained=contained, hostile_suite_s=round(seconds, 1))
+    shutil.rmtree(FOLDER.parent, ignore_errors=True)
     if args.json:
         print(json.dumps(figures))
         return
