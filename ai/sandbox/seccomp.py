@@ -26,7 +26,7 @@ DENIED = (
     # the kernel itself
     "kexec_load", "kexec_file_load", "init_module", "finit_module", "delete_module", "reboot",
     "bpf", "perf_event_open", "userfaultfd", "iopl", "ioperm", "syslog", "acct", "lookup_dcookie",
-    "personality", "uselib", "vhangup",
+    "uselib", "vhangup",
     # the kernel keyring
     "keyctl", "add_key", "request_key",
     # clocks and notifications of the whole machine

@@ -156,3 +156,13 @@ def test_process_teams_warn_that_they_run_unsandboxed() -> None:
         warnings.simplefilter("always")
         make_team(f"process(cmd='{sys.executable} {EXAMPLE / 'bot.py'}')", "rts")
     assert [w.category for w in caught] == [UnsandboxedBotWarning]
+
+
+def test_arena_play_takes_a_bot_folder_as_the_opponent(sandbox_host: None, tmp_path: Path) -> None:
+    from web_viewer.pygame_client import play_local  # `arena play --game rts --vs "bot(path=DIR)"`
+
+    result = play_local("rts", "10v10", f"bot(path={EXAMPLE})", ticks_per_second=50, seed=1, replay_dir=tmp_path,
+                        size="800x600", until=lambda c: c.scene is not None and c.scene.tick >= 10)
+    assert result["end_reason"] == "human quit" and result["ticks"] >= 10
+    assert result["teams"][1] == f"bot(path={EXAMPLE})"
+    assert result["stats"]["teams"][1]["faults"] == 0
