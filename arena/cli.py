@@ -78,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-matches", type=int, default=8, help="live matches at once (default 8)")
     p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
                    help="run each match's tick loop under real-time scheduling where the OS allows it (default on)")
+    p.add_argument("--bots-dir", help="bot folders the lobby offers as bot:NAME, sandboxed (default bots, or $ARENA_BOTS_DIR)")
     add_unsafe_bots_argument(p)
 
     p = sub.add_parser("train", help="train a learning team against an opponent")
@@ -484,6 +485,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from web_viewer.server import ArenaServer, ServerOptions
 
+    if args.bots_dir:
+        import os
+
+        os.environ["ARENA_BOTS_DIR"] = args.bots_dir  # read by the lobby and by the match processes
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
     options = ServerOptions(host=args.host, port=args.port, replay_dir=Path(args.replay_dir), demo=args.demo,

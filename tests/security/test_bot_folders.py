@@ -141,6 +141,10 @@ def test_bot_name_picks_a_folder_of_the_bots_directory_and_a_lobby_client_may_as
     from ai.sandbox.team import installed_bots
 
     assert installed_bots() == ["bot:nearest"]
+    from web_viewer.server import ArenaServer, ServerOptions
+
+    lobby = ArenaServer(ServerOptions(port=0, replay_dir=tmp_path / "replays")).lobby_message()
+    assert "bot:nearest" in lobby["games"]["rts"]["teams"]
     assert client_team_problem("bot:nearest") is None
     assert client_team_problem(f"bot(path={tmp_path})") is not None  # a client names no folder
     team = make_team("bot:nearest", "soccer")
