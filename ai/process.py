@@ -306,6 +306,10 @@ class ProcessTeam(Team):
     def _launched(self) -> None:
         """Called once the process has started (or failed to): what `_launch` opened can close."""
 
+    def _bot_status(self, code: int | None) -> int | None:
+        """The bot's own exit status from its process's (negative: killed by that signal)."""
+        return code
+
     def _start(self) -> _Bot:
         argv, cwd, fds, env = self._launch()
         memory = self.memory_mb << 20
@@ -346,6 +350,7 @@ class ProcessTeam(Team):
         code = bot.exit_code(0.5)
         bot.stderr_settled(0.25)
         tail = list(bot.stderr_tail)
+        code = self._bot_status(code)
         if code is None:
             reason = "bot closed its output"
         elif code < 0:

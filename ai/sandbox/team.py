@@ -71,6 +71,12 @@ class BotTeam(ProcessTeam):
         argv, fds = self._jail.command(self.manifest.run_argv)
         return argv, None, fds, BWRAP_ENVIRONMENT
 
+    def _bot_status(self, code: int | None) -> int | None:
+        # bwrap exits with the bot's status, or 128 + the signal that killed it
+        if self.sandboxed and code is not None and code > 128:
+            return -(code - 128)
+        return code
+
     def _launched(self) -> None:
         if self._jail is not None:
             self._jail.close()
