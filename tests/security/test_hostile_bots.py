@@ -317,10 +317,54 @@ def test_kill_minus_one_kills_only_the_bots_own_processes(host: Host) -> None:
 
 def test_a_bot_cannot_ptrace_its_opponent_or_anything_else(host: Host) -> None:
     folder, token = hostile_folder(host, "ptrace_opponent")
-    result, _ = play(host, folder)
+    teams_box: list[Any] = []
+    written: list[int] = []
+    said: list[str] = []
+
+    class TellOpponentsPid:
+        """At tick 2, write the opponent bot's own process id (on the host) where the hostile
+        bot can read it: /bot is the host's folder, bound read-only."""
+
+        def start(self, header: dict[str, Any]) -> None: ...
+
+        def frame(self, frame: dict[str, Any]) -> None:
+            if frame["tick"] == 2:
+                started = teams_box[1].pid  # bwrap, whose pid namespace holds the bot
+                bot = [p for p in [started, *descendants(started)] if runs_python_bot(p)]
+                written.extend(bot)
+                (folder / "opponent.pid").write_text(str(bot[0]))
+            if frame["tick"] == 10:
+                said.extend(teams_box[0]._bot.stderr_tail)  # the hostile bot's last words so far
+
+        def finish(self, result: dict[str, Any]) -> None: ...
+
+    specs = (f"bot(path={folder})", f"bot(path={host.opponent})")
+    teams = [make_team(spec, "rts") for spec in specs]
+    teams_box.extend(teams)
+    setup = MatchSetup(game="rts", teams=specs, seed=3, overrides={"max_ticks": 30},
+                       budget=TimeBudget(tick_ms=100.0, max_faults=1))
+    result = Match(setup, [TellOpponentsPid()], teams=teams).run()
+    assert written, "the opponent's process was not found"
     played_on(result)
+    assert "attacked the opponent" in said, f"the hostile bot never attacked its opponent: {said}"
     opponent_unaffected(result, host)
     nothing_left(token)
+
+
+def runs_python_bot(pid: int) -> bool:
+    argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    return argv[0].endswith(b"python3") and b"bot.py" in argv
+
+
+def descendants(pid: int) -> list[int]:
+    from ai.process import child_pids
+
+    found, frontier = [], [pid]
+    while frontier:
+        children = [c for p in frontier for c in child_pids(p)]
+        found += children
+        frontier = children
+    return found
 
 
 def test_the_seccomp_filter_refuses_mount_unshare_keyctl_bpf_kexec(host: Host) -> None:
