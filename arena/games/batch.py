@@ -339,7 +339,9 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
         joint = self.coerce_actions(actions)
         b, n = self.batch_size, self.num_units
         invalid = np.zeros((b, n), dtype=bool)
-        self._validate(joint, invalid)
+        # The interpreted kernels' uint64 products wrap on purpose (as compiled ones do silently).
+        with np.errstate(over="ignore"):
+            self._validate(joint, invalid)
         if self.strict and invalid.any():
             lane = int(np.flatnonzero(invalid.any(axis=1))[0])
             self._raise_strict(lane, joint[lane])
@@ -352,7 +354,8 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
             score=np.zeros((b, 2), dtype=np.int64),
             reason=np.full(b, -1, dtype=np.int64),
         )
-        self._step(joint, result)
+        with np.errstate(over="ignore"):
+            self._step(joint, result)
         result.ended[:] = (result.winner != NOT_OVER)
         if result.ended.any():
             ended = np.flatnonzero(result.ended)
