@@ -337,6 +337,7 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
     def step(self, actions: Any) -> BatchStep:
         """Advance every playing lane by one tick with its row of `actions` (B, units)."""
         joint = self.coerce_actions(actions)
+        given = joint.copy() if self.strict else joint
         b, n = self.batch_size, self.num_units
         invalid = np.zeros((b, n), dtype=bool)
         # The interpreted kernels' uint64 products wrap on purpose (as compiled ones do silently).
@@ -344,7 +345,7 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
             self._validate(joint, invalid)
         if self.strict and invalid.any():
             lane = int(np.flatnonzero(invalid.any(axis=1))[0])
-            self._raise_strict(lane, joint[lane])
+            self._raise_strict(lane, given[lane])
         result = BatchStep(
             invalid=invalid,
             rewards=np.zeros((b, 2)),
@@ -418,3 +419,72 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
     def _step(self, joint: np.ndarray, result: BatchStep) -> None:
         """Step every playing lane with its validated actions, filling rewards and `result.winner`
         (and `self.winner`, `self.reason`, `self.score`) for the lanes that end."""
+
+
+def random_actions(batch: BatchGame[Any, Any], rng: np.random.Generator, noop_rate: float = 0.0) -> np.ndarray:
+    """Uniform random legal actions (B, units), each the no-op instead with `noop_rate`."""
+    mask = batch.legal_actions()
+    picks = (rng.random(mask.shape[:2]) * mask.sum(axis=2)).astype(np.int64)
+    joint = (mask.cumsum(axis=2) <= picks[..., None]).sum(axis=2)
+    if noop_rate:
+        joint[rng.random(joint.shape) < noop_rate] = 0
+    return joint
+
+
+def verify_against_single_engine(batch: BatchGame[Any, Any], ticks: int, *, policy_seed: int = 0,
+                                 noop_rate: float = 0.0, junk_rate: float = 0.0) -> int:
+    """Play `ticks` steps of random actions on `batch` beside a single-engine replica of every lane.
+
+    After each step every lane's state hash, rewards, local rewards and invalid-action flags
+    must equal the single engine's (from the same seed and joint actions), and so must each
+    ended match's final state under auto-reset.  `junk_rate` of the actions are illegal or
+    out of range.  Raises AssertionError naming the lane and tick of the first difference;
+    returns the number of lane-ticks compared.
+    """
+    game = batch.game
+    policy = np.random.default_rng(policy_seed)
+    states = [batch.lane_state(lane) for lane in range(batch.batch_size)]
+    seeds = batch.seeds.tolist()
+    rngs = [TickRng(seed) for seed in seeds]
+    junk_values = np.array([-1, batch.num_actions, 1 << 40, -(1 << 62)], dtype=np.int64)
+    compared = 0
+    for _ in range(ticks):
+        joint = random_actions(batch, policy, noop_rate)
+        if junk_rate:
+            junk = policy.random(joint.shape) < junk_rate
+            joint[junk] = policy.choice(junk_values, int(junk.sum()))
+        result = batch.step(joint)
+        hashes = batch.state_hashes()
+        for lane, state in enumerate(states):
+            where = f"lane {lane} (seed {seeds[lane]}) at tick {game.tick(state)}"
+            if game.is_terminal(state):
+                _same(np.zeros(batch.num_units, dtype=bool), result.invalid[lane], f"{where}: invalid-action flags")
+                _same(np.zeros(2), result.rewards[lane], f"{where}: rewards of a finished match")
+                _same_hash(game.state_hash(state), hashes[lane], f"{where}: a finished match")
+                continue
+            new_state, events = game.step(state, joint[lane], rngs[lane].for_tick(game.tick(state)))
+            flagged = np.zeros(batch.num_units, dtype=bool)
+            flagged[[e["unit"] for e in events if e["type"] == "invalid_action"]] = True
+            _same(flagged, result.invalid[lane], f"{where}: invalid-action flags")
+            _same(game.rewards(state, new_state, events), result.rewards[lane], f"{where}: rewards")
+            _same(game.local_rewards(state, new_state, events), result.local_rewards[lane], f"{where}: local rewards")
+            compared += 1
+            if lane in result.final_states:
+                _same_hash(game.state_hash(new_state), game.state_hash(result.final_states[lane]), f"{where}: final state")
+                seeds[lane] = int(batch.seeds[lane])
+                rngs[lane] = TickRng(seeds[lane])
+                new_state = game.initial_state(batch.lane_config(lane), seeds[lane])
+                where = f"lane {lane}: the next match (seed {seeds[lane]})"
+            _same_hash(game.state_hash(new_state), hashes[lane], f"{where}: state hash")
+            states[lane] = new_state
+    return compared
+
+
+def _same(expected: np.ndarray, got: np.ndarray, what: str) -> None:
+    if not np.array_equal(expected, got):
+        raise AssertionError(f"{what} differ from the single engine's: {expected.tolist()} != {got.tolist()}")
+
+
+def _same_hash(expected: str, got: str, what: str) -> None:
+    if expected != got:
+        raise AssertionError(f"{what}: hash {got} differs from the single engine's {expected}")
