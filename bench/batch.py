@@ -1,0 +1,169 @@
+"""Batched engines: agent-steps per second of B lanes on one core, checked against the single engine.
+
+Pinned to one core (the first this process may use) for the whole run.  Per game it measures:
+the batched engine with random legal actions drawn from its masks by numpy over the batch (the
+drawing included, as bench/engine.py includes it), the same with the kernel alone (a fixed
+action array), and the single engine in the same run as the reference; then the lanes are
+checked against the single engine (`batch_bit_exact`), the memory of 1,024 RTS 10 v 10 lanes is
+measured with tracemalloc, and, as the reason for compiling, what numpy's own per-lane
+generators would cost per tick at this batch size.  `--json` prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from arena.games import TickRng, get_game  # noqa: E402
+from arena.games.batch import COMPILED, BatchGame, random_actions, verify_against_single_engine  # noqa: E402
+from arena.games.rts.batch import RtsBatch  # noqa: E402
+from arena.games.soccer.batch import SoccerBatch  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "bench"))
+from engine import ticks_per_second  # noqa: E402
+
+CASES: dict[str, tuple[str, str, type[BatchGame]]] = {
+    "rts_10v10": ("rts", "10v10", RtsBatch),
+    "soccer_4v4": ("soccer", "4v4", SoccerBatch),
+}
+TARGETS = {"rts_10v10_agent_steps_per_s": 1_000_000, "soccer_4v4_agent_steps_per_s": 2_000_000}
+
+
+def pin_to_one_core() -> int:
+    core = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {core})
+    return core
+
+
+def _rate(step: Callable[[], None], agent_steps_per_call: int, seconds: float) -> float:
+    """Agent-steps per second of repeated `step` calls over at least `seconds`."""
+    calls = 0
+    start = time.perf_counter()
+    while True:
+        for _ in range(20):
+            step()
+        calls += 20
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return calls * agent_steps_per_call / elapsed
+
+
+def batched_rates(game: str, scenario: str, cls: type[BatchGame], lanes: int, seconds: float,
+                  runs: int) -> dict[str, float]:
+    config = get_game(game).make_config(scenario)
+    batch = cls(config, lanes, seed=0, auto_reset=True)
+    start = time.perf_counter()
+    batch.step(np.zeros((lanes, batch.num_units), np.int64))  # compiles, or loads the cache
+    warm_up = time.perf_counter() - start
+    policy = np.random.default_rng(0)
+    per_call = lanes * batch.num_units
+    with_actions = [_rate(lambda: batch.step(random_actions(batch, policy)), per_call, seconds) for _ in range(runs)]
+    fixed = random_actions(batch, policy)
+    kernel_only = [_rate(lambda: batch.step(fixed), per_call, seconds) for _ in range(runs)]
+    return {"agent_steps_per_s": statistics.median(with_actions),
+            "kernel_agent_steps_per_s": statistics.median(kernel_only), "warm_up_s": warm_up}
+
+
+def single_rate(game: str, scenario: str, seconds: float, runs: int) -> float:
+    units = get_game(game).num_units(get_game(game).make_config(scenario))
+    return statistics.median(ticks_per_second(game, scenario, seconds, seed) for seed in range(runs)) * units
+
+
+def bit_exact(lanes: int, ticks: int) -> dict[str, Any]:
+    """Check staggered lanes (matches ending at different ticks, auto-reset) of both games."""
+    checked = 0
+    for game, scenario, cls in CASES.values():
+        configs = [get_game(game).make_config(scenario, {"max_ticks": 40 + 13 * (lane % 7)}) for lane in range(lanes)]
+        try:
+            checked += verify_against_single_engine(cls(configs, seed=1000, auto_reset=True), ticks, junk_rate=0.02)
+        except AssertionError as exc:
+            return {"batch_bit_exact": False, "bit_exact_failure": f"{game} {scenario}: {exc}"}
+    return {"batch_bit_exact": True, "bit_exact_lane_ticks": checked}
+
+
+def rts_memory(lanes: int = 1024) -> dict[str, float]:
+    config = get_game("rts").make_config("10v10")
+    tracemalloc.start()
+    try:
+        batch = RtsBatch(config, lanes)
+        held, _ = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return {"rts_10v10_1024_lanes_mb": round(held / 2 ** 20, 3), "rts_10v10_1024_lanes_state_mb": round(batch.memory_bytes() / 2 ** 20, 3)}
+
+
+def numpy_generator_cost(lanes: int, movers: int = 18, ticks: int = 20) -> float:
+    """Milliseconds per tick that numpy's own generators take for `lanes` lanes: re-keying each
+    lane's `TickRng` to the tick and drawing one permutation, one Python call per lane."""
+    rngs = [TickRng(seed) for seed in range(lanes)]
+    start = time.perf_counter()
+    for tick in range(ticks):
+        for rng in rngs:
+            rng.for_tick(tick).permutation(movers)
+    return (time.perf_counter() - start) / ticks * 1e3
+
+
+def interpreted_rates(seconds: float) -> dict[str, float]:
+    """The kernels run as plain Python (no numba), in a child process, on 16 lanes."""
+    probe = (
+        "import sys, json; sys.path.insert(0, 'bench'); import batch as b\n"
+        "assert not b.COMPILED\n"
+        f"print(json.dumps({{k: b.batched_rates(g, s, c, 16, {seconds}, 1)['agent_steps_per_s'] "
+        "for k, (g, s, c) in b.CASES.items()}))\n"
+    )
+    env = {**os.environ, "ARENA_BATCH_PURE": "1"}
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, env=env, capture_output=True, text=True, check=True)
+    return {f"interpreted_{key}_agent_steps_per_s": round(value) for key, value in json.loads(out.stdout).items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--lanes", type=int, default=1024, help="lanes per batch (default 1024)")
+    parser.add_argument("--seconds", type=float, default=2.0, help="length of one run (default 2)")
+    parser.add_argument("--runs", type=int, default=3, help="runs per figure; the median is reported (default 3)")
+    parser.add_argument("--check-lanes", type=int, default=32, help="lanes checked against the single engine")
+    parser.add_argument("--check-ticks", type=int, default=200, help="ticks of that check")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+    if not COMPILED:
+        sys.exit("bench/batch.py measures the compiled kernels: install numba (the `batch` extra) "
+                 "and leave ARENA_BATCH_PURE unset")
+    figures: dict[str, Any] = {"core": pin_to_one_core(), "lanes": args.lanes, "compiled": COMPILED}
+    for key, (game, scenario, cls) in CASES.items():
+        rates = batched_rates(game, scenario, cls, args.lanes, args.seconds, args.runs)
+        single = single_rate(game, scenario, args.seconds, args.runs)
+        figures[f"{key}_agent_steps_per_s"] = round(rates["agent_steps_per_s"])
+        figures[f"{key}_kernel_agent_steps_per_s"] = round(rates["kernel_agent_steps_per_s"])
+        figures[f"{key}_warm_up_s"] = round(rates["warm_up_s"], 3)
+        figures[f"single_{key}_agent_steps_per_s"] = round(single)
+        figures[f"{key}_vs_single"] = round(rates["agent_steps_per_s"] / single, 1)
+    figures.update(bit_exact(args.check_lanes, args.check_ticks))
+    figures.update(rts_memory())
+    figures["numpy_generators_ms_per_tick"] = round(numpy_generator_cost(args.lanes), 3)
+    figures.update(interpreted_rates(min(args.seconds, 1.0)))
+    figures["targets"] = {**TARGETS, "rts_10v10_1024_lanes_mb": 50}
+    figures["targets_met"] = bool(
+        all(figures[key] >= floor for key, floor in TARGETS.items()) and figures["rts_10v10_1024_lanes_mb"] <= 50
+        and figures["batch_bit_exact"])
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for key, value in figures.items():
+            print(f"{key:44s} {value}")
+
+
+if __name__ == "__main__":
+    main()
