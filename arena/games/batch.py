@@ -286,6 +286,13 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
         for lane in range(self.batch_size):
             self._start_lane(lane)
 
+    def restart(self, lanes: Sequence[int] | np.ndarray) -> None:
+        """Start the next match (the next seed) of each of `lanes` now, finished or not."""
+        for lane in np.asarray(lanes, dtype=np.int64).reshape(-1).tolist():
+            if not 0 <= lane < self.batch_size:
+                raise IndexError(f"lane {lane} out of range 0..{self.batch_size - 1}")
+            self._start_lane(lane)
+
     def _start_lane(self, lane: int) -> None:
         seed = self.base_seed + lane + int(self.episodes[lane]) * self.batch_size
         self.episodes[lane] += 1

@@ -45,7 +45,8 @@ class RtsBatch(BatchGame[RtsConfig, RtsState]):
         self._damage = np.stack([s.damage for s in statics]).astype(np.int64)
         self._range2 = np.stack([s.range2 for s in statics]).astype(np.int64)
         self._reload = np.stack([s.reload for s in statics]).astype(np.int64)
-        self._geometry = np.array([(c.width, c.height, c.max_ticks) for c in self.configs], dtype=np.int64)
+        self.geometry = np.array([(c.width, c.height, c.max_ticks) for c in self.configs], dtype=np.int64)
+        """Per scenario (see `configs`): width, height, max_ticks."""
         self._reward_scales = np.array([(c.reward_hp_scale, c.win_bonus) for c in self.configs], dtype=np.float64)
         self._rng = np.zeros(RNG_WORDS, dtype=np.uint64)
         self._scratch = np.zeros((4, self.num_units), dtype=np.int64)
@@ -80,7 +81,7 @@ class RtsBatch(BatchGame[RtsConfig, RtsState]):
     def _step(self, joint: np.ndarray, result: BatchStep) -> None:
         _step_lanes(joint, self.x, self.y, self.hp, self.cooldown, self.tick, self.winner, self.reason, self.score,
                     self.keys, self.scenario, self.unit_team, self._damage, self._range2, self._reload,
-                    self._geometry, self._reward_scales, result.rewards, result.local_rewards, result.winner,
+                    self.geometry, self._reward_scales, result.rewards, result.local_rewards, result.winner,
                     self._rng, self._scratch)
 
 

@@ -43,9 +43,11 @@ class SoccerBatch(BatchGame[SoccerConfig, SoccerState]):
         self.y = np.zeros(shape, dtype=np.int64)
         self.ball_holder = np.zeros(batch_size, dtype=np.int64)
         self.goals = np.zeros((batch_size, 2), dtype=np.int64)
-        self._params = np.array([
+        self.params = np.array([
             (c.width, c.height, *c.goal_rows, c.shoot_range, c.max_ticks, int(c.end_on_goal), c.kickoff_jitter,
              c.half_width) for c in self.configs], dtype=np.int64)
+        """Per scenario (see `configs`): width, height, the goal rows, shoot_range, max_ticks, end_on_goal,
+        kickoff_jitter, half_width."""
         self._tackle_p = np.array([c.tackle_p for c in self.configs], dtype=np.float64)
         self._formation = np.array([SOCCER_V1.initial_state(c, 0).static.formation for c in self.configs],
                                    dtype=np.int64)
@@ -80,7 +82,7 @@ class SoccerBatch(BatchGame[SoccerConfig, SoccerState]):
 
     def _step(self, joint: np.ndarray, result: BatchStep) -> None:
         _step_lanes(joint, self.x, self.y, self.ball_holder, self.goals, self.tick, self.winner, self.reason,
-                    self.score, self.keys, self.scenario, self.unit_team, self._params, self._tackle_p,
+                    self.score, self.keys, self.scenario, self.unit_team, self.params, self._tackle_p,
                     self._formation, result.rewards, result.local_rewards, result.winner, self._rng, self._movers)
 
 
