@@ -48,7 +48,7 @@ def pin_to_one_core() -> int:
     return core
 
 
-def _rate(step: Callable[[], None], agent_steps_per_call: int, seconds: float) -> float:
+def _rate(step: Callable[[], object], agent_steps_per_call: int, seconds: float) -> float:
     """Agent-steps per second of repeated `step` calls over at least `seconds`."""
     calls = 0
     start = time.perf_counter()

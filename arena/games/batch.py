@@ -28,12 +28,13 @@ from __future__ import annotations
 import os
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, Callable, Generic, Sequence, TypeVar
+from typing import Any, Callable, Generic, Sequence, TypeVar, cast
 
 import numpy as np
 
 from arena.games.base import ConfigError, Game, InvalidActionError, TickRng
 
+_numba: Any
 try:  # numba is optional (the `batch` extra); the kernels run as plain Python without it.
     import numba as _numba
 except ImportError:  # pragma: no cover - exercised by the pure-path test in a subprocess
@@ -48,7 +49,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 def kernel(fn: F) -> F:
     """Compile a batch kernel with numba when it is available and not disabled, else leave it."""
     if COMPILED:
-        return _numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return,union-attr]
+        return cast(F, _numba.njit(cache=True, nogil=True)(fn))
     return fn
 
 

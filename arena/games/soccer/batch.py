@@ -78,7 +78,7 @@ class SoccerBatch(BatchGame[SoccerConfig, SoccerState]):
         mask[lanes, self.ball_holder[lanes], :] = True
 
     def _validate(self, joint: np.ndarray, invalid: np.ndarray) -> None:
-        _validate_lanes(joint, invalid, self.ball_holder, self.winner, np.int64(self.num_actions))
+        _validate_lanes(joint, invalid, self.ball_holder, self.winner, int(self.num_actions))
 
     def _step(self, joint: np.ndarray, result: BatchStep) -> None:
         _step_lanes(joint, self.x, self.y, self.ball_holder, self.goals, self.tick, self.winner, self.reason,
@@ -88,7 +88,7 @@ class SoccerBatch(BatchGame[SoccerConfig, SoccerState]):
 
 @kernel
 def _validate_lanes(joint: np.ndarray, invalid: np.ndarray, holder: np.ndarray, winner: np.ndarray,
-                    num_actions: np.int64) -> None:
+                    num_actions: int) -> None:
     """`Soccer._validate`: moves for everyone, shots and passes for the carrier only."""
     lanes, n = joint.shape
     for b in range(lanes):
@@ -196,9 +196,9 @@ def _step_lanes(joint: np.ndarray, x: np.ndarray, y: np.ndarray, ball_holder: np
 
 
 @kernel
-def _shoot(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, shooter: np.int64, players: np.int64,
-           width: np.int64, first: np.int64, last: np.int64, shoot_range: np.int64,
-           rs: np.ndarray) -> tuple[np.int64, bool]:
+def _shoot(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, shooter: int, players: int,
+           width: int, first: int, last: int, shoot_range: int,
+           rs: np.ndarray) -> tuple[int, bool]:
     """`rules._shoot`: (the new holder, whether it scored)."""
     side = team[shooter]
     x, y = xs[shooter], ys[shooter]
@@ -211,7 +211,7 @@ def _shoot(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, shooter: np.int64, 
             if 0 < ahead < gap:
                 blocker, gap = j, ahead
     if blocker >= 0:
-        return np.int64(blocker), False
+        return blocker, False
     if first <= y <= last and distance <= shoot_range:
         if philox_random(rs) < 1.0 - (distance - 1) / shoot_range:
             return shooter, True
@@ -223,12 +223,12 @@ def _shoot(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, shooter: np.int64, 
         d = (2 * xs[j] - goal_x) ** 2 + (2 * ys[j] - goal_y) ** 2
         if keeper < 0 or d < best:
             keeper, best = j, d
-    return np.int64(keeper), False
+    return keeper, False
 
 
 @kernel
-def _pass(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, passer: np.int64, slot: np.int64,
-          players: np.int64) -> np.int64:
+def _pass(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, passer: int, slot: int,
+          players: int) -> int:
     """`rules._pass` to the `slot`-th other teammate: the first opponent on the Bresenham line
     between them (endpoints excluded) intercepts."""
     base = 0 if team[passer] == 0 else players
@@ -250,12 +250,12 @@ def _pass(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, passer: np.int64, sl
             return receiver
         for j in range(low, low + players):
             if xs[j] == x0 and ys[j] == y0:
-                return np.int64(j)
+                return j
 
 
 @kernel
-def _kickoff(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, formation: np.ndarray, kicking: np.int64,
-             width: np.int64, height: np.int64, half: np.int64, jitter: np.int64, rs: np.ndarray) -> np.int64:
+def _kickoff(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, formation: np.ndarray, kicking: int,
+             width: int, height: int, half: int, jitter: int, rs: np.ndarray) -> int:
     """`rules._kickoff`: formation cells moved by seeded jitter, in id order; returns the kicker."""
     units = formation.shape[0]
     for unit in range(units):
@@ -270,7 +270,7 @@ def _kickoff(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, formation: np.nda
                 for cy in range(y_lo, y_hi + 1):
                     if _kickoff_cell_free(xs, ys, formation, unit, cx, cy):
                         count += 1
-            pick = np.int64(draw * count)
+            pick = int(draw * count)
             for cx in range(x_lo, x_hi + 1):
                 for cy in range(y_lo, y_hi + 1):
                     if _kickoff_cell_free(xs, ys, formation, unit, cx, cy):
@@ -285,12 +285,12 @@ def _kickoff(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, formation: np.nda
             d = (2 * xs[u] - (width - 1)) ** 2 + (2 * ys[u] - (height - 1)) ** 2
             if kicker < 0 or d < best:
                 kicker, best = u, d
-    return np.int64(kicker)
+    return kicker
 
 
 @kernel
-def _kickoff_cell_free(xs: np.ndarray, ys: np.ndarray, formation: np.ndarray, unit: np.int64, cx: np.int64,
-                       cy: np.int64) -> bool:
+def _kickoff_cell_free(xs: np.ndarray, ys: np.ndarray, formation: np.ndarray, unit: int, cx: int,
+                       cy: int) -> bool:
     """Neither taken by an earlier unit's kick-off cell nor reserved as a later unit's formation cell."""
     for u in range(unit):
         if xs[u] == cx and ys[u] == cy:
