@@ -177,8 +177,8 @@ class ArenaVectorEnv(VectorEnv):
             return np.full((b, len(units)), NOOP, dtype=np.int64)
         mask = self.batch.legal_actions()[:, units]
         if self.opponent_spec == "random":
-            picks = (self._opponent_rng.random(mask.shape[:2]) * mask.sum(axis=2)).astype(np.int64)
-            return (mask.cumsum(axis=2) <= picks[..., None]).sum(axis=2)
+            # The argmax of iid uniforms over the legal entries is uniform over them.
+            return np.argmax(self._opponent_rng.random(mask.shape) * mask, axis=2)
         side = 1 - self.team
         actions = np.zeros((b, len(units)), dtype=np.int64)
         playing = ~self.batch.done

@@ -5,7 +5,8 @@ the batched engine with random legal actions drawn from its masks by numpy over 
 drawing included, as bench/engine.py includes it), the same with the kernel alone (a fixed
 action array), and the single engine in the same run as the reference; then the lanes are
 checked against the single engine (`batch_bit_exact`), the memory of 1,024 RTS 10 v 10 lanes is
-measured with tracemalloc, and, as the reason for compiling, what numpy's own per-lane
+measured with tracemalloc, `arena.vector`'s rate is taken (its observations and masks
+included), and, as the reason for compiling, what numpy's own per-lane
 generators would cost per tick at this batch size.  `--json` prints one JSON object.
 """
 
@@ -75,6 +76,23 @@ def batched_rates(game: str, scenario: str, cls: type[BatchGame], lanes: int, se
     kernel_only = [_rate(lambda: batch.step(fixed), per_call, seconds) for _ in range(runs)]
     return {"agent_steps_per_s": statistics.median(with_actions),
             "kernel_agent_steps_per_s": statistics.median(kernel_only), "warm_up_s": warm_up}
+
+
+def vector_rate(game: str, scenario: str, lanes: int, seconds: float, runs: int) -> float:
+    """`arena.vector` against the batched `random` opponent: agent-steps of the controlled team's
+    units per second, the agents' random legal actions drawn from the env's masks included."""
+    from arena.vector import make
+
+    env = make(game, scenario, num_envs=lanes, opponent="random", seed=0)
+    _, infos = env.reset()
+    policy = np.random.default_rng(0)
+    state = {"infos": infos}
+
+    def step() -> None:
+        mask = state["infos"]["action_mask"]
+        state["infos"] = env.step(np.argmax(policy.random(mask.shape) * mask, axis=2))[4]
+
+    return statistics.median(_rate(step, lanes * len(env.units), seconds) for _ in range(runs))
 
 
 def single_rate(game: str, scenario: str, seconds: float, runs: int) -> float:
@@ -150,6 +168,7 @@ def main() -> None:
         figures[f"{key}_warm_up_s"] = round(rates["warm_up_s"], 3)
         figures[f"single_{key}_agent_steps_per_s"] = round(single)
         figures[f"{key}_vs_single"] = round(rates["agent_steps_per_s"] / single, 1)
+        figures[f"vector_{key}_agent_steps_per_s"] = round(vector_rate(game, scenario, args.lanes, args.seconds, args.runs))
     figures.update(bit_exact(args.check_lanes, args.check_ticks))
     figures.update(rts_memory())
     figures["numpy_generators_ms_per_tick"] = round(numpy_generator_cost(args.lanes), 3)

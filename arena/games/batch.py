@@ -432,8 +432,9 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
 def random_actions(batch: BatchGame[Any, Any], rng: np.random.Generator, noop_rate: float = 0.0) -> np.ndarray:
     """Uniform random legal actions (B, units), each the no-op instead with `noop_rate`."""
     mask = batch.legal_actions()
-    picks = (rng.random(mask.shape[:2]) * mask.sum(axis=2)).astype(np.int64)
-    joint = (mask.cumsum(axis=2) <= picks[..., None]).sum(axis=2)
+    # The argmax of iid uniforms over the legal entries is uniform over them (the no-op, always
+    # legal, also takes the measure-zero case of a zero draw).
+    joint = np.argmax(rng.random(mask.shape) * mask, axis=2)
     if noop_rate:
         joint[rng.random(joint.shape) < noop_rate] = 0
     return joint

@@ -53,7 +53,7 @@ def test_rts_lanes_of_several_scenarios_fight_to_elimination_and_stay_over():
     configs = [rts.make_config("10v10", {**BRAWL, "max_ticks": end}) for end in (500, 12, 500, 20)]
     configs[2] = rts.make_config("10v10", {**CLOSE_SQUADS, "max_ticks": 60})
     batch = RtsBatch(configs, seed=2)
-    verify_against_single_engine(batch, 100, policy_seed=3, noop_rate=0.7)
+    verify_against_single_engine(batch, 80, policy_seed=3, noop_rate=0.9)
     assert batch.done.all()
     reasons = {RtsBatch.REASONS[r] for r in batch.reason.tolist()}
     assert reasons == {"elimination", "max_ticks"}, reasons
