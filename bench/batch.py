@@ -1,9 +1,11 @@
 """Batched engines: agent-steps per second of B lanes on one core, checked against the single engine.
 
-Pinned to one core (the first this process may use) for the whole run.  Per game it measures:
-the batched engine with random legal actions drawn from its masks by numpy over the batch (the
-drawing included, as bench/engine.py includes it), the same with the kernel alone (a fixed
-action array), and the single engine in the same run as the reference; then the lanes are
+Pinned to one core (the first this process may use) for the whole run, and timed by default with
+this process's CPU time, so that the other jobs sharing the core do not count (``--clock wall``
+for elapsed time).  Per game it measures: the batched engine with random legal actions drawn
+from its masks by numpy over the batch (the drawing included, as bench/engine.py includes it),
+the same with the kernel alone (one fixed action array), and the single engine with
+bench/engine.py's loop in the same run as the reference; then the lanes are
 checked against the single engine (`batch_bit_exact`), the memory of 1,024 RTS 10 v 10 lanes is
 measured with tracemalloc, `arena.vector`'s rate is taken (its observations and masks
 included), and, as the reason for compiling, what numpy's own per-lane
@@ -33,9 +35,6 @@ from arena.games.batch import COMPILED, BatchGame, random_actions, verify_agains
 from arena.games.rts.batch import RtsBatch  # noqa: E402
 from arena.games.soccer.batch import SoccerBatch  # noqa: E402
 
-sys.path.insert(0, str(ROOT / "bench"))
-from engine import ticks_per_second  # noqa: E402
-
 CASES: dict[str, tuple[str, str, type[BatchGame]]] = {
     "rts_10v10": ("rts", "10v10", RtsBatch),
     "soccer_4v4": ("soccer", "4v4", SoccerBatch),
@@ -49,15 +48,19 @@ def pin_to_one_core() -> int:
     return core
 
 
+CLOCKS: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time.perf_counter}
+_clock = time.process_time
+
+
 def _rate(step: Callable[[], object], agent_steps_per_call: int, seconds: float) -> float:
-    """Agent-steps per second of repeated `step` calls over at least `seconds`."""
+    """Agent-steps per second of repeated `step` calls over at least `seconds` of the clock."""
     calls = 0
-    start = time.perf_counter()
+    start = _clock()
     while True:
         for _ in range(20):
             step()
         calls += 20
-        elapsed = time.perf_counter() - start
+        elapsed = _clock() - start
         if elapsed >= seconds:
             return calls * agent_steps_per_call / elapsed
 
@@ -95,9 +98,25 @@ def vector_rate(game: str, scenario: str, lanes: int, seconds: float, runs: int)
     return statistics.median(_rate(step, lanes * len(env.units), seconds) for _ in range(runs))
 
 
-def single_rate(game: str, scenario: str, seconds: float, runs: int) -> float:
-    units = get_game(game).num_units(get_game(game).make_config(scenario))
-    return statistics.median(ticks_per_second(game, scenario, seconds, seed) for seed in range(runs)) * units
+def single_rate(game_name: str, scenario: str, seconds: float, runs: int) -> float:
+    """The single engine, one match after another, with bench/engine.py's loop."""
+    game = get_game(game_name)
+    config = game.make_config(scenario)
+    policy = np.random.default_rng(0)
+    match = {"seed": 0, "state": game.initial_state(config, 0), "rng": TickRng(0)}
+
+    def step() -> None:
+        state = match["state"]
+        if game.is_terminal(state):
+            match["seed"] += 1
+            state = match["state"] = game.initial_state(config, match["seed"])
+            match["rng"] = TickRng(match["seed"])
+        mask = game.legal_actions(state)
+        picks = (policy.random(mask.shape[0]) * mask.sum(axis=1)).astype(np.int64)
+        joint = (mask.cumsum(axis=1) <= picks[:, None]).sum(axis=1)
+        match["state"], _ = game.step(state, joint, match["rng"].for_tick(game.tick(state)))
+
+    return statistics.median(_rate(step, game.num_units(config), seconds) for _ in range(runs))
 
 
 def bit_exact(lanes: int, ticks: int) -> dict[str, Any]:
@@ -127,18 +146,18 @@ def numpy_generator_cost(lanes: int, movers: int = 18, ticks: int = 20) -> float
     """Milliseconds per tick that numpy's own generators take for `lanes` lanes: re-keying each
     lane's `TickRng` to the tick and drawing one permutation, one Python call per lane."""
     rngs = [TickRng(seed) for seed in range(lanes)]
-    start = time.perf_counter()
+    start = _clock()
     for tick in range(ticks):
         for rng in rngs:
             rng.for_tick(tick).permutation(movers)
-    return (time.perf_counter() - start) / ticks * 1e3
+    return (_clock() - start) / ticks * 1e3
 
 
-def interpreted_rates(seconds: float) -> dict[str, float]:
+def interpreted_rates(seconds: float, clock: str) -> dict[str, float]:
     """The kernels run as plain Python (no numba), in a child process, on 16 lanes."""
     probe = (
         "import sys, json; sys.path.insert(0, 'bench'); import batch as b\n"
-        "assert not b.COMPILED\n"
+        f"assert not b.COMPILED; b._clock = b.CLOCKS[{clock!r}]\n"
         f"print(json.dumps({{k: b.batched_rates(g, s, c, 16, {seconds}, 1)['agent_steps_per_s'] "
         "for k, (g, s, c) in b.CASES.items()}))\n"
     )
@@ -154,12 +173,18 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3, help="runs per figure; the median is reported (default 3)")
     parser.add_argument("--check-lanes", type=int, default=32, help="lanes checked against the single engine")
     parser.add_argument("--check-ticks", type=int, default=200, help="ticks of that check")
+    parser.add_argument("--clock", choices=CLOCKS, default="cpu",
+                        help="cpu: this process's CPU time, so that other jobs on the core do not count "
+                             "(default); wall: elapsed time")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
+    global _clock
+    _clock = CLOCKS[args.clock]
     if not COMPILED:
         sys.exit("bench/batch.py measures the compiled kernels: install numba (the `batch` extra) "
                  "and leave ARENA_BATCH_PURE unset")
-    figures: dict[str, Any] = {"core": pin_to_one_core(), "lanes": args.lanes, "compiled": COMPILED}
+    figures: dict[str, Any] = {"core": pin_to_one_core(), "clock": args.clock, "lanes": args.lanes,
+                               "compiled": COMPILED, "load_average": os.getloadavg()[0]}
     for key, (game, scenario, cls) in CASES.items():
         rates = batched_rates(game, scenario, cls, args.lanes, args.seconds, args.runs)
         single = single_rate(game, scenario, args.seconds, args.runs)
@@ -172,7 +197,7 @@ def main() -> None:
     figures.update(bit_exact(args.check_lanes, args.check_ticks))
     figures.update(rts_memory())
     figures["numpy_generators_ms_per_tick"] = round(numpy_generator_cost(args.lanes), 3)
-    figures.update(interpreted_rates(min(args.seconds, 1.0)))
+    figures.update(interpreted_rates(min(args.seconds, 1.0), args.clock))
     figures["targets"] = {**TARGETS, "rts_10v10_1024_lanes_mb": 50}
     figures["targets_met"] = bool(
         all(figures[key] >= floor for key, floor in TARGETS.items()) and figures["rts_10v10_1024_lanes_mb"] <= 50
