@@ -24,10 +24,13 @@ the same step; its last observation is in ``infos["final_obs"]`` where ``infos["
 is true, with the outcome in ``infos["winner"]`` (-1 a draw) and ``infos["reason"]``.
 
 Opponents are built-in teams by spec string.  ``"random"`` (a uniformly random legal action per
-unit, drawn for all lanes at once from one generator seeded by the env's seed) and ``"noop"``
-(every unit's no-op) act over the whole batch; every other spec (``"aggressive"``, ``"scripted"``,
-a learner, ...) is one team object per lane, called lane by lane with the single engine's
-observation, and plays exactly as it does in a match.  `BATCHED_OPPONENTS` lists the former.
+unit, drawn for all lanes at once from one generator seeded by the env's seed: the same
+distribution as the `random` team, not its draws), ``"noop"`` (every unit's no-op: an RTS hold
+still fires) and the RTS ``"aggressive"`` (the same actions as that team, computed over the
+batch) act over the whole batch.  Every other spec (soccer ``"aggressive"``, ``"scripted"``,
+``"defensive"``, ``"unpredictable"``, a learner, ...) is one team object per lane, called lane by
+lane with the single engine's observation, and plays exactly as it does in a match.
+`BATCHED_OPPONENTS` lists the former.
 """
 
 from __future__ import annotations
@@ -46,13 +49,18 @@ except ImportError as exc:  # pragma: no cover - exercised where gymnasium is mi
 from arena.games import NOOP, ConfigError, InvalidActionError, get_game
 from arena.games.batch import BatchGame, BatchStep
 from arena.games.rts.batch import RtsBatch
+from arena.games.rts.rules import DX as RTS_DX
+from arena.games.rts.rules import DY as RTS_DY
 from arena.games.soccer.batch import SoccerBatch
 from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
-BATCHED_OPPONENTS = ("random", "noop")
-"""Opponent specs that act over the whole batch at once; any other spec plays lane by lane."""
+BATCHED_OPPONENTS = {"rts": ("random", "noop", "aggressive"), "soccer": ("random", "noop")}
+"""Per game, the opponent specs that act over the whole batch at once; any other spec plays lane
+by lane.  The batched RTS `aggressive` answers exactly as the `aggressive` team does."""
 REWARDS = ("local", "team")
+_STEP_X = np.array(RTS_DX, dtype=np.int64)
+_STEP_Y = np.array(RTS_DY, dtype=np.int64)
 
 
 def make(game: str, scenario: str | None = None, num_envs: int = 1, **kwargs: Any) -> "ArenaVectorEnv":
@@ -94,7 +102,7 @@ class ArenaVectorEnv(VectorEnv):
         self.opponent_spec = opponent
         self._opponent_rng = np.random.default_rng(derive_seed(self.seed, 2))
         self._lane_opponents: list[Any] = []
-        if opponent not in BATCHED_OPPONENTS:
+        if opponent not in BATCHED_OPPONENTS[single.name]:
             from ai.registry import make_team
 
             self._lane_opponents = [make_team(opponent, single.name) for _ in range(self.num_envs)]
@@ -175,6 +183,8 @@ class ArenaVectorEnv(VectorEnv):
         b, units = self.num_envs, self.opponent_units
         if self.opponent_spec == "noop":
             return np.full((b, len(units)), NOOP, dtype=np.int64)
+        if self.opponent_spec == "aggressive" and isinstance(self.batch, RtsBatch):
+            return rts_aggressive(self.batch, 1 - self.team)
         mask = self.batch.legal_actions()[:, units]
         if self.opponent_spec == "random":
             # The argmax of iid uniforms over the legal entries is uniform over them.
@@ -217,6 +227,37 @@ class ArenaVectorEnv(VectorEnv):
                           "seed": int(self.batch.seeds[lane]), "winner": None if winner < 0 else winner,
                           "score": result.score[lane].tolist(), "ticks": int(self.batch.tick[lane]),
                           "end_reason": self.batch.REASONS[int(result.reason[lane])]})
+
+
+def rts_aggressive(batch: RtsBatch, side: int) -> np.ndarray:
+    """The RTS `aggressive` team's actions (lanes, its units) for every lane at once: each living
+    marine steps to the free neighbouring cell nearest its nearest enemy (staying first on ties),
+    or holds once that enemy is in range (`ai.rts.aggressive`, `ai.rts.tactics.step_toward`)."""
+    far = np.iinfo(np.int64).max
+    own = np.flatnonzero(batch.unit_team == side)
+    foes = np.flatnonzero(batch.unit_team != side)
+    x, y, alive = batch.x, batch.y, batch.hp > 0
+    mx, my = x[:, own], y[:, own]
+    fx, fy = x[:, foes], y[:, foes]
+    d2 = (mx[:, :, None] - fx[:, None, :]) ** 2 + (my[:, :, None] - fy[:, None, :]) ** 2
+    d2 = np.where(alive[:, None, foes], d2, far)
+    near = d2.argmin(axis=2)[:, :, None]
+    tx = np.take_along_axis(fx[:, None, :], near, axis=2)
+    ty = np.take_along_axis(fy[:, None, :], near, axis=2)
+    cx = mx[:, :, None] + _STEP_X
+    cy = my[:, :, None] + _STEP_Y
+    geometry = batch.geometry[batch.scenario]
+    width, height = geometry[:, 0, None, None], geometry[:, 1, None, None]
+    ok = (cx >= 0) & (cx < width) & (cy >= 0) & (cy < height)
+    taken = ((cx[..., None] == x[:, None, None, :]) & (cy[..., None] == y[:, None, None, :])
+             & alive[:, None, None, :]).any(axis=3)
+    ok &= ~taken
+    ok[:, :, 0] = True
+    actions = np.where(ok, (cx - tx) ** 2 + (cy - ty) ** 2, far).argmin(axis=2)
+    range2 = batch.range2[batch.scenario][:, own]
+    actions[np.take_along_axis(d2, near, axis=2)[:, :, 0] <= range2] = NOOP
+    actions[~alive[:, own] | ~alive[:, foes].any(axis=1)[:, None]] = NOOP
+    return actions
 
 
 class _RtsFeatures:

@@ -81,12 +81,12 @@ def batched_rates(game: str, scenario: str, cls: type[BatchGame], lanes: int, se
             "kernel_agent_steps_per_s": statistics.median(kernel_only), "warm_up_s": warm_up}
 
 
-def vector_rate(game: str, scenario: str, lanes: int, seconds: float, runs: int) -> float:
-    """`arena.vector` against the batched `random` opponent: agent-steps of the controlled team's
-    units per second, the agents' random legal actions drawn from the env's masks included."""
+def vector_rate(game: str, scenario: str, lanes: int, seconds: float, runs: int, opponent: str = "random") -> float:
+    """`arena.vector` against a batched opponent: agent-steps of the controlled team's units per
+    second, the agents' random legal actions drawn from the env's masks included."""
     from arena.vector import make
 
-    env = make(game, scenario, num_envs=lanes, opponent="random", seed=0)
+    env = make(game, scenario, num_envs=lanes, opponent=opponent, seed=0)
     _, infos = env.reset()
     policy = np.random.default_rng(0)
     state = {"infos": infos}
@@ -194,6 +194,9 @@ def main() -> None:
         figures[f"single_{key}_agent_steps_per_s"] = round(single)
         figures[f"{key}_vs_single"] = round(rates["agent_steps_per_s"] / single, 1)
         figures[f"vector_{key}_agent_steps_per_s"] = round(vector_rate(game, scenario, args.lanes, args.seconds, args.runs))
+        if game == "rts":
+            figures[f"vector_{key}_vs_aggressive_agent_steps_per_s"] = round(
+                vector_rate(game, scenario, args.lanes, args.seconds, args.runs, "aggressive"))
     figures.update(bit_exact(args.check_lanes, args.check_ticks))
     figures.update(rts_memory())
     figures["numpy_generators_ms_per_tick"] = round(numpy_generator_cost(args.lanes), 3)

@@ -42,13 +42,15 @@ def test_arrays_have_the_batch_and_unit_axes_and_stay_in_bounds(game, scenario, 
         assert not infos["invalid"].any()
 
 
-def test_a_lane_by_lane_opponent_plays_exactly_as_in_a_match():
+@pytest.mark.parametrize("opponent", ["aggressive", "unpredictable"])
+def test_an_opponent_plays_exactly_as_in_a_match(opponent):
+    """`aggressive` acts over the batch, `unpredictable` (which draws from its seed) lane by lane."""
     game = get_game("rts")
-    env = make("rts", "10v10", num_envs=3, opponent="aggressive", overrides=CLOSE_SQUADS, seed=20)
+    env = make("rts", "10v10", num_envs=3, opponent=opponent, overrides=CLOSE_SQUADS, seed=20)
     config = env.config
     _, infos = env.reset()
     policy = np.random.default_rng(4)
-    states, rngs, teams = [None] * 3, [None] * 3, [make_team("aggressive", "rts") for _ in range(3)]
+    states, rngs, teams = [None] * 3, [None] * 3, [make_team(opponent, "rts") for _ in range(3)]
 
     def start(lane: int, seed: int) -> None:
         states[lane], rngs[lane] = game.initial_state(config, seed), TickRng(seed)
@@ -71,7 +73,32 @@ def test_a_lane_by_lane_opponent_plays_exactly_as_in_a_match():
                 ends += 1
                 start(lane, int(infos["seed"][lane]))
             assert game.state_hash(env.batch.lane_state(lane)) == game.state_hash(states[lane])
-    assert ends >= 3
+    assert ends >= (3 if opponent == "aggressive" else 0)
+    assert bool(env._lane_opponents) == (opponent == "unpredictable")
+
+
+def test_the_batched_rts_aggressive_answers_as_the_team_in_every_lane():
+    from arena.games.batch import random_actions
+    from arena.games.rts.batch import RtsBatch
+    from arena.vector import rts_aggressive
+
+    game = get_game("rts")
+    configs = [game.make_config("10v10", overrides) for overrides in ({}, CLOSE_SQUADS, BRAWL, {"height": 141})]
+    batch = RtsBatch(configs * 2, seed=9, auto_reset=True)
+    teams = [make_team("aggressive", "rts") for _ in range(2)]
+    policy = np.random.default_rng(9)
+    compared = 0
+    for _ in range(80):
+        for side, team in enumerate(teams):
+            batched = rts_aggressive(batch, side)
+            for lane in range(batch.batch_size):
+                view = read_only_observation(game.observe(batch.lane_state(lane), side))
+                assert batched[lane].tolist() == np.asarray(team.act(view)).tolist(), (lane, side)
+                compared += 1
+        joint = random_actions(batch, policy, noop_rate=0.5)
+        joint[:, :10] = np.where(policy.random((8, 10)) < 0.5, rts_aggressive(batch, 0), joint[:, :10])
+        batch.step(joint)
+    assert compared == 80 * 2 * 8
 
 
 def test_matches_auto_reset_with_the_next_seed_and_truncate_at_the_tick_limit():

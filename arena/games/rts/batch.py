@@ -43,7 +43,8 @@ class RtsBatch(BatchGame[RtsConfig, RtsState]):
         self.cooldown = np.zeros(shape, dtype=np.int64)
         statics = [RTS_V1.initial_state(config, 0).static for config in self.configs]
         self._damage = np.stack([s.damage for s in statics]).astype(np.int64)
-        self._range2 = np.stack([s.range2 for s in statics]).astype(np.int64)
+        self.range2 = np.stack([s.range2 for s in statics]).astype(np.int64)
+        """Per scenario (see `configs`) and unit: the squared firing range."""
         self._reload = np.stack([s.reload for s in statics]).astype(np.int64)
         self.geometry = np.array([(c.width, c.height, c.max_ticks) for c in self.configs], dtype=np.int64)
         """Per scenario (see `configs`): width, height, max_ticks."""
@@ -80,7 +81,7 @@ class RtsBatch(BatchGame[RtsConfig, RtsState]):
 
     def _step(self, joint: np.ndarray, result: BatchStep) -> None:
         _step_lanes(joint, self.x, self.y, self.hp, self.cooldown, self.tick, self.winner, self.reason, self.score,
-                    self.keys, self.scenario, self.unit_team, self._damage, self._range2, self._reload,
+                    self.keys, self.scenario, self.unit_team, self._damage, self.range2, self._reload,
                     self.geometry, self._reward_scales, result.rewards, result.local_rewards, result.winner,
                     self._rng, self._scratch)
 
