@@ -220,6 +220,10 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
     def __init__(self, configs: ConfigT | Sequence[ConfigT], batch_size: int | None = None, *,
                  seed: int = 0, auto_reset: bool = False, strict: bool = False):
         lane_configs = self._lane_configs(configs, batch_size)
+        for lane, config in enumerate(lane_configs):
+            if not isinstance(config, self.game.config_type):
+                raise ConfigError("configs", f"lane {lane}: expected a {self.game.config_type.__name__} "
+                                             f"(make one with get_game({self.game.name!r}).make_config), got {type(config).__name__}")
         self.batch_size = len(lane_configs)
         self.configs: list[ConfigT] = []
         """The distinct configs of the batch; lane b plays ``configs[scenario[b]]``."""
@@ -282,6 +286,8 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
 
     def reset(self, seed: int = 0) -> None:
         """Start every lane anew: lane b plays seed ``seed + b`` first."""
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError("seed", f"must be a non-negative integer, got {seed!r}")
         self.base_seed = int(seed)
         self.episodes[:] = 0
         for lane in range(self.batch_size):

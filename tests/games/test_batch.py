@@ -102,6 +102,14 @@ def test_lanes_of_other_unit_counts_are_refused_naming_the_lane():
         RtsBatch([rts.make_config("10v13"), rts.make_config("10v13"), rts.make_config("10v10")])
 
 
+def test_configs_of_another_game_and_bad_seeds_are_refused():
+    with pytest.raises(ConfigError, match="lane 1: expected a RtsConfig"):
+        RtsBatch([get_game("rts").make_config(), get_game("soccer").make_config()])
+    for seed in (-1, 1.5, "7", True):
+        with pytest.raises(ConfigError, match="seed: must be a non-negative integer"):
+            SoccerBatch(get_game("soccer").make_config(), 2, seed=seed)
+
+
 @pytest.mark.parametrize("game", BATCHES)
 def test_actions_of_the_wrong_shape_or_dtype_are_refused(game):
     batch = BATCHES[game](get_game(game).make_config(), 3)
