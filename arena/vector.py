@@ -256,8 +256,8 @@ def rts_aggressive(batch: RtsBatch, side: int) -> np.ndarray:
     actions = np.where(ok, (cx - tx) ** 2 + (cy - ty) ** 2, far).argmin(axis=2)
     range2 = batch.range2[batch.scenario][:, own]
     actions[np.take_along_axis(d2, near, axis=2)[:, :, 0] <= range2] = NOOP
-    no_foe: np.ndarray = ~alive[:, foes].any(axis=1)
-    actions[~alive[:, own] | no_foe[:, None]] = NOOP
+    no_foe = np.logical_not(alive[:, foes].any(axis=1, keepdims=True))
+    actions[~alive[:, own] | no_foe] = NOOP
     return actions
 
 
