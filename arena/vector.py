@@ -18,6 +18,9 @@ It follows Gymnasium's `VectorEnv` (spaces, ``reset``/``step``, ``metadata["auto
 * terminations and truncations (B, units) bool: a match that reaches its tick limit is
   truncated, any other end (elimination, a goal with ``end_on_goal``) terminates.
 
+Observations are not mirrored: the same unit of team 1 sees the field as team 0's units do
+(soccer team 1 attacks west), so a policy learnt on one side does not carry to the other.
+
 Dead units (RTS) are agents still: a zero observation, a NOOP-only mask, zero reward, and
 terminated only when their match ends.  A lane that ends starts its next match (its next seed) in
 the same step; its last observation is in ``infos["final_obs"]`` where ``infos["_final_obs"]``

@@ -31,11 +31,19 @@ def staggered(game: str, scenario: str, ends: tuple[int, ...] = (25, 40, 61, 90)
     return [get_game(game).make_config(scenario, {"max_ticks": end}) for end in ends]
 
 
-def test_numba_compiles_the_kernels_in_ci():
-    if os.environ.get("CI") == "true":
-        assert COMPILED, "CI must run the compiled kernels: install the `batch` extra (numba)"
-    elif not COMPILED:
+def test_numba_compiles_the_kernels_and_ci_has_it():
+    if not COMPILED:
+        assert os.environ.get("CI") != "true", "CI must run the compiled kernels: install the `batch` extra (numba)"
         pytest.skip("numba is not installed (the `batch` extra): the kernels run interpreted")
+    from numba.core.registry import CPUDispatcher
+
+    from arena.games.rts import batch as rts_batch
+    from arena.games.soccer import batch as soccer_batch
+
+    assert isinstance(rts_batch._step_lanes, CPUDispatcher) and isinstance(soccer_batch._step_lanes, CPUDispatcher)
+    batch = RtsBatch(get_game("rts").make_config(), 2)
+    batch.step(np.zeros((2, 20), np.int64))
+    assert rts_batch._step_lanes.signatures, "the compiled kernel did not run"
 
 
 @pytest.mark.parametrize("game,scenario", SCENARIOS, ids=[f"{g}-{s}" for g, s in SCENARIOS])
