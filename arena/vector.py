@@ -18,8 +18,8 @@ It follows Gymnasium's `VectorEnv` (spaces, ``reset``/``step``, ``metadata["auto
 * terminations and truncations (B, units) bool: a match that reaches its tick limit is
   truncated, any other end (elimination, a goal with ``end_on_goal``) terminates.
 
-Observations are not mirrored: the same unit of team 1 sees the field as team 0's units do
-(soccer team 1 attacks west), so a policy learnt on one side does not carry to the other.
+Observations are in the field's own coordinates for either side (not mirrored for team 1, which
+attacks west in soccer), so a policy learnt on one side does not carry over to the other as is.
 
 Dead units (RTS) are agents still: a zero observation, a NOOP-only mask, zero reward, and
 terminated only when their match ends.  A lane that ends starts its next match (its next seed) in
