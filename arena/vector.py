@@ -98,6 +98,8 @@ class ArenaVectorEnv(VectorEnv):
         self.units = np.flatnonzero(self.batch.unit_team == team)
         self.opponent_units = np.flatnonzero(self.batch.unit_team != team)
         self._features = _RtsFeatures(self) if single.name == "rts" else _SoccerFeatures(self)
+        self.observation_size = self._features.size
+        """D: the length of one unit's observation row."""
         self.single_observation_space = spaces.Box(-1.0, 1.0, (len(self.units), self._features.size), np.float32)
         self.single_action_space = spaces.MultiDiscrete(np.full(len(self.units), self.batch.num_actions))
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)

@@ -166,6 +166,39 @@ def interpreted_rates(seconds: float, clock: str) -> dict[str, float]:
     return {f"interpreted_{key}_agent_steps_per_s": round(value) for key, value in json.loads(out.stdout).items()}
 
 
+def sb3_rates(lanes: int = 64, rollouts: int = 4) -> dict[str, float]:
+    """MaskablePPO's training agent-steps/s through `arena.vector_sb3` (RTS against the batched
+    `aggressive`, soccer against the batched `random`), and through `arena.rl` (copies of the
+    PettingZoo adapter, opponents lane by lane) when that module is there; torch on one thread."""
+    import importlib.util
+
+    import torch
+    from sb3_contrib import MaskablePPO
+
+    from arena.vector_sb3 import vec_env
+
+    torch.set_num_threads(1)
+    figures: dict[str, float] = {}
+    cases = {"rts_10v10": ("rts", "10v10", "aggressive"), "soccer_4v4": ("soccer", "4v4", "random")}
+
+    def rate(env: Any) -> float:
+        model = MaskablePPO("MlpPolicy", env, n_steps=64, batch_size=1024, n_epochs=1, seed=1, device="cpu")
+        model.learn(env.num_envs * 64)  # the first rollout: imports, allocations
+        start = _clock()
+        model.learn(env.num_envs * 64 * rollouts, reset_num_timesteps=False)
+        return env.num_envs * 64 * rollouts / (_clock() - start)
+
+    for key, (game, scenario, opponent) in cases.items():
+        figures[f"sb3_{key}_agent_steps_per_s"] = round(rate(vec_env(game, scenario, lanes, opponent=opponent, seed=1)))
+        if importlib.util.find_spec("arena.rl") is not None:
+            from arena.rl import vec_env as adapter_vec_env
+
+            reference = rate(adapter_vec_env(game, scenario, opponent, copies=lanes, seed=1))
+            figures[f"sb3_{key}_adapter_agent_steps_per_s"] = round(reference)
+            figures[f"sb3_{key}_vs_adapter"] = round(figures[f"sb3_{key}_agent_steps_per_s"] / reference, 1)
+    return figures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--lanes", type=int, default=1024, help="lanes per batch (default 1024)")
@@ -176,6 +209,8 @@ def main() -> None:
     parser.add_argument("--clock", choices=CLOCKS, default="cpu",
                         help="cpu: this process's CPU time, so that other jobs on the core do not count "
                              "(default); wall: elapsed time")
+    parser.add_argument("--sb3", action="store_true",
+                        help="also measure MaskablePPO training through arena.vector_sb3 (the rl extra)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     global _clock
@@ -201,6 +236,8 @@ def main() -> None:
     figures.update(rts_memory())
     figures["numpy_generators_ms_per_tick"] = round(numpy_generator_cost(args.lanes), 3)
     figures.update(interpreted_rates(min(args.seconds, 1.0), args.clock))
+    if args.sb3:
+        figures.update(sb3_rates())
     figures["targets"] = {**TARGETS, "rts_10v10_1024_lanes_mb": 50}
     figures["targets_met"] = bool(
         all(figures[key] >= floor for key, floor in TARGETS.items()) and figures["rts_10v10_1024_lanes_mb"] <= 50
