@@ -447,13 +447,15 @@ def random_actions(batch: BatchGame[Any, Any], rng: np.random.Generator, noop_ra
 
 
 def verify_against_single_engine(batch: BatchGame[Any, Any], ticks: int, *, policy_seed: int = 0,
-                                 noop_rate: float = 0.0, junk_rate: float = 0.0) -> int:
+                                 noop_rate: float = 0.0, junk_rate: float = 0.0,
+                                 choose: Callable[[np.random.Generator], np.ndarray] | None = None) -> int:
     """Play `ticks` steps of random actions on `batch` beside a single-engine replica of every lane.
 
     After each step every lane's state hash, rewards, local rewards and invalid-action flags
     must equal the single engine's (from the same seed and joint actions), and so must each
-    ended match's final state under auto-reset.  `junk_rate` of the actions are illegal or
-    out of range.  Raises AssertionError naming the lane and tick of the first difference;
+    ended match's final state under auto-reset.  `junk_rate` of the actions are illegal, out of
+    range or encoded (RTS targeted holds).  `choose`, given the policy's generator, replaces the
+    random legal actions.  Raises AssertionError naming the lane and tick of the first difference;
     returns the number of lane-ticks compared.
     """
     game = batch.game
@@ -461,10 +463,11 @@ def verify_against_single_engine(batch: BatchGame[Any, Any], ticks: int, *, poli
     states = [batch.lane_state(lane) for lane in range(batch.batch_size)]
     seeds = batch.seeds.tolist()
     rngs = [TickRng(seed) for seed in seeds]
-    junk_values = np.array([-1, batch.num_actions, 1 << 40, -(1 << 62)], dtype=np.int64)
+    junk_values = np.array([-1, 1 << 40, -(1 << 62), *range(batch.num_actions, batch.num_actions + batch.num_units)],
+                           dtype=np.int64)
     compared = 0
     for _ in range(ticks):
-        joint = random_actions(batch, policy, noop_rate)
+        joint = random_actions(batch, policy, noop_rate) if choose is None else choose(policy)
         if junk_rate:
             junk = policy.random(joint.shape) < junk_rate
             joint[junk] = policy.choice(junk_values, int(junk.sum()))

@@ -15,6 +15,7 @@ import pytest
 from arena.games import ConfigError, InvalidActionError, TickRng, get_game
 from arena.games.batch import COMPILED, NOT_OVER, BatchGame, random_actions, verify_against_single_engine
 from arena.games.rts.batch import RtsBatch
+from arena.games.soccer import SHOOT
 from arena.games.soccer.batch import SoccerBatch
 from arena.testing.playthrough import CLOSE_SQUADS
 
@@ -66,6 +67,22 @@ def test_rts_lanes_of_several_scenarios_fight_to_elimination_and_stay_over():
     reasons = {RtsBatch.REASONS[r] for r in batch.reason.tolist()}
     assert reasons == {"elimination", "max_ticks"}, reasons
     assert len(set(batch.tick.tolist())) == 4
+
+
+def test_soccer_shots_goals_kick_offs_and_tackles_equal_the_single_engine():
+    soccer = get_game("soccer")
+    variants = ({}, {"end_on_goal": True}, {"kickoff_jitter": 0, "tackle_p": 0.9}, {"kickoff_jitter": 2, "shoot_range": 8})
+    batch = SoccerBatch([soccer.make_config(s, v) for s in ("4v4", "4v4") for v in variants], seed=30, auto_reset=True)
+
+    def shoot_often(policy: np.random.Generator) -> np.ndarray:
+        joint = random_actions(batch, policy)
+        lanes = np.flatnonzero(policy.random(batch.batch_size) < 0.3)
+        joint[lanes, batch.ball_holder[lanes]] = SHOOT
+        return joint
+
+    verify_against_single_engine(batch, 300, policy_seed=2, junk_rate=0.02, choose=shoot_often)
+    assert batch.episodes[[1, 5]].min() > 1  # end_on_goal lanes scored and restarted
+    assert batch.goals[[0, 2, 3, 4, 6, 7]].sum() > 0
 
 
 def test_mixed_scenarios_with_equal_unit_counts_share_a_batch():
