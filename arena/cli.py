@@ -408,6 +408,13 @@ def cmd_tournament(args: argparse.Namespace) -> int:
     return 0
 
 
+@command("replay")
+def cmd_replay(args: argparse.Namespace) -> int:
+    import replays.cli
+
+    return replays.cli.cmd_replay(args)
+
+
 @command("serve")
 def cmd_serve(args: argparse.Namespace) -> int:
     import asyncio

@@ -40,21 +40,9 @@ def add_commands(subparsers: Any) -> None:
     q.add_argument("--keep-partial", action="store_true", help="keep the .part file after salvaging it")
     q.add_argument("--json", action="store_true", help="print one JSON object")
 
-    _register()
-
-
-def _register() -> None:
-    import arena.cli
-
-    arena.cli.COMMANDS["replay"] = cmd_replay
-    main = sys.modules.get("__main__")
-    # `python -m arena.cli` runs the module as __main__, with its own command table.
-    if main is not None and main is not arena.cli and isinstance(getattr(main, "COMMANDS", None), dict) \
-            and hasattr(main, "build_parser"):
-        main.COMMANDS["replay"] = cmd_replay
-
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    """Run the ``arena replay ACTION`` that `add_commands` parsed."""
     return {"info": cmd_info, "dump": cmd_dump, "verify": cmd_verify, "salvage": cmd_salvage}[args.replay_command](args)
 
 
