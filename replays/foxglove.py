@@ -71,7 +71,7 @@ class SceneBuilder:
     unit keeps its slot as a flat cube hidden below the ground, so the templates stay fixed.
     """
 
-    def __init__(self, game: Game, header: dict[str, Any], config: Any = None, state: Any = None):
+    def __init__(self, game: Game[Any, Any], header: dict[str, Any], config: Any = None, state: Any = None):
         self.game = game
         if config is None:
             config = game.config_from_data(header["config"])
@@ -240,7 +240,7 @@ def log_messages(ns: int, tick: int, events: list[dict[str, Any]], name: str) ->
     levels = EVENT_LEVELS
     by_level: dict[int, list[str]] = {}
     for event in events:
-        by_level.setdefault(levels.get(event.get("type"), LOG_INFO), []).append(event_text(event))
+        by_level.setdefault(levels.get(event.get("type", ""), LOG_INFO), []).append(event_text(event))
     head = f'{{"timestamp":{stamp(ns)},"level":'
     tail = _log_tail(name)
     return [f'{head}{level},"message":{_json_string(f"tick {tick}: " + chr(10).join(by_level[level]))}{tail}'.encode()
@@ -252,7 +252,7 @@ def _log_tail(name: str) -> str:
     return f',"name":{_json_string(name)},"file":"","line":0}}'
 
 
-def scene_builder(game: Game, header: dict[str, Any], config: Any = None,
+def scene_builder(game: Game[Any, Any], header: dict[str, Any], config: Any = None,
                   state: Any = None) -> Callable[[int, int, dict[str, Any]], bytes | None] | None:
     """The scene function for a match, or None when its game cannot be drawn (`config` and
     `state`, the header's as objects, are rebuilt from it when not given)."""

@@ -28,7 +28,7 @@ import threading
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, cast
 
 from mcap.data_stream import ReadDataStream
 from mcap.records import (
@@ -60,7 +60,7 @@ from replays.schema import (
 try:
     import zstandard
 except ImportError:  # pragma: no cover - zstandard comes with mcap's usual install
-    zstandard = None
+    zstandard = None  # type: ignore[assignment]
 
 _FOOTER = struct.Struct("<BQQQI")
 """A Footer record: opcode, length (20), summary start, summary offset start, summary CRC."""
@@ -111,14 +111,16 @@ def records(data: bytes, start: int = 8, end: int | None = None) -> Iterator[tup
         position = body + length
 
 
-_RECORD_TYPES = {_OP_HEADER: Header, _OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_METADATA: Metadata, _OP_CHUNK_INDEX: ChunkIndex,
-                 _OP_STATISTICS: Statistics, _OP_METADATA_INDEX: MetadataIndex}
+# mcap's `read` methods are untyped static methods, so the table holds them as plain callables.
+_RECORD_READERS: dict[int, Callable[[ReadDataStream], Any]] = {
+    _OP_HEADER: Header.read, _OP_SCHEMA: Schema.read, _OP_CHANNEL: Channel.read, _OP_METADATA: Metadata.read,
+    _OP_CHUNK_INDEX: ChunkIndex.read, _OP_STATISTICS: Statistics.read, _OP_METADATA_INDEX: MetadataIndex.read}
 
 
 def read_record(opcode: int, body: bytes) -> Any:
     """The body of a Header, Schema, Channel, Metadata, ChunkIndex, Statistics or MetadataIndex record
     as its `mcap.records` object (read from memory: a damaged inner length cannot over-read)."""
-    return _RECORD_TYPES[opcode].read(ReadDataStream(io.BytesIO(body)))
+    return _RECORD_READERS[opcode](ReadDataStream(io.BytesIO(body)))
 
 
 def read_profile(data: bytes) -> str | None:
@@ -347,7 +349,7 @@ class Replay:
             if result is not None and not isinstance(result, dict):
                 raise ReplayError(f"{self.path}: corrupt replay result (not a JSON object)")
             self._result = result
-        return self._result
+        return cast("dict[str, Any] | None", self._result)
 
     def _message_data(self, topic: str, last: bool) -> bytes | None:
         """The first (or last) message of a topic, from the one chunk that holds it; None if none does."""
@@ -451,8 +453,10 @@ class Replay:
     def state_data_at(self, tick: int) -> dict[str, Any]:
         """The state data (as `state_to_data` gives it) at `tick`."""
         if tick == self.first_tick:
-            return self.header["initial"]["state"]
-        return self.frame_at(tick)["state"]
+            state: dict[str, Any] = self.header["initial"]["state"]
+        else:
+            state = self.frame_at(tick)["state"]
+        return state
 
     def state_at(self, tick: int) -> Any:
         """The game state object at `tick` (the first tick's comes from the header)."""

@@ -254,8 +254,10 @@ def _indices() -> dict[str, Any]:
 
 
 def _scene_entity() -> dict[str, Any]:
-    sized = lambda what: {"pose": _pose(f"Position of the center of the {what} and orientation of the {what}"),
-                          "size": _vector3(f"Size of the {what} along each axis"), "color": _color(f"Color of the {what}")}
+    def sized(what: str) -> dict[str, Any]:
+        return {"pose": _pose(f"Position of the center of the {what} and orientation of the {what}"),
+                "size": _vector3(f"Size of the {what} along each axis"), "color": _color(f"Color of the {what}")}
+
     lines = {
         "type": {"title": "foxglove.LineType", "description": "Drawing primitive to use for lines",
                  "oneOf": [{"title": "LINE_STRIP", "const": 0}, {"title": "LINE_LOOP", "const": 1},

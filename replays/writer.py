@@ -36,7 +36,7 @@ import threading
 import weakref
 import zlib
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Callable
 
 from mcap.opcode import Opcode
 
@@ -64,7 +64,7 @@ from replays.schema import (
 try:
     import zstandard
 except ImportError:  # pragma: no cover - zstandard comes with mcap's usual install
-    zstandard = None
+    zstandard = None  # type: ignore[assignment]
 
 _MESSAGE = struct.Struct("<BQHIQQ")
 """A Message record's opcode, length, channel id, sequence, log time and publish time."""
@@ -402,7 +402,9 @@ def _encoded_schemas() -> tuple[tuple[str, str, bytes], ...]:
 @functools.cache
 def _replay_channels() -> tuple[tuple[bytes, ...], tuple[bytes, ...], dict[str, int]]:
     """The schema and channel records of a replay (for a file with none yet), packed once per process."""
-    schemas, channels, ids = [], [], {}
+    schemas: list[bytes] = []
+    channels: list[bytes] = []
+    ids: dict[str, int] = {}
     for topic, title, encoded in _encoded_schemas():
         schemas.append(_schema_record(len(schemas) + 1, title, "jsonschema", encoded))
         ids[topic] = len(channels) + 1
@@ -612,7 +614,7 @@ class ReplayWriter:
         game, rules, initial = self.game, self.game.rules_id, header["initial"]["state"]
         config = _cached(_CONFIGS, (rules, metadata["config"]), lambda: game.config_from_data(header["config"]))
         self.first_tick = int(header["initial"]["tick"])
-        self._scene = None
+        self._scene: Callable[[int, int, dict[str, Any]], bytes | None] | None = None
         if self._scene_every:
             # The scene's templates depend on the config (and the shape of the state data) alone.
             key = (rules, metadata["config"], tuple(initial), metadata.get("unit_teams"))
@@ -682,6 +684,7 @@ class ReplayWriter:
     def _write_pending(self) -> None:
         """Write the ticks waiting for their chunk: frames, scenes and log lines."""
         mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
+        assert mcap is not None, "ticks are held only while the file is open"
         frame = None
         for item, data in self._pending:
             frame = item.frame() if isinstance(item, TickRecord) else item
@@ -716,20 +719,23 @@ class ReplayWriter:
         mcap.add_metadata(METADATA_RESULT, to_metadata(stored, METADATA_RESULT))
         mcap.finish()
         self._close_file()
+        assert self.part_path is not None
         self.path = publish(self.part_path, self._final)
         self._mcap = None
         return {"replay": str(self.path)}
 
     # -- helpers -------------------------------------------------------------------------------
     def _write_scene(self, tick: int, state: dict[str, Any]) -> None:
+        assert self._scene is not None and self._mcap is not None
         data = self._scene(tick, tick * self._ns, state)
         if data is not None:
             self._mcap.add_message(self._channels[TOPIC_SCENE], tick * self._ns, data, tick)
             self._last_scene_tick = tick
 
     def _flush(self) -> None:
-        file = self._file
-        self._mcap.flush(after=(lambda: os.fsync(file.fileno())) if self.fsync else None)
+        file, mcap = self._file, self._mcap
+        assert file is not None and mcap is not None
+        mcap.flush(after=(lambda: os.fsync(file.fileno())) if self.fsync else None)
 
     def _close_file(self) -> None:
         if self._file is not None:

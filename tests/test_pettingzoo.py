@@ -354,7 +354,7 @@ def test_max_ticks_override_ends_the_game_as_a_termination():
     env = parallel_env("rts", "10v10", max_ticks=5)
     assert env.config.max_ticks == 5
     env.reset(seed=0)
-    for tick in range(5):
+    for _ in range(5):
         assert len(env.agents) == 20
         _, _, terminations, truncations, _ = env.step({})
     assert env.agents == []

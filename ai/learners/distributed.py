@@ -493,7 +493,7 @@ class DistributedLearner(LinearLearner):
         mix[graph.links[:, 1], graph.links[:, 0]] = 1.0
         mix /= mix.sum(axis=1, keepdims=True)
         self.network.exchange("weights", graph.links)
-        for key, weights in self.weights.items():
+        for weights in self.weights.values():
             weights[...] = (mix @ weights.reshape(n, -1)).reshape(weights.shape)
 
     # -- rewards ---------------------------------------------------------------------------------

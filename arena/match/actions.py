@@ -31,7 +31,7 @@ def _as_action(value: Any) -> int | None:
     if isinstance(value, numbers.Integral):
         action = int(value)
     elif isinstance(value, numbers.Real) and math.isfinite(float(value)) and float(value).is_integer():
-        action = int(value)
+        action = int(float(value))
     else:
         return None
     return action if -MAX_ACTION < action < MAX_ACTION else None

@@ -77,7 +77,7 @@ class TickRecord:
 
     __slots__ = ("game", "state", "joint", "events", "_frame")
 
-    def __init__(self, game: Game, state: Any, joint: np.ndarray, events: list[Event]):
+    def __init__(self, game: Game[Any, Any], state: Any, joint: np.ndarray, events: list[Event]):
         self.game = game
         self.state = state
         self.joint = joint
@@ -150,7 +150,7 @@ class Match:
 
     def __init__(self, setup: MatchSetup, sinks: Sequence[Sink] = (), teams: Sequence[Team] | None = None):
         self.setup = setup
-        self.game: Game = get_game(setup.game)
+        self.game: Game[Any, Any] = get_game(setup.game)
         self.scenario = setup.scenario or next(iter(self.game.scenarios()))
         self.config = self.game.make_config(self.scenario, setup.overrides)
         if setup.initial_state is not None:
@@ -427,7 +427,7 @@ class Match:
             self.sinks.remove(sink)
 
 
-def _live_score(game: Game, state: Any) -> list[int]:
+def _live_score(game: Game[Any, Any], state: Any) -> list[int]:
     view = game.observe(state, None)
     if "score" in view:
         return [int(v) for v in view["score"]]

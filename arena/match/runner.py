@@ -20,7 +20,7 @@ import queue
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TypeAlias
 
 from arena.games.base import Event
 from arena.games.config import param
@@ -48,15 +48,21 @@ class TimeBudget:
             raise ConfigError("on_max_faults", f"must be 'forfeit' or 'noop', got {self.on_max_faults!r}")
 
 
+_Answer: TypeAlias = "tuple[bool, Any, float]"
+"""What a worker puts in a call's box: (returned normally, value or exception, seconds)."""
+
+_Box: TypeAlias = "queue.SimpleQueue[_Answer]"
+
+
 class _Worker:
     """A daemon thread running one call at a time; `busy` while a call is unfinished."""
 
     def __init__(self, name: str):
-        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self._requests: queue.SimpleQueue[tuple[Callable[..., Any], tuple[Any, ...], _Box] | None] = queue.SimpleQueue()
         self.busy = False
         self.stopped_by: BaseException | None = None
         """What ended the thread when something other than `stop` did (an exception raised into it)."""
-        self._in_flight: queue.SimpleQueue = queue.SimpleQueue()
+        self._in_flight: _Box = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -64,8 +70,8 @@ class _Worker:
     def alive(self) -> bool:
         return self._thread.is_alive()
 
-    def submit(self, fn: Callable, args: tuple) -> queue.SimpleQueue:
-        box: queue.SimpleQueue = queue.SimpleQueue()
+    def submit(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> _Box:
+        box: _Box = queue.SimpleQueue()
         self.busy = True
         self._in_flight = box
         self._requests.put((fn, args, box))
@@ -83,7 +89,7 @@ class _Worker:
                 fn, args, box = item
                 start = time.perf_counter()
                 try:
-                    outcome = (True, fn(*args))
+                    outcome: tuple[bool, Any] = (True, fn(*args))
                 except BaseException as exc:  # a team's failure of any kind is reported, not raised here
                     outcome = (False, exc)
                 self.busy = False
@@ -117,7 +123,7 @@ class CallResult:
 class PendingCall:
     """A call handed to a team's worker; `TeamRunner.collect` waits for it until its deadline."""
 
-    box: queue.SimpleQueue | None
+    box: _Box | None
     deadline_s: float
     submitted: float
     budget_s: float
@@ -144,7 +150,7 @@ class TeamRunner:
         self.closed = False
         self._worker = _Worker(f"team-{index}") if budget.enforce else None
 
-    def submit(self, fn: Callable, *args: Any, budget_s: float, use_bank: bool) -> PendingCall:
+    def submit(self, fn: Callable[..., Any], *args: Any, budget_s: float, use_bank: bool) -> PendingCall:
         """Start `fn(*args)` for the team, to finish within `budget_s` (+ the bank when `use_bank`)."""
         deadline = budget_s + (self.bank_s if use_bank else 0.0)
         now = time.perf_counter()
@@ -167,6 +173,7 @@ class TeamRunner:
         """The call's result, waiting at most until its deadline."""
         if call.done is not None:
             return call.done
+        assert call.box is not None, "a call without a box is done at once"
         try:
             ok, value, seconds = call.box.get(timeout=max(0.0, call.submitted + call.deadline_s - time.perf_counter()))
         except queue.Empty:
@@ -181,7 +188,7 @@ class TeamRunner:
             return CallResult(None, _reason(value), seconds)
         return CallResult(value, None, seconds)
 
-    def call(self, fn: Callable, *args: Any, budget_s: float, use_bank: bool) -> CallResult:
+    def call(self, fn: Callable[..., Any], *args: Any, budget_s: float, use_bank: bool) -> CallResult:
         """Run `fn(*args)` for the team within `budget_s` (+ the bank when `use_bank`)."""
         return self.collect(self.submit(fn, *args, budget_s=budget_s, use_bank=use_bank))
 

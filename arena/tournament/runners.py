@@ -610,7 +610,7 @@ class PoolRunner(Runner):
                             if self._start_failures >= self.MAX_START_FAILURES:
                                 raise ArenaError(
                                     f"worker processes die before they can play a match ({reason}); a script "
-                                    "that runs a PoolRunner needs the `if __name__ == \"__main__\":` guard")
+                                    "that runs a PoolRunner needs the `if __name__ == \"__main__\":` guard") from None
                             reserved[k] = (job, attempt)
                             continue
                         self._start_failures = 0
@@ -628,7 +628,7 @@ class PoolRunner(Runner):
                     yield record if record is not None else failed_record(job, reason, attempt, blame)
                 if self.match_timeout_s:
                     now = time.monotonic()
-                    for future, (k, job, attempt, _submitted) in list(running.items()):
+                    for future, (k, job, _attempt, _submitted) in list(running.items()):
                         if future not in timed_out and clock.overdue(future, job, now):
                             timed_out.add(future)
                             lane = self._lanes[k]
@@ -723,7 +723,7 @@ class RayRunner(Runner):
                         yield record if record is not None else failed_record(job, reason, attempt, blame)
                 if self.match_timeout_s:
                     now = time.monotonic()
-                    for ref, (job, attempt, _submitted) in list(running.items()):
+                    for ref, (job, _attempt, _submitted) in list(running.items()):
                         if ref not in timed_out and clock.overdue(ref, job, now):
                             timed_out.add(ref)
                             ray.cancel(ref, force=True)

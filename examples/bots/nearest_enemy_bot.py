@@ -28,7 +28,7 @@ def rts_actions(start, obs):
         if not enemies:
             actions.append(0)
             continue
-        dist2 = lambda j: (obs["x"][j] - obs["x"][unit]) ** 2 + (obs["y"][j] - obs["y"][unit]) ** 2
+        dist2 = lambda j, here=unit: (obs["x"][j] - obs["x"][here]) ** 2 + (obs["y"][j] - obs["y"][here]) ** 2
         target = min(enemies, key=dist2)
         if dist2(target) <= obs["range2"][unit]:
             actions.append(0)

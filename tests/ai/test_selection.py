@@ -495,7 +495,7 @@ def test_maxplus_never_violates_hard_loopy_constraints():
                 joint, value = solve_maxplus(p, rng, **settings)
                 assert joint is not None and is_feasible(p, joint) and value == 0.0
     # Random dense 3-colouring instances, feasible and not.
-    for k in range(40):
+    for _ in range(40):
         n = 7
         edges = [(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.55]
         p = coloring(n, 3, edges, payoffs=[rng.integers(0, 2, size=3).astype(float) for _ in range(n)])

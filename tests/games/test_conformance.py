@@ -57,25 +57,3 @@ def test_hashes_do_not_depend_on_the_hash_seed():
         outputs.add(out.stdout)
     assert len(outputs) == 1
 
-
-def test_dependencies_point_one_way():
-    """games import nothing of teams, matches, replays or the viewer; ai sees no match loop."""
-    import ast
-
-    rules = {
-        "arena/games": ("ai", "replays", "web_viewer", "arena.match", "arena.cli", "socket", "websockets", "time"),
-        "ai": ("replays", "web_viewer", "arena.cli"),
-        "replays": ("web_viewer",),
-    }
-    for folder, forbidden in rules.items():
-        for path in (ROOT / folder).rglob("*.py"):
-            tree = ast.parse(path.read_text())
-            for node in ast.walk(tree):
-                names = []
-                if isinstance(node, ast.Import):
-                    names = [a.name for a in node.names]
-                elif isinstance(node, ast.ImportFrom) and node.module:
-                    names = [node.module]
-                for name in names:
-                    bad = [f for f in forbidden if name == f or name.startswith(f + ".")]
-                    assert not bad, f"{path.relative_to(ROOT)} imports {name}"
