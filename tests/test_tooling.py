@@ -1,7 +1,8 @@
 """The project's static checks, run from the suite so that one pytest call fails on any of them.
 
 - import-linter: the layers contract in pyproject.toml (games -> teams -> match -> replays ->
-  tournament, learners -> server, clients -> CLI) and the rules' no-I/O contract;
+  tournament, learners -> server, clients -> CLI), the rules' no-I/O contract and the headless
+  server's no-GUI contract;
 - ruff: the lint rules in pyproject.toml (errors, likely bugs, no global RNG);
 - mypy: strict on the packages listed under ``[tool.mypy] files``.
 
@@ -117,14 +118,26 @@ def test_the_layers_contract_catches_an_upward_import(importer, imported):
     assert not _check(layers, graph).kept, f"{importer} -> {imported} should break the layers"
 
 
-@pytest.mark.parametrize("imported", ["time", "socket", "websockets", "threading"])
-def test_the_rules_contract_catches_io_in_a_game(imported):
+def _contract(name_start: str) -> dict[str, Any]:
+    (contract,) = [c for c in _contracts() if c["name"].startswith(name_start)]
+    return contract
+
+
+@pytest.mark.parametrize(("contract", "importer", "imported"), [
+    ("Game rules do no I/O", "arena.games.soccer.rules", "time"),
+    ("Game rules do no I/O", "arena.games.rts.rules", "socket"),
+    ("Game rules do no I/O", "arena.games.base", "websockets"),
+    ("Game rules do no I/O", "arena.games.scenarios", "threading"),
+    ("The headless server", "web_viewer.server", "web_viewer.pygame_client"),  # pygame, one step away
+    ("The headless server", "web_viewer.live", "ai.learners.experiment"),      # matplotlib, one step away
+])
+def test_the_forbidden_contracts_catch_a_planted_import(contract, importer, imported):
     _need("importlinter")
-    (rules,) = [c for c in _contracts() if c["type"] == "forbidden"]
+    options = _contract(contract)
     graph = _graph()
-    assert _check(rules, graph).kept
-    graph.add_import(importer="arena.games.soccer.rules", imported=imported, line_number=1, line_contents="import it")
-    assert not _check(rules, graph).kept
+    assert _check(options, graph).kept
+    graph.add_import(importer=importer, imported=imported, line_number=1, line_contents="import it")
+    assert not _check(options, graph).kept
 
 
 def test_ruff_finds_nothing():
