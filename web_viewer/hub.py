@@ -19,8 +19,8 @@ from arena.json_bytes import json_bytes
 MAX_SKIPPED_EVENTS = 500
 FRAME_BACKLOG = 8
 """Frames a spectator may be behind before it is conflated: 0.4 s at 20 ticks/s.  With one, a
-server process held up 50 ms by a busy machine lost frames to every spectator (97.7% delivered
-to 100 clients that kept up; bench/spectators.py)."""
+server process held up for a moment by a busy machine lost frames to every spectator, even those
+that kept up (bench/README.md, "Spectators")."""
 MAX_CONTROL_MESSAGES = 16
 
 

@@ -65,8 +65,8 @@ websocket layer's default, 10 s, kept connections of vanished clients open that 
 stops reading a client's frames it does not see the client's TCP close)."""
 
 EVENTS_CACHED = 32
-"""Replays whose event lists the server keeps (the newest asked for); it kept every one before,
-1.2 MB for 200 replays in a soak."""
+"""Replays whose event lists the server keeps (the newest asked for), so that a long-running
+server's memory stays bounded (bench/README.md, "Soak")."""
 
 DEMO_MATCHES = [
     ("rts", "10v10", ("scripted", "aggressive"), 10.0),
@@ -754,9 +754,9 @@ class ArenaServer:
         for line in replays.salvage_dir(self.options.replay_dir):
             log.info("salvaged: %s", line)
         watchdog = asyncio.create_task(self._watchdog())
-        # No permessage-deflate: it compresses every frame again for each connection (2.4x the
-        # CPU, RELIABILITY.md), and its zlib buffers, freed as spectators come and go, stayed in
-        # the heap: the server's RSS grew 9 KiB a connection (50 MB in a 10-minute soak).
+        # No permessage-deflate: it compresses every frame again for each connection, and its
+        # zlib buffers, freed as spectators come and go, stay in the heap, so the server's RSS
+        # grows with every connection it has ever had (bench/README.md, "Soak").
         async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
                          max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
                          close_timeout=CLOSING_TIMEOUT_S, server_header="arena", compression=None,

@@ -1,8 +1,7 @@
 """The distributed learners: DistCGRL (`distcgrl`) and distributed relational TD (`distrel`).
 
-No learner component lives in one place (see ``/work/shared/design/LEARNERS.md``, "Distributed
-variants").  Each agent (a live unit of the team) keeps its own weights, sees its local
-features, receives its own local reward (the game's ``unit_rewards``) and talks only to its
+No learner component lives in one place.  Each agent (a live unit of the team) keeps its own
+weights, sees its local features, receives its own local reward (the game's ``unit_rewards``) and talks only to its
 current neighbours: the agents within the communication radius (`LearnerConfig.comm_radius`, by
 default 12 cells in the RTS and 5 in soccer).  The communication graph is recomputed every tick
 from the agents' positions; it may split into groups that cannot reach each other, and dead

@@ -1,7 +1,6 @@
 """Constrained joint action selection over a coordination graph.
 
-The bottom level of coordination guided RL (see ``/work/shared/design/LEARNERS.md``, "Constrained
-joint action selection") maximises ``Q(a) = sum_i q_i(a_i) + sum_(i,j) in E q_ij(a_i, a_j)`` over the
+The bottom level of coordination guided RL maximises ``Q(a) = sum_i q_i(a_i) + sum_(i,j) in E q_ij(a_i, a_j)`` over the
 joint actions that satisfy every active coordination constraint (CC), and explores by drawing a joint
 action uniformly from that feasible set.  Everything here is a pure function of a
 `CoordinationProblem`; randomness only ever comes from an explicit ``np.random.Generator``.

@@ -1,10 +1,9 @@
 """Real-time scheduling for the thread of a real-time tick loop, where the OS grants it.
 
-The kernel's fair scheduler wakes a sleeping thread late when the cores are busy: on this
-project's 2-core machine, with both cores taken by other work, a 50 ms sleep woke 38 ms late at
-the 99th percentile, against 0.23 ms for the same sleep under ``SCHED_FIFO``; ``nice -20`` alone
-gave 20 ms.  A live match's loop sleeps between ticks and works for about a millisecond a tick,
-so it asks for ``SCHED_FIFO``, with ``SCHED_RESET_ON_FORK``: every thread and process it starts
+The kernel's fair scheduler wakes a sleeping thread late when the cores are busy, by far more
+than under ``SCHED_FIFO``, and ``nice -20`` alone does not close the gap (bench/README.md,
+"Real-time scheduling").  A live match's loop sleeps between ticks and works for a small part of
+each, so it asks for ``SCHED_FIFO``, with ``SCHED_RESET_ON_FORK``: every thread and process it starts
 (the teams' worker threads, subprocess bots) runs at normal priority, so a team that spins cannot
 take a core from the rest of the system (and the kernel caps real-time threads at 95% of a core
 in any case).  Without the privilege (``CAP_SYS_NICE``, or an ``RLIMIT_RTPRIO`` above zero) or

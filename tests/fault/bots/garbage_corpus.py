@@ -2,7 +2,7 @@
 
 `item(seed, index)` is a function of its arguments only (its own `random.Random`), so a bot
 process and the test that checks it build the same corpus without passing it around.  The first
-items are the named cases of RELIABILITY.md (`SPECIAL`); the rest are generated.  Every line is
+items are the named cases of the reliability design (`SPECIAL`); the rest are generated.  Every line is
 for team 0 of an RTS 10 v 10 match: own units 0-9, the opponent's 10-19.
 
 An item's label is what the reply path must give when the line is read whole (`decode_reply`
