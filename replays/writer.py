@@ -1,8 +1,8 @@
 """Writing replays: `ReplayWriter`, the match sink, over `McapFile`, a lean MCAP encoder.
 
-`McapFile` writes standard MCAP.  It packs every record itself with `struct` (the stock
-`mcap.writer.Writer` spends ~15 us per message, and its record classes ~30 us per record written
-once; the records every file starts with are packed once per process).  Layout:
+`McapFile` writes standard MCAP.  It packs every record itself with `struct`, because the stock
+`mcap.writer.Writer` and its record classes cost many times as much per message and per record
+(bench/README.md, "Replays"); the records every file starts with are packed once per process.  Layout:
 magic, header, then the schemas, channels and the header metadata *outside* chunks (so that a file
 cut anywhere after its first kilobytes still names its channels and holds its match header), then
 zstd chunks each followed by its message indexes, then the summary (schemas, channels, statistics,
@@ -16,8 +16,8 @@ Compression and writing (which release the GIL) can run on a helper thread.
 process loses at most that much; it writes ``<name>.mcap.part`` and renames it to ``<name>.mcap``
 when the match is finished.  Inside a tick it only keeps the loop's `TickRecord`: the frame
 (state data and hash) is built, encoded and written with its chunk's other frames at the
-chunk's flush, unless another sink built it already, in which case its JSON is the one
-`arena.match.frame_json` made (a live match's stream encodes the same frame).  A frame costs no
+chunk's flush, unless another sink built it already: the record keeps its frame and the
+frame's JSON, so a live match's stream and the file share one encoding.  A frame costs no
 validation and no copy (unless its `decision_ms` must go), and what a file's start costs once
 per config (the config object, the Foxglove scene templates) is cached per process, so a
 tournament's matches pay it once.
@@ -41,7 +41,7 @@ from typing import IO, Any, Callable
 from mcap.opcode import Opcode
 
 from arena.json_bytes import json_bytes
-from arena.match.loop import TickRecord, encoded_frame
+from arena.match.loop import TickRecord
 
 from replays.foxglove import log_messages, scene_builder
 from replays.mcap_wire import CHUNK_HEAD, MAGIC
@@ -592,9 +592,9 @@ class ReplayWriter:
         self._mcap: McapFile | None = None
         self._last_frame: dict[str, Any] | None = None
         """The newest frame written (its state is the last scene's)."""
-        self._pending: list[tuple[TickRecord | dict[str, Any], bytes | None]] = []
-        """Ticks not written yet (records, or frames as they are stored), with the frame's JSON if
-        another sink made it: they go into the chunk that is flushed next."""
+        self._pending: list[TickRecord | dict[str, Any]] = []
+        """Ticks not written yet (records, or frames as they are stored): they go into the chunk
+        that is flushed next."""
         self._last_scene_tick = -1
 
     # -- Sink ----------------------------------------------------------------------------------
@@ -660,10 +660,7 @@ class ReplayWriter:
         # only flushed then anyway.
         if self._mcap is None:
             return
-        # A live match's pipe may have just encoded this frame: those bytes are taken now (only
-        # the newest frame's encoding is kept).
-        built = record.built_frame
-        self._hold(record, None if built is None else encoded_frame(built), record.tick)
+        self._hold(record, record.tick)
 
     def frame(self, frame: dict[str, Any]) -> None:
         """Take a frame made elsewhere (a loop of another kind, a test): as `take_tick`, frame built."""
@@ -671,10 +668,10 @@ class ReplayWriter:
             return
         stored = frame if self.timings or "decision_ms" not in frame else {
             k: v for k, v in frame.items() if k != "decision_ms"}
-        self._hold(stored, encoded_frame(stored), frame["tick"])
+        self._hold(stored, frame["tick"])
 
-    def _hold(self, item: TickRecord | dict[str, Any], data: bytes | None, tick: int) -> None:
-        self._pending.append((item, data))
+    def _hold(self, item: TickRecord | dict[str, Any], tick: int) -> None:
+        self._pending.append(item)
         self.ticks_written += 1
         if tick - self._last_flush_tick >= self._flush_every:
             self._write_pending()
@@ -686,11 +683,14 @@ class ReplayWriter:
         mcap, frames_channel, log, ns = self._mcap, self._frames_channel, self._log_channel, self._ns
         assert mcap is not None, "ticks are held only while the file is open"
         frame = None
-        for item, data in self._pending:
-            frame = item.frame() if isinstance(item, TickRecord) else item
+        for item in self._pending:
+            if isinstance(item, TickRecord):
+                frame, data = item.frame(), item.frame_json()
+            else:
+                frame, data = item, json_bytes(item)
             tick = frame["tick"]
             t = tick * ns
-            mcap.add_message(frames_channel, t, data if data is not None else json_bytes(frame), tick)
+            mcap.add_message(frames_channel, t, data, tick)
             if self._scene is not None and tick % self._scene_every == 0:
                 self._write_scene(tick, frame["state"])
             events = frame["events"]

@@ -25,7 +25,7 @@ import time
 from typing import Any, Callable
 
 from ai.process_cap import sweep_stale
-from arena.match import Match, MatchSetup, frame_json
+from arena.match import Match, MatchSetup, TickRecord
 from arena.match.realtime import request_realtime
 from web_viewer.hub import encode
 
@@ -92,9 +92,9 @@ class MatchProcess:
 
     def _release(self) -> None:
         """Once the match process is gone: close the pipe and the process handle, and drop the
-        callback.  Left to the garbage collector, their fds (three a match) waited for a full
-        collection, because the callback usually refers back to the owner of this handle: a
-        server's fds grew by hundreds in 10 minutes."""
+        callback.  Left to the garbage collector, their fds (three a match) would wait for a full
+        collection, because the callback usually refers back to the owner of this handle, and a
+        busy server would run out of them (bench/README.md, "Soak")."""
         with self._send_lock:
             self._conn.close()
         with self._lifecycle:
@@ -147,9 +147,9 @@ class _PipeSink:
     def start(self, header: dict[str, Any]) -> None:
         self._send({"type": "header", "header": header})
 
-    def frame(self, frame: dict[str, Any]) -> None:
-        # The frame's JSON is encoded once, for this message and the replay writer alike.
-        self.conn.send_bytes(b'{"type":"frame","frame":' + frame_json(frame) + b"}")
+    def take_tick(self, record: TickRecord) -> None:
+        # The record encodes the frame once, for this message and the replay writer alike.
+        self.conn.send_bytes(b'{"type":"frame","frame":' + record.frame_json() + b"}")
         now = time.monotonic()
         if now - self._last_health >= 1.0:
             self._last_health = now

@@ -12,14 +12,14 @@ Frame k carries the joint action applied at tick k - 1 and the state it produced
 carries the state at the first tick.  Re-simulating a match needs only the header and the
 actions.  Frames hold nothing measured by a clock, so a match's frames are a function of its
 setup; the result keeps wall-clock figures apart, under ``"timing"``.  Every sink gets the same
-frame object, so no sink may change it; a sink that needs the frame as JSON takes
-`frame_json(frame)`, which encodes each frame once however many sinks ask.
+frame object, so no sink may change it.
 
-A sink that batches its writes (the replay writer) may define `take_tick(record)` instead of
-`frame`: it then gets each tick as a `TickRecord` (the state reached, the joint action, the
-events) and asks the record for its frame when it writes it.  Building a frame (the state as
-plain data and its hash) inside the tick, among the teams' and the engine's work, costs two to
-three times what it costs in a batch; the frame is the same object either way.
+A sink may define `take_tick(record)` instead of `frame`: it then gets each tick as a
+`TickRecord` (the state reached, the joint action, the events) and asks the record for its frame,
+or for the frame's JSON, when it needs them.  The record builds each once, whichever sink asks
+first, so a live stream and a replay writer share one encoding.  A sink that batches its writes
+(the replay writer) asks late: building frames in a batch keeps the code and data of that work
+in the caches, instead of among the teams' and the engine's work each tick.
 """
 
 from __future__ import annotations
@@ -45,37 +45,15 @@ from arena.seeding import derive_seed
 
 FRAME_FORMAT = "arena-frames/1"
 
-_newest_frame_json: tuple[dict[str, Any], bytes] | None = None
-
-
-def frame_json(frame: dict[str, Any]) -> bytes:
-    """The frame as compact JSON bytes (`arena.json_bytes`), encoded once for all the sinks.
-
-    The newest frame's encoding is kept, keyed by the frame object itself (which it keeps alive,
-    so the key cannot be reused); frames of matches on other threads only cost a miss.
-    """
-    global _newest_frame_json
-    cached = _newest_frame_json
-    if cached is not None and cached[0] is frame:
-        return cached[1]
-    data = json_bytes(frame)
-    _newest_frame_json = (frame, data)
-    return data
-
-
-def encoded_frame(frame: dict[str, Any]) -> bytes | None:
-    """The frame's JSON if a sink has already asked `frame_json` for it, else None (no encoding)."""
-    cached = _newest_frame_json
-    return cached[1] if cached is not None and cached[0] is frame else None
-
 
 class TickRecord:
-    """One tick as the loop played it; `frame()` builds its frame on the first ask, once.
+    """One tick as the loop played it; `frame()` and `frame_json()` build the tick's frame and its
+    JSON on the first ask, once, for every sink.
 
     A state is immutable and the loop never touches a tick's joint action or events after the
     tick, so a record can wait (a replay writer holds a second of game time of them)."""
 
-    __slots__ = ("game", "state", "joint", "events", "_frame")
+    __slots__ = ("game", "state", "joint", "events", "_frame", "_json")
 
     def __init__(self, game: Game[Any, Any], state: Any, joint: np.ndarray, events: list[Event]):
         self.game = game
@@ -83,6 +61,7 @@ class TickRecord:
         self.joint = joint
         self.events = events
         self._frame: dict[str, Any] | None = None
+        self._json: bytes | None = None
 
     @property
     def tick(self) -> int:
@@ -102,10 +81,22 @@ class TickRecord:
             }
         return frame
 
+    def frame_json(self) -> bytes:
+        """The frame as compact JSON bytes (`arena.json_bytes`; the same bytes on every call)."""
+        data = self._json
+        if data is None:
+            data = self._json = json_bytes(self.frame())
+        return data
+
     @property
     def built_frame(self) -> dict[str, Any] | None:
         """The frame if a sink has asked for it already, else None."""
         return self._frame
+
+    @property
+    def built_json(self) -> bytes | None:
+        """The frame's JSON if a sink has asked for it already, else None."""
+        return self._json
 
 
 class Sink(Protocol):

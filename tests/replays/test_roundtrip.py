@@ -127,20 +127,18 @@ def test_the_same_bytes_whoever_builds_and_encodes_the_frames(tmp_path):
     """The writer alone builds each frame from the loop's record at its chunk's flush; with a
     frame sink before it the frames come built, and with one that encodes them (as a live
     match's pipe does) they come encoded too.  All three files are the same bytes."""
-    from arena.match import frame_json
-
     class Encoder:
         def start(self, header):
             pass
 
-        def frame(self, frame):
-            frame_json(frame)
+        def take_tick(self, record):
+            record.frame_json()
 
         def finish(self, result):
             pass
 
     files = []
-    for name, others in (("alone", []), ("built", [Encoder()])):
+    for name, others in (("alone", []), ("encoded", [Encoder()])):
         writer = ReplayWriter(tmp_path / name)
         Match(setup(45, unit_types={"marine": {"range": 400.0}}), [*others, writer]).run()
         files.append(writer.path.read_bytes())

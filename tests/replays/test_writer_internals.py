@@ -1,5 +1,5 @@
 """The writer's fast paths against the slow, obvious ways: records packed by hand against the mcap
-package's record classes, the shared frame JSON against plain `json`, the scene's fast path
+package's record classes, a record's frame JSON against plain `json`, the scene's fast path
 against its general one, and the caches keyed by config against a second config."""
 
 from __future__ import annotations
@@ -8,6 +8,7 @@ import io
 import json
 import math
 
+import numpy as np
 import pytest
 from conftest import Recorder, record, setup
 from mcap.data_stream import ReadDataStream, RecordBuilder
@@ -16,7 +17,7 @@ from mcap.records import Chunk, ChunkIndex, Footer, MessageIndex, Metadata, Meta
 from mcap.stream_reader import StreamReader
 
 from arena.games import get_game
-from arena.match import Match, encoded_frame, frame_json
+from arena.match import Match, TickRecord
 from replays import ReplayWriter
 from replays.foxglove import event_text, log_messages, scene_builder
 from replays.reader import decode_chunk, message, records
@@ -119,51 +120,59 @@ def test_a_soccer_replay_packs_the_same_way(tmp_path):
     assert repacked(data) == data
 
 
-def test_frame_json_is_the_plain_json_encoding_done_once(recorded):
-    frames = recorded["frames"]
-    for frame in frames[:30]:
-        data = frame_json(frame)
-        assert data == json.dumps(frame, separators=(",", ":")).encode()
-        assert frame_json(frame) is data  # a second sink gets the same bytes, not a new encoding
-    assert frame_json(frames[0]) is not frame_json(frames[1])
-    assert encoded_frame(frames[40]) is None  # nobody asked: nothing is encoded
-    data = frame_json(frames[40])
-    assert encoded_frame(frames[40]) is data and encoded_frame(frames[41]) is None
-    assert json.loads(frame_json(dict(frames[0]))) == frames[0]  # an equal but other dict is encoded anew
-    odd = json.loads(frame_json({**frames[0], "events": [{"type": "odd", "value": math.nan, "name": "Zoë"}]}))
-    assert odd["events"] == [{"type": "odd", "value": None, "name": "Zoë"}]  # JSON has no NaN token
-
-
-def test_the_live_pipe_message_embeds_the_shared_frame_bytes(recorded):
-    frame = recorded["frames"][12]
-    live = b'{"type":"frame","frame":' + frame_json(frame) + b"}"
-    assert live == encode({"type": "frame", "frame": frame}).encode()
-
-
-class Encoder(Recorder):
-    """Encodes every frame as the live pipe does, before the writer sees it."""
-
-    def frame(self, frame):
-        super().frame(frame)
-        self.encoded.append(frame_json(frame))
+class Encoder:
+    """Takes the loop's records and encodes every frame as the live pipe does, before the writer."""
 
     def start(self, header):
-        super().start(header)
-        self.encoded = []
+        self.records = []
+
+    def take_tick(self, record):
+        record.frame_json()
+        self.records.append(record)
+
+    def finish(self, result):
+        pass
+
+
+def test_a_record_builds_its_frame_and_json_once_as_plain_json(tmp_path):
+    encoder, recorder = Encoder(), Recorder()
+    Match(setup(30), [encoder, recorder]).run()
+    for tick_record, frame in zip(encoder.records, recorder.frames, strict=True):
+        data = tick_record.built_json
+        assert data == json.dumps(frame, separators=(",", ":")).encode()
+        assert tick_record.frame_json() is data and tick_record.frame() is frame  # once, whoever asks
+    held = Recorder()
+    Match(setup(5), [held]).run()  # frame sinks alone: frames built, nothing encoded
+    assert held.frames and all(isinstance(f, dict) for f in held.frames)
+    game = get_game("rts")
+    config = game.make_config("10v10", {})
+    odd = TickRecord(game, game.initial_state(config, 1), np.zeros(game.num_units(config), dtype=np.int64),
+                     [{"type": "odd", "value": math.nan, "name": "Zoë"}])
+    assert json.loads(odd.frame_json())["events"] == [{"type": "odd", "value": None, "name": "Zoë"}]  # no NaN in JSON
+
+
+def test_the_live_pipe_message_embeds_the_records_frame_bytes(recorded, tmp_path):
+    encoder = Encoder()
+    Match(setup(15), [encoder]).run()
+    tick_record = encoder.records[12]
+    live = b'{"type":"frame","frame":' + tick_record.frame_json() + b"}"
+    assert live == encode({"type": "frame", "frame": tick_record.frame()}).encode()
 
 
 @pytest.mark.parametrize("first", [Recorder, Encoder])
 def test_the_writer_stores_each_frames_json_encoded_once(tmp_path, read_replay, first):
-    recorder = first()
+    other = first()
     writer = ReplayWriter(tmp_path)
     taken = []
     write_pending = writer._write_pending
-    writer._write_pending = lambda: (taken.extend(data for _, data in writer._pending), write_pending())
-    result = Match(setup(15), [recorder, writer]).run()
+    # What the writer holds as it flushes: whether a record's JSON was made before it came to that.
+    writer._write_pending = lambda: (taken.extend(r.built_json for r in writer._pending), write_pending())
+    result = Match(setup(15), [other, writer]).run()
     stored = [m[3] for m in read_replay(result["replay"])["messages"] if m[0] == TOPIC_FRAMES]
-    assert stored == [json.dumps(f, separators=(",", ":")).encode() for f in recorder.frames]
+    frames = other.frames if first is Recorder else [r.frame() for r in other.records]
+    assert stored == [json.dumps(f, separators=(",", ":")).encode() for f in frames]
     if first is Encoder:  # the pipe's bytes themselves, not a second encoding
-        assert all(a is b for a, b in zip(taken, recorder.encoded, strict=True))
+        assert all(a is r.built_json for a, r in zip(taken, other.records, strict=True))
     else:  # encoded at the chunk's flush, not when the frame came
         assert taken == [None] * len(stored)
 
