@@ -74,7 +74,7 @@ def run_matrix(repeat: int) -> list[dict]:
         for _ in range(repeat):
             team, sinks = make()
             result, frames, match = m.play(team, policy, sinks=sinks)
-            overruns += list(match.late_tick_overrun_ms)
+            overruns += list(match.health().late_tick_overrun_ms)
             teardowns.append(result["timing"]["teardown_seconds"])
             faults += len(m.faults(frames))
             if isinstance(team, m.ProcessTeam):
@@ -116,7 +116,7 @@ def run_pipe(count: int) -> dict:
                 m.check_frames([frame], [item], lambda it: it.through_pipe())
             except AssertionError:
                 disagreements += 1
-        overruns += list(match.late_tick_overrun_ms)
+        overruns += list(match.health().late_tick_overrun_ms)
         teardowns.append(result["timing"]["teardown_seconds"])
         played += len(frames)
         matches += 1

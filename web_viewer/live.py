@@ -25,7 +25,7 @@ import time
 from typing import Any, Callable
 
 from ai.process_cap import sweep_stale
-from arena.match import Match, MatchSetup, TickRecord
+from arena.match import LoopHealth, Match, MatchSetup, TickRecord
 from arena.match.realtime import request_realtime
 from web_viewer.hub import encode
 
@@ -132,12 +132,13 @@ def _ignore(message: dict[str, Any], text: str) -> None:
 
 
 class _PipeSink:
-    """The child's sink: every message encoded once and sent up the pipe."""
+    """The child's sink: every message encoded once and sent up the pipe, and once a second the
+    loop's health (`health`, the match's `Match.health`)."""
 
-    def __init__(self, conn: Any, match: "Match", realtime: bool):
+    def __init__(self, conn: Any, realtime: bool):
         self.conn = conn
-        self.match = match
         self.realtime = realtime
+        self.health: Callable[[], LoopHealth] | None = None
         self._last_health = time.monotonic()
         self._lateness_sent = 0
 
@@ -151,12 +152,13 @@ class _PipeSink:
         # The record encodes the frame once, for this message and the replay writer alike.
         self.conn.send_bytes(b'{"type":"frame","frame":' + record.frame_json() + b"}")
         now = time.monotonic()
-        if now - self._last_health >= 1.0:
+        if self.health is not None and now - self._last_health >= 1.0:
             self._last_health = now
-            self._send({"type": "stats", "teams": [{**r.timing(), "faults": r.faults} for r in self.match.runners]})
-            fresh = min(self.match.lateness_count - self._lateness_sent, len(self.match.lateness_ms))
-            self._lateness_sent = self.match.lateness_count
-            samples = list(self.match.lateness_ms)[-fresh:] if fresh > 0 else []
+            health = self.health()
+            self._send({"type": "stats", "teams": list(health.teams)})
+            fresh = min(health.ticks_timed - self._lateness_sent, len(health.lateness_ms))
+            self._lateness_sent = health.ticks_timed
+            samples = health.lateness_ms[-fresh:] if fresh > 0 else ()
             self._send({"type": "health", "lateness_ms": [round(x, 3) for x in samples], "realtime": self.realtime})
 
     def finish(self, result: dict[str, Any]) -> None:
@@ -165,14 +167,14 @@ class _PipeSink:
 
 def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any, realtime: bool) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when matches stop
-    sinks: list[Any] = []
+    pipe_sink = _PipeSink(conn, realtime=False)
+    sinks: list[Any] = [pipe_sink]  # first: the writer then takes the frames it encoded
     if replay_dir is not None:
         from replays import ReplayWriter
 
         sinks.append(ReplayWriter(replay_dir))
     match = Match(setup, sinks)
-    pipe_sink = _PipeSink(conn, match, realtime=False)
-    match.sinks.insert(0, pipe_sink)
+    pipe_sink.health = match.health
 
     def listen() -> None:
         while True:
@@ -187,9 +189,7 @@ def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any, realtime: 
             elif kind == "pause":
                 match.pause(bool(message.get("paused")))
             elif kind == "command":
-                team = match.teams[int(message["seat"])]
-                if hasattr(team, "push"):
-                    team.push(message["command"])
+                match.command(int(message["seat"]), message["command"])
 
     threading.Thread(target=listen, name="control", daemon=True).start()
     # Asked for last, on the loop's own thread: the threads started from here on (the teams'

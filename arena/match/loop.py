@@ -29,7 +29,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -111,6 +111,37 @@ class Sink(Protocol):
     def finish(self, result: dict[str, Any]) -> dict[str, Any] | None: ...
 
 
+@runtime_checkable
+class TakesCommands(Protocol):
+    """A team that takes commands while it plays (a human seat): `Match.command` hands them on."""
+
+    def push(self, command: dict[str, Any]) -> None: ...
+
+
+@dataclass(frozen=True)
+class LoopHealth:
+    """How a match's loop is keeping up, as data: `Match.health()` takes one from any thread."""
+
+    ticks_timed: int
+    """Real-time ticks whose start has been timed so far (`lateness_ms` holds the newest)."""
+    lateness_ms: tuple[float, ...]
+    """How late each of the newest timed ticks started against its schedule."""
+    late_ticks: int
+    """Ticks so far in which a team took longer than its tick budget."""
+    late_tick_overrun_ms: tuple[float, ...]
+    """For the newest such ticks: how long after that team's deadline (budget + bank) the tick
+    finished; negative when before."""
+    teams: tuple[dict[str, Any], ...]
+    """Each team's decision timing (as in the result's ``timing``) and its faults so far; empty
+    before the match runs."""
+    last_tick_at: float
+    """When the newest tick finished (monotonic clock): a tick loop that stalls stops moving it."""
+
+
+HEALTH_SAMPLES = 4096
+"""How many of the newest ticks `LoopHealth` keeps figures for."""
+
+
 @dataclass
 class MatchSetup:
     """Everything a match is a function of (plus the teams' own code)."""
@@ -152,18 +183,14 @@ class Match:
         self.specs = [getattr(t, "spec", "") or spec for t, spec in zip(self.teams, setup.teams)]
         self.sinks = list(sinks)
         self.sink_errors: list[str] = []
-        self.lateness_ms: deque[float] = deque(maxlen=4096)
-        """How late each real-time tick started against its schedule (the newest ticks)."""
-        self.lateness_count = 0
-        """Ticks timed so far (`lateness_ms` keeps only the newest)."""
-        self.late_tick_overrun_ms: deque[float] = deque(maxlen=4096)
-        """For each tick in which a team took longer than its tick budget (the newest ticks): how
-        long after that team's deadline (budget + bank) the tick finished; negative when before."""
-        self.late_tick_count = 0
-        """Such late ticks so far."""
         self.runners: list[TeamRunner] = []
-        self.last_tick_at = time.monotonic()
-        """When the newest tick finished (monotonic clock): a live server watches it for stalls."""
+        # The health figures, written by the loop's thread and copied out by `health()` on any.
+        self._health_lock = threading.Lock()
+        self._lateness_ms: deque[float] = deque(maxlen=HEALTH_SAMPLES)
+        self._ticks_timed = 0
+        self._late_tick_overrun_ms: deque[float] = deque(maxlen=HEALTH_SAMPLES)
+        self._late_ticks = 0
+        self._last_tick_at = time.monotonic()
         self._stop = threading.Event()
         self._stop_reason = "stopped"
         self._paused = threading.Event()
@@ -206,12 +233,34 @@ class Match:
     def paused(self) -> bool:
         return self._paused.is_set()
 
+    def command(self, seat: int, command: dict[str, Any]) -> bool:
+        """Hand `command` to the team in `seat` (0 or 1) if it takes commands (thread-safe as the
+        team's `push` is); False when there is no such seat or its team takes none."""
+        team = self.teams[seat] if 0 <= seat < len(self.teams) else None
+        if not isinstance(team, TakesCommands):
+            return False
+        team.push(command)
+        return True
+
+    def health(self) -> LoopHealth:
+        """A snapshot of how the loop is keeping up (thread-safe)."""
+        runners = list(self.runners)
+        with self._health_lock:
+            return LoopHealth(
+                ticks_timed=self._ticks_timed,
+                lateness_ms=tuple(self._lateness_ms),
+                late_ticks=self._late_ticks,
+                late_tick_overrun_ms=tuple(self._late_tick_overrun_ms),
+                teams=tuple({**r.timing(), "faults": r.faults} for r in runners),
+                last_tick_at=self._last_tick_at,
+            )
+
     # -- playing -------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Play the match to its end and return the result as plain data."""
         game, setup = self.game, self.setup
         started = time.perf_counter()
-        self.last_tick_at = time.monotonic()
+        self._last_tick_at = time.monotonic()
         runners = self.runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
         units = [tuple(game.team_units(self.config, t).tolist()) for t in (0, 1)]
         tick_rng = TickRng(setup.seed)
@@ -232,7 +281,7 @@ class Match:
                         while self._paused.is_set() and not self._stop.is_set():
                             self._stop.wait(0.02)
                         next_tick_at = time.perf_counter()
-                        self.last_tick_at = time.monotonic()
+                        self._last_tick_at = time.monotonic()
                         continue
                     next_tick_at = self._wait_for(next_tick_at, period)
                 tick_start = time.perf_counter()
@@ -247,12 +296,14 @@ class Match:
                 if learners:
                     self._give_rewards(learners, prev, step_events)
                 game_stats = game.statistics(events, game_stats)
-                self.last_tick_at = time.monotonic()
+                self._last_tick_at = time.monotonic()
                 if self.sinks:
                     self._deliver(TickRecord(game, self.state, joint, events))
                 if late_deadline is not None:
-                    self.late_tick_overrun_ms.append((time.perf_counter() - tick_start - late_deadline) * 1000)
-                    self.late_tick_count += 1
+                    overrun_ms = (time.perf_counter() - tick_start - late_deadline) * 1000
+                    with self._health_lock:
+                        self._late_tick_overrun_ms.append(overrun_ms)
+                        self._late_ticks += 1
             teardown_start = time.perf_counter()
             result = self._result(runners, game_stats, forfeit, teardown_start - started, engine_seconds)
             ending = [(r, r.submit(r.team.end, result, budget_s=END_S, use_bank=False)) for r in runners if not r.disabled]
@@ -279,8 +330,9 @@ class Match:
         if now < due:
             self._stop.wait(due - now)
             now = time.perf_counter()
-        self.lateness_ms.append((now - due) * 1000)
-        self.lateness_count += 1
+        with self._health_lock:
+            self._lateness_ms.append((now - due) * 1000)
+            self._ticks_timed += 1
         # A loop that fell behind does not sprint to catch up: it re-anchors on now.
         return max(due + period, now)
 

@@ -7,7 +7,7 @@ holds, and every match must:
   the team at its third fault (`team_disabled`) and plays its no-ops to ``max_ticks``;
 - record the faults the loop records (``team_fault`` with a reason naming the cause);
 - finish every late tick (one in which a team overran its tick budget) within its deadline
-  (budget + bank) + 20 ms, as the loop measures it (`Match.late_tick_overrun_ms`), with
+  (budget + bank) + 20 ms, as the loop measures it (`Match.health().late_tick_overrun_ms`), with
   `LATE_MARGIN_MS` more for this shared 2-core machine;
 - tear down (end + close of both teams, `result["timing"]["teardown_seconds"]`) within 1 s;
 - leave no process of the bot running and no zombie of this process (orphans of a bot belong
@@ -205,7 +205,7 @@ def assert_nothing_left(pgid):
 
 
 def assert_timing(match, result, late_expected):
-    overruns = list(match.late_tick_overrun_ms)
+    overruns = list(match.health().late_tick_overrun_ms)
     if late_expected:
         assert overruns, "a team overran its tick budget, but no late tick was recorded"
     assert max(overruns, default=0.0) <= LATE_FLOOR_MS + LATE_MARGIN_MS, f"late ticks over the deadline: {overruns}"
@@ -648,7 +648,7 @@ def test_hostile_objects_from_an_in_process_team():
             assert len(team_faults) == 1 and expected in team_faults[0], (label, team_faults)
         else:
             assert (team_faults, tuple(frame["actions"][:10]), len(refused)) == ([], *expected), label
-    assert max(match.late_tick_overrun_ms, default=0.0) <= LATE_FLOOR_MS + LATE_MARGIN_MS
+    assert max(match.health().late_tick_overrun_ms, default=0.0) <= LATE_FLOOR_MS + LATE_MARGIN_MS
 
 
 # -- leaks across many crash matches -----------------------------------------------------------

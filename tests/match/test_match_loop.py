@@ -186,6 +186,56 @@ def test_real_time_clock_paces_ticks():
     assert result["ticks"] == 10
 
 
+def test_the_loops_health_is_data_taken_from_any_thread():
+    class Slow(Team):
+        def act(self, observation):
+            time.sleep(0.03)
+            return [0] * len(observation["units"])
+
+    setup = MatchSetup(game="rts", teams=("slow", "random"), overrides={"max_ticks": 8}, ticks_per_second=100,
+                       budget=TimeBudget(tick_ms=10, bank_s=5.0))
+    match = Match(setup, teams=[Slow(), RandomTeam()])
+    before = match.health()
+    assert (before.ticks_timed, before.lateness_ms, before.late_ticks, before.teams) == (0, (), 0, ())
+    seen = []
+
+    def watch():
+        for _ in range(40):
+            seen.append(match.health())
+            time.sleep(0.005)
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    result = match.run()
+    watcher.join()
+    health = match.health()
+    assert health.ticks_timed == result["ticks"] == 8 and len(health.lateness_ms) == 8
+    assert health.late_ticks == 8 and len(health.late_tick_overrun_ms) == 8  # every tick overran its 10 ms
+    # Each late tick ended before the slow team's deadline (its budget and its bank).
+    assert all(ms < 0 for ms in health.late_tick_overrun_ms)
+    assert [t["faults"] for t in health.teams] == [0, 0] and health.teams[0]["decision_ms_mean"] >= 25
+    assert health.last_tick_at >= before.last_tick_at
+    assert [h.ticks_timed for h in seen] == sorted(h.ticks_timed for h in seen)  # snapshots, in order
+    with pytest.raises(AttributeError):
+        health.late_ticks = 0  # frozen
+
+
+def test_commands_reach_a_seat_that_takes_them():
+    class Commanded(RandomTeam):
+        def __init__(self):
+            super().__init__()
+            self.commands = []
+
+        def push(self, command):
+            self.commands.append(command)
+
+    human, plain = Commanded(), RandomTeam()
+    match = Match(MatchSetup(game="rts", teams=("human", "random")), teams=[human, plain])
+    assert match.command(0, {"type": "stop"}) is True and human.commands == [{"type": "stop"}]
+    assert match.command(1, {"type": "stop"}) is False  # this team takes no commands
+    assert match.command(2, {"type": "stop"}) is False and match.command(-1, {"type": "stop"}) is False
+
+
 def test_stop_from_another_thread_ends_the_match():
     setup = MatchSetup(game="rts", teams=("random", "random"), overrides={"max_ticks": 10_000}, ticks_per_second=200)
     match = Match(setup)
