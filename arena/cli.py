@@ -216,7 +216,7 @@ def _family(game: str) -> str:
 
 @command("match")
 def cmd_match(args: argparse.Namespace) -> int:
-    from arena.match import Match
+    from arena.matches import new_match
 
     setup = match_setup_from_args(args)
     if args.from_replay:
@@ -240,7 +240,7 @@ def cmd_match(args: argparse.Namespace) -> int:
         from replays import ReplayWriter
 
         sinks.append(ReplayWriter(args.replay_dir))
-    match = Match(setup, sinks)
+    match = new_match(setup, sinks)
     result = match.run()
     if args.json:
         print(json.dumps(result, sort_keys=True))

@@ -17,7 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from arena.match import TimeBudget, play_match  # noqa: E402
+from arena.match import TimeBudget  # noqa: E402
+from arena.matches import play_match  # noqa: E402
 
 CASES = {"rts_10v10": ("rts", "10v10"), "soccer_4v4": ("soccer", "4v4")}
 

@@ -6,8 +6,8 @@
   played as every real match is (`scripted` vs `aggressive`, default time budgets: each team on
   its worker thread; about 80 ticks) with a `ReplayWriter` sink than in the same matches with no
   sink (the loop then builds no frames at all, so this includes building them: the writer takes
-  the loop's tick records and builds the frames at each chunk's flush; `null_sink_*` is a frame
-  sink that does nothing, for which the loop builds every frame inside its tick).  `random_inline_*` is the worst case: a 2,000-tick
+  the loop's tick records and builds the frames at each chunk's flush; `null_sink_*` is a sink
+  that builds each tick's frame inside the tick and does nothing with it).  `random_inline_*` is the worst case: a 2,000-tick
   match of `random` vs `random` called inline (`TimeBudget(enforce=False)`), where a tick costs
   least and the writer's share is largest.
   On a shared machine the CPU is taken away at random (steal), by whole milliseconds, so the runs
@@ -49,7 +49,8 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import replays
-from arena.match import Match, MatchSetup, TimeBudget
+from arena.match import MatchSetup, TimeBudget
+from arena.matches import new_match
 from arena.match.realtime import request_realtime
 from replays import ReplayWriter
 
@@ -61,8 +62,8 @@ class NullSink:
     def start(self, header):
         pass
 
-    def frame(self, frame):
-        pass
+    def take_tick(self, record):
+        record.frame()  # builds the frame inside the tick, as a sink that reads frames does
 
     def finish(self, result):
         return None
@@ -73,8 +74,8 @@ class Recorder:
         self.header = header
         self.frames = []
 
-    def frame(self, frame):
-        self.frames.append(frame)
+    def take_tick(self, record):
+        self.frames.append(record.frame())
 
     def finish(self, result):
         self.result = result
@@ -101,7 +102,7 @@ def _sinks(kind: str, directory: Path, scene_hz: float | None) -> list:
 def _play(kind: str, ticks: int, teams: tuple, seed: int, directory: Path,
           scene_hz: float | None) -> tuple[float, float, int, int]:
     """(process CPU seconds, wall seconds, ticks, replay bytes) of one match."""
-    match = Match(_setup(ticks, seed, teams), _sinks(kind, directory, scene_hz))
+    match = new_match(_setup(ticks, seed, teams), _sinks(kind, directory, scene_hz))
     cpu, wall = time.process_time(), time.perf_counter()
     result = match.run()
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
@@ -164,7 +165,7 @@ def writer_alone(repeats: int, directory: Path, scene_hz: float | None, teams: t
     recorded = []
     for seed in range(matches):
         recorder = Recorder()
-        Match(_setup(ticks, seed, teams), [recorder]).run()
+        new_match(_setup(ticks, seed, teams), [recorder]).run()
         recorded.append(recorder)
     frames = sum(len(r.frames) for r in recorded)
     per_frame = per_file = float("inf")
@@ -192,7 +193,7 @@ def writer_alone(repeats: int, directory: Path, scene_hz: float | None, teams: t
 
 def seek(directory: Path, repeats: int, scene_hz: float | None, ticks: int = 10_000, target: int = 9_000) -> dict:
     writer = ReplayWriter(directory, name="bench-seek", scene_hz=scene_hz)
-    result = Match(_setup(ticks), [writer]).run()
+    result = new_match(_setup(ticks), [writer]).run()
     path = result["replay"]
     times = []
     for _ in range(repeats):

@@ -41,7 +41,8 @@ def default_scenarios(game: str) -> list[str]:
 
 def play_one(job: tuple[str, str, str, str, int]) -> dict[str, Any]:
     """Play one match; returns what the table needs."""
-    from arena.match import TimeBudget, play_match
+    from arena.match import TimeBudget
+    from arena.matches import play_match
 
     game, scenario, team0, team1, seed = job
     result = play_match(game, [team0, team1], scenario=scenario, seed=seed, budget=TimeBudget(enforce=False))

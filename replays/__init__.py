@@ -1,7 +1,7 @@
 """Replays: every match written to one MCAP file, readable, seekable, verifiable, crash-safe.
 
     writer = ReplayWriter("runs/replays")          # a match sink
-    Match(setup, sinks=[writer]).run()             # -> result["replay"], the file's path
+    new_match(setup, [writer]).run()               # arena.matches; -> result["replay"], the file
     with replays.open(path) as replay:             # header, result, ticks, frames(), state_at()
         state = replay.state_at(9000)
     replays.verify(path)                           # re-simulate and compare every state hash

@@ -2,7 +2,7 @@
 
 - import-linter: the layers contract in pyproject.toml (games -> teams -> match -> replays ->
   tournament, learners -> server, clients -> CLI), the rules' no-I/O contract and the headless
-  server's no-GUI contract;
+  server's no-GUI contract, and that the match loop resolves no team specs;
 - ruff: the lint rules in pyproject.toml (errors, likely bugs, no global RNG);
 - mypy: strict on the packages listed under ``[tool.mypy] files``.
 
@@ -101,6 +101,7 @@ def test_every_module_belongs_to_a_layer():
     ("arena.games.rts.rules", "ai.team"),         # no teams,
     ("arena.games.soccer.rules", "replays.writer"),
     ("ai.team", "arena.match.loop"),              # a team sees no match loop (the trainer does),
+    ("ai.lineup", "arena.matches"),
     ("ai.learners.linear", "ai.learners.train"),  # nor does a learning team reach it through the trainer,
     ("ai.rts.scripted", "replays.reader"),        # nor files,
     ("arena.match.loop", "replays.writer"),       # the loop knows sinks, not the replay writer,
@@ -128,6 +129,8 @@ def _contract(name_start: str) -> dict[str, Any]:
     ("Game rules do no I/O", "arena.games.rts.rules", "socket"),
     ("Game rules do no I/O", "arena.games.base", "websockets"),
     ("Game rules do no I/O", "arena.games.scenarios", "threading"),
+    ("The match loop plays Team objects", "arena.match.loop", "ai.registry"),
+    ("The match loop plays Team objects", "arena.match.runner", "ai.lineup"),
     ("The headless server", "web_viewer.server", "web_viewer.pygame_client"),  # pygame, one step away
     ("The headless server", "web_viewer.live", "ai.learners.experiment"),      # matplotlib, one step away
 ])

@@ -25,7 +25,8 @@ import time
 from typing import Any, Callable
 
 from ai.process_cap import sweep_stale
-from arena.match import LoopHealth, Match, MatchSetup, TickRecord
+from arena.match import LoopHealth, MatchSetup, TickRecord
+from arena.matches import new_match
 from arena.match.realtime import request_realtime
 from web_viewer.hub import encode
 
@@ -173,7 +174,7 @@ def _child_main(setup: MatchSetup, replay_dir: str | None, conn: Any, realtime: 
         from replays import ReplayWriter
 
         sinks.append(ReplayWriter(replay_dir))
-    match = Match(setup, sinks)
+    match = new_match(setup, sinks)
     pipe_sink.health = match.health
 
     def listen() -> None:

@@ -408,6 +408,10 @@ class FrameSink:
                 self.feed_version += 1
             self._changed.notify_all()
 
+    def take_tick(self, record: Any) -> None:
+        """The match sink's tick: its frame, as a frame from the network."""
+        self.frame(record.frame())
+
     def finish(self, result: dict[str, Any]) -> None:
         with self._changed:
             self.result = result

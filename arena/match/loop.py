@@ -1,8 +1,8 @@
 """The one match loop: teams -> actions (under time budgets) -> step -> frame -> sinks.
 
 Every use of Arena (the CLI, the server, tournaments, training evaluations, human games) plays
-matches through `Match`.  A sink receives the header once, every frame, and the result; replay
-writers and the live hub are sinks.  A frame is the one schema shared by live streams and
+matches through `Match`.  A sink receives the header once, every tick, and the result; replay
+writers and the live stream are sinks.  A frame is the one schema shared by live streams and
 replay files:
 
     {"tick": k, "actions": [one int per unit], "events": [...], "state": <state data at tick k>,
@@ -11,15 +11,14 @@ replay files:
 Frame k carries the joint action applied at tick k - 1 and the state it produced; the header
 carries the state at the first tick.  Re-simulating a match needs only the header and the
 actions.  Frames hold nothing measured by a clock, so a match's frames are a function of its
-setup; the result keeps wall-clock figures apart, under ``"timing"``.  Every sink gets the same
-frame object, so no sink may change it.
+setup; the result keeps wall-clock figures apart, under ``"timing"``.
 
-A sink may define `take_tick(record)` instead of `frame`: it then gets each tick as a
-`TickRecord` (the state reached, the joint action, the events) and asks the record for its frame,
-or for the frame's JSON, when it needs them.  The record builds each once, whichever sink asks
-first, so a live stream and a replay writer share one encoding.  A sink that batches its writes
-(the replay writer) asks late: building frames in a batch keeps the code and data of that work
-in the caches, instead of among the teams' and the engine's work each tick.
+A sink gets each tick as a `TickRecord` (the state reached, the joint action, the events) and
+asks the record for its frame, or for the frame's JSON, when it needs them.  The record builds
+each once, whichever sink asks first, so every sink sees the same frame object (which none may
+change) and a live stream and a replay writer share one encoding.  A sink that batches its
+writes (the replay writer) asks late: building frames in a batch keeps the code and data of that
+work in the caches, instead of among the teams' and the engine's work each tick.
 """
 
 from __future__ import annotations
@@ -34,7 +33,6 @@ from typing import Any, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 import arena
-from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import Game, TickRng, get_game
 from arena.games.base import NOOP, Event, Outcome
@@ -100,15 +98,21 @@ class TickRecord:
 
 
 class Sink(Protocol):
-    """Receives a match as it is played.  `finish` may return fields to add to the result.
-
-    A sink may define ``take_tick(record: TickRecord)`` instead of `frame` (see the module's doc)."""
+    """Receives a match as it is played: the header, each tick's record (see the module's doc),
+    the result.  `finish` may return fields to add to the result."""
 
     def start(self, header: dict[str, Any]) -> None: ...
 
-    def frame(self, frame: dict[str, Any]) -> None: ...
+    def take_tick(self, record: TickRecord) -> None: ...
 
     def finish(self, result: dict[str, Any]) -> dict[str, Any] | None: ...
+
+
+def _check_sink(sink: object) -> None:
+    missing = [name for name in ("start", "take_tick", "finish") if not callable(getattr(sink, name, None))]
+    if missing:
+        hint = " (sinks take a TickRecord each tick now: `record.frame()` is the frame)" if hasattr(sink, "frame") else ""
+        raise TypeError(f"{type(sink).__name__} is not a match sink: it has no {', '.join(missing)}{hint}")
 
 
 @runtime_checkable
@@ -168,9 +172,14 @@ class MatchSetup:
 
 
 class Match:
-    """One match.  Build it, then `run()` it (on any thread); `stop()` ends it early."""
+    """One match of two `Team` objects (team 0, then team 1).  Build it, then `run()` it (on any
+    thread); `stop()` ends it early.  Teams named by spec strings are resolved one layer up
+    (`arena.matches.new_match`); `setup.teams` are the names the header records."""
 
-    def __init__(self, setup: MatchSetup, sinks: Sequence[Sink] = (), teams: Sequence[Team] | None = None):
+    def __init__(self, setup: MatchSetup, sinks: Sequence[Sink] = (), teams: Sequence[Team] = ()):
+        if len(teams) != 2:
+            raise TypeError(f"a match needs its two Team objects, got {len(teams)}: teams named by spec strings "
+                            "are resolved one layer up (arena.matches.new_match, ai.lineup.make_teams)")
         self.setup = setup
         self.game: Game[Any, Any] = get_game(setup.game)
         self.scenario = setup.scenario or next(iter(self.game.scenarios()))
@@ -179,8 +188,10 @@ class Match:
             self.state = self.game.state_from_data(self.config, setup.initial_state)
         else:
             self.state = self.game.initial_state(self.config, setup.seed)
-        self.teams = list(teams) if teams is not None else [make_team(spec, self.game.name) for spec in setup.teams]
+        self.teams = list(teams)
         self.specs = [getattr(t, "spec", "") or spec for t, spec in zip(self.teams, setup.teams)]
+        for sink in sinks:
+            _check_sink(sink)
         self.sinks = list(sinks)
         self.sink_errors: list[str] = []
         self.runners: list[TeamRunner] = []
@@ -445,14 +456,10 @@ class Match:
 
     # -- sinks ---------------------------------------------------------------------------------
     def _deliver(self, record: TickRecord) -> None:
-        """Hand a tick to every sink: the record to those that take records, its frame to the rest."""
+        """Hand a tick to every sink."""
         for sink in list(self.sinks):
             try:
-                take = getattr(sink, "take_tick", None)
-                if take is not None:
-                    take(record)
-                else:
-                    sink.frame(record.frame())
+                sink.take_tick(record)
             except Exception as exc:
                 self._sink_failed(sink, exc)
 
@@ -478,9 +485,3 @@ def _live_score(game: Game[Any, Any], state: Any) -> list[int]:
     teams = view["unit_team"]
     return [int(np.count_nonzero(alive & (teams == t))) for t in (0, 1)]
 
-
-def play_match(game: str, teams: Sequence[str], *, scenario: str | None = None, seed: int = 0,
-               sinks: Sequence[Sink] = (), **options: Any) -> dict[str, Any]:
-    """Play one match and return its result: the short form of `Match(MatchSetup(...)).run()`."""
-    setup = MatchSetup(game=game, teams=(teams[0], teams[1]), scenario=scenario, seed=seed, **options)
-    return Match(setup, sinks).run()

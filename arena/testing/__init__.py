@@ -12,12 +12,15 @@ import copy
 import json
 import pickle
 import time
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 
 from arena.games import Game, GameOverError, TickRng, get_game
 from arena.games.base import NOOP
+
+if TYPE_CHECKING:
+    from arena.match import TickRecord
 
 
 class ConformanceError(AssertionError):
@@ -225,8 +228,8 @@ class _Recorder:
         self.unit_teams = header["unit_teams"]
         self.frames: list[dict[str, Any]] = []
 
-    def frame(self, frame: dict[str, Any]) -> None:
-        self.frames.append(frame)
+    def take_tick(self, record: TickRecord) -> None:
+        self.frames.append(record.frame())
 
     def finish(self, result: dict[str, Any]) -> None:
         return None

@@ -14,7 +14,8 @@ from ai.learners.train import TrainSetup, train
 from ai.registry import make_team
 from ai.team import MatchInfo
 from arena.games import TickRng, get_game
-from arena.match import Match, MatchSetup, TimeBudget, play_match
+from arena.match import Match, MatchSetup, TimeBudget
+from arena.matches import play_match
 
 
 def rts_state(units, max_ticks=500):

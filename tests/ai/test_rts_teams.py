@@ -10,7 +10,8 @@ from ai.rts.tactics import assign_targets
 from ai.team import MatchInfo
 from arena.games import TickRng, get_game
 from arena.games.rts.rules import NUM_ACTIONS, TARGETED_HOLD
-from arena.match import TimeBudget, play_match
+from arena.match import TimeBudget
+from arena.matches import play_match
 from arena.match.actions import read_only_observation
 
 RTS_TEAMS = ("aggressive", "unpredictable", "defensive", "scripted")

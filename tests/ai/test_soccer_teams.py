@@ -12,7 +12,8 @@ from ai.soccer.tactics import EAST, SHOOT, WEST, Pitch, lane_offsets
 from ai.team import MatchInfo
 from arena.games import get_game
 from arena.games.soccer import PASS, bresenham
-from arena.match import TimeBudget, play_match
+from arena.match import TimeBudget
+from arena.matches import play_match
 
 SOCCER_TEAMS = ("aggressive", "defensive", "scripted")
 FAST = TimeBudget(enforce=False)
@@ -25,8 +26,8 @@ class Recorder:
     def start(self, header):
         self.events = []
 
-    def frame(self, frame):
-        self.events += frame["events"]
+    def take_tick(self, record):
+        self.events += record.events
 
     def finish(self, result):
         return None

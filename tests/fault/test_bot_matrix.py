@@ -108,8 +108,8 @@ class Recorder:
     def start(self, header):
         self.frames = []
 
-    def frame(self, frame):
-        self.frames.append(frame)
+    def take_tick(self, record):
+        self.frames.append(record.frame())
 
     def finish(self, result):
         return None
@@ -124,7 +124,8 @@ class AtTick:
     def start(self, header):
         pass
 
-    def frame(self, frame):
+    def take_tick(self, record):
+        frame = record.frame()
         if frame["tick"] == self.tick:
             self.action()
 
@@ -142,7 +143,8 @@ class GoneOnceDisabled:
     def start(self, header):
         pass
 
-    def frame(self, frame):
+    def take_tick(self, record):
+        frame = record.frame()
         if any(e["type"] == "team_disabled" for e in frame["events"]):
             self.disabled_at = frame["tick"]
         if self.disabled_at is not None:
@@ -161,7 +163,7 @@ class GroupPeak:
     def start(self, header):
         pass
 
-    def frame(self, frame):
+    def take_tick(self, record):
         self.peak = max(self.peak, len([p for p in processes() if p["pgid"] == self.team.pid]))
 
     def finish(self, result):

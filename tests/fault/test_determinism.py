@@ -68,12 +68,12 @@ def setup_of(match: dict[str, Any]) -> Any:
 
 def record_all(directory: Path) -> list[str]:
     """Play every match of the catalog into `directory`; the problems seen (none expected)."""
-    from arena.match import Match
+    from arena.matches import new_match
     from replays import ReplayWriter
 
     problems = []
     for match in catalog():
-        result = Match(setup_of(match), [ReplayWriter(directory, name=match["name"])]).run()
+        result = new_match(setup_of(match), [ReplayWriter(directory, name=match["name"])]).run()
         if result.get("sink_errors") or result["stats"]["teams"][0]["faults"] or result["stats"]["teams"][1]["faults"]:
             problems.append(f"{match['name']}: faults or sink errors: {result.get('sink_errors')} {result['stats']['teams']}")
     return problems
@@ -197,12 +197,12 @@ def test_replays_resimulate_and_rerecord_identically_under_every_hash_seed(tmp_p
 def test_a_changed_action_is_caught_by_the_resimulation(tmp_path):
     """The check can fail: a replay whose recorded actions were changed re-simulates differently."""
     sys.path.insert(0, str(ROOT))
-    from arena.match import Match
+    from arena.matches import new_match
     from replays import ReplayWriter
 
     match = next(m for m in catalog() if m["game"] == "rts" and "max_ticks" in m["overrides"]
                  and "squads" in m["overrides"] and BOT not in m["teams"])
-    result = Match(setup_of(match), [ReplayWriter(tmp_path, name="x")]).run()
+    result = new_match(setup_of(match), [ReplayWriter(tmp_path, name="x")]).run()
     source = Path(result["replay"])
     helpers = importlib.util.spec_from_file_location("replay_test_helpers", ROOT / "tests" / "replays" / "conftest.py")
     rewrite = importlib.util.module_from_spec(helpers)

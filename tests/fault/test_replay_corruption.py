@@ -66,14 +66,15 @@ OP_SCHEMA, OP_CHUNK, OP_METADATA, OP_DATA_END, OP_FOOTER = 0x03, 0x06, 0x0C, 0x0
 def record_golden(directory: Path) -> list[Path]:
     """The golden replays: short seeded matches of each game (the same bytes every time)."""
     sys.path.insert(0, str(ROOT))
-    from arena.match import Match, MatchSetup, TimeBudget
+    from arena.match import MatchSetup, TimeBudget
+    from arena.matches import new_match
     from replays import ReplayWriter
 
     paths = []
     for game, scenario, teams, overrides, seed in GOLDEN:
         setup = MatchSetup(game=game, teams=teams, scenario=scenario, seed=seed, overrides=overrides,
                            budget=TimeBudget(enforce=False), start_time=START)
-        result = Match(setup, [ReplayWriter(directory / game)]).run()
+        result = new_match(setup, [ReplayWriter(directory / game)]).run()
         assert "sink_errors" not in result, result
         paths.append(Path(result["replay"]))
     return paths

@@ -19,7 +19,7 @@ import pytest
 
 from websockets.sync.client import connect
 
-from arena.match import play_match
+from arena.matches import play_match
 from replays import ReplayWriter
 from web_viewer.hub import Channel
 from web_viewer.server import EVENTS_CACHED, ArenaServer, LiveMatch, ServerOptions, start_in_thread

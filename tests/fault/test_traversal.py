@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 from websockets.asyncio.client import connect
 
-from arena.match import Match, MatchSetup
+from arena.match import MatchSetup
+from arena.matches import new_match
 from replays import ReplayWriter
 from web_viewer import server as arena_server
 from web_viewer.server import ServerOptions, start_in_thread
@@ -58,7 +59,7 @@ def record_replay(folder: Path, teams: tuple[str, str], name: str) -> Path:
     """A short real soccer replay, written by the match loop's own writer."""
     folder.mkdir(parents=True, exist_ok=True)
     writer = ReplayWriter(folder, name=name)
-    Match(MatchSetup(game="soccer", teams=teams, scenario="4v4", seed=4, overrides={"max_ticks": 8}), [writer]).run()
+    new_match(MatchSetup(game="soccer", teams=teams, scenario="4v4", seed=4, overrides={"max_ticks": 8}), [writer]).run()
     return writer.path
 
 

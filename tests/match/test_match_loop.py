@@ -11,7 +11,8 @@ import pytest
 from ai.random_team import RandomTeam
 from ai.registry import make_team
 from ai.team import Team
-from arena.match import Match, MatchSetup, TimeBudget, play_match
+from arena.match import Match, MatchSetup, TimeBudget
+from arena.matches import new_match, play_match
 
 BOTS = Path(__file__).parent / "bots"
 FAST = TimeBudget(tick_ms=50, bank_s=0.1, max_faults=3)
@@ -22,8 +23,8 @@ class Recorder:
         self.header = header
         self.frames = []
 
-    def frame(self, frame):
-        self.frames.append(frame)
+    def take_tick(self, record):
+        self.frames.append(record.frame())
 
     def finish(self, result):
         self.result = result
@@ -142,7 +143,7 @@ def test_a_failing_sink_is_detached_and_reported():
         def start(self, header):
             pass
 
-        def frame(self, frame):
+        def take_tick(self, record):
             raise OSError("disk full")
 
         def finish(self, result):
@@ -154,9 +155,9 @@ def test_a_failing_sink_is_detached_and_reported():
     assert result["recorded_frames"] == 10
 
 
-def test_record_sinks_get_the_ticks_and_share_one_frame_with_frame_sinks():
-    """A sink with `take_tick` gets TickRecords, held as long as it likes; the frame a record builds
-    (late, after the match) is the very frame the frame sinks got during it."""
+def test_sinks_get_the_tick_records_and_share_one_frame():
+    """Sinks get TickRecords, held as long as they like; a record builds its frame once, whichever
+    sink asks first, and a frame built late (after the match) is the same data."""
     class Holder:
         def start(self, header):
             self.header = header
@@ -177,6 +178,24 @@ def test_record_sinks_get_the_ticks_and_share_one_frame_with_frame_sinks():
     Match(setup, [late], [RandomTeam(), RandomTeam()]).run()
     assert all(r.built_frame is None for r in late.records)
     assert [r.frame() for r in late.records] == recorder.frames
+
+
+def test_an_object_that_is_not_a_sink_is_refused_at_once():
+    class OldSink:
+        def start(self, header):
+            pass
+
+        def frame(self, frame):
+            pass
+
+        def finish(self, result):
+            pass
+
+    setup = MatchSetup(game="rts", teams=("random", "random"))
+    with pytest.raises(TypeError, match=r"OldSink is not a match sink: it has no take_tick \(sinks take a TickRecord"):
+        Match(setup, [OldSink()], [RandomTeam(), RandomTeam()])
+    with pytest.raises(TypeError, match="int is not a match sink: it has no start, take_tick, finish$"):
+        Match(setup, [3], [RandomTeam(), RandomTeam()])
 
 
 def test_real_time_clock_paces_ticks():
@@ -238,7 +257,7 @@ def test_commands_reach_a_seat_that_takes_them():
 
 def test_stop_from_another_thread_ends_the_match():
     setup = MatchSetup(game="rts", teams=("random", "random"), overrides={"max_ticks": 10_000}, ticks_per_second=200)
-    match = Match(setup)
+    match = new_match(setup)
     threading.Timer(0.1, match.stop, args=("server shutdown",)).start()
     result = match.run()
     assert result["end_reason"] == "server shutdown" and result["winner"] is None

@@ -12,7 +12,8 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 import arena.games.rts  # noqa: F401  (registers rts_v1 even if another game cannot be imported)
-from arena.match import Match, MatchSetup, TimeBudget
+from arena.match import MatchSetup, TickRecord, TimeBudget
+from arena.matches import new_match
 from replays import ReplayWriter
 from replays.schema import from_metadata, to_metadata
 
@@ -30,8 +31,8 @@ class Recorder:
     def start(self, header: dict[str, Any]) -> None:
         self.header = header
 
-    def frame(self, frame: dict[str, Any]) -> None:
-        self.frames.append(frame)
+    def take_tick(self, record: TickRecord) -> None:
+        self.frames.append(record.frame())
 
     def finish(self, result: dict[str, Any]) -> None:
         self.result = result
@@ -44,7 +45,7 @@ def setup(ticks: int = 120, seed: int = 3, **overrides: Any) -> MatchSetup:
 
 def record(directory: Path, match_setup: MatchSetup, **writer_options: Any) -> dict[str, Any]:
     recorder = Recorder()
-    result = Match(match_setup, [recorder, ReplayWriter(directory, **writer_options)]).run()
+    result = new_match(match_setup, [recorder, ReplayWriter(directory, **writer_options)]).run()
     assert "sink_errors" not in result, result.get("sink_errors")
     return {"path": Path(result["replay"]), "header": recorder.header, "frames": recorder.frames,
             "result": result, "setup": match_setup}

@@ -21,19 +21,20 @@ ROOT = Path(__file__).resolve().parents[2]
 CHILD = textwrap.dedent("""
     import sys
     import arena.games.rts  # noqa: F401
-    from arena.match import Match, MatchSetup, TimeBudget
+    from arena.match import MatchSetup, TimeBudget
+    from arena.matches import new_match
     from replays import ReplayWriter
 
     class Announce:
         def start(self, header): pass
-        def frame(self, frame): print(frame["tick"], flush=True)
+        def take_tick(self, record): print(record.tick, flush=True)
         def finish(self, result): return None
 
     setup = MatchSetup(game="rts", teams=("random", "random"), overrides={"max_ticks": 100000},
                        budget=TimeBudget(enforce=False), ticks_per_second=50.0,
                        start_time="2025-01-01T00:00:00+00:00")
     # The writer comes first: a tick is announced only once the writer has taken it.
-    Match(setup, [ReplayWriter(sys.argv[1]), Announce()]).run()
+    new_match(setup, [ReplayWriter(sys.argv[1]), Announce()]).run()
 """)
 
 
@@ -78,10 +79,11 @@ def test_kill_9_then_salvage_keeps_every_complete_tick(tmp_path):
 def test_a_writer_killed_before_its_first_chunk_leaves_a_replay_of_no_tick(tmp_path):
     """What is on disk right after the writer's start (before the first second's chunk) is
     enough for salvage: the header, as a replay of the initial state."""
-    from arena.match import Match, MatchSetup
+    from arena.match import MatchSetup
+    from arena.matches import new_match
 
     writer = ReplayWriter(tmp_path)
-    writer.start(Match(MatchSetup(game="rts", teams=("random", "random"), seed=1), []).header)
+    writer.start(new_match(MatchSetup(game="rts", teams=("random", "random"), seed=1), []).header)
     part = tmp_path / "killed.mcap.part"
     part.write_bytes(writer.part_path.read_bytes())  # the bytes the OS has: what a SIGKILL leaves
     report = replays.salvage(part)

@@ -10,7 +10,8 @@ import pytest
 from conftest import START, record, setup
 
 import replays
-from arena.match import Match, MatchSetup, TimeBudget
+from arena.match import MatchSetup, TimeBudget
+from arena.matches import new_match
 from replays import ReplayError, ReplayWriter
 from replays.schema import (
     METADATA_HEADER,
@@ -140,7 +141,7 @@ def test_the_same_bytes_whoever_builds_and_encodes_the_frames(tmp_path):
     files = []
     for name, others in (("alone", []), ("encoded", [Encoder()])):
         writer = ReplayWriter(tmp_path / name)
-        Match(setup(45, unit_types={"marine": {"range": 400.0}}), [*others, writer]).run()
+        new_match(setup(45, unit_types={"marine": {"range": 400.0}}), [*others, writer]).run()
         files.append(writer.path.read_bytes())
     files.append(record(tmp_path / "recorded", setup(45, unit_types={"marine": {"range": 400.0}}))["path"].read_bytes())
     assert files[0] == files[1] == files[2]
@@ -161,14 +162,14 @@ def test_names_are_findable_and_never_overwrite(tmp_path):
     assert not list(tmp_path.glob("*.part"))
     odd = MatchSetup(game="rts", teams=("random(seed=1)", "random"), seed=1, overrides={"max_ticks": 3},
                      budget=TimeBudget(enforce=False), start_time=START)
-    result = Match(odd, [ReplayWriter(tmp_path / "odd")]).run()
+    result = new_match(odd, [ReplayWriter(tmp_path / "odd")]).run()
     name = Path(result["replay"]).name
     assert name.endswith(".mcap") and all(c.isalnum() or c in "_-." for c in name)
 
 
 def test_the_part_file_is_renamed_only_when_finished(tmp_path):
     writer = ReplayWriter(tmp_path)
-    match = Match(setup(30), [writer])
+    match = new_match(setup(30), [writer])
     writer.start(match.header)  # the header is built with the match
     assert writer.part_path.exists() and writer.part_path.name.endswith(".mcap.part")
     with pytest.raises(ReplayError, match="incomplete replay"):

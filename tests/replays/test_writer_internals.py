@@ -17,7 +17,8 @@ from mcap.records import Chunk, ChunkIndex, Footer, MessageIndex, Metadata, Meta
 from mcap.stream_reader import StreamReader
 
 from arena.games import get_game
-from arena.match import Match, TickRecord
+from arena.match import TickRecord
+from arena.matches import new_match
 from replays import ReplayWriter
 from replays.foxglove import event_text, log_messages, scene_builder
 from replays.reader import decode_chunk, message, records
@@ -115,7 +116,7 @@ def test_a_soccer_replay_packs_the_same_way(tmp_path):
 
     soccer = MatchSetup(game="soccer", teams=("scripted", "random"), scenario="4v4", seed=2, overrides={"max_ticks": 40},
                         budget=TimeBudget(enforce=False), start_time="2025-01-01T12:00:00+00:00")
-    result = Match(soccer, [ReplayWriter(tmp_path)]).run()
+    result = new_match(soccer, [ReplayWriter(tmp_path)]).run()
     data = open(result["replay"], "rb").read()
     assert repacked(data) == data
 
@@ -136,13 +137,13 @@ class Encoder:
 
 def test_a_record_builds_its_frame_and_json_once_as_plain_json(tmp_path):
     encoder, recorder = Encoder(), Recorder()
-    Match(setup(30), [encoder, recorder]).run()
+    new_match(setup(30), [encoder, recorder]).run()
     for tick_record, frame in zip(encoder.records, recorder.frames, strict=True):
         data = tick_record.built_json
         assert data == json.dumps(frame, separators=(",", ":")).encode()
         assert tick_record.frame_json() is data and tick_record.frame() is frame  # once, whoever asks
     held = Recorder()
-    Match(setup(5), [held]).run()  # frame sinks alone: frames built, nothing encoded
+    new_match(setup(5), [held]).run()  # frame sinks alone: frames built, nothing encoded
     assert held.frames and all(isinstance(f, dict) for f in held.frames)
     game = get_game("rts")
     config = game.make_config("10v10", {})
@@ -153,7 +154,7 @@ def test_a_record_builds_its_frame_and_json_once_as_plain_json(tmp_path):
 
 def test_the_live_pipe_message_embeds_the_records_frame_bytes(recorded, tmp_path):
     encoder = Encoder()
-    Match(setup(15), [encoder]).run()
+    new_match(setup(15), [encoder]).run()
     tick_record = encoder.records[12]
     live = b'{"type":"frame","frame":' + tick_record.frame_json() + b"}"
     assert live == encode({"type": "frame", "frame": tick_record.frame()}).encode()
@@ -167,7 +168,7 @@ def test_the_writer_stores_each_frames_json_encoded_once(tmp_path, read_replay, 
     write_pending = writer._write_pending
     # What the writer holds as it flushes: whether a record's JSON was made before it came to that.
     writer._write_pending = lambda: (taken.extend(r.built_json for r in writer._pending), write_pending())
-    result = Match(setup(15), [other, writer]).run()
+    result = new_match(setup(15), [other, writer]).run()
     stored = [m[3] for m in read_replay(result["replay"])["messages"] if m[0] == TOPIC_FRAMES]
     frames = other.frames if first is Recorder else [r.frame() for r in other.records]
     assert stored == [json.dumps(f, separators=(",", ":")).encode() for f in frames]

@@ -1,7 +1,8 @@
 """A human's recorded games rate that human, by name, against the agents it played."""
 
 from arena.cli import main
-from arena.match import Match, MatchSetup
+from arena.match import MatchSetup
+from arena.matches import new_match
 from arena.tournament.replay_ratings import player_name, rate_replays
 from replays import ReplayWriter
 
@@ -15,9 +16,9 @@ def test_replays_of_human_games_rate_the_human(tmp_path, capsys):
     for seed in range(3):
         setup = MatchSetup(game="soccer", teams=("human(name=alice, assist=scripted)", "random"), seed=seed,
                            overrides={"max_ticks": 40})
-        Match(setup, [ReplayWriter(tmp_path)]).run()
+        new_match(setup, [ReplayWriter(tmp_path)]).run()
     setup = MatchSetup(game="soccer", teams=("aggressive", "random"), seed=9, overrides={"max_ticks": 40})
-    Match(setup, [ReplayWriter(tmp_path)]).run()
+    new_match(setup, [ReplayWriter(tmp_path)]).run()
     summary = rate_replays(tmp_path, game="soccer")
     assert summary["matches_played"] == 4
     rows = {row["team"]: row for row in summary["standings"]}

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from arena.match import play_match
+from arena.matches import play_match
 
 TIMEOUT_MS = 15_000
 pytestmark = pytest.mark.usefixtures("needs_a_browser")
@@ -25,7 +25,8 @@ class DeathTicks:
     def start(self, header):
         pass
 
-    def frame(self, frame):
+    def take_tick(self, record):
+        frame = record.frame()
         self.last_tick = frame["tick"]
         if any(e["type"] == "death" for e in frame["events"]):
             self.ticks.append(frame["tick"])

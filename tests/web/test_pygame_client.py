@@ -15,7 +15,7 @@ import pytest
 pygame = pytest.importorskip("pygame")
 
 from arena.games.base import ArenaError
-from arena.match import play_match
+from arena.matches import play_match
 from web_viewer.pygame_client import (
     Client,
     Controller,
@@ -38,7 +38,8 @@ class Recorder:
     def start(self, header):
         pass
 
-    def frame(self, frame):
+    def take_tick(self, record):
+        frame = record.frame()
         with self.lock:
             self.frames.append(frame)
 
@@ -319,8 +320,8 @@ def headless(game, scenario, max_ticks):
         def start(self, header):
             frames.append(header)
 
-        def frame(self, frame):
-            frames.append(frame)
+        def take_tick(self, record):
+            frames.append(record.frame())
 
         def finish(self, result):
             return None
