@@ -527,9 +527,11 @@ class LocalSource:
 
     def poll(self) -> None:
         now = time.monotonic()
-        if now - self._stats_at >= 1.0 and self.match.runners:
-            self._stats_at = now
-            self.sink.set(stats=[{**r.timing(), "faults": r.faults} for r in list(self.match.runners)])
+        if now - self._stats_at >= 1.0:
+            teams = self.match.health().teams
+            if teams:
+                self._stats_at = now
+                self.sink.set(stats=list(teams))
 
     def close(self, reason: str = "human quit") -> None:
         if self.thread is not None and self.thread.is_alive():

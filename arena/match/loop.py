@@ -194,7 +194,7 @@ class Match:
             _check_sink(sink)
         self.sinks = list(sinks)
         self.sink_errors: list[str] = []
-        self.runners: list[TeamRunner] = []
+        self._runners: list[TeamRunner] = []
         # The health figures, written by the loop's thread and copied out by `health()` on any.
         self._health_lock = threading.Lock()
         self._lateness_ms: deque[float] = deque(maxlen=HEALTH_SAMPLES)
@@ -255,7 +255,7 @@ class Match:
 
     def health(self) -> LoopHealth:
         """A snapshot of how the loop is keeping up (thread-safe)."""
-        runners = list(self.runners)
+        runners = list(self._runners)
         with self._health_lock:
             return LoopHealth(
                 ticks_timed=self._ticks_timed,
@@ -272,7 +272,7 @@ class Match:
         game, setup = self.game, self.setup
         started = time.perf_counter()
         self._last_tick_at = time.monotonic()
-        runners = self.runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
+        runners = self._runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
         units = [tuple(game.team_units(self.config, t).tolist()) for t in (0, 1)]
         tick_rng = TickRng(setup.seed)
         game_stats: dict[str, Any] | None = None

@@ -371,3 +371,11 @@ def test_render_time_is_well_under_a_60_fps_frame():
             assert mean(times) < 12, f"{game} {scenario}: {mean(times):.1f} ms a frame"
     finally:
         pygame.display.quit()
+
+
+def test_the_hud_gets_each_teams_timing_from_the_loops_health(tmp_path, windows):
+    source, client, recorder = local("soccer", "4v4", "random", 50, tmp_path)
+    windows.append((source, client))
+    assert step_until(client, lambda: source.sink.stats is not None, 5), "no team stats within 5 s"
+    stats = source.sink.stats
+    assert len(stats) == 2 and all({"decision_ms_mean", "decision_ms_max", "bank_left_s", "faults"} <= set(t) for t in stats)
