@@ -111,7 +111,7 @@ class Sink(Protocol):
 def _check_sink(sink: object) -> None:
     missing = [name for name in ("start", "take_tick", "finish") if not callable(getattr(sink, name, None))]
     if missing:
-        hint = " (sinks take a TickRecord each tick now: `record.frame()` is the frame)" if hasattr(sink, "frame") else ""
+        hint = " (a sink takes each tick's TickRecord: `record.frame()` is the frame)" if hasattr(sink, "frame") else ""
         raise TypeError(f"{type(sink).__name__} is not a match sink: it has no {', '.join(missing)}{hint}")
 
 

@@ -192,7 +192,7 @@ def test_an_object_that_is_not_a_sink_is_refused_at_once():
             pass
 
     setup = MatchSetup(game="rts", teams=("random", "random"))
-    with pytest.raises(TypeError, match=r"OldSink is not a match sink: it has no take_tick \(sinks take a TickRecord"):
+    with pytest.raises(TypeError, match=r"OldSink is not a match sink: it has no take_tick \(a sink takes each tick's TickRecord"):
         Match(setup, [OldSink()], [RandomTeam(), RandomTeam()])
     with pytest.raises(TypeError, match="int is not a match sink: it has no start, take_tick, finish$"):
         Match(setup, [3], [RandomTeam(), RandomTeam()])
