@@ -388,7 +388,7 @@ def cmd_tournament(args: argparse.Namespace) -> int:
         if not args.game or not args.teams:
             raise ArenaError("give a tournament TOML file, or --game and --teams (or --resume --out DIR)")
         if args.name is None:
-            from replays.writer import slug
+            from replays.naming import slug
 
             scenario = Path(args.scenario).stem if args.scenario else "default"
             changes["name"] = slug(f"{args.game}-{scenario}-{args.format or 'round_robin'}", 60)

@@ -23,7 +23,6 @@ import builtins
 import io
 import json
 import os
-import struct
 import threading
 import zlib
 from collections.abc import Iterator
@@ -44,7 +43,7 @@ from mcap.records import (
 from mcap.summary import Summary
 
 from arena.games.base import ArenaError
-from replays.mcap_wire import CHUNK_HEAD, MAGIC
+from replays.mcap_wire import CHUNK_HEAD, DATA_END, FOOTER, FOOTER_HEAD, MAGIC, MESSAGE_HEAD, RECORD_HEAD, U32, U64
 from replays.schema import (
     METADATA_HEADER,
     METADATA_RESULT,
@@ -62,14 +61,6 @@ try:
 except ImportError:  # pragma: no cover - zstandard comes with mcap's usual install
     zstandard = None  # type: ignore[assignment]
 
-_FOOTER = struct.Struct("<BQQQI")
-"""A Footer record: opcode, length (20), summary start, summary offset start, summary CRC."""
-_RECORD = struct.Struct("<BQ")
-"""Every record starts with its opcode and the length of its body."""
-_MESSAGE_HEAD = struct.Struct("<HIQQ")
-"""A Message's channel id, sequence, log time and publish time (its data follows)."""
-_DATA_END = struct.Struct("<BQI")
-"""A DataEnd record: opcode, length (4), the CRC of the data section before it."""
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0C, 0x0F
 _OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA_INDEX, _OP_HEADER = 0x08, 0x0B, 0x0D, 0x01
 _HEADER_KEYS = ("game", "rules", "config", "teams", "seed", "initial")
@@ -101,10 +92,10 @@ def records(data: bytes, start: int = 8, end: int | None = None) -> Iterator[tup
     end = len(data) if end is None else end
     position = start
     while position < end:
-        if end - position < _RECORD.size:
+        if end - position < RECORD_HEAD.size:
             raise ValueError(f"the data ends inside the record at byte {position}")
-        opcode, length = _RECORD.unpack_from(data, position)
-        body = position + _RECORD.size
+        opcode, length = RECORD_HEAD.unpack_from(data, position)
+        body = position + RECORD_HEAD.size
         if length > end - body:
             raise ValueError(f"the record at byte {position} claims {length} bytes; {end - body} are left")
         yield position, opcode, data[body:body + length]
@@ -135,11 +126,11 @@ def read_profile(data: bytes) -> str | None:
 
 def message(body: bytes) -> Message:
     """A Message record's body as an `mcap.records.Message`."""
-    if len(body) < _MESSAGE_HEAD.size:
+    if len(body) < MESSAGE_HEAD.size:
         raise ValueError("a message record is too short")
-    channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(body, 0)
+    channel_id, sequence, log_time, publish_time = MESSAGE_HEAD.unpack_from(body, 0)
     return Message(channel_id=channel_id, sequence=sequence, log_time=log_time, publish_time=publish_time,
-                   data=body[_MESSAGE_HEAD.size:])
+                   data=body[MESSAGE_HEAD.size:])
 
 
 def _parse_summary(data: bytes) -> Summary:
@@ -212,7 +203,7 @@ def parse_chunk(body: bytes) -> tuple[int, int, bytes]:
         raise ValueError("a chunk's compression name runs past the chunk")
     compression = body[at:at + name_length].decode("utf-8", "replace")
     at += name_length
-    (payload_length,) = struct.unpack_from("<Q", body, at)
+    (payload_length,) = U64.unpack_from(body, at)
     at += 8
     if payload_length != len(body) - at:
         raise ValueError("a chunk's payload length does not match its record")
@@ -256,12 +247,12 @@ class Replay:
         self.format = read_profile(start)
         """The file's replay format (its MCAP profile), one of `READABLE_FORMATS`."""
         f.seek(max(0, self.size - 8))
-        footer_size = _FOOTER.size
+        footer_size = FOOTER.size
         if self.size < 8 + footer_size + 8 or f.read(8) != MAGIC:
             raise ReplayError(f"{self.path}: incomplete replay (it ends before the MCAP footer: the writer was "
                               f"interrupted); `arena replay salvage {self.path}` keeps its complete ticks")
         f.seek(self.size - 8 - footer_size)
-        opcode, length, summary_start, summary_offset_start, crc = _FOOTER.unpack(f.read(footer_size))
+        opcode, length, summary_start, summary_offset_start, crc = FOOTER.unpack(f.read(footer_size))
         footer_at = self.size - 8 - footer_size
         if opcode != 0x02 or length != 20 or not (0 < summary_start <= footer_at):
             raise ReplayError(f"{self.path}: corrupt replay (bad MCAP footer, or no summary section)")
@@ -269,7 +260,7 @@ class Replay:
         summary = f.read(footer_at - summary_start)
         if crc != 0:
             actual = zlib.crc32(summary)
-            actual = zlib.crc32(struct.pack("<BQQQ", 0x02, 20, summary_start, summary_offset_start), actual)
+            actual = zlib.crc32(FOOTER_HEAD.pack(0x02, 20, summary_start, summary_offset_start), actual)
             if actual != crc:
                 raise ReplayError(f"{self.path}: corrupt replay (the summary section fails its CRC check)")
         end = summary_offset_start if summary_start < summary_offset_start <= footer_at else footer_at
@@ -404,9 +395,9 @@ class Replay:
         decoded instead.
         """
         try:
-            (crc,) = struct.unpack("<I", self._record_at(self._data_end - _DATA_END.size, _DATA_END.size, _OP_DATA_END))
+            (crc,) = U32.unpack(self._record_at(self._data_end - DATA_END.size, DATA_END.size, _OP_DATA_END))
             if crc:
-                f, remaining, actual = self._file, self._data_end - _DATA_END.size, 0
+                f, remaining, actual = self._file, self._data_end - DATA_END.size, 0
                 f.seek(0)
                 while remaining > 0:
                     block = f.read(min(remaining, 1 << 20))
@@ -427,16 +418,16 @@ class Replay:
 
     def _record_at(self, offset: int, length: int, opcode: int) -> bytes:
         """The body of the record of `opcode` that an index places at `offset` (`length` bytes in all)."""
-        if not (8 <= offset and _RECORD.size <= length and offset + length <= self._data_end):
+        if not (8 <= offset and RECORD_HEAD.size <= length and offset + length <= self._data_end):
             raise ValueError(f"an index points outside the data section (offset {offset}, length {length})")
         self._file.seek(offset)
         record = self._file.read(length)
         if len(record) != length:
             raise ValueError("the file ended inside a record")
-        found, body_length = _RECORD.unpack_from(record, 0)
-        if found != opcode or body_length != length - _RECORD.size:
+        found, body_length = RECORD_HEAD.unpack_from(record, 0)
+        if found != opcode or body_length != length - RECORD_HEAD.size:
             raise ValueError(f"an index points at no record of its kind (offset {offset})")
-        return record[_RECORD.size:]
+        return record[RECORD_HEAD.size:]
 
     def _chunk_records(self, index: ChunkIndex) -> Iterator[Message | Schema | Channel]:
         _, _, data = parse_chunk(self._record_at(index.chunk_start_offset, index.chunk_length, _OP_CHUNK))

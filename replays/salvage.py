@@ -53,7 +53,8 @@ from replays.schema import (
     ticks_per_game_second,
     to_metadata,
 )
-from replays.writer import McapFile, publish
+from replays.mcap_file import McapFile
+from replays.naming import publish
 
 
 def _output_for(source: Path) -> Path:

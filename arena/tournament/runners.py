@@ -71,7 +71,7 @@ class MatchJob:
 
     @property
     def replay_stem(self) -> str:
-        from replays.writer import slug
+        from replays.naming import slug
 
         return f"{self.id}_{slug(self.teams[0])}-vs-{slug(self.teams[1])}"
 

@@ -23,7 +23,7 @@ from replays import ReplayWriter
 from replays.foxglove import event_text, log_messages, scene_builder
 from replays.reader import decode_chunk, message, records
 from replays.schema import TOPIC_FRAMES, TOPIC_SCENE
-from replays.writer import MAGIC
+from replays.mcap_wire import MAGIC
 from web_viewer.hub import encode
 
 
