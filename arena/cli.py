@@ -244,7 +244,7 @@ def _family(game: str) -> str:
 
 @command("match")
 def cmd_match(args: argparse.Namespace) -> int:
-    from arena.match import Match
+    from arena.matches import new_match
 
     setup = match_setup_from_args(args)
     if args.from_replay:
@@ -268,7 +268,7 @@ def cmd_match(args: argparse.Namespace) -> int:
         from replays import ReplayWriter
 
         sinks.append(ReplayWriter(args.replay_dir))
-    match = Match(setup, sinks)
+    match = new_match(setup, sinks)
     result = match.run()
     if args.json:
         print(json.dumps(result, sort_keys=True))
@@ -455,7 +455,7 @@ def cmd_tournament(args: argparse.Namespace) -> int:
         if not args.game or not args.teams:
             raise ArenaError("give a tournament TOML file, or --game and --teams (or --resume --out DIR)")
         if args.name is None:
-            from replays.writer import slug
+            from replays.naming import slug
 
             scenario = Path(args.scenario).stem if args.scenario else "default"
             changes["name"] = slug(f"{args.game}-{scenario}-{args.format or 'round_robin'}", 60)
@@ -475,6 +475,13 @@ def cmd_tournament(args: argparse.Namespace) -> int:
         print(leaderboard_text(summary))
         print(f"results: {out / 'results.jsonl'}; leaderboard: {summary['files']['markdown']}")
     return 0
+
+
+@command("replay")
+def cmd_replay(args: argparse.Namespace) -> int:
+    import replays.cli
+
+    return replays.cli.cmd_replay(args)
 
 
 @command("serve")

@@ -408,6 +408,10 @@ class FrameSink:
                 self.feed_version += 1
             self._changed.notify_all()
 
+    def take_tick(self, record: Any) -> None:
+        """The match sink's tick: its frame, as a frame from the network."""
+        self.frame(record.frame())
+
     def finish(self, result: dict[str, Any]) -> None:
         with self._changed:
             self.result = result
@@ -523,9 +527,11 @@ class LocalSource:
 
     def poll(self) -> None:
         now = time.monotonic()
-        if now - self._stats_at >= 1.0 and self.match.runners:
-            self._stats_at = now
-            self.sink.set(stats=[{**r.timing(), "faults": r.faults} for r in list(self.match.runners)])
+        if now - self._stats_at >= 1.0:
+            teams = self.match.health().teams
+            if teams:
+                self._stats_at = now
+                self.sink.set(stats=list(teams))
 
     def close(self, reason: str = "human quit") -> None:
         if self.thread is not None and self.thread.is_alive():

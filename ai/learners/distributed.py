@@ -1,8 +1,7 @@
 """The distributed learners: DistCGRL (`distcgrl`) and distributed relational TD (`distrel`).
 
-No learner component lives in one place (see ``/work/shared/design/LEARNERS.md``, "Distributed
-variants").  Each agent (a live unit of the team) keeps its own weights, sees its local
-features, receives its own local reward (the game's ``unit_rewards``) and talks only to its
+No learner component lives in one place.  Each agent (a live unit of the team) keeps its own
+weights, sees its local features, receives its own local reward (the game's ``unit_rewards``) and talks only to its
 current neighbours: the agents within the communication radius (`LearnerConfig.comm_radius`, by
 default 12 cells in the RTS and 5 in soccer).  The communication graph is recomputed every tick
 from the agents' positions; it may split into groups that cannot reach each other, and dead
@@ -493,7 +492,7 @@ class DistributedLearner(LinearLearner):
         mix[graph.links[:, 1], graph.links[:, 0]] = 1.0
         mix /= mix.sum(axis=1, keepdims=True)
         self.network.exchange("weights", graph.links)
-        for key, weights in self.weights.items():
+        for weights in self.weights.values():
             weights[...] = (mix @ weights.reshape(n, -1)).reshape(weights.shape)
 
     # -- rewards ---------------------------------------------------------------------------------

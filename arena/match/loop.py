@@ -1,8 +1,8 @@
 """The one match loop: teams -> actions (under time budgets) -> step -> frame -> sinks.
 
 Every use of Arena (the CLI, the server, tournaments, training evaluations, human games) plays
-matches through `Match`.  A sink receives the header once, every frame, and the result; replay
-writers and the live hub are sinks.  A frame is the one schema shared by live streams and
+matches through `Match`.  A sink receives the header once, every tick, and the result; replay
+writers and the live stream are sinks.  A frame is the one schema shared by live streams and
 replay files:
 
     {"tick": k, "actions": [one int per unit], "events": [...], "state": <state data at tick k>,
@@ -11,15 +11,14 @@ replay files:
 Frame k carries the joint action applied at tick k - 1 and the state it produced; the header
 carries the state at the first tick.  Re-simulating a match needs only the header and the
 actions.  Frames hold nothing measured by a clock, so a match's frames are a function of its
-setup; the result keeps wall-clock figures apart, under ``"timing"``.  Every sink gets the same
-frame object, so no sink may change it; a sink that needs the frame as JSON takes
-`frame_json(frame)`, which encodes each frame once however many sinks ask.
+setup; the result keeps wall-clock figures apart, under ``"timing"``.
 
-A sink that batches its writes (the replay writer) may define `take_tick(record)` instead of
-`frame`: it then gets each tick as a `TickRecord` (the state reached, the joint action, the
-events) and asks the record for its frame when it writes it.  Building a frame (the state as
-plain data and its hash) inside the tick, among the teams' and the engine's work, costs two to
-three times what it costs in a batch; the frame is the same object either way.
+A sink gets each tick as a `TickRecord` (the state reached, the joint action, the events) and
+asks the record for its frame, or for the frame's JSON, when it needs them.  The record builds
+each once, whichever sink asks first, so every sink sees the same frame object (which none may
+change) and a live stream and a replay writer share one encoding.  A sink that batches its
+writes (the replay writer) asks late: building frames in a batch keeps the code and data of that
+work in the caches, instead of among the teams' and the engine's work each tick.
 """
 
 from __future__ import annotations
@@ -29,12 +28,11 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
 import arena
-from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import Game, TickRng, get_game
 from arena.games.base import NOOP, Event, Outcome
@@ -45,44 +43,23 @@ from arena.seeding import derive_seed
 
 FRAME_FORMAT = "arena-frames/1"
 
-_newest_frame_json: tuple[dict[str, Any], bytes] | None = None
-
-
-def frame_json(frame: dict[str, Any]) -> bytes:
-    """The frame as compact JSON bytes (`arena.json_bytes`), encoded once for all the sinks.
-
-    The newest frame's encoding is kept, keyed by the frame object itself (which it keeps alive,
-    so the key cannot be reused); frames of matches on other threads only cost a miss.
-    """
-    global _newest_frame_json
-    cached = _newest_frame_json
-    if cached is not None and cached[0] is frame:
-        return cached[1]
-    data = json_bytes(frame)
-    _newest_frame_json = (frame, data)
-    return data
-
-
-def encoded_frame(frame: dict[str, Any]) -> bytes | None:
-    """The frame's JSON if a sink has already asked `frame_json` for it, else None (no encoding)."""
-    cached = _newest_frame_json
-    return cached[1] if cached is not None and cached[0] is frame else None
-
 
 class TickRecord:
-    """One tick as the loop played it; `frame()` builds its frame on the first ask, once.
+    """One tick as the loop played it; `frame()` and `frame_json()` build the tick's frame and its
+    JSON on the first ask, once, for every sink.
 
     A state is immutable and the loop never touches a tick's joint action or events after the
     tick, so a record can wait (a replay writer holds a second of game time of them)."""
 
-    __slots__ = ("game", "state", "joint", "events", "_frame")
+    __slots__ = ("game", "state", "joint", "events", "_frame", "_json")
 
-    def __init__(self, game: Game, state: Any, joint: np.ndarray, events: list[Event]):
+    def __init__(self, game: Game[Any, Any], state: Any, joint: np.ndarray, events: list[Event]):
         self.game = game
         self.state = state
         self.joint = joint
         self.events = events
         self._frame: dict[str, Any] | None = None
+        self._json: bytes | None = None
 
     @property
     def tick(self) -> int:
@@ -102,22 +79,71 @@ class TickRecord:
             }
         return frame
 
+    def frame_json(self) -> bytes:
+        """The frame as compact JSON bytes (`arena.json_bytes`; the same bytes on every call)."""
+        data = self._json
+        if data is None:
+            data = self._json = json_bytes(self.frame())
+        return data
+
     @property
     def built_frame(self) -> dict[str, Any] | None:
         """The frame if a sink has asked for it already, else None."""
         return self._frame
 
+    @property
+    def built_json(self) -> bytes | None:
+        """The frame's JSON if a sink has asked for it already, else None."""
+        return self._json
+
 
 class Sink(Protocol):
-    """Receives a match as it is played.  `finish` may return fields to add to the result.
-
-    A sink may define ``take_tick(record: TickRecord)`` instead of `frame` (see the module's doc)."""
+    """Receives a match as it is played: the header, each tick's record (see the module's doc),
+    the result.  `finish` may return fields to add to the result."""
 
     def start(self, header: dict[str, Any]) -> None: ...
 
-    def frame(self, frame: dict[str, Any]) -> None: ...
+    def take_tick(self, record: TickRecord) -> None: ...
 
     def finish(self, result: dict[str, Any]) -> dict[str, Any] | None: ...
+
+
+def _check_sink(sink: object) -> None:
+    missing = [name for name in ("start", "take_tick", "finish") if not callable(getattr(sink, name, None))]
+    if missing:
+        hint = " (a sink takes each tick's TickRecord: `record.frame()` is the frame)" if hasattr(sink, "frame") else ""
+        raise TypeError(f"{type(sink).__name__} is not a match sink: it has no {', '.join(missing)}{hint}")
+
+
+@runtime_checkable
+class TakesCommands(Protocol):
+    """A team that takes commands while it plays (a human seat): `Match.command` hands them on."""
+
+    def push(self, command: dict[str, Any]) -> None: ...
+
+
+@dataclass(frozen=True)
+class LoopHealth:
+    """How a match's loop is keeping up, as data: `Match.health()` takes one from any thread."""
+
+    ticks_timed: int
+    """Real-time ticks whose start has been timed so far (`lateness_ms` holds the newest)."""
+    lateness_ms: tuple[float, ...]
+    """How late each of the newest timed ticks started against its schedule."""
+    late_ticks: int
+    """Ticks so far in which a team took longer than its tick budget."""
+    late_tick_overrun_ms: tuple[float, ...]
+    """For the newest such ticks: how long after that team's deadline (budget + bank) the tick
+    finished; negative when before."""
+    teams: tuple[dict[str, Any], ...]
+    """Each team's decision timing (as in the result's ``timing``) and its faults so far; empty
+    before the match runs."""
+    last_tick_at: float
+    """When the newest tick finished (monotonic clock): a tick loop that stalls stops moving it."""
+
+
+HEALTH_SAMPLES = 4096
+"""How many of the newest ticks `LoopHealth` keeps figures for."""
 
 
 @dataclass
@@ -146,33 +172,36 @@ class MatchSetup:
 
 
 class Match:
-    """One match.  Build it, then `run()` it (on any thread); `stop()` ends it early."""
+    """One match of two `Team` objects (team 0, then team 1).  Build it, then `run()` it (on any
+    thread); `stop()` ends it early.  Teams named by spec strings are resolved one layer up
+    (`arena.matches.new_match`); `setup.teams` are the names the header records."""
 
-    def __init__(self, setup: MatchSetup, sinks: Sequence[Sink] = (), teams: Sequence[Team] | None = None):
+    def __init__(self, setup: MatchSetup, sinks: Sequence[Sink] = (), teams: Sequence[Team] = ()):
+        if len(teams) != 2:
+            raise TypeError(f"a match needs its two Team objects, got {len(teams)}: teams named by spec strings "
+                            "are resolved one layer up (arena.matches.new_match, ai.lineup.make_teams)")
         self.setup = setup
-        self.game: Game = get_game(setup.game)
+        self.game: Game[Any, Any] = get_game(setup.game)
         self.scenario = setup.scenario or next(iter(self.game.scenarios()))
         self.config = self.game.make_config(self.scenario, setup.overrides)
         if setup.initial_state is not None:
             self.state = self.game.state_from_data(self.config, setup.initial_state)
         else:
             self.state = self.game.initial_state(self.config, setup.seed)
-        self.teams = list(teams) if teams is not None else [make_team(spec, self.game.name) for spec in setup.teams]
+        self.teams = list(teams)
         self.specs = [getattr(t, "spec", "") or spec for t, spec in zip(self.teams, setup.teams)]
+        for sink in sinks:
+            _check_sink(sink)
         self.sinks = list(sinks)
         self.sink_errors: list[str] = []
-        self.lateness_ms: deque[float] = deque(maxlen=4096)
-        """How late each real-time tick started against its schedule (the newest ticks)."""
-        self.lateness_count = 0
-        """Ticks timed so far (`lateness_ms` keeps only the newest)."""
-        self.late_tick_overrun_ms: deque[float] = deque(maxlen=4096)
-        """For each tick in which a team took longer than its tick budget (the newest ticks): how
-        long after that team's deadline (budget + bank) the tick finished; negative when before."""
-        self.late_tick_count = 0
-        """Such late ticks so far."""
-        self.runners: list[TeamRunner] = []
-        self.last_tick_at = time.monotonic()
-        """When the newest tick finished (monotonic clock): a live server watches it for stalls."""
+        self._runners: list[TeamRunner] = []
+        # The health figures, written by the loop's thread and copied out by `health()` on any.
+        self._health_lock = threading.Lock()
+        self._lateness_ms: deque[float] = deque(maxlen=HEALTH_SAMPLES)
+        self._ticks_timed = 0
+        self._late_tick_overrun_ms: deque[float] = deque(maxlen=HEALTH_SAMPLES)
+        self._late_ticks = 0
+        self._last_tick_at = time.monotonic()
         self._stop = threading.Event()
         self._stop_reason = "stopped"
         self._paused = threading.Event()
@@ -215,13 +244,35 @@ class Match:
     def paused(self) -> bool:
         return self._paused.is_set()
 
+    def command(self, seat: int, command: dict[str, Any]) -> bool:
+        """Hand `command` to the team in `seat` (0 or 1) if it takes commands (thread-safe as the
+        team's `push` is); False when there is no such seat or its team takes none."""
+        team = self.teams[seat] if 0 <= seat < len(self.teams) else None
+        if not isinstance(team, TakesCommands):
+            return False
+        team.push(command)
+        return True
+
+    def health(self) -> LoopHealth:
+        """A snapshot of how the loop is keeping up (thread-safe)."""
+        runners = list(self._runners)
+        with self._health_lock:
+            return LoopHealth(
+                ticks_timed=self._ticks_timed,
+                lateness_ms=tuple(self._lateness_ms),
+                late_ticks=self._late_ticks,
+                late_tick_overrun_ms=tuple(self._late_tick_overrun_ms),
+                teams=tuple({**r.timing(), "faults": r.faults} for r in runners),
+                last_tick_at=self._last_tick_at,
+            )
+
     # -- playing -------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Play the match to its end and return the result as plain data."""
         game, setup = self.game, self.setup
         started = time.perf_counter()
-        self.last_tick_at = time.monotonic()
-        runners = self.runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
+        self._last_tick_at = time.monotonic()
+        runners = self._runners = [TeamRunner(team, i, setup.budget) for i, team in enumerate(self.teams)]
         units = [tuple(game.team_units(self.config, t).tolist()) for t in (0, 1)]
         tick_rng = TickRng(setup.seed)
         game_stats: dict[str, Any] | None = None
@@ -241,7 +292,7 @@ class Match:
                         while self._paused.is_set() and not self._stop.is_set():
                             self._stop.wait(0.02)
                         next_tick_at = time.perf_counter()
-                        self.last_tick_at = time.monotonic()
+                        self._last_tick_at = time.monotonic()
                         continue
                     next_tick_at = self._wait_for(next_tick_at, period)
                 tick_start = time.perf_counter()
@@ -256,12 +307,14 @@ class Match:
                 if learners:
                     self._give_rewards(learners, prev, step_events)
                 game_stats = game.statistics(events, game_stats)
-                self.last_tick_at = time.monotonic()
+                self._last_tick_at = time.monotonic()
                 if self.sinks:
                     self._deliver(TickRecord(game, self.state, joint, events))
                 if late_deadline is not None:
-                    self.late_tick_overrun_ms.append((time.perf_counter() - tick_start - late_deadline) * 1000)
-                    self.late_tick_count += 1
+                    overrun_ms = (time.perf_counter() - tick_start - late_deadline) * 1000
+                    with self._health_lock:
+                        self._late_tick_overrun_ms.append(overrun_ms)
+                        self._late_ticks += 1
             teardown_start = time.perf_counter()
             result = self._result(runners, game_stats, forfeit, teardown_start - started, engine_seconds)
             ending = [(r, r.submit(r.team.end, result, budget_s=END_S, use_bank=False)) for r in runners if not r.disabled]
@@ -288,8 +341,9 @@ class Match:
         if now < due:
             self._stop.wait(due - now)
             now = time.perf_counter()
-        self.lateness_ms.append((now - due) * 1000)
-        self.lateness_count += 1
+        with self._health_lock:
+            self._lateness_ms.append((now - due) * 1000)
+            self._ticks_timed += 1
         # A loop that fell behind does not sprint to catch up: it re-anchors on now.
         return max(due + period, now)
 
@@ -402,14 +456,10 @@ class Match:
 
     # -- sinks ---------------------------------------------------------------------------------
     def _deliver(self, record: TickRecord) -> None:
-        """Hand a tick to every sink: the record to those that take records, its frame to the rest."""
+        """Hand a tick to every sink."""
         for sink in list(self.sinks):
             try:
-                take = getattr(sink, "take_tick", None)
-                if take is not None:
-                    take(record)
-                else:
-                    sink.frame(record.frame())
+                sink.take_tick(record)
             except Exception as exc:
                 self._sink_failed(sink, exc)
 
@@ -427,7 +477,7 @@ class Match:
             self.sinks.remove(sink)
 
 
-def _live_score(game: Game, state: Any) -> list[int]:
+def _live_score(game: Game[Any, Any], state: Any) -> list[int]:
     view = game.observe(state, None)
     if "score" in view:
         return [int(v) for v in view["score"]]
@@ -435,9 +485,3 @@ def _live_score(game: Game, state: Any) -> list[int]:
     teams = view["unit_team"]
     return [int(np.count_nonzero(alive & (teams == t))) for t in (0, 1)]
 
-
-def play_match(game: str, teams: Sequence[str], *, scenario: str | None = None, seed: int = 0,
-               sinks: Sequence[Sink] = (), **options: Any) -> dict[str, Any]:
-    """Play one match and return its result: the short form of `Match(MatchSetup(...)).run()`."""
-    setup = MatchSetup(game=game, teams=(teams[0], teams[1]), scenario=scenario, seed=seed, **options)
-    return Match(setup, sinks).run()

@@ -293,8 +293,8 @@ def test_a_double_forked_daemon_does_not_outlive_the_match(host: Host) -> None:
     class WatchDaemon:
         def start(self, header: dict[str, Any]) -> None: ...
 
-        def frame(self, frame: dict[str, Any]) -> None:
-            if frame["tick"] == 5:
+        def take_tick(self, record: Any) -> None:
+            if record.tick == 5:
                 seen_running.extend(running_with(token))
 
         def finish(self, result: dict[str, Any]) -> None: ...
@@ -327,13 +327,13 @@ def test_a_bot_cannot_ptrace_its_opponent_or_anything_else(host: Host) -> None:
 
         def start(self, header: dict[str, Any]) -> None: ...
 
-        def frame(self, frame: dict[str, Any]) -> None:
-            if frame["tick"] == 2:
+        def take_tick(self, record: Any) -> None:
+            if record.tick == 2:
                 started = teams_box[1].pid  # bwrap, whose pid namespace holds the bot
                 bot = [p for p in [started, *descendants(started)] if runs_python_bot(p)]
                 written.extend(bot)
                 (folder / "opponent.pid").write_text(str(bot[0]))
-            if frame["tick"] == 10:
+            if record.tick == 10:
                 said.extend(teams_box[0]._bot.stderr_tail)  # the hostile bot's last words so far
 
         def finish(self, result: dict[str, Any]) -> None: ...
@@ -397,8 +397,8 @@ def test_a_bot_spinning_8_processes_gets_its_cpu_share_and_no_more(host: Host) -
     class ReadCpuStat:
         def start(self, header: dict[str, Any]) -> None: ...
 
-        def frame(self, frame: dict[str, Any]) -> None:
-            if frame["tick"] == 25:
+        def take_tick(self, record: Any) -> None:
+            if record.tick == 25:
                 stat = (teams_box[0]._bot.cap.cpu_group / "cpu.stat").read_text()
                 throttled.append(int(dict(line.split() for line in stat.splitlines())["nr_throttled"]))
 
