@@ -104,7 +104,7 @@ def test_the_batched_rts_aggressive_answers_as_the_team_in_every_lane():
 def test_matches_auto_reset_with_the_next_seed_and_truncate_at_the_tick_limit():
     env = make("soccer", "4v4", num_envs=4, opponent="noop", overrides={"max_ticks": 5}, seed=7)
     obs, infos = env.reset()
-    for step in range(5):
+    for _ in range(5):
         before = obs
         obs, rewards, terminations, truncations, infos = env.step(np.full((4, 4), 2))  # all run east
     assert truncations.all() and not terminations.any()
