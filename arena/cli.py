@@ -133,6 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
     import replays.cli
 
     replays.cli.add_commands(sub)
+
+    import arena.winprob.cli
+
+    arena.winprob.cli.add_commands(sub)
     return parser
 
 

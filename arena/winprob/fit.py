@@ -1,0 +1,124 @@
+"""Fitting win-probability models on recorded matches, with scikit-learn (the `winprob` extra).
+
+Per scenario: the kit's features, standardised (`StandardScaler`), then a logistic regression
+calibrated by isotonic regression on out-of-fold predictions (`CalibratedClassifierCV`,
+``ensemble=False``, folds that keep each match's states together, `GroupKFold`): one regression
+fitted on every match and one calibration map, which `arena.winprob.model` evaluates in numpy.
+A draw enters as half a win and half a loss (two rows of weight 1/2).  The baseline is fitted the
+same way on the baseline features.  Only this module imports scikit-learn.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import defaultdict
+from typing import Any, Iterable
+
+import numpy as np
+
+from arena.winprob.data import FIT_FRACTIONS, MatchSamples, iter_samples
+from arena.winprob.model import Calibrated, ScenarioModel, WinProbError, WinProbModel, kit
+
+FOLDS = 5
+
+
+def _sklearn() -> Any:
+    try:
+        import sklearn  # noqa: F401
+    except ImportError:
+        raise WinProbError("fitting a win-probability model needs scikit-learn: pip install -e '.[winprob]'") from None
+    return sklearn
+
+
+def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.ndarray, seed: int = 0) -> Calibrated:
+    """A calibrated logistic regression of binary `y` on the rows of `x` (rows of one group stay in one fold)."""
+    _sklearn()
+    from sklearn.calibration import CalibratedClassifierCV
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.model_selection import GroupKFold
+    from sklearn.preprocessing import StandardScaler
+
+    if len(np.unique(y)) < 2:
+        # Every match ended the same way: the model is the (smoothed) rate, whatever the state.
+        rate = (float(np.dot(weight, y)) + 1.0) / (float(weight.sum()) + 2.0)
+        width = x.shape[1]
+        return Calibrated(np.zeros(width), np.ones(width), np.zeros(width), 0.0, np.zeros(1), np.array([rate]))
+    scaler = StandardScaler().fit(x, sample_weight=weight)
+    scale = np.where(scaler.scale_ > 1e-12, scaler.scale_, 1.0)
+    standard = (x - scaler.mean_) / scale
+    folds = min(FOLDS, len(np.unique(groups)))
+    if folds < 2:
+        raise WinProbError("fitting needs at least two matches of a scenario")
+    splits = list(GroupKFold(n_splits=folds).split(standard, y, groups))
+    classifier = CalibratedClassifierCV(LogisticRegression(C=1.0, max_iter=5000, random_state=seed),
+                                        method="isotonic", cv=splits, ensemble=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=UserWarning)
+        try:
+            classifier.fit(standard, y, sample_weight=weight)
+        except ValueError as exc:
+            raise WinProbError(f"the fit failed: {exc}") from None
+    calibrated = classifier.calibrated_classifiers_[0]
+    regression = calibrated.estimator
+    isotonic = calibrated.calibrators[0]
+    return Calibrated(
+        mean=np.asarray(scaler.mean_, dtype=np.float64), scale=np.asarray(scale, dtype=np.float64),
+        coef=np.asarray(regression.coef_[0], dtype=np.float64), intercept=float(regression.intercept_[0]),
+        calibration_x=np.asarray(isotonic.X_thresholds_, dtype=np.float64),
+        calibration_y=np.clip(np.asarray(isotonic.y_thresholds_, dtype=np.float64), 0.0, 1.0),
+    )
+
+
+def training_rows(matches: list[MatchSamples], baseline: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y, weight, group) over the matches' samples, a draw as a half-weight win and loss."""
+    xs, ys, ws, gs = [], [], [], []
+    for group, match in enumerate(matches):
+        rows = match.baseline if baseline else match.features
+        outcomes = [(1.0, 0.5), (0.0, 0.5)] if match.label == 0.5 else [(match.label, 1.0)]
+        for label, weight in outcomes:
+            xs.append(rows)
+            ys.append(np.full(len(rows), label))
+            ws.append(np.full(len(rows), weight))
+            gs.append(np.full(len(rows), group))
+    return np.concatenate(xs), np.concatenate(ys).astype(np.int64), np.concatenate(ws), np.concatenate(gs)
+
+
+def fit_matches(matches: list[MatchSamples], scenario: str | None = None) -> WinProbModel:
+    """One model per scenario of `matches` (all of one game), or of `scenario` only."""
+    if not matches:
+        raise WinProbError("no matches to fit on")
+    games = {m.game.rules_id for m in matches}
+    if len(games) > 1:
+        raise WinProbError(f"the replays are of several games ({', '.join(sorted(games))}): fit one model file per game")
+    game = matches[0].game
+    by_scenario: dict[str, list[MatchSamples]] = defaultdict(list)
+    for match in matches:
+        by_scenario[match.scenario].append(match)
+    if scenario is not None:
+        if scenario not in by_scenario:
+            raise WinProbError(f"no replays of scenario {scenario!r} (they hold {', '.join(sorted(by_scenario))})")
+        by_scenario = {scenario: by_scenario[scenario]}
+    scenarios: dict[str, ScenarioModel] = {}
+    for name, group in sorted(by_scenario.items()):
+        digests = {m.config_digest for m in group}
+        if len(digests) > 1:
+            raise WinProbError(f"the replays of scenario {name!r} have {len(digests)} different configs "
+                               f"(overrides such as --max-ticks): fit them apart")
+        group = [m for m in group if len(m.ticks)]
+        if len(group) < 2:
+            raise WinProbError(f"scenario {name!r}: fitting needs at least two matches that last beyond their first tick")
+        model = fit_calibrated(*training_rows(group, baseline=False))
+        baseline = fit_calibrated(*training_rows(group, baseline=True))
+        labels = np.array([m.label for m in group])
+        fitted_on = {"matches": len(group), "samples": int(sum(len(m.ticks) for m in group)),
+                     "team0_score": round(float(labels.mean()), 4), "draws": int((labels == 0.5).sum())}
+        scenarios[name] = ScenarioModel(name, group[0].config_digest, model, baseline, fitted_on)
+    kit_module = kit(game)
+    return WinProbModel(game.name, game.rules_id, tuple(kit_module.FEATURES), tuple(kit_module.BASELINE_FEATURES),
+                        scenarios)
+
+
+def fit_replays(files: Iterable[Any], scenario: str | None = None) -> WinProbModel:
+    """Read the replays (sampled at `FIT_FRACTIONS`) and fit a model file's worth of models."""
+    _sklearn()
+    return fit_matches(list(iter_samples(files, FIT_FRACTIONS)), scenario)

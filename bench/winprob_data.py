@@ -1,0 +1,79 @@
+"""Record the matches the win-probability models are fitted and evaluated on.
+
+Plays every ordered pairing of a game's teams (built-ins, random and the shipped trained teams) on
+every packaged scenario of the game, round after round, headless and in this one process, and
+writes each match's replay to ``OUT/<scenario>/<split>/``: even rounds to ``train``, odd rounds to
+``test``, so both splits cover every pairing evenly and a killed run keeps balanced data.  A team
+that cannot play a side of a scenario (a trained team whose weights fit another squad size
+forfeits at once) is probed once and left out of that side.  Seeds are ``round * 1000 + k``, so a
+run is a pure function of its arguments; ``--start-round`` continues one.
+
+    nice -n 19 python bench/winprob_data.py --game rts --rounds 40 --out runs/winprob/rts
+    nice -n 19 python bench/winprob_data.py --game soccer --rounds 100 --out runs/winprob/soccer
+
+Run it niced, one at a time: it uses one core for as long as it runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from arena.games import get_game  # noqa: E402
+from arena.match import TimeBudget, play_match  # noqa: E402
+from replays import ReplayWriter  # noqa: E402
+
+TEAMS = {
+    "rts": ("random", "scripted", "aggressive", "defensive", "unpredictable", "cgrl:rts_10v10"),
+    "soccer": ("random", "scripted", "aggressive", "defensive", "cgrl:soccer_4v4"),
+}
+TRUSTED = TimeBudget(enforce=False)
+"""The built-in and shipped teams are trusted: call them inline, without worker threads."""
+
+
+def playable(game: str, scenario: str, team: str, side: int) -> bool:
+    """Whether `team` plays `side` of `scenario` without faulting (probed on a 3-tick match)."""
+    teams = ["random", "random"]
+    teams[side] = team
+    result = play_match(game, teams, scenario=scenario, seed=0, budget=TRUSTED, overrides={"max_ticks": 3})
+    return result["end_reason"] != "forfeit"
+
+
+def pairings(game: str, scenario: str) -> list[tuple[str, str]]:
+    sides = [[t for t in TEAMS[game] if playable(game, scenario, t, side)] for side in (0, 1)]
+    return list(itertools.product(sides[0], sides[1]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--game", required=True, choices=sorted(TEAMS))
+    parser.add_argument("--scenarios", nargs="+", help="default: every packaged scenario of the game")
+    parser.add_argument("--rounds", type=int, required=True, help="rounds of every pairing on every scenario")
+    parser.add_argument("--start-round", type=int, default=0)
+    parser.add_argument("--out", required=True, help="the data folder (it gets <scenario>/<train|test>/)")
+    args = parser.parse_args()
+    scenarios = args.scenarios or list(get_game(args.game).scenarios())
+    schedule = {scenario: pairings(args.game, scenario) for scenario in scenarios}
+    for scenario, pairs in schedule.items():
+        print(f"{scenario}: {len(pairs)} pairings", file=sys.stderr)
+    started = time.perf_counter()
+    played = 0
+    for round_index in range(args.start_round, args.rounds):
+        split = "test" if round_index % 2 else "train"
+        for scenario, pairs in schedule.items():
+            folder = Path(args.out) / scenario / split
+            for k, teams in enumerate(pairs):
+                seed = round_index * 1000 + k
+                play_match(args.game, teams, scenario=scenario, seed=seed, budget=TRUSTED,
+                           sinks=[ReplayWriter(folder, name=f"{scenario}_seed{seed}", scene_hz=0, events_as_log=False)])
+                played += 1
+        print(f"round {round_index} done: {played} matches in {time.perf_counter() - started:.0f} s", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
