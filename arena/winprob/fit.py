@@ -2,7 +2,7 @@
 
 Per scenario: the kit's features, standardised (`StandardScaler`), then a logistic regression
 calibrated by isotonic regression on out-of-fold predictions (`CalibratedClassifierCV`,
-``ensemble=False``, folds that keep each match's states together, `GroupKFold`): one regression
+``ensemble=False``, folds that keep each match's states together, `StratifiedGroupKFold`): one regression
 fitted on every match and one calibration map, which `arena.winprob.model` evaluates in numpy.
 A draw enters as half a win and half a loss (two rows of weight 1/2).  The baseline is fitted the
 same way on the baseline features.  Only this module imports scikit-learn.
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import warnings
 from collections import defaultdict
+from dataclasses import dataclass
 from typing import Any, Iterable
 
 import numpy as np
@@ -30,26 +31,48 @@ def _sklearn() -> Any:
     return sklearn
 
 
-def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.ndarray, seed: int = 0) -> Calibrated:
+@dataclass(frozen=True)
+class Fitted:
+    """A fitted calibrated regression: scikit-learn's objects and their numpy export."""
+
+    numpy: Calibrated
+    """What the run time evaluates (no scikit-learn)."""
+    mean: np.ndarray
+    scale: np.ndarray
+    classifier: Any
+    """The fitted `CalibratedClassifierCV` on standardised features; None for a constant model."""
+
+    def sklearn_probability(self, x: np.ndarray) -> np.ndarray:
+        """scikit-learn's own probability of each row of `x` (to check the numpy export against)."""
+        if self.classifier is None:
+            return np.full(len(x), float(self.numpy.calibration_y[0]))
+        return np.asarray(self.classifier.predict_proba((x - self.mean) / self.scale)[:, 1])
+
+
+def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.ndarray, seed: int = 0) -> Fitted:
     """A calibrated logistic regression of binary `y` on the rows of `x` (rows of one group stay in one fold)."""
     _sklearn()
     from sklearn.calibration import CalibratedClassifierCV
     from sklearn.linear_model import LogisticRegression
-    from sklearn.model_selection import GroupKFold
+    from sklearn.model_selection import StratifiedGroupKFold
     from sklearn.preprocessing import StandardScaler
 
+    width = x.shape[1]
     if len(np.unique(y)) < 2:
         # Every match ended the same way: the model is the (smoothed) rate, whatever the state.
         rate = (float(np.dot(weight, y)) + 1.0) / (float(weight.sum()) + 2.0)
-        width = x.shape[1]
-        return Calibrated(np.zeros(width), np.ones(width), np.zeros(width), 0.0, np.zeros(1), np.array([rate]))
-    scaler = StandardScaler().fit(x, sample_weight=weight)
-    scale = np.where(scaler.scale_ > 1e-12, scaler.scale_, 1.0)
-    standard = (x - scaler.mean_) / scale
-    folds = min(FOLDS, len(np.unique(groups)))
+        constant = Calibrated(np.zeros(width), np.ones(width), np.zeros(width), 0.0, np.zeros(1), np.array([rate]))
+        return Fitted(constant, np.zeros(width), np.ones(width), None)
+    # Every training fold must hold both outcomes: as many folds as the rarer outcome has matches.
+    folds = min(FOLDS, *(len(np.unique(groups[y == label])) for label in (0, 1)))
     if folds < 2:
-        raise WinProbError("fitting needs at least two matches of a scenario")
-    splits = list(GroupKFold(n_splits=folds).split(standard, y, groups))
+        raise WinProbError("fitting needs at least two matches that team 0 won and two it lost (or drew) "
+                           "in each scenario")
+    scaler = StandardScaler().fit(x, sample_weight=weight)
+    mean = np.asarray(scaler.mean_, dtype=np.float64)
+    scale = np.where(scaler.scale_ > 1e-12, scaler.scale_, 1.0).astype(np.float64)
+    standard = (x - mean) / scale
+    splits = list(StratifiedGroupKFold(n_splits=folds, shuffle=True, random_state=seed).split(standard, y, groups))
     classifier = CalibratedClassifierCV(LogisticRegression(C=1.0, max_iter=5000, random_state=seed),
                                         method="isotonic", cv=splits, ensemble=False)
     with warnings.catch_warnings():
@@ -61,12 +84,13 @@ def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.
     calibrated = classifier.calibrated_classifiers_[0]
     regression = calibrated.estimator
     isotonic = calibrated.calibrators[0]
-    return Calibrated(
-        mean=np.asarray(scaler.mean_, dtype=np.float64), scale=np.asarray(scale, dtype=np.float64),
+    exported = Calibrated(
+        mean=mean, scale=scale,
         coef=np.asarray(regression.coef_[0], dtype=np.float64), intercept=float(regression.intercept_[0]),
         calibration_x=np.asarray(isotonic.X_thresholds_, dtype=np.float64),
         calibration_y=np.clip(np.asarray(isotonic.y_thresholds_, dtype=np.float64), 0.0, 1.0),
     )
+    return Fitted(exported, mean, scale, classifier)
 
 
 def training_rows(matches: list[MatchSamples], baseline: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -107,8 +131,11 @@ def fit_matches(matches: list[MatchSamples], scenario: str | None = None) -> Win
         group = [m for m in group if len(m.ticks)]
         if len(group) < 2:
             raise WinProbError(f"scenario {name!r}: fitting needs at least two matches that last beyond their first tick")
-        model = fit_calibrated(*training_rows(group, baseline=False))
-        baseline = fit_calibrated(*training_rows(group, baseline=True))
+        try:
+            model = fit_calibrated(*training_rows(group, baseline=False)).numpy
+            baseline = fit_calibrated(*training_rows(group, baseline=True)).numpy
+        except WinProbError as exc:
+            raise WinProbError(f"scenario {name!r} ({len(group)} matches): {exc}") from None
         labels = np.array([m.label for m in group])
         fitted_on = {"matches": len(group), "samples": int(sum(len(m.ticks) for m in group)),
                      "team0_score": round(float(labels.mean()), 4), "draws": int((labels == 0.5).sum())}

@@ -1,0 +1,193 @@
+"""The run-time model: shipped files, predictions, and bad input (one clear line each)."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import replays
+from replays import ReplayWriter
+from arena.cli import main
+from arena.games import get_game
+from arena.match import TimeBudget, play_match
+from arena.winprob import WinProbError, kit, load, shipped
+from arena.winprob.data import EVAL_FRACTIONS, match_samples
+
+
+@pytest.mark.parametrize("game_name", ["rts", "soccer"])
+def test_every_packaged_scenario_has_a_shipped_model(game_name):
+    game = get_game(game_name)
+    model = shipped(game_name)
+    assert set(model.scenarios) == set(game.scenarios())
+    for scenario in game.scenarios():
+        config = game.make_config(scenario)
+        predict = model.predictor(scenario, config)
+        state = game.initial_state(config, seed=4)
+        assert 0.0 < predict(state) < 1.0
+        assert 0.0 < model.predictor(scenario, config, baseline=True)(state) < 1.0
+
+
+def test_the_shipped_model_knows_the_scenarios_asymmetry():
+    game = get_game("rts")
+    model = shipped("rts")
+
+    def at_start(scenario: str) -> float:
+        config = game.make_config(scenario)
+        return float(np.mean([model.predictor(scenario, config)(game.initial_state(config, seed)) for seed in range(5)]))
+
+    even, outnumbered, outgunned = at_start("10v10"), at_start("10v13"), at_start("10v13_super")
+    assert abs(even - 0.5) < 0.1
+    assert outgunned < outnumbered < even
+
+
+def test_a_finished_state_gets_its_result():
+    game = get_game("rts")
+    config = game.make_config("10v10")
+    state = game.initial_state(config, seed=1)
+    predict = shipped("rts").predictor("10v10", config)
+    hp = state.hp.copy()
+    hp[game.team_units(config, 1)] = 0
+    ended = game.state_from_data(config, {**game.state_to_data(state), "hp": hp.tolist(),
+                                          "outcome": {"winner": 0, "score": [10, 0], "reason": "elimination"}})
+    assert predict(ended) == 1.0
+
+
+def test_predictions_follow_the_fight():
+    """Team 0 losing marines late in a match drives its probability down."""
+    game = get_game("rts")
+    config = game.make_config("10v10")
+    state = game.initial_state(config, seed=2)
+    predict = shipped("rts").predictor("10v10", config)
+    data = game.state_to_data(state)
+    hp = np.array(data["hp"])
+    hp[game.team_units(config, 0)[:6]] = 0
+    behind = game.state_from_data(config, {**data, "tick": 300, "hp": hp.tolist()})
+    level = game.state_from_data(config, {**data, "tick": 300})
+    assert predict(behind) < 0.2 < predict(level)
+
+
+def test_soccer_lead_late_is_nearly_decisive():
+    game = get_game("soccer")
+    config = game.make_config("4v4")
+    data = game.state_to_data(game.initial_state(config, seed=1))
+    predict = shipped("soccer").predictor("4v4", config)
+    ahead = game.state_from_data(config, {**data, "tick": 380, "score": [2, 0]})
+    behind = game.state_from_data(config, {**data, "tick": 380, "score": [0, 2]})
+    assert predict(ahead) > 0.9 and predict(behind) < 0.1
+
+
+# -- bad input -------------------------------------------------------------------------------------
+def one_line_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("arena: error: "), err
+    return err
+
+
+def test_a_model_of_another_game(recorded, tmp_path, capsys):
+    soccer_model = shipped("soccer").source
+    err = one_line_error(capsys, ["winprob", "eval", soccer_model, str(recorded["rts_10v10"]), "--png", str(tmp_path / "x.png")])
+    assert "a win-probability model of soccer, not of rts" in err
+
+
+def test_a_model_of_another_scenario(fitted, recorded, tmp_path, capsys):
+    err = one_line_error(capsys, ["winprob", "eval", str(fitted), str(recorded["rts_10v13"]), "--png", str(tmp_path / "x.png")])
+    assert "no model of the rts scenario '10v13' (it has 10v10)" in err
+    game = get_game("rts")
+    with pytest.raises(WinProbError, match="no model of the rts scenario 'duel'"):
+        load(fitted).predictor("duel", game.make_config("10v10"))
+
+
+def test_a_model_of_another_config_of_the_scenario(fitted, recorded, tmp_path, capsys):
+    err = one_line_error(capsys, ["winprob", "eval", str(fitted), str(recorded["rts_10v10_short"]), "--png", str(tmp_path / "x.png")])
+    assert "fitted on another config" in err
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated", "no_meta", "nan", "wrong_width", "other_format", "changed_features"])
+def test_damaged_model_files(fitted, tmp_path, capsys, damage):
+    path = tmp_path / "bad.npz"
+    source = fitted.read_bytes()
+    with np.load(fitted, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(arrays["meta"][()]))
+    if damage == "garbage":
+        path.write_bytes(b"not a model at all")
+    elif damage == "truncated":
+        path.write_bytes(source[: len(source) // 2])
+    else:
+        if damage == "no_meta":
+            del arrays["meta"]
+        elif damage == "nan":
+            arrays["s0.model.coef"] = arrays["s0.model.coef"] * np.nan
+        elif damage == "wrong_width":
+            arrays["s0.model.coef"] = arrays["s0.model.coef"][:-1]
+        elif damage == "other_format":
+            arrays["meta"] = np.array(json.dumps({**meta, "format": "arena-winprob/99"}))
+        elif damage == "changed_features":
+            arrays["meta"] = np.array(json.dumps({**meta, "features": meta["features"][:-1] + ["renamed"]}))
+        np.savez(path, **arrays)
+    with pytest.raises(WinProbError) as caught:
+        load(path)
+    assert "\n" not in str(caught.value) and str(path) in str(caught.value)
+    one_line_error(capsys, ["winprob", "info", str(path)])
+
+
+def test_a_pickled_model_file_is_not_unpickled(tmp_path):
+    path = tmp_path / "pickled.npz"
+    np.savez(path, meta=np.array([{"format": "arena-winprob/1"}], dtype=object))
+    with pytest.raises(WinProbError, match="not a win-probability model file"):
+        load(path)
+
+
+def test_missing_model_file(tmp_path, capsys):
+    err = one_line_error(capsys, ["winprob", "info", str(tmp_path / "none.npz")])
+    assert "no such file" in err
+
+
+class Unfinished:
+    """A sink that records like a `ReplayWriter` but is killed before the match's end: no result."""
+
+    def __init__(self, folder: Path):
+        self.writer = ReplayWriter(folder, name="unfinished")
+
+    def start(self, header: dict) -> None:
+        self.writer.start(header)
+
+    def frame(self, frame: object) -> None:
+        self.writer.frame(frame)
+
+    def finish(self, result: dict) -> None:
+        return None
+
+
+def test_a_replay_without_a_result(tmp_path, capsys):
+    play_match("rts", ("random", "random"), scenario="10v10", seed=1, budget=TimeBudget(enforce=False),
+               sinks=[Unfinished(tmp_path)])
+    salvaged = Path(replays.salvage(tmp_path / "unfinished.mcap.part")["output"])
+    with replays.open(salvaged) as replay:
+        assert replay.result is None and replay.ticks > 100
+    err = one_line_error(capsys, ["winprob", "eval", shipped("rts").source, str(salvaged), "--png", str(tmp_path / "x.png")])
+    assert "the match did not finish (no result)" in err
+
+
+def test_not_a_replay_and_empty_folders(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    err = one_line_error(capsys, ["winprob", "fit", str(tmp_path / "empty"), "--out", str(tmp_path / "m.npz")])
+    assert "no replays" in err
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "x.mcap").write_bytes(b"junk")
+    err = one_line_error(capsys, ["winprob", "eval", shipped("rts").source, str(tmp_path / "junk"), "--png", str(tmp_path / "x.png")])
+    assert "not an MCAP file" in err
+
+
+def test_samples_skip_the_final_state(recorded):
+    path = next(iter(sorted(recorded["rts_10v10"].glob("*.mcap"))))
+    match = match_samples(path, EVAL_FRACTIONS)
+    with replays.open(path) as replay:
+        assert match.ticks.max() < replay.ticks
+        assert not any(replay.game.is_terminal(replay.state_at(int(t))) for t in match.ticks)
+    assert match.features.shape == (len(EVAL_FRACTIONS), len(kit("rts").FEATURES))
