@@ -2,14 +2,16 @@
 
 Plays every ordered pairing of a game's teams (built-ins, random and the shipped trained teams) on
 every packaged scenario of the game, round after round, headless and in this one process, and
-writes each match's replay to ``OUT/<scenario>/<split>/``: even rounds to ``train``, odd rounds to
-``test``, so both splits cover every pairing evenly and a killed run keeps balanced data.  A team
+writes each match's replay to ``OUT/<scenario>/<split>/``: every ``--train-every``-th round (default
+2: the even rounds) to ``train``, the others to ``test``, so both splits cover every pairing evenly
+and a killed run keeps balanced data.  A team
 that cannot play a side of a scenario (a trained team whose weights fit another squad size
 forfeits at once) is probed once and left out of that side.  Seeds are ``round * 1000 + k``, so a
-run is a pure function of its arguments; ``--start-round`` continues one.
+run is a pure function of its arguments; a match whose replay exists is skipped, so running the
+same command again continues a killed run.
 
-    nice -n 19 python bench/winprob_data.py --game rts --rounds 40 --out runs/winprob/rts
-    nice -n 19 python bench/winprob_data.py --game soccer --rounds 100 --out runs/winprob/soccer
+    nice -n 19 python bench/winprob_data.py --game rts --rounds 33 --train-every 4 --out runs/winprob/rts
+    nice -n 19 python bench/winprob_data.py --game soccer --rounds 66 --train-every 4 --out runs/winprob/soccer
 
 Run it niced, one at a time: it uses one core for as long as it runs.
 """
@@ -55,6 +57,7 @@ def main() -> None:
     parser.add_argument("--scenarios", nargs="+", help="default: every packaged scenario of the game")
     parser.add_argument("--rounds", type=int, required=True, help="rounds of every pairing on every scenario")
     parser.add_argument("--start-round", type=int, default=0)
+    parser.add_argument("--train-every", type=int, default=2, help="round r is for training when r %% K == 0 (default 2)")
     parser.add_argument("--out", required=True, help="the data folder (it gets <scenario>/<train|test>/)")
     args = parser.parse_args()
     scenarios = args.scenarios or list(get_game(args.game).scenarios())
@@ -64,13 +67,16 @@ def main() -> None:
     started = time.perf_counter()
     played = 0
     for round_index in range(args.start_round, args.rounds):
-        split = "test" if round_index % 2 else "train"
+        split = "train" if round_index % args.train_every == 0 else "test"
         for scenario, pairs in schedule.items():
             folder = Path(args.out) / scenario / split
             for k, teams in enumerate(pairs):
                 seed = round_index * 1000 + k
+                name = f"{scenario}_seed{seed}"
+                if (folder / f"{name}.mcap").exists():
+                    continue
                 play_match(args.game, teams, scenario=scenario, seed=seed, budget=TRUSTED,
-                           sinks=[ReplayWriter(folder, name=f"{scenario}_seed{seed}", scene_hz=0, events_as_log=False)])
+                           sinks=[ReplayWriter(folder, name=name, scene_hz=0, events_as_log=False)])
                 played += 1
         print(f"round {round_index} done: {played} matches in {time.perf_counter() - started:.0f} s", file=sys.stderr)
 
