@@ -23,9 +23,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from arena import winprob  # noqa: E402
-from arena.games import TickRng, get_game  # noqa: E402
-from arena.match import Match, MatchSetup, TickRecord, TimeBudget  # noqa: E402
+from arena import winprob
+from arena.games import TickRng, get_game
+from arena.match import Match, MatchSetup, TickRecord, TimeBudget
 
 TEAMS = ("scripted", "aggressive")
 
@@ -74,7 +74,9 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
     step_us = []
     for prev, record in zip(states, keep.records):
         tick = game.tick(prev)
-        step_us.append(_fastest_us(lambda s: game.step(s, record.joint, rng.for_tick(tick)), prev, max(1, repeat // 4)))
+        joint = record.joint
+        step_us.append(_fastest_us(lambda s, joint=joint, tick=tick: game.step(s, joint, rng.for_tick(tick)), prev,
+                                   max(1, repeat // 4)))
     return {
         "ticks": len(live),
         "eval_us_p50": round(float(np.percentile(eval_us, 50)), 2),

@@ -26,9 +26,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from arena.games import get_game  # noqa: E402
-from arena.match import TimeBudget, play_match  # noqa: E402
-from replays import ReplayWriter  # noqa: E402
+from arena.games import get_game
+from arena.match import TimeBudget, play_match
+from replays import ReplayWriter
 
 TEAMS = {
     "rts": ("random", "scripted", "aggressive", "defensive", "unpredictable", "cgrl:rts_10v10"),

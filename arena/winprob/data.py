@@ -9,13 +9,13 @@ loss.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import numpy as np
 
-import replays
+import replays.reader
 from arena.games import Game
 from arena.winprob.model import WinProbError, config_digest, kit
 
@@ -63,7 +63,7 @@ def replay_files(sources: Iterable[str | os.PathLike[str]]) -> list[Path]:
 
 def match_samples(path: str | os.PathLike[str], fractions: tuple[float, ...]) -> MatchSamples:
     """Open one replay and sample it at `fractions` of its length (`WinProbError` if it cannot be used)."""
-    with replays.open(path) as replay:
+    with replays.reader.open(path) as replay:
         result = replay.result
         if result is None:
             raise WinProbError(f"{path}: the match did not finish (no result), so it cannot be scored")

@@ -12,20 +12,27 @@ from __future__ import annotations
 
 import warnings
 from collections import defaultdict
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
 from arena.winprob.data import FIT_FRACTIONS, MatchSamples, iter_samples
-from arena.winprob.model import Calibrated, ScenarioModel, WinProbError, WinProbModel, kit
+from arena.winprob.model import (
+    Calibrated,
+    ScenarioModel,
+    WinProbError,
+    WinProbModel,
+    kit,
+)
 
 FOLDS = 5
 
 
 def _sklearn() -> Any:
     try:
-        import sklearn  # noqa: F401
+        import sklearn  # type: ignore[import-untyped]
     except ImportError:
         raise WinProbError("fitting a win-probability model needs scikit-learn: pip install -e '.[winprob]'") from None
     return sklearn
@@ -52,10 +59,10 @@ class Fitted:
 def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.ndarray, seed: int = 0) -> Fitted:
     """A calibrated logistic regression of binary `y` on the rows of `x` (rows of one group stay in one fold)."""
     _sklearn()
-    from sklearn.calibration import CalibratedClassifierCV
-    from sklearn.linear_model import LogisticRegression
-    from sklearn.model_selection import StratifiedGroupKFold
-    from sklearn.preprocessing import StandardScaler
+    from sklearn.calibration import CalibratedClassifierCV  # type: ignore[import-untyped]
+    from sklearn.linear_model import LogisticRegression  # type: ignore[import-untyped]
+    from sklearn.model_selection import StratifiedGroupKFold  # type: ignore[import-untyped]
+    from sklearn.preprocessing import StandardScaler  # type: ignore[import-untyped]
 
     width = x.shape[1]
     if len(np.unique(y)) < 2:

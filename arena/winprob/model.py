@@ -175,7 +175,7 @@ class WinProbModel:
         path.parent.mkdir(parents=True, exist_ok=True)
         partial = path.with_name(path.name + ".part")
         with open(partial, "wb") as f:
-            np.savez_compressed(f, **arrays)
+            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]  # numpy's stubs take the names for flags
         os.replace(partial, path)
         return path
 

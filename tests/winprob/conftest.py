@@ -40,7 +40,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def sklearn_needed() -> None:
     """Skip a test without scikit-learn (the `winprob` extra), except under CI=true, where it must run."""
     try:
-        import sklearn  # noqa: F401
+        import sklearn  # type: ignore[import-untyped]  # noqa: F401
     except ImportError:
         if os.environ.get("CI") == "true":
             pytest.fail("scikit-learn is missing (CI=true: not skipping); pip install -e '.[test]'", pytrace=False)

@@ -39,7 +39,7 @@ def test_a_scenario_whose_matches_all_end_alike_gets_its_rate(sklearn_needed):
 
 
 def test_metrics_match_scikit_learn_and_hand_figures(sklearn_needed):
-    from sklearn.metrics import log_loss, roc_auc_score
+    from sklearn.metrics import log_loss, roc_auc_score  # type: ignore[import-untyped]
 
     rng = np.random.default_rng(5)
     y = rng.integers(0, 2, size=500).astype(float)
@@ -127,5 +127,5 @@ def test_eval_needs_no_scikit_learn(fitted, recorded, tmp_path):
         "assert 0 < p < 1\n"
         "assert not any(name.startswith('sklearn') and sys.modules[name] is not None for name in sys.modules)\n"
     )
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).parents[2])
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False, cwd=Path(__file__).parents[2])
     assert run.returncode == 0, run.stderr

@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import replays
-from replays import ReplayWriter
 from arena.cli import main
 from arena.games import get_game
 from arena.match import TimeBudget, play_match
 from arena.winprob import WinProbError, kit, load, shipped
 from arena.winprob.data import EVAL_FRACTIONS, match_samples
+from replays import ReplayWriter
 
 
 @pytest.mark.parametrize("game_name", ["rts", "soccer"])

@@ -2,14 +2,17 @@
 
 `features(state)` describes a state for the fitted model, from team 0's side: the goal
 difference (also scaled by the time gone, since a lead counts for more the less time is left to
-answer it), who has the ball and how close it is to the goal its holder attacks, whether the
-holder could shoot now, how many defenders stand goal-side of the ball, where the teams stand,
-and the time.  `baseline_features(state)` is only the goal difference and the time, for the
+answer it), each team's goal rate so far and the expected score if both keep to it (a Poisson
+model of the rest of the match), who has the ball and how close it is to the goal its holder attacks, whether the
+holder could shoot now, how many defenders stand goal-side of the ball, where the teams stand and
+how close to the ball (which tells styles of play apart), and the time.  `baseline_features(state)` is only the goal difference and the time, for the
 baseline the model must beat.  A model file records the feature names, so changing them means
 refitting.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -18,10 +21,34 @@ from arena.games.soccer.rules import SoccerState
 GAME = "soccer"
 FEATURES = (
     "goal_diff", "goal_diff_x_time", "goal_diff_x_time2", "lead_x_time4", "level", "goals",
+    "goal_rate_0", "goal_rate_1", "poisson_logit",
     "holder_side", "ball_advance", "holder_side_x_near_goal", "holder_can_shoot",
-    "goal_side_defenders_0", "goal_side_defenders_1", "mean_x_0", "mean_x_1", "time_gone",
+    "goal_side_defenders_0", "goal_side_defenders_1", "mean_x_0", "mean_x_1",
+    "ball_distance_0", "ball_distance_1", "spread_y_0", "spread_y_1", "time_gone",
 )
+PRIOR_GOALS = 1.0
+PRIOR_TIME = 0.1
+"""The goal rates are (goals + PRIOR_GOALS) / (time gone + PRIOR_TIME), in goals per match: a
+prior of 10 goals a match, worth a tenth of a match of evidence."""
 BASELINE_FEATURES = ("goal_diff", "time_gone", "goal_diff_x_time")
+
+
+def poisson_expected_score(goals: tuple[float, float], time_gone: float) -> float:
+    """Team 0's expected score if each team goes on scoring at the rate it has so far.
+
+    The rest of the match's goal difference is taken as normal with the mean and variance of a
+    difference of two Poisson counts (a Skellam), with a continuity correction: the result is
+    P(win) + P(draw) / 2 for the final difference.
+    """
+    left = max(1.0 - time_gone, 0.0)
+    rate0 = (goals[0] + PRIOR_GOALS) / (time_gone + PRIOR_TIME)
+    rate1 = (goals[1] + PRIOR_GOALS) / (time_gone + PRIOR_TIME)
+    mean = goals[0] - goals[1] + (rate0 - rate1) * left
+    sd = math.sqrt((rate0 + rate1) * left + 1e-3)
+    # P(final >= 1) + P(final == 0) / 2 = 1 - (Phi((0.5 - mean) / sd) + Phi((-0.5 - mean) / sd)) / 2
+    phi_hi = 0.5 * (1.0 + math.erf((0.5 - mean) / (sd * math.sqrt(2.0))))
+    phi_lo = 0.5 * (1.0 + math.erf((-0.5 - mean) / (sd * math.sqrt(2.0))))
+    return 1.0 - (phi_hi + phi_lo) / 2.0
 
 
 def _goal_diff(state: SoccerState) -> float:
@@ -45,16 +72,23 @@ def features(state: SoccerState) -> np.ndarray:
     can_shoot = first <= by <= last and to_goal <= config.shoot_range
     team0, team1 = st.units
     x0, x1 = x[team0], x[team1]
+    y0, y1 = y[team0], y[team1]
     players = float(config.players)
-    diff = _goal_diff(state)
+    g0, g1 = state.score.tolist()
+    diff = float(g0 - g1)
     time_gone = state.tick / config.max_ticks
+    expected = min(max(poisson_expected_score((g0, g1), time_gone), 1e-4), 1 - 1e-4)
+    reach = float(width + config.height)
     return np.array([
-        diff, diff * time_gone, diff * time_gone ** 2, float(np.sign(diff)) * time_gone ** 4, float(diff == 0),
-        float(state.score[0] + state.score[1]),
+        diff, diff * time_gone, diff * time_gone ** 2, float((diff > 0) - (diff < 0)) * time_gone ** 4, float(diff == 0),
+        float(g0 + g1), (g0 + PRIOR_GOALS) / (time_gone + PRIOR_TIME), (g1 + PRIOR_GOALS) / (time_gone + PRIOR_TIME),
+        math.log(expected / (1.0 - expected)),
         side, (bx + 0.5) / width - 0.5, side * (1.0 - to_goal / width), side * float(can_shoot),
         # Team 0 defends the west goal: its players west of the ball are goal-side; team 1 the east.
         float(np.count_nonzero(x0 < bx)) / players, float(np.count_nonzero(x1 > bx)) / players,
         float(x0.mean()) / width, float(x1.mean()) / width,
+        float((np.abs(x0 - bx) + np.abs(y0 - by)).mean()) / reach, float((np.abs(x1 - bx) + np.abs(y1 - by)).mean()) / reach,
+        float(y0.std()) / config.height, float(y1.std()) / config.height,
         time_gone,
     ])
 
