@@ -10,8 +10,10 @@ forfeits at once) is probed once and left out of that side.  Seeds are ``round *
 run is a pure function of its arguments; a match whose replay exists is skipped, so running the
 same command again continues a killed run.
 
-    nice -n 19 python bench/winprob_data.py --game rts --rounds 33 --train-every 4 --out runs/winprob/rts
-    nice -n 19 python bench/winprob_data.py --game soccer --rounds 66 --train-every 4 --out runs/winprob/soccer
+    nice -n 19 python bench/winprob_data.py --game soccer --rounds 12 --split train --out runs/winprob/soccer
+    nice -n 19 python bench/winprob_data.py --game soccer --start-round 12 --rounds 61 --split test --out runs/winprob/soccer
+
+(docs/winprob.md has the commands that recorded the shipped models' data).
 
 Run it niced, one at a time: it uses one core for as long as it runs.
 """
@@ -58,6 +60,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, required=True, help="rounds of every pairing on every scenario")
     parser.add_argument("--start-round", type=int, default=0)
     parser.add_argument("--train-every", type=int, default=2, help="round r is for training when r %% K == 0 (default 2)")
+    parser.add_argument("--split", choices=("train", "test"), help="put every round in this split instead")
     parser.add_argument("--out", required=True, help="the data folder (it gets <scenario>/<train|test>/)")
     args = parser.parse_args()
     scenarios = args.scenarios or list(get_game(args.game).scenarios())
@@ -67,7 +70,7 @@ def main() -> None:
     started = time.perf_counter()
     played = 0
     for round_index in range(args.start_round, args.rounds):
-        split = "train" if round_index % args.train_every == 0 else "test"
+        split = args.split or ("train" if round_index % args.train_every == 0 else "test")
         for scenario, pairs in schedule.items():
             folder = Path(args.out) / scenario / split
             for k, teams in enumerate(pairs):
