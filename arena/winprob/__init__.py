@@ -4,6 +4,7 @@
     model = winprob.shipped("rts")                      # or winprob.load("my_model.npz")
     predict = model.predictor(scenario, config)         # WinProbError if the file has no such model
     p = predict(state)                                  # team 0's expected score: win 1, draw 1/2
+    winprob.shipped_predictor(game, scenario, config)   # or None when Arena ships no model for it
 
 Each game's features live in its kit (`arena/games/<game>/winprob.py`); fitting (`arena.winprob.fit`,
 scikit-learn, the `winprob` extra) and scoring (`arena.winprob.evaluate`) read replays.  Nothing
@@ -22,9 +23,10 @@ from arena.winprob.model import (
     kit,
     load,
     shipped,
+    shipped_predictor,
 )
 
 __all__ = [
     "MODEL_FORMAT", "SHIPPED_DIR", "Calibrated", "Predictor", "ScenarioModel", "WinProbError", "WinProbModel",
-    "config_digest", "kit", "load", "shipped",
+    "config_digest", "kit", "load", "shipped", "shipped_predictor",
 ]

@@ -262,6 +262,17 @@ def shipped(game: Game | str) -> WinProbModel:
     return load(path)
 
 
+def shipped_predictor(game: Game | str, scenario: str | None, config: Any) -> Predictor | None:
+    """The shipped model's predictor for a match, or None when Arena ships none for its scenario
+    and config (a custom scenario, an override such as --max-ticks): for live views and frames,
+    which then go without a probability rather than fail."""
+    game = get_game(game) if isinstance(game, str) else game
+    try:
+        return shipped(game).predictor(scenario, config, game)
+    except WinProbError:
+        return None
+
+
 def _short(exc: BaseException) -> str:
     text = " ".join((str(exc) or type(exc).__name__).split())
     return text if len(text) <= 120 else text[:117] + "..."

@@ -12,7 +12,7 @@ import replays
 from arena.cli import main
 from arena.games import get_game
 from arena.match import TimeBudget, play_match
-from arena.winprob import WinProbError, kit, load, shipped
+from arena.winprob import WinProbError, kit, load, shipped, shipped_predictor
 from arena.winprob.data import EVAL_FRACTIONS, match_samples
 from replays import ReplayWriter
 
@@ -28,6 +28,13 @@ def test_every_packaged_scenario_has_a_shipped_model(game_name):
         state = game.initial_state(config, seed=4)
         assert 0.0 < predict(state) < 1.0
         assert 0.0 < model.predictor(scenario, config, baseline=True)(state) < 1.0
+
+
+def test_shipped_predictor_is_none_without_a_model():
+    game = get_game("rts")
+    assert shipped_predictor("rts", "10v10", game.make_config("10v10")) is not None
+    assert shipped_predictor("rts", "10v10", game.make_config("10v10", {"max_ticks": 60})) is None
+    assert shipped_predictor(game, "duel", game.make_config("10v10")) is None
 
 
 def test_the_shipped_model_knows_the_scenarios_asymmetry():
