@@ -56,7 +56,8 @@ class Fitted:
         return np.asarray(self.classifier.predict_proba((x - self.mean) / self.scale)[:, 1])
 
 
-def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.ndarray, seed: int = 0) -> Fitted:
+def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.ndarray, seed: int = 0,
+                   regularization: float = 1.0) -> Fitted:
     """A calibrated logistic regression of binary `y` on the rows of `x` (rows of one group stay in one fold)."""
     _sklearn()
     from sklearn.calibration import CalibratedClassifierCV  # type: ignore[import-untyped]
@@ -80,7 +81,7 @@ def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.
     scale = np.where(scaler.scale_ > 1e-12, scaler.scale_, 1.0).astype(np.float64)
     standard = (x - mean) / scale
     splits = list(StratifiedGroupKFold(n_splits=folds, shuffle=True, random_state=seed).split(standard, y, groups))
-    classifier = CalibratedClassifierCV(LogisticRegression(C=1.0, max_iter=5000, random_state=seed),
+    classifier = CalibratedClassifierCV(LogisticRegression(C=regularization, max_iter=5000, random_state=seed),
                                         method="isotonic", cv=splits, ensemble=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=UserWarning)

@@ -1,13 +1,16 @@
 """The soccer's win-probability kit: the numbers `arena.winprob` reads from a state.
 
 `features(state)` describes a state for the fitted model, from team 0's side: the goal
-difference (also scaled by the time gone, since a lead counts for more the less time is left to
-answer it), each team's goal rate so far and the expected score if both keep to it (a Poisson
-model of the rest of the match), who has the ball and how close it is to the goal its holder attacks, whether the
-holder could shoot now, how many defenders stand goal-side of the ball, where the teams stand and
-how close to the ball (which tells styles of play apart), and the time.  `baseline_features(state)` is only the goal difference and the time, for the
-baseline the model must beat.  A model file records the feature names, so changing them means
-refitting.
+difference, the time gone and their product (what the baseline sees too), the log-odds of a
+Poisson model of the rest of the match at each team's goal rate so far, who holds the ball,
+whether the holder could shoot now and how close it is to the goal it attacks, and how many
+players of each team stand goal-side of the ball.  `baseline_features(state)` is only the goal
+difference and the time, for the baseline the model must beat.  A model file records the feature
+names, so changing them means refitting.
+
+Features were chosen on matches held out from the fit (docs/winprob.md): the teams' positions as
+styles of play (distance to the ball, spread, centre) and more terms of the score and time made
+held-out scores worse, not better.
 """
 
 from __future__ import annotations
@@ -20,17 +23,14 @@ from arena.games.soccer.rules import SoccerState
 
 GAME = "soccer"
 FEATURES = (
-    "goal_diff", "goal_diff_x_time", "goal_diff_x_time2", "lead_x_time4", "level", "goals",
-    "goal_rate_0", "goal_rate_1", "poisson_logit",
-    "holder_side", "ball_advance", "holder_side_x_near_goal", "holder_can_shoot",
-    "goal_side_defenders_0", "goal_side_defenders_1", "mean_x_0", "mean_x_1",
-    "ball_distance_0", "ball_distance_1", "spread_y_0", "spread_y_1", "time_gone",
+    "goal_diff", "time_gone", "goal_diff_x_time", "poisson_logit", "holder_side", "holder_can_shoot",
+    "holder_side_x_near_goal", "goal_side_defenders_0", "goal_side_defenders_1",
 )
+BASELINE_FEATURES = ("goal_diff", "time_gone", "goal_diff_x_time")
 PRIOR_GOALS = 1.0
 PRIOR_TIME = 0.1
 """The goal rates are (goals + PRIOR_GOALS) / (time gone + PRIOR_TIME), in goals per match: a
 prior of 10 goals a match, worth a tenth of a match of evidence."""
-BASELINE_FEATURES = ("goal_diff", "time_gone", "goal_diff_x_time")
 
 
 def poisson_expected_score(goals: tuple[float, float], time_gone: float) -> float:
@@ -51,11 +51,6 @@ def poisson_expected_score(goals: tuple[float, float], time_gone: float) -> floa
     return 1.0 - (phi_hi + phi_lo) / 2.0
 
 
-def _goal_diff(state: SoccerState) -> float:
-    score = state.score
-    return float(score[0] - score[1])
-
-
 def features(state: SoccerState) -> np.ndarray:
     """The model's features of one state, in the order of `FEATURES` (float64)."""
     config = state.config
@@ -63,38 +58,29 @@ def features(state: SoccerState) -> np.ndarray:
     holder = state.ball_holder
     holder_team = st.team_list[holder]
     side = 1.0 if holder_team == 0 else -1.0
-    x, y = state.x, state.y
+    x = state.x
     width = config.width
-    bx, by = int(x[holder]), int(y[holder])
+    bx, by = int(x[holder]), int(state.y[holder])
     # Columns from the ball to the goal line its holder attacks (1 on the last column).
     to_goal = width - bx if holder_team == 0 else bx + 1
     first, last = st.goal_rows
     can_shoot = first <= by <= last and to_goal <= config.shoot_range
     team0, team1 = st.units
-    x0, x1 = x[team0], x[team1]
-    y0, y1 = y[team0], y[team1]
     players = float(config.players)
     g0, g1 = state.score.tolist()
     diff = float(g0 - g1)
     time_gone = state.tick / config.max_ticks
     expected = min(max(poisson_expected_score((g0, g1), time_gone), 1e-4), 1 - 1e-4)
-    reach = float(width + config.height)
     return np.array([
-        diff, diff * time_gone, diff * time_gone ** 2, float((diff > 0) - (diff < 0)) * time_gone ** 4, float(diff == 0),
-        float(g0 + g1), (g0 + PRIOR_GOALS) / (time_gone + PRIOR_TIME), (g1 + PRIOR_GOALS) / (time_gone + PRIOR_TIME),
-        math.log(expected / (1.0 - expected)),
-        side, (bx + 0.5) / width - 0.5, side * (1.0 - to_goal / width), side * float(can_shoot),
+        diff, time_gone, diff * time_gone, math.log(expected / (1.0 - expected)),
+        side, side * float(can_shoot), side * (1.0 - to_goal / width),
         # Team 0 defends the west goal: its players west of the ball are goal-side; team 1 the east.
-        float(np.count_nonzero(x0 < bx)) / players, float(np.count_nonzero(x1 > bx)) / players,
-        float(x0.mean()) / width, float(x1.mean()) / width,
-        float((np.abs(x0 - bx) + np.abs(y0 - by)).mean()) / reach, float((np.abs(x1 - bx) + np.abs(y1 - by)).mean()) / reach,
-        float(y0.std()) / config.height, float(y1.std()) / config.height,
-        time_gone,
+        float(np.count_nonzero(x[team0] < bx)) / players, float(np.count_nonzero(x[team1] > bx)) / players,
     ])
 
 
 def baseline_features(state: SoccerState) -> np.ndarray:
     """The baseline's features: the goal difference and the time (`BASELINE_FEATURES`)."""
-    diff = _goal_diff(state)
+    diff = float(state.score[0] - state.score[1])
     time_gone = state.tick / state.config.max_ticks
     return np.array([diff, time_gone, diff * time_gone])
