@@ -5,7 +5,8 @@ keeps every tick's state, then times the shipped model's predictor on each non-f
 (features and model: what a live match would add per tick), and, as the reference measured in the
 same run, the engine's own `step` of the same ticks.  Each state is timed `--repeat` times and
 its fastest time kept (one evaluation is a few microseconds: the minimum drops the timer's and the
-scheduler's noise, the percentiles over states keep the spread between states).  Prints the
+scheduler's noise, the percentiles over states keep the spread between states; `eval_once_us_p99`
+is each state timed once, noise included).  Prints the
 figures, or one JSON object with `--json`; `eval_us_p99` is over every timed state of every
 scenario (target: at most 50).
 """
@@ -68,6 +69,7 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
     predict = winprob.shipped(game_name).predictor(scenario, match.config)
     kit = winprob.kit(game)
     live = [s for s in states if not game.is_terminal(s)]
+    once_us = np.array([_fastest_us(predict, s, 1) for s in live])
     eval_us = np.array([_fastest_us(predict, s, repeat) for s in live])
     features_us = np.array([_fastest_us(kit.features, s, repeat) for s in live])
     rng = TickRng(0)
@@ -81,11 +83,13 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
         "ticks": len(live),
         "eval_us_p50": round(float(np.percentile(eval_us, 50)), 2),
         "eval_us_p99": round(float(np.percentile(eval_us, 99)), 2),
+        "eval_once_us_p99": round(float(np.percentile(once_us, 99)), 2),
         "features_us_p50": round(float(np.percentile(features_us, 50)), 2),
         "step_us_p50": round(float(np.percentile(step_us, 50)), 2),
         "step_us_p99": round(float(np.percentile(step_us, 99)), 2),
         "eval_over_step_p50": round(float(np.percentile(eval_us, 50) / np.percentile(step_us, 50)), 3),
         "_eval_us": eval_us,
+        "_once_us": once_us,
     }
 
 
@@ -99,10 +103,12 @@ def main() -> None:
         for scenario in get_game(game_name).scenarios():
             cases[f"{game_name}_{scenario}"] = measure(game_name, scenario, args.repeat)
     every = np.concatenate([case.pop("_eval_us") for case in cases.values()])
+    once = np.concatenate([case.pop("_once_us") for case in cases.values()])
     figures = {
         "eval_us_p50": round(float(np.percentile(every, 50)), 2),
         "eval_us_p99": round(float(np.percentile(every, 99)), 2),
         "eval_us_max": round(float(every.max()), 2),
+        "eval_once_us_p99": round(float(np.percentile(once, 99)), 2),
         "target_eval_us_p99": 50.0,
         "cases": cases,
     }
@@ -110,7 +116,7 @@ def main() -> None:
         print(json.dumps(figures))
         return
     print(f"win-probability evaluation per tick: p50 {figures['eval_us_p50']} us, p99 {figures['eval_us_p99']} us "
-          f"(target p99 <= 50 us), max {figures['eval_us_max']} us")
+          f"(target p99 <= 50 us), max {figures['eval_us_max']} us; timed once each, p99 {figures['eval_once_us_p99']} us")
     for key, case in cases.items():
         print(f"  {key:20} {case['ticks']:4d} ticks  eval p50 {case['eval_us_p50']:6.2f} p99 {case['eval_us_p99']:6.2f} us"
               f"  (features p50 {case['features_us_p50']:6.2f})  engine step p50 {case['step_us_p50']:7.2f}"
