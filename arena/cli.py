@@ -488,6 +488,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return replays.cli.cmd_replay(args)
 
 
+@command("winprob")
+def cmd_winprob(args: argparse.Namespace) -> int:
+    import arena.winprob.cli
+
+    return arena.winprob.cli.cmd_winprob(args)
+
+
 @command("serve")
 def cmd_serve(args: argparse.Namespace) -> int:
     import asyncio

@@ -26,7 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from arena import winprob
 from arena.games import TickRng, get_game
-from arena.match import Match, MatchSetup, TickRecord, TimeBudget
+from arena.match import MatchSetup, TickRecord, TimeBudget
+from arena.matches import new_match
 
 TEAMS = ("scripted", "aggressive")
 
@@ -42,9 +43,6 @@ class _Keep:
 
     def take_tick(self, record: TickRecord) -> None:
         self.records.append(record)
-
-    def frame(self, frame: dict[str, Any]) -> None:
-        pass
 
     def finish(self, result: dict[str, Any]) -> None:
         return None
@@ -62,7 +60,7 @@ def _fastest_us(fn: Any, arg: Any, repeat: int) -> float:
 def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
     game = get_game(game_name)
     keep = _Keep()
-    match = Match(MatchSetup(game=game_name, teams=TEAMS, scenario=scenario, seed=0, budget=TimeBudget(enforce=False)), [keep])
+    match = new_match(MatchSetup(game=game_name, teams=TEAMS, scenario=scenario, seed=0, budget=TimeBudget(enforce=False)), [keep])
     first = match.state
     match.run()
     states = [first] + [r.state for r in keep.records]

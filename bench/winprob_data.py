@@ -29,7 +29,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from arena.games import get_game
-from arena.match import TimeBudget, play_match
+from arena.match import TimeBudget
+from arena.matches import play_match
 from replays import ReplayWriter
 
 TEAMS = {

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from typing import Any
 
 from arena.winprob.model import SHIPPED_DIR
@@ -37,19 +36,6 @@ def add_commands(subparsers: Any) -> None:
     q = actions.add_parser("info", help="the game, scenarios and fit of a model file")
     q.add_argument("model", metavar="FILE")
     q.add_argument("--json", action="store_true", help="print one JSON object")
-
-    _register()
-
-
-def _register() -> None:
-    import arena.cli
-
-    arena.cli.COMMANDS["winprob"] = cmd_winprob
-    main = sys.modules.get("__main__")
-    # `python -m arena.cli` runs the module as __main__, with its own command table.
-    if main is not None and main is not arena.cli and isinstance(getattr(main, "COMMANDS", None), dict) \
-            and hasattr(main, "build_parser"):
-        main.COMMANDS["winprob"] = cmd_winprob
 
 
 def cmd_winprob(args: argparse.Namespace) -> int:

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from arena.match import TimeBudget, play_match
+from arena.match import TimeBudget
+from arena.matches import play_match
 from replays import ReplayWriter
 
 RTS_TEAMS = ("scripted", "aggressive", "random", "defensive")

@@ -11,7 +11,8 @@ import pytest
 import replays
 from arena.cli import main
 from arena.games import get_game
-from arena.match import TimeBudget, play_match
+from arena.match import TimeBudget
+from arena.matches import play_match
 from arena.winprob import WinProbError, kit, load, shipped, shipped_predictor
 from arena.winprob.data import EVAL_FRACTIONS, match_samples
 from replays import ReplayWriter
@@ -163,8 +164,8 @@ class Unfinished:
     def start(self, header: dict) -> None:
         self.writer.start(header)
 
-    def frame(self, frame: object) -> None:
-        self.writer.frame(frame)
+    def take_tick(self, record: object) -> None:
+        self.writer.take_tick(record)
 
     def finish(self, result: dict) -> None:
         return None
