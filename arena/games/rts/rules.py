@@ -36,7 +36,10 @@ DY = (0, -1, -1, 0, 1, 1, 1, 0, -1)
 
 @dataclass(frozen=True, eq=False)
 class RtsStatic:
-    """Per-unit facts fixed for a whole game, shared (never copied) by all its states."""
+    """Per-unit facts fixed for a whole game, shared (never copied) by all its states.
+
+    The step reads the facts as tuples of Python ints: with tens of units, a loop over lists beats
+    the fixed cost of the numpy calls it would replace."""
 
     team: np.ndarray
     unit_type: tuple[str, ...]
@@ -45,6 +48,14 @@ class RtsStatic:
     range2: np.ndarray
     reload: np.ndarray
     config_digest: bytes
+    team_list: tuple[int, ...]
+    damage_list: tuple[int, ...]
+    range2_list: tuple[int, ...]
+    reload_list: tuple[int, ...]
+    team0_count: int
+    """Units of team 0 (ids 0..team0_count-1; team 1 has the rest)."""
+    enemies: tuple[tuple[int, ...], tuple[int, ...]]
+    """Per team: the unit ids of the other team, ascending."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,15 +97,24 @@ def _build_static(config: RtsConfig) -> RtsStatic:
         kinds += [squad.unit] * squad.count
     types = [config.unit_types[k] for k in kinds]
     digest = hashlib.blake2b(json.dumps(config_to_data(config), sort_keys=True).encode(), digest_size=16).digest()
+    # Squared range, floored: a cell at distance d is in range iff d*d <= range2.
+    range2 = [int(u.range * u.range + 1e-9) for u in types]
+    team0 = config.squads[0].count
+    n = len(team)
     return RtsStatic(
         team=np.array(team, dtype=np.int64),
         unit_type=tuple(kinds),
         max_hp=np.array([u.max_hp for u in types], dtype=np.int64),
         damage=np.array([u.damage for u in types], dtype=np.int64),
-        # Squared range, floored: a cell at distance d is in range iff d*d <= range2.
-        range2=np.array([int(u.range * u.range + 1e-9) for u in types], dtype=np.int64),
+        range2=np.array(range2, dtype=np.int64),
         reload=np.array([u.cooldown for u in types], dtype=np.int64),
         config_digest=digest,
+        team_list=tuple(team),
+        damage_list=tuple(u.damage for u in types),
+        range2_list=tuple(range2),
+        reload_list=tuple(u.cooldown for u in types),
+        team0_count=team0,
+        enemies=(tuple(range(team0, n)), tuple(range(team0))),
     )
 
 
@@ -168,84 +188,70 @@ class Rts(Game[RtsConfig, RtsState]):
             return "target is dead"
         return "action not legal for this unit now"
 
+    def _validate(self, state: RtsState, joint: np.ndarray, events: list[Event], strict: bool) -> np.ndarray:
+        # Fast path for the common joint action: plain holds and moves of living units (a dead
+        # unit's hold is legal too).  Anything else, targeted holds included, takes the base's path.
+        for action, hp in zip(joint.tolist(), state.hp.tolist()):
+            if action and not (0 < action < TARGETED_HOLD and hp > 0):
+                return super()._validate(state, joint, events, strict)
+        return joint
+
     def _step(self, s: RtsState, joint: np.ndarray, rng: np.random.Generator, events: list[Event]) -> RtsState:
         st = s.static
-        hp = s.hp
-        alive = hp > 0
-        cooldown = s.cooldown
+        acts = joint.tolist()
+        start_hp = s.hp.tolist()
+        cooldowns = s.cooldown.tolist()
+        xs, ys = s.x.tolist(), s.y.tolist()
+        hp_array, cooldown_array, x_array, y_array = s.hp, s.cooldown, s.x, s.y
+        hp = start_hp
 
-        # Combat: every living holder with a ready weapon and a target in range fires.
-        ready = alive & ((joint == 0) | (joint >= TARGETED_HOLD)) & (cooldown == 0)
-        if ready.any():
-            hp, cooldown = self._combat(s, joint, np.flatnonzero(ready), alive, events)
-            alive_after = hp > 0
-            for unit in np.flatnonzero(alive & ~alive_after).tolist():
-                events.append({"type": "death", "unit": unit, "team": int(st.team[unit])})
-            alive = alive_after
+        # The living units that hold with a ready weapon shoot; those given a move step.
+        shooters: list[int] = []
+        movers: list[int] = []
+        for unit, action in enumerate(acts):
+            if start_hp[unit] > 0:
+                if 0 < action < TARGETED_HOLD:
+                    movers.append(unit)
+                elif cooldowns[unit] == 0:
+                    shooters.append(unit)
 
-        # Movement, in a random order; a marine killed this tick does not move.
-        moving = alive & (joint >= 1) & (joint < TARGETED_HOLD)
-        x, y = s.x, s.y
-        if moving.any():
-            x, y = self._move(s, joint, np.flatnonzero(moving), alive, rng)
+        # Combat: every shooter with a target in range fires; all damage lands at once.
+        fired = False
+        shots = _aim(st, acts, xs, ys, start_hp, shooters) if shooters else []
+        if shots:
+            fired = True
+            hp = list(start_hp)
+            cooldowns = list(cooldowns)
+            damage, reload, team = st.damage_list, st.reload_list, st.team_list
+            for unit, target in shots:
+                hp[target] -= damage[unit]
+                cooldowns[unit] = reload[unit]
+                events.append({"type": "shot", "unit": unit, "team": team[unit], "target": target, "damage": damage[unit]})
+            died = False
+            for unit, left in enumerate(hp):
+                if left <= 0:
+                    hp[unit] = 0
+                    if start_hp[unit] > 0:
+                        died = True
+                        events.append({"type": "death", "unit": unit, "team": team[unit]})
+            if died:  # a marine killed this tick does not move
+                movers = [unit for unit in movers if hp[unit] > 0]
+            hp_array = np.array(hp, dtype=np.int64)
 
-        cooldown = np.maximum(cooldown - 1, 0)
+        # Movement, in a random order.
+        if movers and _move(s.config.width, s.config.height, acts, xs, ys, hp, movers, rng):
+            x_array, y_array = np.array(xs, dtype=np.int64), np.array(ys, dtype=np.int64)
+
+        if fired or any(cooldowns):
+            cooldown_array = np.array([c - 1 if c > 0 else 0 for c in cooldowns], dtype=np.int64)
         tick = s.tick + 1
-        outcome = self._end_check(s.config, st, hp, tick)
+        outcome = None
+        team0 = st.team0_count
+        if tick >= s.config.max_ticks or max(hp[:team0]) <= 0 or max(hp[team0:]) <= 0:
+            outcome = self._end_check(s.config, st, hp_array, tick)
         if outcome is not None:
             events.append({"type": "game_over", **outcome.to_data()})
-        return RtsState(s.config, st, tick, x, y, hp, cooldown, outcome)
-
-    def _combat(self, s: RtsState, joint: np.ndarray, shooters: np.ndarray, alive: np.ndarray, events: list[Event]):
-        st = s.static
-        n = len(s.x)
-        dx = s.x[shooters, None] - s.x[None, :]
-        dy = s.y[shooters, None] - s.y[None, :]
-        d2 = dx * dx + dy * dy
-        valid = (d2 <= st.range2[shooters, None]) & alive[None, :] & (st.team[shooters, None] != st.team[None, :])
-        has_target = valid.any(axis=1)
-        if not has_target.any():
-            return s.hp, s.cooldown
-        # Nearest first, then lowest hp, then lowest id: one integer key per candidate.
-        key = (d2 * 10_001 + s.hp[None, :]) * n + np.arange(n)[None, :]
-        key = np.where(valid, key, np.iinfo(np.int64).max)
-        target = key.argmin(axis=1)
-        named = joint[shooters] >= TARGETED_HOLD
-        if named.any():
-            rows = np.flatnonzero(named)
-            wanted = joint[shooters[rows]] - TARGETED_HOLD
-            in_range = valid[rows, wanted]
-            target[rows[in_range]] = wanted[in_range]
-        firing = shooters[has_target]
-        target = target[has_target]
-        damage = st.damage[firing]
-        hp = s.hp - np.bincount(target, weights=damage, minlength=n).astype(np.int64)
-        hp = np.maximum(hp, 0)
-        cooldown = s.cooldown.copy()
-        cooldown[firing] = st.reload[firing]
-        teams = st.team[firing].tolist()
-        for unit, team, tgt, dmg in zip(firing.tolist(), teams, target.tolist(), damage.tolist()):
-            events.append({"type": "shot", "unit": unit, "team": team, "target": tgt, "damage": dmg})
-        return hp, cooldown
-
-    def _move(self, s: RtsState, joint: np.ndarray, movers: np.ndarray, alive: np.ndarray, rng: np.random.Generator):
-        width, height = s.config.width, s.config.height
-        xs = s.x.tolist()
-        ys = s.y.tolist()
-        occupied = {xs[i] * height + ys[i] for i in np.flatnonzero(alive).tolist()}
-        actions = joint.tolist()
-        for i in movers[rng.permutation(len(movers))].tolist():
-            a = actions[i]
-            nx = xs[i] + DX[a]
-            ny = ys[i] + DY[a]
-            if 0 <= nx < width and 0 <= ny < height:
-                cell = nx * height + ny
-                if cell not in occupied:
-                    occupied.discard(xs[i] * height + ys[i])
-                    occupied.add(cell)
-                    xs[i] = nx
-                    ys[i] = ny
-        return np.array(xs, dtype=np.int64), np.array(ys, dtype=np.int64)
+        return RtsState(s.config, st, tick, x_array, y_array, hp_array, cooldown_array, outcome)
 
     @staticmethod
     def _end_check(config: RtsConfig, st: RtsStatic, hp: np.ndarray, tick: int) -> Outcome | None:
@@ -264,10 +270,9 @@ class Rts(Game[RtsConfig, RtsState]):
 
     # -- reading a state -----------------------------------------------------------------------
     def legal_actions(self, state: RtsState) -> np.ndarray:
-        mask = np.zeros((len(state.x), NUM_ACTIONS), dtype=bool)
+        mask = np.empty((len(state.x), NUM_ACTIONS), dtype=bool)
+        mask[:] = False if state.outcome is not None else (state.hp > 0)[:, None]
         mask[:, 0] = True
-        if state.outcome is None:
-            mask[state.hp > 0] = True
         return mask
 
     def alive(self, state: RtsState) -> np.ndarray:
@@ -404,3 +409,59 @@ class Rts(Game[RtsConfig, RtsState]):
         ]
 
 
+def _aim(
+    st: RtsStatic, acts: list[int], xs: list[int], ys: list[int], hp: list[int], shooters: list[int]
+) -> list[tuple[int, int]]:
+    """(shooter, target) of every shooter with a living enemy in range, in shooter order.
+
+    The default target is the nearest enemy, then the lowest hp, then the lowest id; a targeted
+    hold's named enemy wins when it is in range.  `hp` is the tick's starting hp."""
+    n = len(acts)
+    team, range2, enemies = st.team_list, st.range2_list, st.enemies
+    shots: list[tuple[int, int]] = []
+    for i in shooters:
+        xi, yi, reach = xs[i], ys[i], range2[i]
+        best, best_key = -1, 0
+        for j in enemies[team[i]]:
+            if hp[j] > 0:
+                dx, dy = xs[j] - xi, ys[j] - yi
+                d2 = dx * dx + dy * dy
+                if d2 <= reach:
+                    key = (d2 * 10_001 + hp[j]) * n + j
+                    if best < 0 or key < best_key:
+                        best, best_key = j, key
+        if best < 0:
+            continue
+        if acts[i] >= TARGETED_HOLD:
+            # Validation let through only named targets that are living enemies.
+            named = acts[i] - TARGETED_HOLD
+            dx, dy = xs[named] - xi, ys[named] - yi
+            if dx * dx + dy * dy <= reach:
+                best = named
+        shots.append((i, best))
+    return shots
+
+
+def _move(
+    width: int, height: int, acts: list[int], xs: list[int], ys: list[int], hp: list[int], movers: list[int],
+    rng: np.random.Generator,
+) -> bool:
+    """Step the movers in the order `rng.permutation` draws, in place; whether any of them moved.
+    A step off the map or into a cell a living unit holds fails."""
+    occupied = {x * height + y for x, y, h in zip(xs, ys, hp) if h > 0}
+    leave, enter = occupied.discard, occupied.add
+    moved = False
+    for k in rng.permutation(len(movers)).tolist():
+        i = movers[k]
+        a = acts[i]
+        x, y = xs[i], ys[i]
+        nx, ny = x + DX[a], y + DY[a]
+        if 0 <= nx < width and 0 <= ny < height:
+            onto = nx * height + ny
+            if onto not in occupied:
+                leave(x * height + y)
+                enter(onto)
+                xs[i] = nx
+                ys[i] = ny
+                moved = True
+    return moved
