@@ -3,6 +3,12 @@
 Single process, no sinks, no teams: the joint action is drawn from the legal-action masks with
 vectorised numpy (its cost is included).  Each figure is the median of --runs runs of at least
 --seconds seconds.  `python bench/engine.py --json` prints one JSON object.
+
+When MAgent2 is installed (`pip install -e '.[bench]'`), its battle (12 v 12, the parallel env of
+its own package, random actions drawn the same way) runs in the same process as the reference:
+`magent2_battle_12v12_steps_per_s` and `rts_vs_magent2` (the median ratio of RTS 10 v 10 ticks to
+battle steps over runs of the two taken in turn).
+A battle step also builds every agent's observation, which the engine figures do not.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,18 +60,67 @@ def ticks_per_second(game_name: str, scenario: str, seconds: float, seed: int) -
             return ticks / (now - start)
 
 
+MAGENT2_MAP_SIZE = 20
+"""The battle map on which MAgent2 places 12 agents a side."""
+
+
+def magent2_steps_per_second(seconds: float, seed: int) -> float | None:
+    """Steps per second of MAgent2's battle, 12 v 12, random actions; None without the package."""
+    try:
+        from magent2.environments import battle_v4
+    except ImportError:
+        return None
+    env = battle_v4.parallel_env(map_size=MAGENT2_MAP_SIZE)
+    env.reset(seed=seed)
+    if len(env.agents) != 24:
+        raise RuntimeError(f"MAgent2's battle placed {len(env.agents)} agents, not 12 v 12")
+    actions = env.action_space(env.agents[0]).n
+    rng = np.random.default_rng(seed)
+    steps = 0
+    start = time.perf_counter()
+    deadline = start + seconds
+    while True:
+        for _ in range(200):
+            if not env.agents:
+                seed += 1
+                env.reset(seed=seed)
+            picks = rng.integers(0, actions, len(env.agents)).tolist()
+            env.step(dict(zip(env.agents, picks)))
+            steps += 1
+        now = time.perf_counter()
+        if now >= deadline:
+            env.close()
+            return steps / (now - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="length of one run (default 5)")
     parser.add_argument("--runs", type=int, default=3, help="runs per case; the median is reported (default 3)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
-    figures = {}
+    figures: dict[str, Any] = {}
     for key, (game, scenario) in CASES.items():
         runs = [ticks_per_second(game, scenario, args.seconds, seed) for seed in range(args.runs)]
         figures[key] = round(statistics.median(runs), 1)
         if not args.json:
             print(f"{key:26s} {figures[key]:10.0f}  (runs: {', '.join(f'{r:.0f}' for r in runs)})")
+    # MAgent2 runs interleaved with RTS 10 v 10 runs, so that both see the same load.
+    pairs = []
+    for seed in range(args.runs):
+        magent = magent2_steps_per_second(args.seconds, seed)
+        if magent is None:
+            break
+        pairs.append((ticks_per_second("rts", "10v10", args.seconds, seed), magent))
+    if pairs:
+        figures["magent2_battle_12v12_steps_per_s"] = round(statistics.median(m for _, m in pairs), 1)
+        figures["rts_vs_magent2"] = round(statistics.median(r / m for r, m in pairs), 2)
+        if not args.json:
+            print(f"{'magent2_battle_12v12_steps_per_s':26s} {figures['magent2_battle_12v12_steps_per_s']:10.0f}  "
+                  f"(runs: {', '.join(f'{m:.0f}' for _, m in pairs)}; "
+                  f"beside rts 10 v 10 runs of {', '.join(f'{r:.0f}' for r, _ in pairs)})")
+    elif not args.json:
+        print("magent2 is not installed: no reference figure (pip install -e '.[bench]')")
     figures["floors"] = {"rts_10v10_ticks_per_s": 10_000, "soccer_4v4_ticks_per_s": 20_000}
     figures["rts_10v10_vs_floor"] = round(figures["rts_10v10_ticks_per_s"] / 10_000, 2)
     figures["soccer_4v4_vs_floor"] = round(figures["soccer_4v4_ticks_per_s"] / 20_000, 2)
@@ -72,6 +128,8 @@ def main() -> None:
         print(json.dumps(figures))
     else:
         print(f"ratios to the floors: rts {figures['rts_10v10_vs_floor']}x, soccer {figures['soccer_4v4_vs_floor']}x")
+        if "rts_vs_magent2" in figures:
+            print(f"rts 10 v 10 against MAgent2's battle 12 v 12, runs in turn: {figures['rts_vs_magent2']}x")
 
 
 if __name__ == "__main__":
