@@ -9,10 +9,12 @@ Agents are named ``team{t}_{k}`` (k counts the units of team t in unit-id order)
 `opponent` both teams' units are agents; with one (any team spec string, e.g. ``"random"``) only
 team 0's units are agents and the opponent plays team 1.
 
-Observations are ``{"observation": float32 vector, "action_mask": int8 vector}``.  The vector is
-built generically from ``game.observe(state, team)``, key by key in sorted order, so it works for
-every game whose `observe` follows the contract (numeric scalars and arrays; per-unit arrays have
-one entry per unit id):
+Observations are ``{"observation": float32 vector, "action_mask": int8 vector}``, or with
+``observation="flat"`` the float32 vector alone (a `Box`), its mask then in
+``infos[agent]["action_mask"]``, `action_mask(agent)` and `action_masks()` (every mask is in the
+infos in both modes).  The vector is built generically from ``game.observe(state, team)``, key by
+key in sorted order, so it works for every game whose `observe` follows the contract (numeric
+scalars and arrays; per-unit arrays have one entry per unit id):
 
 * booleans become 0/1;
 * a unit-team array (``unit_team`` or any key ending in ``_team``) becomes "same team as the
@@ -22,18 +24,36 @@ one entry per unit id):
   (all three clipped to [0, 1]);
 * a scalar key ending in ``holder``, ``carrier`` or ``owner`` (a unit id, or -1/None for
   nobody) becomes a one-hot over the units;
-* any other number is divided by a fixed scale, ``max(1, max |value|)`` over the game's initial
-  state (so constants such as ``max_hp`` land near 1); these entries are unbounded in the space;
+* any other number ``v`` (a count with no known maximum, such as a cooldown or a score) is divided
+  by a fixed scale ``s = max(1, max |value|)`` over the game's initial state and squashed,
+  ``u / (1 + |u|)`` with ``u = v / s``, into (-1, 1) (a constant such as ``max_hp`` becomes 0.5);
 * strings and None are skipped, and so are ``units``, ``mask``, ``team``, ``game`` and the
   ``width``/``height`` divisors.
 
 Each agent's vector ends with an "is me" one-hot over all units and its own team (0 or 1).
-`state()` is the spectator view (``observe(state, None)``) flattened by the same rules.
+Every bound of the spaces is finite.  `state()` is the spectator view (``observe(state, None)``)
+flattened by the same rules.
 
-A unit's agent is terminated on the step it dies; when the game ends every remaining agent is
-terminated.  The game's own ``max_ticks`` end (which the `max_ticks` argument overrides) is part of
-the rules (it decides the winner, and ``tick / max_ticks`` is observed), so it is a termination,
-not a truncation; truncations are always False.
+Deaths: by default (``dead_agents="remove"``) a unit's agent is terminated on the step it dies and
+leaves `agents`.  With ``dead_agents="zero"`` it stays until the game ends: from the step it dies
+on, a zero observation, a NOOP-only mask and zero reward (RL libraries that need a fixed set of
+agents, as SuperSuit's `black_death_v3` gives, without losing the masks).
+
+The end: when the game ends every remaining agent is terminated.  The game's own ``max_ticks`` end
+(which the `max_ticks` argument overrides) decides the winner like any other end, so by default it
+is a termination; ``tick_limit="truncation"`` reports it as a truncation instead (the time-limit
+convention of Gymnasium and SB3, which then bootstrap the value of the last state).
+
+RTS targeted holds: ``targeted_holds=K`` adds K actions, ``9 + k`` = hold and fire at the k-th
+nearest living enemy in range (by the rules' own order: nearest, then lowest hp, then lowest id),
+played as the rules' encoded hold ``TARGETED_HOLD + unit``; the mask allows ``9 + k`` while the
+unit has more than k enemies in range.  Without it, actions past the 9 plain ones reach the rules
+as they are.
+
+Copies seed apart: `copy.deepcopy` or pickling an env gives a copy whose unseeded resets draw
+other matches than the original's and its other copies' (deterministically, from the seed given
+before copying and the order of the copies).  `seed(s)` makes the next unseeded reset play seed s
+(in a copy: a seed derived from s and the copy).  An explicit ``reset(seed=s)`` plays match s.
 """
 
 from __future__ import annotations
@@ -64,6 +84,11 @@ _SKIPPED_KEYS = frozenset({"units", "mask", "team", "game"})
 _UNIT_ID_SUFFIXES = ("holder", "carrier", "owner")
 """Scalar keys that hold a unit id (or -1/None): encoded as a one-hot over the units."""
 _INT64 = np.iinfo(np.int64)
+OBSERVATION_MODES = ("dict", "flat")
+DEAD_AGENT_MODES = ("remove", "zero")
+TICK_LIMIT_MODES = ("termination", "truncation")
+_RTS_PLAIN_ACTIONS = 9
+"""The RTS's plain actions (HOLD and 8 moves); its encoded holds follow (`arena.games.rts`)."""
 
 
 def parallel_env(
@@ -75,13 +100,20 @@ def parallel_env(
     reward: str = "team",
     render_mode: str | None = None,
     config_overrides: dict | None = None,
+    observation: str = "dict",
+    dead_agents: str = "remove",
+    tick_limit: str = "termination",
+    targeted_holds: int = 0,
 ) -> "ArenaParallelEnv":
     """A PettingZoo parallel env of `game` (``"rts"``, ``"soccer"`` or a rules id) and `scenario`.
 
     `opponent` is a team spec string playing team 1 (then only team 0's units are agents);
     `max_ticks` overrides the config's; `reward` is ``"team"`` (each agent gets its team's
     reward) or ``"local"`` (the game's per-unit rewards); `render_mode` is None or ``"ansi"``;
-    `config_overrides` are merged into the scenario's config.
+    `config_overrides` are merged into the scenario's config.  `observation` (``"dict"`` or
+    ``"flat"``), `dead_agents` (``"remove"`` or ``"zero"``), `tick_limit` (``"termination"`` or
+    ``"truncation"``) and `targeted_holds` (RTS only, K >= 0) are described in the module's
+    docstring.
     """
     return ArenaParallelEnv(
         game,
@@ -91,6 +123,10 @@ def parallel_env(
         reward=reward,
         render_mode=render_mode,
         config_overrides=config_overrides,
+        observation=observation,
+        dead_agents=dead_agents,
+        tick_limit=tick_limit,
+        targeted_holds=targeted_holds,
     )
 
 
@@ -167,9 +203,8 @@ class _Flattener:
         ]
         low, high = [], []
         for f in self.fields:
-            bounded = f.kind != "scaled"
-            low.append(np.full(f.size, 0.0 if bounded else -np.inf, dtype=np.float32))
-            high.append(np.full(f.size, 1.0 if bounded else np.inf, dtype=np.float32))
+            low.append(np.full(f.size, -1.0 if f.kind == "scaled" else 0.0, dtype=np.float32))
+            high.append(np.ones(f.size, dtype=np.float32))
         if team_view:  # "is me" one-hot and the agent's own team
             low.append(np.zeros(num_units + 1, dtype=np.float32))
             high.append(np.ones(num_units + 1, dtype=np.float32))
@@ -228,7 +263,9 @@ class _Flattener:
                     values = np.where(divisor > 0, values / np.where(divisor > 0, divisor, 1.0), 0.0)
                 values = np.clip(values, 0.0, 1.0)
             elif f.kind == "scaled":
+                # Squashed into (-1, 1), so that counts without a known maximum stay bounded.
                 values = values / f.scale
+                values = values / (1.0 + np.abs(values))
             out[at:at + f.size] = values
             at += f.size
         return out.astype(np.float32)
@@ -259,6 +296,12 @@ def _opponent_actions(reply: Any, units: tuple[int, ...], team: int) -> list[int
 
 
 # -- the env ------------------------------------------------------------------------------------
+def _choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {', '.join(repr(a) for a in allowed)}, got {value!r}")
+    return value
+
+
 class ArenaParallelEnv(ParallelEnv):
     """A PettingZoo parallel env over one Arena game and scenario (see the module docstring)."""
 
@@ -272,12 +315,24 @@ class ArenaParallelEnv(ParallelEnv):
         reward: str = "team",
         render_mode: str | None = None,
         config_overrides: dict | None = None,
+        observation: str = "dict",
+        dead_agents: str = "remove",
+        tick_limit: str = "termination",
+        targeted_holds: int = 0,
     ):
         from arena.games.scenarios import resolve_scenario
 
         self.game: Game = get_game(game)
         if reward not in ("team", "local"):
             raise ValueError(f"reward must be 'team' or 'local', got {reward!r}")
+        self.observation_mode = _choice("observation", observation, OBSERVATION_MODES)
+        self.dead_agents = _choice("dead_agents", dead_agents, DEAD_AGENT_MODES)
+        self.tick_limit = _choice("tick_limit", tick_limit, TICK_LIMIT_MODES)
+        if isinstance(targeted_holds, bool) or not isinstance(targeted_holds, int) or targeted_holds < 0:
+            raise ValueError(f"targeted_holds must be an integer >= 0, got {targeted_holds!r}")
+        if targeted_holds and self.game.name != "rts":
+            raise ValueError(f"targeted_holds is an RTS option; {self.game.rules_id} has no targeted holds")
+        self.targeted_holds = targeted_holds
         self.metadata = {"name": self.game.rules_id, "render_modes": ["ansi"], "is_parallelizable": True}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
@@ -292,7 +347,7 @@ class ArenaParallelEnv(ParallelEnv):
 
         g, config = self.game, self.config
         self.num_units = g.num_units(config)
-        self.num_actions = g.num_actions(config)
+        self.num_actions = g.num_actions(config) + targeted_holds
         self.unit_teams = np.asarray(g.unit_teams(config), dtype=np.int64)
         controlled = (0,) if opponent is not None else (0, 1)
         self._agent_unit: dict[str, int] = {}
@@ -302,6 +357,10 @@ class ArenaParallelEnv(ParallelEnv):
         self._agent_team = {a: int(self.unit_teams[u]) for a, u in self._agent_unit.items()}
         self.possible_agents = list(self._agent_unit)
         self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._units = np.array([self._agent_unit[a] for a in self.possible_agents], dtype=np.int64)
+        self._teams = self.unit_teams[self._units]
+        self._controlled_teams = controlled
 
         self.opponent = None
         self._opponent_units = tuple(int(u) for u in g.team_units(config, 1))
@@ -319,8 +378,9 @@ class ArenaParallelEnv(ParallelEnv):
         self._spectator_flat = _Flattener(g.observe(sample, None), self.num_units, config, team_view=False)
         obs_box = self._team_flat.space()
         mask_box = spaces.Box(0, 1, shape=(self.num_actions,), dtype=np.int8)
-        self.observation_spaces = {
-            a: spaces.Dict({"observation": obs_box, "action_mask": mask_box}) for a in self.possible_agents
+        self.observation_spaces: dict[str, spaces.Space] = {
+            a: obs_box if observation == "flat" else spaces.Dict({"observation": obs_box, "action_mask": mask_box})
+            for a in self.possible_agents
         }
         self.action_spaces = {a: spaces.Discrete(self.num_actions) for a in self.possible_agents}
         self.state_space = self._spectator_flat.space()
@@ -328,31 +388,67 @@ class ArenaParallelEnv(ParallelEnv):
         self._state: Any = None
         self._rng: TickRng | None = None
         self._base_seed: int | None = None
+        self._pending_seed: int | None = None
         self._episode = 0
+        self._lineage: tuple[int, ...] = ()
+        self._copies = 0
         self._closed = False
+        self._masks = np.zeros((len(self.possible_agents), self.num_actions), dtype=np.int8)
+        self._targets = np.full((self.num_units, targeted_holds), -1, dtype=np.int64)
         self.match_seed: int | None = None
         """The seed of the current match (give it to `game.initial_state` to replay it)."""
 
-    # -- spaces ---------------------------------------------------------------------------------
+    # -- spaces, masks, seeds, copies -------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Space:
         return self.observation_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Space:
         return self.action_spaces[agent]
 
+    def action_mask(self, agent: str) -> np.ndarray:
+        """The legal actions of `agent` now (int8 0/1, one per action)."""
+        return self._masks[self._index[agent]].copy()
+
+    def action_masks(self) -> np.ndarray:
+        """The legal actions of every possible agent now, shape (agents, actions), in
+        `possible_agents` order (a finished agent's row allows only the no-op)."""
+        return self._masks.astype(bool)
+
+    def seed(self, seed: int | None = None) -> None:
+        """Make the next reset without a seed play match `seed` (in a copy, a seed derived from it)."""
+        self._pending_seed = None if seed is None else int(seed)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # deepcopy and pickle both come here: the copy gets its own place in the copy tree, so
+        # its unseeded resets draw other matches.
+        self._copies += 1
+        state = dict(self.__dict__)
+        state["_lineage"] = self._lineage + (self._copies,)
+        state["_copies"] = 0
+        return state
+
+    def _derive(self, *parts: int) -> int:
+        return int(np.random.SeedSequence([*parts, *self._lineage]).generate_state(1, np.uint64)[0])
+
+    def _next_seed(self, seed: int | None) -> int:
+        if seed is not None:
+            self._base_seed, self._episode = int(seed), 0
+            return self._base_seed
+        if self._pending_seed is not None:
+            pending, self._pending_seed = self._pending_seed, None
+            self._base_seed, self._episode = (pending if not self._lineage else self._derive(pending)), 0
+            return self._base_seed
+        if self._base_seed is None:
+            self._base_seed, self._episode = int(np.random.SeedSequence().entropy), 0
+            return self._base_seed
+        self._episode += 1
+        return self._derive(self._base_seed, self._episode)
+
     # -- the loop -------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start a match; `seed` is the match seed.  Without one, a fresh seed is drawn the first
         time, and later resets continue deterministically from the last seed given."""
-        if seed is not None:
-            self._base_seed, self._episode = int(seed), 0
-            match_seed = self._base_seed
-        elif self._base_seed is None:
-            self._base_seed, self._episode = int(np.random.SeedSequence().entropy), 0
-            match_seed = self._base_seed
-        else:
-            self._episode += 1
-            match_seed = int(np.random.SeedSequence([self._base_seed, self._episode]).generate_state(1, np.uint64)[0])
+        match_seed = self._next_seed(seed)
         self.match_seed = match_seed
         g = self.game
         self._state = g.initial_state(self.config, match_seed)
@@ -368,109 +464,164 @@ class ArenaParallelEnv(ParallelEnv):
                 config=self.config,
                 team=1,
                 units=self._opponent_units,
-                num_actions=self.num_actions,
+                num_actions=g.num_actions(self.config),
                 action_names=g.action_names(self.config),
                 opponent="pettingzoo",
             )
             # The seed the match loop gives team 1 of a match with this seed.
             self.opponent.reset(info, derive_seed(match_seed, 2))
-        views = self._views()
-        return self._observations(self.agents, views), self._infos(self.agents, views)
+        matrix = self._observe(np.ones(len(self.possible_agents), dtype=bool))
+        return self._observations(self.agents, matrix), self._infos(self.agents)
 
     def step(self, actions: dict[str, Any]):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         if not self.agents:
             return {}, {}, {}, {}, {}
-        g, prev = self.game, self._state
-        joint = np.zeros(self.num_units, dtype=np.int64)
+        chosen = np.zeros(len(self.possible_agents), dtype=np.int64)
         for agent, action in (actions or {}).items():
-            if agent in self._agent_unit and agent in self.agents:
+            if agent in self._index:
                 value = _as_int(action)
                 if value is not None and _INT64.min <= value <= _INT64.max:
-                    joint[self._agent_unit[agent]] = value
+                    chosen[self._index[agent]] = value
+        stepped = list(self.agents)
+        matrix, rewards, terminated, truncated = self._advance(chosen)
+        observations = self._observations(stepped, matrix)
+        infos = self._infos(stepped)
+        index = self._index
+        reward_out = {a: float(rewards[index[a]]) for a in stepped}
+        terminations = {a: bool(terminated[index[a]]) for a in stepped}
+        truncations = {a: bool(truncated[index[a]]) for a in stepped}
+        if self.game.is_terminal(self._state):
+            outcome = self.game.outcome(self._state)
+            data = outcome.to_data() if outcome is not None else None
+            for agent in stepped:
+                infos[agent]["outcome"] = data
+        self.agents = [a for a in stepped if not (terminations[a] or truncations[a])]
+        return observations, reward_out, terminations, truncations, infos
+
+    def _advance(self, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Play one tick with `chosen` actions per possible agent (those of agents that are not in
+        `agents` are ignored); returns the observation matrix, rewards, terminations and
+        truncations, one row or entry per possible agent."""
+        g, prev = self.game, self._state
+        active = np.zeros(len(self.possible_agents), dtype=bool)
+        active[[self._index[a] for a in self.agents]] = True
+        joint = np.zeros(self.num_units, dtype=np.int64)
+        joint[self._units[active]] = self._rules_actions(chosen[active], self._units[active])
         if self.opponent is not None:
             reply = self.opponent.act(read_only_observation(g.observe(prev, 1)))
             joint[list(self._opponent_units)] = _opponent_actions(reply, self._opponent_units, 1)
+        assert self._rng is not None
         state, events = g.step(prev, joint, self._rng.for_tick(g.tick(prev)))
         self._state = state
         terminal = g.is_terminal(state)
-        alive = np.asarray(g.alive(state), dtype=bool)
+        was_alive = np.asarray(g.alive(prev), dtype=bool)[self._units]
+        alive = np.asarray(g.alive(state), dtype=bool)[self._units]
         team_rewards = np.asarray(g.rewards(prev, state, events), dtype=np.float64)
         local = None
         if self.reward_mode == "local" or (self.opponent is not None and self.opponent.learns):
             local = np.asarray(g.local_rewards(prev, state, events), dtype=np.float64)
         if self.opponent is not None:
             if self.opponent.learns:
+                assert local is not None
                 self.opponent.reward(float(team_rewards[1]), local[list(self._opponent_units)], terminal)
             if terminal:
-                outcome = g.outcome(state)
-                self.opponent.end({  # the main fields of the match loop's result
-                    "game": g.name,
-                    "rules": g.rules_id,
-                    "scenario": self.scenario,
-                    "teams": ["pettingzoo", self.opponent.spec],
-                    "seed": self.match_seed,
-                    "winner": outcome.winner if outcome is not None else None,
-                    "score": list(outcome.score) if outcome is not None else None,
-                    "ticks": g.tick(state),
-                    "end_reason": outcome.reason if outcome is not None else None,
-                })
-
-        stepped = list(self.agents)
-        rewards, terminations, truncations = {}, {}, {}
-        for agent in stepped:
-            unit = self._agent_unit[agent]
-            if self.reward_mode == "team":
-                rewards[agent] = float(team_rewards[self._agent_team[agent]])
-            else:
-                rewards[agent] = float(local[unit])
-            terminations[agent] = bool(terminal or not alive[unit])
-            truncations[agent] = False
-        views = self._views()
-        observations = self._observations(stepped, views)
-        infos = self._infos(stepped, views)
-        if terminal:
+                self._end_opponent()
+        if self.reward_mode == "team":
+            rewards = team_rewards[self._teams]
+        else:
+            assert local is not None
+            rewards = local[self._units]
+        if self.dead_agents == "zero":
+            rewards = np.where(was_alive, rewards, 0.0)  # the step a unit dies on still counts
+        ends = np.full(len(self.possible_agents), terminal)
+        truncated = np.zeros(len(self.possible_agents), dtype=bool)
+        if terminal and self.tick_limit == "truncation":
             outcome = g.outcome(state)
-            data = outcome.to_data() if outcome is not None else None
-            for agent in stepped:
-                infos[agent]["outcome"] = data
-        self.agents = [a for a in stepped if not terminations[a]]
-        return observations, rewards, terminations, truncations, infos
+            if outcome is not None and outcome.reason == "max_ticks":
+                truncated, ends = ends, np.zeros_like(ends)
+        if self.dead_agents == "remove":
+            ends = ends | ~alive
+            truncated = truncated & alive
+        return self._observe(active), rewards * active, ends & active, truncated & active
 
-    # -- views ----------------------------------------------------------------------------------
-    def _views(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """Per team with agents: its encoded features and its legal-action masks by unit id."""
-        legal = np.asarray(self.game.legal_actions(self._state), dtype=bool)
-        views = {}
-        for team in sorted(set(self._agent_team.values())):
-            features = self._team_flat.encode(self.game.observe(self._state, team), team)
-            views[team] = (features, legal)
-        return views
+    def _end_opponent(self) -> None:
+        assert self.opponent is not None
+        g, state = self.game, self._state
+        outcome = g.outcome(state)
+        self.opponent.end({  # the main fields of the match loop's result
+            "game": g.name,
+            "rules": g.rules_id,
+            "scenario": self.scenario,
+            "teams": ["pettingzoo", self.opponent.spec],
+            "seed": self.match_seed,
+            "winner": outcome.winner if outcome is not None else None,
+            "score": list(outcome.score) if outcome is not None else None,
+            "ticks": g.tick(state),
+            "end_reason": outcome.reason if outcome is not None else None,
+        })
 
-    def _observations(self, agents: list[str], views) -> dict[str, dict[str, np.ndarray]]:
-        out = {}
-        base = self._team_flat.base_size
-        for agent in agents:
-            team, unit = self._agent_team[agent], self._agent_unit[agent]
-            features, legal = views[team]
-            vector = np.zeros(self._team_flat.size, dtype=np.float32)
-            vector[:base] = features
-            vector[base + unit] = 1.0
-            vector[-1] = float(team)
-            out[agent] = {"observation": vector, "action_mask": legal[unit].astype(np.int8)}
+    def _rules_actions(self, chosen: np.ndarray, units: np.ndarray) -> np.ndarray:
+        """The agents' actions as the rules read them: with targeted holds, ``9 + k`` becomes the
+        encoded hold at the k-th target, and a missing target or an action outside the space
+        becomes -1, which the rules turn into a no-op with an ``invalid_action`` event."""
+        if not self.targeted_holds:
+            return chosen
+        from arena.games.rts import TARGETED_HOLD
+
+        k = chosen - _RTS_PLAIN_ACTIONS
+        named = (k >= 0) & (k < self.targeted_holds)
+        out = np.where((chosen >= 0) & (chosen < _RTS_PLAIN_ACTIONS), chosen, -1)
+        if named.any():
+            target = self._targets[units[named], k[named]]
+            out[named] = np.where(target >= 0, TARGETED_HOLD + target, -1)
         return out
 
-    def _infos(self, agents: list[str], views) -> dict[str, dict[str, Any]]:
-        infos = {}
-        for agent in agents:
-            team, unit = self._agent_team[agent], self._agent_unit[agent]
-            infos[agent] = {
-                "unit": unit,
-                "team": team,
-                "action_mask": views[team][1][unit].astype(np.int8),
-            }
-        return infos
+    # -- views ----------------------------------------------------------------------------------
+    def _observe(self, active: np.ndarray) -> np.ndarray:
+        """Encode the current state: the observation matrix (one row per possible agent) and,
+        into `_masks`, the legal actions; rows of agents that are not `active`, and of dead units
+        with ``dead_agents="zero"``, are zero observations with a NOOP-only mask."""
+        g, state = self.game, self._state
+        flat = self._team_flat
+        base = flat.base_size
+        matrix = np.zeros((len(self.possible_agents), flat.size), dtype=np.float32)
+        views = {team: g.observe(state, team) for team in self._controlled_teams}
+        for team, view in views.items():
+            rows = np.flatnonzero(self._teams == team)
+            matrix[rows, :base] = flat.encode(view, team)
+            matrix[rows, base + self._units[rows]] = 1.0
+            matrix[rows, -1] = float(team)
+        legal = np.asarray(g.legal_actions(state), dtype=bool)
+        masks = np.zeros((len(self.possible_agents), self.num_actions), dtype=np.int8)
+        masks[:, :legal.shape[1]] = legal[self._units]
+        if self.targeted_holds:
+            self._targets = _targets_in_range(views[self._controlled_teams[0]], self.targeted_holds)
+            if not g.is_terminal(state):
+                masks[:, legal.shape[1]:] = self._targets[self._units] >= 0
+        hidden = ~active
+        if self.dead_agents == "zero":
+            hidden |= ~np.asarray(g.alive(state), dtype=bool)[self._units]
+        if hidden.any():
+            matrix[hidden] = 0.0
+            masks[hidden] = 0
+            masks[hidden, NOOP] = 1
+        self._masks = masks
+        return matrix
+
+    def _observations(self, agents: list[str], matrix: np.ndarray) -> dict[str, Any]:
+        index = self._index
+        if self.observation_mode == "flat":
+            return {a: matrix[index[a]] for a in agents}
+        return {a: {"observation": matrix[index[a]], "action_mask": self._masks[index[a]].copy()} for a in agents}
+
+    def _infos(self, agents: list[str]) -> dict[str, dict[str, Any]]:
+        index = self._index
+        return {
+            a: {"unit": self._agent_unit[a], "team": self._agent_team[a], "action_mask": self._masks[index[a]].copy()}
+            for a in agents
+        }
 
     def state(self) -> np.ndarray:
         """The spectator's view of the match, flattened: a vector in `state_space`."""
@@ -495,3 +646,21 @@ class ArenaParallelEnv(ParallelEnv):
         if self.opponent is not None and not self._closed:
             self._closed = True
             self.opponent.close()
+
+
+def _targets_in_range(view: dict[str, Any], k: int) -> np.ndarray:
+    """Per unit, its k nearest living enemies in range by the rules' order (nearest, lowest hp,
+    lowest id), -1 past the last one; a dead unit has none.  From an RTS view."""
+    x, y = np.asarray(view["x"], dtype=np.int64), np.asarray(view["y"], dtype=np.int64)
+    hp, alive = np.asarray(view["hp"], dtype=np.int64), np.asarray(view["alive"], dtype=bool)
+    team, reach = np.asarray(view["unit_team"], dtype=np.int64), np.asarray(view["range2"], dtype=np.int64)
+    n = len(x)
+    d2 = (x[:, None] - x[None, :]) ** 2 + (y[:, None] - y[None, :]) ** 2
+    valid = (d2 <= reach[:, None]) & alive[:, None] & alive[None, :] & (team[:, None] != team[None, :])
+    key = np.where(valid, (d2 * 10_001 + hp[None, :]) * n + np.arange(n)[None, :], np.iinfo(np.int64).max)
+    order = np.argsort(key, axis=1, kind="stable")[:, :k]
+    found = np.take_along_axis(valid, order, axis=1)
+    targets = np.where(found, order, -1)
+    if targets.shape[1] < k:  # fewer units than K
+        targets = np.pad(targets, ((0, 0), (0, k - targets.shape[1])), constant_values=-1)
+    return targets
