@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pettingzoo")
-pytest.importorskip("gymnasium")
+gymnasium = pytest.importorskip("gymnasium")
 
 with warnings.catch_warnings():  # pettingzoo.test imports a deprecated module of its own
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -556,3 +556,229 @@ def test_import_without_pettingzoo_names_the_extra(monkeypatch):
     monkeypatch.delitem(sys.modules, "arena.pettingzoo")
     with pytest.raises(ImportError, match=r"pip install arena\[pettingzoo\]"):
         importlib.import_module("arena.pettingzoo")
+
+
+# -- the RL options -----------------------------------------------------------------------------
+OPTIONS = [
+    pytest.param({"observation": "flat"}, id="flat"),
+    pytest.param({"dead_agents": "zero"}, id="dead-zero"),
+    pytest.param({"tick_limit": "truncation"}, id="truncation"),
+    pytest.param({"observation": "flat", "dead_agents": "zero", "tick_limit": "truncation"}, id="rl"),
+]
+OPTION_CASES = [c for c in CASES if c.id in ("rts-melee", "rts-10v10-random", "soccer-4v4", "toyball")]
+
+
+@pytest.mark.parametrize("options", OPTIONS + [pytest.param({"targeted_holds": 3}, id="targeted-3"),
+                                                pytest.param({"targeted_holds": 2, "observation": "flat",
+                                                              "dead_agents": "zero"}, id="targeted-rl")])
+@pytest.mark.parametrize("case", OPTION_CASES)
+def test_parallel_api_with_every_option(case, options):
+    if "targeted_holds" in options and case[0] != "rts":
+        with pytest.raises(ValueError, match="targeted_holds is an RTS option"):
+            _make(case, **options)()
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(_make(case, **options)(), num_cycles=100)
+    parallel_seed_test(_make(case, **options), num_cycles=30)
+
+
+def _random_playout(env, seed, ticks):
+    """Random legal actions from the masks; yields (observations, infos) after every reset/step."""
+    rng = np.random.default_rng(seed)
+    observations, infos = env.reset(seed=seed)
+    yield observations, infos
+    for _ in range(ticks):
+        if not env.agents:
+            observations, infos = env.reset()
+        else:
+            actions = {}
+            for agent in env.agents:
+                legal = np.flatnonzero(infos[agent]["action_mask"])
+                actions[agent] = int(rng.choice(legal))
+            observations, _, _, _, infos = env.step(actions)
+        yield observations, infos
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_every_observation_of_random_playouts_lies_inside_finite_bounds(case):
+    env = _make(case, observation="flat", dead_agents="zero")()
+    space = env.observation_space(env.possible_agents[0])
+    assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
+    assert space.low.min() >= -1 and space.high.max() <= 1
+    assert np.isfinite(env.state_space.low).all() and np.isfinite(env.state_space.high).all()
+    seen = 0
+    for observations, _ in _random_playout(env, seed=4, ticks=300):
+        for agent, obs in observations.items():
+            assert space.contains(obs), (agent, obs[(obs < space.low) | (obs > space.high)])
+            seen += 1
+        assert env.state_space.contains(env.state())
+    assert seen > 300
+
+
+def test_the_soccer_score_is_squashed_not_a_raw_goal_count():
+    env = parallel_env("soccer", _soccer("4v4"), observation="flat")
+    fields = {f.key: f.kind for f in env._team_flat.fields}
+    assert fields["score"] == "scaled"
+    env.reset(seed=0)
+    features = env._team_flat.encode({**env.game.observe(env.game_state, 0), "score": np.array([3, 0])}, 0)
+    at = sum(f.size for f in env._team_flat.fields[:[f.key for f in env._team_flat.fields].index("score")])
+    assert features[at:at + 2].tolist() == pytest.approx([0.75, 0.0])
+
+
+def test_flat_observations_keep_the_mask_apart():
+    env = parallel_env("rts", "10v10", observation="flat", config_overrides=MELEE)
+    observations, infos = env.reset(seed=1)
+    agent = env.possible_agents[3]
+    assert isinstance(env.observation_space(agent), gymnasium.spaces.Box)
+    assert observations[agent].shape == env.observation_space(agent).shape
+    legal = env.game.legal_actions(env.game_state)[env._agent_unit[agent]].astype(np.int8)
+    np.testing.assert_array_equal(infos[agent]["action_mask"], legal)
+    np.testing.assert_array_equal(env.action_mask(agent), legal)
+    assert env.action_masks().shape == (len(env.possible_agents), env.num_actions)
+    assert env.action_masks().dtype == bool
+    dict_env = parallel_env("rts", "10v10", config_overrides=MELEE)
+    dict_observations, _ = dict_env.reset(seed=1)
+    np.testing.assert_array_equal(dict_observations[agent]["observation"], observations[agent])
+
+
+def test_dead_agents_get_a_zero_observation_a_noop_mask_and_zero_reward_until_the_end():
+    env = parallel_env("rts", "10v10", dead_agents="zero", config_overrides=MELEE)
+    env.reset(seed=11)
+    dead_seen: set[str] = set()
+    while env.agents:
+        assert env.agents == env.possible_agents  # nobody leaves before the end
+        alive_before = env.game.alive(env.game_state).copy()
+        observations, rewards, terminations, truncations, infos = env.step(_walk_to_enemy_or_hold(env))
+        over = env.game.is_terminal(env.game_state)
+        alive = env.game.alive(env.game_state)
+        for agent in env.possible_agents:
+            unit = env._agent_unit[agent]
+            assert terminations[agent] is over and truncations[agent] is False
+            if not alive[unit]:
+                assert not observations[agent]["observation"].any()
+                assert observations[agent]["action_mask"].tolist() == [1] + [0] * 8
+                assert infos[agent]["action_mask"].tolist() == [1] + [0] * 8
+                if not alive_before[unit]:
+                    assert rewards[agent] == 0.0
+                dead_seen.add(agent)
+    assert dead_seen and env.agents == []
+
+
+def _walk_to_enemy_or_hold(env) -> dict[str, int]:
+    living = set(np.flatnonzero(env.game.alive(env.game_state)).tolist())
+    moves = {a: 0 for a in env.agents}
+    env_agents, env.agents = env.agents, [a for a in env.agents if env._agent_unit[a] in living]
+    try:
+        moves.update(_walk_to_enemy(env))
+    finally:
+        env.agents = env_agents
+    return moves
+
+
+def test_the_tick_limit_truncates_when_asked():
+    env = parallel_env("soccer", _soccer("4v4"), max_ticks=25, tick_limit="truncation")
+    env.reset(seed=0)
+    for tick in range(25):
+        _, _, terminations, truncations, infos = env.step({})
+        assert not any(terminations.values())
+        assert all(truncations.values()) is (tick == 24)
+    assert env.agents == [] and infos["team0_0"]["outcome"]["reason"] == "max_ticks"
+    # An end by the rules before the limit is still a termination.
+    rts = parallel_env("rts", "10v10", tick_limit="truncation", dead_agents="zero", config_overrides=MELEE)
+    rts.reset(seed=11)
+    while rts.agents:
+        _, _, terminations, truncations, _ = rts.step(_walk_to_enemy_or_hold(rts))
+    assert rts.game.outcome(rts.game_state).reason == "elimination"
+    assert all(terminations.values()) and not any(truncations.values())
+
+
+def test_copies_seed_apart_and_deterministically():
+    import copy
+    import pickle
+
+    env = parallel_env("rts", "10v10")
+    env.seed(5)
+    copies = [copy.deepcopy(env) for _ in range(4)] + [pickle.loads(pickle.dumps(env))]
+    seeds = []
+    for copied in copies + [env]:
+        copied.reset()
+        seeds.append(copied.match_seed)
+    assert len(set(seeds)) == len(seeds)
+    assert seeds[-1] == 5  # the original plays the seed it was given
+    again = parallel_env("rts", "10v10")
+    again.seed(5)
+    replayed = [copy.deepcopy(again) for _ in range(4)] + [pickle.loads(pickle.dumps(again))]
+    for copied in replayed:
+        copied.reset()
+    assert [copied.match_seed for copied in replayed] == seeds[:-1]  # the same copy order, the same seeds
+    # Later unseeded resets of copies differ too, and an explicit seed plays exactly that match.
+    a, b = copy.deepcopy(env), copy.deepcopy(env)
+    assert a.reset() and b.reset() and a.match_seed != b.match_seed
+    a.reset(seed=77)
+    assert a.match_seed == 77
+
+
+def test_targeted_holds_fire_at_the_kth_target_and_are_masked():
+    from arena.games.rts import TARGETED_HOLD
+
+    k = 3
+    env = parallel_env("rts", "10v10", targeted_holds=k, config_overrides=MELEE)
+    assert env.num_actions == 9 + k and env.action_space("team0_0").n == 9 + k
+    observations, infos = env.reset(seed=2)
+    game = env.game
+    rng = np.random.default_rng(0)
+    played = 0
+    while env.agents:
+        state = env.game_state
+        view = game.observe(state, None)
+        actions = {}
+        expected = {}
+        for agent in env.agents:
+            unit = env._agent_unit[agent]
+            enemies = np.flatnonzero(view["alive"] & (view["unit_team"] != view["unit_team"][unit]))
+            d2 = (view["x"][enemies] - view["x"][unit]) ** 2 + (view["y"][enemies] - view["y"][unit]) ** 2
+            in_range = [int(e) for d, _, e in sorted(zip(d2.tolist(), view["hp"][enemies].tolist(), enemies.tolist()))
+                        if d <= view["range2"][unit]]
+            mask = observations[agent]["action_mask"]
+            assert mask[:9].all()
+            assert mask[9:].tolist() == [int(j < len(in_range)) for j in range(k)], agent
+            legal = np.flatnonzero(mask)
+            actions[agent] = int(rng.choice(legal))
+            if actions[agent] >= 9:
+                expected[unit] = in_range[actions[agent] - 9]
+        prev = state
+        observations, _, _, _, infos = env.step(actions)
+        # The step equals the rules' step with the encoded holds.
+        joint = np.zeros(env.num_units, dtype=np.int64)
+        for agent, action in actions.items():
+            unit = env._agent_unit[agent]
+            joint[unit] = TARGETED_HOLD + expected[unit] if unit in expected else action
+        replay, events = game.step(prev, joint, TickRng(env.match_seed).for_tick(game.tick(prev)), strict=True)
+        assert game.state_hash(replay) == game.state_hash(env.game_state)
+        for event in events:
+            if event["type"] == "shot" and event["unit"] in expected:
+                assert event["target"] == expected[event["unit"]]
+                played += 1
+    assert played > 5
+
+
+def test_a_masked_targeted_hold_is_a_noop_with_an_invalid_action_event():
+    env = parallel_env("rts", "10v10", targeted_holds=2)  # the squads start far apart: no targets
+    observations, _ = env.reset(seed=0)
+    assert not observations["team0_0"]["action_mask"][9:].any()
+    before = env.game_state
+    env.step({"team0_0": 10, "team0_1": 99, "team0_2": -4})
+    after = env.game_state
+    np.testing.assert_array_equal(after.x, before.x)
+    np.testing.assert_array_equal(after.y, before.y)
+
+
+@pytest.mark.parametrize("bad", [
+    {"observation": "image"}, {"dead_agents": "keep"}, {"tick_limit": "never"}, {"targeted_holds": -1},
+    {"targeted_holds": True},
+])
+def test_bad_options_are_one_line_errors(bad):
+    with pytest.raises(ValueError) as error:
+        parallel_env("rts", "10v10", **bad)
+    assert "\n" not in str(error.value) and next(iter(bad)) in str(error.value)
