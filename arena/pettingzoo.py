@@ -255,10 +255,12 @@ class _Flattener:
             if f.kind == "team":
                 values = (values == team).astype(np.float64) if team is not None else np.clip(values, 0.0, 1.0)
             elif f.kind in ("ratio", "tick"):
+                assert f.divisor is not None
+                divisor: np.ndarray
                 if f.divisor in view and f.kind == "ratio":
                     divisor = np.asarray(view[f.divisor], dtype=np.float64).reshape(-1)
                 else:
-                    divisor = np.float64(self._config_divisors[f.divisor])
+                    divisor = np.asarray(self._config_divisors[f.divisor], dtype=np.float64)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     values = np.where(divisor > 0, values / np.where(divisor > 0, divisor, 1.0), 0.0)
                 values = np.clip(values, 0.0, 1.0)
@@ -334,7 +336,7 @@ class ArenaParallelEnv(ParallelEnv):
             raise ValueError(f"targeted_holds is an RTS option; {self.game.rules_id} has no targeted holds")
         self.targeted_holds = targeted_holds
         self.metadata = {"name": self.game.rules_id, "render_modes": ["ansi"], "is_parallelizable": True}
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode is not None and render_mode != "ansi":
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
         overrides = dict(config_overrides or {})
         if max_ticks is not None:
@@ -394,6 +396,7 @@ class ArenaParallelEnv(ParallelEnv):
         self._copies = 0
         self._closed = False
         self._masks = np.zeros((len(self.possible_agents), self.num_actions), dtype=np.int8)
+        self._matrix = np.zeros((len(self.possible_agents), self._team_flat.size), dtype=np.float32)
         self._targets = np.full((self.num_units, targeted_holds), -1, dtype=np.int64)
         self.match_seed: int | None = None
         """The seed of the current match (give it to `game.initial_state` to replay it)."""
@@ -439,7 +442,7 @@ class ArenaParallelEnv(ParallelEnv):
             self._base_seed, self._episode = (pending if not self._lineage else self._derive(pending)), 0
             return self._base_seed
         if self._base_seed is None:
-            self._base_seed, self._episode = int(np.random.SeedSequence().entropy), 0
+            self._base_seed, self._episode = int(np.random.SeedSequence().generate_state(1, np.uint64)[0]), 0
             return self._base_seed
         self._episode += 1
         return self._derive(self._base_seed, self._episode)
@@ -608,6 +611,7 @@ class ArenaParallelEnv(ParallelEnv):
             masks[hidden] = 0
             masks[hidden, NOOP] = 1
         self._masks = masks
+        self._matrix = matrix
         return matrix
 
     def _observations(self, agents: list[str], matrix: np.ndarray) -> dict[str, Any]:

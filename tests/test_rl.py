@@ -1,0 +1,119 @@
+"""The SB3 vector envs of `arena.rl` (the optional ``rl`` extra; required when CI=true)."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import numpy as np
+import pytest
+
+if any(importlib.util.find_spec(name) is None for name in ("stable_baselines3", "sb3_contrib", "pettingzoo")):
+    if os.environ.get("CI") == "true":
+        pytest.fail("stable-baselines3 or sb3-contrib is not installed, but CI must run the RL tests "
+                    "(pip install -e '.[rl]')", pytrace=False)
+    pytest.skip(reason="stable-baselines3 and sb3-contrib are not installed (the optional rl extra: "
+                "pip install 'arena[rl]')", allow_module_level=True)
+
+from arena.rl import vec_env  # noqa: E402
+
+MELEE = {
+    "width": 30,
+    "height": 20,
+    "unit_types": {"marine": {"max_hp": 6, "damage": 6, "range": 16.0, "cooldown": 2}},
+    "squads": [
+        {"count": 10, "unit": "marine", "spawn": [0, 0, 10, 20]},
+        {"count": 10, "unit": "marine", "spawn": [20, 0, 10, 20]},
+    ],
+}
+
+
+def _legal_random(env, rng):
+    return np.array([rng.choice(np.flatnonzero(row)) for row in env.action_masks()])
+
+
+def test_shapes_masks_and_auto_reset():
+    env = vec_env("soccer", "4v4", "defensive", copies=3, seed=2, max_ticks=20)
+    assert env.num_envs == 3 * 4 and env.agents_per_copy == 4
+    observations = env.reset()
+    assert observations.shape == (12,) + env.observation_space.shape and observations.dtype == np.float32
+    assert env.action_masks().shape == (12, env.action_space.n)
+    assert np.stack(env.env_method("action_masks")).shape == (12, env.action_space.n)  # what MaskablePPO calls
+    assert env.has_attr("action_masks") and env.get_attr("render_mode") == [None] * 12
+    rng = np.random.default_rng(0)
+    for tick in range(20):
+        observations, rewards, dones, infos = env.step(_legal_random(env, rng))
+        assert rewards.shape == dones.shape == (12,)
+        assert bool(dones.all()) == (tick == 19)
+    assert all(info["TimeLimit.truncated"] for info in infos)  # the tick limit is a truncation
+    assert all(info["terminal_observation"].shape == env.observation_space.shape for info in infos)
+    assert [env.envs[c].game.tick(env.envs[c].game_state) for c in range(3)] == [0, 0, 0]  # restarted
+    assert env.masked_actions_played == 0
+
+
+def test_copies_play_different_matches_and_a_seed_replays_them():
+    env = vec_env("rts", "10v10", "random", copies=4, seed=7)
+    env.reset()
+    seeds = [copy.match_seed for copy in env.envs]
+    assert len(set(seeds)) == 4
+    first = env.reset()  # later resets go on to new matches
+    assert [copy.match_seed for copy in env.envs] != seeds
+    env.seed(7)
+    again = env.reset()
+    assert [copy.match_seed for copy in env.envs] == seeds
+    other = vec_env("rts", "10v10", "random", copies=4, seed=7)
+    np.testing.assert_array_equal(other.reset(), again)
+    assert not np.array_equal(first, again)
+
+
+def test_dead_agents_stay_with_a_noop_mask_and_an_elimination_terminates():
+    env = vec_env("rts", "10v10", "aggressive", copies=1, seed=3, config_overrides=MELEE)
+    env.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        _, _, dones, infos = env.step(_legal_random(env, rng))
+        dead = ~env.envs[0].game.alive(env.envs[0].game_state)[:10]
+        if dones.any():
+            break
+        masks = env.action_masks()
+        assert (masks[dead] == np.eye(1, 9, 0, dtype=bool)).all()
+    assert dones.all() and not any(info["TimeLimit.truncated"] for info in infos)
+    assert infos[0]["outcome"]["reason"] == "elimination"
+
+
+def test_masked_actions_are_counted_and_bad_input_is_refused():
+    env = vec_env("soccer", "4v4", "defensive", copies=1, seed=0)
+    env.reset()
+    masks = env.action_masks()
+    illegal = [int(np.flatnonzero(~row)[0]) if (~row).any() else -1 for row in masks]
+    env.step(np.array([a if a >= 0 else 0 for a in illegal]))
+    assert env.masked_actions_played == sum(a >= 0 for a in illegal) > 0
+    with pytest.raises(ValueError, match="expected 4 actions"):
+        env.step(np.zeros(3, dtype=np.int64))
+    with pytest.raises(ValueError, match="copies must be"):
+        vec_env("rts", copies=0)
+    with pytest.raises(ValueError, match="observation is fixed"):
+        vec_env("rts", observation="dict")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("game, scenario, opponent, overrides", [
+    ("rts", "10v10", "aggressive", MELEE),
+    ("soccer", "4v4", "defensive", None),
+])
+def test_maskable_ppo_trains_through_the_factory_and_never_plays_a_masked_action(game, scenario, opponent, overrides):
+    import torch
+    from sb3_contrib import MaskablePPO
+    from sb3_contrib.common.maskable.utils import is_masking_supported
+
+    torch.set_num_threads(1)
+    env = vec_env(game, scenario, opponent, copies=2, seed=5, config_overrides=overrides)
+    assert is_masking_supported(env)
+    model = MaskablePPO("MlpPolicy", env, n_steps=64, batch_size=128, n_epochs=2, seed=5, verbose=0)
+    model.learn(total_timesteps=3_000)
+    assert model.num_timesteps >= 3_000
+    assert env.masked_actions_played == 0
+    # The trained policy's greedy actions with the masks are legal too.
+    observations = env.reset()
+    actions, _ = model.predict(observations, action_masks=env.action_masks(), deterministic=True)
+    assert env.action_masks()[np.arange(env.num_envs), actions].all()
