@@ -212,6 +212,35 @@ class _Flattener:
         self.high = np.concatenate(high) if high else np.zeros(0, dtype=np.float32)
         self.size = int(self.low.shape[0])
         self.base_size = self.size - (num_units + 1 if team_view else 0)
+        self._plan()
+
+    def _plan(self) -> None:
+        """Where each kind of field lies in the vector, so that `encode` works on all at once."""
+        self._divisors = np.ones(self.base_size, dtype=np.float64)
+        self._view_divisors: list[tuple[slice, str]] = []
+        team: list[int] = []
+        clipped: list[int] = []
+        squashed: list[int] = []
+        at = 0
+        for f in self.fields:
+            where = slice(at, at + f.size)
+            positions = range(at, at + f.size)
+            if f.kind == "team":
+                team += positions
+            elif f.kind in ("ratio", "tick"):
+                assert f.divisor is not None
+                clipped += positions
+                if f.divisor in self._config_divisors:
+                    self._divisors[where] = self._config_divisors[f.divisor]
+                if f.kind == "ratio":
+                    self._view_divisors.append((where, f.divisor))
+            elif f.kind == "scaled":
+                squashed += positions
+                self._divisors[where] = f.scale
+            at += f.size
+        self._team_at = np.array(team, dtype=np.int64)
+        self._clipped_at = np.array(clipped, dtype=np.int64)
+        self._squashed_at = np.array(squashed, dtype=np.int64)
 
     def _divisor(self, key: str, sample: dict[str, Any], config: Any) -> str | None:
         candidates = [f"max_{key}"]
@@ -233,43 +262,43 @@ class _Flattener:
 
     def encode(self, view: dict[str, Any], team: int | None) -> np.ndarray:
         """The view's features (without the per-agent tail), float32, fixed size."""
-        out = np.zeros(self.base_size, dtype=np.float64)
-        at = 0
+        # The fields are gathered into one vector and transformed kind by kind over it: this runs
+        # for every team on every step, where numpy calls per field would cost more than the step.
+        pieces: list[np.ndarray] = []
         for f in self.fields:
             value = view.get(f.key)
             if f.kind == "holder":
+                onehot = np.zeros(f.size)
                 holder = _as_int(value)
                 if holder is not None and 0 <= holder < self.num_units:
-                    out[at + holder] = 1.0
-                at += f.size
+                    onehot[holder] = 1.0
+                pieces.append(onehot)
                 continue
-            array = _numeric(value)
+            array = value if isinstance(value, np.ndarray) and value.dtype.kind in "biuf" else _numeric(value)
             if array is None:  # a field that is None in this state: zeros
-                at += f.size
+                pieces.append(np.zeros(f.size))
                 continue
             if array.size != f.size:
-                raise ValueError(
-                    f"observe() key {f.key!r} has {array.size} values, but {f.size} in the initial state"
-                )
-            values = array.reshape(-1).astype(np.float64)
-            if f.kind == "team":
-                values = (values == team).astype(np.float64) if team is not None else np.clip(values, 0.0, 1.0)
-            elif f.kind in ("ratio", "tick"):
-                assert f.divisor is not None
-                divisor: np.ndarray
-                if f.divisor in view and f.kind == "ratio":
-                    divisor = np.asarray(view[f.divisor], dtype=np.float64).reshape(-1)
-                else:
-                    divisor = np.asarray(self._config_divisors[f.divisor], dtype=np.float64)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    values = np.where(divisor > 0, values / np.where(divisor > 0, divisor, 1.0), 0.0)
-                values = np.clip(values, 0.0, 1.0)
-            elif f.kind == "scaled":
-                # Squashed into (-1, 1), so that counts without a known maximum stay bounded.
-                values = values / f.scale
-                values = values / (1.0 + np.abs(values))
-            out[at:at + f.size] = values
-            at += f.size
+                raise ValueError(f"observe() key {f.key!r} has {array.size} values, but {f.size} in the initial state")
+            pieces.append(array.reshape(-1))
+        raw = np.concatenate(pieces, dtype=np.float64) if pieces else np.zeros(0)
+        divisors = self._divisors
+        if self._view_divisors:
+            divisors = divisors.copy()
+            for where, key in self._view_divisors:
+                if key in view:
+                    divisors[where] = np.asarray(view[key], dtype=np.float64).reshape(-1)
+        out = np.zeros_like(raw)
+        np.divide(raw, divisors, out=out, where=divisors > 0)  # 0 where a view's divisor is not positive
+        if team is not None:
+            out[self._team_at] = raw[self._team_at] == team
+        else:  # the spectator's view: the raw 0/1 team
+            out[self._team_at] = raw[self._team_at]
+            clipped = np.concatenate([self._clipped_at, self._team_at])
+        clip_at = self._clipped_at if team is not None else clipped
+        out[clip_at] = np.minimum(np.maximum(out[clip_at], 0.0), 1.0)
+        squashed = out[self._squashed_at]
+        out[self._squashed_at] = squashed / (np.abs(squashed) + 1.0)  # into (-1, 1): counts with no known maximum
         return out.astype(np.float32)
 
 

@@ -8,7 +8,12 @@ When MAgent2 is installed (`pip install -e '.[bench]'`), its battle (12 v 12, th
 its own package, random actions drawn the same way) runs in the same process as the reference:
 `magent2_battle_12v12_steps_per_s` and `rts_vs_magent2` (the median ratio of RTS 10 v 10 ticks to
 battle steps over runs of the two taken in turn).
-A battle step also builds every agent's observation, which the engine figures do not.
+A battle step also builds every agent's observation, which the engine figures do not; the
+adapter figures below do.
+
+With PettingZoo installed, `pettingzoo_*_agent_steps_per_s` steps the PettingZoo adapter (both
+teams' units are agents, dict observations, random legal actions from the masks in the infos), and
+with the rl extra `vec_*_agent_steps_per_s` steps `arena.rl.vec_env` (8 copies against `random`).
 """
 
 from __future__ import annotations
@@ -50,15 +55,72 @@ def ticks_per_second(game_name: str, scenario: str, seconds: float, seed: int) -
                 seed += 1
                 state = game.initial_state(config, seed)
                 tick_rng = TickRng(seed)
-            mask = game.legal_actions(state)
-            picks = (rng.random(mask.shape[0]) * mask.sum(axis=1)).astype(np.int64)
-            joint = (mask.cumsum(axis=1) <= picks[:, None]).sum(axis=1)
+            joint = pick_legal(game.legal_actions(state), rng)
             state, _ = game.step(state, joint, tick_rng.for_tick(game.tick(state)))
             ticks += 1
         now = time.perf_counter()
         if now >= deadline:
             return ticks / (now - start)
 
+
+def pick_legal(masks: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One uniformly random legal action per row of a 0/1 mask matrix."""
+    picks = (rng.random(masks.shape[0]) * masks.sum(axis=1)).astype(np.int64)
+    return (masks.cumsum(axis=1) <= picks[:, None]).sum(axis=1)
+
+
+def adapter_agent_steps_per_second(game: str, scenario: str, seconds: float, seed: int) -> float | None:
+    """Agent-steps per second of the PettingZoo adapter; None without pettingzoo."""
+    try:
+        from arena.pettingzoo import parallel_env
+    except ImportError:
+        return None
+    env = parallel_env(game, scenario)
+    rng = np.random.default_rng(seed)
+    _, infos = env.reset(seed=seed)
+    agent_steps = 0
+    start = time.perf_counter()
+    deadline = start + seconds
+    while True:
+        for _ in range(50):
+            if not env.agents:
+                _, infos = env.reset()
+            agents = env.agents
+            picks = pick_legal(np.stack([infos[a]["action_mask"] for a in agents]), rng).tolist()
+            _, _, _, _, infos = env.step(dict(zip(agents, picks)))
+            agent_steps += len(agents)
+        now = time.perf_counter()
+        if now >= deadline:
+            return agent_steps / (now - start)
+
+
+def vec_agent_steps_per_second(game: str, scenario: str, seconds: float, seed: int) -> float | None:
+    """Agent-steps per second of `arena.rl.vec_env`, 8 copies against `random`; None without the rl extra."""
+    try:
+        from arena.rl import vec_env
+    except ImportError:
+        return None
+    env = vec_env(game, scenario, "random", copies=8, seed=seed)
+    rng = np.random.default_rng(seed)
+    env.reset()
+    agent_steps = 0
+    start = time.perf_counter()
+    deadline = start + seconds
+    while True:
+        for _ in range(20):
+            env.step(pick_legal(env.action_masks(), rng))
+            agent_steps += env.num_envs
+        now = time.perf_counter()
+        if now >= deadline:
+            return agent_steps / (now - start)
+
+
+ADAPTER_CASES = {
+    "pettingzoo_rts_10v10_agent_steps_per_s": (adapter_agent_steps_per_second, "rts", "10v10"),
+    "pettingzoo_soccer_4v4_agent_steps_per_s": (adapter_agent_steps_per_second, "soccer", "4v4"),
+    "vec_rts_10v10_agent_steps_per_s": (vec_agent_steps_per_second, "rts", "10v10"),
+    "vec_soccer_4v4_agent_steps_per_s": (vec_agent_steps_per_second, "soccer", "4v4"),
+}
 
 MAGENT2_MAP_SIZE = 20
 """The battle map on which MAgent2 places 12 agents a side."""
@@ -121,6 +183,13 @@ def main() -> None:
                   f"beside rts 10 v 10 runs of {', '.join(f'{r:.0f}' for r, _ in pairs)})")
     elif not args.json:
         print("magent2 is not installed: no reference figure (pip install -e '.[bench]')")
+    for key, (measure, game, scenario) in ADAPTER_CASES.items():
+        adapter_runs = [run for seed in range(args.runs)
+                        if (run := measure(game, scenario, args.seconds, seed)) is not None]
+        if adapter_runs:
+            figures[key] = round(statistics.median(adapter_runs), 1)
+            if not args.json:
+                print(f"{key:26s} {figures[key]:10.0f}  (runs: {', '.join(f'{r:.0f}' for r in adapter_runs)})")
     figures["floors"] = {"rts_10v10_ticks_per_s": 10_000, "soccer_4v4_ticks_per_s": 20_000}
     figures["rts_10v10_vs_floor"] = round(figures["rts_10v10_ticks_per_s"] / 10_000, 2)
     figures["soccer_4v4_vs_floor"] = round(figures["soccer_4v4_ticks_per_s"] / 20_000, 2)
