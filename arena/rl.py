@@ -112,10 +112,19 @@ class ArenaVecEnv(VecEnv):
         return np.concatenate([env._matrix for env in self.envs])
 
     def step_async(self, actions: np.ndarray) -> None:
-        actions = np.asarray(actions).reshape(-1)
-        if actions.shape != (self.num_envs,):
-            raise ValueError(f"expected {self.num_envs} actions, got shape {np.shape(actions)}")
-        self._actions = actions.astype(np.int64)
+        """Take one action per environment.  A NaN, an infinity or a fraction is an invalid action
+        (the rules' no-op with an ``invalid_action`` event, counted in `masked_actions_played`);
+        a wrong shape or a non-numeric dtype is an error."""
+        given = np.asarray(actions)
+        if given.size != self.num_envs:
+            raise ValueError(f"expected {self.num_envs} actions, got shape {given.shape}")
+        given = given.reshape(-1)
+        if given.dtype.kind == "f":
+            whole = np.isfinite(given) & (given == np.round(given)) & (np.abs(given) < 2**62)
+            given = np.where(whole, given, -1).astype(np.int64)
+        elif given.dtype.kind not in "iub":
+            raise ValueError(f"actions must be integers, got dtype {given.dtype}")
+        self._actions = given.astype(np.int64)
 
     def step_wait(self) -> VecEnvStepReturn:
         actions = self._actions

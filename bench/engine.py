@@ -13,7 +13,7 @@ adapter figures below do.
 
 With PettingZoo installed, `pettingzoo_*_agent_steps_per_s` steps the PettingZoo adapter (both
 teams' units are agents, dict observations, random legal actions from the masks in the infos), and
-with the rl extra `vec_*_agent_steps_per_s` steps `arena.rl.vec_env` (8 copies against `random`).
+with the rl extra `vec_*_agent_steps_per_s` steps `arena.rl.vec_env` (8 copies, both teams agents).
 """
 
 from __future__ import annotations
@@ -95,12 +95,12 @@ def adapter_agent_steps_per_second(game: str, scenario: str, seconds: float, see
 
 
 def vec_agent_steps_per_second(game: str, scenario: str, seconds: float, seed: int) -> float | None:
-    """Agent-steps per second of `arena.rl.vec_env`, 8 copies against `random`; None without the rl extra."""
+    """Agent-steps per second of `arena.rl.vec_env`, 8 copies, both teams agents; None without the rl extra."""
     try:
         from arena.rl import vec_env
     except ImportError:
         return None
-    env = vec_env(game, scenario, "random", copies=8, seed=seed)
+    env = vec_env(game, scenario, copies=8, seed=seed)
     rng = np.random.default_rng(seed)
     env.reset()
     agent_steps = 0

@@ -90,6 +90,11 @@ def test_masked_actions_are_counted_and_bad_input_is_refused():
     assert env.masked_actions_played == sum(a >= 0 for a in illegal) > 0
     with pytest.raises(ValueError, match="expected 4 actions"):
         env.step(np.zeros(3, dtype=np.int64))
+    with pytest.raises(ValueError, match="actions must be integers"):
+        env.step(np.array(["N", "E", "S", "W"]))
+    before = env.masked_actions_played
+    env.step(np.array([np.nan, 1.5, np.inf, 0.0]))  # three invalid actions: no-ops, counted
+    assert env.masked_actions_played == before + 3
     with pytest.raises(ValueError, match="copies must be"):
         vec_env("rts", copies=0)
     with pytest.raises(ValueError, match="observation is fixed"):
