@@ -122,3 +122,15 @@ def test_maskable_ppo_trains_through_the_factory_and_never_plays_a_masked_action
     observations = env.reset()
     actions, _ = model.predict(observations, action_masks=env.action_masks(), deterministic=True)
     assert env.action_masks()[np.arange(env.num_envs), actions].all()
+
+
+@pytest.mark.slow
+def test_plain_ppo_trains_through_the_factory_and_its_masked_actions_are_counted():
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    env = vec_env("soccer", "4v4", "defensive", copies=2, seed=1)
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=1, verbose=0).learn(512)
+    assert model.num_timesteps >= 512
+    assert env.masked_actions_played > 0  # without masks it plays shots and passes of non-carriers
