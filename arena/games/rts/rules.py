@@ -56,6 +56,8 @@ class RtsStatic:
     """Units of team 0 (ids 0..team0_count-1; team 1 has the rest)."""
     enemies: tuple[tuple[int, ...], tuple[int, ...]]
     """Per team: the unit ids of the other team, ascending."""
+    all_legal: np.ndarray
+    """The legal-action mask while every unit lives (all True; read-only, handed out as copies)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,7 +117,13 @@ def _build_static(config: RtsConfig) -> RtsStatic:
         reload_list=tuple(u.cooldown for u in types),
         team0_count=team0,
         enemies=(tuple(range(team0, n)), tuple(range(team0))),
+        all_legal=_read_only(np.ones((n, NUM_ACTIONS), dtype=bool)),
     )
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
 
 
 class Rts(Game[RtsConfig, RtsState]):
@@ -270,6 +278,8 @@ class Rts(Game[RtsConfig, RtsState]):
 
     # -- reading a state -----------------------------------------------------------------------
     def legal_actions(self, state: RtsState) -> np.ndarray:
+        if state.outcome is None and min(state.hp.tolist()) > 0:  # everyone alive: everything legal
+            return state.static.all_legal.copy()
         mask = np.empty((len(state.x), NUM_ACTIONS), dtype=bool)
         mask[:] = False if state.outcome is not None else (state.hp > 0)[:, None]
         mask[:, 0] = True
