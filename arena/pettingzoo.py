@@ -50,6 +50,11 @@ played as the rules' encoded hold ``TARGETED_HOLD + unit``; the mask allows ``9 
 unit has more than k enemies in range.  Without it, actions past the 9 plain ones reach the rules
 as they are.
 
+Infos: every agent's infos hold its ``unit``, ``team`` and ``action_mask``, and on the game's last
+step its ``outcome`` (the game's `Outcome` as data).  ``outcome_info=False`` leaves the outcome out
+(read it with ``env.game.outcome(env.game_state)``), so that the infos have the same numeric keys
+on every step, as TorchRL's `PettingZooWrapper` needs (`arena.rl.torchrl_env`).
+
 Copies seed apart: `copy.deepcopy` or pickling an env gives a copy whose unseeded resets draw
 other matches than the original's and its other copies' (deterministically, from the seed given
 before copying and the order of the copies).  `seed(s)` makes the next unseeded reset play seed s
@@ -104,6 +109,7 @@ def parallel_env(
     dead_agents: str = "remove",
     tick_limit: str = "termination",
     targeted_holds: int = 0,
+    outcome_info: bool = True,
 ) -> "ArenaParallelEnv":
     """A PettingZoo parallel env of `game` (``"rts"``, ``"soccer"`` or a rules id) and `scenario`.
 
@@ -112,8 +118,8 @@ def parallel_env(
     reward) or ``"local"`` (the game's per-unit rewards); `render_mode` is None or ``"ansi"``;
     `config_overrides` are merged into the scenario's config.  `observation` (``"dict"`` or
     ``"flat"``), `dead_agents` (``"remove"`` or ``"zero"``), `tick_limit` (``"termination"`` or
-    ``"truncation"``) and `targeted_holds` (RTS only, K >= 0) are described in the module's
-    docstring.
+    ``"truncation"``), `targeted_holds` (RTS only, K >= 0) and `outcome_info` are described in
+    the module's docstring.
     """
     return ArenaParallelEnv(
         game,
@@ -127,6 +133,7 @@ def parallel_env(
         dead_agents=dead_agents,
         tick_limit=tick_limit,
         targeted_holds=targeted_holds,
+        outcome_info=outcome_info,
     )
 
 
@@ -350,6 +357,7 @@ class ArenaParallelEnv(ParallelEnv):
         dead_agents: str = "remove",
         tick_limit: str = "termination",
         targeted_holds: int = 0,
+        outcome_info: bool = True,
     ):
         from arena.games.scenarios import resolve_scenario
 
@@ -364,6 +372,7 @@ class ArenaParallelEnv(ParallelEnv):
         if targeted_holds and self.game.name != "rts":
             raise ValueError(f"targeted_holds is an RTS option; {self.game.rules_id} has no targeted holds")
         self.targeted_holds = targeted_holds
+        self.outcome_info = bool(outcome_info)
         self.metadata = {"name": self.game.rules_id, "render_modes": ["ansi"], "is_parallelizable": True}
         if render_mode is not None and render_mode != "ansi":
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
@@ -524,7 +533,7 @@ class ArenaParallelEnv(ParallelEnv):
         reward_out = {a: float(rewards[index[a]]) for a in stepped}
         terminations = {a: bool(terminated[index[a]]) for a in stepped}
         truncations = {a: bool(truncated[index[a]]) for a in stepped}
-        if self.game.is_terminal(self._state):
+        if self.outcome_info and self.game.is_terminal(self._state):
             outcome = self.game.outcome(self._state)
             data = outcome.to_data() if outcome is not None else None
             for agent in stepped:

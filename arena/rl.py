@@ -19,6 +19,9 @@ itself; plain PPO ignores them (an illegal action is then a no-op, as the rules 
 out.  Copy c plays the matches derived from (seed, c); `seed(s)` (which SB3 calls with the
 model's seed) restarts them from s at the next reset.
 
+`torchrl_env` is the same adapter wrapped in TorchRL's `PettingZooWrapper` (one group per team,
+the masks in ``(group, "action_mask")``, random actions of its `rollout` drawn within them).
+
 Needs the ``rl`` extra: ``pip install -e '.[rl]'`` (on a CPU-only machine, install PyTorch's CPU
 build first; PyPI's default torch wheel pulls several GB of CUDA libraries).
 """
@@ -43,7 +46,7 @@ except ImportError as exc:  # pragma: no cover - exercised by a test that hides 
 from arena.pettingzoo import ArenaParallelEnv
 from arena.seeding import derive_seed
 
-__all__ = ["ArenaVecEnv", "vec_env"]
+__all__ = ["ArenaVecEnv", "torchrl_env", "vec_env"]
 
 RL_OPTIONS = {"observation": "flat", "dead_agents": "zero", "tick_limit": "truncation"}
 """The adapter options every copy uses."""
@@ -62,6 +65,29 @@ def vec_env(
     spec; None lets the policy play both teams).  `options` go to `arena.pettingzoo.parallel_env`
     (``reward``, ``max_ticks``, ``config_overrides``, ``targeted_holds``, ...)."""
     return ArenaVecEnv(game, scenario, opponent, copies=copies, seed=seed, **options)
+
+
+def torchrl_env(
+    game: str,
+    scenario: str | None = None,
+    opponent: str | None = None,
+    *,
+    seed: int = 0,
+    **options: Any,
+) -> Any:
+    """TorchRL's `PettingZooWrapper` over the adapter of `game` and `scenario`, with the options of
+    `vec_env` (flat observations, dead agents kept, truncation at the tick limit) and the outcome
+    left out of the infos; `options` go to `arena.pettingzoo.parallel_env`.  Needs ``torchrl``."""
+    try:
+        from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    except ImportError as exc:
+        raise ImportError(f"arena.rl.torchrl_env needs torchrl ({exc}); install it with: pip install arena[rl]") from None
+    fixed = sorted(set(options) & (set(RL_OPTIONS) | {"outcome_info"}))
+    if fixed:
+        raise ValueError(f"{fixed[0]} is fixed by arena.rl")
+    env = ArenaParallelEnv(game, scenario, opponent, observation="flat", dead_agents="zero", tick_limit="truncation",
+                           outcome_info=False, **options)
+    return PettingZooWrapper(env=env, use_mask=True, seed=seed)
 
 
 class ArenaVecEnv(VecEnv):

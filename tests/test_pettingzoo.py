@@ -564,6 +564,8 @@ OPTIONS = [
     pytest.param({"dead_agents": "zero"}, id="dead-zero"),
     pytest.param({"tick_limit": "truncation"}, id="truncation"),
     pytest.param({"observation": "flat", "dead_agents": "zero", "tick_limit": "truncation"}, id="rl"),
+    pytest.param({"observation": "flat", "dead_agents": "zero", "tick_limit": "truncation", "outcome_info": False},
+                 id="torchrl"),
 ]
 OPTION_CASES = [c for c in CASES if c.id in ("rts-melee", "rts-10v10-random", "soccer-4v4", "toyball")]
 
@@ -691,6 +693,16 @@ def test_the_tick_limit_truncates_when_asked():
         _, _, terminations, truncations, _ = rts.step(_walk_to_enemy_or_hold(rts))
     assert rts.game.outcome(rts.game_state).reason == "elimination"
     assert all(terminations.values()) and not any(truncations.values())
+
+
+def test_without_outcome_info_the_infos_keep_their_keys_to_the_end():
+    env = parallel_env("soccer", _soccer("4v4"), max_ticks=5, outcome_info=False)
+    _, infos = env.reset(seed=0)
+    keys = {agent: set(info) for agent, info in infos.items()}
+    while env.agents:
+        _, _, _, _, infos = env.step({})
+        assert {agent: set(info) for agent, info in infos.items()} == keys
+    assert env.game.outcome(env.game_state).reason == "max_ticks"
 
 
 def test_copies_seed_apart_and_deterministically():

@@ -134,3 +134,35 @@ def test_plain_ppo_trains_through_the_factory_and_its_masked_actions_are_counted
     model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=1, verbose=0).learn(512)
     assert model.num_timesteps >= 512
     assert env.masked_actions_played > 0  # without masks it plays shots and passes of non-carriers
+
+
+def _needs_torchrl() -> None:
+    if importlib.util.find_spec("torchrl") is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("torchrl is not installed, but CI must run the TorchRL example (pip install -e '.[rl]')",
+                        pytrace=False)
+        pytest.skip("torchrl is not installed (the optional rl extra: pip install 'arena[rl]')")
+
+
+@pytest.mark.parametrize("game, scenario, opponent, overrides", [
+    ("rts", "10v10", "aggressive", MELEE),
+    ("soccer", "4v4", "defensive", {"max_ticks": 40}),
+])
+def test_torchrl_example_rolls_out_within_the_masks_across_episodes(game, scenario, opponent, overrides):
+    _needs_torchrl()
+    import warnings
+
+    from arena.rl import torchrl_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # TorchRL names the PettingZoo version it tested
+        env = torchrl_env(game, scenario, opponent, seed=3, config_overrides=overrides)
+    assert list(env.group_map) == ["team0"]
+    rollout = env.rollout(150, break_when_any_done=False)
+    masks, actions = rollout["team0", "action_mask"], rollout["team0", "action"]
+    assert masks.shape[:2] == actions.shape == (150, len(env.group_map["team0"]))
+    assert masks.gather(-1, actions.unsqueeze(-1)).all()  # every action it drew was legal
+    assert rollout["next", "done"].sum() >= 2  # episodes ended and started again
+    assert (masks.sum(-1) < masks.shape[-1]).any()  # and the masks did rule actions out
+    with pytest.raises(ValueError, match="fixed by arena.rl"):
+        torchrl_env(game, scenario, opponent, outcome_info=True)
