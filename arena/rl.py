@@ -1,4 +1,4 @@
-"""Ready-made vector environments for Stable-Baselines3 and sb3-contrib's MaskablePPO.
+"""Ready-made environments for Stable-Baselines3, sb3-contrib's MaskablePPO and TorchRL.
 
     from sb3_contrib import MaskablePPO
     from arena.rl import vec_env

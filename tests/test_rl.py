@@ -166,3 +166,15 @@ def test_torchrl_example_rolls_out_within_the_masks_across_episodes(game, scenar
     assert (masks.sum(-1) < masks.shape[-1]).any()  # and the masks did rule actions out
     with pytest.raises(ValueError, match="fixed by arena.rl"):
         torchrl_env(game, scenario, opponent, outcome_info=True)
+
+
+def test_import_without_stable_baselines3_names_the_extra(monkeypatch):
+    import importlib
+    import sys
+
+    for name in [m for m in sys.modules if m == "stable_baselines3" or m.startswith("stable_baselines3.")]:
+        monkeypatch.setitem(sys.modules, name, None)
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    monkeypatch.delitem(sys.modules, "arena.rl")
+    with pytest.raises(ImportError, match=r"pip install arena\[rl\]"):
+        importlib.import_module("arena.rl")
