@@ -401,6 +401,9 @@ class ArenaParallelEnv(ParallelEnv):
         self._units = np.array([self._agent_unit[a] for a in self.possible_agents], dtype=np.int64)
         self._teams = self.unit_teams[self._units]
         self._controlled_teams = controlled
+        self._team_rows = {team: np.flatnonzero(self._teams == team) for team in controlled}
+        self._active = np.ones(len(self.possible_agents), dtype=bool)
+        """Per possible agent: whether it is in `agents`."""
 
         self.opponent = None
         self._opponent_units = tuple(int(u) for u in g.team_units(config, 1))
@@ -435,6 +438,11 @@ class ArenaParallelEnv(ParallelEnv):
         self._closed = False
         self._masks = np.zeros((len(self.possible_agents), self.num_actions), dtype=np.int8)
         self._matrix = np.zeros((len(self.possible_agents), self._team_flat.size), dtype=np.float32)
+        # Every agent's row ends with its "is me" one-hot and its team, the same on every step.
+        self._row_tails = np.zeros_like(self._matrix)
+        base = self._team_flat.base_size
+        self._row_tails[np.arange(len(self._units)), base + self._units] = 1.0
+        self._row_tails[:, -1] = self._teams
         self._targets = np.full((self.num_units, targeted_holds), -1, dtype=np.int64)
         self.match_seed: int | None = None
         """The seed of the current match (give it to `game.initial_state` to replay it)."""
@@ -495,6 +503,7 @@ class ArenaParallelEnv(ParallelEnv):
         self._state = g.initial_state(self.config, match_seed)
         self._rng = TickRng(match_seed)
         self.agents = list(self.possible_agents)
+        self._active[:] = True
         if self.opponent is not None:
             from ai.team import MatchInfo
 
@@ -511,7 +520,7 @@ class ArenaParallelEnv(ParallelEnv):
             )
             # The seed the match loop gives team 1 of a match with this seed.
             self.opponent.reset(info, derive_seed(match_seed, 2))
-        matrix = self._observe(np.ones(len(self.possible_agents), dtype=bool))
+        matrix = self._observe(self._active)
         return self._observations(self.agents, matrix), self._infos(self.agents)
 
     def step(self, actions: dict[str, Any]):
@@ -539,6 +548,8 @@ class ArenaParallelEnv(ParallelEnv):
             for agent in stepped:
                 infos[agent]["outcome"] = data
         self.agents = [a for a in stepped if not (terminations[a] or truncations[a])]
+        if len(self.agents) < len(stepped):
+            self._active[(terminated | truncated) & self._active] = False
         return observations, reward_out, terminations, truncations, infos
 
     def _advance(self, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -546,10 +557,13 @@ class ArenaParallelEnv(ParallelEnv):
         `agents` are ignored); returns the observation matrix, rewards, terminations and
         truncations, one row or entry per possible agent."""
         g, prev = self.game, self._state
-        active = np.zeros(len(self.possible_agents), dtype=bool)
-        active[[self._index[a] for a in self.agents]] = True
+        active = self._active.copy()
+        everyone = bool(active.all())
         joint = np.zeros(self.num_units, dtype=np.int64)
-        joint[self._units[active]] = self._rules_actions(chosen[active], self._units[active])
+        if everyone:
+            joint[self._units] = self._rules_actions(chosen, self._units)
+        else:
+            joint[self._units[active]] = self._rules_actions(chosen[active], self._units[active])
         if self.opponent is not None:
             reply = self.opponent.act(read_only_observation(g.observe(prev, 1)))
             joint[list(self._opponent_units)] = _opponent_actions(reply, self._opponent_units, 1)
@@ -557,8 +571,6 @@ class ArenaParallelEnv(ParallelEnv):
         state, events = g.step(prev, joint, self._rng.for_tick(g.tick(prev)))
         self._state = state
         terminal = g.is_terminal(state)
-        was_alive = np.asarray(g.alive(prev), dtype=bool)[self._units]
-        alive = np.asarray(g.alive(state), dtype=bool)[self._units]
         team_rewards = np.asarray(g.rewards(prev, state, events), dtype=np.float64)
         local = None
         if self.reward_mode == "local" or (self.opponent is not None and self.opponent.learns):
@@ -575,6 +587,7 @@ class ArenaParallelEnv(ParallelEnv):
             assert local is not None
             rewards = local[self._units]
         if self.dead_agents == "zero":
+            was_alive = np.asarray(g.alive(prev), dtype=bool)[self._units]
             rewards = np.where(was_alive, rewards, 0.0)  # the step a unit dies on still counts
         ends = np.full(len(self.possible_agents), terminal)
         truncated = np.zeros(len(self.possible_agents), dtype=bool)
@@ -583,9 +596,13 @@ class ArenaParallelEnv(ParallelEnv):
             if outcome is not None and outcome.reason == "max_ticks":
                 truncated, ends = ends, np.zeros_like(ends)
         if self.dead_agents == "remove":
+            alive = np.asarray(g.alive(state), dtype=bool)[self._units]
             ends = ends | ~alive
             truncated = truncated & alive
-        return self._observe(active), rewards * active, ends & active, truncated & active
+        matrix = self._observe(active)
+        if everyone:
+            return matrix, rewards, ends, truncated
+        return matrix, rewards * active, ends & active, truncated & active
 
     def _end_opponent(self) -> None:
         assert self.opponent is not None
@@ -627,13 +644,10 @@ class ArenaParallelEnv(ParallelEnv):
         g, state = self.game, self._state
         flat = self._team_flat
         base = flat.base_size
-        matrix = np.zeros((len(self.possible_agents), flat.size), dtype=np.float32)
+        matrix = self._row_tails.copy()
         views = {team: g.observe(state, team) for team in self._controlled_teams}
         for team, view in views.items():
-            rows = np.flatnonzero(self._teams == team)
-            matrix[rows, :base] = flat.encode(view, team)
-            matrix[rows, base + self._units[rows]] = 1.0
-            matrix[rows, -1] = float(team)
+            matrix[self._team_rows[team], :base] = flat.encode(view, team)
         legal = np.asarray(g.legal_actions(state), dtype=bool)
         masks = np.zeros((len(self.possible_agents), self.num_actions), dtype=np.int8)
         masks[:, :legal.shape[1]] = legal[self._units]
