@@ -1,5 +1,11 @@
 """Ready-made environments for Stable-Baselines3, sb3-contrib's MaskablePPO and TorchRL.
 
+Two SB3 vector envs with the same conventions (one environment per agent, one shared policy,
+action masks, auto-reset):
+- `batched_vec_env`: lanes of the batched engines (`arena.vector`), the fast one;
+- `vec_env`: copies of the PettingZoo adapter, whose observations, options (targeted holds,
+  rewards, self-play with ``opponent=None``) and every opponent team are those of a match.
+
     from sb3_contrib import MaskablePPO
     from arena.rl import vec_env
     env = vec_env("soccer", "4v4", opponent="defensive", copies=8, seed=1)
@@ -19,22 +25,29 @@ itself; plain PPO ignores them (an illegal action is then a no-op, as the rules 
 out.  Copy c plays the matches derived from (seed, c); `seed(s)` (which SB3 calls with the
 model's seed) restarts them from s at the next reset.
 
+`batched_vec_env(game, scenario, num_envs=B, opponent=..., seed=...)` does the same over B lanes
+of `arena.vector`: SB3's `num_envs` is B x the controlled team's units, lane b plays the seeds
+``seed + b``, ``seed + b + B``, ..., and the observations are the vector env's rows (dead RTS
+units keep a zero row and a NOOP-only mask until their match ends).
+
 `torchrl_env` is the same adapter wrapped in TorchRL's `PettingZooWrapper` (one group per team,
 the masks in ``(group, "action_mask")``, random actions of its `rollout` drawn within them).
 
-Needs the ``rl`` extra: ``pip install -e '.[rl]'`` (on a CPU-only machine, install PyTorch's CPU
+Needs the ``rl`` extra (which brings numba and gymnasium for the batched one): ``pip install -e '.[rl]'`` (on a CPU-only machine, install PyTorch's CPU
 build first; PyPI's default torch wheel pulls several GB of CUDA libraries).
 """
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 try:
     import gymnasium
+    from gymnasium import spaces
     from stable_baselines3.common.vec_env import VecEnv
     from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 except ImportError as exc:  # pragma: no cover - exercised by a test that hides the packages
@@ -46,7 +59,10 @@ except ImportError as exc:  # pragma: no cover - exercised by a test that hides 
 from arena.pettingzoo import ArenaParallelEnv
 from arena.seeding import derive_seed
 
-__all__ = ["ArenaVecEnv", "torchrl_env", "vec_env"]
+if TYPE_CHECKING:
+    from arena.vector import ArenaVectorEnv
+
+__all__ = ["ArenaVecEnv", "BatchedVecEnv", "batched_vec_env", "torchrl_env", "vec_env"]
 
 RL_OPTIONS = {"observation": "flat", "dead_agents": "zero", "tick_limit": "truncation"}
 """The adapter options every copy uses."""
@@ -65,6 +81,14 @@ def vec_env(
     spec; None lets the policy play both teams).  `options` go to `arena.pettingzoo.parallel_env`
     (``reward``, ``max_ticks``, ``config_overrides``, ``targeted_holds``, ...)."""
     return ArenaVecEnv(game, scenario, opponent, copies=copies, seed=seed, **options)
+
+
+def batched_vec_env(game: str, scenario: str | None = None, num_envs: int = 64, **kwargs: Any) -> "BatchedVecEnv":
+    """An SB3 `VecEnv` over `num_envs` lanes of the batched engines (`kwargs` go to
+    `arena.vector.make`: ``opponent``, ``seed``, ``overrides``, ...)."""
+    from arena.vector import make
+
+    return BatchedVecEnv(make(game, scenario, num_envs, **kwargs))
 
 
 def torchrl_env(
@@ -90,7 +114,74 @@ def torchrl_env(
     return PettingZooWrapper(env=env, use_mask=True, seed=seed)
 
 
-class ArenaVecEnv(VecEnv):
+class _RowsVecEnv(VecEnv):
+    """What both vector envs share: actions checked as SB3 hands them over, the masks MaskablePPO
+    reads, a count of masked actions played, and SB3's per-environment access, where every
+    environment is a row of one object (`_owners` says whose)."""
+
+    _masks: np.ndarray
+    _actions: np.ndarray
+    masked_actions_played: int
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Take one action per environment.  A NaN, an infinity or a fraction is an invalid action
+        (the rules' no-op with an ``invalid_action`` event, counted in `masked_actions_played`);
+        a wrong shape or a non-numeric dtype is an error."""
+        given = np.asarray(actions)
+        if given.size != self.num_envs:
+            raise ValueError(f"expected {self.num_envs} actions, got shape {given.shape}")
+        given = given.reshape(-1)
+        if given.dtype.kind == "f":
+            whole = np.isfinite(given) & (given == np.round(given)) & (np.abs(given) < 2**62)
+            given = np.where(whole, given, -1).astype(np.int64)
+        elif given.dtype.kind not in "iub":
+            raise ValueError(f"actions must be integers, got dtype {given.dtype}")
+        self._actions = given.astype(np.int64)
+        in_space = (self._actions >= 0) & (self._actions < self._masks.shape[1])
+        legal = np.zeros(self.num_envs, dtype=bool)
+        legal[in_space] = self._masks[np.flatnonzero(in_space), self._actions[in_space]]
+        self.masked_actions_played += int(np.count_nonzero(~legal))
+
+    def action_masks(self) -> np.ndarray:
+        """The legal actions of every environment now, shape (num_envs, actions), bool."""
+        return self._masks.copy()
+
+    @abstractmethod
+    def _owners(self, indices: VecEnvIndices) -> list[Any]:
+        """The object each indexed environment is a row of."""
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        if attr_name == "action_masks":
+            return [self.action_masks] * len(list(self._get_indices(indices)))
+        return [getattr(owner, attr_name) for owner in self._owners(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        for owner in {id(owner): owner for owner in self._owners(indices)}.values():
+            setattr(owner, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        if method_name == "action_masks":  # what MaskablePPO calls: one mask per environment
+            return [self._masks[i].copy() for i in self._get_indices(indices)]
+        results: dict[int, Any] = {}  # a method runs once per owner, however many of its rows are named
+        answers = []
+        for owner in self._owners(indices):
+            if id(owner) not in results:
+                results[id(owner)] = getattr(owner, method_name)(*method_args, **method_kwargs)
+            answers.append(results[id(owner)])
+        return answers
+
+    def env_is_wrapped(self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices
+
+
+class ArenaVecEnv(_RowsVecEnv):
     """Parameter-shared SB3 vector env over copies of an Arena match (see the module docstring)."""
 
     def __init__(
@@ -137,27 +228,8 @@ class ArenaVecEnv(VecEnv):
         self._masks = np.concatenate([env.action_masks() for env in self.envs])
         return np.concatenate([env._matrix for env in self.envs])
 
-    def step_async(self, actions: np.ndarray) -> None:
-        """Take one action per environment.  A NaN, an infinity or a fraction is an invalid action
-        (the rules' no-op with an ``invalid_action`` event, counted in `masked_actions_played`);
-        a wrong shape or a non-numeric dtype is an error."""
-        given = np.asarray(actions)
-        if given.size != self.num_envs:
-            raise ValueError(f"expected {self.num_envs} actions, got shape {given.shape}")
-        given = given.reshape(-1)
-        if given.dtype.kind == "f":
-            whole = np.isfinite(given) & (given == np.round(given)) & (np.abs(given) < 2**62)
-            given = np.where(whole, given, -1).astype(np.int64)
-        elif given.dtype.kind not in "iub":
-            raise ValueError(f"actions must be integers, got dtype {given.dtype}")
-        self._actions = given.astype(np.int64)
-
     def step_wait(self) -> VecEnvStepReturn:
         actions = self._actions
-        in_space = (actions >= 0) & (actions < self._masks.shape[1])
-        legal = np.zeros(self.num_envs, dtype=bool)
-        legal[in_space] = self._masks[np.flatnonzero(in_space), actions[in_space]]
-        self.masked_actions_played += int(np.count_nonzero(~legal))
         per = self.agents_per_copy
         observations, rewards, dones = [], [], []
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
@@ -186,10 +258,6 @@ class ArenaVecEnv(VecEnv):
             infos,
         )
 
-    def action_masks(self) -> np.ndarray:
-        """The legal actions of every environment now, shape (num_envs, actions), bool."""
-        return self._masks.copy()
-
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Restart the copies' matches from `seed` at the next reset (None keeps the current one)."""
         if seed is not None:
@@ -201,31 +269,57 @@ class ArenaVecEnv(VecEnv):
         for env in self.envs:
             env.close()
 
-    # -- SB3's attribute plumbing: an index names an agent of a copy ----------------------------
-    def _copies_of(self, indices: VecEnvIndices) -> list[ArenaParallelEnv]:
+    def _owners(self, indices: VecEnvIndices) -> list[Any]:
         return [self.envs[i // self.agents_per_copy] for i in self._get_indices(indices)]
 
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        if attr_name == "action_masks":
-            return [self.action_masks] * len(list(self._get_indices(indices)))
-        return [getattr(env, attr_name) for env in self._copies_of(indices)]
 
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        for env in self._copies_of(indices):
-            setattr(env, attr_name, value)
+class BatchedVecEnv(_RowsVecEnv):
+    """An SB3 `VecEnv` of one environment per (lane, unit) over an `arena.vector` env."""
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
-        if method_name == "action_masks":  # what MaskablePPO calls: one mask per environment
-            masks = self._masks
-            return [masks[i].copy() for i in self._get_indices(indices)]
-        return [getattr(env, method_name)(*method_args, **method_kwargs) for env in self._copies_of(indices)]
+    def __init__(self, env: ArenaVectorEnv):
+        self.env = env
+        self.lanes, self.units = env.num_envs, len(env.units)
+        self.render_mode = None
+        super().__init__(self.lanes * self.units, spaces.Box(-1.0, 1.0, (env.observation_size,), np.float32),
+                         spaces.Discrete(env.batch.num_actions))
+        self.masked_actions_played = 0
+        """Actions stepped that the masks of the last observation ruled out."""
+        self._masks = np.zeros((self.num_envs, env.batch.num_actions), dtype=bool)
+        self._actions = np.zeros(self.num_envs, dtype=np.int64)
 
-    def env_is_wrapped(self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
+    def reset(self) -> VecEnvObs:
+        """Start every lane's match: from the seed given to `seed` if any, else the env's seed."""
+        obs, infos = self.env.reset(seed=self._seeds[0])
+        self._reset_seeds()
+        self._masks = infos["action_mask"].reshape(self.num_envs, -1)
+        return obs.reshape(self.num_envs, -1)
 
-    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return indices
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, terminations, truncations, infos = self.env.step(self._actions.reshape(self.lanes, self.units))
+        dones = (terminations | truncations).reshape(-1)
+        details: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            final = infos["final_obs"]
+            for lane in np.flatnonzero(infos["_final_obs"]).tolist():
+                winner = int(infos["winner"][lane])
+                for k in range(self.units):
+                    details[lane * self.units + k] = {
+                        "terminal_observation": final[lane, k],
+                        "TimeLimit.truncated": bool(truncations[lane, k]),
+                        "winner": None if winner < 0 else winner,
+                    }
+        self._masks = infos["action_mask"].reshape(self.num_envs, -1)
+        return obs.reshape(self.num_envs, -1), rewards.reshape(-1), dones, details
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Restart the lanes' matches from `seed` at the next reset (None keeps the current one)."""
+        if seed is None:
+            return self._seeds
+        self._seeds = [int(seed)] + [None] * (self.num_envs - 1)
+        return [int(seed) + lane for lane in range(self.lanes) for _ in range(self.units)]
+
+    def close(self) -> None:
+        self.env.close()
+
+    def _owners(self, indices: VecEnvIndices) -> list[Any]:
+        return [self for _ in self._get_indices(indices)]

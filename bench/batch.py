@@ -167,15 +167,13 @@ def interpreted_rates(seconds: float, clock: str) -> dict[str, float]:
 
 
 def sb3_rates(lanes: int = 64, rollouts: int = 4) -> dict[str, float]:
-    """MaskablePPO's training agent-steps/s through `arena.vector_sb3` (RTS against the batched
-    `aggressive`, soccer against the batched `random`), and through `arena.rl` (copies of the
-    PettingZoo adapter, opponents lane by lane) when that module is there; torch on one thread."""
-    import importlib.util
-
+    """MaskablePPO's training agent-steps/s through `arena.rl.batched_vec_env` (RTS against the
+    batched `aggressive`, soccer against the batched `random`), and through `arena.rl.vec_env`
+    (copies of the PettingZoo adapter, opponents lane by lane) in the same run; torch on one thread."""
     import torch
     from sb3_contrib import MaskablePPO
 
-    from arena.vector_sb3 import vec_env
+    from arena.rl import batched_vec_env, vec_env
 
     torch.set_num_threads(1)
     figures: dict[str, float] = {}
@@ -189,13 +187,11 @@ def sb3_rates(lanes: int = 64, rollouts: int = 4) -> dict[str, float]:
         return env.num_envs * 64 * rollouts / (_clock() - start)
 
     for key, (game, scenario, opponent) in cases.items():
-        figures[f"sb3_{key}_agent_steps_per_s"] = round(rate(vec_env(game, scenario, lanes, opponent=opponent, seed=1)))
-        if importlib.util.find_spec("arena.rl") is not None:
-            from arena.rl import vec_env as adapter_vec_env
-
-            reference = rate(adapter_vec_env(game, scenario, opponent, copies=lanes, seed=1))
-            figures[f"sb3_{key}_adapter_agent_steps_per_s"] = round(reference)
-            figures[f"sb3_{key}_vs_adapter"] = round(figures[f"sb3_{key}_agent_steps_per_s"] / reference, 1)
+        figures[f"sb3_{key}_agent_steps_per_s"] = round(rate(batched_vec_env(game, scenario, lanes, opponent=opponent,
+                                                                             seed=1)))
+        reference = rate(vec_env(game, scenario, opponent, copies=lanes, seed=1))
+        figures[f"sb3_{key}_adapter_agent_steps_per_s"] = round(reference)
+        figures[f"sb3_{key}_vs_adapter"] = round(figures[f"sb3_{key}_agent_steps_per_s"] / reference, 1)
     return figures
 
 
@@ -210,7 +206,7 @@ def main() -> None:
                         help="cpu: this process's CPU time, so that other jobs on the core do not count "
                              "(default); wall: elapsed time")
     parser.add_argument("--sb3", action="store_true",
-                        help="also measure MaskablePPO training through arena.vector_sb3 (the rl extra)")
+                        help="also measure MaskablePPO training through arena.rl's two vector envs (the rl extra)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     global _clock
