@@ -86,9 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="the run's folder: team.npz, curve.csv, run.json, checkpoint.npz")
     p.add_argument("--eval-every", type=int, default=0, help="episodes between greedy evaluations (default: 20 in all)")
-    p.add_argument("--eval-matches", type=int, default=10, help="matches per evaluation (default 10)")
+    p.add_argument("--eval-matches", type=int, default=10,
+                   help="evaluation matches per curve point, the learner's side alternating (default 10)")
+    p.add_argument("--select-matches", type=int, default=None,
+                   help="matches on other seeds per curve point that pick best.npz (default: as many as --eval-matches)")
     p.add_argument("--max-ticks", type=int, help="override the scenario's max_ticks")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    p.add_argument("--force", action="store_true", help="overwrite the run already in --out")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner hyperparameter, e.g. --set alpha=0.05 (see ai/learners/config.py)")
     p.add_argument("--json", action="store_true", help="print the run's summary as JSON")
@@ -122,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None, help="parallel training processes (default: one per core)")
     p.add_argument("--learners", nargs="+", default=None,
                    help="learners to run (default: the setting's): independent cg unary cgrl distcgrl distrel")
+    p.add_argument("--force", action="store_true", help="start afresh, overwriting the runs already in --out")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("ratings", help="rate the players of a folder of replays (humans by their name)")
@@ -287,7 +292,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     learners = tuple(args.learners) if args.learners else None
     summary = run_experiment(args.name, args.out, budget=args.budget, workers=args.workers, learners=learners,
-                             progress=None if args.json else lambda line: print(line, flush=True))
+                             progress=None if args.json else lambda line: print(line, flush=True), force=args.force)
     if args.json:
         print(json.dumps({k: v for k, v in summary.items()}))
     else:
@@ -336,7 +341,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     learner_config = config_from_data(LearnerConfig, values)
     setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
                        episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,
-                       eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config)
+                       eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config,
+                       select_matches=args.select_matches)
     from ai.registry import make_team
 
     make_team(args.opponent, game.name)
@@ -347,12 +353,16 @@ def cmd_train(args: argparse.Namespace) -> int:
         bar.set_postfix(win=f"{row['win_rate']:.2f}", diff=f"{row['score_diff']:+.2f}")
 
     try:
-        summary = train(setup, resume=args.resume, progress=progress)
+        summary = train(setup, resume=args.resume, progress=progress, force=args.force)
     finally:
         bar.close()
     if args.json:
         print(json.dumps(summary))
     else:
+        if not summary["curve"]:
+            print(f"trained {args.learner} for {args.episodes} episodes (no evaluations): mean training score "
+                  f"difference {summary['train_score']:+.2f}")
+            return 0
         last = summary["curve"][-1]
         print(f"trained {args.learner} for {args.episodes} episodes: greedy win rate {last['win_rate']:.2f}, "
               f"score difference {last['score_diff']:+.2f}, {summary['weights']} weights")

@@ -1,13 +1,26 @@
 """The thesis's experiments: every learner x several seeds on one setting, in parallel workers.
 
-`run_experiment("soccer-4v4-defensive", out)` trains each learner of the setting (the centralized
-settings: independent, cg, unary, cgrl; the distributed ones: cgrl, distcgrl, distrel, or the
-distributed learners alone, relational against propositional) with each seed through
-`ai.learners.train` (so every run is reproducible, checkpointed and resumable), then writes in
-`out`: `curves.csv` (every evaluation of every run), `curve.png` (the mean learning curve of each
-learner with its 95% confidence band), and `summary.md` / `summary.json` (area under the curve,
-final performance with its 95% interval, learned weights, seconds per episode, messages between
-agents per tick).  A run that finished is not run again; a killed experiment resumes.
+`run_experiment("soccer-4v4-defensive", out)` first sweeps each learner's step sizes (`alpha` and
+`alpha_top` scaled together by each of the budget's factors) in short runs that play training
+episodes only, on the experiment's own training seeds, and keeps the factor with the best mean
+training score (`sweep.json`).  It then trains each learner (the centralized settings:
+independent, cg, unary, cgrl; the distributed ones: cgrl, distcgrl, distrel, or the distributed
+learners alone, relational against propositional) with each seed through `ai.learners.train`
+(reproducible, checkpointed, resumable), and writes in `out`: `curves.csv` (every evaluation of
+every run), `curve.png` (the mean learning curve of each learner with its 95% band) and
+`summary.md` / `summary.json`.
+
+What the summary measures (every interval a 95% Student t interval over the seeds):
+- each learner's start (the untrained policy: the curve's episode-0 evaluation), final value,
+  area under the curve, and its gain over its own start: final minus start, and the area of the
+  curve above its start (the mean of value - start over the training span);
+- the value of `best.npz` on the evaluation seeds (it was picked on the selection seeds);
+- every pair of learners as paired differences over the seeds they share (learner A's seed k
+  trains on the same episodes and is evaluated on the same matches as B's), and the thesis's
+  claims from those: **holds** when the interval lies above 0, **does not hold** when it lies
+  below, **not resolved** when it contains 0.
+A finished run is not run again and a killed experiment resumes; a folder holding runs of other
+settings is only overwritten with `force`.
 """
 
 from __future__ import annotations
@@ -17,10 +30,12 @@ import json
 import math
 import multiprocessing
 import os
+import shutil
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -83,23 +98,30 @@ SETTINGS |= {
 
 @dataclass(frozen=True)
 class Budget:
-    """How much of a setting to run: `full` as the thesis-sized run, `report` (the same with 40% of the
-    episodes and half the evaluations, what fits a 2-core machine in a session), `smoke` for CI."""
+    """How much of a setting to run: `full` as the thesis-sized run, `report` (40% of the episodes
+    and half the evaluations, what fits a 2-core machine in a session), `smoke` for CI."""
 
     episodes: int | None
     """None: the setting's own episode count."""
     evaluations: int
     eval_matches: int
+    """Evaluation matches per curve point (sides alternating); as many selection matches again."""
     max_ticks: int | None
     seeds: int
     share: float = 1.0
     """Of the setting's episodes, when `episodes` is None."""
+    sweep_factors: tuple[float, ...] = (1.0,)
+    """Step-size multipliers tried per learner (on `alpha` and `alpha_top` together)."""
+    sweep_seeds: int = 1
+    """Training seeds each sweep candidate runs on (the experiment's first ones)."""
+    sweep_share: float = 0.25
+    """Of the runs' episodes, the length of a sweep run."""
 
 
 BUDGETS = {
-    "full": Budget(None, 20, 20, None, 5),
-    "report": Budget(None, 10, 10, None, 5, share=0.4),
-    "smoke": Budget(4, 2, 2, 40, 5),
+    "full": Budget(None, 20, 20, None, 10, sweep_factors=(1.0, 0.25, 0.5, 2.0), sweep_seeds=3),
+    "report": Budget(None, 10, 10, None, 10, share=0.4, sweep_factors=(1.0, 0.5, 2.0), sweep_seeds=2),
+    "smoke": Budget(4, 2, 2, 40, 3, sweep_factors=(1.0, 2.0), sweep_seeds=1, sweep_share=0.5),
 }
 
 # Two-sided 95% Student t quantiles by degrees of freedom (1..30); beyond, the normal 1.96.
@@ -108,7 +130,7 @@ _T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
 
 
 def interval95(values: np.ndarray) -> float:
-    """Half-width of the 95% confidence interval of the mean of `values`."""
+    """Half-width of the 95% confidence interval of the mean of `values` (0 for fewer than 2)."""
     n = len(values)
     if n < 2:
         return 0.0
@@ -116,15 +138,144 @@ def interval95(values: np.ndarray) -> float:
     return float(t * np.std(values, ddof=1) / math.sqrt(n))
 
 
-def _run_one(args: tuple[TrainSetup, bool]) -> dict[str, Any]:
-    setup, resume = args
-    return train(setup, resume=resume)
+def mean_interval(values: Any) -> dict[str, float]:
+    """The mean of `values` with its 95% interval: mean, ci95 (half-width), low and high."""
+    values = np.asarray(values, dtype=np.float64)
+    mean, half = float(values.mean()), interval95(values)
+    return {"mean": round(mean, 4), "ci95": round(half, 4), "low": round(mean - half, 4), "high": round(mean + half, 4)}
 
 
-def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,
-                   learners: tuple[str, ...] | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run (or resume) every learner (default: the setting's) x seed of a setting and write its
-    curves, plot and summary."""
+def paired_difference(a: Any, b: Any) -> dict[str, float]:
+    """Mean of a[k] - b[k] over paired seeds, with its 95% interval (a and b in the same seed order)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"paired values need the same seeds: {a.shape} against {b.shape}")
+    return mean_interval(a - b)
+
+
+def verdict(interval: dict[str, float]) -> str:
+    """A claim that a difference is positive: holds, does not hold (the interval below 0) or not resolved."""
+    if interval["low"] > 0:
+        return "holds"
+    if interval["high"] < 0:
+        return "does not hold"
+    return "not resolved"
+
+
+CLAIMS = (
+    ("CCs improve the learning rate over unary constraints only", "cgrl", "unary", "gain_area"),
+    ("CGRL plays better than the learner with unary constraints only", "cgrl", "unary", "area"),
+    ("the two-level system beats the single-level coordination-graph learner", "cgrl", "cg", "area"),
+    ("coordinated learning beats independent learners", "cg", "independent", "area"),
+    ("relational distributed learning gives better results than non-relational", "distrel", "distcgrl", "area"),
+    ("relational distributed learning is ahead of the centralized learner", "distrel", "cgrl", "area"),
+)
+"""The thesis's claims as (claim, learner A, learner B, measure): the claim is that A - B > 0."""
+
+MEASURES = {"area": "area under the curve", "gain_area": "area above its own start",
+            "gain_final": "final minus start", "final": "final value"}
+
+
+def curve_measures(episodes: np.ndarray, values: np.ndarray) -> dict[str, np.ndarray]:
+    """Per seed (a row of `values`, one column per evaluation, the first at episode 0): start,
+    final, area under the curve and the gains over the start; areas are means over the span."""
+    start, final = values[:, 0], values[:, -1]
+    if len(episodes) > 1:
+        span = float(episodes[-1] - episodes[0])
+        area = np.trapezoid(values, episodes, axis=1) / span
+    else:
+        area = values[:, 0]
+    return {"start": start, "final": final, "area": area, "gain_final": final - start, "gain_area": area - start}
+
+
+def _run_one(args: tuple[TrainSetup, bool, bool]) -> dict[str, Any]:
+    setup, resume, force = args
+    return train(setup, resume=resume, force=force)
+
+
+def _same_setup(folder: Path, setup: TrainSetup) -> bool:
+    from ai.learners.train import _setup_data
+
+    state = json.loads((folder / "run.json").read_text())
+    return state["setup"] == json.loads(json.dumps(_setup_data(setup), default=str))
+
+
+def _pending(setups: list[TrainSetup], force: bool) -> list[tuple[TrainSetup, bool, bool]]:
+    """The runs still to do: finished ones are kept, killed ones resume, others' are refused."""
+    jobs = []
+    for setup in setups:
+        folder = Path(setup.out)
+        if (folder / "run.json").exists() and not force:
+            if not _same_setup(folder, setup):
+                raise ArenaError(f"{folder} holds a run with other settings (another budget?): pass --force to "
+                                 "overwrite it, or choose another --out")
+            if (folder / "team.npz").exists():
+                continue
+            jobs.append((setup, True, False))
+        else:
+            jobs.append((setup, False, force))
+    return jobs
+
+
+def _run_all(jobs: list[tuple[TrainSetup, bool, bool]], workers: int, progress: Callable[[str], None] | None,
+             what: str) -> None:
+    if not jobs:
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
+        futures = {pool.submit(_run_one, job): job[0] for job in jobs}
+        for future in as_completed(futures):
+            future.result()
+            if progress:
+                setup = futures[future]
+                progress(f"{what}: {setup.learner} seed {setup.seed} done ({Path(setup.out).parent.name})")
+
+
+def scaled_steps(config: LearnerConfig, factor: float) -> LearnerConfig:
+    """`config` with both step sizes multiplied by `factor` (capped at 1)."""
+    return replace(config, alpha=min(1.0, config.alpha * factor), alpha_top=min(1.0, config.alpha_top * factor))
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The runs of one experiment: its sweep's and, once the sweep has chosen, its own."""
+
+    name: str
+    out: Path
+    learners: tuple[str, ...]
+    budget: Budget
+    base: LearnerConfig
+    """The setting's learner config, before the sweep scales its step sizes."""
+    episodes: int
+
+    def _setup(self, learner: str, seed: int, folder: Path, config: LearnerConfig, length: int,
+               evaluate: bool) -> TrainSetup:
+        setting = SETTINGS[self.name]
+        return TrainSetup(setting.game, setting.scenario, learner, setting.opponent, length, seed, folder,
+                          eval_every=max(1, length // self.budget.evaluations),
+                          eval_matches=self.budget.eval_matches if evaluate else 0,
+                          max_ticks=self.budget.max_ticks or setting.max_ticks, learner_config=config)
+
+    def sweep_setups(self) -> dict[tuple[str, float], list[TrainSetup]]:
+        """Per (learner, factor), the sweep's runs: training episodes only, on the first training seeds."""
+        if len(self.budget.sweep_factors) < 2:
+            return {}
+        length = max(1, round(self.episodes * self.budget.sweep_share))
+        return {(learner, factor): [self._setup(learner, seed, self.out / "sweep" / learner / f"x{factor:g}" / f"seed{seed}",
+                                                scaled_steps(self.base, factor), length, evaluate=False)
+                                    for seed in range(1, self.budget.sweep_seeds + 1)]
+                for learner in self.learners for factor in self.budget.sweep_factors}
+
+    def run_setups(self, sweep: dict[str, Any]) -> list[TrainSetup]:
+        """Every learner x seed, with the step sizes the sweep chose."""
+        return [self._setup(learner, seed, self.out / "runs" / learner / f"seed{seed}",
+                            scaled_steps(self.base, sweep[learner]["chosen"]) if learner in sweep else self.base,
+                            self.episodes, evaluate=True)
+                for learner in self.learners for seed in range(1, self.budget.seeds + 1)]
+
+
+def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: tuple[str, ...] | None = None) -> Plan:
+    """The runs of an experiment, its arguments checked (one-line errors naming the problem)."""
     if name not in SETTINGS:
         raise ArenaError(f"unknown experiment {name!r} (known: {', '.join(SETTINGS)})")
     if budget not in BUDGETS:
@@ -134,37 +285,67 @@ def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers:
     unknown = [learner for learner in learners if learner not in LEARNERS]
     if unknown:
         raise ArenaError(f"unknown learner {unknown[0]!r} (known: {', '.join(LEARNERS)})")
+    if len(set(learners)) != len(learners):
+        raise ArenaError(f"a learner is named twice in {', '.join(learners)}")
+    from arena.games.config import config_from_data
+
+    base = config_from_data(LearnerConfig, dict(setting.learner_settings))
     episodes = plan.episodes or max(1, round(setting.episodes * plan.share))
-    out = Path(out)
-    jobs = []
-    for learner in learners:
-        for seed in range(1, plan.seeds + 1):
-            folder = out / "runs" / learner / f"seed{seed}"
-            setup = TrainSetup(setting.game, setting.scenario, learner, setting.opponent, episodes, seed, folder,
-                               eval_every=max(1, episodes // plan.evaluations), eval_matches=plan.eval_matches,
-                               max_ticks=plan.max_ticks or setting.max_ticks,
-                               learner_config=LearnerConfig(**dict(setting.learner_settings)))
-            if (folder / "team.npz").exists():
-                continue
-            jobs.append((setup, (folder / "run.json").exists()))
+    return Plan(name, Path(out), learners, plan, base, episodes)
+
+
+def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,
+                   learners: tuple[str, ...] | None = None, progress: Callable[[str], None] | None = None,
+                   force: bool = False) -> dict[str, Any]:
+    """Sweep the step sizes, then run (or resume) every learner (default: the setting's) x seed of a
+    setting, and write its curves, plot and summary."""
+    plan = plan_experiment(name, out, budget, learners)
+    if workers is not None and workers < 1:
+        raise ArenaError(f"workers must be >= 1, got {workers}")
     workers = workers or os.cpu_count() or 1
-    if jobs:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
-            futures = {pool.submit(_run_one, job): job[0] for job in jobs}
-            for future in as_completed(futures):
-                future.result()
-                if progress:
-                    setup = futures[future]
-                    progress(f"{setup.learner} seed {setup.seed} done")
-    return summarize(name, out, learners, seeds=plan.seeds)
+    if force and plan.out.exists():
+        for folder in ("runs", "sweep"):
+            shutil.rmtree(plan.out / folder, ignore_errors=True)
+        (plan.out / "sweep.json").unlink(missing_ok=True)
+    sweep_setups = plan.sweep_setups()
+    _run_all(_pending([s for group in sweep_setups.values() for s in group], force), workers, progress, "sweep")
+    sweep = summarize_sweep(sweep_setups, plan.learners, plan.budget.sweep_factors)
+    plan.out.mkdir(parents=True, exist_ok=True)
+    (plan.out / "sweep.json").write_text(json.dumps(sweep, indent=1))
+    _run_all(_pending(plan.run_setups(sweep), force), workers, progress, "run")
+    return summarize(name, plan.out, plan.learners, seeds=plan.budget.seeds, sweep=sweep)
 
 
-def summarize(name: str, out: Path, learners: tuple[str, ...], seeds: int) -> dict[str, Any]:
+def summarize_sweep(setups: dict[tuple[str, float], list[TrainSetup]], learners: tuple[str, ...],
+                    factors: tuple[float, ...]) -> dict[str, Any]:
+    """Each learner's sweep: every factor's mean training score over its seeds, and the chosen factor
+    (the best mean; a tie goes to the earlier factor, the setting's own steps first)."""
+    sweep: dict[str, Any] = {}
+    for learner in learners:
+        candidates: list[dict[str, Any]] = []
+        for factor in factors:
+            group = setups.get((learner, factor))
+            if not group:
+                continue
+            scores = [json.loads((Path(s.out) / "run.json").read_text()) for s in group]
+            per_seed = [state["train_score"] / max(1, state["episode"]) for state in scores]
+            config = group[0].learner_config
+            candidates.append({"factor": factor, "alpha": config.alpha, "alpha_top": config.alpha_top,
+                               "episodes": group[0].episodes, "seeds": [s.seed for s in group],
+                               "train_score": mean_interval(per_seed)})
+        if candidates:
+            best = max(candidates, key=lambda c: c["train_score"]["mean"])
+            sweep[learner] = {"candidates": candidates, "chosen": best["factor"]}
+    return sweep
+
+
+def summarize(name: str, out: Path, learners: tuple[str, ...], seeds: int,
+              sweep: dict[str, Any] | None = None) -> dict[str, Any]:
     """Gather every run's curve into curves.csv, curve.png, summary.md and summary.json."""
     setting = SETTINGS[name]
     rows = []
     table = []
+    measures: dict[str, dict[str, np.ndarray]] = {}
     for learner in learners:
         runs = []
         for seed in range(1, seeds + 1):
@@ -172,44 +353,93 @@ def summarize(name: str, out: Path, learners: tuple[str, ...], seeds: int) -> di
             state = json.loads((folder / "run.json").read_text())
             meta = json.loads(str(np.load(folder / "team.npz")["meta"]))
             curve = state["curve"]
-            runs.append({"curve": curve, "weights": meta["weight_count"],
+            if not curve or curve[0]["episode"] != 0:
+                raise ArenaError(f"{folder} holds a run without its episode-0 evaluation (made by older code): "
+                                 "pass --force to run it again")
+            best = next(row for row in curve if row["episode"] == state["best"]["episode"])
+            runs.append({"curve": curve, "weights": meta["weight_count"], "best": best[setting.metric],
+                         "best_episode": state["best"]["episode"], "config": state["setup"]["learner_config"],
                          "seconds_per_episode": state["seconds"] / max(1, state["episode"]),
-                         "messages_per_tick": np.mean([row.get("messages_per_tick", 0.0) for row in curve])})
+                         "messages_per_tick": np.mean([row.get("messages_per_tick", 0.0) for row in curve[1:]])})
             rows += [{"setting": name, "learner": learner, "seed": seed, **row} for row in curve]
         episodes = np.array([row["episode"] for row in runs[0]["curve"]])
+        if any(len(run["curve"]) != len(episodes) for run in runs):
+            raise ArenaError(f"the runs of {learner} in {out} have curves of different lengths")
         values = np.array([[row[setting.metric] for row in run["curve"]] for run in runs])
         wins = np.array([[row["win_rate"] for row in run["curve"]] for run in runs])
-        span = episodes[-1] - episodes[0] if len(episodes) > 1 else 1.0
-        auc = np.array([np.trapezoid(v, episodes) / span if len(episodes) > 1 else v[0] for v in values])
+        measures[learner] = curve_measures(episodes, values)
         table.append({
             "learner": learner,
-            "auc": round(float(auc.mean()), 3), "auc_ci95": round(interval95(auc), 3),
-            "final": round(float(values[:, -1].mean()), 3), "final_ci95": round(interval95(values[:, -1]), 3),
+            **{key: mean_interval(value) for key, value in measures[learner].items()},
+            "best_checkpoint": mean_interval([run["best"] for run in runs]),
             "final_win_rate": round(float(wins[:, -1].mean()), 3),
+            "start_win_rate": round(float(wins[:, 0].mean()), 3),
             "weights": int(runs[0]["weights"]),
+            "alpha": runs[0]["config"]["alpha"], "alpha_top": runs[0]["config"]["alpha_top"],
             "seconds_per_episode": round(float(np.mean([r["seconds_per_episode"] for r in runs])), 4),
             "messages_per_tick": round(float(np.mean([r["messages_per_tick"] for r in runs])), 2),
             "episodes": episodes.tolist(), "mean": values.mean(axis=0).round(4).tolist(),
             "ci95": [round(interval95(values[:, k]), 4) for k in range(values.shape[1])],
         })
+    comparisons = [{"a": a, "b": b, **{key: paired_difference(measures[a][key], measures[b][key])
+                                       for key in ("area", "gain_area", "final")}}
+                   for k, a in enumerate(learners) for b in learners[k + 1:]]
+    claims: list[dict[str, Any]] = [{"claim": f"`{learner}` ends ahead of its own start", "a": learner, "b": None, "measure": "gain_final",
+               "difference": mean_interval(measures[learner]["gain_final"])} for learner in learners]
+    for text, a, b, measure in CLAIMS:
+        if a in measures and b in measures:
+            claims.append({"claim": text, "a": a, "b": b, "measure": measure,
+                           "difference": paired_difference(measures[a][measure], measures[b][measure])})
+    for claim in claims:
+        claim["verdict"] = verdict(claim["difference"])
     _write_curves(out / "curves.csv", rows)
     _plot(out / "curve.png", name, setting, table)
     summary = {"experiment": name, "game": setting.game, "scenario": setting.scenario, "opponent": setting.opponent,
-               "metric": setting.metric, "seeds": seeds, "learners": table}
+               "metric": setting.metric, "seeds": seeds, "learners": table, "comparisons": comparisons,
+               "claims": claims, "sweep": sweep or {}}
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     (out / "summary.md").write_text(summary_markdown(summary))
     return summary
 
 
+def _ci(value: dict[str, float]) -> str:
+    return f"{value['mean']:+.2f} ± {value['ci95']:.2f}"
+
+
 def summary_markdown(summary: dict[str, Any]) -> str:
+    """The summary as Markdown: learners, paired differences, claims and the step-size sweep."""
     lines = [f"### {summary['experiment']}: {summary['game']} {summary['scenario']} vs {summary['opponent']}",
-             "", f"{summary['seeds']} seeds; measure: {summary['metric']} of the greedy policy.", "",
-             "| learner | area under curve | final (95% CI) | final win rate | weights | s / episode | messages / tick |",
-             "|---|---|---|---|---|---|---|"]
+             "", (f"{summary['seeds']} seeds; measure: {summary['metric']} of the greedy policy, both sides, on "
+                  "evaluation seeds (disjoint from the training seeds and from the selection seeds that pick best.npz); "
+                  "± is a 95% interval over the seeds."), "",
+             ("| learner | start (episode 0) | final | final − start | area above start | area under curve | "
+              "best.npz | win rate start → final | weights | alpha / alpha_top | s / episode | messages / tick |"),
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in summary["learners"]:
-        lines.append(f"| {row['learner']} | {row['auc']:+.2f} ± {row['auc_ci95']:.2f} | {row['final']:+.2f} ± "
-                     f"{row['final_ci95']:.2f} | {row['final_win_rate']:.2f} | {row['weights']} | "
-                     f"{row['seconds_per_episode']:.3f} | {row.get('messages_per_tick', 0.0):.1f} |")
+        lines.append(f"| {row['learner']} | {_ci(row['start'])} | {_ci(row['final'])} | {_ci(row['gain_final'])} | "
+                     f"{_ci(row['gain_area'])} | {_ci(row['area'])} | {_ci(row['best_checkpoint'])} | "
+                     f"{row['start_win_rate']:.2f} → {row['final_win_rate']:.2f} | {row['weights']} | "
+                     f"{row['alpha']:g} / {row['alpha_top']:g} | {row['seconds_per_episode']:.3f} | "
+                     f"{row.get('messages_per_tick', 0.0):.1f} |")
+    if summary.get("comparisons"):
+        lines += ["", "Paired differences (A − B over the same seeds):", "",
+                  "| A − B | area under curve | area above start | final |", "|---|---|---|---|"]
+        for row in summary["comparisons"]:
+            lines.append(f"| {row['a']} − {row['b']} | {_ci(row['area'])} | {_ci(row['gain_area'])} | {_ci(row['final'])} |")
+    if summary.get("claims"):
+        lines += ["", "| claim | measure | difference (95%) | verdict |", "|---|---|---|---|"]
+        for row in summary["claims"]:
+            pair = f"{row['a']} − {row['b']}, " if row["b"] else ""
+            lines.append(f"| {row['claim']} | {pair}{MEASURES[row['measure']]} | {_ci(row['difference'])} | "
+                         f"**{row['verdict']}** |")
+    if summary.get("sweep"):
+        lines += ["", ("Step-size sweep (mean training score difference over the training episodes of short runs, "
+                       "training seeds only):"), "", "| learner | factor: alpha / alpha_top → training score | chosen |",
+                  "|---|---|---|"]
+        for learner, row in summary["sweep"].items():
+            tried = "; ".join(f"x{c['factor']:g}: {c['alpha']:g} / {c['alpha_top']:g} → {_ci(c['train_score'])}"
+                              for c in row["candidates"])
+            lines.append(f"| {learner} | {tried} | x{row['chosen']:g} |")
     return "\n".join(lines) + "\n"
 
 

@@ -338,7 +338,8 @@ def test_training_a_distributed_learner_through_the_cli(tmp_path, capsys, kind, 
             "--json", *extra]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert len(summary["curve"]) == 2 and all(row["messages_per_tick"] > 0 for row in summary["curve"])
+    assert [row["episode"] for row in summary["curve"]] == [0, 1, 2]
+    assert all(row["messages_per_tick"] > 0 for row in summary["curve"][1:])  # episode 0 is before any training
     team = load_learner(summary["team"])
     assert team.kind == kind and team.weight_count() == summary["weights"]
     assert any(np.abs(w).sum() > 0 for w in team.weights.values()), "training changed no weight"

@@ -98,7 +98,7 @@ def test_active_constraints_always_hold_in_the_chosen_joint_action(game, scenari
 def test_training_learns_saves_and_loads(tmp_path, kind):
     summary = train(TrainSetup("soccer", "4v4", kind, "aggressive", episodes=2, seed=1, out=tmp_path,
                                eval_every=1, eval_matches=1, max_ticks=60))
-    assert len(summary["curve"]) == 2
+    assert [row["episode"] for row in summary["curve"]] == [0, 1, 2]
     team = LinearLearner.load(summary["team"])
     assert team.kind == kind and team.weight_count() == summary["weights"] > 0
     assert any(np.abs(w).sum() > 0 for w in team.weights.values()), "training changed no weight"
