@@ -7,6 +7,11 @@ from dataclasses import dataclass
 from arena.games.base import ConfigError
 from arena.games.config import param
 
+CONSTRAINT_LIBRARIES = ("narrowing", "v1")
+"""`narrowing`: unary constraints narrow a unit's choice but never decide it (a unit with two or
+more legal actions keeps two or more), and soccer's no-bad-pass is a pair constraint over passer
+and receiver; `v1`: the library the shipped teams were trained with (its unary constraints often
+leave a unit one action, and no-bad-pass is unary)."""
 CENTRALIZED = ("independent", "cg", "unary", "cgrl")
 """independent SARSA learners; the single-level coordination-graph learner (max-plus, no CCs);
 the two-level learner with unary constraints only; CGRL (two levels, learned CC selection)."""
@@ -39,12 +44,16 @@ class LearnerConfig:
                                     "default (rts 12, soccer 5)", min=0.0, max=1e9)
     share_every: int = param(1, "distrel: ticks between two exchanges of learned weights with the neighbours", min=1,
                              max=1_000_000)
+    constraints: str = param("narrowing", "the constraint library: narrowing or v1 (see CONSTRAINT_LIBRARIES; a "
+                                          "team file from before the field existed loads as v1)")
     distributed_base: str = param("cgrl", "distributed learners: cgrl (two levels, learned CC switches) or cg "
                                           "(single level: max-plus among neighbours, no CCs)")
 
     def __post_init__(self) -> None:
         if self.selection not in ("auto", "exact", "maxplus"):
             raise ConfigError("selection", f"must be auto, exact or maxplus, got {self.selection!r}")
+        if self.constraints not in CONSTRAINT_LIBRARIES:
+            raise ConfigError("constraints", f"must be {' or '.join(CONSTRAINT_LIBRARIES)}, got {self.constraints!r}")
         if self.distributed_base not in ("cgrl", "cg"):
             raise ConfigError("distributed_base", f"must be cgrl or cg, got {self.distributed_base!r}")
 

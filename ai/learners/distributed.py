@@ -72,7 +72,7 @@ import numpy as np
 from ai.learners import selection
 from ai.learners.config import DISTRIBUTED, LearnerConfig
 from ai.learners.domain import ConstraintInstance, Decision
-from ai.learners.linear import LinearLearner, problem_from
+from ai.learners.linear import LinearLearner, narrows, problem_from
 from ai.team import MatchInfo
 
 SWITCH_ON_TIE = 1e-6
@@ -299,7 +299,7 @@ class DistributedLearner(LinearLearner):
             if k and len(applied) == len(tiers[k - 1]):
                 continue
             remapped = [ConstraintInstance(c.cc, c.kind, tuple(local[int(a)] for a in c.agents), c.allowed) for c in applied]
-            problem = problem_from(mask[members], q_unary[members], local_edges, payoff, remapped)
+            problem = problem_from(mask[members], q_unary[members], local_edges, payoff, remapped, self.domain.min_choices)
             pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
             if explore:
                 joint = selection.sample_feasible(problem, leader)
@@ -315,13 +315,14 @@ class DistributedLearner(LinearLearner):
     def _alone(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray,
                instances: list[ConstraintInstance], explore: bool) -> np.ndarray:
         """Agents with nothing to coordinate: each its best (or a random) action under its own
-        unary constraints, applied in constraint order while they leave it an action."""
+        unary constraints, applied in constraint order while they leave it enough actions (`narrows`)."""
         chosen = np.empty(len(members), dtype=np.int64)
         for k, agent in enumerate(members):
             allowed = mask[agent].copy()
             for c in sorted((c for c in instances if int(c.agents[0]) == agent), key=lambda c: c.cc):
-                if (allowed & c.allowed).any():
-                    allowed &= c.allowed
+                narrowed = narrows(allowed, c.allowed, self.domain.min_choices)
+                if narrowed is not None:
+                    allowed = narrowed
             rng = self._agent_rngs[agent]
             legal = np.flatnonzero(allowed)
             if explore:

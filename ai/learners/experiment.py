@@ -221,6 +221,12 @@ def _run_all(jobs: list[tuple[TrainSetup, bool, bool]], workers: int, progress: 
              what: str) -> None:
     if not jobs:
         return
+    if workers == 1:
+        for job in jobs:
+            _run_one(job)
+            if progress:
+                progress(f"{what}: {job[0].learner} seed {job[0].seed} done ({Path(job[0].out).parent.name})")
+        return
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
         futures = {pool.submit(_run_one, job): job[0] for job in jobs}

@@ -38,19 +38,28 @@ from ai.team import MatchInfo, Team
 FORMAT = "arena-linear-learner/1"
 
 
+def narrows(current: np.ndarray, allowed: np.ndarray, min_choices: int) -> np.ndarray | None:
+    """`current & allowed` if that leaves the agent at least `min_choices` actions (or all it has,
+    if it has fewer), else None: the unary constraint does not apply."""
+    narrowed = current & allowed
+    return narrowed if narrowed.sum() >= min(min_choices, int(current.sum())) and narrowed.any() else None
+
+
 def problem_from(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pair: np.ndarray,
-                 active: list) -> selection.CoordinationProblem:
+                 active: list, min_choices: int = 1) -> selection.CoordinationProblem:
     """The constrained coordination problem of one state: payoffs, legal masks and active CCs.
 
     Unary constraints apply in the order of their constraint index, each only if it leaves the
-    agent an action: two switched-on constraints that contradict each other for one agent (wait
-    vs advance) then cost that agent the later one, not the whole team all its guidance."""
+    agent `min_choices` actions (see `narrows`): two switched-on constraints that contradict each
+    other for one agent (wait vs advance) then cost that agent the later one, not the whole team
+    all its guidance; with `min_choices=2` (the `narrowing` library) no unary constraint, alone or
+    with others, decides a unit's action."""
     masks = np.array(mask, dtype=bool)
     pair_constraints: dict[tuple[int, int], np.ndarray] = {}
     for cc in sorted(active, key=lambda c: c.cc):
         if cc.kind == "unary":
-            narrowed = masks[cc.agents[0]] & cc.allowed
-            if narrowed.any():
+            narrowed = narrows(masks[cc.agents[0]], cc.allowed, min_choices)
+            if narrowed is not None:
                 masks[cc.agents[0]] = narrowed
         else:
             key = (int(cc.agents[0]), int(cc.agents[1]))
@@ -74,10 +83,13 @@ def domain_class(game: str) -> type:
     raise ValueError(f"no learning domain for {game}")
 
 
-def make_domain(game: str, config: Any):
-    """The learning domain of a game (features and constraints)."""
+def make_domain(game: str, config: Any, constraints: str = "narrowing") -> Any:
+    """The learning domain of a game (features and constraints), with a constraint library (see
+    `ai.learners.config.CONSTRAINT_LIBRARIES`)."""
     domain = domain_class(game)
-    return domain(shoot_range=config.shoot_range) if game == "soccer" else domain()
+    if game == "soccer":
+        return domain(shoot_range=config.shoot_range, constraints=constraints)
+    return domain(constraints=constraints)
 
 
 class LinearLearner(Team):
@@ -101,7 +113,7 @@ class LinearLearner(Team):
     # -- set-up ----------------------------------------------------------------------------------
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
-        self.domain = make_domain(info.game, info.config)
+        self.domain = make_domain(info.game, info.config, self.config.constraints)
         if self.weights is None:
             self.game = info.game
             self.team_size = len(info.units)
@@ -128,7 +140,7 @@ class LinearLearner(Team):
 
     def allowed_constraints(self) -> list[int]:
         """The constraint types this learner may switch on."""
-        kinds = getattr(self, "domain", None) or domain_class(self.game)
+        kinds = getattr(self, "domain", None) or domain_class(self.game)(constraints=self.config.constraints)
         if self.kind == "cgrl":
             return list(range(len(kinds.constraint_kinds)))
         if self.kind == "unary":
@@ -227,7 +239,7 @@ class LinearLearner(Team):
         q_pair = self._pair_values(decision) if len(decision.edges) else np.zeros((0,) + decision.pair.shape[1:3])
         active = [c for c in decision.constraints if switches and switches.get(c.cc)]
         for applied in (active, [c for c in active if c.kind == "unary"], []):
-            problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, applied)
+            problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, applied, self.domain.min_choices)
             joint = self._select(problem, epsilon, len(decision.units))
             if joint is not None:
                 return np.asarray(joint, dtype=np.int64), applied
@@ -346,7 +358,8 @@ class LinearLearner(Team):
             raise ValueError(f"cannot read team file {path}: {exc}") from None
         if meta.get("format") != FORMAT:
             raise ValueError(f"{path} is not an Arena learner file")
-        learner = cls(meta["kind"], LearnerConfig(**meta["config"]))
+        # A file from before the constraint libraries was trained with the first one.
+        learner = cls(meta["kind"], LearnerConfig(**{"constraints": "v1", **meta["config"]}))
         learner.weights = weights
         learner.game = meta["game"]
         learner.team_size = meta["team_size"]

@@ -5,6 +5,21 @@ Predicates are computed for every agent and action from the observation, vectori
 it is in range, ready, wounded, threatened.  The same predicates ground the features of the
 linear value function and the coordination constraints (CCs):
 
+Two libraries of them (`ai.learners.config.CONSTRAINT_LIBRARIES`).  In ``narrowing``, the
+default, a unary constraint narrows a marine's choice but never decides it:
+
+- ``fire_when_ready``: a ready marine in range holds (fires) or steps without leaving range and
+  without closing on its nearest enemy;
+- ``stand_ground``: the same choices for a marine in range whose weapon cools down;
+- ``wait_when_far``: a marine far from the enemy does not close in on it (holds or steps level
+  or away), or, away from its squad, holds or takes any step that closes up on it;
+- the others as below; and a unary constraint that would leave a marine fewer than two actions
+  (at the map's edge, hemmed in, or against another constraint) does not apply (see
+  `ai.learners.linear.problem_from`).
+
+``v1`` is the library the shipped teams were trained with, in which several unary constraints
+decide the action outright (with all of them on, most marine-ticks have one allowed action):
+
 - ``align`` (pair, from the thesis): two close marines facing the same oncoming enemy (just out
   of range) step apart along the line perpendicular to the enemy's direction, or hold, but not
   both hold: both then reach firing positions side by side instead of queueing.  For an enemy due
@@ -71,6 +86,11 @@ class RtsDomain:
                         "stand_ground", "shelter_wounded", "advance_when_idle")
     constraint_kinds = ("pair", "pair", "unary", "unary", "unary", "unary", "unary", "unary", "unary")
     top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged", "far_share", "near_share")
+
+    def __init__(self, constraints: str = "narrowing") -> None:
+        self.constraints = constraints
+        self.min_choices = 2 if constraints == "narrowing" else 1
+        """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
 
     def decide(self, obs: dict[str, Any]) -> Decision:
         units = np.asarray(obs["units"], dtype=np.int64)
@@ -157,7 +177,7 @@ class RtsDomain:
         edges, pair = self._pairs(live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range)
         closer_up = dc_next < dc[:, None] - 0.3
         constraints = self._constraints(live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded,
-                                        my_range, edges, closer_up, dc, dc_next, nx, ny, near)
+                                        my_range, edges, closer_up, dc, dc_next, nx, ny, near, reach_after)
         return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions)
 
     def _pairs(self, live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range):
@@ -196,7 +216,7 @@ class RtsDomain:
         return live[local], g
 
     def _constraints(self, live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded, my_range,
-                     edges, closer_up, dc, dc_next, nx, ny, near) -> list[ConstraintInstance]:
+                     edges, closer_up, dc, dc_next, nx, ny, near, reach_after) -> list[ConstraintInstance]:
         found: list[ConstraintInstance] = []
         position = {int(agent): k for k, agent in enumerate(live)}
         for a_i, a_j in edges.tolist():
@@ -222,21 +242,30 @@ class RtsDomain:
             allowed = outward_i[:, None] & outward_j[None, :]
             allowed[0, 0] = False
             found.append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), allowed))
+        narrowing = self.constraints == "narrowing"
         for k, agent in enumerate(live.tolist()):
             hold_only = np.zeros(A, dtype=bool)
             hold_only[0] = True
             moves = np.arange(A) > 0
+            # Hold, or step without leaving range and without closing on the nearest enemy.
+            keep_range = hold_only | (moves & reach_after[k] & (dn_next[k] >= dn[k]))
+            hold_in_range = keep_range if narrowing else hold_only
             if ready[k] and in_range[k]:
-                found.append(ConstraintInstance(CC["fire_when_ready"], "unary", (agent,), hold_only))
+                found.append(ConstraintInstance(CC["fire_when_ready"], "unary", (agent,), hold_in_range))
             if not ready[k] and in_range[k] and dn[k] < my_range[k] - 2:
                 found.append(ConstraintInstance(CC["kite_when_cooling"], "unary", (agent,), moves & (dn_next[k] > dn[k])))
             elif not ready[k] and in_range[k]:
-                found.append(ConstraintInstance(CC["stand_ground"], "unary", (agent,), hold_only))
+                found.append(ConstraintInstance(CC["stand_ground"], "unary", (agent,), hold_in_range))
             if dn[k] > my_range[k] + 6:
                 found.append(ConstraintInstance(CC["advance_when_idle"], "unary", (agent,), moves & (dn_next[k] < dn[k])))
             if wounded[k] and dn[k] <= my_range[k] + 2:
                 found.append(ConstraintInstance(CC["shelter_wounded"], "unary", (agent,), moves & (dn_next[k] > dn[k])))
-            if dn[k] > my_range[k] + CONTACT:
+            if dn[k] > my_range[k] + CONTACT and narrowing:
+                gather = hold_only | (moves & (dn_next[k] >= dn[k]))
+                if dc[k] > 2.5 and closer_up[k].any():
+                    gather = hold_only | (moves & closer_up[k])
+                found.append(ConstraintInstance(CC["wait_when_far"], "unary", (agent,), gather))
+            elif dn[k] > my_range[k] + CONTACT:
                 gather = hold_only
                 if dc[k] > 2.5 and closer_up[k].any():
                     gather = np.zeros(A, dtype=bool)

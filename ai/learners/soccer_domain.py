@@ -12,7 +12,15 @@ for team 1), so one set of weights serves either side.  The coordination constra
 - ``one_presser`` (pair): when the opponents have the ball, two teammates near its carrier do not
   both close in on it (one presses, the other covers).
 
-``no_bad_pass`` and ``shoot_when_close`` form the "unary constraints only" set.
+Two libraries of them (`ai.learners.config.CONSTRAINT_LIBRARIES`).  In ``narrowing``, the
+default, ``no_bad_pass`` is a pair constraint over the carrier and each teammate it could pass
+to: the pass is forbidden along a lane an opponent stands on, and, along a free lane, together
+with the receiver stepping into an opponent's cell (it would lose the ball it has just
+received: a pass resolves before anyone moves, and the receiver dribbles on the same tick).
+``shoot_when_close`` leaves the carrier a choice: shoot, or step forward (over the goal line in
+the mouth, a goal).  ``shoot_when_close`` alone is then the "unary constraints only" set.  In
+``v1``, the library the shipped teams were trained with, ``no_bad_pass`` is unary (the carrier's
+passes alone) and ``shoot_when_close`` allows the shot only; the two form the unary set.
 """
 
 from __future__ import annotations
@@ -44,8 +52,13 @@ class SoccerDomain:
     constraint_kinds = ("unary", "unary", "pair", "pair")
     top_names = ("bias", "possession", "ball_forward", "score_diff", "carrier_pressed")
 
-    def __init__(self, shoot_range: int = 4):
+    def __init__(self, shoot_range: int = 4, constraints: str = "narrowing") -> None:
         self.shoot_range = shoot_range
+        self.constraints = constraints
+        self.min_choices = 2 if constraints == "narrowing" else 1
+        """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
+        if constraints == "narrowing":
+            self.constraint_kinds = ("pair", "unary", "pair", "pair")
 
     def decide(self, obs: dict[str, Any]) -> Decision:
         team = int(obs["team"])
@@ -165,6 +178,24 @@ class SoccerDomain:
                 chosen.add((min(k, m), max(k, m)))
         return np.array(sorted(chosen), dtype=np.int64).reshape(-1, 2)
 
+    @staticmethod
+    def _bad_passes(carrier: int, mates: list[int], lane_free: dict[int, bool], nx: np.ndarray, ny: np.ndarray,
+                    foe_cells: set, n_actions: int) -> list[ConstraintInstance]:
+        """`no_bad_pass` as pair constraints over (carrier, receiver): no pass along a blocked lane,
+        and no pass along a free one while the receiver steps into an opponent."""
+        found = []
+        for j, mate in enumerate(mates):
+            allowed = np.ones((n_actions, n_actions), dtype=bool)
+            if not lane_free.get(mate, True):
+                allowed[PASS + j, :] = False
+            else:
+                for move in range(1, 5):
+                    if (int(nx[mate, move]), int(ny[mate, move])) in foe_cells:
+                        allowed[PASS + j, move] = False
+            if not allowed.all():
+                found.append(ConstraintInstance(0, "pair", (carrier, mate), allowed))
+        return found
+
     def _pair_features(self, edges, units, nx, ny, dist_ball, dist_ball_next, holder, we_have, forward, n_actions):
         g = np.zeros((len(edges), n_actions, n_actions, len(self.pair_names)))
         if not len(edges):
@@ -195,21 +226,27 @@ class SoccerDomain:
     def _constraints(self, units, px, py, nx, ny, holder, we_have, lane_free, foe_cells, goal_x, lo, hi,
                      dist_ball, dist_ball_next, edges, n_actions) -> list[ConstraintInstance]:
         found = []
+        narrowing = self.constraints == "narrowing"
         for k, unit in enumerate(units.tolist()):
             if unit != holder:
                 continue
-            allowed = np.ones(n_actions, dtype=bool)
             mates = [m for m in range(len(units)) if m != k]
-            for j, m in enumerate(mates):
-                if not lane_free.get(m, True):
-                    allowed[PASS + j] = False
-            if not allowed.all():
-                found.append(ConstraintInstance(0, "unary", (k,), allowed))
+            if narrowing:
+                found += self._bad_passes(k, mates, lane_free, nx, ny, foe_cells, n_actions)
+            else:
+                allowed = np.ones(n_actions, dtype=bool)
+                for j, m in enumerate(mates):
+                    if not lane_free.get(m, True):
+                        allowed[PASS + j] = False
+                if not allowed.all():
+                    found.append(ConstraintInstance(0, "unary", (k,), allowed))
             cx, cy = int(px[k]), int(py[k])
             clear = not any((fx, cy) in foe_cells for fx in range(min(cx, goal_x) + 1, max(cx, goal_x)))
             if lo <= cy <= hi and abs(goal_x - cx) <= 2 and clear:
                 only_shoot = np.zeros(n_actions, dtype=bool)
                 only_shoot[SHOOT] = True
+                if narrowing:
+                    only_shoot[2 if goal_x > cx else 4] = True  # or step forward (E for team 0, W for team 1)
                 found.append(ConstraintInstance(1, "unary", (k,), only_shoot))
         for a, b in edges.tolist():
             same = (nx[a][:5, None] == nx[b][None, :5]) & (ny[a][:5, None] == ny[b][None, :5])

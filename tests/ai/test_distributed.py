@@ -260,13 +260,14 @@ def test_maxplus_among_neighbours_never_violates_active_constraints_when_feasibl
         n_actions = decision.mask.shape[1]
         zeros, no_pairs = np.zeros(decision.mask.shape), np.zeros((0, n_actions, n_actions))
         no_edges = np.zeros((0, 2), dtype=np.int64)
-        assert is_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, applied), joint)
+        least = learner.domain.min_choices
+        assert is_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, applied, least), joint)
         group_of = {a: g for g, members in enumerate(graph.groups) for a in members}
         for g in range(len(graph.groups)):
             active = [c for c in decision.constraints if group_of.get(int(c.agents[0])) == g
                       and all(decision.alive[list(c.agents)])
                       and (c.kind == "unary" or graph.linked(int(c.agents[0]), int(c.agents[1])))]
-            if count_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, active)):
+            if count_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, active, least)):
                 mine = [c for c in applied if group_of[int(c.agents[0])] == g]
                 assert len(mine) == len(active), "a feasible set of constraints was not all applied"
             pairs += sum(c.kind == "pair" for c in active)

@@ -9,9 +9,17 @@ import numpy as np
 import pytest
 
 from ai.learners import experiment
-from ai.learners.experiment import (BUDGETS, Budget, curve_measures, interval95, paired_difference,
-                                    plan_experiment, run_experiment, verdict)
 from ai.learners.distributed import make_learner
+from ai.learners.experiment import (
+    BUDGETS,
+    Budget,
+    curve_measures,
+    interval95,
+    paired_difference,
+    plan_experiment,
+    run_experiment,
+    verdict,
+)
 from ai.learners.train import TrainSetup, _match, run_seeds, side_overrides
 from arena.cli import main
 from arena.match import TimeBudget, play_match

@@ -51,14 +51,25 @@ def test_rts_features_see_fire_and_kiting():
 def test_soccer_no_bad_pass_forbids_a_blocked_lane():
     soccer = get_game("soccer")
     config = soccer.make_config("4v4")
-    # Team 0 carrier 0 at (2, 4); teammate 1 at (6, 4) behind opponent 4 at (4, 4); teammates 2, 3 free.
-    data = {"tick": 0, "x": [2, 6, 2, 1, 4, 9, 10, 11], "y": [4, 4, 1, 6, 4, 1, 6, 3], "ball_holder": 0,
+    # Team 0 carrier 0 at (2, 4); teammate 1 at (6, 4) behind opponent 4 at (4, 4); teammate 2 at
+    # (2, 1) with opponent 5 east of it at (3, 1); teammate 3 free.
+    data = {"tick": 0, "x": [2, 6, 2, 1, 4, 3, 10, 11], "y": [4, 4, 1, 6, 4, 1, 6, 3], "ball_holder": 0,
             "score": [0, 0], "outcome": None}
     state = soccer.state_from_data(config, {**soccer.state_to_data(soccer.initial_state(config, 0)), **data})
-    decision = SoccerDomain(config.shoot_range).decide(soccer.observe(state, 0))
-    bad = [c for c in decision.constraints if SoccerDomain.constraint_names[c.cc] == "no_bad_pass"]
-    assert len(bad) == 1 and bad[0].agents == (0,)
+    obs = soccer.observe(state, 0)
+    old = SoccerDomain(config.shoot_range, constraints="v1").decide(obs)
+    bad = [c for c in old.constraints if SoccerDomain.constraint_names[c.cc] == "no_bad_pass"]
+    assert len(bad) == 1 and bad[0].kind == "unary" and bad[0].agents == (0,)
     assert not bad[0].allowed[6] and bad[0].allowed[7] and bad[0].allowed[8]  # PASS_1 (to unit 1) is blocked
+    # The narrowing library: one pair constraint per receiver it concerns, over passer and receiver.
+    domain = SoccerDomain(config.shoot_range)
+    assert domain.constraint_kinds[0] == "pair"
+    bad = {c.agents: c.allowed for c in domain.decide(obs).constraints if c.cc == 0}
+    assert set(bad) == {(0, 1), (0, 2)}
+    assert not bad[0, 1][6].any() and bad[0, 1][7:].all()  # the blocked lane, whatever the receiver does
+    E = 2
+    assert not bad[0, 2][7, E] and bad[0, 2][7].sum() == 8  # PASS_2 while unit 2 steps into opponent 5
+    assert bad[0, 2][6].all() and bad[0, 2][8].all()
 
 
 @pytest.mark.parametrize("game, scenario", [("rts", "10v10"), ("soccer", "4v4"), ("soccer", "8v8")])
@@ -80,10 +91,11 @@ def test_active_constraints_always_hold_in_the_chosen_joint_action(game, scenari
         switches = {c.cc: True for c in decision.constraints}
         joint, applied = learner._choose_joint(decision, switches, epsilon=0.0)
         zeros_pair = np.zeros((len(decision.edges),) + decision.mask.shape[1:] * 2)
-        problem = problem_from(decision.mask, np.zeros(decision.mask.shape), decision.edges, zeros_pair, applied)
+        least = learner.domain.min_choices
+        problem = problem_from(decision.mask, np.zeros(decision.mask.shape), decision.edges, zeros_pair, applied, least)
         assert is_feasible(problem, joint)
         everything = problem_from(decision.mask, np.zeros(decision.mask.shape), decision.edges, zeros_pair,
-                                  decision.constraints)
+                                  decision.constraints, least)
         if count_feasible(everything):
             assert len(applied) == len(decision.constraints), "a feasible set of constraints was not all applied"
         checked += bool(applied)
@@ -160,11 +172,14 @@ def test_keep_spacing_forbids_stepping_next_to_a_teammate_and_stand_ground_holds
     allowed = spacing[0].allowed
     S, N = 5, 1  # marine 0 stepping south and marine 1 north would leave them adjacent
     assert not allowed[S, N] and allowed[0, 0] and allowed[N, S]
-    # In range with the weapon cooling, not close enough to kite: hold the firing position.
+    # In range with the weapon cooling, not close enough to kite: v1 holds the firing position; the
+    # narrowing library also allows the steps that keep the enemy (due east, 14 cells) in range
+    # without closing on it: N, S, and the three westward steps.
     data = {**rts.state_to_data(state), "x": [100, 100, 114], "y": [120, 140, 120], "cooldown": [2, 0, 0]}
-    decision = RtsDomain().decide(rts.observe(rts.state_from_data(state.config, data), 0))
-    stand = [c for c in decision.constraints if names[c.cc] == "stand_ground"]
-    assert len(stand) == 1 and stand[0].agents == (0,) and stand[0].allowed.tolist() == [True] + [False] * 8
+    observation = rts.observe(rts.state_from_data(state.config, data), 0)
+    for library, expected in (("v1", [0]), ("narrowing", [0, 1, 5, 6, 7, 8])):
+        stand = [c for c in RtsDomain(library).decide(observation).constraints if names[c.cc] == "stand_ground"]
+        assert len(stand) == 1 and stand[0].agents == (0,) and np.flatnonzero(stand[0].allowed).tolist() == expected
 
 
 def test_the_top_level_keeps_a_losing_teams_value_out_of_its_switches():
