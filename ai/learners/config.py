@@ -46,6 +46,8 @@ class LearnerConfig:
                              max=1_000_000)
     constraints: str = param("narrowing", "the constraint library: narrowing or v1 (see CONSTRAINT_LIBRARIES; a "
                                           "team file from before the field existed loads as v1)")
+    aim_targets: int = param(0, "RTS: hold-and-fire-at actions per marine, one per nearest living enemy in range, "
+                                "played as the rules' targeted hold (0: HOLD fires at the nearest enemy)", min=0, max=8)
     distributed_base: str = param("cgrl", "distributed learners: cgrl (two levels, learned CC switches) or cg "
                                           "(single level: max-plus among neighbours, no CCs)")
 

@@ -71,7 +71,7 @@ import numpy as np
 
 from ai.learners import selection
 from ai.learners.config import DISTRIBUTED, LearnerConfig
-from ai.learners.domain import ConstraintInstance, Decision
+from ai.learners.domain import ConstraintInstance, Decision, game_actions
 from ai.learners.linear import LinearLearner, narrows, problem_from
 from ai.team import MatchInfo
 
@@ -240,7 +240,7 @@ class DistributedLearner(LinearLearner):
                 self._share(graph)
         self.decisions += 1
         self.messages = self.network.total
-        return joint
+        return game_actions(decision, joint)
 
     def choose_joint(self, decision: Decision, graph: CommunicationGraph, switches: np.ndarray | None,
                      epsilon: float) -> tuple[np.ndarray, list[ConstraintInstance], np.ndarray]:

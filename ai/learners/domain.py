@@ -56,6 +56,16 @@ class Decision:
     """(N,) agents that can act (the others only have the no-op)."""
     positions: np.ndarray | None = None
     """(N, 2) agent positions, for communication graphs of the distributed learners."""
+    action_codes: np.ndarray | None = None
+    """(N, A) the game action each of an agent's actions is played as (None: the same number);
+    an RTS learner that aims plays its action 9 + k as the rules' targeted hold of its k-th target."""
+
+
+def game_actions(decision: Decision, joint: np.ndarray) -> np.ndarray:
+    """The joint action as the game's actions (see `Decision.action_codes`)."""
+    if decision.action_codes is None:
+        return joint
+    return decision.action_codes[np.arange(len(joint)), joint]
 
 
 class Domain(Protocol):

@@ -32,7 +32,7 @@ import numpy as np
 
 from ai.learners import selection
 from ai.learners.config import LearnerConfig
-from ai.learners.domain import Decision, joint_features
+from ai.learners.domain import Decision, game_actions, joint_features
 from ai.team import MatchInfo, Team
 
 FORMAT = "arena-linear-learner/1"
@@ -83,13 +83,14 @@ def domain_class(game: str) -> type:
     raise ValueError(f"no learning domain for {game}")
 
 
-def make_domain(game: str, config: Any, constraints: str = "narrowing") -> Any:
+def make_domain(game: str, config: Any, constraints: str = "narrowing", aim: int = 0) -> Any:
     """The learning domain of a game (features and constraints), with a constraint library (see
-    `ai.learners.config.CONSTRAINT_LIBRARIES`)."""
+    `ai.learners.config.CONSTRAINT_LIBRARIES`) and, in the RTS, `aim` aimed holds per marine."""
     domain = domain_class(game)
     if game == "soccer":
         return domain(shoot_range=config.shoot_range, constraints=constraints)
-    return domain(constraints=constraints)
+    damage = {name: unit.damage for name, unit in config.unit_types.items()}
+    return domain(constraints=constraints, aim=aim, damage=damage)
 
 
 class LinearLearner(Team):
@@ -113,7 +114,7 @@ class LinearLearner(Team):
     # -- set-up ----------------------------------------------------------------------------------
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
-        self.domain = make_domain(info.game, info.config, self.config.constraints)
+        self.domain = make_domain(info.game, info.config, self.config.constraints, self.config.aim_targets)
         if self.weights is None:
             self.game = info.game
             self.team_size = len(info.units)
@@ -191,7 +192,7 @@ class LinearLearner(Team):
             joint, _ = self._choose_joint(decision, switches, epsilon)
         if self.training:
             self._learn(decision, joint, terminal=False)
-        return joint
+        return game_actions(decision, joint)
 
     def _top_level(self, decision: Decision) -> dict[int, bool]:
         """The constraint switches in force: kept for `top_period` ticks, then chosen again."""
@@ -358,8 +359,8 @@ class LinearLearner(Team):
             raise ValueError(f"cannot read team file {path}: {exc}") from None
         if meta.get("format") != FORMAT:
             raise ValueError(f"{path} is not an Arena learner file")
-        # A file from before the constraint libraries was trained with the first one.
-        learner = cls(meta["kind"], LearnerConfig(**{"constraints": "v1", **meta["config"]}))
+        # A file from before the constraint libraries and aiming was trained with v1, without aiming.
+        learner = cls(meta["kind"], LearnerConfig(**{"constraints": "v1", "aim_targets": 0, **meta["config"]}))
         learner.weights = weights
         learner.game = meta["game"]
         learner.team_size = meta["team_size"]

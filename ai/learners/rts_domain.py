@@ -44,6 +44,25 @@ decide the action outright (with all of them on, most marine-ticks have one allo
   kite) holds its firing position.
 
 The unary CCs alone are the "unary constraints only" baseline; CGRL may switch on all of them.
+
+Aiming (`aim_targets` = K > 0 in the learner's config): each marine also has K hold-and-fire-at
+actions, after its 9 plain ones: action 9 + k holds and fires at the k-th nearest living enemy
+in range (nearest, then weakest, then lowest id), played as the rules' targeted hold
+(``TARGETED_HOLD + unit``); they are open while the weapon is ready.  They count as holds in
+every feature and constraint above, and bring these features (`AIM_UNARY`, `AIM_PAIR`):
+
+- ``aim_killable``: the target has no more hit points than the ready marines in range of it
+  deal together (the squad can kill it this tick);
+- ``aim_one_shot``: the target has no more hit points than this marine's own shot deals;
+- ``aim_focus``: the target is the squad's focus: the enemy that most ready marines have in
+  range (ties: the weakest);
+- ``aim_weak``: the target's missing hit points, as a share of its maximum;
+- ``aim_threat``: the target has this marine in its own range;
+- ``new_in_range``: enemies an action brings into range (or takes out of it), over 4;
+- ``centre_distance``: the marine's distance to its squad's centre, over 10, at most 1
+  (action-independent: the value of the state);
+- ``same_target`` (pair): both marines fire at the same enemy;
+- ``overkill`` (pair): both fire at the same enemy that one of them kills alone.
 """
 
 from __future__ import annotations
@@ -53,11 +72,14 @@ from typing import Any
 import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
+from arena.games.rts.rules import TARGETED_HOLD
 
 DX = np.array([0, 0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
 DY = np.array([0, -1, -1, 0, 1, 1, 1, 0, -1], dtype=np.int64)
 A = 9
-STEP_LENGTH = np.hypot(DX, DY)
+AIM_UNARY = ("aim_killable", "aim_one_shot", "aim_focus", "aim_weak", "aim_threat", "new_in_range", "centre_distance")
+AIM_PAIR = ("same_target", "overkill")
+"""The features aiming adds (see the module's docs)."""
 NEIGHBOURS = 2
 """Each marine's coordination-graph edges go to its nearest teammates (at most this many)."""
 EDGE_RADIUS = 12.0
@@ -68,7 +90,7 @@ CONTACT = 8.0
 class RtsDomain:
     """Features and CCs of the tactical RTS for one team."""
 
-    unary_names = (
+    unary_names: tuple[str, ...] = (
         "hold", "move", "fire", "hold_cooling_in_range", "hold_far", "hold_near", "approach_far", "approach_near",
         "kite", "retreat_wounded", "threat_after", "in_range_after", "threat_after_wounded", "cohesion", "blocked_move",
         # Action-independent state features: they cannot change a choice, but they carry the value
@@ -77,7 +99,7 @@ class RtsDomain:
         "live", "state_far", "state_near", "state_in_range", "state_wounded", "state_threatened",
         "own_strength", "enemy_strength",
     )
-    pair_names = ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming",
+    pair_names: tuple[str, ...] = ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming",
                   # action-independent, as for the unary features: the value of the pair's situation
                   "edge", "close_now", "edge_engaged")
     # Unary constraints that contradict each other for one agent apply in this order (see
@@ -87,10 +109,24 @@ class RtsDomain:
     constraint_kinds = ("pair", "pair", "unary", "unary", "unary", "unary", "unary", "unary", "unary")
     top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged", "far_share", "near_share")
 
-    def __init__(self, constraints: str = "narrowing") -> None:
+    def __init__(self, constraints: str = "narrowing", aim: int = 0, damage: dict[str, int] | None = None) -> None:
         self.constraints = constraints
         self.min_choices = 2 if constraints == "narrowing" else 1
         """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
+        self.aim = aim
+        """K: the hold-and-fire-at actions per marine (0: HOLD fires at the nearest enemy)."""
+        self.damage = damage or {"marine": 6, "super_marine": 9}
+        """Damage of a shot by unit type (the scenario's `unit_types`)."""
+        self.n_actions = A + aim
+        if aim:
+            self.unary_names = RtsDomain.unary_names + AIM_UNARY
+            self.pair_names = RtsDomain.pair_names + AIM_PAIR
+        # Where each action leaves the marine, and which are holds (aimed fire holds too).
+        self.dx = np.concatenate([DX, np.zeros(aim, dtype=np.int64)])
+        self.dy = np.concatenate([DY, np.zeros(aim, dtype=np.int64)])
+        self.step_length = np.hypot(self.dx, self.dy)
+        self.is_hold = np.arange(self.n_actions) == 0
+        self.is_hold[A:] = True
 
     def decide(self, obs: dict[str, Any]) -> Decision:
         units = np.asarray(obs["units"], dtype=np.int64)
@@ -102,19 +138,25 @@ class RtsDomain:
         hp = np.asarray(obs["hp"], dtype=np.float64)
         max_hp = np.asarray(obs["max_hp"], dtype=np.float64)
         foes = np.flatnonzero(np.asarray(obs["alive"]) & (np.asarray(obs["unit_team"]) != obs["team"]))
-        unary = np.zeros((n, A, len(self.unary_names)))
-        empty_pairs = np.zeros((0, A, A, len(self.pair_names)))
+        actions = self.n_actions
+        unary = np.zeros((n, actions, len(self.unary_names)))
+        empty_pairs = np.zeros((0, actions, actions, len(self.pair_names)))
         top = self._top(obs, units, alive, foes, x, y, hp, max_hp)
         positions = np.stack([x[units], y[units]], axis=1)
+        codes = None
+        if self.aim:
+            mask = np.concatenate([mask, np.zeros((n, self.aim), dtype=bool)], axis=1)
+            codes = np.tile(np.arange(actions), (n, 1))
         if not alive.any() or not len(foes):
-            return Decision(units, mask, unary, np.zeros((0, 2), dtype=np.int64), empty_pairs, [], top, alive, positions)
+            return Decision(units, mask, unary, np.zeros((0, 2), dtype=np.int64), empty_pairs, [], top, alive, positions,
+                            codes)
 
         live = np.flatnonzero(alive)
         me = units[live]
         px, py = x[me], y[me]
         width, height = float(obs["width"]), float(obs["height"])
-        nx = np.clip(px[:, None] + DX[None, :], 0, width - 1)
-        ny = np.clip(py[:, None] + DY[None, :], 0, height - 1)
+        nx = np.clip(px[:, None] + self.dx[None, :], 0, width - 1)
+        ny = np.clip(py[:, None] + self.dy[None, :], 0, height - 1)
         fx, fy = x[foes], y[foes]
         d_now = np.hypot(px[:, None] - fx[None, :], py[:, None] - fy[None, :])          # (L, M)
         d_next = np.hypot(nx[:, :, None] - fx[None, None, :], ny[:, :, None] - fy[None, None, :])  # (L, A, M)
@@ -127,8 +169,7 @@ class RtsDomain:
         ready = np.asarray(obs["cooldown"])[me] == 0
         in_range = (d_now <= my_range[:, None]).any(axis=1)
         wounded = hp[me] / max_hp[me] < 0.4
-        hold = np.zeros(A)
-        hold[0] = 1.0
+        hold = self.is_hold.astype(np.float64)
         move = 1.0 - hold
         delta = np.clip((dn_next - dn[:, None]) / 1.5, -1.0, 1.0)                       # + = away
         threat = (d_next <= foe_range[None, None, :]).sum(axis=2) / 4.0
@@ -139,14 +180,14 @@ class RtsDomain:
         dc_next = np.hypot(nx - cx, ny - cy)
         cohesion = np.where(dc[:, None] > 2.5, np.clip((dc[:, None] - dc_next) / 1.5, -1, 1), 0.0)
         living = np.asarray(obs["alive"])
-        tx, ty = px[:, None].astype(np.int64) + DX[None, :], py[:, None].astype(np.int64) + DY[None, :]
+        tx, ty = px[:, None].astype(np.int64) + self.dx[None, :], py[:, None].astype(np.int64) + self.dy[None, :]
         off_map = (tx < 0) | (tx >= width) | (ty < 0) | (ty >= height)
         cell = lambda cx, cy: cy * int(width) + cx  # noqa: E731
         taken = np.isin(cell(tx, ty), cell(x[living].astype(np.int64), y[living].astype(np.int64)))
         blocked = (off_map | taken).astype(np.float64)
-        blocked[:, 0] = 0.0
+        blocked[:, self.is_hold] = 0.0
 
-        f = np.zeros((len(me), A, len(self.unary_names)))
+        f = np.zeros((len(me), actions, len(self.unary_names)))
         f[:, :, 0] = hold
         f[:, :, 1] = move
         f[:, :, 2] = hold * (ready & in_range)[:, None]
@@ -172,18 +213,66 @@ class RtsDomain:
         f[:, :, 20] = (d_now <= foe_range[None, :]).sum(axis=1)[:, None] / 4.0
         f[:, :, 21] = top[3]
         f[:, :, 22] = top[4]
+        targets = None
+        if codes is not None:
+            targets = self._aim(obs, f, live, me, foes, d_now, d_next, my_range, foe_range, ready, hp, max_hp, dc)
+            mask[live, A:] = targets >= 0
+            codes[live, A:] = np.where(targets >= 0, TARGETED_HOLD + targets, 0)
         unary[live] = f
 
         edges, pair = self._pairs(live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range)
+        if self.aim and len(edges):
+            self._aim_pairs(pair, edges, live, targets, obs, me, hp)
         closer_up = dc_next < dc[:, None] - 0.3
         constraints = self._constraints(live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded,
                                         my_range, edges, closer_up, dc, dc_next, nx, ny, near, reach_after)
-        return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions)
+        return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions, codes)
+
+    def _aim(self, obs, f, live, me, foes, d_now, d_next, my_range, foe_range, ready, hp, max_hp, dc) -> np.ndarray:
+        """Fill the aiming features of `f`; the target unit of each live marine's aimed holds (-1: none)."""
+        K, base = self.aim, len(RtsDomain.unary_names)
+        column = {name: base + k for k, name in enumerate(AIM_UNARY)}
+        kinds = obs["unit_type"]
+        shot = np.array([self.damage.get(kinds[u], 0) for u in me], dtype=np.float64)
+        in_reach = d_now <= my_range[:, None]                                              # (L, M)
+        order = np.lexsort((np.broadcast_to(foes, d_now.shape), np.broadcast_to(hp[foes], d_now.shape), d_now), axis=1)
+        targets = np.full((len(me), K), -1, dtype=np.int64)
+        firing = in_reach & ready[:, None]
+        squad_damage = (firing * shot[:, None]).sum(axis=0)                                 # (M,)
+        pressure = firing.sum(axis=0)
+        focus = int(np.lexsort((hp[foes], -pressure))[0]) if pressure.any() else -1
+        for i in np.flatnonzero(ready):
+            reachable = [m for m in order[i] if in_reach[i, m]][:K]
+            for k, m in enumerate(reachable):
+                a = A + k
+                targets[i, k] = foes[m]
+                f[i, a, column["aim_killable"]] = float(hp[foes[m]] <= squad_damage[m])
+                f[i, a, column["aim_one_shot"]] = float(hp[foes[m]] <= shot[i])
+                f[i, a, column["aim_focus"]] = float(m == focus)
+                f[i, a, column["aim_weak"]] = 1.0 - hp[foes[m]] / max(1.0, max_hp[foes[m]])
+                f[i, a, column["aim_threat"]] = float(d_now[i, m] <= foe_range[m])
+        now = in_reach.sum(axis=1)
+        f[:, :, column["new_in_range"]] = ((d_next <= my_range[:, None, None]).sum(axis=2) - now[:, None]) / 4.0
+        f[:, :, column["centre_distance"]] = np.minimum(1.0, dc / 10.0)[:, None]
+        return targets
+
+    def _aim_pairs(self, pair, edges, live, targets, obs, me, hp) -> None:
+        """Fill the aiming pair features: the same target, and overkill of a target one shot kills."""
+        same, over = len(RtsDomain.pair_names), len(RtsDomain.pair_names) + 1
+        position = {int(agent): k for k, agent in enumerate(live)}
+        kinds = obs["unit_type"]
+        for e, (a_i, a_j) in enumerate(edges.tolist()):
+            i, j = position[a_i], position[a_j]
+            for ki in np.flatnonzero(targets[i] >= 0):
+                for kj in np.flatnonzero(targets[j] == targets[i, ki]):
+                    pair[e, A + ki, A + kj, same] = 1.0
+                    one_shot = hp[targets[i, ki]] <= min(self.damage.get(kinds[me[i]], 0), self.damage.get(kinds[me[j]], 0))
+                    pair[e, A + ki, A + kj, over] = float(one_shot)
 
     def _pairs(self, live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range):
         count = len(live)
         if count < 2:
-            return np.zeros((0, 2), dtype=np.int64), np.zeros((0, A, A, len(self.pair_names)))
+            return np.zeros((0, 2), dtype=np.int64), np.zeros((0, self.n_actions, self.n_actions, len(self.pair_names)))
         gap = np.hypot(px[:, None] - px[None, :], py[:, None] - py[None, :])
         np.fill_diagonal(gap, np.inf)
         chosen = set()
@@ -192,10 +281,11 @@ class RtsDomain:
                 if gap[k, m] <= EDGE_RADIUS:
                     chosen.add((min(k, m), max(k, m)))
         if not chosen:
-            return np.zeros((0, 2), dtype=np.int64), np.zeros((0, A, A, len(self.pair_names)))
+            return np.zeros((0, 2), dtype=np.int64), np.zeros((0, self.n_actions, self.n_actions, len(self.pair_names)))
         local = np.array(sorted(chosen), dtype=np.int64)
         i, j = local[:, 0], local[:, 1]
-        g = np.zeros((len(local), A, A, len(self.pair_names)))
+        actions = self.n_actions
+        g = np.zeros((len(local), actions, actions, len(self.pair_names)))
         same = (nx[i][:, :, None] == nx[j][:, None, :]) & (ny[i][:, :, None] == ny[j][:, None, :])
         g[..., 0] = same
         focus = (nearest[i] == nearest[j]) & ready[i] & ready[j] & in_range[i] & in_range[j]
@@ -236,17 +326,16 @@ class RtsDomain:
             if (px[i] - px[j]) * vx + (py[i] - py[j]) * vy > 0:
                 vx, vy = -vx, -vy  # v points from i towards j
             norm = np.hypot(vx, vy) or 1.0
-            along = (DX * vx + DY * vy) / norm
-            outward_i = (-along > 0.38 * STEP_LENGTH) | (np.arange(A) == 0)
-            outward_j = (along > 0.38 * STEP_LENGTH) | (np.arange(A) == 0)
+            along = (self.dx * vx + self.dy * vy) / norm
+            outward_i = (-along > 0.38 * self.step_length) | self.is_hold
+            outward_j = (along > 0.38 * self.step_length) | self.is_hold
             allowed = outward_i[:, None] & outward_j[None, :]
-            allowed[0, 0] = False
+            allowed[np.ix_(self.is_hold, self.is_hold)] = False
             found.append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), allowed))
         narrowing = self.constraints == "narrowing"
         for k, agent in enumerate(live.tolist()):
-            hold_only = np.zeros(A, dtype=bool)
-            hold_only[0] = True
-            moves = np.arange(A) > 0
+            hold_only = self.is_hold.copy()  # HOLD, and aimed fire when the learner aims
+            moves = ~self.is_hold
             # Hold, or step without leaving range and without closing on the nearest enemy.
             keep_range = hold_only | (moves & reach_after[k] & (dn_next[k] >= dn[k]))
             hold_in_range = keep_range if narrowing else hold_only
@@ -268,7 +357,7 @@ class RtsDomain:
             elif dn[k] > my_range[k] + CONTACT:
                 gather = hold_only
                 if dc[k] > 2.5 and closer_up[k].any():
-                    gather = np.zeros(A, dtype=bool)
+                    gather = np.zeros(self.n_actions, dtype=bool)
                     gather[int(np.argmin(np.where(closer_up[k], dc_next[k], np.inf)))] = True
                 found.append(ConstraintInstance(CC["wait_when_far"], "unary", (agent,), gather))
             elif not in_range[k]:

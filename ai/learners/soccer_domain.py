@@ -49,7 +49,7 @@ class SoccerDomain:
     )
     pair_names = ("same_cell", "both_chase", "crowd", "pass_and_run")
     constraint_names = ("no_bad_pass", "shoot_when_close", "no_collision", "one_presser")
-    constraint_kinds = ("unary", "unary", "pair", "pair")
+    constraint_kinds: tuple[str, ...] = ("unary", "unary", "pair", "pair")
     top_names = ("bias", "possession", "ball_forward", "score_diff", "carrier_pressed")
 
     def __init__(self, shoot_range: int = 4, constraints: str = "narrowing") -> None:
