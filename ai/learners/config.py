@@ -7,11 +7,13 @@ from dataclasses import dataclass
 from arena.games.base import ConfigError
 from arena.games.config import param
 
-CONSTRAINT_LIBRARIES = ("narrowing", "v1")
+CONSTRAINT_LIBRARIES = ("narrowing", "v1", "random")
 """`narrowing`: unary constraints narrow a unit's choice but never decide it (a unit with two or
 more legal actions keeps two or more), and soccer's no-bad-pass is a pair constraint over passer
 and receiver; `v1`: the library the shipped teams were trained with (its unary constraints often
-leave a unit one action, and no-bad-pass is unary)."""
+leave a unit one action, and no-bad-pass is unary); `random`: the control, narrowing's
+constraints restricting as much but allowing actions drawn at random
+(`ai.learners.domain.RandomConstraints`)."""
 CENTRALIZED = ("independent", "cg", "unary", "cgrl")
 """independent SARSA learners; the single-level coordination-graph learner (max-plus, no CCs);
 the two-level learner with unary constraints only; CGRL (two levels, learned CC selection)."""
@@ -44,7 +46,7 @@ class LearnerConfig:
                                     "default (rts 12, soccer 5)", min=0.0, max=1e9)
     share_every: int = param(1, "distrel: ticks between two exchanges of learned weights with the neighbours", min=1,
                              max=1_000_000)
-    constraints: str = param("narrowing", "the constraint library: narrowing or v1 (see CONSTRAINT_LIBRARIES; a "
+    constraints: str = param("narrowing", "the constraint library: narrowing, v1 or random (see CONSTRAINT_LIBRARIES; a "
                                           "team file from before the field existed loads as v1)")
     aim_targets: int = param(0, "RTS: hold-and-fire-at actions per marine, one per nearest living enemy in range, "
                                 "played as the rules' targeted hold (0: HOLD fires at the nearest enemy)", min=0, max=8)
@@ -55,7 +57,7 @@ class LearnerConfig:
         if self.selection not in ("auto", "exact", "maxplus"):
             raise ConfigError("selection", f"must be auto, exact or maxplus, got {self.selection!r}")
         if self.constraints not in CONSTRAINT_LIBRARIES:
-            raise ConfigError("constraints", f"must be {' or '.join(CONSTRAINT_LIBRARIES)}, got {self.constraints!r}")
+            raise ConfigError("constraints", f"must be one of {', '.join(CONSTRAINT_LIBRARIES)}, got {self.constraints!r}")
         if self.distributed_base not in ("cgrl", "cg"):
             raise ConfigError("distributed_base", f"must be cgrl or cg, got {self.distributed_base!r}")
 

@@ -280,7 +280,7 @@ class DistributedLearner(LinearLearner):
         agents = [int(a) for a in instance.agents]
         if not all(graph.alive[a] and switches[a, instance.cc] for a in agents):
             return False
-        return instance.kind == "unary" or graph.linked(agents[0], agents[1])
+        return all(graph.linked(a, b) for k, a in enumerate(agents) for b in agents[k + 1:])
 
     def _solve_group(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray,
                      payoff: np.ndarray, instances: list[ConstraintInstance], epsilon: float
@@ -290,7 +290,7 @@ class DistributedLearner(LinearLearner):
         fall back to the unary ones alone, then to none, as in the centralized learners."""
         leader = self._agent_rngs[members[0]]
         explore = bool(epsilon) and leader.random() < epsilon
-        if not len(edges) and not any(c.kind == "pair" for c in instances):
+        if not len(edges) and all(c.kind == "unary" for c in instances):
             return self._alone(members, mask, q_unary, instances, explore), instances
         local = {agent: k for k, agent in enumerate(members)}
         local_edges = np.array([[local[int(i)], local[int(j)]] for i, j in edges.tolist()], dtype=np.int64).reshape(-1, 2)

@@ -14,10 +14,12 @@ variant keeps one weight vector per agent instead).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
+
+from arena.seeding import derive_seed
 
 
 @dataclass(frozen=True)
@@ -91,3 +93,37 @@ def joint_features(decision: Decision, joint: np.ndarray) -> tuple[np.ndarray, n
     else:
         pair = np.zeros((0, decision.pair.shape[-1]))
     return unary, pair
+
+
+class RandomConstraints:
+    """The control of the constraint library: the `narrowing` library's constraints, each grounded
+    where the real one is, restricting as much (the same number of allowed legal actions, or
+    legal action pairs), but which ones it allows drawn at random.
+
+    The draw is a function of the state (its tick, the team and the units' positions), so a
+    match stays a function of its seed."""
+
+    def __init__(self, domain: Any) -> None:
+        self.inner = domain
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def decide(self, observation: dict[str, Any]) -> Decision:
+        decision = self.inner.decide(observation)
+        if not decision.constraints:
+            return decision
+        where = 0 if decision.positions is None else int(np.abs(decision.positions).sum() * 1000) % (2**62)
+        rng = np.random.default_rng(derive_seed(int(observation.get("tick", 0)), int(observation["team"]), where))
+        mask = np.asarray(decision.mask, dtype=bool)
+        drawn = []
+        for c in decision.constraints:
+            space = mask[c.agents[0]]
+            for agent in c.agents[1:]:
+                space = np.multiply.outer(space, mask[agent])
+            kept = int((c.allowed & space).sum())
+            allowed = np.zeros(c.allowed.shape, dtype=bool)
+            allowed.flat[rng.choice(np.flatnonzero(space), kept, replace=False)] = True
+            drawn.append(replace(c, allowed=allowed))
+        decision.constraints = drawn
+        return decision

@@ -9,7 +9,7 @@ two or more legal actions that the set's unary constraints leave only one, and t
 states in which the set cannot hold (the learners then fall back to its unary constraints, then
 none, and so does the count).
 
-    python -m ai.learners.joint_space --game rts --scenario 10v10 [--states 200] [--seed 1] [--json]
+    python -m ai.learners.joint_space --game rts --scenario 10v10 [--states 200] [--seed 1] [--aim 3] [--json]
 """
 
 from __future__ import annotations
@@ -86,15 +86,18 @@ class _Tally:
 
 
 def measure_joint_space(game_name: str, scenario: str, states: int = 200, seed: int = 1,
-                        libraries: tuple[str, ...] = CONSTRAINT_LIBRARIES) -> dict[str, Any]:
+                        libraries: tuple[str, ...] = CONSTRAINT_LIBRARIES, aim: int = 0) -> dict[str, Any]:
     """Per library and constraint set: mean log10 allowed joint actions, share of choosing units
-    (two or more legal actions) left one, share of states where the set cannot hold."""
+    (two or more legal actions) left one, share of states where the set cannot hold; `aim`: the
+    RTS learners' aimed holds per marine (see `ai.learners.rts_domain`)."""
     game = get_game(game_name)
+    if aim and game.name != "rts":
+        raise ArenaError(f"aim is for the rts, not {game.name}")
     config = game.make_config(scenario)
     observations = sample_observations(game_name, scenario, states, seed)
     rows = []
     for library in libraries:
-        domain = make_domain(game.name, config, library)
+        domain = make_domain(game.name, config, library, aim)
         tallies = {name: _Tally([]) for name in CONSTRAINT_SETS}
         for obs in observations:
             decision = domain.decide(obs)
@@ -104,7 +107,8 @@ def measure_joint_space(game_name: str, scenario: str, states: int = 200, seed: 
             no_pairs = np.zeros((0, n_actions, n_actions))
             choosers = mask.sum(axis=1) >= 2
             for name, tally in tallies.items():
-                active = [c for c in decision.constraints if name == "all" or c.kind == name]
+                active = [c for c in decision.constraints if name == "all" or c.kind == name
+                          or (name == "pair" and c.kind == "group")]
                 # As the learners do: a set that cannot hold falls back to its unary constraints, then none.
                 for tier, applied in enumerate((active, [c for c in active if c.kind == "unary"], [])):
                     problem = problem_from(mask, zeros, no_edges, no_pairs, applied, domain.min_choices)
@@ -120,12 +124,16 @@ def measure_joint_space(game_name: str, scenario: str, states: int = 200, seed: 
             rows.append({"library": library, "constraints": name, "log10_joint": round(float(np.mean(tally.log10)), 2),
                          "single_allowed": round(tally.single / max(1, tally.choosers), 3),
                          "infeasible": round(tally.infeasible / len(observations), 3)})
-    return {"game": game.name, "scenario": scenario, "states": len(observations), "seed": seed, "rows": rows}
+    return {"game": game.name, "scenario": scenario, "states": len(observations), "seed": seed, "aim": aim,
+            "rows": rows}
 
 
 def joint_space_markdown(report: dict[str, Any]) -> str:
     """The report as a Markdown table."""
-    lines = [f"{report['game']} {report['scenario']}: team 0 in {report['states']} sampled states (seed {report['seed']})",
+    aiming = f", {report['aim']} aimed holds per marine" if report.get("aim") else ""
+    title = (f"{report['game']} {report['scenario']}: team 0 in {report['states']} sampled states "
+             f"(seed {report['seed']}){aiming}; pair sets include group constraints")
+    lines = [title,
              "", "| library | constraints | log10 allowed joint actions | choosing units left one action | states where the set cannot hold |",
              "|---|---|---|---|---|"]
     for row in report["rows"]:
@@ -140,10 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", required=True)
     parser.add_argument("--states", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--aim", type=int, default=0, help="RTS: aimed holds per marine (the learners' aim_targets)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     try:
-        report = measure_joint_space(args.game, args.scenario, args.states, args.seed)
+        report = measure_joint_space(args.game, args.scenario, args.states, args.seed, aim=args.aim)
     except (ArenaError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

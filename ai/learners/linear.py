@@ -32,7 +32,7 @@ import numpy as np
 
 from ai.learners import selection
 from ai.learners.config import LearnerConfig
-from ai.learners.domain import Decision, game_actions, joint_features
+from ai.learners.domain import Decision, RandomConstraints, game_actions, joint_features
 from ai.team import MatchInfo, Team
 
 FORMAT = "arena-linear-learner/1"
@@ -56,18 +56,21 @@ def problem_from(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pai
     with others, decides a unit's action."""
     masks = np.array(mask, dtype=bool)
     pair_constraints: dict[tuple[int, int], np.ndarray] = {}
+    group_constraints: dict[tuple[int, ...], np.ndarray] = {}
     for cc in sorted(active, key=lambda c: c.cc):
         if cc.kind == "unary":
             narrowed = narrows(masks[cc.agents[0]], cc.allowed, min_choices)
             if narrowed is not None:
                 masks[cc.agents[0]] = narrowed
-        else:
-            key = (int(cc.agents[0]), int(cc.agents[1]))
-            previous = pair_constraints.get(key)
-            pair_constraints[key] = cc.allowed if previous is None else previous & cc.allowed
+            continue
+        key = tuple(int(a) for a in cc.agents)
+        table = pair_constraints if len(key) == 2 else group_constraints
+        previous = table.get(key)  # type: ignore[arg-type]
+        table[key] = cc.allowed if previous is None else previous & cc.allowed  # type: ignore[index]
     payoffs = {(int(i), int(j)): q_pair[e] for e, (i, j) in enumerate(edges.tolist())}
     return selection.CoordinationProblem(n_actions=[mask.shape[1]] * mask.shape[0], unary=list(q_unary),
-                                         edges=payoffs, pair_constraints=pair_constraints, masks=list(masks))
+                                         edges=payoffs, pair_constraints=pair_constraints,
+                                         group_constraints=group_constraints, masks=list(masks))
 
 
 def domain_class(game: str) -> type:
@@ -87,10 +90,12 @@ def make_domain(game: str, config: Any, constraints: str = "narrowing", aim: int
     """The learning domain of a game (features and constraints), with a constraint library (see
     `ai.learners.config.CONSTRAINT_LIBRARIES`) and, in the RTS, `aim` aimed holds per marine."""
     domain = domain_class(game)
+    library = "narrowing" if constraints == "random" else constraints
     if game == "soccer":
-        return domain(shoot_range=config.shoot_range, constraints=constraints)
-    damage = {name: unit.damage for name, unit in config.unit_types.items()}
-    return domain(constraints=constraints, aim=aim, damage=damage)
+        built = domain(shoot_range=config.shoot_range, constraints=library)
+    else:
+        built = domain(constraints=library, aim=aim, damage={name: unit.damage for name, unit in config.unit_types.items()})
+    return RandomConstraints(built) if constraints == "random" else built
 
 
 class LinearLearner(Team):

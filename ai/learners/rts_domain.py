@@ -63,6 +63,10 @@ every feature and constraint above, and bring these features (`AIM_UNARY`, `AIM_
   (action-independent: the value of the state);
 - ``same_target`` (pair): both marines fire at the same enemy;
 - ``overkill`` (pair): both fire at the same enemy that one of them kills alone.
+
+With aiming, the narrowing library has a group constraint too, ``no_overkill``: of the (at most
+3) nearest ready marines that can fire at an enemy, no more fire at it than the shots that kill
+it (HOLD counts as fire at the nearest); a pair constraint when only two can.
 """
 
 from __future__ import annotations
@@ -104,9 +108,9 @@ class RtsDomain:
                   "edge", "close_now", "edge_engaged")
     # Unary constraints that contradict each other for one agent apply in this order (see
     # `ai.learners.linear.problem_from`): patience before the plain advance.
-    constraint_names = ("align", "keep_spacing", "fire_when_ready", "wait_when_far", "charge_when_near", "kite_when_cooling",
+    constraint_names: tuple[str, ...] = ("align", "keep_spacing", "fire_when_ready", "wait_when_far", "charge_when_near", "kite_when_cooling",
                         "stand_ground", "shelter_wounded", "advance_when_idle")
-    constraint_kinds = ("pair", "pair", "unary", "unary", "unary", "unary", "unary", "unary", "unary")
+    constraint_kinds: tuple[str, ...] = ("pair", "pair", "unary", "unary", "unary", "unary", "unary", "unary", "unary")
     top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged", "far_share", "near_share")
 
     def __init__(self, constraints: str = "narrowing", aim: int = 0, damage: dict[str, int] | None = None) -> None:
@@ -121,6 +125,9 @@ class RtsDomain:
         if aim:
             self.unary_names = RtsDomain.unary_names + AIM_UNARY
             self.pair_names = RtsDomain.pair_names + AIM_PAIR
+            if constraints == "narrowing":
+                self.constraint_names = RtsDomain.constraint_names + ("no_overkill",)
+                self.constraint_kinds = RtsDomain.constraint_kinds + ("group",)
         # Where each action leaves the marine, and which are holds (aimed fire holds too).
         self.dx = np.concatenate([DX, np.zeros(aim, dtype=np.int64)])
         self.dy = np.concatenate([DY, np.zeros(aim, dtype=np.int64)])
@@ -226,7 +233,36 @@ class RtsDomain:
         closer_up = dc_next < dc[:, None] - 0.3
         constraints = self._constraints(live, px, py, fx, fy, nearest, dn, dn_next, ready, in_range, wounded,
                                         my_range, edges, closer_up, dc, dc_next, nx, ny, near, reach_after)
+        if targets is not None and self.constraints == "narrowing":
+            constraints += self._no_overkill(obs, live, me, foes, targets, d_now, hp)
         return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions, codes)
+
+    def _no_overkill(self, obs, live, me, foes, targets, d_now, hp) -> list[ConstraintInstance]:
+        """`no_overkill`: of the (at most 3) nearest marines that can fire at an enemy, no more
+        fire at it than the shots that kill it."""
+        found = []
+        kinds = obs["unit_type"]
+        column = {int(foe): m for m, foe in enumerate(foes)}
+        for foe in np.unique(targets[targets >= 0]).tolist():
+            shooters = np.flatnonzero((targets == foe).any(axis=1))
+            m = column[foe]
+            shooters = shooters[np.argsort(d_now[shooters, m], kind="stable")][:3]
+            shot = min(self.damage.get(kinds[me[i]], 0) for i in shooters)
+            needed = int(np.ceil(hp[foe] / max(1, shot)))
+            if len(shooters) <= needed:
+                continue
+            fires = []
+            for i in shooters:
+                at = np.zeros(self.n_actions, dtype=bool)
+                at[A + np.flatnonzero(targets[i] == foe)] = True
+                at[0] = targets[i, 0] == foe  # HOLD fires at the nearest, the first target
+                fires.append(at.astype(np.int64))
+            count = fires[0]
+            for k, at in enumerate(fires[1:], 1):
+                count = np.expand_dims(count, -1) + at.reshape((1,) * k + (-1,))
+            kind = "pair" if len(shooters) == 2 else "group"
+            found.append(ConstraintInstance(CC_AIM, kind, tuple(int(live[i]) for i in shooters), count <= needed))
+        return found
 
     def _aim(self, obs, f, live, me, foes, d_now, d_next, my_range, foe_range, ready, hp, max_hp, dc) -> np.ndarray:
         """Fill the aiming features of `f`; the target unit of each live marine's aimed holds (-1: none)."""
@@ -392,3 +428,5 @@ class RtsDomain:
 
 CC = {name: index for index, name in enumerate(RtsDomain.constraint_names)}
 """Constraint index by name."""
+CC_AIM = len(RtsDomain.constraint_names)
+"""The index of `no_overkill`, which the aiming narrowing library adds after the others."""

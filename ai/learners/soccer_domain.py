@@ -18,7 +18,9 @@ to: the pass is forbidden along a lane an opponent stands on, and, along a free 
 with the receiver stepping into an opponent's cell (it would lose the ball it has just
 received: a pass resolves before anyone moves, and the receiver dribbles on the same tick).
 ``shoot_when_close`` leaves the carrier a choice: shoot, or step forward (over the goal line in
-the mouth, a goal).  ``shoot_when_close`` alone is then the "unary constraints only" set.  In
+the mouth, a goal).  ``marking`` (pair, narrowing only): when the opponents have the ball, two
+teammates whose nearest opponent off the ball is the same one, both within 4 cells of it, do not
+both close in on it (one defender per attacker).  ``shoot_when_close`` alone is then the "unary constraints only" set.  In
 ``v1``, the library the shipped teams were trained with, ``no_bad_pass`` is unary (the carrier's
 passes alone) and ``shoot_when_close`` allows the shot only; the two form the unary set.
 """
@@ -48,7 +50,7 @@ class SoccerDomain:
         "support_open", "support_forward", "spacing", "press", "tackle", "goal_side",
     )
     pair_names = ("same_cell", "both_chase", "crowd", "pass_and_run")
-    constraint_names = ("no_bad_pass", "shoot_when_close", "no_collision", "one_presser")
+    constraint_names: tuple[str, ...] = ("no_bad_pass", "shoot_when_close", "no_collision", "one_presser")
     constraint_kinds: tuple[str, ...] = ("unary", "unary", "pair", "pair")
     top_names = ("bias", "possession", "ball_forward", "score_diff", "carrier_pressed")
 
@@ -58,7 +60,8 @@ class SoccerDomain:
         self.min_choices = 2 if constraints == "narrowing" else 1
         """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
         if constraints == "narrowing":
-            self.constraint_kinds = ("pair", "unary", "pair", "pair")
+            self.constraint_names = SoccerDomain.constraint_names + ("marking",)
+            self.constraint_kinds = ("pair", "unary", "pair", "pair", "pair")
 
     def decide(self, obs: dict[str, Any]) -> Decision:
         team = int(obs["team"])
@@ -123,6 +126,8 @@ class SoccerDomain:
         pair = self._pair_features(edges, units, nx, ny, dist_ball, dist_ball_next, holder, we_have, forward, n_actions)
         constraints = self._constraints(units, px, py, nx, ny, holder, we_have, lane_free, foe_cells, goal_x, lo, hi,
                                         dist_ball, dist_ball_next, edges, n_actions)
+        if self.constraints == "narrowing" and not we_have:
+            constraints += self._marking(edges, px, py, nx, ny, x[foes[foes != holder]], y[foes[foes != holder]], n_actions)
         pressed = float(any(abs(int(x[foe]) - hx) + abs(int(y[foe]) - hy) <= 1 for foe in foes)) if we_have else 0.0
         top = np.array([1.0, float(we_have), (sign * (hx - (width - 1) / 2)) / width + 0.5,
                         float(np.clip((obs["score"][team] - obs["score"][1 - team]) / 3, -1, 1)), pressed])
@@ -177,6 +182,25 @@ class SoccerDomain:
             for m in np.argsort(teammates_d[k], kind="stable")[:MAX_NEIGHBOURS].tolist():
                 chosen.add((min(k, m), max(k, m)))
         return np.array(sorted(chosen), dtype=np.int64).reshape(-1, 2)
+
+    @staticmethod
+    def _marking(edges: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray, ny: np.ndarray, ox: np.ndarray,
+                 oy: np.ndarray, n_actions: int) -> list[ConstraintInstance]:
+        """`marking`: two teammates closest to the same opponent off the ball do not both close in on it."""
+        if not len(ox):
+            return []
+        d = np.abs(px[:, None] - ox[None, :]) + np.abs(py[:, None] - oy[None, :])       # (N, O)
+        nearest = d.argmin(axis=1)
+        found = []
+        for a, b in edges.tolist():
+            o = nearest[a]
+            if o != nearest[b] or d[a, o] > 4 or d[b, o] > 4:
+                continue
+            closer = [np.zeros(n_actions, dtype=bool) for _ in range(2)]
+            for side, k in enumerate((a, b)):
+                closer[side][:5] = np.abs(nx[k] - ox[o]) + np.abs(ny[k] - oy[o]) < d[k, o]
+            found.append(ConstraintInstance(4, "pair", (a, b), ~(closer[0][:, None] & closer[1][None, :])))
+        return found
 
     @staticmethod
     def _bad_passes(carrier: int, mates: list[int], lane_free: dict[int, bool], nx: np.ndarray, ny: np.ndarray,

@@ -50,8 +50,10 @@ def test_aimed_holds_name_the_nearest_enemies_in_range_and_see_what_a_shot_does(
     assert plain.mask.shape == (3, 9) and plain.action_codes is None
 
 
-def test_an_aiming_learner_fires_targeted_holds_in_a_match_and_trains(tmp_path):
-    learner = make_learner("cgrl", LearnerConfig(aim_targets=2), seed=1)
+@pytest.mark.parametrize("kind", ["cgrl", "distcgrl", "distrel"])
+def test_an_aiming_learner_fires_targeted_holds_in_a_match(kind):
+    learner = make_learner(kind, LearnerConfig(aim_targets=2), seed=1)
+    learner.training = True
     played = []
     original = learner.act
 
@@ -63,7 +65,7 @@ def test_an_aiming_learner_fires_targeted_holds_in_a_match_and_trains(tmp_path):
     learner.act = recording
     overrides = {"squads": [{"count": 10, "spawn": [100, 110, 10, 20]}, {"count": 10, "spawn": [114, 110, 10, 20]}],
                  "max_ticks": 40}
-    setup = MatchSetup(game="rts", teams=("cgrl", "aggressive"), scenario="10v10", seed=2, overrides=overrides,
+    setup = MatchSetup(game="rts", teams=(kind, "aggressive"), scenario="10v10", seed=2, overrides=overrides,
                        budget=TimeBudget(enforce=False))
     from ai.registry import make_team
 
@@ -71,13 +73,46 @@ def test_an_aiming_learner_fires_targeted_holds_in_a_match_and_trains(tmp_path):
     assert result["forfeit"] is None and result["stats"]["teams"][0]["faults"] == 0
     assert result["stats"]["game"]["invalid_actions"] == 0 and result["stats"]["game"]["shots"][0] > 0
     assert any(a >= TARGETED_HOLD for a in played), "the learner never aimed"
+
+
+def test_an_aiming_team_trains_saves_and_loads(tmp_path):
     summary = train(TrainSetup("rts", "10v10", "cgrl", "aggressive", episodes=1, seed=1, out=tmp_path, eval_every=1,
                                eval_matches=1, max_ticks=60, learner_config=LearnerConfig(aim_targets=2)))
     team = LinearLearner.load(summary["team"])
     assert team.config.aim_targets == 2 and team.weights["unary"].shape == (len(RtsDomain.unary_names) + len(AIM_UNARY),)
+    assert team.weights["top"].shape[0] == len(RtsDomain.constraint_names) + 2  # the state's row, + no_overkill
 
 
 def test_aiming_is_for_the_rts():
     with pytest.raises(Exception, match="aim_targets is for the rts"):
         TrainSetup("soccer", "4v4", "cgrl", "random", episodes=1, seed=1, out="x",
                    learner_config=LearnerConfig(aim_targets=2))
+
+
+def test_no_overkill_lets_only_the_shots_that_kill_fire_at_an_enemy():
+    # Three ready marines reach enemy 3 (5 hp: one shot kills it) and enemy 4 (40 hp).
+    rts, _, state = _state([(0, 100, 100, 40, 0), (0, 100, 102, 40, 0), (0, 100, 104, 40, 0),
+                            (1, 110, 102, 5, 0), (1, 113, 102, 40, 0)])
+    domain = RtsDomain(aim=2, damage={"marine": 6})
+    assert domain.constraint_names[-1] == "no_overkill" and domain.constraint_kinds[-1] == "group"
+    decision = domain.decide(rts.observe(state, 0))
+    groups = [c for c in decision.constraints if domain.constraint_names[c.cc] == "no_overkill"]
+    (group,) = [c for c in groups if c.kind == "group"]  # enemy 4 needs 7 shots: no constraint
+    assert sorted(group.agents) == [0, 1, 2] and group.allowed.shape == (11, 11, 11)  # nearest to enemy 3 first
+    fire_at_3 = [a for a in range(11) if a in (0, 9)]  # HOLD and the first aimed hold: enemy 3 is nearest
+    assert all(decision.action_codes[i, 9] == TARGETED_HOLD + 3 for i in range(3))
+    assert not group.allowed[9, 9, 5] and not group.allowed[0, 9, 5] and not group.allowed[9, 9, 9]
+    assert group.allowed[9, 10, 10] and group.allowed[10, 10, 10] and group.allowed[0, 10, 5]
+    assert int(group.allowed.sum()) == 11 ** 3 - sum(1 for a in range(11) for b in range(11) for c in range(11)
+                                                     if sum(x in fire_at_3 for x in (a, b, c)) > 1)
+    # The learner honours it: its greedy joint action never fires twice at enemy 3.
+    learner = make_learner("cgrl", LearnerConfig(aim_targets=2), seed=1)
+    from ai.team import MatchInfo
+
+    config = state.config
+    learner.reset(MatchInfo("rts", rts.rules_id, "10v10", config, 0, (0, 1, 2), rts.num_actions(config),
+                            rts.action_names(config)), seed=1)
+    for seed in range(5):
+        learner._rng = np.random.default_rng(seed)
+        played = learner.act(rts.observe(state, 0))
+        assert sum(int(a) in (0, TARGETED_HOLD + 3) for a in played) <= 1

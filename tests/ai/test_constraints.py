@@ -63,7 +63,7 @@ def test_the_first_library_decides_most_rts_marines_actions_and_old_team_files_k
     fresh.save(tmp_path / "t.npz")
     assert LinearLearner.load(tmp_path / "t.npz").config.constraints == "narrowing"
     # In the narrowing library, soccer's no_bad_pass is a pair constraint, so `unary` does not get it.
-    assert fresh.allowed_constraints() == [0, 1, 2, 3]
+    assert fresh.allowed_constraints() == [0, 1, 2, 3, 4]  # narrowing adds marking
     unary = LinearLearner("unary")
     unary.domain = fresh.domain
     assert unary.allowed_constraints() == [1]  # shoot_when_close only
@@ -72,14 +72,42 @@ def test_the_first_library_decides_most_rts_marines_actions_and_old_team_files_k
 def test_the_joint_space_report_covers_both_libraries_and_every_constraint_set(capsys):
     report = measure_joint_space("rts", "10v10", states=40, seed=2)
     rows = {(row["library"], row["constraints"]): row for row in report["rows"]}
-    assert set(rows) == {(lib, cs) for lib in ("narrowing", "v1") for cs in ("none", "unary", "pair", "all")}
+    assert set(rows) == {(lib, cs) for lib in ("narrowing", "v1", "random") for cs in ("none", "unary", "pair", "all")}
     for library in ("narrowing", "v1"):
         assert rows[library, "none"]["log10_joint"] > rows[library, "unary"]["log10_joint"] >= rows[library, "all"]["log10_joint"]
         assert rows[library, "none"]["single_allowed"] == 0.0
     # v1's unary constraints are a script; narrowing's leave a joint space to learn in.
     assert rows["v1", "unary"]["log10_joint"] < 1.5 < rows["narrowing", "unary"]["log10_joint"]
     assert rows["narrowing", "unary"]["single_allowed"] == 0.0
+    # The random control restricts about as much as the real constraints.
+    for constraint_set in ("unary", "all"):
+        assert abs(rows["random", constraint_set]["log10_joint"] - rows["narrowing", constraint_set]["log10_joint"]) < 0.6
+    aimed = {(r["library"], r["constraints"]): r for r in measure_joint_space("rts", "10v10", states=40, seed=2, aim=3)["rows"]}
+    assert aimed["narrowing", "none"]["log10_joint"] > rows["narrowing", "none"]["log10_joint"]
     assert main(["--game", "soccer", "--scenario", "4v4", "--states", "10", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["states"] == 10
     assert main(["--game", "soccer", "--scenario", "4v4", "--states", "0"]) == 2
     assert "states must be >= 1" in capsys.readouterr().err
+
+
+def test_the_random_control_restricts_each_constraint_as_much_with_other_actions():
+    from ai.learners.domain import RandomConstraints
+
+    config = get_game("rts").make_config("10v10")
+    real, control = make_domain("rts", config), make_domain("rts", config, "random")
+    assert isinstance(control, RandomConstraints) and control.constraint_names == real.constraint_names
+    same = differ = 0
+    for observation in sample_observations("rts", "10v10", states=30, seed=4):
+        ours, drawn = real.decide(observation), control.decide(observation)
+        assert [(c.cc, c.kind, c.agents) for c in ours.constraints] == [(c.cc, c.kind, c.agents) for c in drawn.constraints]
+        for a, b in zip(ours.constraints, drawn.constraints):
+            legal = ours.mask[a.agents[0]]
+            for agent in a.agents[1:]:
+                legal = np.multiply.outer(legal, ours.mask[agent])
+            assert (a.allowed & legal).sum() == (b.allowed & legal).sum() == b.allowed.sum()
+            same += bool(((a.allowed & legal) == b.allowed).all())
+            differ += 1
+        # A function of the state: the same observation draws the same constraints.
+        again = control.decide(observation)
+        assert all((x.allowed == y.allowed).all() for x, y in zip(drawn.constraints, again.constraints))
+    assert differ > 50 and same < 0.5 * differ
