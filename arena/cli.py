@@ -127,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--learners", nargs="+", default=None,
                    help="learners to run (default: the setting's): independent cg unary cgrl distcgrl distrel")
     p.add_argument("--force", action="store_true", help="start afresh, overwriting the runs already in --out")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a learner hyperparameter for every learner, e.g. --set constraints=random --set aim_targets=3")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("ratings", help="rate the players of a folder of replays (humans by their name)")
@@ -292,7 +294,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     learners = tuple(args.learners) if args.learners else None
     summary = run_experiment(args.name, args.out, budget=args.budget, workers=args.workers, learners=learners,
-                             progress=None if args.json else lambda line: print(line, flush=True), force=args.force)
+                             progress=None if args.json else lambda line: print(line, flush=True), force=args.force,
+                             learner_settings=_learner_settings(args.set))
     if args.json:
         print(json.dumps({k: v for k, v in summary.items()}))
     else:
@@ -318,6 +321,20 @@ def cmd_ratings(args: argparse.Namespace) -> int:
     return 0
 
 
+def _learner_settings(items: list[str]) -> dict[str, Any]:
+    """`--set KEY=VALUE` items as LearnerConfig fields (values read as JSON, else as words)."""
+    values: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ArenaError(f"--set takes KEY=VALUE, got {item!r}")
+        try:
+            values[key] = json.loads(raw)
+        except ValueError:
+            values[key] = raw  # a bare word: exact, maxplus, cg, ...
+    return values
+
+
 @command("train")
 def cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -329,16 +346,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     game = get_game(args.game)
     game.make_config(args.scenario)
-    values: dict[str, Any] = {}
-    for item in args.set:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise ArenaError(f"--set takes KEY=VALUE, got {item!r}")
-        try:
-            values[key] = json.loads(raw)
-        except ValueError:
-            values[key] = raw  # a bare word: exact, maxplus, cg, ...
-    learner_config = config_from_data(LearnerConfig, values)
+    learner_config = config_from_data(LearnerConfig, _learner_settings(args.set))
     setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
                        episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,
                        eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config,

@@ -280,8 +280,11 @@ class Plan:
                 for learner in self.learners for seed in range(1, self.budget.seeds + 1)]
 
 
-def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: tuple[str, ...] | None = None) -> Plan:
-    """The runs of an experiment, its arguments checked (one-line errors naming the problem)."""
+def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: tuple[str, ...] | None = None,
+                    learner_settings: dict[str, Any] | None = None) -> Plan:
+    """The runs of an experiment, its arguments checked (one-line errors naming the problem);
+    `learner_settings` override the setting's `LearnerConfig` fields for every learner (e.g. the
+    constraint library, or aiming)."""
     if name not in SETTINGS:
         raise ArenaError(f"unknown experiment {name!r} (known: {', '.join(SETTINGS)})")
     if budget not in BUDGETS:
@@ -295,17 +298,19 @@ def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: 
         raise ArenaError(f"a learner is named twice in {', '.join(learners)}")
     from arena.games.config import config_from_data
 
-    base = config_from_data(LearnerConfig, dict(setting.learner_settings))
+    base = config_from_data(LearnerConfig, {**dict(setting.learner_settings), **(learner_settings or {})})
+    if base.aim_targets and setting.game != "rts":
+        raise ArenaError(f"aim_targets is for the rts, not {setting.game}")
     episodes = plan.episodes or max(1, round(setting.episodes * plan.share))
     return Plan(name, Path(out), learners, plan, base, episodes)
 
 
 def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,
                    learners: tuple[str, ...] | None = None, progress: Callable[[str], None] | None = None,
-                   force: bool = False) -> dict[str, Any]:
+                   force: bool = False, learner_settings: dict[str, Any] | None = None) -> dict[str, Any]:
     """Sweep the step sizes, then run (or resume) every learner (default: the setting's) x seed of a
     setting, and write its curves, plot and summary."""
-    plan = plan_experiment(name, out, budget, learners)
+    plan = plan_experiment(name, out, budget, learners, learner_settings)
     if workers is not None and workers < 1:
         raise ArenaError(f"workers must be >= 1, got {workers}")
     workers = workers or os.cpu_count() or 1
@@ -382,6 +387,7 @@ def summarize(name: str, out: Path, learners: tuple[str, ...], seeds: int,
             "start_win_rate": round(float(wins[:, 0].mean()), 3),
             "weights": int(runs[0]["weights"]),
             "alpha": runs[0]["config"]["alpha"], "alpha_top": runs[0]["config"]["alpha_top"],
+            "constraints": runs[0]["config"].get("constraints", "v1"), "aim_targets": runs[0]["config"].get("aim_targets", 0),
             "seconds_per_episode": round(float(np.mean([r["seconds_per_episode"] for r in runs])), 4),
             "messages_per_tick": round(float(np.mean([r["messages_per_tick"] for r in runs])), 2),
             "episodes": episodes.tolist(), "mean": values.mean(axis=0).round(4).tolist(),
@@ -415,7 +421,9 @@ def _ci(value: dict[str, float]) -> str:
 def summary_markdown(summary: dict[str, Any]) -> str:
     """The summary as Markdown: learners, paired differences, claims and the step-size sweep."""
     lines = [f"### {summary['experiment']}: {summary['game']} {summary['scenario']} vs {summary['opponent']}",
-             "", (f"{summary['seeds']} seeds; measure: {summary['metric']} of the greedy policy, both sides, on "
+             "", (f"{summary['seeds']} seeds; constraint library {summary['learners'][0]['constraints']}, "
+                  f"{summary['learners'][0]['aim_targets']} aimed holds; "
+                  f"measure: {summary['metric']} of the greedy policy, both sides, on "
                   "evaluation seeds (disjoint from the training seeds and from the selection seeds that pick best.npz); "
                   "± is a 95% interval over the seeds."), "",
              ("| learner | start (episode 0) | final | final − start | area above start | area under curve | "

@@ -186,3 +186,17 @@ def test_unknown_experiments_and_learners_are_one_line_errors(tmp_path, capsys):
     assert main(["train", "--game", "soccer", "--scenario", "4v4", "--learner", "cgrl", "--opponent", "random",
                  "--episodes", "1", "--out", str(tmp_path / "t"), "--set", "alpha=3"]) == 2
     assert "alpha" in capsys.readouterr().err
+
+
+def test_an_experiment_can_set_the_constraint_library_and_aiming_for_every_learner(tmp_path, capsys):
+    plan = plan_experiment("rts-10v10-aggressive", tmp_path, budget="smoke", learners=("unary", "cgrl"),
+                           learner_settings={"constraints": "random", "aim_targets": 2})
+    for setup in plan.run_setups({}) + [s for group in plan.sweep_setups().values() for s in group]:
+        assert setup.learner_config.constraints == "random" and setup.learner_config.aim_targets == 2
+        assert setup.learner_config.alpha_top == 0.02 or setup.learner_config.alpha_top == 0.04  # the setting's, swept
+    with pytest.raises(Exception, match="aim_targets is for the rts"):
+        plan_experiment("soccer-4v4-random", tmp_path, learner_settings={"aim_targets": 2})
+    assert main(["experiment", "rts-10v10-aggressive", "--out", str(tmp_path), "--set", "constraints=none"]) == 2
+    assert "constraints" in capsys.readouterr().err
+    assert main(["experiment", "rts-10v10-aggressive", "--out", str(tmp_path), "--set", "alpah=0.1"]) == 2
+    assert "alpah" in capsys.readouterr().err
