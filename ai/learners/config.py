@@ -38,6 +38,9 @@ class LearnerConfig:
     epsilon_top: float = param(0.1, "top level: probability of flipping one constraint switch, chosen at random, per choice", min=0.0, max=1.0)
     switch_prior: float = param(0.5, "initial advantage of each constraint switch (its top-level bias weight): "
                                 "constraints start as guidance and are dropped on evidence, not on noise", min=-100.0, max=100.0)
+    top_scope: str = param("team", "two-level centralized learners: team (one switch per constraint type) or agent (a "
+                                   "switch per agent and type, from the agent's local features; a pair or group "
+                                   "constraint applies when every agent in it switches it on)")
     top_period: int = param(5, "ticks a top-level choice of constraints lasts (a semi-MDP step)", min=1, max=10_000)
     selection: str = param("auto", "joint-action selection: exact, maxplus, or auto (exact for <= 5 agents)")
     maxplus_iterations: int = param(8, "max-plus message-passing iterations", min=1, max=1000)
@@ -56,6 +59,8 @@ class LearnerConfig:
     def __post_init__(self) -> None:
         if self.selection not in ("auto", "exact", "maxplus"):
             raise ConfigError("selection", f"must be auto, exact or maxplus, got {self.selection!r}")
+        if self.top_scope not in ("team", "agent"):
+            raise ConfigError("top_scope", f"must be team or agent, got {self.top_scope!r}")
         if self.constraints not in CONSTRAINT_LIBRARIES:
             raise ConfigError("constraints", f"must be one of {', '.join(CONSTRAINT_LIBRARIES)}, got {self.constraints!r}")
         if self.distributed_base not in ("cgrl", "cg"):

@@ -58,6 +58,8 @@ class Decision:
     """(N,) agents that can act (the others only have the no-op)."""
     positions: np.ndarray | None = None
     """(N, 2) agent positions, for communication graphs of the distributed learners."""
+    local_top: np.ndarray | None = None
+    """(N, Kl) each agent's local features for a per-agent top level (`top_scope = "agent"`)."""
     action_codes: np.ndarray | None = None
     """(N, A) the game action each of an agent's actions is played as (None: the same number);
     an RTS learner that aims plays its action 9 + k as the rules' targeted hold of its k-th target."""

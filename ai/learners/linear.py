@@ -139,10 +139,20 @@ class LinearLearner(Team):
             weights = {"unary": np.zeros((n, ku)), "pair": np.zeros((n, n, kp))}
         else:
             weights = {"unary": np.zeros(ku), "pair": np.zeros(kp)}
-        if self.kind in ("unary", "cgrl"):
+        if self.kind in ("unary", "cgrl") and self.per_agent_top:
+            # The team's value in "top", each constraint type's advantage from an agent's local features.
+            weights["top"] = np.zeros((1, kt))
+            weights["top_local"] = np.zeros((kc, len(d.local_top_names)))
+            weights["top_local"][:, d.local_top_names.index("bias")] = self.config.switch_prior
+        elif self.kind in ("unary", "cgrl"):
             weights["top"] = np.zeros((kc + 1, kt))
             weights["top"][1:, d.top_names.index("bias")] = self.config.switch_prior
         return weights
+
+    @property
+    def per_agent_top(self) -> bool:
+        """Whether the top level chooses constraints per agent (`top_scope = "agent"`)."""
+        return self.config.top_scope == "agent"
 
     def allowed_constraints(self) -> list[int]:
         """The constraint types this learner may switch on."""
@@ -158,9 +168,12 @@ class LinearLearner(Team):
         (`unary` has no pair constraints) stay at their prior and are not counted."""
         if not self.weights:
             return 0
-        count = sum(w.size for name, w in self.weights.items() if name != "top")
-        if "top" in self.weights:
-            count += (1 + len(self.allowed_constraints())) * self.weights["top"].shape[-1]
+        count = sum(w.size for name, w in self.weights.items() if name not in ("top", "top_local"))
+        allowed = len(self.allowed_constraints())
+        if "top_local" in self.weights:
+            count += self.weights["top"].size + allowed * self.weights["top_local"].shape[-1]
+        elif "top" in self.weights:
+            count += (1 + allowed) * self.weights["top"].shape[-1]
         return int(count)
 
     # -- values ----------------------------------------------------------------------------------
@@ -199,7 +212,7 @@ class LinearLearner(Team):
             self._learn(decision, joint, terminal=False)
         return game_actions(decision, joint)
 
-    def _top_level(self, decision: Decision) -> dict[int, bool]:
+    def _top_level(self, decision: Decision) -> dict[int, bool] | np.ndarray:
         """The constraint switches in force: kept for `top_period` ticks, then chosen again."""
         if self._top is None or self._top["age"] >= self.config.top_period:
             switches, centred = self._choose_switches(decision)
@@ -222,9 +235,11 @@ class LinearLearner(Team):
                 joint[i] = best[0] if len(best) == 1 else self._rng.choice(best)
         return joint
 
-    def _choose_switches(self, decision: Decision) -> tuple[dict[int, bool], dict[int, float]]:
+    def _choose_switches(self, decision: Decision) -> tuple[Any, Any]:
         """The switches, and each switch's centred indicator: on (1) or off (0) minus the
         probability that the policy turns it on."""
+        if self.per_agent_top:
+            return self._choose_agent_switches(decision)
         top = self.weights["top"]
         greedy = {c: float(top[c + 1] @ decision.top) >= 0 for c in self.allowed_constraints()}
         switches = dict(greedy)
@@ -237,13 +252,43 @@ class LinearLearner(Team):
         centred = {c: float(on) - ((1.0 - flip) if greedy[c] else flip) for c, on in switches.items()}
         return switches, centred
 
-    def _choose_joint(self, decision: Decision, switches: dict[int, bool] | None,
+    def _choose_agent_switches(self, decision: Decision) -> tuple[np.ndarray, np.ndarray]:
+        """Per agent: (N, C) switches and centred indicators, a switch greedy from the agent's local
+        features; exploring, one (living agent, constraint type), chosen at random, flipped."""
+        local = decision.local_top
+        if local is None:
+            raise ValueError(f"the {self.game} domain has no local features for a per-agent top level")
+        allowed = np.zeros(len(self.domain.constraint_names), dtype=bool)
+        allowed[self.allowed_constraints()] = True
+        alive = np.ones(len(local), dtype=bool) if decision.alive is None else np.asarray(decision.alive, dtype=bool)
+        greedy = (local @ self.weights["top_local"].T >= 0) & allowed[None, :] & alive[:, None]
+        switches = greedy.copy()
+        choices = np.argwhere(alive[:, None] & allowed[None, :])
+        flip = self.config.epsilon_top / max(1, len(choices)) if self.training else 0.0
+        if len(choices) and self.training and self._rng.random() < self.config.epsilon_top:
+            agent, cc = choices[int(self._rng.integers(len(choices)))]
+            switches[agent, cc] = not switches[agent, cc]
+        on = np.where(greedy, 1.0 - flip, flip)
+        centred = (switches - on) * (allowed[None, :] & alive[:, None])
+        return switches, centred
+
+    @staticmethod
+    def _switched_on(instance: Any, switches: dict[int, bool] | np.ndarray | None) -> bool:
+        """Whether a constraint instance is in force: its type's switch (per team), or every one of
+        its agents' switches of its type (per agent)."""
+        if switches is None:
+            return False
+        if isinstance(switches, np.ndarray):
+            return all(switches[int(a), instance.cc] for a in instance.agents)
+        return bool(switches.get(instance.cc))
+
+    def _choose_joint(self, decision: Decision, switches: dict[int, bool] | np.ndarray | None,
                       epsilon: float) -> tuple[np.ndarray, list]:
         """The joint action, and the constraint instances it was chosen under: all those switched
         on, or, when they cannot hold together, the unary ones alone, or none."""
         q_unary = self._unary_values(decision)
         q_pair = self._pair_values(decision) if len(decision.edges) else np.zeros((0,) + decision.pair.shape[1:3])
-        active = [c for c in decision.constraints if switches and switches.get(c.cc)]
+        active = [c for c in decision.constraints if self._switched_on(c, switches)]
         for applied in (active, [c for c in active if c.kind == "unary"], []):
             problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, applied, self.domain.min_choices)
             joint = self._select(problem, epsilon, len(decision.units))
@@ -275,7 +320,7 @@ class LinearLearner(Team):
                 self._learn_top(None, None, terminal=True)
                 self._top = None
 
-    def _learn_top(self, decision: Decision | None, centred: dict[int, float] | None, terminal: bool) -> None:
+    def _learn_top(self, decision: Decision | None, centred: Any, terminal: bool) -> None:
         """SMDP SARSA for the previous top-level choice, now that the next (or the end) is known."""
         previous = self._top
         if previous is None:
@@ -323,11 +368,21 @@ class LinearLearner(Team):
         step = self.config.alpha * (target - q) / ((phi * phi).sum(axis=1) + 1.0)
         self.weights["unary"] += step[:, None] * phi
 
-    def _top_value(self, decision: Decision, centred: dict[int, float]) -> float:
+    def _top_value(self, decision: Decision, centred: Any) -> float:
         top = self.weights["top"]
+        if isinstance(centred, np.ndarray):  # per agent
+            advantages = decision.local_top @ self.weights["top_local"].T          # (N, C)
+            return float(top[0] @ decision.top + (centred * advantages).sum())
         return float(top[0] @ decision.top + sum(x * (top[c + 1] @ decision.top) for c, x in centred.items()))
 
-    def _update_top(self, decision: Decision, centred: dict[int, float], delta: float) -> None:
+    def _update_top(self, decision: Decision, centred: Any, delta: float) -> None:
+        if isinstance(centred, np.ndarray):  # per agent: the gradient of each type sums over the agents
+            gradient = centred.T @ decision.local_top                               # (C, Kl)
+            norm = float(decision.top @ decision.top) + float((gradient * gradient).sum()) + 1.0
+            step = self.config.alpha_top * delta / norm
+            self.weights["top"][0] += step * decision.top
+            self.weights["top_local"] += step * gradient
+            return
         scale = np.array([1.0] + list(centred.values()))
         rows = [0] + [c + 1 for c in centred]
         step = self.config.alpha_top * delta / (float(scale @ scale) * float(decision.top @ decision.top) + 1.0)

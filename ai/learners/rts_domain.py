@@ -112,6 +112,11 @@ class RtsDomain:
                         "stand_ground", "shelter_wounded", "advance_when_idle")
     constraint_kinds: tuple[str, ...] = ("pair", "pair", "unary", "unary", "unary", "unary", "unary", "unary", "unary")
     top_names = ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged", "far_share", "near_share")
+    local_top_names = ("bias", "hp", "wounded", "ready", "in_range", "near", "far", "threatened", "centre_distance")
+    """A marine's own situation, from which a per-agent top level chooses its constraints: its hit
+    points (share of the maximum), wounded (below 40%), weapon ready, an enemy in range, near (out
+    of range, within contact), far, enemies that have it in range (over 4), and its distance to
+    the squad's centre (over 10, at most 1)."""
 
     def __init__(self, constraints: str = "narrowing", aim: int = 0, damage: dict[str, int] | None = None) -> None:
         self.constraints = constraints
@@ -150,13 +155,15 @@ class RtsDomain:
         empty_pairs = np.zeros((0, actions, actions, len(self.pair_names)))
         top = self._top(obs, units, alive, foes, x, y, hp, max_hp)
         positions = np.stack([x[units], y[units]], axis=1)
+        local_top = np.zeros((n, len(self.local_top_names)))
+        local_top[:, 0] = 1.0
         codes = None
         if self.aim:
             mask = np.concatenate([mask, np.zeros((n, self.aim), dtype=bool)], axis=1)
             codes = np.tile(np.arange(actions), (n, 1))
         if not alive.any() or not len(foes):
             return Decision(units, mask, unary, np.zeros((0, 2), dtype=np.int64), empty_pairs, [], top, alive, positions,
-                            codes)
+                            local_top, codes)
 
         live = np.flatnonzero(alive)
         me = units[live]
@@ -226,6 +233,8 @@ class RtsDomain:
             mask[live, A:] = targets >= 0
             codes[live, A:] = np.where(targets >= 0, TARGETED_HOLD + targets, 0)
         unary[live] = f
+        local_top[live] = np.stack([np.ones(len(me)), hp[me] / max_hp[me], wounded, ready, in_range, near, far,
+                                    (d_now <= foe_range[None, :]).sum(axis=1) / 4.0, np.minimum(1.0, dc / 10.0)], axis=1)
 
         edges, pair = self._pairs(live, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, my_range)
         if self.aim and len(edges):
@@ -235,7 +244,7 @@ class RtsDomain:
                                         my_range, edges, closer_up, dc, dc_next, nx, ny, near, reach_after)
         if targets is not None and self.constraints == "narrowing":
             constraints += self._no_overkill(obs, live, me, foes, targets, d_now, hp)
-        return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions, codes)
+        return Decision(units, mask, unary, edges, pair, constraints, top, alive, positions, local_top, codes)
 
     def _no_overkill(self, obs, live, me, foes, targets, d_now, hp) -> list[ConstraintInstance]:
         """`no_overkill`: of the (at most 3) nearest marines that can fire at an enemy, no more

@@ -53,6 +53,10 @@ class SoccerDomain:
     constraint_names: tuple[str, ...] = ("no_bad_pass", "shoot_when_close", "no_collision", "one_presser")
     constraint_kinds: tuple[str, ...] = ("unary", "unary", "pair", "pair")
     top_names = ("bias", "possession", "ball_forward", "score_diff", "carrier_pressed")
+    local_top_names = ("bias", "carrier", "possession", "ball_distance", "forward", "marked")
+    """A player's own situation, from which a per-agent top level chooses its constraints: it has
+    the ball, its team has it, its distance to the ball (over 10, at most 1), how far up the
+    field it stands (0 at its own goal line, 1 at the other), and an opponent next to it."""
 
     def __init__(self, shoot_range: int = 4, constraints: str = "narrowing") -> None:
         self.shoot_range = shoot_range
@@ -132,7 +136,11 @@ class SoccerDomain:
         top = np.array([1.0, float(we_have), (sign * (hx - (width - 1) / 2)) / width + 0.5,
                         float(np.clip((obs["score"][team] - obs["score"][1 - team]) / 3, -1, 1)), pressed])
         positions = np.stack([px, py], axis=1).astype(np.float64)
-        return Decision(units, mask, f, edges, pair, constraints, top, np.ones(n, dtype=bool), positions)
+        forward_share = (px if team == 0 else width - 1 - px) / max(1, width - 1)
+        marked = np.array([any(abs(int(px[k]) - fx) + abs(int(py[k]) - fy) <= 1 for fx, fy in foe_cells) for k in range(n)])
+        local_top = np.stack([np.ones(n), (units == holder).astype(float), np.full(n, float(we_have)),
+                              np.minimum(1.0, dist_ball / 10.0), forward_share, marked.astype(float)], axis=1)
+        return Decision(units, mask, f, edges, pair, constraints, top, np.ones(n, dtype=bool), positions, local_top)
 
     def _carrier_features(self, row, k, units, px, py, nx, ny, forward, foe_cells, goal_x, lo, hi, sign, width, lane_free):
         cx, cy = int(px[k]), int(py[k])

@@ -69,6 +69,8 @@ class TrainSetup:
             raise ArenaError(f"unknown learner {self.learner!r} (known: {', '.join(LEARNERS)})")
         if self.episodes < 1:
             raise ArenaError(f"episodes must be >= 1, got {self.episodes}")
+        if self.learner_config.top_scope == "agent" and self.learner not in ("unary", "cgrl"):
+            raise ArenaError(f"top_scope=agent is for the centralized two-level learners (unary, cgrl), not {self.learner}")
         if self.learner_config.aim_targets and self.game != "rts":
             raise ArenaError(f"aim_targets is for the rts, not {self.game}")
         if self.eval_matches < 0:
