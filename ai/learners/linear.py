@@ -256,6 +256,7 @@ class LinearLearner(Team):
         """Per agent: (N, C) switches and centred indicators, a switch greedy from the agent's local
         features; exploring, one (living agent, constraint type), chosen at random, flipped."""
         local = decision.local_top
+        assert self.weights is not None
         if local is None:
             raise ValueError(f"the {self.game} domain has no local features for a per-agent top level")
         allowed = np.zeros(len(self.domain.constraint_names), dtype=bool)
@@ -369,6 +370,7 @@ class LinearLearner(Team):
         self.weights["unary"] += step[:, None] * phi
 
     def _top_value(self, decision: Decision, centred: Any) -> float:
+        assert self.weights is not None
         top = self.weights["top"]
         if isinstance(centred, np.ndarray):  # per agent
             advantages = decision.local_top @ self.weights["top_local"].T          # (N, C)
@@ -376,6 +378,7 @@ class LinearLearner(Team):
         return float(top[0] @ decision.top + sum(x * (top[c + 1] @ decision.top) for c, x in centred.items()))
 
     def _update_top(self, decision: Decision, centred: Any, delta: float) -> None:
+        assert self.weights is not None
         if isinstance(centred, np.ndarray):  # per agent: the gradient of each type sums over the agents
             gradient = centred.T @ decision.local_top                               # (C, Kl)
             norm = float(decision.top @ decision.top) + float((gradient * gradient).sum()) + 1.0
