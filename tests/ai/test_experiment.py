@@ -200,3 +200,18 @@ def test_an_experiment_can_set_the_constraint_library_and_aiming_for_every_learn
     assert "constraints" in capsys.readouterr().err
     assert main(["experiment", "rts-10v10-aggressive", "--out", str(tmp_path), "--set", "alpah=0.1"]) == 2
     assert "alpah" in capsys.readouterr().err
+
+
+def test_arena_train_overwrites_a_run_only_with_force(tmp_path, capsys):
+    args = ["train", "--game", "soccer", "--scenario", "4v4", "--learner", "cg", "--opponent", "random", "--episodes", "1",
+            "--eval-matches", "2", "--select-matches", "1", "--max-ticks", "20", "--out", str(tmp_path / "run"), "--json"]
+    assert main(args) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert [row["episode"] for row in first["curve"]] == [0, 1]
+    assert main(args) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main([*args, "--force"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    # A fresh run, the same as the first (a run is a function of its seed), timings apart.
+    measured = ("episode", "win_rate", "score_diff", "score_diff_side0", "score_diff_side1", "select_score_diff")
+    assert [[row[k] for k in measured] for row in again["curve"]] == [[row[k] for k in measured] for row in first["curve"]]
