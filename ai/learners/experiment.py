@@ -448,10 +448,12 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                          f"**{row['verdict']}** |")
     if summary.get("sweep"):
         lines += ["", ("Step-size sweep (mean training score difference over the training episodes of short runs, "
-                       "training seeds only):"), "", "| learner | factor: alpha / alpha_top → training score | chosen |",
+                       "training seeds only; ± over the sweep's seeds):"), "", "| learner | factor: alpha / alpha_top → training score | chosen |",
                   "|---|---|---|"]
         for learner, row in summary["sweep"].items():
-            tried = "; ".join(f"x{c['factor']:g}: {c['alpha']:g} / {c['alpha_top']:g} → {_ci(c['train_score'])}"
+            # One seed has no interval: its score alone.
+            tried = "; ".join(f"x{c['factor']:g}: {c['alpha']:g} / {c['alpha_top']:g} → "
+                              + (_ci(c["train_score"]) if len(c["seeds"]) > 1 else f"{c['train_score']['mean']:+.2f}")
                               for c in row["candidates"])
             lines.append(f"| {learner} | {tried} | x{row['chosen']:g} |")
     return "\n".join(lines) + "\n"
