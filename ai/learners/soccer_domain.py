@@ -20,7 +20,9 @@ received: a pass resolves before anyone moves, and the receiver dribbles on the 
 ``shoot_when_close`` leaves the carrier a choice: shoot, or step forward (over the goal line in
 the mouth, a goal).  ``marking`` (pair, narrowing only): when the opponents have the ball, two
 teammates whose nearest opponent off the ball is the same one, both within 4 cells of it, do not
-both close in on it (one defender per attacker).  ``shoot_when_close`` alone is then the "unary constraints only" set.  In
+both close in on it (one defender per attacker); ``pass_and_run`` (pair, narrowing only): the
+receiver of a pass along a free lane runs with it, forward or across, not back and not standing
+(it dribbles on the tick it receives).  ``shoot_when_close`` alone is then the "unary constraints only" set.  In
 ``v1``, the library the shipped teams were trained with, ``no_bad_pass`` is unary (the carrier's
 passes alone) and ``shoot_when_close`` allows the shot only; the two form the unary set.
 """
@@ -64,8 +66,8 @@ class SoccerDomain:
         self.min_choices = 2 if constraints == "narrowing" else 1
         """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
         if constraints == "narrowing":
-            self.constraint_names = SoccerDomain.constraint_names + ("marking",)
-            self.constraint_kinds = ("pair", "unary", "pair", "pair", "pair")
+            self.constraint_names = SoccerDomain.constraint_names + ("marking", "pass_and_run")
+            self.constraint_kinds = ("pair", "unary", "pair", "pair", "pair", "pair")
 
     def decide(self, obs: dict[str, Any]) -> Decision:
         team = int(obs["team"])
@@ -211,6 +213,21 @@ class SoccerDomain:
         return found
 
     @staticmethod
+    def _pass_and_run(carrier: int, mates: list[int], lane_free: dict[int, bool], forward: int,
+                      n_actions: int) -> list[ConstraintInstance]:
+        """`pass_and_run`: a pass along a free lane goes with its receiver running forward or across
+        (N, S, or `forward`: E for team 0, W for team 1)."""
+        found = []
+        running = np.zeros(n_actions, dtype=bool)
+        running[[1, 3, forward]] = True
+        for j, mate in enumerate(mates):
+            if lane_free.get(mate, True):
+                allowed = np.ones((n_actions, n_actions), dtype=bool)
+                allowed[PASS + j] = running
+                found.append(ConstraintInstance(5, "pair", (carrier, mate), allowed))
+        return found
+
+    @staticmethod
     def _bad_passes(carrier: int, mates: list[int], lane_free: dict[int, bool], nx: np.ndarray, ny: np.ndarray,
                     foe_cells: set, n_actions: int) -> list[ConstraintInstance]:
         """`no_bad_pass` as pair constraints over (carrier, receiver): no pass along a blocked lane,
@@ -265,6 +282,7 @@ class SoccerDomain:
             mates = [m for m in range(len(units)) if m != k]
             if narrowing:
                 found += self._bad_passes(k, mates, lane_free, nx, ny, foe_cells, n_actions)
+                found += self._pass_and_run(k, mates, lane_free, 2 if goal_x > int(px[k]) else 4, n_actions)
             else:
                 allowed = np.ones(n_actions, dtype=bool)
                 for j, m in enumerate(mates):

@@ -63,7 +63,7 @@ def test_the_first_library_decides_most_rts_marines_actions_and_old_team_files_k
     fresh.save(tmp_path / "t.npz")
     assert LinearLearner.load(tmp_path / "t.npz").config.constraints == "narrowing"
     # In the narrowing library, soccer's no_bad_pass is a pair constraint, so `unary` does not get it.
-    assert fresh.allowed_constraints() == [0, 1, 2, 3, 4]  # narrowing adds marking
+    assert fresh.allowed_constraints() == [0, 1, 2, 3, 4, 5]  # narrowing adds marking and pass_and_run
     unary = LinearLearner("unary")
     unary.domain = fresh.domain
     assert unary.allowed_constraints() == [1]  # shoot_when_close only

@@ -70,6 +70,11 @@ def test_soccer_no_bad_pass_forbids_a_blocked_lane():
     E = 2
     assert not bad[0, 2][7, E] and bad[0, 2][7].sum() == 8  # PASS_2 while unit 2 steps into opponent 5
     assert bad[0, 2][6].all() and bad[0, 2][8].all()
+    # pass_and_run: a pass to a free teammate (unit 3, PASS_3) goes with it running N, E or S.
+    runs = {c.agents: c.allowed for c in domain.decide(obs).constraints
+            if domain.constraint_names[c.cc] == "pass_and_run"}
+    assert set(runs) == {(0, 2), (0, 3)}  # the free lanes
+    assert np.flatnonzero(runs[0, 3][8]).tolist() == [1, 2, 3] and runs[0, 3][7].all() and runs[0, 3][:6].all()
 
 
 @pytest.mark.parametrize("game, scenario", [("rts", "10v10"), ("soccer", "4v4"), ("soccer", "8v8")])
