@@ -7,6 +7,13 @@ from dataclasses import dataclass
 from arena.games.base import ConfigError
 from arena.games.config import param
 
+CONSTRAINT_LIBRARIES = ("narrowing", "v1", "random")
+"""`narrowing`: unary constraints narrow a unit's choice but never decide it (a unit with two or
+more legal actions keeps two or more), and soccer's no-bad-pass is a pair constraint over passer
+and receiver; `v1`: the library the shipped teams were trained with (its unary constraints often
+leave a unit one action, and no-bad-pass is unary); `random`: the control, narrowing's
+constraints restricting as much but allowing actions drawn at random
+(`ai.learners.domain.RandomConstraints`)."""
 CENTRALIZED = ("independent", "cg", "unary", "cgrl")
 """independent SARSA learners; the single-level coordination-graph learner (max-plus, no CCs);
 the two-level learner with unary constraints only; CGRL (two levels, learned CC selection)."""
@@ -31,6 +38,9 @@ class LearnerConfig:
     epsilon_top: float = param(0.1, "top level: probability of flipping one constraint switch, chosen at random, per choice", min=0.0, max=1.0)
     switch_prior: float = param(0.5, "initial advantage of each constraint switch (its top-level bias weight): "
                                 "constraints start as guidance and are dropped on evidence, not on noise", min=-100.0, max=100.0)
+    top_scope: str = param("team", "two-level centralized learners: team (one switch per constraint type) or agent (a "
+                                   "switch per agent and type, from the agent's local features; a pair or group "
+                                   "constraint applies when every agent in it switches it on)")
     top_period: int = param(5, "ticks a top-level choice of constraints lasts (a semi-MDP step)", min=1, max=10_000)
     selection: str = param("auto", "joint-action selection: exact, maxplus, or auto (exact for <= 5 agents)")
     maxplus_iterations: int = param(8, "max-plus message-passing iterations", min=1, max=1000)
@@ -39,12 +49,20 @@ class LearnerConfig:
                                     "default (rts 12, soccer 5)", min=0.0, max=1e9)
     share_every: int = param(1, "distrel: ticks between two exchanges of learned weights with the neighbours", min=1,
                              max=1_000_000)
+    constraints: str = param("narrowing", "the constraint library: narrowing, v1 or random (see CONSTRAINT_LIBRARIES; a "
+                                          "team file from before the field existed loads as v1)")
+    aim_targets: int = param(0, "RTS: hold-and-fire-at actions per marine, one per nearest living enemy in range, "
+                                "played as the rules' targeted hold (0: HOLD fires at the nearest enemy)", min=0, max=8)
     distributed_base: str = param("cgrl", "distributed learners: cgrl (two levels, learned CC switches) or cg "
                                           "(single level: max-plus among neighbours, no CCs)")
 
     def __post_init__(self) -> None:
         if self.selection not in ("auto", "exact", "maxplus"):
             raise ConfigError("selection", f"must be auto, exact or maxplus, got {self.selection!r}")
+        if self.top_scope not in ("team", "agent"):
+            raise ConfigError("top_scope", f"must be team or agent, got {self.top_scope!r}")
+        if self.constraints not in CONSTRAINT_LIBRARIES:
+            raise ConfigError("constraints", f"must be one of {', '.join(CONSTRAINT_LIBRARIES)}, got {self.constraints!r}")
         if self.distributed_base not in ("cgrl", "cg"):
             raise ConfigError("distributed_base", f"must be cgrl or cg, got {self.distributed_base!r}")
 

@@ -70,8 +70,8 @@ import numpy as np
 
 from ai.learners import selection
 from ai.learners.config import DISTRIBUTED, LearnerConfig
-from ai.learners.domain import ConstraintInstance, Decision
-from ai.learners.linear import LinearLearner, problem_from
+from ai.learners.domain import ConstraintInstance, Decision, game_actions
+from ai.learners.linear import LinearLearner, narrows, problem_from
 from ai.team import MatchInfo
 
 SWITCH_ON_TIE = 1e-6
@@ -239,7 +239,7 @@ class DistributedLearner(LinearLearner):
                 self._share(graph)
         self.decisions += 1
         self.messages = self.network.total
-        return joint
+        return game_actions(decision, joint)
 
     def choose_joint(self, decision: Decision, graph: CommunicationGraph, switches: np.ndarray | None,
                      epsilon: float) -> tuple[np.ndarray, list[ConstraintInstance], np.ndarray]:
@@ -279,7 +279,7 @@ class DistributedLearner(LinearLearner):
         agents = [int(a) for a in instance.agents]
         if not all(graph.alive[a] and switches[a, instance.cc] for a in agents):
             return False
-        return instance.kind == "unary" or graph.linked(agents[0], agents[1])
+        return all(graph.linked(a, b) for k, a in enumerate(agents) for b in agents[k + 1:])
 
     def _solve_group(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray,
                      payoff: np.ndarray, instances: list[ConstraintInstance], epsilon: float
@@ -289,7 +289,7 @@ class DistributedLearner(LinearLearner):
         fall back to the unary ones alone, then to none, as in the centralized learners."""
         leader = self._agent_rngs[members[0]]
         explore = bool(epsilon) and leader.random() < epsilon
-        if not len(edges) and not any(c.kind == "pair" for c in instances):
+        if not len(edges) and all(c.kind == "unary" for c in instances):
             return self._alone(members, mask, q_unary, instances, explore), instances
         local = {agent: k for k, agent in enumerate(members)}
         local_edges = np.array([[local[int(i)], local[int(j)]] for i, j in edges.tolist()], dtype=np.int64).reshape(-1, 2)
@@ -298,7 +298,7 @@ class DistributedLearner(LinearLearner):
             if k and len(applied) == len(tiers[k - 1]):
                 continue
             remapped = [ConstraintInstance(c.cc, c.kind, tuple(local[int(a)] for a in c.agents), c.allowed) for c in applied]
-            problem = problem_from(mask[members], q_unary[members], local_edges, payoff, remapped)
+            problem = problem_from(mask[members], q_unary[members], local_edges, payoff, remapped, self.domain.min_choices)
             pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
             if explore:
                 joint = selection.sample_feasible(problem, leader)
@@ -314,13 +314,14 @@ class DistributedLearner(LinearLearner):
     def _alone(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray,
                instances: list[ConstraintInstance], explore: bool) -> np.ndarray:
         """Agents with nothing to coordinate: each its best (or a random) action under its own
-        unary constraints, applied in constraint order while they leave it an action."""
+        unary constraints, applied in constraint order while they leave it enough actions (`narrows`)."""
         chosen = np.empty(len(members), dtype=np.int64)
         for k, agent in enumerate(members):
             allowed = mask[agent].copy()
             for c in sorted((c for c in instances if int(c.agents[0]) == agent), key=lambda c: c.cc):
-                if (allowed & c.allowed).any():
-                    allowed &= c.allowed
+                narrowed = narrows(allowed, c.allowed, self.domain.min_choices)
+                if narrowed is not None:
+                    allowed = narrowed
             rng = self._agent_rngs[agent]
             legal = np.flatnonzero(allowed)
             if explore:

@@ -12,7 +12,19 @@ for team 1), so one set of weights serves either side.  The coordination constra
 - ``one_presser`` (pair): when the opponents have the ball, two teammates near its carrier do not
   both close in on it (one presses, the other covers).
 
-``no_bad_pass`` and ``shoot_when_close`` form the "unary constraints only" set.
+Two libraries of them (`ai.learners.config.CONSTRAINT_LIBRARIES`).  In ``narrowing``, the
+default, ``no_bad_pass`` is a pair constraint over the carrier and each teammate it could pass
+to: the pass is forbidden along a lane an opponent stands on, and, along a free lane, together
+with the receiver stepping into an opponent's cell (it would lose the ball it has just
+received: a pass resolves before anyone moves, and the receiver dribbles on the same tick).
+``shoot_when_close`` leaves the carrier a choice: shoot, or step forward (over the goal line in
+the mouth, a goal).  ``marking`` (pair, narrowing only): when the opponents have the ball, two
+teammates whose nearest opponent off the ball is the same one, both within 4 cells of it, do not
+both close in on it (one defender per attacker); ``pass_and_run`` (pair, narrowing only): the
+receiver of a pass along a free lane runs with it, forward or across, not back and not standing
+(it dribbles on the tick it receives).  ``shoot_when_close`` alone is then the "unary constraints only" set.  In
+``v1``, the library the shipped teams were trained with, ``no_bad_pass`` is unary (the carrier's
+passes alone) and ``shoot_when_close`` allows the shot only; the two form the unary set.
 """
 
 from __future__ import annotations
@@ -40,12 +52,22 @@ class SoccerDomain:
         "support_open", "support_forward", "spacing", "press", "tackle", "goal_side",
     )
     pair_names = ("same_cell", "both_chase", "crowd", "pass_and_run")
-    constraint_names = ("no_bad_pass", "shoot_when_close", "no_collision", "one_presser")
-    constraint_kinds = ("unary", "unary", "pair", "pair")
+    constraint_names: tuple[str, ...] = ("no_bad_pass", "shoot_when_close", "no_collision", "one_presser")
+    constraint_kinds: tuple[str, ...] = ("unary", "unary", "pair", "pair")
     top_names = ("bias", "possession", "ball_forward", "score_diff", "carrier_pressed")
+    local_top_names = ("bias", "carrier", "possession", "ball_distance", "forward", "marked")
+    """A player's own situation, from which a per-agent top level chooses its constraints: it has
+    the ball, its team has it, its distance to the ball (over 10, at most 1), how far up the
+    field it stands (0 at its own goal line, 1 at the other), and an opponent next to it."""
 
-    def __init__(self, shoot_range: int = 4):
+    def __init__(self, shoot_range: int = 4, constraints: str = "narrowing") -> None:
         self.shoot_range = shoot_range
+        self.constraints = constraints
+        self.min_choices = 2 if constraints == "narrowing" else 1
+        """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
+        if constraints == "narrowing":
+            self.constraint_names = SoccerDomain.constraint_names + ("marking", "pass_and_run")
+            self.constraint_kinds = ("pair", "unary", "pair", "pair", "pair", "pair")
 
     def decide(self, obs: dict[str, Any]) -> Decision:
         team = int(obs["team"])
@@ -110,11 +132,17 @@ class SoccerDomain:
         pair = self._pair_features(edges, units, nx, ny, dist_ball, dist_ball_next, holder, we_have, forward, n_actions)
         constraints = self._constraints(units, px, py, nx, ny, holder, we_have, lane_free, foe_cells, goal_x, lo, hi,
                                         dist_ball, dist_ball_next, edges, n_actions)
+        if self.constraints == "narrowing" and not we_have:
+            constraints += self._marking(edges, px, py, nx, ny, x[foes[foes != holder]], y[foes[foes != holder]], n_actions)
         pressed = float(any(abs(int(x[foe]) - hx) + abs(int(y[foe]) - hy) <= 1 for foe in foes)) if we_have else 0.0
         top = np.array([1.0, float(we_have), (sign * (hx - (width - 1) / 2)) / width + 0.5,
                         float(np.clip((obs["score"][team] - obs["score"][1 - team]) / 3, -1, 1)), pressed])
         positions = np.stack([px, py], axis=1).astype(np.float64)
-        return Decision(units, mask, f, edges, pair, constraints, top, np.ones(n, dtype=bool), positions)
+        forward_share = (px if team == 0 else width - 1 - px) / max(1, width - 1)
+        marked = np.array([any(abs(int(px[k]) - fx) + abs(int(py[k]) - fy) <= 1 for fx, fy in foe_cells) for k in range(n)])
+        local_top = np.stack([np.ones(n), (units == holder).astype(float), np.full(n, float(we_have)),
+                              np.minimum(1.0, dist_ball / 10.0), forward_share, marked.astype(float)], axis=1)
+        return Decision(units, mask, f, edges, pair, constraints, top, np.ones(n, dtype=bool), positions, local_top)
 
     def _carrier_features(self, row, k, units, px, py, nx, ny, forward, foe_cells, goal_x, lo, hi, sign, width, lane_free):
         cx, cy = int(px[k]), int(py[k])
@@ -165,6 +193,58 @@ class SoccerDomain:
                 chosen.add((min(k, m), max(k, m)))
         return np.array(sorted(chosen), dtype=np.int64).reshape(-1, 2)
 
+    @staticmethod
+    def _marking(edges: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray, ny: np.ndarray, ox: np.ndarray,
+                 oy: np.ndarray, n_actions: int) -> list[ConstraintInstance]:
+        """`marking`: two teammates closest to the same opponent off the ball do not both close in on it."""
+        if not len(ox):
+            return []
+        d = np.abs(px[:, None] - ox[None, :]) + np.abs(py[:, None] - oy[None, :])       # (N, O)
+        nearest = d.argmin(axis=1)
+        found = []
+        for a, b in edges.tolist():
+            o = nearest[a]
+            if o != nearest[b] or d[a, o] > 4 or d[b, o] > 4:
+                continue
+            closer = [np.zeros(n_actions, dtype=bool) for _ in range(2)]
+            for side, k in enumerate((a, b)):
+                closer[side][:5] = np.abs(nx[k] - ox[o]) + np.abs(ny[k] - oy[o]) < d[k, o]
+            found.append(ConstraintInstance(4, "pair", (a, b), ~(closer[0][:, None] & closer[1][None, :])))
+        return found
+
+    @staticmethod
+    def _pass_and_run(carrier: int, mates: list[int], lane_free: dict[int, bool], forward: int,
+                      n_actions: int) -> list[ConstraintInstance]:
+        """`pass_and_run`: a pass along a free lane goes with its receiver running forward or across
+        (N, S, or `forward`: E for team 0, W for team 1)."""
+        found = []
+        running = np.zeros(n_actions, dtype=bool)
+        running[[1, 3, forward]] = True
+        for j, mate in enumerate(mates):
+            if lane_free.get(mate, True):
+                allowed = np.ones((n_actions, n_actions), dtype=bool)
+                allowed[PASS + j] = running
+                found.append(ConstraintInstance(5, "pair", (carrier, mate), allowed))
+        return found
+
+    @staticmethod
+    def _bad_passes(carrier: int, mates: list[int], lane_free: dict[int, bool], nx: np.ndarray, ny: np.ndarray,
+                    foe_cells: set, n_actions: int) -> list[ConstraintInstance]:
+        """`no_bad_pass` as pair constraints over (carrier, receiver): no pass along a blocked lane,
+        and no pass along a free one while the receiver steps into an opponent."""
+        found = []
+        for j, mate in enumerate(mates):
+            allowed = np.ones((n_actions, n_actions), dtype=bool)
+            if not lane_free.get(mate, True):
+                allowed[PASS + j, :] = False
+            else:
+                for move in range(1, 5):
+                    if (int(nx[mate, move]), int(ny[mate, move])) in foe_cells:
+                        allowed[PASS + j, move] = False
+            if not allowed.all():
+                found.append(ConstraintInstance(0, "pair", (carrier, mate), allowed))
+        return found
+
     def _pair_features(self, edges, units, nx, ny, dist_ball, dist_ball_next, holder, we_have, forward, n_actions):
         g = np.zeros((len(edges), n_actions, n_actions, len(self.pair_names)))
         if not len(edges):
@@ -195,21 +275,28 @@ class SoccerDomain:
     def _constraints(self, units, px, py, nx, ny, holder, we_have, lane_free, foe_cells, goal_x, lo, hi,
                      dist_ball, dist_ball_next, edges, n_actions) -> list[ConstraintInstance]:
         found = []
+        narrowing = self.constraints == "narrowing"
         for k, unit in enumerate(units.tolist()):
             if unit != holder:
                 continue
-            allowed = np.ones(n_actions, dtype=bool)
             mates = [m for m in range(len(units)) if m != k]
-            for j, m in enumerate(mates):
-                if not lane_free.get(m, True):
-                    allowed[PASS + j] = False
-            if not allowed.all():
-                found.append(ConstraintInstance(0, "unary", (k,), allowed))
+            if narrowing:
+                found += self._bad_passes(k, mates, lane_free, nx, ny, foe_cells, n_actions)
+                found += self._pass_and_run(k, mates, lane_free, 2 if goal_x > int(px[k]) else 4, n_actions)
+            else:
+                allowed = np.ones(n_actions, dtype=bool)
+                for j, m in enumerate(mates):
+                    if not lane_free.get(m, True):
+                        allowed[PASS + j] = False
+                if not allowed.all():
+                    found.append(ConstraintInstance(0, "unary", (k,), allowed))
             cx, cy = int(px[k]), int(py[k])
             clear = not any((fx, cy) in foe_cells for fx in range(min(cx, goal_x) + 1, max(cx, goal_x)))
             if lo <= cy <= hi and abs(goal_x - cx) <= 2 and clear:
                 only_shoot = np.zeros(n_actions, dtype=bool)
                 only_shoot[SHOOT] = True
+                if narrowing:
+                    only_shoot[2 if goal_x > cx else 4] = True  # or step forward (E for team 0, W for team 1)
                 found.append(ConstraintInstance(1, "unary", (k,), only_shoot))
         for a, b in edges.tolist():
             same = (nx[a][:5, None] == nx[b][None, :5]) & (ny[a][:5, None] == ny[b][None, :5])

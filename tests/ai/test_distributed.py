@@ -260,13 +260,14 @@ def test_maxplus_among_neighbours_never_violates_active_constraints_when_feasibl
         n_actions = decision.mask.shape[1]
         zeros, no_pairs = np.zeros(decision.mask.shape), np.zeros((0, n_actions, n_actions))
         no_edges = np.zeros((0, 2), dtype=np.int64)
-        assert is_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, applied), joint)
+        least = learner.domain.min_choices
+        assert is_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, applied, least), joint)
         group_of = {a: g for g, members in enumerate(graph.groups) for a in members}
         for g in range(len(graph.groups)):
             active = [c for c in decision.constraints if group_of.get(int(c.agents[0])) == g
                       and all(decision.alive[list(c.agents)])
                       and (c.kind == "unary" or graph.linked(int(c.agents[0]), int(c.agents[1])))]
-            if count_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, active)):
+            if count_feasible(problem_from(decision.mask, zeros, no_edges, no_pairs, active, least)):
                 mine = [c for c in applied if group_of[int(c.agents[0])] == g]
                 assert len(mine) == len(active), "a feasible set of constraints was not all applied"
             pairs += sum(c.kind == "pair" for c in active)
@@ -338,7 +339,8 @@ def test_training_a_distributed_learner_through_the_cli(tmp_path, capsys, kind, 
             "--json", *extra]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert len(summary["curve"]) == 2 and all(row["messages_per_tick"] > 0 for row in summary["curve"])
+    assert [row["episode"] for row in summary["curve"]] == [0, 1, 2]
+    assert all(row["messages_per_tick"] > 0 for row in summary["curve"][1:])  # episode 0 is before any training
     team = load_learner(summary["team"])
     assert team.kind == kind and team.weight_count() == summary["weights"]
     assert any(np.abs(w).sum() > 0 for w in team.weights.values()), "training changed no weight"
