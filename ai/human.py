@@ -1,11 +1,12 @@
 """`human`: a team played by a person, through commands pushed by a browser or a pygame window.
 
-Commands follow each genre's conventions (documented in docs/live-protocol.md, "Playing"):
+Commands follow each genre's conventions (documented in docs/live-protocol.md, "Playing"); the
+game's kit names its style (`GameKit.controls`) and checks each command:
 
-- RTS: orders to selected marines: ``move`` to a cell (the team turns it into one step per tick,
+- orders (the RTS): orders to selected marines: ``move`` to a cell (the team turns it into one step per tick,
   around whoever stands in the way), ``attack`` a unit (walk into range, then fire at it), ``hold``
   (stand and fire at will) and ``stop`` (forget the order).  Marines without an order hold.
-- Soccer: the person plays one player (the own player nearest the ball, or the one chosen with
+- avatar (soccer): the person plays one player (the own player nearest the ball, or the one chosen with
   ``switch``): a held ``direction``, and one-shot ``shoot`` and ``pass`` kicks.  The other players
   are run by the `assist` team.
 
@@ -24,53 +25,23 @@ import numpy as np
 
 from ai.registry import make_team, register_team
 from ai.team import MatchInfo, Team
+from arena.games import get_kit
 
-RTS_ORDERS = ("move", "attack", "hold", "stop")
 DIRECTIONS = {"N": 1, "E": 2, "S": 3, "W": 4}
-MAX_UNITS_PER_ORDER = 64
+"""An avatar's held direction -> its move action (soccer's NORTH .. WEST)."""
 
 
 def validate_command(game: str, command: Any) -> str | None:
-    """Why a player's command is malformed, or None when it is well formed."""
+    """Why a player's command is malformed, or None when it is well formed (the game's kit
+    knows its commands; ``presence`` is every game's)."""
     if not isinstance(command, dict) or not isinstance(command.get("type"), str):
         return "a command is an object with a \"type\""
-    kind = command["type"]
-    if kind == "presence":
+    if command["type"] == "presence":
         return None if isinstance(command.get("connected"), bool) else "presence needs connected: true or false"
-    if game == "rts":
-        if kind != "order":
-            return f"unknown rts command {kind[:30]!r} (known: order)"
-        units = command.get("units")
-        if not (isinstance(units, list) and 0 < len(units) <= MAX_UNITS_PER_ORDER and all(_is_int(u) for u in units)):
-            return f"units must be a list of 1 to {MAX_UNITS_PER_ORDER} unit ids"
-        order = command.get("order")
-        if order not in RTS_ORDERS:
-            return f"order must be one of {', '.join(RTS_ORDERS)}"
-        if order == "move" and not (_is_int(command.get("x")) and _is_int(command.get("y"))):
-            return "a move order needs integer x and y"
-        if order == "attack" and not _is_int(command.get("target")):
-            return "an attack order needs an integer target"
-        return None
-    if game == "soccer":
-        if kind == "input":
-            direction = command.get("direction")
-            valid = direction is None or (isinstance(direction, str) and direction in DIRECTIONS)
-            return None if valid else "direction must be N, E, S, W or null"
-        if kind == "kick":
-            if command.get("action") == "shoot":
-                return None
-            if command.get("action") == "pass" and _is_int(command.get("to")):
-                return None
-            return "a kick is {\"action\": \"shoot\"} or {\"action\": \"pass\", \"to\": unit id}"
-        if kind == "switch":
-            unit = command.get("unit")
-            return None if unit is None or _is_int(unit) else "switch needs a unit id or null"
-        return f"unknown soccer command {kind[:30]!r} (known: input, kick, switch)"
-    return f"no human controls for {game}"
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and -(1 << 31) < value < 1 << 31
+    kit = get_kit(game)
+    if kit.controls is None:
+        return f"no human controls for {game}"
+    return kit.validate_command(command)
 
 
 @register_team("human", games=("rts", "soccer"))
@@ -92,6 +63,7 @@ class HumanTeam(Team):
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
         self.game = info.game
+        self.controls = get_kit(info.game).controls
         self.own = set(info.units)
         self.assist = make_team(self.assist_spec, info.game)
         self.assist.reset(info, seed)
@@ -133,14 +105,14 @@ class HumanTeam(Team):
 
     def act(self, observation: dict[str, Any]) -> np.ndarray:
         self._drain()
-        if self.game == "rts" and self.in_control:
-            return self._rts(observation)
+        if self.controls == "orders" and self.in_control:
+            return self._orders(observation)
         assisted = np.asarray(self.assist.act(observation), dtype=np.int64)
         if not self.in_control:
             return assisted
-        return self._soccer(observation, assisted)
+        return self._avatar(observation, assisted)
 
-    def _rts(self, obs: dict[str, Any]) -> np.ndarray:
+    def _orders(self, obs: dict[str, Any]) -> np.ndarray:
         from ai.rts.tactics import TARGETED_HOLD, View, step_toward
 
         view = View.of(obs)
@@ -186,7 +158,7 @@ class HumanTeam(Team):
                 actions[position[int(view.me[k])]] = steps[k]
         return actions
 
-    def _soccer(self, obs: dict[str, Any], assisted: np.ndarray) -> np.ndarray:
+    def _avatar(self, obs: dict[str, Any], assisted: np.ndarray) -> np.ndarray:
         units = [int(u) for u in obs["units"]]
         holder = int(obs["ball_holder"])
         if self.controlled in units:

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from json.encoder import encode_basestring_ascii as _json_string
 from typing import Any
 
+from arena.games import kit_of
 from arena.games.base import Game
 from replays.schema import LOG_ERROR, LOG_INFO, LOG_WARNING
 
@@ -90,16 +91,11 @@ class SceneBuilder:
         if not self.drawable:
             return
         w, h = self.width, self.height
-        # The map (and, for soccer, the goal mouths) never change.
-        ground = [_box(w / 2, h / 2, -0.05, w, h, 0.1, _color(0.16, 0.30, 0.16) if game.name == "soccer"
-                       else _color(0.22, 0.22, 0.24))]
-        goal_width = getattr(config, "goal_width", None)
-        if goal_width:
-            top = (h - goal_width) // 2
-            cy = h - (top + goal_width / 2)
-            # Each goal mouth in the colour of the team that defends it (team 0 defends the west).
-            ground.append(_box(-0.5, cy, 0.25, 1, goal_width, 0.5, _color(*TEAM_COLORS[0], 0.6)))
-            ground.append(_box(w + 0.5, cy, 0.25, 1, goal_width, 0.5, _color(*TEAM_COLORS[1], 0.6)))
+        # The map and the kit's fixtures (soccer's goal mouths) never change.
+        kit = kit_of(game)
+        ground = [_box(w / 2, h / 2, -0.05, w, h, 0.1, _color(*kit.scene_ground))]
+        ground += [_box(f.x, h - f.y, f.z, f.size_x, f.size_y, f.size_z, _color(*f.rgba))
+                   for f in kit.scene_fixtures(config, w, h)]
         self._map = _entity("%s", "map", cubes=ground)
         size = _num(0.9 if max(w, h) <= 64 else 1.6)
         unit = [

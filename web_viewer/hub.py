@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections import deque
 from typing import Any, Callable
 
+from arena.games import ArenaError, GameKit, get_kit
 from arena.json_bytes import json_bytes
 
 MAX_SKIPPED_EVENTS = 500
@@ -27,6 +28,16 @@ MAX_CONTROL_MESSAGES = 16
 def encode(message: dict[str, Any]) -> str:
     """The one JSON encoding of a message, done once per tick for every spectator."""
     return json_bytes(message).decode()
+
+
+def client_model(header: dict[str, Any]) -> dict[str, Any]:
+    """The game kit's model of a match for clients (units, event rules, controls), sent beside its
+    header; the game-neutral kit's for a header whose game this server does not know."""
+    try:
+        kit = get_kit(str(header.get("game")))
+    except ArenaError:
+        kit = GameKit()
+    return kit.client_model(header)
 
 
 class Spectator:
@@ -94,7 +105,7 @@ class Channel:
         self.spectators: set[Spectator] = set()
 
     def publish_header(self, header: dict[str, Any]) -> None:
-        self.header_text = encode({"type": "header", "header": header})
+        self.header_text = encode({"type": "header", "header": header, "kit": client_model(header)})
         for spectator in self.spectators:
             spectator.offer_control(self.header_text)
 

@@ -38,7 +38,11 @@ from typing import Any, NamedTuple
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame
 
+from arena.games import get_kit
 from arena.games.base import ArenaError
+from arena.games.kit import FeedLine, score_text, unit_name, winner_text
+from arena.games.kit import describe_events as kit_describe_events
+from web_viewer.hub import client_model
 
 # -- look (style.css, common.js) ----------------------------------------------------------------
 BG = (11, 14, 19)
@@ -95,7 +99,7 @@ def blend(color: Sequence[int], alpha: float, under: Sequence[int]) -> Color:
             round(under[2] + (color[2] - under[2]) * a))
 
 
-# -- the match model (common.js buildModel) -----------------------------------------------------
+# -- the match model: the game kit's, sent by the server beside the header ---------------------
 @dataclass
 class Unit:
     id: int
@@ -108,33 +112,23 @@ class Unit:
 
 
 class Model:
-    """The facts of a match fixed by its header: the units' teams and kinds, the field, the rate."""
+    """The facts of a match fixed by its header and its game kit's client model (`kit`, as the
+    server sends it; built here from the header when absent): the units, the field, the rate, the
+    style of controls and drawing."""
 
-    def __init__(self, header: dict[str, Any]):
+    def __init__(self, header: dict[str, Any], kit: dict[str, Any] | None = None):
         self.header = header
         self.game = header.get("game")
+        self.kit = kit if isinstance(kit, dict) else client_model(header)
         config = header.get("config") or {}
         self.config = config
-        self.units = [Unit(i, int(t), index=i) for i, t in enumerate(header.get("unit_teams") or [])]
-        if self.game == "rts":
-            types = config.get("unit_types") or {}
-            uid = 0
-            for squad in config.get("squads") or []:
-                kind = squad.get("unit", "marine")
-                spec = types.get(kind) or {}
-                for k in range(int(squad.get("count", 0))):
-                    if uid >= len(self.units):
-                        break
-                    u = self.units[uid]
-                    u.kind, u.index = kind, k
-                    u.max_hp = int(spec.get("max_hp", 40))
-                    u.range = float(spec.get("range", 16.0))
-                    u.is_super = kind != "marine"
-                    uid += 1
-        elif self.game == "soccer":
-            n = int(config.get("players") or len(self.units) // 2 or 1)
-            for u in self.units:
-                u.index = u.id - u.team * n
+        self.controls: str | None = self.kit.get("controls")
+        """"orders" (select units, give orders), "avatar" (steer one player) or None."""
+        self.units = [Unit(int(u["id"]), int(u["team"]), str(u.get("kind", "player")), int(u.get("index", 0)),
+                           int(u.get("max_hp", 40)), float(u.get("range", 16.0)), bool(u.get("is_super", False)))
+                      for u in self.kit.get("units") or []]
+        self.has_hp = bool(self.kit.get("units")) and all("max_hp" in u for u in self.kit["units"])
+        """Whether units have hit points (a unit at 0 is dead); soccer's players have none."""
         self.width = int(config.get("width") or 1)
         self.height = int(config.get("height") or 1)
         self.max_ticks = config.get("max_ticks")
@@ -149,157 +143,13 @@ class Model:
         return [u.id for u in self.units if u.team == team]
 
     def unit_name(self, uid: int) -> str:
-        """'marine 4 (blue)', 'super marine 12 (red)'; 'blue 2' for soccer (common.js unitName)."""
-        if not 0 <= uid < len(self.units):
-            return f"unit {uid}"
-        u = self.units[uid]
-        if self.game == "soccer":
-            return f"{TEAM_NAMES[u.team]} {uid}"
-        return f"{u.kind.replace('_', ' ')} {uid} ({TEAM_NAMES[u.team]})"
-
-
-# -- events in words (events.js) ----------------------------------------------------------------
-Part = tuple[str, "int | None"]
-
-
-@dataclass
-class FeedLine:
-    """One line of the event feed: text parts, each coloured by a team (or None)."""
-
-    tick: int
-    kind: str
-    team: int | None
-    parts: list[tuple[str, int | None]]
-
-    @property
-    def text(self) -> str:
-        return "".join(p for p, _ in self.parts)
-
-
-def _team_word(t: Any) -> str:
-    return TEAM_NAMES[t] if t in (0, 1) else f"team {t}"
-
-
-def _winner_text(winner: Any) -> str:
-    if winner in (0, 1):
-        return f"{TEAM_NAMES[winner]} wins"
-    return "draw" if winner is None else ""
-
-
-def _score_text(score: Any) -> str:
-    return f"{score[0]} – {score[1]}" if isinstance(score, (list, tuple)) and len(score) == 2 else ""
-
-
-def game_over_text(event: dict[str, Any]) -> str:
-    parts = ["game over:", _winner_text(event.get("winner"))]
-    if _score_text(event.get("score")):
-        parts.append(_score_text(event.get("score")))
-    if event.get("reason"):
-        parts.append(f"({str(event['reason']).replace('_', ' ')})")
-    return " ".join(p for p in parts if p)
+        """'marine 4 (blue)', 'super marine 12 (red)'; 'blue 2' for soccer (the kit's template)."""
+        return unit_name(self.kit, uid)
 
 
 def describe_events(model: Model, tick: int, events: Sequence[dict[str, Any]]) -> list[FeedLine]:
-    """One tick's events as feed lines, in event order (events.js describeEvents).  RTS shots are
-    folded into the deaths they cause."""
-    lines: list[FeedLine] = []
-    if not events:
-        return lines
-
-    def unit(uid: Any) -> Part:
-        ok = isinstance(uid, int) and 0 <= uid < len(model.units)
-        return (model.unit_name(uid) if ok else f"unit {uid}", model.units[uid].team if ok else None)
-
-    def side(t: Any) -> Part:
-        return (_team_word(t), t if t in (0, 1) else None)
-
-    def push(event: dict[str, Any], *parts: Part | str) -> None:
-        lines.append(FeedLine(int(event.get("tick", tick)), str(event.get("type", "")), event.get("team"),
-                              [(p, None) if isinstance(p, str) else p for p in parts]))
-
-    def units_part(ids: list[int]) -> Part:
-        if len(ids) == 1:
-            return unit(ids[0])
-        known = [model.units[i] for i in ids if 0 <= i < len(model.units)]
-        if len(known) != len(ids) or any(u.team != known[0].team or u.kind != known[0].kind for u in known):
-            return (" and ".join(model.unit_name(i) for i in ids), None)
-        listed = ", ".join(str(i) for i in ids[:-1]) + f" and {ids[-1]}"
-        return (f"{known[0].kind.replace('_', ' ')}s {listed} ({TEAM_NAMES[known[0].team]})", known[0].team)
-
-    def common(event: dict[str, Any]) -> None:
-        kind = event.get("type")
-        if kind == "team_fault":
-            push(event, side(event.get("team")), f" fault{' #' + str(event['faults']) if event.get('faults') else ''}: "
-                                                 f"{event.get('reason', '')}")
-        elif kind == "team_disabled":
-            push(event, side(event.get("team")), f" disabled: {event.get('reason', '')}")
-        elif kind == "forfeit":
-            push(event, side(event.get("team")), f" forfeits: {event.get('reason', '')}")
-        elif kind == "game_over":
-            push(event, game_over_text(event))
-        elif kind and kind != "shot":
-            push(event, str(kind).replace("_", " "))
-
-    if model.game == "rts":
-        invalid = [0, 0]
-        for event in events:
-            kind = event.get("type")
-            if kind == "death":
-                at = event.get("tick", tick)
-                killers: list[int] = []
-                for e in events:
-                    shot = e.get("type") == "shot" and e.get("target") == event.get("unit") and e.get("tick", tick) == at
-                    if shot and e.get("unit") not in killers:
-                        killers.append(e.get("unit"))
-                if killers:
-                    push(event, units_part(killers), " killed ", unit(event.get("unit")))
-                else:
-                    push(event, unit(event.get("unit")), " died")
-            elif kind == "invalid_action":
-                t = event.get("team")
-                if t is None and isinstance(event.get("unit"), int) and 0 <= event["unit"] < len(model.units):
-                    t = model.units[event["unit"]].team
-                if t in (0, 1):
-                    invalid[t] += 1
-            else:
-                common(event)
-        for t, count in enumerate(invalid):
-            if count:
-                push({"type": "invalid_action", "team": t}, f"{count} invalid action{'s' if count > 1 else ''} by ", side(t))
-        return lines
-    if model.game == "soccer":
-        words = {"miss": "missed", "out_of_range": "out of range"}
-        for event in events:
-            kind = event.get("type")
-            if kind == "pass":
-                push(event, "pass ", unit(event.get("unit")), " -> ", unit(event.get("to")))
-            elif kind == "interception":
-                push(event, unit(event.get("by")), " intercepted a pass from ", unit(event.get("unit")))
-            elif kind == "shot":
-                at = f" ({event.get('distance', '?')} out) "
-                if event.get("result") == "goal":
-                    continue  # the goal line says it
-                if event.get("result") == "blocked":
-                    push(event, "shot by ", unit(event.get("unit")), at, "blocked by ", unit(event.get("by")))
-                else:
-                    push(event, "shot by ", unit(event.get("unit")), at, words.get(event.get("result"), str(event.get("result"))))
-            elif kind == "tackle":
-                push(event, unit(event.get("unit")), " tackles ", unit(event.get("target")),
-                     " and wins the ball" if event.get("success") else ", no luck")
-            elif kind == "steal":
-                push(event, unit(event.get("unit")), " steals the ball from ", unit(event.get("from")))
-            elif kind == "goal":
-                push(event, "goal by ", unit(event.get("unit")), f" ({event['how']})" if event.get("how") else "")
-            elif kind == "kickoff":
-                push(event, "kick-off ", side(event.get("team")))
-            elif kind == "invalid_action":
-                push(event, "invalid action by ", unit(event.get("unit")))
-            else:
-                common(event)
-        return lines
-    for event in events:
-        common(event)
-    return lines
+    """One tick's events as feed lines, in event order, by the kit's event rules."""
+    return kit_describe_events(model.kit, tick, events)
 
 
 # -- the store both sources feed ----------------------------------------------------------------
@@ -360,12 +210,13 @@ class FrameSink:
         self.frames = 0
 
     # Sink
-    def start(self, header: dict[str, Any]) -> None:
+    def start(self, header: dict[str, Any], kit: dict[str, Any] | None = None) -> None:
+        """A match begins (`kit`: its game kit's client model, when the server sent one)."""
         with self._changed:
             old = self.header
             if old is not None and all(old.get(k) == header.get(k) for k in ("start_time", "seed", "teams", "rules")):
                 return  # the same match again (a reconnect)
-            self.header, self.model = header, Model(header)
+            self.header, self.model = header, Model(header, kit)
             self.prev = self.cur = None
             self.recent.clear()
             self.feed.clear()
@@ -468,13 +319,14 @@ class LocalSource:
         from arena.match import Match, MatchSetup
 
         family = get_game(game).name
-        if family not in ("rts", "soccer"):
+        kit = get_kit(family)
+        if kit.controls is None:
             raise ArenaError(f"no human controls for {family}")
         if side not in (0, 1):
             raise ArenaError("--side must be 0 or 1")
         if not re.fullmatch(r"[A-Za-z0-9_-]{1,32}", name):
             raise ArenaError("a player name is 1 to 32 letters, digits, '-' or '_'")
-        rate = float(ticks_per_second) if ticks_per_second else (10.0 if family == "rts" else 5.0)
+        rate = float(ticks_per_second) if ticks_per_second else kit.ticks_per_second
         if not 0.1 <= rate <= 200:
             raise ArenaError(f"--ticks-per-second must lie in 0.1..200, got {rate:g}")
         opponent = make_team(vs, family)
@@ -715,7 +567,7 @@ class RemoteSource:
         if kind == "frame" and isinstance(message.get("frame"), dict):
             sink.frame(message["frame"])
         elif kind == "header" and isinstance(message.get("header"), dict):
-            sink.start(message["header"])
+            sink.start(message["header"], message.get("kit"))
         elif kind == "result":
             sink.finish(message.get("result") or {})
         elif kind == "seat":
@@ -781,13 +633,14 @@ def blended_positions(scene: Scene, max_step: int) -> tuple[list[float], list[fl
     xs, ys = cur["x"], cur["y"]
     prev = scene.prev["state"] if scene.prev else None
     a = scene.alpha
-    if scene.model is not None and scene.model.game == "soccer" and any(
+    avatar = scene.model is not None and scene.model.controls == "avatar"
+    if avatar and any(
             e.get("type") == "kickoff" for e in scene.cur.get("events") or []):
         a = 1.0
     if prev is None or a >= 1 or len(prev["x"]) != len(xs):
         return [x + 0.5 for x in xs], [y + 0.5 for y in ys]
     out_x, out_y = [], []
-    soccer = max_step == 2 and scene.model is not None and scene.model.game == "soccer"
+    soccer = max_step == 2 and avatar
     for x, y, px, py in zip(xs, ys, prev["x"], prev["y"]):
         near = (abs(x - px) + abs(y - py) <= 2) if soccer else (abs(x - px) <= max_step and abs(y - py) <= max_step)
         if near:
@@ -824,10 +677,10 @@ def hits_from_state(model: Model, state: dict[str, Any], transform: Transform) -
     """The glyphs of a frame without drawing it (living units; every player in soccer)."""
     hits = []
     for i, (x, y) in enumerate(zip(state["x"], state["y"])):
-        if model.game == "rts" and not state["hp"][i] > 0:
+        if model.has_hp and not state["hp"][i] > 0:
             continue
         px, py = transform.to_screen(x + 0.5, y + 0.5)
-        r = rts_radius(transform.s, model.units[i]) if model.game == "rts" else soccer_radius(transform.s)
+        r = rts_radius(transform.s, model.units[i]) if model.has_hp else soccer_radius(transform.s)
         hits.append(Hit(i, px, py, r))
     return hits
 
@@ -895,8 +748,8 @@ MARKERS_KEPT = 8
 TOAST_S = 3.5
 NO_SELECTION = "select marines first: drag a box around them, or press A"
 
-HELP = {  # play.js controlsHelp, with this window's extras
-    "rts": [
+HELP = {  # play.js controlsHelp, with this window's extras; by the kit's style of controls
+    "orders": [
         ("drag", "box-select marines (Shift adds)"),
         ("click", "select (Shift toggles) · double: all"),
         ("right-click", "move · on an enemy: attack it"),
@@ -908,7 +761,7 @@ HELP = {  # play.js controlsHelp, with this window's extras
         ("P", "pause / resume"),
         ("Esc", "quit · F1: show / hide this help"),
     ],
-    "soccer": [
+    "avatar": [
         ("arrows / WASD", "run (the green marker is you)"),
         ("Space", "shoot"),
         ("1…N", "pass to the teammate with that key"),
@@ -919,9 +772,9 @@ HELP = {  # play.js controlsHelp, with this window's extras
     ],
 }
 HELP_LINE = {
-    "rts": "drag / click select · right-click move or attack · A all · H hold · S stop · Ctrl+1-9 group · 1-9 recall · "
+    "orders": "drag / click select · right-click move or attack · A all · H hold · S stop · Ctrl+1-9 group · 1-9 recall · "
            "F fit · R ranges · P pause · Esc quit",
-    "soccer": "arrows / WASD run · Space shoot · 1-N pass to that teammate · Q / Tab next player · E auto · "
+    "avatar": "arrows / WASD run · Space shoot · 1-N pass to that teammate · Q / Tab next player · E auto · "
               "P pause · Esc quit",
     "watch": "click: inspect a unit · wheel, arrows: zoom, pan · F fit · R ranges · Esc quit",
 }
@@ -994,7 +847,7 @@ class Controller:
         state = ctx.state
         if state is None or not isinstance(uid, int) or not 0 <= uid < len(state["x"]):
             return False
-        return ctx.model is None or ctx.model.game != "rts" or state["hp"][uid] > 0
+        return ctx.model is None or not ctx.model.has_hp or state["hp"][uid] > 0
 
     @staticmethod
     def _own(ctx: InputContext, uid: int) -> bool:
@@ -1068,7 +921,7 @@ class Controller:
         if kind == pygame.WINDOWFOCUSLOST:  # every key counts as released
             self._shift = self._ctrl = False
             self.drag = None
-            if ctx.model is not None and ctx.model.game == "soccer" and ctx.side is not None:
+            if ctx.model is not None and ctx.model.controls == "avatar" and ctx.side is not None:
                 self.held = []
                 return self._sync_direction()
             return []
@@ -1086,15 +939,15 @@ class Controller:
                 return [{"type": "pause", "paused": not ctx.paused}]
         if ctx.model is None or ctx.state is None:
             return []
-        if ctx.model.game == "rts":
+        if ctx.model.controls == "orders":
             return self._rts(event, ctx)
-        if ctx.model.game == "soccer":
+        if ctx.model.controls == "avatar":
             return self._soccer(event, ctx)
         return []
 
     def resync(self, ctx: InputContext) -> list[dict[str, Any]]:
         """After a reconnect the server may hold another direction or player: send ours again."""
-        if ctx.model is None or ctx.model.game != "soccer" or ctx.side is None:
+        if ctx.model is None or ctx.model.controls != "avatar" or ctx.side is None:
             return []
         self.direction = _UNSENT
         out = self._sync_direction()
@@ -1488,9 +1341,9 @@ class Renderer:
         model = scene.model
         if model is not None and scene.cur is not None:
             surf.set_clip(lay.canvas)
-            if model.game == "rts":
+            if model.controls == "orders":
                 info = self.draw_rts(surf, lay.canvas, scene, ui, dt)
-            elif model.game == "soccer":
+            elif model.controls == "avatar":
                 info = self.draw_soccer(surf, lay.canvas, scene, ui)
             self.draw_overlays(surf, lay.canvas, scene, ui)
             surf.set_clip(None)
@@ -1968,7 +1821,7 @@ class Renderer:
             r = scene.result
             outcome = {"winner": r.get("winner"), "score": r.get("score"), "reason": r.get("end_reason")}
         if outcome:  # the banner
-            words = [_winner_text(outcome.get("winner")), _score_text(outcome.get("score"))]
+            words = [winner_text(outcome.get("winner")), score_text(outcome.get("score"))]
             if outcome.get("reason"):
                 words.append("· " + str(outcome["reason"]).replace("_", " "))
             winner = outcome.get("winner")
@@ -2037,9 +1890,9 @@ class Renderer:
         surf.fill(BAR_BG, rect)
         pygame.draw.line(surf, BORDER, rect.topleft, rect.topright)
         model = scene.model
-        game = model.game if model is not None else "rts"
-        text = HELP_LINE["watch"] if scene.side is None else HELP_LINE.get(game, "")
-        if scene.side is None and game == "soccer":
+        controls = model.controls if model is not None else "orders"
+        text = HELP_LINE["watch"] if scene.side is None else HELP_LINE.get(str(controls), "")
+        if scene.side is None and controls == "avatar":
             text = "click: inspect a player · Esc quit"
         self.text.draw(surf, text, 12, MUTED, (14, rect.centery), "midleft")
 
@@ -2054,7 +1907,7 @@ class Renderer:
         state = scene.state
         # Scoreboard.
         alive, total, hp, max_hp = [0, 0], [0, 0], [0, 0], [0, 0]
-        if state is not None and model.game == "rts":
+        if state is not None and model.has_hp:
             for u in model.units:
                 total[u.team] += 1
                 max_hp[u.team] += u.max_hp
@@ -2065,11 +1918,11 @@ class Renderer:
         for t in (0, 1):
             _circle(surf, TEAM_COLORS[t], (x0 + 6, y + 10), 6)
             nx = self.text.draw(surf, TEAM_NAMES[t], 15, TEAM_COLORS[t], (x0 + 20, y + 10), "midleft").right + 6
-            value = f"{alive[t]} / {total[t]}" if model.game == "rts" else str(score[t])
+            value = f"{alive[t]} / {total[t]}" if model.has_hp else str(score[t])
             vr = self.text.draw(surf, value, 18, TEXT, (x1, y + 10), "midright")
             spec = self.text.fit(model.teams[t] if t < len(model.teams) else "", 12, vr.left - 8 - nx)
             self.text.draw(surf, spec, 12, MUTED, (nx, y + 11), "midleft")
-            if model.game == "rts":
+            if model.has_hp:
                 bar = pygame.Rect(x0 + 20, y + 25, x1 - x0 - 20 - 70, 4)
                 pygame.draw.rect(surf, (34, 42, 53), bar, border_radius=2)
                 if max_hp[t]:
@@ -2082,7 +1935,7 @@ class Renderer:
         if scene.side is not None:
             y = self._play_panel(surf, x0, x1, y, scene, ui)
             y = self._rule(surf, rect, y)
-        if model.game == "rts":
+        if model.controls == "orders":  # the squads' camera options
             for label, on, hx in (("fit to units (F)", ui.fit, 0), ("range circles (R)", ui.ranges, 150)):
                 box = pygame.Rect(x0 + hx, y, 14, 14)
                 if on:
@@ -2118,16 +1971,16 @@ class Renderer:
     def _play_panel(self, surf: pygame.Surface, x0: int, x1: int, y: int, scene: Scene, ui: Controller) -> int:
         """'You play BLUE', the controls (F1 hides them) and the groups / control line (view.html play-panel)."""
         model, seat = scene.model, scene.side
-        key = (model.game, seat, ui.show_help, x1 - x0)
+        key = (model.controls, seat, ui.show_help, x1 - x0)
         if self._help_key != key or self._help_surface is None:
-            self._help_key, self._help_surface = key, self._help_block(model.game, seat, ui.show_help, x1 - x0)
+            self._help_key, self._help_surface = key, self._help_block(model.controls, seat, ui.show_help, x1 - x0)
         surf.blit(self._help_surface, (x0, y))
         y += self._help_surface.get_height()
-        if model.game == "rts" and scene.state is not None:
+        if model.controls == "orders" and scene.state is not None:
             groups = [(d, [u for u in ids if scene.state["hp"][u] > 0]) for d, ids in sorted(ui.groups.items())]
             groups = [(d, ids) for d, ids in groups if ids]
             status = "groups: " + ", ".join(f"{d} ({len(ids)})" for d, ids in groups) if groups else ""
-        elif model.game == "soccer" and scene.state is not None:
+        elif model.controls == "avatar" and scene.state is not None:
             team = sorted(model.team_units(seat))
             status = ("control: auto (nearest the ball)" if ui.chosen not in team
                       else f"control: player {team.index(ui.chosen) + 1} (E: auto)")
@@ -2138,9 +1991,9 @@ class Renderer:
             y += 18
         return y + 2
 
-    def _help_block(self, game: str, seat: int, show: bool, width: int) -> pygame.Surface:
+    def _help_block(self, controls: str | None, seat: int, show: bool, width: int) -> pygame.Surface:
         """'You play BLUE' and the controls with key caps, drawn once."""
-        lines = HELP.get(game, []) if show else []
+        lines = HELP.get(str(controls), []) if show else []
         wraps = [self._wrap_words(what, 12, width - 96) for _, what in lines]
         height = 26 + 18 + sum(19 + 15 * (len(w) - 1) for w in wraps) + (2 if show else 0)
         block = pygame.Surface((width, height))
@@ -2193,20 +2046,20 @@ class Renderer:
         if state is None:
             return y
         n = len(state["x"])
-        living = [u for u in ui.selected if 0 <= u < n and state["hp"][u] > 0] if model.game == "rts" else []
+        living = [u for u in ui.selected if 0 <= u < n and state["hp"][u] > 0] if model.has_hp else []
         uid = ui.inspect if ui.inspect is not None and 0 <= ui.inspect < n else None
-        if uid is None and model.game == "soccer" and scene.side is not None:
+        if uid is None and model.controls == "avatar" and scene.side is not None:
             uid = controlled_player(model, state, scene.side, ui.chosen)
         if uid is not None and not (len(living) > 1 and model.units[uid].team == scene.side):
             u = model.units[uid]
             _circle(surf, TEAM_COLORS[u.team], (x0 + 5, y + 8), 5)
             title = model.unit_name(uid)
-            if model.game == "soccer" and scene.side == u.team:
+            if model.controls == "avatar" and scene.side == u.team:
                 title += "  · you" if uid == controlled_player(model, state, scene.side, ui.chosen) else ""
             self.text.draw(surf, title, 14, TEXT, (x0 + 16, y))
             y += 24
             rows = [("id", str(uid)), ("team", f"{TEAM_NAMES[u.team]} ({model.teams[u.team] or '?'})")]
-            if model.game == "rts":
+            if model.has_hp:
                 life = state["hp"][uid]
                 rows += [("type", u.kind.replace("_", " ")),
                          ("hp", f"{life} / {u.max_hp}" if life > 0 else f"dead (0 / {u.max_hp})"),
@@ -2229,7 +2082,7 @@ class Renderer:
                 self.text.draw(surf, line, 13, TEXT, (x0 + 74, y))
                 y += 19
             return y + 4
-        hint = "drag a box or click your marines" if scene.side is not None and model.game == "rts" else "click a unit"
+        hint = "drag a box or click your marines" if scene.side is not None and model.controls == "orders" else "click a unit"
         self.text.draw(surf, hint, 13, MUTED, (x0, y))
         return y + 26
 

@@ -32,9 +32,10 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
+from arena.games import get_kit
 from arena.games.base import ArenaError
 from arena.match import MatchSetup
-from web_viewer.hub import Channel, FloodGuard, Spectator, encode
+from web_viewer.hub import Channel, FloodGuard, Spectator, client_model, encode
 from web_viewer.live import MatchProcess, check_setup
 
 log = logging.getLogger("arena.serve")
@@ -153,11 +154,7 @@ class LiveMatch:
             frame = message["frame"]
             self.tick = frame["tick"]
             self.last_frame_at = time.monotonic()
-            state = frame["state"]
-            if "score" in state:
-                self.score = list(state["score"])
-            else:
-                self.score = [sum(1 for hp, t in zip(state["hp"], self.unit_teams) if hp > 0 and t == side) for side in (0, 1)]
+            self.score = get_kit(self.game).score(frame["state"], self.unit_teams)
             self.channel.publish_frame(frame, text)
         elif kind == "header":
             self.unit_teams = message["header"]["unit_teams"]
@@ -416,7 +413,8 @@ class ArenaServer:
 
         with replays.open(path) as replay:
             first = replay.header.get("initial", {}).get("state", {}).get("tick", 0)
-            return {"header": replay.header, "result": replay.result, "ticks": replay.ticks, "first_tick": first}
+            return {"header": replay.header, "kit": client_model(replay.header), "result": replay.result,
+                    "ticks": replay.ticks, "first_tick": first}
 
     def _replay_frames(self, path: Path, start: int, end: int) -> list[dict[str, Any]]:
         import replays
@@ -578,7 +576,7 @@ class ArenaServer:
         if not re.fullmatch(r"[A-Za-z0-9_-]{1,32}", name):
             raise ArenaError("a player name is 1 to 32 letters, digits, '-' or '_'")
         make_team(assist, family).close()  # else a bad assist would only fail in the match process
-        rate = ticks_per_second or (10.0 if family == "rts" else 5.0)
+        rate = ticks_per_second or get_kit(family).ticks_per_second
         human = f"human(name={name}, assist={_quote(assist)})"
         teams = (human, opponent) if side == 0 else (opponent, human)
         live = self.start_match(game, scenario, teams, rate, seed=seed, overrides=overrides)

@@ -13,14 +13,24 @@ from arena.games.base import (
     Outcome,
     TickRng,
 )
+from arena.games.kit import GameKit, get_kit
 
 _GAMES: dict[str, Game] = {}
+_KITS: dict[str, GameKit] = {}
+_NEUTRAL_KIT = GameKit()
 
 
-def register(game: Game) -> Game:
-    """Add a rules version to the registry (done by each game package on import)."""
+def register(game: Game, kit: GameKit | None = None) -> Game:
+    """Add a rules version to the registry, with its family's kit (done by each game package on import)."""
     _GAMES[game.rules_id] = game
+    if kit is not None:
+        _KITS[game.name] = kit
     return game
+
+
+def kit_of(game: Game) -> GameKit:
+    """The kit of a game's family (`GameKit`, the game-neutral one, when it registered none)."""
+    return _KITS.get(game.name, _NEUTRAL_KIT)
 
 
 def _load_builtin() -> None:
@@ -48,5 +58,5 @@ def list_games() -> list[Game]:
 
 __all__ = [
     "NOOP", "ArenaError", "ConfigError", "Event", "Game", "GameOverError", "InvalidActionError",
-    "Outcome", "TickRng", "get_game", "list_games", "register",
+    "GameKit", "Outcome", "TickRng", "get_game", "get_kit", "kit_of", "list_games", "register",
 ]

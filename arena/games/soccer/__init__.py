@@ -2,6 +2,7 @@
 
 from arena.games import register
 from arena.games.soccer.config import SoccerConfig, auto_formation
+from arena.games.soccer.kit import SoccerKit
 from arena.games.soccer.rules import (
     ACTION_NAMES,
     PASS,
@@ -12,9 +13,9 @@ from arena.games.soccer.rules import (
     bresenham,
 )
 
-SOCCER_V1 = register(Soccer())
+SOCCER_V1 = register(Soccer(), SoccerKit())
 
 __all__ = [
-    "ACTION_NAMES", "PASS", "SHOOT", "SOCCER_V1", "Soccer", "SoccerConfig", "SoccerState",
+    "ACTION_NAMES", "PASS", "SHOOT", "SOCCER_V1", "Soccer", "SoccerKit", "SoccerConfig", "SoccerState",
     "action_names_for", "auto_formation", "bresenham",
 ]
