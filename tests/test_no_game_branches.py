@@ -20,13 +20,6 @@ ALLOWED = {
     # Another engineer is rewriting the learners; they still choose features by game.
     "ai/learners/experiment.py": 1,
     "ai/learners/linear.py": 3,
-    # The browser view: its renderers and controls are still chosen by game.
-    "web_viewer/static/common.js": 3,
-    "web_viewer/static/events.js": 2,
-    "web_viewer/static/hud.js": 5,
-    "web_viewer/static/lobby.js": 3,
-    "web_viewer/static/play.js": 2,
-    "web_viewer/static/view.js": 12,
 }
 
 

@@ -124,6 +124,10 @@ class Model:
         self.config = config
         self.controls: str | None = self.kit.get("controls")
         """"orders" (select units, give orders), "avatar" (steer one player) or None."""
+        self.view: str | None = self.kit.get("view")
+        """"squads" (units under a camera), "pitch" (a fixed field with a ball) or None."""
+        notes = self.kit.get("team_notes") or ["", ""]
+        self.team_notes = (str(notes[0]), str(notes[1]))
         self.units = [Unit(int(u["id"]), int(u["team"]), str(u.get("kind", "player")), int(u.get("index", 0)),
                            int(u.get("max_hp", 40)), float(u.get("range", 16.0)), bool(u.get("is_super", False)))
                       for u in self.kit.get("units") or []]
@@ -633,14 +637,14 @@ def blended_positions(scene: Scene, max_step: int) -> tuple[list[float], list[fl
     xs, ys = cur["x"], cur["y"]
     prev = scene.prev["state"] if scene.prev else None
     a = scene.alpha
-    avatar = scene.model is not None and scene.model.controls == "avatar"
-    if avatar and any(
+    pitch = scene.model is not None and scene.model.view == "pitch"
+    if pitch and any(
             e.get("type") == "kickoff" for e in scene.cur.get("events") or []):
         a = 1.0
     if prev is None or a >= 1 or len(prev["x"]) != len(xs):
         return [x + 0.5 for x in xs], [y + 0.5 for y in ys]
     out_x, out_y = [], []
-    soccer = max_step == 2 and avatar
+    soccer = max_step == 2 and pitch
     for x, y, px, py in zip(xs, ys, prev["x"], prev["y"]):
         near = (abs(x - px) + abs(y - py) <= 2) if soccer else (abs(x - px) <= max_step and abs(y - py) <= max_step)
         if near:
@@ -1341,9 +1345,9 @@ class Renderer:
         model = scene.model
         if model is not None and scene.cur is not None:
             surf.set_clip(lay.canvas)
-            if model.controls == "orders":
+            if model.view == "squads":
                 info = self.draw_rts(surf, lay.canvas, scene, ui, dt)
-            elif model.controls == "avatar":
+            elif model.view == "pitch":
                 info = self.draw_soccer(surf, lay.canvas, scene, ui)
             self.draw_overlays(surf, lay.canvas, scene, ui)
             surf.set_clip(None)
@@ -1890,9 +1894,8 @@ class Renderer:
         surf.fill(BAR_BG, rect)
         pygame.draw.line(surf, BORDER, rect.topleft, rect.topright)
         model = scene.model
-        controls = model.controls if model is not None else "orders"
-        text = HELP_LINE["watch"] if scene.side is None else HELP_LINE.get(str(controls), "")
-        if scene.side is None and controls == "avatar":
+        text = HELP_LINE["watch"] if scene.side is None or model is None else HELP_LINE.get(str(model.controls), "")
+        if scene.side is None and model is not None and model.view == "pitch":
             text = "click: inspect a player · Esc quit"
         self.text.draw(surf, text, 12, MUTED, (14, rect.centery), "midleft")
 
@@ -1929,13 +1932,13 @@ class Renderer:
                     pygame.draw.rect(surf, TEAM_COLORS[t], (bar.x, bar.y, round(bar.w * hp[t] / max_hp[t]), bar.h), border_radius=2)
                 self.text.draw(surf, f"{hp[t]} hp", 12, MUTED, (x1, y + 27), "midright")
             else:
-                self.text.draw(surf, "attacks east" if t == 0 else "attacks west", 12, MUTED, (x1, y + 27), "midright")
+                self.text.draw(surf, model.team_notes[t], 12, MUTED, (x1, y + 27), "midright")
             y += 46
         y = self._rule(surf, rect, y)
         if scene.side is not None:
             y = self._play_panel(surf, x0, x1, y, scene, ui)
             y = self._rule(surf, rect, y)
-        if model.controls == "orders":  # the squads' camera options
+        if model.view == "squads":  # the camera's options
             for label, on, hx in (("fit to units (F)", ui.fit, 0), ("range circles (R)", ui.ranges, 150)):
                 box = pygame.Rect(x0 + hx, y, 14, 14)
                 if on:

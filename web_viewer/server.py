@@ -661,7 +661,9 @@ class ArenaServer:
 
             teams = sorted({e.name for e in list_teams(game.name) if e.name not in ("process", "human")})
             teams += shipped_specs(game.name)
-            games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams})
+            kit = get_kit(game.name)
+            games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams, "controls": kit.controls,
+                                         "ticks_per_second": kit.ticks_per_second, "score_label": kit.score_label})
         from arena.tournament import list_tournaments
 
         return {"type": "lobby", "matches": [m.summary() for m in self.live_matches()],

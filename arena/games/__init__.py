@@ -57,6 +57,6 @@ def list_games() -> list[Game]:
 
 
 __all__ = [
-    "NOOP", "ArenaError", "ConfigError", "Event", "Game", "GameOverError", "InvalidActionError",
-    "GameKit", "Outcome", "TickRng", "get_game", "get_kit", "kit_of", "list_games", "register",
+    "NOOP", "ArenaError", "ConfigError", "Event", "Game", "GameKit", "GameOverError", "InvalidActionError",
+    "Outcome", "TickRng", "get_game", "get_kit", "kit_of", "list_games", "register",
 ]

@@ -6,6 +6,7 @@ game registered without a kit gets `GameKit`, whose defaults are game-neutral.  
 
 - the command language of human orders: `controls` names its style and `validate_command`
   checks one command;
+- how the clients draw it (`view`: one of the drawings both clients have);
 - the unit model the clients draw (`units`), built from a match header;
 - the event descriptions (`event_rules`): data, not code, so that the server can send them to
   the browser and both clients render the same words with one small interpreter each
@@ -38,7 +39,7 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 TEAM_NAMES = ("blue", "red")
 DEFAULT_TICKS_PER_SECOND = 10.0
@@ -108,15 +109,20 @@ class GameKit:
     controls: str | None = None
     """The style of human commands: "orders" (give selected units orders, as an RTS does),
     "avatar" (steer one player, as a sports game does), or None (no human seats)."""
+    view: str | None = None
+    """How the clients draw the game: "squads" (units on a map under a camera that follows them) or
+    "pitch" (a fixed field with goals and a ball); None when they have no drawing for it."""
     ticks_per_second: float = DEFAULT_TICKS_PER_SECOND
     """The rate of a match a person plays, unless they choose one."""
     score_label: str = ""
     """A word after the score in match lists ("alive" when the score counts living units)."""
+    team_notes: tuple[str, str] = ("", "")
+    """A few words under each team's score ("attacks →")."""
     unit_name_template: str = "{kind} {id} ({team})"
     """A unit in words; ``{kind}``, ``{id}``, ``{index}`` and ``{team}`` (the team's name)."""
     scene_ground: tuple[float, float, float] = (0.22, 0.22, 0.24)
     """The spectator scene's ground colour (rgb, 0..1)."""
-    event_rules: Mapping[str, Any] = {}
+    event_rules: ClassVar[Mapping[str, Any]] = {}
 
     def validate_command(self, command: Any) -> str | None:
         """Why a person's command is malformed, or None when it is well formed."""
@@ -148,6 +154,8 @@ class GameKit:
         """What a client needs besides the header to draw a match and describe its events (JSON)."""
         return {
             "controls": self.controls,
+            "view": self.view,
+            "team_notes": list(self.team_notes),
             "ticks_per_second": self.ticks_per_second,
             "score_label": self.score_label,
             "unit_name": self.unit_name_template,
@@ -163,9 +171,9 @@ def unit_name(model: Mapping[str, Any], uid: Any) -> str:
     """A unit in words, by the client model's template ("marine 4 (blue)"; "unit 99" when unknown)."""
     units = model["units"]
     if not (isinstance(uid, int) and 0 <= uid < len(units)):
-        return f"unit {uid}"
+        return f"unit {'?' if uid is None else uid}"
     unit = units[uid]
-    return model["unit_name"].format(kind=str(unit.get("kind", "unit")).replace("_", " "), id=uid,
+    return str(model["unit_name"]).format(kind=str(unit.get("kind", "unit")).replace("_", " "), id=uid,
                                      index=unit.get("index", uid), team=team_word(unit["team"]))
 
 
@@ -240,7 +248,8 @@ def _choose(rule: Mapping[str, Any], event: Mapping[str, Any]) -> str | None:
     for variant in rule.get("variants", ()):
         if all(event.get(k) == v for k, v in variant.get("when", {}).items()) and all(
                 _present(event.get(k)) for k in variant.get("has", ())):
-            return variant.get("text")
+            text = variant.get("text")
+            return None if text is None else str(text)
     return None
 
 

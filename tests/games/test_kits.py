@@ -15,7 +15,7 @@ def _header(game: str) -> dict:
     """The header of a real two-tick match."""
 
     class Keep:
-        header: dict = {}
+        header: dict | None = None
 
         def start(self, header):
             Keep.header = header
@@ -27,6 +27,7 @@ def _header(game: str) -> dict:
             pass
 
     play_match(game, ("scripted", "scripted"), seed=1, overrides={"max_ticks": 2}, sinks=[Keep()])
+    assert Keep.header is not None
     return Keep.header
 
 

@@ -61,35 +61,40 @@ export function winnerText(winner) {
   return '';
 }
 
-/** The facts of a match fixed by its header: the units' teams and kinds, the field, the rate. */
-export function buildModel(header) {
+/** The game kit's client model for a header the server sent none with: the game-neutral one. */
+function neutralKit(header) {
+  const units = (header.unit_teams || []).map((team, id) => ({ id, team, kind: 'unit', index: id }));
+  return { controls: null, view: null, team_notes: ['', ''], unit_name: '{kind} {id} ({team})', units, events: {} };
+}
+
+/**
+ * The facts of a match fixed by its header and its game kit's client model (`kit`, which the
+ * server sends beside the header: arena/games/kit.py): the units, the field, the rate, the style
+ * of controls and drawing, the event rules.
+ */
+export function buildModel(header, kit) {
   const config = header.config || {};
-  const unitTeams = header.unit_teams || [];
-  const units = unitTeams.map((team, id) => ({ id, team, kind: 'player', index: id }));
-  if (header.game === 'rts') {
-    let id = 0;
-    (config.squads || []).forEach((squad) => {
-      const type = (config.unit_types || {})[squad.unit] || {};
-      for (let k = 0; k < squad.count && id < units.length; k += 1, id += 1) {
-        Object.assign(units[id], {
-          kind: squad.unit,
-          index: k,
-          maxHp: type.max_hp ?? 40,
-          range: type.range ?? 16,
-          damage: type.damage,
-          reload: type.cooldown,
-          isSuper: squad.unit !== 'marine',
-        });
-      }
-    });
-  } else if (header.game === 'soccer') {
-    const n = config.players || Math.floor(units.length / 2);
-    units.forEach((u) => { u.index = u.id - u.team * n; });
-  }
+  const model = kit && Array.isArray(kit.units) ? kit : neutralKit(header);
+  const units = model.units.map((u) => ({
+    id: u.id,
+    team: u.team,
+    kind: u.kind || 'player',
+    index: u.index ?? u.id,
+    maxHp: u.max_hp,
+    range: u.range,
+    damage: u.damage,
+    reload: u.reload,
+    isSuper: Boolean(u.is_super),
+  }));
   const tps = Number(header.ticks_per_second) > 0 ? Number(header.ticks_per_second) : DEFAULT_TICKS_PER_SECOND;
   return {
     game: header.game,
     header,
+    kit: model,
+    controls: model.controls ?? null,
+    view: model.view ?? null,
+    teamNotes: model.team_notes || ['', ''],
+    hasHp: units.length > 0 && units.every((u) => u.maxHp !== undefined),
     config,
     units,
     width: config.width || 1,
@@ -100,12 +105,12 @@ export function buildModel(header) {
   };
 }
 
-/** A unit in words: "marine 4 (blue)", "super marine 12 (red)", "blue 2" for soccer. */
+/** A unit in words, by the kit's template: "marine 4 (blue)", "super marine 12 (red)", "blue 2". */
 export function unitName(model, id) {
   const unit = model.units[id];
-  if (!unit) return `unit ${id}`;
-  if (model.game === 'soccer') return `${TEAM_NAMES[unit.team]} ${id}`;
-  return `${unit.kind.replace(/_/g, ' ')} ${id} (${TEAM_NAMES[unit.team]})`;
+  if (!unit) return `unit ${id ?? '?'}`;
+  const fields = { kind: unit.kind.replace(/_/g, ' '), id, index: unit.index, team: TEAM_NAMES[unit.team] ?? `team ${unit.team}` };
+  return (model.kit.unit_name || '{kind} {id} ({team})').replace(/\{(kind|id|index|team)\}/g, (_, k) => String(fields[k]));
 }
 
 export function clamp(v, lo, hi) {

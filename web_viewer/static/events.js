@@ -23,118 +23,93 @@ export const JUMP_KINDS = new Set(['death', 'goal']);
 
 const team = (t) => (t === 0 || t === 1 ? TEAM_NAMES[t] : `team ${t}`);
 const side = (t) => ({ text: team(t), team: t === 0 || t === 1 ? t : null });
+const present = (v) => v !== undefined && v !== null && v !== '' && !(Array.isArray(v) && v.length === 0);
+const FIELD = /\{([@#!]?)([a-z_]+)(?:\|([^}]*))?\}/g;
+
+/** A rule's text with its fields filled in, as parts (see arena/games/kit.py, "Event rules"). */
+function render(model, text, event) {
+  const parts = [];
+  let at = 0;
+  for (const match of text.matchAll(FIELD)) {
+    if (match.index > at) parts.push(text.slice(at, match.index));
+    const [, sigil, name, fallback] = match;
+    const value = event[name];
+    if (sigil === '@') parts.push(Array.isArray(value) ? unitsPart(model, value) : U(model, value));
+    else if (sigil === '#') parts.push(side(value));
+    else if (sigil === '!') parts.push(gameOverText(event));
+    else parts.push(present(value) ? String(value) : (fallback || ''));
+    at = match.index + match[0].length;
+  }
+  if (at < text.length) parts.push(text.slice(at));
+  return parts;
+}
+
+/** The text of the first variant of a rule that fits the event (null: the event is not shown). */
+function choose(rule, event) {
+  for (const variant of rule.variants || []) {
+    const when = Object.entries(variant.when || {}).every(([k, v]) => event[k] === v);
+    if (when && (variant.has || []).every((k) => present(event[k]))) return variant.text ?? null;
+  }
+  return null;
+}
 
 /**
- * One tick's events as feed lines: [{tick, text, kind, team}], in event order.
- * `events` may mix in the skipped events of frames a slow client never saw (each keeps its tick
- * when it has one).  Shots (RTS) are folded into the deaths they cause, not listed one by one.
+ * One tick's events as feed lines: [{tick, text, kind, team}], in event order, by the game kit's
+ * event rules (the model's `kit.events`, sent by the server; the interpreter is the one of
+ * arena/games/kit.py).  `events` may mix in the skipped events of frames a slow client never saw
+ * (each keeps its tick when it has one).
  */
 export function describeEvents(model, tick, events) {
   const lines = [];
   if (!Array.isArray(events) || events.length === 0) return lines;
+  const rules = (model.kit && model.kit.events) || {};
   // A line is plain text plus parts: strings, or {text, team} to colour a unit or side.
-  const push = (event, ...parts) => lines.push({
-    tick: event.tick ?? tick,
+  const push = (event, at, parts) => lines.push({
+    tick: at,
     text: parts.map((p) => (typeof p === 'string' ? p : p.text)).join(''),
     parts,
     kind: event.type,
     team: event.team ?? null,
   });
-  const u = (id) => U(model, id);
-  if (model.game === 'rts') {
-    const invalid = [0, 0];
-    for (const event of events) {
-      switch (event.type) {
-        case 'death': {
-          const at = event.tick ?? tick;
-          const killers = events.filter((e) => e.type === 'shot' && e.target === event.unit && (e.tick ?? tick) === at)
-            .map((e) => e.unit);
-          const who = u(event.unit);
-          if (killers.length === 0) push(event, who, ' died');
-          else push(event, unitsPart(model, [...new Set(killers)]), ' killed ', who);
-          break;
-        }
-        case 'game_over':
-          push(event, gameOverText(event));
-          break;
-        case 'invalid_action': {
-          const t = event.team ?? model.units[event.unit]?.team;
-          if (t === 0 || t === 1) invalid[t] += 1;
-          break;
-        }
-        default:
-          describeCommon(event, push);
-      }
+  const tallies = new Map();
+  for (let event of events) {
+    const kind = event.type;
+    const rule = rules[kind];
+    const at = event.tick ?? tick;
+    if (!rule) {
+      if (kind) push(event, at, [String(kind).replace(/_/g, ' ')]);
+      continue;
     }
-    invalid.forEach((count, t) => {
-      if (count) push({ type: 'invalid_action', team: t }, `${count} invalid action${count > 1 ? 's' : ''} by `, side(t));
+    if (rule.tally) {
+      const t = event.team ?? model.units[event.unit]?.team;
+      if (t === 0 || t === 1) {
+        if (!tallies.has(kind)) tallies.set(kind, [0, 0]);
+        tallies.get(kind)[t] += 1;
+      }
+      continue;
+    }
+    const collect = rule.collect;
+    if (collect) {
+      const gathered = [];
+      for (const other of events) {
+        const value = other[collect.value];
+        if (other.type === collect.type && other[collect.key] === event.unit && (other.tick ?? tick) === at
+            && !gathered.includes(value)) gathered.push(value);
+      }
+      event = { ...event, [collect.as]: gathered };
+    }
+    const text = choose(rule, event);
+    if (text !== null) push(event, at, render(model, text, event));
+  }
+  for (const [kind, counts] of tallies) {
+    counts.forEach((count, t) => {
+      if (!count) return;
+      const fields = { type: kind, team: t, count, s: count > 1 ? 's' : '' };
+      const text = choose(rules[kind], fields);
+      if (text !== null) push(fields, tick, render(model, text, fields));
     });
-    return lines;
   }
-  if (model.game === 'soccer') {
-    for (const event of events) {
-      switch (event.type) {
-        case 'pass':
-          push(event, 'pass ', u(event.unit), ' → ', u(event.to));
-          break;
-        case 'interception':
-          push(event, u(event.by), ' intercepted a pass from ', u(event.unit));
-          break;
-        case 'shot': {
-          const out = `shot by `;
-          const at = ` (${event.distance ?? '?'} out) `;
-          if (event.result === 'goal') break; // the goal line says it
-          if (event.result === 'blocked') push(event, out, u(event.unit), at, 'blocked by ', u(event.by));
-          else {
-            const words = { goal: 'scores', miss: 'missed', out_of_range: 'out of range' };
-            push(event, out, u(event.unit), at, words[event.result] || String(event.result));
-          }
-          break;
-        }
-        case 'tackle':
-          push(event, u(event.unit), ' tackles ', u(event.target), event.success ? ' and wins the ball' : ', no luck');
-          break;
-        case 'steal':
-          push(event, u(event.unit), ' steals the ball from ', u(event.from));
-          break;
-        case 'goal':
-          push(event, 'goal by ', u(event.unit), event.how ? ` (${event.how})` : '');
-          break;
-        case 'kickoff':
-          push(event, 'kick-off ', side(event.team));
-          break;
-        case 'game_over':
-          push(event, gameOverText(event));
-          break;
-        case 'invalid_action':
-          push(event, 'invalid action by ', u(event.unit));
-          break;
-        default:
-          describeCommon(event, push);
-      }
-    }
-    return lines;
-  }
-  for (const event of events) describeCommon(event, push);
   return lines;
-}
-
-function describeCommon(event, push) {
-  switch (event.type) {
-    case 'team_fault':
-      push(event, side(event.team), ` fault${event.faults ? ` #${event.faults}` : ''}: ${event.reason || ''}`);
-      break;
-    case 'team_disabled':
-      push(event, side(event.team), ` disabled: ${event.reason || ''}`);
-      break;
-    case 'forfeit':
-      push(event, side(event.team), ` forfeits: ${event.reason || ''}`);
-      break;
-    case 'shot':
-      break;
-    default:
-      if (event.type) push(event, event.type.replace(/_/g, ' '));
-  }
 }
 
 export function gameOverText(event) {

@@ -34,7 +34,7 @@ export class Hud {
           el('span', { class: 'team-colour' }, TEAM_NAMES[t]),
           el('span', { class: 'team-spec', title: this.model.teams[t] || '' }, this.model.teams[t] || '')),
         value,
-        this.model.game === 'rts' ? el('span', { class: 'team-bar' }, bar) : null,
+        this.model.hasHp ? el('span', { class: 'team-bar' }, bar) : null,
         detail);
       row.querySelector('.swatch').style.background = TEAM_COLORS[t];
       board.append(row);
@@ -55,33 +55,31 @@ export class Hud {
 
   updateScoreboard(frame) {
     const state = frame.state;
-    if (this.model.game === 'soccer') {
+    if (!this.model.hasHp) {
       const score = state.score || [0, 0];
       const key = `${score}`;
       if (key === this.lastScoreKey) return;
       this.lastScoreKey = key;
       this.rows.forEach((row, t) => {
         row.value.textContent = String(score[t]);
-        row.detail.textContent = t === 0 ? 'attacks →' : '← attacks';
+        row.detail.textContent = this.model.teamNotes[t] || '';
       });
       return;
     }
-    if (this.model.game === 'rts') {
-      const key = `${state.hp}`;
-      if (key === this.lastScoreKey) return;
-      this.lastScoreKey = key;
-      const alive = [0, 0]; const total = [0, 0]; const hp = [0, 0]; const maxHp = [0, 0];
-      this.model.units.forEach((u, i) => {
-        total[u.team] += 1;
-        maxHp[u.team] += u.maxHp || 0;
-        if (state.hp[i] > 0) { alive[u.team] += 1; hp[u.team] += state.hp[i]; }
-      });
-      this.rows.forEach((row, t) => {
-        row.value.textContent = `${alive[t]} / ${total[t]}`;
-        row.detail.textContent = `${hp[t]} hp`;
-        row.bar.style.width = `${maxHp[t] ? (100 * hp[t]) / maxHp[t] : 0}%`;
-      });
-    }
+    const key = `${state.hp}`;
+    if (key === this.lastScoreKey) return;
+    this.lastScoreKey = key;
+    const alive = [0, 0]; const total = [0, 0]; const hp = [0, 0]; const maxHp = [0, 0];
+    this.model.units.forEach((u, i) => {
+      total[u.team] += 1;
+      maxHp[u.team] += u.maxHp || 0;
+      if (state.hp[i] > 0) { alive[u.team] += 1; hp[u.team] += state.hp[i]; }
+    });
+    this.rows.forEach((row, t) => {
+      row.value.textContent = `${alive[t]} / ${total[t]}`;
+      row.detail.textContent = `${hp[t]} hp`;
+      row.bar.style.width = `${maxHp[t] ? (100 * hp[t]) / maxHp[t] : 0}%`;
+    });
   }
 
   updateSelection(id, frame) {
@@ -98,13 +96,13 @@ export class Hud {
     }
     const u = this.model.units[id];
     const rows = [['id', String(id)], ['team', `${TEAM_NAMES[u.team]} (${this.model.teams[u.team] || '?'})`]];
-    if (this.model.game === 'rts') {
+    if (this.model.hasHp) {
       const hp = state.hp[id];
       rows.push(['type', u.kind.replace(/_/g, ' ')]);
       rows.push(['hp', hp > 0 ? `${hp} / ${u.maxHp}` : `dead (0 / ${u.maxHp})`]);
       rows.push(['cooldown', String(state.cooldown[id])]);
       rows.push(['range', String(u.range)]);
-    } else if (this.model.game === 'soccer') {
+    } else if (state.ball_holder !== undefined) {
       rows.push(['ball', state.ball_holder === id ? 'has the ball' : '–']);
     }
     rows.push(['position', `(${state.x[id]}, ${state.y[id]})`]);

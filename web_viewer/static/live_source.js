@@ -22,6 +22,7 @@ export class LiveSource {
     this.sentAt = []; // when the messages of the last SEND_WINDOW_MS went out
     this.sent = 0; // commands sent (pings not counted)
     this.header = null;
+    this.kit = null;
     this.result = null;
     this.frames = new Map();
     this.newest = null;
@@ -84,7 +85,8 @@ export class LiveSource {
     switch (message.type) {
       case 'header':
         this.header = message.header;
-        this.handlers.onHeader?.(message.header);
+        this.kit = message.kit || null; // the game kit's client model, sent beside the header
+        this.handlers.onHeader?.(message.header, this.kit);
         break;
       case 'frame': {
         const frame = message.frame;

@@ -5,7 +5,6 @@ import { el, wsUrl, TEAM_COLORS, scoreText, winnerText } from './common.js';
 
 const $ = (id) => document.getElementById(id);
 const DEFAULT_RATE = { rts: 20, soccer: 10 };
-const PLAY_RATE = { rts: 10, soccer: 5 }; // the server's defaults for a human seat
 const NAME = /^[A-Za-z0-9_-]{1,32}$/;
 
 let socket = null;
@@ -96,7 +95,8 @@ function renderMatches(matches) {
   const sorted = [...matches].sort((a, b) => (a.status === b.status ? 0 : a.status === 'running' ? -1 : 1));
   body.replaceChildren(...sorted.map((m) => {
     const watch = m.watch || `/watch/${encodeURIComponent(m.id)}`;
-    const score = m.game === 'rts' ? `${scoreText(m.score)} alive` : scoreText(m.score);
+    const label = games[m.game]?.score_label; // the game kit's word for its score ("alive")
+    const score = label && scoreText(m.score) ? `${scoreText(m.score)} ${label}` : scoreText(m.score);
     const status = m.status === 'finished' ? (winnerText(m.winner) || 'finished') : 'running';
     const tick = m.max_ticks ? `${m.tick} / ${m.max_ticks}` : String(m.tick ?? '');
     return el('tr', { class: `match-row ${m.status || ''}`, dataset: { id: m.id } },
@@ -201,8 +201,9 @@ function playGameChanged() {
   fill($('p-scenario'), names(entry.scenarios));
   fill($('p-opponent'), teams, ['scripted', teams[0]]);
   fill($('p-assist'), teams, ['scripted', teams[0]]);
-  $('p-assist-wrap').hidden = game !== 'soccer';
-  if (!playRateEdited && PLAY_RATE[game]) $('p-tps').value = String(PLAY_RATE[game]);
+  // An assist team runs the players a person does not steer (the game kit's "avatar" controls).
+  $('p-assist-wrap').hidden = entry.controls !== 'avatar';
+  if (!playRateEdited && entry.ticks_per_second) $('p-tps').value = String(entry.ticks_per_second);
 }
 
 function playFailed(text) {
@@ -244,7 +245,7 @@ function submitPlay(event) {
     ticks_per_second: rate,
     name,
   };
-  if (game === 'soccer' && $('p-assist').value) message.assist = $('p-assist').value;
+  if (games[game]?.controls === 'avatar' && $('p-assist').value) message.assist = $('p-assist').value;
   socket.send(JSON.stringify(message));
   setTimeout(() => { if (pendingPlay) playFailed('no answer from the server'); }, 10000);
 }

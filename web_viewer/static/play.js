@@ -28,9 +28,9 @@ function digitOf(e) {
 const plainLetter = (e) => (!e.ctrlKey && !e.metaKey && !e.altKey && typeof e.key === 'string' && e.key.length === 1
   ? e.key.toLowerCase() : null);
 
-/** The help lines of a game's controls: [[keys, what], ...]. */
-export function controlsHelp(game) {
-  if (game === 'rts') {
+/** The help lines of a style of controls (the game kit's `controls`): [[keys, what], ...]. */
+export function controlsHelp(controls) {
+  if (controls === 'orders') {
     return [
       ['drag', 'select marines in a box (Shift adds)'],
       ['click', 'select one (Shift toggles) · double-click: all on screen'],
@@ -43,7 +43,7 @@ export function controlsHelp(game) {
       ['P', 'pause / resume'],
     ];
   }
-  if (game === 'soccer') {
+  if (controls === 'avatar') {
     return [
       ['arrows / WASD', 'run (your player has the green marker)'],
       ['Space', 'shoot'],

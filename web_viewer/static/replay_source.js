@@ -13,6 +13,7 @@ export class ReplaySource {
     this.file = file;
     this.base = `/api/replays/${encodeURIComponent(file)}`;
     this.header = null;
+    this.kit = null;
     this.result = null;
     this.frames = new Map();
     this.chunks = new Map(); // chunk index -> a Promise (loading) | 'loaded' | {failedAt}
@@ -29,6 +30,7 @@ export class ReplaySource {
   async open() {
     const meta = await fetchJSON(this.base);
     this.header = meta.header;
+    this.kit = meta.kit || null; // the game kit's client model
     this.result = meta.result || null;
     const initialTick = meta.header?.initial?.state?.tick ?? 0;
     const first = Number.isFinite(meta.first_tick) ? meta.first_tick : initialTick;

@@ -22,6 +22,9 @@ import { SoccerRenderer } from './draw_soccer.js';
 import { controlsHelp, RtsControls, SoccerControls } from './play.js';
 
 const $ = (id) => document.getElementById(id);
+/** The drawings, by the game kit's `view`, and the controls, by its `controls` (arena/games/kit.py). */
+const RENDERERS = { squads: RtsRenderer, pitch: SoccerRenderer };
+const CONTROLS = { orders: RtsControls, avatar: SoccerControls };
 const RECENT_TICKS = 30;
 const FEED_LINES = 80;
 const EVENTS_KEPT = 400;
@@ -121,17 +124,18 @@ class View {
     }
   }
 
-  setup(header, mode) {
-    this.model = buildModel(header);
+  setup(header, mode, kit) {
+    this.model = buildModel(header, kit);
     hook.game = this.model.game;
     hook.mode = this.playMode ? 'play' : mode;
-    if (this.model.game === 'rts') this.renderer = new RtsRenderer(this.model);
-    else if (this.model.game === 'soccer') this.renderer = new SoccerRenderer(this.model);
-    else throw new Error(`this viewer cannot draw the game ${JSON.stringify(header.game)}`);
+    const Renderer = RENDERERS[this.model.view];
+    if (!Renderer) throw new Error(`this viewer cannot draw the game ${JSON.stringify(header.game)}`);
+    this.renderer = new Renderer(this.model);
     this.hud = new Hud(this.model, mode);
-    $('opt-fit-wrap').hidden = this.model.game !== 'rts';
-    $('opt-ranges-wrap').hidden = this.model.game !== 'rts';
-    $('options').hidden = this.model.game !== 'rts';
+    const squads = this.model.view === 'squads'; // a camera over units on a map, with its options
+    $('opt-fit-wrap').hidden = !squads;
+    $('opt-ranges-wrap').hidden = !squads;
+    $('options').hidden = !squads;
     this.snapCamera = true;
     this.shown = null;
     this.lastTickDrawn = null;
@@ -153,8 +157,8 @@ class View {
       get hits() { return self.hits; },
       get renderer() { return self.renderer; },
     };
-    this.controls = this.model.game === 'rts' ? new RtsControls(host, this.seat)
-      : this.model.game === 'soccer' ? new SoccerControls(host, this.seat) : null;
+    const Controls = CONTROLS[this.model.controls];
+    this.controls = Controls ? new Controls(host, this.seat) : null;
     if (!this.controls) {
       this.fail(`there are no browser controls for ${this.model.game}`);
       return;
@@ -163,7 +167,7 @@ class View {
     const side = $('play-side');
     side.textContent = TEAM_NAMES[this.seat];
     side.style.color = TEAM_COLORS[this.seat];
-    $('play-help').replaceChildren(...controlsHelp(this.model.game).map(([keys, what]) => [
+    $('play-help').replaceChildren(...controlsHelp(this.model.controls).map(([keys, what]) => [
       el('dt', {}, keys.split(/(\s*\/\s*|,\s*)/).map((k) => (/^[\s/,]+$/.test(k) || !k ? k : el('kbd', {}, k)))),
       el('dd', {}, what)]).flat());
     $('play-panel').hidden = false;
@@ -276,7 +280,7 @@ class View {
   }
 
   wheel(e) {
-    if (!this.model || this.model.game !== 'rts' || !this.renderer || this.mode === 'replay' && !this.renderer.camera) return;
+    if (!this.model || this.model.view !== 'squads' || !this.renderer || this.mode === 'replay' && !this.renderer.camera) return;
     e.preventDefault();
     const { x, y } = this.point(e);
     const delta = e.deltaMode === 1 ? e.deltaY * 33 : e.deltaY;
@@ -322,10 +326,10 @@ class View {
         this.startPlaying();
       },
       onPaused: (paused) => this.setPaused(paused),
-      onHeader: (header) => {
+      onHeader: (header, kit) => {
         if (this.model && this.model.header.start_time === header.start_time && this.model.header.seed === header.seed) return;
         try {
-          this.setup(header, 'live');
+          this.setup(header, 'live', kit);
         } catch (err) {
           this.fail(String(err.message || err));
           return;
@@ -427,7 +431,7 @@ class View {
     this.source = source;
     try {
       await source.open();
-      this.setup(source.header, 'replay');
+      this.setup(source.header, 'replay', source.kit);
     } catch (err) {
       this.fail(`Cannot open the replay ${file}: ${err.message || err}`);
       return;
@@ -588,7 +592,7 @@ class View {
     }
     if (e.ctrlKey || e.metaKey || e.altKey) return;
     const replay = this.mode === 'replay';
-    const rtsLive = !replay && this.model && this.model.game === 'rts' && this.renderer && this.renderer.camera;
+    const rtsLive = !replay && this.model && this.model.view === 'squads' && this.renderer && this.renderer.camera;
     let handled = true;
     switch (e.key) {
       case ' ':
@@ -631,10 +635,10 @@ class View {
         break;
       }
       case 'f':
-        if (this.model && this.model.game === 'rts') this.setFit(!this.options.fit);
+        if (this.model && this.model.view === 'squads') this.setFit(!this.options.fit);
         break;
       case 'r':
-        if (this.model && this.model.game === 'rts') {
+        if (this.model && this.model.view === 'squads') {
           this.options.ranges = !this.options.ranges;
           $('opt-ranges').checked = this.options.ranges;
         }
@@ -658,7 +662,7 @@ class View {
   }
 
   click(e) {
-    if (this.controls && this.model && this.model.game === 'rts') return; // the controls select
+    if (this.controls && this.model && this.model.controls === 'orders') return; // the controls select
     const rect = this.canvas.getBoundingClientRect();
     const x = e.clientX - rect.left;
     const y = e.clientY - rect.top;

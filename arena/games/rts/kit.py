@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 from arena.games.kit import GameKit, UnitModel, is_int32
 
@@ -15,9 +15,10 @@ class RtsKit(GameKit):
     """Human seats give orders to selected units; the score is the units alive."""
 
     controls = "orders"
+    view = "squads"
     ticks_per_second = 10.0
     score_label = "alive"
-    event_rules = {
+    event_rules: ClassVar[Mapping[str, Any]] = {
         "death": {"collect": {"as": "killers", "type": "shot", "key": "target", "value": "unit"},
                   "variants": [{"has": ["killers"], "text": "{@killers} killed {@unit}"},
                                {"text": "{@unit} died"}]},

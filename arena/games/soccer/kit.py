@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 from arena.games.kit import Fixture, GameKit, UnitModel, is_int32
 
@@ -15,10 +15,12 @@ class SoccerKit(GameKit):
     """A person steers one player (the rest are assisted) at a slower default rate."""
 
     controls = "avatar"
+    view = "pitch"
+    team_notes = ("attacks →", "← attacks")
     ticks_per_second = 5.0
     unit_name_template = "{team} {id}"
     scene_ground = (0.16, 0.30, 0.16)
-    event_rules = {
+    event_rules: ClassVar[Mapping[str, Any]] = {
         "pass": {"variants": [{"text": "pass {@unit} → {@to}"}]},
         "interception": {"variants": [{"text": "{@by} intercepted a pass from {@unit}"}]},
         "shot": {"variants": [
