@@ -16,6 +16,7 @@ pygame = pytest.importorskip("pygame")
 
 from arena.games.base import ArenaError
 from arena.match import play_match
+from web_viewer.hub import client_model
 from web_viewer.pygame_client import (
     Client,
     Controller,
@@ -370,3 +371,18 @@ def test_render_time_is_well_under_a_60_fps_frame():
             assert mean(times) < 12, f"{game} {scenario}: {mean(times):.1f} ms a frame"
     finally:
         pygame.display.quit()
+
+
+def test_the_window_describes_events_by_the_kit_the_server_sent():
+    header, frames = headless("soccer", "4v4", 3)
+    sink = FrameSink()
+    kit = client_model(header)
+    kit["unit_name"] = "player {index} of {team}"
+    kit["events"] = {**kit["events"], "pass": {"variants": [{"text": "{@unit} finds {@to}"}]}}
+    sink.start(header, kit)
+    sink.frame({**frames[0], "events": [{"type": "pass", "unit": 0, "to": 1}]})
+    assert [line.text for line in sink.scene().feed] == ["player 0 of blue finds player 1 of blue"]
+    sink = FrameSink()
+    sink.start(header)  # a local match: the kit is the game's own
+    sink.frame({**frames[0], "events": [{"type": "pass", "unit": 0, "to": 1}]})
+    assert [line.text for line in sink.scene().feed] == ["pass blue 0 → blue 1"]
