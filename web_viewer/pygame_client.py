@@ -1190,6 +1190,10 @@ class Controller:
 
 
 # -- drawing ------------------------------------------------------------------------------------
+ARROWS = str.maketrans({"→": "->", "←": "<-"})
+"""The default font has no arrows, which the kits' words use (the browser draws them)."""
+
+
 class Text:
     """Fonts and rendered strings, cached (pygame-ce's default font; no external assets)."""
 
@@ -1211,7 +1215,7 @@ class Text:
         if surf is None:
             if len(self._cache) > 4000:
                 self._cache.clear()
-            surf = self._cache[key] = self.font(px).render(text, True, key[2])
+            surf = self._cache[key] = self.font(px).render(text.translate(ARROWS), True, key[2])
         return surf
 
     def draw(self, target: pygame.Surface, text: str, px: int, color: Sequence[int], pos: tuple[float, float],
@@ -1222,7 +1226,7 @@ class Text:
         return rect
 
     def width(self, text: str, px: int) -> int:
-        return self.font(px).size(text)[0]
+        return self.font(px).size(text.translate(ARROWS))[0]
 
     def fit(self, text: str, px: int, room: int) -> str:
         """`text`, cut with an ellipsis to fit `room` px."""
