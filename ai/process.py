@@ -26,6 +26,7 @@ import sys
 import termios
 import threading
 import time
+import warnings
 from collections import deque
 from typing import Any
 
@@ -45,6 +46,10 @@ try:
     _prctl = ctypes.CDLL(None, use_errno=True).prctl  # loaded here: the child only calls it
 except (OSError, AttributeError):  # not Linux
     _prctl = None
+
+
+class UnsandboxedBotWarning(UserWarning):
+    """A bot program runs unsandboxed, as the server's own user (`process(cmd=...)`)."""
 
 
 class BotError(RuntimeError):
@@ -261,18 +266,25 @@ def _group_states(pgid: int) -> list[str]:
 
 @register_team("process", games=("rts", "soccer"))
 class ProcessTeam(Team):
-    """A team run as a separate program speaking JSON lines on stdin/stdout."""
+    """A program speaking JSON lines on stdin/stdout, run unsandboxed (trusted local development).
+
+    Code nobody here wrote runs as `bot(path=DIR)` instead (`ai.sandbox`)."""
 
     def __init__(self, cmd: str, cwd: str | None = None, memory_mb: int = 512, max_reply_kb: int = 64,
                  timeout_s: float = 30.0, max_processes: int = 64):
         if not cmd.strip():
             raise ValueError("cmd is empty")
+        if type(self) is ProcessTeam:
+            warnings.warn("process(cmd=...) runs its program unsandboxed, as this user: for code you did not "
+                          "write, use bot(path=DIR)", UnsandboxedBotWarning, stacklevel=2)
         self.argv = shlex.split(cmd)
         self.cwd = cwd
         self.memory_mb = int(memory_mb)
         self.max_reply = int(max_reply_kb) << 10
         self.timeout_s = float(timeout_s)
         self.max_processes = int(max_processes)
+        self.cpus = 0.0
+        """CPU cores the bot may use (0: no cap); `BotTeam` sets it from the bot's manifest."""
         self.pid: int | None = None
         """The process id of the newest run of the bot (also its process group id)."""
         self.process_cap: str | None = None
@@ -280,13 +292,28 @@ class ProcessTeam(Team):
         self.memory_cap: str | None = None
         """How the newest run's memory cap for all its processes together is enforced: "cgroup"
         or None (then each process's address space is capped, not their sum)."""
+        self.cpu_cap: str | None = None
+        """How the newest run's CPU cap is enforced: "cgroup", "cgroup2" or None."""
         self._bot: _Bot | None = None
         self._lock = threading.Lock()
 
     # -- the process -------------------------------------------------------------------------
+    def _launch(self) -> tuple[list[str], str | None, list[int], dict[str, str] | None]:
+        """The command line, folder, inherited fds and environment (None: this process's) of the
+        next run (`BotTeam` wraps the bot's command in its sandbox here)."""
+        return self.argv, self.cwd, [], None
+
+    def _launched(self) -> None:
+        """Called once the process has started (or failed to): what `_launch` opened can close."""
+
+    def _bot_status(self, code: int | None) -> int | None:
+        """The bot's own exit status from its process's (negative: killed by that signal)."""
+        return code
+
     def _start(self) -> _Bot:
+        argv, cwd, fds, env = self._launch()
         memory = self.memory_mb << 20
-        cap = ProcessCap(self.max_processes, memory_bytes=memory)
+        cap = ProcessCap(self.max_processes, memory_bytes=memory, cpus=self.cpus)
 
         parent = os.getpid()
 
@@ -302,14 +329,17 @@ class ProcessTeam(Team):
 
         try:
             proc = subprocess.Popen(
-                self.argv, cwd=self.cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                start_new_session=True, preexec_fn=limit_resources, bufsize=0, close_fds=True,
+                argv, cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                start_new_session=True, preexec_fn=limit_resources, bufsize=0, close_fds=True, pass_fds=fds, env=env,
             )
         except (OSError, subprocess.SubprocessError) as exc:
             cap.remove(time.monotonic())
             raise BotError(f"cannot start {self.argv[0]!r}: {getattr(exc, 'strerror', None) or exc}") from None
+        finally:
+            self._launched()
         os.set_blocking(proc.stdin.fileno(), False)
         self.pid, self.process_cap, self.memory_cap = proc.pid, cap.mode, cap.memory_mode
+        self.cpu_cap = cap.cpu_mode
         return _Bot(proc, cap)
 
     def _why_dead(self, bot: _Bot) -> str:
@@ -320,6 +350,7 @@ class ProcessTeam(Team):
         code = bot.exit_code(0.5)
         bot.stderr_settled(0.25)
         tail = list(bot.stderr_tail)
+        code = self._bot_status(code)
         if code is None:
             reason = "bot closed its output"
         elif code < 0:

@@ -66,8 +66,8 @@ websocket layer's default, 10 s, kept connections of vanished clients open that 
 stops reading a client's frames it does not see the client's TCP close)."""
 
 EVENTS_CACHED = 32
-"""Replays whose event lists the server keeps (the newest asked for); it kept every one before,
-1.2 MB for 200 replays in a soak."""
+"""Replays whose event lists the server keeps (the newest asked for), so that a long-running
+server's memory stays bounded (bench/README.md, "Soak")."""
 
 DEMO_MATCHES = [
     ("rts", "10v10", ("scripted", "aggressive"), 10.0),
@@ -661,6 +661,9 @@ class ArenaServer:
 
             teams = sorted({e.name for e in list_teams(game.name) if e.name not in ("process", "human")})
             teams += shipped_specs(game.name)
+            from ai.sandbox.team import installed_bots
+
+            teams += installed_bots()  # the sandboxed bot folders of the bots directory, as bot:NAME
             kit = get_kit(game.name)
             games.setdefault(game.name, {"scenarios": list(game.scenarios()), "teams": teams, "controls": kit.controls,
                                          "ticks_per_second": kit.ticks_per_second, "score_label": kit.score_label})
@@ -754,9 +757,9 @@ class ArenaServer:
         for line in replays.salvage_dir(self.options.replay_dir):
             log.info("salvaged: %s", line)
         watchdog = asyncio.create_task(self._watchdog())
-        # No permessage-deflate: it compresses every frame again for each connection (2.4x the
-        # CPU, RELIABILITY.md), and its zlib buffers, freed as spectators come and go, stayed in
-        # the heap: the server's RSS grew 9 KiB a connection (50 MB in a 10-minute soak).
+        # No permessage-deflate: it compresses every frame again for each connection, and its
+        # zlib buffers, freed as spectators come and go, stay in the heap, so the server's RSS
+        # grows with every connection it has ever had (bench/README.md, "Soak").
         async with serve(self.handler, self.options.host, self.options.port, process_request=self.process_request,
                          max_size=PLAYER_MAX_BYTES, write_limit=65536, ping_interval=20, ping_timeout=20,
                          close_timeout=CLOSING_TIMEOUT_S, server_header="arena", compression=None,

@@ -8,7 +8,7 @@ import pytest
 
 from arena.games import ConfigError, GameKit, get_game, get_kit, kit_of
 from arena.games.kit import describe_events
-from arena.match import play_match
+from arena.matches import play_match
 
 
 def _header(game: str) -> dict:
@@ -20,7 +20,7 @@ def _header(game: str) -> dict:
         def start(self, header):
             Keep.header = header
 
-        def frame(self, frame):
+        def take_tick(self, record):
             pass
 
         def finish(self, result):

@@ -11,7 +11,8 @@ import pytest
 from ai.random_team import RandomTeam
 from ai.registry import make_team
 from ai.team import Team
-from arena.match import Match, MatchSetup, TimeBudget, play_match
+from arena.match import Match, MatchSetup, TimeBudget
+from arena.matches import new_match, play_match
 
 BOTS = Path(__file__).parent / "bots"
 FAST = TimeBudget(tick_ms=50, bank_s=0.1, max_faults=3)
@@ -22,8 +23,8 @@ class Recorder:
         self.header = header
         self.frames = []
 
-    def frame(self, frame):
-        self.frames.append(frame)
+    def take_tick(self, record):
+        self.frames.append(record.frame())
 
     def finish(self, result):
         self.result = result
@@ -142,7 +143,7 @@ def test_a_failing_sink_is_detached_and_reported():
         def start(self, header):
             pass
 
-        def frame(self, frame):
+        def take_tick(self, record):
             raise OSError("disk full")
 
         def finish(self, result):
@@ -154,9 +155,9 @@ def test_a_failing_sink_is_detached_and_reported():
     assert result["recorded_frames"] == 10
 
 
-def test_record_sinks_get_the_ticks_and_share_one_frame_with_frame_sinks():
-    """A sink with `take_tick` gets TickRecords, held as long as it likes; the frame a record builds
-    (late, after the match) is the very frame the frame sinks got during it."""
+def test_sinks_get_the_tick_records_and_share_one_frame():
+    """Sinks get TickRecords, held as long as they like; a record builds its frame once, whichever
+    sink asks first, and a frame built late (after the match) is the same data."""
     class Holder:
         def start(self, header):
             self.header = header
@@ -179,6 +180,24 @@ def test_record_sinks_get_the_ticks_and_share_one_frame_with_frame_sinks():
     assert [r.frame() for r in late.records] == recorder.frames
 
 
+def test_an_object_that_is_not_a_sink_is_refused_at_once():
+    class OldSink:
+        def start(self, header):
+            pass
+
+        def frame(self, frame):
+            pass
+
+        def finish(self, result):
+            pass
+
+    setup = MatchSetup(game="rts", teams=("random", "random"))
+    with pytest.raises(TypeError, match=r"OldSink is not a match sink: it has no take_tick \(a sink takes each tick's TickRecord"):
+        Match(setup, [OldSink()], [RandomTeam(), RandomTeam()])
+    with pytest.raises(TypeError, match="int is not a match sink: it has no start, take_tick, finish$"):
+        Match(setup, [3], [RandomTeam(), RandomTeam()])
+
+
 def test_real_time_clock_paces_ticks():
     started = time.perf_counter()
     result, recorder = run([RandomTeam(), RandomTeam()], max_ticks=10, ticks_per_second=50)
@@ -186,9 +205,59 @@ def test_real_time_clock_paces_ticks():
     assert result["ticks"] == 10
 
 
+def test_the_loops_health_is_data_taken_from_any_thread():
+    class Slow(Team):
+        def act(self, observation):
+            time.sleep(0.03)
+            return [0] * len(observation["units"])
+
+    setup = MatchSetup(game="rts", teams=("slow", "random"), overrides={"max_ticks": 8}, ticks_per_second=100,
+                       budget=TimeBudget(tick_ms=10, bank_s=5.0))
+    match = Match(setup, teams=[Slow(), RandomTeam()])
+    before = match.health()
+    assert (before.ticks_timed, before.lateness_ms, before.late_ticks, before.teams) == (0, (), 0, ())
+    seen = []
+
+    def watch():
+        for _ in range(40):
+            seen.append(match.health())
+            time.sleep(0.005)
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    result = match.run()
+    watcher.join()
+    health = match.health()
+    assert health.ticks_timed == result["ticks"] == 8 and len(health.lateness_ms) == 8
+    assert health.late_ticks == 8 and len(health.late_tick_overrun_ms) == 8  # every tick overran its 10 ms
+    # Each late tick ended before the slow team's deadline (its budget and its bank).
+    assert all(ms < 0 for ms in health.late_tick_overrun_ms)
+    assert [t["faults"] for t in health.teams] == [0, 0] and health.teams[0]["decision_ms_mean"] >= 25
+    assert health.last_tick_at >= before.last_tick_at
+    assert [h.ticks_timed for h in seen] == sorted(h.ticks_timed for h in seen)  # snapshots, in order
+    with pytest.raises(AttributeError):
+        health.late_ticks = 0  # frozen
+
+
+def test_commands_reach_a_seat_that_takes_them():
+    class Commanded(RandomTeam):
+        def __init__(self):
+            super().__init__()
+            self.commands = []
+
+        def push(self, command):
+            self.commands.append(command)
+
+    human, plain = Commanded(), RandomTeam()
+    match = Match(MatchSetup(game="rts", teams=("human", "random")), teams=[human, plain])
+    assert match.command(0, {"type": "stop"}) is True and human.commands == [{"type": "stop"}]
+    assert match.command(1, {"type": "stop"}) is False  # this team takes no commands
+    assert match.command(2, {"type": "stop"}) is False and match.command(-1, {"type": "stop"}) is False
+
+
 def test_stop_from_another_thread_ends_the_match():
     setup = MatchSetup(game="rts", teams=("random", "random"), overrides={"max_ticks": 10_000}, ticks_per_second=200)
-    match = Match(setup)
+    match = new_match(setup)
     threading.Timer(0.1, match.stop, args=("server shutdown",)).start()
     result = match.run()
     assert result["end_reason"] == "server shutdown" and result["winner"] is None

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from arena.games.kit import describe_events
-from arena.match import play_match
+from arena.matches import play_match
 from web_viewer.hub import client_model
 
 pytestmark = pytest.mark.usefixtures("needs_a_browser")
@@ -29,7 +29,8 @@ class Events:
     def start(self, header):
         self.header = header
 
-    def frame(self, frame):
+    def take_tick(self, record):
+        frame = record.frame()
         if frame["events"]:
             self.ticks.append((frame["tick"], frame["events"]))
 

@@ -15,7 +15,7 @@ import pytest
 pygame = pytest.importorskip("pygame")
 
 from arena.games.base import ArenaError
-from arena.match import play_match
+from arena.matches import play_match
 from web_viewer.hub import client_model
 from web_viewer.pygame_client import (
     Client,
@@ -39,7 +39,8 @@ class Recorder:
     def start(self, header):
         pass
 
-    def frame(self, frame):
+    def take_tick(self, record):
+        frame = record.frame()
         with self.lock:
             self.frames.append(frame)
 
@@ -320,8 +321,8 @@ def headless(game, scenario, max_ticks):
         def start(self, header):
             frames.append(header)
 
-        def frame(self, frame):
-            frames.append(frame)
+        def take_tick(self, record):
+            frames.append(record.frame())
 
         def finish(self, result):
             return None
@@ -386,3 +387,11 @@ def test_the_window_describes_events_by_the_kit_the_server_sent():
     sink.start(header)  # a local match: the kit is the game's own
     sink.frame({**frames[0], "events": [{"type": "pass", "unit": 0, "to": 1}]})
     assert [line.text for line in sink.scene().feed] == ["pass blue 0 → blue 1"]
+
+
+def test_the_hud_gets_each_teams_timing_from_the_loops_health(tmp_path, windows):
+    source, client, recorder = local("soccer", "4v4", "random", 50, tmp_path)
+    windows.append((source, client))
+    assert step_until(client, lambda: source.sink.stats is not None, 5), "no team stats within 5 s"
+    stats = source.sink.stats
+    assert len(stats) == 2 and all({"decision_ms_mean", "decision_ms_max", "bank_left_s", "faults"} <= set(t) for t in stats)

@@ -1,0 +1,253 @@
+"""Batched engines: agent-steps per second of B lanes on one core, checked against the single engine.
+
+Pinned to one core (the first this process may use) for the whole run, and timed by default with
+this process's CPU time, so that the other jobs sharing the core do not count (``--clock wall``
+for elapsed time).  Per game it measures: the batched engine with random legal actions drawn
+from its masks by numpy over the batch (the drawing included, as bench/engine.py includes it),
+the same with the kernel alone (one fixed action array), and the single engine with
+bench/engine.py's loop in the same run as the reference; then the lanes are
+checked against the single engine (`batch_bit_exact`), the memory of 1,024 RTS 10 v 10 lanes is
+measured with tracemalloc, `arena.vector`'s rate is taken (its observations and masks
+included), and, as the reason for compiling, what numpy's own per-lane
+generators would cost per tick at this batch size.  `--json` prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from arena.games import TickRng, get_game  # noqa: E402
+from arena.games.batch import COMPILED, BatchGame, random_actions, verify_against_single_engine  # noqa: E402
+from arena.games.rts.batch import RtsBatch  # noqa: E402
+from arena.games.soccer.batch import SoccerBatch  # noqa: E402
+
+CASES: dict[str, tuple[str, str, type[BatchGame]]] = {
+    "rts_10v10": ("rts", "10v10", RtsBatch),
+    "soccer_4v4": ("soccer", "4v4", SoccerBatch),
+}
+TARGETS = {"rts_10v10_agent_steps_per_s": 1_000_000, "soccer_4v4_agent_steps_per_s": 2_000_000}
+
+
+def pin_to_one_core() -> int:
+    core = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {core})
+    return core
+
+
+CLOCKS: dict[str, Callable[[], float]] = {"cpu": time.process_time, "wall": time.perf_counter}
+_clock = time.process_time
+
+
+def _rate(step: Callable[[], object], agent_steps_per_call: int, seconds: float) -> float:
+    """Agent-steps per second of repeated `step` calls over at least `seconds` of the clock."""
+    calls = 0
+    start = _clock()
+    while True:
+        for _ in range(20):
+            step()
+        calls += 20
+        elapsed = _clock() - start
+        if elapsed >= seconds:
+            return calls * agent_steps_per_call / elapsed
+
+
+def batched_rates(game: str, scenario: str, cls: type[BatchGame], lanes: int, seconds: float,
+                  runs: int) -> dict[str, float]:
+    config = get_game(game).make_config(scenario)
+    batch = cls(config, lanes, seed=0, auto_reset=True)
+    start = time.perf_counter()
+    batch.step(np.zeros((lanes, batch.num_units), np.int64))  # compiles, or loads the cache
+    warm_up = time.perf_counter() - start
+    policy = np.random.default_rng(0)
+    per_call = lanes * batch.num_units
+    with_actions = [_rate(lambda: batch.step(random_actions(batch, policy)), per_call, seconds) for _ in range(runs)]
+    fixed = random_actions(batch, policy)
+    kernel_only = [_rate(lambda: batch.step(fixed), per_call, seconds) for _ in range(runs)]
+    return {"agent_steps_per_s": statistics.median(with_actions),
+            "kernel_agent_steps_per_s": statistics.median(kernel_only), "warm_up_s": warm_up}
+
+
+def vector_rate(game: str, scenario: str, lanes: int, seconds: float, runs: int, opponent: str = "random") -> float:
+    """`arena.vector` against a batched opponent: agent-steps of the controlled team's units per
+    second, the agents' random legal actions drawn from the env's masks included."""
+    from arena.vector import make
+
+    env = make(game, scenario, num_envs=lanes, opponent=opponent, seed=0)
+    _, infos = env.reset()
+    policy = np.random.default_rng(0)
+    state = {"infos": infos}
+
+    def step() -> None:
+        mask = state["infos"]["action_mask"]
+        state["infos"] = env.step(np.argmax(policy.random(mask.shape) * mask, axis=2))[4]
+
+    return statistics.median(_rate(step, lanes * len(env.units), seconds) for _ in range(runs))
+
+
+def single_rate(game_name: str, scenario: str, seconds: float, runs: int) -> float:
+    """The single engine, one match after another, with bench/engine.py's loop."""
+    game = get_game(game_name)
+    config = game.make_config(scenario)
+    policy = np.random.default_rng(0)
+    match = {"seed": 0, "state": game.initial_state(config, 0), "rng": TickRng(0)}
+
+    def step() -> None:
+        state = match["state"]
+        if game.is_terminal(state):
+            match["seed"] += 1
+            state = match["state"] = game.initial_state(config, match["seed"])
+            match["rng"] = TickRng(match["seed"])
+        mask = game.legal_actions(state)
+        picks = (policy.random(mask.shape[0]) * mask.sum(axis=1)).astype(np.int64)
+        joint = (mask.cumsum(axis=1) <= picks[:, None]).sum(axis=1)
+        match["state"], _ = game.step(state, joint, match["rng"].for_tick(game.tick(state)))
+
+    return statistics.median(_rate(step, game.num_units(config), seconds) for _ in range(runs))
+
+
+def bit_exact(lanes: int, ticks: int) -> dict[str, Any]:
+    """Check staggered lanes (matches ending at different ticks, auto-reset) of both games."""
+    checked = 0
+    for game, scenario, cls in CASES.values():
+        configs = [get_game(game).make_config(scenario, {"max_ticks": 40 + 13 * (lane % 7)}) for lane in range(lanes)]
+        try:
+            checked += verify_against_single_engine(cls(configs, seed=1000, auto_reset=True), ticks, junk_rate=0.02)
+        except AssertionError as exc:
+            return {"batch_bit_exact": False, "bit_exact_failure": f"{game} {scenario}: {exc}"}
+    return {"batch_bit_exact": True, "bit_exact_lane_ticks": checked}
+
+
+def rts_memory(lanes: int = 1024) -> dict[str, float]:
+    config = get_game("rts").make_config("10v10")
+    tracemalloc.start()
+    try:
+        batch = RtsBatch(config, lanes)
+        held, _ = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return {"rts_10v10_1024_lanes_mb": round(held / 2 ** 20, 3), "rts_10v10_1024_lanes_state_mb": round(batch.memory_bytes() / 2 ** 20, 3)}
+
+
+def numpy_generator_cost(lanes: int, movers: int = 18, ticks: int = 20) -> float:
+    """Milliseconds per tick that numpy's own generators take for `lanes` lanes: re-keying each
+    lane's `TickRng` to the tick and drawing one permutation, one Python call per lane."""
+    rngs = [TickRng(seed) for seed in range(lanes)]
+    start = _clock()
+    for tick in range(ticks):
+        for rng in rngs:
+            rng.for_tick(tick).permutation(movers)
+    return (_clock() - start) / ticks * 1e3
+
+
+def interpreted_rates(seconds: float, clock: str) -> dict[str, float]:
+    """The kernels run as plain Python (no numba), in a child process, on 16 lanes."""
+    probe = (
+        "import sys, json; sys.path.insert(0, 'bench'); import batch as b\n"
+        f"assert not b.COMPILED; b._clock = b.CLOCKS[{clock!r}]\n"
+        f"print(json.dumps({{k: b.batched_rates(g, s, c, 16, {seconds}, 1)['agent_steps_per_s'] "
+        "for k, (g, s, c) in b.CASES.items()}))\n"
+    )
+    env = {**os.environ, "ARENA_BATCH_PURE": "1"}
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, env=env, capture_output=True, text=True, check=True)
+    return {f"interpreted_{key}_agent_steps_per_s": round(value) for key, value in json.loads(out.stdout).items()}
+
+
+def sb3_rates(lanes: int = 64, rollouts: int = 4) -> dict[str, float]:
+    """MaskablePPO's training agent-steps/s through `arena.vector_sb3` (RTS against the batched
+    `aggressive`, soccer against the batched `random`), and through `arena.rl` (copies of the
+    PettingZoo adapter, opponents lane by lane) when that module is there; torch on one thread."""
+    import importlib.util
+
+    import torch
+    from sb3_contrib import MaskablePPO
+
+    from arena.vector_sb3 import vec_env
+
+    torch.set_num_threads(1)
+    figures: dict[str, float] = {}
+    cases = {"rts_10v10": ("rts", "10v10", "aggressive"), "soccer_4v4": ("soccer", "4v4", "random")}
+
+    def rate(env: Any) -> float:
+        model = MaskablePPO("MlpPolicy", env, n_steps=64, batch_size=1024, n_epochs=1, seed=1, device="cpu")
+        model.learn(env.num_envs * 64)  # the first rollout: imports, allocations
+        start = _clock()
+        model.learn(env.num_envs * 64 * rollouts, reset_num_timesteps=False)
+        return env.num_envs * 64 * rollouts / (_clock() - start)
+
+    for key, (game, scenario, opponent) in cases.items():
+        figures[f"sb3_{key}_agent_steps_per_s"] = round(rate(vec_env(game, scenario, lanes, opponent=opponent, seed=1)))
+        if importlib.util.find_spec("arena.rl") is not None:
+            from arena.rl import vec_env as adapter_vec_env
+
+            reference = rate(adapter_vec_env(game, scenario, opponent, copies=lanes, seed=1))
+            figures[f"sb3_{key}_adapter_agent_steps_per_s"] = round(reference)
+            figures[f"sb3_{key}_vs_adapter"] = round(figures[f"sb3_{key}_agent_steps_per_s"] / reference, 1)
+    return figures
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--lanes", type=int, default=1024, help="lanes per batch (default 1024)")
+    parser.add_argument("--seconds", type=float, default=2.0, help="length of one run (default 2)")
+    parser.add_argument("--runs", type=int, default=3, help="runs per figure; the median is reported (default 3)")
+    parser.add_argument("--check-lanes", type=int, default=32, help="lanes checked against the single engine")
+    parser.add_argument("--check-ticks", type=int, default=200, help="ticks of that check")
+    parser.add_argument("--clock", choices=CLOCKS, default="cpu",
+                        help="cpu: this process's CPU time, so that other jobs on the core do not count "
+                             "(default); wall: elapsed time")
+    parser.add_argument("--sb3", action="store_true",
+                        help="also measure MaskablePPO training through arena.vector_sb3 (the rl extra)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+    global _clock
+    _clock = CLOCKS[args.clock]
+    if not COMPILED:
+        sys.exit("bench/batch.py measures the compiled kernels: install numba (the `batch` extra) "
+                 "and leave ARENA_BATCH_PURE unset")
+    figures: dict[str, Any] = {"core": pin_to_one_core(), "clock": args.clock, "lanes": args.lanes,
+                               "compiled": COMPILED, "load_average": os.getloadavg()[0]}
+    for key, (game, scenario, cls) in CASES.items():
+        rates = batched_rates(game, scenario, cls, args.lanes, args.seconds, args.runs)
+        single = single_rate(game, scenario, args.seconds, args.runs)
+        figures[f"{key}_agent_steps_per_s"] = round(rates["agent_steps_per_s"])
+        figures[f"{key}_kernel_agent_steps_per_s"] = round(rates["kernel_agent_steps_per_s"])
+        figures[f"{key}_warm_up_s"] = round(rates["warm_up_s"], 3)
+        figures[f"single_{key}_agent_steps_per_s"] = round(single)
+        figures[f"{key}_vs_single"] = round(rates["agent_steps_per_s"] / single, 1)
+        figures[f"vector_{key}_agent_steps_per_s"] = round(vector_rate(game, scenario, args.lanes, args.seconds, args.runs))
+        if game == "rts":
+            figures[f"vector_{key}_vs_aggressive_agent_steps_per_s"] = round(
+                vector_rate(game, scenario, args.lanes, args.seconds, args.runs, "aggressive"))
+    figures.update(bit_exact(args.check_lanes, args.check_ticks))
+    figures.update(rts_memory())
+    figures["numpy_generators_ms_per_tick"] = round(numpy_generator_cost(args.lanes), 3)
+    figures.update(interpreted_rates(min(args.seconds, 1.0), args.clock))
+    if args.sb3:
+        figures.update(sb3_rates())
+    figures["targets"] = {**TARGETS, "rts_10v10_1024_lanes_mb": 50}
+    figures["targets_met"] = bool(
+        all(figures[key] >= floor for key, floor in TARGETS.items()) and figures["rts_10v10_1024_lanes_mb"] <= 50
+        and figures["batch_bit_exact"])
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for key, value in figures.items():
+            print(f"{key:44s} {value}")
+
+
+if __name__ == "__main__":
+    main()
