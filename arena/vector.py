@@ -49,7 +49,7 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised where gymnasium is missing
     raise ImportError(f"arena.vector needs gymnasium ({exc}); install it with: pip install arena[pettingzoo]") from exc
 
-from arena.games import NOOP, ConfigError, InvalidActionError, get_game
+from arena.games import NOOP, ConfigError, InvalidActionError, get_game, kit_of, list_games
 from arena.games.batch import BatchGame, BatchStep
 from arena.games.rts.batch import RtsBatch
 from arena.games.rts.rules import DX as RTS_DX
@@ -80,8 +80,10 @@ class ArenaVectorEnv(VectorEnv):
                  team: int = 0, reward: str = "local", overrides: dict[str, Any] | None = None, seed: int = 0,
                  strict: bool = False):
         single = get_game(game)
-        if single.name not in ("rts", "soccer"):
-            raise ConfigError("game", f"no batched engine for {single.name!r} (known: rts, soccer)")
+        batch_type = kit_of(single).batch_engine()
+        if batch_type not in FEATURES:
+            known = ", ".join(g.name for g in list_games() if kit_of(g).batch_engine() in FEATURES)
+            raise ConfigError("game", f"no batched engine for {single.name!r} (known: {known})")
         if team not in (0, 1):
             raise ConfigError("team", f"must be 0 or 1, got {team!r}")
         if reward not in REWARDS:
@@ -92,12 +94,11 @@ class ArenaVectorEnv(VectorEnv):
         self.team = team
         self.reward_mode = reward
         self.seed = int(seed)
-        batch_type = RtsBatch if single.name == "rts" else SoccerBatch
         self.batch: BatchGame[Any, Any] = batch_type(self.config, num_envs, seed=self.seed, strict=strict)
         self.num_envs = self.batch.batch_size
         self.units = np.flatnonzero(self.batch.unit_team == team)
         self.opponent_units = np.flatnonzero(self.batch.unit_team != team)
-        self._features = _RtsFeatures(self) if single.name == "rts" else _SoccerFeatures(self)
+        self._features = FEATURES[batch_type](self)
         self.observation_size = self._features.size
         """D: the length of one unit's observation row."""
         self.single_observation_space = spaces.Box(-1.0, 1.0, (len(self.units), self._features.size), np.float32)
@@ -341,3 +342,7 @@ class _SoccerFeatures:
         shared = np.broadcast_to(shared[:, None, :], (len(rows), len(own), 5))
         obs = np.concatenate([mine, others, shared], axis=2).astype(np.float32)
         return np.clip(obs, -1.0, 1.0, out=obs)
+
+
+FEATURES: dict[type[BatchGame[Any, Any]], Any] = {RtsBatch: _RtsFeatures, SoccerBatch: _SoccerFeatures}
+"""The observation features of each batched engine (found through the game's kit)."""

@@ -13,7 +13,8 @@ game registered without a kit gets `GameKit`, whose defaults are game-neutral.  
   (`describe_events` here, ``describeEvents`` in web_viewer/static/events.js);
 - the score line (`score`, `score_label`);
 - the spectator scene's fixed parts (`scene_ground`, `scene_fixtures`) for replays/foxglove.py;
-- the default tick rate of a match played by a person (`ticks_per_second`).
+- the default tick rate of a match played by a person (`ticks_per_second`);
+- its batched rules (`batch_engine`), when it has them.
 
 A kit does no I/O and imports nothing beyond the rules.  `client_model` is the part the server
 sends to clients, next to the header.
@@ -39,7 +40,10 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
+
+if TYPE_CHECKING:
+    from arena.games.batch import BatchGame
 
 TEAM_NAMES = ("blue", "red")
 DEFAULT_TICKS_PER_SECOND = 10.0
@@ -145,6 +149,10 @@ class GameKit:
     def scene_fixtures(self, config: Any, width: int, height: int) -> list[Fixture]:
         """The spectator scene's fixed boxes besides the ground (goals, walls)."""
         return []
+
+    def batch_engine(self) -> type[BatchGame[Any, Any]] | None:
+        """The class of the game's batched rules (`arena.games.batch.BatchGame`), or None."""
+        return None
 
     def rules(self) -> dict[str, Any]:
         """The event rules, the common ones under the kit's own."""

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from arena.games.kit import GameKit, UnitModel, is_int32
+
+if TYPE_CHECKING:
+    from arena.games.batch import BatchGame
 
 ORDERS = ("move", "attack", "hold", "stop")
 MAX_UNITS_PER_ORDER = 64
@@ -24,6 +27,12 @@ class RtsKit(GameKit):
                                {"text": "{@unit} died"}]},
         "invalid_action": {"tally": True, "variants": [{"text": "{count} invalid action{s} by {#team}"}]},
     }
+
+    def batch_engine(self) -> type[BatchGame[Any, Any]]:
+        """`RtsBatch` (imported here: it loads numba when installed)."""
+        from arena.games.rts.batch import RtsBatch
+
+        return RtsBatch
 
     def validate_command(self, command: Any) -> str | None:
         """An ``order`` (``move`` to x, y; ``attack`` a target; ``hold``; ``stop``) to 1..64 units."""

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from arena.games.kit import Fixture, GameKit, UnitModel, is_int32
+
+if TYPE_CHECKING:
+    from arena.games.batch import BatchGame
 
 DIRECTIONS = ("N", "E", "S", "W")
 TEAM_RGB = ((0.20, 0.45, 0.95), (0.90, 0.25, 0.20))
@@ -37,6 +40,12 @@ class SoccerKit(GameKit):
         "kickoff": {"variants": [{"text": "kick-off {#team}"}]},
         "invalid_action": {"variants": [{"text": "invalid action by {@unit}"}]},
     }
+
+    def batch_engine(self) -> type[BatchGame[Any, Any]]:
+        """`SoccerBatch` (imported here: it loads numba when installed)."""
+        from arena.games.soccer.batch import SoccerBatch
+
+        return SoccerBatch
 
     def validate_command(self, command: Any) -> str | None:
         """``input`` (a held direction or null), ``kick`` (shoot, or pass to a mate), ``switch`` player."""
