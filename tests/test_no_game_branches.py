@@ -27,8 +27,9 @@ def _pattern() -> re.Pattern[str]:
     names = sorted({g.name for g in list_games()} | {g.rules_id for g in list_games()})
     name = "|".join(re.escape(n) for n in names)
     quoted = rf"""['"](?:{name})['"]"""
-    # x == "rts", "rts" === x, x != 'soccer', x in ("rts", ...).
-    return re.compile(rf"""(?:[=!]==?\s*{quoted})|(?:{quoted}\s*[=!]==?)|(?:\bin\s*[(\[{{][^)\]}}]*{quoted})""")
+    # x == "rts", "rts" === x, x != 'soccer', x in ("rts", ...), case "rts": (Python's match, JS's switch).
+    return re.compile(rf"""(?:[=!]==?\s*{quoted})|(?:{quoted}\s*[=!]==?)|(?:\bin\s*[(\[{{][^)\]}}]*{quoted})"""
+                      rf"""|(?:\bcase\s+{quoted})""")
 
 
 def _sources() -> list[Path]:
@@ -58,7 +59,7 @@ def test_the_scan_sees_the_project_and_catches_a_branch():
     assert {"ai/human.py", "web_viewer/pygame_client.py", "web_viewer/static/view.js", "replays/foxglove.py"} <= scanned
     pattern = _pattern()
     for line in ('if game == "rts":', "x = model.game === 'soccer' ? a : b", 'if "soccer" != g:',
-                 'if family in ("rts", "soccer"):', "if game == 'rts_v1':"):
+                 'if family in ("rts", "soccer"):', "if game == 'rts_v1':", 'case "soccer":', "case 'rts':"):
         assert pattern.search(line), line
     for line in ('register_team("human", games=("rts", "soccer"))', 'get_game("rts")', 'kind == "order"'):
         assert not pattern.search(line), line
