@@ -8,6 +8,7 @@ game registered without a kit gets `GameKit`, whose defaults are game-neutral.  
   checks one command;
 - how the clients draw it (`view`: one of the drawings both clients have);
 - the unit model the clients draw (`units`), built from a match header;
+- the events worth jumping to in a replay (`jump_events`);
 - the event descriptions (`event_rules`): data, not code, so that the server can send them to
   the browser and both clients render the same words with one small interpreter each
   (`describe_events` here, ``describeEvents`` in web_viewer/static/events.js);
@@ -127,6 +128,8 @@ class GameKit:
     scene_ground: tuple[float, float, float] = (0.22, 0.22, 0.24)
     """The spectator scene's ground colour (rgb, 0..1)."""
     event_rules: ClassVar[Mapping[str, Any]] = {}
+    jump_events: tuple[str, ...] = ()
+    """The event types a replay's "previous / next event" buttons jump between (kills, goals)."""
 
     def validate_command(self, command: Any) -> str | None:
         """Why a person's command is malformed, or None when it is well formed."""
@@ -169,6 +172,7 @@ class GameKit:
             "unit_name": self.unit_name_template,
             "units": [{k: v for k, v in asdict(u).items() if v is not None} for u in self.units(header)],
             "events": self.rules(),
+            "jumps": list(self.jump_events),
         }
 
 

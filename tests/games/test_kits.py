@@ -55,6 +55,7 @@ def test_the_client_model_is_json_and_names_every_unit(game):
     assert len(model["units"]) == len(header["unit_teams"])
     assert [u["team"] for u in model["units"]] == header["unit_teams"]
     assert model["ticks_per_second"] == get_kit(game).ticks_per_second
+    assert model["jumps"] == {"rts": ["death"], "soccer": ["goal"]}[game]
 
 
 def test_rts_units_carry_their_type_and_the_score_counts_the_living():

@@ -18,8 +18,10 @@ function unitsPart(model, ids) {
   return { text: `${first.kind.replace(/_/g, ' ')}s ${list} (${TEAM_NAMES[first.team]})`, team: first.team };
 }
 
-/** The kinds of event the replay's "previous / next event" buttons jump between. */
-export const JUMP_KINDS = new Set(['death', 'goal']);
+/** The kinds of event the replay's "previous / next event" buttons jump between: the kit's. */
+export function jumpKinds(kit) {
+  return new Set((kit && kit.jumps) || []);
+}
 
 const team = (t) => (t === 0 || t === 1 ? TEAM_NAMES[t] : `team ${t}`);
 const side = (t) => ({ text: team(t), team: t === 0 || t === 1 ? t : null });

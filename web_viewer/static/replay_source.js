@@ -2,7 +2,7 @@
 // frames in chunks on demand (at most 1,000 a request), the events worth jumping to.
 
 import { fetchJSON } from './common.js';
-import { JUMP_KINDS } from './events.js';
+import { jumpKinds } from './events.js';
 
 const CHUNK = 500;
 const KEEP_CHUNKS = 16;
@@ -21,7 +21,8 @@ export class ReplaySource {
     this.firstTick = 0;
     this.lastTick = 0;
     this.events = []; // the jump-worthy events: [{tick, type, ...}] by tick
-    this.eventTicks = []; // unique ticks of JUMP_KINDS events, ascending
+    this.eventTicks = []; // unique ticks of the events worth jumping to (`jumpKinds`), ascending
+    this.jumpKinds = new Set();
     this.eventsByTick = new Map();
     this.eventsLoaded = false;
     this.onLoaded = null;
@@ -31,6 +32,7 @@ export class ReplaySource {
     const meta = await fetchJSON(this.base);
     this.header = meta.header;
     this.kit = meta.kit || null; // the game kit's client model
+    this.jumpKinds = jumpKinds(this.kit);
     this.result = meta.result || null;
     const initialTick = meta.header?.initial?.state?.tick ?? 0;
     const first = Number.isFinite(meta.first_tick) ? meta.first_tick : initialTick;
@@ -58,7 +60,7 @@ export class ReplaySource {
       if (!this.eventsByTick.has(e.tick)) this.eventsByTick.set(e.tick, []);
       this.eventsByTick.get(e.tick).push(e);
     }
-    this.eventTicks = [...new Set(this.events.filter((e) => JUMP_KINDS.has(e.type)).map((e) => e.tick))];
+    this.eventTicks = [...new Set(this.events.filter((e) => this.jumpKinds.has(e.type)).map((e) => e.tick))];
     this.eventsLoaded = true;
   }
 
@@ -67,7 +69,7 @@ export class ReplaySource {
     if (this.eventsLoaded) return this.eventTicks;
     const ticks = [];
     for (const [tick, frame] of this.frames) {
-      if ((frame.events || []).some((e) => JUMP_KINDS.has(e.type))) ticks.push(tick);
+      if ((frame.events || []).some((e) => this.jumpKinds.has(e.type))) ticks.push(tick);
     }
     return ticks.sort((a, b) => a - b);
   }

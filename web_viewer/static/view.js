@@ -13,7 +13,7 @@
 // refreshed on every drawn frame, and the canvas's data-tick attribute.
 
 import { buildModel, clamp, el, fetchJSON, TEAM_COLORS, TEAM_NAMES } from './common.js';
-import { describeEvents, frameEvents, JUMP_KINDS } from './events.js';
+import { describeEvents, frameEvents } from './events.js';
 import { Hud } from './hud.js';
 import { LiveSource } from './live_source.js';
 import { ReplaySource } from './replay_source.js';
@@ -482,7 +482,7 @@ class View {
     const span = Math.max(1, source.lastTick - source.firstTick);
     const seen = new Set();
     for (const e of source.events) {
-      if (!JUMP_KINDS.has(e.type)) continue;
+      if (!source.jumpKinds.has(e.type)) continue;
       const key = `${e.tick}|${e.type}`;
       if (seen.has(key) || seen.size > 600) continue;
       seen.add(key);
@@ -561,7 +561,7 @@ class View {
       this.flash(direction > 0 ? 'no later kill or goal' : 'no earlier kill or goal');
       return;
     }
-    const types = this.source.eventsAt(target).filter((e) => JUMP_KINDS.has(e.type)).map((e) => e.type);
+    const types = this.source.eventsAt(target).filter((e) => this.source.jumpKinds.has(e.type)).map((e) => e.type);
     const kinds = [...new Set(types.length ? types : (this.source.eventsByTick.get(target) || []).map((e) => e.type))];
     hook.lastEventJump = { from: Math.floor(this.pos), tick: target, direction, types: kinds };
     this.lastJumpAt = performance.now();

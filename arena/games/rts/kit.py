@@ -21,6 +21,7 @@ class RtsKit(GameKit):
     view = "squads"
     ticks_per_second = 10.0
     score_label = "alive"
+    jump_events = ("death",)
     event_rules: ClassVar[Mapping[str, Any]] = {
         "death": {"collect": {"as": "killers", "type": "shot", "key": "target", "value": "unit"},
                   "variants": [{"has": ["killers"], "text": "{@killers} killed {@unit}"},

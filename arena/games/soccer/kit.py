@@ -19,6 +19,7 @@ class SoccerKit(GameKit):
 
     controls = "avatar"
     view = "pitch"
+    jump_events = ("goal",)
     team_notes = ("attacks →", "← attacks")
     ticks_per_second = 5.0
     unit_name_template = "{team} {id}"
