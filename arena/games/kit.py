@@ -128,6 +128,7 @@ class GameKit:
     scene_ground: tuple[float, float, float] = (0.22, 0.22, 0.24)
     """The spectator scene's ground colour (rgb, 0..1)."""
     event_rules: ClassVar[Mapping[str, Any]] = {}
+    """The words for each event type (the grammar: "Event rules" above), over `COMMON_EVENT_RULES`."""
     jump_events: tuple[str, ...] = ()
     """The event types a replay's "previous / next event" buttons jump between (kills, goals)."""
 
