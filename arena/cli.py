@@ -154,6 +154,10 @@ def build_parser() -> argparse.ArgumentParser:
     import replays.cli
 
     replays.cli.add_commands(sub)
+
+    import arena.winprob.cli
+
+    arena.winprob.cli.add_commands(sub)
     return parser
 
 
@@ -482,6 +486,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     import replays.cli
 
     return replays.cli.cmd_replay(args)
+
+
+@command("winprob")
+def cmd_winprob(args: argparse.Namespace) -> int:
+    import arena.winprob.cli
+
+    return arena.winprob.cli.cmd_winprob(args)
 
 
 @command("serve")
