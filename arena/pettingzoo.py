@@ -79,7 +79,7 @@ except ImportError as exc:  # pragma: no cover - exercised by a test that hides 
         f"({exc}); install them with: pip install arena[pettingzoo]"
     ) from exc
 
-from arena.games import NOOP, Game, TickRng, get_game
+from arena.games import NOOP, Game, TickRng, get_game, kit_of
 from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
@@ -369,7 +369,7 @@ class ArenaParallelEnv(ParallelEnv):
         self.tick_limit = _choice("tick_limit", tick_limit, TICK_LIMIT_MODES)
         if isinstance(targeted_holds, bool) or not isinstance(targeted_holds, int) or targeted_holds < 0:
             raise ValueError(f"targeted_holds must be an integer >= 0, got {targeted_holds!r}")
-        if targeted_holds and self.game.name != "rts":
+        if targeted_holds and kit_of(self.game).targeted_hold is None:
             raise ValueError(f"targeted_holds is an RTS option; {self.game.rules_id} has no targeted holds")
         self.targeted_holds = targeted_holds
         self.outcome_info = bool(outcome_info)
@@ -626,14 +626,14 @@ class ArenaParallelEnv(ParallelEnv):
         becomes -1, which the rules turn into a no-op with an ``invalid_action`` event."""
         if not self.targeted_holds:
             return chosen
-        from arena.games.rts import TARGETED_HOLD
-
+        hold = kit_of(self.game).targeted_hold
+        assert hold is not None  # checked when the environment was made
         k = chosen - _RTS_PLAIN_ACTIONS
         named = (k >= 0) & (k < self.targeted_holds)
         out = np.where((chosen >= 0) & (chosen < _RTS_PLAIN_ACTIONS), chosen, -1)
         if named.any():
             target = self._targets[units[named], k[named]]
-            out[named] = np.where(target >= 0, TARGETED_HOLD + target, -1)
+            out[named] = np.where(target >= 0, hold + target, -1)
         return out
 
     # -- views ----------------------------------------------------------------------------------

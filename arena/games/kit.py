@@ -15,7 +15,7 @@ game registered without a kit gets `GameKit`, whose defaults are game-neutral.  
 - the score line (`score`, `score_label`);
 - the spectator scene's fixed parts (`scene_ground`, `scene_fixtures`) for replays/foxglove.py;
 - the default tick rate of a match played by a person (`ticks_per_second`);
-- its batched rules (`batch_engine`), when it has them.
+- its batched rules (`batch_engine`) and targeted actions (`targeted_hold`), when it has them.
 
 A kit does no I/O and imports nothing beyond the rules.  `client_model` is the part the server
 sends to clients, next to the header.
@@ -130,6 +130,9 @@ class GameKit:
     event_rules: ClassVar[Mapping[str, Any]] = {}
     """The words for each event type (the grammar: "Event rules" above), over `COMMON_EVENT_RULES`."""
     jump_events: tuple[str, ...] = ()
+    targeted_hold: int | None = None
+    """The rules' encoded "hold and fire at unit k" action, less k, for adapters that let agents
+    name a target (`arena.pettingzoo`'s targeted holds); None when the rules have no such action."""
     """The event types a replay's "previous / next event" buttons jump between (kills, goals)."""
 
     def validate_command(self, command: Any) -> str | None:

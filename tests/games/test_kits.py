@@ -8,6 +8,7 @@ import pytest
 
 from arena.games import ConfigError, GameKit, get_game, get_kit, kit_of
 from arena.games.kit import describe_events
+from arena.games.rts import TARGETED_HOLD
 from arena.matches import play_match
 
 
@@ -104,6 +105,7 @@ def test_commands_are_checked_by_the_kit_of_their_game():
     assert rts.validate_command({"type": "input"}) == "unknown rts command 'input' (known: order)"
     assert soccer.validate_command({"type": "switch", "unit": None}) is None
     assert soccer.validate_command({"type": "order"}).startswith("unknown soccer command")
+    assert (rts.targeted_hold, soccer.targeted_hold) == (TARGETED_HOLD, None)
 
 
 def test_the_soccer_scene_has_its_goal_mouths():

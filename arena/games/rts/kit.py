@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from arena.games.kit import GameKit, UnitModel, is_int32
+from arena.games.rts.rules import TARGETED_HOLD
 
 if TYPE_CHECKING:
     from arena.games.batch import BatchGame
@@ -22,6 +23,7 @@ class RtsKit(GameKit):
     ticks_per_second = 10.0
     score_label = "alive"
     jump_events = ("death",)
+    targeted_hold = TARGETED_HOLD
     event_rules: ClassVar[Mapping[str, Any]] = {
         "death": {"collect": {"as": "killers", "type": "shot", "key": "target", "value": "unit"},
                   "variants": [{"has": ["killers"], "text": "{@killers} killed {@unit}"},
