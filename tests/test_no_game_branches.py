@@ -16,11 +16,8 @@ from arena.games import list_games
 ROOT = Path(__file__).resolve().parents[1]
 EXEMPT = ("arena/games/", "tests/", "examples/", "bench/")
 
-ALLOWED = {
-    # Another engineer is rewriting the learners; they still choose features by game.
-    "ai/learners/experiment.py": 1,
-    "ai/learners/linear.py": 3,
-}
+ALLOWED: dict[str, int] = {}
+"""Files allowed some game-name branches, with their exact counts (none are left)."""
 
 
 def _pattern() -> re.Pattern[str]:

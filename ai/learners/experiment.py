@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ai.learners.config import CENTRALIZED, LEARNERS, LearnerConfig
+from ai.learners.linear import domain_class
 from ai.learners.train import TrainSetup, train
 from arena.games.base import ArenaError
 
@@ -299,8 +300,8 @@ def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: 
     from arena.games.config import config_from_data
 
     base = config_from_data(LearnerConfig, {**dict(setting.learner_settings), **(learner_settings or {})})
-    if base.aim_targets and setting.game != "rts":
-        raise ArenaError(f"aim_targets is for the rts, not {setting.game}")
+    if base.aim_targets and not domain_class(setting.game).aims:
+        raise ArenaError(f"aim_targets is for games whose units aim, not {setting.game}")
     episodes = plan.episodes or max(1, round(setting.episodes * plan.share))
     return Plan(name, Path(out), learners, plan, base, episodes)
 
@@ -481,7 +482,7 @@ def _plot(path: Path, name: str, setting: Setting, table: list[dict[str, Any]]) 
         axes.fill_between(episodes, mean - ci, mean + ci, alpha=0.2)
     axes.axhline(0, color="grey", linewidth=0.6)
     axes.set_xlabel("training episodes")
-    axes.set_ylabel("goal difference" if setting.game == "soccer" else "living marines, own - enemy")
+    axes.set_ylabel(domain_class(setting.game).curve_label)
     # Two lines, so that the longer setting names fit the figure's width.
     axes.set_title(f"{name}\ngreedy policy vs {setting.opponent} (mean, 95% band)", fontsize=10)
     axes.legend()

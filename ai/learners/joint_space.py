@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ai.learners.config import CONSTRAINT_LIBRARIES
-from ai.learners.linear import make_domain, problem_from
+from ai.learners.linear import domain_class, make_domain, problem_from
 from ai.learners.selection import count_feasible
 from ai.registry import make_team
 from ai.team import MatchInfo
@@ -91,8 +91,8 @@ def measure_joint_space(game_name: str, scenario: str, states: int = 200, seed: 
     (two or more legal actions) left one, share of states where the set cannot hold; `aim`: the
     RTS learners' aimed holds per marine (see `ai.learners.rts_domain`)."""
     game = get_game(game_name)
-    if aim and game.name != "rts":
-        raise ArenaError(f"aim is for the rts, not {game.name}")
+    if aim and not domain_class(game.name).aims:
+        raise ArenaError(f"aim is for games whose units aim, not {game.name}")
     config = game.make_config(scenario)
     observations = sample_observations(game_name, scenario, states, seed)
     rows = []
@@ -110,13 +110,13 @@ def measure_joint_space(game_name: str, scenario: str, states: int = 200, seed: 
                 active = [c for c in decision.constraints if name == "all" or c.kind == name
                           or (name == "pair" and c.kind == "group")]
                 # As the learners do: a set that cannot hold falls back to its unary constraints, then none.
-                for tier, applied in enumerate((active, [c for c in active if c.kind == "unary"], [])):
+                for applied in (active, [c for c in active if c.kind == "unary"], []):
                     problem = problem_from(mask, zeros, no_edges, no_pairs, applied, domain.min_choices)
                     count = count_feasible(problem)
                     if count:
                         break
                 tally.log10.append(math.log10(count))
-                tally.infeasible += tier > 0
+                tally.infeasible += applied is not active  # the whole set could not hold
                 allowed = np.array([m.sum() for m in problem.masks or ()])
                 tally.single += int((allowed[choosers] == 1).sum())
                 tally.choosers += int(choosers.sum())

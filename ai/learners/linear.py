@@ -24,6 +24,8 @@ out: this is the variant implemented.)
 
 from __future__ import annotations
 
+import importlib
+
 import json
 from pathlib import Path
 from typing import Any
@@ -73,28 +75,23 @@ def problem_from(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pai
                                          group_constraints=group_constraints, masks=list(masks))
 
 
-def domain_class(game: str) -> type:
+LEARNING_DOMAINS = {"rts": "ai.learners.rts_domain:RtsDomain", "soccer": "ai.learners.soccer_domain:SoccerDomain"}
+"""Each game's learning domain (its features and constraints), as module:class, imported on use."""
+
+
+def domain_class(game: str) -> Any:
     """The class of a game's learning domain (its feature and constraint names)."""
-    if game == "rts":
-        from ai.learners.rts_domain import RtsDomain
-
-        return RtsDomain
-    if game == "soccer":
-        from ai.learners.soccer_domain import SoccerDomain
-
-        return SoccerDomain
-    raise ValueError(f"no learning domain for {game}")
+    if game not in LEARNING_DOMAINS:
+        raise ValueError(f"no learning domain for {game}")
+    module, name = LEARNING_DOMAINS[game].split(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def make_domain(game: str, config: Any, constraints: str = "narrowing", aim: int = 0) -> Any:
     """The learning domain of a game (features and constraints), with a constraint library (see
     `ai.learners.config.CONSTRAINT_LIBRARIES`) and, in the RTS, `aim` aimed holds per marine."""
-    domain = domain_class(game)
     library = "narrowing" if constraints == "random" else constraints
-    if game == "soccer":
-        built = domain(shoot_range=config.shoot_range, constraints=library)
-    else:
-        built = domain(constraints=library, aim=aim, damage={name: unit.damage for name, unit in config.unit_types.items()})
+    built = domain_class(game).for_config(config, constraints=library, aim=aim)
     return RandomConstraints(built) if constraints == "random" else built
 
 

@@ -118,6 +118,15 @@ class RtsDomain:
     of range, within contact), far, enemies that have it in range (over 4), and its distance to
     the squad's centre (over 10, at most 1)."""
 
+    aims = True
+    """Marines may hold and fire at one of their `aim` nearest enemies (the rules' targeted hold)."""
+    curve_label = "living marines, own - enemy"
+
+    @classmethod
+    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0) -> RtsDomain:
+        """The domain of a game config: its unit types' damage, the constraint library, `aim`."""
+        return cls(constraints=constraints, aim=aim, damage={name: unit.damage for name, unit in config.unit_types.items()})
+
     def __init__(self, constraints: str = "narrowing", aim: int = 0, damage: dict[str, int] | None = None) -> None:
         self.constraints = constraints
         self.min_choices = 2 if constraints == "narrowing" else 1

@@ -60,6 +60,16 @@ class SoccerDomain:
     the ball, its team has it, its distance to the ball (over 10, at most 1), how far up the
     field it stands (0 at its own goal line, 1 at the other), and an opponent next to it."""
 
+    aims = False
+    curve_label = "goal difference"
+
+    @classmethod
+    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0) -> SoccerDomain:
+        """The domain of a game config: its shooting range and the constraint library (no aiming)."""
+        if aim:
+            raise ValueError("soccer players do not aim: aim_targets is for games with targeted holds")
+        return cls(shoot_range=config.shoot_range, constraints=constraints)
+
     def __init__(self, shoot_range: int = 4, constraints: str = "narrowing") -> None:
         self.shoot_range = shoot_range
         self.constraints = constraints

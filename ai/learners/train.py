@@ -26,7 +26,7 @@ import numpy as np
 
 from ai.learners.config import LEARNERS, LearnerConfig
 from ai.learners.distributed import load_learner, make_learner
-from ai.learners.linear import LinearLearner
+from ai.learners.linear import LinearLearner, domain_class
 from ai.registry import make_team
 from arena.games.base import ArenaError
 from arena.match import Match, MatchSetup, TimeBudget
@@ -71,8 +71,8 @@ class TrainSetup:
             raise ArenaError(f"episodes must be >= 1, got {self.episodes}")
         if self.learner_config.top_scope == "agent" and self.learner not in ("unary", "cgrl"):
             raise ArenaError(f"top_scope=agent is for the centralized two-level learners (unary, cgrl), not {self.learner}")
-        if self.learner_config.aim_targets and self.game != "rts":
-            raise ArenaError(f"aim_targets is for the rts, not {self.game}")
+        if self.learner_config.aim_targets and not domain_class(self.game).aims:
+            raise ArenaError(f"aim_targets is for games whose units aim, not {self.game}")
         if self.eval_matches < 0:
             raise ArenaError(f"eval_matches must be >= 0, got {self.eval_matches}")
         if self.select_matches is None:
@@ -97,13 +97,13 @@ def side_overrides(game: str, scenario: str, side: int) -> dict[str, Any]:
 
     Side 1 of a scenario with two equal teams needs none; where the squads differ (10 v 13), the
     two squads trade their units but keep their spawn boxes."""
-    if side == 0 or game != "rts":
+    if side == 0:
         return {}
     from arena.games import get_game
     from arena.games.config import config_to_data
 
-    squads = config_to_data(get_game(game).make_config(scenario))["squads"]
-    if squads[0]["count"] == squads[1]["count"] and squads[0]["unit"] == squads[1]["unit"]:
+    squads = config_to_data(get_game(game).make_config(scenario)).get("squads")
+    if not squads or squads[0]["count"] == squads[1]["count"] and squads[0]["unit"] == squads[1]["unit"]:
         return {}
     return {"squads": [{**squads[0], "count": squads[1]["count"], "unit": squads[1]["unit"]},
                        {**squads[1], "count": squads[0]["count"], "unit": squads[0]["unit"]}]}

@@ -9,7 +9,7 @@ from ai.learners.rts_domain import RtsDomain
 from ai.learners.train import TrainSetup, train
 from ai.team import MatchInfo
 from arena.games import get_game
-from arena.match import play_match
+from arena.matches import play_match
 
 
 def _learner_in(state, rts, config):

@@ -84,7 +84,7 @@ def test_an_aiming_team_trains_saves_and_loads(tmp_path):
 
 
 def test_aiming_is_for_the_rts():
-    with pytest.raises(Exception, match="aim_targets is for the rts"):
+    with pytest.raises(Exception, match="aim_targets is for games whose units aim, not soccer"):
         TrainSetup("soccer", "4v4", "cgrl", "random", episodes=1, seed=1, out="x",
                    learner_config=LearnerConfig(aim_targets=2))
 

@@ -22,7 +22,8 @@ from ai.learners.experiment import (
 )
 from ai.learners.train import TrainSetup, _match, run_seeds, side_overrides
 from arena.cli import main
-from arena.match import TimeBudget, play_match
+from arena.match import TimeBudget
+from arena.matches import play_match
 
 
 def test_the_paired_interval_of_a_known_example():
@@ -194,7 +195,7 @@ def test_an_experiment_can_set_the_constraint_library_and_aiming_for_every_learn
     for setup in plan.run_setups({}) + [s for group in plan.sweep_setups().values() for s in group]:
         assert setup.learner_config.constraints == "random" and setup.learner_config.aim_targets == 2
         assert setup.learner_config.alpha_top == 0.02 or setup.learner_config.alpha_top == 0.04  # the setting's, swept
-    with pytest.raises(Exception, match="aim_targets is for the rts"):
+    with pytest.raises(Exception, match="aim_targets is for games whose units aim, not soccer"):
         plan_experiment("soccer-4v4-random", tmp_path, learner_settings={"aim_targets": 2})
     assert main(["experiment", "rts-10v10-aggressive", "--out", str(tmp_path), "--set", "constraints=none"]) == 2
     assert "constraints" in capsys.readouterr().err
