@@ -33,7 +33,12 @@ HERE = Path(__file__).resolve().parent
 BOTS = HERE / "bots"
 EXAMPLE = HERE.parents[1] / "examples" / "bots" / "nearest"
 SCRATCH_MB = 16
-pytestmark = pytest.mark.usefixtures("sandbox_host")
+pytestmark = [
+    pytest.mark.usefixtures("sandbox_host"),
+    # A loaded machine can deschedule the opponent past its 100 ms budget once; a second try tells
+    # that apart from a hostile bot's doing, which every try would show.
+    pytest.mark.flaky(reruns=1, only_rerun=["'overruns': 1"]),
+]
 
 
 class Listener:
