@@ -21,7 +21,7 @@ def add_commands(subparsers: Any) -> None:
                                           "`arena match ... --from-replay FILE --at-tick T`).")
     actions = p.add_subparsers(dest="replay_command", required=True, metavar="ACTION")
 
-    q = actions.add_parser("info", help="header, result, ticks and size of a replay")
+    q = actions.add_parser("info", help="header, result, ticks, size, statistics and turning points of a replay")
     q.add_argument("file")
     q.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -72,6 +72,11 @@ def cmd_info(args: argparse.Namespace) -> int:
 
     with replays.open(args.file) as replay:
         info = replay.info()
+        try:
+            info["summary"] = replay.summary()
+            summary_error = None
+        except ReplayError as exc:
+            info["summary"], summary_error = None, str(exc)
     if args.json:
         print(json.dumps(info, sort_keys=True))
         return 0
@@ -93,8 +98,63 @@ def cmd_info(args: argparse.Namespace) -> int:
     if info["salvaged"]:
         s = info["salvaged"]
         lines.append(f"salvaged  from {s.get('source')}: kept {s.get('ticks_kept')} ticks")
+    lines += describe_summary(info["summary"], summary_error, info["win_prob"], teams)
     print("\n".join(lines))
     return 0
+
+
+def _pct(value: Any) -> str:
+    return "-" if value is None else f"{100 * value:.0f}%"
+
+
+def describe_summary(summary: dict[str, Any] | None, error: str | None, initial_win_prob: float | None,
+                     teams: list[str]) -> list[str]:
+    """The lines `arena replay info` prints about a replay's win probability, turning points and
+    statistics."""
+    from replays.foxglove import event_text
+
+    if summary is None:
+        return [f"summary   unavailable: {error}"]
+    points = summary.get("turning_points")
+    if points is None:
+        lines = ["win prob  none in this replay (written before arena-replay/3, or no model fits its scenario)"]
+    else:
+        start = f"{_pct(initial_win_prob)} for team 0 at the start; " if initial_win_prob is not None else ""
+        lines = [f"win prob  {start}{len(points)} turning point{'s' if len(points) != 1 else ''}"
+                 + (" (biggest swing first):" if points else " (no swing of 10 points within 10 ticks)")]
+        for point in points:
+            happened = "; ".join(f"t{e['tick']} " + event_text({k: v for k, v in e.items() if k != "tick"})
+                                 for e in point["events"]) or "no kill or goal"
+            lines.append(f"  tick {point['tick']:>5}  team 0 {_pct(point['before'])} -> {_pct(point['after'])} "
+                         f"(from tick {point['from_tick']}): {happened}")
+    stats = summary.get("stats")
+    if stats:
+        lines.append("summary")
+        for team in stats["teams"]:
+            name = teams[team["team"]] if team["team"] < len(teams) else "?"
+            lines.append(f"  team {team['team']} {name}: " + _team_line(team))
+        for unit in stats["units"]:
+            lines.append(f"    unit {unit['unit']:>3} (team {unit['team']}): " + _unit_line(unit))
+    return lines
+
+
+def _team_line(team: dict[str, Any]) -> str:
+    if "possession_pct" in team:
+        possession = "-" if team["possession_pct"] is None else f"{team['possession_pct']:g}%"
+        return (f"possession {possession}, {team['goals']} goals, {team['shots']} shots, {team['passes']} passes "
+                f"completed, {team['tackles']} tackles ({team['tackles_won']} won), {team['interceptions']} "
+                f"interceptions, {team['steals']} steals")
+    return (f"{team['alive']}/{team['units']} alive, {team['kills']} kills, damage {team['damage_dealt']} dealt "
+            f"{team['damage_taken']} taken, {team['shots']} shots, hit rate {_pct(team['hit_rate'])}")
+
+
+def _unit_line(unit: dict[str, Any]) -> str:
+    if "passes" in unit:
+        return (f"{unit['goals']} goals, {unit['shots']} shots, {unit['passes']} passes, {unit['tackles']} tackles "
+                f"({unit['tackles_won']} won), {unit['steals']} steals, {unit['interceptions']} interceptions")
+    return (f"{unit['type']}, {'alive' if unit['alive'] else 'dead'}, damage {unit['damage_dealt']} dealt "
+            f"{unit['damage_taken']} taken, {unit['kills']} kills, {unit['shots']} shots, "
+            f"hit rate {_pct(unit['hit_rate'])}")
 
 
 def cmd_dump(args: argparse.Namespace) -> int:

@@ -261,3 +261,15 @@ def scene_builder(game: Game[Any, Any], header: dict[str, Any], config: Any = No
     except Exception:
         return None  # a game whose state this module does not understand simply has no scene
     return builder.scene if builder.drawable else None
+
+
+def win_prob_message(ns: int, tick: int, win_prob: float) -> bytes:
+    """The ``arena.WinProb`` message of a tick: both teams' probabilities, for Foxglove's Plot panel."""
+    return (f'{{"timestamp":{stamp(ns)},"tick":{tick},"team0":{_num_prob(win_prob)},'
+            f'"team1":{_num_prob(1.0 - win_prob)}}}').encode()
+
+
+def _num_prob(value: float) -> str:
+    # Four decimals, as the frames carry them (`_num` keeps three, enough for a scene's metres).
+    value = round(float(value), 4)
+    return str(int(value)) if value == int(value) else repr(value)

@@ -43,6 +43,7 @@ from mcap.records import (
 from mcap.summary import Summary
 
 from arena.games.base import ArenaError
+from arena.match.summary import MatchSummary
 from replays.mcap_wire import CHUNK_HEAD, DATA_END, FOOTER, FOOTER_HEAD, MAGIC, MESSAGE_HEAD, RECORD_HEAD, U32, U64
 from replays.schema import (
     METADATA_HEADER,
@@ -484,7 +485,27 @@ class Replay:
             "complete": self.result is not None,
             "salvaged": self.salvaged,
             "result": self.result,
+            "win_prob": _probability(h["initial"].get("win_prob")),
         }
+
+    def summary(self) -> dict[str, Any]:
+        """The match's statistics and turning points (`arena.match.summary`), folded from the
+        frames (not taken from the result: a salvaged or old file has none there, and the frames
+        are what the hashes vouch for).  Turning points are None without a win probability in
+        every frame (a file older than arena-replay/3, a scenario without a model); a `ReplayError`
+        if the frames are damaged or their events do not fit the game."""
+        folded = MatchSummary(self.game, self.config, self._initial, _probability(self.header["initial"].get("win_prob")))
+        tick = self.first_tick
+        try:
+            for frame in self.frames():
+                tick = frame.get("tick")
+                events = frame.get("events")
+                if not isinstance(tick, int) or not isinstance(events, list):
+                    raise ReplayError(f"{self.path}: corrupt replay data: a frame without a tick or events")
+                folded.add(tick, events, _probability(frame.get("win_prob")))
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+            raise ReplayError(f"{self.path}: tick {tick}: events the statistics cannot read: {_describe(exc)}") from None
+        return folded.finish()
 
     # -- lifetime ------------------------------------------------------------------------------
     def close(self) -> None:
@@ -500,6 +521,13 @@ class Replay:
 
     def __repr__(self) -> str:
         return f"<Replay {self.path.name} {self.header.get('rules')} ticks {self.first_tick}..{self.ticks}>"
+
+
+def _probability(value: Any) -> float | None:
+    """A recorded win probability, or None for an absent or damaged one."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value <= 1.0:
+        return float(value)
+    return None
 
 
 def check(path: str | os.PathLike[str]) -> None:

@@ -14,7 +14,10 @@ A replay is one MCAP file (``*.mcap``; ``*.mcap.part`` while it is being written
 * topic ``/arena/result`` (`arena.Result`): the result, at the last tick's time;
 * topic ``/arena/scene`` (`foxglove.SceneUpdate`) and ``/arena/log`` (`foxglove.Log`): the arena
   drawn for Foxglove (units, ball, map), and a tick's events as log messages (one per log level
-  present, an event a line).
+  present, an event a line);
+* topic ``/arena/win_prob`` (`arena.WinProb`): each team's win probability at every tick (the
+  header's initial one and every frame's ``win_prob``), for Foxglove's Plot panel
+  (``/arena/win_prob.team0``); no messages in a match without a model.
 
 Every message is JSON (message encoding ``json``, schema encoding ``jsonschema``).  Message
 times derive from the tick alone: ``log_time = publish_time = tick * ns_per_tick`` with
@@ -29,18 +32,22 @@ from typing import Any
 
 from arena.json_bytes import canonical_json
 
-REPLAY_FORMAT = "arena-replay/2"
+REPLAY_FORMAT = "arena-replay/3"
 """The MCAP profile string of the replays this version writes.  Version 2 (2026-12-13) hashes a
-state's int64 arrays as they lie in memory, where version 1 converted them to int32 first."""
-READABLE_FORMATS = ("arena-replay/1", REPLAY_FORMAT)
-"""Profiles the reader opens; only `REPLAY_FORMAT` files can be verified (their hashes are this
-version's)."""
+state's int64 arrays as they lie in memory, where version 1 converted them to int32 first.
+Version 3 (2026-12-17) adds team 0's win probability to the frames (``win_prob``) and the header's
+``initial``, and the ``/arena/win_prob`` topic; its states and hashes are version 2's."""
+READABLE_FORMATS = ("arena-replay/1", "arena-replay/2", REPLAY_FORMAT)
+"""Profiles the reader opens."""
+VERIFIABLE_FORMATS = ("arena-replay/2", REPLAY_FORMAT)
+"""Profiles whose state hashes this version computes: the files `replays.verify` can check."""
 
 TOPIC_HEADER = "/arena/header"
 TOPIC_FRAMES = "/arena/frames"
 TOPIC_RESULT = "/arena/result"
 TOPIC_SCENE = "/arena/scene"
 TOPIC_LOG = "/arena/log"
+TOPIC_WIN_PROB = "/arena/win_prob"
 
 METADATA_HEADER = "arena"
 METADATA_RESULT = "arena.result"
@@ -88,7 +95,10 @@ HEADER_SCHEMA: dict[str, Any] = {
         "initial": {
             "type": "object",
             "properties": {"state": {"type": "object"}, "hash": {"type": "string"},
-                           "tick": {"type": "integer", "minimum": 0, "description": "the initial state's tick"}},
+                           "tick": {"type": "integer", "minimum": 0, "description": "the initial state's tick"},
+                           "win_prob": {"type": "number", "minimum": 0, "maximum": 1,
+                                        "description": "team 0's win probability at the first tick (absent "
+                                                       "without a model)"}},
             "required": ["state", "hash"],
         },
         "forked_from": {
@@ -116,6 +126,9 @@ FRAME_SCHEMA: dict[str, Any] = {
         "hash": {"type": "string", "description": "the game's canonical state hash at this tick"},
         "decision_ms": {"type": "array", "items": {"type": "number"},
                         "description": "per team; only in files written with timings=True"},
+        "win_prob": {"type": "number", "minimum": 0, "maximum": 1,
+                     "description": "team 0's win probability at this tick (a draw counts half), from the "
+                                    "shipped model of the scenario; absent without one and before arena-replay/3"},
     },
     "required": ["tick", "actions", "events", "state", "hash"],
 }
@@ -137,6 +150,8 @@ RESULT_SCHEMA: dict[str, Any] = {
         "end_reason": {"type": "string"},
         "forfeit": {"type": ["object", "null"]},
         "stats": {"type": "object"},
+        "summary": {"type": "object", "description": "per-unit and per-team statistics and the win "
+                                                     "probability's turning points (arena.match.summary)"},
         "final_hash": {"type": "string"},
     },
     "required": ["winner", "score", "ticks", "end_reason"],
@@ -365,14 +380,29 @@ LOG_SCHEMA: dict[str, Any] = {
 
 LOG_INFO, LOG_WARNING, LOG_ERROR = 2, 3, 4
 
+WIN_PROB_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "arena.WinProb",
+    "description": "Each team's win probability at a tick (a draw counts half): plot team0 in Foxglove.",
+    "type": "object",
+    "properties": {
+        "timestamp": _time("time", "The tick's message time"),
+        "tick": {"type": "integer", "minimum": 0},
+        "team0": {"type": "number", "minimum": 0, "maximum": 1, "description": "team 0's win probability"},
+        "team1": {"type": "number", "minimum": 0, "maximum": 1, "description": "team 1's: 1 - team0"},
+    },
+    "required": ["timestamp", "tick", "team0", "team1"],
+}
+
 CHANNELS: tuple[tuple[str, dict[str, Any]], ...] = (
     (TOPIC_HEADER, HEADER_SCHEMA),
     (TOPIC_FRAMES, FRAME_SCHEMA),
     (TOPIC_RESULT, RESULT_SCHEMA),
     (TOPIC_SCENE, SCENE_UPDATE_SCHEMA),
     (TOPIC_LOG, LOG_SCHEMA),
+    (TOPIC_WIN_PROB, WIN_PROB_SCHEMA),
 )
-"""Every channel of a replay, in registration order (channel ids 1..5), with its schema."""
+"""Every channel of a replay, in registration order (channel ids 1..6), with its schema."""
 
 SCHEMAS_BY_TOPIC = dict(CHANNELS)
 

@@ -17,7 +17,7 @@ from arena.games import TickRng
 from arena.games.base import ArenaError
 from replays.reader import Replay, ReplayError, _describe
 from replays.reader import open as open_replay
-from replays.schema import REPLAY_FORMAT
+from replays.schema import REPLAY_FORMAT, VERIFIABLE_FORMATS
 
 
 @dataclass
@@ -57,7 +57,7 @@ def verify(replay: str | os.PathLike[str] | Replay) -> VerifyReport:
 
 def _verify(replay: Replay) -> VerifyReport:
     replay.check()
-    if replay.format != REPLAY_FORMAT:
+    if replay.format not in VERIFIABLE_FORMATS:
         raise ReplayError(f"{replay.path}: a {replay.format} replay, whose state hashes this Arena does not "
                           f"compute ({REPLAY_FORMAT}); it can be read and forked from, not verified")
     game, header = replay.game, replay.header

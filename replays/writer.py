@@ -22,7 +22,7 @@ from typing import IO, Any, Callable
 from arena.json_bytes import json_bytes
 from arena.match.loop import TickRecord
 
-from replays.foxglove import log_messages, scene_builder
+from replays.foxglove import log_messages, scene_builder, win_prob_message
 from replays.mcap_file import McapFile, channel_record, schema_record
 from replays.naming import publish, replay_name, unique_stem
 from replays.schema import (
@@ -34,6 +34,7 @@ from replays.schema import (
     TOPIC_LOG,
     TOPIC_RESULT,
     TOPIC_SCENE,
+    TOPIC_WIN_PROB,
     ns_per_tick,
     schema_bytes,
     ticks_per_game_second,
@@ -202,11 +203,15 @@ class ReplayWriter:
         channels = self._channels = start_channels(mcap)
         self._frames_channel = channels[TOPIC_FRAMES]
         self._log_channel = channels[TOPIC_LOG] if self.events_as_log else 0
+        self._win_prob_channel = channels[TOPIC_WIN_PROB]
         mcap.add_metadata(METADATA_HEADER, metadata)
         t = self.first_tick * self._ns
         mcap.add_message(channels[TOPIC_HEADER], t, json_bytes(header), self.first_tick)
         if self._scene is not None:
             self._write_scene(self.first_tick, header["initial"]["state"])
+        win_prob = header["initial"].get("win_prob")
+        if win_prob is not None:
+            mcap.add_message(self._win_prob_channel, t, win_prob_message(t, self.first_tick, win_prob), self.first_tick)
         # The header message and the first scene go into the first second's chunk (a chunk of
         # their own would cost a second compression and write per file); what is written is
         # handed to the OS now, so that a process killed before that chunk leaves the header's
@@ -255,6 +260,9 @@ class ReplayWriter:
             mcap.add_message(frames_channel, t, data, tick)
             if self._scene is not None and tick % self._scene_every == 0:
                 self._write_scene(tick, frame["state"])
+            win_prob = frame.get("win_prob")
+            if win_prob is not None:
+                mcap.add_message(self._win_prob_channel, t, win_prob_message(t, tick, win_prob), tick)
             events = frame["events"]
             if events and log:
                 for message in log_messages(t, tick, events, self._log_name):

@@ -6,7 +6,12 @@ writers and the live stream are sinks.  A frame is the one schema shared by live
 replay files:
 
     {"tick": k, "actions": [one int per unit], "events": [...], "state": <state data at tick k>,
-     "hash": <canonical state hash>}
+     "hash": <canonical state hash>, "win_prob": <team 0's win probability at tick k>}
+
+``win_prob`` (rounded to 4 decimals) comes from the shipped model of the match's scenario
+(`arena.winprob.shipped_predictor`) and is left out of every frame, and of the header's
+``initial``, when Arena ships no model for the scenario and config (or `MatchSetup.win_prob` is
+off).  It is the spectator's information: teams see it only with `MatchSetup.bots_see_win_prob`.
 
 Frame k carries the joint action applied at tick k - 1 and the state it produced; the header
 carries the state at the first tick.  Re-simulating a match needs only the header and the
@@ -39,7 +44,9 @@ from arena.games.base import NOOP, Event, Outcome
 from arena.json_bytes import json_bytes
 from arena.match.actions import read_only_observation
 from arena.match.runner import END_S, TeamRunner, TimeBudget
+from arena.match.summary import MatchSummary
 from arena.seeding import derive_seed
+from arena.winprob.model import Predictor, shipped_predictor
 
 FRAME_FORMAT = "arena-frames/1"
 
@@ -51,13 +58,16 @@ class TickRecord:
     A state is immutable and the loop never touches a tick's joint action or events after the
     tick, so a record can wait (a replay writer holds a second of game time of them)."""
 
-    __slots__ = ("game", "state", "joint", "events", "_frame", "_json")
+    __slots__ = ("game", "state", "joint", "events", "win_prob", "_frame", "_json")
 
-    def __init__(self, game: Game[Any, Any], state: Any, joint: np.ndarray, events: list[Event]):
+    def __init__(self, game: Game[Any, Any], state: Any, joint: np.ndarray, events: list[Event],
+                 win_prob: float | None = None):
         self.game = game
         self.state = state
         self.joint = joint
         self.events = events
+        self.win_prob = win_prob
+        """Team 0's win probability at this tick (rounded), or None where the match has no model."""
         self._frame: dict[str, Any] | None = None
         self._json: bytes | None = None
 
@@ -77,6 +87,8 @@ class TickRecord:
                 "state": game.state_to_data(state),
                 "hash": game.state_hash(state),
             }
+            if self.win_prob is not None:
+                frame["win_prob"] = self.win_prob
         return frame
 
     def frame_json(self) -> bytes:
@@ -169,6 +181,11 @@ class MatchSetup:
     """Start from this state data instead of the scenario's start (forking a replay)."""
     forked_from: dict[str, Any] | None = None
     """Where `initial_state` came from, recorded in the header."""
+    win_prob: bool = True
+    """Put team 0's win probability (the shipped model's, where one fits) in every frame."""
+    bots_see_win_prob: bool = False
+    """Add ``win_prob`` (the observing team's own win probability) to the teams' observations;
+    off by default: it is the spectator's information, and a team could lean on it."""
 
 
 class Match:
@@ -205,10 +222,23 @@ class Match:
         self._stop = threading.Event()
         self._stop_reason = "stopped"
         self._paused = threading.Event()
+        self.win_prob_model: Predictor | None = (
+            shipped_predictor(self.game, self.scenario, self.config) if setup.win_prob else None)
+        """The model behind the frames' ``win_prob``, or None (no model fits this match)."""
+        self.win_prob: float | None = self._win_prob_of(self.state)
+        """Team 0's win probability at the newest tick (any thread may read it), or None."""
         self.header = self._header()
+
+    def _win_prob_of(self, state: Any) -> float | None:
+        model = self.win_prob_model
+        return None if model is None else round(model(state), 4)
 
     def _header(self) -> dict[str, Any]:
         start = self.setup.start_time or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        initial: dict[str, Any] = {"state": self.game.state_to_data(self.state), "hash": self.game.state_hash(self.state),
+                                   "tick": self.game.tick(self.state)}
+        if self.win_prob is not None:
+            initial["win_prob"] = self.win_prob
         return {
             "format": FRAME_FORMAT,
             "game": self.game.name,
@@ -223,8 +253,7 @@ class Match:
             "unit_teams": self.game.unit_teams(self.config).tolist(),
             "num_actions": self.game.num_actions(self.config),
             "action_names": list(self.game.action_names(self.config)),
-            "initial": {"state": self.game.state_to_data(self.state), "hash": self.game.state_hash(self.state),
-                        "tick": self.game.tick(self.state)},
+            "initial": initial,
             "forked_from": self.setup.forked_from,
         }
 
@@ -279,6 +308,7 @@ class Match:
         forfeit: dict[str, Any] | None = None
         learners = [r for r in runners if getattr(r.team, "learns", False)]
         engine_seconds = 0.0
+        summary = MatchSummary(game, self.config, self.state, self.win_prob)
         self._emit("start", self.header)
         try:
             for runner, fault in zip(runners, self._reset_teams(runners, units)):
@@ -307,9 +337,11 @@ class Match:
                 if learners:
                     self._give_rewards(learners, prev, step_events)
                 game_stats = game.statistics(events, game_stats)
+                win_prob = self.win_prob = self._win_prob_of(self.state)
+                summary.add(game.tick(self.state), events, win_prob)
                 self._last_tick_at = time.monotonic()
                 if self.sinks:
-                    self._deliver(TickRecord(game, self.state, joint, events))
+                    self._deliver(TickRecord(game, self.state, joint, events, win_prob))
                 if late_deadline is not None:
                     overrun_ms = (time.perf_counter() - tick_start - late_deadline) * 1000
                     with self._health_lock:
@@ -317,6 +349,7 @@ class Match:
                         self._late_ticks += 1
             teardown_start = time.perf_counter()
             result = self._result(runners, game_stats, forfeit, teardown_start - started, engine_seconds)
+            result["summary"] = summary.finish()
             ending = [(r, r.submit(r.team.end, result, budget_s=END_S, use_bank=False)) for r in runners if not r.disabled]
             for runner, call in ending:
                 runner.collect(call)
@@ -377,6 +410,8 @@ class Match:
         for runner in runners:
             if not runner.disabled:
                 observation = read_only_observation(self.game.observe(self.state, runner.index))
+                if self.setup.bots_see_win_prob and self.win_prob is not None:
+                    observation["win_prob"] = self.win_prob if runner.index == 0 else round(1.0 - self.win_prob, 4)
                 asked.append((runner, runner.submit_act(observation, units[runner.index])))
         forfeit = None
         late_deadline = None
