@@ -184,6 +184,9 @@ def add_match_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tick-ms", type=float, default=100.0, help="per-team time budget per tick (default 100)")
     p.add_argument("--bank-s", type=float, default=10.0, help="per-team overage bank per match (default 10)")
     p.add_argument("--max-faults", type=int, default=3, help="faults before the team forfeits (default 3)")
+    p.add_argument("--bots-see-win-prob", action="store_true",
+                   help="add each team's own win probability (`win_prob`) to its observations (off by default: "
+                        "it is the spectators' information)")
 
 
 def match_setup_from_args(args: argparse.Namespace) -> Any:
@@ -199,6 +202,7 @@ def match_setup_from_args(args: argparse.Namespace) -> Any:
         overrides=overrides,
         budget=budget,
         ticks_per_second=getattr(args, "ticks_per_second", None),
+        bots_see_win_prob=bool(getattr(args, "bots_see_win_prob", False)),
     )
 
 

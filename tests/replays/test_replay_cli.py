@@ -161,4 +161,4 @@ def test_salvage_keeps_the_format(recorded, tmp_path, rewrite_replay):
     with replays.open(report["output"]) as salvaged:
         assert salvaged.format == "arena-replay/1" and salvaged.ticks > 0
     with replays.open(recorded["path"]) as current:
-        assert current.format == replays.REPLAY_FORMAT == "arena-replay/2"
+        assert current.format == replays.REPLAY_FORMAT == "arena-replay/3"

@@ -20,6 +20,7 @@ from replays.schema import (
     TOPIC_LOG,
     TOPIC_RESULT,
     TOPIC_SCENE,
+    TOPIC_WIN_PROB,
     from_metadata,
 )
 
@@ -56,7 +57,7 @@ def test_header_metadata_result_and_channels(recorded, read_replay):
     schemas = data["summary"].schemas
     assert {t: schemas[c.schema_id].name for t, c in channels.items()} == {
         TOPIC_HEADER: "arena.Header", TOPIC_FRAMES: "arena.Frame", TOPIC_RESULT: "arena.Result",
-        TOPIC_SCENE: "foxglove.SceneUpdate", TOPIC_LOG: "foxglove.Log"}
+        TOPIC_SCENE: "foxglove.SceneUpdate", TOPIC_LOG: "foxglove.Log", TOPIC_WIN_PROB: "arena.WinProb"}
     assert all(c.message_encoding == "json" and schemas[c.schema_id].encoding == "jsonschema" for c in channels.values())
 
 

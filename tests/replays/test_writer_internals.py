@@ -100,7 +100,7 @@ def test_every_index_and_count_of_the_summary_is_what_the_data_section_holds(tmp
     assert stats.message_count == sum(expected["counts"].values())
     assert (stats.message_start_time, stats.message_end_time) == (min(expected["times"]), max(expected["times"]))
     assert (stats.chunk_count, stats.metadata_count, stats.schema_count, stats.channel_count) == (
-        len(expected["chunk_indexes"]), len(expected["metadata_indexes"]), 5, 5)
+        len(expected["chunk_indexes"]), len(expected["metadata_indexes"]), 6, 6)
     # Each summary offset names the span of its group's records, and the footer where they start.
     spans: dict[int, list[int]] = {}
     for offset, opcode, body in records(data, footer.summary_start, len(data) - 8 - 29):  # up to the footer
