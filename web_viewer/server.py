@@ -99,6 +99,14 @@ class ServerOptions:
     """Match processes ask for real-time scheduling of their tick loops (arena/match/realtime.py)."""
 
 
+CLOSE_MARGIN = 0.15
+"""A running match is "close" in the lobby while team 0's win probability is within this of 1/2."""
+
+
+def _probability(value: Any) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value <= 1 else None
+
+
 @dataclass
 class LiveMatch:
     """A match the server runs in its own process, with its stream."""
@@ -127,6 +135,8 @@ class LiveMatch:
     players: dict[int, int] = field(default_factory=dict)
     """Human seats: team index -> connections holding it now."""
     paused: bool = False
+    win_prob: float | None = None
+    """Team 0's win probability at the newest frame, or None (no model fits the match)."""
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -144,6 +154,8 @@ class LiveMatch:
             "spectators": len(self.channel.spectators),
             "human_seats": sorted(self.seats),
             "paused": self.paused,
+            "win_prob": self.win_prob,
+            "close": self.win_prob is not None and self.result is None and abs(self.win_prob - 0.5) <= CLOSE_MARGIN,
         }
 
     def receive(self, message: dict[str, Any], text: str) -> None:
@@ -158,9 +170,11 @@ class LiveMatch:
                 self.score = list(state["score"])
             else:
                 self.score = [sum(1 for hp, t in zip(state["hp"], self.unit_teams) if hp > 0 and t == side) for side in (0, 1)]
+            self.win_prob = _probability(frame.get("win_prob"))
             self.channel.publish_frame(frame, text)
         elif kind == "header":
             self.unit_teams = message["header"]["unit_teams"]
+            self.win_prob = _probability(message["header"]["initial"].get("win_prob"))
             self.channel.publish_header(message["header"])
         elif kind == "health":
             self.lateness_ms.extend(message["lateness_ms"])

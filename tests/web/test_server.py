@@ -132,6 +132,24 @@ def test_the_lobby_lists_live_matches_and_starts_new_ones(server):
     asyncio.run(scenario())
 
 
+def test_the_match_list_carries_each_live_matchs_win_probability_and_closeness(server):
+    modelled = server.start_match("rts", "10v13", ("scripted", "aggressive"), 50.0, seed=1)  # as shipped: a model
+    unmodelled = start(server, max_ticks=400)  # an override: no model fits, and nothing breaks
+    seen = []
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and not modelled.done.is_set():
+        listed = {m["id"]: m for m in json.loads(get(server, "/api/matches")[1])["matches"]}
+        seen.append(listed[modelled.id]["win_prob"])
+        assert listed[unmodelled.id]["win_prob"] is None and listed[unmodelled.id]["close"] is False
+        entry = listed[modelled.id]
+        assert entry["close"] == (entry["win_prob"] is not None and entry["status"] == "running"
+                                  and abs(entry["win_prob"] - 0.5) <= 0.15)
+        time.sleep(0.1)
+    probabilities = [p for p in seen if p is not None]
+    assert probabilities and all(0 <= p <= 1 for p in probabilities)
+    assert len(set(probabilities)) > 1, "the listed probability follows the match"
+
+
 def test_bad_client_messages_get_errors_or_close_codes_and_spectators_cannot_command(server):
     live = start(server)
 
