@@ -263,10 +263,10 @@ def scene_builder(game: Game[Any, Any], header: dict[str, Any], config: Any = No
     return builder.scene if builder.drawable else None
 
 
-def win_prob_message(ns: int, tick: int, win_prob: float) -> bytes:
-    """The ``arena.WinProb`` message of a tick: both teams' probabilities, for Foxglove's Plot panel."""
-    return (f'{{"timestamp":{stamp(ns)},"tick":{tick},"team0":{_num_prob(win_prob)},'
-            f'"team1":{_num_prob(1.0 - win_prob)}}}').encode()
+def win_prob_message(tick: int, win_prob: float) -> bytes:
+    """The ``arena.WinProb`` message of a tick: both teams' probabilities, for Foxglove's Plot panel
+    (which plots against the message's log time, `ns`: the message repeats no timestamp)."""
+    return f'{{"tick":{tick},"team0":{_num_prob(win_prob)},"team1":{_num_prob(1.0 - win_prob)}}}'.encode()
 
 
 def _num_prob(value: float) -> str:

@@ -383,15 +383,15 @@ LOG_INFO, LOG_WARNING, LOG_ERROR = 2, 3, 4
 WIN_PROB_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "arena.WinProb",
-    "description": "Each team's win probability at a tick (a draw counts half): plot team0 in Foxglove.",
+    "description": "Each team's win probability at a tick (a draw counts half), at the tick's message time: "
+                   "plot team0 in Foxglove.",
     "type": "object",
     "properties": {
-        "timestamp": _time("time", "The tick's message time"),
         "tick": {"type": "integer", "minimum": 0},
         "team0": {"type": "number", "minimum": 0, "maximum": 1, "description": "team 0's win probability"},
         "team1": {"type": "number", "minimum": 0, "maximum": 1, "description": "team 1's: 1 - team0"},
     },
-    "required": ["timestamp", "tick", "team0", "team1"],
+    "required": ["tick", "team0", "team1"],
 }
 
 CHANNELS: tuple[tuple[str, dict[str, Any]], ...] = (

@@ -211,7 +211,7 @@ class ReplayWriter:
             self._write_scene(self.first_tick, header["initial"]["state"])
         win_prob = header["initial"].get("win_prob")
         if win_prob is not None:
-            mcap.add_message(self._win_prob_channel, t, win_prob_message(t, self.first_tick, win_prob), self.first_tick)
+            mcap.add_message(self._win_prob_channel, t, win_prob_message(self.first_tick, win_prob), self.first_tick)
         # The header message and the first scene go into the first second's chunk (a chunk of
         # their own would cost a second compression and write per file); what is written is
         # handed to the OS now, so that a process killed before that chunk leaves the header's
@@ -262,7 +262,7 @@ class ReplayWriter:
                 self._write_scene(tick, frame["state"])
             win_prob = frame.get("win_prob")
             if win_prob is not None:
-                mcap.add_message(self._win_prob_channel, t, win_prob_message(t, tick, win_prob), tick)
+                mcap.add_message(self._win_prob_channel, t, win_prob_message(tick, win_prob), tick)
             events = frame["events"]
             if events and log:
                 for message in log_messages(t, tick, events, self._log_name):
