@@ -168,7 +168,7 @@ def main() -> None:
             cases[f"{game_name}_{scenario}"] = measure(game_name, scenario, args.repeat)
     every = np.concatenate([case.pop("_eval_us") for case in cases.values()])
     once = np.concatenate([case.pop("_once_us") for case in cases.values()])
-    figures = {
+    figures: dict[str, Any] = {
         "eval_us_p50": round(float(np.percentile(every, 50)), 2),
         "eval_us_p99": round(float(np.percentile(every, 99)), 2),
         "eval_us_max": round(float(every.max()), 2),

@@ -495,11 +495,10 @@ class Replay:
         every frame (a file older than arena-replay/3, a scenario without a model); a `ReplayError`
         if the frames are damaged or their events do not fit the game."""
         folded = MatchSummary(self.game, self.config, self._initial, _probability(self.header["initial"].get("win_prob")))
-        tick = self.first_tick
+        tick: Any = self.first_tick
         try:
             for frame in self.frames():
-                tick = frame.get("tick")
-                events = frame.get("events")
+                tick, events = frame.get("tick"), frame.get("events")
                 if not isinstance(tick, int) or not isinstance(events, list):
                     raise ReplayError(f"{self.path}: corrupt replay data: a frame without a tick or events")
                 folded.add(tick, events, _probability(frame.get("win_prob")))
