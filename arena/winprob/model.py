@@ -259,7 +259,10 @@ def shipped(game: Game | str) -> WinProbModel:
     path = SHIPPED_DIR / f"{get_game(name).name}.npz"
     if not path.exists():
         raise WinProbError(f"no shipped win-probability model for {name} ({path} is missing)")
-    return load(path)
+    model = load(path)
+    if model.game != get_game(name).name:
+        raise WinProbError(f"{path}: a win-probability model of {model.game}, not of {get_game(name).name}")
+    return model
 
 
 def shipped_predictor(game: Game | str, scenario: str | None, config: Any) -> Predictor | None:

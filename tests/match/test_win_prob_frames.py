@@ -150,3 +150,22 @@ def test_turning_points_are_the_largest_swings_and_leave_out_the_end():
     assert all(p["tick"] != len(series) - 1 for p in points), "the jump to the result is no turning point"
     summary.add(len(series), [], None)
     assert summary.turning_points() is None
+
+
+@pytest.mark.parametrize("bad", ["damaged", "another_game", "missing"])
+def test_a_bad_shipped_model_file_leaves_the_frames_without_the_field(bad, tmp_path, monkeypatch):
+    import shutil
+
+    from arena.winprob import model
+
+    if bad == "damaged":
+        (tmp_path / "rts.npz").write_bytes(b"PK\x03\x04 not a zip at all")
+    elif bad == "another_game":
+        shutil.copy(model.SHIPPED_DIR / "soccer.npz", tmp_path / "rts.npz")
+    monkeypatch.setattr(model, "SHIPPED_DIR", tmp_path)
+    with pytest.raises(winprob.WinProbError) as error:
+        winprob.shipped("rts")
+    assert "\n" not in str(error.value)
+    keep, match = play("rts", "10v13")
+    assert match.win_prob_model is None and keep.result["winner"] is not None
+    assert all("win_prob" not in r.frame() for r in keep.records)
