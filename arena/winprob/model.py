@@ -14,6 +14,7 @@ A finished state gets its result exactly.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import json
@@ -257,12 +258,22 @@ def shipped(game: Game | str) -> WinProbModel:
     """The model shipped with Arena for a game (every packaged scenario of it)."""
     name = game if isinstance(game, str) else game.name
     path = SHIPPED_DIR / f"{get_game(name).name}.npz"
-    if not path.exists():
-        raise WinProbError(f"no shipped win-probability model for {name} ({path} is missing)")
-    model = load(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        raise WinProbError(f"no shipped win-probability model for {name} ({path} is missing)") from None
+    model = _load_once(str(path), stat.st_mtime_ns, stat.st_size)
     if model.game != get_game(name).name:
         raise WinProbError(f"{path}: a win-probability model of {model.game}, not of {get_game(name).name}")
     return model
+
+
+@functools.lru_cache(maxsize=8)
+def _load_once(path: str, mtime_ns: int, size: int) -> WinProbModel:
+    """`load`, once per process and version of the file: every match of a scenario with a model
+    asks for it (reading and checking the file costs milliseconds, a hundred ticks' evaluations).
+    A model is not changed once loaded, so the matches share one."""
+    return load(path)
 
 
 def shipped_predictor(game: Game | str, scenario: str | None, config: Any) -> Predictor | None:
