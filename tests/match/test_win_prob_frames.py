@@ -169,3 +169,24 @@ def test_a_bad_shipped_model_file_leaves_the_frames_without_the_field(bad, tmp_p
     keep, match = play("rts", "10v13")
     assert match.win_prob_model is None and keep.result["winner"] is not None
     assert all("win_prob" not in r.frame() for r in keep.records)
+
+
+@pytest.mark.parametrize("flag", [[], ["--bots-see-win-prob"]])
+def test_a_process_bot_gets_the_probability_over_the_protocol_only_with_the_flag(flag, tmp_path, capsys):
+    import sys
+    from pathlib import Path
+
+    from arena.cli import main
+
+    seen = tmp_path / "seen.txt"
+    bot = Path(__file__).parent / "bots" / "win_prob_bot.py"
+    code = main(["match", "--game", "rts", "--scenario", "10v13", "--teams", f"process(cmd='{sys.executable} {bot} {seen}')",
+                 "aggressive", "--no-replay", *flag])
+    capsys.readouterr()
+    lines = seen.read_text().split()
+    assert code == 0 and len(lines) > 10
+    if not flag:
+        assert set(lines) == {"absent"}
+    else:
+        probabilities = [float(p) for p in lines]
+        assert all(0 <= p <= 1 for p in probabilities) and len(set(probabilities)) > 1
