@@ -306,10 +306,19 @@ def format_result(result: dict[str, Any]) -> str:
     team_stats = result["stats"]["teams"]
     timing = result["timing"]["teams"]
     rows.append(("decision ms avg/max", *(f"{t['decision_ms_mean']:.2f} / {t['decision_ms_max']:.1f}" for t in timing)))
+    summary = result.get("summary") or {}
+    for team_summary_key, label in (("hit_rate", "hit rate"), ("possession_pct", "possession %")):
+        per_team = (summary.get("stats") or {}).get("teams") or []
+        if len(per_team) == 2 and team_summary_key in per_team[0]:
+            rows.append((label, *("-" if t[team_summary_key] is None else f"{t[team_summary_key]:.3g}" for t in per_team)))
     for key in ("overruns", "timeouts", "faults"):
         rows.append((key, *(s[key] for s in team_stats)))
     for label, a, b in rows:
         lines.append(f"  {label:18s}{str(a):>{width}s}{str(b):>{width}s}")
+    points = summary.get("turning_points")
+    if points:
+        turns = ", ".join(f"tick {p['tick']} ({100 * p['before']:.0f}% -> {100 * p['after']:.0f}%)" for p in points)
+        lines.append(f"  turning points (team 0's win probability): {turns}")
     if result.get("forfeit"):
         lines.append(f"  forfeit: team {result['forfeit']['team']}: {result['forfeit']['reason']}")
     if result.get("replay"):
