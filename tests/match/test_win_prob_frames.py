@@ -190,3 +190,16 @@ def test_a_process_bot_gets_the_probability_over_the_protocol_only_with_the_flag
     else:
         probabilities = [float(p) for p in lines]
         assert all(0 <= p <= 1 for p in probabilities) and len(set(probabilities)) > 1
+
+
+def test_the_match_table_shows_the_rates_and_the_turning_points():
+    from arena.cli import format_result
+
+    keep, match = play("soccer", "4v4")
+    table = format_result(keep.result)
+    assert "possession %" in table
+    points = keep.result["summary"]["turning_points"]
+    assert points and f"tick {points[0]['tick']} (" in table
+    keep, match = play("rts", "10v13", overrides={"max_ticks": 300})  # no model: no turning points line
+    table = format_result(keep.result)
+    assert "hit rate" in table and "turning points" not in table
