@@ -99,6 +99,13 @@ class ServerOptions:
     """Match processes ask for real-time scheduling of their tick loops (arena/match/realtime.py)."""
 
 
+def _score_of(state: dict[str, Any], unit_teams: list[int]) -> list[int]:
+    """The score a lobby shows: goals, or units alive."""
+    if "score" in state:
+        return list(state["score"])
+    return [sum(1 for hp, t in zip(state["hp"], unit_teams) if hp > 0 and t == side) for side in (0, 1)]
+
+
 CLOSE_MARGIN = 0.15
 """A running match is "close" in the lobby while team 0's win probability is within this of 1/2."""
 
@@ -165,11 +172,7 @@ class LiveMatch:
             frame = message["frame"]
             self.tick = frame["tick"]
             self.last_frame_at = time.monotonic()
-            state = frame["state"]
-            if "score" in state:
-                self.score = list(state["score"])
-            else:
-                self.score = [sum(1 for hp, t in zip(state["hp"], self.unit_teams) if hp > 0 and t == side) for side in (0, 1)]
+            self.score = _score_of(frame["state"], self.unit_teams)
             self.win_prob = _probability(frame.get("win_prob"))
             self.channel.publish_frame(frame, text)
         elif kind == "header":
@@ -208,6 +211,7 @@ class ArenaServer:
         self._stopping = threading.Event()
         self._replay_entries: dict[tuple[str, float, int], dict[str, Any]] = {}
         self._events_cache: dict[tuple[str, float, int], list[dict[str, Any]]] = {}
+        self._summary_cache: dict[tuple[str, float, int], dict[str, Any]] = {}
         self._damage: dict[tuple[str, int, int], str | None] = {}
         self.static_files = {p.name: p for p in STATIC.glob("*") if p.is_file()} if STATIC.is_dir() else {}
         self.port: int | None = None
@@ -400,6 +404,8 @@ class ArenaServer:
                 return _json({"frames": await asyncio.to_thread(self._replay_frames, path, start, end)})
             if what == "events":
                 return _json({"events": await asyncio.to_thread(self._replay_events, path)})
+            if what == "summary":
+                return _json(await asyncio.to_thread(self._replay_summary, path))
         except ValueError as exc:
             return _json({"error": str(exc)}, http.HTTPStatus.BAD_REQUEST)
         except ArenaError as exc:
@@ -452,6 +458,36 @@ class ArenaServer:
         while len(self._events_cache) > EVENTS_CACHED:
             self._events_cache.pop(next(iter(self._events_cache)), None)
         return events
+
+    def _replay_summary(self, path: Path) -> dict[str, Any]:
+        """A replay's summary (`Replay.summary`) and its timeline: per tick, team 0's win
+        probability (null where the frames have none) and the score or units alive."""
+        import replays
+
+        stat = path.stat()
+        key = (path.name, stat.st_mtime, stat.st_size)
+        entry = self._summary_cache.pop(key, None)
+        if entry is None:
+            with replays.open(path) as replay:
+                summary = replay.summary()
+                unit_teams = list(replay.header.get("unit_teams") or [])
+                initial = replay.header["initial"]
+                try:
+                    ticks = [replay.first_tick]
+                    win_prob = [_probability(initial.get("win_prob"))]
+                    score = [_score_of(initial["state"], unit_teams)]
+                    for frame in replay.frames():
+                        ticks.append(int(frame["tick"]))
+                        win_prob.append(_probability(frame.get("win_prob")))
+                        score.append(_score_of(frame["state"], unit_teams))
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise replays.ReplayError(f"{path.name}: tick {ticks[-1]}: a frame the timeline cannot read: "
+                                              f"{type(exc).__name__}: {exc}") from None
+            entry = {"summary": summary, "timeline": {"ticks": ticks, "win_prob": win_prob, "score": score}}
+        self._summary_cache[key] = entry
+        while len(self._summary_cache) > EVENTS_CACHED:
+            self._summary_cache.pop(next(iter(self._summary_cache)), None)
+        return entry
 
     def list_replays(self) -> list[dict[str, Any]]:
         """Finished replays in the replay folder that `replay_path` serves (no symlinks), newest

@@ -150,6 +150,32 @@ def test_the_match_list_carries_each_live_matchs_win_probability_and_closeness(s
     assert len(set(probabilities)) > 1, "the listed probability follows the match"
 
 
+def test_a_replays_summary_and_timeline_are_served(server, tmp_path):
+    from arena.match import MatchSetup, TimeBudget
+    from arena.matches import new_match
+    from replays import ReplayWriter
+
+    setup = MatchSetup(game="rts", teams=("scripted", "aggressive"), scenario="10v13", seed=3,
+                       budget=TimeBudget(enforce=False))
+    result = new_match(setup, [ReplayWriter(tmp_path / "replays")]).run()
+    name = result["replay"].rsplit("/", 1)[-1]
+    status, body = get(server, f"/api/replays/{name}/summary")
+    served = json.loads(body)
+    assert status == 200 and served["summary"] == json.loads(json.dumps(result["summary"]))
+    timeline = served["timeline"]
+    assert timeline["ticks"] == list(range(result["ticks"] + 1))
+    assert len(timeline["win_prob"]) == len(timeline["score"]) == len(timeline["ticks"])
+    assert timeline["score"][0] == [10, 13] and timeline["score"][-1] == result["score"]
+    assert all(0 <= p <= 1 for p in timeline["win_prob"]) and timeline["win_prob"][-1] == float(result["winner"] == 0)
+    assert get(server, "/api/replays/nonesuch.mcap/summary")[0] == 404
+    setup.overrides = {"max_ticks": 30}  # no model fits: a timeline without the probability
+    bare = new_match(setup, [ReplayWriter(tmp_path / "replays")]).run()
+    status, body = get(server, f"/api/replays/{bare['replay'].rsplit('/', 1)[-1]}/summary")
+    served = json.loads(body)
+    assert status == 200 and set(served["timeline"]["win_prob"]) == {None}
+    assert served["summary"]["turning_points"] is None and served["summary"]["stats"]["teams"][1]["units"] == 13
+
+
 def test_bad_client_messages_get_errors_or_close_codes_and_spectators_cannot_command(server):
     live = start(server)
 
