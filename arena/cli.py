@@ -191,6 +191,9 @@ def add_match_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tick-ms", type=float, default=100.0, help="per-team time budget per tick (default 100)")
     p.add_argument("--bank-s", type=float, default=10.0, help="per-team overage bank per match (default 10)")
     p.add_argument("--max-faults", type=int, default=3, help="faults before the team forfeits (default 3)")
+    p.add_argument("--bots-see-win-prob", action="store_true",
+                   help="add each team's own win probability (`win_prob`) to its observations (off by default: "
+                        "it is the spectators' information)")
 
 
 def match_setup_from_args(args: argparse.Namespace) -> Any:
@@ -206,6 +209,7 @@ def match_setup_from_args(args: argparse.Namespace) -> Any:
         overrides=overrides,
         budget=budget,
         ticks_per_second=getattr(args, "ticks_per_second", None),
+        bots_see_win_prob=bool(getattr(args, "bots_see_win_prob", False)),
     )
 
 
@@ -309,10 +313,19 @@ def format_result(result: dict[str, Any]) -> str:
     team_stats = result["stats"]["teams"]
     timing = result["timing"]["teams"]
     rows.append(("decision ms avg/max", *(f"{t['decision_ms_mean']:.2f} / {t['decision_ms_max']:.1f}" for t in timing)))
+    summary = result.get("summary") or {}
+    for team_summary_key, label in (("hit_rate", "hit rate"), ("possession_pct", "possession %")):
+        per_team = (summary.get("stats") or {}).get("teams") or []
+        if len(per_team) == 2 and team_summary_key in per_team[0]:
+            rows.append((label, *("-" if t[team_summary_key] is None else f"{t[team_summary_key]:.3g}" for t in per_team)))
     for key in ("overruns", "timeouts", "faults"):
         rows.append((key, *(s[key] for s in team_stats)))
     for label, a, b in rows:
         lines.append(f"  {label:18s}{str(a):>{width}s}{str(b):>{width}s}")
+    points = summary.get("turning_points")
+    if points:
+        turns = ", ".join(f"tick {p['tick']} ({100 * p['before']:.0f}% -> {100 * p['after']:.0f}%)" for p in points)
+        lines.append(f"  turning points (team 0's win probability): {turns}")
     if result.get("forfeit"):
         lines.append(f"  forfeit: team {result['forfeit']['team']}: {result['forfeit']['reason']}")
     if result.get("replay"):

@@ -100,6 +100,14 @@ class ServerOptions:
     """Match processes ask for real-time scheduling of their tick loops (arena/match/realtime.py)."""
 
 
+CLOSE_MARGIN = 0.15
+"""A running match is "close" in the lobby while team 0's win probability is within this of 1/2."""
+
+
+def _probability(value: Any) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value <= 1 else None
+
+
 @dataclass
 class LiveMatch:
     """A match the server runs in its own process, with its stream."""
@@ -128,6 +136,8 @@ class LiveMatch:
     players: dict[int, int] = field(default_factory=dict)
     """Human seats: team index -> connections holding it now."""
     paused: bool = False
+    win_prob: float | None = None
+    """Team 0's win probability at the newest frame, or None (no model fits the match)."""
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -145,6 +155,8 @@ class LiveMatch:
             "spectators": len(self.channel.spectators),
             "human_seats": sorted(self.seats),
             "paused": self.paused,
+            "win_prob": self.win_prob,
+            "close": self.win_prob is not None and self.result is None and abs(self.win_prob - 0.5) <= CLOSE_MARGIN,
         }
 
     def receive(self, message: dict[str, Any], text: str) -> None:
@@ -155,9 +167,11 @@ class LiveMatch:
             self.tick = frame["tick"]
             self.last_frame_at = time.monotonic()
             self.score = get_kit(self.game).score(frame["state"], self.unit_teams)
+            self.win_prob = _probability(frame.get("win_prob"))
             self.channel.publish_frame(frame, text)
         elif kind == "header":
             self.unit_teams = message["header"]["unit_teams"]
+            self.win_prob = _probability(message["header"]["initial"].get("win_prob"))
             self.channel.publish_header(message["header"])
         elif kind == "health":
             self.lateness_ms.extend(message["lateness_ms"])
@@ -191,6 +205,7 @@ class ArenaServer:
         self._stopping = threading.Event()
         self._replay_entries: dict[tuple[str, float, int], dict[str, Any]] = {}
         self._events_cache: dict[tuple[str, float, int], list[dict[str, Any]]] = {}
+        self._summary_cache: dict[tuple[str, float, int], dict[str, Any]] = {}
         self._damage: dict[tuple[str, int, int], str | None] = {}
         self.static_files = {p.name: p for p in STATIC.glob("*") if p.is_file()} if STATIC.is_dir() else {}
         self.port: int | None = None
@@ -383,6 +398,8 @@ class ArenaServer:
                 return _json({"frames": await asyncio.to_thread(self._replay_frames, path, start, end)})
             if what == "events":
                 return _json({"events": await asyncio.to_thread(self._replay_events, path)})
+            if what == "summary":
+                return _json(await asyncio.to_thread(self._replay_summary, path))
         except ValueError as exc:
             return _json({"error": str(exc)}, http.HTTPStatus.BAD_REQUEST)
         except ArenaError as exc:
@@ -436,6 +453,37 @@ class ArenaServer:
         while len(self._events_cache) > EVENTS_CACHED:
             self._events_cache.pop(next(iter(self._events_cache)), None)
         return events
+
+    def _replay_summary(self, path: Path) -> dict[str, Any]:
+        """A replay's summary (`Replay.summary`) and its timeline: per tick, team 0's win
+        probability (null where the frames have none) and the score or units alive."""
+        import replays
+
+        stat = path.stat()
+        key = (path.name, stat.st_mtime, stat.st_size)
+        entry = self._summary_cache.pop(key, None)
+        if entry is None:
+            with replays.open(path) as replay:
+                summary = replay.summary()
+                unit_teams = list(replay.header.get("unit_teams") or [])
+                initial = replay.header["initial"]
+                try:
+                    score_of = get_kit(replay.header["game"]).score
+                    ticks = [replay.first_tick]
+                    win_prob = [_probability(initial.get("win_prob"))]
+                    score = [score_of(initial["state"], unit_teams)]
+                    for frame in replay.frames():
+                        ticks.append(int(frame["tick"]))
+                        win_prob.append(_probability(frame.get("win_prob")))
+                        score.append(score_of(frame["state"], unit_teams))
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise replays.ReplayError(f"{path.name}: tick {ticks[-1]}: a frame the timeline cannot read: "
+                                              f"{type(exc).__name__}: {exc}") from None
+            entry = {"summary": summary, "timeline": {"ticks": ticks, "win_prob": win_prob, "score": score}}
+        self._summary_cache[key] = entry
+        while len(self._summary_cache) > EVENTS_CACHED:
+            self._summary_cache.pop(next(iter(self._summary_cache)), None)
+        return entry
 
     def list_replays(self) -> list[dict[str, Any]]:
         """Finished replays in the replay folder that `replay_path` serves (no symlinks), newest
