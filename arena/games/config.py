@@ -3,18 +3,82 @@
 Each field is declared with `param(default, doc, ...)`, which stores its docstring and bounds in
 the field's metadata, so `config_from_data` can reject unknown keys and impossible values with a
 `ConfigError` naming the field, and `describe_config` can print the documentation.
+
+Configs are immutable all the way down: a table is a `FrozenMap` and a list is a tuple, so a
+config hashes and compares by value and can key a `functools.lru_cache`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
+import functools
 import math
 import types
 import typing
-from typing import Any
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Any, TypeVar
 
 from arena.games.base import ConfigError
+
+K = TypeVar("K")
+V = TypeVar("V", covariant=True)
+
+
+class FrozenMap(Mapping[K, V]):
+    """A read-only mapping that hashes and compares by value; iteration keeps insertion order."""
+
+    __slots__ = ("_items", "_hash")
+
+    def __init__(self, items: Mapping[K, V] | Iterable[tuple[K, V]] = ()) -> None:
+        self._items: dict[K, V] = dict(items)
+        self._hash: int | None = None
+
+    def __getitem__(self, key: K) -> V:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[K]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        if self._hash is None:
+            self._hash = hash(frozenset(self._items.items()))
+        return self._hash
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, FrozenMap):
+            return self._items == other._items
+        return isinstance(other, Mapping) and self._items == dict(other.items())
+
+    def __repr__(self) -> str:
+        return f"FrozenMap({self._items!r})"
+
+    def __reduce__(self) -> tuple[type[FrozenMap[K, V]], tuple[dict[K, V]]]:
+        return (type(self), (self._items,))
+
+
+def frozen(value: Any) -> Any:
+    """`value` with every dict made a `FrozenMap` and every list a tuple, recursively.
+
+    Config classes call it on their fields after `__init__`, so a config built by hand from dicts
+    and lists hashes like one built by `config_from_data`."""
+    if isinstance(value, FrozenMap):
+        return value
+    if isinstance(value, Mapping):
+        return FrozenMap((k, frozen(v)) for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return tuple(frozen(v) for v in value)
+    return value
+
+
+def freeze_fields(config: Any) -> None:
+    """Replace a frozen dataclass's dict and list fields with their `frozen` forms (in `__post_init__`)."""
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if isinstance(value, (dict, list)) or (isinstance(value, tuple) and any(isinstance(v, (dict, list)) for v in value)):
+            object.__setattr__(config, f.name, frozen(value))
 
 
 def param(default: Any, doc: str, *, min: float | None = None, max: float | None = None, **kwargs: Any) -> Any:
@@ -25,24 +89,43 @@ def param(default: Any, doc: str, *, min: float | None = None, max: float | None
     return dataclasses.field(default=default, metadata=metadata, **kwargs)
 
 
-_BUILT: dict[tuple[type, str], Any] = {}
-"""Configs already built from the same data (configs are frozen: one object serves every match)."""
-
-
 def config_from_data(cls: type, data: Any, path: str = "") -> Any:
-    """Build the dataclass `cls` from plain data, checking keys, types and bounds."""
-    if not path:
-        try:
-            key = (cls, json.dumps(data, sort_keys=True))
-        except (TypeError, ValueError):
-            key = None
-        if key is not None and key in _BUILT:
-            return _BUILT[key]
-        config = _build(cls, data, path)
-        if key is not None and len(_BUILT) < 1024:
-            _BUILT[key] = config
-        return config
-    return _build(cls, data, path)
+    """Build the dataclass `cls` from plain data, checking keys, types and bounds.
+
+    A top-level build is cached by the data's value (configs are immutable: one object serves
+    every match built from the same data)."""
+    if path:
+        return _build(cls, data, path)
+    try:
+        key = _data_key(data)
+    except TypeError:  # data holding something unhashable: build it uncached (and let _build judge it)
+        return _build(cls, data, path)
+    return _build_cached(cls, key)
+
+
+@functools.lru_cache(maxsize=1024)
+def _build_cached(cls: type, key: tuple[Any, ...]) -> Any:
+    return _build(cls, _data_from_key(key), "")
+
+
+def _data_key(data: Any) -> tuple[Any, ...]:
+    """A hashable key equal for equal plain data; it keeps each scalar's type, so `true` and `1` differ."""
+    if isinstance(data, dict):
+        return (dict, tuple((k, _data_key(v)) for k, v in data.items()))
+    if isinstance(data, (list, tuple)):
+        return (list, tuple(_data_key(v) for v in data))
+    if data is None or isinstance(data, (bool, int, float, str)):
+        return (type(data), data)
+    raise TypeError(f"not plain data: {type(data).__name__}")
+
+
+def _data_from_key(key: tuple[Any, ...]) -> Any:
+    kind, value = key
+    if kind is dict:
+        return {k: _data_from_key(v) for k, v in value}
+    if kind is list:
+        return [_data_from_key(v) for v in value]
+    return value
 
 
 def _build(cls: type, data: Any, path: str) -> Any:
@@ -87,10 +170,10 @@ def _convert(hint: Any, value: Any, where: str) -> Any:
         if len(value) != len(args):
             raise ConfigError(where, f"expected {len(args)} values, got {len(value)}")
         return tuple(_convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
-    if origin is dict:
-        if not isinstance(value, dict):
+    if origin is FrozenMap:
+        if not isinstance(value, Mapping):
             raise ConfigError(where, f"expected a table, got {type(value).__name__}")
-        return {str(k): _convert(args[1], v, f"{where}.{k}") for k, v in value.items()}
+        return FrozenMap((str(k), _convert(args[1], v, f"{where}.{k}")) for k, v in value.items())
     if hint is bool:
         if not isinstance(value, bool):
             raise ConfigError(where, f"expected true or false, got {value!r}")
@@ -104,7 +187,7 @@ def _convert(hint: Any, value: Any, where: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ConfigError(where, f"expected a finite number, got {value!r}")
-        return float(value)
+        return float(value) + 0.0  # -0.0 becomes 0.0: configs equal by value also print the same
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(where, f"expected a string, got {value!r}")
@@ -112,7 +195,7 @@ def _convert(hint: Any, value: Any, where: str) -> Any:
     raise ConfigError(where, f"unsupported field type {hint!r}")  # a bug in a config class
 
 
-def _check_bounds(field: dataclasses.Field, value: Any, where: str) -> None:
+def _check_bounds(field: dataclasses.Field[Any], value: Any, where: str) -> None:
     low, high = field.metadata.get("min"), field.metadata.get("max")
     items = value if isinstance(value, tuple) else (value,)
     for item in items:
@@ -130,7 +213,7 @@ def config_to_data(config: Any) -> Any:
         return {f.name: config_to_data(getattr(config, f.name)) for f in dataclasses.fields(config)}
     if isinstance(config, tuple):
         return [config_to_data(v) for v in config]
-    if isinstance(config, dict):
+    if isinstance(config, Mapping):
         return {k: config_to_data(v) for k, v in config.items()}
     return config
 

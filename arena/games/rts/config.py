@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from arena.games.base import ConfigError
-from arena.games.config import param
+from arena.games.config import FrozenMap, freeze_fields, param
 
 
 @dataclass(frozen=True)
@@ -28,6 +28,9 @@ class Squad:
         (60, 100, 20, 40), "spawn box: x, y of its north-west cell, width, height (cells)", min=0
     )
 
+    def __post_init__(self) -> None:
+        freeze_fields(self)
+
 
 MARINE = UnitType()
 SUPER_MARINE = UnitType(max_hp=60, damage=9)
@@ -40,8 +43,8 @@ class RtsConfig:
     width: int = param(240, "map width in cells (x grows east)", min=1, max=4096)
     height: int = param(240, "map height in cells (y grows south)", min=1, max=4096)
     max_ticks: int = param(500, "the game ends after this many ticks", min=1, max=1_000_000)
-    unit_types: dict[str, UnitType] = param(
-        {"marine": MARINE, "super_marine": SUPER_MARINE}, "unit types by name"
+    unit_types: FrozenMap[str, UnitType] = param(
+        FrozenMap({"marine": MARINE, "super_marine": SUPER_MARINE}), "unit types by name"
     )
     squads: tuple[Squad, Squad] = param(
         (Squad(10, "marine", (60, 100, 20, 40)), Squad(10, "marine", (160, 100, 20, 40))),
@@ -49,6 +52,9 @@ class RtsConfig:
     )
     reward_hp_scale: float = param(40.0, "damage is divided by this in the default rewards", min=1e-9)
     win_bonus: float = param(10.0, "terminal reward: +bonus to the winner, -bonus to the loser", min=0.0)
+
+    def __post_init__(self) -> None:
+        freeze_fields(self)
 
     def validate(self) -> None:
         """Checks across fields: known unit types, spawn boxes on the map with room for the squad."""

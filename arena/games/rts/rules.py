@@ -13,6 +13,7 @@ occupied cell fails); cooldowns tick down; end check.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass
@@ -74,22 +75,11 @@ class RtsState:
     outcome: Outcome | None
 
 
-_STATICS: dict[int, tuple[RtsConfig, RtsStatic]] = {}
-"""id(config) -> (config, its static facts).  Keyed by the config object (configs are immutable,
-and an RtsConfig is not hashable: its unit types are a dict), which the entry keeps alive."""
-
-
+@functools.lru_cache(maxsize=64)
 def _static(config: RtsConfig) -> RtsStatic:
     """The static facts of a config, cached: rebuilding a state from data (a replay's seeks, the
     replay writer) would otherwise spend most of its time here."""
-    cached = _STATICS.get(id(config))
-    if cached is not None and cached[0] is config:
-        return cached[1]
-    static = _build_static(config)
-    if len(_STATICS) >= 64:
-        _STATICS.clear()
-    _STATICS[id(config)] = (config, static)
-    return static
+    return _build_static(config)
 
 
 def _build_static(config: RtsConfig) -> RtsStatic:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from arena.games.base import ConfigError
-from arena.games.config import param
+from arena.games.config import freeze_fields, param
 
 MAX_PLAYERS = 26
 """Players per team are drawn as letters A..Z (team 0) and a..z (team 1)."""
@@ -34,6 +34,9 @@ class SoccerConfig:
         (), "team 0's kick-off cells [x, y], one per player in id order (team 1 is mirrored, x -> width-1-x); "
         "empty: the automatic formation (a keeper and up to three lines)",
     )
+
+    def __post_init__(self) -> None:
+        freeze_fields(self)
 
     @property
     def half_width(self) -> int:

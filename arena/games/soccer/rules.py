@@ -122,16 +122,9 @@ class SoccerState:
     outcome: Outcome | None
 
 
-def _static(config: SoccerConfig) -> SoccerStatic:
-    """The static facts of a config, cached (a config built by hand with lists is not hashable)."""
-    try:
-        return _cached_static(config)
-    except TypeError:
-        return _build_static(config)
-
-
 @functools.lru_cache(maxsize=64)
-def _cached_static(config: SoccerConfig) -> SoccerStatic:
+def _static(config: SoccerConfig) -> SoccerStatic:
+    """The static facts of a config, cached: a state rebuilt from data shares them."""
     return _build_static(config)
 
 
