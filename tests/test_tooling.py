@@ -166,7 +166,7 @@ def test_mypy_strict_passes():
     out = _run("-m", "mypy")
     assert out.returncode == 0, out.stdout + out.stderr
     checked = PROJECT["tool"]["mypy"]["files"]
-    assert {"arena/match", "replays"} <= set(checked)
+    assert {"arena/games", "arena/match", "replays"} <= set(checked)
 
 
 def test_the_packages_ship_py_typed():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from arena.games.base import (
     NOOP,
     ArenaError,
@@ -14,10 +16,10 @@ from arena.games.base import (
     TickRng,
 )
 
-_GAMES: dict[str, Game] = {}
+_GAMES: dict[str, Game[Any, Any]] = {}
 
 
-def register(game: Game) -> Game:
+def register(game: Game[Any, Any]) -> Game[Any, Any]:
     """Add a rules version to the registry (done by each game package on import)."""
     _GAMES[game.rules_id] = game
     return game
@@ -28,7 +30,7 @@ def _load_builtin() -> None:
     import arena.games.soccer  # noqa: F401  (registers soccer_v1)
 
 
-def get_game(name: str) -> Game:
+def get_game(name: str) -> Game[Any, Any]:
     """A game by family name (newest version) or exact rules id; `ConfigError` if unknown."""
     _load_builtin()
     if name in _GAMES:
@@ -40,7 +42,7 @@ def get_game(name: str) -> Game:
     raise ConfigError("game", f"unknown game {name!r} (known: {', '.join(known)})")
 
 
-def list_games() -> list[Game]:
+def list_games() -> list[Game[Any, Any]]:
     """Every registered rules version, sorted by id."""
     _load_builtin()
     return [_GAMES[k] for k in sorted(_GAMES)]

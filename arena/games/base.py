@@ -112,7 +112,7 @@ class Game(ABC, Generic[ConfigT, StateT]):
     """The game's family name, as users type it: ``"rts"`` or ``"soccer"``."""
     version: int
     """The rules version; bumped whenever a rule changes so old replays are refused clearly."""
-    config_type: type
+    config_type: type[ConfigT]
     """The frozen dataclass holding every parameter of the rules."""
 
     @property
@@ -138,7 +138,8 @@ class Game(ABC, Generic[ConfigT, StateT]):
         """The config as plain data (round-trips through `config_from_data`)."""
         from arena.games.config import config_to_data
 
-        return config_to_data(config)
+        data: dict[str, Any] = config_to_data(config)
+        return data
 
     def config_from_data(self, data: dict[str, Any]) -> ConfigT:
         from arena.games.config import config_from_data
@@ -242,17 +243,17 @@ class Game(ABC, Generic[ConfigT, StateT]):
     # game whose states are shaped otherwise overrides these four readers.
     def config(self, state: StateT) -> ConfigT:
         """The config a state was built with."""
-        return state.config  # type: ignore[attr-defined]
+        return state.config  # type: ignore[attr-defined,no-any-return]
 
     def tick(self, state: StateT) -> int:
-        return state.tick  # type: ignore[attr-defined]
+        return state.tick  # type: ignore[attr-defined,no-any-return]
 
     def is_terminal(self, state: StateT) -> bool:
         return state.outcome is not None  # type: ignore[attr-defined]
 
     def outcome(self, state: StateT) -> Outcome | None:
         """The outcome of a terminal state, else None."""
-        return state.outcome  # type: ignore[attr-defined]
+        return state.outcome  # type: ignore[attr-defined,no-any-return]
 
     @abstractmethod
     def alive(self, state: StateT) -> np.ndarray:
@@ -301,7 +302,8 @@ class Game(ABC, Generic[ConfigT, StateT]):
 
         The parts are hashed as they lie in memory (a state's int64 arrays with no conversion),
         because this runs every tick of every recorded match."""
-        return hashlib.blake2b(b"".join([self.rules_id.encode(), *self._hash_parts(state)]),
+        # numpy declares ndarray's buffer protocol to type checkers for Python >= 3.12 only.
+        return hashlib.blake2b(b"".join([self.rules_id.encode(), *self._hash_parts(state)]),  # type: ignore[list-item]
                                digest_size=16).hexdigest()
 
 

@@ -106,7 +106,7 @@ def philox_next64(rs: np.ndarray) -> np.uint64:
     """The generator's next uint64."""
     if rs[_POS] >= _FOUR:
         _philox_refill(rs)
-    out = rs[_BUF + np.int64(rs[_POS])]
+    out: np.uint64 = rs[_BUF + np.int64(rs[_POS])]
     rs[_POS] += _ONE
     return out
 
@@ -116,7 +116,8 @@ def philox_next32(rs: np.ndarray) -> np.uint64:
     """The next uint32 (low half of a uint64 first, its high half kept for the next call)."""
     if rs[_HAS32]:
         rs[_HAS32] = _ZERO
-        return rs[_U32]
+        kept: np.uint64 = rs[_U32]
+        return kept
     value = philox_next64(rs)
     rs[_HAS32] = _ONE
     rs[_U32] = value >> _S32
@@ -227,15 +228,12 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
         self.batch_size = len(lane_configs)
         self.configs: list[ConfigT] = []
         """The distinct configs of the batch; lane b plays ``configs[scenario[b]]``."""
-        scenario = []
+        index_of: dict[ConfigT, int] = {}
         for config in lane_configs:
-            for index, known in enumerate(self.configs):
-                if known is config or known == config:
-                    scenario.append(index)
-                    break
-            else:
-                scenario.append(len(self.configs))
+            if config not in index_of:
+                index_of[config] = len(self.configs)
                 self.configs.append(config)
+        scenario = [index_of[config] for config in lane_configs]
         self.scenario = np.array(scenario, dtype=np.int64)
         self.num_units = self.game.num_units(self.configs[0])
         self.num_actions = self.game.num_actions(self.configs[0])
@@ -282,7 +280,8 @@ class BatchGame(ABC, Generic[ConfigT, StateT]):
     @property
     def done(self) -> np.ndarray:
         """Per lane: its match is over (never true with auto-reset after a step returns)."""
-        return self.winner != NOT_OVER
+        done: np.ndarray = self.winner != NOT_OVER
+        return done
 
     def reset(self, seed: int = 0) -> None:
         """Start every lane anew: lane b plays seed ``seed + b`` first."""
@@ -440,7 +439,7 @@ def random_actions(batch: BatchGame[Any, Any], rng: np.random.Generator, noop_ra
     mask = batch.legal_actions()
     # The argmax of iid uniforms over the legal entries is uniform over them (the no-op, always
     # legal, also takes the measure-zero case of a zero draw).
-    joint = np.argmax(rng.random(mask.shape) * mask, axis=2)
+    joint: np.ndarray = np.argmax(rng.random(mask.shape) * mask, axis=2)
     if noop_rate:
         joint[rng.random(joint.shape) < noop_rate] = 0
     return joint

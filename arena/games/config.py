@@ -16,12 +16,13 @@ import math
 import types
 import typing
 from collections.abc import Iterable, Iterator, Mapping
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from arena.games.base import ConfigError
 
 K = TypeVar("K")
 V = TypeVar("V", covariant=True)
+T = TypeVar("T")
 
 
 class FrozenMap(Mapping[K, V]):
@@ -89,18 +90,19 @@ def param(default: Any, doc: str, *, min: float | None = None, max: float | None
     return dataclasses.field(default=default, metadata=metadata, **kwargs)
 
 
-def config_from_data(cls: type, data: Any, path: str = "") -> Any:
+def config_from_data(cls: type[T], data: Any, path: str = "") -> T:
     """Build the dataclass `cls` from plain data, checking keys, types and bounds.
 
     A top-level build is cached by the data's value (configs are immutable: one object serves
     every match built from the same data)."""
     if path:
-        return _build(cls, data, path)
+        return cast(T, _build(cls, data, path))
     try:
         key = _data_key(data)
     except TypeError:  # data holding something unhashable: build it uncached (and let _build judge it)
-        return _build(cls, data, path)
-    return _build_cached(cls, key)
+        return cast(T, _build(cls, data, path))
+    built: Any = _build_cached(cast(type, cls), key)  # a class is hashable; mypy cannot tell for type[T]
+    return cast(T, built)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -155,7 +157,7 @@ def _build(cls: type, data: Any, path: str) -> Any:
 def _convert(hint: Any, value: Any, where: str) -> Any:
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
-    if dataclasses.is_dataclass(hint):
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         return config_from_data(hint, value, where)
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
@@ -222,6 +224,6 @@ def describe_config(cls: type, indent: str = "") -> str:
     """Every field of a config class with its default and docstring, one per line."""
     lines = []
     for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
         lines.append(f"{indent}{f.name} = {config_to_data(default)!r}: {f.metadata.get('doc', '')}")
     return "\n".join(lines)

@@ -9,6 +9,7 @@ wherever a scenario name is expected.
 from __future__ import annotations
 
 import copy
+import functools
 import os
 import tomllib
 from pathlib import Path
@@ -20,23 +21,19 @@ if TYPE_CHECKING:
     from arena.games.base import Game
 
 
-_LOADED: dict[tuple[str, int, int], dict[str, Any]] = {}
-"""Scenario files already parsed, by (path, modification time, size)."""
-
-
 def load_scenario_file(path: Path) -> dict[str, Any]:
     """Read one scenario file; a malformed one is a `ConfigError` naming the file."""
     try:
         stat = path.stat()
     except OSError as exc:
         raise ConfigError(str(path), f"cannot read scenario: {exc}") from None
-    key = (str(path), stat.st_mtime_ns, stat.st_size)
-    if key not in _LOADED:
-        _LOADED[key] = _parse_scenario_file(path)
-    return copy.deepcopy(_LOADED[key])
+    # Keyed by the file's modification time and size too, so an edited file is read again.
+    return copy.deepcopy(_parsed_scenario_file(str(path), stat.st_mtime_ns, stat.st_size))
 
 
-def _parse_scenario_file(path: Path) -> dict[str, Any]:
+@functools.lru_cache(maxsize=256)
+def _parsed_scenario_file(name: str, mtime_ns: int, size: int) -> dict[str, Any]:
+    path = Path(name)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
@@ -64,7 +61,7 @@ def packaged_scenarios(package_dir: Path, game: str) -> dict[str, dict[str, Any]
     return found
 
 
-def resolve_scenario(game: "Game", scenario: str | None) -> dict[str, Any]:
+def resolve_scenario(game: Game[Any, Any], scenario: str | None) -> dict[str, Any]:
     """The data of a scenario given by name, or by the path of a TOML file."""
     known = game.scenarios()
     if scenario is None:

@@ -173,7 +173,8 @@ class Rts(Game[RtsConfig, RtsState]):
         n = joint.shape[0]
         target = np.minimum(np.where(targeted, joint - TARGETED_HOLD, 0), n - 1)
         team = state.static.team
-        return targeted & (joint - TARGETED_HOLD < n) & (state.hp > 0) & (state.hp[target] > 0) & (team != team[target])
+        legal: np.ndarray = targeted & (joint - TARGETED_HOLD < n) & (state.hp > 0) & (state.hp[target] > 0) & (team != team[target])
+        return legal
 
     def _encoded_action_in_range(self, state: RtsState, action: int) -> bool:
         return TARGETED_HOLD <= action < TARGETED_HOLD + len(state.x)
@@ -329,8 +330,8 @@ class Rts(Game[RtsConfig, RtsState]):
         taken = (prev.hp - state.hp).astype(np.float64)
         team = state.static.team
         lost = np.array([taken[team == 0].sum(), taken[team == 1].sum()])
-        reward = (lost[::-1] - lost) / state.config.reward_hp_scale
-        return reward + self._terminal_bonus(state)
+        reward: np.ndarray = (lost[::-1] - lost) / state.config.reward_hp_scale + self._terminal_bonus(state)
+        return reward
 
     def local_rewards(self, prev: RtsState, state: RtsState, events: list[Event]) -> np.ndarray:
         taken = (prev.hp - state.hp).astype(np.float64)
@@ -338,8 +339,8 @@ class Rts(Game[RtsConfig, RtsState]):
         for event in events:
             if event["type"] == "shot":
                 dealt[event["unit"]] += event["damage"]
-        reward = (dealt - taken) / state.config.reward_hp_scale
-        return reward + self._terminal_bonus(state)[state.static.team]
+        reward: np.ndarray = (dealt - taken) / state.config.reward_hp_scale + self._terminal_bonus(state)[state.static.team]
+        return reward
 
     def _terminal_bonus(self, state: RtsState) -> np.ndarray:
         bonus = np.zeros(2)

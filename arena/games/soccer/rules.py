@@ -402,7 +402,8 @@ class Soccer(Game[SoccerConfig, SoccerState]):
 
     def local_rewards(self, prev: SoccerState, state: SoccerState, events: list[Event]) -> np.ndarray:
         """Each player gets its team's reward."""
-        return self.rewards(prev, state, events)[state.static.team]
+        per_unit: np.ndarray = self.rewards(prev, state, events)[state.static.team]
+        return per_unit
 
     def statistics(self, events: list[Event], stats: dict[str, Any] | None) -> dict[str, Any]:
         """Fold one tick's events into per-team counts; call once per tick, `stats=None` first.
@@ -437,7 +438,7 @@ class Soccer(Game[SoccerConfig, SoccerState]):
                 over = True
                 before = after = event.get("holder_team")
             else:
-                team = event.get("team")
+                team: int = event.get("team", 0)  # every event kind below names its team
                 if kind == "pass":
                     stats["passes"][team] += 1
                     before = after = team
