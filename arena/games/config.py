@@ -63,7 +63,7 @@ class FrozenMap(Mapping[K, V]):
 def frozen(value: Any) -> Any:
     """`value` with every dict made a `FrozenMap` and every list a tuple, recursively.
 
-    Config classes call it on their fields after `__init__`, so a config built by hand from dicts
+    Config classes apply it to their fields (`freeze_fields`), so a config built by hand from dicts
     and lists hashes like one built by `config_from_data`."""
     if isinstance(value, FrozenMap):
         return value
@@ -78,7 +78,7 @@ def freeze_fields(config: Any) -> None:
     """Replace a frozen dataclass's dict and list fields with their `frozen` forms (in `__post_init__`)."""
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
-        if isinstance(value, (dict, list)) or (isinstance(value, tuple) and any(isinstance(v, (dict, list)) for v in value)):
+        if isinstance(value, (Mapping, list, tuple)):
             object.__setattr__(config, f.name, frozen(value))
 
 
