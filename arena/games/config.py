@@ -113,6 +113,8 @@ def _build_cached(cls: type, key: tuple[Any, ...]) -> Any:
 def _data_key(data: Any) -> tuple[Any, ...]:
     """A hashable key equal for equal plain data; it keeps each scalar's type, so `true` and `1` differ."""
     if isinstance(data, dict):
+        if not all(isinstance(k, str) for k in data):
+            raise TypeError("table keys must be strings")  # else 1 and True would name one key
         return (dict, tuple((k, _data_key(v)) for k, v in data.items()))
     if isinstance(data, (list, tuple)):
         return (list, tuple(_data_key(v) for v in data))

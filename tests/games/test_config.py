@@ -82,6 +82,8 @@ def test_the_build_cache_tells_true_from_one():
     with pytest.raises(ConfigError) as caught:
         SOCCER.make_config("4v4", {"end_on_goal": 1})
     assert caught.value.field == "end_on_goal"
+    assert list(RTS.make_config("10v10", {"unit_types": {1: {}, "marine": {}}}).unit_types) == ["1", "marine"]
+    assert list(RTS.make_config("10v10", {"unit_types": {True: {}, "marine": {}}}).unit_types) == ["True", "marine"]
     # Equal data gives the one cached object; an integer for a float field converts alike.
     assert RTS.make_config("10v10", {"win_bonus": 5}) is RTS.make_config("10v10", {"win_bonus": 5})
     assert RTS.make_config("10v10", {"win_bonus": 5}) == RTS.make_config("10v10", {"win_bonus": 5.0})
