@@ -196,6 +196,8 @@ def _convert(hint: Any, value: Any, where: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(where, f"expected a string, got {value!r}")
         return value
+    if origin in (dict, list) or hint in (dict, list):  # a bug in a config class, as below
+        raise ConfigError(where, f"field type {hint!r}: declare a table FrozenMap[str, ...] and a list tuple[...] (configs are immutable)")
     raise ConfigError(where, f"unsupported field type {hint!r}")  # a bug in a config class
 
 

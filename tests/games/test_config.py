@@ -115,3 +115,12 @@ def test_frozen_map_compares_with_plain_mappings():
     assert hash(table) == hash(FrozenMap({"b": 2, "a": 1}))
     assert table != {"a": 1} and table != [("a", 1), ("b", 2)]
     assert repr(table) == "FrozenMap({'a': 1, 'b': 2})"
+
+
+def test_a_config_class_declaring_a_dict_is_told_to_use_frozen_map():
+    @dataclasses.dataclass(frozen=True)
+    class Mutable:
+        table: dict[str, int] = dataclasses.field(default_factory=dict)
+
+    with pytest.raises(ConfigError, match="FrozenMap"):
+        config_from_data(Mutable, {"table": {"a": 1}})
