@@ -75,11 +75,22 @@ def frozen(value: Any) -> Any:
 
 
 def freeze_fields(config: Any) -> None:
-    """Replace a frozen dataclass's dict and list fields with their `frozen` forms (in `__post_init__`)."""
+    """Make a frozen dataclass's fields canonical (call it in `__post_init__`): tables and lists
+    `frozen`, a number in a float field a float (0.0 for -0.0), 0 or 1 in a bool field a bool.
+
+    Configs that compare equal then give the same `config_to_data`, hence the same digest: a cache
+    keyed by a config may hand one config's static facts to any config equal to it."""
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
         if isinstance(value, (Mapping, list, tuple)):
-            object.__setattr__(config, f.name, frozen(value))
+            value = frozen(value)
+        elif f.type in ("float", float) and isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = float(value) + 0.0
+        elif f.type in ("bool", bool) and isinstance(value, (int, float)) and value in (0, 1):
+            value = bool(value)
+        else:
+            continue
+        object.__setattr__(config, f.name, value)
 
 
 def param(default: Any, doc: str, *, min: float | None = None, max: float | None = None, **kwargs: Any) -> Any:
@@ -99,7 +110,7 @@ def config_from_data(cls: type[T], data: Any, path: str = "") -> T:
         return cast(T, _build(cls, data, path))
     try:
         key = _data_key(data)
-    except TypeError:  # data holding something unhashable: build it uncached (and let _build judge it)
+    except (TypeError, RecursionError):  # not plain data (or circular): build it uncached, let _build judge it
         return cast(T, _build(cls, data, path))
     built: Any = _build_cached(cast(type, cls), key)  # a class is hashable; mypy cannot tell for type[T]
     return cast(T, built)
@@ -191,7 +202,7 @@ def _convert(hint: Any, value: Any, where: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ConfigError(where, f"expected a finite number, got {value!r}")
-        return float(value) + 0.0  # -0.0 becomes 0.0: configs equal by value also print the same
+        return float(value) + 0.0  # -0.0 becomes 0.0: configs that compare equal also share one digest
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(where, f"expected a string, got {value!r}")

@@ -2,6 +2,7 @@
 
 import copy
 import dataclasses
+import json
 import os
 import pickle
 
@@ -124,3 +125,13 @@ def test_a_config_class_declaring_a_dict_is_told_to_use_frozen_map():
 
     with pytest.raises(ConfigError, match="FrozenMap"):
         config_from_data(Mutable, {"table": {"a": 1}})
+
+
+def test_a_hand_built_config_with_ints_for_floats_hashes_states_like_the_built_one():
+    data = {"unit_types": {"marine": {"range": 16}}, "reward_hp_scale": 40, "win_bonus": -0.0}
+    by_hand = RtsConfig(unit_types={"marine": UnitType(range=16)}, reward_hp_scale=40, win_bonus=-0.0)  # type: ignore[arg-type]
+    built = RTS.config_from_data(data)
+    assert by_hand == built and config_to_data(by_hand) == config_to_data(built)
+    assert json.dumps(config_to_data(by_hand)) == json.dumps(config_to_data(built))
+    assert RTS.state_hash(RTS.initial_state(by_hand, 3)) == RTS.state_hash(RTS.initial_state(built, 3))
+    assert SoccerConfig(end_on_goal=1).end_on_goal is True  # type: ignore[arg-type]

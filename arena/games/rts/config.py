@@ -17,6 +17,9 @@ class UnitType:
     range: float = param(16.0, "firing range: Euclidean distance in cells", min=0.0, max=10_000.0)
     cooldown: int = param(3, "ticks after a shot before the weapon is ready again", min=1, max=10_000)
 
+    def __post_init__(self) -> None:
+        freeze_fields(self)
+
 
 @dataclass(frozen=True)
 class Squad:
