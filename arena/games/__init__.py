@@ -30,7 +30,7 @@ def register(game: Game[Any, Any], kit: GameKit | None = None) -> Game[Any, Any]
     return game
 
 
-def kit_of(game: Game) -> GameKit:
+def kit_of(game: Game[Any, Any]) -> GameKit:
     """The kit of a game's family (`GameKit`, the game-neutral one, when it registered none)."""
     return _KITS.get(game.name, _NEUTRAL_KIT)
 
