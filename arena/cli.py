@@ -85,7 +85,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--game", required=True)
     p.add_argument("--scenario", required=True)
     p.add_argument("--learner", required=True, help="cgrl, cg, unary, independent, distcgrl or distrel")
-    p.add_argument("--opponent", required=True, help="the opponent's team spec")
+    p.add_argument("--opponent", required=True,
+                   help="the evaluation opponent's team spec (and the training opponent without --league/--curriculum)")
+    p.add_argument("--league", metavar="SPEC:WEIGHT,...",
+                   help="the training opponents with weights, e.g. \"aggressive:1,scripted:2,self:1\" (self: the "
+                        "learner's past selves)")
+    p.add_argument("--curriculum", metavar="FILE.toml",
+                   help="phases by episode count, each with its own league (see ai/learners/league.py)")
+    p.add_argument("--snapshot-every", type=int, default=None,
+                   help="self-play: episodes between two snapshots of the learner (default 50, or the curriculum's)")
+    p.add_argument("--pool-size", type=int, default=None,
+                   help="self-play: snapshots kept, the oldest leaving first (default 5, or the curriculum's)")
     p.add_argument("--episodes", type=int, required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="the run's folder: team.npz, curve.csv, run.json, checkpoint.npz")
@@ -379,13 +389,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     game = get_game(args.game)
     game.make_config(args.scenario)
     learner_config = config_from_data(LearnerConfig, _learner_settings(args.set))
-    setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
-                       episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,
-                       eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config,
-                       select_matches=args.select_matches)
     from ai.registry import make_team
 
     make_team(args.opponent, game.name)
+    setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
+                       episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,
+                       eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config,
+                       select_matches=args.select_matches, curriculum=_curriculum(args))
     bar = _progress_bar(args.episodes, disable=args.json)
 
     def progress(done: int, total: int, row: dict[str, Any]) -> None:
@@ -407,7 +417,27 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"trained {args.learner} for {args.episodes} episodes: greedy win rate {last['win_rate']:.2f}, "
               f"score difference {last['score_diff']:+.2f}, {summary['weights']} weights")
         print(f"team file: {summary['team']}   (use it as --teams \"{args.learner}(path={summary['team']})\")")
+        if setup.curriculum is not None:
+            played = ", ".join(f"{name} {count}" for name, count in summary["opponents"].items())
+            print(f"training episodes by opponent: {played} (each episode's in {summary['out']}/episodes.csv)")
     return 0
+
+
+def _curriculum(args: argparse.Namespace) -> Any:
+    """The training run's curriculum from --league or --curriculum (None: train against --opponent)."""
+    from dataclasses import replace
+
+    from ai.learners.league import Curriculum, LeagueError, load_curriculum, parse_league
+
+    if args.league and args.curriculum:
+        raise LeagueError("give --league or --curriculum, not both (a curriculum's phases hold their leagues)")
+    if not (args.league or args.curriculum):
+        if args.snapshot_every is not None or args.pool_size is not None:
+            raise LeagueError("--snapshot-every and --pool-size are for self-play: give a --league or --curriculum")
+        return None
+    curriculum = load_curriculum(args.curriculum) if args.curriculum else Curriculum.single(parse_league(args.league))
+    changes = {k: v for k, v in (("snapshot_every", args.snapshot_every), ("pool_size", args.pool_size)) if v is not None}
+    return replace(curriculum, **changes) if changes else curriculum
 
 
 def _progress_bar(total: int, disable: bool) -> Any:

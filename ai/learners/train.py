@@ -10,6 +10,10 @@ learning curve (stream 2) and the selection matches that pick `best.npz` (stream
 starts with an evaluation of the untrained policy (episode 0), and evaluation and selection
 matches alternate the learner's side (team 0, then team 1): in a scenario whose squads differ
 (10 v 13), the learner's squad moves to the other side, so it still commands the same units.
+
+The training episodes' opponents come from a curriculum of leagues (`ai.learners.league`; without
+one, every episode plays `opponent`), drawn by a generator of stream 4; evaluation and selection
+always play the fixed `opponent`.  `episodes.csv` records each training episode's opponent.
 """
 
 from __future__ import annotations
@@ -26,21 +30,28 @@ import numpy as np
 
 from ai.learners.config import LEARNERS, LearnerConfig
 from ai.learners.distributed import load_learner, make_learner
+from ai.learners.league import SELF, Curriculum, LeagueError, LeagueState, Opponent, snapshot_path
 from ai.learners.linear import LinearLearner, domain_class
 from ai.registry import make_team
+from ai.team import Team
 from arena.games.base import ArenaError
 from arena.match import Match, MatchSetup, TimeBudget
 from arena.seeding import derive_seed
 
 CURVE_FIELDS = ("episode", "win_rate", "draw_rate", "score_diff", "score_diff_side0", "score_diff_side1",
                 "select_score_diff", "select_win_rate", "mean_reward", "seconds_per_episode", "ticks_per_second",
-                "messages_per_tick")
+                "messages_per_tick", "opponents")
 """`score_diff_side0/1`: the evaluation's score difference with the learner as team 0 / team 1;
 `select_*`: the selection matches (which pick `best.npz`); `mean_reward`: the score difference
 of the training episodes since the previous row; `messages_per_tick`: the messages between
-agents of a distributed learner (0 for the others)."""
+agents of a distributed learner (0 for the others); `opponents`: how many of the training
+episodes since the previous row played each opponent (``scripted=3;self=2``)."""
 
-TRAINING, EVALUATION, SELECTION = 1, 2, 3
+EPISODE_FIELDS = ("episode", "phase", "opponent", "score_diff", "ticks")
+"""`episodes.csv`: per training episode (1-based), its curriculum phase (0-based), its opponent
+(a team spec, or ``self@E``: the learner's snapshot after E episodes) and its result."""
+
+TRAINING, EVALUATION, SELECTION, LEAGUE = 1, 2, 3, 4
 """The seed streams of a run (see the module's docs)."""
 
 
@@ -63,6 +74,8 @@ class TrainSetup:
     learner_config: LearnerConfig = field(default_factory=LearnerConfig)
     select_matches: int | None = None
     """Selection matches per curve point, which pick `best.npz` (None: as many as `eval_matches`)."""
+    curriculum: Curriculum | None = None
+    """The training opponents by phase (None: every episode plays `opponent`)."""
 
     def __post_init__(self) -> None:
         if self.learner not in LEARNERS:
@@ -83,6 +96,21 @@ class TrainSetup:
             raise ArenaError(f"max_ticks must be >= 1, got {self.max_ticks}")
         if self.eval_every <= 0:
             self.eval_every = max(1, self.episodes // 20)
+        if self.curriculum is not None:
+            if self.curriculum.learner not in (None, self.learner):
+                raise LeagueError(f"the curriculum is written for {self.curriculum.learner}, not {self.learner}")
+            if self.curriculum.self_play and side_overrides(self.game, self.scenario, 1):
+                raise LeagueError(f"self-play needs a scenario whose two squads are alike, not {self.scenario}")
+            for spec in self.curriculum.opponents():
+                try:
+                    make_team(spec, _family(self.game))
+                except (ArenaError, ValueError) as exc:
+                    raise LeagueError(f"league opponent {spec!r}: {exc}") from None
+
+    @property
+    def league(self) -> Curriculum:
+        """The curriculum the training episodes draw their opponents from."""
+        return self.curriculum or Curriculum.single((Opponent(self.opponent, 1.0),))
 
 
 def run_seeds(setup: TrainSetup) -> dict[str, list[int]]:
@@ -109,13 +137,16 @@ def side_overrides(game: str, scenario: str, side: int) -> dict[str, Any]:
                        {**squads[1], "count": squads[0]["count"], "unit": squads[0]["unit"]}]}
 
 
-def _match(setup: TrainSetup, learner: LinearLearner, seed: int, side: int = 0) -> dict[str, Any]:
-    """One match with the learner as team `side`; its `score` and `winner` are seen from the
-    learner (score[0] is the learner's, winner 0 the learner)."""
+def _match(setup: TrainSetup, learner: LinearLearner, seed: int, side: int = 0,
+           opponent: tuple[str, Team] | None = None) -> dict[str, Any]:
+    """One match with the learner as team `side` against `opponent` (name, team; default the
+    setup's opponent); its `score` and `winner` are seen from the learner (score[0] is the
+    learner's, winner 0 the learner)."""
     overrides = {"max_ticks": setup.max_ticks} if setup.max_ticks else {}
     overrides |= side_overrides(setup.game, setup.scenario, side)
-    names = (setup.learner, setup.opponent) if side == 0 else (setup.opponent, setup.learner)
-    teams: list[Any] = [learner, make_team(setup.opponent, _family(setup.game))]
+    name, team = opponent or (setup.opponent, make_team(setup.opponent, _family(setup.game)))
+    names = (setup.learner, name) if side == 0 else (name, setup.learner)
+    teams: list[Any] = [learner, team]
     if side == 1:
         teams.reverse()
     match_setup = MatchSetup(game=setup.game, teams=names, scenario=setup.scenario, seed=seed,
@@ -154,60 +185,158 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
           force: bool = False) -> dict[str, Any]:
     """Run (or resume) a training run; writes in `setup.out`: `team.npz` (the final policy),
     `best.npz` (the policy of the best selection score so far: score difference, then win rate),
-    `curve.csv`, `run.json` and `checkpoint.npz`.  A folder that holds a run is only started
-    afresh with `force`."""
+    `curve.csv`, `episodes.csv`, `run.json`, `checkpoint.npz` and, with self-play, the snapshot
+    pool in `league/`.  A folder that holds a run is only started afresh with `force`."""
     out = Path(setup.out)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint, state_file = out / "checkpoint.npz", out / "run.json"
+    curriculum = setup.league
     if resume and not force and checkpoint.exists() and state_file.exists():
         learner = load_learner(checkpoint)
         state = json.loads(state_file.read_text())
         if state["setup"]["learner"] != setup.learner or state["setup"]["game"] != setup.game:
             raise ArenaError(f"{out} holds a run of {state['setup']['learner']} on {state['setup']['game']}")
+        if state["setup"].get("curriculum") != _setup_data(setup).get("curriculum"):
+            raise LeagueError(f"{out} holds a run with another league or curriculum: resume it with the same one, "
+                              "or pass --force to start afresh")
+        league = LeagueState.from_data(state["league"]) if "league" in state else _fresh_league(setup)
+        _check_pool(setup, out, league)
     else:
         if not force and state_file.exists():
             raise ArenaError(f"{out} already holds a run: pass --resume to continue it, --force to overwrite it, "
                              "or choose another --out")
-        for stale in ("team.npz", "best.npz", "curve.csv"):
+        for stale in ("team.npz", "best.npz", "curve.csv", "episodes.csv"):
             (out / stale).unlink(missing_ok=True)
+        for stale_snapshot in (out / "league").glob("self_*.npz"):
+            stale_snapshot.unlink()
         learner = make_learner(setup.learner, setup.learner_config, seed=setup.seed)
+        league = _fresh_league(setup)
         state = {"setup": _setup_data(setup), "episode": 0, "curve": [], "seconds": 0.0, "ticks": 0,
-                 "train_score": 0.0}
+                 "train_score": 0.0, "episodes": []}
     seeds = run_seeds(setup)
     if not state["curve"] and setup.eval_matches:
-        _record(setup, learner, state, seeds, out, 0, window={"reward": 0.0, "episodes": 0, "ticks": 0,
-                                                               "messages": 0, "start": time.perf_counter()})
+        _record(setup, learner, state, seeds, out, 0, _window(), league)
         if progress:
             progress(0, setup.episodes, state["curve"][-1])
-    window = {"reward": 0.0, "episodes": 0, "ticks": 0, "messages": 0, "start": time.perf_counter()}
+    window = _window(state.get("window"))
+    opponents = _Opponents(setup, out)
     for episode in range(state["episode"], setup.episodes):
         learner.training = True
         learner.episode = episode
         messages_before = learner.messages
-        result = _match(setup, learner, seeds["training"][episode])
+        phase = curriculum.phase_of(episode)
+        drawn = league.draw(curriculum.phases[phase])
+        result = _match(setup, learner, seeds["training"][episode], opponent=(drawn, opponents.team(drawn)))
         diff = result["score"][0] - result["score"][1]
         window["messages"] += learner.messages - messages_before
         window["ticks"] += result["ticks"]
         window["episodes"] += 1
         window["reward"] += diff
+        kind = SELF if drawn.startswith(SELF + "@") else drawn
+        window["opponents"][kind] = window["opponents"].get(kind, 0) + 1
         state["train_score"] = state.get("train_score", 0.0) + diff
         done = episode + 1
+        state.setdefault("episodes", []).append({"episode": done, "phase": phase, "opponent": drawn,
+                                                 "score_diff": diff, "ticks": result["ticks"]})
+        snapshot = curriculum.self_play and done % curriculum.snapshot_every == 0 and done < setup.episodes
+        dropped: list[int] = []
+        if snapshot:
+            snapshot_path(out, done).parent.mkdir(exist_ok=True)
+            learner.save(snapshot_path(out, done), extra={"snapshot_of": done})
+            dropped = league.add_snapshot(done, curriculum.pool_size)
         if done % setup.eval_every == 0 or done == setup.episodes:
-            _record(setup, learner, state, seeds, out, done, window)
+            _record(setup, learner, state, seeds, out, done, window, league)
+            window = _window()
             if progress and state["curve"]:
                 progress(done, setup.episodes, state["curve"][-1])
-            window = {"reward": 0.0, "episodes": 0, "ticks": 0, "messages": 0, "start": time.perf_counter()}
+        elif snapshot:
+            _checkpoint(learner, state, out, done, window, league)
+        # Deleted only once the checkpoint no longer names them: a kill in between leaves one file too many.
+        for left in dropped:
+            if left:
+                snapshot_path(out, left).unlink(missing_ok=True)
     learner.training = False
     learner.save(out / "team.npz", extra={"trained": _setup_data(setup)})
     best = state.get("best") or {}
+    played: dict[str, int] = {}
+    for row in state.get("episodes", []):
+        name = SELF if row["opponent"].startswith(SELF + "@") else row["opponent"]
+        played[name] = played.get(name, 0) + 1
     return {"out": str(out), "team": str(out / "team.npz"), "best": str(out / "best.npz") if best else None,
             "best_episode": best.get("episode"), "curve": state["curve"], "weights": learner.weight_count(),
             "seconds": round(state["seconds"], 2), "ticks": state["ticks"],
-            "train_score": state["train_score"] / max(1, state["episode"])}
+            "train_score": state["train_score"] / max(1, state["episode"]), "opponents": played,
+            "pool": list(league.pool)}
+
+
+def _fresh_league(setup: TrainSetup) -> LeagueState:
+    return LeagueState.fresh(derive_seed(setup.seed, LEAGUE))
+
+
+def _window(saved: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The running sums of the training episodes since the last curve row (a checkpoint between
+    two rows keeps them, so a resumed run's rows are the uninterrupted run's)."""
+    window = {"reward": 0.0, "episodes": 0, "ticks": 0, "messages": 0, "opponents": {}}
+    window |= {k: v for k, v in (saved or {}).items() if k in window}
+    window["opponents"] = dict(window["opponents"])
+    window["start"] = time.perf_counter()
+    return window
+
+
+def _check_pool(setup: TrainSetup, out: Path, league: LeagueState) -> None:
+    """Every snapshot the pool names loads as a team of the run's learner, or one line says which not."""
+    for episode in league.pool:
+        if episode:
+            _load_snapshot(setup, snapshot_path(out, episode))
+
+
+def _load_snapshot(setup: TrainSetup, path: Path) -> LinearLearner:
+    if not path.exists():
+        raise LeagueError(f"the league's snapshot {path} is missing: restore it, or pass --force to start afresh")
+    try:
+        snapshot = load_learner(path)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise LeagueError(f"the league's snapshot {path} is damaged ({exc}); restore it, or pass --force to "
+                          "start afresh") from None
+    if snapshot.kind != setup.learner or snapshot.game != setup.game:
+        raise LeagueError(f"the league's snapshot {path} holds {snapshot.kind} on {snapshot.game}, "
+                          f"not {setup.learner} on {setup.game}")
+    return snapshot
+
+
+class _Opponents:
+    """The training opponents of a run: a team spec is built afresh for each episode (as a match
+    would), a snapshot of the pool is loaded once (``self@0``: the untrained learner)."""
+
+    def __init__(self, setup: TrainSetup, out: Path):
+        self.setup, self.out = setup, out
+        self.snapshots: dict[str, Team] = {}
+
+    def team(self, drawn: str) -> Team:
+        if not drawn.startswith(SELF + "@"):
+            return make_team(drawn, _family(self.setup.game))
+        if drawn not in self.snapshots:
+            if len(self.snapshots) > 4 * self.setup.league.pool_size:
+                self.snapshots.clear()  # a long self-play run: forget the snapshots that left the pool
+            episode = int(drawn.partition("@")[2])
+            self.snapshots[drawn] = (make_learner(self.setup.learner, self.setup.learner_config, seed=self.setup.seed)
+                                     if episode == 0 else _load_snapshot(self.setup, snapshot_path(self.out, episode)))
+        return self.snapshots[drawn]
+
+
+def _checkpoint(learner: LinearLearner, state: dict[str, Any], out: Path, done: int, window: dict[str, Any],
+                league: LeagueState) -> None:
+    """Save the learner and the run's state (league and the open window included) after `done` episodes."""
+    state["episode"] = done
+    state["league"] = league.to_data()
+    state["window"] = {k: v for k, v in window.items() if k != "start"}
+    learner.save(out / "checkpoint.npz")
+    _write_json(out / "run.json", state)
+    _write_episodes(out / "episodes.csv", state.get("episodes", []))
 
 
 def _record(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]], out: Path,
-            done: int, window: dict[str, Any]) -> None:
+            done: int, window: dict[str, Any], league: LeagueState) -> None:
     """Evaluate (when the run evaluates), keep `best.npz`, checkpoint: the end of a window of episodes."""
     elapsed = time.perf_counter() - window["start"]
     if setup.eval_matches:
@@ -223,19 +352,24 @@ def _record(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], se
                 "seconds_per_episode": elapsed / max(1, window["episodes"]),
                 "ticks_per_second": window["ticks"] / max(1e-9, elapsed),
                 "messages_per_tick": window["messages"] / max(1, window["ticks"])}
-        state["curve"].append({k: v if k == "episode" or v is None else round(float(v), 6) for k, v in row.items()})
+        row = {k: v if k == "episode" or v is None else round(float(v), 6) for k, v in row.items()}
+        row["opponents"] = ";".join(f"{name}={count}" for name, count in sorted(window["opponents"].items()))
+        state["curve"].append(row)
         _write_curve(out / "curve.csv", state["curve"])
     # `elapsed` ends before the evaluation: seconds per episode count the training episodes alone.
     state["seconds"] += elapsed
     state["ticks"] += window["ticks"]
-    state["episode"] = done
-    learner.save(out / "checkpoint.npz")
-    _write_json(out / "run.json", state)
+    _checkpoint(learner, state, out, done, _window(), league)
 
 
 def _setup_data(setup: TrainSetup) -> dict[str, Any]:
     data = asdict(setup)
     data["out"] = str(setup.out)
+    # A run without a curriculum keeps the form it had before leagues (experiments compare it).
+    if setup.curriculum is None:
+        del data["curriculum"]
+    else:
+        data["curriculum"] = setup.curriculum.to_data()
     return data
 
 
@@ -249,6 +383,15 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return str(value)
+
+
+def _write_episodes(path: Path, episodes: list[dict[str, Any]]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=EPISODE_FIELDS)
+        writer.writeheader()
+        writer.writerows(episodes)
+    tmp.replace(path)
 
 
 def _write_curve(path: Path, curve: list[dict[str, Any]]) -> None:
