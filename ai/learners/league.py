@@ -67,7 +67,8 @@ class Phase:
     @property
     def probabilities(self) -> np.ndarray:
         weights = np.array([entry.weight for entry in self.league], dtype=np.float64)
-        return weights / weights.sum()
+        probabilities: np.ndarray = weights / weights.sum()
+        return probabilities
 
 
 @dataclass(frozen=True)
@@ -165,7 +166,9 @@ def check_league(entries: list[Opponent], where: str) -> tuple[Opponent, ...]:
 
 
 def _split_top_level(text: str) -> list[str]:
-    parts, depth, current = [], 0, []
+    parts: list[str] = []
+    current: list[str] = []
+    depth = 0
     for char in text:
         depth += (char == "(") - (char == ")")
         if char == "," and depth == 0:

@@ -181,7 +181,7 @@ def evaluate(setup: TrainSetup, learner: LinearLearner, seeds: list[int]) -> dic
             "score_diff_side0": side_mean[0], "score_diff_side1": side_mean[1]}
 
 
-def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int, dict], None] | None = None,
+def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int, dict[str, Any]], None] | None = None,
           force: bool = False) -> dict[str, Any]:
     """Run (or resume) a training run; writes in `setup.out`: `team.npz` (the final policy),
     `best.npz` (the policy of the best selection score so far: score difference, then win rate),
@@ -276,7 +276,7 @@ def _fresh_league(setup: TrainSetup) -> LeagueState:
 def _window(saved: dict[str, Any] | None = None) -> dict[str, Any]:
     """The running sums of the training episodes since the last curve row (a checkpoint between
     two rows keeps them, so a resumed run's rows are the uninterrupted run's)."""
-    window = {"reward": 0.0, "episodes": 0, "ticks": 0, "messages": 0, "opponents": {}}
+    window: dict[str, Any] = {"reward": 0.0, "episodes": 0, "ticks": 0, "messages": 0, "opponents": {}}
     window |= {k: v for k, v in (saved or {}).items() if k in window}
     window["opponents"] = dict(window["opponents"])
     window["start"] = time.perf_counter()
