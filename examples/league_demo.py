@@ -3,9 +3,10 @@
 
 Each seed's run evaluates the greedy policy against the fixed evaluation opponent before
 training (episode 0) and at the end, on the same evaluation seeds, sides alternating; the gain
-is final minus start per seed, with a 95% interval over the seeds.
+is final minus start per seed, with a 95% interval over the seeds.  `--control OPPONENT` trains
+the same seeds against that one opponent instead of the curriculum (the reference to compare with).
 
-    python examples/league_demo.py --seeds 10 --episodes 30 --out runs/league-demo [--json]
+    PYTHONPATH=. python examples/league_demo.py --seeds 10 --episodes 30 --out runs/league-demo [--json]
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Any
 
 from ai.learners.config import LearnerConfig
 from ai.learners.experiment import mean_interval
-from ai.learners.league import load_curriculum
+from ai.learners.league import Curriculum, Opponent, load_curriculum
 from ai.learners.train import TrainSetup, train
 
 CURRICULUM = Path(__file__).with_name("curriculum.toml")
@@ -37,6 +38,7 @@ def main() -> None:
     parser.add_argument("--max-ticks", type=int, default=200)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="runs/league-demo")
+    parser.add_argument("--control", metavar="OPPONENT", help="train against this opponent alone, no curriculum")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     curriculum = load_curriculum(CURRICULUM)
@@ -44,13 +46,14 @@ def main() -> None:
     config = LearnerConfig(alpha=0.03, alpha_top=0.03)
     setups = [TrainSetup("soccer", "4v4", "cgrl", args.opponent, args.episodes, seed, Path(args.out) / f"seed{seed}",
                          eval_every=args.episodes, eval_matches=args.eval_matches, select_matches=0,
-                         max_ticks=args.max_ticks, learner_config=config, curriculum=curriculum)
+                         max_ticks=args.max_ticks, learner_config=config,
+                         curriculum=Curriculum.single((Opponent(args.control, 1.0),)) if args.control else curriculum)
               for seed in range(args.seeds)]
     with ProcessPoolExecutor(args.workers) as pool:
         runs = list(pool.map(_run, setups))
     start = [run["curve"][0] for run in runs]
     final = [run["curve"][-1] for run in runs]
-    report = {"seeds": args.seeds, "episodes": args.episodes, "opponent": args.opponent,
+    report = {"training": f"{args.control} alone" if args.control else str(CURRICULUM.name), "seeds": args.seeds, "episodes": args.episodes, "opponent": args.opponent,
               "eval_matches": args.eval_matches,
               "score_diff": {"start": mean_interval([r["score_diff"] for r in start]),
                              "final": mean_interval([r["score_diff"] for r in final]),
