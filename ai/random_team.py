@@ -1,4 +1,4 @@
-"""`random`: a uniformly random legal action per unit per tick (both games)."""
+"""`random`: a uniformly random legal action per unit per tick (any game)."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ from typing import Any
 
 import numpy as np
 
-from ai.registry import register_team
+from ai.registry import ANY_GAME, register_team
 from ai.team import MatchInfo, Team
 
 
-@register_team("random", games=("rts", "soccer"))
+@register_team("random", games=("rts", "soccer", ANY_GAME))
 class RandomTeam(Team):
     """A uniformly random legal action per unit per tick."""
 

@@ -33,8 +33,13 @@ class TeamEntry:
 _TEAMS: dict[tuple[str, str], TeamEntry] = {}
 
 
+ANY_GAME = "*"
+"""The game of a team that plays every game (one that needs nothing but the legal-action masks)."""
+
+
 def register_team(name: str, games: Iterable[str], doc: str = "") -> Callable[[TeamFactory], TeamFactory]:
-    """Decorator: register a Team class (or factory taking keyword arguments) for `games`."""
+    """Decorator: register a Team class (or factory taking keyword arguments) for `games`
+    (`ANY_GAME` among them: for any game, including those plugged in later)."""
 
     def decorate(factory: TeamFactory) -> TeamFactory:
         text = doc or (inspect.getdoc(factory) or "").split("\n")[0]
@@ -53,12 +58,15 @@ def unregister_team(name: str) -> None:
 
 def _load_builtin() -> None:
     import ai.builtin  # noqa: F401  (registers the built-in teams)
+    from arena.games import list_games
+
+    list_games()  # games plugged in from outside (ARENA_GAME_PATH, entry points) may register teams
 
 
 def list_teams(game: str | None = None) -> list[TeamEntry]:
     """Every registered team (of one game, if given), sorted by name then game."""
     _load_builtin()
-    entries = [e for e in _TEAMS.values() if game is None or e.game == game]
+    entries = [e for e in _TEAMS.values() if game is None or e.game in (game, ANY_GAME)]
     return sorted(entries, key=lambda e: (e.name, e.game))
 
 
@@ -66,9 +74,9 @@ def make_team(spec: str | TeamSpec, game: str) -> Team:
     """Build a team from its spec for `game` (a family name such as ``"rts"``)."""
     _load_builtin()
     parsed = parse_spec(spec) if isinstance(spec, str) else spec
-    entry = _TEAMS.get((parsed.name, game))
+    entry = _TEAMS.get((parsed.name, game)) or _TEAMS.get((parsed.name, ANY_GAME))
     if entry is None:
-        names = sorted({n for n, g in _TEAMS if g == game})
+        names = sorted({n for n, g in _TEAMS if g in (game, ANY_GAME)})
         other = sorted(g for n, g in _TEAMS if n == parsed.name)
         if other:
             raise SpecError(f"team {parsed.name!r} does not play {game} (it plays: {', '.join(other)})")

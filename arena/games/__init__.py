@@ -1,6 +1,23 @@
-"""The registry of games.  `get_game("rts")` is the newest rules, `get_game("rts_v1")` one version."""
+"""The registry of games.  `get_game("rts")` is the newest rules, `get_game("rts_v1")` one version.
+
+Games besides the built-in two plug in without an edit to Arena, found on first use in two ways:
+
+- ``ARENA_GAME_PATH``: folders separated like PATH, each either a game package (a folder with an
+  ``__init__.py`` that calls `register`) or a folder of such packages.  The package's parent goes on
+  ``sys.path`` and the package is imported by its folder name, so its states pickle between
+  processes that share the variable (tournament workers inherit it).
+- the ``arena.games`` entry-point group of installed distributions: each entry point names a
+  module that registers its game when imported (``tag = "my_games.tag"`` in a pyproject's
+  ``[project.entry-points."arena.games"]``).
+"""
 
 from __future__ import annotations
+
+import importlib
+import os
+import sys
+from importlib.metadata import entry_points
+from pathlib import Path
 
 from arena.games.base import (
     NOOP,
@@ -33,9 +50,58 @@ def kit_of(game: Game) -> GameKit:
     return _KITS.get(game.name, _NEUTRAL_KIT)
 
 
+GAME_PATH_VARIABLE = "ARENA_GAME_PATH"
+ENTRY_POINT_GROUP = "arena.games"
+_plugins_loaded: set[str] = set()
+"""The plug-in sources already imported: ``path:<folder>`` and ``entry:<name>``."""
+
+
 def _load_builtin() -> None:
     import arena.games.rts  # noqa: F401  (registers rts_v1)
     import arena.games.soccer  # noqa: F401  (registers soccer_v1)
+
+    _load_plugins()
+
+
+def _game_packages(folder: Path) -> list[Path]:
+    """The game packages an ``ARENA_GAME_PATH`` entry names: itself, or the packages inside it."""
+    if not folder.is_dir():
+        raise ConfigError(GAME_PATH_VARIABLE, f"{folder} is not a folder")
+    if (folder / "__init__.py").is_file():
+        return [folder]
+    return sorted(p for p in folder.iterdir() if (p / "__init__.py").is_file())
+
+
+def _import_plugin(module: str, source: str) -> None:
+    try:
+        importlib.import_module(module)
+    except ArenaError:
+        raise
+    except Exception as exc:
+        raise ConfigError(GAME_PATH_VARIABLE if source.startswith("path:") else ENTRY_POINT_GROUP,
+                          f"the game {module!r} ({source[5:]}) failed to load: {type(exc).__name__}: {exc}") from exc
+
+
+def _load_plugins() -> None:
+    """Import the games on ``ARENA_GAME_PATH`` and in the ``arena.games`` entry points (each once)."""
+    for entry in filter(None, os.environ.get(GAME_PATH_VARIABLE, "").split(os.pathsep)):
+        for package in _game_packages(Path(entry).resolve()):
+            key = f"path:{package}"
+            if key in _plugins_loaded:
+                continue
+            _plugins_loaded.add(key)
+            loaded = sys.modules.get(package.name)
+            if loaded is not None and Path(getattr(loaded, "__file__", "") or "").parent != package:
+                raise ConfigError(GAME_PATH_VARIABLE, f"the game folder {package} is named like the loaded module "
+                                                      f"{package.name!r}; rename the folder")
+            if str(package.parent) not in sys.path:
+                sys.path.append(str(package.parent))
+            _import_plugin(package.name, key)
+    for point in entry_points(group=ENTRY_POINT_GROUP):
+        key = f"entry:{point.name}"
+        if key not in _plugins_loaded:
+            _plugins_loaded.add(key)
+            _import_plugin(point.value.split(":")[0], key)
 
 
 def get_game(name: str) -> Game:

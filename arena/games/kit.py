@@ -14,6 +14,8 @@ game registered without a kit gets `GameKit`, whose defaults are game-neutral.  
   (`describe_events` here, ``describeEvents`` in web_viewer/static/events.js);
 - the score line (`score`, `score_label`);
 - the spectator scene's fixed parts (`scene_ground`, `scene_fixtures`) for replays/foxglove.py;
+- the generic drawing (`scene`): game-neutral shapes that both clients draw for a game they have
+  no drawing of its own for (``view = "scene"``; "Scenes" below);
 - the default tick rate of a match played by a person (`ticks_per_second`);
 - its batched rules (`batch_engine`) and targeted actions (`targeted_hold`), when it has them.
 
@@ -34,6 +36,14 @@ In a text, ``{field}`` is the field's value (empty when absent, ``{field|x}`` gi
 ``{@field}`` a unit (or a list of units) named and coloured by team, ``{#field}`` a team's name
 coloured by it, and ``{!game_over}`` the game-over sentence.  An event type with no rule reads as
 its type with spaces.
+
+Scenes: `Scene.to_data` is a grid of ``width`` x ``height`` cells (y down) on a ``ground`` colour,
+with fixed ``rects`` (each ``{x, y, w, h}`` in cells from the top-left corner, a ``color`` and an
+optional ``label``) and the units: each tick's state data holds one value per unit in the lists it
+names, ``units.x`` and ``units.y`` (the cell), and optionally ``units.alive`` (a false one is drawn
+as out) and ``units.marker`` (a unit id, or a list of them, ringed in white: a ball's holder).  Each
+unit is a disc in its team's colour with its `UnitModel.index` + 1 on it.  The drawings are
+web_viewer/static/draw_scene.js and the pygame client's `draw_scene`.
 """
 
 from __future__ import annotations
@@ -79,6 +89,47 @@ class Fixture:
     rgba: tuple[float, float, float, float]
 
 
+def css_color(rgba: Sequence[float]) -> str:
+    """An rgb or rgba colour of 0..1 floats as CSS (``rgba(51,115,242,0.60)``), which both clients parse."""
+    r, g, b = (round(255 * max(0.0, min(1.0, float(c)))) for c in rgba[:3])
+    alpha = float(rgba[3]) if len(rgba) > 3 else 1.0
+    return f"rgba({r},{g},{b},{alpha:.2f})"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The generic drawing of a match: a grid, fixed boxes (the kit's `Fixture`s, seen from above),
+    and the units, read from each tick's state data by the field names given."""
+
+    width: int
+    height: int
+    ground: tuple[float, float, float]
+    fixtures: tuple[Fixture, ...] = ()
+    labels: tuple[str, ...] = ()
+    """A label for each fixture ("" for none), drawn at its centre."""
+    x_field: str = "x"
+    y_field: str = "y"
+    alive_field: str | None = None
+    marker_field: str | None = None
+
+    def to_data(self) -> dict[str, Any]:
+        """The scene as JSON-ready data (the grammar: "Scenes" above)."""
+        rects = []
+        for i, f in enumerate(self.fixtures):
+            rect: dict[str, Any] = {"x": f.x - f.size_x / 2, "y": f.y - f.size_y / 2, "w": f.size_x, "h": f.size_y,
+                                    "color": css_color(f.rgba)}
+            if i < len(self.labels) and self.labels[i]:
+                rect["label"] = self.labels[i]
+            rects.append(rect)
+        units: dict[str, str] = {"x": self.x_field, "y": self.y_field}
+        if self.alive_field:
+            units["alive"] = self.alive_field
+        if self.marker_field:
+            units["marker"] = self.marker_field
+        return {"width": self.width, "height": self.height, "ground": css_color(self.ground), "rects": rects,
+                "units": units}
+
+
 Part = tuple[str, "int | None"]
 """A piece of a feed line: text, and the team whose colour it takes (None: plain)."""
 
@@ -115,8 +166,9 @@ class GameKit:
     """The style of human commands: "orders" (give selected units orders, as an RTS does),
     "avatar" (steer one player, as a sports game does), or None (no human seats)."""
     view: str | None = None
-    """How the clients draw the game: "squads" (units on a map under a camera that follows them) or
-    "pitch" (a fixed field with goals and a ball); None when they have no drawing for it."""
+    """How the clients draw the game: "squads" (units on a map under a camera that follows them),
+    "pitch" (a fixed field with goals and a ball), "scene" (the generic drawing of `scene`); None
+    when they have no drawing for it."""
     ticks_per_second: float = DEFAULT_TICKS_PER_SECOND
     """The rate of a match a person plays, unless they choose one."""
     score_label: str = ""
@@ -157,6 +209,10 @@ class GameKit:
         """The spectator scene's fixed boxes besides the ground (goals, walls)."""
         return []
 
+    def scene(self, header: Mapping[str, Any]) -> Scene | None:
+        """The generic drawing of a match, from its header; None when the kit gives none."""
+        return None
+
     def batch_engine(self) -> type[BatchGame[Any, Any]] | None:
         """The class of the game's batched rules (`arena.games.batch.BatchGame`), or None."""
         return None
@@ -177,6 +233,7 @@ class GameKit:
             "units": [{k: v for k, v in asdict(u).items() if v is not None} for u in self.units(header)],
             "events": self.rules(),
             "jumps": list(self.jump_events),
+            "scene": None if (scene := self.scene(header)) is None else scene.to_data(),
         }
 
 
