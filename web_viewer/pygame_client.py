@@ -660,6 +660,55 @@ def blended_positions(scene: Scene, max_step: int) -> tuple[list[float], list[fl
     return out_x, out_y
 
 
+SCENE_MARGIN_CELLS = 0.6
+
+
+def _blend_fields(scene: Scene, x_field: str, y_field: str) -> tuple[list[float], list[float]]:
+    """Cell centres of the units of a generic scene, blended from the previous frame (a jump of
+    more than one cell snaps), as draw_scene.js does."""
+    cur = scene.cur["state"]
+    xs, ys = cur.get(x_field) or [], cur.get(y_field) or []
+    prev = scene.prev["state"] if scene.prev else None
+    a = scene.alpha
+    px, py = (prev.get(x_field), prev.get(y_field)) if prev else (None, None)
+    if not px or not py or a >= 1 or len(px) != len(xs):
+        return [x + 0.5 for x in xs], [y + 0.5 for y in ys]
+    out_x, out_y = [], []
+    for x, y, x0, y0 in zip(xs, ys, px, py):
+        if abs(x - x0) + abs(y - y0) <= 1:
+            x, y = x0 + (x - x0) * a, y0 + (y - y0) * a
+        out_x.append(x + 0.5)
+        out_y.append(y + 0.5)
+    return out_x, out_y
+
+
+def css_rgba(text: Any) -> tuple[Color, float]:
+    """A kit's CSS colour (``rgba(r,g,b,a)``, ``rgb(r,g,b)`` or ``#rrggbb``) as rgb and alpha;
+    grey for anything else."""
+    if isinstance(text, str):
+        value = text.strip()
+        if value.startswith("#") and len(value) == 7:
+            try:
+                return (int(value[1:3], 16), int(value[3:5], 16), int(value[5:7], 16)), 1.0
+            except ValueError:
+                pass
+        elif value.startswith(("rgba(", "rgb(")) and value.endswith(")"):
+            try:
+                parts = [float(p) for p in value[value.index("(") + 1:-1].split(",")]
+            except ValueError:
+                parts = []
+            if len(parts) in (3, 4):
+                rgb = tuple(int(clamp(round(c), 0, 255)) for c in parts[:3])
+                return (rgb[0], rgb[1], rgb[2]), clamp(parts[3], 0.0, 1.0) if len(parts) == 4 else 1.0
+    return (128, 128, 128), 1.0
+
+
+def css_rgb(text: Any, under: Sequence[int]) -> Color:
+    """A kit's CSS colour blended over `under` by its alpha."""
+    rgb, alpha = css_rgba(text)
+    return blend(rgb, alpha, under)
+
+
 def controlled_player(model: Model, state: dict[str, Any], side: int | None, chosen: int | None) -> int | None:
     """The soccer player a human seat moves: the chosen one, else the own player nearest the ball
     (the same rule as `HumanTeam`)."""
@@ -1359,6 +1408,8 @@ class Renderer:
                 info = self.draw_rts(surf, lay.canvas, scene, ui, dt)
             elif model.view == "pitch":
                 info = self.draw_soccer(surf, lay.canvas, scene, ui)
+            elif model.kit.get("scene"):
+                info = self.draw_scene(surf, lay.canvas, scene, ui)
             self.draw_overlays(surf, lay.canvas, scene, ui)
             surf.set_clip(None)
         else:
@@ -1749,6 +1800,61 @@ class Renderer:
             text.set_alpha(round(255 * fade))
             surf.blit(text, text.get_rect(center=(canvas.centerx, canvas.y + canvas.h * 0.2)))
         return DrawInfo(T, hits, canvas, n)
+
+    # -- the generic scene (draw_scene.js) ------------------------------------------------------
+    def draw_scene(self, surf: pygame.Surface, canvas: pygame.Rect, scene: Scene, ui: Controller) -> DrawInfo:
+        """The kit's scene description (arena/games/kit.py, "Scenes"): grid, rects, units as discs."""
+        model = scene.model
+        spec = model.kit["scene"]
+        fields = spec["units"]
+        state = scene.state
+        width, height = max(1, int(spec.get("width") or 1)), max(1, int(spec.get("height") or 1))
+        margin = SCENE_MARGIN_CELLS
+        s = min(canvas.w / (width + 2 * margin), canvas.h / (height + 2 * margin))
+        T = Transform(s, canvas.x + canvas.w / 2 - width / 2 * s, canvas.y + canvas.h / 2 - height / 2 * s)
+        surf.fill(BG, canvas)
+        field = pygame.Rect(round(T.ox), round(T.oy), round(width * s), round(height * s))
+        surf.fill(css_rgb(spec.get("ground"), BG), field)
+        for rect in spec.get("rects") or []:
+            area = pygame.Rect(round(T.ox + rect["x"] * s), round(T.oy + rect["y"] * s), round(rect["w"] * s), round(rect["h"] * s))
+            rgb, alpha = css_rgba(rect.get("color"))
+            surf.fill(blend(rgb, alpha, css_rgb(spec.get("ground"), BG)), area)
+        grid = blend((255, 255, 255), 0.08, css_rgb(spec.get("ground"), BG))
+        for x in range(1, width):
+            pygame.draw.line(surf, grid, (round(T.ox + x * s), field.top), (round(T.ox + x * s), field.bottom))
+        for y in range(1, height):
+            pygame.draw.line(surf, grid, (field.left, round(T.oy + y * s)), (field.right, round(T.oy + y * s)))
+        pygame.draw.rect(surf, blend((255, 255, 255), 0.45, BG), field, 2)
+        for rect in spec.get("rects") or []:
+            if rect.get("label"):
+                center = (T.ox + (rect["x"] + rect["w"] / 2) * s, T.oy + (rect["y"] + rect["h"] / 2) * s)
+                self.text.draw(surf, str(rect["label"]), round(clamp(s * 0.4, 10, 22)), MUTED, center, "center")
+
+        xs, ys = (list(v) for v in _blend_fields(scene, fields["x"], fields["y"]))
+        alive = state.get(fields["alive"]) if fields.get("alive") else None
+        marker = state.get(fields["marker"]) if fields.get("marker") else None
+        marked = set(marker) if isinstance(marker, list) else ({marker} if isinstance(marker, int) else set())
+        r = clamp(s * 0.36, 5, 40)
+        hits: list[Hit] = []
+        for i, (cx, cy) in enumerate(zip(xs, ys)):
+            team = model.units[i].team if i < len(model.units) else 0
+            color = TEAM_COLORS[team] if team in (0, 1) else TEXT
+            x, y = T.to_screen(cx, cy)
+            hits.append(Hit(i, x, y, r))
+            if alive is not None and not alive[i]:
+                faint = blend(color, 0.45, css_rgb(spec.get("ground"), BG))
+                _circle(surf, faint, (x, y), r * 0.8, 2)
+                _cross(surf, x, y, r * 0.5, faint, 2)
+            else:
+                _circle(surf, color, (x, y), r)
+                _circle(surf, blend((0, 0, 0), 0.55, color), (x, y), r, 2)
+                index = model.units[i].index if i < len(model.units) else i
+                self.text.draw(surf, str(index + 1), round(r * 0.95), BG, (x, y + 1), "center")
+            if i in marked:
+                _circle(surf, (230, 230, 230), (x, y), r + 3, 2)
+            if i == ui.inspect:
+                _dashed_circle(surf, SELECT_YELLOW, (x, y), r + 7, 5, 3)
+        return DrawInfo(T, hits, canvas, len(hits))
 
     def _keycap(self, surf: pygame.Surface, text: str, x: float, y: float, size: float, bright: bool) -> None:
         """A player's pass key: a small key cap at its lower side (draw_soccer.js keycap)."""

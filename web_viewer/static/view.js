@@ -19,11 +19,13 @@ import { LiveSource } from './live_source.js';
 import { ReplaySource } from './replay_source.js';
 import { RtsRenderer } from './draw_rts.js';
 import { SoccerRenderer } from './draw_soccer.js';
+import { SceneRenderer } from './draw_scene.js';
 import { controlsHelp, RtsControls, SoccerControls } from './play.js';
 
 const $ = (id) => document.getElementById(id);
-/** The drawings, by the game kit's `view`, and the controls, by its `controls` (arena/games/kit.py). */
-const RENDERERS = { squads: RtsRenderer, pitch: SoccerRenderer };
+/** The drawings, by the game kit's `view`, and the controls, by its `controls` (arena/games/kit.py);
+ * a kit with a scene description but a view this viewer lacks gets the generic drawing. */
+const RENDERERS = { squads: RtsRenderer, pitch: SoccerRenderer, scene: SceneRenderer };
 const CONTROLS = { orders: RtsControls, avatar: SoccerControls };
 const RECENT_TICKS = 30;
 const FEED_LINES = 80;
@@ -128,7 +130,7 @@ class View {
     this.model = buildModel(header, kit);
     hook.game = this.model.game;
     hook.mode = this.playMode ? 'play' : mode;
-    const Renderer = RENDERERS[this.model.view];
+    const Renderer = RENDERERS[this.model.view] || (this.model.kit.scene ? SceneRenderer : null);
     if (!Renderer) throw new Error(`this viewer cannot draw the game ${JSON.stringify(header.game)}`);
     this.renderer = new Renderer(this.model);
     this.hud = new Hud(this.model, mode);
