@@ -2,14 +2,14 @@
 
 With only ``ARENA_GAME_PATH`` pointing at examples/games, and no file outside that folder written
 for it, the game passes `check_game`, plays `arena match`, records replays `arena replay verify`
-accepts, plays a rated `arena tournament`, and shows in the pygame client (its generic renderer too).
+accepts, plays a rated `arena tournament`, and shows in the pygame client (its generic scene renderer),
+from frames and live from the server.  tests/web/test_third_game_browser.py does the browser.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -134,3 +134,32 @@ def test_the_pygame_client_draws_the_units_with_the_generic_renderer():
             assert tuple(screen.get_at((round(hit.x - hit.r / 2), round(hit.y)))[:3]) == TEAM_RGB[team]
     finally:
         pygame.display.quit()
+
+
+def test_the_pygame_client_watches_a_live_tag_match_from_the_server():
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    pytest.importorskip("pygame")
+    import time
+
+    from web_viewer.pygame_client import Client, RemoteSource
+    from web_viewer.server import ServerOptions, start_in_thread
+
+    server = start_in_thread(ServerOptions(port=0, write_replays=False))
+    source = client = None
+    try:
+        live = server.start_match("tag", "3v3", ("random", "dash"), 20.0, seed=3)
+        source = RemoteSource(f"ws://127.0.0.1:{server.port}/ws/watch/{live.id}")
+        client = Client(source, size=(900, 600), fps=60)
+        source.start()
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and not (client.frames > 5 and client.info.units_drawn == 6):
+            assert client.step(), "the window closed"
+        assert client.info.units_drawn == 6 and client.scene.model.kit["view"] == "scene"
+        assert client.scene.error is None
+    finally:
+        if source is not None:
+            source.close()
+        if client is not None:
+            client.close()
+        server.stop()
+        server.thread.join(10)

@@ -82,6 +82,13 @@ def test_the_browser_draws_tag_live_and_in_replay_with_the_generic_renderer(brow
         assert page.evaluate("window.arenaView.unitsDrawn") == 6
         page.evaluate("new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))")
         _assert_units_painted(page)
+        # A click on a unit selects it; the panel names it by the kit and says whether it is in play.
+        glyph = page.evaluate("window.arenaView.glyphs[4]")
+        box = page.locator("#canvas").bounding_box()
+        page.mouse.click(box["x"] + glyph["x"], box["y"] + glyph["y"])
+        page.wait_for_function("window.arenaView.selected === 4")
+        panel = page.inner_text("#selection")
+        assert "red 1" in panel and "status" in panel
     finally:
         context.close()
     assert not errors, f"uncaught errors in the page: {errors}"

@@ -86,7 +86,7 @@ export class Hud {
     const node = $('selection');
     const state = frame && frame.state;
     const key = id === null || id === undefined || !state ? 'none'
-      : `${id}|${state.x[id]}|${state.y[id]}|${state.hp?.[id]}|${state.cooldown?.[id]}|${state.ball_holder}`;
+      : `${id}|${state.x[id]}|${state.y[id]}|${state.hp?.[id]}|${state.cooldown?.[id]}|${state.ball_holder}|${state.alive?.[id]}`;
     if (key === this.lastSelectionKey) return;
     this.lastSelectionKey = key;
     if (key === 'none') {
@@ -104,6 +104,8 @@ export class Hud {
       rows.push(['range', String(u.range)]);
     } else if (state.ball_holder !== undefined) {
       rows.push(['ball', state.ball_holder === id ? 'has the ball' : '–']);
+    } else if (Array.isArray(state.alive)) {
+      rows.push(['status', state.alive[id] ? 'in play' : 'out']);
     }
     rows.push(['position', `(${state.x[id]}, ${state.y[id]})`]);
     node.className = 'selection';

@@ -12,6 +12,6 @@ from .rules import ACTION_NAMES, Tag, TagState
 
 TAG_V1 = register(Tag(), TagKit())
 
-from . import teams  # noqa: E402  (registers `dash`, which imports the rules above)
+from . import teams  # noqa: E402, F401  (registers `dash`, which imports the rules above)
 
 __all__ = ["ACTION_NAMES", "TAG_V1", "Tag", "TagConfig", "TagKit", "TagState"]
