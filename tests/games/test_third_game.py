@@ -163,3 +163,29 @@ def test_the_pygame_client_watches_a_live_tag_match_from_the_server():
             client.close()
         server.stop()
         server.thread.join(10)
+
+
+def test_an_installed_distribution_registers_its_game_by_an_entry_point(tmp_path, monkeypatch):
+    import importlib.metadata
+
+    import arena.games as registry
+
+    (tmp_path / "entry_point_tag.py").write_text(
+        "from arena.games import register\nfrom tag import Tag, TagKit\n\n\n"
+        "class EntryTag(Tag):\n    name = 'entry_tag'\n\n\nregister(EntryTag(), TagKit())\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    points = [importlib.metadata.EntryPoint("entry_tag", "entry_point_tag", registry.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(registry, "entry_points", lambda group: points if group == registry.ENTRY_POINT_GROUP else [])
+    try:
+        assert get_game("entry_tag").rules_id == "entry_tag_v1"
+        assert get_kit("entry_tag").view == "scene"
+    finally:
+        registry._GAMES.pop("entry_tag_v1", None)
+        registry._KITS.pop("entry_tag", None)
+        registry._plugins_loaded.discard("entry:entry_tag")
+    points[:] = [importlib.metadata.EntryPoint("missing", "no_such_game_module", registry.ENTRY_POINT_GROUP)]
+    try:
+        with pytest.raises(ConfigError, match="arena.games: the game 'no_such_game_module' .* failed to load"):
+            get_game("rts")
+    finally:
+        registry._plugins_loaded.discard("entry:missing")
