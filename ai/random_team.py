@@ -10,7 +10,7 @@ from ai.registry import ANY_GAME, register_team
 from ai.team import MatchInfo, Team
 
 
-@register_team("random", games=("rts", "soccer", ANY_GAME))
+@register_team("random", games=(ANY_GAME,))
 class RandomTeam(Team):
     """A uniformly random legal action per unit per tick."""
 

@@ -8,7 +8,7 @@ typo is a clear `SpecError` instead of a crash mid-match.
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Iterable
 
 from ai.spec import SpecError, TeamSpec, parse_spec
@@ -64,9 +64,15 @@ def _load_builtin() -> None:
 
 
 def list_teams(game: str | None = None) -> list[TeamEntry]:
-    """Every registered team (of one game, if given), sorted by name then game."""
+    """Every registered team (of one game, if given), sorted by name then game; a team of
+    `ANY_GAME` is listed once for each registered game."""
     _load_builtin()
-    entries = [e for e in _TEAMS.values() if game is None or e.game in (game, ANY_GAME)]
+    from arena.games import list_games
+
+    games = [game] if game is not None else sorted({g.name for g in list_games()})
+    entries = [e for e in _TEAMS.values() if e.game in games]
+    entries += [replace(e, game=g) for e in _TEAMS.values() if e.game == ANY_GAME
+                for g in games if (e.name, g) not in _TEAMS]
     return sorted(entries, key=lambda e: (e.name, e.game))
 
 

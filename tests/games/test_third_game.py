@@ -189,3 +189,13 @@ def test_an_installed_distribution_registers_its_game_by_an_entry_point(tmp_path
             get_game("rts")
     finally:
         registry._plugins_loaded.discard("entry:missing")
+
+
+def test_random_plays_any_game_and_is_listed_for_each():
+    from ai.registry import ANY_GAME, list_teams, make_team
+
+    assert {(e.name, e.game) for e in list_teams("tag")} == {("dash", "tag"), ("random", "tag")}
+    everything = list_teams()
+    assert not [e for e in everything if e.game == ANY_GAME]
+    assert {("random", "rts"), ("random", "soccer"), ("random", "tag")} <= {(e.name, e.game) for e in everything}
+    assert make_team("random(seed=3)", "tag").spec == "random(seed=3)"
