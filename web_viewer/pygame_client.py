@@ -666,6 +666,7 @@ SCENE_MARGIN_CELLS = 0.6
 def _blend_fields(scene: Scene, x_field: str, y_field: str) -> tuple[list[float], list[float]]:
     """Cell centres of the units of a generic scene, blended from the previous frame (a jump of
     more than one cell snaps), as draw_scene.js does."""
+    assert scene.cur is not None, "a scene is drawn from a frame"
     cur = scene.cur["state"]
     xs, ys = cur.get(x_field) or [], cur.get(y_field) or []
     prev = scene.prev["state"] if scene.prev else None
@@ -1804,10 +1805,10 @@ class Renderer:
     # -- the generic scene (draw_scene.js) ------------------------------------------------------
     def draw_scene(self, surf: pygame.Surface, canvas: pygame.Rect, scene: Scene, ui: Controller) -> DrawInfo:
         """The kit's scene description (arena/games/kit.py, "Scenes"): grid, rects, units as discs."""
-        model = scene.model
+        model, state = scene.model, scene.state
+        assert model is not None and state is not None, "draw is called with a model and a frame"
         spec = model.kit["scene"]
         fields = spec["units"]
-        state = scene.state
         width, height = max(1, int(spec.get("width") or 1)), max(1, int(spec.get("height") or 1))
         margin = SCENE_MARGIN_CELLS
         s = min(canvas.w / (width + 2 * margin), canvas.h / (height + 2 * margin))
@@ -1839,21 +1840,21 @@ class Renderer:
         for i, (cx, cy) in enumerate(zip(xs, ys)):
             team = model.units[i].team if i < len(model.units) else 0
             color = TEAM_COLORS[team] if team in (0, 1) else TEXT
-            x, y = T.to_screen(cx, cy)
-            hits.append(Hit(i, x, y, r))
+            px, py = T.to_screen(cx, cy)
+            hits.append(Hit(i, px, py, r))
             if alive is not None and not alive[i]:
                 faint = blend(color, 0.45, css_rgb(spec.get("ground"), BG))
-                _circle(surf, faint, (x, y), r * 0.8, 2)
-                _cross(surf, x, y, r * 0.5, faint, 2)
+                _circle(surf, faint, (px, py), r * 0.8, 2)
+                _cross(surf, px, py, r * 0.5, faint, 2)
             else:
-                _circle(surf, color, (x, y), r)
-                _circle(surf, blend((0, 0, 0), 0.55, color), (x, y), r, 2)
+                _circle(surf, color, (px, py), r)
+                _circle(surf, blend((0, 0, 0), 0.55, color), (px, py), r, 2)
                 index = model.units[i].index if i < len(model.units) else i
-                self.text.draw(surf, str(index + 1), round(r * 0.95), BG, (x, y + 1), "center")
+                self.text.draw(surf, str(index + 1), round(r * 0.95), BG, (px, py + 1), "center")
             if i in marked:
-                _circle(surf, (230, 230, 230), (x, y), r + 3, 2)
+                _circle(surf, (230, 230, 230), (px, py), r + 3, 2)
             if i == ui.inspect:
-                _dashed_circle(surf, SELECT_YELLOW, (x, y), r + 7, 5, 3)
+                _dashed_circle(surf, SELECT_YELLOW, (px, py), r + 7, 5, 3)
         return DrawInfo(T, hits, canvas, len(hits))
 
     def _keycap(self, surf: pygame.Surface, text: str, x: float, y: float, size: float, bright: bool) -> None:
