@@ -54,6 +54,10 @@ GAME_PATH_VARIABLE = "ARENA_GAME_PATH"
 ENTRY_POINT_GROUP = "arena.games"
 _plugins_loaded: set[str] = set()
 """The plug-in sources already imported: ``path:<folder>`` and ``entry:<name>``."""
+_scanned: dict[str, object] = {"path": None, "entry_points": False}
+"""The ``ARENA_GAME_PATH`` value last loaded in full, and whether the entry points were: `get_game`
+runs for every match and replay, so the folders are listed again only when the variable changes,
+and the installed distributions once."""
 
 
 def _load_builtin() -> None:
@@ -84,12 +88,21 @@ def _import_plugin(module: str, source: str) -> None:
 
 def _load_plugins() -> None:
     """Import the games on ``ARENA_GAME_PATH`` and in the ``arena.games`` entry points (each once)."""
-    for entry in filter(None, os.environ.get(GAME_PATH_VARIABLE, "").split(os.pathsep)):
+    path = os.environ.get(GAME_PATH_VARIABLE, "")
+    if path != _scanned["path"]:
+        _load_game_path(path)
+        _scanned["path"] = path
+    if not _scanned["entry_points"]:
+        _load_entry_points()
+        _scanned["entry_points"] = True
+
+
+def _load_game_path(path: str) -> None:
+    for entry in filter(None, path.split(os.pathsep)):
         for package in _game_packages(Path(entry).resolve()):
             key = f"path:{package}"
             if key in _plugins_loaded:
                 continue
-            _plugins_loaded.add(key)
             loaded = sys.modules.get(package.name)
             if loaded is not None and Path(getattr(loaded, "__file__", "") or "").parent != package:
                 raise ConfigError(GAME_PATH_VARIABLE, f"the game folder {package} is named like the loaded module "
@@ -97,11 +110,15 @@ def _load_plugins() -> None:
             if str(package.parent) not in sys.path:
                 sys.path.append(str(package.parent))
             _import_plugin(package.name, key)
+            _plugins_loaded.add(key)
+
+
+def _load_entry_points() -> None:
     for point in entry_points(group=ENTRY_POINT_GROUP):
         key = f"entry:{point.name}"
         if key not in _plugins_loaded:
-            _plugins_loaded.add(key)
             _import_plugin(point.value.split(":")[0], key)
+            _plugins_loaded.add(key)
 
 
 def get_game(name: str) -> Game:

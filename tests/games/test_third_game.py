@@ -86,8 +86,9 @@ def test_a_bad_game_path_is_one_clear_error(tmp_path, monkeypatch):
     broken.mkdir()
     (broken / "__init__.py").write_text("raise RuntimeError('half written')\n")
     monkeypatch.setenv("ARENA_GAME_PATH", str(tmp_path))
-    with pytest.raises(ConfigError, match="the game 'broken_game' .* failed to load: RuntimeError: half written"):
-        _load_plugins()
+    for _ in range(2):  # a broken game stays an error: it is not marked loaded
+        with pytest.raises(ConfigError, match="the game 'broken_game' .* failed to load: RuntimeError: half written"):
+            _load_plugins()
 
 
 def test_arena_match_records_a_replay_that_verifies(tmp_path):
@@ -176,6 +177,7 @@ def test_an_installed_distribution_registers_its_game_by_an_entry_point(tmp_path
     monkeypatch.syspath_prepend(str(tmp_path))
     points = [importlib.metadata.EntryPoint("entry_tag", "entry_point_tag", registry.ENTRY_POINT_GROUP)]
     monkeypatch.setattr(registry, "entry_points", lambda group: points if group == registry.ENTRY_POINT_GROUP else [])
+    monkeypatch.setitem(registry._scanned, "entry_points", False)
     try:
         assert get_game("entry_tag").rules_id == "entry_tag_v1"
         assert get_kit("entry_tag").view == "scene"
@@ -184,11 +186,10 @@ def test_an_installed_distribution_registers_its_game_by_an_entry_point(tmp_path
         registry._KITS.pop("entry_tag", None)
         registry._plugins_loaded.discard("entry:entry_tag")
     points[:] = [importlib.metadata.EntryPoint("missing", "no_such_game_module", registry.ENTRY_POINT_GROUP)]
-    try:
+    registry._scanned["entry_points"] = False
+    for _ in range(2):  # a broken game stays an error: it is not marked loaded
         with pytest.raises(ConfigError, match="arena.games: the game 'no_such_game_module' .* failed to load"):
             get_game("rts")
-    finally:
-        registry._plugins_loaded.discard("entry:missing")
 
 
 def test_random_plays_any_game_and_is_listed_for_each():
