@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from arena.games.base import ConfigError, Event, Game, Outcome, hash_ints, le_array
+from arena.games.base import ConfigError, Event, Game, Outcome, TickRng, hash_ints, le_array
 from arena.games.config import config_to_data
 from arena.games.scenarios import packaged_scenarios
 
@@ -88,8 +88,6 @@ class Tag(Game[TagConfig, TagState]):
         return x < config.half_width if team == 0 else x >= config.width - config.half_width
 
     def initial_state(self, config: TagConfig, seed: int) -> TagState:
-        from arena.games.base import TickRng
-
         rows = TickRng(seed).for_setup().choice(config.height, config.players, replace=False).astype(np.int64)
         x = np.concatenate([np.zeros(config.players, np.int64), np.full(config.players, config.width - 1, np.int64)])
         y = np.concatenate([rows, rows])
