@@ -128,7 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the experiment's folder (a killed run resumes from it)")
     p.add_argument("--budget", default="full", choices=("full", "report", "smoke"),
                    help="report: 40%% of the episodes; smoke: the same code, tiny (for CI)")
-    p.add_argument("--workers", type=int, default=None, help="parallel training processes (default: one per core)")
+    p.add_argument("--runner", choices=("serial", "pool", "ray"), default=None,
+                   help="where the training runs go: serial, pool (local processes) or ray (default: pool; serial "
+                        "with --workers 1)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="training runs at once (default: one per core; ray: the cluster's CPUs)")
+    p.add_argument("--address", help="with --runner ray: the Ray cluster to connect to (default: start a local one)")
     p.add_argument("--learners", nargs="+", default=None,
                    help="learners to run (default: the setting's): independent cg unary cgrl distcgrl distrel")
     p.add_argument("--force", action="store_true", help="start afresh, overwriting the runs already in --out")
@@ -325,9 +330,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     from ai.learners.experiment import run_experiment
 
     learners = tuple(args.learners) if args.learners else None
+    if args.address and args.runner != "ray":
+        raise ArenaError("--address is for --runner ray")
     summary = run_experiment(args.name, args.out, budget=args.budget, workers=args.workers, learners=learners,
                              progress=None if args.json else lambda line: print(line, flush=True), force=args.force,
-                             learner_settings=_learner_settings(args.set))
+                             learner_settings=_learner_settings(args.set), runner=args.runner, address=args.address)
     if args.json:
         print(json.dumps({k: v for k, v in summary.items()}))
     else:

@@ -1,4 +1,4 @@
-"""The thesis's experiments: every learner x several seeds on one setting, in parallel workers.
+"""The thesis's experiments: every learner x several seeds on one setting, in parallel workers (local or Ray).
 
 `run_experiment("soccer-4v4-defensive", out)` first sweeps each learner's step sizes (`alpha` and
 `alpha_top` scaled together by each of the budget's factors) in short runs that play training
@@ -21,6 +21,14 @@ What the summary measures (every interval a 95% Student t interval over the seed
   below, **not resolved** when it contains 0.
 A finished run is not run again and a killed experiment resumes; a folder holding runs of other
 settings is only overwritten with `force`.
+
+Where the runs go is a tournament runner (`arena.tournament.runners`), each run a `TrainJob`:
+``serial`` (in this process), ``pool`` (local worker processes, the default) or ``ray`` (Ray tasks
+on a local or remote cluster, one CPU a run; the experiment's folder must be on a filesystem the
+nodes share).  A run is a pure function of its setup, so the curves do not depend on the runner
+or on the order the runs finish in.  A run that fails (its worker died, or training raised) is
+retried once, resuming from its checkpoint; a second failure stops the experiment with an error
+naming the run, and the finished runs stay for the next resume.
 """
 
 from __future__ import annotations
@@ -28,11 +36,10 @@ from __future__ import annotations
 import csv
 import json
 import math
-import multiprocessing
 import os
 import shutil
+import traceback
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -43,6 +50,7 @@ from ai.learners.config import CENTRALIZED, LEARNERS, LearnerConfig
 from ai.learners.linear import domain_class
 from ai.learners.train import TrainSetup, train
 from arena.games.base import ArenaError
+from arena.tournament.runners import Runner, make_runner
 
 
 @dataclass(frozen=True)
@@ -189,9 +197,41 @@ def curve_measures(episodes: np.ndarray, values: np.ndarray) -> dict[str, np.nda
     return {"start": start, "final": final, "area": area, "gain_final": final - start, "gain_area": area - start}
 
 
-def _run_one(args: tuple[TrainSetup, bool, bool]) -> dict[str, Any]:
-    setup, resume, force = args
-    return train(setup, resume=resume, force=force)
+@dataclass(frozen=True)
+class TrainJob:
+    """One training run of an experiment, as a runner's job (`arena.tournament.runners.Job`)."""
+
+    setup: TrainSetup
+    force: bool = False
+    """Start afresh over a run already in the folder; otherwise a run there is resumed."""
+    watch: bool = False
+    """Unused: a run calls no team that could be blamed for a crash (the runners set it)."""
+
+    @property
+    def id(self) -> str:
+        """The run's folder below the experiment's, as one name (runs/cgrl/seed1 -> ...-runs-cgrl-seed1)."""
+        return "-".join(Path(self.setup.out).parts[-4:])
+
+    @property
+    def out_dir(self) -> str:
+        return str(self.setup.out)
+
+    def describe(self) -> str:
+        return f"{self.setup.learner} seed {self.setup.seed} ({self.setup.out})"
+
+    def execute(self) -> dict[str, Any]:
+        try:
+            # Resuming is also what a retry after a crash needs: it continues from the checkpoint.
+            summary = train(self.setup, resume=not self.force, force=self.force)
+        except Exception as exc:
+            record = self.failure(f"{type(exc).__name__}: {exc}", 1)
+            record["traceback"] = traceback.format_exc(limit=-3)[-2000:]
+            return record
+        return {"id": self.id, "failed": None, "attempts": 1, "episodes": summary.get("episodes"),
+                "worker": f"{os.uname().nodename}:{os.getpid()}"}
+
+    def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict[str, Any]:
+        return {"id": self.id, "failed": reason, "attempts": attempts}
 
 
 def _same_setup(folder: Path, setup: TrainSetup) -> bool:
@@ -201,7 +241,7 @@ def _same_setup(folder: Path, setup: TrainSetup) -> bool:
     return state["setup"] == json.loads(json.dumps(_setup_data(setup), default=str))
 
 
-def _pending(setups: list[TrainSetup], force: bool) -> list[tuple[TrainSetup, bool, bool]]:
+def _pending(setups: list[TrainSetup], force: bool) -> list[TrainJob]:
     """The runs still to do: finished ones are kept, killed ones resume, others' are refused."""
     jobs = []
     for setup in setups:
@@ -212,30 +252,24 @@ def _pending(setups: list[TrainSetup], force: bool) -> list[tuple[TrainSetup, bo
                                  "overwrite it, or choose another --out")
             if (folder / "team.npz").exists():
                 continue
-            jobs.append((setup, True, False))
+            jobs.append(TrainJob(setup))
         else:
-            jobs.append((setup, False, force))
+            jobs.append(TrainJob(setup, force=force))
     return jobs
 
 
-def _run_all(jobs: list[tuple[TrainSetup, bool, bool]], workers: int, progress: Callable[[str], None] | None,
-             what: str) -> None:
+def _run_all(jobs: list[TrainJob], runner: Runner, progress: Callable[[str], None] | None, what: str) -> None:
+    """Run `jobs` on `runner`; the first run that failed twice stops the experiment (one-line error)."""
     if not jobs:
         return
-    if workers == 1:
-        for job in jobs:
-            _run_one(job)
-            if progress:
-                progress(f"{what}: {job[0].learner} seed {job[0].seed} done ({Path(job[0].out).parent.name})")
-        return
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
-        futures = {pool.submit(_run_one, job): job[0] for job in jobs}
-        for future in as_completed(futures):
-            future.result()
-            if progress:
-                setup = futures[future]
-                progress(f"{what}: {setup.learner} seed {setup.seed} done ({Path(setup.out).parent.name})")
+    by_id = {job.id: job for job in jobs}
+    for record in runner.run(jobs):
+        job = by_id[record["id"]]
+        if record["failed"]:
+            raise ArenaError(f"{what} run {job.describe()} failed {record['attempts']} times: {record['failed']} "
+                             "(the finished runs are kept: run the experiment again to resume)")
+        if progress:
+            progress(f"{what}: {job.setup.learner} seed {job.setup.seed} done ({Path(job.setup.out).parent.name})")
 
 
 def scaled_steps(config: LearnerConfig, factor: float) -> LearnerConfig:
@@ -308,23 +342,42 @@ def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: 
 
 def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,
                    learners: tuple[str, ...] | None = None, progress: Callable[[str], None] | None = None,
-                   force: bool = False, learner_settings: dict[str, Any] | None = None) -> dict[str, Any]:
+                   force: bool = False, learner_settings: dict[str, Any] | None = None,
+                   runner: str | Runner | None = None, address: str | None = None) -> dict[str, Any]:
     """Sweep the step sizes, then run (or resume) every learner (default: the setting's) x seed of a
-    setting, and write its curves, plot and summary."""
+    setting, and write its curves, plot and summary.
+
+    `runner` is a runner's name (``serial``, ``pool``, ``ray``) or a `Runner` (left open for the
+    caller to close).  By default: ``serial`` for one worker, else ``pool`` with `workers` processes
+    (default one per core); with ``ray``, `workers` bounds the runs at once (default the
+    cluster's CPUs) and `address` names the cluster (default: the running Ray, or a new local one).
+    """
     plan = plan_experiment(name, out, budget, learners, learner_settings)
     if workers is not None and workers < 1:
         raise ArenaError(f"workers must be >= 1, got {workers}")
-    workers = workers or os.cpu_count() or 1
-    if force and plan.out.exists():
-        for folder in ("runs", "sweep"):
-            shutil.rmtree(plan.out / folder, ignore_errors=True)
-        (plan.out / "sweep.json").unlink(missing_ok=True)
-    sweep_setups = plan.sweep_setups()
-    _run_all(_pending([s for group in sweep_setups.values() for s in group], force), workers, progress, "sweep")
-    sweep = summarize_sweep(sweep_setups, plan.learners, plan.budget.sweep_factors)
-    plan.out.mkdir(parents=True, exist_ok=True)
-    (plan.out / "sweep.json").write_text(json.dumps(sweep, indent=1))
-    _run_all(_pending(plan.run_setups(sweep), force), workers, progress, "run")
+    if address and runner != "ray":
+        raise ArenaError("an address is for the ray runner")
+    owned = not isinstance(runner, Runner)
+    if isinstance(runner, Runner):
+        chosen = runner
+    else:
+        if runner is None:
+            runner = "serial" if workers == 1 else "pool"
+        chosen = make_runner(runner, workers, address=address)
+    try:
+        if force and plan.out.exists():
+            for folder in ("runs", "sweep"):
+                shutil.rmtree(plan.out / folder, ignore_errors=True)
+            (plan.out / "sweep.json").unlink(missing_ok=True)
+        sweep_setups = plan.sweep_setups()
+        _run_all(_pending([s for group in sweep_setups.values() for s in group], force), chosen, progress, "sweep")
+        sweep = summarize_sweep(sweep_setups, plan.learners, plan.budget.sweep_factors)
+        plan.out.mkdir(parents=True, exist_ok=True)
+        (plan.out / "sweep.json").write_text(json.dumps(sweep, indent=1))
+        _run_all(_pending(plan.run_setups(sweep), force), chosen, progress, "run")
+    finally:
+        if owned:
+            chosen.close()
     return summarize(name, plan.out, plan.learners, seeds=plan.budget.seeds, sweep=sweep)
 
 

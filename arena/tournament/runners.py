@@ -1,6 +1,11 @@
-"""Runners: where a tournament's matches are played, behind one interface.
+"""Runners: where a tournament's matches (or an experiment's training runs) are played, behind one interface.
 
-    runner.run(jobs) -> an iterator of records, yielded as the matches finish (in any order)
+    runner.run(jobs) -> an iterator of records, yielded as the jobs finish (in any order)
+
+A job is any picklable `Job`: a tournament's `MatchJob`, or an experiment's training run
+(`ai.learners.experiment.TrainJob`).  It runs itself (`execute`, which never raises: an error is
+a failed record) and says what its failed record is (`failure`); the runners below only schedule,
+retry and isolate, so every kind of job gets the same crash handling on every runner.
 
 * `SerialRunner`: one match after the other in this process (no crash isolation: a team that
   kills its process kills the tournament; for debugging and tiny tournaments).
@@ -37,7 +42,7 @@ from collections import deque
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Protocol, Sequence
 
 from arena.games.base import ArenaError
 from arena.match.runner import TimeBudget
@@ -46,6 +51,29 @@ MAX_ATTEMPTS = 2
 """A failed match is played at most twice: once, and one retry."""
 
 REPLAY_DIR = "replays"
+
+
+class Job(Protocol):
+    """What a runner can run: picklable, with an id, a folder and these two methods."""
+
+    id: str
+    out_dir: str
+    """The job's folder, on a filesystem that every worker shares (the crash-blame file lives there)."""
+    watch: bool
+    """Set by the runners that isolate jobs in worker processes (a match then counts its team calls)."""
+
+    def execute(self) -> dict[str, Any]:
+        """Do the job in this process; return its record (``failed``: None, or the reason). Never raises."""
+        ...
+
+    def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict[str, Any]:
+        """The record of this job when it could not be done (its worker died, or it was cancelled)."""
+        ...
+
+
+def execute_job(job: Job) -> dict[str, Any]:
+    """The one function the workers run (module level, so that every runner can pickle it)."""
+    return job.execute()
 
 
 @dataclass(frozen=True)
@@ -74,6 +102,12 @@ class MatchJob:
         from replays.naming import slug
 
         return f"{self.id}_{slug(self.teams[0])}-vs-{slug(self.teams[1])}"
+
+    def execute(self) -> dict[str, Any]:
+        return play_job(self)
+
+    def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict[str, Any]:
+        return failed_record(self, reason, attempts, blame)
 
 
 def default_workers() -> int:
@@ -157,11 +191,11 @@ class _CallCounter:
             pass
 
 
-def _inflight_path(job: "MatchJob") -> Path:
+def _inflight_path(job: Job) -> Path:
     return Path(job.out_dir) / INFLIGHT_DIR / f"{job.id}.calls"
 
 
-def _clear_inflight(job: "MatchJob") -> None:
+def _clear_inflight(job: Job) -> None:
     """Before a match is submitted: no counter file (so its appearance means the match started)."""
     try:
         _inflight_path(job).unlink()
@@ -169,7 +203,7 @@ def _clear_inflight(job: "MatchJob") -> None:
         pass
 
 
-def _has_started(job: "MatchJob") -> bool:
+def _has_started(job: Job) -> bool:
     return _inflight_path(job).exists()
 
 
@@ -180,7 +214,7 @@ class _Clock:
         self.timeout_s = timeout_s
         self._began: dict[Any, float] = {}
 
-    def overdue(self, key: Any, job: "MatchJob", now: float) -> bool:
+    def overdue(self, key: Any, job: Job, now: float) -> bool:
         began = self._began.get(key)
         if began is None:
             if not _has_started(job):
@@ -192,7 +226,7 @@ class _Clock:
         self._began.pop(key, None)
 
 
-def read_blame(job: "MatchJob") -> int | None:
+def read_blame(job: Job) -> int | None:
     """After a worker died playing `job`: the side whose team's code was running, if exactly one was."""
     path = _inflight_path(job)
     try:
@@ -355,13 +389,13 @@ def play_job(job: MatchJob) -> dict[str, Any]:
 
 
 class Runner(ABC):
-    """Plays match jobs; `run` yields their records as they finish."""
+    """Runs jobs (matches, training runs); `run` yields their records as they finish."""
 
     name = "runner"
     workers = 1
 
     @abstractmethod
-    def run(self, jobs: Sequence[MatchJob]) -> Iterator[dict[str, Any]]:
+    def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:
         """Play `jobs`, yielding each record as its match finishes (in any order)."""
 
     def describe(self) -> str:
@@ -382,10 +416,10 @@ class SerialRunner(Runner):
 
     name = "serial"
 
-    def run(self, jobs: Sequence[MatchJob]) -> Iterator[dict[str, Any]]:
+    def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:
         for job in jobs:
             for attempt in range(1, MAX_ATTEMPTS + 1):
-                record = play_job(job)
+                record = execute_job(job)
                 record["attempts"] = attempt
                 if not record["failed"]:
                     break
@@ -472,10 +506,10 @@ class _Lane:
         if procs:
             self.processes = list(procs.values())
 
-    def submit(self, job: MatchJob) -> cf.Future:
-        """Submit a match; a worker that is already dead gives a future failing with BrokenProcessPool."""
+    def submit(self, job: Job) -> cf.Future:
+        """Submit a job; a worker that is already dead gives a future failing with BrokenProcessPool."""
         try:
-            future = self.executor.submit(play_job, dataclasses.replace(job, watch=True))
+            future = self.executor.submit(execute_job, dataclasses.replace(job, watch=True))  # type: ignore[type-var]
         except BrokenProcessPool as exc:
             future = cf.Future()
             future.set_exception(exc)
@@ -554,11 +588,11 @@ class PoolRunner(Runner):
             except Exception:
                 pass
 
-    def run(self, jobs: Sequence[MatchJob]) -> Iterator[dict[str, Any]]:
-        pending: deque[tuple[MatchJob, int]] = deque((job, 1) for job in jobs)
-        reserved: dict[int, tuple[MatchJob, int]] = {}
+    def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:
+        pending: deque[tuple[Job, int]] = deque((job, 1) for job in jobs)
+        reserved: dict[int, tuple[Job, int]] = {}
         """A crashed match's retry, kept for the fresh worker that replaced the crashed one."""
-        running: dict[cf.Future, tuple[int, MatchJob, int, float]] = {}
+        running: dict[cf.Future, tuple[int, Job, int, float]] = {}
         busy: set[int] = set()
         timed_out: set[cf.Future] = set()
         clock = _Clock(self.match_timeout_s)
@@ -625,7 +659,7 @@ class PoolRunner(Runner):
                         else:
                             pending.appendleft((job, attempt + 1))
                         continue
-                    yield record if record is not None else failed_record(job, reason, attempt, blame)
+                    yield record if record is not None else job.failure(reason, attempt, blame)
                 if self.match_timeout_s:
                     now = time.monotonic()
                     for future, (k, job, _attempt, _submitted) in list(running.items()):
@@ -682,13 +716,13 @@ class RayRunner(Runner):
                 options["address"] = address
             ray.init(**options)
             self._owner = True
-        self._task = ray.remote(num_cpus=1, max_retries=0)(play_job)
+        self._task = ray.remote(num_cpus=1, max_retries=0)(execute_job)
         self.workers = int(workers) if workers else max(1, int(ray.cluster_resources().get("CPU", 1)))
 
-    def run(self, jobs: Sequence[MatchJob]) -> Iterator[dict[str, Any]]:
+    def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:
         ray = self._ray
-        pending: deque[tuple[MatchJob, int]] = deque((job, 1) for job in jobs)
-        running: dict[Any, tuple[MatchJob, int, float]] = {}
+        pending: deque[tuple[Job, int]] = deque((job, 1) for job in jobs)
+        running: dict[Any, tuple[Job, int, float]] = {}
         timed_out: set[Any] = set()
         clock = _Clock(self.match_timeout_s)
         try:
@@ -696,7 +730,7 @@ class RayRunner(Runner):
                 while pending and len(running) < self.workers:
                     job, attempt = pending.popleft()
                     _clear_inflight(job)
-                    ref = self._task.remote(dataclasses.replace(job, watch=True))
+                    ref = self._task.remote(dataclasses.replace(job, watch=True))  # type: ignore[type-var]
                     running[ref] = (job, attempt, time.monotonic())
                 timeout = 0.5 if self.match_timeout_s else None
                 ready, _ = ray.wait(list(running), num_returns=1, timeout=timeout)
@@ -720,7 +754,7 @@ class RayRunner(Runner):
                     elif attempt < MAX_ATTEMPTS:
                         pending.appendleft((job, attempt + 1))
                     else:
-                        yield record if record is not None else failed_record(job, reason, attempt, blame)
+                        yield record if record is not None else job.failure(reason, attempt, blame)
                 if self.match_timeout_s:
                     now = time.monotonic()
                     for ref, (job, _attempt, _submitted) in list(running.items()):
