@@ -34,6 +34,7 @@ from arena.games import TickRng, get_game  # noqa: E402
 from arena.games.batch import COMPILED, BatchGame, random_actions, verify_against_single_engine  # noqa: E402
 from arena.games.rts.batch import RtsBatch  # noqa: E402
 from arena.games.soccer.batch import SoccerBatch  # noqa: E402
+from bench import ray_experiment  # noqa: E402
 
 CASES: dict[str, tuple[str, str, type[BatchGame]]] = {
     "rts_10v10": ("rts", "10v10", RtsBatch),
@@ -207,8 +208,16 @@ def main() -> None:
                              "(default); wall: elapsed time")
     parser.add_argument("--sb3", action="store_true",
                         help="also measure MaskablePPO training through arena.rl's two vector envs (the rl extra)")
+    parser.add_argument("--ray", action="store_true",
+                        help="instead: an experiment's training runs on 2 Ray workers against 1 (bench/ray_experiment.py; "
+                             "it needs both cores, so nothing is pinned)")
+    ray_experiment.add_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
+    if args.ray:
+        ray_figures = ray_experiment.from_arguments(args)
+        print(json.dumps(ray_figures) if args.json else "\n".join(f"{k:32s} {v}" for k, v in ray_figures.items()))
+        return
     global _clock
     _clock = CLOCKS[args.clock]
     if not COMPILED:

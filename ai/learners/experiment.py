@@ -38,6 +38,7 @@ import json
 import math
 import os
 import shutil
+import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -220,15 +221,16 @@ class TrainJob:
         return f"{self.setup.learner} seed {self.setup.seed} ({self.setup.out})"
 
     def execute(self) -> dict[str, Any]:
+        started, cpu = time.time(), time.process_time()
         try:
             # Resuming is also what a retry after a crash needs: it continues from the checkpoint.
-            summary = train(self.setup, resume=not self.force, force=self.force)
+            train(self.setup, resume=not self.force, force=self.force)
         except Exception as exc:
             record = self.failure(f"{type(exc).__name__}: {exc}", 1)
             record["traceback"] = traceback.format_exc(limit=-3)[-2000:]
             return record
-        return {"id": self.id, "failed": None, "attempts": 1, "episodes": summary.get("episodes"),
-                "worker": f"{os.uname().nodename}:{os.getpid()}"}
+        return {"id": self.id, "failed": None, "attempts": 1, "worker": f"{os.uname().nodename}:{os.getpid()}",
+                "started": started, "seconds": time.time() - started, "cpu_seconds": time.process_time() - cpu}
 
     def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict[str, Any]:
         return {"id": self.id, "failed": reason, "attempts": attempts}
