@@ -268,7 +268,7 @@ def _run_all(jobs: list[TrainJob], runner: Runner, progress: Callable[[str], Non
     for record in runner.run(jobs):
         job = by_id[record["id"]]
         if record["failed"]:
-            raise ArenaError(f"{what} run {job.describe()} failed {record['attempts']} times: {record['failed']} "
+            raise ArenaError(f"training run {job.describe()} failed {record['attempts']} times: {record['failed']} "
                              "(the finished runs are kept: run the experiment again to resume)")
         if progress:
             progress(f"{what}: {job.setup.learner} seed {job.setup.seed} done ({Path(job.setup.out).parent.name})")

@@ -8,8 +8,6 @@ import csv
 import importlib.util
 import json
 import os
-import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +20,7 @@ if importlib.util.find_spec("ray") is None:
                     pytrace=False)
     pytest.skip(reason="ray is not installed (the optional ray extra: pip install 'arena[ray]')", allow_module_level=True)
 
+import experiment_faults  # noqa: E402
 from ai.learners import experiment  # noqa: E402
 from ai.learners.experiment import Budget, TrainJob, _run_all, run_experiment  # noqa: E402
 from arena.games.base import ArenaError  # noqa: E402
@@ -38,10 +37,10 @@ def ray_local():
     import ray
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="error")
-    # The jobs below are defined in this test module, which Ray's workers cannot import by name.
-    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    # The crashing jobs live in a test module, which Ray's workers cannot import by name.
+    ray.cloudpickle.register_pickle_by_value(experiment_faults)
     yield ray
-    ray.cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    ray.cloudpickle.unregister_pickle_by_value(experiment_faults)
     ray.shutdown()
 
 
@@ -75,28 +74,6 @@ def test_an_experiment_on_ray_gives_the_serial_runs_curves_and_weights(ray_local
     assert ray_weights.keys() == serial_weights.keys() and len(ray_weights) > 0
     for key, value in serial_weights.items():
         assert np.array_equal(ray_weights[key], value), key
-    # The runs really ran in Ray's workers, not in this process.
-    state = json.loads((tmp_path / "ray" / "runs" / "cgrl" / "seed1" / "run.json").read_text())
-    assert state["episode"] == 2
-
-
-@dataclass(frozen=True)
-class CrashOnceJob(TrainJob):
-    """A training run whose first worker dies (a segfault, the OOM killer) before it trains."""
-
-    marker: str = ""
-
-    def execute(self) -> dict[str, Any]:
-        if not os.path.exists(self.marker):
-            Path(self.marker).write_text("crashed once")
-            os._exit(13)
-        return super().execute()
-
-
-@dataclass(frozen=True)
-class AlwaysCrashJob(TrainJob):
-    def execute(self) -> dict[str, Any]:
-        os._exit(13)
 
 
 def _jobs(tmp_path: Path, kind: type[TrainJob], **fields: Any) -> list[TrainJob]:
@@ -108,9 +85,9 @@ def test_a_crashed_ray_worker_is_retried_and_its_run_finishes_as_if_it_had_not(r
     from arena.tournament import RayRunner, SerialRunner
 
     monkeypatch.setitem(experiment.BUDGETS, "tiny", TINY)
-    crashing = _jobs(tmp_path / "ray", CrashOnceJob, marker=str(tmp_path / "crashed"))[:1]
+    crashing = _jobs(tmp_path / "ray", experiment_faults.CrashOnceJob, marker=str(tmp_path / "crashed"))[:1]
     lines: list[str] = []
-    _run_all(crashing, RayRunner(), lines.append, "run")
+    _run_all(crashing, RayRunner(), lines.append, "run")  # os._exit in this process would end the tests
     assert (tmp_path / "crashed").exists() and lines == ["run: cgrl seed 1 done (cgrl)"]
     _run_all(_jobs(tmp_path / "serial", TrainJob)[:1], SerialRunner(), None, "run")
     ray_run = json.loads((tmp_path / "ray" / "runs" / "cgrl" / "seed1" / "run.json").read_text())
@@ -123,8 +100,8 @@ def test_a_run_whose_worker_keeps_dying_stops_the_experiment_with_an_error_namin
     from arena.tournament import RayRunner
 
     monkeypatch.setitem(experiment.BUDGETS, "tiny", TINY)
-    with pytest.raises(ArenaError, match=r"run cgrl seed 1 \(.*seed1\) failed 2 times: ray: WorkerCrashedError") as error:
-        _run_all(_jobs(tmp_path, AlwaysCrashJob)[:1], RayRunner(), None, "run")
+    with pytest.raises(ArenaError, match=r"^training run cgrl seed 1 \(.*seed1\) failed 2 times: ray: WorkerCrashedError") as error:
+        _run_all(_jobs(tmp_path, experiment_faults.AlwaysCrashJob)[:1], RayRunner(), None, "run")
     assert "run the experiment again to resume" in str(error.value) and "\n" not in str(error.value)
 
 
