@@ -56,11 +56,20 @@ REPLAY_DIR = "replays"
 class Job(Protocol):
     """What a runner can run: picklable, with an id, a folder and these two methods."""
 
-    id: str
-    out_dir: str
-    """The job's folder, on a filesystem that every worker shares (the crash-blame file lives there)."""
-    watch: bool
-    """Set by the runners that isolate jobs in worker processes (a match then counts its team calls)."""
+    @property
+    def id(self) -> str:
+        """Unique among the jobs of one `run`."""
+        ...
+
+    @property
+    def out_dir(self) -> str:
+        """The job's folder, on a filesystem that every worker shares (the crash-blame file lives there)."""
+        ...
+
+    @property
+    def watch(self) -> bool:
+        """Set by the runners that isolate jobs in worker processes (a match then counts its team calls)."""
+        ...
 
     def execute(self) -> dict[str, Any]:
         """Do the job in this process; return its record (``failed``: None, or the reason). Never raises."""
