@@ -10,6 +10,9 @@ checked against the single engine (`batch_bit_exact`), the memory of 1,024 RTS 1
 measured with tracemalloc, `arena.vector`'s rate is taken (its observations and masks
 included), and, as the reason for compiling, what numpy's own per-lane
 generators would cost per tick at this batch size.  `--json` prints one JSON object.
+
+`--ray` measures instead an experiment's training runs on 2 Ray workers against 1
+(`ray_2_worker_speedup`, see bench/ray_experiment.py); it needs both cores, so nothing is pinned.
 """
 
 from __future__ import annotations
