@@ -2,10 +2,12 @@
 
 One local Ray cluster with two CPUs is started once (its start-up is not timed) and its two
 worker processes are warmed up (they import the learners).  Then the same small experiment
-(`--learner` on `--setting`, `--seeds` runs of equal length, no step-size sweep) runs on a
-`RayRunner` with 1 worker and with 2, taken in turn `--runs` times, each time in a fresh folder;
+(`cgrl` on `soccer-4v4-random`: `--ray-seeds` runs of `--ray-episodes` episodes, no step-size
+sweep) runs on a `RayRunner` with 1 worker and with 2, taken in turn `--ray-runs` times, each time
+in a fresh folder;
 the figure is the wall-clock time of `run_experiment`, its summary included, and
-`ray_2_worker_speedup` is the ratio of the medians.  The curves of every run are checked to be
+`ray_2_worker_speedup` is the ratio of the medians (also: each round's ratio, and the ratio of
+the fastest times, the least disturbed by other jobs).  The curves of every run are checked to be
 the same across worker counts (`ray_curves_identical`).  Used by ``bench/batch.py --ray``, or on
 its own: ``python bench/ray_experiment.py --json``.
 
@@ -70,7 +72,7 @@ def _curves(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(handle)]
 
 
-def ray_speedup(setting: str = "soccer-4v4-random", learner: str = "cgrl", seeds: int = 4, episodes: int = 8,
+def ray_speedup(setting: str = "soccer-4v4-random", learner: str = "cgrl", seeds: int = 4, episodes: int = 24,
                 max_ticks: int = 100, runs: int = 3) -> dict[str, Any]:
     """Wall-clock seconds of the same experiment on 1 and 2 Ray workers, and their ratio."""
     import ray
@@ -113,6 +115,8 @@ def ray_speedup(setting: str = "soccer-4v4-random", learner: str = "cgrl", seeds
         "ray_episodes_per_run": episodes, "ray_max_ticks": max_ticks, "ray_workers_warmed": workers_warmed,
         "ray_1_worker_s": [round(s, 2) for s in seconds[1]], "ray_2_worker_s": [round(s, 2) for s in seconds[2]],
         "ray_2_worker_speedup": round(one / two, 2),
+        "ray_2_worker_speedup_per_round": [round(a / b, 2) for a, b in zip(seconds[1], seconds[2])],
+        "ray_2_worker_speedup_fastest": round(min(seconds[1]) / min(seconds[2]), 2),
         **{f"ray_{n}_worker_runs_in_flight": round(statistics.median(in_flight[n]), 2) for n in (1, 2)},
         **{f"ray_{n}_worker_core_share": round(statistics.median(core_share[n]), 2) for n in (1, 2)},
         "ray_curves_identical": identical,
@@ -123,7 +127,7 @@ def ray_speedup(setting: str = "soccer-4v4-random", learner: str = "cgrl", seeds
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-seeds", type=int, default=4, help="training runs of the Ray experiment (even; default 4)")
-    parser.add_argument("--ray-episodes", type=int, default=8, help="training episodes per run (default 8)")
+    parser.add_argument("--ray-episodes", type=int, default=24, help="training episodes per run (default 24)")
     parser.add_argument("--ray-runs", type=int, default=3, help="rounds of 1 then 2 workers; medians (default 3)")
 
 
