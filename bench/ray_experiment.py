@@ -87,6 +87,11 @@ def ray_speedup(setting: str = "soccer-4v4-random", learner: str = "cgrl", seeds
     try:
         warm = ray.remote(num_cpus=1)(_warm_up)
         workers_warmed = len(set(ray.get([warm.remote(), warm.remote()])))
+        # The summary's plot: imported once here, not inside the first timed round.
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
         seconds: dict[int, list[float]] = {1: [], 2: []}
         in_flight: dict[int, list[float]] = {1: [], 2: []}
         core_share: dict[int, list[float]] = {1: [], 2: []}
