@@ -32,6 +32,15 @@ class LearnerConfig:
     alpha: float = param(0.1, "bottom-level step size (normalised: divided by |phi|^2 + 1)", min=0.0, max=1.0)
     alpha_top: float = param(0.1, "top-level step size (normalised likewise)", min=0.0, max=1.0)
     gamma: float = param(0.95, "discount per tick", min=0.0, max=1.0)
+    trace_lambda: float = param(0.0, "centralized learners: eligibility-trace decay of SARSA(lambda) at both levels "
+                                     "(0: one-step SARSA; a trace decays by gamma * lambda per tick, by gamma^k * "
+                                     "lambda per top-level choice of k ticks)", min=0.0, max=1.0)
+    traces: str = param("accumulating", "eligibility traces: accumulating (e <- gamma lambda e + grad Q) or "
+                                        "replacing (a weight whose feature is non-zero in the step gets the step's "
+                                        "gradient as its trace)")
+    reward: str = param("team", "centralized learners' bottom level: team (one TD error from the team reward) or "
+                                "local (a TD error per unit from its own reward, Game.local_rewards; see "
+                                "ai.learners.linear)")
     epsilon: float = param(0.2, "bottom-level exploration rate at the first episode", min=0.0, max=1.0)
     epsilon_final: float = param(0.02, "exploration rate after the decay", min=0.0, max=1.0)
     epsilon_decay_episodes: int = param(500, "episodes over which exploration decays linearly", min=1)
@@ -63,6 +72,10 @@ class LearnerConfig:
             raise ConfigError("top_scope", f"must be team or agent, got {self.top_scope!r}")
         if self.constraints not in CONSTRAINT_LIBRARIES:
             raise ConfigError("constraints", f"must be one of {', '.join(CONSTRAINT_LIBRARIES)}, got {self.constraints!r}")
+        if self.traces not in ("accumulating", "replacing"):
+            raise ConfigError("traces", f"must be accumulating or replacing, got {self.traces!r}")
+        if self.reward not in ("team", "local"):
+            raise ConfigError("reward", f"must be team or local, got {self.reward!r}")
         if self.distributed_base not in ("cgrl", "cg"):
             raise ConfigError("distributed_base", f"must be cgrl or cg, got {self.distributed_base!r}")
 

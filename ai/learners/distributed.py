@@ -73,6 +73,7 @@ from ai.learners.config import DISTRIBUTED, LearnerConfig
 from ai.learners.domain import ConstraintInstance, Decision, game_actions
 from ai.learners.linear import LinearLearner, narrows, problem_from
 from ai.team import MatchInfo
+from arena.games.base import ConfigError
 
 SWITCH_ON_TIE = 1e-6
 """A top-level preference per switched-on constraint, far above the solver's tie tolerance, so
@@ -175,6 +176,8 @@ class DistributedLearner(LinearLearner):
         if kind not in DISTRIBUTED:
             raise ValueError(f"unknown distributed learner {kind!r} (known: {', '.join(DISTRIBUTED)})")
         super().__init__(kind, config, seed)
+        if self.config.trace_lambda:
+            raise ConfigError("trace_lambda", f"is for the centralized learners; {kind} learns one-step SARSA from local rewards")
         self.network = Network()
         self.decisions = 0
 

@@ -128,6 +128,11 @@ class LinearLearner(Team):
         self._pending = None
         self._reward = 0.0
         self._top: dict[str, Any] | None = None
+        self._unit_reward = np.zeros(len(info.units))
+        # Eligibility traces (None: zero), of the bottom level's and the top level's weights.
+        self._traces: dict[str, np.ndarray] | None = None
+        self._top_traces: dict[str, np.ndarray] | None = None
+        self._top_decay = 0.0
 
     def _fresh_weights(self, n: int) -> dict[str, np.ndarray]:
         d = self.domain
@@ -305,10 +310,17 @@ class LinearLearner(Team):
         return joint
 
     # -- learning --------------------------------------------------------------------------------
+    @property
+    def local_reward(self) -> bool:
+        """Whether the bottom level learns per-unit TD errors from local rewards (`reward = "local"`)."""
+        return self.config.reward == "local"
+
     def reward(self, team_reward: float, unit_rewards: np.ndarray, done: bool) -> None:
         if not self.training:
             return
         self._reward += team_reward
+        if self.local_reward:
+            self._unit_reward += np.asarray(unit_rewards, dtype=np.float64)
         if self._top is not None:
             self._top["reward"] += self._top["discount"] * team_reward
             self._top["discount"] *= self.config.gamma
@@ -318,53 +330,115 @@ class LinearLearner(Team):
                 self._learn_top(None, None, terminal=True)
                 self._top = None
 
+    def _trace_step(self, traces: dict[str, np.ndarray] | None, gradient: dict[str, np.ndarray],
+                    decay: float) -> dict[str, np.ndarray]:
+        """The eligibility traces after one step: decayed by `decay` (gamma * lambda, or gamma^k *
+        lambda for a top-level choice), plus the step's gradient (accumulating), or with the
+        gradient in place of the trace of every weight it touches (replacing).  With `decay` 0
+        (lambda 0) the trace is the gradient: one-step SARSA."""
+        if traces is None or decay == 0.0:
+            return {key: g.copy() for key, g in gradient.items()}
+        if self.config.traces == "replacing":
+            return {key: np.where(g != 0, g, traces[key] * decay) for key, g in gradient.items()}
+        return {key: traces[key] * decay + g for key, g in gradient.items()}
+
     def _learn_top(self, decision: Decision | None, centred: Any, terminal: bool) -> None:
-        """SMDP SARSA for the previous top-level choice, now that the next (or the end) is known."""
+        """SMDP SARSA(lambda) for the previous top-level choice, now that the next (or the end) is known."""
         previous = self._top
         if previous is None:
             return
         next_value = 0.0 if terminal else self._top_value(decision, centred)
         delta = previous["reward"] + previous["discount"] * next_value - self._top_value(previous["decision"], previous["centred"])
         self._update_top(previous["decision"], previous["centred"], delta)
+        # The next choice's trace decays over this choice's k ticks.
+        self._top_decay = 0.0 if terminal else previous["discount"] * self.config.trace_lambda
+        if terminal:
+            self._top_traces = None
 
     def _learn(self, decision: Decision | None, joint: np.ndarray | None, terminal: bool) -> None:
-        """SARSA(0) for the previous step, now that the next action (or the end) is known."""
+        """SARSA(lambda) for the previous step, now that the next action (or the end) is known."""
         previous = self._pending
         reward, self._reward = self._reward, 0.0
+        unit_reward, self._unit_reward = self._unit_reward, np.zeros_like(self._unit_reward)
         gamma = self.config.gamma
         if previous is not None:
             if self.kind == "independent":
                 nxt = None if terminal else self._unary_values(decision)[np.arange(len(joint)), joint]
-                self._update_independent(previous, reward, nxt, gamma)
+                self._update_independent(previous, unit_reward if self.local_reward else reward, nxt, gamma)
+            elif self.local_reward:
+                gradients = self._unit_gradients(previous["decision"], previous["joint"])
+                next_q = 0.0 if terminal else self._unit_q(self._unit_gradients(decision, joint))
+                deltas = unit_reward + gamma * next_q - self._unit_q(gradients)
+                _, norm = self._bottom_gradient(previous["decision"], previous["joint"])
+                self._traces = self._trace_step(self._traces, gradients, gamma * self.config.trace_lambda)
+                step = self.config.alpha / norm
+                for key, trace in self._traces.items():
+                    self.weights[key] += step * np.tensordot(deltas, trace, axes=1)
             else:
                 next_q = 0.0 if terminal else self._q(decision, joint)
                 delta = reward + gamma * next_q - self._q(previous["decision"], previous["joint"])
                 self._update_bottom(previous["decision"], previous["joint"], delta)
         self._pending = None if terminal else {"decision": decision, "joint": joint}
+        if terminal:
+            self._traces = None
 
-    def _update_bottom(self, decision: Decision, joint: np.ndarray, delta: float) -> None:
+    def _bottom_gradient(self, decision: Decision, joint: np.ndarray) -> tuple[dict[str, np.ndarray], float]:
+        """The gradient of Q(s, a) in the weights (arrays of the weights' shapes), and the step's
+        normaliser |phi|^2 + 1."""
         unary, pair = joint_features(decision, joint)
         w = self.weights
         if w["unary"].ndim == 1:
             phi_u, phi_p = unary.sum(axis=0), pair.sum(axis=0) if len(pair) else np.zeros_like(w["pair"])
-            step = self.config.alpha * delta / (phi_u @ phi_u + phi_p @ phi_p + 1.0)
-            w["unary"] += step * phi_u
-            w["pair"] += step * phi_p
-        else:
-            norm = float((unary * unary).sum() + (pair * pair).sum()) + 1.0
-            step = self.config.alpha * delta / norm
-            w["unary"] += step * unary
-            if len(pair):
-                np.add.at(w["pair"], (decision.edges[:, 0], decision.edges[:, 1]), step * pair)
+            return {"unary": phi_u, "pair": phi_p}, float(phi_u @ phi_u + phi_p @ phi_p + 1.0)
+        per_edge = np.zeros_like(w["pair"])
+        if len(pair):
+            np.add.at(per_edge, (decision.edges[:, 0], decision.edges[:, 1]), pair)
+        return {"unary": unary.copy(), "pair": per_edge}, float((unary * unary).sum() + (pair * pair).sum()) + 1.0
 
-    def _update_independent(self, previous: dict[str, Any], reward: float, next_values: np.ndarray | None,
-                            gamma: float) -> None:
+    def _update_bottom(self, decision: Decision, joint: np.ndarray, delta: float) -> None:
+        gradient, norm = self._bottom_gradient(decision, joint)
+        self._traces = self._trace_step(self._traces, gradient, self.config.gamma * self.config.trace_lambda)
+        step = self.config.alpha * delta / norm
+        for key, trace in self._traces.items():
+            self.weights[key] += step * trace
+
+    def _unit_gradients(self, decision: Decision, joint: np.ndarray) -> dict[str, np.ndarray]:
+        """Per unit i, the gradient of its share of Q, ``Q_i = q_i(a_i) + 1/2 sum_(edges e at i) q_e``
+        (so that sum_i Q_i = Q): arrays of shape (N,) + each weight's shape."""
+        unary, pair = joint_features(decision, joint)
+        w = self.weights
+        n = len(joint)
+        agents = np.arange(n)
+        by_unit_unary = np.zeros((n,) + w["unary"].shape)
+        by_unit_pair = np.zeros((n,) + w["pair"].shape)
+        i, j = decision.edges[:, 0], decision.edges[:, 1]
+        if w["unary"].ndim == 1:
+            by_unit_unary[:] = unary
+            if len(pair):
+                np.add.at(by_unit_pair, i, 0.5 * pair)
+                np.add.at(by_unit_pair, j, 0.5 * pair)
+        else:
+            by_unit_unary[agents, agents] = unary
+            if len(pair):
+                np.add.at(by_unit_pair, (i, i, j), 0.5 * pair)
+                np.add.at(by_unit_pair, (j, i, j), 0.5 * pair)
+        return {"unary": by_unit_unary, "pair": by_unit_pair}
+
+    def _unit_q(self, gradients: dict[str, np.ndarray]) -> np.ndarray:
+        """Each unit's share Q_i of the joint action's value, from `_unit_gradients` (Q is linear)."""
+        n = len(gradients["unary"])
+        return sum(g.reshape(n, -1) @ self.weights[key].ravel() for key, g in gradients.items())  # type: ignore[return-value]
+
+    def _update_independent(self, previous: dict[str, Any], reward: float | np.ndarray,
+                            next_values: np.ndarray | None, gamma: float) -> None:
+        """Each agent's own SARSA(lambda): `reward` is the team's (a float) or each unit's (an array)."""
         decision, joint = previous["decision"], previous["joint"]
         phi = decision.unary[np.arange(len(joint)), joint]          # (N, Ku)
         q = (phi * self.weights["unary"]).sum(axis=1)
         target = reward + (0.0 if next_values is None else gamma * next_values)
         step = self.config.alpha * (target - q) / ((phi * phi).sum(axis=1) + 1.0)
-        self.weights["unary"] += step[:, None] * phi
+        self._traces = self._trace_step(self._traces, {"unary": phi}, gamma * self.config.trace_lambda)
+        self.weights["unary"] += step[:, None] * self._traces["unary"]
 
     def _top_value(self, decision: Decision, centred: Any) -> float:
         assert self.weights is not None
@@ -377,20 +451,23 @@ class LinearLearner(Team):
     def _update_top(self, decision: Decision, centred: Any, delta: float) -> None:
         assert self.weights is not None
         if isinstance(centred, np.ndarray):  # per agent: the gradient of each type sums over the agents
-            gradient = centred.T @ decision.local_top                               # (C, Kl)
-            norm = float(decision.top @ decision.top) + float((gradient * gradient).sum()) + 1.0
-            step = self.config.alpha_top * delta / norm
-            self.weights["top"][0] += step * decision.top
-            self.weights["top_local"] += step * gradient
-            return
-        scale = np.array([1.0] + list(centred.values()))
-        rows = [0] + [c + 1 for c in centred]
-        step = self.config.alpha_top * delta / (float(scale @ scale) * float(decision.top @ decision.top) + 1.0)
-        self.weights["top"][rows] += step * scale[:, None] * decision.top[None, :]
+            gradient = {"top": decision.top[None, :], "top_local": centred.T @ decision.local_top}  # (1, Kt), (C, Kl)
+            norm = float(decision.top @ decision.top) + float((gradient["top_local"] * gradient["top_local"]).sum()) + 1.0
+        else:
+            scale = np.array([1.0] + list(centred.values()))
+            rows = [0] + [c + 1 for c in centred]
+            gradient = {"top": np.zeros_like(self.weights["top"])}
+            gradient["top"][rows] = scale[:, None] * decision.top[None, :]
+            norm = float(scale @ scale) * float(decision.top @ decision.top) + 1.0
+        self._top_traces = self._trace_step(self._top_traces, gradient, self._top_decay)
+        step = self.config.alpha_top * delta / norm
+        for key, trace in self._top_traces.items():
+            self.weights[key] += step * trace
 
     def end(self, result: dict[str, Any]) -> None:
         self._pending = None
         self._top = None
+        self._traces = self._top_traces = None
 
     # -- files -----------------------------------------------------------------------------------
     def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> None:
