@@ -125,11 +125,15 @@ class LinearLearner(Team):
             raise ValueError(f"these weights were learned for {self.game} with {self.team_size} units, "
                              f"not {info.game} with {len(info.units)}")
         self._rng = np.random.default_rng(seed)
+        self._start_episode(len(info.units))
+
+    def _start_episode(self, units: int) -> None:
+        """Forget the last episode's pending step, rewards and eligibility traces."""
         self._pending = None
         self._reward = 0.0
+        self._unit_reward = np.zeros(units)
         self._top: dict[str, Any] | None = None
-        self._unit_reward = np.zeros(len(info.units))
-        # Eligibility traces (None: zero), of the bottom level's and the top level's weights.
+        # Eligibility traces (None: zero) of the bottom level's and of the top level's weights.
         self._traces: dict[str, np.ndarray] | None = None
         self._top_traces: dict[str, np.ndarray] | None = None
         self._top_decay = 0.0
