@@ -1,9 +1,10 @@
 """The thesis's experiments: every learner x several seeds on one setting, in parallel workers.
 
 `run_experiment("soccer-4v4-defensive", out)` first sweeps each learner's step sizes (`alpha` and
-`alpha_top` scaled together by each of the budget's factors) in short runs that play training
-episodes only, on the experiment's own training seeds, and keeps the factor with the best mean
-training score (`sweep.json`).  It then trains each learner (the centralized settings:
+`alpha_top` scaled together by each of the budget's factors), each with each of the budget's
+(gamma, trace_lambda) pairs, in short runs that play training episodes only, on the
+experiment's own training seeds, and keeps the candidate with the best mean training score
+(`sweep.json`).  It then trains each learner (the centralized settings:
 independent, cg, unary, cgrl; the distributed ones: cgrl, distcgrl, distrel, or the distributed
 learners alone, relational against propositional) with each seed through `ai.learners.train`
 (reproducible, checkpointed, resumable), and writes in `out`: `curves.csv` (every evaluation of
@@ -113,6 +114,9 @@ class Budget:
     """Of the setting's episodes, when `episodes` is None."""
     sweep_factors: tuple[float, ...] = (1.0,)
     """Step-size multipliers tried per learner (on `alpha` and `alpha_top` together)."""
+    sweep_credit: tuple[tuple[float, float], ...] = ()
+    """(gamma, trace_lambda) pairs tried with every step-size factor (empty: the setting's own);
+    the distributed learners, which have no traces, try the pairs with lambda 0."""
     sweep_seeds: int = 1
     """Training seeds each sweep candidate runs on (the experiment's first ones)."""
     sweep_share: float = 0.25
@@ -120,9 +124,12 @@ class Budget:
 
 
 BUDGETS = {
-    "full": Budget(None, 20, 20, None, 10, sweep_factors=(1.0, 0.25, 0.5, 2.0), sweep_seeds=3),
-    "report": Budget(None, 10, 10, None, 10, share=0.4, sweep_factors=(1.0, 0.5, 2.0), sweep_seeds=2),
-    "smoke": Budget(4, 2, 2, 40, 3, sweep_factors=(1.0, 2.0), sweep_seeds=1, sweep_share=0.5),
+    "full": Budget(None, 20, 20, None, 10, sweep_factors=(1.0, 0.25, 0.5, 2.0), sweep_seeds=3,
+                   sweep_credit=((0.95, 0.0), (0.95, 0.8), (0.99, 0.8))),
+    "report": Budget(None, 10, 10, None, 10, share=0.4, sweep_factors=(1.0, 0.5, 2.0), sweep_seeds=2,
+                     sweep_credit=((0.95, 0.0), (0.95, 0.8), (0.99, 0.8))),
+    "smoke": Budget(4, 2, 2, 40, 3, sweep_factors=(1.0, 2.0), sweep_seeds=1, sweep_share=0.5,
+                    sweep_credit=((0.95, 0.0), (0.95, 0.8))),
 }
 
 # Two-sided 95% Student t quantiles by degrees of freedom (1..30); beyond, the normal 1.96.
@@ -244,6 +251,31 @@ def scaled_steps(config: LearnerConfig, factor: float) -> LearnerConfig:
 
 
 @dataclass(frozen=True)
+class SweepPoint:
+    """One candidate of a learner's sweep: a step-size factor and, where swept, gamma and lambda."""
+
+    factor: float
+    gamma: float | None = None
+    trace_lambda: float | None = None
+
+    def config(self, base: LearnerConfig) -> LearnerConfig:
+        """`base` with this candidate's step sizes, discount and trace decay."""
+        scaled = scaled_steps(base, self.factor)
+        if self.gamma is None or self.trace_lambda is None:
+            return scaled
+        return replace(scaled, gamma=self.gamma, trace_lambda=self.trace_lambda)
+
+    @property
+    def folder(self) -> str:
+        return f"x{self.factor:g}" + ("" if self.gamma is None else f"-g{self.gamma:g}-l{self.trace_lambda:g}")
+
+    @classmethod
+    def chosen(cls, row: dict[str, Any]) -> "SweepPoint":
+        """The candidate a sweep.json row chose."""
+        return cls(row["chosen"], row.get("gamma"), row.get("trace_lambda"))
+
+
+@dataclass(frozen=True)
 class Plan:
     """The runs of one experiment: its sweep's and, once the sweep has chosen, its own."""
 
@@ -254,6 +286,14 @@ class Plan:
     base: LearnerConfig
     """The setting's learner config, before the sweep scales its step sizes."""
     episodes: int
+    credit: tuple[tuple[float, float], ...] = ()
+    """The (gamma, trace_lambda) pairs the sweep tries (none when the user set either)."""
+
+    def sweep_points(self, learner: str) -> list[SweepPoint]:
+        """A learner's sweep candidates: every step-size factor with every credit pair it can use."""
+        pairs: list[tuple[float | None, float | None]] = [
+            (g, lam) for g, lam in self.credit if learner in CENTRALIZED or lam == 0.0] or [(None, None)]
+        return [SweepPoint(factor, g, lam) for factor in self.budget.sweep_factors for g, lam in pairs]
 
     def _setup(self, learner: str, seed: int, folder: Path, config: LearnerConfig, length: int,
                evaluate: bool) -> TrainSetup:
@@ -263,20 +303,18 @@ class Plan:
                           eval_matches=self.budget.eval_matches if evaluate else 0,
                           max_ticks=self.budget.max_ticks or setting.max_ticks, learner_config=config)
 
-    def sweep_setups(self) -> dict[tuple[str, float], list[TrainSetup]]:
-        """Per (learner, factor), the sweep's runs: training episodes only, on the first training seeds."""
-        if len(self.budget.sweep_factors) < 2:
-            return {}
+    def sweep_setups(self) -> dict[tuple[str, SweepPoint], list[TrainSetup]]:
+        """Per (learner, candidate), the sweep's runs: training episodes only, on the first training seeds."""
         length = max(1, round(self.episodes * self.budget.sweep_share))
-        return {(learner, factor): [self._setup(learner, seed, self.out / "sweep" / learner / f"x{factor:g}" / f"seed{seed}",
-                                                scaled_steps(self.base, factor), length, evaluate=False)
-                                    for seed in range(1, self.budget.sweep_seeds + 1)]
-                for learner in self.learners for factor in self.budget.sweep_factors}
+        return {(learner, point): [self._setup(learner, seed, self.out / "sweep" / learner / point.folder / f"seed{seed}",
+                                               point.config(self.base), length, evaluate=False)
+                                   for seed in range(1, self.budget.sweep_seeds + 1)]
+                for learner in self.learners if len(points := self.sweep_points(learner)) > 1 for point in points}
 
     def run_setups(self, sweep: dict[str, Any]) -> list[TrainSetup]:
         """Every learner x seed, with the step sizes the sweep chose."""
         return [self._setup(learner, seed, self.out / "runs" / learner / f"seed{seed}",
-                            scaled_steps(self.base, sweep[learner]["chosen"]) if learner in sweep else self.base,
+                            SweepPoint.chosen(sweep[learner]).config(self.base) if learner in sweep else self.base,
                             self.episodes, evaluate=True)
                 for learner in self.learners for seed in range(1, self.budget.seeds + 1)]
 
@@ -303,7 +341,9 @@ def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: 
     if base.aim_targets and not domain_class(setting.game).aims:
         raise ArenaError(f"aim_targets is for games whose units aim, not {setting.game}")
     episodes = plan.episodes or max(1, round(setting.episodes * plan.share))
-    return Plan(name, Path(out), learners, plan, base, episodes)
+    # A discount or trace decay the user set is kept: the sweep then tries step sizes only.
+    credit = () if {"gamma", "trace_lambda"} & set(learner_settings or {}) else plan.sweep_credit
+    return Plan(name, Path(out), learners, plan, base, episodes, credit)
 
 
 def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,
@@ -321,33 +361,34 @@ def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers:
         (plan.out / "sweep.json").unlink(missing_ok=True)
     sweep_setups = plan.sweep_setups()
     _run_all(_pending([s for group in sweep_setups.values() for s in group], force), workers, progress, "sweep")
-    sweep = summarize_sweep(sweep_setups, plan.learners, plan.budget.sweep_factors)
+    sweep = summarize_sweep(sweep_setups, plan.learners)
     plan.out.mkdir(parents=True, exist_ok=True)
     (plan.out / "sweep.json").write_text(json.dumps(sweep, indent=1))
     _run_all(_pending(plan.run_setups(sweep), force), workers, progress, "run")
     return summarize(name, plan.out, plan.learners, seeds=plan.budget.seeds, sweep=sweep)
 
 
-def summarize_sweep(setups: dict[tuple[str, float], list[TrainSetup]], learners: tuple[str, ...],
-                    factors: tuple[float, ...]) -> dict[str, Any]:
-    """Each learner's sweep: every factor's mean training score over its seeds, and the chosen factor
-    (the best mean; a tie goes to the earlier factor, the setting's own steps first)."""
+def summarize_sweep(setups: dict[tuple[str, SweepPoint], list[TrainSetup]], learners: tuple[str, ...]) -> dict[str, Any]:
+    """Each learner's sweep: every candidate's mean training score over its seeds, and the chosen
+    candidate (the best mean; a tie goes to the earlier one, the setting's own steps first):
+    `chosen` is its step-size factor, and `gamma` and `trace_lambda` its credit, where swept."""
     sweep: dict[str, Any] = {}
     for learner in learners:
         candidates: list[dict[str, Any]] = []
-        for factor in factors:
-            group = setups.get((learner, factor))
-            if not group:
+        for (owner, point), group in setups.items():
+            if owner != learner or not group:
                 continue
             scores = [json.loads((Path(s.out) / "run.json").read_text()) for s in group]
             per_seed = [state["train_score"] / max(1, state["episode"]) for state in scores]
             config = group[0].learner_config
-            candidates.append({"factor": factor, "alpha": config.alpha, "alpha_top": config.alpha_top,
+            candidates.append({"factor": point.factor, "alpha": config.alpha, "alpha_top": config.alpha_top,
+                               "gamma": config.gamma, "trace_lambda": config.trace_lambda, "swept_credit": point.gamma is not None,
                                "episodes": group[0].episodes, "seeds": [s.seed for s in group],
                                "train_score": mean_interval(per_seed)})
         if candidates:
             best = max(candidates, key=lambda c: c["train_score"]["mean"])
-            sweep[learner] = {"candidates": candidates, "chosen": best["factor"]}
+            sweep[learner] = {"candidates": candidates, "chosen": best["factor"],
+                              **({"gamma": best["gamma"], "trace_lambda": best["trace_lambda"]} if best["swept_credit"] else {})}
     return sweep
 
 
@@ -448,15 +489,18 @@ def summary_markdown(summary: dict[str, Any]) -> str:
             lines.append(f"| {row['claim']} | {pair}{MEASURES[row['measure']]} | {_ci(row['difference'])} | "
                          f"**{row['verdict']}** |")
     if summary.get("sweep"):
-        lines += ["", ("Step-size sweep (mean training score difference over the training episodes of short runs, "
-                       "training seeds only; ± over the sweep's seeds):"), "", "| learner | factor: alpha / alpha_top → training score | chosen |",
+        lines += ["", ("Step-size sweep, with the discount and the trace decay where swept (mean training score "
+                       "difference over the training episodes of short runs, training seeds only; ± over the sweep's "
+                       "seeds):"), "", "| learner | factor: alpha / alpha_top, gamma, lambda → training score | chosen |",
                   "|---|---|---|"]
         for learner, row in summary["sweep"].items():
             # One seed has no interval: its score alone.
-            tried = "; ".join(f"x{c['factor']:g}: {c['alpha']:g} / {c['alpha_top']:g} → "
+            tried = "; ".join(f"x{c['factor']:g}: {c['alpha']:g} / {c['alpha_top']:g}, {c['gamma']:g}, "
+                              f"{c['trace_lambda']:g} → "
                               + (_ci(c["train_score"]) if len(c["seeds"]) > 1 else f"{c['train_score']['mean']:+.2f}")
                               for c in row["candidates"])
-            lines.append(f"| {learner} | {tried} | x{row['chosen']:g} |")
+            credit = f", gamma {row['gamma']:g}, lambda {row['trace_lambda']:g}" if "gamma" in row else ""
+            lines.append(f"| {learner} | {tried} | x{row['chosen']:g}{credit} |")
     return "\n".join(lines) + "\n"
 
 

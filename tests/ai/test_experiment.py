@@ -71,7 +71,7 @@ def test_training_evaluation_selection_and_sweep_seeds_are_disjoint(tmp_path):
     held_out = {s for setup in runs for k in ("evaluation", "selection") for s in run_seeds(setup)[k]}
     trained_on = {s for setup in runs for s in run_seeds(setup)["training"]}
     sweeps = [s for group in plan.sweep_setups().values() for s in group]
-    assert len(sweeps) == 2 * 3 * 2
+    assert len(sweeps) == 2 * (3 * 3) * 2  # learners x (step factors x (gamma, lambda) pairs) x seeds
     for setup in sweeps:
         seeds = run_seeds(setup)
         assert not seeds["evaluation"] and not seeds["selection"], "a sweep run must not play evaluation matches"
@@ -175,6 +175,30 @@ def test_a_smoke_experiment_writes_curves_plot_and_summary(tmp_path, capsys):
     mtime = (out / "runs" / "cgrl" / "seed1" / "team.npz").stat().st_mtime_ns
     assert main(["experiment", "soccer-4v4-random", "--out", str(out), "--budget", "smoke", "--json"]) == 0
     assert (out / "runs" / "cgrl" / "seed1" / "team.npz").stat().st_mtime_ns == mtime
+
+
+def test_the_sweep_tries_gamma_and_lambda_on_training_seeds_and_the_runs_use_its_choice(tmp_path, monkeypatch):
+    budget = replace(TINY, sweep_factors=(1.0,), sweep_credit=((0.95, 0.0), (0.99, 0.8)))
+    monkeypatch.setitem(experiment.BUDGETS, "tiny", budget)
+    plan = plan_experiment("rts-10v10-aggressive", tmp_path, budget="tiny", learners=("cgrl", "distrel"))
+    configs = {(learner, s.learner_config.gamma, s.learner_config.trace_lambda)
+               for (learner, _), group in plan.sweep_setups().items() for s in group}
+    # distrel has no traces: its only candidate is (0.95, 0), so it has nothing to sweep.
+    assert configs == {("cgrl", 0.95, 0.0), ("cgrl", 0.99, 0.8)}
+    user_set = plan_experiment("rts-10v10-aggressive", tmp_path, budget="tiny", learners=("cgrl",),
+                               learner_settings={"trace_lambda": 0.5})
+    assert user_set.sweep_setups() == {} and user_set.run_setups({})[0].learner_config.trace_lambda == 0.5
+    out = tmp_path / "exp"
+    summary = run_experiment("soccer-4v4-random", out, budget="tiny", workers=1, learners=("cg",))
+    row = json.loads((out / "sweep.json").read_text())["cg"]
+    assert [(c["gamma"], c["trace_lambda"]) for c in row["candidates"]] == [(0.95, 0.0), (0.99, 0.8)]
+    best = max(row["candidates"], key=lambda c: c["train_score"]["mean"])
+    assert (row["gamma"], row["trace_lambda"]) == (best["gamma"], best["trace_lambda"])
+    for seed in (1, 2, 3):
+        config = json.loads((out / "runs" / "cg" / f"seed{seed}" / "run.json").read_text())["setup"]["learner_config"]
+        assert (config["gamma"], config["trace_lambda"]) == (row["gamma"], row["trace_lambda"])
+    assert f"gamma {row['gamma']:g}, lambda {row['trace_lambda']:g}" in (out / "summary.md").read_text()
+    assert summary["sweep"] == json.loads((out / "sweep.json").read_text())
 
 
 def test_unknown_experiments_and_learners_are_one_line_errors(tmp_path, capsys):
