@@ -28,7 +28,7 @@ from ai.learners.config import LearnerConfig  # noqa: E402
 from ai.learners.experiment import SETTINGS, curve_measures, mean_interval, paired_difference  # noqa: E402
 from ai.learners.train import TrainSetup, train  # noqa: E402
 
-VARIANTS = {"one-step, team reward": {}, "traces lambda 0.8, team reward": {"trace_lambda": 0.8},
+VARIANTS: dict[str, dict[str, Any]] = {"one-step, team reward": {}, "traces lambda 0.8, team reward": {"trace_lambda": 0.8},
             "one-step, local reward": {"reward": "local"}}
 SETTING = "rts-10v10-aggressive"
 
@@ -44,6 +44,10 @@ def _run(job: tuple[str, int, int, int, str]) -> tuple[str, int, list[float], fl
     start = time.perf_counter()
     summary = train(setup)
     return variant, seed, [row[setting.metric] for row in summary["curve"]], time.perf_counter() - start
+
+
+def ci(value: dict[str, float]) -> str:
+    return f"{value['mean']:+.2f} ± {value['ci95']:.2f}"
 
 
 def main() -> None:
@@ -76,7 +80,6 @@ def main() -> None:
     if args.json:
         print(json.dumps(report, indent=1))
         return
-    ci = lambda x: f"{x['mean']:+.2f} ± {x['ci95']:.2f}"  # noqa: E731
     print(f"{SETTING}, cgrl, {args.seeds} seeds, {args.episodes} training episodes, {args.eval_matches} evaluation matches per point")
     for variant, row in report["variants"].items():
         print(f"  {variant:34s} start {ci(row['start'])}  final {ci(row['final'])}  gain {ci(row['gain_final'])}  "

@@ -16,10 +16,24 @@ switch c being on, greedy per switch (a switch whose value is exactly 0, untrain
 constraints start as guidance and the learner learns which to drop), and with probability
 epsilon_top one switch, chosen at random, flipped to explore.  A choice lasts `top_period` ticks, a
 semi-MDP step (the thesis's preliminaries cover SMDPs): ``delta_T = R + gamma^k Q_T(s', b') -
-Q_T(s, b)`` with R the discounted reward of those k ticks.  Both levels learn by linear SARSA(0)
-from the team reward, with normalised steps
-``alpha * delta * phi / (|phi|^2 + 1)``.  (The thesis names SARSA; eligibility traces are left
-out: this is the variant implemented.)
+Q_T(s, b)`` with R the discounted reward of those k ticks.  Both levels learn by linear
+SARSA(lambda) with normalised steps ``w += alpha * delta * e / (|phi|^2 + 1)``, phi the gradient
+of the step being learned and e its eligibility trace over the level's weights:
+``e <- gamma * lambda * e + phi`` per tick at the bottom level, ``e <- gamma^k * lambda * e + phi``
+per top-level choice of k ticks (`trace_lambda`; `traces = "replacing"` instead sets the trace of
+every weight whose feature is non-zero in the step to phi).  Traces start at zero every episode.
+With lambda 0 (the default) the trace is phi: one-step SARSA, exactly the rule before traces.
+
+Rewards (`reward`).  ``team``: one TD error from the team reward.  ``local``: each unit's own
+reward (the game's ``local_rewards``: in the RTS the damage the marine dealt minus the damage it
+took, plus the win bonus; in soccer every player gets the team's reward) drives a TD error per
+unit at the bottom level: unit i's share of the joint value is
+``Q_i = q_i(a_i) + 1/2 sum_(edges e at i) q_e`` (so that sum_i Q_i = Q), and
+``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``; a unit term learns from its own unit's error,
+an edge from the mean of its two units' errors (Kok and Vlassis's agent-based update), with the
+team update's normaliser, and with a trace per unit when lambda > 0.  `independent` gives each
+agent its own reward in its own SARSA.  The top level (`unary`, `cgrl`) keeps the team reward: its
+switches are the team's choice.
 """
 
 from __future__ import annotations

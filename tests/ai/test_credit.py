@@ -218,3 +218,17 @@ def test_the_distributed_learners_refuse_traces_in_one_line():
     with pytest.raises(ConfigError, match="trace_lambda: is for the centralized learners") as error:
         DistributedLearner("distrel", LearnerConfig(trace_lambda=0.5))
     assert "\n" not in str(error.value)
+
+
+def test_arena_train_takes_traces_and_local_rewards_and_refuses_bad_ones(tmp_path, capsys):
+    from arena.cli import main
+
+    args = ["train", "--game", "rts", "--scenario", "10v10", "--learner", "cgrl", "--opponent", "aggressive",
+            "--episodes", "1", "--eval-matches", "1", "--max-ticks", "40"]
+    assert main(args + ["--out", str(tmp_path / "t"), "--set", "trace_lambda=0.8", "--set", "reward=local"]) == 0
+    team = LinearLearner.load(tmp_path / "t" / "team.npz")
+    assert (team.config.trace_lambda, team.config.reward) == (0.8, "local")
+    capsys.readouterr()
+    assert main(args + ["--out", str(tmp_path / "u"), "--set", "reward=global"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "reward: must be team or local" in error and "\n" not in error
