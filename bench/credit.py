@@ -1,5 +1,5 @@
 """Multi-step credit and local rewards (issue 16): CGRL's paired gain over its own start with
-one-step SARSA, with eligibility traces, and with per-unit local rewards, on one RTS setting.
+one-step SARSA, with eligibility traces, with per-unit local rewards, and with both, on one RTS setting.
 
 Every variant trains on the same seeds (each seed: the same training episodes and the same
 evaluation matches, both sides, on evaluation seeds disjoint from the training seeds), so the
@@ -29,7 +29,8 @@ from ai.learners.experiment import SETTINGS, curve_measures, mean_interval, pair
 from ai.learners.train import TrainSetup, train  # noqa: E402
 
 VARIANTS: dict[str, dict[str, Any]] = {"one-step, team reward": {}, "traces lambda 0.8, team reward": {"trace_lambda": 0.8},
-            "one-step, local reward": {"reward": "local"}}
+            "one-step, local reward": {"reward": "local"},
+            "traces lambda 0.8, local reward": {"trace_lambda": 0.8, "reward": "local"}}
 SETTING = "rts-10v10-aggressive"
 
 
