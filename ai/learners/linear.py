@@ -384,14 +384,8 @@ class LinearLearner(Team):
                 nxt = None if terminal else self._unary_values(decision)[np.arange(len(joint)), joint]
                 self._update_independent(previous, unit_reward if self.local_reward else reward, nxt, gamma)
             elif self.local_reward:
-                gradients = self._unit_gradients(previous["decision"], previous["joint"])
                 next_q = 0.0 if terminal else self._unit_q(self._unit_gradients(decision, joint))
-                deltas = unit_reward + gamma * next_q - self._unit_q(gradients)
-                _, norm = self._bottom_gradient(previous["decision"], previous["joint"])
-                self._traces = self._trace_step(self._traces, gradients, gamma * self.config.trace_lambda)
-                step = self.config.alpha / norm
-                for key, trace in self._traces.items():
-                    self.weights[key] += step * np.tensordot(deltas, trace, axes=1)
+                self._update_bottom_by_unit(previous["decision"], previous["joint"], unit_reward, next_q)
             else:
                 next_q = 0.0 if terminal else self._q(decision, joint)
                 delta = reward + gamma * next_q - self._q(previous["decision"], previous["joint"])
@@ -419,6 +413,17 @@ class LinearLearner(Team):
         step = self.config.alpha * delta / norm
         for key, trace in self._traces.items():
             self.weights[key] += step * trace
+
+    def _update_bottom_by_unit(self, decision: Decision, joint: np.ndarray, rewards: np.ndarray,
+                               next_q: float | np.ndarray) -> None:
+        """The local-reward update: unit i's TD error ``r_i + gamma Q_i' - Q_i`` on its share of Q."""
+        gradients = self._unit_gradients(decision, joint)
+        deltas = rewards + self.config.gamma * next_q - self._unit_q(gradients)
+        _, norm = self._bottom_gradient(decision, joint)
+        self._traces = self._trace_step(self._traces, gradients, self.config.gamma * self.config.trace_lambda)
+        step = self.config.alpha / norm
+        for key, trace in self._traces.items():
+            self.weights[key] += step * np.tensordot(deltas, trace, axes=1)
 
     def _unit_gradients(self, decision: Decision, joint: np.ndarray) -> dict[str, np.ndarray]:
         """Per unit i, the gradient of its share of Q, ``Q_i = q_i(a_i) + 1/2 sum_(edges e at i) q_e``
