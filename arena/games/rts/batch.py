@@ -7,7 +7,7 @@ generator's permutation; cooldowns; end check), one lane at a time inside one co
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -30,10 +30,6 @@ class RtsBatch(BatchGame[RtsConfig, RtsState]):
 
     game = RTS_V1
     REASONS = ("elimination", "max_ticks")
-
-    def __init__(self, configs: RtsConfig | Sequence[RtsConfig], batch_size: int | None = None, *,
-                 seed: int = 0, auto_reset: bool = False, strict: bool = False):
-        super().__init__(configs, batch_size, seed=seed, auto_reset=auto_reset, strict=strict)
 
     def _allocate(self, batch_size: int) -> None:
         shape = (batch_size, self.num_units)

@@ -7,7 +7,7 @@ the kick-off's ``random(2n)``), one lane at a time inside one compiled loop.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -32,10 +32,6 @@ class SoccerBatch(BatchGame[SoccerConfig, SoccerState]):
 
     game = SOCCER_V1
     REASONS = OUTCOME_REASONS
-
-    def __init__(self, configs: SoccerConfig | Sequence[SoccerConfig], batch_size: int | None = None, *,
-                 seed: int = 0, auto_reset: bool = False, strict: bool = False):
-        super().__init__(configs, batch_size, seed=seed, auto_reset=auto_reset, strict=strict)
 
     def _allocate(self, batch_size: int) -> None:
         shape = (batch_size, self.num_units)
