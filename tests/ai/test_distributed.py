@@ -346,7 +346,7 @@ def test_training_a_distributed_learner_through_the_cli(tmp_path, capsys, kind, 
     assert any(np.abs(w).sum() > 0 for w in team.weights.values()), "training changed no weight"
     assert ("top" in team.weights) == (not extra)
     with open(out / "curve.csv") as handle:
-        assert handle.readline().strip().endswith("messages_per_tick")
+        assert "messages_per_tick" in handle.readline().strip().split(",")
 
 
 def test_a_resumed_distributed_run_ends_where_an_uninterrupted_run_ends(tmp_path):
