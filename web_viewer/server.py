@@ -100,7 +100,7 @@ class ServerOptions:
     """Match processes ask for real-time scheduling of their tick loops (arena/match/realtime.py)."""
 
 
-CLOSE_MARGIN = 0.15
+EVEN_MATCH_MARGIN = 0.15
 """A running match is "close" in the lobby while team 0's win probability is within this of 1/2."""
 
 
@@ -156,7 +156,7 @@ class LiveMatch:
             "human_seats": sorted(self.seats),
             "paused": self.paused,
             "win_prob": self.win_prob,
-            "close": self.win_prob is not None and self.result is None and abs(self.win_prob - 0.5) <= CLOSE_MARGIN,
+            "close": self.win_prob is not None and self.result is None and abs(self.win_prob - 0.5) <= EVEN_MATCH_MARGIN,
         }
 
     def receive(self, message: dict[str, Any], text: str) -> None:
