@@ -50,19 +50,19 @@ def _browser_page(browser: Any) -> Any:
 
 
 def _assert_units_painted(page: Any) -> None:
-    """Every glyph the hook reports is painted in its team's colour on the canvas."""
-    glyphs = page.evaluate("window.arenaView.glyphs")
-    assert len(glyphs) == 6
-    colours = page.evaluate("""(glyphs) => {
-      const canvas = document.getElementById('canvas');
-      const ctx = canvas.getContext('2d');
+    """Every glyph the hook reports is painted in its team's colour on the canvas.  Glyphs, pixels
+    and state are read in one script, so a live frame drawn in between cannot mix two ticks."""
+    seen = page.evaluate("""() => {
+      const glyphs = window.arenaView.glyphs;
+      const ctx = document.getElementById('canvas').getContext('2d');
       const dpr = window.devicePixelRatio || 1;
-      return glyphs.map((g) => Array.from(ctx.getImageData(Math.round((g.x - g.r / 2) * dpr), Math.round(g.y * dpr), 1, 1).data.slice(0, 3)));
-    }""", glyphs)
-    state = page.evaluate("window.arenaView.lastState")
+      const colours = glyphs.map((g) => Array.from(ctx.getImageData(Math.round((g.x - g.r / 2) * dpr), Math.round(g.y * dpr), 1, 1).data.slice(0, 3)));
+      return {glyphs, colours, alive: window.arenaView.lastState.alive};
+    }""")
+    assert len(seen["glyphs"]) == 6
     teams = [0, 0, 0, 1, 1, 1]
-    for glyph, colour in zip(glyphs, colours):
-        if state["alive"][glyph["id"]]:
+    for glyph, colour in zip(seen["glyphs"], seen["colours"]):
+        if seen["alive"][glyph["id"]]:
             assert tuple(colour) == TEAM_RGB[teams[glyph["id"]]], (glyph, colour)
 
 
