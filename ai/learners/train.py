@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -332,7 +332,7 @@ def _checkpoint(learner: LinearLearner, state: dict[str, Any], out: Path, done: 
     state["window"] = {k: v for k, v in window.items() if k != "start"}
     learner.save(out / "checkpoint.npz")
     _write_json(out / "run.json", state)
-    _write_episodes(out / "episodes.csv", state.get("episodes", []))
+    _write_csv(out / "episodes.csv", state.get("episodes", []), EPISODE_FIELDS)
 
 
 def _record(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]], out: Path,
@@ -355,7 +355,7 @@ def _record(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], se
         row = {k: v if k == "episode" or v is None else round(float(v), 6) for k, v in row.items()}
         row["opponents"] = ";".join(f"{name}={count}" for name, count in sorted(window["opponents"].items()))
         state["curve"].append(row)
-        _write_curve(out / "curve.csv", state["curve"])
+        _write_csv(out / "curve.csv", state["curve"], CURVE_FIELDS)
     # `elapsed` ends before the evaluation: seconds per episode count the training episodes alone.
     state["seconds"] += elapsed
     state["ticks"] += window["ticks"]
@@ -385,19 +385,11 @@ def _plain(value: Any) -> Any:
     return str(value)
 
 
-def _write_episodes(path: Path, episodes: list[dict[str, Any]]) -> None:
+def _write_csv(path: Path, rows: list[dict[str, Any]], fields: Sequence[str]) -> None:
+    """Replace `path` with `rows` as CSV, through a temporary file so a kill leaves the old one."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=EPISODE_FIELDS)
+        writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
-        writer.writerows(episodes)
-    tmp.replace(path)
-
-
-def _write_curve(path: Path, curve: list[dict[str, Any]]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=CURVE_FIELDS)
-        writer.writeheader()
-        writer.writerows(curve)
+        writer.writerows(rows)
     tmp.replace(path)

@@ -113,6 +113,14 @@ export function unitName(model, id) {
   return (model.kit.unit_name || '{kind} {id} ({team})').replace(/\{(kind|id|index|team)\}/g, (_, k) => String(fields[k]));
 }
 
+/** The scale and offsets that fit a box of cells, centred, into a w x h canvas: canvas px = o + cell * s. */
+export function fitLayout(w, h, box) {
+  const s = Math.min(w / (box.x1 - box.x0), h / (box.y1 - box.y0));
+  const ox = w / 2 - ((box.x0 + box.x1) / 2) * s;
+  const oy = h / 2 - ((box.y0 + box.y1) / 2) * s;
+  return { s, sx: (x) => ox + x * s, sy: (y) => oy + y * s };
+}
+
 export function clamp(v, lo, hi) {
   return v < lo ? lo : v > hi ? hi : v;
 }

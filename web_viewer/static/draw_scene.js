@@ -5,7 +5,7 @@
 // with a cross, and marked units (a ball's holder) get a white ring.  Same calling convention as
 // draw_rts.js; the pygame client's `draw_scene` draws the same.
 
-import { TEAM_COLORS, clamp } from './common.js';
+import { TEAM_COLORS, clamp, fitLayout } from './common.js';
 
 const MARGIN_CELLS = 0.6;
 const SELECTED_COLOR = '#ffe066';
@@ -21,11 +21,7 @@ export class SceneRenderer {
   }
 
   layout(w, h) {
-    const box = { x0: -MARGIN_CELLS, y0: -MARGIN_CELLS, x1: this.width + MARGIN_CELLS, y1: this.height + MARGIN_CELLS };
-    const s = Math.min(w / (box.x1 - box.x0), h / (box.y1 - box.y0));
-    const ox = w / 2 - ((box.x0 + box.x1) / 2) * s;
-    const oy = h / 2 - ((box.y0 + box.y1) / 2) * s;
-    return { s, sx: (x) => ox + x * s, sy: (y) => oy + y * s };
+    return fitLayout(w, h, { x0: -MARGIN_CELLS, y0: -MARGIN_CELLS, x1: this.width + MARGIN_CELLS, y1: this.height + MARGIN_CELLS });
   }
 
   /** Cell centres of every unit, blended from the previous frame (a jump of more than a cell snaps). */

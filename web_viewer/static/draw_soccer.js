@@ -2,7 +2,7 @@
 // shots as arrows, a goal flash; for a player also the controlled player's marker and the pass
 // keys (1..N) of its team.  Same calling convention as draw_rts.js.
 
-import { TEAM_COLORS, clamp } from './common.js';
+import { TEAM_COLORS, clamp, fitLayout } from './common.js';
 
 const TRAIL_TICKS = 3;
 const GOAL_FLASH_TICKS = 15;
@@ -20,11 +20,7 @@ export class SoccerRenderer {
 
   layout(w, h) {
     const { width, height } = this.model;
-    const box = { x0: -1.6, y0: -0.7, x1: width + 1.6, y1: height + 0.7 };
-    const s = Math.min(w / (box.x1 - box.x0), h / (box.y1 - box.y0));
-    const ox = w / 2 - ((box.x0 + box.x1) / 2) * s;
-    const oy = h / 2 - ((box.y0 + box.y1) / 2) * s;
-    return { s, sx: (x) => ox + x * s, sy: (y) => oy + y * s };
+    return fitLayout(w, h, { x0: -1.6, y0: -0.7, x1: width + 1.6, y1: height + 0.7 });
   }
 
   positions(scene) {
