@@ -1,7 +1,7 @@
 """Compact JSON bytes for the hot paths: frames, replay messages and live messages.
 
-orjson encodes a frame about 20 times faster than the standard library's `json` (0.6 against
-12-15 us for an RTS 10 v 10 frame here), which was half of the replay writer's cost.  Its output
+orjson encodes a frame many times faster than the standard library's `json` (bench/README.md,
+"Replays"), and encoding was half of the replay writer's cost.  Its output
 is deterministic and, for ASCII text, byte-identical to ``json.dumps(value, separators=(",", ":"))``;
 other text is written as UTF-8 rather than ``\\u`` escapes.  NaN and infinities, which JSON has no
 token for, are written as ``null``; numpy scalars and arrays are written as numbers and lists.

@@ -51,14 +51,8 @@ Tie-breaking
   tie-broken best action.  The returned joint is therefore random among the tied choices, though
   not uniform over all optimal joints; exploration proper should use `sample_feasible`.
 
-Performance (measured on a loaded 2-core box, CPU time per call including building the problem)
-------------------------------------------------------------------------------------------------
-4 soccer players x 9 actions, all 6 pairs, 2 CCs: exact ~0.2 ms, max-plus (10 sweeps) ~0.5 ms.
-10 marines x 9 actions, 12 edges (loopy), 3 CCs: exact ~0.4 ms, max-plus ~0.8 ms (~1 ms with all
-weights zero, when decimation runs), sample_feasible ~0.2 ms, count_feasible ~0.15 ms.  One
-max-plus sweep is ~20 us (one broadcast add + one max over all directed edges at once); problem
-construction plus compilation is ~0.15 ms of the totals.  Elimination orders are memoised on the
-graph structure.
+Costs per call are in bench/README.md ("Learners").  Elimination orders are memoised on the graph
+structure.
 """
 
 from __future__ import annotations
