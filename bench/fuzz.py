@@ -42,11 +42,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from websockets.utils import apply_mask  # noqa: E402
 
 from web_viewer import server as arena_server  # noqa: E402
+from web_viewer import session as arena_session  # noqa: E402
+from web_viewer.lobby import LiveMatch, quote_spec  # noqa: E402
 
 TEXT, BINARY, CONTINUATION, CLOSE, PING, PONG = 0x1, 0x2, 0x0, 0x8, 0x9, 0xA
 RATE = 5.0
 """Ticks per second of the fuzzed matches: one period is 200 ms."""
-MAX_DEPTH = arena_server.MAX_MESSAGE_DEPTH
+MAX_DEPTH = arena_session.MAX_MESSAGE_DEPTH
 PROTOCOL_CLOSE = {1002, 1007, 1009}
 
 
@@ -108,11 +110,11 @@ class Batch:
         return sum(p.frames for p in self.probes)
 
 
-CAPS = {"lobby": arena_server.SPECTATOR_MAX_BYTES, "watch": arena_server.SPECTATOR_MAX_BYTES,
-        "play-rts": arena_server.PLAYER_MAX_BYTES, "play-soccer": arena_server.PLAYER_MAX_BYTES}
-FLOODS = {"lobby": arena_server.SPECTATOR_MESSAGES, "watch": arena_server.SPECTATOR_MESSAGES,
-          "play-rts": arena_server.PLAYER_MESSAGES, "play-soccer": arena_server.PLAYER_MESSAGES}
-WIRE_MAX = arena_server.PLAYER_MAX_BYTES
+CAPS = {"lobby": arena_session.SPECTATOR_MAX_BYTES, "watch": arena_session.SPECTATOR_MAX_BYTES,
+        "play-rts": arena_session.PLAYER_MAX_BYTES, "play-soccer": arena_session.PLAYER_MAX_BYTES}
+FLOODS = {"lobby": arena_session.SPECTATOR_MESSAGES, "watch": arena_session.SPECTATOR_MESSAGES,
+          "play-rts": arena_session.PLAYER_MESSAGES, "play-soccer": arena_session.PLAYER_MESSAGES}
+WIRE_MAX = arena_session.PLAYER_MAX_BYTES
 """The largest message the websocket layer takes at all (its max_size)."""
 
 
@@ -324,10 +326,10 @@ class Corpus:
 
     def dangerous_spec(self) -> str:
         rng = self.rng
-        quoted = arena_server._quote(f"touch {self.marker}")
+        quoted = quote_spec(f"touch {self.marker}")
         return rng.choice([
             f"process(cmd={quoted})",
-            f"human(assist={arena_server._quote('process(cmd=' + quoted + ')')})",
+            f"human(assist={quote_spec('process(cmd=' + quoted + ')')})",
             "human",
             "cgrl(path=/etc/passwd)",
             "cgrl(path=../../../../etc/hostname)",
@@ -745,9 +747,9 @@ class SchedulingCanary:
 class Targets:
     """The live matches the fuzz aims at, and the seat tokens."""
 
-    watch: arena_server.LiveMatch
-    seats: dict[str, tuple[arena_server.LiveMatch, str]]
-    stale: tuple[arena_server.LiveMatch, str]
+    watch: LiveMatch
+    seats: dict[str, tuple[LiveMatch, str]]
+    stale: tuple[LiveMatch, str]
 
     def path(self, batch: Batch) -> str:
         names = {"watch": self.watch.id, "stale": self.stale[0].id, "token-stale": self.stale[1]}

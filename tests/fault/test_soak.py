@@ -22,7 +22,9 @@ from websockets.sync.client import connect
 from arena.matches import play_match
 from replays import ReplayWriter
 from web_viewer.hub import Channel
-from web_viewer.server import EVENTS_CACHED, ArenaServer, LiveMatch, ServerOptions, start_in_thread
+from web_viewer.catalogue import EVENTS_CACHED
+from web_viewer.lobby import LiveMatch
+from web_viewer.server import ArenaServer, ServerOptions, start_in_thread
 
 ROOT = Path(__file__).resolve().parents[2]
 SOAK = ROOT / "bench" / "soak.py"
@@ -142,8 +144,8 @@ def test_the_server_keeps_the_events_of_a_bounded_number_of_replays(tmp_path):
                    sinks=[ReplayWriter(tmp_path)])
     server = ArenaServer(ServerOptions(port=0, replay_dir=tmp_path))
     paths = sorted(tmp_path.glob("*.mcap"))
-    first = [server._replay_events(path) for path in paths]
-    assert len(server._events_cache) == EVENTS_CACHED
+    first = [server.catalogue.events(path) for path in paths]
+    assert server.catalogue.cached_event_lists() == EVENTS_CACHED
     assert any(e["type"] == "death" for events in first for e in events)
-    assert [server._replay_events(path) for path in reversed(paths)] == list(reversed(first))
-    assert len(server._events_cache) == EVENTS_CACHED
+    assert [server.catalogue.events(path) for path in reversed(paths)] == list(reversed(first))
+    assert server.catalogue.cached_event_lists() == EVENTS_CACHED

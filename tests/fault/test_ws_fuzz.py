@@ -25,6 +25,8 @@ import pytest
 from websockets.asyncio.client import connect
 
 from web_viewer import server as arena_server
+from web_viewer import session as arena_session
+from web_viewer.lobby import quote_spec
 from web_viewer.server import ServerOptions, start_in_thread
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -103,17 +105,18 @@ def test_ten_thousand_hostile_frames_get_documented_answers_and_no_tick_is_late(
 
 
 def test_every_close_code_the_server_sends_is_documented():
-    codes = {value for name, value in vars(arena_server).items() if name.startswith("CLOSE_")}
+    codes = {value for module in (arena_server, arena_session) for name, value in vars(module).items()
+             if name.startswith("CLOSE_")}
     codes |= {1000, 1001, 1002, 1006, 1007, 1011}  # from the websocket layer, also documented
     assert codes <= documented_close_codes()
 
 
 def test_client_team_specs_that_would_run_programs_or_read_files_are_refused(ws_fuzz_server, tmp_path):
     marker = tmp_path / "marker"
-    touch = arena_server._quote(f"touch {marker}")
+    touch = quote_spec(f"touch {marker}")
     refused = [
         {"type": "start_match", "game": "rts", "teams": [f"process(cmd={touch})", "random"]},
-        {"type": "start_match", "game": "rts", "teams": ["random", f"human(assist={arena_server._quote(f'process(cmd={touch})')})"]},
+        {"type": "start_match", "game": "rts", "teams": ["random", f"human(assist={quote_spec(f'process(cmd={touch})')})"]},
         {"type": "start_match", "game": "soccer", "teams": ["cgrl(path=/etc/passwd)", "random"]},
         {"type": "start_match", "game": "soccer", "teams": ["cgrl:../../../etc/passwd", "random"]},
         {"type": "play", "game": "soccer", "opponent": "random", "assist": f"process(cmd={touch})"},
