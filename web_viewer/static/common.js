@@ -121,6 +121,11 @@ export function fitLayout(w, h, box) {
   return { s, sx: (x) => ox + x * s, sy: (y) => oy + y * s };
 }
 
+/** Team 0's probability as the frames carry it, or null when it is absent or not one. */
+export function probability(value) {
+  return typeof value === 'number' && Number.isFinite(value) && value >= 0 && value <= 1 ? value : null;
+}
+
 export function clamp(v, lo, hi) {
   return v < lo ? lo : v > hi ? hi : v;
 }

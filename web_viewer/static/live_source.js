@@ -128,7 +128,7 @@ export class LiveSource {
     if (frame) return frame;
     const initial = this.header && this.header.initial;
     if (initial && initial.state && initial.state.tick === tick) {
-      return { tick, actions: [], events: [], state: initial.state, hash: initial.hash };
+      return { tick, actions: [], events: [], state: initial.state, hash: initial.hash, win_prob: initial.win_prob };
     }
     return null;
   }

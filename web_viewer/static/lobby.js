@@ -1,7 +1,7 @@
 // The lobby: live matches and replays from /ws/lobby, a form that takes a seat in a new match
 // (`play`, then the returned /play/<id>?token=... page), and a form that starts a match to watch.
 
-import { el, wsUrl, TEAM_COLORS, scoreText, winnerText } from './common.js';
+import { el, probability, wsUrl, TEAM_COLORS, TEAM_NAMES, scoreText, winnerText } from './common.js';
 
 const $ = (id) => document.getElementById(id);
 const DEFAULT_RATE = { rts: 20, soccer: 10 };
@@ -89,6 +89,23 @@ function teamsCell(teams) {
     el('span', { class: 'team-tag t1' }, (teams && teams[1]) || '?'));
 }
 
+/** Team 0's win probability now (a small bar and the leader's share), "close" while it is near
+ * even; empty when the match has no probability (a custom scenario). */
+function winProbCell(m) {
+  const p = probability(m.win_prob);
+  if (p === null) return el('td', { class: 'winprob muted' }, '–');
+  const fill = el('span');
+  fill.style.width = `${100 * p}%`;
+  fill.style.background = TEAM_COLORS[0];
+  const bar = el('span', { class: 'mini-wp' }, fill);
+  bar.style.background = TEAM_COLORS[1];
+  const leader = p >= 0.5 ? 0 : 1;
+  const share = Math.round(100 * (leader === 0 ? p : 1 - p));
+  return el('td', { class: 'winprob', dataset: { p: String(p) }, title: `${TEAM_NAMES[0]} wins with probability ${p}` },
+    bar, el('span', { class: `t${leader}` }, `${TEAM_NAMES[leader]} ${share}%`),
+    m.close ? el('span', { class: 'close-tag', title: 'the win probability is near even' }, 'close') : null);
+}
+
 function renderMatches(matches) {
   window.arenaLobby.matches = matches;
   const body = $('matches');
@@ -99,12 +116,13 @@ function renderMatches(matches) {
     const score = label && scoreText(m.score) ? `${scoreText(m.score)} ${label}` : scoreText(m.score);
     const status = m.status === 'finished' ? (winnerText(m.winner) || 'finished') : 'running';
     const tick = m.max_ticks ? `${m.tick} / ${m.max_ticks}` : String(m.tick ?? '');
-    return el('tr', { class: `match-row ${m.status || ''}`, dataset: { id: m.id } },
+    return el('tr', { class: `match-row ${m.status || ''}${m.close ? ' close' : ''}`, dataset: { id: m.id } },
       el('td', {}, el('a', { href: watch, class: 'watch-link' }, m.game || '?')),
       el('td', {}, m.scenario || ''),
       teamsCell(m.teams),
       el('td', { class: 'num' }, tick),
       el('td', { class: 'num' }, score),
+      winProbCell(m),
       el('td', {}, el('span', { class: `status ${m.status || ''}` }, status)),
       el('td', {}, el('a', { href: watch, class: 'button small' }, m.status === 'finished' ? 'view' : 'watch')));
   }));

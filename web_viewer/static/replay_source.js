@@ -90,7 +90,7 @@ export class ReplaySource {
     if (frame) return frame;
     const initial = this.header && this.header.initial;
     if (initial && initial.state && initial.state.tick === tick) {
-      const synthetic = { tick, actions: [], events: [], state: initial.state, hash: initial.hash };
+      const synthetic = { tick, actions: [], events: [], state: initial.state, hash: initial.hash, win_prob: initial.win_prob };
       this.frames.set(tick, synthetic);
       return synthetic;
     }

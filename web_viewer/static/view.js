@@ -9,13 +9,15 @@
 // selected, lastEventJump, ready, glyphs, playing, error, camera ({s, ox, oy}: canvas px = o +
 // cell * s), lastState (the newest frame's state), events (the last live events, with their
 // tick), paused, seat (null for a spectator), selection (RTS: the selected unit ids), controlled
-// (soccer: the player the seat controls), sentCommands, lastCommand, shareLink (once copied)},
+// (soccer: the player the seat controls), sentCommands, lastCommand, shareLink (once copied),
+// panels (the win-probability panels' state: panels.js `hookData`)},
 // refreshed on every drawn frame, and the canvas's data-tick attribute.
 
 import { buildModel, clamp, el, fetchJSON, TEAM_COLORS, TEAM_NAMES } from './common.js';
 import { describeEvents, frameEvents } from './events.js';
 import { Hud } from './hud.js';
 import { LiveSource } from './live_source.js';
+import { markSide, Panels } from './panels.js';
 import { ReplaySource } from './replay_source.js';
 import { RtsRenderer } from './draw_rts.js';
 import { SoccerRenderer } from './draw_soccer.js';
@@ -134,6 +136,7 @@ class View {
     if (!Renderer) throw new Error(`this viewer cannot draw the game ${JSON.stringify(header.game)}`);
     this.renderer = new Renderer(this.model);
     this.hud = new Hud(this.model, mode);
+    this.panels = new Panels(this.model, { onSeek: mode === 'replay' ? (tick) => this.seek(tick) : null });
     const squads = this.model.view === 'squads'; // a camera over units on a map, with its options
     $('opt-fit-wrap').hidden = !squads;
     $('opt-ranges-wrap').hidden = !squads;
@@ -392,6 +395,7 @@ class View {
     const events = frameEvents(frame);
     for (const e of events) this.events.push(e.tick === undefined ? { tick: frame.tick, ...e } : e);
     if (this.events.length > EVENTS_KEPT) this.events.splice(0, this.events.length - EVENTS_KEPT);
+    this.panels.liveFrame(frame, events);
     const lines = describeEvents(this.model, frame.tick, events);
     if (lines.length) {
       this.feed = lines.reverse().concat(this.feed).slice(0, FEED_LINES);
@@ -406,6 +410,7 @@ class View {
     // /watch/demo follows the server's demo: the next demo match starts a few seconds later.
     if (this.matchId === 'demo') setTimeout(() => window.location.reload(), 6000);
     this.hud.setBanner({ winner: result.winner, score: result.score, reason: result.end_reason });
+    this.panels.setResult(result);
     if (result.stats && result.timing) {
       const teams = (result.timing.teams || []).map((t, i) => ({ ...t, faults: result.stats.teams?.[i]?.faults }));
       this.hud.setStats(teams, 'Decision time (match)');
@@ -455,9 +460,20 @@ class View {
       this.hud.setStats(teams.length ? teams : null, 'Decision time (match)');
     }
     source.ensure(Math.floor(this.pos), 200).catch(() => {});
-    await source.loadEvents();
+    const [, summary] = await Promise.all([source.loadEvents(), this.loadSummary()]);
+    this.panels.setReplay(summary, source.firstTick, source.lastTick, source.events);
     this.drawScrubMarks();
     this.feedVersion += 1;
+  }
+
+  /** The replay's summary and timeline (null when the server cannot fold them: the panels stay hidden). */
+  async loadSummary() {
+    try {
+      return await fetchJSON(`${this.source.base}/summary`);
+    } catch (err) {
+      console.warn('replay summary:', err);
+      return null;
+    }
   }
 
   setupControls() {
@@ -491,9 +507,8 @@ class View {
       const mark = document.createElement('span');
       mark.className = `mark mark-${e.type}`;
       mark.style.left = `${(100 * (e.tick - source.firstTick)) / span}%`;
-      // A kill is coloured by the killing side, a goal by the scoring side.
-      const side = e.type === 'death' ? 1 - e.team : e.team;
-      if (side === 0 || side === 1) mark.style.background = TEAM_COLORS[side];
+      const side = markSide(e);
+      if (side !== null) mark.style.background = TEAM_COLORS[side];
       mark.title = `tick ${e.tick}: ${e.type}`;
       marks.append(mark);
     }
@@ -794,6 +809,8 @@ class View {
       this.lastTickDrawn = tick;
       hud.setTick(tick);
       hud.updateScoreboard(pick.cur);
+      this.panels.frame(pick.cur);
+      if (this.mode === 'replay') this.panels.atEnd(tick >= this.source.lastTick);
       const outcome = pick.cur.state && pick.cur.state.outcome;
       if (outcome) hud.setBanner(outcome);
       else if (this.mode === 'replay' || !this.result) hud.setBanner(null);
@@ -825,6 +842,8 @@ class View {
       hook.controlled = scene.play.controlled ?? null;
     }
 
+    this.panels.draw();
+    hook.panels = this.panels.hookData();
     hook.tick = tick;
     hook.unitsDrawn = drawn.unitsDrawn;
     hook.glyphs = drawn.hits; // [{id, x, y, r}] in CSS pixels from the canvas's top left

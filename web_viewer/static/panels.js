@@ -1,0 +1,474 @@
+// The spectator's win-probability panels: the bar in the HUD, the timeline under the scrub bar,
+// the turning points and the end-of-match summary.
+//
+// They show what the server sends: each frame's `win_prob` (team 0's probability; absent for old
+// replays and custom scenarios), a match's summary (`result.summary` at the end of a live match,
+// `GET /api/replays/<file>/summary` for a replay: arena/match/summary.py) and the replay's
+// timeline.  The second series of the timeline is the game kit's score (`score_label` names it)
+// and the marks are the kit's jump events (kills, goals); the summary's tables are drawn from
+// whatever the game's stats module reports, so no code here knows a game by name.
+
+import { TEAM_COLORS, TEAM_COLORS_DIM, TEAM_NAMES, clamp, el, probability, unitName } from './common.js';
+import { describeEvents } from './events.js';
+
+const $ = (id) => document.getElementById(id);
+const TIMELINE_PAD_PX = 8;
+const MARK_PX = 6;
+
+/** The side a mark is coloured by: a death by the killing side (the other team), else the event's team. */
+export function markSide(event) {
+  const side = event.type === 'death' ? 1 - event.team : event.team;
+  return side === 0 || side === 1 ? side : null;
+}
+
+/**
+ * The score of a tick's state data as the game kit's default `score` reads it (arena/games/kit.py
+ * `GameKit.score`): its `score` pair, else the units alive by `hp`.  The live timeline uses it;
+ * a replay's timeline has the server's figures.
+ */
+export function stateScore(state, unitTeams) {
+  if (!state) return null;
+  if (Array.isArray(state.score) && state.score.length === 2) return [Number(state.score[0]), Number(state.score[1])];
+  if (Array.isArray(state.hp)) {
+    const alive = [0, 0];
+    state.hp.forEach((hp, i) => {
+      const team = unitTeams[i];
+      if (hp > 0 && (team === 0 || team === 1)) alive[team] += 1;
+    });
+    return alive;
+  }
+  return null;
+}
+
+const percent = (p) => `${Math.round(100 * p)}%`;
+
+/** The HUD's bar: team 0's share in its colour, team 1's in the other; hidden without a figure. */
+export class WinProbBar {
+  constructor(node) {
+    this.node = node;
+    this.p = undefined;
+    this.fill = el('span', { class: 'wp-fill' });
+    this.fill.style.background = TEAM_COLORS[0];
+    this.labels = [el('span', { class: 'wp-label t0' }), el('span', { class: 'wp-label t1' })];
+    const track = el('span', { class: 'wp-track' }, this.fill);
+    track.style.background = TEAM_COLORS[1];
+    node.replaceChildren(el('h3', {}, 'Win probability'), track, el('div', { class: 'wp-labels' }, this.labels));
+    this.set(null);
+  }
+
+  /** Show team 0's probability `p` (null or not a probability: hide the bar). */
+  set(value) {
+    const p = probability(value);
+    if (p === this.p) return;
+    this.p = p;
+    if (p === null) {
+      this.node.hidden = true;
+      delete this.node.dataset.p;
+      return;
+    }
+    this.node.hidden = false;
+    this.node.dataset.p = String(p);
+    this.fill.style.width = `${100 * p}%`;
+    this.labels[0].textContent = `${TEAM_NAMES[0]} ${percent(p)}`;
+    this.labels[1].textContent = `${percent(1 - p)} ${TEAM_NAMES[1]}`;
+  }
+}
+
+/**
+ * The timeline: team 0's win probability over the ticks (the line, its lead shaded in the
+ * leading team's colour), each team's score (thin lines, scaled to the largest), the kills or
+ * goals marked along the top and the shown tick as a cursor.  A click calls `onSeek(tick)`.
+ */
+export class Timeline {
+  constructor(canvas, { onSeek = null, scoreLabel = '' } = {}) {
+    this.canvas = canvas;
+    this.onSeek = onSeek;
+    this.scoreLabel = scoreLabel || 'score';
+    this.first = 0;
+    this.last = 1;
+    this.ticks = [];
+    this.probs = [];
+    this.scores = [];
+    this.marks = [];
+    this.cursor = null;
+    this.dirty = true;
+    canvas.addEventListener('click', (e) => this.click(e));
+    new ResizeObserver(() => { this.dirty = true; }).observe(canvas);
+  }
+
+  /** The span of ticks the width shows. */
+  setSpan(first, last) {
+    this.first = first;
+    this.last = Math.max(first + 1, last);
+    this.dirty = true;
+  }
+
+  /** All points at once (a replay): `ticks`, `win_prob` (null where absent) and `score` pairs. */
+  setSeries(ticks, probs, scores) {
+    this.ticks = ticks.slice();
+    this.probs = ticks.map((_, i) => probability(probs?.[i]));
+    this.scores = ticks.map((_, i) => (Array.isArray(scores?.[i]) ? scores[i] : null));
+    this.dirty = true;
+  }
+
+  /** One more point (a live frame); ticks at or before the newest are ignored. */
+  push(tick, p, score) {
+    if (this.ticks.length && tick <= this.ticks[this.ticks.length - 1]) return;
+    this.ticks.push(tick);
+    this.probs.push(probability(p));
+    this.scores.push(Array.isArray(score) ? score : null);
+    if (tick > this.last) this.last = tick;
+    this.dirty = true;
+  }
+
+  /** The marks: [{tick, side}] (side 0, 1 or null). */
+  setMarks(marks) {
+    this.marks = marks.slice();
+    this.dirty = true;
+  }
+
+  addMark(mark) {
+    this.marks.push(mark);
+    this.dirty = true;
+  }
+
+  setCursor(tick) {
+    if (tick === this.cursor) return;
+    this.cursor = tick;
+    this.dirty = true;
+  }
+
+  get hasProbability() {
+    return this.probs.some((p) => p !== null);
+  }
+
+  /** The x (CSS px from the canvas's left) of a tick, and back. */
+  xOf(tick, w) {
+    return TIMELINE_PAD_PX + ((tick - this.first) / (this.last - this.first)) * (w - 2 * TIMELINE_PAD_PX);
+  }
+
+  tickAt(x, w) {
+    const f = clamp((x - TIMELINE_PAD_PX) / Math.max(1, w - 2 * TIMELINE_PAD_PX), 0, 1);
+    return Math.round(this.first + f * (this.last - this.first));
+  }
+
+  click(e) {
+    if (!this.onSeek) return;
+    const rect = this.canvas.getBoundingClientRect();
+    this.onSeek(this.tickAt(e.clientX - rect.left, rect.width));
+  }
+
+  /** Redraw when something changed (call once per animation frame). */
+  draw() {
+    const canvas = this.canvas;
+    const w = canvas.clientWidth;
+    const h = canvas.clientHeight;
+    if (!this.dirty || w === 0 || h === 0) return;
+    this.dirty = false;
+    const dpr = window.devicePixelRatio || 1;
+    if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
+      canvas.width = Math.round(w * dpr);
+      canvas.height = Math.round(h * dpr);
+    }
+    const ctx = canvas.getContext('2d');
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    ctx.clearRect(0, 0, w, h);
+    const top = MARK_PX + 3;
+    const bottom = h - 3;
+    const y = (p) => bottom - p * (bottom - top);
+    ctx.strokeStyle = 'rgba(255,255,255,0.18)';
+    ctx.setLineDash([3, 4]);
+    ctx.beginPath();
+    ctx.moveTo(TIMELINE_PAD_PX, y(0.5));
+    ctx.lineTo(w - TIMELINE_PAD_PX, y(0.5));
+    ctx.stroke();
+    ctx.setLineDash([]);
+    this.drawScores(ctx, w, y);
+    if (this.hasProbability) this.drawProbability(ctx, w, y);
+    for (const mark of this.marks) {
+      const x = this.xOf(mark.tick, w);
+      ctx.fillStyle = mark.side === 0 || mark.side === 1 ? TEAM_COLORS[mark.side] : '#d9dee6';
+      ctx.beginPath();
+      ctx.moveTo(x - MARK_PX / 2, 1);
+      ctx.lineTo(x + MARK_PX / 2, 1);
+      ctx.lineTo(x, MARK_PX + 1);
+      ctx.fill();
+    }
+    if (this.cursor !== null) {
+      const x = this.xOf(this.cursor, w);
+      ctx.strokeStyle = '#f2c14e';
+      ctx.lineWidth = 1.5;
+      ctx.beginPath();
+      ctx.moveTo(x, 0);
+      ctx.lineTo(x, h);
+      ctx.stroke();
+      ctx.lineWidth = 1;
+    }
+    ctx.fillStyle = '#8390a2';
+    ctx.font = '10px system-ui, sans-serif';
+    ctx.textBaseline = 'bottom';
+    const legend = [this.hasProbability ? `${TEAM_NAMES[0]} win probability` : null, this.scoreLabel].filter(Boolean).join(' · ');
+    ctx.fillText(legend, TIMELINE_PAD_PX + 2, h - 2);
+  }
+
+  drawProbability(ctx, w, y) {
+    const mid = y(0.5);
+    // The lead, shaded in the leading side's colour: above the midline team 0, below team 1.
+    for (let i = 1; i < this.ticks.length; i += 1) {
+      const a = this.probs[i - 1];
+      const b = this.probs[i];
+      if (a === null || b === null) continue;
+      const x0 = this.xOf(this.ticks[i - 1], w);
+      const x1 = this.xOf(this.ticks[i], w);
+      ctx.fillStyle = (a + b) / 2 >= 0.5 ? TEAM_COLORS_DIM[0] : TEAM_COLORS_DIM[1];
+      ctx.beginPath();
+      ctx.moveTo(x0, mid);
+      ctx.lineTo(x0, y(a));
+      ctx.lineTo(x1, y(b));
+      ctx.lineTo(x1, mid);
+      ctx.fill();
+    }
+    ctx.strokeStyle = '#e8ecf2';
+    ctx.lineWidth = 1.5;
+    ctx.beginPath();
+    let drawing = false;
+    this.ticks.forEach((tick, i) => {
+      const p = this.probs[i];
+      if (p === null) { drawing = false; return; }
+      if (drawing) ctx.lineTo(this.xOf(tick, w), y(p));
+      else ctx.moveTo(this.xOf(tick, w), y(p));
+      drawing = true;
+    });
+    ctx.stroke();
+    ctx.lineWidth = 1;
+  }
+
+  drawScores(ctx, w, y) {
+    let most = 1;
+    for (const s of this.scores) if (s) most = Math.max(most, s[0], s[1]);
+    for (const team of [0, 1]) {
+      ctx.strokeStyle = TEAM_COLORS[team];
+      ctx.globalAlpha = 0.75;
+      ctx.beginPath();
+      let drawing = false;
+      let lastY = 0;
+      this.ticks.forEach((tick, i) => {
+        const s = this.scores[i];
+        if (!s) { drawing = false; return; }
+        const x = this.xOf(tick, w);
+        const at = y(s[team] / most);
+        if (drawing) {
+          ctx.lineTo(x, lastY); // a step: the score holds until it changes
+          ctx.lineTo(x, at);
+        } else ctx.moveTo(x, at);
+        lastY = at;
+        drawing = true;
+      });
+      ctx.stroke();
+      ctx.globalAlpha = 1;
+    }
+  }
+}
+
+/** The turning points as jumps: [{tick, from_tick, before, after, swing, events}], biggest first. */
+export function renderTurningPoints(node, model, points, onJump) {
+  const list = node.querySelector('ol') || node.appendChild(el('ol', { class: 'tp-list' }));
+  if (!Array.isArray(points)) {
+    node.hidden = true;
+    list.replaceChildren();
+    return;
+  }
+  node.hidden = false;
+  if (points.length === 0) {
+    list.replaceChildren(el('li', { class: 'muted' }, 'no large swings'));
+    return;
+  }
+  const ordered = [...points].sort((a, b) => a.tick - b.tick);
+  list.replaceChildren(...ordered.map((point) => {
+    const side = point.swing >= 0 ? 0 : 1;
+    const what = describeEvents(model, point.tick, point.events || []).map((line) => line.text).join('; ');
+    const button = el('button', {
+      type: 'button',
+      class: 'tp-jump',
+      dataset: { tick: String(point.tick) },
+      title: onJump ? `jump to tick ${point.tick}` : 'open the replay to jump',
+      disabled: !onJump,
+      onclick: (e) => {
+        e.currentTarget.blur(); // the keys belong to the replay's controls
+        if (onJump) onJump(point.tick);
+      },
+    }, `tick ${point.tick}`);
+    return el('li', { class: `tp side${side}` }, button, ' ',
+      el('span', { class: `t${side}` }, `${TEAM_NAMES[0]} ${percent(point.before)} → ${percent(point.after)}`),
+      what ? el('span', { class: 'tp-what muted' }, ` · ${what}`) : null);
+  }));
+}
+
+/** A statistic's value as text; the name says the unit: `*_rate` a share, `*_pct` a percentage. */
+function statText(key, value) {
+  if (value === null || value === undefined) return '–';
+  if (typeof value === 'boolean') return value ? 'yes' : 'no';
+  if (typeof value === 'number') {
+    if (key.endsWith('_rate')) return percent(value);
+    if (key.endsWith('_pct')) return `${value}%`;
+    return Number.isInteger(value) ? String(value) : value.toFixed(2);
+  }
+  return String(value).replace(/_/g, ' ');
+}
+
+const heading = (key) => key.replace(/_pct$/, ' %').replace(/_/g, ' ');
+
+/** Rows of one kind ({unit, team, ...} or {team, ...}) as a table; `name` labels a row. */
+function statsTable(rows, name) {
+  const keys = [];
+  for (const row of rows) for (const key of Object.keys(row)) if (key !== 'unit' && key !== 'team' && !keys.includes(key)) keys.push(key);
+  return el('table', { class: 'stats-table' },
+    el('thead', {}, el('tr', {}, el('th', {}, ''), keys.map((k) => el('th', {}, heading(k))))),
+    el('tbody', {}, rows.map((row) => el('tr', { class: row.team === 0 || row.team === 1 ? `side${row.team}` : '' },
+      el('th', {}, name(row)), keys.map((k) => el('td', {}, statText(k, row[k])))))));
+}
+
+/** The teams' figures with the teams as columns (they fit beside each other). */
+function teamsTable(teams) {
+  const keys = [];
+  for (const row of teams) for (const key of Object.keys(row)) if (key !== 'team' && !keys.includes(key)) keys.push(key);
+  return el('table', { class: 'stats-table teams' },
+    el('thead', {}, el('tr', {}, el('th', {}, ''), teams.map((t) => el('th', { class: `t${t.team}` }, TEAM_NAMES[t.team] ?? `team ${t.team}`)))),
+    el('tbody', {}, keys.map((k) => el('tr', {}, el('th', {}, heading(k)), teams.map((t) => el('td', {}, statText(k, t[k])))))));
+}
+
+/**
+ * The end-of-match summary, from a summary's `stats` ({units: [...], teams: [...], ...: a game's
+ * stats module's lists}): the teams side by side, then each other list as a table.  A game
+ * without statistics says so.
+ */
+export function renderSummary(node, model, summary) {
+  const body = node.querySelector('.summary-body');
+  const stats = summary && summary.stats;
+  if (!stats || typeof stats !== 'object') {
+    body.replaceChildren(el('p', { class: 'muted' }, 'this game reports no statistics'));
+    return;
+  }
+  const parts = [];
+  if (Array.isArray(stats.teams)) parts.push(el('h4', {}, 'teams'), teamsTable(stats.teams));
+  for (const [key, rows] of Object.entries(stats)) {
+    if (key === 'teams' || !Array.isArray(rows) || !rows.length || typeof rows[0] !== 'object') continue;
+    const name = key === 'units'
+      ? (row) => [el('span', { class: 'swatch', style: `background:${TEAM_COLORS[row.team] || '#888'}` }), unitName(model, row.unit)]
+      : (row) => String(row.name ?? row.unit ?? row.team ?? '');
+    parts.push(el('h4', {}, heading(key)), el('div', { class: 'table-scroll' }, statsTable(rows, name)));
+  }
+  body.replaceChildren(...parts);
+}
+
+/**
+ * The panels of one view, fed by it: `frame` for the drawn frame, `liveFrame` for each arriving
+ * one, `setResult` at a live match's end, `setReplay` with the summary endpoint's answer.
+ * `onSeek` is null while live (the timeline and the turning points cannot seek then).
+ */
+export class Panels {
+  constructor(model, { onSeek = null } = {}) {
+    this.model = model;
+    this.onSeek = onSeek;
+    this.bar = new WinProbBar($('win-prob'));
+    this.timeline = new Timeline($('timeline'), { onSeek, scoreLabel: model.kit.score_label });
+    this.jumpKinds = new Set(model.kit.jumps || []);
+    this.summary = null;
+    this.summaryKey = null;
+    $('timeline-bar').hidden = true;
+    renderTurningPoints($('turning-points'), model, null, null);
+    $('summary-panel').hidden = true;
+    $('btn-summary').hidden = true;
+    $('btn-summary').onclick = () => this.showSummary(!this.summaryOpen);
+    $('summary-close').onclick = () => this.showSummary(false);
+  }
+
+  get summaryOpen() {
+    return !$('summary-panel').hidden;
+  }
+
+  /** The drawn frame: the bar shows its probability, the timeline's cursor its tick. */
+  frame(frame) {
+    this.bar.set(frame.win_prob);
+    this.timeline.setCursor(frame.tick);
+  }
+
+  /** A live frame arrived: the timeline grows by it. */
+  liveFrame(frame, events) {
+    const timeline = this.timeline;
+    if (!timeline.ticks.length) {
+      const initial = this.model.header.initial || {};
+      const first = initial.state?.tick ?? frame.tick;
+      timeline.setSpan(first, this.model.maxTicks || frame.tick + 1);
+      if (initial.state && initial.state.tick < frame.tick) {
+        timeline.push(initial.state.tick, initial.win_prob, stateScore(initial.state, this.model.header.unit_teams || []));
+      }
+    }
+    timeline.push(frame.tick, frame.win_prob, stateScore(frame.state, this.model.header.unit_teams || []));
+    for (const e of events) {
+      if (this.jumpKinds.has(e.type)) timeline.addMark({ tick: e.tick ?? frame.tick, side: markSide(e) });
+    }
+    $('timeline-bar').hidden = false;
+  }
+
+  /** A replay's summary endpoint answer ({summary, timeline}) and its jump events. */
+  setReplay(body, firstTick, lastTick, events) {
+    const line = body && body.timeline;
+    if (line && Array.isArray(line.ticks) && line.ticks.length) {
+      this.timeline.setSpan(firstTick, lastTick);
+      this.timeline.setSeries(line.ticks, line.win_prob, line.score);
+      this.setMarks(events);
+      $('timeline-bar').hidden = false;
+    }
+    this.setSummary(body && body.summary);
+  }
+
+  setMarks(events) {
+    this.timeline.setMarks(events.filter((e) => this.jumpKinds.has(e.type)).map((e) => ({ tick: e.tick, side: markSide(e) })));
+  }
+
+  /** The live match's result: its summary, opened at once. */
+  setResult(result) {
+    if (this.setSummary(result && result.summary)) this.showSummary(true);
+  }
+
+  /** Render a summary; false when there is none to show. */
+  setSummary(summary) {
+    if (!summary || typeof summary !== 'object') return false;
+    this.summary = summary;
+    renderTurningPoints($('turning-points'), this.model, summary.turning_points, this.onSeek);
+    if (!summary.stats && !Array.isArray(summary.turning_points)) return false;
+    renderSummary($('summary-panel'), this.model, summary);
+    $('btn-summary').hidden = false;
+    return true;
+  }
+
+  showSummary(open) {
+    if (open && !this.summary) return;
+    $('summary-panel').hidden = !open;
+    $('btn-summary').classList.toggle('active', open);
+  }
+
+  /** A replay's cursor reached its last tick: the summary opens once each time it gets there. */
+  atEnd(end) {
+    if (end && !this.endShown) this.showSummary(true);
+    this.endShown = end;
+  }
+
+  /** Once per animation frame. */
+  draw() {
+    this.timeline.draw();
+  }
+
+  /** What the tests read (`window.arenaView.panels`). */
+  hookData() {
+    const t = this.timeline;
+    return {
+      winProb: this.bar.p,
+      timeline: { first: t.first, last: t.last, points: t.ticks.length, marks: t.marks.length, pad: TIMELINE_PAD_PX,
+        hasProbability: t.hasProbability },
+      summaryOpen: this.summaryOpen,
+      hasSummary: this.summary !== null,
+    };
+  }
+}
