@@ -173,3 +173,22 @@ def test_the_lobby_shows_the_live_probability(server, page):
     row_classes = page.get_attribute(f'#matches tr[data-id="{live.id}"]', "class") or ""
     assert ("close" in row_classes.split()) == bool(listed["close"])
     assert (page.locator(f'#matches tr[data-id="{live.id}"] .close-tag').count() == 1) == bool(listed["close"])
+
+
+def test_a_player_sees_no_probability_while_a_spectator_does(server, browser):
+    live, _, token = server.start_human_match("rts", "10v10", "random", ticks_per_second=20.0, seed=5)
+    contexts = [browser.new_context(viewport={"width": 1280, "height": 800}) for _ in range(2)]
+    try:
+        player, spectator = (context.new_page() for context in contexts)
+        for page in (player, spectator):
+            page.set_default_timeout(TIMEOUT_MS)
+        spectator.goto(base(server) + f"/watch/{live.id}")
+        player.goto(base(server) + f"/play/{live.id}?token={token}")
+        spectator.wait_for_selector("#win-prob[data-p]")
+        player.wait_for_function("window.arenaView && window.arenaView.seat === 0 && window.arenaView.tick > 5")
+        assert player.is_hidden("#win-prob") and player.is_hidden("#timeline-bar")
+        assert player.evaluate("window.arenaView.panels.winProb") is None
+        assert spectator.is_visible("#timeline-bar")
+    finally:
+        for context in contexts:
+            context.close()

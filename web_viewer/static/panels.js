@@ -364,12 +364,16 @@ export function renderSummary(node, model, summary) {
 /**
  * The panels of one view, fed by it: `frame` for the drawn frame, `liveFrame` for each arriving
  * one, `setResult` at a live match's end, `setReplay` with the summary endpoint's answer.
- * `onSeek` is null while live (the timeline and the turning points cannot seek then).
+ * `onSeek` is null while live (the timeline and the turning points cannot seek then).  A player
+ * (`player`) sees neither the bar nor the timeline before the match ends: the probability is the
+ * spectators' information, as it is for bots unless a match allows them it.
  */
 export class Panels {
-  constructor(model, { onSeek = null } = {}) {
+  constructor(model, { onSeek = null, player = false } = {}) {
     this.model = model;
     this.onSeek = onSeek;
+    this.withheld = player;
+    this.lastProb = null;
     this.bar = new WinProbBar($('win-prob'));
     this.timeline = new Timeline($('timeline'), { onSeek, scoreLabel: model.kit.score_label });
     this.jumpKinds = new Set(model.kit.jumps || []);
@@ -389,7 +393,8 @@ export class Panels {
 
   /** The drawn frame: the bar shows its probability, the timeline's cursor its tick. */
   frame(frame) {
-    this.bar.set(frame.win_prob);
+    this.lastProb = frame.win_prob;
+    this.bar.set(this.withheld ? null : frame.win_prob);
     this.timeline.setCursor(frame.tick);
   }
 
@@ -408,7 +413,7 @@ export class Panels {
     for (const e of events) {
       if (this.jumpKinds.has(e.type)) timeline.addMark({ tick: e.tick ?? frame.tick, side: markSide(e) });
     }
-    $('timeline-bar').hidden = false;
+    $('timeline-bar').hidden = this.withheld;
   }
 
   /** A replay's summary endpoint answer ({summary, timeline}) and its jump events. */
@@ -429,6 +434,11 @@ export class Panels {
 
   /** The live match's result: its summary, opened at once. */
   setResult(result) {
+    if (this.withheld) {
+      this.withheld = false;
+      this.bar.set(this.lastProb);
+      $('timeline-bar').hidden = this.timeline.ticks.length === 0;
+    }
     if (this.setSummary(result && result.summary)) this.showSummary(true);
   }
 

@@ -136,7 +136,7 @@ class View {
     if (!Renderer) throw new Error(`this viewer cannot draw the game ${JSON.stringify(header.game)}`);
     this.renderer = new Renderer(this.model);
     this.hud = new Hud(this.model, mode);
-    this.panels = new Panels(this.model, { onSeek: mode === 'replay' ? (tick) => this.seek(tick) : null });
+    this.panels = new Panels(this.model, { onSeek: mode === 'replay' ? (tick) => this.seek(tick) : null, player: Boolean(this.playMode) });
     const squads = this.model.view === 'squads'; // a camera over units on a map, with its options
     $('opt-fit-wrap').hidden = !squads;
     $('opt-ranges-wrap').hidden = !squads;
