@@ -92,8 +92,9 @@ export class Timeline {
     this.marks = [];
     this.cursor = null;
     this.dirty = true;
-    canvas.addEventListener('click', (e) => this.click(e));
-    new ResizeObserver(() => { this.dirty = true; }).observe(canvas);
+    this.drawnSize = '';
+    // A property, not a listener: a view that meets a new match's header makes a new timeline.
+    canvas.onclick = (e) => this.click(e);
   }
 
   /** The span of ticks the width shows. */
@@ -163,8 +164,10 @@ export class Timeline {
     const canvas = this.canvas;
     const w = canvas.clientWidth;
     const h = canvas.clientHeight;
-    if (!this.dirty || w === 0 || h === 0) return;
+    const size = `${w}x${h}x${window.devicePixelRatio || 1}`;
+    if ((!this.dirty && size === this.drawnSize) || w === 0 || h === 0) return;
     this.dirty = false;
+    this.drawnSize = size;
     const dpr = window.devicePixelRatio || 1;
     if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
       canvas.width = Math.round(w * dpr);
