@@ -106,10 +106,14 @@ def test_clicking_the_timeline_seeks_the_replay(server, page):
     open_replay(page, server, "rts-fight.mcap", 0)
     panels = view_panels(page)
     assert panels["timeline"]["hasProbability"] and panels["timeline"]["marks"] > 0
-    first, last, pad = panels["timeline"]["first"], panels["timeline"]["last"], panels["timeline"]["pad"]
+    line = panels["timeline"]
+    first, last, x0, x1 = line["first"], line["last"], line["x0"], line["x1"]
+    # The ticks stand under the scrub bar's: its thumb at a tick is above that tick's x.
+    scrub = page.locator("#scrub").bounding_box()
     box = page.locator("#timeline").bounding_box()
+    assert abs(box["x"] + x0 - (scrub["x"] + 8)) <= 2 and abs(box["x"] + x1 - (scrub["x"] + scrub["width"] - 8)) <= 2
     for share in (0.75, 0.3):
-        page.mouse.click(box["x"] + pad + share * (box["width"] - 2 * pad), box["y"] + box["height"] / 2)
+        page.mouse.click(box["x"] + x0 + share * (x1 - x0), box["y"] + box["height"] / 2)
         wanted = first + share * (last - first)
         page.wait_for_function(f"Math.abs(window.arenaView.tick - {wanted}) <= 1")
         assert abs(int(page.get_attribute("#canvas", "data-tick")) - wanted) <= 1

@@ -13,6 +13,8 @@ import { describeEvents } from './events.js';
 
 const $ = (id) => document.getElementById(id);
 const TIMELINE_PAD_PX = 8;
+/** The scrub bar's marks sit this far inside its box (style.css `.scrub-marks`): the timeline's ticks line up with them. */
+const SCRUB_INSET_PX = 8;
 const MARK_PX = 6;
 
 /** The side a mark is coloured by: a death by the killing side (the other team), else the event's team. */
@@ -80,8 +82,11 @@ export class WinProbBar {
  * goals marked along the top and the shown tick as a cursor.  A click calls `onSeek(tick)`.
  */
 export class Timeline {
-  constructor(canvas, { onSeek = null, scoreLabel = '' } = {}) {
+  constructor(canvas, { onSeek = null, scoreLabel = '', alignTo = null } = {}) {
     this.canvas = canvas;
+    this.alignTo = alignTo; // the scrub bar's box, when shown: the timeline's ticks stand under its own
+    this.x0 = TIMELINE_PAD_PX; // the first and the last tick's x, in CSS px from the canvas's left
+    this.x1 = TIMELINE_PAD_PX + 1;
     this.onSeek = onSeek;
     this.scoreLabel = scoreLabel || 'score';
     this.first = 0;
@@ -144,19 +149,32 @@ export class Timeline {
   }
 
   /** The x (CSS px from the canvas's left) of a tick, and back. */
-  xOf(tick, w) {
-    return TIMELINE_PAD_PX + ((tick - this.first) / (this.last - this.first)) * (w - 2 * TIMELINE_PAD_PX);
+  xOf(tick) {
+    return this.x0 + ((tick - this.first) / (this.last - this.first)) * (this.x1 - this.x0);
   }
 
-  tickAt(x, w) {
-    const f = clamp((x - TIMELINE_PAD_PX) / Math.max(1, w - 2 * TIMELINE_PAD_PX), 0, 1);
+  tickAt(x) {
+    const f = clamp((x - this.x0) / Math.max(1, this.x1 - this.x0), 0, 1);
     return Math.round(this.first + f * (this.last - this.first));
   }
 
   click(e) {
     if (!this.onSeek) return;
     const rect = this.canvas.getBoundingClientRect();
-    this.onSeek(this.tickAt(e.clientX - rect.left, rect.width));
+    this.onSeek(this.tickAt(e.clientX - rect.left));
+  }
+
+  /** Where the first and the last tick stand: under the scrub bar's ends when it shows, else the canvas's. */
+  span(w) {
+    const box = this.alignTo;
+    if (box && box.offsetParent !== null) {
+      const own = this.canvas.getBoundingClientRect();
+      const rect = box.getBoundingClientRect();
+      const x0 = Math.round(rect.left - own.left + SCRUB_INSET_PX);
+      const x1 = Math.round(rect.right - own.left - SCRUB_INSET_PX);
+      if (x0 >= 0 && x1 <= w && x1 > x0) return [x0, x1];
+    }
+    return [TIMELINE_PAD_PX, Math.max(TIMELINE_PAD_PX + 1, w - TIMELINE_PAD_PX)];
   }
 
   /** Redraw when something changed (call once per animation frame). */
@@ -164,10 +182,13 @@ export class Timeline {
     const canvas = this.canvas;
     const w = canvas.clientWidth;
     const h = canvas.clientHeight;
-    const size = `${w}x${h}x${window.devicePixelRatio || 1}`;
+    const [x0, x1] = this.span(w);
+    const size = `${w}x${h}x${window.devicePixelRatio || 1}x${x0}x${x1}`;
     if ((!this.dirty && size === this.drawnSize) || w === 0 || h === 0) return;
     this.dirty = false;
     this.drawnSize = size;
+    this.x0 = x0;
+    this.x1 = x1;
     const dpr = window.devicePixelRatio || 1;
     if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
       canvas.width = Math.round(w * dpr);
@@ -182,14 +203,14 @@ export class Timeline {
     ctx.strokeStyle = 'rgba(255,255,255,0.18)';
     ctx.setLineDash([3, 4]);
     ctx.beginPath();
-    ctx.moveTo(TIMELINE_PAD_PX, y(0.5));
-    ctx.lineTo(w - TIMELINE_PAD_PX, y(0.5));
+    ctx.moveTo(this.x0, y(0.5));
+    ctx.lineTo(this.x1, y(0.5));
     ctx.stroke();
     ctx.setLineDash([]);
-    this.drawScores(ctx, w, y);
-    if (this.hasProbability) this.drawProbability(ctx, w, y);
+    this.drawScores(ctx, y);
+    if (this.hasProbability) this.drawProbability(ctx, y);
     for (const mark of this.marks) {
-      const x = this.xOf(mark.tick, w);
+      const x = this.xOf(mark.tick);
       ctx.fillStyle = mark.side === 0 || mark.side === 1 ? TEAM_COLORS[mark.side] : '#d9dee6';
       ctx.beginPath();
       ctx.moveTo(x - MARK_PX / 2, 1);
@@ -198,7 +219,7 @@ export class Timeline {
       ctx.fill();
     }
     if (this.cursor !== null) {
-      const x = this.xOf(this.cursor, w);
+      const x = this.xOf(this.cursor);
       ctx.strokeStyle = '#f2c14e';
       ctx.lineWidth = 1.5;
       ctx.beginPath();
@@ -211,18 +232,18 @@ export class Timeline {
     ctx.font = '10px system-ui, sans-serif';
     ctx.textBaseline = 'bottom';
     const legend = [this.hasProbability ? `${TEAM_NAMES[0]} win probability` : null, this.scoreLabel].filter(Boolean).join(' · ');
-    ctx.fillText(legend, TIMELINE_PAD_PX + 2, h - 2);
+    ctx.fillText(legend, this.x0 + 2, h - 2);
   }
 
-  drawProbability(ctx, w, y) {
+  drawProbability(ctx, y) {
     const mid = y(0.5);
     // The lead, shaded in the leading side's colour: above the midline team 0, below team 1.
     for (let i = 1; i < this.ticks.length; i += 1) {
       const a = this.probs[i - 1];
       const b = this.probs[i];
       if (a === null || b === null) continue;
-      const x0 = this.xOf(this.ticks[i - 1], w);
-      const x1 = this.xOf(this.ticks[i], w);
+      const x0 = this.xOf(this.ticks[i - 1]);
+      const x1 = this.xOf(this.ticks[i]);
       ctx.fillStyle = (a + b) / 2 >= 0.5 ? TEAM_COLORS_DIM[0] : TEAM_COLORS_DIM[1];
       ctx.beginPath();
       ctx.moveTo(x0, mid);
@@ -238,15 +259,15 @@ export class Timeline {
     this.ticks.forEach((tick, i) => {
       const p = this.probs[i];
       if (p === null) { drawing = false; return; }
-      if (drawing) ctx.lineTo(this.xOf(tick, w), y(p));
-      else ctx.moveTo(this.xOf(tick, w), y(p));
+      if (drawing) ctx.lineTo(this.xOf(tick), y(p));
+      else ctx.moveTo(this.xOf(tick), y(p));
       drawing = true;
     });
     ctx.stroke();
     ctx.lineWidth = 1;
   }
 
-  drawScores(ctx, w, y) {
+  drawScores(ctx, y) {
     let most = 1;
     for (const s of this.scores) if (s) most = Math.max(most, s[0], s[1]);
     for (const team of [0, 1]) {
@@ -258,7 +279,7 @@ export class Timeline {
       this.ticks.forEach((tick, i) => {
         const s = this.scores[i];
         if (!s) { drawing = false; return; }
-        const x = this.xOf(tick, w);
+        const x = this.xOf(tick);
         const at = y(s[team] / most);
         if (drawing) {
           ctx.lineTo(x, lastY); // a step: the score holds until it changes
@@ -378,7 +399,7 @@ export class Panels {
     this.withheld = player;
     this.lastProb = null;
     this.bar = new WinProbBar($('win-prob'));
-    this.timeline = new Timeline($('timeline'), { onSeek, scoreLabel: model.kit.score_label });
+    this.timeline = new Timeline($('timeline'), { onSeek, scoreLabel: model.kit.score_label, alignTo: $('scrub-wrap') });
     this.jumpKinds = new Set(model.kit.jumps || []);
     this.summary = null;
     this.summaryKey = null;
@@ -478,7 +499,7 @@ export class Panels {
     const t = this.timeline;
     return {
       winProb: this.bar.p,
-      timeline: { first: t.first, last: t.last, points: t.ticks.length, marks: t.marks.length, pad: TIMELINE_PAD_PX,
+      timeline: { first: t.first, last: t.last, points: t.ticks.length, marks: t.marks.length, x0: t.x0, x1: t.x1,
         hasProbability: t.hasProbability },
       summaryOpen: this.summaryOpen,
       hasSummary: this.summary !== null,
