@@ -53,7 +53,7 @@ def branches() -> dict[str, list[str]]:
 
 def test_the_scan_sees_the_project_and_catches_a_branch():
     scanned = {p.relative_to(ROOT).as_posix() for p in _sources()}
-    assert {"ai/human.py", "web_viewer/pygame_client.py", "web_viewer/static/view.js", "replays/foxglove.py"} <= scanned
+    assert {"ai/human.py", "web_viewer/pygame_client/controller.py", "web_viewer/static/view.js", "replays/foxglove.py"} <= scanned
     pattern = _pattern()
     for line in ('if game == "rts":', "x = model.game === 'soccer' ? a : b", 'if "soccer" != g:',
                  'if family in ("rts", "soccer"):', "if game == 'rts_v1':", 'case "soccer":', "case 'rts':"):

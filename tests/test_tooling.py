@@ -78,7 +78,7 @@ def test_every_module_belongs_to_a_layer():
     """A new package outside the layers would escape the contract: each module must be in one, or
     be a package's ``__init__`` that imports only its own layer's modules."""
     _need("importlinter")
-    (layers,) = [c for c in _contracts() if c["type"] == "layers"]
+    (layers,) = [c for c in _contracts() if c["type"] == "layers" and not c.get("containers")]
     declared = _layer_modules(layers)
     graph = _graph()
 
@@ -112,7 +112,7 @@ def test_every_module_belongs_to_a_layer():
 ])
 def test_the_layers_contract_catches_an_upward_import(importer, imported):
     _need("importlinter")
-    (layers,) = [c for c in _contracts() if c["type"] == "layers"]
+    (layers,) = [c for c in _contracts() if c["type"] == "layers" and not c.get("containers")]
     graph = _graph()
     assert _check(layers, graph).kept
     graph.add_import(importer=importer, imported=imported, line_number=1, line_contents="import it")

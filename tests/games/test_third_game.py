@@ -24,7 +24,7 @@ from arena.testing import check_game
 ROOT = Path(__file__).resolve().parents[2]
 GAMES = ROOT / "examples" / "games"
 TEAM_RGB = {0: (77, 163, 255), 1: (255, 94, 91)}
-"""The team colours both clients draw units in (web_viewer/static/common.js, pygame_client.py)."""
+"""The team colours both clients draw units in (web_viewer/static/common.js, web_viewer/pygame_client/look.py)."""
 
 
 @pytest.fixture(scope="module", autouse=True)
