@@ -119,6 +119,23 @@ def test_the_layers_contract_catches_an_upward_import(importer, imported):
     assert not _check(layers, graph).kept, f"{importer} -> {imported} should break the layers"
 
 
+@pytest.mark.parametrize(("importer", "imported"), [
+    ("web_viewer.pygame_client.model", "web_viewer.pygame_client.hud"),          # the model draws nothing,
+    ("web_viewer.pygame_client.controller", "web_viewer.pygame_client.renderers.squads"),  # input knows no renderer,
+    ("web_viewer.pygame_client.renderers.pitch", "web_viewer.pygame_client.hud"),  # the views and the HUD stay apart,
+    ("web_viewer.pygame_client.sources", "web_viewer.pygame_client.geometry"),
+    ("web_viewer.pygame_client.hud", "web_viewer.pygame_client.app"),
+])
+def test_the_pygame_clients_layers_catch_an_upward_import(importer, imported):
+    _need("importlinter")
+    options = _contract("The pygame client's layers")
+    assert options.get("exhaustive"), "a module left out of the layers fails the contract"
+    graph = _graph()
+    assert _check(options, graph).kept
+    graph.add_import(importer=importer, imported=imported, line_number=1, line_contents="import it")
+    assert not _check(options, graph).kept, f"{importer} -> {imported} should break the client's layers"
+
+
 def _contract(name_start: str) -> dict[str, Any]:
     (contract,) = [c for c in _contracts() if c["name"].startswith(name_start)]
     return contract
