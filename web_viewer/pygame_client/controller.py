@@ -190,7 +190,8 @@ class Controller:
 
     @staticmethod
     def _own(ctx: InputContext, uid: int) -> bool:
-        return ctx.side is not None and 0 <= uid < len(ctx.model.units) and ctx.model.units[uid].team == ctx.side
+        return (ctx.side is not None and ctx.model is not None and 0 <= uid < len(ctx.model.units)
+                and ctx.model.units[uid].team == ctx.side)
 
     def own_living(self, ctx: InputContext) -> list[int]:
         if ctx.model is None or ctx.side is None:
@@ -383,6 +384,7 @@ class Controller:
 
     def _order(self, ctx: InputContext, pos: Sequence[float], on_map: tuple[float, float] | None) -> list[dict[str, Any]]:
         """Right-click: attack the enemy under the cursor, else move to the cell there."""
+        assert ctx.model is not None and ctx.state is not None, "input is handled once a frame has arrived"
         units = self.living_selection(ctx)
         if not units:
             self.toast(NO_SELECTION)
@@ -410,6 +412,7 @@ class Controller:
         self._select(ids, d["shift"])
 
     def _click_select(self, ctx: InputContext, pos: Sequence[float], shift: bool) -> None:
+        assert ctx.model is not None and ctx.state is not None, "input is handled once a frame has arrived"
         uid = self.hit_at(ctx, pos, lambda u: self._alive(ctx, u))
         now = time.monotonic()
         if uid is None:
@@ -436,6 +439,7 @@ class Controller:
             self._select([uid])
 
     def _recall(self, ctx: InputContext, digit: int) -> None:
+        assert ctx.model is not None and ctx.state is not None, "input is handled once a frame has arrived"
         ids = [u for u in self.groups.get(digit, []) if self._alive(ctx, u)]
         if not ids:
             self.toast(f"no group {digit} (make one with Ctrl+{digit})", "info")
@@ -453,19 +457,23 @@ class Controller:
 
     # -- soccer (play.js SoccerControls) -------------------------------------------------------
     def team(self, ctx: InputContext) -> list[int]:
-        return sorted(ctx.model.team_units(ctx.side)) if ctx.side is not None else []
+        return sorted(ctx.model.team_units(ctx.side)) if ctx.side is not None and ctx.model is not None else []
 
     def controlled(self, ctx: InputContext) -> int | None:
-        return controlled_player(ctx.model, ctx.state, ctx.side, self.chosen) if ctx.side is not None else None
+        if ctx.side is None or ctx.model is None or ctx.state is None:
+            return None
+        return controlled_player(ctx.model, ctx.state, ctx.side, self.chosen)
 
     def _switch(self, ctx: InputContext, unit: int | None) -> list[dict[str, Any]]:
         self.chosen = unit
         team = self.team(ctx)
+        assert ctx.side is not None, "only a seat switches players"
         self.toast("auto: you play whoever is nearest the ball" if unit is None
                    else f"you control {TEAM_NAMES[ctx.side]} {unit} (key {team.index(unit) + 1})", "info")
         return [{"type": "switch", "unit": unit}]
 
     def _soccer(self, event: Any, ctx: InputContext) -> list[dict[str, Any]]:
+        assert ctx.model is not None and ctx.state is not None, "input is handled once a frame has arrived"
         kind = event.type
         pos = getattr(event, "pos", None)
         if kind == pygame.MOUSEBUTTONDOWN and getattr(event, "button", 0) == 1 and pos is not None and ctx.canvas.collidepoint(pos):

@@ -62,13 +62,12 @@ def soccer_transform(model: Model, canvas: pygame.Rect) -> Transform:
 def blended_positions(scene: Scene, max_step: int) -> tuple[list[float], list[float]]:
     """Where every unit is drawn now: cell centres, blended between the last two frames (steps of
     at most `max_step` cells; a larger jump is a seek, a kick-off or skipped frames)."""
-    cur = scene.cur["state"]
+    model, cur = scene.drawn()
     xs, ys = cur["x"], cur["y"]
     prev = scene.prev["state"] if scene.prev else None
     a = scene.alpha
-    pitch = scene.model is not None and scene.model.view == "pitch"
-    if pitch and any(
-            e.get("type") == "kickoff" for e in scene.cur.get("events") or []):
+    pitch = model.view == "pitch"
+    if pitch and any(e.get("type") == "kickoff" for e in (scene.cur or {}).get("events") or []):
         a = 1.0
     if prev is None or a >= 1 or len(prev["x"]) != len(xs):
         return [x + 0.5 for x in xs], [y + 0.5 for y in ys]

@@ -229,6 +229,7 @@ class Hud:
     def _play_panel(self, surf: pygame.Surface, x0: int, x1: int, y: int, scene: Scene, ui: Controller) -> int:
         """'You play BLUE', the controls (F1 hides them) and the groups / control line (view.html play-panel)."""
         model, seat = scene.model, scene.side
+        assert model is not None and seat is not None, "the play panel is a seat's, in a match"
         key = (model.controls, seat, ui.show_help, x1 - x0)
         if self._help_key != key or self._help_surface is None:
             self._help_key, self._help_surface = key, self._help_block(model.controls, seat, ui.show_help, x1 - x0)
@@ -301,7 +302,7 @@ class Hud:
         soccer seat the controlled player."""
         model, state = scene.model, scene.state
         y = self._heading(surf, "SELECTED", x0, y)
-        if state is None:
+        if model is None or state is None:
             return y
         n = len(state["x"])
         living = [u for u in ui.selected if 0 <= u < n and state["hp"][u] > 0] if model.has_hp else []

@@ -145,7 +145,8 @@ def summary_view(model: Model, result: dict[str, Any] | None) -> SummaryView | N
     words = [winner_text(result.get("winner")), score_text(result.get("score"))]
     if result.get("end_reason"):
         words.append("· " + str(result["end_reason"]).replace("_", " "))
-    stats = summary.get("stats") if isinstance(summary.get("stats"), dict) else {}
+    raw = summary.get("stats")
+    stats: dict[str, Any] = raw if isinstance(raw, dict) else {}
     names = [n for n in TABLE_ORDER if n in stats] + sorted(n for n in stats if n not in TABLE_ORDER)
     tables = [t for n in names if isinstance(stats[n], list) and (t := table(model, n, stats[n])) is not None]
     points = summary.get("turning_points")

@@ -109,6 +109,13 @@ class Scene:
     def state(self) -> dict[str, Any] | None:
         return self.cur["state"] if self.cur else None
 
+    def drawn(self) -> tuple[Model, dict[str, Any]]:
+        """The model and the current state, for a view drawing the frame (it draws only once
+        both have arrived)."""
+        if self.model is None or self.cur is None:
+            raise ValueError("no frame to draw yet")
+        return self.model, self.cur["state"]
+
 
 class FrameSink:
     """A match sink (and the websocket client's store): the newest header, the last two frames

@@ -8,7 +8,6 @@ from collections.abc import Sequence
 
 import pygame
 
-from web_viewer.pygame_client.look import Color
 
 ARROWS = str.maketrans({"→": "->", "←": "<-"})
 """The default font has no arrows, which the kits' words use (the browser draws them)."""
@@ -19,7 +18,7 @@ class Text:
 
     def __init__(self) -> None:
         self._fonts: dict[int, pygame.font.Font] = {}
-        self._cache: dict[tuple[str, int, Color], pygame.Surface] = {}
+        self._cache: dict[tuple[str, int, tuple[int, ...]], pygame.Surface] = {}
         self._fits: dict[tuple[str, int, int], str] = {}
 
     def font(self, px: int) -> pygame.font.Font:

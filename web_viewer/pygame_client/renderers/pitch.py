@@ -28,30 +28,35 @@ class PitchRenderer:
         self._goal_surface: pygame.Surface | None = None
 
     def draw(self, surf: pygame.Surface, canvas: pygame.Rect, scene: Scene, ui: Controller, dt: float = 1 / 60) -> DrawInfo:
-        model = scene.model
-        state = scene.state
+        model, state = scene.drawn()
         width = model.width
         T = soccer_transform(model, canvas)
         s = T.s
-        sx = lambda x: T.ox + x * s
-        sy = lambda y: T.oy + y * s
+
+        def sx(x: float) -> float:
+            return T.ox + x * s
+
+        def sy(y: float) -> float:
+            return T.oy + y * s
+
         n = len(state["x"])
         xs, ys = blended_positions(scene, 2)
         tick = scene.tick
         surf.blit(self._pitch(model, canvas, T), canvas.topleft)
 
-        flash = None
+        scorer: Any = None
+        flash_age: int | None = None
         for t, events in scene.recent:
             for e in events:
                 if e.get("type") == "goal":
-                    flash = (e.get("team"), tick - int(e.get("tick", t)))
-        flashing = flash is not None and flash[1] < GOAL_FLASH_TICKS
-        fade = 1 - flash[1] / GOAL_FLASH_TICKS if flashing else 0.0
+                    scorer, flash_age = e.get("team"), tick - int(e.get("tick", t))
+        flashing = flash_age is not None and flash_age < GOAL_FLASH_TICKS
+        fade = 1 - flash_age / GOAL_FLASH_TICKS if flash_age is not None and flashing else 0.0
         if flashing:  # the goal mouth scored into lights up
-            self._goal_mouth(surf, model, T, 1 if flash[0] == 0 else -1, blend((255, 220, 90), 0.25 + 0.6 * fade, BG))
+            self._goal_mouth(surf, model, T, 1 if scorer == 0 else -1, blend((255, 220, 90), 0.25 + 0.6 * fade, BG))
 
         # Ball actions of the last ticks (across a kick-off, from where the players stood).
-        kickoff = any(e.get("type") == "kickoff" for e in scene.cur.get("events") or [])
+        kickoff = any(e.get("type") == "kickoff" for e in (scene.cur or {}).get("events") or [])
         prev_state = scene.prev["state"] if scene.prev else state
 
         def start(uid: int) -> tuple[float, float]:
@@ -121,9 +126,9 @@ class PitchRenderer:
             if seat is not None and u.team == seat:
                 if i == me:
                     circle(surf, CONTROLLED, (x, y), r + 5.5, 3)
-                    t = clamp(r * 0.45, 5, 14)
+                    half = clamp(r * 0.45, 5, 14)
                     top = y - r - 9
-                    pygame.draw.polygon(surf, CONTROLLED, [(x, top), (x - t, top - t * 1.3), (x + t, top - t * 1.3)])
+                    pygame.draw.polygon(surf, CONTROLLED, [(x, top), (x - half, top - half * 1.3), (x + half, top - half * 1.3)])
                 side = -1 if u.team == 0 else 1
                 self._keycap(surf, str(team.index(i) + 1), x + side * r * 0.8, y + r * 0.8, clamp(r * 0.55, 11, 18), i == me)
 
@@ -145,11 +150,11 @@ class PitchRenderer:
         if flashing:
             # A tint of the scoring side's colour: dst * (1 - a) + colour * a, in two blend fills.
             a = 0.18 * fade
-            color = TEAM_COLORS[flash[0]] if flash[0] in (0, 1) else (255, 255, 255)
+            color = TEAM_COLORS[scorer] if scorer in (0, 1) else (255, 255, 255)
             keep = round(255 * (1 - a))
             surf.fill((keep, keep, keep), canvas, special_flags=pygame.BLEND_RGB_MULT)
             surf.fill(tuple(round(c * a) for c in color), canvas, special_flags=pygame.BLEND_RGB_ADD)
-            text = self._goal_text(round(clamp(canvas.h * 0.16, 28, 120)), flash[0])
+            text = self._goal_text(round(clamp(canvas.h * 0.16, 28, 120)), scorer)
             text.set_alpha(round(255 * fade))
             surf.blit(text, text.get_rect(center=(canvas.centerx, canvas.y + canvas.h * 0.2)))
         return DrawInfo(T, hits, canvas, n)
@@ -171,8 +176,13 @@ class PitchRenderer:
         layer.fill(BG)
         L = Transform(T.s, T.ox - canvas.x, T.oy - canvas.y)
         s, width, height = L.s, model.width, model.height
-        sx = lambda x: L.ox + x * s
-        sy = lambda y: L.oy + y * s
+
+        def sx(x: float) -> float:
+            return L.ox + x * s
+
+        def sy(y: float) -> float:
+            return L.oy + y * s
+
         for x in range(width):
             x0, x1 = round(sx(x)), round(sx(x + 1))
             layer.fill(PITCH[(x // 2) % 2], (x0, round(sy(0)), x1 - x0, round(height * s)))

@@ -37,11 +37,11 @@ class SquadsRenderer:
         self.transform: Transform | None = None
         self._camera_for: Any = None
 
-    def _target_box(self, scene: Scene, xs: list[float], ys: list[float], w: int, h: int, fit: bool) -> tuple[float, ...]:
-        model = scene.model
+    @staticmethod
+    def _target_box(model: Model, hp: list[int], xs: list[float], ys: list[float], w: int, h: int,
+                    fit: bool) -> tuple[float, ...]:
         if not fit:
             return (0.0, 0.0, float(model.width), float(model.height))
-        hp = scene.state["hp"]
         living = [i for i in range(len(xs)) if hp[i] > 0] or list(range(len(xs)))
         if not living:
             return (0.0, 0.0, float(model.width), float(model.height))
@@ -68,8 +68,7 @@ class SquadsRenderer:
             self.camera[i] += (target[i] - self.camera[i]) * k
 
     def draw(self, surf: pygame.Surface, canvas: pygame.Rect, scene: Scene, ui: Controller, dt: float = 1 / 60) -> DrawInfo:
-        model = scene.model
-        state = scene.state
+        model, state = scene.drawn()
         n = len(state["x"])
         xs, ys = blended_positions(scene, 2)
         key = (id(model), canvas.size)
@@ -80,9 +79,10 @@ class SquadsRenderer:
         self._apply_camera_ops(ui, canvas)
         # The camera holds still under a selection box being dragged, and where the player put it.
         if self.camera is None or snap or not (self.manual or ui.drag_box is not None):
-            self._update_camera(self._target_box(scene, xs, ys, canvas.w, canvas.h, ui.fit), canvas.w, canvas.h, dt, snap)
-        s = math.exp(self.camera[2])
+            self._update_camera(self._target_box(model, state["hp"], xs, ys, canvas.w, canvas.h, ui.fit),
+                                canvas.w, canvas.h, dt, snap)
         T = self.transform = self._camera_transform(canvas)
+        s = T.s
         self._draw_map(surf, canvas, model, T)
         hp = state["hp"]
         selected = set(ui.selected)
@@ -107,7 +107,9 @@ class SquadsRenderer:
         for t, events in scene.recent:
             for e in events:
                 if e.get("type") == "death":
-                    fresh[e.get("unit")] = int(e.get("tick", t))
+                    dead = e.get("unit")
+                    if isinstance(dead, int):
+                        fresh[dead] = int(e.get("tick", t))
         for i in range(n):
             if hp[i] > 0:
                 continue
@@ -142,8 +144,8 @@ class SquadsRenderer:
         # The living.
         group_of: dict[int, int] = {}
         for digit in sorted(ui.groups, reverse=True):
-            for u in ui.groups[digit]:
-                group_of[u] = digit
+            for member in ui.groups[digit]:
+                group_of[member] = digit
         hits: list[Hit] = []
         drawn = 0
         show_ids = s >= 11
@@ -213,8 +215,10 @@ class SquadsRenderer:
         return DrawInfo(T, hits, canvas, drawn, minimap=minimap)
 
     def _camera_transform(self, canvas: pygame.Rect) -> Transform:
-        s = math.exp(self.camera[2])
-        return Transform(s, canvas.x + canvas.w / 2 - self.camera[0] * s, canvas.y + canvas.h / 2 - self.camera[1] * s)
+        assert self.camera is not None, "the camera is placed before it is used"
+        x, y, log_scale = self.camera
+        s = math.exp(log_scale)
+        return Transform(s, canvas.x + canvas.w / 2 - x * s, canvas.y + canvas.h / 2 - y * s)
 
     def _apply_camera_ops(self, ui: Controller, canvas: pygame.Rect) -> None:
         """Zoom at a point (keeping the cell under it in place), pan, centre: the camera turns manual."""
@@ -262,6 +266,7 @@ class SquadsRenderer:
 
     def _draw_minimap(self, surf: pygame.Surface, canvas: pygame.Rect, model: Model, s: float,
                       xs: list[float], ys: list[float], hp: list[int]) -> tuple[float, float, float, float, float] | None:
+        assert self.camera is not None, "the camera is placed before the minimap is drawn"
         w, h = canvas.w, canvas.h
         cx, cy = self.camera[0], self.camera[1]
         view = (cx - w / 2 / s, cy - h / 2 / s, cx + w / 2 / s, cy + h / 2 / s)
