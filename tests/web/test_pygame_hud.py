@@ -2,6 +2,7 @@
 ``win_prob`` (in the HUD's model and in its pixels) and hides without one; the summary shows the
 result's statistics and turning points after game over, live and from a replay file."""
 
+import math
 import os
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -121,16 +122,20 @@ def test_the_summary_appears_after_game_over_with_the_results_stats(rts, screen)
     stats = rts.result["summary"]["stats"]
     teams, units = view.tables
     assert (teams.title, units.title) == ("teams", "units")
-    assert teams.columns[1:4] == ["damage dealt", "damage taken", "kills"]
-    for (team, cells), row in zip(teams.rows, stats["teams"]):
-        assert team == row["team"]
-        assert cells[1:4] == [str(row["damage_dealt"]), str(row["damage_taken"]), str(row["kills"])]
+    assert teams.columns == ["", "blue", "red"], "the teams side by side, as the browser shows them"
+    rows = {cells[0]: cells[1:] for _, cells in teams.rows}
+    for key in ("damage_dealt", "damage_taken", "kills", "shots", "alive"):
+        assert rows[key.replace("_", " ")] == [str(t[key]) for t in stats["teams"]]
     assert len(units.rows) == len(stats["units"]) == 23
     rates = [cells[units.columns.index("hit rate")] for _, cells in units.rows]
-    assert rates == [f"{round(100 * u['hit_rate'])}%" if u["hit_rate"] is not None else "–" for u in stats["units"]]
+    assert rates == [f"{math.floor(100 * u['hit_rate'] + 0.5)}%" if u["hit_rate"] is not None else "–" for u in stats["units"]]
+    assert [cells[0] for _, cells in units.rows[:2]] == ["marine 0 (blue)", "marine 1 (blue)"]
     points = rts.result["summary"]["turning_points"]
-    assert points and len(view.turning_points) == len(points)
-    assert view.turning_points[0].startswith(f"tick {points[0]['from_tick']}–{points[0]['tick']}: blue ")
+    assert points and [p.tick for p in view.turning_points] == sorted(p["tick"] for p in points), "in tick order"
+    first = min(points, key=lambda p: p["tick"])
+    assert view.turning_points[0].text.startswith(
+        f"tick {first['tick']} blue {math.floor(100 * first['before'] + 0.5)}% → {math.floor(100 * first['after'] + 0.5)}%")
+    assert view.turning_points[0].side == (0 if first["after"] >= first["before"] else 1)
     r = renderer.hud.summary_rect
     changed = sum(screen.get_at((x, y)) != before.get_at((x, y)) for x in range(r.left, r.right, 7)
                   for y in range(r.top, r.bottom, 7))
@@ -140,30 +145,52 @@ def test_the_summary_appears_after_game_over_with_the_results_stats(rts, screen)
     assert renderer.hud.summary is None, "F2 hides it"
 
 
-def test_soccer_summary_shows_team_stats_and_possession(screen):
+def test_soccer_summary_shows_team_stats_and_possession():
     match = recorded("soccer", "4v4")
     view = summary_view(Model(match.header), match.result)
     teams = view.tables[0]
-    for (_, cells), row in zip(teams.rows, match.result["summary"]["stats"]["teams"]):
-        assert cells[teams.columns.index("passes")] == str(row["passes"])
-        pct = row["possession_pct"]
-        assert cells[teams.columns.index("possession %")] == ("–" if pct is None else f"{pct:.1f}%")
+    rows = {cells[0]: cells[1:] for _, cells in teams.rows}
+    stats = match.result["summary"]["stats"]["teams"]
+    assert rows["passes"] == [str(t["passes"]) for t in stats]
+    pct = [t["possession_pct"] for t in stats]
+    assert None not in pct and sum(pct) == pytest.approx(100, abs=0.2)
+    assert rows["possession %"] == [f"{int(v) if float(v).is_integer() else v}%" for v in pct]
 
 
 def test_a_third_games_stats_render_from_their_keys():
     header = recorded("soccer", "4v4", overrides={"max_ticks": 3}).header
+    model = Model(header)
     result = {"winner": 1, "end_reason": "flag_captured",
               "summary": {"stats": {"teams": [{"team": 0, "flags": 2, "carry_rate": 0.5}, {"team": 1, "flags": 3, "carry_rate": None}],
-                                    "zones": [{"zone": "north", "held_ticks": 40}]},
+                                    "zones": [{"name": "north", "held_ticks": 40, "share": 0.125}]},
                           "turning_points": None}}
-    view = summary_view(Model(header), result)
+    view = summary_view(model, result)
     assert view.title == "red wins · flag captured"
     assert [t.title for t in view.tables] == ["teams", "zones"]
-    assert view.tables[0].columns == ["", "flags", "carry rate"]
-    assert [cells[1:] for _, cells in view.tables[0].rows] == [["2", "50%"], ["3", "–"]]
-    assert view.tables[1].columns == ["", "zone", "held ticks"] and view.tables[1].rows[0][1][1:] == ["north", "40"]
-    assert not view.turning_points and not view.has_win_prob
-    assert summary_view(Model(header), {"winner": 0}) is None, "a result without a summary shows none"
+    assert view.tables[0].columns == ["", "blue", "red"]
+    assert [cells for _, cells in view.tables[0].rows] == [["flags", "2", "3"], ["carry rate", "50%", "–"]]
+    assert view.tables[1].columns == ["", "name", "held ticks", "share"]
+    assert view.tables[1].rows == [(None, ["north", "north", "40", "0.13"])], "halves round up, as in JS"
+    assert view.turning_points is None, "no win probability: no turning points to list"
+    assert summary_view(model, {"winner": 0}) is None, "a result without a summary shows none"
+    assert summary_view(model, {"summary": {"stats": None, "turning_points": None}}) is None
+    bare = summary_view(model, {"winner": None, "summary": {"stats": None, "turning_points": []}})
+    assert bare.no_stats and bare.tables == [] and bare.turning_points == []
+
+
+def test_a_player_sees_the_probability_only_once_the_match_is_over(rts):
+    """It is the spectators' information, as in the browser's player view."""
+    sink = FrameSink()
+    sink.start(rts.header)
+    sink.frame(rts.frames[10])
+    scene = sink.scene()
+    assert win_probability(scene) == rts.frames[10]["win_prob"]
+    scene.side = 0
+    assert win_probability(scene) is None
+    sink.finish(rts.result)
+    scene = sink.scene()
+    scene.side = 0
+    assert win_probability(scene) == rts.frames[10]["win_prob"]
 
 
 def test_a_replay_file_plays_with_the_bar_and_ends_on_its_summary(tmp_path):
@@ -182,8 +209,9 @@ def test_a_replay_file_plays_with_the_bar_and_ends_on_its_summary(tmp_path):
                 probs.add(client.renderer.hud.win_prob)
         view = client.renderer.hud.summary
         assert view is not None, "the summary shows at the replay's end"
+        assert client.scene.replay and client.side is None, "a replay is watched, not played"
         assert len(probs) > 3, "the bar moved during the replay"
-        kills = [cells[view.tables[0].columns.index("kills")] for _, cells in view.tables[0].rows]
+        kills = next(cells[1:] for _, cells in view.tables[0].rows if cells[0] == "kills")
         assert kills == [str(t["kills"]) for t in result["summary"]["stats"]["teams"]]
         assert source.result["end_reason"] == result["end_reason"]
     finally:

@@ -15,7 +15,7 @@ import pygame
 from arena.games.kit import FeedLine, score_text, winner_text
 from web_viewer.pygame_client.controller import HELP, HELP_LINE, TOAST_S, Controller
 from web_viewer.pygame_client.geometry import controlled_player
-from web_viewer.pygame_client.hud_model import SummaryView, percent, summary_view, win_probability
+from web_viewer.pygame_client.hud_model import SummaryView, Table, percent, summary_view, win_probability
 from web_viewer.pygame_client.look import (
     ACCENT,
     BAD,
@@ -116,15 +116,21 @@ class Hud:
         pygame.draw.polygon(surf, ACCENT, [(x + 5, cy - 6), (x + 11, cy), (x + 5, cy + 6), (x - 1, cy)])
         x = self.text.draw(surf, "Arena", 16, TEXT, (x + 18, cy), "midleft").right + 12
         playing = scene.side is not None
-        label = self.text.render("PLAYING" if playing else "LIVE", 11, (216, 255, 224) if playing else (255, 217, 216))
-        box = pygame.Rect(x, cy - 10, label.get_width() + 30, 20)
-        pygame.draw.rect(surf, (31, 92, 51) if playing else (122, 31, 36), box, border_radius=4)
-        gx = box.x + 11
-        if playing:
-            pygame.draw.polygon(surf, CONTROLLED, [(gx - 3, cy - 4), (gx + 4, cy), (gx - 3, cy + 4)])
+        if scene.replay:  # style.css .badge.replay
+            label = self.text.render("REPLAY", 11, (211, 231, 255))
+            box = pygame.Rect(x, cy - 10, label.get_width() + 16, 20)
+            pygame.draw.rect(surf, (31, 59, 92), box, border_radius=4)
+            surf.blit(label, label.get_rect(midleft=(box.x + 8, cy)))
         else:
-            circle(surf, (255, 107, 107), (gx, cy), 3.5)
-        surf.blit(label, label.get_rect(midleft=(box.x + 20, cy)))
+            label = self.text.render("PLAYING" if playing else "LIVE", 11, (216, 255, 224) if playing else (255, 217, 216))
+            box = pygame.Rect(x, cy - 10, label.get_width() + 30, 20)
+            pygame.draw.rect(surf, (31, 92, 51) if playing else (122, 31, 36), box, border_radius=4)
+            gx = box.x + 11
+            if playing:
+                pygame.draw.polygon(surf, CONTROLLED, [(gx - 3, cy - 4), (gx + 4, cy), (gx - 3, cy + 4)])
+            else:
+                circle(surf, (255, 107, 107), (gx, cy), 3.5)
+            surf.blit(label, label.get_rect(midleft=(box.x + 20, cy)))
         x = box.right + 12
         model = scene.model
         if model is not None:
@@ -189,6 +195,7 @@ class Hud:
                 self.text.draw(surf, model.team_notes[t], 12, MUTED, (x1, y + 27), "midright")
             y += 46
         y = self._win_prob_bar(surf, x0, x1, y, scene)
+        y = self._turning_points(surf, x0, x1, y, scene, (rect.bottom - y) // 3)
         y = self._rule(surf, rect, y)
         if scene.side is not None:
             y = self._play_panel(surf, x0, x1, y, scene, ui)
@@ -433,6 +440,26 @@ class Hud:
         pygame.draw.line(surf, TEXT, (bar.centerx, bar.y - 2), (bar.centerx, bar.bottom + 1))  # the even mark
         return bar.bottom + 10
 
+    def _turning_points(self, surf: pygame.Surface, x0: int, x1: int, y: int, scene: Scene, room: int) -> int:
+        """TURNING POINTS, in tick order, each in the colour of the side it favoured (the browser's
+        side panel list); nothing before the match's summary or for a match without a probability."""
+        view = summary_view(scene.model, scene.result) if scene.model is not None else None
+        if view is None or view.turning_points is None or room < 60:
+            return y
+        y = self._heading(surf, "TURNING POINTS", x0, y)
+        if not view.turning_points:
+            self.text.draw(surf, "no large swings", 12, MUTED, (x0, y))
+            return y + 22
+        bottom = y + room
+        for point in view.turning_points:
+            for line in self._wrap_words(point.text, 12, x1 - x0):
+                if y + 16 > bottom:
+                    return y + 4
+                self.text.draw(surf, line, 12, TEAM_COLORS[point.side], (x0, y))
+                y += 16
+            y += 3
+        return y + 4
+
     def _draw_summary(self, surf: pygame.Surface, canvas: pygame.Rect, top: int, view: SummaryView | None) -> None:
         """The summary panel over the canvas, under the result banner (drawn once per result and size)."""
         self.summary = view
@@ -446,73 +473,66 @@ class Hud:
         key = (repr(view), area.size)
         if self._summary_key != key or self._summary_surface is None:
             self._summary_key, self._summary_surface = key, self._summary_panel(view, area.w, area.h)
-        assert self._summary_surface is not None
         self.summary_rect = pygame.Rect(area.topleft, self._summary_surface.get_size())
         surf.blit(self._summary_surface, area.topleft)
 
+    ROW_PX = 17
+    GAP_PX = 28
+
     def _summary_panel(self, view: SummaryView, width: int, room: int) -> pygame.Surface:
-        px, row_h = 12, 17
-        lines: list[tuple[str, Any]] = [("heading", "MATCH SUMMARY")]
-        tables: list[list[tuple[str, Any]]] = []
-        for table in view.tables:
-            tables.append([("title", table.title.upper()), ("columns", table),
-                           *(("row", (team, cells)) for team, cells in table.rows)])
-        points: list[tuple[str, Any]] = []
-        if view.turning_points:
-            points = [("title", "TURNING POINTS"), *(("text", line) for line in view.turning_points)]
-        elif view.has_win_prob:
-            points = [("title", "TURNING POINTS"), ("muted", "no swing of the win probability to list")]
-        # The first table (the teams'), then the turning points, then the longer tables (per unit).
-        for block in [*tables[:1], points, *tables[1:]]:
-            lines += block
-        height = min(room, 16 + row_h * len(lines) + 6 * sum(kind == "title" for kind, _ in lines))
-        panel = pygame.Surface((width, height))
-        panel.fill((15, 19, 26))
+        """MATCH SUMMARY: the teams' table, beside it (or under it, in a narrow window) the other
+        tables; a table longer than the room left ends with how many rows it could not show."""
+        blocks = [self._table_surface(t, room - 30) for t in view.tables]
+        if view.no_stats:
+            blocks.append(self.text.render("this game reports no statistics", 12, MUTED))
+        columns: list[list[pygame.Surface]] = [blocks[:1], blocks[1:]]
+        side_by_side = len(blocks) > 1 and blocks[0].get_width() + self.GAP_PX + max(b.get_width() for b in blocks[1:]) <= width - 28
+        if not side_by_side:
+            columns = [blocks]
+        heights = [sum(b.get_height() + 10 for b in col) for col in columns]
+        panel = pygame.Surface((width, min(room, 30 + max(heights, default=0))))
+        panel.fill(BAR_BG)
         pygame.draw.rect(panel, BORDER, panel.get_rect(), 1, border_radius=6)
-        x0, x1, y = 14, width - 14, 8
-        cols: list[int] = []
-        shown = 0
-        for kind, what in lines:
-            if y + row_h > height - 6:
-                left = len(lines) - shown
-                self.text.draw(panel, f"… {left} more lines (a larger window shows them)", 11, MUTED, (x0, height - row_h))
-                break
-            shown += 1
-            if kind == "heading":
-                self.text.draw(panel, what, 11, MUTED, (x0, y))
-            elif kind == "title":
-                y += 6
-                self.text.draw(panel, what, 11, ACCENT, (x0, y))
-            elif kind == "columns":
-                cols = self._columns(what, x0, x1, px)
-                for k, (name, cx) in enumerate(zip(what.columns, cols)):
-                    if k:
-                        self.text.draw(panel, name, 11, MUTED, (cx, y + 1), "topright")
-            elif kind == "row":
-                team, cells = what
-                color = TEAM_COLORS[team] if team is not None else TEXT
-                label_room = (cols[1] - x0 - 60) if len(cols) > 1 else x1 - x0
-                for k, (value, cx) in enumerate(zip(cells, cols)):
-                    if k == 0:
-                        circle(panel, color, (x0 + 4, y + 8), 4)
-                        self.text.draw(panel, self.text.fit(value, px, max(20, label_room)), px, TEXT, (x0 + 14, y))
-                    else:
-                        self.text.draw(panel, value, px, TEXT, (cx, y), "topright")
-            elif kind == "text":
-                self.text.draw(panel, self.text.fit(what, px, x1 - x0), px, TEXT, (x0, y))
-            else:
-                self.text.draw(panel, what, px, MUTED, (x0, y))
-            y += row_h
+        self.text.draw(panel, "MATCH SUMMARY", 11, MUTED, (14, 8))
+        x = 14
+        for col in columns:
+            y = 28
+            for block in col:
+                if y >= panel.get_height() - 8:
+                    break
+                panel.blit(block, (x, y))
+                y += block.get_height() + 10
+            x += max((b.get_width() for b in col), default=0) + self.GAP_PX
         return panel
 
-    def _columns(self, table: Any, x0: int, x1: int, px: int) -> list[int]:
-        """The right edges of a table's columns: the label column takes what the figures leave."""
+    def _table_surface(self, table: Table, room: int) -> pygame.Surface:
+        """One table: its title, the column headings and the rows (team rows with their swatch)."""
+        px, row_h = 12, self.ROW_PX
+        label_w = max([self.text.width(cells[0], px) for _, cells in table.rows] + [0]) + 16
         widths = [max([self.text.width(table.columns[k], 11)] + [self.text.width(cells[k], px) for _, cells in table.rows]) + 14
                   for k in range(1, len(table.columns))]
-        scale = min(1.0, (x1 - x0 - 120) / max(1, sum(widths)))
-        edges, x = [x0], x1
+        fits = max(1, (room - 2 * row_h) // row_h)
+        rows = table.rows if len(table.rows) <= fits else table.rows[:fits - 1]
+        height = row_h * (2 + len(rows) + (len(rows) < len(table.rows)))
+        block = pygame.Surface((label_w + sum(widths), height))
+        block.fill(BAR_BG)
+        self.text.draw(block, table.title.upper(), 11, ACCENT, (0, 0))
+        x = label_w
         rights = []
-        for w in reversed(widths):
+        for name, w in zip(table.columns[1:], widths):
+            x += w
             rights.append(x)
-            x -= round(w * scale)
-        return edges + list(reversed(rights))
+            self.text.draw(block, name, 11, MUTED, (x, row_h + 1), "topright")
+        y = 2 * row_h
+        for team, cells in rows:
+            label_x = 0
+            if team is not None:
+                circle(block, TEAM_COLORS[team], (4, y + 8), 4)
+                label_x = 12
+            self.text.draw(block, cells[0], px, TEXT, (label_x, y))
+            for value, right in zip(cells[1:], rights):
+                self.text.draw(block, value, px, TEXT, (right, y), "topright")
+            y += row_h
+        if len(rows) < len(table.rows):
+            self.text.draw(block, f"… {len(table.rows) - len(rows)} more (a larger window shows them)", 11, MUTED, (0, y))
+        return block

@@ -5,20 +5,21 @@ The summary is the match result's ``summary`` (arena/match/summary.py): ``stats`
 each a list of rows (``{"team": 0, ...}`` per team, ``{"unit": 3, "team": 0, ...}`` per unit), and
 ``turning_points`` the largest swings of the win probability.  The tables are rendered from the
 rows' keys, not from a game's name, so a game with its own statistics module shows them too.
+The words and figures are the browser's (web_viewer/static/panels.js): the teams side by side,
+then each other list as a table; the turning points in tick order.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from decimal import ROUND_HALF_UP, Decimal
 from typing import Any
 
 from arena.games.kit import describe_events, score_text, winner_text
 from web_viewer.pygame_client.look import TEAM_NAMES
 from web_viewer.pygame_client.model import Model, Scene
 
-TABLE_ORDER = ("teams", "units")
-"""The tables shown first, in this order; any other table of the stats follows."""
 ROW_KEYS = ("unit", "team")
 """The keys naming a row (its label), not columns."""
 
@@ -33,7 +34,10 @@ def probability(value: Any) -> float | None:
 def win_probability(scene: Scene) -> float | None:
     """Team 0's win probability now: the current frame's ``win_prob``, before the first frame the
     header's ``initial.win_prob``; None when the match has none (an old replay, a scenario
-    without a shipped model), and the bar is hidden."""
+    without a shipped model), and the bar is hidden.  A player sees it only once the match is
+    over: it is the spectators' information (as it is for bots, unless a match allows it them)."""
+    if scene.side is not None and scene.result is None:
+        return None
     if scene.cur is not None:
         return probability(scene.cur.get("win_prob"))
     if scene.model is None:
@@ -43,8 +47,8 @@ def win_probability(scene: Scene) -> float | None:
 
 
 def percent(p: float) -> str:
-    """``62%``: a probability as the bar labels it."""
-    return f"{round(100 * p)}%"
+    """``62%``: a probability as the bar labels it (halves round up, as the browser's do)."""
+    return f"{math.floor(100 * p + 0.5)}%"
 
 
 @dataclass
@@ -58,98 +62,137 @@ class Table:
 
 
 @dataclass
+class TurningPoint:
+    """One turning point as the panel lists it: its tick (where the swing ends), the side it
+    favoured, and its words."""
+
+    tick: int
+    side: int
+    text: str
+
+
+@dataclass
 class SummaryView:
-    """The end-of-match summary: the result line, the statistics tables, the turning points."""
+    """The end-of-match summary: the result line and the statistics tables, or a note that the
+    game reports none; the turning points (None: the match had no win probability)."""
 
     title: str
     tables: list[Table]
-    turning_points: list[str]
-    """One line each, biggest swing first; empty when the match had none."""
-    has_win_prob: bool
-    """Whether the match had a win probability (else there are no turning points to list)."""
+    turning_points: list[TurningPoint] | None
+    no_stats: bool = False
+
+
+def _js_number(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() else str(value)
 
 
 def cell(key: str, value: Any) -> str:
-    """A statistic as text: rates (``hit_rate``, 0..1) and percentages (``..._pct``) with ``%``,
-    flags as yes / no, an absent value (a rate without a shot) as a dash."""
+    """A statistic as text; its name says its unit: ``*_rate`` a share (0..1) shown as ``62%``,
+    ``*_pct`` a percentage; flags as yes / no, an absent value (a rate without a shot) as a dash."""
     if value is None:
         return "–"
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, (int, float)):
         if key.endswith("_rate"):
-            return f"{round(100 * value)}%"
+            return percent(value)
         if key.endswith("_pct"):
-            return f"{value:.1f}%"
-        return f"{value:g}" if isinstance(value, float) else str(value)
+            return f"{_js_number(value)}%"
+        if float(value).is_integer():
+            return _js_number(value)
+        # Two decimals with halves rounded up, as JavaScript's toFixed(2) rounds the same double.
+        return str(Decimal(value).quantize(Decimal("0.01"), ROUND_HALF_UP))
     return str(value).replace("_", " ")
 
 
 def heading(key: str) -> str:
-    """A column's heading: the statistic's name in words (``damage_dealt`` -> ``damage dealt``)."""
-    return key.replace("_pct", " %").replace("_", " ")
+    """A column's heading: the statistic's name in words (``damage_dealt`` -> ``damage dealt``,
+    ``possession_pct`` -> ``possession %``)."""
+    if key.endswith("_pct"):
+        key = key[:-4] + " %"
+    return key.replace("_", " ")
 
 
 def _team(value: Any) -> int | None:
     return value if isinstance(value, int) and not isinstance(value, bool) and value in (0, 1) else None
 
 
-def _label(model: Model, row: dict[str, Any]) -> str:
-    uid = row.get("unit")
-    if isinstance(uid, int) and not isinstance(uid, bool) and 0 <= uid < len(model.units):
-        return model.unit_name(uid)
-    team = _team(row.get("team"))
-    if "unit" not in row and team is not None:
-        spec = model.teams[team] if team < len(model.teams) else ""
-        return f"{TEAM_NAMES[team]} ({spec})" if spec else TEAM_NAMES[team]
-    return str(uid if uid is not None else row.get("team", ""))
-
-
-def table(model: Model, title: str, rows: list[Any]) -> Table | None:
-    """A table from a list of row dicts (None if it holds none): columns in the order the keys
-    first appear."""
-    dicts = [r for r in rows if isinstance(r, dict)]
-    if not dicts:
-        return None
+def _keys(rows: list[dict[str, Any]], skip: tuple[str, ...]) -> list[str]:
     keys: list[str] = []
-    for row in dicts:
-        keys += [k for k in row if k not in ROW_KEYS and k not in keys]
-    out = Table(title, ["", *(heading(k) for k in keys)])
-    for row in dicts:
-        out.rows.append((_team(row.get("team")), [_label(model, row), *(cell(k, row.get(k)) for k in keys)]))
+    for row in rows:
+        keys += [k for k in row if k not in skip and k not in keys]
+    return keys
+
+
+def teams_table(rows: list[Any]) -> Table | None:
+    """The teams' figures with the teams as columns (they fit beside each other)."""
+    teams = [r for r in rows if isinstance(r, dict)]
+    if not teams:
+        return None
+    names = [TEAM_NAMES[t] if (t := _team(row.get("team"))) is not None else f"team {row.get('team')}" for row in teams]
+    out = Table("teams", ["", *names])
+    for key in _keys(teams, ("team",)):
+        out.rows.append((None, [heading(key), *(cell(key, row.get(key)) for row in teams)]))
     return out
 
 
-def turning_point_line(model: Model, point: dict[str, Any]) -> str:
-    """``tick 120–130: blue 45% → 71% (+26) · marine 3 (red) dies``."""
-    before, after = probability(point.get("before")), probability(point.get("after"))
-    if before is None or after is None:
-        return ""
-    swing = round(100 * after) - round(100 * before)
-    words = f"tick {point.get('from_tick')}–{point.get('tick')}: {TEAM_NAMES[0]} {percent(before)} → {percent(after)} ({swing:+d})"
+def _label(model: Model, title: str, row: dict[str, Any]) -> str:
+    uid = row.get("unit")
+    if title == "units" and isinstance(uid, int) and not isinstance(uid, bool) and 0 <= uid < len(model.units):
+        return model.unit_name(uid)
+    for key in ("name", "unit", "team"):
+        if row.get(key) is not None:
+            return str(row[key])
+    return ""
+
+
+def table(model: Model, title: str, rows: list[Any]) -> Table | None:
+    """A table from a list of row dicts (None if it holds none): one row each, labelled by its
+    unit's name (``units``) or its ``name``, columns in the order the keys first appear."""
+    dicts = [r for r in rows if isinstance(r, dict)]
+    if not dicts:
+        return None
+    keys = _keys(dicts, ROW_KEYS)
+    out = Table(heading(title), ["", *(heading(k) for k in keys)])
+    for row in dicts:
+        out.rows.append((_team(row.get("team")), [_label(model, title, row), *(cell(k, row.get(k)) for k in keys)]))
+    return out
+
+
+def turning_point(model: Model, point: dict[str, Any]) -> TurningPoint | None:
+    """``tick 130 blue 45% → 71% · marine 3 (red) died``: where the swing ends, team 0's
+    probability before and after it, what happened in it."""
+    before, after, tick = probability(point.get("before")), probability(point.get("after")), point.get("tick")
+    if before is None or after is None or not isinstance(tick, int):
+        return None
     events = [e for e in point.get("events") or [] if isinstance(e, dict)]
-    lines = []
-    for event in events:
-        tick = event.get("tick")
-        lines += [line.text for line in describe_events(model.kit, tick if isinstance(tick, int) else 0, [event])]
-    return " · ".join([words, *lines])
+    what = "; ".join(line.text for line in describe_events(model.kit, tick, events))
+    text = f"tick {tick} {TEAM_NAMES[0]} {percent(before)} → {percent(after)}" + (f" · {what}" if what else "")
+    return TurningPoint(tick, 0 if after >= before else 1, text)
 
 
 def summary_view(model: Model, result: dict[str, Any] | None) -> SummaryView | None:
     """The summary of a finished match, or None when its result carries none (a match stopped
-    before its first tick, an older server)."""
+    before its first tick, an older server) or it holds neither statistics nor turning points."""
     summary = result.get("summary") if isinstance(result, dict) else None
     if not isinstance(summary, dict):
         return None
     assert isinstance(result, dict)
+    raw, points = summary.get("stats"), summary.get("turning_points")
+    if not raw and not isinstance(points, list):
+        return None
     words = [winner_text(result.get("winner")), score_text(result.get("score"))]
     if result.get("end_reason"):
         words.append("· " + str(result["end_reason"]).replace("_", " "))
-    raw = summary.get("stats")
     stats: dict[str, Any] = raw if isinstance(raw, dict) else {}
-    names = [n for n in TABLE_ORDER if n in stats] + sorted(n for n in stats if n not in TABLE_ORDER)
-    tables = [t for n in names if isinstance(stats[n], list) and (t := table(model, n, stats[n])) is not None]
-    points = summary.get("turning_points")
-    lines = [line for p in points if isinstance(p, dict) and (line := turning_point_line(model, p))] \
-        if isinstance(points, list) else []
-    return SummaryView(" ".join(w for w in words if w) or "match over", tables, lines, isinstance(points, list))
+    tables = []
+    if isinstance(stats.get("teams"), list) and (teams := teams_table(stats["teams"])) is not None:
+        tables.append(teams)
+    for name, rows in stats.items():
+        if name != "teams" and isinstance(rows, list) and (t := table(model, str(name), rows)) is not None:
+            tables.append(t)
+    listed = None
+    if isinstance(points, list):
+        found = [tp for p in points if isinstance(p, dict) and (tp := turning_point(model, p)) is not None]
+        listed = sorted(found, key=lambda tp: tp.tick)
+    return SummaryView(" ".join(w for w in words if w) or "match over", tables, listed, no_stats=not stats)

@@ -100,6 +100,8 @@ class Scene:
     note_seq: int
     stats: list[dict[str, Any]] | None
     side: int | None = None
+    replay: bool = False
+    """Frames from a replay file, not a live match."""
 
     @property
     def tick(self) -> int:
@@ -137,6 +139,7 @@ class FrameSink:
         self.result: dict[str, Any] | None = None
         self.paused = False
         self.seat: int | None = None
+        self.replay = False
         self.status = ""
         self.error: str | None = None
         self.note: str | None = None
@@ -205,10 +208,10 @@ class FrameSink:
 
     # other news
     def set(self, **fields: Any) -> None:
-        """Set `paused`, `seat`, `status`, `error`, `note` or `stats` (thread-safe)."""
+        """Set `paused`, `seat`, `status`, `error`, `note`, `stats` or `replay` (thread-safe)."""
         with self._changed:
             for key, value in fields.items():
-                if key not in ("paused", "seat", "status", "error", "note", "stats"):
+                if key not in ("paused", "seat", "status", "error", "note", "stats", "replay"):
                     raise KeyError(key)
                 setattr(self, key, value)
             if "note" in fields:
@@ -225,5 +228,6 @@ class FrameSink:
         with self._lock:
             alpha = clamp((now - self.arrived_at) / self.period_s, 0.0, 1.0) if self.prev is not None else 1.0
             return Scene(self.model, self.prev, self.cur, alpha, list(self.recent), list(self.feed), self.feed_version,
-                         self.result, self.paused, self.status, self.error, self.note, self.note_seq, self.stats, self.seat)
+                         self.result, self.paused, self.status, self.error, self.note, self.note_seq, self.stats, self.seat,
+                         self.replay)
 

@@ -347,7 +347,7 @@ class ReplaySource:
         return self.thread is not None and not self.thread.is_alive()
 
     def start(self) -> None:
-        self.sink.set(status="replay")
+        self.sink.set(status="replay", replay=True)
         self.thread = threading.Thread(target=self._run, name="arena-play-replay", daemon=True)
         self.thread.start()
 
