@@ -165,7 +165,6 @@ def test_a_third_games_stats_render_from_their_keys():
                                     "zones": [{"name": "north", "held_ticks": 40, "share": 0.125}]},
                           "turning_points": None}}
     view = summary_view(model, result)
-    assert view.title == "red wins · flag captured"
     assert [t.title for t in view.tables] == ["teams", "zones"]
     assert view.tables[0].columns == ["", "blue", "red"]
     assert [cells for _, cells in view.tables[0].rows] == [["flags", "2", "3"], ["carry rate", "50%", "–"]]
@@ -214,6 +213,28 @@ def test_a_replay_file_plays_with_the_bar_and_ends_on_its_summary(tmp_path):
         kills = next(cells[1:] for _, cells in view.tables[0].rows if cells[0] == "kills")
         assert kills == [str(t["kills"]) for t in result["summary"]["stats"]["teams"]]
         assert source.result["end_reason"] == result["end_reason"]
+    finally:
+        source.close()
+        client.close()
+
+
+def test_a_replay_without_win_prob_plays_without_the_bar(tmp_path):
+    """A replay of a custom config (no shipped model fits it) has no ``win_prob``: the view shows
+    without the bar, and the summary has its statistics but no turning points to list."""
+    result = play_match("soccer", ("scripted", "aggressive"), scenario="4v4", seed=2, sinks=[ReplayWriter(tmp_path)],
+                        overrides={"max_ticks": 30})
+    source = ReplaySource(result["replay"], speed=50)
+    client = Client(source, size=(1280, 800), fps=0)
+    source.start()
+    try:
+        deadline = time.monotonic() + 30
+        while client.renderer.hud.summary is None and time.monotonic() < deadline:
+            assert client.step()
+            assert client.renderer.hud.win_prob is None and client.renderer.hud.win_prob_rect is None
+        view = client.renderer.hud.summary
+        assert view is not None and view.turning_points is None
+        assert view.tables and view.tables[0].columns == ["", "blue", "red"]
+        assert client.scene.error is None
     finally:
         source.close()
         client.close()

@@ -206,8 +206,9 @@ def play_replay(path: str | os.PathLike[str], *, speed: float = 1.0, size: str |
                 until: Callable[[Client], bool] | None = None) -> tuple[dict[str, Any] | None, str | None]:
     """Watch a replay file in a window; returns (its result once played to the end, the error if
     the file went bad while playing).  A missing or unreadable file is a `ReplayError` first."""
+    window = _parse_size(size)
     source = ReplaySource(path, speed=speed)
-    client = Client(source, size=_parse_size(size), fps=fps, title=f"Arena · replay · {os.path.basename(str(path))}")
+    client = Client(source, size=window, fps=fps, title=f"Arena · replay · {os.path.basename(str(path))}")
     source.start()
     try:
         client.run(max_frames=max_frames, until=until)

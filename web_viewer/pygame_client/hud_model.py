@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from decimal import ROUND_HALF_UP, Decimal
 from typing import Any
 
-from arena.games.kit import describe_events, score_text, winner_text
+from arena.games.kit import describe_events
 from web_viewer.pygame_client.look import TEAM_NAMES
 from web_viewer.pygame_client.model import Model, Scene
 
@@ -73,10 +73,9 @@ class TurningPoint:
 
 @dataclass
 class SummaryView:
-    """The end-of-match summary: the result line and the statistics tables, or a note that the
-    game reports none; the turning points (None: the match had no win probability)."""
+    """The end-of-match summary: the statistics tables, or a note that the game reports none; the
+    turning points (None: the match had no win probability)."""
 
-    title: str
     tables: list[Table]
     turning_points: list[TurningPoint] | None
     no_stats: bool = False
@@ -177,13 +176,9 @@ def summary_view(model: Model, result: dict[str, Any] | None) -> SummaryView | N
     summary = result.get("summary") if isinstance(result, dict) else None
     if not isinstance(summary, dict):
         return None
-    assert isinstance(result, dict)
     raw, points = summary.get("stats"), summary.get("turning_points")
     if not raw and not isinstance(points, list):
         return None
-    words = [winner_text(result.get("winner")), score_text(result.get("score"))]
-    if result.get("end_reason"):
-        words.append("· " + str(result["end_reason"]).replace("_", " "))
     stats: dict[str, Any] = raw if isinstance(raw, dict) else {}
     tables = []
     if isinstance(stats.get("teams"), list) and (teams := teams_table(stats["teams"])) is not None:
@@ -195,4 +190,4 @@ def summary_view(model: Model, result: dict[str, Any] | None) -> SummaryView | N
     if isinstance(points, list):
         found = [tp for p in points if isinstance(p, dict) and (tp := turning_point(model, p)) is not None]
         listed = sorted(found, key=lambda tp: tp.tick)
-    return SummaryView(" ".join(w for w in words if w) or "match over", tables, listed, no_stats=not stats)
+    return SummaryView(tables, listed, no_stats=not stats)

@@ -371,6 +371,9 @@ class ReplaySource:
         except ReplayError as exc:
             self.sink.set(error=str(exc), status="closed")
             return
+        except Exception as exc:  # frames the window cannot read: shown, not a dead thread
+            self.sink.set(error=f"the replay failed: {type(exc).__name__}: {exc}", status="closed")
+            return
         self.sink.finish(result)
         self.sink.set(status="replay over")
 
