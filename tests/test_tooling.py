@@ -78,7 +78,7 @@ def test_every_module_belongs_to_a_layer():
     """A new package outside the layers would escape the contract: each module must be in one, or
     be a package's ``__init__`` that imports only its own layer's modules."""
     _need("importlinter")
-    (layers,) = [c for c in _contracts() if c["type"] == "layers"]
+    (layers,) = [c for c in _contracts() if c["type"] == "layers" and not c.get("containers")]
     declared = _layer_modules(layers)
     graph = _graph()
 
@@ -112,11 +112,28 @@ def test_every_module_belongs_to_a_layer():
 ])
 def test_the_layers_contract_catches_an_upward_import(importer, imported):
     _need("importlinter")
-    (layers,) = [c for c in _contracts() if c["type"] == "layers"]
+    (layers,) = [c for c in _contracts() if c["type"] == "layers" and not c.get("containers")]
     graph = _graph()
     assert _check(layers, graph).kept
     graph.add_import(importer=importer, imported=imported, line_number=1, line_contents="import it")
     assert not _check(layers, graph).kept, f"{importer} -> {imported} should break the layers"
+
+
+@pytest.mark.parametrize(("importer", "imported"), [
+    ("web_viewer.pygame_client.model", "web_viewer.pygame_client.hud"),          # the model draws nothing,
+    ("web_viewer.pygame_client.controller", "web_viewer.pygame_client.renderers.squads"),  # input knows no renderer,
+    ("web_viewer.pygame_client.renderers.pitch", "web_viewer.pygame_client.hud"),  # the views and the HUD stay apart,
+    ("web_viewer.pygame_client.sources", "web_viewer.pygame_client.geometry"),
+    ("web_viewer.pygame_client.hud", "web_viewer.pygame_client.app"),
+])
+def test_the_pygame_clients_layers_catch_an_upward_import(importer, imported):
+    _need("importlinter")
+    options = _contract("The pygame client's layers")
+    assert options.get("exhaustive"), "a module left out of the layers fails the contract"
+    graph = _graph()
+    assert _check(options, graph).kept
+    graph.add_import(importer=importer, imported=imported, line_number=1, line_contents="import it")
+    assert not _check(options, graph).kept, f"{importer} -> {imported} should break the client's layers"
 
 
 def _contract(name_start: str) -> dict[str, Any]:
