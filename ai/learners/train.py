@@ -76,6 +76,9 @@ class TrainSetup:
     """Selection matches per curve point, which pick `best.npz` (None: as many as `eval_matches`)."""
     curriculum: Curriculum | None = None
     """The training opponents by phase (None: every episode plays `opponent`)."""
+    envs: int | None = None
+    """Train on this many lanes of the game's batched engine at once (`ai.learners.batched`);
+    None: one match at a time through the match loop."""
 
     def __post_init__(self) -> None:
         if self.learner not in LEARNERS:
@@ -96,6 +99,12 @@ class TrainSetup:
             raise ArenaError(f"max_ticks must be >= 1, got {self.max_ticks}")
         if self.eval_every <= 0:
             self.eval_every = max(1, self.episodes // 20)
+        if self.envs is not None:
+            from ai.learners.batched import check_envs
+
+            self.envs = check_envs(self.envs, self.learner)
+            if self.curriculum is not None:
+                raise LeagueError("the batched trainer (envs) trains against one opponent, not a league or curriculum")
         if self.curriculum is not None:
             if self.curriculum.learner not in (None, self.learner):
                 raise LeagueError(f"the curriculum is written for {self.curriculum.learner}, not {self.learner}")
@@ -219,6 +228,11 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
         if progress:
             progress(0, setup.episodes, state["curve"][-1])
     window = _window(state.get("window"))
+    if state["setup"].get("envs") != setup.envs:
+        raise ArenaError(f"{out} holds a run with envs={state['setup'].get('envs')}: resume it with the same "
+                         "--envs, or pass --force to start afresh")
+    if setup.envs is not None:
+        window = _train_batched(setup, learner, state, seeds, out, window, league, progress)
     opponents = _Opponents(setup, out)
     for episode in range(state["episode"], setup.episodes):
         learner.training = True
@@ -267,6 +281,38 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             "seconds": round(state["seconds"], 2), "ticks": state["ticks"],
             "train_score": state["train_score"] / max(1, state["episode"]), "opponents": played,
             "pool": list(league.pool)}
+
+
+def _train_batched(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]],
+                   out: Path, window: dict[str, Any], league: LeagueState,
+                   progress: Callable[[int, int, dict[str, Any]], None] | None) -> dict[str, Any]:
+    """The training episodes on `setup.envs` lanes of the batched engine, a window of
+    `eval_every` episodes at a time, each window ending as in the per-lane loop (evaluation,
+    checkpoint); returns the open window (none is left open: every window is recorded)."""
+    from ai.learners.batched import BatchedTrainer
+
+    overrides = {"max_ticks": setup.max_ticks} if setup.max_ticks else {}
+    assert setup.envs is not None
+    trainer = BatchedTrainer(setup.game, setup.scenario, learner, setup.opponent, setup.envs, overrides,
+                             learner_name=setup.learner)
+    while state["episode"] < setup.episodes:
+        start = state["episode"]
+        end = min(setup.episodes, (start // setup.eval_every + 1) * setup.eval_every)
+        for result in trainer.play([(k, seeds["training"][k]) for k in range(start, end)]):
+            diff = result.score[0] - result.score[1]
+            window["ticks"] += result.ticks
+            window["episodes"] += 1
+            window["reward"] += diff
+            window["opponents"][setup.opponent] = window["opponents"].get(setup.opponent, 0) + 1
+            state["train_score"] = state.get("train_score", 0.0) + diff
+            state.setdefault("episodes", []).append({"episode": result.episode + 1, "phase": 0,
+                                                     "opponent": setup.opponent, "score_diff": diff,
+                                                     "ticks": result.ticks})
+        _record(setup, learner, state, seeds, out, end, window, league)
+        window = _window()
+        if progress and state["curve"]:
+            progress(end, setup.episodes, state["curve"][-1])
+    return window
 
 
 def _fresh_league(setup: TrainSetup) -> LeagueState:
@@ -366,6 +412,8 @@ def _setup_data(setup: TrainSetup) -> dict[str, Any]:
     data = asdict(setup)
     data["out"] = str(setup.out)
     # A run without a curriculum keeps the form it had before leagues (experiments compare it).
+    if setup.envs is None:
+        del data["envs"]  # and one of the per-lane loop likewise
     if setup.curriculum is None:
         del data["curriculum"]
     else:

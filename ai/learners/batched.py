@@ -1,0 +1,223 @@
+"""Batched training: one learner trains over B lanes of a game's batched engine at once.
+
+`BatchedTrainer.play` plays a list of training episodes (index, seed), B at a time: lane b starts
+with the b-th episode, and a lane whose match ends takes the next episode not yet started, so the
+lanes finish at different ticks and every episode is the match the single engine plays from its
+seed.  Every lane has its own `LinearLearner` that shares the one learner's weight arrays and
+keeps its own episode state (the pending step, the top level's choice, eligibility traces and
+the generator the match's seed gives it).  Each tick, the lanes act in lane order (lane b chooses
+and makes the SARSA update of its previous step with the weights lanes 0..b-1 have just
+updated), the batch steps once, and the lanes take their rewards in lane order, so a run is a
+function of (seed, B); with B = 1 it is exactly the per-lane loop of `ai.learners.train` (the
+match loop, one match at a time): the same weights after N episodes (a test).
+
+Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
+`arena.vector.rts_aggressive`, tested equal to the team; `noop`); any other team spec is one team
+object per lane, built afresh for each episode and called lane by lane with the single engine's
+observation, as in a match.
+
+The learners supported are the centralized ones (`BATCHED_LEARNERS`), with any `LearnerConfig`;
+the distributed learners keep per-agent state across a match that the lane copies would not share.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ai.learners.config import CENTRALIZED, LEARNERS
+from ai.learners.linear import LinearLearner
+from ai.registry import make_team
+from ai.team import MatchInfo, Team
+from arena.games import NOOP, get_game, kit_of
+from arena.games.base import ArenaError
+from arena.games.batch import BatchGame, philox_key
+from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
+from arena.seeding import derive_seed
+
+BATCHED_LEARNERS = CENTRALIZED
+"""The learners the batched trainer trains (the distributed ones train one match at a time)."""
+BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("noop",)}
+"""Per game, the opponent specs that act over the whole batch; any other spec plays lane by lane."""
+LEARNER_SIDE, OPPONENT_SIDE = 0, 1
+"""The learner trains as team 0, as in `ai.learners.train`."""
+
+
+def check_envs(envs: Any, learner: str) -> int:
+    """`envs` as a lane count, or a one-line `ArenaError` for a bad count or an unsupported learner."""
+    if isinstance(envs, bool) or not isinstance(envs, (int, np.integer)) or envs < 1:
+        raise ArenaError(f"envs must be an integer >= 1, got {envs!r}")
+    if learner not in BATCHED_LEARNERS:
+        known = ", ".join(BATCHED_LEARNERS)
+        kind = "unknown learner" if learner not in LEARNERS else "the batched trainer does not train"
+        raise ArenaError(f"{kind} {learner!r} with --envs (it trains: {known})")
+    return int(envs)
+
+
+@dataclass
+class EpisodeResult:
+    """One training episode's outcome, seen from the learner (team 0)."""
+
+    episode: int
+    seed: int
+    score: tuple[int, int]
+    winner: int | None
+    ticks: int
+
+
+class BatchedTrainer:
+    """Plays training episodes of `learner` (a centralized `LinearLearner`, trained in place)
+    against `opponent` on `envs` lanes of `game`'s batched engine; see the module's docs."""
+
+    def __init__(self, game: str, scenario: str, learner: LinearLearner, opponent: str, envs: int,
+                 overrides: dict[str, Any] | None = None, learner_name: str = ""):
+        self.envs = check_envs(envs, learner.kind)
+        if not isinstance(learner, LinearLearner) or type(learner) is not LinearLearner:
+            raise ArenaError(f"the batched trainer trains a centralized LinearLearner, not {type(learner).__name__}")
+        self.game = get_game(game)
+        batch_type = kit_of(self.game).batch_engine()
+        if batch_type is None:
+            raise ArenaError(f"{game} has no batched engine: train it without --envs")
+        self.scenario = scenario
+        self.config = self.game.make_config(scenario, overrides or {})
+        self.batch: BatchGame[Any, Any] = batch_type(self.config, self.envs, seed=0)
+        self.learner = learner
+        self.opponent = opponent
+        self.learner_name = learner_name or learner.kind
+        self.units = [tuple(self.game.team_units(self.config, side).tolist()) for side in (0, 1)]
+        self._own = np.asarray(self.units[LEARNER_SIDE], dtype=np.int64)
+        self._foe = np.asarray(self.units[OPPONENT_SIDE], dtype=np.int64)
+        self._batched_opponent = _batched_opponent(self.game.name, opponent)
+        if self._batched_opponent is None:
+            make_team(opponent, self.game.name)  # a bad spec fails now, in one line, not mid-run
+        # The weights exist before any lane copies them (an untrained learner creates them at its
+        # first reset, as in a match), and the learner has its domain for `save`.
+        learner.reset(self._info(LEARNER_SIDE, opponent), 0)
+        self.lanes = [self._lane_learner() for _ in range(self.envs)]
+        self.lane_opponents: list[Team | None] = [None] * self.envs
+        self.lane_episode: list[int | None] = [None] * self.envs
+        self.lane_seed = [0] * self.envs
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def _info(self, side: int, opponent: str) -> MatchInfo:
+        return MatchInfo(game=self.game.name, rules=self.game.rules_id, scenario=self.scenario, config=self.config,
+                         team=side, units=self.units[side], num_actions=self.game.num_actions(self.config),
+                         action_names=self.game.action_names(self.config), opponent=opponent)
+
+    def _lane_learner(self) -> LinearLearner:
+        """A learner for one lane that shares the learner's weight arrays (updated in place)."""
+        lane = LinearLearner(self.learner.kind, self.learner.config)
+        lane.weights = self.learner.weights
+        lane.game, lane.team_size = self.learner.game, self.learner.team_size
+        return lane
+
+    def _start(self, lane: int, episode: int, seed: int) -> None:
+        """Lane `lane` starts training episode `episode`, the match of `seed`."""
+        state = self.game.initial_state(self.batch.lane_config(lane), seed)
+        self.batch.load_lane(lane, state)
+        self.batch.seeds[lane] = seed
+        self.batch.keys[lane] = philox_key(seed)
+        self.lane_episode[lane], self.lane_seed[lane] = episode, seed
+        learner = self.lanes[lane]
+        learner.training = True
+        learner.episode = episode
+        # The seeds the match loop gives each side of a match of `seed`.
+        learner.reset(self._info(LEARNER_SIDE, self.opponent), derive_seed(seed, 1 + LEARNER_SIDE))
+        if self._batched_opponent is None:
+            team = make_team(self.opponent, self.game.name)
+            team.reset(self._info(OPPONENT_SIDE, self.learner_name), derive_seed(seed, 1 + OPPONENT_SIDE))
+            self.lane_opponents[lane] = team
+
+    # -- playing ---------------------------------------------------------------------------------
+    def play(self, episodes: Sequence[tuple[int, int]]) -> list[EpisodeResult]:
+        """Train on `episodes` ((index, seed) pairs, started in this order); their results in the same order."""
+        queue = list(episodes)[::-1]
+        for lane in range(self.envs):
+            if queue:
+                self._start(lane, *queue.pop())
+            else:
+                self.lane_episode[lane] = None
+                self.batch.winner[lane] = -1  # an idle lane is a finished match: the batch skips it
+        results: dict[int, EpisodeResult] = {}
+        joint = np.full((self.envs, self.batch.num_units), NOOP, dtype=np.int64)
+        while any(e is not None for e in self.lane_episode):
+            playing = [lane for lane, e in enumerate(self.lane_episode) if e is not None]
+            joint[:] = NOOP
+            self._act(playing, joint)
+            step = self.batch.step(joint)
+            for lane in playing:
+                learner = self.lanes[lane]
+                done = bool(step.ended[lane])
+                learner.reward(float(step.rewards[lane, LEARNER_SIDE]), step.local_rewards[lane, self._own], done)
+                team = self.lane_opponents[lane]
+                if team is not None and team.learns:
+                    team.reward(float(step.rewards[lane, OPPONENT_SIDE]), step.local_rewards[lane, self._foe], done)
+                if done:
+                    finished = self._finish(lane, step)
+                    results[finished.episode] = finished
+                    if queue:
+                        self._start(lane, *queue.pop())
+        return [results[index] for index, _ in episodes]
+
+    def _act(self, playing: list[int], joint: np.ndarray) -> None:
+        """Every playing lane's joint action: the learners in lane order, then the opponents."""
+        for lane in playing:
+            observation = self._observe(lane, LEARNER_SIDE)
+            joint[lane, self._own] = _sanitized(self.lanes[lane].act(observation), self.units[LEARNER_SIDE], LEARNER_SIDE)
+        if self._batched_opponent is not None:
+            joint[:, self._foe] = self._batched_opponent(self.batch)
+            return
+        for lane in playing:
+            team = self.lane_opponents[lane]
+            assert team is not None
+            joint[lane, self._foe] = _sanitized(team.act(self._observe(lane, OPPONENT_SIDE)), self.units[OPPONENT_SIDE],
+                                                OPPONENT_SIDE)
+
+    def _observe(self, lane: int, side: int) -> dict[str, Any]:
+        """The observation the match loop gives `side` in `lane`'s current state."""
+        return read_only_observation(self.game.observe(self.batch.lane_state(lane), side))
+
+    def _finish(self, lane: int, step: Any) -> EpisodeResult:
+        winner = int(step.winner[lane])
+        score = (int(step.score[lane, 0]), int(step.score[lane, 1]))
+        ticks = int(self.batch.tick[lane])
+        outcome = {"game": self.game.name, "rules": self.game.rules_id, "scenario": self.scenario,
+                   "teams": [self.learner_name, self.opponent], "seed": self.lane_seed[lane],
+                   "winner": None if winner < 0 else winner, "score": list(score), "ticks": ticks,
+                   "end_reason": self.batch.REASONS[int(step.reason[lane])]}
+        self.lanes[lane].end(outcome)
+        team = self.lane_opponents[lane]
+        if team is not None:
+            team.end(outcome)
+            team.close()
+            self.lane_opponents[lane] = None
+        episode = self.lane_episode[lane]
+        assert episode is not None
+        self.lane_episode[lane] = None
+        self.learner.episode = max(self.learner.episode, episode)
+        return EpisodeResult(episode, self.lane_seed[lane], score, None if winner < 0 else winner, ticks)
+
+
+def _sanitized(reply: Any, units: tuple[int, ...], side: int) -> list[int]:
+    """A team's reply as one action per unit, as the match loop reads it (garbage: every unit's no-op)."""
+    try:
+        return sanitize_actions(reply, units, side, [])
+    except MalformedReply:
+        return [NOOP] * len(units)
+
+
+def _batched_opponent(game: str, spec: str) -> Any:
+    """The function (batch -> (B, opponent units) actions) of a batched opponent spec, or None."""
+    if spec not in BATCHED_OPPONENTS.get(game, ()):
+        return None
+    if spec == "noop":
+        return lambda batch: NOOP
+    try:
+        from arena.vector import rts_aggressive
+    except ImportError:  # arena.vector needs gymnasium (an extra): the team then plays lane by lane
+        return None
+
+    return lambda batch: rts_aggressive(batch, OPPONENT_SIDE)
