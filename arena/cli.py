@@ -105,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--select-matches", type=int, default=None,
                    help="matches on other seeds per curve point that pick best.npz (default: as many as --eval-matches)")
     p.add_argument("--max-ticks", type=int, help="override the scenario's max_ticks")
+    p.add_argument("--envs", type=int, default=None, metavar="B",
+                   help="train on B lanes of the game's batched engine at once (centralized learners, one opponent; "
+                        "B = 1 trains exactly as without it; see ai/learners/batched.py)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--force", action="store_true", help="overwrite the run already in --out")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -149,6 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="start afresh, overwriting the runs already in --out")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner hyperparameter for every learner, e.g. --set constraints=random --set aim_targets=3")
+    p.add_argument("--envs", type=int, default=None, metavar="B",
+                   help="every run trains on B lanes of the batched engine (centralized learners; see arena train --envs)")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("ratings", help="rate the players of a folder of replays (humans by their name)")
@@ -357,7 +362,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         raise ArenaError("--address is for --runner ray")
     summary = run_experiment(args.name, args.out, budget=args.budget, workers=args.workers, learners=learners,
                              progress=None if args.json else lambda line: print(line, flush=True), force=args.force,
-                             learner_settings=_learner_settings(args.set), runner=args.runner, address=args.address)
+                             learner_settings=_learner_settings(args.set), runner=args.runner, address=args.address,
+                             envs=args.envs)
     if args.json:
         print(json.dumps({k: v for k, v in summary.items()}))
     else:
@@ -415,7 +421,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
                        episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,
                        eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config,
-                       select_matches=args.select_matches, curriculum=_curriculum(args))
+                       select_matches=args.select_matches, curriculum=_curriculum(args), envs=args.envs)
     bar = _progress_bar(args.episodes, disable=args.json)
 
     def progress(done: int, total: int, row: dict[str, Any]) -> None:

@@ -324,6 +324,8 @@ class Plan:
     episodes: int
     credit: tuple[tuple[float, float], ...] = ()
     """The (gamma, trace_lambda) pairs the sweep tries (none when the user set either)."""
+    envs: int | None = None
+    """Every run trains on this many lanes of the batched engine (None: one match at a time)."""
 
     def sweep_points(self, learner: str) -> list[SweepPoint]:
         """A learner's sweep candidates: every step-size factor with every credit pair it can use."""
@@ -337,7 +339,7 @@ class Plan:
         return TrainSetup(setting.game, setting.scenario, learner, setting.opponent, length, seed, folder,
                           eval_every=max(1, length // self.budget.evaluations),
                           eval_matches=self.budget.eval_matches if evaluate else 0,
-                          max_ticks=self.budget.max_ticks or setting.max_ticks, learner_config=config)
+                          max_ticks=self.budget.max_ticks or setting.max_ticks, learner_config=config, envs=self.envs)
 
     def sweep_setups(self) -> dict[tuple[str, SweepPoint], list[TrainSetup]]:
         """Per (learner, candidate), the sweep's runs: training episodes only, on the first training seeds."""
@@ -356,10 +358,11 @@ class Plan:
 
 
 def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: tuple[str, ...] | None = None,
-                    learner_settings: dict[str, Any] | None = None) -> Plan:
+                    learner_settings: dict[str, Any] | None = None, envs: int | None = None) -> Plan:
     """The runs of an experiment, its arguments checked (one-line errors naming the problem);
     `learner_settings` override the setting's `LearnerConfig` fields for every learner (e.g. the
-    constraint library, or aiming)."""
+    constraint library, or aiming); with `envs`, every run trains on that many lanes of the
+    batched engine (`ai.learners.batched`)."""
     if name not in SETTINGS:
         raise ArenaError(f"unknown experiment {name!r} (known: {', '.join(SETTINGS)})")
     if budget not in BUDGETS:
@@ -371,6 +374,11 @@ def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: 
         raise ArenaError(f"unknown learner {unknown[0]!r} (known: {', '.join(LEARNERS)})")
     if len(set(learners)) != len(learners):
         raise ArenaError(f"a learner is named twice in {', '.join(learners)}")
+    if envs is not None:
+        from ai.learners.batched import check_envs
+
+        for learner in learners:
+            envs = check_envs(envs, learner)
     from arena.games.config import config_from_data
 
     base = config_from_data(LearnerConfig, {**dict(setting.learner_settings), **(learner_settings or {})})
@@ -379,13 +387,14 @@ def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: 
     episodes = plan.episodes or max(1, round(setting.episodes * plan.share))
     # A discount or trace decay the user set is kept: the sweep then tries step sizes only.
     credit = () if {"gamma", "trace_lambda"} & set(learner_settings or {}) else plan.sweep_credit
-    return Plan(name, Path(out), learners, plan, base, episodes, credit)
+    return Plan(name, Path(out), learners, plan, base, episodes, credit, envs)
 
 
 def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,
                    learners: tuple[str, ...] | None = None, progress: Callable[[str], None] | None = None,
                    force: bool = False, learner_settings: dict[str, Any] | None = None,
-                   runner: str | Runner | None = None, address: str | None = None) -> dict[str, Any]:
+                   runner: str | Runner | None = None, address: str | None = None,
+                   envs: int | None = None) -> dict[str, Any]:
     """Sweep the step sizes, then run (or resume) every learner (default: the setting's) x seed of a
     setting, and write its curves, plot and summary.
 
@@ -393,8 +402,9 @@ def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers:
     caller to close).  By default: ``serial`` for one worker, else ``pool`` with `workers` processes
     (default one per core); with ``ray``, `workers` bounds the runs at once (default the
     cluster's CPUs) and `address` names the cluster (default: the running Ray, or a new local one).
+    `envs`: every run trains on that many lanes of the batched engine.
     """
-    plan = plan_experiment(name, out, budget, learners, learner_settings)
+    plan = plan_experiment(name, out, budget, learners, learner_settings, envs)
     if workers is not None and workers < 1:
         raise ArenaError(f"workers must be >= 1, got {workers}")
     if address and runner != "ray":

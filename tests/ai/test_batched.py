@@ -1,0 +1,113 @@
+"""The batched trainer (`ai.learners.batched`, `arena train --envs B`): with one lane it trains
+exactly as the per-lane loop does, with more it is a function of (seed, B), and bad input gets one line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ai.learners.batched import BATCHED_OPPONENTS, BatchedTrainer
+from ai.learners.distributed import load_learner, make_learner
+from ai.learners.league import Curriculum, LeagueError, Opponent
+from ai.learners.train import TrainSetup, train
+from arena.cli import main
+from arena.games import ArenaError
+
+
+def _weights(tmp_path: Path, name: str, **kwargs) -> dict[str, np.ndarray]:
+    setup = TrainSetup(out=tmp_path / name, eval_matches=0, **kwargs)
+    train(setup)
+    return load_learner(tmp_path / name / "team.npz").weights
+
+
+def _assert_same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        assert np.array_equal(a[key], b[key]), f"weights {key!r} differ"
+
+
+@pytest.mark.parametrize("game, scenario, episodes, max_ticks", [
+    ("rts", "10v10", 3, None),     # the batched `aggressive` opponent
+    ("soccer", "4v4", 2, 120),     # `aggressive` lane by lane
+])
+def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, episodes, max_ticks):
+    common = dict(game=game, scenario=scenario, learner="cgrl", opponent="aggressive", episodes=episodes, seed=7,
+                  max_ticks=max_ticks)
+    per_lane = _weights(tmp_path, "loop", **common)
+    batched = _weights(tmp_path, "batched", envs=1, **common)
+    _assert_same(per_lane, batched)
+    assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
+    assert ("aggressive" in BATCHED_OPPONENTS[game]) == (game == "rts")
+
+
+def test_several_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
+    # Five episodes on three lanes (in one window, `eval_every`): lanes finish at different
+    # ticks, and two lanes idle at the end.
+    common = dict(game="rts", scenario="10v10", learner="cgrl", opponent="aggressive", episodes=5, seed=3, envs=3,
+                  eval_every=5)
+    first = _weights(tmp_path, "first", **common)
+    second = _weights(tmp_path, "second", **common)
+    _assert_same(first, second)
+    other = _weights(tmp_path, "two_lanes", **{**common, "envs": 2})
+    assert any(not np.array_equal(first[k], other[k]) for k in first), "the lane count changes the update order"
+
+
+def test_every_episode_plays_its_own_seed_whatever_the_lane_count(tmp_path):
+    """A learner that learns nothing (alpha 0) plays the same episodes on 1 lane and on 4: it explores
+    (epsilon 1) with the generator each episode's seed gives its lane, and loses fast."""
+    from ai.learners.config import LearnerConfig
+
+    results = {}
+    for envs in (1, 4):
+        learner = make_learner("cg", LearnerConfig(alpha=0.0, alpha_top=0.0, epsilon=1.0, epsilon_final=1.0), seed=0)
+        trainer = BatchedTrainer("rts", "10v10", learner, "aggressive", envs)
+        played = trainer.play([(k, 100 + k) for k in range(6)])
+        results[envs] = [(r.episode, r.seed, r.score, r.winner, r.ticks) for r in played]
+    assert results[1] == results[4]
+    assert len({r[4] for r in results[1]}) > 1, "the episodes all lasted as long: the lanes never desynchronised"
+
+
+def test_bad_lane_counts_learners_and_leagues_get_one_line(tmp_path):
+    base = dict(game="rts", scenario="10v10", learner="cgrl", opponent="aggressive", episodes=1, seed=0,
+                out=tmp_path / "run")
+    with pytest.raises(ArenaError, match="envs must be an integer >= 1, got 0"):
+        TrainSetup(**base, envs=0)
+    with pytest.raises(ArenaError, match="does not train 'distcgrl'"):
+        TrainSetup(**{**base, "learner": "distcgrl"}, envs=2)
+    league = Curriculum.single((Opponent("aggressive", 1.0), Opponent("noop", 1.0)))
+    with pytest.raises(LeagueError, match="one opponent, not a league"):
+        TrainSetup(**base, envs=2, curriculum=league)
+    train(TrainSetup(**base, eval_matches=0, envs=2))
+    with pytest.raises(ArenaError, match="holds a run with envs=2"):
+        train(TrainSetup(**{**base, "episodes": 2}, eval_matches=0, envs=3), resume=True)
+    with pytest.raises(ArenaError, match="holds a run with envs=2"):
+        train(TrainSetup(**{**base, "episodes": 2}, eval_matches=0), resume=True)
+
+
+def test_arena_train_envs_end_to_end(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "--game", "rts", "--scenario", "10v10", "--learner", "cgrl", "--opponent", "aggressive",
+            "--episodes", "4", "--eval-every", "2", "--eval-matches", "1", "--select-matches", "0", "--out", str(out), "--envs", "2"]
+    assert main(argv) == 0
+    assert (out / "team.npz").exists()
+    curve = (out / "curve.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in curve[1:]] == ["0", "2", "4"]
+    assert len((out / "episodes.csv").read_text().splitlines()) == 1 + 4
+    capsys.readouterr()
+    assert main(argv[:-1] + ["0", "--force"]) == 2
+    assert "envs must be an integer >= 1, got 0" in capsys.readouterr().err
+
+
+def test_arena_experiment_envs_refuses_a_learner_it_cannot_batch(tmp_path, capsys):
+    assert main(["experiment", "rts-10v10-aggressive-distributed", "--out", str(tmp_path), "--budget", "smoke",
+                 "--envs", "2"]) == 2
+    assert "does not train 'distcgrl'" in capsys.readouterr().err
+
+
+def test_arena_experiment_envs_runs_its_runs_batched(tmp_path):
+    from ai.learners.experiment import plan_experiment
+
+    plan = plan_experiment("rts-10v10-aggressive", tmp_path, "smoke", ("cgrl",), envs=4)
+    assert {setup.envs for setup in plan.run_setups({})} == {4}
