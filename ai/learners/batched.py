@@ -28,8 +28,10 @@ from typing import Any
 
 import numpy as np
 
+from ai.learners import batched_features
 from ai.learners.config import CENTRALIZED, LEARNERS
-from ai.learners.linear import LinearLearner
+from ai.learners.domain import Decision
+from ai.learners.linear import LinearLearner, make_domain
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import NOOP, get_game, kit_of
@@ -97,6 +99,10 @@ class BatchedTrainer:
         # first reset, as in a match), and the learner has its domain for `save`.
         learner.reset(self._info(LEARNER_SIDE, opponent), 0)
         self.lanes = [self._lane_learner() for _ in range(self.envs)]
+        domain = make_domain(self.game.name, self.config, learner.config.constraints, learner.config.aim_targets)
+        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE)
+                         if batched_features.supports(domain) else None)
+        """The learner's features over the batch, or None: each lane's domain decides from its observation."""
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
         self.lane_seed = [0] * self.envs
@@ -126,6 +132,8 @@ class BatchedTrainer:
         learner.episode = episode
         # The seeds the match loop gives each side of a match of `seed`.
         learner.reset(self._info(LEARNER_SIDE, self.opponent), derive_seed(seed, 1 + LEARNER_SIDE))
+        if self.features is not None:
+            learner.domain = _GivenDecisions(learner.domain)
         if self._batched_opponent is None:
             team = make_team(self.opponent, self.game.name)
             team.reset(self._info(OPPONENT_SIDE, self.learner_name), derive_seed(seed, 1 + OPPONENT_SIDE))
@@ -164,9 +172,16 @@ class BatchedTrainer:
 
     def _act(self, playing: list[int], joint: np.ndarray) -> None:
         """Every playing lane's joint action: the learners in lane order, then the opponents."""
-        for lane in playing:
-            observation = self._observe(lane, LEARNER_SIDE)
-            joint[lane, self._own] = _sanitized(self.lanes[lane].act(observation), self.units[LEARNER_SIDE], LEARNER_SIDE)
+        if self.features is not None:
+            for lane, decision in zip(playing, self.features.decisions(playing)):
+                learner = self.lanes[lane]
+                learner.domain.given = decision
+                joint[lane, self._own] = _sanitized(learner.act({}), self.units[LEARNER_SIDE], LEARNER_SIDE)
+        else:
+            for lane in playing:
+                observation = self._observe(lane, LEARNER_SIDE)
+                joint[lane, self._own] = _sanitized(self.lanes[lane].act(observation), self.units[LEARNER_SIDE],
+                                                    LEARNER_SIDE)
         if self._batched_opponent is not None:
             joint[:, self._foe] = self._batched_opponent(self.batch)
             return
@@ -199,6 +214,23 @@ class BatchedTrainer:
         self.lane_episode[lane] = None
         self.learner.episode = max(self.learner.episode, episode)
         return EpisodeResult(episode, self.lane_seed[lane], score, None if winner < 0 else winner, ticks)
+
+
+class _GivenDecisions:
+    """A lane learner's domain while the batch computes its features: `decide` hands out the
+    decision computed for this tick (everything else is the domain's own)."""
+
+    def __init__(self, domain: Any) -> None:
+        self.inner = domain
+        self.given: Decision | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def decide(self, observation: dict[str, Any]) -> Decision:
+        decision, self.given = self.given, None
+        assert decision is not None, "a lane learner acted without the batch's decision"
+        return decision
 
 
 def _sanitized(reply: Any, units: tuple[int, ...], side: int) -> list[int]:

@@ -1,0 +1,63 @@
+"""The batched RTS features equal `RtsDomain.decide` lane by lane, on random states of random playouts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ai.learners.batched_features import RtsBatchFeatures, supports
+from ai.learners.domain import Decision
+from ai.learners.linear import make_domain
+from arena.games import get_game
+from arena.games.batch import random_actions
+from arena.games.rts.batch import RtsBatch
+from arena.match.actions import read_only_observation
+from arena.vector import rts_aggressive
+
+
+def _assert_same_decision(expected: Decision, got: Decision, where: str) -> None:
+    for name in ("units", "mask", "unary", "edges", "pair", "top", "alive", "positions", "local_top"):
+        a, b = getattr(expected, name), getattr(got, name)
+        assert a.shape == b.shape and a.dtype == b.dtype, f"{where}: {name} {a.shape} {a.dtype} != {b.shape} {b.dtype}"
+        assert np.array_equal(a, b), f"{where}: {name} differs"
+    assert got.action_codes is None and expected.action_codes is None
+    assert [(c.cc, c.kind, c.agents) for c in expected.constraints] == [(c.cc, c.kind, c.agents) for c in got.constraints], \
+        f"{where}: constraints differ"
+    for c, g in zip(expected.constraints, got.constraints):
+        assert np.array_equal(c.allowed, g.allowed), f"{where}: constraint {c.cc} of {c.agents} allows other actions"
+
+
+@pytest.mark.parametrize("scenario, library", [("10v10", "narrowing"), ("10v13_super", "v1")])
+def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library):
+    game = get_game("rts")
+    config = game.make_config(scenario)
+    batch = RtsBatch(config, 5, seed=11, auto_reset=True)
+    policy = np.random.default_rng(5)
+    domains = [make_domain("rts", config, library) for _ in (0, 1)]
+    features = [RtsBatchFeatures(domains[side], batch, side) for side in (0, 1)]
+    compared, fights = 0, 0
+    for tick in range(130):
+        lanes = np.flatnonzero(~batch.done).tolist()
+        for side in (0, 1):
+            for lane, got in zip(lanes, features[side].decisions(lanes)):
+                observation = read_only_observation(game.observe(batch.lane_state(lane), side))
+                expected = domains[side].decide(observation)
+                _assert_same_decision(expected, got, f"tick {tick}, lane {lane}, side {side}")
+                compared += 1
+                fights += bool(expected.unary[:, :, 18].any())  # some marine has an enemy in range
+        # Both squads charge (the batched `aggressive`), a third of the actions random: they meet and fight.
+        joint = random_actions(batch, policy)
+        charge = policy.random(joint.shape) > 0.3
+        for side in (0, 1):
+            units = np.flatnonzero(batch.unit_team == side)
+            joint[:, units] = np.where(charge[:, units], rts_aggressive(batch, side), joint[:, units])
+        batch.step(joint)
+    assert compared > 1000 and fights > 100, (compared, fights)
+
+
+def test_the_batched_features_cover_the_default_domain_only():
+    config = get_game("rts").make_config("10v10")
+    assert supports(make_domain("rts", config))
+    assert not supports(make_domain("rts", config, aim=2))
+    assert not supports(make_domain("rts", config, "random"))
+    assert not supports(make_domain("soccer", get_game("soccer").make_config("4v4")))
