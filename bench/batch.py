@@ -11,6 +11,11 @@ measured with tracemalloc, `arena.vector`'s rate is taken (its observations and 
 included), and, as the reason for compiling, what numpy's own per-lane
 generators would cost per tick at this batch size.  `--json` prints one JSON object.
 
+`--train` adds the batched trainer (`ai.learners.batched`, `arena train --envs B`): CGRL's training
+ticks per second against `aggressive` on `--train-lanes` lanes, and the per-lane loop
+(`ai.learners.train`, one match at a time through the match loop) in the same run as the
+reference (`train_*_speedup`); `--train-only` measures that alone.
+
 `--ray` measures instead an experiment's training runs on 2 Ray workers against 1
 (`ray_2_worker_speedup`, see bench/ray_experiment.py); it needs both cores, so nothing is pinned.
 """
@@ -44,6 +49,10 @@ CASES: dict[str, tuple[str, str, type[BatchGame]]] = {
     "soccer_4v4": ("soccer", "4v4", SoccerBatch),
 }
 TARGETS = {"rts_10v10_agent_steps_per_s": 1_000_000, "soccer_4v4_agent_steps_per_s": 2_000_000}
+TRAIN_TARGETS = {"train_rts_10v10_ticks_per_s": 10_000, "train_rts_10v10_speedup": 15,
+                 "train_soccer_4v4_ticks_per_s": 20_000}
+TRAIN_CASES = {"rts_10v10": ("rts", "10v10", None), "soccer_4v4": ("soccer", "4v4", 200)}
+"""Training cases: game, scenario, max_ticks (soccer: the experiments' 200)."""
 
 
 def pin_to_one_core() -> int:
@@ -199,6 +208,36 @@ def sb3_rates(lanes: int = 64, rollouts: int = 4) -> dict[str, float]:
     return figures
 
 
+def train_rates(lanes: int, episodes: int, loop_episodes: int) -> dict[str, float]:
+    """CGRL training ticks per second against `aggressive`: the batched trainer on `lanes` lanes
+    (`episodes` episodes after one to warm up) and the per-lane loop (`loop_episodes`), in turn."""
+    from tempfile import TemporaryDirectory
+
+    from ai.learners.batched import BatchedTrainer
+    from ai.learners.distributed import make_learner
+    from ai.learners.train import TrainSetup, train
+    from arena.seeding import derive_seed
+
+    figures: dict[str, float] = {"train_lanes": lanes}
+    for key, (game, scenario, max_ticks) in TRAIN_CASES.items():
+        overrides = {"max_ticks": max_ticks} if max_ticks else {}
+        trainer = BatchedTrainer(game, scenario, make_learner("cgrl", seed=1), "aggressive", lanes, overrides)
+        trainer.play([(0, derive_seed(1, 0))])  # compiles, or loads the cache
+        start = _clock()
+        played = trainer.play([(k, derive_seed(1, 1, k)) for k in range(episodes)])
+        batched = sum(r.ticks for r in played) / (_clock() - start)
+        with TemporaryDirectory() as out:
+            setup = TrainSetup(game, scenario, "cgrl", "aggressive", loop_episodes, 1, Path(out), eval_matches=0,
+                               max_ticks=max_ticks)
+            start = _clock()
+            summary = train(setup)
+            loop = summary["ticks"] / (_clock() - start)
+        figures[f"train_{key}_ticks_per_s"] = round(batched)
+        figures[f"train_{key}_loop_ticks_per_s"] = round(loop)
+        figures[f"train_{key}_speedup"] = round(batched / loop, 2)
+    return figures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--lanes", type=int, default=1024, help="lanes per batch (default 1024)")
@@ -214,6 +253,11 @@ def main() -> None:
     parser.add_argument("--ray", action="store_true",
                         help="instead: an experiment's training runs on 2 Ray workers against 1 (bench/ray_experiment.py; "
                              "it needs both cores, so nothing is pinned)")
+    parser.add_argument("--train", action="store_true", help="also measure the batched trainer against the per-lane loop")
+    parser.add_argument("--train-only", action="store_true", help="measure the batched trainer alone")
+    parser.add_argument("--train-lanes", type=int, default=64, help="the batched trainer's lanes (default 64)")
+    parser.add_argument("--train-episodes", type=int, default=64, help="its training episodes (default 64)")
+    parser.add_argument("--loop-episodes", type=int, default=6, help="the per-lane loop's episodes (default 6)")
     ray_experiment.add_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
@@ -228,6 +272,13 @@ def main() -> None:
                  "and leave ARENA_BATCH_PURE unset")
     figures: dict[str, Any] = {"core": pin_to_one_core(), "clock": args.clock, "lanes": args.lanes,
                                "compiled": COMPILED, "load_average": os.getloadavg()[0]}
+    if args.train_only:
+        figures.update(train_rates(args.train_lanes, args.train_episodes, args.loop_episodes))
+        figures["targets"] = TRAIN_TARGETS
+        figures["targets_met"] = all(figures[key] >= floor for key, floor in TRAIN_TARGETS.items())
+        figures["load_average_after"] = os.getloadavg()[0]
+        print(json.dumps(figures) if args.json else "\n".join(f"{k:44s} {v}" for k, v in figures.items()))
+        return
     for key, (game, scenario, cls) in CASES.items():
         rates = batched_rates(game, scenario, cls, args.lanes, args.seconds, args.runs)
         single = single_rate(game, scenario, args.seconds, args.runs)
@@ -246,9 +297,13 @@ def main() -> None:
     figures.update(interpreted_rates(min(args.seconds, 1.0), args.clock))
     if args.sb3:
         figures.update(sb3_rates())
-    figures["targets"] = {**TARGETS, "rts_10v10_1024_lanes_mb": 50}
+    targets = dict(TARGETS)
+    if args.train:
+        figures.update(train_rates(args.train_lanes, args.train_episodes, args.loop_episodes))
+        targets |= TRAIN_TARGETS
+    figures["targets"] = {**targets, "rts_10v10_1024_lanes_mb": 50}
     figures["targets_met"] = bool(
-        all(figures[key] >= floor for key, floor in TARGETS.items()) and figures["rts_10v10_1024_lanes_mb"] <= 50
+        all(figures[key] >= floor for key, floor in targets.items()) and figures["rts_10v10_1024_lanes_mb"] <= 50
         and figures["batch_bit_exact"])
     if args.json:
         print(json.dumps(figures))
