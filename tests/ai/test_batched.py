@@ -111,3 +111,30 @@ def test_arena_experiment_envs_runs_its_runs_batched(tmp_path):
 
     plan = plan_experiment("rts-10v10-aggressive", tmp_path, "smoke", ("cgrl",), envs=4)
     assert {setup.envs for setup in plan.run_setups({})} == {4}
+
+
+def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_engine_too(tmp_path):
+    """Without numba (`ARENA_BATCH_PURE=1`) the batch's kernels run as plain Python: same weights."""
+    import os
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, numpy as np\n"
+        "from pathlib import Path\n"
+        "from arena.games.batch import COMPILED\n"
+        "from ai.learners.train import TrainSetup, train\n"
+        "from ai.learners.distributed import load_learner\n"
+        "assert not COMPILED\n"
+        "out = Path(sys.argv[1])\n"
+        "w = []\n"
+        "for name, envs in (('loop', None), ('batched', 1)):\n"
+        "    train(TrainSetup('rts', '10v10', 'cgrl', 'aggressive', 1, 5, out / name, eval_matches=0, envs=envs))\n"
+        "    w.append(load_learner(out / name / 'team.npz').weights)\n"
+        "assert all(np.array_equal(w[0][k], w[1][k]) for k in w[0]), 'weights differ'\n"
+        "print('same')\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, "-c", probe, str(tmp_path)], cwd=root, capture_output=True, text=True,
+                          env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
+    assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]
