@@ -273,6 +273,7 @@ def main() -> None:
     figures: dict[str, Any] = {"core": pin_to_one_core(), "clock": args.clock, "lanes": args.lanes,
                                "compiled": COMPILED, "load_average": os.getloadavg()[0]}
     if args.train_only:
+        del figures["lanes"]
         figures.update(train_rates(args.train_lanes, args.train_episodes, args.loop_episodes))
         figures["targets"] = TRAIN_TARGETS
         figures["targets_met"] = all(figures[key] >= floor for key, floor in TRAIN_TARGETS.items())

@@ -2,8 +2,9 @@
 
 `RtsBatchFeatures` computes the RTS domain's unary features, top-level and per-agent top-level
 features with numpy over (lanes, marines, actions, enemies), straight from an `RtsBatch`'s arrays
-(no single-engine state or observation is built), and grounds each lane's coordination graph and
-constraints with the domain's own per-lane code.  Dead marines and dead enemies are masked (an
+(no single-engine state or observation is built), and grounds the coordination graphs (each lane's
+nearest-teammate edges, then the pair features of every lane's edges at once) and the constraints
+(every condition and allowed set over the batch, then each lane's instances in the domain's order).  Dead marines and dead enemies are masked (an
 enemy at infinite distance) instead of dropped, and every reduction over them is exact (sums of
 integer-valued coordinates and hit points, counts, minima), so the decisions equal
 `RtsDomain.decide` of the lane's observation to the bit (a test, on random states).
@@ -19,8 +20,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ai.learners.domain import Decision
-from ai.learners.rts_domain import CONTACT, RtsDomain
+from ai.learners.domain import ConstraintInstance, Decision
+from ai.learners.rts_domain import CC, CONTACT, EDGE_RADIUS, NEIGHBOURS, RtsDomain
 
 
 def supports(domain: Any) -> bool:
@@ -141,7 +142,14 @@ class RtsBatchFeatures:
         local_top = np.where(alive[..., None], local_top, bias)
         positions = np.stack([px, py], axis=2)
         n_actions, pair_features = d.n_actions, len(d.pair_names)
+        lane_edges = [self._edges(alive[k], px[k], py[k]) if either[k] else np.zeros((0, 2), dtype=np.int64)
+                      for k in range(len(lanes))]
+        pair, pair_constraints = self._pair_terms(lane_edges, px, py, fx, fy, nx, ny, nearest, dn, dn_next, ready,
+                                                  in_range, near, my_range)
+        unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
+                                                    reach_after, dc, dc_next)
         decisions = []
+        start = 0
         for k in range(len(lanes)):
             mask = np.zeros((len(own), n_actions), dtype=bool)
             mask[:, 0] = True
@@ -151,14 +159,132 @@ class RtsBatchFeatures:
                                           np.zeros((0, n_actions, n_actions, pair_features)), [], top[k], alive[k],
                                           positions[k], np.tile(bias, (len(own), 1)), None))
                 continue
-            live = np.flatnonzero(alive[k])
-            edges, pair = d._pairs(live, px[k, live], py[k, live], nx[k, live], ny[k, live], nearest[k, live],
-                                   dn[k, live], dn_next[k, live], ready[k, live], in_range[k, live], my_range[k, live])
-            closer_up = dc_next[k, live] < dc[k, live][:, None] - 0.3
-            constraints = d._constraints(live, px[k, live], py[k, live], fx[k], fy[k], nearest[k, live], dn[k, live],
-                                         dn_next[k, live], ready[k, live], in_range[k, live], wounded[k, live],
-                                         my_range[k, live], edges, closer_up, dc[k, live], dc_next[k, live],
-                                         nx[k, live], ny[k, live], near[k, live], reach_after[k, live])
-            decisions.append(Decision(self.units, mask, unary[k], edges, pair, constraints, top[k], alive[k],
-                                      positions[k], local_top[k], None))
+            stop = start + len(lane_edges[k])
+            decisions.append(Decision(self.units, mask, unary[k], lane_edges[k], pair[start:stop],
+                                      pair_constraints[k] + unary_constraints[k], top[k], alive[k], positions[k],
+                                      local_top[k], None))
+            start = stop
         return decisions
+
+    @staticmethod
+    def _edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        """`RtsDomain._pairs`'s edges of one lane: each living marine to its `NEIGHBOURS` nearest
+        living teammates within `EDGE_RADIUS` (agent indices, sorted)."""
+        live = np.flatnonzero(alive)
+        if len(live) < 2:
+            return np.zeros((0, 2), dtype=np.int64)
+        lx, ly = px[live], py[live]
+        gap = np.hypot(lx[:, None] - lx[None, :], ly[:, None] - ly[None, :])
+        np.fill_diagonal(gap, np.inf)
+        # Row by row, as the domain sorts them (one call: the same sort of rows of the same length).
+        order = np.argsort(gap, axis=1)[:, :NEIGHBOURS]
+        rows = np.repeat(np.arange(len(live)), order.shape[1])
+        near = order.ravel()
+        close = gap[rows, near] <= EDGE_RADIUS
+        pairs = {(min(a, b), max(a, b)) for a, b in zip(rows[close].tolist(), near[close].tolist())}
+        if not pairs:
+            return np.zeros((0, 2), dtype=np.int64)
+        return live[np.array(sorted(pairs), dtype=np.int64)]
+
+    def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,
+                    fy: np.ndarray, nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray,
+                    dn_next: np.ndarray, ready: np.ndarray, in_range: np.ndarray, near: np.ndarray,
+                    my_range: np.ndarray) -> tuple[np.ndarray, list[list[ConstraintInstance]]]:
+        """The pair features (all lanes' edges, in lane order) and each lane's pair constraints, as
+        `RtsDomain._pairs` and the pair part of `RtsDomain._constraints` compute them."""
+        d = self.domain
+        actions = d.n_actions
+        lane = np.concatenate([np.full(len(e), k, dtype=np.int64) for k, e in enumerate(lane_edges)])
+        both = np.concatenate(lane_edges) if lane_edges else np.zeros((0, 2), dtype=np.int64)
+        i, j = both[:, 0], both[:, 1]
+        g = np.zeros((len(both), actions, actions, len(d.pair_names)))
+        found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
+        if not len(both):
+            return g, found
+        nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
+        dni, dnj, dnni, dnnj = dn[lane, i], dn[lane, j], dn_next[lane, i], dn_next[lane, j]
+        ri, rj = my_range[lane, i], my_range[lane, j]
+        same_target = nearest[lane, i] == nearest[lane, j]
+        g[..., 0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
+        g[:, 0, 0, 1] = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
+        closer_i = (dnni < dni[:, None]).astype(float)
+        closer_j = (dnnj < dnj[:, None]).astype(float)
+        away_i = (dnni > dni[:, None]).astype(float)
+        away_j = (dnnj > dnj[:, None]).astype(float)
+        g[..., 2] = closer_i[:, :, None] * closer_j[:, None, :]
+        g[..., 3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
+        d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
+        gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
+        g[..., 4] = d_after < 2.0
+        oncoming = same_target & (dni > ri) & (dni <= ri + 8)
+        g[..., 5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
+        g[..., 6] = 1.0
+        g[..., 7] = (gap < 2.0)[:, None, None]
+        g[..., 8] = (in_range[lane, i] | in_range[lane, j])[:, None, None]
+
+        fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
+        spacing = fighting & (gap >= 2.0)
+        aligning = (same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4))
+        spacing_allowed = d_after >= 2.0
+        for e in np.flatnonzero(spacing | aligning).tolist():
+            k, a_i, a_j = int(lane[e]), int(i[e]), int(j[e])
+            if spacing[e]:
+                found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
+            if aligning[e]:
+                found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j),
+                                                   self._aligned(px[k], py[k], fx[k], fy[k], nearest[k], a_i, a_j)))
+        return g, found
+
+    def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray, i: int,
+                 j: int) -> np.ndarray:
+        """`align`'s allowed action pairs for marines i and j facing their common nearest enemy
+        (the domain's scalar arithmetic, step for step)."""
+        d = self.domain
+        e = nearest[i]
+        ux, uy = fx[e] - (px[i] + px[j]) / 2, fy[e] - (py[i] + py[j]) / 2
+        vx, vy = -uy, ux
+        if (px[i] - px[j]) * vx + (py[i] - py[j]) * vy > 0:
+            vx, vy = -vx, -vy
+        norm = np.hypot(vx, vy) or 1.0
+        along = (d.dx * vx + d.dy * vy) / norm
+        outward_i = (-along > 0.38 * d.step_length) | d.is_hold
+        outward_j = (along > 0.38 * d.step_length) | d.is_hold
+        allowed = outward_i[:, None] & outward_j[None, :]
+        allowed[np.ix_(d.is_hold, d.is_hold)] = False
+        return allowed
+
+    def _unary_constraints(self, alive: np.ndarray, ready: np.ndarray, in_range: np.ndarray, dn: np.ndarray,
+                           dn_next: np.ndarray, my_range: np.ndarray, wounded: np.ndarray, reach_after: np.ndarray,
+                           dc: np.ndarray, dc_next: np.ndarray) -> list[list[ConstraintInstance]]:
+        """Each lane's unary constraints, marine by marine in the order of `RtsDomain._constraints`."""
+        d = self.domain
+        narrowing = d.constraints == "narrowing"
+        hold_only, moves = d.is_hold, ~d.is_hold
+        away, closer = moves & (dn_next > dn[..., None]), moves & (dn_next < dn[..., None])
+        keep_range = hold_only | (moves & reach_after & (dn_next >= dn[..., None]))
+        hold_in_range = keep_range if narrowing else np.broadcast_to(hold_only, keep_range.shape)
+        cooling = ~ready & in_range
+        kite = cooling & (dn < my_range - 2)
+        far = dn > my_range + CONTACT
+        closer_up = dc_next < dc[..., None] - 0.3
+        gathering = (dc > 2.5) & closer_up.any(axis=2)
+        if narrowing:
+            gather = np.where(gathering[..., None], hold_only | (moves & closer_up),
+                              hold_only | (moves & (dn_next >= dn[..., None])))
+        else:
+            best = np.where(closer_up, dc_next, np.inf).argmin(axis=2)
+            step = np.arange(d.n_actions) == best[..., None]
+            gather = np.where(gathering[..., None], step, hold_only)
+        rules = ((CC["fire_when_ready"], ready & in_range, hold_in_range),
+                 (CC["kite_when_cooling"], kite, away),
+                 (CC["stand_ground"], cooling & ~kite, hold_in_range),
+                 (CC["advance_when_idle"], dn > my_range + 6, closer),
+                 (CC["shelter_wounded"], wounded & (dn <= my_range + 2), away),
+                 (CC["wait_when_far"], far, gather),
+                 (CC["charge_when_near"], ~far & ~in_range, closer))
+        applies = np.stack([cond for _, cond, _ in rules], axis=2) & alive[..., None]   # (L, N, rules)
+        found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+        for k, agent, r in np.argwhere(applies).tolist():
+            cc, _, allowed = rules[r]
+            found[k].append(ConstraintInstance(cc, "unary", (agent,), allowed[k, agent]))
+        return found

@@ -8,6 +8,7 @@ import pytest
 from ai.learners.batched_features import RtsBatchFeatures, supports
 from ai.learners.domain import Decision
 from ai.learners.linear import make_domain
+from ai.learners.rts_domain import RtsDomain
 from arena.games import get_game
 from arena.games.batch import random_actions
 from arena.games.rts.batch import RtsBatch
@@ -35,7 +36,7 @@ def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library):
     policy = np.random.default_rng(5)
     domains = [make_domain("rts", config, library) for _ in (0, 1)]
     features = [RtsBatchFeatures(domains[side], batch, side) for side in (0, 1)]
-    compared, fights = 0, 0
+    compared, fights, seen = 0, 0, set()
     for tick in range(130):
         lanes = np.flatnonzero(~batch.done).tolist()
         for side in (0, 1):
@@ -45,6 +46,7 @@ def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library):
                 _assert_same_decision(expected, got, f"tick {tick}, lane {lane}, side {side}")
                 compared += 1
                 fights += bool(expected.unary[:, :, 18].any())  # some marine has an enemy in range
+                seen |= {c.cc for c in expected.constraints}
         # Both squads charge (the batched `aggressive`), a third of the actions random: they meet and fight.
         joint = random_actions(batch, policy)
         charge = policy.random(joint.shape) > 0.3
@@ -53,6 +55,7 @@ def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library):
             joint[:, units] = np.where(charge[:, units], rts_aggressive(batch, side), joint[:, units])
         batch.step(joint)
     assert compared > 1000 and fights > 100, (compared, fights)
+    assert seen == set(range(len(RtsDomain.constraint_names))), f"constraints never grounded: {seen}"
 
 
 def test_the_batched_features_cover_the_default_domain_only():
