@@ -103,6 +103,7 @@ class BatchedTrainer:
         self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE)
                          if batched_features.supports(domain) else None)
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
+        self.views = LaneViews(self.batch)
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
         self.lane_seed = [0] * self.envs
@@ -172,6 +173,7 @@ class BatchedTrainer:
 
     def _act(self, playing: list[int], joint: np.ndarray) -> None:
         """Every playing lane's joint action: the learners in lane order, then the opponents."""
+        self.views.new_tick()
         if self.features is not None:
             for lane, decision in zip(playing, self.features.decisions(playing)):
                 learner = self.lanes[lane]
@@ -193,7 +195,7 @@ class BatchedTrainer:
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
-        return read_only_observation(self.game.observe(self.batch.lane_state(lane), side))
+        return read_only_observation(self.views.observe(lane, side))
 
     def _finish(self, lane: int, step: Any) -> EpisodeResult:
         winner = int(step.winner[lane])
@@ -214,6 +216,41 @@ class BatchedTrainer:
         self.lane_episode[lane] = None
         self.learner.episode = max(self.learner.episode, episode)
         return EpisodeResult(episode, self.lane_seed[lane], score, None if winner < 0 else winner, ticks)
+
+
+class LaneViews:
+    """Each lane's observation, as the game's `observe` of the lane's single-engine state gives it,
+    built from the batch's arrays (no state is rebuilt); `new_tick` after every step."""
+
+    def __init__(self, batch: BatchGame[Any, Any]):
+        self.batch = batch
+        self.game = batch.game
+        self.statics = [self.game.initial_state(config, 0).static for config in batch.configs]
+        self._masks: np.ndarray | None = None
+        self._rts = self.game.name == "rts"
+
+    def new_tick(self) -> None:
+        self._masks = None
+
+    def observe(self, lane: int, side: int) -> dict[str, Any]:
+        if self._masks is None:
+            self._masks = self.batch.legal_actions()
+        b, config = self.batch, self.batch.lane_config(lane)
+        st = self.statics[int(b.scenario[lane])]
+        view: dict[str, Any] = {"game": self.game.rules_id, "tick": int(b.tick[lane]), "team": side,
+                                "width": config.width, "height": config.height, "unit_team": st.team}
+        if self._rts:
+            view |= {"unit_type": st.unit_type, "x": b.x[lane].copy(), "y": b.y[lane].copy(), "hp": b.hp[lane].copy(),
+                     "max_hp": st.max_hp, "cooldown": b.cooldown[lane].copy(), "alive": b.hp[lane] > 0,
+                     "range2": st.range2, "done": bool(b.done[lane])}
+            units = np.flatnonzero(st.team == side)
+        else:
+            view |= {"x": b.x[lane].copy(), "y": b.y[lane].copy(), "ball_holder": int(b.ball_holder[lane]),
+                     "score": b.goals[lane].copy(), "goal_rows": st.goal_rows_array, "done": bool(b.done[lane])}
+            units = st.units[side]
+        view["units"] = units
+        view["mask"] = self._masks[lane, units]
+        return view
 
 
 class _GivenDecisions:

@@ -28,18 +28,19 @@ def _assert_same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
         assert np.array_equal(a[key], b[key]), f"weights {key!r} differ"
 
 
-@pytest.mark.parametrize("game, scenario, episodes, max_ticks", [
-    ("rts", "10v10", 3, None),     # the batched `aggressive` opponent
-    ("soccer", "4v4", 2, 120),     # `aggressive` lane by lane
+@pytest.mark.parametrize("game, scenario, opponent, episodes, max_ticks", [
+    ("rts", "10v10", "aggressive", 3, None),     # the batched `aggressive` opponent
+    ("soccer", "4v4", "aggressive", 2, 120),     # `aggressive` lane by lane
+    ("rts", "10v13", "unpredictable", 1, 150),   # a lane-by-lane RTS opponent, squads of two sizes
 ])
-def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, episodes, max_ticks):
-    common = dict(game=game, scenario=scenario, learner="cgrl", opponent="aggressive", episodes=episodes, seed=7,
+def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, opponent, episodes, max_ticks):
+    common = dict(game=game, scenario=scenario, learner="cgrl", opponent=opponent, episodes=episodes, seed=7,
                   max_ticks=max_ticks)
     per_lane = _weights(tmp_path, "loop", **common)
     batched = _weights(tmp_path, "batched", envs=1, **common)
     _assert_same(per_lane, batched)
     assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
-    assert ("aggressive" in BATCHED_OPPONENTS[game]) == (game == "rts")
+    assert (opponent in BATCHED_OPPONENTS[game]) == ((game, opponent) == ("rts", "aggressive"))
 
 
 def test_several_lanes_are_a_function_of_seed_and_lane_count(tmp_path):

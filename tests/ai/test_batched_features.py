@@ -64,3 +64,29 @@ def test_the_batched_features_cover_the_default_domain_only():
     assert not supports(make_domain("rts", config, aim=2))
     assert not supports(make_domain("rts", config, "random"))
     assert not supports(make_domain("soccer", get_game("soccer").make_config("4v4")))
+
+
+@pytest.mark.parametrize("game_name, scenario", [("rts", "10v13"), ("soccer", "4v4")])
+def test_lane_views_equal_the_games_observations(game_name, scenario):
+    """What the lane-by-lane opponents (and soccer's learner) see, built from the batch's arrays."""
+    from ai.learners.batched import LaneViews
+    from arena.games import kit_of
+
+    game = get_game(game_name)
+    batch = kit_of(game).batch_engine()(game.make_config(scenario), 4, seed=2, auto_reset=True)
+    views = LaneViews(batch)
+    policy = np.random.default_rng(1)
+    for tick in range(60):
+        views.new_tick()
+        for lane in range(batch.batch_size):
+            for side in (0, 1):
+                expected = game.observe(batch.lane_state(lane), side)
+                got = views.observe(lane, side)
+                assert expected.keys() == got.keys()
+                for key, value in expected.items():
+                    if isinstance(value, np.ndarray):
+                        assert isinstance(got[key], np.ndarray) and got[key].dtype == value.dtype, (tick, key)
+                        assert np.array_equal(got[key], value), (tick, lane, side, key)
+                    else:
+                        assert type(got[key]) is type(value) and got[key] == value, (tick, lane, side, key)
+        batch.step(random_actions(batch, policy))
