@@ -238,6 +238,47 @@ def train_rates(lanes: int, episodes: int, loop_episodes: int) -> dict[str, floa
     return figures
 
 
+TRAIN_PHASES = {
+    "engine": (("step", "games/batch.py"),),
+    "features_batched": (("_decisions", "batched_features.py"),),
+    "features_per_lane": (("decide", "_domain.py"),),
+    "observations": (("_observe", "learners/batched.py"),),
+    "problem_building": (("problem_from", "linear.py"),),
+    "selection": (("solve_maxplus", "selection.py"), ("solve_exact", "selection.py"), ("sample_feasible", "selection.py")),
+    "top_level": (("_top_level", "linear.py"),),
+    "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py")),
+    "opponent": (("rts_aggressive", "vector.py"), ("act", "ai/soccer"), ("act", "ai/rts")),
+}
+"""Where a batched training tick goes: profile entries (function, file) summed by phase."""
+
+
+def train_profile(lanes: int, episodes: int) -> dict[str, float]:
+    """The share of each phase (`TRAIN_PHASES`) in the batched trainer's time under cProfile."""
+    import cProfile
+    import pstats
+
+    from ai.learners.batched import BatchedTrainer
+    from ai.learners.distributed import make_learner
+    from arena.seeding import derive_seed
+
+    figures: dict[str, float] = {}
+    for key, (game, scenario, max_ticks) in TRAIN_CASES.items():
+        trainer = BatchedTrainer(game, scenario, make_learner("cgrl", seed=1), "aggressive", lanes,
+                                 {"max_ticks": max_ticks} if max_ticks else {})
+        trainer.play([(0, derive_seed(1, 0))])
+        profile = cProfile.Profile()
+        profile.enable()
+        trainer.play([(k, derive_seed(1, 1, k)) for k in range(episodes)])
+        profile.disable()
+        stats = pstats.Stats(profile)
+        total = stats.total_tt  # type: ignore[attr-defined]
+        for phase, entries in TRAIN_PHASES.items():
+            spent = sum(row[3] for (path, _, name), row in stats.stats.items()  # type: ignore[attr-defined]
+                        if any(name == fn and part in path for fn, part in entries))
+            figures[f"train_{key}_share_{phase}"] = round(spent / total, 3)
+    return figures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--lanes", type=int, default=1024, help="lanes per batch (default 1024)")
@@ -255,9 +296,11 @@ def main() -> None:
                              "it needs both cores, so nothing is pinned)")
     parser.add_argument("--train", action="store_true", help="also measure the batched trainer against the per-lane loop")
     parser.add_argument("--train-only", action="store_true", help="measure the batched trainer alone")
+    parser.add_argument("--train-profile", action="store_true",
+                        help="with --train-only: also the share of each phase of a batched training tick (cProfile)")
     parser.add_argument("--train-lanes", type=int, default=64, help="the batched trainer's lanes (default 64)")
     parser.add_argument("--train-episodes", type=int, default=64, help="its training episodes (default 64)")
-    parser.add_argument("--loop-episodes", type=int, default=6, help="the per-lane loop's episodes (default 6)")
+    parser.add_argument("--loop-episodes", type=int, default=12, help="the per-lane loop's episodes (default 12)")
     ray_experiment.add_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
@@ -275,6 +318,8 @@ def main() -> None:
     if args.train_only:
         del figures["lanes"]
         figures.update(train_rates(args.train_lanes, args.train_episodes, args.loop_episodes))
+        if args.train_profile:
+            figures.update(train_profile(args.train_lanes, max(1, args.train_episodes // 2)))
         figures["targets"] = TRAIN_TARGETS
         figures["targets_met"] = all(figures[key] >= floor for key, floor in TRAIN_TARGETS.items())
         figures["load_average_after"] = os.getloadavg()[0]
