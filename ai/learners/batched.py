@@ -37,6 +37,8 @@ from ai.team import MatchInfo, Team
 from arena.games import NOOP, get_game, kit_of
 from arena.games.base import ArenaError
 from arena.games.batch import BatchGame, philox_key
+from arena.games.rts.batch import RtsBatch
+from arena.games.soccer.batch import SoccerBatch
 from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
@@ -227,7 +229,6 @@ class LaneViews:
         self.game = batch.game
         self.statics = [self.game.initial_state(config, 0).static for config in batch.configs]
         self._masks: np.ndarray | None = None
-        self._rts = self.game.name == "rts"
 
     def new_tick(self) -> None:
         self._masks = None
@@ -239,15 +240,17 @@ class LaneViews:
         st = self.statics[int(b.scenario[lane])]
         view: dict[str, Any] = {"game": self.game.rules_id, "tick": int(b.tick[lane]), "team": side,
                                 "width": config.width, "height": config.height, "unit_team": st.team}
-        if self._rts:
+        if isinstance(b, RtsBatch):
             view |= {"unit_type": st.unit_type, "x": b.x[lane].copy(), "y": b.y[lane].copy(), "hp": b.hp[lane].copy(),
                      "max_hp": st.max_hp, "cooldown": b.cooldown[lane].copy(), "alive": b.hp[lane] > 0,
                      "range2": st.range2, "done": bool(b.done[lane])}
             units = np.flatnonzero(st.team == side)
-        else:
+        elif isinstance(b, SoccerBatch):
             view |= {"x": b.x[lane].copy(), "y": b.y[lane].copy(), "ball_holder": int(b.ball_holder[lane]),
                      "score": b.goals[lane].copy(), "goal_rows": st.goal_rows_array, "done": bool(b.done[lane])}
             units = st.units[side]
+        else:
+            raise ArenaError(f"no lane observations for {self.game.name}'s batched engine")
         view["units"] = units
         view["mask"] = self._masks[lane, units]
         return view

@@ -184,7 +184,8 @@ class RtsBatchFeatures:
         pairs = {(min(a, b), max(a, b)) for a, b in zip(rows[close].tolist(), near[close].tolist())}
         if not pairs:
             return np.zeros((0, 2), dtype=np.int64)
-        return live[np.array(sorted(pairs), dtype=np.int64)]
+        edges: np.ndarray = live[np.array(sorted(pairs), dtype=np.int64)]
+        return edges
 
     def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,
                     fy: np.ndarray, nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray,
@@ -249,7 +250,7 @@ class RtsBatchFeatures:
         along = (d.dx * vx + d.dy * vy) / norm
         outward_i = (-along > 0.38 * d.step_length) | d.is_hold
         outward_j = (along > 0.38 * d.step_length) | d.is_hold
-        allowed = outward_i[:, None] & outward_j[None, :]
+        allowed: np.ndarray = outward_i[:, None] & outward_j[None, :]
         allowed[np.ix_(d.is_hold, d.is_hold)] = False
         return allowed
 
