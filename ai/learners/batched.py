@@ -79,7 +79,7 @@ class BatchedTrainer:
     def __init__(self, game: str, scenario: str, learner: LinearLearner, opponent: str, envs: int,
                  overrides: dict[str, Any] | None = None, learner_name: str = ""):
         self.envs = check_envs(envs, learner.kind)
-        if not isinstance(learner, LinearLearner) or type(learner) is not LinearLearner:
+        if type(learner) is not LinearLearner:
             raise ArenaError(f"the batched trainer trains a centralized LinearLearner, not {type(learner).__name__}")
         self.game = get_game(game)
         batch_type = kit_of(self.game).batch_engine()

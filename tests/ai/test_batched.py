@@ -39,6 +39,8 @@ def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, 
     per_lane = _weights(tmp_path, "loop", **common)
     batched = _weights(tmp_path, "batched", envs=1, **common)
     _assert_same(per_lane, batched)
+    # The same episodes: each one's opponent, score difference and length.
+    assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
     assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
     assert (opponent in BATCHED_OPPONENTS[game]) == ((game, opponent) == ("rts", "aggressive"))
 
