@@ -11,13 +11,21 @@ updated), the batch steps once, and the lanes take their rewards in lane order, 
 function of (seed, B); with B = 1 it is exactly the per-lane loop of `ai.learners.train` (the
 match loop, one match at a time): the same weights after N episodes (a test).
 
+Features: the RTS domain's decisions come for all lanes at once from the batch's arrays
+(`ai.learners.batched_features`, equal to `RtsDomain.decide`; without aiming and with the
+`narrowing` or `v1` library); otherwise each lane's domain decides from the lane's observation,
+built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  The joint action is
+then chosen lane by lane by the learner's own constrained selection (exact elimination, or
+max-plus for more than 5 agents), which is most of a batched tick (bench/README.md).
+
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
 `arena.vector.rts_aggressive`, tested equal to the team; `noop`); any other team spec is one team
 object per lane, built afresh for each episode and called lane by lane with the single engine's
 observation, as in a match.
 
 The learners supported are the centralized ones (`BATCHED_LEARNERS`), with any `LearnerConfig`;
-the distributed learners keep per-agent state across a match that the lane copies would not share.
+the distributed learners (`DistributedLearner`: per-agent weights, neighbour messages) train one
+match at a time.
 """
 
 from __future__ import annotations
