@@ -24,9 +24,28 @@ from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.rts_domain import CC, CONTACT, EDGE_RADIUS, NEIGHBOURS, RtsDomain
 
 
+WRITTEN_FOR = {
+    "unary_names": ("hold", "move", "fire", "hold_cooling_in_range", "hold_far", "hold_near", "approach_far",
+                    "approach_near", "kite", "retreat_wounded", "threat_after", "in_range_after",
+                    "threat_after_wounded", "cohesion", "blocked_move", "live", "state_far", "state_near",
+                    "state_in_range", "state_wounded", "state_threatened", "own_strength", "enemy_strength"),
+    "pair_names": ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming", "edge",
+                   "close_now", "edge_engaged"),
+    "constraint_names": ("align", "keep_spacing", "fire_when_ready", "wait_when_far", "charge_when_near",
+                         "kite_when_cooling", "stand_ground", "shelter_wounded", "advance_when_idle"),
+    "top_names": ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged", "far_share",
+                  "near_share"),
+    "local_top_names": ("bias", "hp", "wounded", "ready", "in_range", "near", "far", "threatened",
+                        "centre_distance"),
+}
+"""The RTS domain's names this module computes: a domain with other features or constraints
+(a new one added to `RtsDomain`) is decided lane by lane until this module follows it."""
+
+
 def supports(domain: Any) -> bool:
     """Whether `RtsBatchFeatures` computes this domain's decisions."""
-    return type(domain) is RtsDomain and domain.aim == 0
+    return (type(domain) is RtsDomain and domain.aim == 0 and domain.constraints in ("narrowing", "v1")
+            and all(tuple(getattr(domain, name)) == names for name, names in WRITTEN_FOR.items()))
 
 
 class RtsBatchFeatures:

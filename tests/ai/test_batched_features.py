@@ -64,6 +64,9 @@ def test_the_batched_features_cover_the_default_domain_only():
     assert not supports(make_domain("rts", config, aim=2))
     assert not supports(make_domain("rts", config, "random"))
     assert not supports(make_domain("soccer", get_game("soccer").make_config("4v4")))
+    grown = make_domain("rts", config)
+    grown.unary_names = grown.unary_names + ("a_new_feature",)
+    assert not supports(grown), "a domain with a feature this module does not compute must be decided per lane"
 
 
 @pytest.mark.parametrize("game_name, scenario", [("rts", "10v13"), ("soccer", "4v4")])
