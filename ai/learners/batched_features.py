@@ -1,0 +1,310 @@
+"""The learners' features for every lane of a batch at once, equal lane by lane to `Domain.decide`.
+
+`RtsBatchFeatures` computes the RTS domain's unary features, top-level and per-agent top-level
+features with numpy over (lanes, marines, actions, enemies), straight from an `RtsBatch`'s arrays
+(no single-engine state or observation is built), and grounds the coordination graphs (each lane's
+nearest-teammate edges, then the pair features of every lane's edges at once) and the constraints
+(every condition and allowed set over the batch, then each lane's instances in the domain's order).  Dead marines and dead enemies are masked (an
+enemy at infinite distance) instead of dropped, and every reduction over them is exact (sums of
+integer-valued coordinates and hit points, counts, minima), so the decisions equal
+`RtsDomain.decide` of the lane's observation to the bit (a test, on random states).
+
+It covers the RTS domain as `ai.learners.linear.make_domain` builds it without aiming and with the
+`narrowing` or `v1` library (`supports`); the trainer falls back to `decide` lane by lane for
+aiming, the `random` control library and soccer.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from ai.learners.domain import ConstraintInstance, Decision
+from ai.learners.rts_domain import CC, CONTACT, EDGE_RADIUS, NEIGHBOURS, RtsDomain
+
+
+WRITTEN_FOR = {
+    "unary_names": ("hold", "move", "fire", "hold_cooling_in_range", "hold_far", "hold_near", "approach_far",
+                    "approach_near", "kite", "retreat_wounded", "threat_after", "in_range_after",
+                    "threat_after_wounded", "cohesion", "blocked_move", "live", "state_far", "state_near",
+                    "state_in_range", "state_wounded", "state_threatened", "own_strength", "enemy_strength"),
+    "pair_names": ("same_cell", "focus_fire", "advance_together", "split", "crowd", "spread_oncoming", "edge",
+                   "close_now", "edge_engaged"),
+    "constraint_names": ("align", "keep_spacing", "fire_when_ready", "wait_when_far", "charge_when_near",
+                         "kite_when_cooling", "stand_ground", "shelter_wounded", "advance_when_idle"),
+    "top_names": ("bias", "own_alive", "enemy_alive", "own_hp", "enemy_hp", "gap", "engaged", "far_share",
+                  "near_share"),
+    "local_top_names": ("bias", "hp", "wounded", "ready", "in_range", "near", "far", "threatened",
+                        "centre_distance"),
+}
+"""The RTS domain's names this module computes: a domain with other features or constraints
+(a new one added to `RtsDomain`) is decided lane by lane until this module follows it."""
+
+
+def supports(domain: Any) -> bool:
+    """Whether `RtsBatchFeatures` computes this domain's decisions."""
+    return (type(domain) is RtsDomain and domain.aim == 0 and domain.constraints in ("narrowing", "v1")
+            and all(tuple(getattr(domain, name)) == names for name, names in WRITTEN_FOR.items()))
+
+
+class RtsBatchFeatures:
+    """The decisions of `side`'s marines in the playing lanes of an `RtsBatch` (see the module's docs)."""
+
+    def __init__(self, domain: RtsDomain, batch: Any, side: int):
+        if not supports(domain):
+            raise ValueError("batched RTS features are for the RtsDomain without aiming")
+        self.domain, self.batch = domain, batch
+        statics = [batch.game.initial_state(config, 0).static for config in batch.configs]
+        self.max_hp = np.stack([s.max_hp for s in statics]).astype(np.float64)       # (scenarios, units)
+        self.reach = np.sqrt(batch.range2.astype(np.float64))                          # (scenarios, units)
+        self.units = np.flatnonzero(batch.unit_team == side).astype(np.int64)
+        self.foes = np.flatnonzero(batch.unit_team != side).astype(np.int64)
+
+    def decisions(self, lanes: Sequence[int]) -> list[Decision]:
+        """One `Decision` per lane of `lanes`, in that order."""
+        with np.errstate(invalid="ignore"):  # a lane without living enemies: inf - inf, then the early return
+            return self._decisions(np.asarray(lanes, dtype=np.int64))
+
+    def _decisions(self, lanes: np.ndarray) -> list[Decision]:
+        d, batch, own, foe = self.domain, self.batch, self.units, self.foes
+        scenario = batch.scenario[lanes]
+        x, y = batch.x[lanes].astype(np.float64), batch.y[lanes].astype(np.float64)
+        hp = batch.hp[lanes].astype(np.float64)
+        living = batch.hp[lanes] > 0                                                   # (L, U)
+        max_hp, reach = self.max_hp[scenario], self.reach[scenario]
+        geometry = batch.geometry[scenario]
+        width, height = geometry[:, 0].astype(np.float64), geometry[:, 1].astype(np.float64)
+        alive, foe_alive = living[:, own], living[:, foe]                              # (L, N), (L, F)
+        px, py, fx, fy = x[:, own], y[:, own], x[:, foe], y[:, foe]
+        my_range, foe_range = reach[:, own], reach[:, foe]
+        nx = np.clip(px[:, :, None] + d.dx, 0, (width - 1)[:, None, None])            # (L, N, A)
+        ny = np.clip(py[:, :, None] + d.dy, 0, (height - 1)[:, None, None])
+        d_now = np.where(foe_alive[:, None, :], np.hypot(px[:, :, None] - fx[:, None, :], py[:, :, None] - fy[:, None, :]),
+                         np.inf)                                                       # (L, N, F)
+        d_next = np.where(foe_alive[:, None, None, :],
+                          np.hypot(nx[..., None] - fx[:, None, None, :], ny[..., None] - fy[:, None, None, :]),
+                          np.inf)                                                      # (L, N, A, F)
+        nearest = d_now.argmin(axis=2)                                                 # (L, N), a foe slot
+        dn = np.take_along_axis(d_now, nearest[..., None], axis=2)[..., 0]
+        dn_next = np.take_along_axis(d_next, np.broadcast_to(nearest[:, :, None, None], nx.shape + (1,)), axis=3)[..., 0]
+        ready = batch.cooldown[lanes][:, own] == 0
+        in_range = (d_now <= my_range[:, :, None]).any(axis=2)
+        wounded = hp[:, own] / max_hp[:, own] < 0.4
+        hold = d.is_hold.astype(np.float64)
+        move = 1.0 - hold
+        delta = np.clip((dn_next - dn[..., None]) / 1.5, -1.0, 1.0)
+        threat = (d_next <= foe_range[:, None, None, :]).sum(axis=3) / 4.0
+        reach_after = (d_next <= my_range[:, :, None, None]).any(axis=3)
+        count = alive.sum(axis=1)
+        # Sums of integer-valued coordinates are exact in any order: the mean of the living marines.
+        cx = np.where(alive, px, 0.0).sum(axis=1) / np.maximum(count, 1)
+        cy = np.where(alive, py, 0.0).sum(axis=1) / np.maximum(count, 1)
+        dc = np.hypot(px - cx[:, None], py - cy[:, None])                              # (L, N)
+        dc_next = np.hypot(nx - cx[:, None, None], ny - cy[:, None, None])
+        cohesion = np.where(dc[..., None] > 2.5, np.clip((dc[..., None] - dc_next) / 1.5, -1, 1), 0.0)
+        tx = px.astype(np.int64)[:, :, None] + d.dx
+        ty = py.astype(np.int64)[:, :, None] + d.dy
+        w = width[:, None, None]
+        off_map = (tx < 0) | (tx >= w) | (ty < 0) | (ty >= height[:, None, None])
+        cells = batch.y[lanes] * geometry[:, :1] + batch.x[lanes]                       # (L, U)
+        target = ty * geometry[:, 0, None, None] + tx
+        taken = ((target[..., None] == cells[:, None, None, :]) & living[:, None, None, :]).any(axis=3)
+        blocked = (off_map | taken).astype(np.float64)
+        blocked[:, :, d.is_hold] = 0.0
+        far = dn > my_range + CONTACT
+        near = ~in_range & ~far
+        threatened = (d_now <= foe_range[:, None, :]).sum(axis=2) / 4.0
+
+        # The top level's features, lane by lane as `RtsDomain._top` (over the living marines and enemies).
+        foes_alive = foe_alive.sum(axis=1)
+        either = (count > 0) & (foes_alive > 0)
+        gap = np.where(either, np.minimum(1.0, np.where(alive[:, :, None], d_now, np.inf).min(axis=(1, 2)) / 100.0), 1.0)
+        share = np.maximum(count, 1)
+        engaged = np.where(either, (alive & (dn <= my_range)).sum(axis=1) / share, 0.0)
+        far_share = np.where(either, (alive & (dn > my_range + CONTACT)).sum(axis=1) / share, 0.0)
+        near_share = np.where(either, 1.0 - engaged - far_share, 0.0)
+        own_hp = np.where(alive, hp[:, own], 0.0).sum(axis=1) / np.maximum(1.0, max_hp[:, own].sum(axis=1))
+        foe_max = np.where(foe_alive, max_hp[:, foe], 0.0).sum(axis=1)
+        foe_hp = np.where(foe_alive, hp[:, foe], 0.0).sum(axis=1) / np.maximum(1.0, np.where(foes_alive > 0, foe_max, 1.0))
+        top = np.stack([np.ones(len(lanes)), count / max(1, len(own)), foes_alive / max(1, len(foe)), own_hp, foe_hp,
+                        gap, engaged, far_share, near_share], axis=1)
+
+        f = np.zeros(nx.shape + (len(d.unary_names),))
+        f[..., 0] = hold
+        f[..., 1] = move
+        f[..., 2] = hold * (ready & in_range)[..., None]
+        f[..., 3] = hold * (~ready & in_range)[..., None]
+        f[..., 4] = hold * far[..., None]
+        f[..., 5] = hold * near[..., None]
+        f[..., 6] = move * -delta * far[..., None]
+        f[..., 7] = move * -delta * near[..., None]
+        f[..., 8] = move * delta * (~ready & in_range)[..., None]
+        f[..., 9] = move * delta * wounded[..., None]
+        f[..., 10] = threat
+        f[..., 11] = reach_after
+        f[..., 12] = threat * wounded[..., None]
+        f[..., 13] = move * cohesion
+        f[..., 14] = blocked
+        f[..., 15] = 1.0
+        f[..., 16] = far[..., None]
+        f[..., 17] = near[..., None]
+        f[..., 18] = in_range[..., None]
+        f[..., 19] = wounded[..., None]
+        f[..., 20] = threatened[..., None]
+        f[..., 21] = top[:, 3, None, None]
+        f[..., 22] = top[:, 4, None, None]
+        unary = np.where(alive[:, :, None, None], f, 0.0)
+        local_top = np.stack([np.ones_like(dc), hp[:, own] / max_hp[:, own], wounded, ready, in_range, near, far,
+                              threatened, np.minimum(1.0, dc / 10.0)], axis=2).astype(np.float64)
+        bias = np.eye(1, local_top.shape[2])[0]  # a dead marine's local features: the bias alone
+        local_top = np.where(alive[..., None], local_top, bias)
+        positions = np.stack([px, py], axis=2)
+        n_actions, pair_features = d.n_actions, len(d.pair_names)
+        lane_edges = [self._edges(alive[k], px[k], py[k]) if either[k] else np.zeros((0, 2), dtype=np.int64)
+                      for k in range(len(lanes))]
+        pair, pair_constraints = self._pair_terms(lane_edges, px, py, fx, fy, nx, ny, nearest, dn, dn_next, ready,
+                                                  in_range, near, my_range)
+        unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
+                                                    reach_after, dc, dc_next)
+        decisions = []
+        start = 0
+        for k in range(len(lanes)):
+            mask = np.zeros((len(own), n_actions), dtype=bool)
+            mask[:, 0] = True
+            mask[alive[k]] = True
+            if not either[k]:
+                decisions.append(Decision(self.units, mask, np.zeros_like(unary[k]), np.zeros((0, 2), dtype=np.int64),
+                                          np.zeros((0, n_actions, n_actions, pair_features)), [], top[k], alive[k],
+                                          positions[k], np.tile(bias, (len(own), 1)), None))
+                continue
+            stop = start + len(lane_edges[k])
+            decisions.append(Decision(self.units, mask, unary[k], lane_edges[k], pair[start:stop],
+                                      pair_constraints[k] + unary_constraints[k], top[k], alive[k], positions[k],
+                                      local_top[k], None))
+            start = stop
+        return decisions
+
+    @staticmethod
+    def _edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        """`RtsDomain._pairs`'s edges of one lane: each living marine to its `NEIGHBOURS` nearest
+        living teammates within `EDGE_RADIUS` (agent indices, sorted)."""
+        live = np.flatnonzero(alive)
+        if len(live) < 2:
+            return np.zeros((0, 2), dtype=np.int64)
+        lx, ly = px[live], py[live]
+        gap = np.hypot(lx[:, None] - lx[None, :], ly[:, None] - ly[None, :])
+        np.fill_diagonal(gap, np.inf)
+        # Row by row, as the domain sorts them (one call: the same sort of rows of the same length).
+        order = np.argsort(gap, axis=1)[:, :NEIGHBOURS]
+        rows = np.repeat(np.arange(len(live)), order.shape[1])
+        near = order.ravel()
+        close = gap[rows, near] <= EDGE_RADIUS
+        pairs = {(min(a, b), max(a, b)) for a, b in zip(rows[close].tolist(), near[close].tolist())}
+        if not pairs:
+            return np.zeros((0, 2), dtype=np.int64)
+        edges: np.ndarray = live[np.array(sorted(pairs), dtype=np.int64)]
+        return edges
+
+    def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,
+                    fy: np.ndarray, nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray,
+                    dn_next: np.ndarray, ready: np.ndarray, in_range: np.ndarray, near: np.ndarray,
+                    my_range: np.ndarray) -> tuple[np.ndarray, list[list[ConstraintInstance]]]:
+        """The pair features (all lanes' edges, in lane order) and each lane's pair constraints, as
+        `RtsDomain._pairs` and the pair part of `RtsDomain._constraints` compute them."""
+        d = self.domain
+        actions = d.n_actions
+        lane = np.concatenate([np.full(len(e), k, dtype=np.int64) for k, e in enumerate(lane_edges)])
+        both = np.concatenate(lane_edges) if lane_edges else np.zeros((0, 2), dtype=np.int64)
+        i, j = both[:, 0], both[:, 1]
+        g = np.zeros((len(both), actions, actions, len(d.pair_names)))
+        found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
+        if not len(both):
+            return g, found
+        nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
+        dni, dnj, dnni, dnnj = dn[lane, i], dn[lane, j], dn_next[lane, i], dn_next[lane, j]
+        ri, rj = my_range[lane, i], my_range[lane, j]
+        same_target = nearest[lane, i] == nearest[lane, j]
+        g[..., 0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
+        g[:, 0, 0, 1] = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
+        closer_i = (dnni < dni[:, None]).astype(float)
+        closer_j = (dnnj < dnj[:, None]).astype(float)
+        away_i = (dnni > dni[:, None]).astype(float)
+        away_j = (dnnj > dnj[:, None]).astype(float)
+        g[..., 2] = closer_i[:, :, None] * closer_j[:, None, :]
+        g[..., 3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
+        d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
+        gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
+        g[..., 4] = d_after < 2.0
+        oncoming = same_target & (dni > ri) & (dni <= ri + 8)
+        g[..., 5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
+        g[..., 6] = 1.0
+        g[..., 7] = (gap < 2.0)[:, None, None]
+        g[..., 8] = (in_range[lane, i] | in_range[lane, j])[:, None, None]
+
+        fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
+        spacing = fighting & (gap >= 2.0)
+        aligning = (same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4))
+        spacing_allowed = d_after >= 2.0
+        for e in np.flatnonzero(spacing | aligning).tolist():
+            k, a_i, a_j = int(lane[e]), int(i[e]), int(j[e])
+            if spacing[e]:
+                found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
+            if aligning[e]:
+                found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j),
+                                                   self._aligned(px[k], py[k], fx[k], fy[k], nearest[k], a_i, a_j)))
+        return g, found
+
+    def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray, i: int,
+                 j: int) -> np.ndarray:
+        """`align`'s allowed action pairs for marines i and j facing their common nearest enemy
+        (the domain's scalar arithmetic, step for step)."""
+        d = self.domain
+        e = nearest[i]
+        ux, uy = fx[e] - (px[i] + px[j]) / 2, fy[e] - (py[i] + py[j]) / 2
+        vx, vy = -uy, ux
+        if (px[i] - px[j]) * vx + (py[i] - py[j]) * vy > 0:
+            vx, vy = -vx, -vy
+        norm = np.hypot(vx, vy) or 1.0
+        along = (d.dx * vx + d.dy * vy) / norm
+        outward_i = (-along > 0.38 * d.step_length) | d.is_hold
+        outward_j = (along > 0.38 * d.step_length) | d.is_hold
+        allowed: np.ndarray = outward_i[:, None] & outward_j[None, :]
+        allowed[np.ix_(d.is_hold, d.is_hold)] = False
+        return allowed
+
+    def _unary_constraints(self, alive: np.ndarray, ready: np.ndarray, in_range: np.ndarray, dn: np.ndarray,
+                           dn_next: np.ndarray, my_range: np.ndarray, wounded: np.ndarray, reach_after: np.ndarray,
+                           dc: np.ndarray, dc_next: np.ndarray) -> list[list[ConstraintInstance]]:
+        """Each lane's unary constraints, marine by marine in the order of `RtsDomain._constraints`."""
+        d = self.domain
+        narrowing = d.constraints == "narrowing"
+        hold_only, moves = d.is_hold, ~d.is_hold
+        away, closer = moves & (dn_next > dn[..., None]), moves & (dn_next < dn[..., None])
+        keep_range = hold_only | (moves & reach_after & (dn_next >= dn[..., None]))
+        hold_in_range = keep_range if narrowing else np.broadcast_to(hold_only, keep_range.shape)
+        cooling = ~ready & in_range
+        kite = cooling & (dn < my_range - 2)
+        far = dn > my_range + CONTACT
+        closer_up = dc_next < dc[..., None] - 0.3
+        gathering = (dc > 2.5) & closer_up.any(axis=2)
+        if narrowing:
+            gather = np.where(gathering[..., None], hold_only | (moves & closer_up),
+                              hold_only | (moves & (dn_next >= dn[..., None])))
+        else:
+            best = np.where(closer_up, dc_next, np.inf).argmin(axis=2)
+            step = np.arange(d.n_actions) == best[..., None]
+            gather = np.where(gathering[..., None], step, hold_only)
+        rules = ((CC["fire_when_ready"], ready & in_range, hold_in_range),
+                 (CC["kite_when_cooling"], kite, away),
+                 (CC["stand_ground"], cooling & ~kite, hold_in_range),
+                 (CC["advance_when_idle"], dn > my_range + 6, closer),
+                 (CC["shelter_wounded"], wounded & (dn <= my_range + 2), away),
+                 (CC["wait_when_far"], far, gather),
+                 (CC["charge_when_near"], ~far & ~in_range, closer))
+        applies = np.stack([cond for _, cond, _ in rules], axis=2) & alive[..., None]   # (L, N, rules)
+        found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+        for k, agent, r in np.argwhere(applies).tolist():
+            cc, _, allowed = rules[r]
+            found[k].append(ConstraintInstance(cc, "unary", (agent,), allowed[k, agent]))
+        return found
