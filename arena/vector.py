@@ -18,8 +18,16 @@ It follows Gymnasium's `VectorEnv` (spaces, ``reset``/``step``, ``metadata["auto
 * terminations and truncations (B, units) bool: a match that reaches its tick limit is
   truncated, any other end (elimination, a goal with ``end_on_goal``) terminates.
 
-Observations are in the field's own coordinates for either side (not mirrored for team 1, which
-attacks west in soccer), so a policy learnt on one side does not carry over to the other as is.
+Mirrored observations (``mirror=True``): the controlled team sees the match as if it played from
+team 0's side, so a policy learnt as team 0 plays team 1 unchanged.  Both games put team 0 in the
+west and team 1 in the east, mirror images of each other, so for team 1 every x becomes
+``width - 1 - x`` (offsets change sign), the other units' rows list its own team first and then
+the opponents (team 0's order in the mirrored match), and every action with an east-west part
+is swapped with its mirror image (RTS ``E``/``W``, ``NE``/``NW``, ``SE``/``SW``; soccer ``E``/``W``)
+in both the mask and the actions it is given: a mirrored policy's ``E`` moves the unit west in
+the engine.  `mirror_actions` is that map.  With ``team=0`` the option changes nothing.  Without
+it, observations are in the field's own coordinates for either side.  The rules' tie-breaks go
+by unit id, so a mirrored match is a mirror image of the match it views in every rule but these.
 
 Dead units (RTS) are agents still: a zero observation, a NOOP-only mask, zero reward, and
 terminated only when their match ends.  A lane that ends starts its next match (its next seed) in
@@ -55,6 +63,8 @@ from arena.games.rts.batch import RtsBatch
 from arena.games.rts.rules import DX as RTS_DX
 from arena.games.rts.rules import DY as RTS_DY
 from arena.games.soccer.batch import SoccerBatch
+from arena.games.soccer.rules import DX as SOCCER_DX
+from arena.games.soccer.rules import DY as SOCCER_DY
 from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
@@ -78,7 +88,7 @@ class ArenaVectorEnv(VectorEnv):
 
     def __init__(self, game: str, scenario: str | None = None, num_envs: int = 1, *, opponent: str = "random",
                  team: int = 0, reward: str = "local", overrides: dict[str, Any] | None = None, seed: int = 0,
-                 strict: bool = False):
+                 strict: bool = False, mirror: bool = False):
         single = get_game(game)
         batch_type = kit_of(single).batch_engine()
         if batch_type not in FEATURES:
@@ -98,7 +108,16 @@ class ArenaVectorEnv(VectorEnv):
         self.num_envs = self.batch.batch_size
         self.units = np.flatnonzero(self.batch.unit_team == team)
         self.opponent_units = np.flatnonzero(self.batch.unit_team != team)
+        self.mirrored = bool(mirror) and team == 1
+        """True when the controlled team's observations and actions are mirrored to team 0's side."""
+        self.view_order = np.concatenate([self.units, self.opponent_units]) if self.mirrored else np.arange(
+            self.batch.num_units)
+        """The unit ids in the order the observation rows list every unit."""
         self._features = FEATURES[batch_type](self)
+        self.mirror_actions = (self._features.mirror_actions(self.batch.num_actions) if self.mirrored
+                               else np.arange(self.batch.num_actions))
+        """Action ``a`` of the controlled team's policy is the engine's ``mirror_actions[a]``
+        (the identity unless mirrored; a mirror map is its own inverse)."""
         self.observation_size = self._features.size
         """D: the length of one unit's observation row."""
         self.single_observation_space = spaces.Box(-1.0, 1.0, (len(self.units), self._features.size), np.float32)
@@ -139,7 +158,7 @@ class ArenaVectorEnv(VectorEnv):
         if own.dtype.kind not in "iubf":
             raise InvalidActionError(f"actions must be integers, got dtype {own.dtype}")
         joint = np.zeros((b, n), dtype=own.dtype if own.dtype.kind == "f" else np.int64)
-        joint[:, self.units] = own
+        joint[:, self.units] = self._to_engine(own) if self.mirrored else own
         joint[:, self.opponent_units] = self._opponent_actions()
         alive_before = self._features.alive()
         result = self.batch.step(joint)
@@ -164,17 +183,34 @@ class ArenaVectorEnv(VectorEnv):
             for lane in lanes.tolist():
                 self._reset_opponent(lane)
             obs[lanes] = self._features.observe(lanes)
-            infos["action_mask"][lanes] = self.batch.legal_actions()[lanes][:, self.units]
+            infos["action_mask"][lanes] = self._own_masks()[lanes]
             infos["seed"] = self.batch.seeds.copy()
         return obs, rewards, terminations, truncations, infos
+
+    def observations(self) -> np.ndarray:
+        """The observations (B, units, D) of the lanes as they stand now."""
+        observations: np.ndarray = self._features.observe()
+        return observations
 
     def close_extras(self, **kwargs: Any) -> None:
         for team in self._lane_opponents:
             team.close()
 
+    def _own_masks(self) -> np.ndarray:
+        """The controlled units' legal-action masks (B, units, actions), mirrored if the env is."""
+        masks = self.batch.legal_actions()[:, self.units]
+        return masks[:, :, self.mirror_actions] if self.mirrored else masks
+
+    def _to_engine(self, own: np.ndarray) -> np.ndarray:
+        """A mirrored policy's actions as the engine's; values that are no action (out of range,
+        NaN, fractional) pass unchanged, for the engine to flag as it does any bad action."""
+        as_index = np.nan_to_num(own, nan=-1.0, posinf=-1.0, neginf=-1.0).astype(np.int64) if own.dtype.kind == "f" else own.astype(np.int64)
+        known = (as_index >= 0) & (as_index < len(self.mirror_actions)) & (as_index == own)
+        return np.where(known, self.mirror_actions[np.where(known, as_index, 0)], own)
+
     def _infos(self, result: BatchStep | None = None) -> dict[str, Any]:
         infos: dict[str, Any] = {
-            "action_mask": self.batch.legal_actions()[:, self.units],
+            "action_mask": self._own_masks(),
             "seed": self.batch.seeds.copy(),
             "tick": self.batch.tick.copy(),
         }
@@ -267,6 +303,13 @@ def rts_aggressive(batch: RtsBatch, side: int) -> np.ndarray:
     return actions
 
 
+def _mirror_map(dx: tuple[int, ...], dy: tuple[int, ...], num_actions: int) -> np.ndarray:
+    """The action map of an east-west mirror: each move (dx, dy) to the move (-dx, dy); every
+    action without a move (past the `dx` table) to itself."""
+    moves = {(x, y): a for a, (x, y) in enumerate(zip(dx, dy))}
+    return np.array([moves[(-dx[a], dy[a])] if a < len(dx) else a for a in range(num_actions)], dtype=np.int64)
+
+
 class _RtsFeatures:
     """Per controlled unit: its x, y, hp, cooldown, alive; every unit's offset (dx, dy), hp and
     alive flag; the tick.  All in [-1, 1]; a dead unit's row is zeros."""
@@ -274,11 +317,15 @@ class _RtsFeatures:
     def __init__(self, env: ArenaVectorEnv):
         batch = env.batch
         assert isinstance(batch, RtsBatch)
-        self.batch, self.units = batch, env.units
+        self.batch, self.units, self.order, self.mirrored = batch, env.units, env.view_order, env.mirrored
         statics = [env.game.initial_state(config, 0).static for config in batch.configs]
         self.max_hp = np.stack([s.max_hp for s in statics]).astype(np.float32)
         self.reload = np.stack([s.reload for s in statics]).astype(np.float32)
         self.size = 5 + 4 * batch.num_units + 1
+
+    @staticmethod
+    def mirror_actions(num_actions: int) -> np.ndarray:
+        return _mirror_map(RTS_DX, RTS_DY, num_actions)
 
     def alive(self) -> np.ndarray:
         return self.batch.hp[:, self.units] > 0
@@ -290,16 +337,18 @@ class _RtsFeatures:
         geometry = b.geometry[scenario].astype(np.float32)
         width, height, max_ticks = geometry[:, 0, None], geometry[:, 1, None], geometry[:, 2]
         x, y, hp = b.x[rows].astype(np.float32), b.y[rows].astype(np.float32), b.hp[rows].astype(np.float32)
+        if self.mirrored:
+            x = width - 1 - x
         hp_frac = hp / self.max_hp[scenario]
         alive = (hp > 0).astype(np.float32)
-        own = self.units
+        own, order = self.units, self.order
         own_x, own_y = x[:, own], y[:, own]
         mine = np.stack([own_x / np.maximum(width - 1, 1), own_y / np.maximum(height - 1, 1), hp_frac[:, own],
                          b.cooldown[rows][:, own] / self.reload[scenario][:, own], alive[:, own]], axis=2)
-        dx = (x[:, None, :] - own_x[:, :, None]) / width[:, :, None]
-        dy = (y[:, None, :] - own_y[:, :, None]) / height[:, :, None]
-        others = np.stack([dx, dy, np.broadcast_to(hp_frac[:, None, :], dx.shape),
-                           np.broadcast_to(alive[:, None, :], dx.shape)], axis=3).reshape(len(rows), len(own), -1)
+        dx = (x[:, None, order] - own_x[:, :, None]) / width[:, :, None]
+        dy = (y[:, None, order] - own_y[:, :, None]) / height[:, :, None]
+        others = np.stack([dx, dy, np.broadcast_to(hp_frac[:, None, order], dx.shape),
+                           np.broadcast_to(alive[:, None, order], dx.shape)], axis=3).reshape(len(rows), len(own), -1)
         tick = np.broadcast_to((b.tick[rows] / max_ticks)[:, None, None], (len(rows), len(own), 1))
         obs = np.concatenate([mine, others, tick], axis=2).astype(np.float32)
         obs *= alive[:, own, None]
@@ -315,7 +364,12 @@ class _SoccerFeatures:
         batch = env.batch
         assert isinstance(batch, SoccerBatch)
         self.batch, self.units, self.team = batch, env.units, env.team
+        self.order, self.mirrored = env.view_order, env.mirrored
         self.size = 3 + 3 * batch.num_units + 5
+
+    @staticmethod
+    def mirror_actions(num_actions: int) -> np.ndarray:
+        return _mirror_map(SOCCER_DX, SOCCER_DY, num_actions)
 
     def alive(self) -> np.ndarray:
         return np.ones((self.batch.batch_size, len(self.units)), dtype=bool)
@@ -326,14 +380,16 @@ class _SoccerFeatures:
         params = b.params[b.scenario[rows]].astype(np.float32)
         width, height, first, last, max_ticks = (params[:, k] for k in (0, 1, 2, 3, 5))
         x, y = b.x[rows].astype(np.float32), b.y[rows].astype(np.float32)
+        if self.mirrored:
+            x = width[:, None] - 1 - x
         ball = (np.arange(b.num_units)[None, :] == b.ball_holder[rows, None]).astype(np.float32)
-        own = self.units
+        own, order = self.units, self.order
         own_x, own_y = x[:, own], y[:, own]
         mine = np.stack([own_x / np.maximum(width - 1, 1)[:, None], own_y / np.maximum(height - 1, 1)[:, None],
                          ball[:, own]], axis=2)
-        dx = (x[:, None, :] - own_x[:, :, None]) / width[:, None, None]
-        dy = (y[:, None, :] - own_y[:, :, None]) / height[:, None, None]
-        others = np.stack([dx, dy, np.broadcast_to(ball[:, None, :], dx.shape)], axis=3).reshape(len(rows), len(own), -1)
+        dx = (x[:, None, order] - own_x[:, :, None]) / width[:, None, None]
+        dy = (y[:, None, order] - own_y[:, :, None]) / height[:, None, None]
+        others = np.stack([dx, dy, np.broadcast_to(ball[:, None, order], dx.shape)], axis=3).reshape(len(rows), len(own), -1)
         goals = b.goals[rows]
         difference = np.clip(goals[:, self.team] - goals[:, 1 - self.team], -5, 5) / 5.0
         ours = (b.unit_team[b.ball_holder[rows]] == self.team).astype(np.float32)

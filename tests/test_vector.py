@@ -9,7 +9,7 @@ pytest.importorskip("gymnasium", reason="arena.vector needs gymnasium (the petti
 
 from ai.registry import make_team  # noqa: E402
 from ai.team import MatchInfo  # noqa: E402
-from arena.games import InvalidActionError, TickRng, get_game  # noqa: E402
+from arena.games import NOOP, InvalidActionError, TickRng, get_game  # noqa: E402
 from arena.match.actions import read_only_observation  # noqa: E402
 from arena.seeding import derive_seed  # noqa: E402
 from arena.testing.playthrough import CLOSE_SQUADS  # noqa: E402
@@ -203,3 +203,77 @@ def test_bad_arguments():
         make("rts", num_envs=1, team=2)
     with pytest.raises(ConfigError, match="unknown game"):
         make("chess", num_envs=1)
+
+
+def mirrored_data(game_name: str, data: dict, units: np.ndarray, width: int) -> dict:
+    """A single-engine state's data mirrored east-west with the teams swapped: unit k of the
+    result is unit `units[k]` of `data` (team 1's units first), so team 0 of the result stands
+    where team 1 stood, seen in a mirror."""
+    mirrored = dict(data)
+    order = units.tolist()
+    mirrored["x"] = [width - 1 - data["x"][u] for u in order]
+    for key in ("y", "hp", "cooldown"):
+        if key in data:
+            mirrored[key] = [data[key][u] for u in order]
+    if game_name == "soccer":
+        mirrored["ball_holder"] = order.index(data["ball_holder"])
+        mirrored["score"] = data["score"][::-1]
+    return mirrored
+
+
+@pytest.mark.parametrize("game_name,scenario,overrides", [("rts", "10v10", BRAWL), ("soccer", "4v4", {})])
+def test_a_mirrored_team_1_sees_what_team_0_sees_of_the_mirrored_match(game_name, scenario, overrides):
+    """Over random playouts (RTS: a brawl, with shots and deaths), every lane of a mirrored team-1
+    env shows the observations and masks a team-0 env shows of that lane's mirror image."""
+    game = get_game(game_name)
+    mirrored = make(game_name, scenario, num_envs=4, opponent="random", team=1, mirror=True, overrides=overrides,
+                    seed=2)
+    plain = make(game_name, scenario, num_envs=4, opponent="random", team=1, overrides=overrides, seed=2)
+    reference = make(game_name, scenario, num_envs=4, opponent="noop", team=0, overrides=overrides, seed=0)
+    reference.reset()
+    obs, infos = mirrored.reset()
+    plain_obs, _ = plain.reset()
+    policy = np.random.default_rng(3)
+    width = mirrored.config.width
+    differed = 0
+    for _ in range(60):
+        for lane in range(4):
+            data = game.state_to_data(mirrored.batch.lane_state(lane))
+            reference.batch.load_lane(lane, game.state_from_data(reference.config,
+                                                                  mirrored_data(game_name, data, mirrored.view_order,
+                                                                                width)))
+        assert np.array_equal(obs, reference.observations())
+        assert np.array_equal(infos["action_mask"], reference.batch.legal_actions()[:, reference.units])
+        differed += int(not np.array_equal(obs, plain_obs))
+        actions = random_legal(infos["action_mask"], policy)
+        obs, _, _, _, infos = mirrored.step(actions)
+        plain_obs, *_ = plain.step(mirrored.mirror_actions[actions])
+        assert mirrored.batch.state_hashes() == plain.batch.state_hashes()  # the same match, mirrored view
+    assert differed == 60
+
+
+@pytest.mark.parametrize("game_name,scenario", [("rts", "10v10"), ("soccer", "4v4")])
+def test_a_mirrored_policys_moves_go_the_mirrored_way_in_the_engine(game_name, scenario):
+    env = make(game_name, scenario, num_envs=1, opponent="noop", team=1, mirror=True, seed=4)
+    names = env.game.action_names(env.config)
+    east, west, north = names.index("E"), names.index("W"), names.index("N")
+    assert env.mirror_actions[east] == west and env.mirror_actions[west] == east and env.mirror_actions[north] == north
+    _, infos = env.reset()
+    batch = env.batch
+    occupied = set(zip(batch.x[0].tolist(), batch.y[0].tolist()))
+    # A team-1 unit with a free cell to its west (the mirrored view's east) moves there on "E".
+    k = next(k for k, u in enumerate(env.units.tolist()) if (batch.x[0, u] - 1, batch.y[0, u]) not in occupied)
+    unit = int(env.units[k])
+    x, y = int(batch.x[0, unit]), int(batch.y[0, unit])
+    assert infos["action_mask"][0, k, east]
+    actions = np.full((1, len(env.units)), NOOP, dtype=np.int64)
+    actions[0, k] = east
+    obs, *_ = env.step(actions)
+    assert (int(batch.x[0, unit]), int(batch.y[0, unit])) == (x - 1, y)
+    assert obs[0, k, 0] == pytest.approx((env.config.width - 1 - (x - 1)) / (env.config.width - 1))
+
+
+def test_mirroring_leaves_team_0_as_it_is():
+    env, same = make("rts", "10v10", num_envs=2, mirror=True, seed=1), make("rts", "10v10", num_envs=2, seed=1)
+    assert not env.mirrored and env.mirror_actions.tolist() == list(range(9))
+    assert np.array_equal(env.reset()[0], same.reset()[0])
