@@ -1,4 +1,4 @@
-"""Ready-made environments for Stable-Baselines3, sb3-contrib's MaskablePPO and TorchRL.
+"""Ready-made environments for Stable-Baselines3, sb3-contrib's MaskablePPO, TorchRL and RLlib.
 
 Two SB3 vector envs with the same conventions (one environment per agent, one shared policy,
 action masks, auto-reset):
@@ -33,14 +33,20 @@ units keep a zero row and a NOOP-only mask until their match ends).
 `torchrl_env` is the same adapter wrapped in TorchRL's `PettingZooWrapper` (one group per team,
 the masks in ``(group, "action_mask")``, random actions of its `rollout` drawn within them).
 
+`rllib_ppo_config` is RLlib's parameter-shared PPO on the adapter (its new API stack): every agent
+plays one policy, RLlib's `ActionMaskingTorchRLModule`, whose observations `rllib_env` gives as
+``{"observations": vector, "action_mask": mask}``, so masked actions are never sampled
+(examples/rl/rllib_ppo.py; the ``rllib`` extra, which downgrades gymnasium to RLlib's pin).
+
 Needs the ``rl`` extra (which brings numba and gymnasium for the batched one): ``pip install -e '.[rl]'`` (on a CPU-only machine, install PyTorch's CPU
 build first; PyPI's default torch wheel pulls several GB of CUDA libraries).
 """
 
 from __future__ import annotations
 
+import functools
 from abc import abstractmethod
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -62,7 +68,8 @@ from arena.seeding import derive_seed
 if TYPE_CHECKING:
     from arena.vector import ArenaVectorEnv
 
-__all__ = ["ArenaVecEnv", "BatchedVecEnv", "batched_vec_env", "torchrl_env", "vec_env"]
+__all__ = ["ArenaVecEnv", "BatchedVecEnv", "batched_vec_env", "rllib_env", "rllib_masked_actions_played",
+           "rllib_ppo_config", "torchrl_env", "vec_env"]
 
 RL_OPTIONS = {"observation": "flat", "dead_agents": "zero", "tick_limit": "truncation"}
 """The adapter options every copy uses."""
@@ -323,3 +330,154 @@ class BatchedVecEnv(_RowsVecEnv):
 
     def _owners(self, indices: VecEnvIndices) -> list[Any]:
         return [self for _ in self._get_indices(indices)]
+
+
+# -- RLlib --------------------------------------------------------------------------------------
+RLLIB_POLICY = "shared"
+"""The one policy every agent of an `rllib_ppo_config` plays (parameter sharing)."""
+RLLIB_ENV = "arena"
+"""The name `rllib_ppo_config` registers `rllib_env` under with RLlib (``config.environment``)."""
+
+
+def rllib_env(env_config: Mapping[str, Any]) -> Any:
+    """RLlib's `MultiAgentEnv` over the adapter, built from an RLlib ``env_config`` (a dict, or the
+    `EnvContext` RLlib hands its env runners): ``game``, ``scenario``, ``opponent``, ``seed`` and
+    any option of `arena.pettingzoo.parallel_env` (``max_ticks``, ``reward``, ``config_overrides``,
+    ``targeted_holds``, ...).
+
+    Every agent's observation is ``{"observations": the flat vector, "action_mask": 0/1 float32}``,
+    the layout RLlib's `ActionMaskingTorchRLModule` reads; dead units stay agents with a zero
+    observation and a NOOP-only mask, and the tick limit is a truncation.  The env of worker w,
+    vector index v plays the matches of ``derive_seed(seed, w, v)`` until RLlib seeds a reset.
+    `masked_actions_played` counts the actions stepped that the last masks ruled out."""
+    return _rllib_env_type()(env_config)
+
+
+def rllib_ppo_config(game: str, scenario: str | None = None, opponent: str | None = None, *, seed: int = 0,
+                     env_runners: int = 1, **options: Any) -> Any:
+    """RLlib's `PPOConfig` (new API stack) for parameter-shared, action-masked PPO on `game`:
+    every agent plays the one policy `RLLIB_POLICY`, an `ActionMaskingTorchRLModule`, against
+    `opponent` (a team spec; None: the policy plays both teams), with `env_runners` env runners
+    (0 samples in the driver) and RLlib's seed `seed`.  `options` go to `rllib_env`.  Tune its
+    ``.training(...)`` (batch sizes, epochs) and ``.build_algo()`` it.  Needs the ``rllib`` extra."""
+    try:
+        from ray.rllib.algorithms.ppo import PPOConfig
+        from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+        from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+        # RLlib's masking RLModule ships in its examples package (its core API has none); the
+        # rllib extra holds ray to a minor version for that reason.
+        from ray.rllib.examples.rl_modules.classes.action_masking_rlm import ActionMaskingTorchRLModule
+        from ray.tune.registry import register_env
+    except ImportError as exc:
+        raise ImportError(f"arena.rl.rllib_ppo_config needs RLlib ({exc}); install it with: pip install arena[rllib]"
+                          ) from None
+    if isinstance(env_runners, bool) or not isinstance(env_runners, int) or env_runners < 0:
+        raise ValueError(f"env_runners must be an integer >= 0, got {env_runners!r}")
+    env_config = {"game": game, "scenario": scenario, "opponent": opponent, "seed": int(seed), **options}
+    _rllib_env_type()(env_config).close()  # bad options fail here, with the adapter's own message
+    register_env(RLLIB_ENV, rllib_env)
+    return (
+        PPOConfig()  # type: ignore[no-untyped-call]
+        .environment(RLLIB_ENV, env_config=env_config)
+        .multi_agent(policies={RLLIB_POLICY}, policy_mapping_fn=_shared_policy)
+        .rl_module(rl_module_spec=MultiRLModuleSpec(
+            rl_module_specs={RLLIB_POLICY: RLModuleSpec(module_class=ActionMaskingTorchRLModule)}))
+        .env_runners(num_env_runners=env_runners)
+        .debugging(seed=int(seed))
+    )
+
+
+def rllib_masked_actions_played(algo: Any, *, reset: bool = False) -> int:
+    """The masked actions played so far by the `rllib_env` envs of every env runner of `algo`
+    (an RLlib `Algorithm`); `reset` zeroes the counts after reading them.  RLlib's env check
+    steps every new env once with unmasked random actions: zero the counts after
+    ``build_algo()`` to count only what the policy played."""
+    def count(runner: Any) -> int:
+        vector = getattr(runner, "env", None)
+        played = 0
+        for env in getattr(vector, "envs", None) or []:
+            played += env.unwrapped.masked_actions_played
+            if reset:
+                env.unwrapped.masked_actions_played = 0
+        return played
+
+    return int(sum(algo.env_runner_group.foreach_env_runner(count)))
+
+
+def _whole(action: Any) -> int | None:
+    """An action as an int, or None when it is none (a NaN, a fraction, a string, ...)."""
+    try:
+        value = float(action)
+    except (TypeError, ValueError):
+        return None
+    return int(value) if np.isfinite(value) and value == int(value) else None
+
+
+def _shared_policy(agent_id: Any, episode: Any, **kwargs: Any) -> str:
+    return RLLIB_POLICY
+
+
+@functools.cache
+def _rllib_env_type() -> type:
+    """The `MultiAgentEnv` class of `rllib_env`, defined on first use so that `arena.rl` imports
+    without ray (RLlib builds its envs inside its env runners, so the class is never pickled)."""
+    from ray.rllib.env.multi_agent_env import MultiAgentEnv
+
+    class ArenaRllibEnv(MultiAgentEnv):
+        """See `rllib_env`."""
+
+        def __init__(self, env_config: Mapping[str, Any]):
+            super().__init__()  # type: ignore[no-untyped-call]
+            options = dict(env_config)
+            game = options.pop("game")
+            scenario, opponent = options.pop("scenario", None), options.pop("opponent", None)
+            seed = int(options.pop("seed", 0))
+            fixed = sorted(set(options) & (set(RL_OPTIONS) | {"outcome_info"}))
+            if fixed:
+                raise ValueError(f"{fixed[0]} is fixed by arena.rl")
+            self.par_env = ArenaParallelEnv(game, scenario, opponent, observation="flat", dead_agents="zero",
+                                            tick_limit="truncation", outcome_info=False, **options)
+            worker, vector = getattr(env_config, "worker_index", 0), getattr(env_config, "vector_index", 0)
+            self.par_env.seed(derive_seed(seed, int(worker), int(vector)))
+            self.possible_agents = list(self.par_env.possible_agents)
+            self.agents = list(self.possible_agents)
+            inner = self.par_env
+            self.observation_spaces = {agent: spaces.Dict({
+                "observations": inner.observation_space(agent),
+                "action_mask": spaces.Box(0.0, 1.0, (inner.num_actions,), np.float32)}) for agent in inner.possible_agents}
+            self.action_spaces = {agent: inner.action_space(agent) for agent in inner.possible_agents}
+            self.masked_actions_played = 0
+            """Actions stepped that the masks of the last observation ruled out."""
+            self._masks = np.ones((len(self.possible_agents), inner.num_actions), dtype=bool)
+
+        def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+                  ) -> tuple[dict[Any, Any], dict[Any, Any]]:
+            observations, infos = self.par_env.reset(seed=seed, options=options)
+            self.agents = list(self.par_env.agents)
+            return self._with_masks(observations), infos
+
+        def step(self, action_dict: dict[Any, Any]  # type: ignore[override]  # RLlib's own signature
+                 ) -> tuple[dict[Any, Any], dict[Any, Any], dict[Any, Any], dict[Any, Any], dict[Any, Any]]:
+            index = {agent: k for k, agent in enumerate(self.possible_agents)}
+            for agent, action in action_dict.items():
+                value = _whole(action)
+                if agent in index and not (value is not None and 0 <= value < self._masks.shape[1]
+                                           and self._masks[index[agent], value]):
+                    self.masked_actions_played += 1
+            observations, rewards, terminations, truncations, infos = self.par_env.step(action_dict)
+            self.agents = list(self.par_env.agents)
+            terminations["__all__"] = all(terminations.values())
+            truncations["__all__"] = all(truncations.values())
+            return self._with_masks(observations), rewards, terminations, truncations, infos
+
+        def _with_masks(self, observations: dict[str, np.ndarray]) -> dict[str, Any]:
+            self._masks = self.par_env.action_masks()
+            masks = self._masks.astype(np.float32)
+            rows = {agent: k for k, agent in enumerate(self.possible_agents)}
+            return {agent: {"observations": obs, "action_mask": masks[rows[agent]]}
+                    for agent, obs in observations.items()}
+
+        def close(self) -> None:
+            self.par_env.close()
+
+    return ArenaRllibEnv

@@ -89,6 +89,8 @@ class ArenaVectorEnv(VectorEnv):
     def __init__(self, game: str, scenario: str | None = None, num_envs: int = 1, *, opponent: str = "random",
                  team: int = 0, reward: str = "local", overrides: dict[str, Any] | None = None, seed: int = 0,
                  strict: bool = False, mirror: bool = False):
+        # First, so that closing an env whose construction failed (gymnasium's __del__ does) works.
+        self._lane_opponents: list[Any] = []
         single = get_game(game)
         batch_type = kit_of(single).batch_engine()
         if batch_type not in FEATURES:
@@ -126,7 +128,6 @@ class ArenaVectorEnv(VectorEnv):
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.opponent_spec = opponent
         self._opponent_rng = np.random.default_rng(derive_seed(self.seed, 2))
-        self._lane_opponents: list[Any] = []
         if opponent not in BATCHED_OPPONENTS[single.name]:
             from ai.registry import make_team
 
