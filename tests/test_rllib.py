@@ -114,8 +114,8 @@ def test_the_example_trains_ppo_with_masks_on_both_games(ray_local, game, scenar
     from arena.rl import rllib_masked_actions_played
 
     example = load_example()
-    algo, returns = example.train(game, scenario, opponent, iterations=2, seed=1, env_runners=0, batch=200,
-                                  max_ticks=40, **options)
+    config = example.ppo_config(game, scenario, opponent, seed=1, env_runners=0, batch=200, max_ticks=40, **options)
+    algo, returns = example.train(config, iterations=2)
     try:
         assert len(returns) == 2 and all(math.isfinite(value) for value in returns), returns
         assert rllib_masked_actions_played(algo) == 0
@@ -135,3 +135,13 @@ def test_the_example_runs_as_a_user_runs_it(tmp_path):
     assert "iteration 1: mean episode return" in run.stdout and "nan" not in run.stdout
     assert "masked actions played: 0" in run.stdout
     assert (tmp_path / "checkpoint").is_dir() and any((tmp_path / "checkpoint").iterdir())
+
+
+@pytest.mark.parametrize("args,message", [(["--game", "chess"], "unknown game"),
+                                          (["--opponent", "nobody"], "unknown team"),
+                                          (["--iterations", "0"], "must be >= 1")])
+def test_the_example_rejects_bad_arguments_in_one_line(args, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        load_example().main(args)
+    error = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and message in error[-1] and ": error: " in error[-1], error

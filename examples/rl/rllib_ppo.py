@@ -23,17 +23,21 @@ from typing import Any
 from arena.rl import rllib_masked_actions_played, rllib_ppo_config
 
 
-def train(game: str, scenario: str | None, opponent: str | None, *, iterations: int, seed: int = 0,
-          env_runners: int = 1, batch: int = 1000, max_ticks: int | None = None, **options: Any
-          ) -> tuple[Any, list[float]]:
-    """Train `iterations` PPO iterations; returns the algorithm and each iteration's mean episode
-    return (NaN while no episode has ended yet)."""
+def ppo_config(game: str, scenario: str | None, opponent: str | None, *, seed: int = 0, env_runners: int = 1,
+               batch: int = 1000, max_ticks: int | None = None, **options: Any) -> Any:
+    """The PPO config: `arena.rl.rllib_ppo_config` with small batches (`batch` env steps per
+    iteration); a bad game, scenario, opponent or option raises a ValueError here."""
     if max_ticks is not None:
         options["max_ticks"] = max_ticks
-    config = (
+    return (
         rllib_ppo_config(game, scenario, opponent, seed=seed, env_runners=env_runners, **options)
         .training(train_batch_size_per_learner=batch, minibatch_size=min(batch, 256), num_epochs=2, lr=3e-4)
     )
+
+
+def train(config: Any, iterations: int) -> tuple[Any, list[float]]:
+    """Build the algorithm and train `iterations` iterations; returns it and each iteration's mean
+    episode return (NaN while no episode has ended yet)."""
     algo = config.build_algo()
     rllib_masked_actions_played(algo, reset=True)  # RLlib's env check stepped each env with random actions
     returns = []
@@ -57,13 +61,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.iterations < 1 or args.batch < 1:
         parser.error("--iterations and --batch must be >= 1")
+    opponent = None if args.opponent.lower() == "none" else args.opponent
+    try:
+        config = ppo_config(args.game, args.scenario, opponent, seed=args.seed, env_runners=args.env_runners,
+                            batch=args.batch, max_ticks=args.max_ticks)
+    except ValueError as exc:
+        parser.error(str(exc))
     import ray
 
     ray.init(num_cpus=max(2, args.env_runners + 1), include_dashboard=False, log_to_driver=False)
     try:
-        opponent = None if args.opponent.lower() == "none" else args.opponent
-        algo, returns = train(args.game, args.scenario, opponent, iterations=args.iterations, seed=args.seed,
-                              env_runners=args.env_runners, batch=args.batch, max_ticks=args.max_ticks)
+        algo, returns = train(config, args.iterations)
         for iteration, value in enumerate(returns, 1):
             print(f"iteration {iteration}: mean episode return {value:.3f}")
         print(f"masked actions played: {rllib_masked_actions_played(algo)}")
