@@ -277,3 +277,18 @@ def test_mirroring_leaves_team_0_as_it_is():
     env, same = make("rts", "10v10", num_envs=2, mirror=True, seed=1), make("rts", "10v10", num_envs=2, seed=1)
     assert not env.mirrored and env.mirror_actions.tolist() == list(range(9))
     assert np.array_equal(env.reset()[0], same.reset()[0])
+
+
+@pytest.mark.parametrize("game_name,scenario", [("rts", "10v13"), ("soccer", "8v8")])
+def test_a_mirrored_team_1_stays_in_bounds_with_the_engines_masks_mapped(game_name, scenario):
+    """Also where the teams differ in size (10 v 13): team 1's own units come first."""
+    env = make(game_name, scenario, num_envs=4, opponent="random", team=1, mirror=True, seed=6)
+    obs, infos = env.reset()
+    assert obs.shape == (4, len(env.units), env.observation_size)
+    assert env.view_order.tolist() == env.units.tolist() + env.opponent_units.tolist()
+    policy = np.random.default_rng(6)
+    for _ in range(30):
+        engine_masks = env.batch.legal_actions()[:, env.units]
+        assert np.array_equal(infos["action_mask"], engine_masks[:, :, env.mirror_actions])
+        obs, _, _, _, infos = env.step(random_legal(infos["action_mask"], policy))
+        assert env.observation_space.contains(obs) and not infos["invalid"].any()
