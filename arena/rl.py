@@ -343,12 +343,13 @@ def rllib_env(env_config: Mapping[str, Any]) -> Any:
     """RLlib's `MultiAgentEnv` over the adapter, built from an RLlib ``env_config`` (a dict, or the
     `EnvContext` RLlib hands its env runners): ``game``, ``scenario``, ``opponent``, ``seed`` and
     any option of `arena.pettingzoo.parallel_env` (``max_ticks``, ``reward``, ``config_overrides``,
-    ``targeted_holds``, ...).
+    ``targeted_holds``, ...).  The env of env runner w, vector index v plays the matches of
+    ``derive_seed(seed, w, v)``, and ``reset(seed=s)`` those of ``derive_seed(s, w, v)`` (the
+    seeds RLlib gives its envs, ``seed + w + v``, would repeat across runners).
 
     Every agent's observation is ``{"observations": the flat vector, "action_mask": 0/1 float32}``,
     the layout RLlib's `ActionMaskingTorchRLModule` reads; dead units stay agents with a zero
-    observation and a NOOP-only mask, and the tick limit is a truncation.  The env of worker w,
-    vector index v plays the matches of ``derive_seed(seed, w, v)`` until RLlib seeds a reset.
+    observation and a NOOP-only mask, and the tick limit is a truncation.
     `masked_actions_played` counts the actions stepped that the last masks ruled out."""
     return _rllib_env_type()(env_config)
 
@@ -437,8 +438,9 @@ def _rllib_env_type() -> type:
                 raise ValueError(f"{fixed[0]} is fixed by arena.rl")
             self.par_env = ArenaParallelEnv(game, scenario, opponent, observation="flat", dead_agents="zero",
                                             tick_limit="truncation", outcome_info=False, **options)
-            worker, vector = getattr(env_config, "worker_index", 0), getattr(env_config, "vector_index", 0)
-            self.par_env.seed(derive_seed(seed, int(worker), int(vector)))
+            self.slot = (int(getattr(env_config, "worker_index", 0)), int(getattr(env_config, "vector_index", 0)))
+            """(env runner, vector index): the matches this env plays are derived from it."""
+            self.par_env.seed(derive_seed(seed, *self.slot))
             self.possible_agents = list(self.par_env.possible_agents)
             self.agents = list(self.possible_agents)
             inner = self.par_env
@@ -452,7 +454,10 @@ def _rllib_env_type() -> type:
 
         def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
                   ) -> tuple[dict[Any, Any], dict[Any, Any]]:
-            observations, infos = self.par_env.reset(seed=seed, options=options)
+            # RLlib seeds env i of runner w with seed + w + i, the same for (w + 1, i) as for
+            # (w, i + 1): deriving from the slot keeps every env's matches apart.
+            match_seed = None if seed is None else derive_seed(seed, *self.slot)
+            observations, infos = self.par_env.reset(seed=match_seed, options=options)
             self.agents = list(self.par_env.agents)
             return self._with_masks(observations), infos
 

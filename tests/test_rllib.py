@@ -88,12 +88,15 @@ def test_envs_of_other_runners_and_vector_slots_play_other_matches():
             super().__init__(game="soccer", scenario="4v4", opponent="random", seed=5)
             self.worker_index, self.vector_index = worker, vector
 
-    seeds = []
-    for worker, vector in [(0, 0), (1, 0), (1, 1), (0, 0)]:
+    seeds, seeded = [], []
+    for worker, vector in [(0, 0), (1, 0), (0, 1), (0, 0)]:
         env = rllib_env(Context(worker, vector))
         env.reset()
         seeds.append(env.par_env.match_seed)
+        env.reset(seed=5 + worker + vector)  # what RLlib gives env `vector` of runner `worker` with seed 5
+        seeded.append(env.par_env.match_seed)
     assert len(set(seeds[:3])) == 3 and seeds[3] == seeds[0]
+    assert len(set(seeded[:3])) == 3 and seeded[3] == seeded[0]
 
 
 def test_bad_options_fail_when_the_config_is_made():
