@@ -96,6 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="self-play: episodes between two snapshots of the learner (default 50, or the curriculum's)")
     p.add_argument("--pool-size", type=int, default=None,
                    help="self-play: snapshots kept, the oldest leaving first (default 5, or the curriculum's)")
+    p.add_argument("--imitate", metavar="TEACHER",
+                   help="first fit the learner to a teacher's play, e.g. scripted (see ai/learners/imitation.py)")
+    p.add_argument("--imitate-episodes", type=int, default=0,
+                   help="demonstration matches of the teacher against --opponent (the last fifth held out)")
     p.add_argument("--episodes", type=int, required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="the run's folder: team.npz, curve.csv, run.json, checkpoint.npz")
@@ -415,7 +419,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     setup = TrainSetup(game=game.name, scenario=args.scenario, learner=args.learner, opponent=args.opponent,
                        episodes=args.episodes, seed=args.seed, out=Path(args.out), eval_every=args.eval_every,
                        eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config,
-                       select_matches=args.select_matches, curriculum=_curriculum(args))
+                       select_matches=args.select_matches, curriculum=_curriculum(args), imitate=args.imitate,
+                       imitate_episodes=args.imitate_episodes)
     bar = _progress_bar(args.episodes, disable=args.json)
 
     def progress(done: int, total: int, row: dict[str, Any]) -> None:
@@ -437,6 +442,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"trained {args.learner} for {args.episodes} episodes: greedy win rate {last['win_rate']:.2f}, "
               f"score difference {last['score_diff']:+.2f}, {summary['weights']} weights")
         print(f"team file: {summary['team']}   (use it as --teams \"{args.learner}(path={summary['team']})\")")
+        if "imitation" in summary:
+            fit = summary["imitation"]
+            print(f"imitation of {fit['teacher']} ({fit['episodes']} matches, {fit['samples']} choices): agreement on "
+                  f"held-out choices {fit['agreement_held_out']:.3f} (untrained {fit['agreement_untrained']:.3f}); "
+                  f"the fitted start is {summary['out']}/imitated.npz")
         if setup.curriculum is not None:
             played = ", ".join(f"{name} {count}" for name, count in summary["opponents"].items())
             print(f"training episodes by opponent: {played} (each episode's in {summary['out']}/episodes.csv)")

@@ -62,6 +62,9 @@ class LearnerConfig:
                                           "team file from before the field existed loads as v1)")
     aim_targets: int = param(0, "RTS: hold-and-fire-at actions per marine, one per nearest living enemy in range, "
                                 "played as the rules' targeted hold (0: HOLD fires at the nearest enemy)", min=0, max=8)
+    tactics: bool = param(False, "RTS: add the features of the scripted tactic's knowledge (its fire plan, approach "
+                                 "step and cell-score terms; see ai.learners.rts_domain.TACTIC_UNARY); needs "
+                                 "aim_targets >= 1")
     distributed_base: str = param("cgrl", "distributed learners: cgrl (two levels, learned CC switches) or cg "
                                           "(single level: max-plus among neighbours, no CCs)")
 
@@ -76,6 +79,8 @@ class LearnerConfig:
             raise ConfigError("traces", f"must be accumulating or replacing, got {self.traces!r}")
         if self.reward not in ("team", "local"):
             raise ConfigError("reward", f"must be team or local, got {self.reward!r}")
+        if self.tactics and not self.aim_targets:
+            raise ConfigError("tactics", "needs aim_targets >= 1 (the fire plan's target is an aimed hold)")
         if self.distributed_base not in ("cgrl", "cg"):
             raise ConfigError("distributed_base", f"must be cgrl or cg, got {self.distributed_base!r}")
 

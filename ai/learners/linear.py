@@ -101,11 +101,13 @@ def domain_class(game: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
-def make_domain(game: str, config: Any, constraints: str = "narrowing", aim: int = 0) -> Any:
+def make_domain(game: str, config: Any, constraints: str = "narrowing", aim: int = 0, tactics: bool = False) -> Any:
     """The learning domain of a game (features and constraints), with a constraint library (see
-    `ai.learners.config.CONSTRAINT_LIBRARIES`) and, in the RTS, `aim` aimed holds per marine."""
+    `ai.learners.config.CONSTRAINT_LIBRARIES`) and, in the RTS, `aim` aimed holds per marine and
+    the tactic features (`tactics`)."""
     library = "narrowing" if constraints == "random" else constraints
-    built = domain_class(game).for_config(config, constraints=library, aim=aim)
+    extra = {"tactics": True} if tactics else {}
+    built = domain_class(game).for_config(config, constraints=library, aim=aim, **extra)
     return RandomConstraints(built) if constraints == "random" else built
 
 
@@ -130,7 +132,8 @@ class LinearLearner(Team):
     # -- set-up ----------------------------------------------------------------------------------
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
-        self.domain = make_domain(info.game, info.config, self.config.constraints, self.config.aim_targets)
+        self.domain = make_domain(info.game, info.config, self.config.constraints, self.config.aim_targets,
+                                  self.config.tactics)
         if self.weights is None:
             self.game = info.game
             self.team_size = len(info.units)

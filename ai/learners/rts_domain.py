@@ -64,6 +64,24 @@ every feature and constraint above, and bring these features (`AIM_UNARY`, `AIM_
 - ``same_target`` (pair): both marines fire at the same enemy;
 - ``overkill`` (pair): both fire at the same enemy that one of them kills alone.
 
+Tactic features (`tactics` = true, with aiming): the knowledge of the built-in `scripted` tactic,
+each a separate feature whose weight is learned (`TACTIC_UNARY`; `ai.rts.scripted.fight_terms`):
+
+- ``plan_fire``: the aimed hold fires at the enemy the squad's fire plan gives this marine
+  (focus fire without overkill: the weakest enemies the ready marines can kill this tick first,
+  each with just enough shots);
+- ``approach_step``: before contact (every enemy beyond 30 cells), the step toward the squad's
+  gathering point (a blob around its centre, which walks on toward the nearest enemy while
+  compact);
+- ``cell_attack``: in contact, a live enemy in range of the cell when the weapon is ready (plus
+  half for the squad's focus target; 0.3 while the weapon cools down);
+- ``cell_new_guns``: in contact, enemies that would get a target only because of this cell, over 4;
+- ``cell_exposure``: in contact, the predicted incoming fire on the cell next tick over the hit
+  points left (plus 5 if it would kill), over 5;
+- ``cell_to_focus``: in contact, the cell's distance to the focus target, over 10.
+
+Aimed holds stand on the marine's cell: they take the cell terms of HOLD.
+
 With aiming, the narrowing library has a group constraint too, ``no_overkill``: of the (at most
 3) nearest ready marines that can fire at an enemy, no more fire at it than the shots that kill
 it (HOLD counts as fire at the nearest); a pair constraint when only two can.
@@ -84,6 +102,10 @@ A = 9
 AIM_UNARY = ("aim_killable", "aim_one_shot", "aim_focus", "aim_weak", "aim_threat", "new_in_range", "centre_distance")
 AIM_PAIR = ("same_target", "overkill")
 """The features aiming adds (see the module's docs)."""
+TACTIC_UNARY = ("plan_fire", "approach_step", "cell_attack", "cell_new_guns", "cell_exposure", "cell_to_focus")
+"""The tactic features (see the module's docs)."""
+ENGAGE = 30.0
+"""Beyond this distance from every enemy a squad approaches (as `scripted`'s default `engage`)."""
 NEIGHBOURS = 2
 """Each marine's coordination-graph edges go to its nearest teammates (at most this many)."""
 EDGE_RADIUS = 12.0
@@ -123,11 +145,16 @@ class RtsDomain:
     curve_label = "living marines, own - enemy"
 
     @classmethod
-    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0) -> RtsDomain:
-        """The domain of a game config: its unit types' damage, the constraint library, `aim`."""
-        return cls(constraints=constraints, aim=aim, damage={name: unit.damage for name, unit in config.unit_types.items()})
+    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0, tactics: bool = False) -> RtsDomain:
+        """The domain of a game config: its unit types' damage, the constraint library, `aim`, `tactics`."""
+        return cls(constraints=constraints, aim=aim, damage={name: unit.damage for name, unit in config.unit_types.items()},
+                   tactics=tactics)
 
-    def __init__(self, constraints: str = "narrowing", aim: int = 0, damage: dict[str, int] | None = None) -> None:
+    def __init__(self, constraints: str = "narrowing", aim: int = 0, damage: dict[str, int] | None = None,
+                 tactics: bool = False) -> None:
+        if tactics and not aim:
+            raise ValueError("the tactic features need aiming (aim >= 1)")
+        self.tactics = tactics
         self.constraints = constraints
         self.min_choices = 2 if constraints == "narrowing" else 1
         """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
@@ -139,6 +166,8 @@ class RtsDomain:
         if aim:
             self.unary_names = RtsDomain.unary_names + AIM_UNARY
             self.pair_names = RtsDomain.pair_names + AIM_PAIR
+        if tactics:
+            self.unary_names = self.unary_names + TACTIC_UNARY
             if constraints == "narrowing":
                 self.constraint_names = RtsDomain.constraint_names + ("no_overkill",)
                 self.constraint_kinds = RtsDomain.constraint_kinds + ("group",)
@@ -241,6 +270,8 @@ class RtsDomain:
             targets = self._aim(obs, f, live, me, foes, d_now, d_next, my_range, foe_range, ready, hp, max_hp, dc)
             mask[live, A:] = targets >= 0
             codes[live, A:] = np.where(targets >= 0, TARGETED_HOLD + targets, 0)
+            if self.tactics:
+                self._tactics(obs, f, targets)
         unary[live] = f
         local_top[live] = np.stack([np.ones(len(me)), hp[me] / max_hp[me], wounded, ready, in_range, near, far,
                                     (d_now <= foe_range[None, :]).sum(axis=1) / 4.0, np.minimum(1.0, dc / 10.0)], axis=1)
@@ -309,6 +340,30 @@ class RtsDomain:
         f[:, :, column["new_in_range"]] = ((d_next <= my_range[:, None, None]).sum(axis=2) - now[:, None]) / 4.0
         f[:, :, column["centre_distance"]] = np.minimum(1.0, dc / 10.0)[:, None]
         return targets
+
+    def _tactics(self, obs: dict[str, Any], f: np.ndarray, targets: np.ndarray) -> None:
+        """Fill the tactic features of `f` (live marines, actions, features) from `scripted`'s terms."""
+        from ai.rts.scripted import approach_actions, fight_terms
+        from ai.rts.tactics import View
+
+        base = len(self.unary_names) - len(TACTIC_UNARY)
+        column = {name: base + k for k, name in enumerate(TACTIC_UNARY)}
+        view = View.of(obs)
+        grid = view.occupied()
+        rows = np.arange(len(view.me))
+        if np.sqrt(view.d2.min()) > ENGAGE:
+            f[rows, approach_actions(view, grid, 6.0), column["approach_step"]] = 1.0
+            return
+        damage = np.array([self.damage.get(kind, 6) for kind in obs["unit_type"]], dtype=np.int64)
+        terms = fight_terms(view, obs, grid, damage)
+        cells = np.concatenate([np.arange(A), np.zeros(self.aim, dtype=np.int64)])  # aimed holds: HOLD's cell
+        f[:, :, column["cell_attack"]] = terms.attack[:, cells]
+        f[:, :, column["cell_new_guns"]] = terms.new_guns[:, cells] / 4.0
+        f[:, :, column["cell_exposure"]] = terms.exposure[:, cells] / 5.0
+        f[:, :, column["cell_to_focus"]] = terms.to_focus[:, cells] / 10.0
+        planned = terms.target >= 0
+        aimed = targets[planned] == view.foe[terms.target[planned]][:, None]                # (planned, K)
+        f[np.flatnonzero(planned)[:, None], A + np.arange(self.aim)[None, :], column["plan_fire"]] = aimed
 
     def _aim_pairs(self, pair, edges, live, targets, obs, me, hp) -> None:
         """Fill the aiming pair features: the same target, and overkill of a target one shot kills."""

@@ -51,7 +51,7 @@ EPISODE_FIELDS = ("episode", "phase", "opponent", "score_diff", "ticks")
 """`episodes.csv`: per training episode (1-based), its curriculum phase (0-based), its opponent
 (a team spec, or ``self@E``: the learner's snapshot after E episodes) and its result."""
 
-TRAINING, EVALUATION, SELECTION, LEAGUE = 1, 2, 3, 4
+TRAINING, EVALUATION, SELECTION, LEAGUE, IMITATION = 1, 2, 3, 4, 5
 """The seed streams of a run (see the module's docs)."""
 
 
@@ -76,12 +76,18 @@ class TrainSetup:
     """Selection matches per curve point, which pick `best.npz` (None: as many as `eval_matches`)."""
     curriculum: Curriculum | None = None
     """The training opponents by phase (None: every episode plays `opponent`)."""
+    imitate: str | None = None
+    """A teacher's team spec: before training, fit the learner to its play (`ai.learners.imitation`)."""
+    imitate_episodes: int = 0
+    """Demonstration matches of the teacher against `opponent` (the last fifth held out)."""
+    imitate_epochs: int = 5
+    """Passes of the imitation fit over the demonstrations."""
 
     def __post_init__(self) -> None:
         if self.learner not in LEARNERS:
             raise ArenaError(f"unknown learner {self.learner!r} (known: {', '.join(LEARNERS)})")
-        if self.episodes < 1:
-            raise ArenaError(f"episodes must be >= 1, got {self.episodes}")
+        if self.episodes < (0 if self.imitate else 1):
+            raise ArenaError(f"episodes must be >= {0 if self.imitate else 1}, got {self.episodes}")
         if self.learner_config.top_scope == "agent" and self.learner not in ("unary", "cgrl"):
             raise ArenaError(f"top_scope=agent is for the centralized two-level learners (unary, cgrl), not {self.learner}")
         if self.learner_config.aim_targets and not domain_class(self.game).aims:
@@ -94,6 +100,21 @@ class TrainSetup:
             raise ArenaError(f"select_matches must be >= 0, got {self.select_matches}")
         if self.max_ticks is not None and self.max_ticks < 1:
             raise ArenaError(f"max_ticks must be >= 1, got {self.max_ticks}")
+        if self.imitate is not None:
+            if self.learner not in ("cg", "unary", "cgrl"):
+                raise ArenaError(f"--imitate fits the centralized learners cg, unary and cgrl, not {self.learner}")
+            if not self.learner_config.relational:
+                raise ArenaError("--imitate fits relational (shared) weights: drop --set relational=false")
+            if self.imitate_episodes < 2:
+                raise ArenaError(f"--imitate-episodes must be >= 2 (the last fifth is held out), got {self.imitate_episodes}")
+            if self.imitate_epochs < 1:
+                raise ArenaError(f"imitate_epochs must be >= 1, got {self.imitate_epochs}")
+            try:
+                make_team(self.imitate, _family(self.game))
+            except (ArenaError, ValueError) as exc:
+                raise ArenaError(f"imitation teacher {self.imitate!r}: {exc}") from None
+        elif self.imitate_episodes:
+            raise ArenaError("--imitate-episodes needs --imitate TEACHER")
         if self.eval_every <= 0:
             self.eval_every = max(1, self.episodes // 20)
         if self.curriculum is not None:
@@ -114,8 +135,10 @@ class TrainSetup:
 
 
 def run_seeds(setup: TrainSetup) -> dict[str, list[int]]:
-    """The match seeds of a run by use: training episodes, evaluation and selection matches."""
-    return {"training": [derive_seed(setup.seed, TRAINING, k) for k in range(setup.episodes)],
+    """The match seeds of a run by use: training episodes, evaluation and selection matches (and
+    the teacher's demonstrations, with imitation)."""
+    demonstrations = {"imitation": [derive_seed(setup.seed, IMITATION, k) for k in range(setup.imitate_episodes)]}
+    return {**(demonstrations if setup.imitate else {}),"training": [derive_seed(setup.seed, TRAINING, k) for k in range(setup.episodes)],
             "evaluation": [derive_seed(setup.seed, EVALUATION, k) for k in range(setup.eval_matches)],
             "selection": [derive_seed(setup.seed, SELECTION, k) for k in range(setup.select_matches or 0)]}
 
@@ -214,6 +237,10 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
         state = {"setup": _setup_data(setup), "episode": 0, "curve": [], "seconds": 0.0, "ticks": 0,
                  "train_score": 0.0, "episodes": []}
     seeds = run_seeds(setup)
+    if setup.imitate and "imitation" not in state:
+        state["imitation"] = _imitate(setup, learner, seeds["imitation"])
+        learner.save(out / "imitated.npz", extra={"trained": _setup_data(setup), "imitation": state["imitation"]})
+        _checkpoint(learner, state, out, 0, _window(), league)
     if not state["curve"] and setup.eval_matches:
         _record(setup, learner, state, seeds, out, 0, _window(), league)
         if progress:
@@ -266,7 +293,19 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             "best_episode": best.get("episode"), "curve": state["curve"], "weights": learner.weight_count(),
             "seconds": round(state["seconds"], 2), "ticks": state["ticks"],
             "train_score": state["train_score"] / max(1, state["episode"]), "opponents": played,
-            "pool": list(league.pool)}
+            "pool": list(league.pool), **({"imitation": state["imitation"]} if "imitation" in state else {})}
+
+
+def _imitate(setup: TrainSetup, learner: LinearLearner, seeds: list[int]) -> dict[str, Any]:
+    """Record the teacher's demonstrations (sides alternating) and fit `learner` to them."""
+    from ai.learners.imitation import Recorder, imitate
+
+    recorder = Recorder(make_team(setup.imitate or "", _family(setup.game)), learner)
+    wins = 0
+    for k, seed in enumerate(seeds):
+        wins += _match(setup, recorder, seed, side=k % 2)["winner"] == 0  # type: ignore[arg-type]
+    figures = imitate(learner, recorder, setup.imitate_epochs, derive_seed(setup.seed, IMITATION, len(seeds)))
+    return {"teacher": setup.imitate, "episodes": len(seeds), "teacher_win_rate": wins / len(seeds), **figures}
 
 
 def _fresh_league(setup: TrainSetup) -> LeagueState:
@@ -370,6 +409,9 @@ def _setup_data(setup: TrainSetup) -> dict[str, Any]:
         del data["curriculum"]
     else:
         data["curriculum"] = setup.curriculum.to_data()
+    if setup.imitate is None:
+        for key in ("imitate", "imitate_episodes", "imitate_epochs"):
+            del data[key]
     return data
 
 
