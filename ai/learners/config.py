@@ -65,6 +65,14 @@ class LearnerConfig:
     tactics: bool = param(False, "RTS: add the features of the scripted tactic's knowledge (its fire plan, approach "
                                  "step and cell-score terms; see ai.learners.rts_domain.TACTIC_UNARY); needs "
                                  "aim_targets >= 1")
+    fine_tune: str = param("td", "what a training episode teaches the centralized learners: td (their SARSA updates) "
+                                 "or search (paired policy search over the bottom level's unary weights: see "
+                                 "ai.learners.train; meant to improve on an imitated start)")
+    search_sigma: float = param(0.3, "search: a candidate's noise, relative to the root mean square of the nonzero "
+                                     "unary weights", min=0.0, max=10.0)
+    search_matches: int = param(10, "search: matches a candidate and the incumbent each play per round, on the same "
+                                    "seeds and opponents (a round is 2 x this many training episodes)", min=1,
+                                max=10_000)
     distributed_base: str = param("cgrl", "distributed learners: cgrl (two levels, learned CC switches) or cg "
                                           "(single level: max-plus among neighbours, no CCs)")
 
@@ -81,6 +89,8 @@ class LearnerConfig:
             raise ConfigError("reward", f"must be team or local, got {self.reward!r}")
         if self.tactics and not self.aim_targets:
             raise ConfigError("tactics", "needs aim_targets >= 1 (the fire plan's target is an aimed hold)")
+        if self.fine_tune not in ("td", "search"):
+            raise ConfigError("fine_tune", f"must be td or search, got {self.fine_tune!r}")
         if self.distributed_base not in ("cgrl", "cg"):
             raise ConfigError("distributed_base", f"must be cgrl or cg, got {self.distributed_base!r}")
 

@@ -51,7 +51,7 @@ EPISODE_FIELDS = ("episode", "phase", "opponent", "score_diff", "ticks")
 """`episodes.csv`: per training episode (1-based), its curriculum phase (0-based), its opponent
 (a team spec, or ``self@E``: the learner's snapshot after E episodes) and its result."""
 
-TRAINING, EVALUATION, SELECTION, LEAGUE, IMITATION = 1, 2, 3, 4, 5
+TRAINING, EVALUATION, SELECTION, LEAGUE, IMITATION, SEARCH = 1, 2, 3, 4, 5, 6
 """The seed streams of a run (see the module's docs)."""
 
 
@@ -115,6 +115,16 @@ class TrainSetup:
                 raise ArenaError(f"imitation teacher {self.imitate!r}: {exc}") from None
         elif self.imitate_episodes:
             raise ArenaError("--imitate-episodes needs --imitate TEACHER")
+        if self.learner_config.fine_tune == "search":
+            per_round = 2 * self.learner_config.search_matches
+            if self.learner not in ("cg", "unary", "cgrl") or not self.learner_config.relational:
+                raise ArenaError(f"fine_tune=search is for the relational centralized learners cg, unary and cgrl, "
+                                 f"not {self.learner}")
+            if self.episodes % per_round:
+                raise ArenaError(f"with fine_tune=search, episodes must be a multiple of 2 x search_matches = "
+                                 f"{per_round}, got {self.episodes}")
+            if self.curriculum is not None and self.curriculum.self_play:
+                raise ArenaError("fine_tune=search plays a league of fixed opponents: drop self from it")
         if self.eval_every <= 0:
             self.eval_every = max(1, self.episodes // 20)
         if self.curriculum is not None:
@@ -247,6 +257,8 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             progress(0, setup.episodes, state["curve"][-1])
     window = _window(state.get("window"))
     opponents = _Opponents(setup, out)
+    if setup.learner_config.fine_tune == "search":
+        _search(setup, learner, state, seeds, out, league, window, opponents, progress)
     for episode in range(state["episode"], setup.episodes):
         learner.training = True
         learner.episode = episode
@@ -293,7 +305,67 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             "best_episode": best.get("episode"), "curve": state["curve"], "weights": learner.weight_count(),
             "seconds": round(state["seconds"], 2), "ticks": state["ticks"],
             "train_score": state["train_score"] / max(1, state["episode"]), "opponents": played,
-            "pool": list(league.pool), **({"imitation": state["imitation"]} if "imitation" in state else {})}
+            "pool": list(league.pool), **{key: state[key] for key in ("imitation", "search") if key in state}}
+
+
+def _search(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]], out: Path,
+            league: LeagueState, window: dict[str, Any], opponents: _Opponents,
+            progress: Callable[[int, int, dict[str, Any]], None] | None) -> None:
+    """Paired policy search (`fine_tune = "search"`), in rounds of 2 x `search_matches` episodes.
+
+    A round perturbs the bottom level's unary weights (the incumbent) by Gaussian noise of
+    `search_sigma` times their root mean square (seed stream 6, by round), plays the incumbent and
+    the candidate greedily on the same training seeds and drawn opponents (sides alternating),
+    and keeps the candidate only if it scores more: wins count 1, draws 0.5, and 0.05 per point
+    of score difference breaks ties.  Comparing on the same seeds makes the comparison paired.
+    A kill resumes at the last round's end (the checkpoint)."""
+    config = setup.learner_config
+    per_round = 2 * config.search_matches
+    curriculum = setup.league
+    search = state.setdefault("search", {"rounds": 0, "accepted": 0})
+    assert learner.weights is not None
+    while state["episode"] + per_round <= setup.episodes:
+        start = state["episode"]
+        rng = np.random.default_rng(derive_seed(setup.seed, SEARCH, search["rounds"]))
+        incumbent = learner.weights["unary"].copy()
+        nonzero = incumbent[incumbent != 0]
+        scale = float(np.sqrt(np.mean(nonzero ** 2))) if len(nonzero) else 1.0
+        candidate = incumbent + config.search_sigma * scale * rng.standard_normal(incumbent.shape)
+        count = config.search_matches
+        round_seeds = seeds["training"][start:start + count]
+        phases = [curriculum.phase_of(start + k) for k in range(count)]
+        drawn = [league.draw(curriculum.phases[phase]) for phase in phases]
+        points = []
+        learner.training = False  # greedy: the search compares the two policies, not their exploration
+        for offset, weights in ((0, incumbent), (count, candidate)):
+            learner.weights["unary"] = weights
+            total = 0.0
+            for k, (seed, name) in enumerate(zip(round_seeds, drawn)):
+                result = _match(setup, learner, seed, side=k % 2, opponent=(name, opponents.team(name)))
+                diff = result["score"][0] - result["score"][1]
+                total += (result["winner"] == 0) + 0.5 * (result["winner"] is None) + 0.05 * diff
+                window["ticks"] += result["ticks"]
+                window["episodes"] += 1
+                window["reward"] += diff
+                window["opponents"][name] = window["opponents"].get(name, 0) + 1
+                state["train_score"] = state.get("train_score", 0.0) + diff
+                state.setdefault("episodes", []).append({"episode": start + offset + k + 1, "phase": phases[k],
+                                                         "opponent": name, "score_diff": diff,
+                                                         "ticks": result["ticks"]})
+            points.append(total)
+        accepted = points[1] > points[0]
+        learner.weights["unary"] = candidate if accepted else incumbent
+        search["rounds"] += 1
+        search["accepted"] += int(accepted)
+        done = start + per_round
+        if done // setup.eval_every > start // setup.eval_every or done == setup.episodes:
+            _record(setup, learner, state, seeds, out, done, window, league)
+            window.clear()
+            window.update(_window())
+            if progress and state["curve"]:
+                progress(done, setup.episodes, state["curve"][-1])
+        else:
+            _checkpoint(learner, state, out, done, window, league)
 
 
 def _imitate(setup: TrainSetup, learner: LinearLearner, seeds: list[int]) -> dict[str, Any]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -159,3 +160,36 @@ def test_the_cli_imitates(tmp_path, capsys):
     assert code == 0
     assert "imitation of scripted (2 matches" in capsys.readouterr().out
     assert (tmp_path / "cli" / "imitated.npz").exists()
+
+
+def _search_setup(tmp_path, name, episodes, **changes):
+    config = LearnerConfig(aim_targets=5, tactics=True, fine_tune="search", search_matches=2, search_sigma=3.0)
+    return _setup(tmp_path, out=tmp_path / name, episodes=episodes, learner_config=config, eval_every=4,
+                  max_ticks=200, **changes)
+
+
+def _results(curve):
+    return [{k: v for k, v in row.items() if k not in ("seconds_per_episode", "ticks_per_second")} for row in curve]
+
+
+def test_search_fine_tuning_is_paired_deterministic_and_resumes_exactly(tmp_path):
+    whole = train(_search_setup(tmp_path, "whole", 8))
+    assert whole["search"]["rounds"] == 2 and [row["episode"] for row in whole["curve"]] == [0, 4, 8]
+    rows = list(csv.DictReader(open(tmp_path / "whole" / "episodes.csv")))
+    assert [int(r["episode"]) for r in rows] == list(range(1, 9))
+    # Incumbent and candidate of a round meet the same opponents (and seeds, by construction).
+    assert [r["opponent"] for r in rows[:2]] == [r["opponent"] for r in rows[2:4]]
+    start = LinearLearner.load(tmp_path / "whole" / "imitated.npz").weights["unary"]
+    final = LinearLearner.load(tmp_path / "whole" / "team.npz").weights["unary"]
+    assert np.array_equal(start, final) == (whole["search"]["accepted"] == 0)
+    train(_search_setup(tmp_path, "killed", 4))
+    resumed = train(_search_setup(tmp_path, "killed", 8), resume=True)
+    assert resumed["search"] == whole["search"] and _results(resumed["curve"]) == _results(whole["curve"])
+    assert np.array_equal(LinearLearner.load(tmp_path / "killed" / "team.npz").weights["unary"], final)
+
+
+def test_search_needs_whole_rounds_and_a_centralized_learner(tmp_path):
+    with pytest.raises(ArenaError, match="multiple of 2 x search_matches = 4, got 6"):
+        _search_setup(tmp_path, "x", 6)
+    with pytest.raises(ConfigError, match="fine_tune"):
+        LearnerConfig(fine_tune="evolve")
