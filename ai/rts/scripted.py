@@ -102,7 +102,7 @@ class ScriptedTeam(Team):
         terms = fight_terms(view, obs, grid, self.damage, self.margin, self.death)
         score = (self.w_att * terms.attack - self.w_act * terms.new_guns - self.w_exp * terms.exposure
                  - self.w_app * terms.to_focus)
-        actions = np.where(terms.ok, score, -np.inf).argmax(axis=1)
+        actions: np.ndarray = np.where(terms.ok, score, -np.inf).argmax(axis=1)
         firing = terms.target >= 0
         actions[firing] = TARGETED_HOLD + view.foe[terms.target[firing]]
         return actions
