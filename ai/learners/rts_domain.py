@@ -166,11 +166,11 @@ class RtsDomain:
         if aim:
             self.unary_names = RtsDomain.unary_names + AIM_UNARY
             self.pair_names = RtsDomain.pair_names + AIM_PAIR
-        if tactics:
-            self.unary_names = self.unary_names + TACTIC_UNARY
             if constraints == "narrowing":
                 self.constraint_names = RtsDomain.constraint_names + ("no_overkill",)
                 self.constraint_kinds = RtsDomain.constraint_kinds + ("group",)
+        if tactics:
+            self.unary_names = self.unary_names + TACTIC_UNARY
         # Where each action leaves the marine, and which are holds (aimed fire holds too).
         self.dx = np.concatenate([DX, np.zeros(aim, dtype=np.int64)])
         self.dy = np.concatenate([DY, np.zeros(aim, dtype=np.int64)])
