@@ -55,7 +55,7 @@ def test_the_first_library_decides_most_rts_marines_actions_and_old_team_files_k
         single += int(((legal >= 2) & (allowed == 1)).sum())
         choosing += int((legal >= 2).sum())
     assert single > 0.5 * choosing
-    shipped = LinearLearner.load("ai/learners/trained/cgrl_rts_10v10.npz")
+    shipped = LinearLearner.load("ai/learners/trained/cgrl_soccer_4v4.npz")  # trained before the libraries
     assert shipped.config.constraints == "v1"
     fresh = LinearLearner("cgrl")
     fresh.game, fresh.team_size, fresh.domain = "soccer", 4, make_domain("soccer", get_game("soccer").make_config("4v4"))
