@@ -194,7 +194,7 @@ def switch_biases(demos: Demonstrations, learner: LinearLearner) -> dict[int, bo
 
 def imitate(learner: LinearLearner, recorder: Recorder, epochs: int, seed: int) -> dict[str, Any]:
     """Fit `learner` (fresh) to the demonstrations `recorder` holds; returns the fit's figures."""
-    if learner.kind not in ("cg", "unary", "cgrl", "independent") or learner.config.relational is False:
+    if learner.kind not in ("cg", "unary", "cgrl") or not learner.config.relational:
         raise ValueError(f"imitation fits relational centralized learners (cg, unary, cgrl), not {learner.kind}")
     demos = recorder.demonstrations()
     fit, held = demos.split()

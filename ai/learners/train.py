@@ -14,6 +14,11 @@ matches alternate the learner's side (team 0, then team 1): in a scenario whose 
 The training episodes' opponents come from a curriculum of leagues (`ai.learners.league`; without
 one, every episode plays `opponent`), drawn by a generator of stream 4; evaluation and selection
 always play the fixed `opponent`.  `episodes.csv` records each training episode's opponent.
+
+With `imitate`, the run first fits the learner to a teacher's play (`ai.learners.imitation`;
+its demonstration matches on stream 5, the fitted start saved as `imitated.npz`), so episode 0
+evaluates the imitation.  With ``fine_tune = "search"`` the training episodes are rounds of
+paired policy search (`_search`; its noise on stream 6) instead of SARSA updates.
 """
 
 from __future__ import annotations
