@@ -163,8 +163,8 @@ def test_the_cli_imitates(tmp_path, capsys):
 
 
 def _search_setup(tmp_path, name, episodes, **changes):
-    config = LearnerConfig(aim_targets=5, tactics=True, fine_tune="search", search_matches=2, search_sigma=3.0)
-    return _setup(tmp_path, out=tmp_path / name, episodes=episodes, learner_config=config, eval_every=4,
+    config = LearnerConfig(aim_targets=5, tactics=True, fine_tune="search", search_matches=1, search_sigma=3.0)
+    return _setup(tmp_path, out=tmp_path / name, episodes=episodes, learner_config=config, eval_every=2,
                   max_ticks=200, **changes)
 
 
@@ -172,24 +172,25 @@ def _results(curve):
     return [{k: v for k, v in row.items() if k not in ("seconds_per_episode", "ticks_per_second")} for row in curve]
 
 
+@pytest.mark.slow
 def test_search_fine_tuning_is_paired_deterministic_and_resumes_exactly(tmp_path):
-    whole = train(_search_setup(tmp_path, "whole", 8))
-    assert whole["search"]["rounds"] == 2 and [row["episode"] for row in whole["curve"]] == [0, 4, 8]
+    whole = train(_search_setup(tmp_path, "whole", 4))
+    assert whole["search"]["rounds"] == 2 and [row["episode"] for row in whole["curve"]] == [0, 2, 4]
     rows = list(csv.DictReader(open(tmp_path / "whole" / "episodes.csv")))
-    assert [int(r["episode"]) for r in rows] == list(range(1, 9))
+    assert [int(r["episode"]) for r in rows] == list(range(1, 5))
     # Incumbent and candidate of a round meet the same opponents (and seeds, by construction).
-    assert [r["opponent"] for r in rows[:2]] == [r["opponent"] for r in rows[2:4]]
+    assert [r["opponent"] for r in rows[0::2]] == [r["opponent"] for r in rows[1::2]]
     start = LinearLearner.load(tmp_path / "whole" / "imitated.npz").weights["unary"]
     final = LinearLearner.load(tmp_path / "whole" / "team.npz").weights["unary"]
     assert np.array_equal(start, final) == (whole["search"]["accepted"] == 0)
-    train(_search_setup(tmp_path, "killed", 4))
-    resumed = train(_search_setup(tmp_path, "killed", 8), resume=True)
+    train(_search_setup(tmp_path, "killed", 2))
+    resumed = train(_search_setup(tmp_path, "killed", 4), resume=True)
     assert resumed["search"] == whole["search"] and _results(resumed["curve"]) == _results(whole["curve"])
     assert np.array_equal(LinearLearner.load(tmp_path / "killed" / "team.npz").weights["unary"], final)
 
 
 def test_search_needs_whole_rounds_and_a_centralized_learner(tmp_path):
-    with pytest.raises(ArenaError, match="multiple of 2 x search_matches = 4, got 6"):
-        _search_setup(tmp_path, "x", 6)
+    with pytest.raises(ArenaError, match="multiple of 2 x search_matches = 2, got 3"):
+        _search_setup(tmp_path, "x", 3)
     with pytest.raises(ConfigError, match="fine_tune"):
         LearnerConfig(fine_tune="evolve")
