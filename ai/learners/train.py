@@ -14,6 +14,11 @@ matches alternate the learner's side (team 0, then team 1): in a scenario whose 
 The training episodes' opponents come from a curriculum of leagues (`ai.learners.league`; without
 one, every episode plays `opponent`), drawn by a generator of stream 4; evaluation and selection
 always play the fixed `opponent`.  `episodes.csv` records each training episode's opponent.
+
+With `imitate`, the run first fits the learner to a teacher's play (`ai.learners.imitation`;
+its demonstration matches on stream 5, the fitted start saved as `imitated.npz`), so episode 0
+evaluates the imitation.  With ``fine_tune = "search"`` the training episodes are rounds of
+paired policy search (`_search`; its noise on stream 6) instead of SARSA updates.
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ EPISODE_FIELDS = ("episode", "phase", "opponent", "score_diff", "ticks")
 """`episodes.csv`: per training episode (1-based), its curriculum phase (0-based), its opponent
 (a team spec, or ``self@E``: the learner's snapshot after E episodes) and its result."""
 
-TRAINING, EVALUATION, SELECTION, LEAGUE = 1, 2, 3, 4
+TRAINING, EVALUATION, SELECTION, LEAGUE, IMITATION, SEARCH = 1, 2, 3, 4, 5, 6
 """The seed streams of a run (see the module's docs)."""
 
 
@@ -79,12 +84,18 @@ class TrainSetup:
     envs: int | None = None
     """Train on this many lanes of the game's batched engine at once (`ai.learners.batched`);
     None: one match at a time through the match loop."""
+    imitate: str | None = None
+    """A teacher's team spec: before training, fit the learner to its play (`ai.learners.imitation`)."""
+    imitate_episodes: int = 0
+    """Demonstration matches of the teacher against `opponent` (the last fifth held out)."""
+    imitate_epochs: int = 5
+    """Passes of the imitation fit over the demonstrations."""
 
     def __post_init__(self) -> None:
         if self.learner not in LEARNERS:
             raise ArenaError(f"unknown learner {self.learner!r} (known: {', '.join(LEARNERS)})")
-        if self.episodes < 1:
-            raise ArenaError(f"episodes must be >= 1, got {self.episodes}")
+        if self.episodes < (0 if self.imitate else 1):
+            raise ArenaError(f"episodes must be >= {0 if self.imitate else 1}, got {self.episodes}")
         if self.learner_config.top_scope == "agent" and self.learner not in ("unary", "cgrl"):
             raise ArenaError(f"top_scope=agent is for the centralized two-level learners (unary, cgrl), not {self.learner}")
         if self.learner_config.aim_targets and not domain_class(self.game).aims:
@@ -97,6 +108,31 @@ class TrainSetup:
             raise ArenaError(f"select_matches must be >= 0, got {self.select_matches}")
         if self.max_ticks is not None and self.max_ticks < 1:
             raise ArenaError(f"max_ticks must be >= 1, got {self.max_ticks}")
+        if self.imitate is not None:
+            if self.learner not in ("cg", "unary", "cgrl"):
+                raise ArenaError(f"--imitate fits the centralized learners cg, unary and cgrl, not {self.learner}")
+            if not self.learner_config.relational:
+                raise ArenaError("--imitate fits relational (shared) weights: drop --set relational=false")
+            if self.imitate_episodes < 2:
+                raise ArenaError(f"--imitate-episodes must be >= 2 (the last fifth is held out), got {self.imitate_episodes}")
+            if self.imitate_epochs < 1:
+                raise ArenaError(f"imitate_epochs must be >= 1, got {self.imitate_epochs}")
+            try:
+                make_team(self.imitate, _family(self.game))
+            except (ArenaError, ValueError) as exc:
+                raise ArenaError(f"imitation teacher {self.imitate!r}: {exc}") from None
+        elif self.imitate_episodes:
+            raise ArenaError("--imitate-episodes needs --imitate TEACHER")
+        if self.learner_config.fine_tune == "search":
+            per_round = 2 * self.learner_config.search_matches
+            if self.learner not in ("cg", "unary", "cgrl") or not self.learner_config.relational:
+                raise ArenaError(f"fine_tune=search is for the relational centralized learners cg, unary and cgrl, "
+                                 f"not {self.learner}")
+            if self.episodes % per_round:
+                raise ArenaError(f"with fine_tune=search, episodes must be a multiple of 2 x search_matches = "
+                                 f"{per_round}, got {self.episodes}")
+            if self.curriculum is not None and self.curriculum.self_play:
+                raise ArenaError("fine_tune=search plays a league of fixed opponents: drop self from it")
         if self.eval_every <= 0:
             self.eval_every = max(1, self.episodes // 20)
         if self.envs is not None:
@@ -105,6 +141,8 @@ class TrainSetup:
             self.envs = check_envs(self.envs, self.learner)
             if self.curriculum is not None:
                 raise LeagueError("the batched trainer (envs) trains against one opponent, not a league or curriculum")
+            if self.learner_config.fine_tune == "search":
+                raise ArenaError("fine_tune=search plays its paired rounds one match at a time: drop --envs")
         if self.curriculum is not None:
             if self.curriculum.learner not in (None, self.learner):
                 raise LeagueError(f"the curriculum is written for {self.curriculum.learner}, not {self.learner}")
@@ -123,8 +161,10 @@ class TrainSetup:
 
 
 def run_seeds(setup: TrainSetup) -> dict[str, list[int]]:
-    """The match seeds of a run by use: training episodes, evaluation and selection matches."""
-    return {"training": [derive_seed(setup.seed, TRAINING, k) for k in range(setup.episodes)],
+    """The match seeds of a run by use: training episodes, evaluation and selection matches (and
+    the teacher's demonstrations, with imitation)."""
+    demonstrations = {"imitation": [derive_seed(setup.seed, IMITATION, k) for k in range(setup.imitate_episodes)]}
+    return {**(demonstrations if setup.imitate else {}),"training": [derive_seed(setup.seed, TRAINING, k) for k in range(setup.episodes)],
             "evaluation": [derive_seed(setup.seed, EVALUATION, k) for k in range(setup.eval_matches)],
             "selection": [derive_seed(setup.seed, SELECTION, k) for k in range(setup.select_matches or 0)]}
 
@@ -223,6 +263,10 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
         state = {"setup": _setup_data(setup), "episode": 0, "curve": [], "seconds": 0.0, "ticks": 0,
                  "train_score": 0.0, "episodes": []}
     seeds = run_seeds(setup)
+    if setup.imitate and "imitation" not in state:
+        state["imitation"] = _imitate(setup, learner, seeds["imitation"])
+        learner.save(out / "imitated.npz", extra={"trained": _setup_data(setup), "imitation": state["imitation"]})
+        _checkpoint(learner, state, out, 0, _window(), league)
     if not state["curve"] and setup.eval_matches:
         _record(setup, learner, state, seeds, out, 0, _window(), league)
         if progress:
@@ -234,6 +278,8 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
     if setup.envs is not None:
         window = _train_batched(setup, learner, state, seeds, out, window, league, progress)
     opponents = _Opponents(setup, out)
+    if setup.learner_config.fine_tune == "search":
+        _search(setup, learner, state, seeds, out, league, window, opponents, progress)
     for episode in range(state["episode"], setup.episodes):
         learner.training = True
         learner.episode = episode
@@ -280,7 +326,79 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             "best_episode": best.get("episode"), "curve": state["curve"], "weights": learner.weight_count(),
             "seconds": round(state["seconds"], 2), "ticks": state["ticks"],
             "train_score": state["train_score"] / max(1, state["episode"]), "opponents": played,
-            "pool": list(league.pool)}
+            "pool": list(league.pool), **{key: state[key] for key in ("imitation", "search") if key in state}}
+
+
+def _search(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]], out: Path,
+            league: LeagueState, window: dict[str, Any], opponents: _Opponents,
+            progress: Callable[[int, int, dict[str, Any]], None] | None) -> None:
+    """Paired policy search (`fine_tune = "search"`), in rounds of 2 x `search_matches` episodes.
+
+    A round perturbs the bottom level's unary weights (the incumbent) by Gaussian noise of
+    `search_sigma` times their root mean square (seed stream 6, by round), plays the incumbent and
+    the candidate greedily on the same training seeds and drawn opponents (sides alternating),
+    and keeps the candidate only if it scores more: wins count 1, draws 0.5, and 0.05 per point
+    of score difference breaks ties.  Comparing on the same seeds makes the comparison paired.
+    A kill resumes at the last round's end (the checkpoint)."""
+    config = setup.learner_config
+    per_round = 2 * config.search_matches
+    curriculum = setup.league
+    search = state.setdefault("search", {"rounds": 0, "accepted": 0})
+    assert learner.weights is not None
+    while state["episode"] + per_round <= setup.episodes:
+        start = state["episode"]
+        rng = np.random.default_rng(derive_seed(setup.seed, SEARCH, search["rounds"]))
+        incumbent = learner.weights["unary"].copy()
+        nonzero = incumbent[incumbent != 0]
+        scale = float(np.sqrt(np.mean(nonzero ** 2))) if len(nonzero) else 1.0
+        candidate = incumbent + config.search_sigma * scale * rng.standard_normal(incumbent.shape)
+        count = config.search_matches
+        round_seeds = seeds["training"][start:start + count]
+        phases = [curriculum.phase_of(start + k) for k in range(count)]
+        drawn = [league.draw(curriculum.phases[phase]) for phase in phases]
+        points = []
+        learner.training = False  # greedy: the search compares the two policies, not their exploration
+        for offset, weights in ((0, incumbent), (count, candidate)):
+            learner.weights["unary"] = weights
+            total = 0.0
+            for k, (seed, name) in enumerate(zip(round_seeds, drawn)):
+                result = _match(setup, learner, seed, side=k % 2, opponent=(name, opponents.team(name)))
+                diff = result["score"][0] - result["score"][1]
+                total += (result["winner"] == 0) + 0.5 * (result["winner"] is None) + 0.05 * diff
+                window["ticks"] += result["ticks"]
+                window["episodes"] += 1
+                window["reward"] += diff
+                window["opponents"][name] = window["opponents"].get(name, 0) + 1
+                state["train_score"] = state.get("train_score", 0.0) + diff
+                state.setdefault("episodes", []).append({"episode": start + offset + k + 1, "phase": phases[k],
+                                                         "opponent": name, "score_diff": diff,
+                                                         "ticks": result["ticks"]})
+            points.append(total)
+        accepted = points[1] > points[0]
+        learner.weights["unary"] = candidate if accepted else incumbent
+        search["rounds"] += 1
+        search["accepted"] += int(accepted)
+        done = start + per_round
+        if done // setup.eval_every > start // setup.eval_every or done == setup.episodes:
+            _record(setup, learner, state, seeds, out, done, window, league)
+            window.clear()
+            window.update(_window())
+            if progress and state["curve"]:
+                progress(done, setup.episodes, state["curve"][-1])
+        else:
+            _checkpoint(learner, state, out, done, window, league)
+
+
+def _imitate(setup: TrainSetup, learner: LinearLearner, seeds: list[int]) -> dict[str, Any]:
+    """Record the teacher's demonstrations (sides alternating) and fit `learner` to them."""
+    from ai.learners.imitation import Recorder, imitate
+
+    recorder = Recorder(make_team(setup.imitate or "", _family(setup.game)), learner)
+    wins = 0
+    for k, seed in enumerate(seeds):
+        wins += _match(setup, recorder, seed, side=k % 2)["winner"] == 0  # type: ignore[arg-type]
+    figures = imitate(learner, recorder, setup.imitate_epochs, derive_seed(setup.seed, IMITATION, len(seeds)))
+    return {"teacher": setup.imitate, "episodes": len(seeds), "teacher_win_rate": wins / len(seeds), **figures}
 
 
 def _train_batched(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]],
@@ -418,6 +536,9 @@ def _setup_data(setup: TrainSetup) -> dict[str, Any]:
         del data["curriculum"]
     else:
         data["curriculum"] = setup.curriculum.to_data()
+    if setup.imitate is None:
+        for key in ("imitate", "imitate_episodes", "imitate_epochs"):
+            del data[key]
     return data
 
 

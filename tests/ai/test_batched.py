@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ai.learners.batched import BATCHED_OPPONENTS, BatchedTrainer
+from ai.learners.config import LearnerConfig
 from ai.learners.distributed import load_learner, make_learner
 from ai.learners.league import Curriculum, LeagueError, Opponent
 from ai.learners.train import TrainSetup, train
@@ -82,6 +83,8 @@ def test_bad_lane_counts_learners_and_leagues_get_one_line(tmp_path):
     league = Curriculum.single((Opponent("aggressive", 1.0), Opponent("noop", 1.0)))
     with pytest.raises(LeagueError, match="one opponent, not a league"):
         TrainSetup(**base, envs=2, curriculum=league)
+    with pytest.raises(ArenaError, match="one match at a time: drop --envs"):
+        TrainSetup(**{**base, "episodes": 8}, envs=2, learner_config=LearnerConfig(fine_tune="search", search_matches=2))
     train(TrainSetup(**base, eval_matches=0, envs=2))
     with pytest.raises(ArenaError, match="holds a run with envs=2"):
         train(TrainSetup(**{**base, "episodes": 2}, eval_matches=0, envs=3), resume=True)
