@@ -503,13 +503,20 @@ class LinearLearner(Team):
         path = Path(path)
         meta = {"format": FORMAT, "kind": self.kind, "game": self.game, "team_size": self.team_size,
                 "config": asdict(self.config), "episode": self.episode, "weight_count": self.weight_count(),
-                "features": {"unary": list(self.domain.unary_names), "pair": list(self.domain.pair_names),
-                             "top": list(self.domain.top_names), "constraints": list(self.domain.constraint_names)},
-                **(extra or {})}
+                "features": self._feature_names(), **(extra or {})}
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as handle:
             np.savez(handle, meta=np.array(json.dumps(meta)), **{f"w_{k}": v for k, v in self.weights.items()})
         tmp.replace(path)
+
+    def _feature_names(self) -> dict[str, list[str]]:
+        """What the weights mean: the domain's names, or, for a loaded learner that has played no
+        match yet (a run resumed with no episode left), those of the file it came from."""
+        domain = getattr(self, "domain", None)
+        if domain is None:
+            return dict(self.meta["features"])
+        return {"unary": list(domain.unary_names), "pair": list(domain.pair_names), "top": list(domain.top_names),
+                "constraints": list(domain.constraint_names)}
 
     @classmethod
     def load(cls, path: str | Path) -> "LinearLearner":

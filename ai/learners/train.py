@@ -250,6 +250,11 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
                               "or pass --force to start afresh")
         league = LeagueState.from_data(state["league"]) if "league" in state else _fresh_league(setup)
         _check_pool(setup, out, league)
+        # A kill between a checkpoint and the deletion of the snapshots it dropped leaves them
+        # behind, and one after a snapshot's save leaves one the checkpoint never named.
+        pooled = {snapshot_path(out, episode) for episode in league.pool}
+        for stale_snapshot in set((out / "league").glob("self_*.npz")) - pooled:
+            stale_snapshot.unlink()
     else:
         if not force and state_file.exists():
             raise ArenaError(f"{out} already holds a run: pass --resume to continue it, --force to overwrite it, "
@@ -311,7 +316,8 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
                 progress(done, setup.episodes, state["curve"][-1])
         elif snapshot:
             _checkpoint(learner, state, out, done, window, league)
-        # Deleted only once the checkpoint no longer names them: a kill in between leaves one file too many.
+        # Deleted only once the checkpoint no longer names them: a kill in between leaves one file too
+        # many, which the resume deletes.
         for left in dropped:
             if left:
                 snapshot_path(out, left).unlink(missing_ok=True)

@@ -168,6 +168,18 @@ def test_nothing_trained_is_overwritten_and_a_damaged_snapshot_is_named(tmp_path
     assert fresh["pool"] == [4, 6] and (out / "league" / "self_6.npz").exists()
 
 
+def test_a_resume_deletes_the_snapshots_its_checkpoint_dropped(tmp_path):
+    """A kill between a checkpoint and the deletion of the snapshots it dropped leaves their files:
+    the resume deletes every snapshot its pool does not name, and keeps the pool's."""
+    out = tmp_path / "run"
+    train(_setup(out, _self_play(), episodes=8))
+    for left_behind in ("self_2.npz", "self_8.npz"):
+        (out / "league" / left_behind).write_bytes((out / "league" / "self_4.npz").read_bytes())
+    summary = train(_setup(out, _self_play(), episodes=8), resume=True)
+    assert summary["pool"] == [4, 6]
+    assert sorted(p.name for p in (out / "league").iterdir()) == ["self_4.npz", "self_6.npz"]
+
+
 def test_the_cli_trains_a_league_and_refuses_bad_input(tmp_path, capsys):
     from arena.cli import main
 
