@@ -1,12 +1,13 @@
 """Win-probability evaluation cost: microseconds per tick of the shipped models, beside the engine's step.
 
 For every packaged scenario, plays one headless match (`scripted` against `aggressive`, seed 0),
-keeps every tick's state, then times the shipped model's predictor on each non-final state
-(features and model: what a live match would add per tick), and, as the reference measured in the
-same run, the engine's own `step` of the same ticks.  Each state is timed `--repeat` times and
-its fastest time kept (one evaluation is a few microseconds: the minimum drops the timer's and the
-scheduler's noise, the percentiles over states keep the spread between states; `eval_once_us_p99`
-is each state timed once, noise included).  Prints the
+keeps every tick's state and events, then times the shipped model's predictor on each non-final
+state (folding the tick into the match's features, and the model: what a live match adds per
+tick), fed in order as the match loop feeds it, and, as the reference measured in the same run,
+the engine's own `step` of the same ticks.  The match is fed `--repeat` times, each time to a new
+predictor, and each tick's fastest time kept (one evaluation is some microseconds: the minimum
+drops the timer's and the scheduler's noise, the percentiles over states keep the spread between
+states; `eval_once_us_p99` is the first feeding's, noise included).  Prints the
 figures, or one JSON object with `--json`; `eval_us_p99` is over every timed state of every
 scenario (target: at most 50).  `summary_us_*` is the rest of what the loop adds per tick for its
 result's summary (`arena.match.summary`: statistics and the probability series), timed once per tick.
@@ -78,6 +79,19 @@ class _StopAfter:
         return None
 
 
+def _feed_us(make: Any, states: list[Any], events: list[list[Any]], repeat: int) -> np.ndarray:
+    """Microseconds of each call of a new predictor fed the match in order, per state: the fastest
+    of `repeat` feedings (one row per feeding)."""
+    times = np.empty((repeat, len(states)))
+    for round_ in range(repeat):
+        predict = make()
+        for i, (state, tick_events) in enumerate(zip(states, events)):
+            start = time.perf_counter_ns()
+            predict(state, tick_events)
+            times[round_, i] = (time.perf_counter_ns() - start) / 1000.0
+    return times
+
+
 def _fastest_us(fn: Any, arg: Any, repeat: int) -> float:
     best = float("inf")
     for _ in range(repeat):
@@ -94,12 +108,22 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
     first = match.state
     match.run()
     states = [first] + [r.state for r in keep.records]
-    predict = winprob.shipped(game_name).predictor(scenario, match.config)
+    events: list[list[Any]] = [[]] + [r.events for r in keep.records]
+    model = winprob.shipped(game_name)
+    live = [i for i, s in enumerate(states) if not game.is_terminal(s)]
+    fed = _feed_us(lambda: model.predictor(scenario, match.config), states, events, repeat)[:, live]
+    once_us, eval_us = fed[0], fed.min(axis=0)
+    # The features alone (the kit's tracker fed the same way, without the model).
     kit = winprob.kit(game)
-    live = [s for s in states if not game.is_terminal(s)]
-    once_us = np.array([_fastest_us(predict, s, 1) for s in live])
-    eval_us = np.array([_fastest_us(predict, s, repeat) for s in live])
-    features_us = np.array([_fastest_us(kit.features, s, repeat) for s in live])
+
+    def features_only() -> Any:
+        tracker = winprob.tracker(kit, match.config)
+
+        def call(state: Any, tick_events: list[Any]) -> Any:
+            tracker.add(state, tick_events)
+            return tracker.features(state)
+        return call
+    features_us = _feed_us(features_only, states, events, repeat)[:, live].min(axis=0)
     rng = TickRng(0)
     step_us = []
     for prev, record in zip(states, keep.records):
@@ -107,7 +131,7 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
         joint = record.joint
         step_us.append(_fastest_us(lambda s, joint=joint, tick=tick: game.step(s, joint, rng.for_tick(tick)), prev,
                                    max(1, repeat // 4)))
-    summary = MatchSummary(game, match.config, first, predict(first))
+    summary = MatchSummary(game, match.config, first, model.predictor(scenario, match.config)(first))
     summary_us = []
     for record in keep.records:
         tick, win_prob = game.tick(record.state), record.win_prob

@@ -2,8 +2,9 @@
 
     from arena import winprob
     model = winprob.shipped("rts")                      # or winprob.load("my_model.npz")
-    predict = model.predictor(scenario, config)         # WinProbError if the file has no such model
-    p = predict(state)                                  # team 0's expected score: win 1, draw 1/2
+    predict = model.predictor(scenario, config)         # one match's; WinProbError if the file has no such model
+    p = predict(first_state)                            # team 0's expected score: win 1, draw 1/2
+    p = predict(state, events)                          # then every tick, in order, with its events
     winprob.shipped_predictor(game, scenario, config)   # or None when Arena ships no model for it
 
 Each game's features live in its kit (`arena/games/<game>/winprob.py`); fitting (`arena.winprob.fit`,
@@ -14,6 +15,7 @@ imported here needs scikit-learn: models are evaluated in numpy.
 from arena.winprob.model import (
     MODEL_FORMAT,
     SHIPPED_DIR,
+    Boosted,
     Calibrated,
     Predictor,
     ScenarioModel,
@@ -24,9 +26,10 @@ from arena.winprob.model import (
     load,
     shipped,
     shipped_predictor,
+    tracker,
 )
 
 __all__ = [
-    "MODEL_FORMAT", "SHIPPED_DIR", "Calibrated", "Predictor", "ScenarioModel", "WinProbError", "WinProbModel",
-    "config_digest", "kit", "load", "shipped", "shipped_predictor",
+    "MODEL_FORMAT", "SHIPPED_DIR", "Boosted", "Calibrated", "Predictor", "ScenarioModel", "WinProbError",
+    "WinProbModel", "config_digest", "kit", "load", "shipped", "shipped_predictor", "tracker",
 ]

@@ -1,11 +1,13 @@
 """Fitting win-probability models on recorded matches, with scikit-learn (the `winprob` extra).
 
-Per scenario: the kit's features, standardised (`StandardScaler`), then a logistic regression
-calibrated by isotonic regression on out-of-fold predictions (`CalibratedClassifierCV`,
-``ensemble=False``, folds that keep each match's states together, `StratifiedGroupKFold`): one regression
-fitted on every match and one calibration map, which `arena.winprob.model` evaluates in numpy.
-A draw enters as half a win and half a loss (two rows of weight 1/2).  The baseline is fitted the
-same way on the baseline features.  Only this module imports scikit-learn.
+Per scenario: the kit's features, then the kit's kind of model (``MODEL``: ``"logistic"`` by
+default, or ``"boosted"``), calibrated by isotonic regression on out-of-fold predictions
+(`CalibratedClassifierCV`, ``ensemble=False``, folds that keep each match's states together,
+`StratifiedGroupKFold`): one model fitted on every match and one calibration map, which
+`arena.winprob.model` evaluates in numpy.  A logistic regression reads standardised features
+(`StandardScaler`); boosted trees are `HistGradientBoostingClassifier`'s, exported node by node.
+A draw enters as half a win and half a loss (two rows of weight 1/2).  The baseline is a
+logistic regression on the baseline features.  Only this module imports scikit-learn.
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ import numpy as np
 
 from arena.winprob.data import FIT_FRACTIONS, MatchSamples, iter_samples
 from arena.winprob.model import (
+    Boosted,
     Calibrated,
+    Model,
     ScenarioModel,
     WinProbError,
     WinProbModel,
@@ -28,6 +32,9 @@ from arena.winprob.model import (
 )
 
 FOLDS = 5
+BOOSTED = {"max_iter": 150, "learning_rate": 0.05, "max_leaf_nodes": 15, "min_samples_leaf": 200,
+           "l2_regularization": 1.0, "early_stopping": False}
+"""The boosted trees' settings, chosen on training matches held out from the fit (docs/winprob.md)."""
 
 
 def _sklearn() -> Any:
@@ -42,7 +49,7 @@ def _sklearn() -> Any:
 class Fitted:
     """A fitted calibrated regression: scikit-learn's objects and their numpy export."""
 
-    numpy: Calibrated
+    numpy: Model
     """What the run time evaluates (no scikit-learn)."""
     mean: np.ndarray
     scale: np.ndarray
@@ -57,10 +64,12 @@ class Fitted:
 
 
 def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.ndarray, seed: int = 0,
-                   regularization: float = 1.0) -> Fitted:
-    """A calibrated logistic regression of binary `y` on the rows of `x` (rows of one group stay in one fold)."""
+                   regularization: float = 1.0, kind: str = "logistic") -> Fitted:
+    """A calibrated model of binary `y` on the rows of `x` (rows of one group stay in one fold): a
+    logistic regression, or boosted trees with ``kind="boosted"``."""
     _sklearn()
     from sklearn.calibration import CalibratedClassifierCV  # type: ignore[import-untyped]
+    from sklearn.ensemble import HistGradientBoostingClassifier  # type: ignore[import-untyped]
     from sklearn.linear_model import LogisticRegression  # type: ignore[import-untyped]
     from sklearn.model_selection import StratifiedGroupKFold  # type: ignore[import-untyped]
     from sklearn.preprocessing import StandardScaler  # type: ignore[import-untyped]
@@ -76,13 +85,20 @@ def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.
     if folds < 2:
         raise WinProbError("fitting needs at least two matches that team 0 won and two it lost (or drew) "
                            "in each scenario")
-    scaler = StandardScaler().fit(x, sample_weight=weight)
-    mean = np.asarray(scaler.mean_, dtype=np.float64)
-    scale = np.where(scaler.scale_ > 1e-12, scaler.scale_, 1.0).astype(np.float64)
+    if kind == "boosted":
+        # Trees split on raw values: no standardising (mean 0, scale 1 keep `sklearn_probability` one path).
+        mean, scale = np.zeros(width), np.ones(width)
+        estimator: Any = HistGradientBoostingClassifier(**BOOSTED, random_state=seed)
+    elif kind == "logistic":
+        scaler = StandardScaler().fit(x, sample_weight=weight)
+        mean = np.asarray(scaler.mean_, dtype=np.float64)
+        scale = np.where(scaler.scale_ > 1e-12, scaler.scale_, 1.0).astype(np.float64)
+        estimator = LogisticRegression(C=regularization, max_iter=5000, random_state=seed)
+    else:
+        raise WinProbError(f"no kind of model {kind!r} (logistic or boosted)")
     standard = (x - mean) / scale
     splits = list(StratifiedGroupKFold(n_splits=folds, shuffle=True, random_state=seed).split(standard, y, groups))
-    classifier = CalibratedClassifierCV(LogisticRegression(C=regularization, max_iter=5000, random_state=seed),
-                                        method="isotonic", cv=splits, ensemble=False)
+    classifier = CalibratedClassifierCV(estimator, method="isotonic", cv=splits, ensemble=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=UserWarning)
         try:
@@ -90,15 +106,61 @@ def fit_calibrated(x: np.ndarray, y: np.ndarray, weight: np.ndarray, groups: np.
         except ValueError as exc:
             raise WinProbError(f"the fit failed: {exc}") from None
     calibrated = classifier.calibrated_classifiers_[0]
-    regression = calibrated.estimator
     isotonic = calibrated.calibrators[0]
-    exported = Calibrated(
-        mean=mean, scale=scale,
-        coef=np.asarray(regression.coef_[0], dtype=np.float64), intercept=float(regression.intercept_[0]),
-        calibration_x=np.asarray(isotonic.X_thresholds_, dtype=np.float64),
-        calibration_y=np.clip(np.asarray(isotonic.y_thresholds_, dtype=np.float64), 0.0, 1.0),
-    )
+    calibration_x = np.asarray(isotonic.X_thresholds_, dtype=np.float64)
+    calibration_y = np.clip(np.asarray(isotonic.y_thresholds_, dtype=np.float64), 0.0, 1.0)
+    exported: Model
+    if kind == "boosted":
+        exported = export_trees(calibrated.estimator, calibration_x, calibration_y)
+    else:
+        regression = calibrated.estimator
+        exported = Calibrated(
+            mean=mean, scale=scale,
+            coef=np.asarray(regression.coef_[0], dtype=np.float64), intercept=float(regression.intercept_[0]),
+            calibration_x=calibration_x, calibration_y=calibration_y,
+        )
     return Fitted(exported, mean, scale, classifier)
+
+
+def export_trees(boosted: Any, calibration_x: np.ndarray, calibration_y: np.ndarray) -> Boosted:
+    """A fitted binary `HistGradientBoostingClassifier` as flat node arrays (`Boosted`).
+
+    scikit-learn keeps the trees in ``_predictors`` (one per iteration, each a ``TreePredictor``
+    whose ``nodes`` hold feature, threshold, children and leaf value); it has no public export, so
+    `tests/winprob` checks the numpy walk against ``predict_proba``.  Each tree's nodes are
+    renumbered so that a child comes after its parent and a leaf points at itself.
+    """
+    features: list[np.ndarray] = []
+    thresholds: list[np.ndarray] = []
+    lefts: list[np.ndarray] = []
+    rights: list[np.ndarray] = []
+    values: list[np.ndarray] = []
+    roots: list[int] = []
+    for (predictor,) in boosted._predictors:
+        nodes = predictor.nodes
+        if nodes["is_categorical"].any():
+            raise WinProbError("boosted trees with categorical splits cannot be exported")
+        base = sum(len(f) for f in features)
+        # Breadth-first order from the root: children after parents.
+        order: list[int] = []
+        queue = [0]
+        while queue:
+            node = queue.pop(0)
+            order.append(node)
+            if not nodes["is_leaf"][node]:
+                queue += [int(nodes["left"][node]), int(nodes["right"][node])]
+        place = {old: base + new for new, old in enumerate(order)}
+        leaf = nodes["is_leaf"][order]
+        features.append(np.where(leaf, 0, nodes["feature_idx"][order]).astype(np.int64))
+        thresholds.append(np.where(leaf, 0.0, nodes["num_threshold"][order]).astype(np.float64))
+        lefts.append(np.array([place[o] if nodes["is_leaf"][o] else place[int(nodes["left"][o])] for o in order], dtype=np.int64))
+        rights.append(np.array([place[o] if nodes["is_leaf"][o] else place[int(nodes["right"][o])] for o in order], dtype=np.int64))
+        values.append(np.where(leaf, nodes["value"][order], 0.0).astype(np.float64))
+        roots.append(base)
+    offset = float(np.asarray(boosted._baseline_prediction).ravel()[0])
+    return Boosted(np.array(roots, dtype=np.int64), np.concatenate(features), np.concatenate(thresholds),
+                   np.concatenate(lefts), np.concatenate(rights), np.concatenate(values), offset,
+                   calibration_x, calibration_y)
 
 
 def training_rows(matches: list[MatchSamples], baseline: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -140,8 +202,9 @@ def fit_matches(matches: list[MatchSamples], scenario: str | None = None) -> Win
         if len(group) < 2:
             raise WinProbError(f"scenario {name!r}: fitting needs at least two matches that last beyond their first tick")
         try:
-            model = fit_calibrated(*training_rows(group, baseline=False)).numpy
+            model = fit_calibrated(*training_rows(group, baseline=False), kind=getattr(kit(game), "MODEL", "logistic")).numpy
             baseline = fit_calibrated(*training_rows(group, baseline=True)).numpy
+            assert isinstance(baseline, Calibrated)  # the baseline is always a logistic regression
         except WinProbError as exc:
             raise WinProbError(f"scenario {name!r} ({len(group)} matches): {exc}") from None
         labels = np.array([m.label for m in group])

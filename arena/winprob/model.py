@@ -1,11 +1,18 @@
-"""The run-time win-probability model: fitted weights evaluated in plain numpy (no scikit-learn).
+"""The run-time win-probability model: fitted models evaluated in plain numpy (no scikit-learn).
 
 A model file (``.npz``, read without pickle) holds one game's models, one per scenario, each for
 the exact config it was fitted on (a scenario's config digest is checked: a model of 10 v 10 says
-nothing about 10 v 13).  A scenario's model is a calibrated logistic regression over its game
-kit's features (`arena/games/<game>/winprob.py`): standardise, a dot product, then the isotonic
-calibration map (a piecewise-linear function of the logit).  The same file holds the baseline,
-the same kind of model over the kit's baseline features only.
+nothing about 10 v 13).  A scenario's model reads its game kit's features
+(`arena/games/<game>/winprob.py`) and is one of two kinds, both ending in an isotonic calibration
+map (a piecewise-linear function of the model's logit): a logistic regression (`Calibrated`:
+standardise, a dot product) or gradient-boosted trees (`Boosted`: every tree walked at once, a
+level per step).  The same file holds the baseline, a logistic regression over the kit's baseline
+features only.
+
+A kit's features are of a state, or (a kit with a ``MatchTracker``) of the match so far: a
+`Predictor` is then one match's, fed its first state and then every tick's state and events in
+order.  The match loop feeds it live, and `arena.winprob.data` feeds it a replay's frames, through
+the same `tracker` (one code path).
 
 The probability is team 0's expected score: a win counts 1, a draw 1/2, a loss 0 (soccer draws
 are common; a probability of winning outright would make the two teams' figures not sum to one).
@@ -23,17 +30,21 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
 from arena.games import Game, get_game
-from arena.games.base import ArenaError
+from arena.games.base import ArenaError, Event
 
-MODEL_FORMAT = "arena-winprob/1"
+MODEL_FORMAT = "arena-winprob/2"
+READABLE_FORMATS = ("arena-winprob/1", MODEL_FORMAT)
+"""Version 2 adds boosted trees (a scenario's ``kind``); a version-1 file's models are all logistic."""
 SHIPPED_DIR = Path(__file__).parent / "models"
 """The shipped models, one file per game: ``models/<game>.npz``."""
 _PARTS = ("mean", "scale", "coef", "intercept", "calibration_x", "calibration_y")
+_TREE_PARTS = ("roots", "feature", "threshold", "left", "right", "value", "offset", "calibration_x", "calibration_y")
 
 
 class WinProbError(ArenaError):
@@ -99,11 +110,110 @@ class Calibrated:
             parts[part] = value
         if any(parts[p].shape != (width,) for p in ("mean", "scale", "coef")) or (parts["scale"] <= 0).any():
             raise WinProbError(f"{where}: damaged model file ({prefix} does not have {width} features)")
+        if parts["intercept"].shape != ():
+            raise WinProbError(f"{where}: damaged model file ({prefix}'s intercept is not one number)")
+        _check_calibration(parts["calibration_x"], parts["calibration_y"], where, prefix)
         cx, cy = parts["calibration_x"], parts["calibration_y"]
-        if (parts["intercept"].shape != () or cx.ndim != 1 or cx.shape != cy.shape or len(cx) < 1
-                or (np.diff(cx) < 0).any() or (np.diff(cy) < 0).any() or (cy < 0).any() or (cy > 1).any()):
-            raise WinProbError(f"{where}: damaged model file ({prefix}'s calibration is not a rising map into 0..1)")
         return cls(parts["mean"], parts["scale"], parts["coef"], float(parts["intercept"]), cx, cy)
+
+
+def _check_calibration(cx: np.ndarray, cy: np.ndarray, where: str, prefix: str) -> None:
+    if (cx.ndim != 1 or cx.shape != cy.shape or len(cx) < 1 or (np.diff(cx) < 0).any() or (np.diff(cy) < 0).any()
+            or (cy < 0).any() or (cy > 1).any()):
+        raise WinProbError(f"{where}: damaged model file ({prefix}'s calibration is not a rising map into 0..1)")
+
+
+@dataclass(frozen=True)
+class Boosted:
+    """Calibrated gradient-boosted trees: ``interp(offset + sum of each tree's leaf, calibration)``.
+
+    The trees' nodes sit in flat arrays; a node's ``left`` and ``right`` are flat indices, and a
+    leaf is a node whose children are itself (so walking ``depth`` levels from every root at once
+    ends on each tree's leaf, whatever depth it lies at).  Its ``feature`` and ``threshold`` are
+    0 (never read).  A feature goes left when it is at most
+    the node's threshold, as in scikit-learn.
+    """
+
+    roots: np.ndarray
+    """The flat index of each tree's root."""
+    feature: np.ndarray
+    threshold: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    value: np.ndarray
+    """A leaf's contribution to the logit (zero at inner nodes)."""
+    offset: float
+    calibration_x: np.ndarray
+    calibration_y: np.ndarray
+    depth: int = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # The deepest leaf: how many levels a walk from the roots takes.
+        depth, level = 0, self.roots
+        while True:
+            inner = level[self.left[level] != level]
+            if not len(inner):
+                break
+            level = np.unique(np.concatenate([self.left[inner], self.right[inner]]))
+            depth += 1
+        object.__setattr__(self, "depth", depth)
+
+    def logit(self, features: np.ndarray) -> np.ndarray:
+        """The trees' logit of one feature vector (a 0-d array), or of each row of a matrix."""
+        # Every node's test at once, then each node's next node (itself for a leaf): a walk is
+        # one gather per level, for every tree together.
+        goes_left = features[..., self.feature] <= self.threshold
+        following = np.where(goes_left, self.left, self.right)
+        if features.ndim == 1:
+            node = self.roots
+            for _ in range(self.depth):
+                node = following[node]
+        else:
+            node = np.broadcast_to(self.roots, (len(features), len(self.roots)))
+            for _ in range(self.depth):
+                node = np.take_along_axis(following, node, axis=1)
+        return np.asarray(self.offset + self.value[node].sum(axis=-1))
+
+    def probability(self, features: np.ndarray) -> np.ndarray:
+        """The calibrated probability of one feature vector (a 0-d array), or of each row."""
+        return np.asarray(np.interp(self.logit(features), self.calibration_x, self.calibration_y))
+
+    def arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        return {f"{prefix}.{part}": np.asarray(getattr(self, part), dtype=np.int64 if part in ("roots", "feature", "left", "right") else np.float64)
+                for part in _TREE_PARTS}
+
+    @classmethod
+    def from_arrays(cls, arrays: Any, prefix: str, width: int, where: str) -> Boosted:
+        parts: dict[str, np.ndarray] = {}
+        for part in _TREE_PARTS:
+            key = f"{prefix}.{part}"
+            if key not in arrays:
+                raise WinProbError(f"{where}: damaged model file (no {key})")
+            value = np.asarray(arrays[key])
+            kind = np.int64 if part in ("roots", "feature", "left", "right") else np.float64
+            if value.dtype != kind or (kind == np.float64 and not np.isfinite(value).all()):
+                raise WinProbError(f"{where}: damaged model file ({key} is not finite {kind.__name__} data)")
+            parts[part] = value
+        nodes = len(parts["feature"])
+        if (parts["offset"].shape != () or parts["roots"].ndim != 1
+                or any(parts[p].shape != (nodes,) for p in ("threshold", "left", "right", "value"))
+                or ((parts["feature"] < 0) | (parts["feature"] >= width)).any()
+                or any(((parts[p] < 0) | (parts[p] >= nodes)).any() for p in ("roots", "left", "right"))):
+            raise WinProbError(f"{where}: damaged model file ({prefix}'s trees do not fit {width} features)")
+        # Children come after their parent, except a leaf's (itself): so every walk ends on a leaf.
+        index = np.arange(nodes)
+        for side in ("left", "right"):
+            child = parts[side]
+            if ((child <= index) & (child != index)).any():
+                raise WinProbError(f"{where}: damaged model file ({prefix}'s trees are not trees)")
+        _check_calibration(parts["calibration_x"], parts["calibration_y"], where, prefix)
+        return cls(parts["roots"], parts["feature"], parts["threshold"], parts["left"], parts["right"], parts["value"],
+                   float(parts["offset"]), parts["calibration_x"], parts["calibration_y"])
+
+
+Model = Calibrated | Boosted
+"""A scenario's fitted model, either kind."""
+MODEL_KINDS: dict[str, type[Calibrated] | type[Boosted]] = {"logistic": Calibrated, "boosted": Boosted}
 
 
 @dataclass(frozen=True)
@@ -112,7 +222,7 @@ class ScenarioModel:
 
     scenario: str
     config_digest: str
-    model: Calibrated
+    model: Calibrated | Boosted
     baseline: Calibrated
     fitted_on: dict[str, Any]
     """Matches, samples and draws of the fit (plain data, shown by `describe`)."""
@@ -148,13 +258,10 @@ class WinProbModel:
         return entry
 
     def predictor(self, scenario: str | None, config: Any, game: Game | None = None, baseline: bool = False) -> Predictor:
-        """The function state -> team 0's win probability for states of `scenario` with `config`."""
+        """A new `Predictor` of one match of `scenario` with `config` (team 0's win probability)."""
         game = game or get_game(self.rules)
         entry = self.scenario_model(scenario, config, game)
-        kit_module = kit(game)
-        if baseline:
-            return Predictor(game, entry.baseline, kit_module.baseline_features)
-        return Predictor(game, entry.model, kit_module.features)
+        return Predictor(game, entry.baseline if baseline else entry.model, tracker(kit(game), config, baseline))
 
     # -- files ---------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -167,7 +274,8 @@ class WinProbModel:
             "format": MODEL_FORMAT, "game": self.game, "rules": self.rules,
             "features": list(self.features), "baseline_features": list(self.baseline_features),
             "scenarios": [{"name": n, "config_digest": self.scenarios[n].config_digest,
-                           "fitted_on": self.scenarios[n].fitted_on} for n in names],
+                           "kind": _kind_of(self.scenarios[n].model), "fitted_on": self.scenarios[n].fitted_on}
+                          for n in names],
         }
         arrays: dict[str, np.ndarray] = {"meta": np.array(json.dumps(meta, sort_keys=True))}
         for i, name in enumerate(names):
@@ -184,22 +292,66 @@ class WinProbModel:
         """The file's contents as plain data (what `arena winprob info` prints)."""
         return {"source": self.source, "game": self.game, "rules": self.rules, "features": list(self.features),
                 "baseline_features": list(self.baseline_features),
-                "scenarios": {n: {"config_digest": s.config_digest, **s.fitted_on} for n, s in sorted(self.scenarios.items())}}
+                "scenarios": {n: {"config_digest": s.config_digest, "kind": _kind_of(s.model), **s.fitted_on}
+                              for n, s in sorted(self.scenarios.items())}}
+
+
+def _kind_of(model: Model) -> str:
+    return "boosted" if isinstance(model, Boosted) else "logistic"
+
+
+class Tracker(Protocol):
+    """What a model reads from one match: `add` its first state (no events), then each tick's
+    state and events in order; `features(state)` describes the newest state added."""
+
+    def add(self, state: Any, events: Sequence[Event]) -> None: ...
+
+    def features(self, state: Any) -> np.ndarray: ...
+
+
+class StateFeatures:
+    """A `Tracker` for features of the state alone (the kit's ``features`` or ``baseline_features``)."""
+
+    def __init__(self, describe: Callable[[Any], np.ndarray]):
+        self.describe = describe
+
+    def add(self, state: Any, events: Sequence[Event]) -> None:
+        """Nothing to fold: the features are the state's own."""
+
+    def features(self, state: Any) -> np.ndarray:
+        return self.describe(state)
+
+
+def tracker(kit_module: ModuleType, config: Any, baseline: bool = False) -> Tracker:
+    """A new `Tracker` of one match: the kit's ``MatchTracker`` if it has one, else its state
+    features (``baseline_features`` for the baseline, which reads the state alone)."""
+    if baseline:
+        return StateFeatures(kit_module.baseline_features)
+    make = getattr(kit_module, "MatchTracker", None)
+    return make(config) if make is not None else StateFeatures(kit_module.features)
+
+
+def needs_history(kit_module: ModuleType) -> bool:
+    """Whether the kit's features fold the match (a ``MatchTracker``): then every tick must be fed."""
+    return getattr(kit_module, "MatchTracker", None) is not None
 
 
 class Predictor:
-    """Team 0's win probability for states of one scenario: `predictor(state) -> float`."""
+    """Team 0's win probability through one match: call it on the match's first state, then on
+    every tick's state with the events of that tick, in order (`predictor(state, events) -> float`).
+    A kit whose features are of the state alone (the RTS's) may be called on any state."""
 
-    def __init__(self, game: Game, model: Calibrated, features: Any):
+    def __init__(self, game: Game, model: Model, match_tracker: Tracker):
         self.game = game
         self.model = model
-        self.features = features
+        self.tracker = match_tracker
 
-    def __call__(self, state: Any) -> float:
+    def __call__(self, state: Any, events: Sequence[Event] = ()) -> float:
+        self.tracker.add(state, events)
         outcome = self.game.outcome(state)
         if outcome is not None:
             return 0.5 if outcome.winner is None else float(outcome.winner == 0)
-        return float(self.model.probability(self.features(state)))
+        return float(self.model.probability(self.tracker.features(state)))
 
 
 def load(path: str | os.PathLike[str]) -> WinProbModel:
@@ -220,9 +372,10 @@ def load(path: str | os.PathLike[str]) -> WinProbModel:
         meta = json.loads(str(arrays["meta"][()]))
     except (KeyError, ValueError, TypeError, IndexError):
         raise WinProbError(f"{where}: not a win-probability model file (no readable metadata)") from None
-    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") not in READABLE_FORMATS:
         found = meta.get("format") if isinstance(meta, dict) else None
-        raise WinProbError(f"{where}: not a win-probability model file of format {MODEL_FORMAT} (found {found!r})")
+        raise WinProbError(f"{where}: not a win-probability model file of format {' or '.join(READABLE_FORMATS)} "
+                           f"(found {found!r})")
     try:
         game = get_game(str(meta["rules"]))
         if game.name != meta["game"]:
@@ -243,11 +396,12 @@ def load(path: str | os.PathLike[str]) -> WinProbModel:
     for i, entry in enumerate(scenario_list):
         try:
             name, digest, fitted_on = str(entry["name"]), str(entry["config_digest"]), dict(entry.get("fitted_on") or {})
+            kind = MODEL_KINDS[str(entry.get("kind", "logistic"))]
         except (KeyError, TypeError, ValueError):
             raise WinProbError(f"{where}: damaged model file (scenario entry {i})") from None
         scenarios[name] = ScenarioModel(
             name, digest,
-            Calibrated.from_arrays(arrays, f"s{i}.model", len(features), where),
+            kind.from_arrays(arrays, f"s{i}.model", len(features), where),
             Calibrated.from_arrays(arrays, f"s{i}.baseline", len(baseline), where),
             fitted_on,
         )

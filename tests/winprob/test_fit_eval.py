@@ -30,6 +30,30 @@ def test_numpy_model_agrees_with_scikit_learn(recorded, sklearn_needed):
         assert 0.0 < ours.std()  # not a constant model: the test compares something
 
 
+def test_numpy_trees_agree_with_scikit_learn(recorded, sklearn_needed):
+    """Boosted trees exported to numpy give scikit-learn's probability, on the soccer's tracked
+    features of recorded matches and on a larger synthetic fit that grows deep trees."""
+    from arena.winprob.fit import fit_calibrated, training_rows
+
+    matches = list(iter_samples(replay_files([recorded["soccer_4v4"]]), FIT_FRACTIONS))
+    rng = np.random.default_rng(7)
+    synthetic = rng.normal(size=(3000, 5))
+    chance = 1 / (1 + np.exp(-(synthetic[:, 0] * synthetic[:, 1] + np.sin(3 * synthetic[:, 2]))))
+    cases = [training_rows(matches, baseline=False),
+             (synthetic, (rng.uniform(size=3000) < chance).astype(np.int64), np.ones(3000), np.arange(3000) // 20)]
+    for x, y, weight, groups in cases:
+        fitted = fit_calibrated(x, y, weight, groups, kind="boosted")
+        assert fitted.classifier is not None
+        probes = np.vstack([x, x * rng.uniform(-2, 3, size=x.shape) + rng.normal(size=x.shape)])
+        ours = fitted.numpy.probability(probes)
+        assert np.abs(ours - fitted.sklearn_probability(probes)).max() < 1e-9
+        # One state at a time (the run time's path) walks the same trees as the matrix path.
+        assert all(float(fitted.numpy.probability(row)) == ours[i] for i, row in enumerate(probes[:50]))
+    # (Ten short matches are too few for the trees' 200-state leaves; the synthetic fit is not.)
+    assert 0.0 < ours.std(), "not a constant model: the test compares something"
+    assert fitted.numpy.depth >= 4, "the synthetic fit grows deep trees"
+
+
 def test_a_scenario_whose_matches_all_end_alike_gets_its_rate(sklearn_needed):
     from arena.winprob.fit import fit_calibrated
 

@@ -81,10 +81,47 @@ def test_soccer_lead_late_is_nearly_decisive():
     game = get_game("soccer")
     config = game.make_config("4v4")
     data = game.state_to_data(game.initial_state(config, seed=1))
-    predict = shipped("soccer").predictor("4v4", config)
+    model = shipped("soccer")
     ahead = game.state_from_data(config, {**data, "tick": 380, "score": [2, 0]})
     behind = game.state_from_data(config, {**data, "tick": 380, "score": [0, 2]})
-    assert predict(ahead) > 0.9 and predict(behind) < 0.1
+    # A soccer predictor folds one match: each position gets its own.
+    assert model.predictor("4v4", config)(ahead) > 0.9 and model.predictor("4v4", config)(behind) < 0.1
+
+
+def test_live_and_replayed_features_are_one_path(tmp_path):
+    """The probability a live match put in its frames is the shipped model's on the features that
+    `arena.winprob.data` folds from the replay's frames (the soccer's depend on the match so far)."""
+    play_match("soccer", ("scripted", "defensive"), scenario="4v4", seed=3, budget=TimeBudget(enforce=False),
+               sinks=[ReplayWriter(tmp_path, name="m", scene_hz=0)])
+    match = match_samples(tmp_path / "m.mcap", EVAL_FRACTIONS)
+    model = shipped("soccer").scenarios["4v4"].model
+    with replays.open(tmp_path / "m.mcap") as replay:
+        recorded = [replay.header["initial"]["win_prob"] if t == replay.first_tick else replay.frame_at(int(t))["win_prob"]
+                    for t in match.ticks]
+    assert len(recorded) == len(EVAL_FRACTIONS)
+    assert [round(float(p), 4) for p in model.probability(match.features)] == recorded
+    assert len(set(recorded)) > 5
+
+
+def test_a_soccer_tracker_counts_the_match_so_far():
+    """Possession, shots and tackles fold tick by tick from team 0's side."""
+    game = get_game("soccer")
+    config = game.make_config("4v4")
+    soccer = kit("soccer")
+    state = game.initial_state(config, seed=1)
+    holder_team = game.unit_teams(config)[state.ball_holder]
+    tracker = soccer.MatchTracker(config)
+    tracker.add(state, [])
+    for _ in range(9):
+        tracker.add(state, [{"type": "shot", "team": 0, "unit": 0, "by": None}, {"type": "tackle", "team": 1, "success": True}])
+    names = soccer.FEATURES
+    features = dict(zip(names, tracker.features(state)))
+    assert len(names) == len(set(names)) == len(tracker.features(state))
+    # Ten ticks held by one team: (10 + 5) / (10 + 10) - 1/2 for it.
+    assert features["possession"] == pytest.approx(0.25 if holder_team == 0 else -0.25)
+    assert features["shots"] == pytest.approx(9 / (10 / soccer.PER_MATCH + 1))
+    assert features["tackles_won"] == pytest.approx(-9 / (10 / soccer.PER_MATCH + 1))
+    assert features["moved_0"] == 0.0 and features["goal_diff"] == 0.0
 
 
 # -- bad input -------------------------------------------------------------------------------------
@@ -112,6 +149,52 @@ def test_a_model_of_another_scenario(fitted, recorded, tmp_path, capsys):
 def test_a_model_of_another_config_of_the_scenario(fitted, recorded, tmp_path, capsys):
     err = one_line_error(capsys, ["winprob", "eval", str(fitted), str(recorded["rts_10v10_short"]), "--png", str(tmp_path / "x.png")])
     assert "fitted on another config" in err
+
+
+def test_a_version_1_file_still_loads(fitted, tmp_path):
+    """Files of format arena-winprob/1 (logistic models only) load as before."""
+    with np.load(fitted, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(arrays["meta"][()]))
+    arrays["meta"] = np.array(json.dumps({**meta, "format": "arena-winprob/1",
+                                          "scenarios": [{k: v for k, v in s.items() if k != "kind"} for s in meta["scenarios"]]}))
+    np.savez(tmp_path / "v1.npz", **arrays)
+    game = get_game("rts")
+    config = game.make_config("10v10")
+    state = game.initial_state(config, seed=1)
+    assert load(tmp_path / "v1.npz").predictor("10v10", config)(state) == load(fitted).predictor("10v10", config)(state)
+
+
+def test_an_old_soccer_model_file_fails_in_one_line(tmp_path, capsys):
+    """The soccer model before it folded the match (format 1, its state features) is refused."""
+    source = shipped("soccer").source
+    with np.load(source, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(arrays["meta"][()]))
+    arrays["meta"] = np.array(json.dumps({**meta, "format": "arena-winprob/1", "features": list(kit("soccer").STATE_FEATURES)}))
+    np.savez(tmp_path / "old.npz", **arrays)
+    err = one_line_error(capsys, ["winprob", "info", str(tmp_path / "old.npz")])
+    assert "fitted on other soccer features than this Arena computes" in err
+
+
+@pytest.mark.parametrize("damage", ["tree_loop", "tree_feature", "tree_kind"])
+def test_damaged_trees(tmp_path, capsys, damage):
+    with np.load(shipped("soccer").source, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(arrays["meta"][()]))
+    if damage == "tree_loop":
+        left = arrays["s0.model.left"].copy()
+        second_root = arrays["s0.model.roots"][1]
+        assert left[second_root] != second_root, "the second tree has a split"
+        left[second_root] = 0  # an inner node pointing back at the first tree's root
+        arrays["s0.model.left"] = left
+    elif damage == "tree_feature":
+        arrays["s0.model.feature"] = arrays["s0.model.feature"] + len(meta["features"])
+    else:
+        arrays["meta"] = np.array(json.dumps({**meta, "scenarios": [{**meta["scenarios"][0], "kind": "forest"}] + meta["scenarios"][1:]}))
+    np.savez(tmp_path / "bad.npz", **arrays)
+    err = one_line_error(capsys, ["winprob", "info", str(tmp_path / "bad.npz")])
+    assert "damaged model file" in err
 
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "no_meta", "nan", "wrong_width", "other_format", "changed_features"])
