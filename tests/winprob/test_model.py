@@ -91,7 +91,7 @@ def test_soccer_lead_late_is_nearly_decisive():
 def test_live_and_replayed_features_are_one_path(tmp_path):
     """The probability a live match put in its frames is the shipped model's on the features that
     `arena.winprob.data` folds from the replay's frames (the soccer's depend on the match so far)."""
-    play_match("soccer", ("scripted", "defensive"), scenario="4v4", seed=3, budget=TimeBudget(enforce=False),
+    play_match("soccer", ("scripted", "scripted"), scenario="4v4", seed=3, budget=TimeBudget(enforce=False),
                sinks=[ReplayWriter(tmp_path, name="m", scene_hz=0)])
     match = match_samples(tmp_path / "m.mcap", EVAL_FRACTIONS)
     model = shipped("soccer").scenarios["4v4"].model

@@ -143,11 +143,14 @@ class MatchTracker:
                 self.in_range_entries[team] += 1
         self.in_range_team = team if in_range else None
         previous = self.previous if self.previous is not None else state
-        for side in (0, 1):
-            units = st.units[side]
-            x, y = state.x[units], state.y[units]
-            self.moved[side] += float(np.mean((x != previous.x[units]) | (y != previous.y[units])))
-            self.ball_distance[side] += float(np.mean(np.abs(x - bx) + np.abs(y - by))) / config.width
+        # Team 0 is units 0..n-1, team 1 the next n: one array operation for both teams.
+        n = config.players
+        moved = (state.x != previous.x) | (state.y != previous.y)
+        distance = np.abs(state.x - bx) + np.abs(state.y - by)
+        self.moved[0] += np.count_nonzero(moved[:n]) / n
+        self.moved[1] += np.count_nonzero(moved[n:]) / n
+        self.ball_distance[0] += int(distance[:n].sum()) / n / config.width
+        self.ball_distance[1] += int(distance[n:].sum()) / n / config.width
         self.previous = state
         counts = self.counts
         for event in events:
@@ -183,7 +186,6 @@ class MatchTracker:
         goals = float(state.score[0] + state.score[1])
         moved = [m / ticks for m in self.moved]
         distance = [d / ticks for d in self.ball_distance]
-        return np.concatenate([
-            features(state), evidence, [e * left for e in evidence], [(goals + PRIOR_GOALS) / (time_gone + PRIOR_TIME)],
-            [moved[0] - moved[1], moved[0], moved[1], distance[0] - distance[1], distance[0], distance[1]],
-        ])
+        folded = (evidence + [e * left for e in evidence] + [(goals + PRIOR_GOALS) / (time_gone + PRIOR_TIME)]
+                  + [moved[0] - moved[1], moved[0], moved[1], distance[0] - distance[1], distance[0], distance[1]])
+        return np.concatenate((features(state), np.array(folded)))
