@@ -12,6 +12,7 @@ a slow or stalled spectator costs the match nothing, and the logic is tested wit
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Callable
 
 from arena.games import ArenaError, GameKit, get_kit
@@ -23,6 +24,11 @@ FRAME_BACKLOG = 8
 server process held up for a moment by a busy machine lost frames to every spectator, even those
 that kept up (bench/README.md, "Spectators")."""
 MAX_CONTROL_MESSAGES = 16
+HISTORY_MAX_POINTS = 4000
+"""Points a live match's timeline history keeps: more than a timeline is wide in pixels.  A
+longer match (a client may ask for a million ticks) keeps every other point and then records at
+twice the stride, so the history, and the message a late joiner gets, stay bounded."""
+HISTORY_MAX_MARKS = 1000
 
 
 def encode(message: dict[str, Any]) -> str:
@@ -94,12 +100,66 @@ class Spectator:
         return 0.0 if self.sending_since is None else now - self.sending_since
 
 
+class TimelineHistory:
+    """What a live match's timeline plots, from its first tick: per point the tick, team 0's win
+    probability (None where there is none) and the two teams' score, and the ticks of the events
+    the timeline marks (the game kit's `jump_events`).  A spectator who joins late gets it as one
+    `history` message right after the header (`message`), in the shape of a replay's timeline
+    (`web_viewer.catalogue.Catalogue.summary`) plus its marks; an older client ignores it."""
+
+    def __init__(self, mark_kinds: Iterable[str] = (), max_points: int = HISTORY_MAX_POINTS,
+                 max_marks: int = HISTORY_MAX_MARKS):
+        self.mark_kinds = frozenset(mark_kinds)
+        self.max_points = max(2, max_points)
+        self.max_marks = max_marks
+        self.ticks: list[int] = []
+        self.win_prob: list[float | None] = []
+        self.score: list[Sequence[int]] = []
+        self.marks: list[dict[str, Any]] = []
+        self.newest: int | None = None
+        """The newest tick added: the history covers every tick up to it (its point may be left
+        out by the stride, never its marks)."""
+        self.stride = 1
+        """Ticks between the points kept: 1 until the history first fills up."""
+        self._text: tuple[tuple[int | None, int], str] | None = None
+
+    def add(self, tick: int, win_prob: float | None, score: Sequence[int], events: Iterable[Mapping[str, Any]] = ()) -> None:
+        """One tick's point and its events; a tick at or before the newest is ignored."""
+        if self.newest is not None and tick <= self.newest:
+            return
+        self.newest = tick
+        for event in events:
+            if event.get("type") in self.mark_kinds and len(self.marks) < self.max_marks:
+                self.marks.append({"tick": tick, "type": event["type"], "team": event.get("team")})
+        if self.ticks and tick - self.ticks[-1] < self.stride:
+            return
+        if len(self.ticks) >= self.max_points:
+            del self.ticks[1::2], self.win_prob[1::2], self.score[1::2]
+            self.stride *= 2
+        self.ticks.append(tick)
+        self.win_prob.append(win_prob)
+        self.score.append(score)
+
+    def message(self) -> dict[str, Any]:
+        return {"type": "history", "history": {"ticks": self.ticks, "win_prob": self.win_prob, "score": self.score,
+                                               "marks": self.marks, "newest": self.newest}}
+
+    def text(self) -> str:
+        """The `history` message, encoded once for the spectators who join between two points."""
+        version = (self.newest, len(self.marks))
+        if self._text is None or self._text[0] != version:
+            self._text = (version, encode(self.message()))
+        return self._text[1]
+
+
 class Channel:
-    """One live match's stream: header, newest frame, spectators."""
+    """One live match's stream: header, timeline history, newest frame, spectators."""
 
     def __init__(self, match_id: str):
         self.match_id = match_id
         self.header_text: str | None = None
+        self.history = TimelineHistory()
+        """Filled by the match's owner (`web_viewer.lobby.LiveMatch`), which reads the score."""
         self.latest: tuple[dict[str, Any], str] | None = None
         self.result_text: str | None = None
         self.spectators: set[Spectator] = set()
@@ -125,11 +185,14 @@ class Channel:
             spectator.offer_control(text, after_frames=final)
 
     def subscribe(self, wake: Callable[[], None] = lambda: None) -> Spectator:
-        """A new spectator, primed with the header and the newest frame (late joiners see the
-        full current state at once), and the result if the match is over."""
+        """A new spectator, primed with the header, the timeline's history and the newest frame
+        (late joiners see the full current state and the match so far at once), and the result if
+        the match is over."""
         spectator = Spectator(wake)
         if self.header_text:
             spectator.offer_control(self.header_text)
+            if self.history.ticks:
+                spectator.offer_control(self.history.text())
         if self.latest:
             spectator.offer_frame(*self.latest)
         if self.result_text:

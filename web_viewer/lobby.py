@@ -23,7 +23,7 @@ from ai.spec import parse_spec
 from arena.games import get_game, get_kit
 from arena.games.base import ArenaError
 from web_viewer.catalogue import probability
-from web_viewer.hub import Channel
+from web_viewer.hub import Channel, TimelineHistory
 
 MATCH_ID = re.compile(r"[A-Za-z0-9_-]{1,40}")
 """Used with fullmatch: `$` would let a name end in a newline."""
@@ -109,11 +109,19 @@ class LiveMatch:
             self.last_frame_at = now
             self.score = get_kit(self.game).score(frame["state"], self.unit_teams)
             self.win_prob = probability(frame.get("win_prob"))
+            self.channel.history.add(self.tick, self.win_prob, self.score, frame["events"])
             self.channel.publish_frame(frame, text)
         elif kind == "header":
-            self.unit_teams = message["header"]["unit_teams"]
-            self.win_prob = probability(message["header"]["initial"].get("win_prob"))
-            self.channel.publish_header(message["header"])
+            header = message["header"]
+            self.unit_teams = header["unit_teams"]
+            initial = header["initial"]
+            self.win_prob = probability(initial.get("win_prob"))
+            kit = get_kit(self.game)
+            self.channel.history = history = TimelineHistory(kit.jump_events)
+            state = initial.get("state")
+            if isinstance(state, dict) and isinstance(state.get("tick"), int):
+                history.add(state["tick"], self.win_prob, kit.score(state, self.unit_teams))
+            self.channel.publish_header(header)
         elif kind == "health":
             self.lateness_ms.extend(message["lateness_ms"])
             self.realtime = bool(message.get("realtime"))
