@@ -71,6 +71,7 @@ export class LiveMode {
         view.hud.setMessage('waiting for the first frame…');
         view.hud.setConnection(this.connection || '');
       },
+      onHistory: (history) => view.model && view.panels.setHistory(history),
       onFrame: (frame) => this.frameArrived(frame),
       onStats: (msg) => view.hud && view.hud.setStats(msg.teams, 'Decision time (live)'),
       onResult: (result) => this.resultArrived(result),

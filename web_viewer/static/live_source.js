@@ -1,4 +1,5 @@
-// The frames of a live match, from /ws/watch/<id>: header, frame, stats, result, error messages.
+// The frames of a live match, from /ws/watch/<id>: header, history (the timeline so far, right
+// after the header), frame, stats, result, error messages.
 // With a seat token it is a player's connection, /ws/play/<id>?token=...: the same stream after
 // a first `seat` message, plus `send(command)`.  Both get `paused` messages.
 //
@@ -87,6 +88,9 @@ export class LiveSource {
         this.header = message.header;
         this.kit = message.kit || null; // the game kit's client model, sent beside the header
         this.handlers.onHeader?.(message.header, this.kit);
+        break;
+      case 'history':
+        this.handlers.onHistory?.(message.history);
         break;
       case 'frame': {
         const frame = message.frame;

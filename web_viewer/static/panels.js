@@ -127,6 +127,26 @@ export class Timeline {
     this.dirty = true;
   }
 
+  /**
+   * A live match's points and marks up to tick `covered` (a history the server sent): they replace
+   * those the timeline had up to it, so a reconnect's history doubles none; later ones stay.
+   */
+  mergeHistory(ticks, probs, scores, marks, covered) {
+    const later = this.ticks.findIndex((tick) => tick > covered);
+    const from = later < 0 ? this.ticks.length : later;
+    this.ticks = ticks.concat(this.ticks.slice(from));
+    this.probs = ticks.map((_, i) => probability(probs?.[i])).concat(this.probs.slice(from));
+    this.scores = ticks.map((_, i) => (Array.isArray(scores?.[i]) ? scores[i] : null)).concat(this.scores.slice(from));
+    this.marks = marks.concat(this.marks.filter((mark) => mark.tick > covered));
+    this.last = Math.max(this.last, this.ticks[this.ticks.length - 1]);
+    this.dirty = true;
+  }
+
+  /** Whether every point's tick is later than the one before (none doubled). */
+  get increasing() {
+    return this.ticks.every((tick, i) => i === 0 || tick > this.ticks[i - 1]);
+  }
+
   /** The marks: [{tick, side}] (side 0, 1 or null). */
   setMarks(marks) {
     this.marks = marks.slice();
@@ -403,6 +423,7 @@ export class Panels {
     this.jumpKinds = new Set(model.kit.jumps || []);
     this.summary = null;
     this.summaryKey = null;
+    this.coveredTick = -Infinity; // the newest tick a live history covered: frames up to it are in
     $('timeline-bar').hidden = true;
     renderTurningPoints($('turning-points'), model, null, null);
     $('summary-panel').hidden = true;
@@ -422,9 +443,30 @@ export class Panels {
     this.timeline.setCursor(frame.tick);
   }
 
-  /** A live frame arrived: the timeline grows by it. */
+  /**
+   * A live match's timeline so far, sent to a spectator who joins (`web_viewer.hub.TimelineHistory`:
+   * {ticks, win_prob, score, marks: [{tick, type, team}], newest}); drawn before the frames that
+   * follow.  One that is not well formed is ignored: the live frames still draw the timeline.
+   */
+  setHistory(history) {
+    const ticks = history && Array.isArray(history.ticks) ? history.ticks : [];
+    if (!ticks.length || !ticks.every((tick, i) => Number.isInteger(tick) && (i === 0 || tick > ticks[i - 1]))) return;
+    const newest = ticks[ticks.length - 1];
+    const covered = Number.isInteger(history.newest) && history.newest >= newest ? history.newest : newest;
+    const timeline = this.timeline;
+    if (!timeline.ticks.length) timeline.setSpan(ticks[0], this.model.maxTicks || covered + 1);
+    const marks = (Array.isArray(history.marks) ? history.marks : [])
+      .filter((mark) => mark && Number.isInteger(mark.tick) && mark.tick <= covered && this.jumpKinds.has(mark.type))
+      .map((mark) => ({ tick: mark.tick, side: markSide(mark) }));
+    timeline.mergeHistory(ticks, history.win_prob, history.score, marks, covered);
+    this.coveredTick = Math.max(this.coveredTick, covered);
+    $('timeline-bar').hidden = this.withheld;
+  }
+
+  /** A live frame arrived: the timeline grows by it (unless a history already covered it). */
   liveFrame(frame, events) {
     const timeline = this.timeline;
+    if (frame.tick <= this.coveredTick) return;
     if (!timeline.ticks.length) {
       const initial = this.model.header.initial || {};
       const first = initial.state?.tick ?? frame.tick;
@@ -435,7 +477,8 @@ export class Panels {
     }
     timeline.push(frame.tick, frame.win_prob, stateScore(frame.state, this.model.header.unit_teams || []));
     for (const e of events) {
-      if (this.jumpKinds.has(e.type)) timeline.addMark({ tick: e.tick ?? frame.tick, side: markSide(e) });
+      const tick = e.tick ?? frame.tick; // a conflated frame's skipped events carry their own
+      if (this.jumpKinds.has(e.type) && tick > this.coveredTick) timeline.addMark({ tick, side: markSide(e) });
     }
     $('timeline-bar').hidden = this.withheld;
   }
@@ -500,7 +543,9 @@ export class Panels {
     return {
       winProb: this.bar.p,
       timeline: { first: t.first, last: t.last, points: t.ticks.length, marks: t.marks.length, x0: t.x0, x1: t.x1,
-        hasProbability: t.hasProbability },
+        hasProbability: t.hasProbability, firstPoint: t.ticks.length ? t.ticks[0] : null,
+        lastPoint: t.ticks.length ? t.ticks[t.ticks.length - 1] : null, increasing: t.increasing,
+        markTicks: t.marks.map((mark) => mark.tick) },
       summaryOpen: this.summaryOpen,
       hasSummary: this.summary !== null,
     };
