@@ -1,0 +1,82 @@
+"""A spectator who joins a live match late sees its whole timeline, in a real browser (headless
+Chromium via Playwright): the server's `history` message (web_viewer/hub.py `TimelineHistory`)
+drawn by panels.js before the frames that follow, and a reconnect that doubles no tick or mark.
+Without Chromium or Playwright it skips, unless CI=true."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+TIMEOUT_MS = 15_000
+JOIN_AFTER_TICKS = 75
+pytestmark = [pytest.mark.usefixtures("needs_a_browser"), pytest.mark.slow]
+
+# Every socket the page opens, so that the test can drop the spectator's and watch it reconnect.
+KEEP_SOCKETS = """
+window.__sockets = [];
+const PageSocket = window.WebSocket;
+window.WebSocket = class extends PageSocket {
+  constructor(...args) { super(...args); window.__sockets.push(this); }
+};
+"""
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory) -> Iterator[Any]:
+    from web_viewer.server import ServerOptions, start_in_thread
+
+    server = start_in_thread(ServerOptions(port=0, replay_dir=tmp_path_factory.mktemp("history"), write_replays=False))
+    yield server
+    server.stop()
+    server.thread.join(10)
+
+
+@pytest.fixture
+def page(browser) -> Iterator[Any]:
+    """A page that keeps its sockets and fails the test on any uncaught error or console error."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    context.add_init_script(KEEP_SOCKETS)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+    page.set_default_timeout(TIMEOUT_MS)
+    yield page
+    context.close()
+    assert not errors, f"errors in the page: {errors}"
+
+
+def timeline(page: Any) -> dict[str, Any]:
+    return page.evaluate("window.arenaView.panels.timeline")
+
+
+def test_a_late_spectator_sees_the_timeline_from_the_first_tick_and_a_reconnect_doubles_nothing(server, page):
+    # 142 ticks at 15 per second: a fight of about nine seconds, its first deaths at ticks 69 and 72.
+    live = server.start_match("rts", "10v10", ("aggressive", "random"), 15.0, seed=3)
+    deadline = time.monotonic() + TIMEOUT_MS / 1000
+    while live.tick < JOIN_AFTER_TICKS and time.monotonic() < deadline:
+        time.sleep(0.05)
+    joined_at = live.tick
+    assert joined_at >= JOIN_AFTER_TICKS, "the match did not get going"
+    page.goto(f"http://127.0.0.1:{server.port}/watch/{live.id}")
+    page.wait_for_function("window.arenaView && window.arenaView.panels && window.arenaView.panels.timeline.points > 0")
+    first = timeline(page)
+    # The history came before the frames: the first timeline drawn already starts at the match's start.
+    assert first["firstPoint"] == 0 and first["points"] >= joined_at + 1 and first["increasing"]
+    assert first["marks"] >= 1, "the deaths before the join are marked"
+    assert page.is_visible("#timeline")
+
+    # Drop the spectator's socket: the page reconnects and gets the header and the history again.
+    page.evaluate("window.__sockets[window.__sockets.length - 1].close()")
+    page.wait_for_function("window.__sockets.length >= 2")
+    page.wait_for_selector("#summary-panel:not([hidden])")  # the match is over: every frame is in
+    final = timeline(page)
+    assert live.result is not None
+    history = live.channel.history
+    assert final["firstPoint"] == 0 and final["lastPoint"] == live.tick == history.newest
+    assert final["increasing"] and final["points"] == live.tick + 1, "every tick once: none doubled, none lost"
+    assert final["markTicks"] == [mark["tick"] for mark in history.marks], "every death marked once"
