@@ -80,8 +80,8 @@ def worker(root: Path) -> dict[str, Any]:
         for _ in range(JOIN_REPEAT):
             start = time.perf_counter_ns()
             late = live.channel.subscribe()
-            while (text := late.take()) is not None:
-                sizes[json.loads(text)["type"]] = len(text)
+            while (sent := late.take()) is not None:
+                sizes[json.loads(sent)["type"]] = len(sent)
             join_us = min(join_us, (time.perf_counter_ns() - start) / 1000.0)
             live.channel.unsubscribe(late)
         figures[f"{game}_{scenario}"] = {"frames": len(frame_us), "frame_us_p50": round(_percentile(frame_us, 0.5), 2),
@@ -93,7 +93,8 @@ def worker(root: Path) -> dict[str, Any]:
 def _round(root: Path) -> dict[str, Any]:
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--role", "worker", "--root", str(root)],
                          check=True, capture_output=True, text=True, cwd=root)
-    return json.loads(out.stdout)
+    figures: dict[str, Any] = json.loads(out.stdout)
+    return figures
 
 
 def _median_figures(rounds: list[dict[str, Any]]) -> dict[str, Any]:

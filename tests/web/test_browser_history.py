@@ -26,17 +26,17 @@ window.WebSocket = class extends PageSocket {
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory) -> Iterator[Any]:
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     from web_viewer.server import ServerOptions, start_in_thread
 
-    server = start_in_thread(ServerOptions(port=0, replay_dir=tmp_path_factory.mktemp("history"), write_replays=False))
+    server: Any = start_in_thread(ServerOptions(port=0, replay_dir=tmp_path_factory.mktemp("history"), write_replays=False))
     yield server
     server.stop()
     server.thread.join(10)
 
 
 @pytest.fixture
-def page(browser) -> Iterator[Any]:
+def page(browser: Any) -> Iterator[Any]:
     """A page that keeps its sockets and fails the test on any uncaught error or console error."""
     context = browser.new_context(viewport={"width": 1280, "height": 800})
     context.add_init_script(KEEP_SOCKETS)
@@ -51,10 +51,11 @@ def page(browser) -> Iterator[Any]:
 
 
 def timeline(page: Any) -> dict[str, Any]:
-    return page.evaluate("window.arenaView.panels.timeline")
+    line: dict[str, Any] = page.evaluate("window.arenaView.panels.timeline")
+    return line
 
 
-def test_a_late_spectator_sees_the_timeline_from_the_first_tick_and_a_reconnect_doubles_nothing(server, page):
+def test_a_late_spectator_sees_the_timeline_from_the_first_tick_and_a_reconnect_doubles_nothing(server: Any, page: Any) -> None:
     # 142 ticks at 15 per second: a fight of about nine seconds, its first deaths at ticks 69 and 72.
     live = server.start_match("rts", "10v10", ("aggressive", "random"), 15.0, seed=3)
     deadline = time.monotonic() + TIMEOUT_MS / 1000

@@ -47,7 +47,7 @@ def play(live: LiveMatch, ticks: range) -> None:
         feed(live, {"type": "frame", "frame": frame(tick, hp, 0.5 + tick / 100, deaths + [{"type": "shot", "unit": 1}])})
 
 
-def test_a_late_spectator_gets_the_match_so_far_between_the_header_and_the_newest_frame():
+def test_a_late_spectator_gets_the_match_so_far_between_the_header_and_the_newest_frame() -> None:
     live = rts_match()
     early = live.channel.subscribe()
     feed(live, {"type": "header", "header": header()})
@@ -65,7 +65,7 @@ def test_a_late_spectator_gets_the_match_so_far_between_the_header_and_the_newes
     assert [m["type"] for m in taken(early)] == ["header"] + ["frame"] * 7
 
 
-def test_no_history_before_the_header_and_a_new_header_starts_it_over():
+def test_no_history_before_the_header_and_a_new_header_starts_it_over() -> None:
     live = rts_match()
     assert [m["type"] for m in taken(live.channel.subscribe())] == []
     feed(live, {"type": "header", "header": header()})
@@ -74,7 +74,7 @@ def test_no_history_before_the_header_and_a_new_header_starts_it_over():
     assert live.channel.history.ticks == [0] and live.channel.history.marks == []
 
 
-def test_a_header_without_an_initial_state_starts_the_history_at_the_first_frame():
+def test_a_header_without_an_initial_state_starts_the_history_at_the_first_frame() -> None:
     live = rts_match()
     feed(live, {"type": "header", "header": {**header(), "initial": {"win_prob": 0.5}}})
     assert live.channel.history.ticks == []
@@ -83,7 +83,7 @@ def test_a_header_without_an_initial_state_starts_the_history_at_the_first_frame
     assert live.channel.history.ticks == [1, 2]
 
 
-def test_ticks_at_or_before_the_newest_are_ignored():
+def test_ticks_at_or_before_the_newest_are_ignored() -> None:
     history = TimelineHistory(["death"])
     history.add(0, 0.5, [2, 2])
     history.add(1, 0.6, [2, 1], [{"type": "death", "team": 1}])
@@ -92,7 +92,7 @@ def test_ticks_at_or_before_the_newest_are_ignored():
     assert history.ticks == [0, 1] and history.win_prob == [0.5, 0.6] and len(history.marks) == 1
 
 
-def test_a_long_match_keeps_a_bounded_history_at_an_even_stride_and_every_mark():
+def test_a_long_match_keeps_a_bounded_history_at_an_even_stride_and_every_mark() -> None:
     history = TimelineHistory(["goal"], max_points=100, max_marks=50)
     for tick in range(1000):
         history.add(tick, tick / 1000, [tick // 10, 0], [{"type": "goal", "team": 0}] if tick % 10 == 0 else [])
@@ -104,7 +104,7 @@ def test_a_long_match_keeps_a_bounded_history_at_an_even_stride_and_every_mark()
     assert len(history.marks) == 50 and history.marks[-1]["tick"] == 490  # the first 50 goals: the cap
 
 
-def test_the_history_is_encoded_once_until_it_grows():
+def test_the_history_is_encoded_once_until_it_grows() -> None:
     live = rts_match()
     feed(live, {"type": "header", "header": header()})
     play(live, range(1, 3))
