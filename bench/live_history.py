@@ -8,7 +8,8 @@ server's reader thread parses them), then feeds them through `web_viewer.lobby.L
 with one spectator subscribed whose messages are taken as the socket shell takes them, timing each
 frame (`frame_us_p50`, `frame_us_p99`: what the server's event loop spends per tick on a match).
 At the match's end it times a late join: a subscribe and its messages taken (`join_us`, the best
-of 20; the history's encoding included) and the size of its `history` message (`history_bytes`).
+of 20; the history encoded afresh each time, as for a joiner a tick after the last) and the size of its `history` message (`history_bytes`);
+`long_match`, the same for a 100,000-tick match's history, at its bound (this code only).
 
 `--reference CHECKOUT`: the same figures of another checkout of the project (the code before the
 history, say), each round in a process of its own, the two interleaved with the order alternating;
@@ -31,6 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CASES = (("rts", "10v13"), ("soccer", "4v4"))
 TEAMS = ("scripted", "aggressive")
 JOIN_REPEAT = 20
+LONG_MATCH_TICKS = 100_000
 
 
 def _percentile(values: list[float], share: float) -> float:
@@ -78,16 +80,53 @@ def worker(root: Path) -> dict[str, Any]:
         join_us = float("inf")
         sizes: dict[str, int] = {}
         for _ in range(JOIN_REPEAT):
+            _forget_encoding(live.channel)
             start = time.perf_counter_ns()
             late = live.channel.subscribe()
+            texts = []
             while (sent := late.take()) is not None:
-                sizes[json.loads(sent)["type"]] = len(sent)
+                texts.append(sent)
             join_us = min(join_us, (time.perf_counter_ns() - start) / 1000.0)
             live.channel.unsubscribe(late)
+            sizes.update((json.loads(text)["type"], len(text)) for text in texts)
         figures[f"{game}_{scenario}"] = {"frames": len(frame_us), "frame_us_p50": round(_percentile(frame_us, 0.5), 2),
                                          "frame_us_p99": round(_percentile(frame_us, 0.99), 2),
                                          "join_us": round(join_us, 1), "history_bytes": sizes.get("history", 0)}
+    import web_viewer.hub as hub
+
+    if hasattr(hub, "TimelineHistory"):
+        figures["long_match"] = _long_match(hub)
     return figures
+
+
+def _forget_encoding(channel: Any) -> None:
+    """Drop the history's cached encoding: each timed join encodes it, as a join a tick after the
+    last one does (the worst case)."""
+    history = getattr(channel, "history", None)
+    if history is not None:
+        history._text = None
+
+
+def _long_match(hub: Any) -> dict[str, Any]:
+    """A late join to a match of `LONG_MATCH_TICKS` ticks (a client may ask for up to a million): its
+    history at its bound, as the soccer's points and goals would fill it."""
+    channel = hub.Channel("m1")
+    channel.publish_header({"game": "soccer"})
+    channel.history = history = hub.TimelineHistory(["goal"])
+    for tick in range(LONG_MATCH_TICKS):
+        history.add(tick, round(0.5 + 0.4 * ((tick % 997) / 997 - 0.5), 4), [tick // 5000, tick // 7000],
+                    [{"type": "goal", "team": 0}] if tick % 5000 == 0 else [])
+    join_us = float("inf")
+    size = 0
+    for _ in range(JOIN_REPEAT):
+        _forget_encoding(channel)
+        start = time.perf_counter_ns()
+        late = channel.subscribe()
+        while (sent := late.take()) is not None:
+            size = max(size, len(sent))
+        join_us = min(join_us, (time.perf_counter_ns() - start) / 1000.0)
+        channel.unsubscribe(late)
+    return {"ticks": LONG_MATCH_TICKS, "points": len(history.ticks), "join_us": round(join_us, 1), "history_bytes": size}
 
 
 def _round(root: Path) -> dict[str, Any]:
@@ -99,7 +138,8 @@ def _round(root: Path) -> dict[str, Any]:
 
 def _median_figures(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     """Each case's figures, the median over the rounds (frames and bytes do not vary)."""
-    return {case: {key: statistics.median(r[case][key] for r in rounds) for key in rounds[0][case]} for case in rounds[0]}
+    return {case: {key: round(statistics.median(r[case][key] for r in rounds), 2) for key in rounds[0][case]}
+            for case in rounds[0]}
 
 
 def main() -> None:
@@ -125,11 +165,15 @@ def main() -> None:
     if reference:
         figures["reference"] = _median_figures(reference)
         figures["ratios"] = {case: {key: round(figures["this"][case][key] / max(figures["reference"][case][key], 1e-9), 2)
-                                    for key in ("frame_us_p50", "frame_us_p99", "join_us")} for case in figures["this"]}
+                                    for key in ("frame_us_p50", "frame_us_p99", "join_us")} for case in figures["reference"]}
     if args.json:
         print(json.dumps(figures))
         return
     for case, mine in figures["this"].items():
+        if case == "long_match":
+            print(f"a late join to a {mine['ticks']:.0f}-tick match: {mine['points']:.0f} points, {mine['join_us']:.1f} us,"
+                  f" history {mine['history_bytes']:.0f} bytes")
+            continue
         line = (f"{case:12} {mine['frames']:5.0f} frames: receive p50 {mine['frame_us_p50']:6.2f} p99 {mine['frame_us_p99']:6.2f} us;"
                 f" late join {mine['join_us']:7.1f} us, history {mine['history_bytes']:6.0f} bytes")
         if reference:
