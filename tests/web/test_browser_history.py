@@ -81,3 +81,38 @@ def test_a_late_spectator_sees_the_timeline_from_the_first_tick_and_a_reconnect_
     assert final["firstPoint"] == 0 and final["lastPoint"] == live.tick == history.newest
     assert final["increasing"] and final["points"] == live.tick + 1, "every tick once: none doubled, none lost"
     assert final["markTicks"] == [mark["tick"] for mark in history.marks], "every death marked once"
+
+
+# A fresh Panels fed by hand on the view page: a history, then a conflated frame whose skipped
+# events reach back before the history's newest tick, then a reconnect's longer history.
+FEED_BY_HAND = """async () => {
+  const { Panels } = await import('/static/panels.js');
+  const model = { kit: { score_label: 'alive', jumps: ['death'] }, header: { initial: {}, unit_teams: [0, 1] }, maxTicks: 100 };
+  const panels = new Panels(model);
+  const death = (team, tick) => ({ type: 'death', team, ...(tick === undefined ? {} : { tick }) });
+  const state = { hp: [1, 1] };
+  const read = () => ({ ...panels.hookData().timeline });
+  panels.setHistory({ ticks: [0, 1, 2], win_prob: [0.5, 0.6, 0.7], score: [[1, 1], [1, 1], [1, 0]],
+                      marks: [{ tick: 2, type: 'death', team: 1 }], newest: 3 });
+  const joined = read();
+  panels.liveFrame({ tick: 3, state, win_prob: 0.7 }, [death(0)]);  // covered by the history
+  panels.liveFrame({ tick: 12, state, win_prob: 0.4 }, [death(0, 3), death(1, 9), death(0)]);
+  const conflated = read();
+  const ticks = Array.from({ length: 13 }, (_, i) => i);
+  panels.setHistory({ ticks, win_prob: ticks.map(() => 0.5), score: ticks.map(() => [1, 1]),
+                      marks: [2, 3, 9, 12].map((tick) => ({ tick, type: 'death', team: 0 })), newest: 12 });
+  return { joined, conflated, reconnected: read() };
+}"""
+
+
+def test_frames_a_history_covers_add_nothing_and_a_later_history_replaces_what_it_covers(server: Any, page: Any) -> None:
+    live = server.start_match("soccer", "4v4", ("random", "random"), 50.0, seed=1, overrides={"max_ticks": 30})
+    page.goto(f"http://127.0.0.1:{server.port}/watch/{live.id}")
+    page.wait_for_function("window.arenaView && window.arenaView.panels")
+    seen = page.evaluate(FEED_BY_HAND)
+    assert seen["joined"]["markTicks"] == [2] and seen["joined"]["points"] == 3
+    # Tick 3 and the skipped death at tick 3 were in the history; the death at 9 and the frame at 12 are new.
+    assert seen["conflated"]["markTicks"] == [2, 9, 12] and seen["conflated"]["lastPoint"] == 12
+    assert seen["conflated"]["points"] == 4 and seen["conflated"]["increasing"]
+    assert seen["reconnected"]["markTicks"] == [2, 3, 9, 12] and seen["reconnected"]["points"] == 13
+    assert seen["reconnected"]["increasing"]
