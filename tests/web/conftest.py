@@ -6,8 +6,12 @@ where a missing browser is a failure.
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import pytest
 
@@ -45,3 +49,26 @@ def browser(needs_a_browser):
         browser = p.chromium.launch(executable_path=shutil.which("chromium"), headless=True, args=CHROMIUM_ARGS)
         yield browser
         browser.close()
+
+
+@pytest.fixture
+def strict_page(browser: Any) -> Any:
+    """`strict_page(timeout_ms, init_script=None)`: a context manager giving a page of the module's
+    Chromium (`_strict_page`)."""
+    return functools.partial(_strict_page, browser)
+
+
+@contextmanager
+def _strict_page(browser: Any, timeout_ms: int, init_script: str | None = None) -> Iterator[Any]:
+    """A 1280 x 800 page that fails the test, at its end, on any uncaught error or console error."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    if init_script:
+        context.add_init_script(init_script)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+    page.set_default_timeout(timeout_ms)
+    yield page
+    context.close()
+    assert not errors, f"errors in the page: {errors}"

@@ -36,18 +36,10 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 
 
 @pytest.fixture
-def page(browser: Any) -> Iterator[Any]:
+def page(strict_page: Any) -> Iterator[Any]:
     """A page that keeps its sockets and fails the test on any uncaught error or console error."""
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
-    context.add_init_script(KEEP_SOCKETS)
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
-    page.set_default_timeout(TIMEOUT_MS)
-    yield page
-    context.close()
-    assert not errors, f"errors in the page: {errors}"
+    with strict_page(TIMEOUT_MS, KEEP_SOCKETS) as page:
+        yield page
 
 
 def timeline(page: Any) -> dict[str, Any]:

@@ -47,17 +47,10 @@ def server(replays_folder) -> Iterator[Any]:
 
 
 @pytest.fixture
-def page(browser) -> Iterator[Any]:
+def page(strict_page) -> Iterator[Any]:
     """A page that fails the test on any uncaught error or console error."""
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
-    page.set_default_timeout(TIMEOUT_MS)
-    yield page
-    context.close()
-    assert not errors, f"errors in the page: {errors}"
+    with strict_page(TIMEOUT_MS) as page:
+        yield page
 
 
 def base(server: Any) -> str:
