@@ -192,13 +192,7 @@ def play_remote(url: str, *, size: str | tuple[int, int] = (1280, 800), fps: flo
     """Join a server seat (or watch) in a window; returns (the result if the match ended, the last error)."""
     source = RemoteSource(url)
     client = Client(source, size=_parse_size(size), fps=fps, title=f"Arena · {source.mode} · {url}")
-    source.start()
-    try:
-        client.run(max_frames=max_frames, until=until)
-    finally:
-        source.close()
-        client.close()
-    return source.result, source.sink.error
+    return _run_window(source, client, max_frames, until)
 
 
 def play_replay(path: str | os.PathLike[str], *, speed: float = 1.0, size: str | tuple[int, int] = (1280, 800),
@@ -209,6 +203,12 @@ def play_replay(path: str | os.PathLike[str], *, speed: float = 1.0, size: str |
     window = _parse_size(size)
     source = ReplaySource(path, speed=speed)
     client = Client(source, size=window, fps=fps, title=f"Arena · replay · {os.path.basename(str(path))}")
+    return _run_window(source, client, max_frames, until)
+
+
+def _run_window(source: RemoteSource | ReplaySource, client: Client, max_frames: int | None,
+                until: Callable[[Client], bool] | None) -> tuple[dict[str, Any] | None, str | None]:
+    """Run a window on a threaded source until it is closed; (the result, the source's last error)."""
     source.start()
     try:
         client.run(max_frames=max_frames, until=until)
