@@ -94,11 +94,12 @@ from typing import Any
 import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
+from arena.games.rts import rules
 from arena.games.rts.rules import TARGETED_HOLD
 
-DX = np.array([0, 0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
-DY = np.array([0, -1, -1, 0, 1, 1, 1, 0, -1], dtype=np.int64)
-A = 9
+DX = np.array(rules.DX, dtype=np.int64)
+DY = np.array(rules.DY, dtype=np.int64)
+A = rules.NUM_ACTIONS
 AIM_UNARY = ("aim_killable", "aim_one_shot", "aim_focus", "aim_weak", "aim_threat", "new_in_range", "centre_distance")
 AIM_PAIR = ("same_target", "overkill")
 """The features aiming adds (see the module's docs)."""

@@ -34,12 +34,12 @@ from typing import Any
 import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
-from arena.games.soccer.rules import bresenham
+from arena.games.soccer import rules
+from arena.games.soccer.rules import PASS, bresenham
 
-DX = np.array([0, 0, 1, 0, -1], dtype=np.int64)
-DY = np.array([0, -1, 0, 1, 0], dtype=np.int64)
-SHOOT = 5
-PASS = 6
+DX = np.array(rules.DX, dtype=np.int64)
+DY = np.array(rules.DY, dtype=np.int64)
+SHOOT = rules.ACTION_NAMES.index("SHOOT")
 MAX_NEIGHBOURS = 3
 
 
