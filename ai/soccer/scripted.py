@@ -71,6 +71,8 @@ class ScriptedTeam(Team):
         """Scratch: the unpressed teammates (index, x, y, in the mouth on the last column), mouth first."""
         self.received: dict[int, tuple[int, float]] = {}
         """Scratch: `_receive`'s answer per teammate."""
+        self.options: dict[int, float] = {}
+        """The last `plan`'s carrier options: canonical action -> its expected value (`carrier_options`)."""
 
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
@@ -78,16 +80,24 @@ class ScriptedTeam(Team):
         self.shoot_range = int(getattr(config, "shoot_range", 4))
         self.tackle_p = float(getattr(config, "tackle_p", 0.5))
 
+    def configure(self, shoot_range: int, tackle_p: float) -> ScriptedTeam:
+        """Set the rules `reset` reads from a match's config (for planning outside a match)."""
+        self.shoot_range = int(shoot_range)
+        self.tackle_p = float(tackle_p)
+        return self
+
     def act(self, observation: dict[str, Any]) -> list[int]:
         pitch = Pitch(observation, self.shoot_range)
-        n = len(pitch.mine)
+        return pitch.real(self.plan(pitch))
+
+    def plan(self, pitch: Pitch) -> list[int]:
+        """The tick's canonical actions of every own unit; the carrier's weighed options in `options`."""
+        self.options = {}
         if pitch.done:
-            return [STAY] * n
+            return [STAY] * len(pitch.mine)
         if pitch.carrier >= 0:
-            actions = self._attack(pitch)
-        else:
-            actions = self._defend(pitch)
-        return pitch.real(actions)
+            return self._attack(pitch)
+        return self._defend(pitch)
 
     # -- helpers ---------------------------------------------------------------------------------
     @staticmethod
@@ -157,16 +167,20 @@ class ScriptedTeam(Team):
 
         if ball[0] == W - 1 and pitch.in_mouth(ball[1]):
             actions[c] = SHOOT  # from the last column of the mouth a shot cannot miss
+            self.options[SHOOT] = self.goal
         else:
             one = self.one.get(ball, 0)
             # Stay: every adjacent opponent tackles.
             keep = (1 - tp) ** one
             best_value = keep * (self._ball_value(pitch, ball, c) - self.stay_cost) + (1 - keep) * self._lost_value(pitch, ball)
             best_action = STAY
+            options = self.options
+            options[STAY] = best_value
             # Shoot.
             p = pitch.shot_chance(ball)
             if p > 0:
                 value = p * self.goal + (1 - p) * self._lost_value(pitch, ball)
+                options[SHOOT] = value
                 if value > best_value:
                     best_value, best_action = value, SHOOT
             # Dribble: a tackle from the cell left behind only lands if the tackler moves first; an
@@ -177,6 +191,7 @@ class ScriptedTeam(Team):
                     continue
                 keep = (1 - tp / 2) ** one * 0.75 ** self.one.get(q, 0)
                 value = keep * self._ball_value(pitch, q, c) + (1 - keep) * self._lost_value(pitch, ball)
+                options[a] = value
                 if value > best_value:
                     best_value, best_action = value, a
             # Pass: never intercepted on a free lane; the receiver risks a tackle only from an
@@ -193,6 +208,7 @@ class ScriptedTeam(Team):
                 else:
                     value = keep * self._receive(pitch, r)[1] + (1 - keep) * self._lost_value(pitch, cell)
                 value -= 0.01 * r  # deterministic tie-break
+                options[pitch.pass_action(c, r)] = value
                 if value > best_value:
                     best_value, best_action, receiver = value, pitch.pass_action(c, r), r
             actions[c] = best_action
