@@ -62,9 +62,10 @@ class LearnerConfig:
                                           "team file from before the field existed loads as v1)")
     aim_targets: int = param(0, "RTS: hold-and-fire-at actions per marine, one per nearest living enemy in range, "
                                 "played as the rules' targeted hold (0: HOLD fires at the nearest enemy)", min=0, max=8)
-    tactics: bool = param(False, "RTS: add the features of the scripted tactic's knowledge (its fire plan, approach "
-                                 "step and cell-score terms; see ai.learners.rts_domain.TACTIC_UNARY); needs "
-                                 "aim_targets >= 1")
+    tactics: bool = param(False, "add the features of the scripted tactic's knowledge (RTS: its fire plan, approach "
+                                 "step and cell-score terms, ai.learners.rts_domain.TACTIC_UNARY, needing "
+                                 "aim_targets >= 1; soccer: its plan, pass values, open lanes and marking, "
+                                 "ai.learners.soccer_domain.TACTIC_UNARY)")
     fine_tune: str = param("td", "what a training episode teaches the centralized learners: td (their SARSA updates) "
                                  "or search (paired policy search over the bottom level's unary weights: see "
                                  "ai.learners.train; meant to improve on an imitated start)")
@@ -87,8 +88,6 @@ class LearnerConfig:
             raise ConfigError("traces", f"must be accumulating or replacing, got {self.traces!r}")
         if self.reward not in ("team", "local"):
             raise ConfigError("reward", f"must be team or local, got {self.reward!r}")
-        if self.tactics and not self.aim_targets:
-            raise ConfigError("tactics", "needs aim_targets >= 1 (the fire plan's target is an aimed hold)")
         if self.fine_tune not in ("td", "search"):
             raise ConfigError("fine_tune", f"must be td or search, got {self.fine_tune!r}")
         if self.distributed_base not in ("cgrl", "cg"):

@@ -25,6 +25,23 @@ receiver of a pass along a free lane runs with it, forward or across, not back a
 (it dribbles on the tick it receives).  ``shoot_when_close`` alone is then the "unary constraints only" set.  In
 ``v1``, the library the shipped teams were trained with, ``no_bad_pass`` is unary (the carrier's
 passes alone) and ``shoot_when_close`` allows the shot only; the two form the unary set.
+
+Tactic features (`tactics` = true): the knowledge of the built-in `scripted` tactic
+(`ai.soccer.scripted.ScriptedTeam.plan`), each a separate feature whose weight is learned
+(`TACTIC_UNARY`):
+
+- ``plan_step``: the action `scripted`'s plan gives this player in its role, the roles given by
+  distance to the ball and the goals (the carrier's best option, the pass receiver's run,
+  strikers, supports; presser, goal-side blocker, keeper, lane markers);
+- ``pass_value``: the carrier's expected value of the action as `scripted` weighs it (safe
+  passes, dribbles, shots, holding), minus the best one's, over the value of a goal, in [-1, 0]
+  (-1 for an action it does not weigh: a blocked pass, a step into an occupied cell);
+- ``receiver_scores``: a pass to a receiver's chance to score from its cell next tick (1 on the
+  last column of the mouth, else the shot's chance there);
+- ``open_lane``: in possession, off the ball: the cell after the action has a pass lane from the
+  ball with no opponent on it;
+- ``marks_lane``: out of possession: the cell after the action stands on the pass lane from the
+  carrier to an opponent (marking).
 """
 
 from __future__ import annotations
@@ -41,12 +58,16 @@ DY = np.array([0, -1, 0, 1, 0], dtype=np.int64)
 SHOOT = 5
 PASS = 6
 MAX_NEIGHBOURS = 3
+TACTIC_UNARY = ("plan_step", "pass_value", "receiver_scores", "open_lane", "marks_lane")
+"""The tactic features (see the module's docs)."""
+_CANONICAL = np.array([0, 1, 4, 3, 2])
+"""Team 1's real moves in `scripted`'s canonical frame (attacking east): E and W swap."""
 
 
 class SoccerDomain:
     """Features and CCs of grid soccer for one team."""
 
-    unary_names = (
+    unary_names: tuple[str, ...] = (
         "stay", "move", "shoot_p", "shoot_blocked", "shoot_hopeless", "pass_free", "pass_advance", "pass_blocked",
         "dribble_forward", "dribble_to_mouth", "dribble_pressure", "dribble_into_opponent", "dribble_score",
         "support_open", "support_forward", "spacing", "press", "tackle", "goal_side",
@@ -64,15 +85,26 @@ class SoccerDomain:
     curve_label = "goal difference"
 
     @classmethod
-    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0) -> SoccerDomain:
-        """The domain of a game config: its shooting range and the constraint library (no aiming)."""
+    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0, tactics: bool = False) -> SoccerDomain:
+        """The domain of a game config: its shooting range and tackle chance, the constraint library
+        and the tactic features (`tactics`; no aiming)."""
         if aim:
             raise ValueError("soccer players do not aim: aim_targets is for games with targeted holds")
-        return cls(shoot_range=config.shoot_range, constraints=constraints)
+        return cls(shoot_range=config.shoot_range, constraints=constraints, tactics=tactics,
+                   tackle_p=float(getattr(config, "tackle_p", 0.5)))
 
-    def __init__(self, shoot_range: int = 4, constraints: str = "narrowing") -> None:
+    def __init__(self, shoot_range: int = 4, constraints: str = "narrowing", tactics: bool = False,
+                 tackle_p: float = 0.5) -> None:
         self.shoot_range = shoot_range
         self.constraints = constraints
+        self.tactics = tactics
+        self.planner: Any = None
+        """With `tactics`: the `scripted` tactic whose plan and weighed options the features read."""
+        if tactics:
+            from ai.soccer.scripted import ScriptedTeam
+
+            self.unary_names = SoccerDomain.unary_names + TACTIC_UNARY
+            self.planner = ScriptedTeam().configure(shoot_range, tackle_p)
         self.min_choices = 2 if constraints == "narrowing" else 1
         """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
         if constraints == "narrowing":
@@ -138,6 +170,8 @@ class SoccerDomain:
             mates_next = np.abs(nx[k, 1:5, None] - np.delete(px, k)[None, :]) + np.abs(ny[k, 1:5, None] - np.delete(py, k)[None, :])
             f[k, moves, 15] = np.clip(mates_next.min(axis=1) - nearest_mate[k], -1, 1) * (nearest_mate[k] < 3)
 
+        if self.tactics:
+            self._tactic_features(obs, f, units, nx, ny, holder, we_have, foes, foe_cells, x, y)
         edges = self._edges(n, teammates_d)
         pair = self._pair_features(edges, units, nx, ny, dist_ball, dist_ball_next, holder, we_have, forward, n_actions)
         constraints = self._constraints(units, px, py, nx, ny, holder, we_have, lane_free, foe_cells, goal_x, lo, hi,
@@ -183,6 +217,47 @@ class SoccerDomain:
             row[a, 10] = sum((tx + ex, ty + ey) in foe_cells for ex, ey in ((1, 0), (-1, 0), (0, 1), (0, -1))) / 2
             row[a, 11] = float((tx, ty) in foe_cells)
             row[a, 12] = float(tx == goal_x and lo <= ty <= hi)
+
+    def _tactic_features(self, obs: dict[str, Any], f: np.ndarray, units: np.ndarray, nx: np.ndarray, ny: np.ndarray,
+                         holder: int, we_have: bool, foes: np.ndarray, foe_cells: set[tuple[int, int]], x: np.ndarray,
+                         y: np.ndarray) -> None:
+        """Fill the tactic features of `f` (units, actions, features) from `scripted`'s plan and terms."""
+        from ai.soccer.tactics import Pitch
+
+        base = len(SoccerDomain.unary_names)
+        plan_step, pass_value, receiver_scores, open_lane, marks_lane = range(base, base + len(TACTIC_UNARY))
+        pitch = Pitch(obs, self.shoot_range)
+        planner = self.planner
+        plan = pitch.real(planner.plan(pitch))
+        rows = np.arange(len(units))
+        f[rows, np.asarray(plan), plan_step] = 1.0
+        hx, hy = int(x[holder]), int(y[holder])
+        if we_have:
+            carrier = pitch.carrier
+            options = planner.options
+            best = max(options.values())
+            values = f[carrier, :, pass_value]
+            values[:] = -1.0
+            for action, value in options.items():
+                real = int(_CANONICAL[action]) if action < SHOOT and pitch.side == 1 else action
+                values[real] = max(-1.0, (value - best) / planner.goal)
+            for j, mate in enumerate(m for m in range(len(units)) if m != carrier):
+                cell = pitch.mine[mate]
+                scoring = cell[0] == pitch.width - 1 and pitch.in_mouth(cell[1])
+                f[carrier, PASS + j, receiver_scores] = 1.0 if scoring else pitch.shot_chance(cell)
+            for k in range(len(units)):
+                if k != carrier:
+                    for a in range(5):
+                        f[k, a, open_lane] = float(self._lane_clear(hx, hy, int(nx[k, a]), int(ny[k, a]), foe_cells))
+            return
+        lanes: set[tuple[int, int]] = set()
+        for foe in foes.tolist():
+            if foe != holder:
+                lanes.update(bresenham(hx, hy, int(x[foe]), int(y[foe]))[1:-1])
+        if lanes:
+            for k in range(len(units)):
+                for a in range(5):
+                    f[k, a, marks_lane] = float((int(nx[k, a]), int(ny[k, a])) in lanes)
 
     @staticmethod
     def _lane_clear(x0: int, y0: int, x1: int, y1: int, foe_cells: set) -> bool:

@@ -100,6 +100,8 @@ class TrainSetup:
             raise ArenaError(f"top_scope=agent is for the centralized two-level learners (unary, cgrl), not {self.learner}")
         if self.learner_config.aim_targets and not domain_class(self.game).aims:
             raise ArenaError(f"aim_targets is for games whose units aim, not {self.game}")
+        if self.learner_config.tactics and domain_class(self.game).aims and not self.learner_config.aim_targets:
+            raise ArenaError("tactics needs aim_targets >= 1 in the RTS (the fire plan's target is an aimed hold)")
         if self.eval_matches < 0:
             raise ArenaError(f"eval_matches must be >= 0, got {self.eval_matches}")
         if self.select_matches is None:
@@ -143,6 +145,8 @@ class TrainSetup:
                 raise LeagueError("the batched trainer (envs) trains against one opponent, not a league or curriculum")
             if self.learner_config.fine_tune == "search":
                 raise ArenaError("fine_tune=search plays its paired rounds one match at a time: drop --envs")
+            if self.learner_config.tactics:
+                raise ArenaError("the batched trainer (envs) has no tactic features: drop --envs or tactics")
         if self.curriculum is not None:
             if self.curriculum.learner not in (None, self.learner):
                 raise LeagueError(f"the curriculum is written for {self.curriculum.learner}, not {self.learner}")

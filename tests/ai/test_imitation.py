@@ -65,9 +65,9 @@ def test_the_fire_plan_feature_marks_the_aimed_hold_scripted_fires():
     assert RtsDomain(aim=5, tactics=True).unary_names[-len(TACTIC_UNARY):] == TACTIC_UNARY
 
 
-def test_the_tactic_features_need_aiming():
-    with pytest.raises(ConfigError, match="aim_targets"):
-        LearnerConfig(tactics=True)
+def test_the_tactic_features_need_aiming(tmp_path):
+    with pytest.raises(ArenaError, match="aim_targets"):
+        _setup(tmp_path, learner_config=LearnerConfig(tactics=True))
     with pytest.raises(ValueError, match="aiming"):
         RtsDomain(tactics=True)
 
