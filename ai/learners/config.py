@@ -69,6 +69,9 @@ class LearnerConfig:
     fine_tune: str = param("td", "what a training episode teaches the centralized learners: td (their SARSA updates) "
                                  "or search (paired policy search over the bottom level's unary weights: see "
                                  "ai.learners.train; meant to improve on an imitated start)")
+    imitation_keep: float = param(0.95, "imitation: a constraint type starts switched on when it allowed at least this "
+                                        "share of the teacher's recorded actions (ai.learners.imitation)", min=0.0,
+                                  max=1.0)
     search_sigma: float = param(0.3, "search: a candidate's noise, relative to the root mean square of the nonzero "
                                      "unary weights", min=0.0, max=10.0)
     search_matches: int = param(10, "search: matches a candidate and the incumbent each play per round, on the same "

@@ -17,8 +17,8 @@ teacher's.  The weights are scaled so that the median winning margin on the demo
 that follow) starts from values of the reward's order rather than the perceptron's.
 
 The top level's constraint switches start from the demonstrations too: a constraint type whose
-grounded instances allowed the teacher's actions at least `KEEP_AGREEMENT` of the time starts
-on, any other starts off (its bias weight is +/- `switch_prior`).
+grounded instances allowed the teacher's actions at least `imitation_keep` of the time (a config
+value, 0.95 by default) starts on, any other starts off (its bias weight is +/- `switch_prior`).
 
 The last fifth of the demonstration matches is held out: `agreement` on them (the share of
 held-out samples whose teacher action is the greedy one, ties split evenly) is what the fit is
@@ -35,8 +35,6 @@ import numpy as np
 from ai.learners.linear import LinearLearner, make_domain
 from ai.team import MatchInfo, Team
 
-KEEP_AGREEMENT = 0.95
-"""A constraint type starts switched on when it allowed at least this share of the teacher's actions."""
 MARGIN_SCALE = 0.1
 """The median winning margin of the fitted weights on the demonstrations."""
 HELD_OUT = 0.2
@@ -188,7 +186,7 @@ def switch_biases(demos: Demonstrations, learner: LinearLearner) -> dict[int, bo
     start = {}
     for c in learner.allowed_constraints():
         grounded = int(demos.grounded[c])
-        start[c] = grounded == 0 or demos.allowed[c] / grounded >= KEEP_AGREEMENT
+        start[c] = grounded == 0 or demos.allowed[c] / grounded >= learner.config.imitation_keep
     return start
 
 

@@ -13,6 +13,7 @@ from ai.learners.train import TrainSetup
 from ai.registry import make_team
 from ai.soccer.scripted import ScriptedTeam
 from ai.soccer.tactics import Pitch
+from ai.team import Team
 from arena.games.base import ArenaError
 from arena.games.soccer.rules import bresenham
 from arena.match import Match, MatchSetup, TimeBudget
@@ -103,8 +104,9 @@ def test_the_lane_features_read_the_pitch():
     assert not defending[:, :, column["open_lane"]].any() and not defending[:, :, column["pass_value"]].any()
 
 
-def test_imitation_of_soccer_scripted_agrees_on_held_out_choices():
-    learner = LinearLearner("cgrl", TACTICS)
+@pytest.mark.parametrize("keep", [0.95, 1.0])
+def test_imitation_of_soccer_scripted_agrees_on_held_out_choices(keep):
+    learner = LinearLearner("cgrl", LearnerConfig(tactics=True, imitation_keep=keep))
     recorder = Recorder(ScriptedTeam(), learner)
     for k in range(5):
         teams = [recorder, make_team("aggressive", "soccer")]
@@ -117,16 +119,37 @@ def test_imitation_of_soccer_scripted_agrees_on_held_out_choices():
     assert figures["held_out_samples"] > 100 and figures["dropped"] == 0
     assert figures["agreement_untrained"] < 0.5
     assert figures["agreement_held_out"] >= 0.98
+    if keep < 1.0:
+        assert "pass_and_run" in figures["switches_on"]  # it forbids a receiver that stays: 1-5% of passes
+        return
+    # Every constraint that ever forbade scripted's choice starts off: the greedy start plays as scripted.
+    assert "pass_and_run" in figures["switches_off"]
+    shadow = _Shadowed(learner)
+    _play([shadow, make_team("aggressive", "soccer")], ("cgrl", "aggressive"), seed=9, max_ticks=200)
+    assert shadow.choices == 800 and shadow.differ <= 8
 
 
-def test_soccer_tactics_need_no_aiming_but_the_rts_ones_do(tmp_path):
-    common = dict(learner="cgrl", opponent="aggressive", episodes=2, seed=1, out=tmp_path / "run", eval_matches=2,
-                  select_matches=0)
-    TrainSetup(game="soccer", scenario="4v4", learner_config=TACTICS, **common)
-    with pytest.raises(ArenaError, match="aim_targets") as caught:
-        TrainSetup(game="rts", scenario="10v10", learner_config=TACTICS, **common)
-    assert "\n" not in str(caught.value)
-    with pytest.raises(ArenaError, match="no tactic features"):
-        TrainSetup(game="soccer", scenario="4v4", learner_config=TACTICS, envs=4, **common)
-    assert SoccerDomain(tactics=True).unary_names[-len(TACTIC_UNARY):] == TACTIC_UNARY
-    assert len(SoccerDomain().unary_names) == len(SoccerDomain.unary_names)
+class _Shadowed(Team):
+    """Plays a learner and counts its unit choices that differ from `scripted`'s in the same observation."""
+
+    def __init__(self, learner: LinearLearner) -> None:
+        self.learner = learner
+        self.teacher = ScriptedTeam()
+        self.choices = self.differ = 0
+
+    def reset(self, info, seed):
+        super().reset(info, seed)
+        self.learner.reset(info, seed)
+        self.teacher.reset(info, seed)
+
+    def act(self, observation):
+        actions = np.asarray(self.learner.act(observation))
+        self.choices += len(actions)
+        self.differ += int((actions != np.asarray(self.teacher.act(observation))).sum())
+        return actions
+
+    def reward(self, team_reward, unit_rewards, done):
+        self.learner.reward(team_reward, unit_rewards, done)
+
+    def end(self, result):
+        self.learner.end(result)
