@@ -153,3 +153,16 @@ class _Shadowed(Team):
 
     def end(self, result):
         self.learner.end(result)
+
+
+def test_soccer_tactics_need_no_aiming_but_the_rts_ones_do(tmp_path):
+    common = dict(learner="cgrl", opponent="aggressive", episodes=2, seed=1, out=tmp_path / "run", eval_matches=2,
+                  select_matches=0)
+    TrainSetup(game="soccer", scenario="4v4", learner_config=TACTICS, **common)
+    with pytest.raises(ArenaError, match="aim_targets") as caught:
+        TrainSetup(game="rts", scenario="10v10", learner_config=TACTICS, **common)
+    assert "\n" not in str(caught.value)
+    with pytest.raises(ArenaError, match="no tactic features"):
+        TrainSetup(game="soccer", scenario="4v4", learner_config=TACTICS, envs=4, **common)
+    assert SoccerDomain(tactics=True).unary_names[-len(TACTIC_UNARY):] == TACTIC_UNARY
+    assert len(SoccerDomain().unary_names) == len(SoccerDomain.unary_names)
