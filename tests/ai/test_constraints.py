@@ -55,13 +55,18 @@ def test_the_first_library_decides_most_rts_marines_actions_and_old_team_files_k
         single += int(((legal >= 2) & (allowed == 1)).sum())
         choosing += int((legal >= 2).sum())
     assert single > 0.5 * choosing
-    shipped = LinearLearner.load("ai/learners/trained/cgrl_soccer_4v4.npz")  # trained before the libraries
-    assert shipped.config.constraints == "v1"
     fresh = LinearLearner("cgrl")
     fresh.game, fresh.team_size, fresh.domain = "soccer", 4, make_domain("soccer", get_game("soccer").make_config("4v4"))
     fresh.weights = fresh._fresh_weights(4)
     fresh.save(tmp_path / "t.npz")
     assert LinearLearner.load(tmp_path / "t.npz").config.constraints == "narrowing"
+    # A team file from before the libraries (its config has no `constraints`) loads with v1.
+    arrays = dict(np.load(tmp_path / "t.npz"))
+    meta = json.loads(str(arrays["meta"]))
+    del meta["config"]["constraints"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **arrays)
+    assert LinearLearner.load(tmp_path / "old.npz").config.constraints == "v1"
     # In the narrowing library, soccer's no_bad_pass is a pair constraint, so `unary` does not get it.
     assert fresh.allowed_constraints() == [0, 1, 2, 3, 4, 5]  # narrowing adds marking and pass_and_run
     unary = LinearLearner("unary")
