@@ -72,7 +72,7 @@ class ScriptedTeam(Team):
         self.received: dict[int, tuple[int, float]] = {}
         """Scratch: `_receive`'s answer per teammate."""
         self.options: dict[int, float] = {}
-        """The last `plan`'s carrier options: canonical action -> its expected value (`carrier_options`)."""
+        """The last `plan`'s carrier options: canonical action -> expected value (read by the tactic features)."""
 
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
