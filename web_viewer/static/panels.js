@@ -483,15 +483,24 @@ export class Panels {
     $('timeline-bar').hidden = this.withheld;
   }
 
+  /**
+   * A replay opens: its timeline's room is kept from the first frame on, so that the canvas above
+   * does not move (and a click aimed at a unit does not miss) when the summary endpoint answers.
+   */
+  reserveTimeline() {
+    $('timeline-bar').hidden = false;
+  }
+
   /** A replay's summary endpoint answer ({summary, timeline}) and its jump events. */
   setReplay(body, firstTick, lastTick, events) {
     const line = body && body.timeline;
-    if (line && Array.isArray(line.ticks) && line.ticks.length) {
+    const drawn = Boolean(line && Array.isArray(line.ticks) && line.ticks.length);
+    if (drawn) {
       this.timeline.setSpan(firstTick, lastTick);
       this.timeline.setSeries(line.ticks, line.win_prob, line.score);
       this.setMarks(events);
-      $('timeline-bar').hidden = false;
     }
+    $('timeline-bar').hidden = !drawn;
     this.setSummary(body && body.summary);
   }
 

@@ -59,6 +59,7 @@ export class ReplayMode {
     }
     $('speed').value = String(this.speed);
     this.setupControls();
+    view.panels.reserveTimeline();
     view.hud.setMessage('loading frames…');
     if (source.result) {
       const r = source.result;
