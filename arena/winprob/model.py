@@ -45,6 +45,7 @@ SHIPPED_DIR = Path(__file__).parent / "models"
 """The shipped models, one file per game: ``models/<game>.npz``."""
 _PARTS = ("mean", "scale", "coef", "intercept", "calibration_x", "calibration_y")
 _TREE_PARTS = ("roots", "feature", "threshold", "left", "right", "value", "offset", "calibration_x", "calibration_y")
+_TREE_INDEX_PARTS = ("roots", "feature", "left", "right")
 
 
 class WinProbError(ArenaError):
@@ -99,15 +100,7 @@ class Calibrated:
 
     @classmethod
     def from_arrays(cls, arrays: Any, prefix: str, width: int, where: str) -> Calibrated:
-        parts: dict[str, np.ndarray] = {}
-        for part in _PARTS:
-            key = f"{prefix}.{part}"
-            if key not in arrays:
-                raise WinProbError(f"{where}: damaged model file (no {key})")
-            value = np.asarray(arrays[key])
-            if value.dtype != np.float64 or not np.isfinite(value).all():
-                raise WinProbError(f"{where}: damaged model file ({key} is not finite float64 data)")
-            parts[part] = value
+        parts = _read_parts(arrays, prefix, _PARTS, (), where)
         if any(parts[p].shape != (width,) for p in ("mean", "scale", "coef")) or (parts["scale"] <= 0).any():
             raise WinProbError(f"{where}: damaged model file ({prefix} does not have {width} features)")
         if parts["intercept"].shape != ():
@@ -115,6 +108,23 @@ class Calibrated:
         _check_calibration(parts["calibration_x"], parts["calibration_y"], where, prefix)
         cx, cy = parts["calibration_x"], parts["calibration_y"]
         return cls(parts["mean"], parts["scale"], parts["coef"], float(parts["intercept"]), cx, cy)
+
+
+def _read_parts(arrays: Any, prefix: str, names: tuple[str, ...], index_names: tuple[str, ...],
+                where: str) -> dict[str, np.ndarray]:
+    """A model's arrays from a file: int64 for `index_names`, finite float64 for the others, or
+    one line naming the first that is missing or of another kind."""
+    parts: dict[str, np.ndarray] = {}
+    for part in names:
+        key = f"{prefix}.{part}"
+        if key not in arrays:
+            raise WinProbError(f"{where}: damaged model file (no {key})")
+        value = np.asarray(arrays[key])
+        kind = np.int64 if part in index_names else np.float64
+        if value.dtype != kind or (kind == np.float64 and not np.isfinite(value).all()):
+            raise WinProbError(f"{where}: damaged model file ({key} is not finite {kind.__name__} data)")
+        parts[part] = value
+    return parts
 
 
 def _check_calibration(cx: np.ndarray, cy: np.ndarray, where: str, prefix: str) -> None:
@@ -179,21 +189,12 @@ class Boosted:
         return np.asarray(np.interp(self.logit(features), self.calibration_x, self.calibration_y))
 
     def arrays(self, prefix: str) -> dict[str, np.ndarray]:
-        return {f"{prefix}.{part}": np.asarray(getattr(self, part), dtype=np.int64 if part in ("roots", "feature", "left", "right") else np.float64)
+        return {f"{prefix}.{part}": np.asarray(getattr(self, part), dtype=np.int64 if part in _TREE_INDEX_PARTS else np.float64)
                 for part in _TREE_PARTS}
 
     @classmethod
     def from_arrays(cls, arrays: Any, prefix: str, width: int, where: str) -> Boosted:
-        parts: dict[str, np.ndarray] = {}
-        for part in _TREE_PARTS:
-            key = f"{prefix}.{part}"
-            if key not in arrays:
-                raise WinProbError(f"{where}: damaged model file (no {key})")
-            value = np.asarray(arrays[key])
-            kind = np.int64 if part in ("roots", "feature", "left", "right") else np.float64
-            if value.dtype != kind or (kind == np.float64 and not np.isfinite(value).all()):
-                raise WinProbError(f"{where}: damaged model file ({key} is not finite {kind.__name__} data)")
-            parts[part] = value
+        parts = _read_parts(arrays, prefix, _TREE_PARTS, _TREE_INDEX_PARTS, where)
         nodes = len(parts["feature"])
         if (parts["offset"].shape != () or parts["roots"].ndim != 1
                 or any(parts[p].shape != (nodes,) for p in ("threshold", "left", "right", "value"))
