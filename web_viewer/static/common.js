@@ -129,3 +129,19 @@ export function probability(value) {
 export function clamp(v, lo, hi) {
   return v < lo ? lo : v > hi ? hi : v;
 }
+
+/**
+ * The thin lines between a grid's cells and its border (`sx`, `sy`: cell coordinates to pixels,
+ * `s`: a cell's size in pixels), shared by the drawings of cell-grid games.
+ */
+export function strokeCellGrid(ctx, sx, sy, width, height, s, lineColor, borderColor) {
+  ctx.strokeStyle = lineColor;
+  ctx.lineWidth = 1;
+  ctx.beginPath();
+  for (let x = 1; x < width; x += 1) { ctx.moveTo(Math.round(sx(x)) + 0.5, sy(0)); ctx.lineTo(Math.round(sx(x)) + 0.5, sy(height)); }
+  for (let y = 1; y < height; y += 1) { ctx.moveTo(sx(0), Math.round(sy(y)) + 0.5); ctx.lineTo(sx(width), Math.round(sy(y)) + 0.5); }
+  ctx.stroke();
+  ctx.strokeStyle = borderColor;
+  ctx.lineWidth = 2;
+  ctx.strokeRect(sx(0), sy(0), width * s, height * s);
+}

@@ -5,7 +5,7 @@
 // with a cross, and marked units (a ball's holder) get a white ring.  Same calling convention as
 // draw_rts.js; the pygame client's `draw_scene` draws the same.
 
-import { TEAM_COLORS, clamp, fitLayout } from './common.js';
+import { TEAM_COLORS, clamp, fitLayout, strokeCellGrid } from './common.js';
 
 const MARGIN_CELLS = 0.6;
 const SELECTED_COLOR = '#ffe066';
@@ -58,15 +58,7 @@ export class SceneRenderer {
       ctx.fillStyle = rect.color;
       ctx.fillRect(sx(rect.x), sy(rect.y), rect.w * s, rect.h * s);
     }
-    ctx.strokeStyle = 'rgba(255,255,255,0.08)';
-    ctx.lineWidth = 1;
-    ctx.beginPath();
-    for (let x = 1; x < width; x += 1) { ctx.moveTo(Math.round(sx(x)) + 0.5, sy(0)); ctx.lineTo(Math.round(sx(x)) + 0.5, sy(height)); }
-    for (let y = 1; y < height; y += 1) { ctx.moveTo(sx(0), Math.round(sy(y)) + 0.5); ctx.lineTo(sx(width), Math.round(sy(y)) + 0.5); }
-    ctx.stroke();
-    ctx.strokeStyle = 'rgba(255,255,255,0.45)';
-    ctx.lineWidth = 2;
-    ctx.strokeRect(sx(0), sy(0), width * s, height * s);
+    strokeCellGrid(ctx, sx, sy, width, height, s, 'rgba(255,255,255,0.08)', 'rgba(255,255,255,0.45)');
     ctx.fillStyle = 'rgba(255,255,255,0.35)';
     ctx.font = `600 ${Math.round(clamp(s * 0.4, 10, 22))}px system-ui, sans-serif`;
     ctx.textAlign = 'center';

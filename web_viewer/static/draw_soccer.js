@@ -2,7 +2,7 @@
 // shots as arrows, a goal flash; for a player also the controlled player's marker and the pass
 // keys (1..N) of its team.  Same calling convention as draw_rts.js.
 
-import { TEAM_COLORS, clamp, fitLayout } from './common.js';
+import { TEAM_COLORS, clamp, fitLayout, strokeCellGrid } from './common.js';
 
 const TRAIL_TICKS = 3;
 const GOAL_FLASH_TICKS = 15;
@@ -61,15 +61,7 @@ export class SoccerRenderer {
       ctx.fillStyle = (Math.floor(x / 2) % 2) ? '#173a26' : '#1a4029';
       ctx.fillRect(sx(x), sy(0), s + 0.5, height * s);
     }
-    ctx.strokeStyle = 'rgba(255,255,255,0.07)';
-    ctx.lineWidth = 1;
-    ctx.beginPath();
-    for (let x = 1; x < width; x += 1) { ctx.moveTo(Math.round(sx(x)) + 0.5, sy(0)); ctx.lineTo(Math.round(sx(x)) + 0.5, sy(height)); }
-    for (let y = 1; y < height; y += 1) { ctx.moveTo(sx(0), Math.round(sy(y)) + 0.5); ctx.lineTo(sx(width), Math.round(sy(y)) + 0.5); }
-    ctx.stroke();
-    ctx.strokeStyle = 'rgba(255,255,255,0.55)';
-    ctx.lineWidth = 2;
-    ctx.strokeRect(sx(0), sy(0), width * s, height * s);
+    strokeCellGrid(ctx, sx, sy, width, height, s, 'rgba(255,255,255,0.07)', 'rgba(255,255,255,0.55)');
     ctx.beginPath();
     ctx.moveTo(sx(width / 2), sy(0));
     ctx.lineTo(sx(width / 2), sy(height));
