@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Union
 
@@ -86,7 +87,7 @@ def nested_deeper(value: Any, limit: int) -> bool:
     return False
 
 
-class Session:
+class Session(ABC):
     """The limits every client has: each message is checked, then handed to `handle` parsed."""
 
     def __init__(self, max_bytes: int = SPECTATOR_MAX_BYTES, message_limit: int = SPECTATOR_MESSAGES,
@@ -119,9 +120,9 @@ class Session:
             return [error_reply(f"messages are nested at most {MAX_MESSAGE_DEPTH} deep")]
         return self.handle(message)
 
+    @abstractmethod
     def handle(self, message: dict[str, Any]) -> list[Action]:
         """The actions for one well-formed message (a dict with a string `type`)."""
-        raise NotImplementedError
 
     def _close(self, code: int, reason: str) -> list[Action]:
         self.closed = True
