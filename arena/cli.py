@@ -112,6 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--envs", type=int, default=None, metavar="B",
                    help="train on B lanes of the game's batched engine at once (centralized learners, one opponent; "
                         "B = 1 trains exactly as without it; see ai/learners/batched.py)")
+    p.add_argument("--runner", choices=("serial", "pool", "ray"), default=None,
+                   help="play the greedy matches (the search's rounds with --set fine_tune=search, the evaluations) "
+                        "on a runner: serial, pool (local processes) or ray; same results (default: in this process)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="with --runner pool or ray: matches at once (default: one per core; ray: the cluster's CPUs)")
+    p.add_argument("--address", help="with --runner ray: the Ray cluster to connect to (default: start a local one)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     p.add_argument("--force", action="store_true", help="overwrite the run already in --out")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -427,6 +433,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                        eval_matches=args.eval_matches, max_ticks=args.max_ticks, learner_config=learner_config,
                        select_matches=args.select_matches, curriculum=_curriculum(args), envs=args.envs,
                        imitate=args.imitate, imitate_episodes=args.imitate_episodes)
+    runner = _train_runner(args, setup)
     bar = _progress_bar(args.episodes, disable=args.json)
 
     def progress(done: int, total: int, row: dict[str, Any]) -> None:
@@ -434,9 +441,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         bar.set_postfix(win=f"{row['win_rate']:.2f}", diff=f"{row['score_diff']:+.2f}")
 
     try:
-        summary = train(setup, resume=args.resume, progress=progress, force=args.force)
+        summary = train(setup, resume=args.resume, progress=progress, force=args.force, runner=runner)
     finally:
         bar.close()
+        if runner is not None:
+            runner.close()
     if args.json:
         print(json.dumps(summary))
     else:
@@ -457,6 +466,25 @@ def cmd_train(args: argparse.Namespace) -> int:
             played = ", ".join(f"{name} {count}" for name, count in summary["opponents"].items())
             print(f"training episodes by opponent: {played} (each episode's in {summary['out']}/episodes.csv)")
     return 0
+
+
+def _train_runner(args: argparse.Namespace, setup: Any) -> Any:
+    """The runner of `arena train --runner` (None: in this process), its options checked first."""
+    from ai.learners.train import check_runner
+    from arena.tournament import make_runner
+
+    if args.address and args.runner != "ray":
+        raise ArenaError("--address is for --runner ray")
+    if args.workers is not None:
+        if args.runner not in ("pool", "ray"):
+            raise ArenaError("--workers is for --runner pool or ray (without --runner, the matches are played in "
+                             "this process)")
+        if args.workers < 1:
+            raise ArenaError(f"--workers must be at least 1, got {args.workers}")
+    if args.runner is None:
+        return None
+    check_runner(setup, args.runner)  # before a pool or a Ray cluster is started for nothing
+    return make_runner(args.runner, args.workers, address=args.address)
 
 
 def _curriculum(args: argparse.Namespace) -> Any:

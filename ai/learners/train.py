@@ -19,6 +19,13 @@ With `imitate`, the run first fits the learner to a teacher's play (`ai.learners
 its demonstration matches on stream 5, the fitted start saved as `imitated.npz`), so episode 0
 evaluates the imitation.  With ``fine_tune = "search"`` the training episodes are rounds of
 paired policy search (`_search`; its noise on stream 6) instead of SARSA updates.
+
+The greedy matches of a run, the search's rounds and the evaluation and selection matches, are
+independent of one another (no learning happens in them, and each reseeds the learner), so with
+a tournament runner (`train(..., runner=...)`: serial, pool or Ray) they are played as
+`GreedyMatchJob`s on its workers, the policy copied into each job, with the results of the
+in-process loop.  The SARSA episodes stay in this process, one after the other: each learns
+from the weights the one before left (docs/league.md says why).
 """
 
 from __future__ import annotations
@@ -26,10 +33,10 @@ from __future__ import annotations
 import csv
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -164,6 +171,29 @@ class TrainSetup:
         return self.curriculum or Curriculum.single((Opponent(self.opponent, 1.0),))
 
 
+class Runner(Protocol):
+    """What `train` needs of a tournament runner (`arena.tournament.runners.Runner`, which this
+    layer does not import): its name, and `run`, which yields the jobs' records as they finish."""
+
+    name: str
+
+    def run(self, jobs: Sequence["GreedyMatchJob"]) -> Iterator[dict[str, Any]]:
+        ...
+
+
+def check_runner(setup: TrainSetup, runner: Runner | str | None) -> None:
+    """A one-line `ArenaError` when a runner (or a runner's name) is given to a run that has
+    nothing to play on it."""
+    if runner is None:
+        return
+    if setup.envs is not None:
+        raise ArenaError("--runner plays the greedy matches of the one-match-at-a-time loop; the batched trainer "
+                         "(--envs) plays its own: drop one of them")
+    if not setup.eval_matches and setup.learner_config.fine_tune != "search":
+        raise ArenaError("--runner plays the search's rounds (--set fine_tune=search) and the evaluation matches on its "
+                         "workers, and this run has neither (--eval-matches 0); the SARSA episodes stay in this process")
+
+
 def run_seeds(setup: TrainSetup) -> dict[str, list[int]]:
     """The match seeds of a run by use: training episodes, evaluation and selection matches (and
     the teacher's demonstrations, with imitation)."""
@@ -217,29 +247,156 @@ def _family(game: str) -> str:
     return get_game(game).name
 
 
-def evaluate(setup: TrainSetup, learner: LinearLearner, seeds: list[int]) -> dict[str, float | None]:
+def evaluate(setup: TrainSetup, learner: LinearLearner, seeds: list[int],
+             matches: "Matches | None" = None) -> dict[str, float | None]:
     """Greedy play (no exploration, no learning) on `seeds`, the learner's side alternating
-    (match k on side k % 2); a side no match played has the score difference None."""
+    (match k on side k % 2); a side no match played has the score difference None.  `matches`:
+    where the matches are played (default: in this process)."""
     learner.training = False
+    games = [Game(seed, k % 2, setup.opponent) for k, seed in enumerate(seeds)]
+    return _evaluation(games, (matches or Matches(setup)).play(learner, games, "evaluation"))
+
+
+def _evaluation(games: Sequence["Game"], results: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """Win and draw rates and score differences (overall and by the learner's side) of played `games`."""
     wins = draws = 0
     diffs: list[list[float]] = [[], []]
-    for k, seed in enumerate(seeds):
-        result = _match(setup, learner, seed, side=k % 2)
+    for game, result in zip(games, results):
         wins += result["winner"] == 0
         draws += result["winner"] is None
-        diffs[k % 2].append(result["score"][0] - result["score"][1])
-    n = max(1, len(seeds))
+        diffs[game.side].append(result["score"][0] - result["score"][1])
+    n = max(1, len(games))
     side_mean = [sum(d) / len(d) if d else None for d in diffs]
     return {"win_rate": wins / n, "draw_rate": draws / n, "score_diff": sum(diffs[0] + diffs[1]) / n,
             "score_diff_side0": side_mean[0], "score_diff_side1": side_mean[1]}
 
 
+@dataclass(frozen=True)
+class Game:
+    """One greedy match of a run: its seed, the learner's side and the opponent's team spec."""
+
+    seed: int
+    side: int
+    opponent: str
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A learner's greedy policy as plain data: what a worker needs to play it as the learner would."""
+
+    kind: str
+    config: LearnerConfig
+    game: str
+    team_size: int
+    weights: dict[str, np.ndarray]
+
+    @classmethod
+    def of(cls, learner: LinearLearner, **weights: np.ndarray) -> "Policy":
+        """`learner`'s policy, with `weights` in place of its own of those names."""
+        assert learner.weights is not None
+        return cls(learner.kind, learner.config, learner.game, learner.team_size, {**learner.weights, **weights})
+
+    def learner(self) -> LinearLearner:
+        """A greedy learner that plays this policy (each match reseeds it, as it does the run's own)."""
+        learner = make_learner(self.kind, self.config)
+        learner.weights = {key: value.copy() for key, value in self.weights.items()}
+        learner.game, learner.team_size, learner.training = self.game, self.team_size, False
+        return learner
+
+
+@dataclass(frozen=True)
+class GreedyMatchJob:
+    """One greedy match of a training run as a runner's job (`arena.tournament.runners.Job`)."""
+
+    id: str
+    out_dir: str
+    setup: TrainSetup
+    policy: Policy
+    game: Game
+    watch: bool = False
+    """Unused: the runners set it, and a crash of this job's worker has no team to blame."""
+
+    def execute(self) -> dict[str, Any]:
+        try:
+            opponent = (self.game.opponent, make_team(self.game.opponent, _family(self.setup.game)))
+            result = _match(self.setup, self.policy.learner(), self.game.seed, self.game.side, opponent)
+        except Exception as exc:
+            import traceback
+
+            record = self.failure(f"{type(exc).__name__}: {exc}", 1)
+            record["traceback"] = traceback.format_exc(limit=-3)[-2000:]
+            return record
+        return {"id": self.id, "failed": None, "attempts": 1, "winner": result["winner"],
+                "score": list(result["score"]), "ticks": result["ticks"]}
+
+    def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict[str, Any]:
+        return {"id": self.id, "failed": reason, "attempts": attempts}
+
+
+class Matches:
+    """Where a run's greedy matches are played: in this process with the run's own learner
+    (`runner` None), or as `GreedyMatchJob`s on a runner's workers, all of a call's at once."""
+
+    def __init__(self, setup: TrainSetup, runner: Runner | None = None):
+        self.setup, self.runner = setup, runner
+
+    def play(self, learner: LinearLearner, games: Sequence[Game], what: str,
+             policies: Sequence[Policy] | None = None) -> list[dict[str, Any]]:
+        """Each game's result (``winner``, ``score`` seen from the learner, ``ticks``), in the
+        order of `games`; game k plays `policies[k]` (default: the learner's own weights).  A
+        match that fails twice on the runner raises `ArenaError`, naming it."""
+        learner.training = False
+        results: list[dict[str, Any]] = []
+        if policies is None and learner.weights is None and games:
+            # An untrained learner makes its weights in its first match: that one is played here.
+            results.append(self._here(learner, games[0]))
+            games = games[1:]
+        if policies is None:
+            policies = [Policy.of(learner)] * len(games)
+        if self.runner is None:
+            own = learner.weights
+            try:
+                for policy, game in zip(policies, games):
+                    learner.weights = policy.weights  # greedy play reads the weights and never writes them
+                    results.append(self._here(learner, game))
+            finally:
+                learner.weights = own
+            return results
+        return results + self._on_runner(self.runner, games, what, policies, first=len(results))
+
+    def _here(self, learner: LinearLearner, game: Game) -> dict[str, Any]:
+        opponent = (game.opponent, make_team(game.opponent, _family(self.setup.game)))
+        return _match(self.setup, learner, game.seed, game.side, opponent)
+
+    def _on_runner(self, runner: Runner, games: Sequence[Game], what: str, policies: Sequence[Policy],
+                   first: int) -> list[dict[str, Any]]:
+        out_dir = str(Path(self.setup.out).resolve())
+        jobs = [GreedyMatchJob(f"{what.replace(' ', '-')}-{first + k + 1}", out_dir, self.setup, policy, game)
+                for k, (policy, game) in enumerate(zip(policies, games))]
+        by_id = {job.id: k for k, job in enumerate(jobs)}
+        records: list[dict[str, Any] | None] = [None] * len(jobs)
+        for record in runner.run(jobs):
+            k = by_id[record["id"]]
+            if record["failed"]:
+                game = games[k]
+                raise ArenaError(f"{what}: match {first + k + 1} (seed {game.seed}, the learner on side {game.side}, "
+                                 f"against {game.opponent}) failed {record['attempts']} times on the {runner.name} "
+                                 f"runner: {record['failed']}")
+            records[k] = record
+        return [record for record in records if record is not None]
+
+
 def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int, dict[str, Any]], None] | None = None,
-          force: bool = False) -> dict[str, Any]:
+          force: bool = False, runner: Runner | None = None) -> dict[str, Any]:
     """Run (or resume) a training run; writes in `setup.out`: `team.npz` (the final policy),
     `best.npz` (the policy of the best selection score so far: score difference, then win rate),
     `curve.csv`, `episodes.csv`, `run.json`, `checkpoint.npz` and, with self-play, the snapshot
-    pool in `league/`.  A folder that holds a run is only started afresh with `force`."""
+    pool in `league/`.  A folder that holds a run is only started afresh with `force`.
+
+    With `runner` (left open for the caller to close), the greedy matches (the search's rounds,
+    the evaluations and selections) are played on its workers, with the same results."""
+    check_runner(setup, runner)
+    matches = Matches(setup, runner)
     out = Path(setup.out)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint, state_file = out / "checkpoint.npz", out / "run.json"
@@ -277,7 +434,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
         learner.save(out / "imitated.npz", extra={"trained": _setup_data(setup), "imitation": state["imitation"]})
         _checkpoint(learner, state, out, 0, _window(), league)
     if not state["curve"] and setup.eval_matches:
-        _record(setup, learner, state, seeds, out, 0, _window(), league)
+        _record(setup, learner, state, seeds, out, 0, _window(), league, matches)
         if progress:
             progress(0, setup.episodes, state["curve"][-1])
     window = _window(state.get("window"))
@@ -288,7 +445,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
         window = _train_batched(setup, learner, state, seeds, out, window, league, progress)
     opponents = _Opponents(setup, out)
     if setup.learner_config.fine_tune == "search":
-        _search(setup, learner, state, seeds, out, league, window, opponents, progress)
+        _search(setup, learner, state, seeds, out, league, window, matches, progress)
     for episode in range(state["episode"], setup.episodes):
         learner.training = True
         learner.episode = episode
@@ -314,7 +471,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
             learner.save(snapshot_path(out, done), extra={"snapshot_of": done})
             dropped = league.add_snapshot(done, curriculum.pool_size)
         if done % setup.eval_every == 0 or done == setup.episodes:
-            _record(setup, learner, state, seeds, out, done, window, league)
+            _record(setup, learner, state, seeds, out, done, window, league, matches)
             window = _window()
             if progress and state["curve"]:
                 progress(done, setup.episodes, state["curve"][-1])
@@ -340,7 +497,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
 
 
 def _search(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]], out: Path,
-            league: LeagueState, window: dict[str, Any], opponents: _Opponents,
+            league: LeagueState, window: dict[str, Any], matches: Matches,
             progress: Callable[[int, int, dict[str, Any]], None] | None) -> None:
     """Paired policy search (`fine_tune = "search"`), in rounds of 2 x `search_matches` episodes.
 
@@ -349,6 +506,7 @@ def _search(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], se
     the candidate greedily on the same training seeds and drawn opponents (sides alternating),
     and keeps the candidate only if it scores more: wins count 1, draws 0.5, and 0.05 per point
     of score difference breaks ties.  Comparing on the same seeds makes the comparison paired.
+    The round's matches are independent: on a runner they are all played at once.
     A kill resumes at the last round's end (the checkpoint)."""
     config = setup.learner_config
     per_round = 2 * config.search_matches
@@ -366,22 +524,22 @@ def _search(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], se
         round_seeds = seeds["training"][start:start + count]
         phases = [curriculum.phase_of(start + k) for k in range(count)]
         drawn = [league.draw(curriculum.phases[phase]) for phase in phases]
+        games = [Game(seed, k % 2, name) for k, (seed, name) in enumerate(zip(round_seeds, drawn))]
+        policies = [Policy.of(learner, unary=weights) for weights in (incumbent, candidate) for _ in games]
+        results = matches.play(learner, games + games, f"search round {search['rounds'] + 1}", policies)
         points = []
-        learner.training = False  # greedy: the search compares the two policies, not their exploration
-        for offset, weights in ((0, incumbent), (count, candidate)):
-            learner.weights["unary"] = weights
+        for offset in (0, count):
             total = 0.0
-            for k, (seed, name) in enumerate(zip(round_seeds, drawn)):
-                result = _match(setup, learner, seed, side=k % 2, opponent=(name, opponents.team(name)))
+            for k, (game, result) in enumerate(zip(games, results[offset:offset + count])):
                 diff = result["score"][0] - result["score"][1]
                 total += (result["winner"] == 0) + 0.5 * (result["winner"] is None) + 0.05 * diff
                 window["ticks"] += result["ticks"]
                 window["episodes"] += 1
                 window["reward"] += diff
-                window["opponents"][name] = window["opponents"].get(name, 0) + 1
+                window["opponents"][game.opponent] = window["opponents"].get(game.opponent, 0) + 1
                 state["train_score"] = state.get("train_score", 0.0) + diff
                 state.setdefault("episodes", []).append({"episode": start + offset + k + 1, "phase": phases[k],
-                                                         "opponent": name, "score_diff": diff,
+                                                         "opponent": game.opponent, "score_diff": diff,
                                                          "ticks": result["ticks"]})
             points.append(total)
         accepted = points[1] > points[0]
@@ -390,7 +548,7 @@ def _search(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], se
         search["accepted"] += int(accepted)
         done = start + per_round
         if done // setup.eval_every > start // setup.eval_every or done == setup.episodes:
-            _record(setup, learner, state, seeds, out, done, window, league)
+            _record(setup, learner, state, seeds, out, done, window, league, matches)
             window.clear()
             window.update(_window())
             if progress and state["curve"]:
@@ -510,13 +668,17 @@ def _checkpoint(learner: LinearLearner, state: dict[str, Any], out: Path, done: 
 
 
 def _record(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]], out: Path,
-            done: int, window: dict[str, Any], league: LeagueState) -> None:
-    """Evaluate (when the run evaluates), keep `best.npz`, checkpoint: the end of a window of episodes."""
+            done: int, window: dict[str, Any], league: LeagueState, matches: Matches | None = None) -> None:
+    """Evaluate (when the run evaluates), keep `best.npz`, checkpoint: the end of a window of episodes.
+    The evaluation and selection matches are played together (on `matches`' workers, if any)."""
     elapsed = time.perf_counter() - window["start"]
     if setup.eval_matches:
-        row: dict[str, Any] = {"episode": done, **evaluate(setup, learner, seeds["evaluation"])}
+        evaluation = [Game(seed, k % 2, setup.opponent) for k, seed in enumerate(seeds["evaluation"])]
+        selection = [Game(seed, k % 2, setup.opponent) for k, seed in enumerate(seeds["selection"])]
+        results = (matches or Matches(setup)).play(learner, evaluation + selection, f"evaluation at episode {done}")
+        row: dict[str, Any] = {"episode": done, **_evaluation(evaluation, results[:len(evaluation)])}
         if seeds["selection"]:
-            chosen = evaluate(setup, learner, seeds["selection"])
+            chosen = _evaluation(selection, results[len(evaluation):])
             row |= {"select_score_diff": chosen["score_diff"], "select_win_rate": chosen["win_rate"]}
             quality = [chosen["score_diff"], chosen["win_rate"]]
             if state.get("best") is None or quality > state["best"]["quality"]:
