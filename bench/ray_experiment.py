@@ -1,21 +1,36 @@
-"""An experiment's training runs on a local Ray cluster: 2 workers against 1, in the same run.
+"""An experiment's training runs on a local Ray cluster: 2 workers against 1, beside plain processes.
 
-One local Ray cluster with two CPUs is started once (its start-up is not timed) and its two
-worker processes are warmed up (they import the learners).  Then the same small experiment
-(`cgrl` on `soccer-4v4-random`: `--ray-seeds` runs of `--ray-episodes` episodes, no step-size
-sweep) runs on a `RayRunner` with 1 worker and with 2, taken in turn `--ray-runs` times, each time
-in a fresh folder;
-the figure is the wall-clock time of `run_experiment`, its summary included, and
-`ray_2_worker_speedup` is the ratio of the medians (also: each round's ratio, and the ratio of
-the fastest times, the least disturbed by other jobs).  The curves of every run are checked to be
-the same across worker counts (`ray_curves_identical`).  Used by ``bench/batch.py --ray``, or on
-its own: ``python bench/ray_experiment.py --json``.
+One local Ray cluster with two CPUs is started once, and the runners are warmed up off the clock
+(an untimed round of the same experiment on each, so every worker has imported the learners).
+Then each round times the same small experiment (`cgrl` on `soccer-4v4-random`: `--ray-seeds`
+runs of `--ray-episodes` episodes, no step-size sweep), each time in a fresh folder, on:
 
-Wall-clock speedups need two idle cores: so that a loaded machine can be told from a runner that
-does not run in parallel, it also reports, from the runs' own records, how many runs were in
-flight on average (`ray_N_worker_runs_in_flight`: the runs' summed wall time over the
-experiment's) and what share of a core each run got (`ray_N_worker_core_share`: CPU time over
-wall time, 1.0 on an idle machine).
+* a `RayRunner` with 1 worker and with 2: `ray_2_worker_speedup` is the ratio of the medians;
+* the references, in the same rounds, so that they see the same load:
+  - a `PoolRunner` with 1 and 2 plain worker processes (`pool_2_worker_speedup`): the same
+    training runs without Ray, the ceiling of this workload on this machine;
+  - a pure CPU loop, twice in one process against once in each of two processes
+    (`cpu_loop_2_process_speedup`): the machine's own ceiling.
+
+`ray_vs_pool` (the Ray speedup over the pool's) is what Ray itself costs.  The curves of every
+run are checked to be the same across runners and worker counts (`ray_curves_identical`).
+
+So that a loaded machine can be told from a runner that does not run in parallel, it also
+reports, from the runs' own records: how many runs were in flight on average
+(`ray_N_worker_runs_in_flight`: the runs' summed wall time over the round's), what share of a
+core each run got (`ray_N_worker_core_share`: CPU time over wall time, 1.0 on an idle machine),
+and where a round's wall time outside the runs went: before the first run started
+(`ray_N_worker_start_s`), with a worker idle while the other still ran (`ray_2_worker_tail_s`),
+and after the last run (`ray_N_worker_summary_s`: the experiment's summary and plot).  The load
+averages before and after are printed: compare speedups only beside their references.
+
+Used by ``bench/batch.py --ray``, or on its own: ``python bench/ray_experiment.py --json``.
+
+``--search`` times instead a league run's paired policy search (`arena train --set
+fine_tune=search`: `cgrl` in soccer 4 v 4 against `scripted:1,aggressive:1`, rounds of 2 x
+`--search-matches` matches) in this process, on a 2-worker pool and on 2 Ray workers, in turn
+`--ray-runs` times: `search_pool_2_worker_speedup` and `search_ray_2_worker_speedup` over the
+in-process run, whose results every run is checked to equal (`search_identical`).
 """
 
 from __future__ import annotations
@@ -26,11 +41,12 @@ import json
 import logging
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -41,14 +57,9 @@ from arena.tournament.runners import Job, Runner  # noqa: E402
 
 TARGET = 1.8
 TIMING = {"seconds_per_episode", "ticks_per_second"}
-
-
-def _warm_up() -> int:
-    import ai.learners.experiment  # noqa: F401
-    import arena.match.loop  # noqa: F401
-
-    time.sleep(0.5)  # long enough that the two warm-ups land on two different workers
-    return os.getpid()
+SETTING, LEARNER = "soccer-4v4-random", "cgrl"
+CPU_LOOP = "import sys\nn = int(sys.argv[1]) * int(sys.argv[2])\nx = 0\nfor i in range(n):\n    x += i * i\n"
+"""The CPU-loop reference: a loop of argv[1] x argv[2] steps in a process of its own."""
 
 
 class RecordingRunner(Runner):
@@ -64,7 +75,7 @@ class RecordingRunner(Runner):
             yield record
 
     def close(self) -> None:
-        self.inner.close()
+        """The inner runner stays open: the bench closes it."""
 
 
 def _curves(out: Path) -> list[dict[str, str]]:
@@ -72,85 +83,208 @@ def _curves(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(handle)]
 
 
-def ray_speedup(setting: str = "soccer-4v4-random", learner: str = "cgrl", seeds: int = 4, episodes: int = 24,
-                max_ticks: int = 100, runs: int = 3) -> dict[str, Any]:
-    """Wall-clock seconds of the same experiment on 1 and 2 Ray workers, and their ratio."""
+def _timed_round(runner: Runner, out: Path) -> dict[str, Any]:
+    """One experiment on `runner`: its wall time, and where the time outside the runs went."""
+    recording = RecordingRunner(runner)
+    begin_wall, begin = time.time(), time.perf_counter()
+    run_experiment(SETTING, out, budget="bench", learners=(LEARNER,), runner=recording)
+    seconds = time.perf_counter() - begin
+    records = recording.records
+    starts = [record["started"] for record in records]
+    ends = [record["started"] + record["seconds"] for record in records]
+    by_worker: dict[str, float] = {}
+    for record, end in zip(records, ends):
+        by_worker[record["worker"]] = max(by_worker.get(record["worker"], 0.0), end)
+    run_seconds = sum(record["seconds"] for record in records)
+    return {"seconds": seconds, "in_flight": run_seconds / seconds,
+            "core_share": sum(record["cpu_seconds"] for record in records) / run_seconds,
+            "start": min(starts) - begin_wall, "summary": begin_wall + seconds - max(ends),
+            "tail": max(ends) - min(by_worker.values()) if len(by_worker) > 1 else 0.0,
+            "workers_used": len(by_worker), "curves": _curves(out)}
+
+
+def _cpu_loop_ratio(steps: int) -> float:
+    """Two loops one after the other in one process, against one in each of two processes at once."""
+    def wall(*commands: list[str]) -> float:
+        begin = time.perf_counter()
+        processes = [subprocess.Popen(command) for command in commands]
+        for process in processes:
+            process.wait()
+        return time.perf_counter() - begin
+
+    loop = [sys.executable, "-c", CPU_LOOP]
+    return wall([*loop, str(steps), "2"]) / wall([*loop, str(steps), "1"], [*loop, str(steps), "1"])
+
+
+def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: int = 3,
+                cpu_loop_steps: int = 30_000_000, references: bool = True) -> dict[str, Any]:
+    """Wall-clock seconds of the same experiment on 1 and 2 Ray workers (and on the references)."""
     import ray
 
-    from arena.tournament import RayRunner
+    from arena.tournament import PoolRunner, RayRunner
 
     if seeds < 2 or seeds % 2:
-        raise SystemExit("--seeds must be even and at least 2, so that 2 workers can share the runs evenly")
+        raise SystemExit("--ray-seeds must be even and at least 2, so that 2 workers can share the runs evenly")
     experiment.BUDGETS["bench"] = Budget(episodes, 1, 2, max_ticks, seeds, sweep_factors=(1.0,))
-    load_before = os.getloadavg()[0]
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
-    try:
-        warm = ray.remote(num_cpus=1)(_warm_up)
-        workers_warmed = len(set(ray.get([warm.remote(), warm.remote()])))
-        # The summary's plot: imported once here, not inside the first timed round.
-        import matplotlib
+    load_before = os.getloadavg()
+    # The summary's plot: imported once here, not inside the first timed round.
+    import matplotlib
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot  # noqa: F401
-        seconds: dict[int, list[float]] = {1: [], 2: []}
-        in_flight: dict[int, list[float]] = {1: [], 2: []}
-        core_share: dict[int, list[float]] = {1: [], 2: []}
-        reference: list[dict[str, str]] | None = None
-        identical = True
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+    runners: dict[str, Callable[[], Runner]] = {"ray_1": lambda: RayRunner(workers=1),
+                                                "ray_2": lambda: RayRunner(workers=2)}
+    pools: list[PoolRunner] = []
+    if references:
+        pools = [PoolRunner(1), PoolRunner(2)]
+        runners |= {"pool_1": lambda: pools[0], "pool_2": lambda: pools[1]}
+    rounds: dict[str, list[dict[str, Any]]] = {name: [] for name in runners}
+    loops: list[float] = []
+    reference: list[dict[str, str]] | None = None
+    identical = True
+    try:
         with tempfile.TemporaryDirectory(prefix="arena-ray-bench-") as scratch:
+            for name, make in runners.items():  # warm-up, untimed: imports in every worker
+                _timed_round(make(), Path(scratch) / f"warm-{name}")
             for k in range(runs):
-                for workers in (1, 2):
-                    out = Path(scratch) / f"w{workers}-r{k}"
-                    runner = RecordingRunner(RayRunner(workers=workers))
-                    start = time.perf_counter()
-                    run_experiment(setting, out, budget="bench", learners=(learner,), runner=runner)
-                    seconds[workers].append(time.perf_counter() - start)
-                    runner.close()
-                    run_seconds = sum(record["seconds"] for record in runner.records)
-                    in_flight[workers].append(run_seconds / seconds[workers][-1])
-                    core_share[workers].append(sum(record["cpu_seconds"] for record in runner.records) / run_seconds)
-                    curves = _curves(out)
-                    reference = curves if reference is None else reference
-                    identical = identical and curves == reference
+                for name, make in runners.items():
+                    figures = _timed_round(make(), Path(scratch) / f"{name}-r{k}")
+                    reference = figures["curves"] if reference is None else reference
+                    identical = identical and figures.pop("curves") == reference
+                    rounds[name].append(figures)
+                if references:
+                    loops.append(_cpu_loop_ratio(cpu_loop_steps))
     finally:
+        for pool in pools:
+            pool.close()
         ray.shutdown()
-    one, two = statistics.median(seconds[1]), statistics.median(seconds[2])
-    return {
-        "ray_setting": setting, "ray_learner": learner, "ray_runs_per_experiment": seeds,
-        "ray_episodes_per_run": episodes, "ray_max_ticks": max_ticks, "ray_workers_warmed": workers_warmed,
-        "ray_1_worker_s": [round(s, 2) for s in seconds[1]], "ray_2_worker_s": [round(s, 2) for s in seconds[2]],
-        "ray_2_worker_speedup": round(one / two, 2),
-        "ray_2_worker_speedup_per_round": [round(a / b, 2) for a, b in zip(seconds[1], seconds[2])],
-        "ray_2_worker_speedup_fastest": round(min(seconds[1]) / min(seconds[2]), 2),
-        **{f"ray_{n}_worker_runs_in_flight": round(statistics.median(in_flight[n]), 2) for n in (1, 2)},
-        **{f"ray_{n}_worker_core_share": round(statistics.median(core_share[n]), 2) for n in (1, 2)},
+
+    def median(name: str, key: str) -> float:
+        return statistics.median(figures[key] for figures in rounds[name])
+
+    def speedup(kind: str) -> float:
+        return median(f"{kind}_1", "seconds") / median(f"{kind}_2", "seconds")
+
+    result: dict[str, Any] = {
+        "ray_setting": SETTING, "ray_learner": LEARNER, "ray_runs_per_experiment": seeds,
+        "ray_episodes_per_run": episodes, "ray_max_ticks": max_ticks, "ray_rounds": runs,
+        "ray_2_worker_speedup": round(speedup("ray"), 2),
+        "ray_2_worker_speedup_per_round": [round(a["seconds"] / b["seconds"], 2)
+                                           for a, b in zip(rounds["ray_1"], rounds["ray_2"])],
         "ray_curves_identical": identical,
-        "ray_load_average_before": round(load_before, 2), "ray_load_average_after": round(os.getloadavg()[0], 2),
         "ray_target": TARGET,
     }
+    if references:
+        result |= {"pool_2_worker_speedup": round(speedup("pool"), 2),
+                   "cpu_loop_2_process_speedup": round(statistics.median(loops), 2),
+                   "cpu_loop_2_process_speedup_per_round": [round(x, 2) for x in loops],
+                   "ray_vs_pool": round(speedup("ray") / speedup("pool"), 3)}
+    for name in runners:
+        result |= {f"{name}_worker_s": [round(f["seconds"], 2) for f in rounds[name]],
+                   f"{name}_worker_runs_in_flight": round(median(name, "in_flight"), 2),
+                   f"{name}_worker_core_share": round(median(name, "core_share"), 2),
+                   f"{name}_worker_start_s": round(median(name, "start"), 3),
+                   f"{name}_worker_summary_s": round(median(name, "summary"), 3)}
+        if name.endswith("_2"):
+            result[f"{name}_worker_tail_s"] = round(median(name, "tail"), 3)
+            result[f"{name}_workers_used"] = min(f["workers_used"] for f in rounds[name])
+    result |= {"load_average_before": [round(x, 2) for x in load_before],
+               "load_average_after": [round(x, 2) for x in os.getloadavg()]}
+    return result
+
+
+def _search_setup(out: Path, matches: int, rounds: int, max_ticks: int) -> Any:
+    from ai.learners.config import LearnerConfig
+    from ai.learners.league import Curriculum, parse_league
+    from ai.learners.train import TrainSetup
+
+    episodes = 2 * matches * rounds
+    return TrainSetup("soccer", "4v4", LEARNER, "scripted", episodes=episodes, seed=6, out=out, eval_every=episodes,
+                      eval_matches=4, max_ticks=max_ticks, curriculum=Curriculum.single(parse_league("scripted:1,aggressive:1")),
+                      learner_config=LearnerConfig(fine_tune="search", search_matches=matches, search_sigma=1.0))
+
+
+def _search_outcome(out: Path) -> Any:
+    import numpy as np
+
+    state = json.loads((out / "run.json").read_text())
+    with np.load(out / "team.npz") as data:
+        weights = {key: data[key].tolist() for key in data.files if key != "meta"}
+    return weights, state["search"], [{k: v for k, v in row.items() if k not in TIMING} for row in state["curve"]]
+
+
+def search_speedup(matches: int = 6, rounds: int = 2, max_ticks: int = 200, runs: int = 3) -> dict[str, Any]:
+    """Wall-clock seconds of the same policy search in this process, on a 2-worker pool and on 2 Ray workers."""
+    import ray
+
+    from ai.learners.train import train
+    from arena.tournament import PoolRunner, RayRunner
+
+    load_before = os.getloadavg()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+    pool = PoolRunner(2)
+    runners: dict[str, Runner | None] = {"in_process": None, "pool_2": pool, "ray_2": RayRunner(workers=2)}
+    seconds: dict[str, list[float]] = {name: [] for name in runners}
+    reference: Any = None
+    identical = True
+    try:
+        with tempfile.TemporaryDirectory(prefix="arena-search-bench-") as scratch:
+            for name, runner in runners.items():  # warm-up, untimed: imports in every worker
+                train(_search_setup(Path(scratch) / f"warm-{name}", 2, 1, 20), runner=runner)
+            for k in range(runs):
+                for name, runner in runners.items():
+                    out = Path(scratch) / f"{name}-r{k}"
+                    begin = time.perf_counter()
+                    train(_search_setup(out, matches, rounds, max_ticks), runner=runner)
+                    seconds[name].append(time.perf_counter() - begin)
+                    outcome = _search_outcome(out)
+                    reference = outcome if reference is None else reference
+                    identical = identical and outcome == reference
+    finally:
+        pool.close()
+        ray.shutdown()
+    median = {name: statistics.median(values) for name, values in seconds.items()}
+    return {"search_setting": f"soccer 4v4, {LEARNER} against scripted:1,aggressive:1", "search_rounds": rounds,
+            "search_matches_per_round": 2 * matches, "search_max_ticks": max_ticks, "search_runs": runs,
+            **{f"search_{name}_s": [round(x, 2) for x in values] for name, values in seconds.items()},
+            "search_pool_2_worker_speedup": round(median["in_process"] / median["pool_2"], 2),
+            "search_ray_2_worker_speedup": round(median["in_process"] / median["ray_2"], 2),
+            "search_identical": identical, "search_result": {"search": reference[1] if reference else None},
+            "load_average_before": [round(x, 2) for x in load_before],
+            "load_average_after": [round(x, 2) for x in os.getloadavg()]}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-seeds", type=int, default=4, help="training runs of the Ray experiment (even; default 4)")
     parser.add_argument("--ray-episodes", type=int, default=24, help="training episodes per run (default 24)")
-    parser.add_argument("--ray-runs", type=int, default=3, help="rounds of 1 then 2 workers; medians (default 3)")
+    parser.add_argument("--ray-runs", type=int, default=3, help="rounds of every runner; medians (default 3)")
+    parser.add_argument("--no-references", action="store_true",
+                        help="time Ray alone, without the pool and CPU-loop references")
 
 
 def from_arguments(args: argparse.Namespace) -> dict[str, Any]:
-    return ray_speedup(seeds=args.ray_seeds, episodes=args.ray_episodes, runs=args.ray_runs)
+    if getattr(args, "search", False):
+        return search_speedup(matches=args.search_matches, runs=args.ray_runs)
+    return ray_speedup(seeds=args.ray_seeds, episodes=args.ray_episodes, runs=args.ray_runs,
+                       references=not args.no_references)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--search", action="store_true",
+                        help="instead: a league run's policy search in this process, on a 2-worker pool and on Ray")
+    parser.add_argument("--search-matches", type=int, default=6, help="--search: matches per policy per round (default 6)")
     args = parser.parse_args()
     figures = from_arguments(args)
     if args.json:
         print(json.dumps(figures))
     else:
         for key, value in figures.items():
-            print(f"{key:32s} {value}")
+            print(f"{key:36s} {value}")
 
 
 if __name__ == "__main__":

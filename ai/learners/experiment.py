@@ -227,6 +227,21 @@ class TrainJob:
     def describe(self) -> str:
         return f"{self.setup.learner} seed {self.setup.seed} ({self.setup.out})"
 
+    @property
+    def cost(self) -> float:
+        """The matches the run has left to play (training episodes, then evaluation and selection
+        matches), so that a runner starts the longest runs first (`runners.longest_first`)."""
+        setup, done = self.setup, 0
+        state_file = Path(setup.out) / "run.json"
+        if not self.force and state_file.exists():
+            try:
+                done = int(json.loads(state_file.read_text())["episode"])
+            except (OSError, ValueError, KeyError, TypeError):
+                done = 0
+        left = setup.episodes - done
+        points = -(-left // setup.eval_every) + (done == 0) if setup.eval_matches else 0
+        return float(left + (setup.eval_matches + (setup.select_matches or 0)) * points)
+
     def execute(self) -> dict[str, Any]:
         started, cpu = time.time(), time.process_time()
         try:

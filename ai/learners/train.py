@@ -317,6 +317,7 @@ class GreedyMatchJob:
     """Unused: the runners set it, and a crash of this job's worker has no team to blame."""
 
     def execute(self) -> dict[str, Any]:
+        started, cpu = time.time(), time.process_time()
         try:
             opponent = (self.game.opponent, make_team(self.game.opponent, _family(self.setup.game)))
             result = _match(self.setup, self.policy.learner(), self.game.seed, self.game.side, opponent)
@@ -327,7 +328,8 @@ class GreedyMatchJob:
             record["traceback"] = traceback.format_exc(limit=-3)[-2000:]
             return record
         return {"id": self.id, "failed": None, "attempts": 1, "winner": result["winner"],
-                "score": list(result["score"]), "ticks": result["ticks"]}
+                "score": list(result["score"]), "ticks": result["ticks"], "started": started,
+                "seconds": time.time() - started, "cpu_seconds": time.process_time() - cpu}
 
     def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict[str, Any]:
         return {"id": self.id, "failed": reason, "attempts": attempts}

@@ -15,7 +15,9 @@ retry and isolate, so every kind of job gets the same crash handling on every ru
   `BrokenProcessPool` names exactly the match it was playing, and no other match is lost.
 * `RayRunner`: Ray tasks on a local or remote Ray cluster (the optional ``ray`` extra).
 
-Every runner retries a failed match once (a crashed worker: in a fresh worker process), then
+The pool and Ray runners start the jobs that declare a `cost` longest first (`longest_first`):
+with runs of unequal length, the longest started last would leave the other workers idle at the
+end.  Every runner retries a failed match once (a crashed worker: in a fresh worker process), then
 yields it as a failed record with its reason.  A team that raises, hangs or sends garbage does
 not fail the match: the match loop makes it forfeit, and it loses that match.  A team that kills
 its worker (pool and Ray) loses it too: each call into a team is counted in a memory-mapped file
@@ -78,6 +80,14 @@ class Job(Protocol):
     def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict[str, Any]:
         """The record of this job when it could not be done (its worker died, or it was cancelled)."""
         ...
+
+
+def longest_first(jobs: Iterable[Job]) -> list[Job]:
+    """The order in which the pool and Ray runners start `jobs`: the jobs that say what they cost
+    (a `cost` attribute, in any unit shared by the jobs of one `run`) longest first, so that a
+    long job does not start last and leave the other workers idle at the end; jobs of equal cost,
+    and jobs without one, keep their order (a job's result does not depend on it)."""
+    return sorted(jobs, key=lambda job: -float(getattr(job, "cost", 0.0) or 0.0))
 
 
 def execute_job(job: Job) -> dict[str, Any]:
@@ -598,7 +608,7 @@ class PoolRunner(Runner):
                 pass
 
     def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:
-        pending: deque[tuple[Job, int]] = deque((job, 1) for job in jobs)
+        pending: deque[tuple[Job, int]] = deque((job, 1) for job in longest_first(jobs))
         reserved: dict[int, tuple[Job, int]] = {}
         """A crashed match's retry, kept for the fresh worker that replaced the crashed one."""
         running: dict[cf.Future, tuple[int, Job, int, float]] = {}
@@ -730,7 +740,7 @@ class RayRunner(Runner):
 
     def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:
         ray = self._ray
-        pending: deque[tuple[Job, int]] = deque((job, 1) for job in jobs)
+        pending: deque[tuple[Job, int]] = deque((job, 1) for job in longest_first(jobs))
         running: dict[Any, tuple[Job, int, float]] = {}
         timed_out: set[Any] = set()
         clock = _Clock(self.match_timeout_s)
