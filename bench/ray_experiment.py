@@ -21,8 +21,17 @@ reports, from the runs' own records: how many runs were in flight on average
 core each run got (`ray_N_worker_core_share`: CPU time over wall time, 1.0 on an idle machine),
 and where a round's wall time outside the runs went: before the first run started
 (`ray_N_worker_start_s`), with a worker idle while the other still ran (`ray_2_worker_tail_s`),
-and after the last run (`ray_N_worker_summary_s`: the experiment's summary and plot).  The load
-averages before and after are printed: compare speedups only beside their references.
+and after the last run (`ray_N_worker_summary_s`: the experiment's summary and plot).
+`ray_2_worker_speedup_factors` splits the speedup into three factors whose product it is (each a
+ratio of medians, so the product matches to rounding): `parallelism` (runs in flight, 2 workers
+over 1: what the runner's schedule gives; 2.0 at best), `core_share` (each run's share of a core,
+2 workers over 1: what the machine's scheduler gives; 1.0 on an idle machine) and
+`cpu_efficiency` (the runs' CPU time with 1 worker over 2: what two runs side by side cost each
+other in caches and clock speed).  The load averages before and after are printed: compare
+speedups only beside their references.  On a machine whose kernel groups processes by session
+(``/proc/sys/kernel/sched_autogroup_enabled``, reported as `autogroup`), a busy machine gives the
+bench's session one share however many workers it runs, so `core_share` falls to about 0.5 and
+every speedup, the references' included, towards 1.
 
 Used by ``bench/batch.py --ray``, or on its own: ``python bench/ray_experiment.py --json``.
 
@@ -83,11 +92,11 @@ def _curves(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(handle)]
 
 
-def _timed_round(runner: Runner, out: Path) -> dict[str, Any]:
+def _timed_round(runner: Runner, out: Path, budget: str = "bench") -> dict[str, Any]:
     """One experiment on `runner`: its wall time, and where the time outside the runs went."""
     recording = RecordingRunner(runner)
     begin_wall, begin = time.time(), time.perf_counter()
-    run_experiment(SETTING, out, budget="bench", learners=(LEARNER,), runner=recording)
+    run_experiment(SETTING, out, budget=budget, learners=(LEARNER,), runner=recording)
     seconds = time.perf_counter() - begin
     records = recording.records
     starts = [record["started"] for record in records]
@@ -96,8 +105,9 @@ def _timed_round(runner: Runner, out: Path) -> dict[str, Any]:
     for record, end in zip(records, ends):
         by_worker[record["worker"]] = max(by_worker.get(record["worker"], 0.0), end)
     run_seconds = sum(record["seconds"] for record in records)
-    return {"seconds": seconds, "in_flight": run_seconds / seconds,
-            "core_share": sum(record["cpu_seconds"] for record in records) / run_seconds,
+    cpu_seconds = sum(record["cpu_seconds"] for record in records)
+    return {"seconds": seconds, "in_flight": run_seconds / seconds, "cpu_seconds": cpu_seconds,
+            "core_share": cpu_seconds / run_seconds,
             "start": min(starts) - begin_wall, "summary": begin_wall + seconds - max(ends),
             "tail": max(ends) - min(by_worker.values()) if len(by_worker) > 1 else 0.0,
             "workers_used": len(by_worker), "curves": _curves(out)}
@@ -116,6 +126,14 @@ def _cpu_loop_ratio(steps: int) -> float:
     return wall([*loop, str(steps), "2"]) / wall([*loop, str(steps), "1"], [*loop, str(steps), "1"])
 
 
+def _autogroup() -> bool | None:
+    """Whether the kernel schedules by session (autogroup); None where it cannot be read."""
+    try:
+        return Path("/proc/sys/kernel/sched_autogroup_enabled").read_text().strip() == "1"
+    except OSError:
+        return None
+
+
 def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: int = 3,
                 cpu_loop_steps: int = 30_000_000, references: bool = True) -> dict[str, Any]:
     """Wall-clock seconds of the same experiment on 1 and 2 Ray workers (and on the references)."""
@@ -126,6 +144,7 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
     if seeds < 2 or seeds % 2:
         raise SystemExit("--ray-seeds must be even and at least 2, so that 2 workers can share the runs evenly")
     experiment.BUDGETS["bench"] = Budget(episodes, 1, 2, max_ticks, seeds, sweep_factors=(1.0,))
+    experiment.BUDGETS["bench-warm-up"] = Budget(1, 1, 2, 10, 4, sweep_factors=(1.0,))
     load_before = os.getloadavg()
     # The summary's plot: imported once here, not inside the first timed round.
     import matplotlib
@@ -147,7 +166,7 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
     try:
         with tempfile.TemporaryDirectory(prefix="arena-ray-bench-") as scratch:
             for name, make in runners.items():  # warm-up, untimed: imports in every worker
-                _timed_round(make(), Path(scratch) / f"warm-{name}")
+                _timed_round(make(), Path(scratch) / f"warm-{name}", "bench-warm-up")
             for k in range(runs):
                 for name, make in runners.items():
                     figures = _timed_round(make(), Path(scratch) / f"{name}-r{k}")
@@ -167,12 +186,21 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
     def speedup(kind: str) -> float:
         return median(f"{kind}_1", "seconds") / median(f"{kind}_2", "seconds")
 
+    def factors(kind: str) -> dict[str, float]:
+        # The speedup is exactly the product of the three (median by median): the runs in flight,
+        # the share of a core each run got, and the CPU time the runs took with 1 worker over 2.
+        one, two = f"{kind}_1", f"{kind}_2"
+        return {"parallelism": round(median(two, "in_flight") / median(one, "in_flight"), 3),
+                "core_share": round(median(two, "core_share") / median(one, "core_share"), 3),
+                "cpu_efficiency": round(median(one, "cpu_seconds") / median(two, "cpu_seconds"), 3)}
+
     result: dict[str, Any] = {
         "ray_setting": SETTING, "ray_learner": LEARNER, "ray_runs_per_experiment": seeds,
         "ray_episodes_per_run": episodes, "ray_max_ticks": max_ticks, "ray_rounds": runs,
         "ray_2_worker_speedup": round(speedup("ray"), 2),
         "ray_2_worker_speedup_per_round": [round(a["seconds"] / b["seconds"], 2)
                                            for a, b in zip(rounds["ray_1"], rounds["ray_2"])],
+        "ray_2_worker_speedup_factors": factors("ray"),
         "ray_curves_identical": identical,
         "ray_target": TARGET,
     }
@@ -180,17 +208,19 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
         result |= {"pool_2_worker_speedup": round(speedup("pool"), 2),
                    "cpu_loop_2_process_speedup": round(statistics.median(loops), 2),
                    "cpu_loop_2_process_speedup_per_round": [round(x, 2) for x in loops],
+                   "pool_2_worker_speedup_factors": factors("pool"),
                    "ray_vs_pool": round(speedup("ray") / speedup("pool"), 3)}
     for name in runners:
         result |= {f"{name}_worker_s": [round(f["seconds"], 2) for f in rounds[name]],
                    f"{name}_worker_runs_in_flight": round(median(name, "in_flight"), 2),
                    f"{name}_worker_core_share": round(median(name, "core_share"), 2),
+                   f"{name}_worker_cpu_s": round(median(name, "cpu_seconds"), 2),
                    f"{name}_worker_start_s": round(median(name, "start"), 3),
                    f"{name}_worker_summary_s": round(median(name, "summary"), 3)}
         if name.endswith("_2"):
             result[f"{name}_worker_tail_s"] = round(median(name, "tail"), 3)
             result[f"{name}_workers_used"] = min(f["workers_used"] for f in rounds[name])
-    result |= {"load_average_before": [round(x, 2) for x in load_before],
+    result |= {"autogroup": _autogroup(), "load_average_before": [round(x, 2) for x in load_before],
                "load_average_after": [round(x, 2) for x in os.getloadavg()]}
     return result
 
