@@ -85,6 +85,18 @@ def test_league_sarsa_training_evaluates_on_the_runner_with_the_same_result(tmp_
     _assert_same(_results(tmp_path / "pool"), _results(tmp_path / "here"))
 
 
+@pytest.mark.parametrize("learner", ["independent", "distrel"])
+def test_every_kind_of_learner_evaluates_on_a_runner_as_in_process(tmp_path, learner):
+    """A job rebuilds the learner from its policy: the per-agent and the distributed learners too."""
+    def setup(name: str) -> TrainSetup:
+        return TrainSetup("soccer", "4v4", learner, "scripted", episodes=4, seed=2, out=tmp_path / name, eval_every=2,
+                          eval_matches=2, max_ticks=30)
+
+    train(setup("here"))
+    train(setup("serial"), runner=SerialRunner())
+    _assert_same(_results(tmp_path / "serial"), _results(tmp_path / "here"))
+
+
 def test_a_match_that_keeps_failing_on_the_runner_is_named_in_one_line(tmp_path):
     matches = Matches(_setup(tmp_path / "run"), SerialRunner())
     learner = make_learner("cgrl", SEARCH)
