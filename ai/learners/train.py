@@ -171,7 +171,7 @@ class TrainSetup:
         return self.curriculum or Curriculum.single((Opponent(self.opponent, 1.0),))
 
 
-class Runner(Protocol):
+class JobRunner(Protocol):
     """What `train` needs of a tournament runner (`arena.tournament.runners.Runner`, which this
     layer does not import): its name, and `run`, which yields the jobs' records as they finish."""
 
@@ -181,7 +181,7 @@ class Runner(Protocol):
         ...
 
 
-def check_runner(setup: TrainSetup, runner: Runner | str | None) -> None:
+def check_runner(setup: TrainSetup, runner: JobRunner | str | None) -> None:
     """A one-line `ArenaError` when a runner (or a runner's name) is given to a run that has
     nothing to play on it."""
     if runner is None:
@@ -339,7 +339,7 @@ class Matches:
     """Where a run's greedy matches are played: in this process with the run's own learner
     (`runner` None), or as `GreedyMatchJob`s on a runner's workers, all of a call's at once."""
 
-    def __init__(self, setup: TrainSetup, runner: Runner | None = None):
+    def __init__(self, setup: TrainSetup, runner: JobRunner | None = None):
         self.setup, self.runner = setup, runner
 
     def play(self, learner: LinearLearner, games: Sequence[Game], what: str,
@@ -370,7 +370,7 @@ class Matches:
         opponent = (game.opponent, make_team(game.opponent, _family(self.setup.game)))
         return _match(self.setup, learner, game.seed, game.side, opponent)
 
-    def _on_runner(self, runner: Runner, games: Sequence[Game], what: str, policies: Sequence[Policy],
+    def _on_runner(self, runner: JobRunner, games: Sequence[Game], what: str, policies: Sequence[Policy],
                    first: int) -> list[dict[str, Any]]:
         out_dir = str(Path(self.setup.out).resolve())
         jobs = [GreedyMatchJob(f"{what.replace(' ', '-')}-{first + k + 1}", out_dir, self.setup, policy, game)
@@ -389,7 +389,7 @@ class Matches:
 
 
 def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int, dict[str, Any]], None] | None = None,
-          force: bool = False, runner: Runner | None = None) -> dict[str, Any]:
+          force: bool = False, runner: JobRunner | None = None) -> dict[str, Any]:
     """Run (or resume) a training run; writes in `setup.out`: `team.npz` (the final policy),
     `best.npz` (the policy of the best selection score so far: score difference, then win rate),
     `curve.csv`, `episodes.csv`, `run.json`, `checkpoint.npz` and, with self-play, the snapshot
