@@ -181,7 +181,7 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
         ray.shutdown()
 
     def median(name: str, key: str) -> float:
-        return statistics.median(figures[key] for figures in rounds[name])
+        return float(statistics.median(figures[key] for figures in rounds[name]))
 
     def speedup(kind: str) -> float:
         return median(f"{kind}_1", "seconds") / median(f"{kind}_2", "seconds")
