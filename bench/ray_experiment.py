@@ -39,7 +39,8 @@ Used by ``bench/batch.py --ray``, or on its own: ``python bench/ray_experiment.p
 fine_tune=search`: `cgrl` in soccer 4 v 4 against `scripted:1,aggressive:1`, rounds of 2 x
 `--search-matches` matches) in this process, on a 2-worker pool and on 2 Ray workers, in turn
 `--ray-runs` times: `search_pool_2_worker_speedup` and `search_ray_2_worker_speedup` over the
-in-process run, whose results every run is checked to equal (`search_identical`).
+in-process run, whose results every run is checked to equal (`search_identical`), beside the
+CPU-loop reference of the same rounds.
 """
 
 from __future__ import annotations
@@ -245,7 +246,8 @@ def _search_outcome(out: Path) -> Any:
     return weights, state["search"], [{k: v for k, v in row.items() if k not in TIMING} for row in state["curve"]]
 
 
-def search_speedup(matches: int = 6, rounds: int = 2, max_ticks: int = 200, runs: int = 3) -> dict[str, Any]:
+def search_speedup(matches: int = 6, rounds: int = 2, max_ticks: int = 200, runs: int = 3,
+                   cpu_loop_steps: int = 30_000_000) -> dict[str, Any]:
     """Wall-clock seconds of the same policy search in this process, on a 2-worker pool and on 2 Ray workers."""
     import ray
 
@@ -257,6 +259,7 @@ def search_speedup(matches: int = 6, rounds: int = 2, max_ticks: int = 200, runs
     pool = PoolRunner(2)
     runners: dict[str, Runner | None] = {"in_process": None, "pool_2": pool, "ray_2": RayRunner(workers=2)}
     seconds: dict[str, list[float]] = {name: [] for name in runners}
+    loops: list[float] = []
     reference: Any = None
     identical = True
     try:
@@ -272,6 +275,7 @@ def search_speedup(matches: int = 6, rounds: int = 2, max_ticks: int = 200, runs
                     outcome = _search_outcome(out)
                     reference = outcome if reference is None else reference
                     identical = identical and outcome == reference
+                loops.append(_cpu_loop_ratio(cpu_loop_steps))
     finally:
         pool.close()
         ray.shutdown()
@@ -282,6 +286,8 @@ def search_speedup(matches: int = 6, rounds: int = 2, max_ticks: int = 200, runs
             "search_pool_2_worker_speedup": round(median["in_process"] / median["pool_2"], 2),
             "search_ray_2_worker_speedup": round(median["in_process"] / median["ray_2"], 2),
             "search_identical": identical, "search_result": {"search": reference[1] if reference else None},
+            "cpu_loop_2_process_speedup": round(statistics.median(loops), 2),
+            "cpu_loop_2_process_speedup_per_round": [round(x, 2) for x in loops], "autogroup": _autogroup(),
             "load_average_before": [round(x, 2) for x in load_before],
             "load_average_after": [round(x, 2) for x in os.getloadavg()]}
 
