@@ -16,7 +16,9 @@ if importlib.util.find_spec("ray") is None:
                     pytrace=False)
     pytest.skip(reason="ray is not installed (the optional ray extra: pip install 'arena[ray]')", allow_module_level=True)
 
-from test_league_runners import _assert_same, _results, _setup  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from test_league_runners import _assert_same, _results, _setup, kill_mid_round_and_resume  # noqa: E402
 
 from ai.learners.train import train  # noqa: E402
 
@@ -55,3 +57,10 @@ def test_the_cli_trains_on_ray_and_starts_its_own_cluster(tmp_path, capsys):
     assert not ray.is_initialized(), "the command shuts down the cluster it started"
     train(_setup(tmp_path / "here"))
     _assert_same(_results(out), _results(tmp_path / "here"))
+
+
+@pytest.mark.skipif(not Path("/proc").exists(), reason="reads the process tree from /proc (Linux)")
+def test_a_search_killed_mid_round_on_ray_resumes_exactly(tmp_path):
+    # Whether the killed command's Ray processes all go is tests/ai/test_experiment_ray_kill.py's
+    # (its agents may take a minute to notice); here, that the resumed run ends as if never killed.
+    kill_mid_round_and_resume(tmp_path, ["--runner", "ray", "--workers", "2"], workers_must_go=False)

@@ -160,10 +160,8 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not Path("/proc").exists(), reason="reads the process tree from /proc (Linux)")
-def test_a_search_killed_mid_round_on_the_pool_resumes_exactly(tmp_path):
-    """kill -9 of `arena train --runner pool` while a round's matches are on the workers (after the
+def kill_mid_round_and_resume(tmp_path: Path, runner: list[str], workers_must_go: bool = True) -> None:
+    """kill -9 of `arena train --runner ...` while a round's matches are on the workers (after the
     first round's checkpoint), then --resume: the in-process run's weights, log, curve and episodes."""
     args = ["train", "--game", "soccer", "--scenario", "4v4", "--learner", "cgrl", "--opponent", "scripted",
             "--league", "scripted:1,aggressive:1", "--episodes", "16", "--eval-every", "8", "--eval-matches", "2",
@@ -171,11 +169,11 @@ def test_a_search_killed_mid_round_on_the_pool_resumes_exactly(tmp_path):
             "--set", "search_sigma=3.0", "--json"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     killed = tmp_path / "killed"
-    command = [sys.executable, "-m", "arena.cli", *args, "--out", str(killed), "--runner", "pool", "--workers", "2"]
+    command = [sys.executable, "-m", "arena.cli", *args, "--out", str(killed), *runner]
     process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers: set[int] = set()
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 180
         while time.monotonic() < deadline:
             workers |= {pid for child in _children(process.pid) for pid in {child} | _children(child)}
             try:
@@ -193,14 +191,21 @@ def test_a_search_killed_mid_round_on_the_pool_resumes_exactly(tmp_path):
             process.kill()
     state = json.loads((killed / "run.json").read_text())
     assert 4 <= state["episode"] < 16 and state["episode"] % 4 == 0, "the kill landed mid-run, after a round's end"
-    assert workers, "the pool's workers run in child processes of the command"
-    deadline = time.monotonic() + 30
-    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not [pid for pid in workers if _alive(pid)], "the pool's workers outlived the killed run"
-    resumed = subprocess.run([*command, "--resume"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=180)
+    assert workers, "the workers run in child processes of the command"
+    if workers_must_go:
+        deadline = time.monotonic() + 30
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not [pid for pid in workers if _alive(pid)], "the workers outlived the killed run"
+    resumed = subprocess.run([*command, "--resume"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     whole = tmp_path / "whole"
     train(_setup(whole, episodes=16, eval_every=8))
     _assert_same(_results(killed), _results(whole))
     assert json.loads(resumed.stdout)["search"]["rounds"] == 4
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").exists(), reason="reads the process tree from /proc (Linux)")
+def test_a_search_killed_mid_round_on_the_pool_resumes_exactly(tmp_path):
+    kill_mid_round_and_resume(tmp_path, ["--runner", "pool", "--workers", "2"])
