@@ -223,7 +223,7 @@ class Match:
         self._stop_reason = "stopped"
         self._paused = threading.Event()
         self.win_prob_model: Predictor | None = (
-            shipped_predictor(self.game, self.scenario, self.config) if setup.win_prob else None)
+            shipped_predictor(self.game, self.scenario, self.config, self.specs) if setup.win_prob else None)
         """The model behind the frames' ``win_prob``, or None (no model fits this match)."""
         self.win_prob: float | None = self._win_prob_of(self.state)
         """Team 0's win probability at the newest tick (any thread may read it), or None."""

@@ -2,10 +2,10 @@
 
     from arena import winprob
     model = winprob.shipped("rts")                      # or winprob.load("my_model.npz")
-    predict = model.predictor(scenario, config)         # one match's; WinProbError if the file has no such model
+    predict = model.predictor(scenario, config, teams=(spec0, spec1))  # one match's; WinProbError if no such model
     p = predict(first_state)                            # team 0's expected score: win 1, draw 1/2
     p = predict(state, events)                          # then every tick, in order, with its events
-    winprob.shipped_predictor(game, scenario, config)   # or None when Arena ships no model for it
+    winprob.shipped_predictor(game, scenario, config, teams)  # or None when Arena ships no model for it
 
 Each game's features live in its kit (`arena/games/<game>/winprob.py`); fitting (`arena.winprob.fit`,
 scikit-learn, the `winprob` extra) and scoring (`arena.winprob.evaluate`) read replays.  Nothing
@@ -14,11 +14,13 @@ imported here needs scikit-learn: models are evaluated in numpy.
 
 from arena.winprob.model import (
     MODEL_FORMAT,
+    PRIOR_FEATURES,
     SHIPPED_DIR,
     Boosted,
     Calibrated,
     Predictor,
     ScenarioModel,
+    TeamPrior,
     WinProbError,
     WinProbModel,
     config_digest,
@@ -30,6 +32,6 @@ from arena.winprob.model import (
 )
 
 __all__ = [
-    "MODEL_FORMAT", "SHIPPED_DIR", "Boosted", "Calibrated", "Predictor", "ScenarioModel", "WinProbError",
+    "MODEL_FORMAT", "PRIOR_FEATURES", "SHIPPED_DIR", "Boosted", "Calibrated", "Predictor", "ScenarioModel", "TeamPrior", "WinProbError",
     "WinProbModel", "config_digest", "kit", "load", "shipped", "shipped_predictor", "tracker",
 ]

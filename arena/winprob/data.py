@@ -40,6 +40,8 @@ class MatchSamples:
     config_digest: str
     label: float
     """Team 0's score: 1 win, 0.5 draw, 0 loss."""
+    teams: tuple[str, str]
+    """The two teams' specs as the header names them (what a team prior reads)."""
     ticks: np.ndarray
     features: np.ndarray
     """One row per sampled tick, the kit's `FEATURES`."""
@@ -88,11 +90,13 @@ def match_samples(path: str | os.PathLike[str], fractions: tuple[float, ...]) ->
             baseline_rows.append(baseline.features(state))
             kept.append(tick)
         scenario = str(replay.header.get("scenario"))
+        named = replay.header.get("teams")
+        teams = (str(named[0]), str(named[1])) if isinstance(named, list) and len(named) == 2 else ("", "")
         width, base_width = len(kit_module.FEATURES), len(kit_module.BASELINE_FEATURES)
         return MatchSamples(
             path=str(path), game=replay.game, scenario=scenario, config=replay.config,
             config_digest=config_digest(replay.game, replay.config),
-            label=0.5 if winner is None else float(winner == 0),
+            label=0.5 if winner is None else float(winner == 0), teams=teams,
             ticks=np.array(kept, dtype=np.int64),
             features=np.array(feature_rows, dtype=np.float64).reshape(len(kept), width),
             baseline=np.array(baseline_rows, dtype=np.float64).reshape(len(kept), base_width),

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from arena.winprob.data import EVAL_FRACTIONS, QUARTER, MatchSamples, iter_samples
-from arena.winprob.model import WinProbError, WinProbModel
+from arena.winprob.model import ScenarioModel, WinProbError, WinProbModel
 
 BINS = 10
 TARGETS = {"ece": 0.03, "brier_ratio": 0.8, "auc_25": 0.75}
@@ -84,7 +84,7 @@ def evaluate_matches(model: WinProbModel, matches: list[MatchSamples]) -> dict[s
         raise WinProbError("no matches to evaluate on")
     rows: dict[str, list[np.ndarray]] = defaultdict(list)
     per_scenario: dict[str, dict[str, list[np.ndarray]]] = defaultdict(lambda: defaultdict(list))
-    predictors: dict[str, tuple[Any, Any]] = {}
+    predictors: dict[str, tuple[ScenarioModel, Any]] = {}
     short = 0
     for match in matches:
         if len(match.ticks) != len(EVAL_FRACTIONS):
@@ -92,9 +92,9 @@ def evaluate_matches(model: WinProbModel, matches: list[MatchSamples]) -> dict[s
             continue
         if match.scenario not in predictors:
             entry = model.scenario_model(match.scenario, match.config, match.game)
-            predictors[match.scenario] = (entry.model, entry.baseline)
-        fitted, baseline = predictors[match.scenario]
-        p = fitted.probability(match.features)
+            predictors[match.scenario] = (entry, entry.baseline)
+        entry, baseline = predictors[match.scenario]
+        p = entry.model.probability(entry.inputs(match.features, match.teams))
         b = baseline.probability(match.baseline)
         y = np.full(len(p), match.label)
         for target in (rows, per_scenario[match.scenario]):

@@ -8,6 +8,12 @@ default, or ``"boosted"``), calibrated by isotonic regression on out-of-fold pre
 (`StandardScaler`); boosted trees are `HistGradientBoostingClassifier`'s, exported node by node.
 A draw enters as half a win and half a loss (two rows of weight 1/2).  The baseline is a
 logistic regression on the baseline features.  Only this module imports scikit-learn.
+
+A kit with ``TEAM_PRIOR`` gets a `TeamPrior` per scenario, fitted on the scenario's matches
+(Bradley-Terry ratings of the team specs its matches' headers name), and its model reads
+the prior's inputs after the kit's features.  Each training match's prior comes from the other
+folds' matches (`PRIOR_FOLDS`), so the model learns how far a prior fitted without the match can
+be trusted, as it will be on a new match.
 """
 
 from __future__ import annotations
@@ -24,14 +30,19 @@ from arena.winprob.data import FIT_FRACTIONS, MatchSamples, iter_samples
 from arena.winprob.model import (
     Boosted,
     Calibrated,
+    PRIOR_FEATURES,
     Model,
     ScenarioModel,
+    TeamPrior,
     WinProbError,
     WinProbModel,
     kit,
+    with_prior,
 )
 
 FOLDS = 5
+PRIOR_FOLDS = 5
+"""Training match i's team prior is fitted on the matches of the other folds (fold = i % PRIOR_FOLDS)."""
 BOOSTED = {"max_iter": 150, "learning_rate": 0.05, "max_leaf_nodes": 15, "min_samples_leaf": 200,
            "l2_regularization": 1.0, "early_stopping": False}
 """The boosted trees' settings, chosen on training matches held out from the fit (docs/winprob.md)."""
@@ -163,11 +174,55 @@ def export_trees(boosted: Any, calibration_x: np.ndarray, calibration_y: np.ndar
                    calibration_x, calibration_y)
 
 
-def training_rows(matches: list[MatchSamples], baseline: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(x, y, weight, group) over the matches' samples, a draw as a half-weight win and loss."""
+def fit_team_prior(matches: list[MatchSamples], seed: int = 0) -> TeamPrior:
+    """Bradley-Terry ratings of the matches' teams, centred: a logistic regression of the result
+    on +1 for team 0's spec and -1 for team 1's (its intercept, team 0's side, is left to the
+    model), a draw as half a win and half a loss."""
+    _sklearn()
+    from sklearn.linear_model import LogisticRegression  # type: ignore[import-untyped]
+
+    names = sorted({team for match in matches for team in match.teams})
+    column = {name: i for i, name in enumerate(names)}
+    xs, ys, ws = [], [], []
+    for match in matches:
+        row = np.zeros(len(names))
+        row[column[match.teams[0]]] += 1.0
+        row[column[match.teams[1]]] -= 1.0
+        for label, weight in ([(1, 0.5), (0, 0.5)] if match.label == 0.5 else [(int(match.label), 1.0)]):
+            xs.append(row)
+            ys.append(label)
+            ws.append(weight)
+    if len(set(ys)) < 2:
+        return TeamPrior({name: 0.0 for name in names})
+    regression = LogisticRegression(C=1.0, max_iter=2000, random_state=seed)
+    regression.fit(np.array(xs), np.array(ys), sample_weight=np.array(ws))
+    coef = np.asarray(regression.coef_[0], dtype=np.float64)
+    return TeamPrior({name: float(value) for name, value in zip(names, coef - coef.mean())})
+
+
+def held_out_priors(matches: list[MatchSamples]) -> list[float]:
+    """Each match's rating difference from a `TeamPrior` fitted on the other folds' matches."""
+    logits = [0.0] * len(matches)
+    for fold in range(PRIOR_FOLDS):
+        inside = [i for i in range(len(matches)) if i % PRIOR_FOLDS == fold]
+        others = [m for i, m in enumerate(matches) if i % PRIOR_FOLDS != fold]
+        if not inside or not others:
+            continue
+        prior = fit_team_prior(others)
+        for i in inside:
+            logits[i] = prior.difference(matches[i].teams)
+    return logits
+
+
+def training_rows(matches: list[MatchSamples], baseline: bool, priors: list[float] | None = None,
+                  time_index: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y, weight, group) over the matches' samples, a draw as a half-weight win and loss; with
+    `priors` (a rating difference per match), the prior's inputs after the features."""
     xs, ys, ws, gs = [], [], [], []
     for group, match in enumerate(matches):
         rows = match.baseline if baseline else match.features
+        if priors is not None and not baseline:
+            rows = with_prior(rows, priors[group], time_index)
         outcomes = [(1.0, 0.5), (0.0, 0.5)] if match.label == 0.5 else [(match.label, 1.0)]
         for label, weight in outcomes:
             xs.append(rows)
@@ -185,6 +240,9 @@ def fit_matches(matches: list[MatchSamples], scenario: str | None = None) -> Win
     if len(games) > 1:
         raise WinProbError(f"the replays are of several games ({', '.join(sorted(games))}): fit one model file per game")
     game = matches[0].game
+    kit_module = kit(game)
+    team_prior = bool(getattr(kit_module, "TEAM_PRIOR", False))
+    time_index = tuple(kit_module.FEATURES).index("time_gone") if team_prior else 0
     by_scenario: dict[str, list[MatchSamples]] = defaultdict(list)
     for match in matches:
         by_scenario[match.scenario].append(match)
@@ -201,8 +259,12 @@ def fit_matches(matches: list[MatchSamples], scenario: str | None = None) -> Win
         group = [m for m in group if len(m.ticks)]
         if len(group) < 2:
             raise WinProbError(f"scenario {name!r}: fitting needs at least two matches that last beyond their first tick")
+        prior, priors = None, None
+        if team_prior:
+            prior, priors = fit_team_prior(group), held_out_priors(group)
         try:
-            model = fit_calibrated(*training_rows(group, baseline=False), kind=getattr(kit(game), "MODEL", "logistic")).numpy
+            rows = training_rows(group, baseline=False, priors=priors, time_index=time_index)
+            model = fit_calibrated(*rows, kind=getattr(kit(game), "MODEL", "logistic")).numpy
             baseline = fit_calibrated(*training_rows(group, baseline=True)).numpy
             assert isinstance(baseline, Calibrated)  # the baseline is always a logistic regression
         except WinProbError as exc:
@@ -210,10 +272,9 @@ def fit_matches(matches: list[MatchSamples], scenario: str | None = None) -> Win
         labels = np.array([m.label for m in group])
         fitted_on = {"matches": len(group), "samples": int(sum(len(m.ticks) for m in group)),
                      "team0_score": round(float(labels.mean()), 4), "draws": int((labels == 0.5).sum())}
-        scenarios[name] = ScenarioModel(name, group[0].config_digest, model, baseline, fitted_on)
-    kit_module = kit(game)
-    return WinProbModel(game.name, game.rules_id, tuple(kit_module.FEATURES), tuple(kit_module.BASELINE_FEATURES),
-                        scenarios)
+        scenarios[name] = ScenarioModel(name, group[0].config_digest, model, baseline, fitted_on, prior, time_index)
+    features = tuple(kit_module.FEATURES) + (PRIOR_FEATURES if team_prior else ())
+    return WinProbModel(game.name, game.rules_id, features, tuple(kit_module.BASELINE_FEATURES), scenarios)
 
 
 def fit_replays(files: Iterable[Any], scenario: str | None = None) -> WinProbModel:

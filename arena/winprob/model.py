@@ -17,6 +17,10 @@ the same `tracker` (one code path).
 The probability is team 0's expected score: a win counts 1, a draw 1/2, a loss 0 (soccer draws
 are common; a probability of winning outright would make the two teams' figures not sum to one).
 A finished state gets its result exactly.
+
+A kit may also take a team prior (``TEAM_PRIOR = True``): what the fit's matches say about the two
+teams named in the match's header before it starts (`TeamPrior`), given to the model as two more
+inputs (`PRIOR_FEATURES`).  A live match and a replay name the same specs, so both give one figure.
 """
 
 from __future__ import annotations
@@ -46,6 +50,10 @@ SHIPPED_DIR = Path(__file__).parent / "models"
 _PARTS = ("mean", "scale", "coef", "intercept", "calibration_x", "calibration_y")
 _TREE_PARTS = ("roots", "feature", "threshold", "left", "right", "value", "offset", "calibration_x", "calibration_y")
 _TREE_INDEX_PARTS = ("roots", "feature", "left", "right")
+PRIOR_FEATURES = ("rating_diff", "rating_diff_x_left")
+"""The inputs a team prior adds after the kit's features: the rating difference, and that times
+the time left (from the kit's ``time_gone`` feature): who the teams are counts for less as the
+score comes to say it."""
 
 
 class WinProbError(ArenaError):
@@ -218,6 +226,43 @@ MODEL_KINDS: dict[str, type[Calibrated] | type[Boosted]] = {"logistic": Calibrat
 
 
 @dataclass(frozen=True)
+class TeamPrior:
+    """What the fit's matches say about two teams before a match: Bradley-Terry ratings by spec.
+
+    The ratings are centred, so a team the fit never saw (a user's bot) gets 0, the mean team's;
+    `difference(teams)` is team 0's rating less team 1's, the input the model reads (team 0's side
+    advantage, the same for every pairing, is the model's own to learn from the time and score).
+    """
+
+    ratings: dict[str, float]
+
+    def difference(self, teams: Sequence[str] | None) -> float:
+        """Team 0's rating less team 1's (None, or a spec the fit never saw: the mean team's 0)."""
+        if teams is None or len(teams) != 2:
+            return 0.0
+        return self.ratings.get(str(teams[0]), 0.0) - self.ratings.get(str(teams[1]), 0.0)
+
+    def to_data(self) -> dict[str, Any]:
+        return {"ratings": dict(sorted(self.ratings.items()))}
+
+    @classmethod
+    def from_data(cls, data: Any, where: str) -> TeamPrior:
+        try:
+            ratings = {str(k): float(v) for k, v in dict(data["ratings"]).items()}
+        except (KeyError, TypeError, ValueError):
+            raise WinProbError(f"{where}: damaged model file (a scenario's team ratings)") from None
+        if not np.isfinite(list(ratings.values())).all():
+            raise WinProbError(f"{where}: damaged model file (a scenario's team ratings are not finite)")
+        return cls(ratings)
+
+
+def with_prior(features: np.ndarray, difference: float, time_index: int) -> np.ndarray:
+    """`features` (one vector or rows) followed by the prior's inputs (`PRIOR_FEATURES`)."""
+    left = 1.0 - features[..., time_index:time_index + 1]
+    return np.concatenate((features, np.full_like(left, difference), difference * left), axis=-1)
+
+
+@dataclass(frozen=True)
 class ScenarioModel:
     """The model and the baseline of one scenario, and what they were fitted on."""
 
@@ -227,6 +272,15 @@ class ScenarioModel:
     baseline: Calibrated
     fitted_on: dict[str, Any]
     """Matches, samples and draws of the fit (plain data, shown by `describe`)."""
+    prior: TeamPrior | None = None
+    """The team prior the model reads after the kit's features (a kit with ``TEAM_PRIOR``), or None."""
+    time_index: int = 0
+    """Where the kit's ``time_gone`` sits among its features (what the prior is scaled by)."""
+
+    def inputs(self, features: np.ndarray, teams: Sequence[str] | None) -> np.ndarray:
+        """The model's inputs: the kit's `features` (a vector or rows), with the prior of `teams`
+        after them when the model has one."""
+        return features if self.prior is None else with_prior(features, self.prior.difference(teams), self.time_index)
 
 
 class WinProbModel:
@@ -258,11 +312,17 @@ class WinProbModel:
                                f"(a changed scenario file or an override such as --max-ticks); refit it")
         return entry
 
-    def predictor(self, scenario: str | None, config: Any, game: Game | None = None, baseline: bool = False) -> Predictor:
-        """A new `Predictor` of one match of `scenario` with `config` (team 0's win probability)."""
+    def predictor(self, scenario: str | None, config: Any, game: Game | None = None, baseline: bool = False,
+                  teams: Sequence[str] | None = None) -> Predictor:
+        """A new `Predictor` of one match of `scenario` with `config` (team 0's win probability)
+        between `teams` (the two specs, as the match's header names them; None or a spec the fit
+        never saw: the neutral prior)."""
         game = game or get_game(self.rules)
         entry = self.scenario_model(scenario, config, game)
-        return Predictor(game, entry.baseline if baseline else entry.model, tracker(kit(game), config, baseline))
+        if baseline:
+            return Predictor(game, entry.baseline, tracker(kit(game), config, baseline))
+        prior = None if entry.prior is None else (entry.prior.difference(teams), entry.time_index)
+        return Predictor(game, entry.model, tracker(kit(game), config), prior)
 
     # -- files ---------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -274,9 +334,7 @@ class WinProbModel:
         meta = {
             "format": MODEL_FORMAT, "game": self.game, "rules": self.rules,
             "features": list(self.features), "baseline_features": list(self.baseline_features),
-            "scenarios": [{"name": n, "config_digest": self.scenarios[n].config_digest,
-                           "kind": _kind_of(self.scenarios[n].model), "fitted_on": self.scenarios[n].fitted_on}
-                          for n in names],
+            "scenarios": [_entry_data(self.scenarios[n]) for n in names],
         }
         arrays: dict[str, np.ndarray] = {"meta": np.array(json.dumps(meta, sort_keys=True))}
         for i, name in enumerate(names):
@@ -295,6 +353,15 @@ class WinProbModel:
                 "baseline_features": list(self.baseline_features),
                 "scenarios": {n: {"config_digest": s.config_digest, "kind": _kind_of(s.model), **s.fitted_on}
                               for n, s in sorted(self.scenarios.items())}}
+
+
+def _entry_data(entry: ScenarioModel) -> dict[str, Any]:
+    """A scenario's metadata in the file (its arrays are saved apart)."""
+    data = {"name": entry.scenario, "config_digest": entry.config_digest, "kind": _kind_of(entry.model),
+            "fitted_on": entry.fitted_on}
+    if entry.prior is not None:
+        data["prior"] = entry.prior.to_data()
+    return data
 
 
 def _kind_of(model: Model) -> str:
@@ -342,17 +409,22 @@ class Predictor:
     every tick's state with the events of that tick, in order (`predictor(state, events) -> float`).
     A kit whose features are of the state alone (the RTS's) may be called on any state."""
 
-    def __init__(self, game: Game, model: Model, match_tracker: Tracker):
+    def __init__(self, game: Game, model: Model, match_tracker: Tracker, prior: tuple[float, int] | None = None):
         self.game = game
         self.model = model
         self.tracker = match_tracker
+        self.prior = prior
+        """The team prior's rating difference for this match and the ``time_gone`` feature's index, or None."""
 
     def __call__(self, state: Any, events: Sequence[Event] = ()) -> float:
         self.tracker.add(state, events)
         outcome = self.game.outcome(state)
         if outcome is not None:
             return 0.5 if outcome.winner is None else float(outcome.winner == 0)
-        return float(self.model.probability(self.tracker.features(state)))
+        features = self.tracker.features(state)
+        if self.prior is not None:
+            features = with_prior(features, *self.prior)
+        return float(self.model.probability(features))
 
 
 def load(path: str | os.PathLike[str]) -> WinProbModel:
@@ -390,14 +462,19 @@ def load(path: str | os.PathLike[str]) -> WinProbModel:
     except (KeyError, TypeError, ValueError):
         raise WinProbError(f"{where}: damaged model file (incomplete metadata)") from None
     kit_module = kit(game)
-    if features != tuple(kit_module.FEATURES) or baseline != tuple(kit_module.BASELINE_FEATURES):
+    kit_features = tuple(kit_module.FEATURES)
+    # A file whose models read a team prior names its inputs after the kit's (a file without one still reads).
+    has_prior = features == kit_features + PRIOR_FEATURES
+    if (features != kit_features and not has_prior) or baseline != tuple(kit_module.BASELINE_FEATURES):
         raise WinProbError(f"{where}: fitted on other {game.name} features than this Arena computes "
                            f"(arena/games/{game.name}/winprob.py changed since); refit it")
+    time_index = kit_features.index("time_gone") if has_prior else 0
     scenarios: dict[str, ScenarioModel] = {}
     for i, entry in enumerate(scenario_list):
         try:
             name, digest, fitted_on = str(entry["name"]), str(entry["config_digest"]), dict(entry.get("fitted_on") or {})
             kind = MODEL_KINDS[str(entry.get("kind", "logistic"))]
+            prior_data = entry["prior"] if has_prior else None
         except (KeyError, TypeError, ValueError):
             raise WinProbError(f"{where}: damaged model file (scenario entry {i})") from None
         scenarios[name] = ScenarioModel(
@@ -405,6 +482,8 @@ def load(path: str | os.PathLike[str]) -> WinProbModel:
             kind.from_arrays(arrays, f"s{i}.model", len(features), where),
             Calibrated.from_arrays(arrays, f"s{i}.baseline", len(baseline), where),
             fitted_on,
+            None if prior_data is None else TeamPrior.from_data(prior_data, where),
+            time_index,
         )
     return WinProbModel(game.name, game.rules_id, features, baseline, scenarios, source=where)
 
@@ -431,13 +510,14 @@ def _load_once(path: str, mtime_ns: int, size: int) -> WinProbModel:
     return load(path)
 
 
-def shipped_predictor(game: Game | str, scenario: str | None, config: Any) -> Predictor | None:
-    """The shipped model's predictor for a match, or None when Arena ships none for its scenario
-    and config (a custom scenario, an override such as --max-ticks): for live views and frames,
-    which then go without a probability rather than fail."""
+def shipped_predictor(game: Game | str, scenario: str | None, config: Any,
+                      teams: Sequence[str] | None = None) -> Predictor | None:
+    """The shipped model's predictor for a match between `teams` (the header's specs), or None
+    when Arena ships none for its scenario and config (a custom scenario, an override such as
+    --max-ticks): for live views and frames, which then go without a probability rather than fail."""
     game = get_game(game) if isinstance(game, str) else game
     try:
-        return shipped(game).predictor(scenario, config, game)
+        return shipped(game).predictor(scenario, config, game, teams=teams)
     except WinProbError:
         return None
 
