@@ -2,7 +2,7 @@
 
 For every packaged scenario, plays one headless match (`scripted` against `aggressive`, seed 0),
 keeps every tick's state and events, then times the shipped model's predictor on each non-final
-state (folding the tick into the match's features, and the model: what a live match adds per
+state (the features, the team prior when the model reads one, and the model: what a live match adds per
 tick), fed in order as the match loop feeds it, and, as the reference measured in the same run,
 the engine's own `step` of the same ticks.  The match is fed `--repeat` times, each time to a new
 predictor, and each tick's fastest time kept (one evaluation is some microseconds: the minimum
@@ -111,7 +111,7 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
     events: list[list[Any]] = [[]] + [r.events for r in keep.records]
     model = winprob.shipped(game_name)
     live = [i for i, s in enumerate(states) if not game.is_terminal(s)]
-    fed = _feed_us(lambda: model.predictor(scenario, match.config), states, events, repeat)[:, live]
+    fed = _feed_us(lambda: model.predictor(scenario, match.config, teams=match.specs), states, events, repeat)[:, live]
     once_us, eval_us = fed[0], fed.min(axis=0)
     # The features alone (the kit's tracker fed the same way, without the model).
     kit = winprob.kit(game)
@@ -131,7 +131,7 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
         joint = record.joint
         step_us.append(_fastest_us(lambda s, joint=joint, tick=tick: game.step(s, joint, rng.for_tick(tick)), prev,
                                    max(1, repeat // 4)))
-    summary = MatchSummary(game, match.config, first, model.predictor(scenario, match.config)(first))
+    summary = MatchSummary(game, match.config, first, model.predictor(scenario, match.config, teams=match.specs)(first))
     summary_us = []
     for record in keep.records:
         tick, win_prob = game.tick(record.state), record.win_prob

@@ -5,10 +5,11 @@ Reads the training replays (`bench/winprob_data.py`'s ``OUT/<scenario>/train``),
 split and fits on the rest, then scores on the dev matches, per scenario, each candidate beside
 the baseline fitted on the same matches (the issue's: goal or alive-count difference and time):
 
-* ``state_logistic``: a logistic regression over the kit's state features (``STATE_FEATURES``,
-  what the shipped soccer model read before it folded the match);
-* ``tracked_logistic``: a logistic regression over every feature (``FEATURES``);
-* ``tracked_boosted``: boosted trees over every feature (`arena.winprob.fit.BOOSTED`).
+* ``state_logistic``: a logistic regression over the kit's features (``FEATURES``);
+* ``state_boosted``: boosted trees over them (`arena.winprob.fit.BOOSTED`);
+* ``prior_boosted``: boosted trees over them and a team prior (a kit with ``TEAM_PRIOR``: the
+  teams' Bradley-Terry ratings, fitted on the fit's matches, as in `arena.winprob.fit`), the
+  shipped soccer model's kind.
 
 Brier ratios (model over baseline; the target is at most 0.8) are printed for all dev matches and
 apart for mirror matches (the same team on both sides: a coin flip the state cannot call early)
@@ -33,41 +34,39 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import replays.reader
 from arena.winprob.data import EVAL_FRACTIONS, FIT_FRACTIONS, MatchSamples, iter_samples, replay_files
 from arena.winprob.evaluate import brier
-from arena.winprob.fit import fit_calibrated, training_rows
-from arena.winprob.model import kit
+from arena.winprob.fit import fit_calibrated, fit_team_prior, held_out_priors, training_rows
+from arena.winprob.model import kit, with_prior
 
 _SEED = re.compile(r"_seed(\d+)\.mcap$")
 EVAL_EVERY = len(FIT_FRACTIONS) // len(EVAL_FRACTIONS)
 """The fit samples 40 states a match, the evaluation 20 (every other one of them)."""
 
 
-def columns(matches: list[MatchSamples], keep: slice) -> list[MatchSamples]:
-    """The matches with only some of their feature columns."""
-    return [MatchSamples(m.path, m.game, m.scenario, m.config, m.config_digest, m.label, m.ticks,
-                         m.features[:, keep], m.baseline) for m in matches]
-
-
 def dev_scores(train: list[MatchSamples], dev: list[MatchSamples], mirror: np.ndarray) -> dict[str, Any]:
     """Each candidate's dev Brier over the baseline's, on all dev matches, mirrors and the rest."""
-    state_width = len(kit(train[0].game).STATE_FEATURES) if hasattr(kit(train[0].game), "STATE_FEATURES") else None
+    kit_module = kit(train[0].game)
     y = np.concatenate([np.full(len(m.ticks[::EVAL_EVERY]), m.label) for m in dev])
     is_mirror = np.concatenate([np.full(len(m.ticks[::EVAL_EVERY]), flag) for m, flag in zip(dev, mirror)])
     baseline = fit_calibrated(*training_rows(train, baseline=True)).numpy
     b = np.concatenate([baseline.probability(m.baseline[::EVAL_EVERY]) for m in dev])
-    candidates: dict[str, tuple[slice, str]] = {"tracked_logistic": (slice(None), "logistic"),
-                                                "tracked_boosted": (slice(None), "boosted")}
-    if state_width is not None:
-        candidates = {"state_logistic": (slice(0, state_width), "logistic"), **candidates}
     result: dict[str, Any] = {"fit_matches": len(train), "dev_matches": len(dev), "dev_mirror_matches": int(mirror.sum()),
                               "baseline_brier": round(brier(b, y), 5),
                               "baseline_brier_mirror": round(brier(b[is_mirror], y[is_mirror]), 5),
                               "baseline_brier_other": round(brier(b[~is_mirror], y[~is_mirror]), 5)}
-    for name, (keep, kind) in candidates.items():
-        fitted = fit_calibrated(*training_rows(columns(train, keep), baseline=False), kind=kind).numpy
-        p = np.concatenate([fitted.probability(m.features[::EVAL_EVERY, keep]) for m in dev])
+    time_index = tuple(kit_module.FEATURES).index("time_gone")
+    prior = fit_team_prior(train) if getattr(kit_module, "TEAM_PRIOR", False) else None
+    candidates: dict[str, tuple[str, bool]] = {"state_logistic": ("logistic", False), "state_boosted": ("boosted", False)}
+    if prior is not None:
+        candidates["prior_boosted"] = ("boosted", True)
+    for name, (kind, with_team_prior) in candidates.items():
+        priors = held_out_priors(train) if with_team_prior else None
+        fitted = fit_calibrated(*training_rows(train, baseline=False, priors=priors, time_index=time_index), kind=kind).numpy
+        rows = [m.features[::EVAL_EVERY] for m in dev]
+        if with_team_prior and prior is not None:
+            rows = [with_prior(r, prior.difference(m.teams), time_index) for r, m in zip(rows, dev)]
+        p = np.concatenate([fitted.probability(r) for r in rows])
         result[name] = {part: round(brier(p[mask], y[mask]) / brier(b[mask], y[mask]), 4)
                         for part, mask in (("all", np.ones(len(y), bool)), ("mirror", is_mirror), ("other", ~is_mirror))}
     return result
@@ -90,8 +89,6 @@ def main() -> None:
             found = _SEED.search(path.name)
             if found is None or not len(match.ticks):
                 continue
-            with replays.reader.open(path) as replay:
-                teams = replay.header.get("teams") or ["?", "!"]
             if args.held_out:
                 dev = path.parent.name == "test"
             else:
@@ -99,7 +96,7 @@ def main() -> None:
             part = by_scenario[match.scenario]
             part["dev" if dev else "train"].append(match)
             if dev:
-                part["mirror"].append(teams[0] == teams[1])
+                part["mirror"].append(match.teams[0] == match.teams[1])
     report = {scenario: dev_scores(parts["train"], parts["dev"], np.array(parts["mirror"], dtype=bool))
               for scenario, parts in sorted(by_scenario.items())}
     if args.json:

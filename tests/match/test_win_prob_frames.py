@@ -42,6 +42,11 @@ class Watcher(Team):
         return [0] * len(observation["units"])
 
 
+CLOSE = {"rts": ("scripted", "aggressive"), "soccer": ("scripted", "cgrl:soccer_4v4")}
+"""Pairings whose probability swings: the soccer model knows from the specs that scripted beats
+aggressive (its team prior), so only an even pairing's figure moves much."""
+
+
 def play(game: str, scenario: str, teams: tuple[str, str] = ("scripted", "aggressive"), **options: Any) -> tuple[Keep, Any]:
     keep = Keep()
     match = new_match(MatchSetup(game=game, teams=teams, scenario=scenario, seed=2, budget=INLINE, **options), [keep])
@@ -51,11 +56,11 @@ def play(game: str, scenario: str, teams: tuple[str, str] = ("scripted", "aggres
 
 @pytest.mark.parametrize("game,scenario", [("rts", "10v13"), ("soccer", "4v4")])
 def test_every_frame_carries_the_shipped_models_probability(game, scenario):
-    keep, match = play(game, scenario)
-    predict = winprob.shipped(game).predictor(scenario, match.config)
+    keep, match = play(game, scenario, CLOSE[game])
+    predict = winprob.shipped(game).predictor(scenario, match.config, teams=match.specs)
     assert keep.header["initial"]["win_prob"] == round(predict(match.game.initial_state(match.config, 2)), 4)
     frames = [r.frame() for r in keep.records]
-    # The predictor folds the match (soccer): fed every tick in order, with its events, as the loop does.
+    # Fed every tick in order, with its events, as the loop does (a kit may fold the match).
     assert frames and all(f["win_prob"] == round(predict(r.state, r.events), 4) for f, r in zip(frames, keep.records))
     assert len({f["win_prob"] for f in frames}) > 3, "the probability moves during a match"
     winner = keep.result["winner"]
@@ -196,7 +201,7 @@ def test_a_process_bot_gets_the_probability_over_the_protocol_only_with_the_flag
 def test_the_match_table_shows_the_rates_and_the_turning_points():
     from arena.cli import format_result
 
-    keep, match = play("soccer", "4v4")
+    keep, match = play("soccer", "4v4", CLOSE["soccer"])
     table = format_result(keep.result)
     assert "possession %" in table
     points = keep.result["summary"]["turning_points"]

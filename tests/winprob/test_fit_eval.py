@@ -31,15 +31,17 @@ def test_numpy_model_agrees_with_scikit_learn(recorded, sklearn_needed):
 
 
 def test_numpy_trees_agree_with_scikit_learn(recorded, sklearn_needed):
-    """Boosted trees exported to numpy give scikit-learn's probability, on the soccer's tracked
-    features of recorded matches and on a larger synthetic fit that grows deep trees."""
-    from arena.winprob.fit import fit_calibrated, training_rows
+    """Boosted trees exported to numpy give scikit-learn's probability, on the soccer's features
+    and team prior of recorded matches and on a larger synthetic fit that grows deep trees."""
+    from arena.winprob.fit import fit_calibrated, held_out_priors, training_rows
 
     matches = list(iter_samples(replay_files([recorded["soccer_4v4"]]), FIT_FRACTIONS))
+    priors = held_out_priors(matches)
+    assert len(set(priors)) > 1, "the recorded pairings are rated apart"
     rng = np.random.default_rng(7)
     synthetic = rng.normal(size=(3000, 5))
     chance = 1 / (1 + np.exp(-(synthetic[:, 0] * synthetic[:, 1] + np.sin(3 * synthetic[:, 2]))))
-    cases = [training_rows(matches, baseline=False),
+    cases = [training_rows(matches, baseline=False, priors=priors, time_index=1),
              (synthetic, (rng.uniform(size=3000) < chance).astype(np.int64), np.ones(3000), np.arange(3000) // 20)]
     for x, y, weight, groups in cases:
         fitted = fit_calibrated(x, y, weight, groups, kind="boosted")

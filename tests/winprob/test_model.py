@@ -84,44 +84,45 @@ def test_soccer_lead_late_is_nearly_decisive():
     model = shipped("soccer")
     ahead = game.state_from_data(config, {**data, "tick": 380, "score": [2, 0]})
     behind = game.state_from_data(config, {**data, "tick": 380, "score": [0, 2]})
-    # A soccer predictor folds one match: each position gets its own.
     assert model.predictor("4v4", config)(ahead) > 0.9 and model.predictor("4v4", config)(behind) < 0.1
 
 
 def test_live_and_replayed_features_are_one_path(tmp_path):
     """The probability a live match put in its frames is the shipped model's on the features that
-    `arena.winprob.data` folds from the replay's frames (the soccer's depend on the match so far)."""
-    play_match("soccer", ("scripted", "scripted"), scenario="4v4", seed=3, budget=TimeBudget(enforce=False),
+    `arena.winprob.data` reads from the replay, with the team prior of the header's specs."""
+    play_match("soccer", ("scripted", "cgrl:soccer_4v4"), scenario="4v4", seed=3, budget=TimeBudget(enforce=False),
                sinks=[ReplayWriter(tmp_path, name="m", scene_hz=0)])
     match = match_samples(tmp_path / "m.mcap", EVAL_FRACTIONS)
-    model = shipped("soccer").scenarios["4v4"].model
+    entry = shipped("soccer").scenarios["4v4"]
+    assert entry.prior is not None and entry.prior.difference(match.teams) != 0.0
     with replays.open(tmp_path / "m.mcap") as replay:
         recorded = [replay.header["initial"]["win_prob"] if t == replay.first_tick else replay.frame_at(int(t))["win_prob"]
                     for t in match.ticks]
     assert len(recorded) == len(EVAL_FRACTIONS)
-    assert [round(float(p), 4) for p in model.probability(match.features)] == recorded
+    assert [round(float(p), 4) for p in entry.model.probability(entry.inputs(match.features, match.teams))] == recorded
     assert len(set(recorded)) > 5
 
 
-def test_a_soccer_tracker_counts_the_match_so_far():
-    """Possession, shots and tackles fold tick by tick from team 0's side."""
+def test_the_team_prior_rates_the_shipped_teams_and_an_unknown_team_is_neutral():
+    """At kick-off the model leans toward the stronger team, as a live match knows it from the
+    specs; a team the fit never saw (a user's bot) gets the mean team's rating."""
     game = get_game("soccer")
     config = game.make_config("4v4")
-    soccer = kit("soccer")
     state = game.initial_state(config, seed=1)
-    holder_team = game.unit_teams(config)[state.ball_holder]
-    tracker = soccer.MatchTracker(config)
-    tracker.add(state, [])
-    for _ in range(9):
-        tracker.add(state, [{"type": "shot", "team": 0, "unit": 0, "by": None}, {"type": "tackle", "team": 1, "success": True}])
-    names = soccer.FEATURES
-    features = dict(zip(names, tracker.features(state)))
-    assert len(names) == len(set(names)) == len(tracker.features(state))
-    # Ten ticks held by one team: (10 + 5) / (10 + 10) - 1/2 for it.
-    assert features["possession"] == pytest.approx(0.25 if holder_team == 0 else -0.25)
-    assert features["shots"] == pytest.approx(9 / (10 / soccer.PER_MATCH + 1))
-    assert features["tackles_won"] == pytest.approx(-9 / (10 / soccer.PER_MATCH + 1))
-    assert features["moved_0"] == 0.0 and features["goal_diff"] == 0.0
+    model = shipped("soccer")
+    prior = model.scenarios["4v4"].prior
+    assert prior is not None and prior.ratings["scripted"] > prior.ratings["random"]
+    assert abs(sum(prior.ratings.values())) < 1e-9
+    assert prior.difference(("my_bot", "their_bot")) == prior.difference(None) == 0.0
+    assert prior.difference(("my_bot", "random")) == -prior.ratings["random"]
+
+    def kick_off(teams: tuple[str, str] | None) -> float:
+        return model.predictor("4v4", config, teams=teams)(state)
+
+    assert kick_off(("scripted", "random")) > 0.8 > 0.2 > kick_off(("random", "scripted"))
+    assert kick_off(("my_bot", "their_bot")) == kick_off(None) == kick_off(("x", "y"))
+    predictor = shipped_predictor("soccer", "4v4", config, ("scripted", "random"))
+    assert predictor is not None and predictor(state) == kick_off(("scripted", "random"))
 
 
 # -- bad input -------------------------------------------------------------------------------------
@@ -166,18 +167,18 @@ def test_a_version_1_file_still_loads(fitted, tmp_path):
 
 
 def test_an_old_soccer_model_file_fails_in_one_line(tmp_path, capsys):
-    """The soccer model before it folded the match (format 1, its state features) is refused."""
+    """A soccer model of features this Arena no longer computes (the match's folded evidence) is refused."""
     source = shipped("soccer").source
     with np.load(source, allow_pickle=False) as npz:
         arrays = {k: npz[k] for k in npz.files}
     meta = json.loads(str(arrays["meta"][()]))
-    arrays["meta"] = np.array(json.dumps({**meta, "format": "arena-winprob/1", "features": list(kit("soccer").STATE_FEATURES)}))
+    arrays["meta"] = np.array(json.dumps({**meta, "features": [*kit("soccer").FEATURES, "possession"]}))
     np.savez(tmp_path / "old.npz", **arrays)
     err = one_line_error(capsys, ["winprob", "info", str(tmp_path / "old.npz")])
     assert "fitted on other soccer features than this Arena computes" in err
 
 
-@pytest.mark.parametrize("damage", ["tree_loop", "tree_feature", "tree_kind"])
+@pytest.mark.parametrize("damage", ["tree_loop", "tree_feature", "tree_kind", "no_prior", "prior_text", "prior_nan"])
 def test_damaged_trees(tmp_path, capsys, damage):
     with np.load(shipped("soccer").source, allow_pickle=False) as npz:
         arrays = {k: npz[k] for k in npz.files}
@@ -191,7 +192,14 @@ def test_damaged_trees(tmp_path, capsys, damage):
     elif damage == "tree_feature":
         arrays["s0.model.feature"] = arrays["s0.model.feature"] + len(meta["features"])
     else:
-        arrays["meta"] = np.array(json.dumps({**meta, "scenarios": [{**meta["scenarios"][0], "kind": "forest"}] + meta["scenarios"][1:]}))
+        first = dict(meta["scenarios"][0])
+        if damage == "tree_kind":
+            first["kind"] = "forest"
+        elif damage == "no_prior":
+            del first["prior"]
+        else:
+            first["prior"] = {"ratings": {"scripted": "strong" if damage == "prior_text" else float("nan")}}
+        arrays["meta"] = np.array(json.dumps({**meta, "scenarios": [first] + meta["scenarios"][1:]}))
     np.savez(tmp_path / "bad.npz", **arrays)
     err = one_line_error(capsys, ["winprob", "info", str(tmp_path / "bad.npz")])
     assert "damaged model file" in err
