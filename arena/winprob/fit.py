@@ -202,7 +202,7 @@ def fit_team_prior(matches: list[MatchSamples], seed: int = 0) -> TeamPrior:
 
 def held_out_priors(matches: list[MatchSamples]) -> list[float]:
     """Each match's rating difference from a `TeamPrior` fitted on the other folds' matches."""
-    logits = [0.0] * len(matches)
+    differences = [0.0] * len(matches)
     for fold in range(PRIOR_FOLDS):
         inside = [i for i in range(len(matches)) if i % PRIOR_FOLDS == fold]
         others = [m for i, m in enumerate(matches) if i % PRIOR_FOLDS != fold]
@@ -210,8 +210,8 @@ def held_out_priors(matches: list[MatchSamples]) -> list[float]:
             continue
         prior = fit_team_prior(others)
         for i in inside:
-            logits[i] = prior.difference(matches[i].teams)
-    return logits
+            differences[i] = prior.difference(matches[i].teams)
+    return differences
 
 
 def training_rows(matches: list[MatchSamples], baseline: bool, priors: list[float] | None = None,

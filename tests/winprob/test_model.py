@@ -147,6 +147,19 @@ def test_a_model_of_another_scenario(fitted, recorded, tmp_path, capsys):
         load(fitted).predictor("duel", game.make_config("10v10"))
 
 
+def test_a_soccer_model_of_another_scenario(recorded, tmp_path, capsys):
+    """The shipped soccer file has no model of a 4 v 4 with another config (the recorded matches'
+    --max-ticks 150), nor of an unknown scenario: one line each."""
+    err = one_line_error(capsys, ["winprob", "eval", shipped("soccer").source, str(recorded["soccer_4v4"]),
+                                  "--png", str(tmp_path / "x.png")])
+    assert "the model of '4v4' was fitted on another config" in err
+    game = get_game("soccer")
+    with pytest.raises(WinProbError, match="no model of the soccer scenario '11v11' \\(it has 4v4, 8v8\\)"):
+        shipped("soccer").predictor("11v11", game.make_config("8v8"), teams=("scripted", "random"))
+    with pytest.raises(WinProbError, match="fitted on another config"):
+        shipped("soccer").predictor("4v4", game.make_config("8v8"))
+
+
 def test_a_model_of_another_config_of_the_scenario(fitted, recorded, tmp_path, capsys):
     err = one_line_error(capsys, ["winprob", "eval", str(fitted), str(recorded["rts_10v10_short"]), "--png", str(tmp_path / "x.png")])
     assert "fitted on another config" in err
