@@ -36,10 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features
+from ai.learners import batched_features, batched_selection, selection
 from ai.learners.config import CENTRALIZED, LEARNERS
-from ai.learners.domain import Decision
-from ai.learners.linear import LinearLearner, make_domain
+from ai.learners.domain import Decision, game_actions
+from ai.learners.linear import LinearLearner, make_domain, problem_from
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import NOOP, get_game, kit_of
@@ -113,6 +113,10 @@ class BatchedTrainer:
         self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE)
                          if batched_features.supports(domain) else None)
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
+        config = learner.config
+        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
+            config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
+        """Whether the learners' joint actions come from one max-plus kernel call per tick (`_act_batched`)."""
         self.views = LaneViews(self.batch)
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
@@ -184,7 +188,9 @@ class BatchedTrainer:
     def _act(self, playing: list[int], joint: np.ndarray) -> None:
         """Every playing lane's joint action: the learners in lane order, then the opponents."""
         self.views.new_tick()
-        if self.features is not None:
+        if self.features is not None and self.batched_selection:
+            self._act_batched(playing, self.features.decisions(playing), joint)
+        elif self.features is not None:
             for lane, decision in zip(playing, self.features.decisions(playing)):
                 learner = self.lanes[lane]
                 learner.domain.given = decision
@@ -202,6 +208,50 @@ class BatchedTrainer:
             assert team is not None
             joint[lane, self._foe] = _sanitized(team.act(self._observe(lane, OPPONENT_SIDE)), self.units[OPPONENT_SIDE],
                                                 OPPONENT_SIDE)
+
+    def _act_batched(self, playing: list[int], decisions: list[Decision], joint: np.ndarray) -> None:
+        """The learners' joint actions with one max-plus kernel call for all lanes (see the module's
+        docs): each lane as `LinearLearner.act`, its draws from its own generator in the same order."""
+        kind = self.learner.kind
+        iterations = self.learner.config.maxplus_iterations
+        pending: list[_LaneChoice] = []
+        for lane, decision in zip(playing, decisions):
+            learner = self.lanes[lane]
+            epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
+            switches = learner._top_level(decision) if kind in ("unary", "cgrl") else None
+            q_pair = (learner._pair_values(decision) if len(decision.edges)
+                      else np.zeros((0,) + decision.pair.shape[1:3]))
+            active = [c for c in decision.constraints if learner._switched_on(c, switches)]
+            pending.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), q_pair,
+                                       (active, [c for c in active if c.kind == "unary"], [])))
+        chosen: dict[int, np.ndarray] = {}
+        while pending:
+            queued: list[tuple[_LaneChoice, batched_selection.LaneProblem]] = []
+            retry: list[_LaneChoice] = []
+            for item in pending:
+                learner, decision, applied = item.learner, item.decision, item.levels[item.level]
+                min_choices = learner.domain.min_choices
+                if item.epsilon and learner._rng.random() < item.epsilon:
+                    problem = problem_from(decision.mask, item.q_unary, decision.edges, item.q_pair, applied, min_choices)
+                    item.settle(selection.sample_feasible(problem, learner._rng), chosen, retry)
+                    continue
+                lane_problem = batched_selection.lane_problem(decision.mask, item.q_unary, decision.edges, item.q_pair,
+                                                              applied, min_choices, learner._rng)
+                if lane_problem is None:
+                    problem = problem_from(decision.mask, item.q_unary, decision.edges, item.q_pair, applied, min_choices)
+                    item.settle(selection.solve_maxplus(problem, learner._rng, iterations=iterations)[0], chosen, retry)
+                else:
+                    queued.append((item, lane_problem))
+            solved = batched_selection.solve_lanes([problem for _, problem in queued], iterations)
+            for (item, _), found in zip(queued, solved):
+                item.settle(found, chosen, retry)
+            pending = retry
+        for lane, decision in zip(playing, decisions):
+            learner = self.lanes[lane]
+            choice = chosen[lane]
+            if learner.training:
+                learner._learn(decision, choice, terminal=False)
+            joint[lane, self._own] = _sanitized(game_actions(decision, choice), self.units[LEARNER_SIDE], LEARNER_SIDE)
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
@@ -262,6 +312,32 @@ class LaneViews:
         view["units"] = units
         view["mask"] = self._masks[lane, units]
         return view
+
+
+@dataclass
+class _LaneChoice:
+    """A lane's joint-action choice in progress: its payoffs, and the constraint sets it tries in
+    turn (all those switched on, the unary ones alone, none), as `LinearLearner._choose_joint`."""
+
+    lane: int
+    learner: LinearLearner
+    decision: Decision
+    epsilon: float
+    q_unary: np.ndarray
+    q_pair: np.ndarray
+    levels: tuple[list[Any], list[Any], list[Any]]
+    level: int = 0
+
+    def settle(self, found: np.ndarray | None, chosen: dict[int, np.ndarray], retry: list[_LaneChoice]) -> None:
+        """Keep a joint action found under this level's constraints, or go on to the next level."""
+        if found is not None:
+            chosen[self.lane] = np.asarray(found, dtype=np.int64)
+            return
+        self.level += 1
+        if self.level < len(self.levels):
+            retry.append(self)
+        else:
+            chosen[self.lane] = np.zeros(len(self.decision.units), dtype=np.int64)
 
 
 class _GivenDecisions:

@@ -1,0 +1,565 @@
+"""Max-plus over many coordination problems in one compiled call, draw for draw as `selection.solve_maxplus`.
+
+`maxplus_batch` solves P problems of N agents with A actions each (the learner's joint-action
+selection for P lanes) and gives, problem by problem, exactly the joint action
+`ai.learners.selection.solve_maxplus` returns for the same problem and generator (its defaults:
+no damping, anytime decoding, decimation, 3 polishing passes), with every float summed in numpy's
+order.  Randomness: `solve_maxplus` only draws ``rng.random(shape)`` arrays (the tie-breaking
+keys of each decode and each repair), so each problem gets a slice of uniforms drawn beforehand
+from its lane's generator (`draw_and_solve`), the kernel reports how many it used, and the
+generator is rewound to just after them (`PCG64.advance`): the lane's generator ends where
+`solve_maxplus` would leave it.
+
+What the kernel does not do it hands back (`FALLBACK`): a problem whose max-plus dead-ends
+(`solve_maxplus` then runs exact elimination or a search), or that needs more uniforms than it
+was given.  `draw_and_solve` then restores the generator and calls `solve_maxplus` itself, so the
+result is the same either way.  Group constraints (three or more agents) are not in the kernel's
+input: a caller with them uses `solve_maxplus`.
+
+Problem arrays (one batch): ``U0`` (P, N, A) unary payoffs with -inf on masked actions; the
+coordination graph's edges of all problems concatenated, problem p's in
+``edge_start[p]:edge_start[p+1]`` sorted by (i, j) with i < j (the keys `CoordinationProblem`
+sorts), ``F`` (E, A, A) their payoffs with -inf where a pair constraint forbids the pair (0 payoff
+for a constrained pair that is no edge), ``constrained`` (E,) whether a pair constraint is on it.
+
+The kernels are plain Python compiled by numba when available (`arena.games.batch.kernel`);
+``ARENA_BATCH_PURE=1`` runs them interpreted (the tests run both).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ai.learners import selection
+from arena.games.batch import kernel
+
+SOLVED, INFEASIBLE, FALLBACK, MORE_UNIFORMS = 0, 1, 2, 3
+"""A problem's status after `maxplus_batch`: a joint action, provably none, `solve_maxplus`'s turn,
+or more uniforms needed than it was given."""
+NEG_INF = -np.inf
+
+
+@kernel
+def _pairwise_sum(values: np.ndarray, count: int) -> float:
+    """numpy's pairwise summation of the first `count` values (one block: count <= 128)."""
+    if count < 8:
+        total = 0.0
+        for k in range(count):
+            total += values[k]
+        return total
+    r0, r1, r2, r3 = values[0], values[1], values[2], values[3]
+    r4, r5, r6, r7 = values[4], values[5], values[6], values[7]
+    k = 8
+    while k < count - count % 8:
+        r0 += values[k]
+        r1 += values[k + 1]
+        r2 += values[k + 2]
+        r3 += values[k + 3]
+        r4 += values[k + 4]
+        r5 += values[k + 5]
+        r6 += values[k + 6]
+        r7 += values[k + 7]
+        k += 8
+    total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while k < count:
+        total += values[k]
+        k += 1
+    return total
+
+
+@kernel
+def _value(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, joint: np.ndarray,
+           scratch: np.ndarray) -> float:
+    """Q of a joint action as `_Compiled.value` sums it (-inf when it breaks a mask or constraint)."""
+    n, E = U0.shape[0], pi.shape[0]
+    for i in range(n):
+        scratch[i] = U0[i, joint[i]]
+    value = _pairwise_sum(scratch, n)
+    if E:
+        for e in range(E):
+            scratch[e] = F[e, joint[pi[e]], joint[pj[e]]]
+        value += _pairwise_sum(scratch, E)
+    return value
+
+
+@kernel
+def _iterate(MT: np.ndarray, UT: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, src: np.ndarray,
+             excl: np.ndarray, tol: float, new: np.ndarray, CT: np.ndarray) -> tuple[bool, bool]:
+    """One synchronous sweep into `new` (as `_Compiled.iterate`): (dead, converged)."""
+    A, E = UT.shape[0], pi.shape[0]
+    O = 2 * E
+    for a in range(A):
+        new[a, O] = 0.0
+    if O == 0:
+        return False, True
+    Dx = excl.shape[0]
+    for d in range(O):
+        for a in range(A):
+            total = MT[a, excl[0, d]]
+            for k in range(1, Dx):
+                total += MT[a, excl[k, d]]
+            CT[a, d] = UT[a, src[d]] + total
+    for d in range(O):
+        for r in range(A):
+            best = NEG_INF
+            for s in range(A):
+                f = F[d, s, r] if d < E else F[d - E, r, s]
+                v = f + CT[s, d]
+                if v > best:
+                    best = v
+            new[r, d] = best
+    dead = False
+    for d in range(O):
+        peak = new[0, d]
+        for r in range(1, A):
+            if new[r, d] > peak:
+                peak = new[r, d]
+        if peak == NEG_INF:
+            dead = True
+            continue
+        for r in range(A):
+            new[r, d] -= peak
+    if dead:
+        return True, False
+    converged = True
+    for d in range(O):
+        for r in range(A):
+            if abs(new[r, d] - MT[r, d]) > tol:
+                converged = False
+    return False, converged
+
+
+@kernel
+def _beliefs(MT: np.ndarray, UT: np.ndarray, incoming: np.ndarray, BT: np.ndarray) -> bool:
+    """``(A, N)`` beliefs into `BT` (as `_Compiled.beliefs`); False when an agent has no action left."""
+    A, n = UT.shape
+    D = incoming.shape[0]
+    alive = True
+    for i in range(n):
+        top = NEG_INF
+        for a in range(A):
+            total = MT[a, incoming[0, i]]
+            for k in range(1, D):
+                total += MT[a, incoming[k, i]]
+            BT[a, i] = UT[a, i] + total
+            if BT[a, i] > top:
+                top = BT[a, i]
+        if top == NEG_INF:
+            alive = False
+    return alive
+
+
+@kernel
+def _decode(BT: np.ndarray, keys: np.ndarray, tol: float, joint: np.ndarray, ties: np.ndarray) -> None:
+    """Per agent the best action, near-ties broken by `keys` (A*N uniforms, action-major), and the
+    number of tied actions (as `selection._decode`)."""
+    A, n = BT.shape
+    for i in range(n):
+        top = BT[0, i]
+        for a in range(1, A):
+            if BT[a, i] > top:
+                top = BT[a, i]
+        best, chosen, tied = -2.0, 0, 0
+        for a in range(A):
+            key = -1.0
+            if BT[a, i] >= top - tol:
+                key = keys[a * n + i]
+                tied += 1
+            if key > best:
+                best, chosen = key, a
+        joint[i] = chosen
+        ties[i] = tied
+
+
+@kernel
+def _margins(BT: np.ndarray, margin: np.ndarray) -> None:
+    """Best minus second-best belief per agent, as `selection._margins` computes it from a partition."""
+    A, n = BT.shape
+    for i in range(n):
+        if A == 1:
+            margin[i] = np.inf
+            continue
+        lo0, lo1 = np.inf, np.inf  # the two smallest of -BT (a multiset)
+        for a in range(A):
+            v = -BT[a, i]
+            if v < lo0:
+                lo0, lo1 = v, lo0
+            elif v < lo1:
+                lo1 = v
+        margin[i] = lo1 - lo0
+
+
+@kernel
+def _repair(BT: np.ndarray, keys: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, constrained: np.ndarray,
+            tol: float, assign: np.ndarray, margin: np.ndarray) -> bool:
+    """Greedy conditional decoding with forward checking (as `_Compiled.repair`); False at a dead end.
+    `keys`: N*A uniforms, agent-major."""
+    A, n = BT.shape
+    E = pi.shape[0]
+    dom = np.empty((n, A), dtype=np.bool_)
+    for i in range(n):
+        assign[i] = -1
+        for a in range(A):
+            dom[i, a] = np.isfinite(BT[a, i])
+    _margins(BT, margin)
+    order = np.empty(n, dtype=np.int64)  # argsort(-margin), stable: insertion sort of n agents
+    for i in range(n):
+        k = i
+        while k > 0 and -margin[order[k - 1]] > -margin[i]:
+            order[k] = order[k - 1]
+            k -= 1
+        order[k] = i
+    for i in order:
+        top = NEG_INF
+        for a in range(A):
+            if dom[i, a] and BT[a, i] > top:
+                top = BT[a, i]
+        if top == NEG_INF:
+            return False
+        best, chosen = -2.0, 0
+        for a in range(A):
+            s = BT[a, i] if dom[i, a] else NEG_INF
+            key = keys[i * A + a] if s >= top - tol else -1.0
+            if key > best:
+                best, chosen = key, a
+        assign[i] = chosen
+        for a in range(A):
+            dom[i, a] = a == chosen
+        for e in range(E):
+            if not constrained[e] or (pi[e] != i and pj[e] != i):
+                continue
+            j = pj[e] if pi[e] == i else pi[e]
+            if assign[j] >= 0:
+                continue
+            left = False
+            for b in range(A):
+                allowed = np.isfinite(F[e, chosen, b]) if pi[e] == i else np.isfinite(F[e, b, chosen])
+                dom[j, b] = dom[j, b] and allowed
+                left = left or dom[j, b]
+            if not left:
+                return False
+    return True
+
+
+@kernel
+def _polish(U0: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, tol: float, passes: int,
+            joint: np.ndarray) -> None:
+    """Sequential best response from a feasible joint action, in place (as `_Compiled.polish`)."""
+    n, A = U0.shape
+    E = pi.shape[0]
+    s = np.empty(A)
+    for _ in range(passes):
+        changed = False
+        for i in range(n):
+            first = True
+            for d in range(2 * E):  # the directed edges into agent i, in column order
+                if (pj[d] if d < E else pi[d - E]) != i:
+                    continue
+                for a in range(A):
+                    f = F[d, joint[pi[d]], a] if d < E else F[d - E, a, joint[pj[d - E]]]
+                    s[a] = f if first else s[a] + f
+                first = False
+            for a in range(A):
+                s[a] = U0[i, a] if first else U0[i, a] + s[a]
+            chosen = 0
+            for a in range(1, A):
+                if s[a] > s[chosen]:
+                    chosen = a
+            if s[chosen] > s[joint[i]] + tol:
+                joint[i] = chosen
+                changed = True
+        if not changed:
+            break
+
+
+@kernel
+def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, constrained: np.ndarray,
+               uniforms: np.ndarray, iterations: int, tol: float, polish: int, out: np.ndarray) -> tuple[int, int]:
+    """One problem: (status, uniforms used), the joint action in `out`."""
+    n, A = U0.shape
+    E = pi.shape[0]
+    O = 2 * E
+    UT = np.ascontiguousarray(U0.T)
+    for i in range(n):
+        top = NEG_INF
+        for a in range(A):
+            top = max(top, U0[i, a])
+        if top == NEG_INF:
+            return INFEASIBLE, 0
+    # The message columns: 0..E-1 i->j, E..2E-1 j->i, then the zero column O (the gathers' padding).
+    degree = np.zeros(n, dtype=np.int64)
+    for e in range(E):
+        degree[pi[e]] += 1
+        degree[pj[e]] += 1
+    D = max(1, degree.max()) if n else 1
+    incoming = np.full((D, n), O, dtype=np.int64)
+    fill = np.zeros(n, dtype=np.int64)
+    for e in range(E):
+        incoming[fill[pj[e]], pj[e]] = e
+        fill[pj[e]] += 1
+        incoming[fill[pi[e]], pi[e]] = E + e
+        fill[pi[e]] += 1
+    src = np.empty(max(O, 1), dtype=np.int64)
+    Dx = 1
+    for d in range(O):
+        src[d] = pi[d] if d < E else pj[d - E]
+        Dx = max(Dx, degree[src[d]] - 1)
+    excl = np.full((Dx, max(O, 1)), O, dtype=np.int64)
+    for d in range(O):
+        rev = d + E if d < E else d - E
+        k = 0
+        for r in range(degree[src[d]]):
+            col = incoming[r, src[d]]
+            if col != rev:
+                excl[k, d] = col
+                k += 1
+    MT = np.zeros((A, O + 1))
+    new = np.empty((A, O + 1))
+    CT = np.empty((A, max(O, 1)))
+    BT = np.empty((A, n))
+    joint = np.empty(n, dtype=np.int64)
+    ties = np.empty(n, dtype=np.int64)
+    fixed_joint = np.empty(n, dtype=np.int64)
+    margin = np.empty(n)
+    scratch = np.empty(max(n, E, 1))
+    best = np.empty(n, dtype=np.int64)
+    have_best, best_value = False, NEG_INF
+    used, total = 0, uniforms.shape[0]
+    value = NEG_INF
+    decoded = False
+    for t in range(iterations):
+        dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT)
+        if dead:
+            return INFEASIBLE, used
+        MT, new = new, MT
+        if not _beliefs(MT, UT, incoming, BT):
+            return INFEASIBLE, used
+        if used + A * n > total:
+            return MORE_UNIFORMS, used
+        _decode(BT, uniforms[used:used + A * n], tol, joint, ties)
+        used += A * n
+        decoded = True
+        value = _value(U0, pi, pj, F, joint, scratch)
+        if value > NEG_INF:
+            if value > best_value:
+                best[:] = joint
+                have_best, best_value = True, value
+        elif not have_best:
+            if used + A * n > total:
+                return MORE_UNIFORMS, used
+            repaired = _repair(BT, uniforms[used:used + A * n], F, pi, pj, constrained, tol, fixed_joint, margin)
+            used += A * n
+            if repaired:
+                fixed_value = _value(U0, pi, pj, F, fixed_joint, scratch)
+                if fixed_value > best_value:
+                    best[:] = fixed_joint
+                    have_best, best_value = True, fixed_value
+        if converged:
+            break
+    if not decoded:
+        return FALLBACK, used
+    any_tie = False
+    for i in range(n):
+        any_tie = any_tie or ties[i] > 1
+    if value == NEG_INF or any_tie:
+        UT = np.ascontiguousarray(U0.T)
+        fixed = np.zeros(n, dtype=np.bool_)
+        while not fixed.all():
+            _margins(BT, margin)
+            forced = False
+            for i in range(n):
+                if fixed[i]:
+                    margin[i] = NEG_INF
+                elif margin[i] == np.inf:
+                    forced = True
+            if forced:
+                chosen = np.flatnonzero((margin == np.inf) & ~fixed)
+            else:
+                chosen = np.array([np.argmax(margin)], dtype=np.int64)
+            for i in chosen:
+                a = joint[i]
+                for b in range(A):
+                    UT[b, i] = NEG_INF
+                UT[a, i] = U0[i, a]
+                fixed[i] = True
+            dead = False
+            for _ in range(max(1, iterations)):
+                dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT)
+                if dead:
+                    break
+                MT, new = new, MT
+                if converged:
+                    break
+            if dead:
+                break
+            if not _beliefs(MT, UT, incoming, BT):
+                break
+            if used + A * n > total:
+                return MORE_UNIFORMS, used
+            _decode(BT, uniforms[used:used + A * n], tol, joint, ties)
+            used += A * n
+            value = _value(U0, pi, pj, F, joint, scratch)
+            if value > NEG_INF:
+                if value > best_value:
+                    best[:] = joint
+                    have_best, best_value = True, value
+                open_tie = False
+                for i in range(n):
+                    open_tie = open_tie or (ties[i] > 1 and not fixed[i])
+                if not open_tie:
+                    break
+    if not have_best:
+        return FALLBACK, used
+    if polish > 0:
+        _polish(U0, F, pi, pj, tol, polish, best)
+    out[:] = best
+    return SOLVED, used
+
+
+@kernel
+def maxplus_batch(U0: np.ndarray, edge_start: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray,
+                  constrained: np.ndarray, draw_start: np.ndarray, uniforms: np.ndarray, iterations: int, tol: float,
+                  polish: int, joints: np.ndarray, status: np.ndarray, used: np.ndarray) -> None:
+    """Solve every problem of the batch (see the module's docs): `joints` (P, N), `status` and
+    `used` (the uniforms each took from its slice ``draw_start[p]:draw_start[p+1]``) per problem."""
+    for p in range(U0.shape[0]):
+        lo, hi = edge_start[p], edge_start[p + 1]
+        status[p], used[p] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi],
+                                        uniforms[draw_start[p]:draw_start[p + 1]], iterations, tol, polish, joints[p])
+
+
+@dataclass
+class LaneProblem:
+    """One lane's coordination problem as `maxplus_batch` reads it (see the module's docs), with
+    the lane's generator and the `CoordinationProblem` to hand `solve_maxplus` on a fallback."""
+
+    U0: np.ndarray
+    pi: np.ndarray
+    pj: np.ndarray
+    F: np.ndarray
+    constrained: np.ndarray
+    rng: np.random.Generator
+    problem: Callable[[], selection.CoordinationProblem]
+
+
+UNIFORMS = 1024
+"""Uniforms drawn per problem before the kernel runs; a problem that needs more runs again with
+as many as `solve_maxplus` can use (a decode per sweep, a repair per sweep, a decode per
+decimation step)."""
+
+
+def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1e-9,
+                polish: int = 3) -> list[np.ndarray | None]:
+    """Each problem's joint action (None: infeasible), exactly as `selection.solve_maxplus(problem,
+    rng, iterations=iterations)` returns it, each lane's generator left where that leaves it."""
+    found: list[np.ndarray | None] = [None] * len(problems)
+    pending = list(range(len(problems)))
+    snapshots = [p.rng.bit_generator.state for p in problems]
+    for draws in (UNIFORMS, None):
+        if not pending:
+            break
+        batch = [problems[k] for k in pending]
+        n, actions = batch[0].U0.shape
+        count = draws or (2 * iterations + n + 1) * n * actions
+        if draws is None:
+            for k in pending:
+                problems[k].rng.bit_generator.state = snapshots[k]
+        status, used, joints = _run(batch, count, iterations, tol, polish)
+        retry = []
+        for k, code, took, joint in zip(pending, status.tolist(), used.tolist(), joints):
+            p = problems[k]
+            if code == MORE_UNIFORMS and draws is not None:
+                retry.append(k)
+            elif code in (SOLVED, INFEASIBLE):
+                _rewind(p.rng.bit_generator, snapshots[k], count - took)
+                found[k] = joint if code == SOLVED else None
+            else:
+                p.rng.bit_generator.state = snapshots[k]
+                found[k], _ = selection.solve_maxplus(p.problem(), p.rng, iterations=iterations, tol=tol,
+                                                      polish=polish)
+        pending = retry
+    return found
+
+
+def _run(problems: Sequence[LaneProblem], draws: int, iterations: int, tol: float,
+         polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`maxplus_batch` over `problems`, `draws` uniforms from each one's generator: (status, used, joints)."""
+    count = len(problems)
+    n, actions = problems[0].U0.shape
+    U0 = np.stack([p.U0 for p in problems])
+    edge_start = np.zeros(count + 1, dtype=np.int64)
+    edge_start[1:] = np.cumsum([len(p.pi) for p in problems])
+    pi = np.concatenate([p.pi for p in problems]).astype(np.int64)
+    pj = np.concatenate([p.pj for p in problems]).astype(np.int64)
+    F = np.concatenate([p.F for p in problems]) if edge_start[-1] else np.zeros((0, actions, actions))
+    constrained = np.concatenate([p.constrained for p in problems]).astype(np.bool_)
+    uniforms = np.concatenate([p.rng.random(draws) for p in problems])
+    draw_start = np.arange(count + 1, dtype=np.int64) * draws
+    joints = np.zeros((count, n), dtype=np.int64)
+    status = np.zeros(count, dtype=np.int64)
+    used = np.zeros(count, dtype=np.int64)
+    maxplus_batch(U0, edge_start, pi, pj, F, constrained, draw_start, uniforms, iterations, tol, polish, joints,
+                  status, used)
+    return status, used, joints
+
+
+def _rewind(generator: Any, snapshot: dict[str, Any], draws: int) -> None:
+    """Take back the last `draws` doubles drawn from a PCG64 generator; its spare 32-bit word (which
+    `advance` clears and doubles never touch) is put back as the snapshot had it."""
+    if draws:
+        generator.advance(-draws)
+    if snapshot["has_uint32"] and draws:
+        state = generator.state
+        state["has_uint32"], state["uinteger"] = snapshot["has_uint32"], snapshot["uinteger"]
+        generator.state = state
+
+
+def lane_problem(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pair: np.ndarray, applied: list,
+                 min_choices: int, rng: np.random.Generator) -> LaneProblem | None:
+    """The kernel's arrays of `ai.learners.linear.problem_from`'s problem (the same masks, edges and
+    constraint tables, canonical as `CoordinationProblem` and `_Compiled` make them), or None when
+    the kernel cannot take it (a group constraint, an edge not sorted or repeated)."""
+    n, actions = mask.shape
+    masks = np.array(mask, dtype=bool)
+    allowed_pairs: dict[tuple[int, int], np.ndarray] = {}
+    for cc in sorted(applied, key=lambda c: c.cc):
+        if cc.kind == "unary":
+            narrowed = masks[cc.agents[0]] & cc.allowed
+            if narrowed.sum() >= min(min_choices, int(masks[cc.agents[0]].sum())) and narrowed.any():
+                masks[cc.agents[0]] = narrowed
+            continue
+        if len(cc.agents) != 2:
+            return None
+        i, j = int(cc.agents[0]), int(cc.agents[1])
+        table = np.asarray(cc.allowed, dtype=bool)
+        if i > j:
+            i, j, table = j, i, table.T
+        previous = allowed_pairs.get((i, j))
+        allowed_pairs[(i, j)] = table if previous is None else previous & table
+    edge_keys = [(int(i), int(j)) for i, j in edges.tolist()]
+    if any(i >= j for i, j in edge_keys) or len(set(edge_keys)) != len(edge_keys):
+        return None
+    keys = sorted(set(edge_keys) | set(allowed_pairs))
+    F = np.zeros((len(keys), actions, actions))
+    constrained = np.zeros(len(keys), dtype=bool)
+    row = {key: e for e, key in enumerate(edge_keys)}
+    for e, key in enumerate(keys):
+        if key in row:
+            F[e] = q_pair[row[key]]
+        allowed = allowed_pairs.get(key)
+        if allowed is not None and not allowed.all():
+            F[e][~allowed] = NEG_INF
+            constrained[e] = True
+    pairs = np.array(keys, dtype=np.int64).reshape(-1, 2)
+
+    def problem() -> selection.CoordinationProblem:
+        from ai.learners.linear import problem_from
+
+        return problem_from(mask, q_unary, edges, q_pair, applied, min_choices)
+
+    return LaneProblem(np.where(masks, q_unary, NEG_INF), pairs[:, 0].copy(), pairs[:, 1].copy(), F, constrained, rng,
+                       problem)
