@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -47,7 +48,7 @@ from arena.games.base import ArenaError
 from arena.games.batch import BatchGame, philox_key
 from arena.games.rts.batch import RtsBatch
 from arena.games.soccer.batch import SoccerBatch
-from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
+from arena.match.actions import MAX_ACTION, MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
 BATCHED_LEARNERS = CENTRALIZED
@@ -210,48 +211,66 @@ class BatchedTrainer:
                                                 OPPONENT_SIDE)
 
     def _act_batched(self, playing: list[int], decisions: list[Decision], joint: np.ndarray) -> None:
-        """The learners' joint actions with one max-plus kernel call for all lanes (see the module's
-        docs): each lane as `LinearLearner.act`, its draws from its own generator in the same order."""
-        kind = self.learner.kind
-        iterations = self.learner.config.maxplus_iterations
-        pending: list[_LaneChoice] = []
-        for lane, decision in zip(playing, decisions):
+        """The learners' joint actions, every lane's problem built at once and solved in one max-plus
+        kernel call (see the module's docs): each lane as `LinearLearner.act`, its draws from its own
+        generator in the same order."""
+        features = self.features
+        assert features is not None and features.unary_rules is not None
+        kind, config = self.learner.kind, self.learner.config
+        iterations, min_choices = config.maxplus_iterations, self.lanes[playing[0]].domain.min_choices
+        constraint_types = len(features.domain.constraint_names)
+        team = len(self._own)
+        on = np.zeros((len(playing), team, constraint_types), dtype=bool)
+        choices: list[_LaneChoice] = []
+        for k, (lane, decision) in enumerate(zip(playing, decisions)):
             learner = self.lanes[lane]
             epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
             switches = learner._top_level(decision) if kind in ("unary", "cgrl") else None
+            if isinstance(switches, np.ndarray):
+                on[k] = switches
+            elif switches:
+                on[k, :, [c for c, value in switches.items() if value]] = True
             q_pair = (learner._pair_values(decision) if len(decision.edges)
                       else np.zeros((0,) + decision.pair.shape[1:3]))
-            active = [c for c in decision.constraints if learner._switched_on(c, switches)]
-            pending.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), q_pair,
-                                       (active, [c for c in active if c.kind == "unary"], [])))
+            choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), q_pair,
+                                       switches))
+        edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
+        edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
+        edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
+        q_pair = np.concatenate([c.q_pair for c in choices])
+        applies, allowed, rule_cc = features.unary_rules
+        rules = (applies & features.grounded[:, None, None], allowed, rule_cc)
+        masks = np.stack([d.mask for d in decisions])
+        q_unary = np.stack([c.q_unary for c in choices])
         chosen: dict[int, np.ndarray] = {}
+        pending = list(range(len(playing)))
         while pending:
-            queued: list[tuple[_LaneChoice, batched_selection.LaneProblem]] = []
-            retry: list[_LaneChoice] = []
-            for item in pending:
-                learner, decision, applied = item.learner, item.decision, item.levels[item.level]
-                min_choices = learner.domain.min_choices
-                if item.epsilon and learner._rng.random() < item.epsilon:
-                    problem = problem_from(decision.mask, item.q_unary, decision.edges, item.q_pair, applied, min_choices)
-                    item.settle(selection.sample_feasible(problem, learner._rng), chosen, retry)
-                    continue
-                lane_problem = batched_selection.lane_problem(decision.mask, item.q_unary, decision.edges, item.q_pair,
-                                                              applied, min_choices, learner._rng)
-                if lane_problem is None:
-                    problem = problem_from(decision.mask, item.q_unary, decision.edges, item.q_pair, applied, min_choices)
-                    item.settle(selection.solve_maxplus(problem, learner._rng, iterations=iterations)[0], chosen, retry)
+            level = np.array([choice.level for choice in choices])
+            batch = batched_selection.build_problems(masks, q_unary, edges, edge_start, q_pair, rules,
+                                                     on & (level <= 1)[:, None, None], features.pair_instances,
+                                                     on & (level == 0)[:, None, None], min_choices)
+            queued: list[int] = []
+            retry: list[int] = []
+            for k in pending:
+                choice = choices[k]
+                rng = choice.learner._rng
+                if choice.epsilon and rng.random() < choice.epsilon:
+                    choice.settle(batched_selection.sample_lane(batch, k, rng), chosen, retry, k)
                 else:
-                    queued.append((item, lane_problem))
-            solved = batched_selection.solve_lanes([problem for _, problem in queued], iterations)
-            for (item, _), found in zip(queued, solved):
-                item.settle(found, chosen, retry)
+                    queued.append(k)
+            subset = batch.subset(queued)
+            solved = batched_selection.solve_batch(subset, [choices[k].learner._rng for k in queued],
+                                                   [partial(choices[k].problem, min_choices) for k in queued],
+                                                   iterations)
+            for k, found in zip(queued, solved):
+                choices[k].settle(found, chosen, retry, k)
             pending = retry
         for lane, decision in zip(playing, decisions):
             learner = self.lanes[lane]
             choice = chosen[lane]
             if learner.training:
                 learner._learn(decision, choice, terminal=False)
-            joint[lane, self._own] = _sanitized(game_actions(decision, choice), self.units[LEARNER_SIDE], LEARNER_SIDE)
+            joint[lane, self._own] = _learner_actions(game_actions(decision, choice), self.units[LEARNER_SIDE])
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
@@ -316,8 +335,9 @@ class LaneViews:
 
 @dataclass
 class _LaneChoice:
-    """A lane's joint-action choice in progress: its payoffs, and the constraint sets it tries in
-    turn (all those switched on, the unary ones alone, none), as `LinearLearner._choose_joint`."""
+    """A lane's joint-action choice in progress: its payoffs and switches, and the constraint set
+    it is at: all those switched on, then the unary ones alone, then none (as
+    `LinearLearner._choose_joint`)."""
 
     lane: int
     learner: LinearLearner
@@ -325,17 +345,24 @@ class _LaneChoice:
     epsilon: float
     q_unary: np.ndarray
     q_pair: np.ndarray
-    levels: tuple[list[Any], list[Any], list[Any]]
+    switches: Any
     level: int = 0
 
-    def settle(self, found: np.ndarray | None, chosen: dict[int, np.ndarray], retry: list[_LaneChoice]) -> None:
-        """Keep a joint action found under this level's constraints, or go on to the next level."""
+    def problem(self, min_choices: int) -> selection.CoordinationProblem:
+        """This level's problem as the learner builds it (for `solve_maxplus` when the kernel hands it back)."""
+        d = self.decision
+        active = [c for c in d.constraints if self.learner._switched_on(c, self.switches)]
+        applied = (active, [c for c in active if c.kind == "unary"], [])[self.level]
+        return problem_from(d.mask, self.q_unary, d.edges, self.q_pair, applied, min_choices)
+
+    def settle(self, found: np.ndarray | None, chosen: dict[int, np.ndarray], retry: list[int], index: int) -> None:
+        """Keep a joint action found at this level, or go on to the next level (`retry` gets `index`)."""
         if found is not None:
             chosen[self.lane] = np.asarray(found, dtype=np.int64)
             return
         self.level += 1
-        if self.level < len(self.levels):
-            retry.append(self)
+        if self.level < 3:
+            retry.append(index)
         else:
             chosen[self.lane] = np.zeros(len(self.decision.units), dtype=np.int64)
 
@@ -355,6 +382,13 @@ class _GivenDecisions:
         decision, self.given = self.given, None
         assert decision is not None, "a lane learner acted without the batch's decision"
         return decision
+
+
+def _learner_actions(actions: np.ndarray, units: tuple[int, ...]) -> Any:
+    """The learner's own actions: an int64 array of one action per unit, as `_sanitized` would give them."""
+    if actions.dtype == np.int64 and actions.shape == (len(units),) and np.abs(actions).max(initial=0) < MAX_ACTION:
+        return actions
+    return _sanitized(actions, units, LEARNER_SIDE)
 
 
 def _sanitized(reply: Any, units: tuple[int, ...], side: int) -> list[int]:

@@ -60,6 +60,13 @@ class RtsBatchFeatures:
         self.reach = np.sqrt(batch.range2.astype(np.float64))                          # (scenarios, units)
         self.units = np.flatnonzero(batch.unit_team == side).astype(np.int64)
         self.foes = np.flatnonzero(batch.unit_team != side).astype(np.int64)
+        # The last `decisions` call's constraints as arrays (for the batched problem building):
+        self.unary_rules: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        """(L, N, rules) where each unary rule applies, (L, N, rules, A) what it allows, (rules,) its index."""
+        self.pair_instances: list[tuple[int, int, np.ndarray]] = []
+        """The pair constraints as (edge among all lanes' edges in lane order, constraint index, allowed pairs)."""
+        self.grounded = np.zeros(0, dtype=bool)
+        """(L,) the lanes whose decisions ground constraints (living marines and enemies)."""
 
     def decisions(self, lanes: Sequence[int]) -> list[Decision]:
         """One `Decision` per lane of `lanes`, in that order."""
@@ -119,6 +126,7 @@ class RtsBatchFeatures:
         # The top level's features, lane by lane as `RtsDomain._top` (over the living marines and enemies).
         foes_alive = foe_alive.sum(axis=1)
         either = (count > 0) & (foes_alive > 0)
+        self.grounded = either
         gap = np.where(either, np.minimum(1.0, np.where(alive[:, :, None], d_now, np.inf).min(axis=(1, 2)) / 100.0), 1.0)
         share = np.maximum(count, 1)
         engaged = np.where(either, (alive & (dn <= my_range)).sum(axis=1) / share, 0.0)
@@ -219,6 +227,8 @@ class RtsBatchFeatures:
         i, j = both[:, 0], both[:, 1]
         g = np.zeros((len(both), actions, actions, len(d.pair_names)))
         found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
+        instances: list[tuple[int, int, np.ndarray]] = []
+        self.pair_instances = instances
         if not len(both):
             return g, found
         nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
@@ -250,9 +260,11 @@ class RtsBatchFeatures:
             k, a_i, a_j = int(lane[e]), int(i[e]), int(j[e])
             if spacing[e]:
                 found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
+                instances.append((e, CC["keep_spacing"], spacing_allowed[e]))
             if aligning[e]:
-                found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j),
-                                                   self._aligned(px[k], py[k], fx[k], fy[k], nearest[k], a_i, a_j)))
+                aligned = self._aligned(px[k], py[k], fx[k], fy[k], nearest[k], a_i, a_j)
+                found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), aligned))
+                instances.append((e, CC["align"], aligned))
         return g, found
 
     def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray, i: int,
@@ -303,6 +315,8 @@ class RtsBatchFeatures:
                  (CC["wait_when_far"], far, gather),
                  (CC["charge_when_near"], ~far & ~in_range, closer))
         applies = np.stack([cond for _, cond, _ in rules], axis=2) & alive[..., None]   # (L, N, rules)
+        self.unary_rules = (applies, np.stack([np.broadcast_to(allowed, dn_next.shape) for _, _, allowed in rules], axis=2),
+                            np.array([cc for cc, _, _ in rules], dtype=np.int64))
         found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
         for k, agent, r in np.argwhere(applies).tolist():
             cc, _, allowed = rules[r]

@@ -32,6 +32,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from math import prod
+
 import numpy as np
 
 from ai.learners import selection
@@ -456,54 +458,61 @@ def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1
                 polish: int = 3) -> list[np.ndarray | None]:
     """Each problem's joint action (None: infeasible), exactly as `selection.solve_maxplus(problem,
     rng, iterations=iterations)` returns it, each lane's generator left where that leaves it."""
-    found: list[np.ndarray | None] = [None] * len(problems)
-    pending = list(range(len(problems)))
-    snapshots = [p.rng.bit_generator.state for p in problems]
-    for draws in (UNIFORMS, None):
-        if not pending:
-            break
-        batch = [problems[k] for k in pending]
-        n, actions = batch[0].U0.shape
-        count = draws or (2 * iterations + n + 1) * n * actions
-        if draws is None:
-            for k in pending:
-                problems[k].rng.bit_generator.state = snapshots[k]
-        status, used, joints = _run(batch, count, iterations, tol, polish)
-        retry = []
-        for k, code, took, joint in zip(pending, status.tolist(), used.tolist(), joints):
-            p = problems[k]
-            if code == MORE_UNIFORMS and draws is not None:
-                retry.append(k)
-            elif code in (SOLVED, INFEASIBLE):
-                _rewind(p.rng.bit_generator, snapshots[k], count - took)
-                found[k] = joint if code == SOLVED else None
-            else:
-                p.rng.bit_generator.state = snapshots[k]
-                found[k], _ = selection.solve_maxplus(p.problem(), p.rng, iterations=iterations, tol=tol,
-                                                      polish=polish)
-        pending = retry
+    if not problems:
+        return []
+    actions = problems[0].U0.shape[1]
+    edge_start = np.zeros(len(problems) + 1, dtype=np.int64)
+    edge_start[1:] = np.cumsum([len(p.pi) for p in problems])
+    F = np.concatenate([p.F for p in problems]) if edge_start[-1] else np.zeros((0, actions, actions))
+    batch = ProblemBatch(np.stack([p.U0 for p in problems]), np.stack([np.isfinite(p.U0) for p in problems]),
+                         edge_start, np.concatenate([p.pi for p in problems]).astype(np.int64),
+                         np.concatenate([p.pj for p in problems]).astype(np.int64), F,
+                         np.concatenate([p.constrained for p in problems]).astype(np.bool_))
+    return solve_batch(batch, [p.rng for p in problems], [p.problem for p in problems], iterations, tol, polish)
+
+
+def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
+                problems: Sequence[Callable[[], selection.CoordinationProblem]], iterations: int, tol: float = 1e-9,
+                polish: int = 3) -> list[np.ndarray | None]:
+    """`solve_lanes` of a `ProblemBatch`: problem k draws from ``rngs[k]``; ``problems[k]()`` is its
+    `CoordinationProblem`, built only when `solve_maxplus` has to take over."""
+    count, n, actions = batch.U0.shape
+    found: list[np.ndarray | None] = [None] * count
+    if not count:
+        return found
+    snapshots = [rng.bit_generator.state for rng in rngs]
+    status, used, joints = _run(batch, rngs, UNIFORMS, iterations, tol, polish)
+    many = (2 * iterations + n + 1) * n * actions
+    for k, (code, took) in enumerate(zip(status.tolist(), used.tolist())):
+        rng, draws = rngs[k], UNIFORMS
+        if code == MORE_UNIFORMS:
+            rng.bit_generator.state = snapshots[k]
+            alone = batch.lane(k, rng, problems[k])
+            edges = np.array([0, len(alone.pi)], dtype=np.int64)
+            single = ProblemBatch(alone.U0[None], batch.masks[k:k + 1], edges, alone.pi, alone.pj, alone.F,
+                                  alone.constrained)
+            codes, took_again, again = _run(single, [rng], many, iterations, tol, polish)
+            code, took, draws, joints[k] = int(codes[0]), int(took_again[0]), many, again[0]
+        if code in (SOLVED, INFEASIBLE):
+            _rewind(rng.bit_generator, snapshots[k], draws - took)
+            found[k] = joints[k].copy() if code == SOLVED else None
+        else:
+            rng.bit_generator.state = snapshots[k]
+            found[k], _ = selection.solve_maxplus(problems[k](), rng, iterations=iterations, tol=tol, polish=polish)
     return found
 
 
-def _run(problems: Sequence[LaneProblem], draws: int, iterations: int, tol: float,
+def _run(batch: ProblemBatch, rngs: Sequence[np.random.Generator], draws: int, iterations: int, tol: float,
          polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`maxplus_batch` over `problems`, `draws` uniforms from each one's generator: (status, used, joints)."""
-    count = len(problems)
-    n, actions = problems[0].U0.shape
-    U0 = np.stack([p.U0 for p in problems])
-    edge_start = np.zeros(count + 1, dtype=np.int64)
-    edge_start[1:] = np.cumsum([len(p.pi) for p in problems])
-    pi = np.concatenate([p.pi for p in problems]).astype(np.int64)
-    pj = np.concatenate([p.pj for p in problems]).astype(np.int64)
-    F = np.concatenate([p.F for p in problems]) if edge_start[-1] else np.zeros((0, actions, actions))
-    constrained = np.concatenate([p.constrained for p in problems]).astype(np.bool_)
-    uniforms = np.concatenate([p.rng.random(draws) for p in problems])
+    """`maxplus_batch` over a batch, `draws` uniforms from each problem's generator: (status, used, joints)."""
+    count, n, _ = batch.U0.shape
+    uniforms = np.concatenate([rng.random(draws) for rng in rngs])
     draw_start = np.arange(count + 1, dtype=np.int64) * draws
     joints = np.zeros((count, n), dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     used = np.zeros(count, dtype=np.int64)
-    maxplus_batch(U0, edge_start, pi, pj, F, constrained, draw_start, uniforms, iterations, tol, polish, joints,
-                  status, used)
+    maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, draw_start, uniforms,
+                  iterations, tol, polish, joints, status, used)
     return status, used, joints
 
 
@@ -563,3 +572,106 @@ def lane_problem(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pai
 
     return LaneProblem(np.where(masks, q_unary, NEG_INF), pairs[:, 0].copy(), pairs[:, 1].copy(), F, constrained, rng,
                        problem)
+
+
+@dataclass
+class ProblemBatch:
+    """The coordination problems of several lanes as `maxplus_batch` reads them, with their masks."""
+
+    U0: np.ndarray
+    masks: np.ndarray
+    edge_start: np.ndarray
+    pi: np.ndarray
+    pj: np.ndarray
+    F: np.ndarray
+    constrained: np.ndarray
+
+    def subset(self, lanes: Sequence[int]) -> ProblemBatch:
+        """The problems of `lanes`, in that order."""
+        pick = np.asarray(lanes, dtype=np.int64)
+        spans = [np.arange(self.edge_start[k], self.edge_start[k + 1]) for k in pick.tolist()]
+        rows = np.concatenate(spans) if spans else np.zeros(0, dtype=np.int64)
+        edge_start = np.zeros(len(pick) + 1, dtype=np.int64)
+        edge_start[1:] = np.cumsum([len(span) for span in spans])
+        return ProblemBatch(self.U0[pick], self.masks[pick], edge_start, self.pi[rows], self.pj[rows], self.F[rows],
+                            self.constrained[rows])
+
+    def lane(self, k: int, rng: np.random.Generator,
+             problem: Callable[[], selection.CoordinationProblem]) -> LaneProblem:
+        """Problem k alone."""
+        lo, hi = self.edge_start[k], self.edge_start[k + 1]
+        return LaneProblem(self.U0[k], self.pi[lo:hi], self.pj[lo:hi], self.F[lo:hi], self.constrained[lo:hi], rng,
+                           problem)
+
+
+def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, edge_start: np.ndarray,
+                   q_pair: np.ndarray, rules: tuple[np.ndarray, np.ndarray, np.ndarray], unary_on: np.ndarray,
+                   pair_instances: Sequence[tuple[int, int, np.ndarray]], pair_on: np.ndarray,
+                   min_choices: int) -> ProblemBatch:
+    """Every lane's problem at once, as `lane_problem` (so `problem_from`) builds each.
+
+    `masks`, `q_unary` (L, N, A); `edges` (E, 2) all lanes' edges in lane order (lane k's in
+    ``edge_start[k]:edge_start[k+1]``, sorted, each i < j), `q_pair` (E, A, A); `rules`: where each
+    unary rule applies (L, N, R), what it allows (L, N, R, A) and its constraint index (R,), one
+    rule per index; `unary_on` (L, N, C) whether each agent's constraint of index c is in force;
+    `pair_instances` (edge, constraint index, allowed (A, A)) on the edges, and `pair_on` (L, N, C)
+    as `unary_on` (a pair constraint is in force when it is for both its agents)."""
+    applies, allowed, rule_cc = rules
+    masks = np.array(masks, dtype=bool)
+    floor = np.minimum(min_choices, masks.sum(axis=2))
+    # Per agent, unary constraints narrow the mask in the order of their index (`problem_from`).
+    for r in np.argsort(rule_cc, kind="stable").tolist():
+        on = applies[:, :, r] & unary_on[:, :, rule_cc[r]]
+        narrowed = masks & allowed[:, :, r]
+        counts = narrowed.sum(axis=2)
+        keep = on & (counts >= floor) & (counts > 0)
+        masks = np.where(keep[..., None], narrowed, masks)
+        floor = np.where(keep, np.minimum(min_choices, counts), floor)
+    F = np.array(q_pair, dtype=np.float64)
+    constrained = np.zeros(len(edges), dtype=bool)
+    if pair_instances:
+        lane_of = np.repeat(np.arange(len(edge_start) - 1), np.diff(edge_start))
+        for e, cc, table in pair_instances:
+            k, i, j = lane_of[e], edges[e, 0], edges[e, 1]
+            if pair_on[k, i, cc] and pair_on[k, j, cc] and not table.all():
+                F[e][~table] = NEG_INF
+                constrained[e] = True
+    U0 = np.where(masks, q_unary, NEG_INF)
+    return ProblemBatch(U0, masks, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
+
+
+def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.ndarray | None:
+    """A joint action drawn uniformly from problem k's feasible set, draw for draw as
+    `selection.sample_feasible` of its `CoordinationProblem` (the same elimination over the same
+    constraint tables; counts are integers, so any order of their sums and products is exact)."""
+    masks = batch.masks[k]
+    doms = [np.flatnonzero(row) for row in masks]
+    if any(d.size == 0 for d in doms):
+        return None
+    n = len(doms)
+    sizes = [len(d) for d in doms]
+    lo, hi = batch.edge_start[k], batch.edge_start[k + 1]
+    dtype: Any = np.int64 if prod(sizes) < 2**62 else object
+    tables: dict[tuple[int, ...], np.ndarray] = {}
+    for e in np.flatnonzero(batch.constrained[lo:hi]).tolist():
+        i, j = int(batch.pi[lo + e]), int(batch.pj[lo + e])
+        allowed = np.isfinite(batch.F[lo + e])[np.ix_(doms[i], doms[j])]
+        if not allowed.all():
+            tables[(i, j)] = allowed.astype(dtype)
+    bound = sorted(set().union(*tables))
+    local = {v: r for r, v in enumerate(bound)}
+    free = [v for v in range(n) if v not in local]
+    order, _ = selection._greedy_order(len(bound), [tuple(local[v] for v in scope) for scope in tables],
+                                       [sizes[v] for v in bound], "minfill")
+    total, records = selection._eliminate(tables, sizes, [bound[r] for r in order], "sum", dtype)
+    if int(total) * prod(sizes[v] for v in free) == 0:
+        return None
+    vals = [0] * n
+    for v in free:
+        vals[v] = int(rng.integers(len(doms[v])))
+    for x, scope, table in reversed(records):
+        w = table[tuple(slice(None) if v == x else vals[v] for v in scope)]
+        cum = np.cumsum(w.astype(float) if dtype is object else w)
+        u = rng.random() * cum[-1] if dtype is object else rng.integers(cum[-1])
+        vals[x] = min(int(np.searchsorted(cum, u, side="right")), len(cum) - 1)
+    return np.array([doms[i][v] for i, v in enumerate(vals)], dtype=np.int64)
