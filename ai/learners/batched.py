@@ -111,13 +111,14 @@ class BatchedTrainer:
         learner.reset(self._info(LEARNER_SIDE, opponent), 0)
         self.lanes = [self._lane_learner() for _ in range(self.envs)]
         domain = make_domain(self.game.name, self.config, learner.config.constraints, learner.config.aim_targets)
-        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE)
-                         if batched_features.supports(domain) else None)
-        """The learner's features over the batch, or None: each lane's domain decides from its observation."""
         config = learner.config
         self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
             config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
         """Whether the learners' joint actions come from one max-plus kernel call per tick (`_act_batched`)."""
+        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE,
+                                                           instances=not self.batched_selection)
+                         if batched_features.supports(domain) else None)
+        """The learner's features over the batch, or None: each lane's domain decides from its observation."""
         self.views = LaneViews(self.batch)
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
@@ -232,8 +233,7 @@ class BatchedTrainer:
                 on[k, :, [c for c, value in switches.items() if value]] = True
             q_pair = (learner._pair_values(decision) if len(decision.edges)
                       else np.zeros((0,) + decision.pair.shape[1:3]))
-            choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), q_pair,
-                                       switches))
+            choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), q_pair))
         edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
         edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
         edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
@@ -259,8 +259,9 @@ class BatchedTrainer:
                 else:
                     queued.append(k)
             subset = batch.subset(queued)
-            solved = batched_selection.solve_batch(subset, [choices[k].learner._rng for k in queued],
-                                                   [partial(choices[k].problem, min_choices) for k in queued],
+            problems = [partial(batched_selection.coordination_problem, subset, r, choices[k].q_unary, choices[k].q_pair)
+                        for r, k in enumerate(queued)]
+            solved = batched_selection.solve_batch(subset, [choices[k].learner._rng for k in queued], problems,
                                                    iterations)
             for k, found in zip(queued, solved):
                 choices[k].settle(found, chosen, retry, k)
@@ -335,9 +336,8 @@ class LaneViews:
 
 @dataclass
 class _LaneChoice:
-    """A lane's joint-action choice in progress: its payoffs and switches, and the constraint set
-    it is at: all those switched on, then the unary ones alone, then none (as
-    `LinearLearner._choose_joint`)."""
+    """A lane's joint-action choice in progress: its payoffs, and the constraint set it is at: all
+    those switched on, then the unary ones alone, then none (as `LinearLearner._choose_joint`)."""
 
     lane: int
     learner: LinearLearner
@@ -345,15 +345,7 @@ class _LaneChoice:
     epsilon: float
     q_unary: np.ndarray
     q_pair: np.ndarray
-    switches: Any
     level: int = 0
-
-    def problem(self, min_choices: int) -> selection.CoordinationProblem:
-        """This level's problem as the learner builds it (for `solve_maxplus` when the kernel hands it back)."""
-        d = self.decision
-        active = [c for c in d.constraints if self.learner._switched_on(c, self.switches)]
-        applied = (active, [c for c in active if c.kind == "unary"], [])[self.level]
-        return problem_from(d.mask, self.q_unary, d.edges, self.q_pair, applied, min_choices)
 
     def settle(self, found: np.ndarray | None, chosen: dict[int, np.ndarray], retry: list[int], index: int) -> None:
         """Keep a joint action found at this level, or go on to the next level (`retry` gets `index`)."""

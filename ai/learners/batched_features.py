@@ -51,7 +51,7 @@ def supports(domain: Any) -> bool:
 class RtsBatchFeatures:
     """The decisions of `side`'s marines in the playing lanes of an `RtsBatch` (see the module's docs)."""
 
-    def __init__(self, domain: RtsDomain, batch: Any, side: int):
+    def __init__(self, domain: RtsDomain, batch: Any, side: int, instances: bool = True):
         if not supports(domain):
             raise ValueError("batched RTS features are for the RtsDomain without aiming")
         self.domain, self.batch = domain, batch
@@ -60,6 +60,8 @@ class RtsBatchFeatures:
         self.reach = np.sqrt(batch.range2.astype(np.float64))                          # (scenarios, units)
         self.units = np.flatnonzero(batch.unit_team == side).astype(np.int64)
         self.foes = np.flatnonzero(batch.unit_team != side).astype(np.int64)
+        self.instances = instances
+        """Whether the decisions list their constraints (else only the arrays below hold them)."""
         # The last `decisions` call's constraints as arrays (for the batched problem building):
         self.unary_rules: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         """(L, N, rules) where each unary rule applies, (L, N, rules, A) what it allows, (rules,) its index."""
@@ -256,33 +258,39 @@ class RtsBatchFeatures:
         spacing = fighting & (gap >= 2.0)
         aligning = (same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4))
         spacing_allowed = d_after >= 2.0
+        aligned_edges = np.flatnonzero(aligning)
+        aligned = dict(zip(aligned_edges.tolist(), self._aligned(px, py, fx, fy, nearest, lane[aligned_edges],
+                                                                 i[aligned_edges], j[aligned_edges])))
         for e in np.flatnonzero(spacing | aligning).tolist():
             k, a_i, a_j = int(lane[e]), int(i[e]), int(j[e])
             if spacing[e]:
-                found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
                 instances.append((e, CC["keep_spacing"], spacing_allowed[e]))
+                if self.instances:
+                    found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
             if aligning[e]:
-                aligned = self._aligned(px[k], py[k], fx[k], fy[k], nearest[k], a_i, a_j)
-                found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), aligned))
-                instances.append((e, CC["align"], aligned))
+                instances.append((e, CC["align"], aligned[e]))
+                if self.instances:
+                    found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), aligned[e]))
         return g, found
 
-    def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray, i: int,
-                 j: int) -> np.ndarray:
-        """`align`'s allowed action pairs for marines i and j facing their common nearest enemy
-        (the domain's scalar arithmetic, step for step)."""
+    def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray,
+                 lane: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """`align`'s allowed action pairs (M, A, A) for the marine pairs (i, j) of lanes `lane`, each
+        facing its common nearest enemy (the domain's arithmetic, element for element)."""
         d = self.domain
-        e = nearest[i]
-        ux, uy = fx[e] - (px[i] + px[j]) / 2, fy[e] - (py[i] + py[j]) / 2
+        enemy = nearest[lane, i]
+        pxi, pxj, pyi, pyj = px[lane, i], px[lane, j], py[lane, i], py[lane, j]
+        ux, uy = fx[lane, enemy] - (pxi + pxj) / 2, fy[lane, enemy] - (pyi + pyj) / 2
         vx, vy = -uy, ux
-        if (px[i] - px[j]) * vx + (py[i] - py[j]) * vy > 0:
-            vx, vy = -vx, -vy
-        norm = np.hypot(vx, vy) or 1.0
-        along = (d.dx * vx + d.dy * vy) / norm
+        flip = (pxi - pxj) * vx + (pyi - pyj) * vy > 0
+        vx, vy = np.where(flip, -vx, vx), np.where(flip, -vy, vy)
+        norm = np.hypot(vx, vy)
+        norm = np.where(norm == 0, 1.0, norm)
+        along = (d.dx * vx[:, None] + d.dy * vy[:, None]) / norm[:, None]
         outward_i = (-along > 0.38 * d.step_length) | d.is_hold
         outward_j = (along > 0.38 * d.step_length) | d.is_hold
-        allowed: np.ndarray = outward_i[:, None] & outward_j[None, :]
-        allowed[np.ix_(d.is_hold, d.is_hold)] = False
+        allowed: np.ndarray = outward_i[:, :, None] & outward_j[:, None, :]
+        allowed[:, d.is_hold[:, None] & d.is_hold[None, :]] = False
         return allowed
 
     def _unary_constraints(self, alive: np.ndarray, ready: np.ndarray, in_range: np.ndarray, dn: np.ndarray,
@@ -318,6 +326,8 @@ class RtsBatchFeatures:
         self.unary_rules = (applies, np.stack([np.broadcast_to(allowed, dn_next.shape) for _, _, allowed in rules], axis=2),
                             np.array([cc for cc, _, _ in rules], dtype=np.int64))
         found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+        if not self.instances:
+            return found
         for k, agent, r in np.argwhere(applies).tolist():
             cc, _, allowed = rules[r]
             found[k].append(ConstraintInstance(cc, "unary", (agent,), allowed[k, agent]))

@@ -675,3 +675,17 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
         u = rng.random() * cum[-1] if dtype is object else rng.integers(cum[-1])
         vals[x] = min(int(np.searchsorted(cum, u, side="right")), len(cum) - 1)
     return np.array([doms[i][v] for i, v in enumerate(vals)], dtype=np.int64)
+
+
+def coordination_problem(batch: ProblemBatch, k: int, q_unary: np.ndarray,
+                         q_pair: np.ndarray) -> selection.CoordinationProblem:
+    """Problem k as a `CoordinationProblem` that `solve_maxplus` solves as it does `problem_from`'s
+    (the same payoffs, masks and constraint tables; a pair constraint that allows every pair, which
+    changes nothing, left out): `q_unary` (N, A) and `q_pair` (E, A, A) are the lane's payoffs."""
+    lo, hi = batch.edge_start[k], batch.edge_start[k + 1]
+    keys = list(zip(batch.pi[lo:hi].tolist(), batch.pj[lo:hi].tolist()))
+    forbidding = {key: np.isfinite(batch.F[lo + e]) for e, key in enumerate(keys) if batch.constrained[lo + e]}
+    n, actions = q_unary.shape
+    return selection.CoordinationProblem(n_actions=[actions] * n, unary=list(q_unary),
+                                         edges={key: q_pair[e] for e, key in enumerate(keys)},
+                                         pair_constraints=forbidding, masks=list(batch.masks[k]))
