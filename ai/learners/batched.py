@@ -37,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features, batched_selection, selection
+from ai.learners import batched_features, batched_selection
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions
-from ai.learners.linear import LinearLearner, make_domain, problem_from
+from ai.learners.linear import LinearLearner, make_domain
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import NOOP, get_game, kit_of

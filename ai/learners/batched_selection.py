@@ -28,7 +28,7 @@ The kernels are plain Python compiled by numba when available (`arena.games.batc
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -70,7 +70,7 @@ def _pairwise_sum(values: np.ndarray, count: int) -> float:
     while k < count:
         total += values[k]
         k += 1
-    return total
+    return float(total)
 
 
 @kernel
@@ -215,7 +215,8 @@ def _repair(BT: np.ndarray, keys: np.ndarray, F: np.ndarray, pi: np.ndarray, pj:
             order[k] = order[k - 1]
             k -= 1
         order[k] = i
-    for i in order:
+    for agent in order:
+        i = int(agent)
         top = NEG_INF
         for a in range(A):
             if dom[i, a] and BT[a, i] > top:
@@ -333,7 +334,7 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
     used, total = 0, uniforms.shape[0]
     value = NEG_INF
     decoded = False
-    for t in range(iterations):
+    for _ in range(iterations):
         dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT)
         if dead:
             return INFEASIBLE, used
@@ -382,7 +383,8 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
                 chosen = np.flatnonzero((margin == np.inf) & ~fixed)
             else:
                 chosen = np.array([np.argmax(margin)], dtype=np.int64)
-            for i in chosen:
+            for agent in chosen:
+                i = int(agent)
                 a = joint[i]
                 for b in range(A):
                     UT[b, i] = NEG_INF
@@ -516,7 +518,7 @@ def _run(batch: ProblemBatch, rngs: Sequence[np.random.Generator], draws: int, i
     return status, used, joints
 
 
-def _rewind(generator: Any, snapshot: dict[str, Any], draws: int) -> None:
+def _rewind(generator: Any, snapshot: Mapping[str, Any], draws: int) -> None:
     """Take back the last `draws` doubles drawn from a PCG64 generator; its spare 32-bit word (which
     `advance` clears and doubles never touch) is put back as the snapshot had it."""
     if draws:
@@ -527,7 +529,7 @@ def _rewind(generator: Any, snapshot: dict[str, Any], draws: int) -> None:
         generator.state = state
 
 
-def lane_problem(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pair: np.ndarray, applied: list,
+def lane_problem(mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, q_pair: np.ndarray, applied: list[Any],
                  min_choices: int, rng: np.random.Generator) -> LaneProblem | None:
     """The kernel's arrays of `ai.learners.linear.problem_from`'s problem (the same masks, edges and
     constraint tables, canonical as `CoordinationProblem` and `_Compiled` make them), or None when
