@@ -171,8 +171,7 @@ class RtsBatchFeatures:
         local_top = np.where(alive[..., None], local_top, bias)
         positions = np.stack([px, py], axis=2)
         n_actions, pair_features = d.n_actions, len(d.pair_names)
-        lane_edges = [self._edges(alive[k], px[k], py[k]) if either[k] else np.zeros((0, 2), dtype=np.int64)
-                      for k in range(len(lanes))]
+        lane_edges = self._all_edges(alive, px, py, either)
         pair, pair_constraints = self._pair_terms(lane_edges, px, py, fx, fy, nx, ny, nearest, dn, dn_next, ready,
                                                   in_range, near, my_range)
         unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
@@ -196,24 +195,29 @@ class RtsBatchFeatures:
         return decisions
 
     @staticmethod
-    def _edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
-        """`RtsDomain._pairs`'s edges of one lane: each living marine to its `NEIGHBOURS` nearest
-        living teammates within `EDGE_RADIUS` (agent indices, sorted)."""
-        live = np.flatnonzero(alive)
-        if len(live) < 2:
-            return np.zeros((0, 2), dtype=np.int64)
-        lx, ly = px[live], py[live]
-        gap = np.hypot(lx[:, None] - lx[None, :], ly[:, None] - ly[None, :])
-        np.fill_diagonal(gap, np.inf)
-        # Row by row, as the domain sorts them (one call: the same sort of rows of the same length).
-        order = np.argsort(gap, axis=1)[:, :NEIGHBOURS]
-        rows = np.repeat(np.arange(len(live)), order.shape[1])
-        near = order.ravel()
-        close = gap[rows, near] <= EDGE_RADIUS
-        pairs = {(min(a, b), max(a, b)) for a, b in zip(rows[close].tolist(), near[close].tolist())}
-        if not pairs:
-            return np.zeros((0, 2), dtype=np.int64)
-        edges: np.ndarray = live[np.array(sorted(pairs), dtype=np.int64)]
+    def _all_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.ndarray) -> list[np.ndarray]:
+        """`RtsDomain._pairs`'s edges of every lane (none where `grounded` is False): each living
+        marine to its `NEIGHBOURS` nearest living teammates within `EDGE_RADIUS` (agent indices,
+        sorted).  The lanes with as many living marines go at once: the same distances, and the
+        same sort of rows of the same length as the domain's."""
+        edges = [np.zeros((0, 2), dtype=np.int64) for _ in range(len(alive))]
+        living = alive.sum(axis=1)
+        for count in np.unique(living[grounded & (living >= 2)]).tolist():
+            group = np.flatnonzero(grounded & (living == count))
+            live = np.nonzero(alive[group])[1].reshape(len(group), count)             # (G, c), ascending
+            lx, ly = np.take_along_axis(px[group], live, 1), np.take_along_axis(py[group], live, 1)
+            gap = np.hypot(lx[:, :, None] - lx[:, None, :], ly[:, :, None] - ly[:, None, :])
+            gap[:, np.arange(count), np.arange(count)] = np.inf
+            order = np.argsort(gap, axis=2)[:, :, :NEIGHBOURS]
+            close = np.take_along_axis(gap, order, 2) <= EDGE_RADIUS
+            chosen = np.zeros((len(group), count, count), dtype=bool)
+            g, r, k = np.nonzero(close)
+            chosen[g, r, order[g, r, k]] = True
+            chosen |= chosen.transpose(0, 2, 1)
+            g, r, m = np.nonzero(np.triu(chosen, 1))                                   # by lane, then (r, m)
+            pairs = np.stack([live[g, r], live[g, m]], axis=1)
+            for k_group, part in zip(group.tolist(), np.split(pairs, np.cumsum(np.bincount(g, minlength=len(group)))[:-1])):
+                edges[k_group] = part
         return edges
 
     def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,

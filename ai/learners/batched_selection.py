@@ -653,6 +653,8 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
     n = len(doms)
     sizes = [len(d) for d in doms]
     lo, hi = batch.edge_start[k], batch.edge_start[k + 1]
+    if not batch.constrained[lo:hi].any():  # every agent is free: one draw each, in agent order
+        return np.array([d[int(rng.integers(len(d)))] for d in doms], dtype=np.int64)
     dtype: Any = np.int64 if prod(sizes) < 2**62 else object
     tables: dict[tuple[int, ...], np.ndarray] = {}
     for e in np.flatnonzero(batch.constrained[lo:hi]).tolist():

@@ -93,3 +93,25 @@ def test_lane_views_equal_the_games_observations(game_name, scenario):
                     else:
                         assert type(got[key]) is type(value) and got[key] == value, (tick, lane, side, key)
         batch.step(random_actions(batch, policy))
+
+
+def test_every_lanes_edges_equal_the_domains_on_random_squads():
+    """Grid positions tie often: the nearest teammates must be sorted exactly as the domain sorts them."""
+    g = np.random.default_rng(0)
+    domain = RtsDomain()
+    compared = 0
+    for _ in range(400):
+        lanes, n = 8, 10
+        alive = g.random((lanes, n)) < g.uniform(0.1, 1.0)
+        px, py = g.integers(0, 30, (lanes, n)).astype(float), g.integers(0, 30, (lanes, n)).astype(float)
+        grounded = g.random(lanes) < 0.9
+        got = RtsBatchFeatures._all_edges(alive, px, py, grounded)
+        for k in range(lanes):
+            live = np.flatnonzero(alive[k])
+            filler = np.zeros(len(live))
+            actions = np.zeros((len(live), 9))
+            want = (domain._pairs(live, px[k, live], py[k, live], actions, actions, live * 0, filler, actions, filler > 0,
+                                  filler > 0, filler)[0] if grounded[k] else np.zeros((0, 2), dtype=np.int64))
+            assert got[k].dtype == np.int64 and np.array_equal(got[k].reshape(-1, 2), want.reshape(-1, 2)), k
+            compared += len(want)
+    assert compared > 10_000
