@@ -241,22 +241,25 @@ class RtsBatchFeatures:
         dni, dnj, dnni, dnnj = dn[lane, i], dn[lane, j], dn_next[lane, i], dn_next[lane, j]
         ri, rj = my_range[lane, i], my_range[lane, j]
         same_target = nearest[lane, i] == nearest[lane, j]
-        g[..., 0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
-        g[:, 0, 0, 1] = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
+        # Feature by feature into contiguous planes, then one transposing copy: (E, A, A, Kp).
+        h = np.zeros((len(d.pair_names), len(both), actions, actions))
+        h[0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
+        h[1, :, 0, 0] = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
         closer_i = (dnni < dni[:, None]).astype(float)
         closer_j = (dnnj < dnj[:, None]).astype(float)
         away_i = (dnni > dni[:, None]).astype(float)
         away_j = (dnnj > dnj[:, None]).astype(float)
-        g[..., 2] = closer_i[:, :, None] * closer_j[:, None, :]
-        g[..., 3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
+        h[2] = closer_i[:, :, None] * closer_j[:, None, :]
+        h[3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
         d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
         gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
-        g[..., 4] = d_after < 2.0
+        h[4] = d_after < 2.0
         oncoming = same_target & (dni > ri) & (dni <= ri + 8)
-        g[..., 5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
-        g[..., 6] = 1.0
-        g[..., 7] = (gap < 2.0)[:, None, None]
-        g[..., 8] = (in_range[lane, i] | in_range[lane, j])[:, None, None]
+        h[5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
+        h[6] = 1.0
+        h[7] = (gap < 2.0)[:, None, None]
+        h[8] = (in_range[lane, i] | in_range[lane, j])[:, None, None]
+        g = np.ascontiguousarray(np.moveaxis(h, 0, -1))
 
         fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
         spacing = fighting & (gap >= 2.0)
