@@ -39,7 +39,7 @@ import numpy as np
 
 from ai.learners import batched_features, batched_selection
 from ai.learners.config import CENTRALIZED, LEARNERS
-from ai.learners.domain import Decision, game_actions
+from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
@@ -115,6 +115,11 @@ class BatchedTrainer:
         self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
             config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
         """Whether the learners' joint actions come from one max-plus kernel call per tick (`_act_batched`)."""
+        self.relational = learner.weights is not None and learner.weights["unary"].ndim == learner.weights["pair"].ndim == 1
+        """Whether one weight per feature serves every agent and edge (the payoffs are then two products over the batch)."""
+        self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"
+                              and config.trace_lambda == 0.0)
+        """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
         self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE,
                                                            instances=not self.batched_selection)
                          if batched_features.supports(domain) else None)
@@ -222,6 +227,15 @@ class BatchedTrainer:
         constraint_types = len(features.domain.constraint_names)
         team = len(self._own)
         on = np.zeros((len(playing), team, constraint_types), dtype=bool)
+        edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
+        edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
+        edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
+        weights = self.learner.weights
+        assert weights is not None
+        if self.relational:  # every lane's payoffs in two products (equal to the lanes' own, a test)
+            q_unary = features.unary @ weights["unary"]
+            q_unary[~features.grounded] = 0.0
+            q_pair = features.pair @ weights["pair"]
         choices: list[_LaneChoice] = []
         for k, (lane, decision) in enumerate(zip(playing, decisions)):
             learner = self.lanes[lane]
@@ -231,17 +245,19 @@ class BatchedTrainer:
                 on[k] = switches
             elif switches:
                 on[k, :, [c for c, value in switches.items() if value]] = True
-            q_pair = (learner._pair_values(decision) if len(decision.edges)
-                      else np.zeros((0,) + decision.pair.shape[1:3]))
-            choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), q_pair))
-        edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
-        edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
-        edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
-        q_pair = np.concatenate([c.q_pair for c in choices])
+            if self.relational:
+                choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k],
+                                           q_pair[edge_start[k]:edge_start[k + 1]]))
+                continue
+            lane_pair = (learner._pair_values(decision) if len(decision.edges)
+                         else np.zeros((0,) + decision.pair.shape[1:3]))
+            choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), lane_pair))
+        if not self.relational:
+            q_pair = np.concatenate([c.q_pair for c in choices])
+            q_unary = np.stack([c.q_unary for c in choices])
         applies, allowed, rule_cc = features.unary_rules
         rules = (applies & features.grounded[:, None, None], allowed, rule_cc)
         masks = np.stack([d.mask for d in decisions])
-        q_unary = np.stack([c.q_unary for c in choices])
         chosen: dict[int, np.ndarray] = {}
         pending = list(range(len(playing)))
         while pending:
@@ -266,12 +282,60 @@ class BatchedTrainer:
             for k, found in zip(queued, solved):
                 choices[k].settle(found, chosen, retry, k)
             pending = retry
+        if self.batched_sarsa:
+            self._learn_batched(playing, decisions, chosen, edges, edge_start)
         for lane, decision in zip(playing, decisions):
             learner = self.lanes[lane]
             choice = chosen[lane]
-            if learner.training:
+            if learner.training and not self.batched_sarsa:
                 learner._learn(decision, choice, terminal=False)
             joint[lane, self._own] = _learner_actions(game_actions(decision, choice), self.units[LEARNER_SIDE])
+
+    def _learn_batched(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray],
+                       edges: np.ndarray, edge_start: np.ndarray) -> None:
+        """Every training lane's SARSA update of its previous step, as `LinearLearner._learn` makes it
+        (one-step, team reward, relational weights): the joint features of this tick gathered for all
+        lanes at once, each TD error from the weights as they stand before this tick's updates, and
+        the updates applied in lane order."""
+        features = self.features
+        assert features is not None
+        weights = self.learner.weights
+        assert weights is not None
+        w_unary, w_pair = weights["unary"], weights["pair"]
+        count, agents = len(playing), len(self._own)
+        joints = np.stack([chosen[lane] for lane in playing])
+        unary = features.unary[np.arange(count)[:, None], np.arange(agents)[None, :], joints]      # (L, N, Ku)
+        unary[~features.grounded] = 0.0
+        lane_of = np.repeat(np.arange(count), np.diff(edge_start))
+        pair = features.pair[np.arange(len(edges)), joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]
+        unary_q = (unary @ w_unary).sum(axis=1)
+        pair_q = pair @ w_pair
+        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
+        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            if not learner.training:
+                continue
+            lo, hi = edge_start[k], edge_start[k + 1]
+            phi = (unary[k], pair[lo:hi])
+            previous = learner._pending
+            reward, learner._reward = learner._reward, 0.0
+            learner._unit_reward = np.zeros_like(learner._unit_reward)
+            learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": phi}
+            if previous is None:
+                continue
+            next_q = float(unary_q[k]) + (float(pair_q[lo:hi].sum()) if hi > lo else 0.0)
+            phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
+            value = float((phi_unary @ w_unary).sum()) + (float((phi_pair @ w_pair).sum()) if len(phi_pair) else 0.0)
+            delta = reward + gamma * next_q - value
+            gradient_unary = phi_unary.sum(axis=0)
+            gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
+            norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
+            learner._traces = {"unary": gradient_unary, "pair": gradient_pair}
+            updates.append((alpha * delta / norm, gradient_unary, gradient_pair))
+        for step, gradient_unary, gradient_pair in updates:
+            w_unary += step * gradient_unary
+            w_pair += step * gradient_pair
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""

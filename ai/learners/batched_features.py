@@ -69,6 +69,10 @@ class RtsBatchFeatures:
         """The pair constraints as (edge among all lanes' edges in lane order, constraint index, allowed pairs)."""
         self.grounded = np.zeros(0, dtype=bool)
         """(L,) the lanes whose decisions ground constraints (living marines and enemies)."""
+        self.unary = np.zeros((0, len(self.units), domain.n_actions, len(domain.unary_names)))
+        """(L, N, A, Ku) the unary features of every lane (a lane that is not `grounded` has zeros in its decision)."""
+        self.pair = np.zeros((0, domain.n_actions, domain.n_actions, len(domain.pair_names)))
+        """(E, A, A, Kp) the pair features of all lanes' edges, in lane order (each decision's are a slice)."""
 
     def decisions(self, lanes: Sequence[int]) -> list[Decision]:
         """One `Decision` per lane of `lanes`, in that order."""
@@ -174,6 +178,7 @@ class RtsBatchFeatures:
         lane_edges = self._all_edges(alive, px, py, either)
         pair, pair_constraints = self._pair_terms(lane_edges, px, py, fx, fy, nx, ny, nearest, dn, dn_next, ready,
                                                   in_range, near, my_range)
+        self.unary, self.pair = unary, pair
         unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
                                                     reach_after, dc, dc_next)
         decisions = []
