@@ -243,13 +243,16 @@ TRAIN_PHASES = {
     "features_batched": (("_decisions", "batched_features.py"),),
     "features_per_lane": (("decide", "_domain.py"),),
     "observations": (("_observe", "learners/batched.py"),),
-    "problem_building": (("problem_from", "linear.py"),),
-    "selection": (("solve_maxplus", "selection.py"), ("solve_exact", "selection.py"), ("sample_feasible", "selection.py")),
+    "problem_building": (("problem_from", "linear.py"), ("build_problems", "batched_selection.py"),
+                         ("subset", "batched_selection.py")),
+    "selection": (("solve_maxplus", "selection.py"), ("solve_exact", "selection.py"), ("sample_feasible", "selection.py"),
+                  ("solve_batch", "batched_selection.py"), ("sample_lane", "batched_selection.py")),
     "top_level": (("_top_level", "linear.py"),),
-    "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py")),
+    "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py"), ("_learn_batched", "learners/batched.py")),
     "opponent": (("rts_aggressive", "vector.py"), ("act", "ai/soccer"), ("act", "ai/rts")),
 }
-"""Where a batched training tick goes: profile entries (function, file) summed by phase."""
+"""Where a batched training tick goes: profile entries (function, file) summed by phase (a
+`solve_maxplus` that the batched selection hands back counts twice, in its caller and itself; it is rare)."""
 
 
 def train_profile(lanes: int, episodes: int) -> dict[str, float]:
@@ -272,10 +275,14 @@ def train_profile(lanes: int, episodes: int) -> dict[str, float]:
         profile.disable()
         stats = pstats.Stats(profile)
         total = stats.total_tt  # type: ignore[attr-defined]
+        accounted = 0.0
         for phase, entries in TRAIN_PHASES.items():
             spent = sum(row[3] for (path, _, name), row in stats.stats.items()  # type: ignore[attr-defined]
                         if any(name == fn and part in path for fn, part in entries))
             figures[f"train_{key}_share_{phase}"] = round(spent / total, 3)
+            accounted += spent
+        # The trainer's own loops: payoffs, switches to arrays, stacking, the actions' bookkeeping.
+        figures[f"train_{key}_share_other"] = round(1.0 - accounted / total, 3)
     return figures
 
 

@@ -5,18 +5,41 @@ with the b-th episode, and a lane whose match ends takes the next episode not ye
 lanes finish at different ticks and every episode is the match the single engine plays from its
 seed.  Every lane has its own `LinearLearner` that shares the one learner's weight arrays and
 keeps its own episode state (the pending step, the top level's choice, eligibility traces and
-the generator the match's seed gives it).  Each tick, the lanes act in lane order (lane b chooses
-and makes the SARSA update of its previous step with the weights lanes 0..b-1 have just
-updated), the batch steps once, and the lanes take their rewards in lane order, so a run is a
-function of (seed, B); with B = 1 it is exactly the per-lane loop of `ai.learners.train` (the
-match loop, one match at a time): the same weights after N episodes (a test).
+the generator the match's seed gives it).
+
+A tick, on the batched path (the RTS features over the batch, a centralized learner that selects
+by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_selection`):
+
+1. in lane order, each lane's top level keeps or chooses its constraint switches and makes its
+   SMDP update (as `LinearLearner._top_level`);
+2. every lane's payoffs come from the bottom level's weights as they stand at the start of the
+   tick (two products over the batch with relational weights), every lane's coordination
+   problem is built at once from the features' constraint arrays
+   (`batched_selection.build_problems`), and the lanes that do not explore are solved in one
+   compiled max-plus call (`batched_selection.solve_batch`), each exactly as
+   `selection.solve_maxplus` solves it, with the lane's own draws; an exploring lane samples its
+   feasible set (`batched_selection.sample_lane`, draw for draw as `selection.sample_feasible`);
+   a lane with no feasible joint action tries the unary constraints alone, then none, as
+   `LinearLearner._choose_joint`;
+3. each lane's SARSA update of its previous step: the TD errors from the weights as they stand
+   before this tick's updates, the updates applied in lane order (`_learn_batched`, for
+   one-step SARSA on the team reward with relational weights; `LinearLearner._learn` lane by
+   lane otherwise).
+
+So with B > 1 a lane acts and learns on the bottom-level weights of the start of the tick, not
+on those lanes 0..b-1 have just updated (as A2C-style vectorised training does); each lane's own
+draws come from its own generator in the order the learner makes them, so a run is a function
+of (seed, B).  With B = 1 it is exactly the per-lane loop of `ai.learners.train` (the match
+loop, one match at a time): the same weights and episodes after N episodes (a test).  On the
+other path (soccer's 4 players select by exact elimination; aiming; the `random` library) the
+lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
+updated, also a function of (seed, B).
 
 Features: the RTS domain's decisions come for all lanes at once from the batch's arrays
 (`ai.learners.batched_features`, equal to `RtsDomain.decide`; without aiming and with the
 `narrowing` or `v1` library); otherwise each lane's domain decides from the lane's observation,
-built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  The joint action is
-then chosen lane by lane by the learner's own constrained selection (exact elimination, or
-max-plus for more than 5 agents), which is most of a batched tick (bench/README.md).
+built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  Where a batched
+tick's time goes is in bench/README.md.
 
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
 `arena.vector.rts_aggressive`, tested equal to the team; `noop`); any other team spec is one team

@@ -144,3 +144,27 @@ def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_engine_too(tmp_pat
     done = subprocess.run([sys.executable, "-c", probe, str(tmp_path)], cwd=root, capture_output=True, text=True,
                           env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
     assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]
+
+
+def test_the_batched_path_is_the_one_that_equals_the_loop(tmp_path, monkeypatch):
+    """RTS CGRL takes the batched path (one max-plus kernel call for all lanes, batched problems,
+    sampling and SARSA), and with one lane that path still trains exactly as the per-lane loop."""
+    from ai.learners import batched, batched_selection
+
+    calls = {"kernel": 0, "sample": 0, "sarsa": 0}
+
+    def counted(name, function):
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return function(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(batched_selection, "maxplus_batch", counted("kernel", batched_selection.maxplus_batch))
+    monkeypatch.setattr(batched_selection, "sample_lane", counted("sample", batched_selection.sample_lane))
+    monkeypatch.setattr(batched.BatchedTrainer, "_learn_batched", counted("sarsa", batched.BatchedTrainer._learn_batched))
+    common = dict(game="rts", scenario="10v10", learner="cgrl", opponent="aggressive", episodes=2, seed=11)
+    per_lane = _weights(tmp_path, "loop", **common)
+    assert calls == {"kernel": 0, "sample": 0, "sarsa": 0}
+    _assert_same(per_lane, _weights(tmp_path, "batched", envs=1, **common))
+    assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
+    assert calls["kernel"] > 100 and calls["sample"] > 10 and calls["sarsa"] > 100, calls
