@@ -22,6 +22,7 @@ import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.rts_domain import CC, CONTACT, EDGE_RADIUS, NEIGHBOURS, RtsDomain
+from arena.games.batch import COMPILED, kernel
 
 
 WRITTEN_FOR = {
@@ -238,35 +239,28 @@ class RtsBatchFeatures:
         lane = np.concatenate([np.full(len(e), k, dtype=np.int64) for k, e in enumerate(lane_edges)])
         both = np.concatenate(lane_edges) if lane_edges else np.zeros((0, 2), dtype=np.int64)
         i, j = both[:, 0], both[:, 1]
-        g = np.zeros((len(both), actions, actions, len(d.pair_names)))
         found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
         instances: list[tuple[int, int, np.ndarray]] = []
         self.pair_instances = instances
         if not len(both):
-            return g, found
+            return np.zeros((0, actions, actions, len(d.pair_names))), found
         nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
         dni, dnj, dnni, dnnj = dn[lane, i], dn[lane, j], dn_next[lane, i], dn_next[lane, j]
         ri, rj = my_range[lane, i], my_range[lane, j]
         same_target = nearest[lane, i] == nearest[lane, j]
-        # Feature by feature into contiguous planes, then one transposing copy: (E, A, A, Kp).
-        h = np.zeros((len(d.pair_names), len(both), actions, actions))
-        h[0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
-        h[1, :, 0, 0] = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
         closer_i = (dnni < dni[:, None]).astype(float)
         closer_j = (dnnj < dnj[:, None]).astype(float)
         away_i = (dnni > dni[:, None]).astype(float)
         away_j = (dnnj > dnj[:, None]).astype(float)
-        h[2] = closer_i[:, :, None] * closer_j[:, None, :]
-        h[3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
         d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
         gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
-        h[4] = d_after < 2.0
+        focus = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
         oncoming = same_target & (dni > ri) & (dni <= ri + 8)
-        h[5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
-        h[6] = 1.0
-        h[7] = (gap < 2.0)[:, None, None]
-        h[8] = (in_range[lane, i] | in_range[lane, j])[:, None, None]
-        g = np.ascontiguousarray(np.moveaxis(h, 0, -1))
+        engaged = in_range[lane, i] | in_range[lane, j]
+        g = np.empty((len(both), actions, actions, len(d.pair_names)))
+        (_fill_pair_features if COMPILED else _pair_feature_planes)(
+            g, nxi, nxj, nyi, nyj, closer_i, closer_j, away_i, away_j, d_after, gap, focus.astype(np.float64),
+            oncoming.astype(np.float64), engaged.astype(np.float64))
 
         fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
         spacing = fighting & (gap >= 2.0)
@@ -346,3 +340,44 @@ class RtsBatchFeatures:
             cc, _, allowed = rules[r]
             found[k].append(ConstraintInstance(cc, "unary", (agent,), allowed[k, agent]))
         return found
+
+
+def _pair_feature_planes(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
+                         closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
+                         d_after: np.ndarray, gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray,
+                         engaged: np.ndarray) -> None:
+    """The pair features (E, A, A, Kp) into `g` from their terms, with numpy: plane by plane, then
+    one transposing copy (`_fill_pair_features` is the same, compiled, in one pass)."""
+    h = np.zeros((g.shape[3],) + g.shape[:3])
+    h[0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
+    h[1, :, 0, 0] = focus
+    h[2] = closer_i[:, :, None] * closer_j[:, None, :]
+    h[3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
+    h[4] = d_after < 2.0
+    h[5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
+    h[6] = 1.0
+    h[7] = (gap < 2.0)[:, None, None]
+    h[8] = engaged[:, None, None]
+    g[...] = np.moveaxis(h, 0, -1)
+
+
+@kernel
+def _fill_pair_features(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
+                        closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
+                        d_after: np.ndarray, gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray,
+                        engaged: np.ndarray) -> None:
+    """`_pair_feature_planes`, element for element the same arithmetic, written in one pass."""
+    edges, actions = nxi.shape
+    for e in range(edges):
+        close_now = 1.0 if gap[e] < 2.0 else 0.0
+        for a in range(actions):
+            for b in range(actions):
+                g[e, a, b, 0] = 1.0 if nxi[e, a] == nxj[e, b] and nyi[e, a] == nyj[e, b] else 0.0
+                g[e, a, b, 1] = focus[e] if a == 0 and b == 0 else 0.0
+                g[e, a, b, 2] = closer_i[e, a] * closer_j[e, b]
+                g[e, a, b, 3] = closer_i[e, a] * away_j[e, b] + away_i[e, a] * closer_j[e, b]
+                g[e, a, b, 4] = 1.0 if d_after[e, a, b] < 2.0 else 0.0
+                g[e, a, b, 5] = min(max(d_after[e, a, b] - gap[e], -1.0), 1.0) * oncoming[e]
+                g[e, a, b, 6] = 1.0
+                g[e, a, b, 7] = close_now
+                g[e, a, b, 8] = engaged[e]

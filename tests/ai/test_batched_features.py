@@ -115,3 +115,20 @@ def test_every_lanes_edges_equal_the_domains_on_random_squads():
             assert got[k].dtype == np.int64 and np.array_equal(got[k].reshape(-1, 2), want.reshape(-1, 2)), k
             compared += len(want)
     assert compared > 10_000
+
+
+def test_the_compiled_pair_features_equal_the_numpy_planes():
+    """`_fill_pair_features` (numba) writes what `_pair_feature_planes` (numpy, the pure path) does."""
+    from ai.learners.batched_features import _fill_pair_features, _pair_feature_planes
+
+    g = np.random.default_rng(1)
+    edges, actions = 40, 9
+    cells = [g.integers(0, 4, (edges, actions)).astype(float) for _ in range(4)]
+    flags = [(g.random((edges, actions)) < 0.5).astype(float) for _ in range(4)]
+    d_after = np.hypot(cells[0][:, :, None] - cells[1][:, None, :], cells[2][:, :, None] - cells[3][:, None, :])
+    per_edge = [g.uniform(0, 4, edges)] + [(g.random(edges) < 0.5).astype(float) for _ in range(3)]
+    compiled, planes = np.full((edges, actions, actions, 9), np.nan), np.full((edges, actions, actions, 9), np.nan)
+    _fill_pair_features(compiled, *cells, *flags, d_after, *per_edge)
+    _pair_feature_planes(planes, *cells, *flags, d_after, *per_edge)
+    assert np.array_equal(compiled, planes) and np.array_equal(np.signbit(compiled), np.signbit(planes))
+    assert 0 < (planes[..., 5] != 0).mean() < 1 and planes[..., 0].any()
