@@ -255,7 +255,9 @@ class BatchedTrainer:
         edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
         weights = self.learner.weights
         assert weights is not None
-        if self.relational:  # every lane's payoffs in two products (equal to the lanes' own, a test)
+        # Every lane's payoffs in two products, bit-equal to each lane's own `decision.unary @ w`
+        # (matmul treats every row alike; tests/ai/test_batched.py checks it, the B = 1 test needs it).
+        if self.relational:
             q_unary = features.unary @ weights["unary"]
             q_unary[~features.grounded] = 0.0
             q_pair = features.pair @ weights["pair"]

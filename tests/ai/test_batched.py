@@ -168,3 +168,22 @@ def test_the_batched_path_is_the_one_that_equals_the_loop(tmp_path, monkeypatch)
     _assert_same(per_lane, _weights(tmp_path, "batched", envs=1, **common))
     assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
     assert calls["kernel"] > 100 and calls["sample"] > 10 and calls["sarsa"] > 100, calls
+
+
+def test_payoffs_over_the_batch_equal_each_lanes_own_product():
+    """The batched path's payoffs (one matmul over every lane's features) are bit-equal to the
+    per-lane learner's (`decision.unary @ w`, `decision.pair @ w` on its lane's slice)."""
+    g = np.random.default_rng(0)
+    for _ in range(50):
+        lanes = int(g.integers(1, 65))
+        sizes = g.integers(0, 20, size=lanes)
+        pair = g.normal(size=(int(sizes.sum()), 9, 9, 9)) * (g.random((int(sizes.sum()), 9, 9, 9)) < 0.5)
+        unary = g.normal(size=(lanes, 10, 9, 23))
+        w_pair, w_unary = g.normal(size=9), g.normal(size=23)
+        together_pair, together_unary = pair @ w_pair, unary @ w_unary
+        start = 0
+        for k, size in enumerate(sizes.tolist()):
+            alone = np.array(pair[start:start + size])  # a lane's own array, as its decision holds it
+            assert np.array_equal(alone @ w_pair, together_pair[start:start + size])
+            assert np.array_equal(np.array(unary[k]) @ w_unary, together_unary[k])
+            start += size
