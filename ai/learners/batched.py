@@ -344,14 +344,18 @@ class BatchedTrainer:
             lo, hi = edge_start[k], edge_start[k + 1]
             phi = (unary[k], pair[lo:hi])
             previous = learner._pending
-            reward, learner._reward = learner._reward, 0.0
-            learner._unit_reward = np.zeros_like(learner._unit_reward)
+            reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
             learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": phi}
             if previous is None:
                 continue
-            next_q = float(unary_q[k]) + (float(pair_q[lo:hi].sum()) if hi > lo else 0.0)
+            # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them.
+            next_q = float(unary_q[k])
+            if hi > lo:
+                next_q += float(pair_q[lo:hi].sum())
             phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
-            value = float((phi_unary @ w_unary).sum()) + (float((phi_pair @ w_pair).sum()) if len(phi_pair) else 0.0)
+            value = float((phi_unary @ w_unary).sum())
+            if len(phi_pair):
+                value += float((phi_pair @ w_pair).sum())
             delta = reward + gamma * next_q - value
             gradient_unary = phi_unary.sum(axis=0)
             gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)

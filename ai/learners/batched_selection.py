@@ -647,7 +647,8 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
     `selection.sample_feasible` of its `CoordinationProblem` (the same elimination over the same
     constraint tables; counts are integers, so any order of their sums and products is exact)."""
     masks = batch.masks[k]
-    doms = [np.flatnonzero(row) for row in masks]
+    rows, columns = np.nonzero(masks)
+    doms = np.split(columns, np.cumsum(np.bincount(rows, minlength=len(masks)))[:-1])
     if any(d.size == 0 for d in doms):
         return None
     n = len(doms)
@@ -659,7 +660,7 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
     tables: dict[tuple[int, ...], np.ndarray] = {}
     for e in np.flatnonzero(batch.constrained[lo:hi]).tolist():
         i, j = int(batch.pi[lo + e]), int(batch.pj[lo + e])
-        allowed = np.isfinite(batch.F[lo + e])[np.ix_(doms[i], doms[j])]
+        allowed = np.isfinite(batch.F[lo + e])[doms[i]][:, doms[j]]
         if not allowed.all():
             tables[(i, j)] = allowed.astype(dtype)
     bound = sorted(set().union(*tables))
