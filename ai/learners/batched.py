@@ -250,6 +250,7 @@ class BatchedTrainer:
         constraint_types = len(features.domain.constraint_names)
         team = len(self._own)
         on = np.zeros((len(playing), team, constraint_types), dtype=bool)
+        team_switches: list[tuple[int, list[int], list[bool]]] = []  # (lane, constraint types, on)
         edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
         edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
         edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
@@ -269,7 +270,7 @@ class BatchedTrainer:
             if isinstance(switches, np.ndarray):
                 on[k] = switches
             elif switches:
-                on[k, :, [c for c, value in switches.items() if value]] = True
+                team_switches.append((k, list(switches), list(switches.values())))
             if self.relational:
                 choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k],
                                            q_pair[edge_start[k]:edge_start[k + 1]]))
@@ -277,6 +278,9 @@ class BatchedTrainer:
             lane_pair = (learner._pair_values(decision) if len(decision.edges)
                          else np.zeros((0,) + decision.pair.shape[1:3]))
             choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), lane_pair))
+        if team_switches:  # a team's switch holds for each of its agents
+            rows, types, values = (np.array(column) for column in zip(*team_switches))
+            on[rows[:, None], :, types] = values[:, :, None]
         if not self.relational:
             q_pair = np.concatenate([c.q_pair for c in choices])
             q_unary = np.stack([c.q_unary for c in choices])
