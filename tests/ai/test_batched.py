@@ -187,3 +187,19 @@ def test_payoffs_over_the_batch_equal_each_lanes_own_product():
             assert np.array_equal(alone @ w_pair, together_pair[start:start + size])
             assert np.array_equal(np.array(unary[k]) @ w_unary, together_unary[k])
             start += size
+
+
+@pytest.mark.parametrize("learner, config", [
+    ("cgrl", LearnerConfig(top_scope="agent")),      # per-agent switches: a pair constraint needs both agents'
+    ("cgrl", LearnerConfig(constraints="v1")),       # the library whose unary constraints may leave one action
+    ("unary", LearnerConfig()),
+    ("cg", LearnerConfig()),                          # no top level, no constraints
+    ("cgrl", LearnerConfig(relational=False, trace_lambda=0.5)),  # per-agent weights, traces: SARSA lane by lane
+])
+def test_one_lane_on_the_batched_path_equals_the_loop_for_every_learner_setting(tmp_path, learner, config):
+    common = dict(game="rts", scenario="10v10", learner=learner, opponent="aggressive", episodes=1, seed=5,
+                  learner_config=config)
+    per_lane = _weights(tmp_path, "loop", **common)
+    _assert_same(per_lane, _weights(tmp_path, "batched", envs=1, **common))
+    assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
+    assert np.abs(per_lane["unary"]).sum() > 0, "the run learned nothing: the test compares zeros"
