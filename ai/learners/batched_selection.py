@@ -616,7 +616,7 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     ``edge_start[k]:edge_start[k+1]``, sorted, each i < j), `q_pair` (E, A, A); `rules`: where each
     unary rule applies (L, N, R), what it allows (L, N, R, A) and its constraint index (R,), one
     rule per index; `unary_on` (L, N, C) whether each agent's constraint of index c is in force;
-    `pair_instances` (edge, constraint index, allowed (A, A)) on the edges, and `pair_on` (L, N, C)
+    `pair_instances` (edge, constraint index, allowed (A, A)) on the edges (at most one of a type on an edge), and `pair_on` (L, N, C)
     as `unary_on` (a pair constraint is in force when it is for both its agents)."""
     applies, allowed, rule_cc = rules
     masks = np.array(masks, dtype=bool)
@@ -633,11 +633,15 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     constrained = np.zeros(len(edges), dtype=bool)
     if pair_instances:
         lane_of = np.repeat(np.arange(len(edge_start) - 1), np.diff(edge_start))
-        for e, cc, table in pair_instances:
-            k, i, j = lane_of[e], edges[e, 0], edges[e, 1]
-            if pair_on[k, i, cc] and pair_on[k, j, cc] and not table.all():
-                F[e][~table] = NEG_INF
-                constrained[e] = True
+        where = np.array([e for e, _, _ in pair_instances], dtype=np.int64)
+        kinds = np.array([cc for _, cc, _ in pair_instances], dtype=np.int64)
+        tables = np.stack([table for _, _, table in pair_instances])
+        lanes, i, j = lane_of[where], edges[where, 0], edges[where, 1]
+        applied = pair_on[lanes, i, kinds] & pair_on[lanes, j, kinds] & ~tables.all(axis=(1, 2))
+        for cc in np.unique(kinds[applied]).tolist():  # an edge has at most one constraint of each type
+            chosen = applied & (kinds == cc)
+            F[where[chosen]] = np.where(tables[chosen], F[where[chosen]], NEG_INF)
+            constrained[where[chosen]] = True
     U0 = np.where(masks, q_unary, NEG_INF)
     return ProblemBatch(U0, masks, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
 
