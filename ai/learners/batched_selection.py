@@ -616,8 +616,9 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     ``edge_start[k]:edge_start[k+1]``, sorted, each i < j), `q_pair` (E, A, A); `rules`: where each
     unary rule applies (L, N, R), what it allows (L, N, R, A) and its constraint index (R,), one
     rule per index; `unary_on` (L, N, C) whether each agent's constraint of index c is in force;
-    `pair_instances` (edge, constraint index, allowed (A, A)) on the edges (at most one of a type on an edge), and `pair_on` (L, N, C)
-    as `unary_on` (a pair constraint is in force when it is for both its agents)."""
+    `pair_instances` (edge, constraint index, allowed (A, A)) on the edges, at most one of a type
+    on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
+    for both its agents)."""
     applies, allowed, rule_cc = rules
     masks = np.array(masks, dtype=bool)
     floor = np.minimum(min_choices, masks.sum(axis=2))
