@@ -252,20 +252,19 @@ class RtsBatchFeatures:
         closer_j = (dnnj < dnj[:, None]).astype(float)
         away_i = (dnni > dni[:, None]).astype(float)
         away_j = (dnnj > dnj[:, None]).astype(float)
-        d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
         gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
         focus = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
         oncoming = same_target & (dni > ri) & (dni <= ri + 8)
         engaged = in_range[lane, i] | in_range[lane, j]
         g = np.empty((len(both), actions, actions, len(d.pair_names)))
         (_fill_pair_features if COMPILED else _pair_feature_planes)(
-            g, nxi, nxj, nyi, nyj, closer_i, closer_j, away_i, away_j, d_after, gap, focus.astype(np.float64),
+            g, nxi, nxj, nyi, nyj, closer_i, closer_j, away_i, away_j, gap, focus.astype(np.float64),
             oncoming.astype(np.float64), engaged.astype(np.float64))
 
         fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
         spacing = fighting & (gap >= 2.0)
         aligning = (same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4))
-        spacing_allowed = d_after >= 2.0
+        spacing_allowed = g[..., 4] == 0.0  # crowd: the marines would end up less than 2 cells apart
         aligned_edges = np.flatnonzero(aligning)
         aligned = dict(zip(aligned_edges.tolist(), self._aligned(px, py, fx, fy, nearest, lane[aligned_edges],
                                                                  i[aligned_edges], j[aligned_edges])))
@@ -344,11 +343,11 @@ class RtsBatchFeatures:
 
 def _pair_feature_planes(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
                          closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
-                         d_after: np.ndarray, gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray,
-                         engaged: np.ndarray) -> None:
+                         gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray, engaged: np.ndarray) -> None:
     """The pair features (E, A, A, Kp) into `g` from their terms, with numpy: plane by plane, then
     one transposing copy (`_fill_pair_features` is the same, compiled, in one pass)."""
     h = np.zeros((g.shape[3],) + g.shape[:3])
+    d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
     h[0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
     h[1, :, 0, 0] = focus
     h[2] = closer_i[:, :, None] * closer_j[:, None, :]
@@ -364,20 +363,21 @@ def _pair_feature_planes(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: n
 @kernel
 def _fill_pair_features(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
                         closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
-                        d_after: np.ndarray, gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray,
-                        engaged: np.ndarray) -> None:
-    """`_pair_feature_planes`, element for element the same arithmetic, written in one pass."""
+                        gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray, engaged: np.ndarray) -> None:
+    """`_pair_feature_planes`, element for element the same arithmetic (numba's hypot is the C
+    library's, as numpy's), written in one pass."""
     edges, actions = nxi.shape
     for e in range(edges):
         close_now = 1.0 if gap[e] < 2.0 else 0.0
         for a in range(actions):
             for b in range(actions):
+                d_after = np.hypot(nxi[e, a] - nxj[e, b], nyi[e, a] - nyj[e, b])
                 g[e, a, b, 0] = 1.0 if nxi[e, a] == nxj[e, b] and nyi[e, a] == nyj[e, b] else 0.0
                 g[e, a, b, 1] = focus[e] if a == 0 and b == 0 else 0.0
                 g[e, a, b, 2] = closer_i[e, a] * closer_j[e, b]
                 g[e, a, b, 3] = closer_i[e, a] * away_j[e, b] + away_i[e, a] * closer_j[e, b]
-                g[e, a, b, 4] = 1.0 if d_after[e, a, b] < 2.0 else 0.0
-                g[e, a, b, 5] = min(max(d_after[e, a, b] - gap[e], -1.0), 1.0) * oncoming[e]
+                g[e, a, b, 4] = 1.0 if d_after < 2.0 else 0.0
+                g[e, a, b, 5] = min(max(d_after - gap[e], -1.0), 1.0) * oncoming[e]
                 g[e, a, b, 6] = 1.0
                 g[e, a, b, 7] = close_now
                 g[e, a, b, 8] = engaged[e]

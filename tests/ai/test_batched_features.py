@@ -123,12 +123,12 @@ def test_the_compiled_pair_features_equal_the_numpy_planes():
 
     g = np.random.default_rng(1)
     edges, actions = 40, 9
-    cells = [g.integers(0, 4, (edges, actions)).astype(float) for _ in range(4)]
+    cells = [g.integers(0, 4, (edges, actions)).astype(float) for _ in range(2)]
+    cells = [cells[0], cells[0][::-1].copy(), cells[1], cells[1][:, ::-1].copy()]  # x_i, x_j, y_i, y_j: some coincide
     flags = [(g.random((edges, actions)) < 0.5).astype(float) for _ in range(4)]
-    d_after = np.hypot(cells[0][:, :, None] - cells[1][:, None, :], cells[2][:, :, None] - cells[3][:, None, :])
     per_edge = [g.uniform(0, 4, edges)] + [(g.random(edges) < 0.5).astype(float) for _ in range(3)]
     compiled, planes = np.full((edges, actions, actions, 9), np.nan), np.full((edges, actions, actions, 9), np.nan)
-    _fill_pair_features(compiled, *cells, *flags, d_after, *per_edge)
-    _pair_feature_planes(planes, *cells, *flags, d_after, *per_edge)
+    _fill_pair_features(compiled, *cells, *flags, *per_edge)
+    _pair_feature_planes(planes, *cells, *flags, *per_edge)
     assert np.array_equal(compiled, planes) and np.array_equal(np.signbit(compiled), np.signbit(planes))
     assert 0 < (planes[..., 5] != 0).mean() < 1 and planes[..., 0].any()
