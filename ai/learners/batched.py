@@ -5,18 +5,41 @@ with the b-th episode, and a lane whose match ends takes the next episode not ye
 lanes finish at different ticks and every episode is the match the single engine plays from its
 seed.  Every lane has its own `LinearLearner` that shares the one learner's weight arrays and
 keeps its own episode state (the pending step, the top level's choice, eligibility traces and
-the generator the match's seed gives it).  Each tick, the lanes act in lane order (lane b chooses
-and makes the SARSA update of its previous step with the weights lanes 0..b-1 have just
-updated), the batch steps once, and the lanes take their rewards in lane order, so a run is a
-function of (seed, B); with B = 1 it is exactly the per-lane loop of `ai.learners.train` (the
-match loop, one match at a time): the same weights after N episodes (a test).
+the generator the match's seed gives it).
+
+A tick, on the batched path (the RTS features over the batch, a centralized learner that selects
+by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_selection`):
+
+1. in lane order, each lane's top level keeps or chooses its constraint switches and makes its
+   SMDP update (as `LinearLearner._top_level`);
+2. every lane's payoffs come from the bottom level's weights as they stand at the start of the
+   tick (two products over the batch with relational weights), every lane's coordination
+   problem is built at once from the features' constraint arrays
+   (`batched_selection.build_problems`), and the lanes that do not explore are solved in one
+   compiled max-plus call (`batched_selection.solve_batch`), each exactly as
+   `selection.solve_maxplus` solves it, with the lane's own draws; an exploring lane samples its
+   feasible set (`batched_selection.sample_lane`, draw for draw as `selection.sample_feasible`);
+   a lane with no feasible joint action tries the unary constraints alone, then none, as
+   `LinearLearner._choose_joint`;
+3. each lane's SARSA update of its previous step: the TD errors from the weights as they stand
+   before this tick's updates, the updates applied in lane order (`_learn_batched`, for
+   one-step SARSA on the team reward with relational weights; `LinearLearner._learn` lane by
+   lane otherwise).
+
+So with B > 1 a lane acts and learns on the bottom-level weights of the start of the tick, not
+on those lanes 0..b-1 have just updated (as A2C-style vectorised training does); each lane's own
+draws come from its own generator in the order the learner makes them, so a run is a function
+of (seed, B).  With B = 1 it is exactly the per-lane loop of `ai.learners.train` (the match
+loop, one match at a time): the same weights and episodes after N episodes (a test).  On the
+other path (soccer's 4 players select by exact elimination; aiming; the `random` library) the
+lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
+updated, also a function of (seed, B).
 
 Features: the RTS domain's decisions come for all lanes at once from the batch's arrays
 (`ai.learners.batched_features`, equal to `RtsDomain.decide`; without aiming and with the
 `narrowing` or `v1` library); otherwise each lane's domain decides from the lane's observation,
-built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  The joint action is
-then chosen lane by lane by the learner's own constrained selection (exact elimination, or
-max-plus for more than 5 agents), which is most of a batched tick (bench/README.md).
+built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  Where a batched
+tick's time goes is in bench/README.md.
 
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
 `arena.vector.rts_aggressive`, tested equal to the team; `noop`); any other team spec is one team
@@ -32,13 +55,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features
+from ai.learners import batched_features, batched_selection
 from ai.learners.config import CENTRALIZED, LEARNERS
-from ai.learners.domain import Decision
+from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
@@ -47,7 +71,7 @@ from arena.games.base import ArenaError
 from arena.games.batch import BatchGame, philox_key
 from arena.games.rts.batch import RtsBatch
 from arena.games.soccer.batch import SoccerBatch
-from arena.match.actions import MalformedReply, read_only_observation, sanitize_actions
+from arena.match.actions import MAX_ACTION, MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
 BATCHED_LEARNERS = CENTRALIZED
@@ -110,7 +134,17 @@ class BatchedTrainer:
         learner.reset(self._info(LEARNER_SIDE, opponent), 0)
         self.lanes = [self._lane_learner() for _ in range(self.envs)]
         domain = make_domain(self.game.name, self.config, learner.config.constraints, learner.config.aim_targets)
-        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE)
+        config = learner.config
+        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
+            config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
+        """Whether the learners' joint actions come from one max-plus kernel call per tick (`_act_batched`)."""
+        self.relational = learner.weights is not None and learner.weights["unary"].ndim == learner.weights["pair"].ndim == 1
+        """Whether one weight per feature serves every agent and edge (the payoffs are then two products over the batch)."""
+        self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"
+                              and config.trace_lambda == 0.0)
+        """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
+        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE,
+                                                           instances=not self.batched_selection)
                          if batched_features.supports(domain) else None)
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
         self.views = LaneViews(self.batch)
@@ -184,7 +218,9 @@ class BatchedTrainer:
     def _act(self, playing: list[int], joint: np.ndarray) -> None:
         """Every playing lane's joint action: the learners in lane order, then the opponents."""
         self.views.new_tick()
-        if self.features is not None:
+        if self.features is not None and self.batched_selection:
+            self._act_batched(playing, self.features.decisions(playing), joint)
+        elif self.features is not None:
             for lane, decision in zip(playing, self.features.decisions(playing)):
                 learner = self.lanes[lane]
                 learner.domain.given = decision
@@ -202,6 +238,137 @@ class BatchedTrainer:
             assert team is not None
             joint[lane, self._foe] = _sanitized(team.act(self._observe(lane, OPPONENT_SIDE)), self.units[OPPONENT_SIDE],
                                                 OPPONENT_SIDE)
+
+    def _act_batched(self, playing: list[int], decisions: list[Decision], joint: np.ndarray) -> None:
+        """The learners' joint actions, every lane's problem built at once and solved in one max-plus
+        kernel call (see the module's docs): each lane as `LinearLearner.act`, its draws from its own
+        generator in the same order."""
+        features = self.features
+        assert features is not None and features.unary_rules is not None
+        kind, config = self.learner.kind, self.learner.config
+        iterations, min_choices = config.maxplus_iterations, self.lanes[playing[0]].domain.min_choices
+        constraint_types = len(features.domain.constraint_names)
+        team = len(self._own)
+        on = np.zeros((len(playing), team, constraint_types), dtype=bool)
+        team_switches: list[tuple[int, list[int], list[bool]]] = []  # (lane, constraint types, on)
+        edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
+        edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
+        edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
+        weights = self.learner.weights
+        assert weights is not None
+        # Every lane's payoffs in two products, bit-equal to each lane's own `decision.unary @ w`
+        # (matmul treats every row alike; tests/ai/test_batched.py checks it, the B = 1 test needs it).
+        if self.relational:
+            q_unary = features.unary @ weights["unary"]
+            q_unary[~features.grounded] = 0.0
+            q_pair = features.pair @ weights["pair"]
+        choices: list[_LaneChoice] = []
+        for k, (lane, decision) in enumerate(zip(playing, decisions)):
+            learner = self.lanes[lane]
+            epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
+            switches = learner._top_level(decision) if kind in ("unary", "cgrl") else None
+            if isinstance(switches, np.ndarray):
+                on[k] = switches
+            elif switches:
+                team_switches.append((k, list(switches), list(switches.values())))
+            if self.relational:
+                choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k],
+                                           q_pair[edge_start[k]:edge_start[k + 1]]))
+                continue
+            lane_pair = (learner._pair_values(decision) if len(decision.edges)
+                         else np.zeros((0,) + decision.pair.shape[1:3]))
+            choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), lane_pair))
+        if team_switches:  # a team's switch holds for each of its agents
+            rows, types, values = (np.array(column) for column in zip(*team_switches))
+            on[rows[:, None], :, types] = values[:, :, None]
+        if not self.relational:
+            q_pair = np.concatenate([c.q_pair for c in choices])
+            q_unary = np.stack([c.q_unary for c in choices])
+        applies, allowed, rule_cc = features.unary_rules
+        rules = (applies & features.grounded[:, None, None], allowed, rule_cc)
+        masks = np.stack([d.mask for d in decisions])
+        chosen: dict[int, np.ndarray] = {}
+        pending = list(range(len(playing)))
+        while pending:
+            level = np.array([choice.level for choice in choices])
+            batch = batched_selection.build_problems(masks, q_unary, edges, edge_start, q_pair, rules,
+                                                     on & (level <= 1)[:, None, None], features.pair_instances,
+                                                     on & (level == 0)[:, None, None], min_choices)
+            queued: list[int] = []
+            retry: list[int] = []
+            for k in pending:
+                choice = choices[k]
+                rng = choice.learner._rng
+                if choice.epsilon and rng.random() < choice.epsilon:
+                    choice.settle(batched_selection.sample_lane(batch, k, rng), chosen, retry, k)
+                else:
+                    queued.append(k)
+            subset = batch.subset(queued)
+            problems = [partial(batched_selection.coordination_problem, subset, r, choices[k].q_unary, choices[k].q_pair)
+                        for r, k in enumerate(queued)]
+            solved = batched_selection.solve_batch(subset, [choices[k].learner._rng for k in queued], problems,
+                                                   iterations)
+            for k, found in zip(queued, solved):
+                choices[k].settle(found, chosen, retry, k)
+            pending = retry
+        if self.batched_sarsa:
+            self._learn_batched(playing, decisions, chosen, edges, edge_start)
+        for lane, decision in zip(playing, decisions):
+            learner = self.lanes[lane]
+            choice = chosen[lane]
+            if learner.training and not self.batched_sarsa:
+                learner._learn(decision, choice, terminal=False)
+            joint[lane, self._own] = _learner_actions(game_actions(decision, choice), self.units[LEARNER_SIDE])
+
+    def _learn_batched(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray],
+                       edges: np.ndarray, edge_start: np.ndarray) -> None:
+        """Every training lane's SARSA update of its previous step, as `LinearLearner._learn` makes it
+        (one-step, team reward, relational weights): the joint features of this tick gathered for all
+        lanes at once, each TD error from the weights as they stand before this tick's updates, and
+        the updates applied in lane order."""
+        features = self.features
+        assert features is not None
+        weights = self.learner.weights
+        assert weights is not None
+        w_unary, w_pair = weights["unary"], weights["pair"]
+        count, agents = len(playing), len(self._own)
+        joints = np.stack([chosen[lane] for lane in playing])
+        unary = features.unary[np.arange(count)[:, None], np.arange(agents)[None, :], joints]      # (L, N, Ku)
+        unary[~features.grounded] = 0.0
+        lane_of = np.repeat(np.arange(count), np.diff(edge_start))
+        pair = features.pair[np.arange(len(edges)), joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]
+        unary_q = (unary @ w_unary).sum(axis=1)
+        pair_q = pair @ w_pair
+        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
+        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            if not learner.training:
+                continue
+            lo, hi = edge_start[k], edge_start[k + 1]
+            phi = (unary[k], pair[lo:hi])
+            previous = learner._pending
+            reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
+            learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": phi}
+            if previous is None:
+                continue
+            # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them.
+            next_q = float(unary_q[k])
+            if hi > lo:
+                next_q += float(pair_q[lo:hi].sum())
+            phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
+            value = float((phi_unary @ w_unary).sum())
+            if len(phi_pair):
+                value += float((phi_pair @ w_pair).sum())
+            delta = reward + gamma * next_q - value
+            gradient_unary = phi_unary.sum(axis=0)
+            gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
+            norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
+            learner._traces = {"unary": gradient_unary, "pair": gradient_pair}
+            updates.append((alpha * delta / norm, gradient_unary, gradient_pair))
+        for step, gradient_unary, gradient_pair in updates:
+            w_unary += step * gradient_unary
+            w_pair += step * gradient_pair
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
@@ -264,6 +431,31 @@ class LaneViews:
         return view
 
 
+@dataclass
+class _LaneChoice:
+    """A lane's joint-action choice in progress: its payoffs, and the constraint set it is at: all
+    those switched on, then the unary ones alone, then none (as `LinearLearner._choose_joint`)."""
+
+    lane: int
+    learner: LinearLearner
+    decision: Decision
+    epsilon: float
+    q_unary: np.ndarray
+    q_pair: np.ndarray
+    level: int = 0
+
+    def settle(self, found: np.ndarray | None, chosen: dict[int, np.ndarray], retry: list[int], index: int) -> None:
+        """Keep a joint action found at this level, or go on to the next level (`retry` gets `index`)."""
+        if found is not None:
+            chosen[self.lane] = np.asarray(found, dtype=np.int64)
+            return
+        self.level += 1
+        if self.level < 3:
+            retry.append(index)
+        else:
+            chosen[self.lane] = np.zeros(len(self.decision.units), dtype=np.int64)
+
+
 class _GivenDecisions:
     """A lane learner's domain while the batch computes its features: `decide` hands out the
     decision computed for this tick (everything else is the domain's own)."""
@@ -279,6 +471,13 @@ class _GivenDecisions:
         decision, self.given = self.given, None
         assert decision is not None, "a lane learner acted without the batch's decision"
         return decision
+
+
+def _learner_actions(actions: np.ndarray, units: tuple[int, ...]) -> Any:
+    """The learner's own actions: an int64 array of one action per unit, as `_sanitized` would give them."""
+    if actions.dtype == np.int64 and actions.shape == (len(units),) and np.abs(actions).max(initial=0) < MAX_ACTION:
+        return actions
+    return _sanitized(actions, units, LEARNER_SIDE)
 
 
 def _sanitized(reply: Any, units: tuple[int, ...], side: int) -> list[int]:

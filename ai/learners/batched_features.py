@@ -22,6 +22,7 @@ import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.rts_domain import CC, CONTACT, EDGE_RADIUS, NEIGHBOURS, RtsDomain
+from arena.games.batch import COMPILED, kernel
 
 
 WRITTEN_FOR = {
@@ -51,7 +52,7 @@ def supports(domain: Any) -> bool:
 class RtsBatchFeatures:
     """The decisions of `side`'s marines in the playing lanes of an `RtsBatch` (see the module's docs)."""
 
-    def __init__(self, domain: RtsDomain, batch: Any, side: int):
+    def __init__(self, domain: RtsDomain, batch: Any, side: int, instances: bool = True):
         if not supports(domain):
             raise ValueError("batched RTS features are for the RtsDomain without aiming")
         self.domain, self.batch = domain, batch
@@ -60,6 +61,19 @@ class RtsBatchFeatures:
         self.reach = np.sqrt(batch.range2.astype(np.float64))                          # (scenarios, units)
         self.units = np.flatnonzero(batch.unit_team == side).astype(np.int64)
         self.foes = np.flatnonzero(batch.unit_team != side).astype(np.int64)
+        self.instances = instances
+        """Whether the decisions list their constraints (else only the arrays below hold them)."""
+        # The last `decisions` call's constraints as arrays (for the batched problem building):
+        self.unary_rules: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        """(L, N, rules) where each unary rule applies, (L, N, rules, A) what it allows, (rules,) its index."""
+        self.pair_instances: list[tuple[int, int, np.ndarray]] = []
+        """The pair constraints as (edge among all lanes' edges in lane order, constraint index, allowed pairs)."""
+        self.grounded = np.zeros(0, dtype=bool)
+        """(L,) the lanes whose decisions ground constraints (living marines and enemies)."""
+        self.unary = np.zeros((0, len(self.units), domain.n_actions, len(domain.unary_names)))
+        """(L, N, A, Ku) the unary features of every lane (a lane that is not `grounded` has zeros in its decision)."""
+        self.pair = np.zeros((0, domain.n_actions, domain.n_actions, len(domain.pair_names)))
+        """(E, A, A, Kp) the pair features of all lanes' edges, in lane order (each decision's are a slice)."""
 
     def decisions(self, lanes: Sequence[int]) -> list[Decision]:
         """One `Decision` per lane of `lanes`, in that order."""
@@ -119,6 +133,7 @@ class RtsBatchFeatures:
         # The top level's features, lane by lane as `RtsDomain._top` (over the living marines and enemies).
         foes_alive = foe_alive.sum(axis=1)
         either = (count > 0) & (foes_alive > 0)
+        self.grounded = either
         gap = np.where(either, np.minimum(1.0, np.where(alive[:, :, None], d_now, np.inf).min(axis=(1, 2)) / 100.0), 1.0)
         share = np.maximum(count, 1)
         engaged = np.where(either, (alive & (dn <= my_range)).sum(axis=1) / share, 0.0)
@@ -130,41 +145,43 @@ class RtsBatchFeatures:
         top = np.stack([np.ones(len(lanes)), count / max(1, len(own)), foes_alive / max(1, len(foe)), own_hp, foe_hp,
                         gap, engaged, far_share, near_share], axis=1)
 
-        f = np.zeros(nx.shape + (len(d.unary_names),))
-        f[..., 0] = hold
-        f[..., 1] = move
-        f[..., 2] = hold * (ready & in_range)[..., None]
-        f[..., 3] = hold * (~ready & in_range)[..., None]
-        f[..., 4] = hold * far[..., None]
-        f[..., 5] = hold * near[..., None]
-        f[..., 6] = move * -delta * far[..., None]
-        f[..., 7] = move * -delta * near[..., None]
-        f[..., 8] = move * delta * (~ready & in_range)[..., None]
-        f[..., 9] = move * delta * wounded[..., None]
-        f[..., 10] = threat
-        f[..., 11] = reach_after
-        f[..., 12] = threat * wounded[..., None]
-        f[..., 13] = move * cohesion
-        f[..., 14] = blocked
-        f[..., 15] = 1.0
-        f[..., 16] = far[..., None]
-        f[..., 17] = near[..., None]
-        f[..., 18] = in_range[..., None]
-        f[..., 19] = wounded[..., None]
-        f[..., 20] = threatened[..., None]
-        f[..., 21] = top[:, 3, None, None]
-        f[..., 22] = top[:, 4, None, None]
-        unary = np.where(alive[:, :, None, None], f, 0.0)
+        # Feature by feature into contiguous planes, then one transposing copy: (L, N, A, Ku).
+        f = np.zeros((len(d.unary_names),) + nx.shape)
+        f[0] = hold
+        f[1] = move
+        f[2] = hold * (ready & in_range)[..., None]
+        f[3] = hold * (~ready & in_range)[..., None]
+        f[4] = hold * far[..., None]
+        f[5] = hold * near[..., None]
+        f[6] = move * -delta * far[..., None]
+        f[7] = move * -delta * near[..., None]
+        f[8] = move * delta * (~ready & in_range)[..., None]
+        f[9] = move * delta * wounded[..., None]
+        f[10] = threat
+        f[11] = reach_after
+        f[12] = threat * wounded[..., None]
+        f[13] = move * cohesion
+        f[14] = blocked
+        f[15] = 1.0
+        f[16] = far[..., None]
+        f[17] = near[..., None]
+        f[18] = in_range[..., None]
+        f[19] = wounded[..., None]
+        f[20] = threatened[..., None]
+        f[21] = top[:, 3, None, None]
+        f[22] = top[:, 4, None, None]
+        f[:, ~alive] = 0.0  # a dead marine's features are zero
+        unary = np.ascontiguousarray(np.moveaxis(f, 0, -1))
         local_top = np.stack([np.ones_like(dc), hp[:, own] / max_hp[:, own], wounded, ready, in_range, near, far,
                               threatened, np.minimum(1.0, dc / 10.0)], axis=2).astype(np.float64)
         bias = np.eye(1, local_top.shape[2])[0]  # a dead marine's local features: the bias alone
         local_top = np.where(alive[..., None], local_top, bias)
         positions = np.stack([px, py], axis=2)
         n_actions, pair_features = d.n_actions, len(d.pair_names)
-        lane_edges = [self._edges(alive[k], px[k], py[k]) if either[k] else np.zeros((0, 2), dtype=np.int64)
-                      for k in range(len(lanes))]
+        lane_edges = self._all_edges(alive, px, py, either)
         pair, pair_constraints = self._pair_terms(lane_edges, px, py, fx, fy, nx, ny, nearest, dn, dn_next, ready,
                                                   in_range, near, my_range)
+        self.unary, self.pair = unary, pair
         unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
                                                     reach_after, dc, dc_next)
         decisions = []
@@ -186,24 +203,29 @@ class RtsBatchFeatures:
         return decisions
 
     @staticmethod
-    def _edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
-        """`RtsDomain._pairs`'s edges of one lane: each living marine to its `NEIGHBOURS` nearest
-        living teammates within `EDGE_RADIUS` (agent indices, sorted)."""
-        live = np.flatnonzero(alive)
-        if len(live) < 2:
-            return np.zeros((0, 2), dtype=np.int64)
-        lx, ly = px[live], py[live]
-        gap = np.hypot(lx[:, None] - lx[None, :], ly[:, None] - ly[None, :])
-        np.fill_diagonal(gap, np.inf)
-        # Row by row, as the domain sorts them (one call: the same sort of rows of the same length).
-        order = np.argsort(gap, axis=1)[:, :NEIGHBOURS]
-        rows = np.repeat(np.arange(len(live)), order.shape[1])
-        near = order.ravel()
-        close = gap[rows, near] <= EDGE_RADIUS
-        pairs = {(min(a, b), max(a, b)) for a, b in zip(rows[close].tolist(), near[close].tolist())}
-        if not pairs:
-            return np.zeros((0, 2), dtype=np.int64)
-        edges: np.ndarray = live[np.array(sorted(pairs), dtype=np.int64)]
+    def _all_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.ndarray) -> list[np.ndarray]:
+        """`RtsDomain._pairs`'s edges of every lane (none where `grounded` is False): each living
+        marine to its `NEIGHBOURS` nearest living teammates within `EDGE_RADIUS` (agent indices,
+        sorted).  The lanes with as many living marines go at once: the same distances, and the
+        same sort of rows of the same length as the domain's."""
+        edges = [np.zeros((0, 2), dtype=np.int64) for _ in range(len(alive))]
+        living = alive.sum(axis=1)
+        for count in np.unique(living[grounded & (living >= 2)]).tolist():
+            group = np.flatnonzero(grounded & (living == count))
+            live = np.nonzero(alive[group])[1].reshape(len(group), count)             # (G, c), ascending
+            lx, ly = np.take_along_axis(px[group], live, 1), np.take_along_axis(py[group], live, 1)
+            gap = np.hypot(lx[:, :, None] - lx[:, None, :], ly[:, :, None] - ly[:, None, :])
+            gap[:, np.arange(count), np.arange(count)] = np.inf
+            order = np.argsort(gap, axis=2)[:, :, :NEIGHBOURS]
+            close = np.take_along_axis(gap, order, 2) <= EDGE_RADIUS
+            chosen = np.zeros((len(group), count, count), dtype=bool)
+            g, r, k = np.nonzero(close)
+            chosen[g, r, order[g, r, k]] = True
+            chosen |= chosen.transpose(0, 2, 1)
+            g, r, m = np.nonzero(np.triu(chosen, 1))                                   # by lane, then (r, m)
+            pairs = np.stack([live[g, r], live[g, m]], axis=1)
+            for k_group, part in zip(group.tolist(), np.split(pairs, np.cumsum(np.bincount(g, minlength=len(group)))[:-1])):
+                edges[k_group] = part
         return edges
 
     def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,
@@ -217,60 +239,65 @@ class RtsBatchFeatures:
         lane = np.concatenate([np.full(len(e), k, dtype=np.int64) for k, e in enumerate(lane_edges)])
         both = np.concatenate(lane_edges) if lane_edges else np.zeros((0, 2), dtype=np.int64)
         i, j = both[:, 0], both[:, 1]
-        g = np.zeros((len(both), actions, actions, len(d.pair_names)))
         found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
+        instances: list[tuple[int, int, np.ndarray]] = []
+        self.pair_instances = instances
         if not len(both):
-            return g, found
+            return np.zeros((0, actions, actions, len(d.pair_names))), found
         nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
         dni, dnj, dnni, dnnj = dn[lane, i], dn[lane, j], dn_next[lane, i], dn_next[lane, j]
         ri, rj = my_range[lane, i], my_range[lane, j]
         same_target = nearest[lane, i] == nearest[lane, j]
-        g[..., 0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
-        g[:, 0, 0, 1] = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
         closer_i = (dnni < dni[:, None]).astype(float)
         closer_j = (dnnj < dnj[:, None]).astype(float)
         away_i = (dnni > dni[:, None]).astype(float)
         away_j = (dnnj > dnj[:, None]).astype(float)
-        g[..., 2] = closer_i[:, :, None] * closer_j[:, None, :]
-        g[..., 3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
-        d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
         gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
-        g[..., 4] = d_after < 2.0
+        focus = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
         oncoming = same_target & (dni > ri) & (dni <= ri + 8)
-        g[..., 5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
-        g[..., 6] = 1.0
-        g[..., 7] = (gap < 2.0)[:, None, None]
-        g[..., 8] = (in_range[lane, i] | in_range[lane, j])[:, None, None]
+        engaged = in_range[lane, i] | in_range[lane, j]
+        g = np.empty((len(both), actions, actions, len(d.pair_names)))
+        (_fill_pair_features if COMPILED else _pair_feature_planes)(
+            g, nxi, nxj, nyi, nyj, closer_i, closer_j, away_i, away_j, gap, focus.astype(np.float64),
+            oncoming.astype(np.float64), engaged.astype(np.float64))
 
         fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
         spacing = fighting & (gap >= 2.0)
         aligning = (same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4))
-        spacing_allowed = d_after >= 2.0
+        spacing_allowed = g[..., 4] == 0.0  # crowd: the marines would end up less than 2 cells apart
+        aligned_edges = np.flatnonzero(aligning)
+        aligned = dict(zip(aligned_edges.tolist(), self._aligned(px, py, fx, fy, nearest, lane[aligned_edges],
+                                                                 i[aligned_edges], j[aligned_edges])))
         for e in np.flatnonzero(spacing | aligning).tolist():
             k, a_i, a_j = int(lane[e]), int(i[e]), int(j[e])
             if spacing[e]:
-                found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
+                instances.append((e, CC["keep_spacing"], spacing_allowed[e]))
+                if self.instances:
+                    found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
             if aligning[e]:
-                found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j),
-                                                   self._aligned(px[k], py[k], fx[k], fy[k], nearest[k], a_i, a_j)))
+                instances.append((e, CC["align"], aligned[e]))
+                if self.instances:
+                    found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), aligned[e]))
         return g, found
 
-    def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray, i: int,
-                 j: int) -> np.ndarray:
-        """`align`'s allowed action pairs for marines i and j facing their common nearest enemy
-        (the domain's scalar arithmetic, step for step)."""
+    def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray,
+                 lane: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """`align`'s allowed action pairs (M, A, A) for the marine pairs (i, j) of lanes `lane`, each
+        facing its common nearest enemy (the domain's arithmetic, element for element)."""
         d = self.domain
-        e = nearest[i]
-        ux, uy = fx[e] - (px[i] + px[j]) / 2, fy[e] - (py[i] + py[j]) / 2
+        enemy = nearest[lane, i]
+        pxi, pxj, pyi, pyj = px[lane, i], px[lane, j], py[lane, i], py[lane, j]
+        ux, uy = fx[lane, enemy] - (pxi + pxj) / 2, fy[lane, enemy] - (pyi + pyj) / 2
         vx, vy = -uy, ux
-        if (px[i] - px[j]) * vx + (py[i] - py[j]) * vy > 0:
-            vx, vy = -vx, -vy
-        norm = np.hypot(vx, vy) or 1.0
-        along = (d.dx * vx + d.dy * vy) / norm
+        flip = (pxi - pxj) * vx + (pyi - pyj) * vy > 0
+        vx, vy = np.where(flip, -vx, vx), np.where(flip, -vy, vy)
+        norm = np.hypot(vx, vy)
+        norm = np.where(norm == 0, 1.0, norm)
+        along = (d.dx * vx[:, None] + d.dy * vy[:, None]) / norm[:, None]
         outward_i = (-along > 0.38 * d.step_length) | d.is_hold
         outward_j = (along > 0.38 * d.step_length) | d.is_hold
-        allowed: np.ndarray = outward_i[:, None] & outward_j[None, :]
-        allowed[np.ix_(d.is_hold, d.is_hold)] = False
+        allowed: np.ndarray = outward_i[:, :, None] & outward_j[:, None, :]
+        allowed[:, d.is_hold[:, None] & d.is_hold[None, :]] = False
         return allowed
 
     def _unary_constraints(self, alive: np.ndarray, ready: np.ndarray, in_range: np.ndarray, dn: np.ndarray,
@@ -303,8 +330,54 @@ class RtsBatchFeatures:
                  (CC["wait_when_far"], far, gather),
                  (CC["charge_when_near"], ~far & ~in_range, closer))
         applies = np.stack([cond for _, cond, _ in rules], axis=2) & alive[..., None]   # (L, N, rules)
+        self.unary_rules = (applies, np.stack([np.broadcast_to(allowed, dn_next.shape) for _, _, allowed in rules], axis=2),
+                            np.array([cc for cc, _, _ in rules], dtype=np.int64))
         found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+        if not self.instances:
+            return found
         for k, agent, r in np.argwhere(applies).tolist():
             cc, _, allowed = rules[r]
             found[k].append(ConstraintInstance(cc, "unary", (agent,), allowed[k, agent]))
         return found
+
+
+def _pair_feature_planes(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
+                         closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
+                         gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray, engaged: np.ndarray) -> None:
+    """The pair features (E, A, A, Kp) into `g` from their terms, with numpy: plane by plane, then
+    one transposing copy (`_fill_pair_features` is the same, compiled, in one pass)."""
+    h = np.zeros((g.shape[3],) + g.shape[:3])
+    d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
+    h[0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
+    h[1, :, 0, 0] = focus
+    h[2] = closer_i[:, :, None] * closer_j[:, None, :]
+    h[3] = closer_i[:, :, None] * away_j[:, None, :] + away_i[:, :, None] * closer_j[:, None, :]
+    h[4] = d_after < 2.0
+    h[5] = np.clip(d_after - gap[:, None, None], -1, 1) * oncoming[:, None, None]
+    h[6] = 1.0
+    h[7] = (gap < 2.0)[:, None, None]
+    h[8] = engaged[:, None, None]
+    g[...] = np.moveaxis(h, 0, -1)
+
+
+@kernel
+def _fill_pair_features(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
+                        closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
+                        gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray, engaged: np.ndarray) -> None:
+    """`_pair_feature_planes`, element for element the same arithmetic (numba's hypot is the C
+    library's, as numpy's), written in one pass."""
+    edges, actions = nxi.shape
+    for e in range(edges):
+        close_now = 1.0 if gap[e] < 2.0 else 0.0
+        for a in range(actions):
+            for b in range(actions):
+                d_after = np.hypot(nxi[e, a] - nxj[e, b], nyi[e, a] - nyj[e, b])
+                g[e, a, b, 0] = 1.0 if nxi[e, a] == nxj[e, b] and nyi[e, a] == nyj[e, b] else 0.0
+                g[e, a, b, 1] = focus[e] if a == 0 and b == 0 else 0.0
+                g[e, a, b, 2] = closer_i[e, a] * closer_j[e, b]
+                g[e, a, b, 3] = closer_i[e, a] * away_j[e, b] + away_i[e, a] * closer_j[e, b]
+                g[e, a, b, 4] = 1.0 if d_after < 2.0 else 0.0
+                g[e, a, b, 5] = min(max(d_after - gap[e], -1.0), 1.0) * oncoming[e]
+                g[e, a, b, 6] = 1.0
+                g[e, a, b, 7] = close_now
+                g[e, a, b, 8] = engaged[e]

@@ -144,3 +144,62 @@ def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_engine_too(tmp_pat
     done = subprocess.run([sys.executable, "-c", probe, str(tmp_path)], cwd=root, capture_output=True, text=True,
                           env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
     assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]
+
+
+def test_the_batched_path_is_the_one_that_equals_the_loop(tmp_path, monkeypatch):
+    """RTS CGRL takes the batched path (one max-plus kernel call for all lanes, batched problems,
+    sampling and SARSA), and with one lane that path still trains exactly as the per-lane loop."""
+    from ai.learners import batched, batched_selection
+
+    calls = {"kernel": 0, "sample": 0, "sarsa": 0}
+
+    def counted(name, function):
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return function(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(batched_selection, "maxplus_batch", counted("kernel", batched_selection.maxplus_batch))
+    monkeypatch.setattr(batched_selection, "sample_lane", counted("sample", batched_selection.sample_lane))
+    monkeypatch.setattr(batched.BatchedTrainer, "_learn_batched", counted("sarsa", batched.BatchedTrainer._learn_batched))
+    common = dict(game="rts", scenario="10v10", learner="cgrl", opponent="aggressive", episodes=2, seed=11)
+    per_lane = _weights(tmp_path, "loop", **common)
+    assert calls == {"kernel": 0, "sample": 0, "sarsa": 0}
+    _assert_same(per_lane, _weights(tmp_path, "batched", envs=1, **common))
+    assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
+    assert calls["kernel"] > 100 and calls["sample"] > 10 and calls["sarsa"] > 100, calls
+
+
+def test_payoffs_over_the_batch_equal_each_lanes_own_product():
+    """The batched path's payoffs (one matmul over every lane's features) are bit-equal to the
+    per-lane learner's (`decision.unary @ w`, `decision.pair @ w` on its lane's slice)."""
+    g = np.random.default_rng(0)
+    for _ in range(50):
+        lanes = int(g.integers(1, 65))
+        sizes = g.integers(0, 20, size=lanes)
+        pair = g.normal(size=(int(sizes.sum()), 9, 9, 9)) * (g.random((int(sizes.sum()), 9, 9, 9)) < 0.5)
+        unary = g.normal(size=(lanes, 10, 9, 23))
+        w_pair, w_unary = g.normal(size=9), g.normal(size=23)
+        together_pair, together_unary = pair @ w_pair, unary @ w_unary
+        start = 0
+        for k, size in enumerate(sizes.tolist()):
+            alone = np.array(pair[start:start + size])  # a lane's own array, as its decision holds it
+            assert np.array_equal(alone @ w_pair, together_pair[start:start + size])
+            assert np.array_equal(np.array(unary[k]) @ w_unary, together_unary[k])
+            start += size
+
+
+@pytest.mark.parametrize("learner, config", [
+    ("cgrl", LearnerConfig(top_scope="agent")),      # per-agent switches: a pair constraint needs both agents'
+    ("cgrl", LearnerConfig(constraints="v1")),       # the library whose unary constraints may leave one action
+    ("unary", LearnerConfig()),
+    ("cg", LearnerConfig()),                          # no top level, no constraints
+    ("cgrl", LearnerConfig(relational=False, trace_lambda=0.5)),  # per-agent weights, traces: SARSA lane by lane
+])
+def test_one_lane_on_the_batched_path_equals_the_loop_for_every_learner_setting(tmp_path, learner, config):
+    common = dict(game="rts", scenario="10v10", learner=learner, opponent="aggressive", episodes=1, seed=5,
+                  learner_config=config)
+    per_lane = _weights(tmp_path, "loop", **common)
+    _assert_same(per_lane, _weights(tmp_path, "batched", envs=1, **common))
+    assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
+    assert np.abs(per_lane["unary"]).sum() > 0, "the run learned nothing: the test compares zeros"

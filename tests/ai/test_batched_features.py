@@ -93,3 +93,42 @@ def test_lane_views_equal_the_games_observations(game_name, scenario):
                     else:
                         assert type(got[key]) is type(value) and got[key] == value, (tick, lane, side, key)
         batch.step(random_actions(batch, policy))
+
+
+def test_every_lanes_edges_equal_the_domains_on_random_squads():
+    """Grid positions tie often: the nearest teammates must be sorted exactly as the domain sorts them."""
+    g = np.random.default_rng(0)
+    domain = RtsDomain()
+    compared = 0
+    for _ in range(400):
+        lanes, n = 8, 10
+        alive = g.random((lanes, n)) < g.uniform(0.1, 1.0)
+        px, py = g.integers(0, 30, (lanes, n)).astype(float), g.integers(0, 30, (lanes, n)).astype(float)
+        grounded = g.random(lanes) < 0.9
+        got = RtsBatchFeatures._all_edges(alive, px, py, grounded)
+        for k in range(lanes):
+            live = np.flatnonzero(alive[k])
+            filler = np.zeros(len(live))
+            actions = np.zeros((len(live), 9))
+            want = (domain._pairs(live, px[k, live], py[k, live], actions, actions, live * 0, filler, actions, filler > 0,
+                                  filler > 0, filler)[0] if grounded[k] else np.zeros((0, 2), dtype=np.int64))
+            assert got[k].dtype == np.int64 and np.array_equal(got[k].reshape(-1, 2), want.reshape(-1, 2)), k
+            compared += len(want)
+    assert compared > 10_000
+
+
+def test_the_compiled_pair_features_equal_the_numpy_planes():
+    """`_fill_pair_features` (numba) writes what `_pair_feature_planes` (numpy, the pure path) does."""
+    from ai.learners.batched_features import _fill_pair_features, _pair_feature_planes
+
+    g = np.random.default_rng(1)
+    edges, actions = 40, 9
+    cells = [g.integers(0, 4, (edges, actions)).astype(float) for _ in range(2)]
+    cells = [cells[0], cells[0][::-1].copy(), cells[1], cells[1][:, ::-1].copy()]  # x_i, x_j, y_i, y_j: some coincide
+    flags = [(g.random((edges, actions)) < 0.5).astype(float) for _ in range(4)]
+    per_edge = [g.uniform(0, 4, edges)] + [(g.random(edges) < 0.5).astype(float) for _ in range(3)]
+    compiled, planes = np.full((edges, actions, actions, 9), np.nan), np.full((edges, actions, actions, 9), np.nan)
+    _fill_pair_features(compiled, *cells, *flags, *per_edge)
+    _pair_feature_planes(planes, *cells, *flags, *per_edge)
+    assert np.array_equal(compiled, planes) and np.array_equal(np.signbit(compiled), np.signbit(planes))
+    assert 0 < (planes[..., 5] != 0).mean() < 1 and planes[..., 0].any()
