@@ -1,10 +1,10 @@
 """Win-probability evaluation cost: microseconds per tick of the shipped models, beside the engine's step.
 
 For every packaged scenario, plays one headless match (`scripted` against `aggressive`, seed 0),
-keeps every tick's state and events, then times the shipped model's predictor on each non-final
-state (the features, the team prior when the model reads one, and the model: what a live match adds per
-tick), fed in order as the match loop feeds it, and, as the reference measured in the same run,
-the engine's own `step` of the same ticks.  The match is fed `--repeat` times, each time to a new
+keeps every tick's state, then times the shipped model's predictor on each non-final state (the
+features, the team prior when the model reads one, and the model: what a live match adds per
+tick), in order as the match loop calls it, and, as the reference measured in the same run, the
+engine's own `step` of the same ticks.  The match is fed `--repeat` times, each time to a new
 predictor, and each tick's fastest time kept (one evaluation is some microseconds: the minimum
 drops the timer's and the scheduler's noise, the percentiles over states keep the spread between
 states; `eval_once_us_p99` is the first feeding's, noise included).  Prints the
@@ -79,15 +79,15 @@ class _StopAfter:
         return None
 
 
-def _feed_us(make: Any, states: list[Any], events: list[list[Any]], repeat: int) -> np.ndarray:
+def _feed_us(make: Any, states: list[Any], repeat: int) -> np.ndarray:
     """Microseconds of each call of a new predictor fed the match in order, per state: the fastest
     of `repeat` feedings (one row per feeding)."""
     times = np.empty((repeat, len(states)))
     for round_ in range(repeat):
         predict = make()
-        for i, (state, tick_events) in enumerate(zip(states, events)):
+        for i, state in enumerate(states):
             start = time.perf_counter_ns()
-            predict(state, tick_events)
+            predict(state)
             times[round_, i] = (time.perf_counter_ns() - start) / 1000.0
     return times
 
@@ -108,22 +108,13 @@ def measure(game_name: str, scenario: str, repeat: int) -> dict[str, Any]:
     first = match.state
     match.run()
     states = [first] + [r.state for r in keep.records]
-    events: list[list[Any]] = [[]] + [r.events for r in keep.records]
     model = winprob.shipped(game_name)
     live = [i for i, s in enumerate(states) if not game.is_terminal(s)]
-    fed = _feed_us(lambda: model.predictor(scenario, match.config, teams=match.specs), states, events, repeat)[:, live]
+    fed = _feed_us(lambda: model.predictor(scenario, match.config, teams=match.specs), states, repeat)[:, live]
     once_us, eval_us = fed[0], fed.min(axis=0)
-    # The features alone (the kit's tracker fed the same way, without the model).
-    kit = winprob.kit(game)
-
-    def features_only() -> Any:
-        tracker = winprob.tracker(kit, match.config)
-
-        def call(state: Any, tick_events: list[Any]) -> Any:
-            tracker.add(state, tick_events)
-            return tracker.features(state)
-        return call
-    features_us = _feed_us(features_only, states, events, repeat)[:, live].min(axis=0)
+    # The features alone (the kit's function of a state, timed the same way, without the model).
+    describe = winprob.kit(game).features
+    features_us = _feed_us(lambda: describe, states, repeat)[:, live].min(axis=0)
     rng = TickRng(0)
     step_us = []
     for prev, record in zip(states, keep.records):

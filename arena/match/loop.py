@@ -229,10 +229,10 @@ class Match:
         """Team 0's win probability at the newest tick (any thread may read it), or None."""
         self.header = self._header()
 
-    def _win_prob_of(self, state: Any, events: list[Event] | None = None) -> float | None:
-        """The model fed this match's next state (its first, then each tick's, with the tick's events)."""
+    def _win_prob_of(self, state: Any) -> float | None:
+        """The model's figure for a state of this match, rounded as frames carry it, or None."""
         model = self.win_prob_model
-        return None if model is None else round(model(state, events or ()), 4)
+        return None if model is None else round(model(state), 4)
 
     def _header(self) -> dict[str, Any]:
         start = self.setup.start_time or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
@@ -338,7 +338,7 @@ class Match:
                 if learners:
                     self._give_rewards(learners, prev, step_events)
                 game_stats = game.statistics(events, game_stats)
-                win_prob = self.win_prob = self._win_prob_of(self.state, events)
+                win_prob = self.win_prob = self._win_prob_of(self.state)
                 summary.add(game.tick(self.state), events, win_prob)
                 self._last_tick_at = time.monotonic()
                 if self.sinks:

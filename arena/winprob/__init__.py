@@ -3,8 +3,7 @@
     from arena import winprob
     model = winprob.shipped("rts")                      # or winprob.load("my_model.npz")
     predict = model.predictor(scenario, config, teams=(spec0, spec1))  # one match's; WinProbError if no such model
-    p = predict(first_state)                            # team 0's expected score: win 1, draw 1/2
-    p = predict(state, events)                          # then every tick, in order, with its events
+    p = predict(state)                                  # team 0's expected score: win 1, draw 1/2
     winprob.shipped_predictor(game, scenario, config, teams)  # or None when Arena ships no model for it
 
 Each game's features live in its kit (`arena/games/<game>/winprob.py`); fitting (`arena.winprob.fit`,
@@ -28,10 +27,9 @@ from arena.winprob.model import (
     load,
     shipped,
     shipped_predictor,
-    tracker,
 )
 
 __all__ = [
     "MODEL_FORMAT", "PRIOR_FEATURES", "SHIPPED_DIR", "Boosted", "Calibrated", "Predictor", "ScenarioModel", "TeamPrior", "WinProbError",
-    "WinProbModel", "config_digest", "kit", "load", "shipped", "shipped_predictor", "tracker",
+    "WinProbModel", "config_digest", "kit", "load", "shipped", "shipped_predictor",
 ]

@@ -2,9 +2,9 @@
 
 Each match gives states at fixed fractions of its length (so that every match weighs the same,
 however long it ran), never its final state (a finished state's probability is its result, known
-without a model).  A kit whose features fold the match (a ``MatchTracker``) is fed every frame's
-state and events, as the match loop feeds it live (`arena.winprob.model.tracker`).  A match's label is team 0's score in it: 1 for a win, 1/2 for a draw, 0 for a
-loss.
+without a model), each decoded from its own frame (`replay.state_at`) and described by the kit's
+functions of a state, the ones a live match's `Predictor` reads.  A match's label is team 0's
+score in it: 1 for a win, 1/2 for a draw, 0 for a loss.
 """
 
 from __future__ import annotations
@@ -13,14 +13,12 @@ import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 import replays.reader
 from arena.games import Game
-from arena.games.base import ArenaError, Event
-from arena.winprob.model import WinProbError, config_digest, kit, needs_history, tracker
+from arena.winprob.model import WinProbError, config_digest, kit
 
 FIT_FRACTIONS = tuple(i / 40 for i in range(40))
 """Where fitting samples each match: 40 states, from its first tick up to just before its end."""
@@ -79,15 +77,12 @@ def match_samples(path: str | os.PathLike[str], fractions: tuple[float, ...]) ->
         first, last = replay.first_tick, replay.ticks
         ticks = sorted({first + int(f * (last - first)) for f in fractions} - {last}) if last > first else []
         feature_rows, baseline_rows, kept = [], [], []
-        features, baseline = tracker(kit_module, replay.config), tracker(kit_module, replay.config, baseline=True)
-        for tick, state, events in _states(replay, ticks, needs_history(kit_module)):
-            features.add(state, events)
-            if tick not in ticks:
-                continue
+        for tick in ticks:
+            state = replay.state_at(tick)
             if replay.game.is_terminal(state):
                 break
-            feature_rows.append(features.features(state))
-            baseline_rows.append(baseline.features(state))
+            feature_rows.append(kit_module.features(state))
+            baseline_rows.append(kit_module.baseline_features(state))
             kept.append(tick)
         scenario = str(replay.header.get("scenario"))
         named = replay.header.get("teams")
@@ -101,31 +96,6 @@ def match_samples(path: str | os.PathLike[str], fractions: tuple[float, ...]) ->
             features=np.array(feature_rows, dtype=np.float64).reshape(len(kept), width),
             baseline=np.array(baseline_rows, dtype=np.float64).reshape(len(kept), base_width),
         )
-
-
-def _states(replay: replays.reader.Replay, ticks: list[int], every: bool) -> Iterator[tuple[int, Any, list[Event]]]:
-    """(tick, state, events) of the replay's first state (no events) and then of every tick up to
-    the last of `ticks` (`every`), or of `ticks` only, decoded from their frames alone."""
-    if not ticks:
-        return
-    if not every:
-        for tick in ticks:
-            yield tick, replay.state_at(tick), []
-        return
-    first = replay.first_tick
-    yield first, replay.initial_state(), []
-    if ticks[-1] == first:
-        return
-    for frame in replay.frames(first + 1, ticks[-1]):
-        frame_tick, events = frame.get("tick"), frame.get("events")
-        if not isinstance(frame_tick, int) or not isinstance(events, list):
-            raise WinProbError(f"{replay.path}: corrupt replay data: a frame without a tick or events")
-        tick = frame_tick
-        try:
-            state = replay.game.state_from_data(replay.config, frame.get("state"))
-        except (ArenaError, AttributeError, IndexError, KeyError, TypeError, ValueError) as exc:
-            raise WinProbError(f"{replay.path}: tick {tick}: corrupt state: {exc}") from None
-        yield tick, state, events
 
 
 def iter_samples(files: Iterable[Path], fractions: tuple[float, ...]) -> Iterator[MatchSamples]:

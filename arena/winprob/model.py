@@ -9,10 +9,9 @@ standardise, a dot product) or gradient-boosted trees (`Boosted`: every tree wal
 level per step).  The same file holds the baseline, a logistic regression over the kit's baseline
 features only.
 
-A kit's features are of a state, or (a kit with a ``MatchTracker``) of the match so far: a
-`Predictor` is then one match's, fed its first state and then every tick's state and events in
-order.  The match loop feeds it live, and `arena.winprob.data` feeds it a replay's frames, through
-the same `tracker` (one code path).
+A kit's features are of a state alone: a `Predictor` reads any state of its match, in any order,
+and the match loop (live) and `arena.winprob.data` (a replay's states) compute them with the same
+kit functions.
 
 The probability is team 0's expected score: a win counts 1, a draw 1/2, a loss 0 (soccer draws
 are common; a probability of winning outright would make the two teams' figures not sum to one).
@@ -35,12 +34,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from arena.games import Game, get_game
-from arena.games.base import ArenaError, Event
+from arena.games.base import ArenaError
 
 MODEL_FORMAT = "arena-winprob/2"
 READABLE_FORMATS = ("arena-winprob/1", MODEL_FORMAT)
@@ -319,10 +318,11 @@ class WinProbModel:
         never saw: the neutral prior)."""
         game = game or get_game(self.rules)
         entry = self.scenario_model(scenario, config, game)
+        kit_module = kit(game)
         if baseline:
-            return Predictor(game, entry.baseline, tracker(kit(game), config, baseline))
+            return Predictor(game, entry.baseline, kit_module.baseline_features)
         prior = None if entry.prior is None else (entry.prior.difference(teams), entry.time_index)
-        return Predictor(game, entry.model, tracker(kit(game), config), prior)
+        return Predictor(game, entry.model, kit_module.features, prior)
 
     # -- files ---------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -368,60 +368,25 @@ def _kind_of(model: Model) -> str:
     return "boosted" if isinstance(model, Boosted) else "logistic"
 
 
-class Tracker(Protocol):
-    """What a model reads from one match: `add` its first state (no events), then each tick's
-    state and events in order; `features(state)` describes the newest state added."""
-
-    def add(self, state: Any, events: Sequence[Event]) -> None: ...
-
-    def features(self, state: Any) -> np.ndarray: ...
-
-
-class StateFeatures:
-    """A `Tracker` for features of the state alone (the kit's ``features`` or ``baseline_features``)."""
-
-    def __init__(self, describe: Callable[[Any], np.ndarray]):
-        self.describe = describe
-
-    def add(self, state: Any, events: Sequence[Event]) -> None:
-        """Nothing to fold: the features are the state's own."""
-
-    def features(self, state: Any) -> np.ndarray:
-        return self.describe(state)
-
-
-def tracker(kit_module: ModuleType, config: Any, baseline: bool = False) -> Tracker:
-    """A new `Tracker` of one match: the kit's ``MatchTracker`` if it has one, else its state
-    features (``baseline_features`` for the baseline, which reads the state alone)."""
-    if baseline:
-        return StateFeatures(kit_module.baseline_features)
-    make = getattr(kit_module, "MatchTracker", None)
-    return make(config) if make is not None else StateFeatures(kit_module.features)
-
-
-def needs_history(kit_module: ModuleType) -> bool:
-    """Whether the kit's features fold the match (a ``MatchTracker``): then every tick must be fed."""
-    return getattr(kit_module, "MatchTracker", None) is not None
-
-
 class Predictor:
-    """Team 0's win probability through one match: call it on the match's first state, then on
-    every tick's state with the events of that tick, in order (`predictor(state, events) -> float`).
-    A kit whose features are of the state alone (the RTS's) may be called on any state."""
+    """Team 0's win probability of a state of one match (`predictor(state) -> float`): the kit's
+    features of the state, followed by the match's team prior when the model reads one.  Any state
+    of the match may be given, in any order."""
 
-    def __init__(self, game: Game, model: Model, match_tracker: Tracker, prior: tuple[float, int] | None = None):
+    def __init__(self, game: Game, model: Model, describe: Callable[[Any], np.ndarray],
+                 prior: tuple[float, int] | None = None):
         self.game = game
         self.model = model
-        self.tracker = match_tracker
+        self.describe = describe
+        """The kit's features of a state (``features``, or ``baseline_features`` for the baseline)."""
         self.prior = prior
         """The team prior's rating difference for this match and the ``time_gone`` feature's index, or None."""
 
-    def __call__(self, state: Any, events: Sequence[Event] = ()) -> float:
-        self.tracker.add(state, events)
+    def __call__(self, state: Any) -> float:
         outcome = self.game.outcome(state)
         if outcome is not None:
             return 0.5 if outcome.winner is None else float(outcome.winner == 0)
-        features = self.tracker.features(state)
+        features = self.describe(state)
         if self.prior is not None:
             features = with_prior(features, *self.prior)
         return float(self.model.probability(features))

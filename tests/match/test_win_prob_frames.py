@@ -60,8 +60,7 @@ def test_every_frame_carries_the_shipped_models_probability(game, scenario):
     predict = winprob.shipped(game).predictor(scenario, match.config, teams=match.specs)
     assert keep.header["initial"]["win_prob"] == round(predict(match.game.initial_state(match.config, 2)), 4)
     frames = [r.frame() for r in keep.records]
-    # Fed every tick in order, with its events, as the loop does (a kit may fold the match).
-    assert frames and all(f["win_prob"] == round(predict(r.state, r.events), 4) for f, r in zip(frames, keep.records))
+    assert frames and all(f["win_prob"] == round(predict(r.state), 4) for f, r in zip(frames, keep.records))
     assert len({f["win_prob"] for f in frames}) > 3, "the probability moves during a match"
     winner = keep.result["winner"]
     assert frames[-1]["win_prob"] == (0.5 if winner is None else float(winner == 0))

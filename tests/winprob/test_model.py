@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -101,6 +102,34 @@ def test_live_and_replayed_features_are_one_path(tmp_path):
     assert len(recorded) == len(EVAL_FRACTIONS)
     assert [round(float(p), 4) for p in entry.model.probability(entry.inputs(match.features, match.teams))] == recorded
     assert len(set(recorded)) > 5
+
+
+def test_a_predictor_reads_each_state_alone():
+    """A predictor keeps nothing between calls: a match's states in reverse order, or each given to
+    a new predictor, get the figures they get in order (what lets a replay sample only some states)."""
+    game = get_game("soccer")
+    config = game.make_config("4v4")
+    teams = ("scripted", "cgrl:soccer_4v4")
+    states: list[Any] = []
+
+    class KeepStates:
+        def start(self, header: dict[str, Any]) -> None:
+            states.append(game.state_from_data(config, header["initial"]["state"]))
+
+        def take_tick(self, record: Any) -> None:
+            states.append(record.state)
+
+        def finish(self, result: dict[str, Any]) -> None:
+            pass
+
+    play_match("soccer", teams, scenario="4v4", seed=5, budget=TimeBudget(enforce=False), sinks=[KeepStates()])
+    model = shipped("soccer")
+    predict = model.predictor("4v4", config, teams=teams)
+    in_order = [predict(s) for s in states]
+    assert len(set(in_order)) > 3, "the states differ enough for the figures to move"
+    backwards = model.predictor("4v4", config, teams=teams)
+    assert [backwards(s) for s in reversed(states)] == in_order[::-1]
+    assert [model.predictor("4v4", config, teams=teams)(s) for s in states] == in_order
 
 
 def test_the_team_prior_rates_the_shipped_teams_and_an_unknown_team_is_neutral():
