@@ -2,18 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-import os
-
 import numpy as np
 import pytest
 
-if any(importlib.util.find_spec(name) is None for name in ("stable_baselines3", "sb3_contrib", "pettingzoo")):
-    if os.environ.get("CI") == "true":
-        pytest.fail("stable-baselines3 or sb3-contrib is not installed, but CI must run the RL tests "
-                    "(pip install -e '.[rl]')", pytrace=False)
-    pytest.skip(reason="stable-baselines3 and sb3-contrib are not installed (the optional rl extra: "
-                "pip install 'arena[rl]')", allow_module_level=True)
+from arena.testing.skips import require_modules
+
+require_modules("stable_baselines3", "sb3_contrib", "pettingzoo", extra="rl", module=True)
 
 from arena.rl import batched_vec_env, vec_env  # noqa: E402
 
@@ -136,20 +130,12 @@ def test_plain_ppo_trains_through_the_factory_and_its_masked_actions_are_counted
     assert env.masked_actions_played > 0  # without masks it plays shots and passes of non-carriers
 
 
-def _needs_torchrl() -> None:
-    if importlib.util.find_spec("torchrl") is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("torchrl is not installed, but CI must run the TorchRL example (pip install -e '.[rl]')",
-                        pytrace=False)
-        pytest.skip("torchrl is not installed (the optional rl extra: pip install 'arena[rl]')")
-
-
 @pytest.mark.parametrize("game, scenario, opponent, overrides", [
     ("rts", "10v10", "aggressive", MELEE),
     ("soccer", "4v4", "defensive", {"max_ticks": 40}),
 ])
 def test_torchrl_example_rolls_out_within_the_masks_across_episodes(game, scenario, opponent, overrides):
-    _needs_torchrl()
+    require_modules("torchrl", extra="rl")
     import warnings
 
     from arena.rl import torchrl_env

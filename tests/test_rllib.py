@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from arena.testing.skips import missing
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "rl" / "rllib_ppo.py"
@@ -20,11 +21,7 @@ try:  # ray's wheel always holds ray.rllib; without the rllib extra's packages i
     import ray.rllib.algorithms.ppo  # noqa: F401
     import stable_baselines3  # noqa: F401  (arena.rl imports it)
 except ImportError as exc:
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"RLlib does not import ({exc}), but CI must run the RLlib tests (pip install -e '.[rllib]')",
-                    pytrace=False)
-    pytest.skip(reason=f"RLlib does not import ({exc}): the optional rllib extra, pip install 'arena[rllib]'",
-                allow_module_level=True)
+    missing(f"RLlib does not import ({exc}): the optional rllib extra, pip install -e '.[rllib]'", module=True)
 
 from arena.rl import rllib_env, rllib_ppo_config  # noqa: E402
 

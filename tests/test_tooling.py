@@ -11,7 +11,6 @@ The tools come with the ``test`` extra; without them these tests skip, except un
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -21,16 +20,15 @@ from typing import Any
 
 import pytest
 
+from arena.testing.skips import require_modules
+
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 PACKAGES = PROJECT["tool"]["importlinter"]["root_packages"]
 
 
 def _need(module: str) -> None:
-    if importlib.util.find_spec(module) is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"{module} is not installed (pip install -e '.[test]')")
-        pytest.skip(f"{module} is not installed (pip install -e '.[test]')")
+    require_modules(module, extra="test")
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:

@@ -5,20 +5,16 @@ its folder, and a run that keeps crashing stopping the experiment with an error 
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-if importlib.util.find_spec("ray") is None:
-    if os.environ.get("CI") == "true":
-        pytest.fail("ray is not installed, but CI must run the Ray experiment tests (pip install -e '.[test]')",
-                    pytrace=False)
-    pytest.skip(reason="ray is not installed (the optional ray extra: pip install 'arena[ray]')", allow_module_level=True)
+from arena.testing.skips import require_modules
+
+require_modules("ray", extra="ray", module=True)
 
 import experiment_faults  # noqa: E402
 from ai.learners import experiment  # noqa: E402

@@ -5,7 +5,6 @@ run (the optional ``ray`` extra; required when CI=true)."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import os
 import signal
 import subprocess
@@ -15,11 +14,9 @@ from pathlib import Path
 
 import pytest
 
-if importlib.util.find_spec("ray") is None:
-    if os.environ.get("CI") == "true":
-        pytest.fail("ray is not installed, but CI must run the Ray experiment tests (pip install -e '.[test]')",
-                    pytrace=False)
-    pytest.skip(reason="ray is not installed (the optional ray extra: pip install 'arena[ray]')", allow_module_level=True)
+from arena.testing.skips import require_modules
+
+require_modules("ray", extra="ray", module=True)
 
 pytestmark = pytest.mark.slow
 

@@ -4,17 +4,13 @@ Ray cluster give the in-process run's weights, search log, curve and episodes (t
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import os
 
 import pytest
 
-if importlib.util.find_spec("ray") is None:
-    if os.environ.get("CI") == "true":
-        pytest.fail("ray is not installed, but CI must run the Ray league tests (pip install -e '.[test]')",
-                    pytrace=False)
-    pytest.skip(reason="ray is not installed (the optional ray extra: pip install 'arena[ray]')", allow_module_level=True)
+from arena.testing.skips import require_modules
+
+require_modules("ray", extra="ray", module=True)
 
 from pathlib import Path  # noqa: E402
 

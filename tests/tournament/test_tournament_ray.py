@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-import os
 from pathlib import Path
 
 import pytest
 
+from arena.testing.skips import require_modules
+
 HERE = Path(__file__).resolve().parent
 FAULTY = str(HERE / "faulty_teams.py")
 
-if importlib.util.find_spec("ray") is None:
-    if os.environ.get("CI") == "true":
-        pytest.fail("ray is not installed, but CI must run the Ray runner tests (pip install -e '.[test]')",
-                    pytrace=False)
-    pytest.skip(reason="ray is not installed (the optional ray extra: pip install 'arena[ray]')", allow_module_level=True)
+require_modules("ray", extra="ray", module=True)
 
 pytestmark = pytest.mark.slow  # starting Ray takes a few seconds
 

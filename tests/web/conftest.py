@@ -7,13 +7,14 @@ where a missing browser is a failure.
 from __future__ import annotations
 
 import functools
-import os
 import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
 import pytest
+
+from arena.testing.skips import missing
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run"]
@@ -34,10 +35,7 @@ def needs_a_browser():
     """Skip (or, in CI, fail) a browser test module when Chromium or Playwright is missing."""
     reason = _unavailable()
     if reason is not None:
-        message = f"browser tests need Chromium and Playwright: {reason}"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message + " (CI=true: not skipping)", pytrace=False)
-        pytest.skip(reason=message)
+        missing(f"browser tests need Chromium and Playwright: {reason}")
 
 
 @pytest.fixture(scope="module")

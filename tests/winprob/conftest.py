@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import itertools
-import os
 from pathlib import Path
 
 import pytest
 
 from arena.match import TimeBudget
 from arena.matches import play_match
+from arena.testing.skips import require_modules
 from replays import ReplayWriter
 
 RTS_TEAMS = ("scripted", "aggressive", "random", "defensive")
@@ -40,12 +40,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def sklearn_needed() -> None:
     """Skip a test without scikit-learn (the `winprob` extra), except under CI=true, where it must run."""
-    try:
-        import sklearn  # type: ignore[import-untyped]  # noqa: F401
-    except ImportError:
-        if os.environ.get("CI") == "true":
-            pytest.fail("scikit-learn is missing (CI=true: not skipping); pip install -e '.[test]'", pytrace=False)
-        pytest.skip("scikit-learn is not installed (pip install -e '.[winprob]')")
+    require_modules("sklearn", extra="winprob")
 
 
 @pytest.fixture(scope="session")
