@@ -39,6 +39,7 @@ def missing(reason: str, *, module: bool = False) -> NoReturn:
     `module=True` skips the whole test module when called at its top level (pytest's
     ``allow_module_level``); from a test or a fixture leave it False.
     """
+    __tracebackhide__ = True  # pytest then reports the caller's line, not this one
     if under_ci():
         pytest.fail(reason + CI_SUFFIX, pytrace=False)
     pytest.skip(reason, allow_module_level=module)
@@ -52,6 +53,7 @@ def require_modules(*names: str, extra: str, module: bool = False) -> None:
     collecting a test file stays cheap: Ray takes seconds to import.  A test that needs the import
     itself to work catches its ImportError and calls `missing`.
     """
+    __tracebackhide__ = True
     if not names:
         raise ValueError("require_modules needs at least one module name")
     absent = [name for name in names if not _findable(name)]

@@ -6,7 +6,9 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -14,6 +16,28 @@ from arena.testing.skips import CI_SUFFIX, missing, require_modules
 
 ROOT = Path(__file__).resolve().parents[2]
 REASON = "no chromium on PATH (apt-get install chromium)"
+
+
+def _outcome(guard: Callable[[], Any]) -> Any:
+    """The skip or failure `guard` raised: caught here, so that a wrong outcome cannot end this
+    test as skipped."""
+    try:
+        guard()
+    except (pytest.skip.Exception, pytest.fail.Exception) as outcome:
+        return outcome
+    raise AssertionError("the guard neither skipped nor failed")
+
+
+def _skipped(guard: Callable[[], Any]) -> Any:
+    outcome = _outcome(guard)
+    assert isinstance(outcome, pytest.skip.Exception), f"expected a skip, got {outcome!r}"
+    return outcome
+
+
+def _failed(guard: Callable[[], Any]) -> Any:
+    outcome = _outcome(guard)
+    assert isinstance(outcome, pytest.fail.Exception), f"expected a failure, got {outcome!r}"
+    return outcome
 
 
 @pytest.fixture
@@ -27,31 +51,26 @@ def ci(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_missing_skips_with_the_reason(not_ci: None) -> None:
-    with pytest.raises(pytest.skip.Exception) as skipped:
-        missing(REASON)
-    assert skipped.value.msg == REASON
-    assert not skipped.value.allow_module_level
+    skipped = _skipped(lambda: missing(REASON))
+    assert skipped.msg == REASON
+    assert not skipped.allow_module_level
 
 
 def test_missing_at_module_level_skips_the_module(not_ci: None) -> None:
-    with pytest.raises(pytest.skip.Exception) as skipped:
-        missing(REASON, module=True)
-    assert skipped.value.allow_module_level
+    assert _skipped(lambda: missing(REASON, module=True)).allow_module_level
 
 
 @pytest.mark.parametrize("value", ["false", "1", ""])
 def test_only_ci_true_counts_as_ci(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
     monkeypatch.setenv("CI", value)
-    with pytest.raises(pytest.skip.Exception):
-        missing(REASON)
+    _skipped(lambda: missing(REASON))
 
 
 @pytest.mark.parametrize("module", [False, True])
 def test_missing_fails_under_ci(ci: None, module: bool) -> None:
-    with pytest.raises(pytest.fail.Exception) as failed:
-        missing(REASON, module=module)
-    assert failed.value.msg == REASON + CI_SUFFIX
-    assert not failed.value.pytrace, "the reason is the whole message: no traceback"
+    failed = _failed(lambda: missing(REASON, module=module))
+    assert failed.msg == REASON + CI_SUFFIX
+    assert not failed.pytrace, "the reason is the whole message: no traceback"
 
 
 def test_require_modules_goes_on_when_all_are_found(ci: None) -> None:
@@ -59,17 +78,16 @@ def test_require_modules_goes_on_when_all_are_found(ci: None) -> None:
 
 
 def test_require_modules_names_the_absent_ones_and_the_extra(not_ci: None) -> None:
-    with pytest.raises(pytest.skip.Exception) as skipped:
-        require_modules("json", "no_such_module_a", "no_such_package_b.sub", extra="ray", module=True)
-    assert skipped.value.msg == ("no_such_module_a, no_such_package_b.sub are not installed "
+    skipped = _skipped(lambda: require_modules("json", "no_such_module_a", "no_such_package_b.sub", extra="ray",
+                                               module=True))
+    assert skipped.msg == ("no_such_module_a, no_such_package_b.sub are not installed "
                                  "(the optional ray extra: pip install -e '.[ray]')")
-    assert skipped.value.allow_module_level
+    assert skipped.allow_module_level
 
 
 def test_require_modules_fails_under_ci(ci: None) -> None:
-    with pytest.raises(pytest.fail.Exception) as failed:
-        require_modules("no_such_module_a", extra="rl")
-    assert failed.value.msg == "no_such_module_a is not installed (the optional rl extra: pip install -e '.[rl]')" + CI_SUFFIX
+    failed = _failed(lambda: require_modules("no_such_module_a", extra="rl"))
+    assert failed.msg == "no_such_module_a is not installed (the optional rl extra: pip install -e '.[rl]')" + CI_SUFFIX
 
 
 def test_require_modules_needs_a_name() -> None:
@@ -120,7 +138,8 @@ def test_a_real_pytest_run_skips_without_ci_and_fails_with_it(tmp_path: Path) ->
     here = _pytest(tmp_path, ci=False)
     assert here.returncode == 0, here.stdout + here.stderr
     assert "2 skipped" in here.stdout, here.stdout
-    assert "no_such_module_a is not installed (the optional ray extra: pip install -e '.[ray]')" in here.stdout
+    # The skip is reported at the guard's line in the test file (the helper hides its own frames).
+    assert "test_probe_module.py:4: no_such_module_a is not installed (the optional ray extra: pip install -e '.[ray]')" in here.stdout, here.stdout
     assert "no chromium on PATH (apt-get install chromium)" in here.stdout
     in_ci = _pytest(tmp_path, ci=True)
     assert in_ci.returncode == 1, in_ci.stdout + in_ci.stderr
