@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features, batched_selection
+from ai.learners import batched_features, batched_selection, batched_soccer
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain
@@ -143,16 +143,22 @@ class BatchedTrainer:
         self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"
                               and config.trace_lambda == 0.0)
         """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
+        self.views = LaneViews(self.batch)
         self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE,
                                                            instances=not self.batched_selection)
-                         if batched_features.supports(domain) else None)
+                         if batched_features.supports(domain) else self._soccer_features(domain))
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
-        self.views = LaneViews(self.batch)
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
         self.lane_seed = [0] * self.envs
 
     # -- set-up ----------------------------------------------------------------------------------
+    def _soccer_features(self, domain: Any) -> batched_soccer.SoccerBatchFeatures | None:
+        """The soccer domain's features over the batch (sharing the lane views' legal masks), or None."""
+        if not batched_soccer.supports(domain):
+            return None
+        return batched_soccer.SoccerBatchFeatures(domain, self.batch, LEARNER_SIDE, legal_masks=self.views.masks)
+
     def _info(self, side: int, opponent: str) -> MatchInfo:
         return MatchInfo(game=self.game.name, rules=self.game.rules_id, scenario=self.scenario, config=self.config,
                          team=side, units=self.units[side], num_actions=self.game.num_actions(self.config),
@@ -408,9 +414,14 @@ class LaneViews:
     def new_tick(self) -> None:
         self._masks = None
 
-    def observe(self, lane: int, side: int) -> dict[str, Any]:
+    def masks(self) -> np.ndarray:
+        """(B, units, actions) the batch's legal masks of this tick (computed once a tick)."""
         if self._masks is None:
             self._masks = self.batch.legal_actions()
+        return self._masks
+
+    def observe(self, lane: int, side: int) -> dict[str, Any]:
+        self.masks()
         b, config = self.batch, self.batch.lane_config(lane)
         st = self.statics[int(b.scenario[lane])]
         view: dict[str, Any] = {"game": self.game.rules_id, "tick": int(b.tick[lane]), "team": side,
