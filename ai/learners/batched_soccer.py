@@ -82,6 +82,9 @@ class SoccerBatchFeatures:
                           batch.unit_team, self.units, self.foes, geometry, self.side, self.domain.shoot_range,
                           self.domain.constraints == "narrowing", unary, edges, edge_count, pair, top, local_top,
                           cc, kind, agents, allowed, constraint_count)
+        # The last call's arrays, for the selection over the batch (`exact_batch`).
+        self.unary, self.pair, self.edges, self.edge_count = unary, pair, edges, edge_count
+        self.constraint_tables = (cc, kind, agents, allowed, constraint_count)
         x, y = batch.x[lanes][:, self.units], batch.y[lanes][:, self.units]
         positions = np.stack([x, y], axis=2).astype(np.float64)
         lane_masks = masks[lanes][:, self.units]
@@ -440,3 +443,254 @@ def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np
         cc[c], kind[c], agents[c, 0], agents[c, 1] = 4, PAIR, i, j
         c += 1
     return c
+
+
+# -- exact elimination over four players, for every lane in one call ----------------------------
+# `selection.solve_exact` on a complete coordination graph of four agents eliminates them in the
+# order 0, 1, 2, 3 (every vertex has no fill-in and the same bucket size: min-fill's ties go to
+# the lowest index), each bucket table the sum of the same factors in the same order; its only
+# draws are `rng.integers(ties)` while decoding.  numpy draws those by Lemire's bounded method on
+# the generator's 32-bit outputs (PCG64's `next_uint32`: the spare high half of the last 64-bit
+# output first, else a new output's low half, its high half kept).  Each lane gets `WORDS` raw
+# 64-bit outputs of its generator beforehand, and the generator is rewound to just after those it
+# used (`exact_batch`).
+AGENTS = 4
+WORDS = 4
+"""64-bit outputs drawn for a lane beforehand (four picks take at most two unless Lemire rejects)."""
+SOLVED, INFEASIBLE, MORE_WORDS = 0, 1, 2
+COMPLETE_EDGES = np.array([(i, j) for i in range(AGENTS) for j in range(i + 1, AGENTS)], dtype=np.int64)
+"""The coordination graph's edges when every pair of the four players is one (as `decide` lists them)."""
+_LOW32 = np.uint64(0xFFFFFFFF)
+_S32 = np.uint64(32)
+
+
+@kernel
+def _next32(words: np.ndarray, state: np.ndarray) -> int:
+    """PCG64's `next_uint32` over a lane's pre-drawn outputs; `state` is (next word, has a spare,
+    the spare); -1 when the words are used up."""
+    if state[1]:
+        state[1] = 0
+        return int(state[2])
+    if state[0] >= len(words):
+        return -1
+    word = words[state[0]]
+    state[0] += 1
+    state[1] = 1
+    state[2] = np.int64(word >> _S32)
+    return int(word & _LOW32)
+
+
+@kernel
+def _bounded(words: np.ndarray, state: np.ndarray, size: int) -> int:
+    """`Generator.integers(size)` for 1 < size < 2**32 (Lemire's method on 32-bit draws); -1 when out of words."""
+    limit = size  # rng + 1 in numpy's terms
+    draw = _next32(words, state)
+    if draw < 0:
+        return -1
+    m = np.uint64(draw) * np.uint64(limit)
+    leftover = int(m & _LOW32)
+    if leftover < limit:
+        threshold = (0xFFFFFFFF - (limit - 1)) % limit
+        while leftover < threshold:
+            draw = _next32(words, state)
+            if draw < 0:
+                return -1
+            m = np.uint64(draw) * np.uint64(limit)
+            leftover = int(m & _LOW32)
+    return int(m >> _S32)
+
+
+@kernel
+def _pick(weights: np.ndarray, words: np.ndarray, state: np.ndarray, tol: float) -> int:
+    """`selection._pick` with a generator: the best entry, ties (within `tol`) drawn uniformly; -1 when out of words."""
+    best = weights[0]
+    for w in weights:
+        best = max(best, w)
+    ties = 0
+    first = -1
+    for index in range(len(weights)):
+        if weights[index] >= best - tol:
+            if ties == 0:
+                first = index
+            ties += 1
+    if ties == 1:
+        return first
+    chosen = _bounded(words, state, ties)
+    if chosen < 0:
+        return -1
+    for index in range(len(weights)):
+        if weights[index] >= best - tol:
+            if chosen == 0:
+                return index
+            chosen -= 1
+    return -1
+
+
+@kernel
+def _exact_lanes(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray,
+                 kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
+                 min_choices: int, words: np.ndarray, draw_state: np.ndarray, tol: float, joints: np.ndarray,
+                 status: np.ndarray) -> None:
+    """Per lane: `linear.problem_from`'s problem (legal masks narrowed by the switched-on unary
+    constraints in constraint order, the switched-on pair constraints AND-ed per edge) solved as
+    `selection.solve_exact(problem, rng=...)` solves it (see above)."""
+    lanes, n, actions = masks.shape
+    edge_of = np.zeros((n, n), dtype=np.int64)
+    for e in range(len(COMPLETE_EDGES)):
+        edge_of[COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]] = e
+    for lane in range(lanes):
+        mask = masks[lane].copy()
+        ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
+        for t in range(on.shape[1]):
+            if not on[lane, t]:
+                continue
+            for c in range(constraint_count[lane]):
+                if cc[lane, c] != t:
+                    continue
+                a = agents[lane, c, 0]
+                if kind[lane, c] == UNARY:
+                    kept, had = 0, 0
+                    for action in range(actions):
+                        if mask[a, action]:
+                            had += 1
+                            if allowed[lane, c, 0, action]:
+                                kept += 1
+                    if kept >= min(min_choices, had) and kept > 0:
+                        for action in range(actions):
+                            mask[a, action] = mask[a, action] and allowed[lane, c, 0, action]
+                    continue
+                b = agents[lane, c, 1]
+                if a < b:
+                    e = edge_of[a, b]
+                    for i in range(actions):
+                        for j in range(actions):
+                            ok[e, i, j] = ok[e, i, j] and allowed[lane, c, i, j]
+                else:
+                    e = edge_of[b, a]
+                    for i in range(actions):
+                        for j in range(actions):
+                            ok[e, i, j] = ok[e, i, j] and allowed[lane, c, j, i]
+        status[lane] = _solve_four(mask, q_unary[lane], q_pair[lane], ok, words[lane], draw_state[lane], tol,
+                                   joints[lane])
+
+
+@kernel
+def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: np.ndarray, words: np.ndarray,
+                state: np.ndarray, tol: float, joint: np.ndarray) -> int:
+    """`solve_exact` of one four-agent problem on the complete graph (see above) into `joint`; its status."""
+    n, actions = mask.shape
+    doms = np.zeros((n, actions), dtype=np.int64)
+    sizes = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for action in range(actions):
+            if mask[i, action]:
+                doms[i, sizes[i]] = action
+                sizes[i] += 1
+        if sizes[i] == 0:
+            return INFEASIBLE
+    s0, s1, s2, s3 = sizes[0], sizes[1], sizes[2], sizes[3]
+    u = np.zeros((n, actions))
+    for i in range(n):
+        for p in range(sizes[i]):
+            u[i, p] = q_unary[i, doms[i, p]]
+    t = np.zeros((len(COMPLETE_EDGES), actions, actions))
+    for e in range(len(COMPLETE_EDGES)):
+        i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
+        constrained = False
+        for p in range(sizes[i]):
+            for r in range(sizes[j]):
+                t[e, p, r] = q_pair[e, doms[i, p], doms[j, r]]
+                if not ok[e, doms[i, p], doms[j, r]]:
+                    constrained = True
+        if constrained:  # `solve_exact` adds a 0 / -inf penalty table only to a scope with a forbidden pair
+            for p in range(sizes[i]):
+                for r in range(sizes[j]):
+                    t[e, p, r] = t[e, p, r] + (0.0 if ok[e, doms[i, p], doms[j, r]] else -np.inf)
+    e01, e02, e03, e12, e13, e23 = 0, 1, 2, 3, 4, 5
+    t0 = np.empty((s0, s1, s2, s3))
+    m0 = np.full((s1, s2, s3), -np.inf)
+    for a in range(s0):
+        for b in range(s1):
+            for c in range(s2):
+                for d in range(s3):
+                    v = ((u[0, a] + t[e01, a, b]) + t[e02, a, c]) + t[e03, a, d]
+                    t0[a, b, c, d] = v
+                    if a == 0 or v > m0[b, c, d]:
+                        m0[b, c, d] = v
+    t1 = np.empty((s1, s2, s3))
+    m1 = np.full((s2, s3), -np.inf)
+    for b in range(s1):
+        for c in range(s2):
+            for d in range(s3):
+                v = ((u[1, b] + t[e12, b, c]) + t[e13, b, d]) + m0[b, c, d]
+                t1[b, c, d] = v
+                if b == 0 or v > m1[c, d]:
+                    m1[c, d] = v
+    t2 = np.empty((s2, s3))
+    m2 = np.full(s3, -np.inf)
+    for c in range(s2):
+        for d in range(s3):
+            v = (u[2, c] + t[e23, c, d]) + m1[c, d]
+            t2[c, d] = v
+            if c == 0 or v > m2[d]:
+                m2[d] = v
+    t3 = np.empty(s3)
+    best = -np.inf
+    for d in range(s3):
+        t3[d] = u[3, d] + m2[d]
+        if d == 0 or t3[d] > best:
+            best = t3[d]
+    if not np.isfinite(0.0 + best):
+        return INFEASIBLE
+    c3 = _pick(t3, words, state, tol)
+    if c3 < 0:
+        return MORE_WORDS
+    c2 = _pick(t2[:, c3].copy(), words, state, tol)
+    if c2 < 0:
+        return MORE_WORDS
+    c1 = _pick(t1[:, c2, c3].copy(), words, state, tol)
+    if c1 < 0:
+        return MORE_WORDS
+    c0 = _pick(t0[:, c1, c2, c3].copy(), words, state, tol)
+    if c0 < 0:
+        return MORE_WORDS
+    joint[0], joint[1], joint[2], joint[3] = doms[0, c0], doms[1, c1], doms[2, c2], doms[3, c3]
+    return SOLVED
+
+
+def exact_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray,
+                constraint_tables: tuple[np.ndarray, ...], min_choices: int, rngs: Sequence[np.random.Generator],
+                tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """Every lane's joint action as `selection.solve_exact(linear.problem_from(...), rng=rngs[k])`
+    gives it, for four players on the complete graph: masks (L, 4, A), payoffs (L, 4, A) and
+    (L, 6, A, A) on `COMPLETE_EDGES`, the constraint types switched on (L, types), the features'
+    constraint tables (their lanes in the same order).  Returns (joints (L, 4), status (L,)):
+    `SOLVED`, `INFEASIBLE` (no draws made), or `MORE_WORDS` (the lane's generator is as it was:
+    solve it alone).  Each generator ends where `solve_exact` leaves it."""
+    count = len(rngs)
+    snapshots = [rng.bit_generator.state for rng in rngs]
+    words = np.stack([rng.bit_generator.random_raw(WORDS) for rng in rngs]) if count else np.zeros((0, WORDS), np.uint64)
+    draw_state = np.zeros((count, 3), dtype=np.int64)
+    for k, snapshot in enumerate(snapshots):
+        draw_state[k, 1], draw_state[k, 2] = snapshot["has_uint32"], snapshot["uinteger"]
+    joints = np.zeros((count, AGENTS), dtype=np.int64)
+    status = np.zeros(count, dtype=np.int64)
+    cc, kind, agents, allowed, constraint_count = constraint_tables
+    _exact_lanes(masks, q_unary, q_pair, on, cc, kind, agents, allowed, constraint_count, min_choices, words,
+                 draw_state, tol, joints, status)
+    for k, rng in enumerate(rngs):
+        generator = rng.bit_generator
+        if status[k] == MORE_WORDS:
+            generator.state = snapshots[k]
+            continue
+        unused = WORDS - int(draw_state[k, 0])
+        current = snapshots[k]  # `random_raw` leaves the spare 32-bit half alone; `advance` clears it
+        if unused:
+            generator.advance(-unused)
+            current = generator.state
+        wanted = (int(draw_state[k, 1]), int(draw_state[k, 2]))
+        if (current["has_uint32"], current["uinteger"]) != wanted:
+            state = generator.state
+            state["has_uint32"], state["uinteger"] = wanted
+            generator.state = state
+    return joints, status

@@ -94,3 +94,84 @@ def test_the_batched_soccer_features_cover_the_domain_without_tactics_only():
     grown = SoccerDomain()
     grown.unary_names = grown.unary_names + ("a_new_feature",)
     assert not supports(grown), "a domain with a feature this module does not compute must be decided per lane"
+
+
+def test_the_bounded_draws_equal_numpys_integers():
+    """`_bounded` is `Generator.integers(size)` (Lemire on PCG64's 32-bit draws), spare half included."""
+    from ai.learners.batched_soccer import _bounded
+
+    g = np.random.default_rng(4)
+    for trial in range(3000):
+        rng = np.random.default_rng(trial)
+        if g.random() < 0.5:
+            rng.integers(7, dtype=np.uint32)  # leaves a spare 32-bit half
+        size = int(g.integers(2, 12)) if trial % 3 else int(g.integers(2, 2**32 - 1))
+        state = rng.bit_generator.state
+        words = rng.bit_generator.random_raw(8)
+        draw_state = np.array([0, state["has_uint32"], state["uinteger"]], dtype=np.int64)
+        rng.bit_generator.state = state
+        assert _bounded(words, draw_state, size) == rng.integers(size), (trial, size)
+        after = rng.bit_generator.state
+        assert (after["has_uint32"], after["uinteger"]) == (draw_state[1], draw_state[2]), trial
+
+
+def _random_problems(g: np.random.Generator, lanes: int, actions: int = 9, types: int = 6):
+    """Four-player problems with many ties (payoffs from a few values), masks, and constraints of every kind."""
+    from ai.learners.batched_soccer import COMPLETE_EDGES
+
+    masks = g.random((lanes, 4, actions)) < 0.7
+    masks[:, :, 0] |= g.random((lanes, 4)) < 0.8
+    q_unary = g.choice([0.0, 0.0, 0.5, 1.0, -0.25], size=(lanes, 4, actions))
+    q_pair = g.choice([0.0, 0.0, 0.25, -0.5], size=(lanes, len(COMPLETE_EDGES), actions, actions))
+    slots = 12
+    count = g.integers(0, slots + 1, size=lanes)
+    cc = g.integers(0, types, size=(lanes, slots))
+    kind = (g.random((lanes, slots)) < 0.6).astype(np.int64)  # PAIR = 1
+    agents = np.stack([g.permutation(4)[:2] for _ in range(lanes * slots)]).reshape(lanes, slots, 2)
+    allowed = g.random((lanes, slots, actions, actions)) < g.choice([0.9, 0.2])  # some rounds mostly infeasible
+    on = g.random((lanes, types)) < 0.6
+    return masks, q_unary, q_pair, on, (cc, kind, agents, allowed, count)
+
+
+def test_exact_batch_equals_solve_exact_draw_for_draw():
+    """Joint actions, infeasibility and every generator's state after, against `problem_from` + `solve_exact`."""
+    from ai.learners.batched_soccer import COMPLETE_EDGES, INFEASIBLE, MORE_WORDS, SOLVED, exact_batch
+    from ai.learners.domain import ConstraintInstance
+    from ai.learners.linear import problem_from
+    from ai.learners.selection import solve_exact
+
+    g = np.random.default_rng(9)
+    outcomes = {SOLVED: 0, INFEASIBLE: 0, MORE_WORDS: 0}
+    tied = 0
+    for round_ in range(40):
+        lanes = 32
+        masks, q_unary, q_pair, on, tables = _random_problems(g, lanes)
+        cc, kind, agents, allowed, count = tables
+        min_choices = int(g.integers(1, 3))
+        rngs = [np.random.default_rng([round_, k]) for k in range(lanes)]
+        for k, rng in enumerate(rngs):
+            if k % 2:
+                rng.integers(3, dtype=np.uint32)  # a spare 32-bit half pending
+        copies = [np.random.default_rng([round_, k]) for k in range(lanes)]
+        for rng, copy in zip(rngs, copies):
+            copy.bit_generator.state = rng.bit_generator.state
+        joints, status = exact_batch(masks, q_unary, q_pair, on, tables, min_choices, rngs)
+        for k in range(lanes):
+            active = [ConstraintInstance(int(cc[k, c]), "pair" if kind[k, c] else "unary",
+                                         (int(agents[k, c, 0]), int(agents[k, c, 1])) if kind[k, c] else
+                                         (int(agents[k, c, 0]),), allowed[k, c] if kind[k, c] else allowed[k, c, 0])
+                      for c in range(int(count[k])) if on[k, cc[k, c]]]
+            problem = problem_from(masks[k], q_unary[k], COMPLETE_EDGES, q_pair[k], active, min_choices)
+            before = copies[k].bit_generator.state
+            expected, _ = solve_exact(problem, rng=copies[k])
+            tied += copies[k].bit_generator.state != before
+            outcomes[int(status[k])] += 1
+            if status[k] == MORE_WORDS:
+                copies[k].bit_generator.state = before
+            else:
+                assert (status[k] == INFEASIBLE) == (expected is None), (round_, k)
+                if expected is not None:
+                    assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
+            assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
+            assert rngs[k].random() == copies[k].random()
+    assert outcomes[SOLVED] > 800 and outcomes[INFEASIBLE] > 50 and tied > 300, (outcomes, tied)
