@@ -60,10 +60,10 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features, batched_selection, batched_soccer
+from ai.learners import batched_features, batched_selection, batched_soccer, selection
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
-from ai.learners.linear import LinearLearner, make_domain
+from ai.learners.linear import LinearLearner, make_domain, problem_from
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import NOOP, get_game, kit_of
@@ -148,6 +148,11 @@ class BatchedTrainer:
                                                            instances=not self.batched_selection)
                          if batched_features.supports(domain) else self._soccer_features(domain))
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
+        self.soccer_selection = (isinstance(self.features, batched_soccer.SoccerBatchFeatures)
+                                 and learner.kind in ("cg", "unary", "cgrl") and self.relational
+                                 and learner.team_size == batched_soccer.AGENTS and not learner.per_agent_top
+                                 and config.selection in ("auto", "exact"))
+        """Whether soccer's four players select by one exact-elimination kernel call per tick (`_act_soccer`)."""
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
         self.lane_seed = [0] * self.envs
@@ -226,6 +231,8 @@ class BatchedTrainer:
         self.views.new_tick()
         if self.features is not None and self.batched_selection:
             self._act_batched(playing, self.features.decisions(playing), joint)
+        elif self.soccer_selection:
+            self._act_soccer(playing, joint)
         elif self.features is not None:
             for lane, decision in zip(playing, self.features.decisions(playing)):
                 learner = self.lanes[lane]
@@ -376,6 +383,66 @@ class BatchedTrainer:
             w_unary += step * gradient_unary
             w_pair += step * gradient_pair
 
+    def _act_soccer(self, playing: list[int], joint: np.ndarray) -> None:
+        """Soccer's joint actions (four players, exact elimination): every lane as `LinearLearner.act`
+        makes it, its draws from its own generator in the same order; the lanes that do not explore
+        and whose switched-on constraints hold together are solved in one kernel call
+        (`batched_soccer.exact_batch`), the others lane by lane (`_choose_lane`)."""
+        features = self.features
+        assert isinstance(features, batched_soccer.SoccerBatchFeatures)
+        decisions = features.decisions(playing)
+        weights = self.learner.weights
+        assert weights is not None
+        kind = self.learner.kind
+        count, types = len(playing), len(features.domain.constraint_names)
+        complete = (features.edge_count == len(batched_soccer.COMPLETE_EDGES)) & np.all(
+            features.edges[:, :len(batched_soccer.COMPLETE_EDGES)] == batched_soccer.COMPLETE_EDGES, axis=(1, 2))
+        on = np.zeros((count, types), dtype=bool)
+        switched: list[Any] = []
+        epsilons: list[float] = []
+        queued: list[int] = []
+        alone: list[tuple[int, bool | None]] = []
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
+            switches = learner._top_level(decisions[k]) if kind in ("unary", "cgrl") else None
+            switched.append(switches)
+            epsilons.append(epsilon)
+            if switches:
+                for cc, value in switches.items():
+                    on[k, cc] = value
+            explores = bool(epsilon and learner._rng.random() < epsilon)  # `_select`'s draw, first level
+            if explores or not complete[k]:
+                alone.append((k, explores))
+            else:
+                queued.append(k)
+        chosen: dict[int, np.ndarray] = {}
+        if queued:
+            rows = np.array(queued)
+            # Payoffs of all queued lanes in two products (bit-equal to each lane's own, as in `_act_batched`).
+            q_unary = features.unary[rows] @ weights["unary"]
+            q_pair = features.pair[rows, :len(batched_soccer.COMPLETE_EDGES)] @ weights["pair"]
+            tables = tuple(table[rows] for table in features.constraint_tables)
+            joints, status = batched_soccer.exact_batch(np.stack([decisions[k].mask for k in queued]), q_unary, q_pair,
+                                                        on[rows], tables, features.domain.min_choices,
+                                                        [self.lanes[playing[k]]._rng for k in queued])
+            for r, k in enumerate(queued):
+                if status[r] == batched_soccer.SOLVED:
+                    chosen[k] = joints[r]
+                elif status[r] == batched_soccer.INFEASIBLE:  # no draws made: on to the unary constraints
+                    alone.append((k, None))
+                else:  # out of pre-drawn words: the generator is as it was, the lane decides alone
+                    alone.append((k, False))
+        for k, explores in alone:
+            first = 1 if explores is None else 0
+            chosen[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], epsilons[k], first,
+                                     explores)
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            if learner.training:
+                learner._learn(decisions[k], chosen[k], terminal=False)
+            joint[lane, self._own] = _learner_actions(chosen[k], self.units[LEARNER_SIDE])
+
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
         return read_only_observation(self.views.observe(lane, side))
@@ -482,6 +549,28 @@ class _GivenDecisions:
         decision, self.given = self.given, None
         assert decision is not None, "a lane learner acted without the batch's decision"
         return decision
+
+
+def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsilon: float, first_level: int,
+                 explores: bool | None) -> np.ndarray:
+    """`LinearLearner._choose_joint` from constraint level `first_level` (0: all switched on, 1: the
+    unary ones, 2: none) on, for a lane whose first level's exploration draw is already made
+    (`explores`; None: not yet, it is made here)."""
+    q_unary = learner._unary_values(decision)
+    q_pair = learner._pair_values(decision) if len(decision.edges) else np.zeros((0,) + decision.pair.shape[1:3])
+    active = [c for c in decision.constraints if learner._switched_on(c, switches)]
+    levels = (active, [c for c in active if c.kind == "unary"], [])
+    for level in range(first_level, len(levels)):
+        if level == first_level and explores is not None:
+            explore = explores
+        else:
+            explore = bool(epsilon and learner._rng.random() < epsilon)
+        problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, levels[level], learner.domain.min_choices)
+        found = (selection.sample_feasible(problem, learner._rng) if explore
+                 else selection.solve_exact(problem, rng=learner._rng)[0])
+        if found is not None:
+            return np.asarray(found, dtype=np.int64)
+    return np.zeros(len(decision.units), dtype=np.int64)
 
 
 def _learner_actions(actions: np.ndarray, units: tuple[int, ...]) -> Any:
