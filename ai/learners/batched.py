@@ -42,7 +42,8 @@ built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  Whe
 tick's time goes is in bench/README.md.
 
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
-`arena.vector.rts_aggressive`, tested equal to the team; `noop`); any other team spec is one team
+`arena.vector.rts_aggressive`, soccer's by `batched_soccer.aggressive_actions`, each tested equal
+to the team; `noop`); any other team spec is one team
 object per lane, built afresh for each episode and called lane by lane with the single engine's
 observation, as in a match.
 
@@ -76,7 +77,7 @@ from arena.seeding import derive_seed
 
 BATCHED_LEARNERS = CENTRALIZED
 """The learners the batched trainer trains (the distributed ones train one match at a time)."""
-BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("noop",)}
+BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("aggressive", "noop")}
 """Per game, the opponent specs that act over the whole batch; any other spec plays lane by lane."""
 LEARNER_SIDE, OPPONENT_SIDE = 0, 1
 """The learner trains as team 0, as in `ai.learners.train`."""
@@ -594,6 +595,8 @@ def _batched_opponent(game: str, spec: str) -> Any:
         return None
     if spec == "noop":
         return lambda batch: NOOP
+    if game == "soccer":
+        return lambda batch: batched_soccer.aggressive_actions(batch, OPPONENT_SIDE)
     try:
         from arena.vector import rts_aggressive
     except ImportError:  # arena.vector needs gymnasium (an extra): the team then plays lane by lane

@@ -694,3 +694,162 @@ def exact_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: 
             state["has_uint32"], state["uinteger"] = wanted
             generator.state = state
     return joints, status
+
+
+# -- the `aggressive` team over the batch -------------------------------------------------------
+_MIRRORED = np.array([0, 1, 4, 3, 2], dtype=np.int64)
+"""Canonical moves -> the engine's for team 1 (E and W swap), as `Pitch.real`."""
+_STEP_X = np.array([0, 0, 1, 0, -1], dtype=np.int64)
+_STEP_Y = np.array([0, -1, 0, 1, 0], dtype=np.int64)
+_STAY, _NORTH, _EAST, _SOUTH, _WEST = 0, 1, 2, 3, 4
+
+
+def aggressive_actions(batch: Any, side: int) -> np.ndarray:
+    """(B, side's players) the actions `ai.soccer.aggressive.AggressiveTeam` plays in every lane
+    (a finished lane: every player stays), from the batch's arrays."""
+    units = np.flatnonzero(batch.unit_team == side).astype(np.int64)
+    foes = np.flatnonzero(batch.unit_team != side).astype(np.int64)
+    geometry = np.array([(c.width, c.height, c.goal_rows[0], c.goal_rows[1], c.shoot_range) for c in batch.configs],
+                        dtype=np.int64)[batch.scenario]
+    out = np.zeros((batch.batch_size, len(units)), dtype=np.int64)
+    _aggressive_lanes(batch.x, batch.y, batch.ball_holder, batch.done, batch.unit_team, units, foes, geometry, side, out)
+    return out
+
+
+@kernel
+def _on_cells(x: int, y: int, xs: np.ndarray, ys: np.ndarray) -> bool:
+    for k in range(len(xs)):
+        if xs[k] == x and ys[k] == y:
+            return True
+    return False
+
+
+@kernel
+def _step_toward(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: np.ndarray, foe_x: np.ndarray,
+                 foe_y: np.ndarray, extra_x: np.ndarray, extra_y: np.ndarray, with_foes: bool) -> int:
+    """`Pitch.step_toward`: a step nearer the target (the larger gap's axis first) onto a cell not
+    blocked (own players, opponents when `with_foes`, the extra cells), else STAY."""
+    gx, gy = tx - x, ty - y
+    if gx == 0 and gy == 0:
+        return _STAY
+    mx = _EAST if gx > 0 else _WEST
+    my = _SOUTH if gy > 0 else _NORTH
+    first, second = (mx, my) if abs(gx) >= abs(gy) else (my, mx)
+    for turn in range(2):
+        a = first if turn == 0 else second
+        if (a == mx and gx == 0) or (a == my and gy == 0):
+            continue
+        nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
+        if not (_on_cells(nx, ny, mine_x, mine_y) or (with_foes and _on_cells(nx, ny, foe_x, foe_y))
+                or _on_cells(nx, ny, extra_x, extra_y)):
+            return a
+    return _STAY
+
+
+@kernel
+def _aggressive_lanes(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, done: np.ndarray, unit_team: np.ndarray,
+                      units: np.ndarray, foes: np.ndarray, geometry: np.ndarray, side: int, out: np.ndarray) -> None:
+    """`AggressiveTeam.act` of every lane, in the canonical frame (see `ai.soccer.tactics`)."""
+    n, f = len(units), len(foes)
+    mine_x = np.zeros(n, dtype=np.int64)
+    mine_y = np.zeros(n, dtype=np.int64)
+    foe_x = np.zeros(f, dtype=np.int64)
+    foe_y = np.zeros(f, dtype=np.int64)
+    extra_x = np.zeros(4, dtype=np.int64)
+    extra_y = np.zeros(4, dtype=np.int64)
+    for lane in range(len(holders)):
+        if done[lane]:
+            out[lane, :] = _STAY
+            continue
+        width, height, g0, g1, shoot_range = (geometry[lane, 0], geometry[lane, 1], geometry[lane, 2],
+                                              geometry[lane, 3], geometry[lane, 4])
+        for i in range(n):
+            x = xs[lane, units[i]]
+            mine_x[i], mine_y[i] = (width - 1 - x if side == 1 else x), ys[lane, units[i]]
+        for j in range(f):
+            x = xs[lane, foes[j]]
+            foe_x[j], foe_y[j] = (width - 1 - x if side == 1 else x), ys[lane, foes[j]]
+        holder = holders[lane]
+        carrier, foe_carrier = -1, -1
+        for i in range(n):
+            if units[i] == holder:
+                carrier = i
+        for j in range(f):
+            if foes[j] == holder:
+                foe_carrier = j
+        if carrier >= 0:
+            bx, by = mine_x[carrier], mine_y[carrier]
+        else:
+            bx, by = foe_x[foe_carrier], foe_y[foe_carrier]
+        for i in range(n):
+            x, y = mine_x[i], mine_y[i]
+            if i == carrier:
+                if g0 <= y <= g1 and width - x <= shoot_range:
+                    action = SHOOT
+                else:
+                    action = _dribble_at_goal(x, y, width, height, g0, g1, shoot_range, mine_x, mine_y, foe_x, foe_y)
+            elif carrier >= 0:
+                # Around the own carrier: N, its front (E), S, W, as `AggressiveTeam` lists them.
+                extra_x[0], extra_y[0] = bx, by - 1
+                extra_x[1], extra_y[1] = bx + 1, by
+                extra_x[2], extra_y[2] = bx, by + 1
+                extra_x[3], extra_y[3] = bx - 1, by
+                if x == bx + 1 and y == by:
+                    aside = y + (1 if 2 * y < height else -1)
+                    ball = np.array([bx], dtype=np.int64)
+                    action = _step_toward(x, y, x, aside, mine_x, mine_y, foe_x, foe_y, ball,
+                                          np.array([by], dtype=np.int64), True)
+                elif _on_cells(x, y, extra_x, extra_y):
+                    action = _STAY
+                else:
+                    action = _step_toward(x, y, bx, by, mine_x, mine_y, foe_x, foe_y, extra_x, extra_y, True)
+            else:
+                # Toward the ball, into the opposing carrier's cell once adjacent (a tackle): only
+                # the own players' cells other than the ball's are blocked.
+                action = _step_toward_past(x, y, bx, by, mine_x, mine_y)
+            out[lane, i] = _MIRRORED[action] if side == 1 and action < SHOOT else action
+
+
+@kernel
+def _step_toward_past(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: np.ndarray) -> int:
+    """`Pitch.step_toward` with the own players' cells blocked, except the target's."""
+    gx, gy = tx - x, ty - y
+    if gx == 0 and gy == 0:
+        return _STAY
+    mx = _EAST if gx > 0 else _WEST
+    my = _SOUTH if gy > 0 else _NORTH
+    first, second = (mx, my) if abs(gx) >= abs(gy) else (my, mx)
+    for turn in range(2):
+        a = first if turn == 0 else second
+        if (a == mx and gx == 0) or (a == my and gy == 0):
+            continue
+        nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
+        if not (_on_cells(nx, ny, mine_x, mine_y) and not (nx == tx and ny == ty)):
+            return a
+    return _STAY
+
+
+@kernel
+def _dribble_at_goal(x: int, y: int, width: int, height: int, g0: int, g1: int, shoot_range: int,
+                     mine_x: np.ndarray, mine_y: np.ndarray, foe_x: np.ndarray, foe_y: np.ndarray) -> int:
+    """`tactics.dribble_at_goal`: east, or toward the mouth rows once near it, sidestepping an occupied cell."""
+    if y < g0:
+        toward = _SOUTH
+    elif y > g1:
+        toward = _NORTH
+    else:
+        toward = _SOUTH if 2 * y < g0 + g1 else _NORTH
+    away = _NORTH if toward == _SOUTH else _SOUTH
+    near = width - x <= shoot_range
+    in_mouth = g0 <= y <= g1
+    order = np.array([toward, _EAST, -1]) if near and not in_mouth else np.array([_EAST, toward, away])
+    for a in order:
+        if a < 0:
+            continue
+        nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
+        if 0 <= nx < width and 0 <= ny < height and not (_on_cells(nx, ny, mine_x, mine_y)
+                                                         or _on_cells(nx, ny, foe_x, foe_y)):
+            return a
+    if x == width - 1 and in_mouth:
+        return _EAST
+    return _STAY

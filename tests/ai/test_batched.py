@@ -31,7 +31,8 @@ def _assert_same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
 
 @pytest.mark.parametrize("game, scenario, opponent, episodes, max_ticks", [
     ("rts", "10v10", "aggressive", 3, None),     # the batched `aggressive` opponent
-    ("soccer", "4v4", "aggressive", 2, 120),     # `aggressive` lane by lane
+    ("soccer", "4v4", "aggressive", 2, 120),     # the batched soccer `aggressive`, selection in one kernel call
+    ("soccer", "4v4", "defensive", 2, 120),      # a lane-by-lane soccer opponent
     ("rts", "10v13", "unpredictable", 1, 150),   # a lane-by-lane RTS opponent, squads of two sizes
 ])
 def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, opponent, episodes, max_ticks):
@@ -43,7 +44,7 @@ def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, 
     # The same episodes: each one's opponent, score difference and length.
     assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
     assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
-    assert (opponent in BATCHED_OPPONENTS[game]) == ((game, opponent) == ("rts", "aggressive"))
+    assert (opponent in BATCHED_OPPONENTS[game]) == (opponent == "aggressive")
 
 
 def test_several_lanes_are_a_function_of_seed_and_lane_count(tmp_path):

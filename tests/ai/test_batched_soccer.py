@@ -175,3 +175,90 @@ def test_exact_batch_equals_solve_exact_draw_for_draw():
             assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
             assert rngs[k].random() == copies[k].random()
     assert outcomes[SOLVED] > 800 and outcomes[INFEASIBLE] > 50 and tied > 300, (outcomes, tied)
+
+
+@pytest.mark.parametrize("scenario", ["4v4", "8v8"])
+def test_the_batched_aggressive_team_equals_the_team_lane_by_lane(scenario):
+    from ai.learners.batched_soccer import aggressive_actions
+    from ai.soccer.aggressive import AggressiveTeam
+    from ai.team import MatchInfo
+
+    game = get_game("soccer")
+    config = game.make_config(scenario)
+    batch = SoccerBatch(config, 6, seed=5, auto_reset=True)
+    views = LaneViews(batch)
+    teams = []
+    for side in (0, 1):
+        team = AggressiveTeam()
+        team.reset(MatchInfo(game="soccer", rules=game.rules_id, scenario=scenario, config=config, team=side,
+                             units=tuple(game.team_units(config, side).tolist()), num_actions=game.num_actions(config),
+                             action_names=game.action_names(config), opponent="x"), 0)
+        teams.append(team)
+    policy = np.random.default_rng(2)
+    compared, shots = 0, 0
+    for tick in range(300):
+        views.new_tick()
+        joint = random_actions(batch, policy)
+        for side in (0, 1):
+            got = aggressive_actions(batch, side)
+            units = np.flatnonzero(batch.unit_team == side)
+            for lane in range(batch.batch_size):
+                expected = teams[side].act(read_only_observation(views.observe(lane, side)))
+                assert got[lane].tolist() == list(expected), (tick, lane, side, got[lane], expected)
+                compared += 1
+                shots += int(np.sum(got[lane] == 5))
+            # Side 0 plays `aggressive` most of the time (goals, tackles, kick-offs), side 1 at random.
+            if side == 0:
+                keep = policy.random(len(units)) < 0.8
+                joint[:, units] = np.where(keep[None, :], got, joint[:, units])
+        batch.step(joint)
+    assert compared > 3000 and shots > 20, (compared, shots)
+
+
+def _weights(tmp_path: Path, name: str, **kwargs) -> dict[str, np.ndarray]:
+    from ai.learners.distributed import load_learner
+    from ai.learners.train import TrainSetup, train
+
+    train(TrainSetup(out=tmp_path / name, eval_matches=0, **kwargs))
+    return load_learner(tmp_path / name / "team.npz").weights
+
+
+def test_one_soccer_lane_on_the_kernel_path_equals_the_loop(tmp_path, monkeypatch):
+    """Soccer CGRL against `aggressive` takes the batched path (features, opponent and selection
+    over the batch; exploring lanes alone), and with one lane it trains exactly as the per-lane loop."""
+    from ai.learners import batched, batched_soccer
+
+    calls = {"kernel": 0, "alone": 0, "opponent": 0}
+
+    def counted(module, name, key):
+        function = getattr(module, name)
+
+        def wrapper(*args, **kwargs):
+            calls[key] += 1
+            return function(*args, **kwargs)
+        monkeypatch.setattr(module, name, wrapper)
+
+    counted(batched_soccer, "exact_batch", "kernel")
+    counted(batched, "_choose_lane", "alone")
+    counted(batched_soccer, "aggressive_actions", "opponent")
+    common = dict(game="soccer", scenario="4v4", learner="cgrl", opponent="aggressive", episodes=3, seed=4,
+                  max_ticks=150)
+    per_lane = _weights(tmp_path, "loop", **common)
+    assert calls == {"kernel": 0, "alone": 0, "opponent": 0}
+    batched_weights = _weights(tmp_path, "batched", envs=1, **common)
+    assert per_lane.keys() == batched_weights.keys()
+    for key in per_lane:
+        assert np.array_equal(per_lane[key], batched_weights[key]), key
+    assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
+    assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
+    assert calls["kernel"] > 300 and calls["alone"] > 30 and calls["opponent"] > 300, calls
+
+
+def test_several_soccer_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
+    common = dict(game="soccer", scenario="4v4", learner="cgrl", opponent="aggressive", episodes=5, seed=3, envs=3,
+                  eval_every=5, max_ticks=100)
+    first = _weights(tmp_path, "first", **common)
+    second = _weights(tmp_path, "second", **common)
+    assert all(np.array_equal(first[k], second[k]) for k in first)
+    other = _weights(tmp_path, "two_lanes", **{**common, "envs": 2})
+    assert any(not np.array_equal(first[k], other[k]) for k in first), "the lane count changes the update order"
