@@ -154,6 +154,8 @@ class BatchedTrainer:
                                  and learner.team_size == batched_soccer.AGENTS and not learner.per_agent_top
                                  and config.selection in ("auto", "exact"))
         """Whether soccer's four players select by one exact-elimination kernel call per tick (`_act_soccer`)."""
+        self.soccer_sarsa = self.soccer_selection and config.reward == "team" and config.trace_lambda == 0.0
+        """Whether soccer's SARSA updates of all lanes are made together (`_learn_soccer`)."""
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
         self.lane_seed = [0] * self.envs
@@ -438,11 +440,64 @@ class BatchedTrainer:
             first = 1 if explores is None else 0
             chosen[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], epsilons[k], first,
                                      explores)
+        if self.soccer_sarsa:
+            self._learn_soccer(playing, decisions, chosen)
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
-            if learner.training:
+            if learner.training and not self.soccer_sarsa:
                 learner._learn(decisions[k], chosen[k], terminal=False)
             joint[lane, self._own] = _learner_actions(chosen[k], self.units[LEARNER_SIDE])
+
+    def _learn_soccer(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray]) -> None:
+        """`_learn_batched` for soccer's features: every training lane's SARSA update of its previous
+        step (one-step, team reward, relational weights), this tick's joint features gathered for all
+        lanes at once, each TD error from the weights as they stand before this tick's updates, the
+        updates applied in lane order."""
+        features = self.features
+        assert isinstance(features, batched_soccer.SoccerBatchFeatures)
+        weights = self.learner.weights
+        assert weights is not None
+        w_unary, w_pair = weights["unary"], weights["pair"]
+        count, agents = len(playing), len(self._own)
+        joints = np.stack([chosen[k] for k in range(count)])
+        unary = features.unary[np.arange(count)[:, None], np.arange(agents)[None, :], joints]      # (L, N, Ku)
+        lane_of = np.repeat(np.arange(count), features.edge_count)
+        slot = np.concatenate([np.arange(e) for e in features.edge_count.tolist()]) if count else lane_of
+        edges = features.edges[lane_of, slot]
+        pair = features.pair[lane_of, slot, joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]  # (E, Kp)
+        edge_start = np.zeros(count + 1, dtype=np.int64)
+        edge_start[1:] = np.cumsum(features.edge_count)
+        unary_q = (unary @ w_unary).sum(axis=1)
+        pair_q = pair @ w_pair
+        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
+        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            if not learner.training:
+                continue
+            lo, hi = edge_start[k], edge_start[k + 1]
+            previous = learner._pending
+            reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
+            learner._pending = {"decision": decisions[k], "joint": chosen[k], "phi": (unary[k], pair[lo:hi])}
+            if previous is None:
+                continue
+            # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them.
+            next_q = float(unary_q[k])
+            if hi > lo:
+                next_q += float(pair_q[lo:hi].sum())
+            phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
+            value = float((phi_unary @ w_unary).sum())
+            if len(phi_pair):
+                value += float((phi_pair @ w_pair).sum())
+            delta = reward + gamma * next_q - value
+            gradient_unary = phi_unary.sum(axis=0)
+            gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
+            norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
+            learner._traces = {"unary": gradient_unary, "pair": gradient_pair}
+            updates.append((alpha * delta / norm, gradient_unary, gradient_pair))
+        for step, gradient_unary, gradient_pair in updates:
+            w_unary += step * gradient_unary
+            w_pair += step * gradient_pair
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
