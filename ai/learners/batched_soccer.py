@@ -457,6 +457,8 @@ def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np
 AGENTS = 4
 WORDS = 4
 """64-bit outputs drawn for a lane beforehand (four picks take at most two unless Lemire rejects)."""
+SAMPLE_WORDS = 6
+"""The same for sampling (at most eight 32-bit draws: one per free agent, one per eliminated one)."""
 SOLVED, INFEASIBLE, MORE_WORDS = 0, 1, 2
 COMPLETE_EDGES = np.array([(i, j) for i in range(AGENTS) for j in range(i + 1, AGENTS)], dtype=np.int64)
 """The coordination graph's edges when every pair of the four players is one (as `decide` lists them)."""
@@ -527,51 +529,219 @@ def _pick(weights: np.ndarray, words: np.ndarray, state: np.ndarray, tol: float)
 
 
 @kernel
+def _lane_tables(lane: int, masks: np.ndarray, on: np.ndarray, cc: np.ndarray, kind: np.ndarray, agents: np.ndarray,
+                 allowed: np.ndarray, constraint_count: np.ndarray, min_choices: int, mask: np.ndarray,
+                 ok: np.ndarray) -> None:
+    """Lane `lane`'s `linear.problem_from` problem into `mask` (N, A) and `ok` (edges, A, A): the
+    legal masks narrowed by the switched-on unary constraints in constraint order, the switched-on
+    pair constraints AND-ed per edge (of `COMPLETE_EDGES`)."""
+    n, actions = mask.shape
+    mask[:, :] = masks[lane]
+    ok[:, :, :] = True
+    for t in range(on.shape[1]):
+        if not on[lane, t]:
+            continue
+        for c in range(constraint_count[lane]):
+            if cc[lane, c] != t:
+                continue
+            a = agents[lane, c, 0]
+            if kind[lane, c] == UNARY:
+                kept, had = 0, 0
+                for action in range(actions):
+                    if mask[a, action]:
+                        had += 1
+                        if allowed[lane, c, 0, action]:
+                            kept += 1
+                if kept >= min(min_choices, had) and kept > 0:
+                    for action in range(actions):
+                        mask[a, action] = mask[a, action] and allowed[lane, c, 0, action]
+                continue
+            b = agents[lane, c, 1]
+            low, high = min(a, b), max(a, b)
+            e = low * n - low * (low + 1) // 2 + high - low - 1  # its index in COMPLETE_EDGES
+            for i in range(actions):
+                for j in range(actions):
+                    ok[e, i, j] = ok[e, i, j] and (allowed[lane, c, i, j] if a < b else allowed[lane, c, j, i])
+
+
+@kernel
 def _exact_lanes(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray,
                  kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
                  min_choices: int, words: np.ndarray, draw_state: np.ndarray, tol: float, joints: np.ndarray,
                  status: np.ndarray) -> None:
-    """Per lane: `linear.problem_from`'s problem (legal masks narrowed by the switched-on unary
-    constraints in constraint order, the switched-on pair constraints AND-ed per edge) solved as
-    `selection.solve_exact(problem, rng=...)` solves it (see above)."""
+    """Per lane: `linear.problem_from`'s problem solved as `selection.solve_exact(problem, rng=...)`
+    solves it (see above)."""
     lanes, n, actions = masks.shape
-    edge_of = np.zeros((n, n), dtype=np.int64)
-    for e in range(len(COMPLETE_EDGES)):
-        edge_of[COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]] = e
+    mask = np.zeros((n, actions), dtype=np.bool_)
+    ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
     for lane in range(lanes):
-        mask = masks[lane].copy()
-        ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
-        for t in range(on.shape[1]):
-            if not on[lane, t]:
-                continue
-            for c in range(constraint_count[lane]):
-                if cc[lane, c] != t:
-                    continue
-                a = agents[lane, c, 0]
-                if kind[lane, c] == UNARY:
-                    kept, had = 0, 0
-                    for action in range(actions):
-                        if mask[a, action]:
-                            had += 1
-                            if allowed[lane, c, 0, action]:
-                                kept += 1
-                    if kept >= min(min_choices, had) and kept > 0:
-                        for action in range(actions):
-                            mask[a, action] = mask[a, action] and allowed[lane, c, 0, action]
-                    continue
-                b = agents[lane, c, 1]
-                if a < b:
-                    e = edge_of[a, b]
-                    for i in range(actions):
-                        for j in range(actions):
-                            ok[e, i, j] = ok[e, i, j] and allowed[lane, c, i, j]
-                else:
-                    e = edge_of[b, a]
-                    for i in range(actions):
-                        for j in range(actions):
-                            ok[e, i, j] = ok[e, i, j] and allowed[lane, c, j, i]
+        _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
         status[lane] = _solve_four(mask, q_unary[lane], q_pair[lane], ok, words[lane], draw_state[lane], tol,
                                    joints[lane])
+
+
+@kernel
+def _sample_lanes(masks: np.ndarray, on: np.ndarray, cc: np.ndarray, kind: np.ndarray, agents: np.ndarray,
+                  allowed: np.ndarray, constraint_count: np.ndarray, min_choices: int, words: np.ndarray,
+                  draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
+    """Per lane: a joint action drawn from `linear.problem_from`'s feasible set as
+    `selection.sample_feasible(problem, rng)` draws it (see `_sample_four`)."""
+    lanes, n, actions = masks.shape
+    mask = np.zeros((n, actions), dtype=np.bool_)
+    ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
+    for lane in range(lanes):
+        _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
+        status[lane] = _sample_four(mask, ok, words[lane], draw_state[lane], joints[lane])
+
+
+@kernel
+def _draw_below(words: np.ndarray, state: np.ndarray, size: int) -> int:
+    """`Generator.integers(size)`: no draw for a single value; -1 when out of words."""
+    if size <= 1:
+        return 0
+    return _bounded(words, state, size)
+
+
+@kernel
+def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.ndarray, joint: np.ndarray) -> int:
+    """`selection.sample_feasible` of one four-agent problem into `joint`; its status.
+
+    Its sum-product elimination runs over the constrained agents in min-fill order (fewest fill-in
+    edges, then the smaller bucket, then the lower index), the free agents are drawn first, one
+    `integers(domain)` each, then each eliminated agent in reverse order by `integers(total)` over
+    its bucket's counts.  Counts are integers, so every factor is kept here as a dense table over
+    all four domains (constant along the agents outside its scope): the same counts, hence the
+    same draws."""
+    n, actions = mask.shape
+    doms = np.zeros((n, actions), dtype=np.int64)
+    sizes = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for action in range(actions):
+            if mask[i, action]:
+                doms[i, sizes[i]] = action
+                sizes[i] += 1
+        if sizes[i] == 0:
+            return INFEASIBLE
+    stride = np.ones(n, dtype=np.int64)
+    for i in range(n - 2, -1, -1):
+        stride[i] = stride[i + 1] * sizes[i + 1]
+    total_size = stride[0] * sizes[0]
+    edges = len(COMPLETE_EDGES)
+    constrained = np.zeros(edges, dtype=np.bool_)
+    bound = np.zeros(n, dtype=np.bool_)
+    adjacent = np.zeros((n, n), dtype=np.bool_)
+    for e in range(edges):
+        i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
+        for p in range(sizes[i]):
+            for r in range(sizes[j]):
+                if not ok[e, doms[i, p], doms[j, r]]:
+                    constrained[e] = True
+        if constrained[e]:
+            bound[i] = bound[j] = True
+            adjacent[i, j] = adjacent[j, i] = True
+    # Min-fill order over the constraint graph of the bound agents (`selection._greedy_order`).
+    order = np.zeros(n, dtype=np.int64)
+    eliminated = np.zeros(n, dtype=np.bool_)
+    steps = 0
+    for _ in range(n):
+        best, best_fill, best_size = -1, 0, 0
+        for v in range(n):
+            if not bound[v] or eliminated[v]:
+                continue
+            degree, size, fill = 0, sizes[v], 0
+            for u in range(n):
+                if adjacent[v, u]:
+                    degree += 1
+                    size *= sizes[u]
+            if degree >= 2:
+                linked = 0
+                for u in range(n):
+                    for w in range(n):
+                        if adjacent[v, u] and adjacent[v, w] and adjacent[u, w]:
+                            linked += 1
+                fill = degree * (degree - 1) // 2 - linked // 2
+            if best < 0 or fill < best_fill or (fill == best_fill and size < best_size):
+                best, best_fill, best_size = v, fill, size
+        if best < 0:
+            break
+        for u in range(n):
+            if adjacent[best, u]:
+                for w in range(n):
+                    if w != u and adjacent[best, w]:
+                        adjacent[u, w] = True
+        for u in range(n):
+            adjacent[best, u] = adjacent[u, best] = False
+        eliminated[best] = True
+        order[steps] = best
+        steps += 1
+    # Sum-product elimination over dense tables: the pool's factors, their scopes as bit masks.
+    pool = np.ones((edges + n, total_size), dtype=np.int64)
+    scope = np.zeros(edges + n, dtype=np.int64)
+    alive = np.zeros(edges + n, dtype=np.bool_)
+    for e in range(edges):
+        if not constrained[e]:
+            continue
+        i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
+        for index in range(total_size):
+            p, r = (index // stride[i]) % sizes[i], (index // stride[j]) % sizes[j]
+            pool[e, index] = 1 if ok[e, doms[i, p], doms[j, r]] else 0
+        scope[e] = (1 << i) | (1 << j)
+        alive[e] = True
+    records = np.ones((n, total_size), dtype=np.int64)
+    for step in range(steps):
+        x = order[step]
+        bucket = np.ones(total_size, dtype=np.int64)
+        joined = 1 << x
+        for f in range(edges + n):
+            if alive[f] and scope[f] & (1 << x):
+                for index in range(total_size):
+                    bucket[index] *= pool[f, index]
+                joined |= scope[f]
+                alive[f] = False
+        records[step] = bucket
+        message = edges + step
+        for index in range(total_size):
+            base = index - ((index // stride[x]) % sizes[x]) * stride[x]
+            count = 0
+            for a in range(sizes[x]):
+                count += bucket[base + a * stride[x]]
+            pool[message, index] = count
+        scope[message] = joined & ~(1 << x)
+        alive[message] = True
+    feasible = 1
+    for f in range(edges + n):
+        if alive[f]:
+            feasible *= pool[f, 0]
+    if feasible == 0:
+        return INFEASIBLE
+    values = np.zeros(n, dtype=np.int64)
+    for v in range(n):
+        if not bound[v]:
+            values[v] = _draw_below(words, state, sizes[v])
+            if values[v] < 0:
+                return MORE_WORDS
+    for step in range(steps - 1, -1, -1):
+        x = order[step]
+        base = 0
+        for v in range(n):
+            if v != x:
+                base += values[v] * stride[v]
+        total = 0
+        for a in range(sizes[x]):
+            total += records[step, base + a * stride[x]]
+        u = _draw_below(words, state, total)
+        if u < 0:
+            return MORE_WORDS
+        cumulative, chosen = 0, sizes[x] - 1
+        for a in range(sizes[x]):
+            cumulative += records[step, base + a * stride[x]]
+            if cumulative > u:  # `searchsorted(cum, u, side="right")`
+                chosen = a
+                break
+        values[x] = chosen
+    for i in range(n):
+        joint[i] = doms[i, values[i]]
+    return SOLVED
 
 
 @kernel
@@ -667,23 +837,46 @@ def exact_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: 
     constraint tables (their lanes in the same order).  Returns (joints (L, 4), status (L,)):
     `SOLVED`, `INFEASIBLE` (no draws made), or `MORE_WORDS` (the lane's generator is as it was:
     solve it alone).  Each generator ends where `solve_exact` leaves it."""
-    count = len(rngs)
+    cc, kind, agents, allowed, constraint_count = constraint_tables
+
+    def run(words: np.ndarray, draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
+        _exact_lanes(masks, q_unary, q_pair, on, cc, kind, agents, allowed, constraint_count, min_choices, words,
+                     draw_state, tol, joints, status)
+    return _with_draws(run, rngs, WORDS)
+
+
+def sample_batch(masks: np.ndarray, on: np.ndarray, constraint_tables: tuple[np.ndarray, ...], min_choices: int,
+                 rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+    """`exact_batch` for exploring lanes: each lane's joint action drawn uniformly from its feasible
+    set as `selection.sample_feasible(linear.problem_from(...), rngs[k])` draws it."""
+    cc, kind, agents, allowed, constraint_count = constraint_tables
+
+    def run(words: np.ndarray, draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
+        _sample_lanes(masks, on, cc, kind, agents, allowed, constraint_count, min_choices, words, draw_state, joints,
+                      status)
+    return _with_draws(run, rngs, SAMPLE_WORDS)
+
+
+def _with_draws(run: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None],
+                rngs: Sequence[np.random.Generator], count: int) -> tuple[np.ndarray, np.ndarray]:
+    """`run(words, draw_state, joints, status)` on `count` raw outputs of each lane's generator,
+    drawn beforehand; each generator is then rewound to just after the outputs it used, its spare
+    32-bit half as the kernel left it (or restored whole for a lane that ran out)."""
+    lanes = len(rngs)
     snapshots = [rng.bit_generator.state for rng in rngs]
-    words = np.stack([rng.bit_generator.random_raw(WORDS) for rng in rngs]) if count else np.zeros((0, WORDS), np.uint64)
-    draw_state = np.zeros((count, 3), dtype=np.int64)
+    words = np.stack([rng.bit_generator.random_raw(count) for rng in rngs]) if lanes else np.zeros((0, count), np.uint64)
+    draw_state = np.zeros((lanes, 3), dtype=np.int64)
     for k, snapshot in enumerate(snapshots):
         draw_state[k, 1], draw_state[k, 2] = snapshot["has_uint32"], snapshot["uinteger"]
-    joints = np.zeros((count, AGENTS), dtype=np.int64)
-    status = np.zeros(count, dtype=np.int64)
-    cc, kind, agents, allowed, constraint_count = constraint_tables
-    _exact_lanes(masks, q_unary, q_pair, on, cc, kind, agents, allowed, constraint_count, min_choices, words,
-                 draw_state, tol, joints, status)
+    joints = np.zeros((lanes, AGENTS), dtype=np.int64)
+    status = np.zeros(lanes, dtype=np.int64)
+    run(words, draw_state, joints, status)
     for k, rng in enumerate(rngs):
         generator = rng.bit_generator
         if status[k] == MORE_WORDS:
             generator.state = snapshots[k]
             continue
-        unused = WORDS - int(draw_state[k, 0])
+        unused = count - int(draw_state[k, 0])
         current = snapshots[k]  # `random_raw` leaves the spare 32-bit half alone; `advance` clears it
         if unused:
             generator.advance(-unused)

@@ -264,3 +264,46 @@ def test_several_soccer_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
     assert all(np.array_equal(first[k], second[k]) for k in first)
     other = _weights(tmp_path, "two_lanes", **{**common, "envs": 2})
     assert any(not np.array_equal(first[k], other[k]) for k in first), "the lane count changes the update order"
+
+
+def test_sample_batch_equals_sample_feasible_draw_for_draw():
+    """Exploration's joint actions, infeasibility and every generator's state after, against
+    `problem_from` + `sample_feasible` (min-fill orders over every kind of constraint graph)."""
+    from ai.learners.batched_soccer import COMPLETE_EDGES, INFEASIBLE, MORE_WORDS, SOLVED, sample_batch
+    from ai.learners.domain import ConstraintInstance
+    from ai.learners.linear import problem_from
+    from ai.learners.selection import sample_feasible
+
+    g = np.random.default_rng(12)
+    outcomes = {SOLVED: 0, INFEASIBLE: 0, MORE_WORDS: 0}
+    for round_ in range(40):
+        lanes = 32
+        masks, q_unary, q_pair, on, tables = _random_problems(g, lanes)
+        cc, kind, agents, allowed, count = tables
+        min_choices = int(g.integers(1, 3))
+        rngs = [np.random.default_rng([round_, k, 1]) for k in range(lanes)]
+        for k, rng in enumerate(rngs):
+            if k % 2:
+                rng.integers(3, dtype=np.uint32)  # a spare 32-bit half pending
+        copies = [np.random.default_rng(0) for _ in range(lanes)]
+        for rng, copy in zip(rngs, copies):
+            copy.bit_generator.state = rng.bit_generator.state
+        joints, status = sample_batch(masks, on, tables, min_choices, rngs)
+        for k in range(lanes):
+            active = [ConstraintInstance(int(cc[k, c]), "pair" if kind[k, c] else "unary",
+                                         (int(agents[k, c, 0]), int(agents[k, c, 1])) if kind[k, c] else
+                                         (int(agents[k, c, 0]),), allowed[k, c] if kind[k, c] else allowed[k, c, 0])
+                      for c in range(int(count[k])) if on[k, cc[k, c]]]
+            problem = problem_from(masks[k], q_unary[k], COMPLETE_EDGES, q_pair[k], active, min_choices)
+            before = copies[k].bit_generator.state
+            expected = sample_feasible(problem, copies[k])
+            outcomes[int(status[k])] += 1
+            if status[k] == MORE_WORDS:
+                copies[k].bit_generator.state = before
+            else:
+                assert (status[k] == INFEASIBLE) == (expected is None), (round_, k)
+                if expected is not None:
+                    assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
+            assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
+            assert rngs[k].random() == copies[k].random()
+    assert outcomes[SOLVED] > 800 and outcomes[INFEASIBLE] > 50, outcomes
