@@ -388,9 +388,10 @@ class BatchedTrainer:
 
     def _act_soccer(self, playing: list[int], joint: np.ndarray) -> None:
         """Soccer's joint actions (four players, exact elimination): every lane as `LinearLearner.act`
-        makes it, its draws from its own generator in the same order; the lanes that do not explore
-        and whose switched-on constraints hold together are solved in one kernel call
-        (`batched_soccer.exact_batch`), the others lane by lane (`_choose_lane`)."""
+        makes it, its draws from its own generator in the same order: the lanes that do not explore
+        are solved in one kernel call (`batched_soccer.exact_batch`), those that explore sample in
+        another (`batched_soccer.sample_batch`); a lane whose switched-on constraints do not hold
+        together goes on to the next constraint levels alone (`_choose_lane`)."""
         features = self.features
         assert isinstance(features, batched_soccer.SoccerBatchFeatures)
         decisions = features.decisions(playing)
@@ -404,6 +405,7 @@ class BatchedTrainer:
         switched: list[Any] = []
         epsilons: list[float] = []
         queued: list[int] = []
+        exploring: list[int] = []
         alone: list[tuple[int, bool | None]] = []
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
@@ -415,11 +417,22 @@ class BatchedTrainer:
                 for cc, value in switches.items():
                     on[k, cc] = value
             explores = bool(epsilon and learner._rng.random() < epsilon)  # `_select`'s draw, first level
-            if explores or not complete[k]:
+            if not complete[k]:
                 alone.append((k, explores))
             else:
-                queued.append(k)
+                (exploring if explores else queued).append(k)
         chosen: dict[int, np.ndarray] = {}
+        if exploring:
+            rows = np.array(exploring)
+            tables = tuple(table[rows] for table in features.constraint_tables)
+            joints, status = batched_soccer.sample_batch(np.stack([decisions[k].mask for k in exploring]), on[rows],
+                                                         tables, features.domain.min_choices,
+                                                         [self.lanes[playing[k]]._rng for k in exploring])
+            for r, k in enumerate(exploring):
+                if status[r] == batched_soccer.SOLVED:
+                    chosen[k] = joints[r]
+                else:  # infeasible (no draws made): the next levels; out of words: the lane alone
+                    alone.append((k, None) if status[r] == batched_soccer.INFEASIBLE else (k, True))
         if queued:
             rows = np.array(queued)
             # Payoffs of all queued lanes in two products (bit-equal to each lane's own, as in `_act_batched`).

@@ -225,11 +225,10 @@ def _weights(tmp_path: Path, name: str, **kwargs) -> dict[str, np.ndarray]:
 
 def test_one_soccer_lane_on_the_kernel_path_equals_the_loop(tmp_path, monkeypatch):
     """Soccer CGRL against `aggressive` takes the batched path (features, opponent, selection and
-    SARSA over the batch; exploring lanes select alone), and with one lane it trains exactly as the
-    per-lane loop."""
+    SARSA over the batch), and with one lane it trains exactly as the per-lane loop."""
     from ai.learners import batched, batched_soccer
 
-    calls = {"kernel": 0, "alone": 0, "opponent": 0, "sarsa": 0}
+    calls = {"kernel": 0, "sample": 0, "alone": 0, "opponent": 0, "sarsa": 0}
 
     def counted(module, name, key):
         function = getattr(module, name)
@@ -240,20 +239,21 @@ def test_one_soccer_lane_on_the_kernel_path_equals_the_loop(tmp_path, monkeypatc
         monkeypatch.setattr(module, name, wrapper)
 
     counted(batched_soccer, "exact_batch", "kernel")
+    counted(batched_soccer, "sample_batch", "sample")
     counted(batched, "_choose_lane", "alone")
     counted(batched_soccer, "aggressive_actions", "opponent")
     counted(batched.BatchedTrainer, "_learn_soccer", "sarsa")
     common = dict(game="soccer", scenario="4v4", learner="cgrl", opponent="aggressive", episodes=3, seed=4,
                   max_ticks=150)
     per_lane = _weights(tmp_path, "loop", **common)
-    assert calls == {"kernel": 0, "alone": 0, "opponent": 0, "sarsa": 0}
+    assert calls == {"kernel": 0, "sample": 0, "alone": 0, "opponent": 0, "sarsa": 0}
     batched_weights = _weights(tmp_path, "batched", envs=1, **common)
     assert per_lane.keys() == batched_weights.keys()
     for key in per_lane:
         assert np.array_equal(per_lane[key], batched_weights[key]), key
     assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
     assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
-    assert calls["kernel"] > 300 and calls["alone"] > 30 and calls["opponent"] > 300 and calls["sarsa"] > 300, calls
+    assert calls["kernel"] > 300 and calls["sample"] > 30 and calls["opponent"] > 300 and calls["sarsa"] > 300, calls
 
 
 def test_several_soccer_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
