@@ -609,9 +609,9 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
     Its sum-product elimination runs over the constrained agents in min-fill order (fewest fill-in
     edges, then the smaller bucket, then the lower index), the free agents are drawn first, one
     `integers(domain)` each, then each eliminated agent in reverse order by `integers(total)` over
-    its bucket's counts.  Counts are integers, so every factor is kept here as a dense table over
-    all four domains (constant along the agents outside its scope): the same counts, hence the
-    same draws."""
+    its bucket's counts.  Counts are integers, so every bucket and message is kept here as a dense
+    table over the bound agents' domains (constant along the agents outside its scope): the same
+    counts in any order of products and sums, hence the same draws."""
     n, actions = mask.shape
     doms = np.zeros((n, actions), dtype=np.int64)
     sizes = np.zeros(n, dtype=np.int64)
@@ -622,10 +622,6 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
                 sizes[i] += 1
         if sizes[i] == 0:
             return INFEASIBLE
-    stride = np.ones(n, dtype=np.int64)
-    for i in range(n - 2, -1, -1):
-        stride[i] = stride[i + 1] * sizes[i + 1]
-    total_size = stride[0] * sizes[0]
     edges = len(COMPLETE_EDGES)
     constrained = np.zeros(edges, dtype=np.bool_)
     bound = np.zeros(n, dtype=np.bool_)
@@ -639,6 +635,15 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
         if constrained[e]:
             bound[i] = bound[j] = True
             adjacent[i, j] = adjacent[j, i] = True
+    # The dense tables span the bound agents' domains only (a free agent's axis has length 1).
+    span = np.ones(n, dtype=np.int64)
+    for i in range(n):
+        if bound[i]:
+            span[i] = sizes[i]
+    stride = np.ones(n, dtype=np.int64)
+    for i in range(n - 2, -1, -1):
+        stride[i] = stride[i + 1] * span[i + 1]
+    total_size = stride[0] * span[0]
     # Min-fill order over the constraint graph of the bound agents (`selection._greedy_order`).
     order = np.zeros(n, dtype=np.int64)
     eliminated = np.zeros(n, dtype=np.bool_)
@@ -674,44 +679,44 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
         eliminated[best] = True
         order[steps] = best
         steps += 1
-    # Sum-product elimination over dense tables: the pool's factors, their scopes as bit masks.
-    pool = np.ones((edges + n, total_size), dtype=np.int64)
-    scope = np.zeros(edges + n, dtype=np.int64)
-    alive = np.zeros(edges + n, dtype=np.bool_)
-    for e in range(edges):
-        if not constrained[e]:
-            continue
-        i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
-        for index in range(total_size):
-            p, r = (index // stride[i]) % sizes[i], (index // stride[j]) % sizes[j]
-            pool[e, index] = 1 if ok[e, doms[i, p], doms[j, r]] else 0
-        scope[e] = (1 << i) | (1 << j)
-        alive[e] = True
+    # Sum-product elimination: the constraint factors read from `ok` as they are used, the
+    # messages as dense tables; scopes as bit masks.
+    used = np.zeros(edges, dtype=np.bool_)
+    messages = np.ones((n, total_size), dtype=np.int64)
+    message_scope = np.zeros(n, dtype=np.int64)
+    message_alive = np.zeros(n, dtype=np.bool_)
     records = np.ones((n, total_size), dtype=np.int64)
     for step in range(steps):
         x = order[step]
-        bucket = np.ones(total_size, dtype=np.int64)
+        bucket = records[step]
         joined = 1 << x
-        for f in range(edges + n):
-            if alive[f] and scope[f] & (1 << x):
+        for e in range(edges):
+            i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
+            if constrained[e] and not used[e] and (i == x or j == x):
+                used[e] = True
+                joined |= (1 << i) | (1 << j)
                 for index in range(total_size):
-                    bucket[index] *= pool[f, index]
-                joined |= scope[f]
-                alive[f] = False
-        records[step] = bucket
-        message = edges + step
+                    p, r = (index // stride[i]) % span[i], (index // stride[j]) % span[j]
+                    if not ok[e, doms[i, p], doms[j, r]]:
+                        bucket[index] = 0
+        for m in range(step):
+            if message_alive[m] and message_scope[m] & (1 << x):
+                message_alive[m] = False
+                joined |= message_scope[m]
+                for index in range(total_size):
+                    bucket[index] *= messages[m, index]
         for index in range(total_size):
-            base = index - ((index // stride[x]) % sizes[x]) * stride[x]
+            base = index - ((index // stride[x]) % span[x]) * stride[x]
             count = 0
-            for a in range(sizes[x]):
+            for a in range(span[x]):
                 count += bucket[base + a * stride[x]]
-            pool[message, index] = count
-        scope[message] = joined & ~(1 << x)
-        alive[message] = True
+            messages[step, index] = count
+        message_scope[step] = joined & ~(1 << x)
+        message_alive[step] = True
     feasible = 1
-    for f in range(edges + n):
-        if alive[f]:
-            feasible *= pool[f, 0]
+    for m in range(steps):
+        if message_alive[m]:
+            feasible *= messages[m, 0]
     if feasible == 0:
         return INFEASIBLE
     values = np.zeros(n, dtype=np.int64)
@@ -724,7 +729,7 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
         x = order[step]
         base = 0
         for v in range(n):
-            if v != x:
+            if v != x and bound[v]:
                 base += values[v] * stride[v]
         total = 0
         for a in range(sizes[x]):
@@ -877,12 +882,12 @@ def _with_draws(run: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], 
             generator.state = snapshots[k]
             continue
         unused = count - int(draw_state[k, 0])
-        current = snapshots[k]  # `random_raw` leaves the spare 32-bit half alone; `advance` clears it
+        current = (snapshots[k]["has_uint32"], snapshots[k]["uinteger"])  # `random_raw` leaves the spare half alone
         if unused:
             generator.advance(-unused)
-            current = generator.state
+            current = (0, 0)  # `advance` clears the spare half
         wanted = (int(draw_state[k, 1]), int(draw_state[k, 2]))
-        if (current["has_uint32"], current["uinteger"]) != wanted:
+        if current != wanted:
             state = generator.state
             state["has_uint32"], state["uinteger"] = wanted
             generator.state = state
