@@ -394,7 +394,7 @@ class BatchedTrainer:
         together goes on to the next constraint levels alone (`_choose_lane`)."""
         features = self.features
         assert isinstance(features, batched_soccer.SoccerBatchFeatures)
-        decisions = features.decisions(playing)
+        decisions = features.decisions(playing, instances=False)  # (made for the lanes that choose alone)
         weights = self.learner.weights
         assert weights is not None
         kind = self.learner.kind
@@ -450,6 +450,7 @@ class BatchedTrainer:
                 else:  # out of pre-drawn words: the generator is as it was, the lane decides alone
                     alone.append((k, False))
         for k, explores in alone:
+            decisions[k].constraints = features.constraint_instances(k)
             first = 1 if explores is None else 0
             chosen[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], epsilons[k], first,
                                      explores)

@@ -60,8 +60,9 @@ class SoccerBatchFeatures:
         self.max_edges = n * (n + 1) // 2  # (with fewer than MAX_NEIGHBOURS teammates `decide` links a player to itself)
         self.max_constraints = 2 * (n - 1) + 1 + 3 * self.max_edges
 
-    def decisions(self, lanes: Sequence[int]) -> list[Decision]:
-        """One `Decision` per lane of `lanes`, in that order."""
+    def decisions(self, lanes: Sequence[int], instances: bool = True) -> list[Decision]:
+        """One `Decision` per lane of `lanes`, in that order; without `instances` their constraint
+        lists are left empty (`constraint_instances` makes one lane's from the tables)."""
         lanes = np.asarray(lanes, dtype=np.int64)
         batch, n, a = self.batch, len(self.units), self.n_actions
         masks = self.legal_masks()
@@ -92,14 +93,18 @@ class SoccerBatchFeatures:
         found: list[Decision] = []
         for k in range(count):
             e = int(edge_count[k])
-            constraints = [
-                ConstraintInstance(int(cc[k, c]), "unary", (int(agents[k, c, 0]),), allowed[k, c, 0])
-                if kind[k, c] == UNARY else
-                ConstraintInstance(int(cc[k, c]), "pair", (int(agents[k, c, 0]), int(agents[k, c, 1])), allowed[k, c])
-                for c in range(int(constraint_count[k]))]
+            constraints = self.constraint_instances(k) if instances else []
             found.append(Decision(self.units, lane_masks[k], unary[k], edges[k, :e], pair[k, :e], constraints, top[k],
                                   alive.copy(), positions[k], local_top[k]))
         return found
+
+    def constraint_instances(self, k: int) -> list[ConstraintInstance]:
+        """The constraints of the k-th lane of the last `decisions` call, in `decide`'s order."""
+        cc, kind, agents, allowed, constraint_count = self.constraint_tables
+        return [ConstraintInstance(int(cc[k, c]), "unary", (int(agents[k, c, 0]),), allowed[k, c, 0])
+                if kind[k, c] == UNARY else
+                ConstraintInstance(int(cc[k, c]), "pair", (int(agents[k, c, 0]), int(agents[k, c, 1])), allowed[k, c])
+                for c in range(int(constraint_count[k]))]
 
 
 @kernel
