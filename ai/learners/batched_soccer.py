@@ -63,11 +63,11 @@ class SoccerBatchFeatures:
     def decisions(self, lanes: Sequence[int], instances: bool = True) -> list[Decision]:
         """One `Decision` per lane of `lanes`, in that order; without `instances` their constraint
         lists are left empty (`constraint_instances` makes one lane's from the tables)."""
-        lanes = np.asarray(lanes, dtype=np.int64)
+        rows = np.asarray(lanes, dtype=np.int64)
         batch, n, a = self.batch, len(self.units), self.n_actions
         masks = self.legal_masks()
-        count = len(lanes)
-        geometry = self.geometry[batch.scenario[lanes]]
+        count = len(rows)
+        geometry = self.geometry[batch.scenario[rows]]
         unary = np.zeros((count, n, a, len(self.domain.unary_names)))
         edges = np.zeros((count, self.max_edges, 2), dtype=np.int64)
         edge_count = np.zeros(count, dtype=np.int64)
@@ -79,16 +79,16 @@ class SoccerBatchFeatures:
         agents = np.zeros((count, self.max_constraints, 2), dtype=np.int64)
         allowed = np.ones((count, self.max_constraints, a, a), dtype=bool)
         constraint_count = np.zeros(count, dtype=np.int64)
-        _soccer_decisions(batch.x[lanes], batch.y[lanes], batch.ball_holder[lanes], batch.goals[lanes],
+        _soccer_decisions(batch.x[rows], batch.y[rows], batch.ball_holder[rows], batch.goals[rows],
                           batch.unit_team, self.units, self.foes, geometry, self.side, self.domain.shoot_range,
                           self.domain.constraints == "narrowing", unary, edges, edge_count, pair, top, local_top,
                           cc, kind, agents, allowed, constraint_count)
         # The last call's arrays, for the selection over the batch (`exact_batch`).
         self.unary, self.pair, self.edges, self.edge_count = unary, pair, edges, edge_count
         self.constraint_tables = (cc, kind, agents, allowed, constraint_count)
-        x, y = batch.x[lanes][:, self.units], batch.y[lanes][:, self.units]
+        x, y = batch.x[rows][:, self.units], batch.y[rows][:, self.units]
         positions = np.stack([x, y], axis=2).astype(np.float64)
-        lane_masks = masks[lanes][:, self.units]
+        lane_masks = masks[rows][:, self.units]
         alive = np.ones(n, dtype=bool)
         found: list[Decision] = []
         for k in range(count):
@@ -133,7 +133,7 @@ def _lane_clear(foe_grid: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> boo
 def _off_line(x: int, y: int, bx: int, by: int, gx: int, gy: float) -> float:
     """`SoccerDomain._off_line` of one point: its distance from the line ball -> goal centre, over 3."""
     lx, ly = gx - bx, gy - by
-    norm = max(1e-9, np.hypot(lx, ly))
+    norm = max(1e-9, float(np.hypot(lx, ly)))
     return abs((x - bx) * ly - (y - by) * lx) / norm / 3.0
 
 
@@ -882,7 +882,7 @@ def _with_draws(run: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], 
     status = np.zeros(lanes, dtype=np.int64)
     run(words, draw_state, joints, status)
     for k, rng in enumerate(rngs):
-        generator = rng.bit_generator
+        generator: Any = rng.bit_generator  # a PCG64 (`advance`)
         if status[k] == MORE_WORDS:
             generator.state = snapshots[k]
             continue
@@ -893,7 +893,7 @@ def _with_draws(run: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], 
             current = (0, 0)  # `advance` clears the spare half
         wanted = (int(draw_state[k, 1]), int(draw_state[k, 2]))
         if current != wanted:
-            state = generator.state
+            state = dict(generator.state)
             state["has_uint32"], state["uinteger"] = wanted
             generator.state = state
     return joints, status
@@ -1052,7 +1052,7 @@ def _dribble_at_goal(x: int, y: int, width: int, height: int, g0: int, g1: int, 
         nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
         if 0 <= nx < width and 0 <= ny < height and not (_on_cells(nx, ny, mine_x, mine_y)
                                                          or _on_cells(nx, ny, foe_x, foe_y)):
-            return a
+            return int(a)
     if x == width - 1 and in_mouth:
         return _EAST
     return _STAY
