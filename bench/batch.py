@@ -240,16 +240,20 @@ def train_rates(lanes: int, episodes: int, loop_episodes: int) -> dict[str, floa
 
 TRAIN_PHASES = {
     "engine": (("step", "games/batch.py"),),
-    "features_batched": (("_decisions", "batched_features.py"),),
+    "features_batched": (("_decisions", "batched_features.py"), ("decisions", "batched_soccer.py")),
     "features_per_lane": (("decide", "_domain.py"),),
     "observations": (("_observe", "learners/batched.py"),),
     "problem_building": (("problem_from", "linear.py"), ("build_problems", "batched_selection.py"),
                          ("subset", "batched_selection.py")),
     "selection": (("solve_maxplus", "selection.py"), ("solve_exact", "selection.py"), ("sample_feasible", "selection.py"),
-                  ("solve_batch", "batched_selection.py"), ("sample_lane", "batched_selection.py")),
+                  ("solve_batch", "batched_selection.py"), ("sample_lane", "batched_selection.py"),
+                  ("exact_batch", "batched_soccer.py"), ("sample_batch", "batched_soccer.py"),
+                  ("_choose_lane", "learners/batched.py")),
     "top_level": (("_top_level", "linear.py"),),
-    "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py"), ("_learn_batched", "learners/batched.py")),
-    "opponent": (("rts_aggressive", "vector.py"), ("act", "ai/soccer"), ("act", "ai/rts")),
+    "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py"), ("_learn_batched", "learners/batched.py"),
+                      ("_learn_soccer", "learners/batched.py")),
+    "opponent": (("rts_aggressive", "vector.py"), ("act", "ai/soccer"), ("act", "ai/rts"),
+                 ("aggressive_actions", "batched_soccer.py")),
 }
 """Where a batched training tick goes: profile entries (function, file) summed by phase (a
 `solve_maxplus` that the batched selection hands back counts twice, in its caller and itself; it is rare)."""

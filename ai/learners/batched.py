@@ -26,20 +26,30 @@ by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_s
    one-step SARSA on the team reward with relational weights; `LinearLearner._learn` lane by
    lane otherwise).
 
+Soccer's four players (a centralized learner selecting by exact elimination, team-level switches,
+relational weights; `BatchedTrainer.soccer_selection`) take the same three steps with their own
+kernels (`_act_soccer`): every lane's decision from `batched_soccer.SoccerBatchFeatures`, the
+lanes that do not explore solved in one call (`batched_soccer.exact_batch`, each exactly as
+`selection.solve_exact` with its tie-breaks), those that explore sampled in another
+(`batched_soccer.sample_batch`, as `selection.sample_feasible`), a lane whose switched-on
+constraints do not hold together going on to the next levels alone; the SARSA updates as in
+`_learn_batched` (`_learn_soccer`).
+
 So with B > 1 a lane acts and learns on the bottom-level weights of the start of the tick, not
 on those lanes 0..b-1 have just updated (as A2C-style vectorised training does); each lane's own
 draws come from its own generator in the order the learner makes them, so a run is a function
 of (seed, B).  With B = 1 it is exactly the per-lane loop of `ai.learners.train` (the match
 loop, one match at a time): the same weights and episodes after N episodes (a test).  On the
-other path (soccer's 4 players select by exact elimination; aiming; the `random` library) the
-lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
+other path (soccer with more than 4 players, aiming, the `random` library, per-agent switches)
+the lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
 updated, also a function of (seed, B).
 
 Features: the RTS domain's decisions come for all lanes at once from the batch's arrays
 (`ai.learners.batched_features`, equal to `RtsDomain.decide`; without aiming and with the
-`narrowing` or `v1` library); otherwise each lane's domain decides from the lane's observation,
-built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  Where a batched
-tick's time goes is in bench/README.md.
+`narrowing` or `v1` library), and the soccer domain's too (`ai.learners.batched_soccer`, equal to
+`SoccerDomain.decide`; without the tactic features, either library); otherwise each lane's domain
+decides from the lane's observation, built from the batch's arrays (`LaneViews`, equal to the
+game's `observe`).  Where a batched tick's time goes is in bench/README.md.
 
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
 `arena.vector.rts_aggressive`, soccer's by `batched_soccer.aggressive_actions`, each tested equal
