@@ -307,3 +307,21 @@ def test_sample_batch_equals_sample_feasible_draw_for_draw():
             assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
             assert rngs[k].random() == copies[k].random()
     assert outcomes[SOLVED] > 800 and outcomes[INFEASIBLE] > 50, outcomes
+
+
+@pytest.mark.parametrize("learner, config", [
+    ("unary", {}),                                   # unary switches only
+    ("cg", {}),                                      # no top level, no constraints
+    ("cgrl", {"constraints": "v1"}),                 # the library with unary no_bad_pass
+    ("cgrl", {"top_scope": "agent"}),                # per-agent switches: lane by lane on the batch's features
+])
+def test_one_soccer_lane_equals_the_loop_for_every_learner_setting(tmp_path, learner, config):
+    from ai.learners.config import LearnerConfig
+
+    common = dict(game="soccer", scenario="4v4", learner=learner, opponent="aggressive", episodes=1, seed=6,
+                  max_ticks=100, learner_config=LearnerConfig(**config))
+    per_lane = _weights(tmp_path, "loop", **common)
+    batched_weights = _weights(tmp_path, "batched", envs=1, **common)
+    for key in per_lane:
+        assert np.array_equal(per_lane[key], batched_weights[key]), key
+    assert any(np.abs(w).sum() > 0 for w in per_lane.values())
