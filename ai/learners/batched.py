@@ -494,7 +494,11 @@ class BatchedTrainer:
         unary_q = (unary @ w_unary).sum(axis=1)
         pair_q = pair @ w_pair
         gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
-        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
+        # The lanes with a previous step to learn: its features stacked (four players: six edges each).
+        learning: list[int] = []
+        rewards: list[float] = []
+        previous_unary: list[np.ndarray] = []
+        previous_pair: list[np.ndarray] = []
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
             if not learner.training:
@@ -505,23 +509,26 @@ class BatchedTrainer:
             learner._pending = {"decision": decisions[k], "joint": chosen[k], "phi": (unary[k], pair[lo:hi])}
             if previous is None:
                 continue
-            # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them.
-            next_q = float(unary_q[k])
-            if hi > lo:
-                next_q += float(pair_q[lo:hi].sum())
             phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
-            value = float((phi_unary @ w_unary).sum())
-            if len(phi_pair):
-                value += float((phi_pair @ w_pair).sum())
-            delta = reward + gamma * next_q - value
-            gradient_unary = phi_unary.sum(axis=0)
-            gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
-            norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
-            learner._traces = {"unary": gradient_unary, "pair": gradient_pair}
-            updates.append((alpha * delta / norm, gradient_unary, gradient_pair))
-        for step, gradient_unary, gradient_pair in updates:
-            w_unary += step * gradient_unary
-            w_pair += step * gradient_pair
+            learning.append(k)
+            rewards.append(reward)
+            previous_unary.append(phi_unary)
+            previous_pair.append(phi_pair)
+        if not learning:
+            return
+        rows = np.array(learning)
+        phi_unary, phi_pair = np.stack(previous_unary), np.stack(previous_pair)              # (M, N, Ku), (M, E, Kp)
+        # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them, every lane's in one product.
+        next_q = unary_q[rows] + pair_q.reshape(count, -1)[rows].sum(axis=1)
+        value = (phi_unary @ w_unary).sum(axis=1) + (phi_pair @ w_pair).sum(axis=1)
+        delta = np.array(rewards) + gamma * next_q - value
+        gradient_unary, gradient_pair = phi_unary.sum(axis=1), phi_pair.sum(axis=1)
+        for m, k in enumerate(learning):
+            g_unary, g_pair = gradient_unary[m], gradient_pair[m]
+            norm = float(g_unary @ g_unary + g_pair @ g_pair + 1.0)
+            self.lanes[playing[k]]._traces = {"unary": g_unary, "pair": g_pair}
+            w_unary += (alpha * float(delta[m]) / norm) * g_unary
+            w_pair += (alpha * float(delta[m]) / norm) * g_pair
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
