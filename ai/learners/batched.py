@@ -435,7 +435,7 @@ class BatchedTrainer:
         if exploring:
             rows = np.array(exploring)
             tables = tuple(table[rows] for table in features.constraint_tables)
-            joints, status = batched_soccer.sample_batch(np.stack([decisions[k].mask for k in exploring]), on[rows],
+            joints, status = batched_soccer.sample_batch(features.lane_masks[rows], on[rows],
                                                          tables, features.domain.min_choices,
                                                          [self.lanes[playing[k]]._rng for k in exploring])
             for r, k in enumerate(exploring):
@@ -449,7 +449,7 @@ class BatchedTrainer:
             q_unary = features.unary[rows] @ weights["unary"]
             q_pair = features.pair[rows, :len(batched_soccer.COMPLETE_EDGES)] @ weights["pair"]
             tables = tuple(table[rows] for table in features.constraint_tables)
-            joints, status = batched_soccer.exact_batch(np.stack([decisions[k].mask for k in queued]), q_unary, q_pair,
+            joints, status = batched_soccer.exact_batch(features.lane_masks[rows], q_unary, q_pair,
                                                         on[rows], tables, features.domain.min_choices,
                                                         [self.lanes[playing[k]]._rng for k in queued])
             for r, k in enumerate(queued):
@@ -466,11 +466,13 @@ class BatchedTrainer:
                                      explores)
         if self.soccer_sarsa:
             self._learn_soccer(playing, decisions, chosen)
-        for k, lane in enumerate(playing):
-            learner = self.lanes[lane]
-            if learner.training and not self.soccer_sarsa:
-                learner._learn(decisions[k], chosen[k], terminal=False)
-            joint[lane, self._own] = _learner_actions(chosen[k], self.units[LEARNER_SIDE])
+        else:
+            for k, lane in enumerate(playing):
+                learner = self.lanes[lane]
+                if learner.training:
+                    learner._learn(decisions[k], chosen[k], terminal=False)
+        # Every joint action is one of the learner's own actions (0 .. A-1): written for all lanes at once.
+        joint[np.array(playing)[:, None], self._own[None, :]] = np.stack([chosen[k] for k in range(count)])
 
     def _learn_soccer(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray]) -> None:
         """`_learn_batched` for soccer's features: every training lane's SARSA update of its previous

@@ -89,6 +89,8 @@ class SoccerBatchFeatures:
         x, y = batch.x[rows][:, self.units], batch.y[rows][:, self.units]
         positions = np.stack([x, y], axis=2).astype(np.float64)
         lane_masks = masks[rows][:, self.units]
+        self.lane_masks = lane_masks
+        """(L, N, A) the last call's legal masks (each decision's mask is a row)."""
         alive = np.ones(n, dtype=bool)
         found: list[Decision] = []
         for k in range(count):
