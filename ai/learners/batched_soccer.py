@@ -596,9 +596,11 @@ def _sample_lanes(masks: np.ndarray, on: np.ndarray, cc: np.ndarray, kind: np.nd
     lanes, n, actions = masks.shape
     mask = np.zeros((n, actions), dtype=np.bool_)
     ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
+    records = np.zeros((n, actions ** n), dtype=np.int64)
+    messages = np.zeros((n, actions ** n), dtype=np.int64)
     for lane in range(lanes):
         _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
-        status[lane] = _sample_four(mask, ok, words[lane], draw_state[lane], joints[lane])
+        status[lane] = _sample_four(mask, ok, words[lane], draw_state[lane], joints[lane], records, messages)
 
 
 @kernel
@@ -610,7 +612,8 @@ def _draw_below(words: np.ndarray, state: np.ndarray, size: int) -> int:
 
 
 @kernel
-def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.ndarray, joint: np.ndarray) -> int:
+def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.ndarray, joint: np.ndarray,
+                 records: np.ndarray, messages: np.ndarray) -> int:
     """`selection.sample_feasible` of one four-agent problem into `joint`; its status.
 
     Its sum-product elimination runs over the constrained agents in min-fill order (fewest fill-in
@@ -688,14 +691,15 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
         steps += 1
     # Sum-product elimination: the constraint factors read from `ok` as they are used, the
     # messages as dense tables; scopes as bit masks.
+    # (`records` and `messages` are work rows of at least `total_size`; a message is kept at the
+    # entries where its eliminated agent's coordinate is 0, as it is constant along that axis.)
     used = np.zeros(edges, dtype=np.bool_)
-    messages = np.ones((n, total_size), dtype=np.int64)
     message_scope = np.zeros(n, dtype=np.int64)
     message_alive = np.zeros(n, dtype=np.bool_)
-    records = np.ones((n, total_size), dtype=np.int64)
     for step in range(steps):
         x = order[step]
         bucket = records[step]
+        bucket[:total_size] = 1
         joined = 1 << x
         for e in range(edges):
             i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
@@ -710,14 +714,15 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
             if message_alive[m] and message_scope[m] & (1 << x):
                 message_alive[m] = False
                 joined |= message_scope[m]
+                xm = order[m]
                 for index in range(total_size):
-                    bucket[index] *= messages[m, index]
+                    bucket[index] *= messages[m, index - ((index // stride[xm]) % span[xm]) * stride[xm]]
         for index in range(total_size):
-            base = index - ((index // stride[x]) % span[x]) * stride[x]
-            count = 0
-            for a in range(span[x]):
-                count += bucket[base + a * stride[x]]
-            messages[step, index] = count
+            if (index // stride[x]) % span[x] == 0:
+                count = 0
+                for a in range(span[x]):
+                    count += bucket[index + a * stride[x]]
+                messages[step, index] = count
         message_scope[step] = joined & ~(1 << x)
         message_alive[step] = True
     feasible = 1

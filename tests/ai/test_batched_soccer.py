@@ -69,13 +69,18 @@ def test_batched_soccer_features_equal_the_domain_lane_by_lane(scenario, library
 
 
 def test_the_interpreted_kernel_equals_the_domain_too():
-    """Without numba (`ARENA_BATCH_PURE=1`) the kernel runs as plain Python: the same decisions."""
+    """Without numba (`ARENA_BATCH_PURE=1`) the kernels run as plain Python: the same decisions,
+    joint actions and draws."""
     probe = (
         "from arena.games.batch import COMPILED\n"
         "assert not COMPILED\n"
         "from tests.ai.test_batched_soccer import compare_on_random_playouts\n"
         "compared, seen = compare_on_random_playouts('4v4', 'narrowing', 3, 60, 8)\n"
         "assert compared > 300, compared\n"
+        "from tests.ai.test_batched_soccer import compare_exact, compare_sample\n"
+        "outcomes, tied = compare_exact(3)\n"
+        "assert outcomes[0] > 40 and tied > 10, (outcomes, tied)\n"
+        "assert compare_sample(3)[0] > 40\n"
         "print('same')\n"
     )
     root = Path(__file__).resolve().parents[2]
@@ -135,6 +140,12 @@ def _random_problems(g: np.random.Generator, lanes: int, actions: int = 9, types
 
 def test_exact_batch_equals_solve_exact_draw_for_draw():
     """Joint actions, infeasibility and every generator's state after, against `problem_from` + `solve_exact`."""
+    outcomes, tied = compare_exact(40)
+    assert outcomes[0] > 800 and outcomes[1] > 50 and tied > 300, (outcomes, tied)
+
+
+def compare_exact(rounds: int) -> tuple[dict[int, int], int]:
+    """`exact_batch` against `solve_exact` on `rounds` batches of 32 random problems: (outcomes, lanes with ties drawn)."""
     from ai.learners.batched_soccer import COMPLETE_EDGES, INFEASIBLE, MORE_WORDS, SOLVED, exact_batch
     from ai.learners.domain import ConstraintInstance
     from ai.learners.linear import problem_from
@@ -143,7 +154,7 @@ def test_exact_batch_equals_solve_exact_draw_for_draw():
     g = np.random.default_rng(9)
     outcomes = {SOLVED: 0, INFEASIBLE: 0, MORE_WORDS: 0}
     tied = 0
-    for round_ in range(40):
+    for round_ in range(rounds):
         lanes = 32
         masks, q_unary, q_pair, on, tables = _random_problems(g, lanes)
         cc, kind, agents, allowed, count = tables
@@ -174,7 +185,7 @@ def test_exact_batch_equals_solve_exact_draw_for_draw():
                     assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
             assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
             assert rngs[k].random() == copies[k].random()
-    assert outcomes[SOLVED] > 800 and outcomes[INFEASIBLE] > 50 and tied > 300, (outcomes, tied)
+    return outcomes, tied
 
 
 @pytest.mark.parametrize("scenario", ["4v4", "8v8"])
@@ -269,6 +280,12 @@ def test_several_soccer_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
 def test_sample_batch_equals_sample_feasible_draw_for_draw():
     """Exploration's joint actions, infeasibility and every generator's state after, against
     `problem_from` + `sample_feasible` (min-fill orders over every kind of constraint graph)."""
+    outcomes = compare_sample(40)
+    assert outcomes[0] > 800 and outcomes[1] > 50, outcomes
+
+
+def compare_sample(rounds: int) -> dict[int, int]:
+    """`sample_batch` against `sample_feasible` on `rounds` batches of 32 random problems: the outcomes."""
     from ai.learners.batched_soccer import COMPLETE_EDGES, INFEASIBLE, MORE_WORDS, SOLVED, sample_batch
     from ai.learners.domain import ConstraintInstance
     from ai.learners.linear import problem_from
@@ -276,7 +293,7 @@ def test_sample_batch_equals_sample_feasible_draw_for_draw():
 
     g = np.random.default_rng(12)
     outcomes = {SOLVED: 0, INFEASIBLE: 0, MORE_WORDS: 0}
-    for round_ in range(40):
+    for round_ in range(rounds):
         lanes = 32
         masks, q_unary, q_pair, on, tables = _random_problems(g, lanes)
         cc, kind, agents, allowed, count = tables
@@ -306,7 +323,7 @@ def test_sample_batch_equals_sample_feasible_draw_for_draw():
                     assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
             assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
             assert rngs[k].random() == copies[k].random()
-    assert outcomes[SOLVED] > 800 and outcomes[INFEASIBLE] > 50, outcomes
+    return outcomes
 
 
 @pytest.mark.parametrize("learner, config", [
