@@ -26,23 +26,34 @@ by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_s
    one-step SARSA on the team reward with relational weights; `LinearLearner._learn` lane by
    lane otherwise).
 
+Soccer's four players (a centralized learner selecting by exact elimination, team-level switches,
+relational weights; `BatchedTrainer.soccer_selection`) take the same three steps with their own
+kernels (`_act_soccer`): every lane's decision from `batched_soccer.SoccerBatchFeatures`, the
+lanes that do not explore solved in one call (`batched_soccer.exact_batch`, each exactly as
+`selection.solve_exact` with its tie-breaks), those that explore sampled in another
+(`batched_soccer.sample_batch`, as `selection.sample_feasible`), a lane whose switched-on
+constraints do not hold together going on to the next levels alone; the SARSA updates as in
+`_learn_batched` (`_learn_soccer`).
+
 So with B > 1 a lane acts and learns on the bottom-level weights of the start of the tick, not
 on those lanes 0..b-1 have just updated (as A2C-style vectorised training does); each lane's own
 draws come from its own generator in the order the learner makes them, so a run is a function
 of (seed, B).  With B = 1 it is exactly the per-lane loop of `ai.learners.train` (the match
 loop, one match at a time): the same weights and episodes after N episodes (a test).  On the
-other path (soccer's 4 players select by exact elimination; aiming; the `random` library) the
-lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
+other path (soccer with more than 4 players, aiming, the `random` library, per-agent switches)
+the lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
 updated, also a function of (seed, B).
 
 Features: the RTS domain's decisions come for all lanes at once from the batch's arrays
 (`ai.learners.batched_features`, equal to `RtsDomain.decide`; without aiming and with the
-`narrowing` or `v1` library); otherwise each lane's domain decides from the lane's observation,
-built from the batch's arrays (`LaneViews`, equal to the game's `observe`).  Where a batched
-tick's time goes is in bench/README.md.
+`narrowing` or `v1` library), and the soccer domain's too (`ai.learners.batched_soccer`, equal to
+`SoccerDomain.decide`; without the tactic features, either library); otherwise each lane's domain
+decides from the lane's observation, built from the batch's arrays (`LaneViews`, equal to the
+game's `observe`).  Where a batched tick's time goes is in bench/README.md.
 
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
-`arena.vector.rts_aggressive`, tested equal to the team; `noop`); any other team spec is one team
+`arena.vector.rts_aggressive`, soccer's by `batched_soccer.aggressive_actions`, each tested equal
+to the team; `noop`); any other team spec is one team
 object per lane, built afresh for each episode and called lane by lane with the single engine's
 observation, as in a match.
 
@@ -60,10 +71,10 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features, batched_selection
+from ai.learners import batched_features, batched_selection, batched_soccer, selection
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
-from ai.learners.linear import LinearLearner, make_domain
+from ai.learners.linear import LinearLearner, make_domain, problem_from
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import NOOP, get_game, kit_of
@@ -76,7 +87,7 @@ from arena.seeding import derive_seed
 
 BATCHED_LEARNERS = CENTRALIZED
 """The learners the batched trainer trains (the distributed ones train one match at a time)."""
-BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("noop",)}
+BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("aggressive", "noop")}
 """Per game, the opponent specs that act over the whole batch; any other spec plays lane by lane."""
 LEARNER_SIDE, OPPONENT_SIDE = 0, 1
 """The learner trains as team 0, as in `ai.learners.train`."""
@@ -143,16 +154,29 @@ class BatchedTrainer:
         self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"
                               and config.trace_lambda == 0.0)
         """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
+        self.views = LaneViews(self.batch)
         self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE,
                                                            instances=not self.batched_selection)
-                         if batched_features.supports(domain) else None)
+                         if batched_features.supports(domain) else self._soccer_features(domain))
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
-        self.views = LaneViews(self.batch)
+        self.soccer_selection = (isinstance(self.features, batched_soccer.SoccerBatchFeatures)
+                                 and learner.kind in ("cg", "unary", "cgrl") and self.relational
+                                 and learner.team_size == batched_soccer.AGENTS and not learner.per_agent_top
+                                 and config.selection in ("auto", "exact"))
+        """Whether soccer's four players select by one exact-elimination kernel call per tick (`_act_soccer`)."""
+        self.soccer_sarsa = self.soccer_selection and config.reward == "team" and config.trace_lambda == 0.0
+        """Whether soccer's SARSA updates of all lanes are made together (`_learn_soccer`)."""
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
         self.lane_seed = [0] * self.envs
 
     # -- set-up ----------------------------------------------------------------------------------
+    def _soccer_features(self, domain: Any) -> batched_soccer.SoccerBatchFeatures | None:
+        """The soccer domain's features over the batch (sharing the lane views' legal masks), or None."""
+        if not batched_soccer.supports(domain):
+            return None
+        return batched_soccer.SoccerBatchFeatures(domain, self.batch, LEARNER_SIDE, legal_masks=self.views.masks)
+
     def _info(self, side: int, opponent: str) -> MatchInfo:
         return MatchInfo(game=self.game.name, rules=self.game.rules_id, scenario=self.scenario, config=self.config,
                          team=side, units=self.units[side], num_actions=self.game.num_actions(self.config),
@@ -220,6 +244,8 @@ class BatchedTrainer:
         self.views.new_tick()
         if self.features is not None and self.batched_selection:
             self._act_batched(playing, self.features.decisions(playing), joint)
+        elif self.soccer_selection:
+            self._act_soccer(playing, joint)
         elif self.features is not None:
             for lane, decision in zip(playing, self.features.decisions(playing)):
                 learner = self.lanes[lane]
@@ -370,6 +396,142 @@ class BatchedTrainer:
             w_unary += step * gradient_unary
             w_pair += step * gradient_pair
 
+    def _act_soccer(self, playing: list[int], joint: np.ndarray) -> None:
+        """Soccer's joint actions (four players, exact elimination): every lane as `LinearLearner.act`
+        makes it, its draws from its own generator in the same order: the lanes that do not explore
+        are solved in one kernel call (`batched_soccer.exact_batch`), those that explore sample in
+        another (`batched_soccer.sample_batch`); a lane whose switched-on constraints do not hold
+        together goes on to the next constraint levels alone (`_choose_lane`)."""
+        features = self.features
+        assert isinstance(features, batched_soccer.SoccerBatchFeatures)
+        decisions = features.decisions(playing, instances=False)  # (made for the lanes that choose alone)
+        weights = self.learner.weights
+        assert weights is not None
+        kind = self.learner.kind
+        count, types = len(playing), len(features.domain.constraint_names)
+        complete = (features.edge_count == len(batched_soccer.COMPLETE_EDGES)) & np.all(
+            features.edges[:, :len(batched_soccer.COMPLETE_EDGES)] == batched_soccer.COMPLETE_EDGES, axis=(1, 2))
+        on = np.zeros((count, types), dtype=bool)
+        switched: list[Any] = []
+        epsilons: list[float] = []
+        queued: list[int] = []
+        exploring: list[int] = []
+        alone: list[tuple[int, bool | None]] = []
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
+            switches = learner._top_level(decisions[k]) if kind in ("unary", "cgrl") else None
+            switched.append(switches)
+            epsilons.append(epsilon)
+            if switches:
+                for cc, value in switches.items():
+                    on[k, cc] = value
+            explores = bool(epsilon and learner._rng.random() < epsilon)  # `_select`'s draw, first level
+            if not complete[k]:
+                alone.append((k, explores))
+            else:
+                (exploring if explores else queued).append(k)
+        chosen: dict[int, np.ndarray] = {}
+        if exploring:
+            rows = np.array(exploring)
+            tables = tuple(table[rows] for table in features.constraint_tables)
+            joints, status = batched_soccer.sample_batch(features.lane_masks[rows], on[rows],
+                                                         tables, features.domain.min_choices,
+                                                         [self.lanes[playing[k]]._rng for k in exploring])
+            for r, k in enumerate(exploring):
+                if status[r] == batched_soccer.SOLVED:
+                    chosen[k] = joints[r]
+                else:  # infeasible (no draws made): the next levels; out of words: the lane alone
+                    alone.append((k, None) if status[r] == batched_soccer.INFEASIBLE else (k, True))
+        if queued:
+            rows = np.array(queued)
+            # Payoffs of all queued lanes in two products (bit-equal to each lane's own, as in `_act_batched`).
+            q_unary = features.unary[rows] @ weights["unary"]
+            q_pair = features.pair[rows, :len(batched_soccer.COMPLETE_EDGES)] @ weights["pair"]
+            tables = tuple(table[rows] for table in features.constraint_tables)
+            joints, status = batched_soccer.exact_batch(features.lane_masks[rows], q_unary, q_pair,
+                                                        on[rows], tables, features.domain.min_choices,
+                                                        [self.lanes[playing[k]]._rng for k in queued])
+            for r, k in enumerate(queued):
+                if status[r] == batched_soccer.SOLVED:
+                    chosen[k] = joints[r]
+                elif status[r] == batched_soccer.INFEASIBLE:  # no draws made: on to the unary constraints
+                    alone.append((k, None))
+                else:  # out of pre-drawn words: the generator is as it was, the lane decides alone
+                    alone.append((k, False))
+        for k, explores in alone:
+            decisions[k].constraints = features.constraint_instances(k)
+            first = 1 if explores is None else 0
+            chosen[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], epsilons[k], first,
+                                     explores)
+        if self.soccer_sarsa:
+            self._learn_soccer(playing, decisions, chosen)
+        else:
+            for k, lane in enumerate(playing):
+                learner = self.lanes[lane]
+                if learner.training:
+                    learner._learn(decisions[k], chosen[k], terminal=False)
+        # Every joint action is one of the learner's own actions (0 .. A-1): written for all lanes at once.
+        joint[np.array(playing)[:, None], self._own[None, :]] = np.stack([chosen[k] for k in range(count)])
+
+    def _learn_soccer(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray]) -> None:
+        """`_learn_batched` for soccer's features: every training lane's SARSA update of its previous
+        step (one-step, team reward, relational weights), this tick's joint features gathered for all
+        lanes at once, each TD error from the weights as they stand before this tick's updates, the
+        updates applied in lane order."""
+        features = self.features
+        assert isinstance(features, batched_soccer.SoccerBatchFeatures)
+        weights = self.learner.weights
+        assert weights is not None
+        w_unary, w_pair = weights["unary"], weights["pair"]
+        count, agents = len(playing), len(self._own)
+        joints = np.stack([chosen[k] for k in range(count)])
+        unary = features.unary[np.arange(count)[:, None], np.arange(agents)[None, :], joints]      # (L, N, Ku)
+        lane_of = np.repeat(np.arange(count), features.edge_count)
+        slot = np.concatenate([np.arange(e) for e in features.edge_count.tolist()]) if count else lane_of
+        edges = features.edges[lane_of, slot]
+        pair = features.pair[lane_of, slot, joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]  # (E, Kp)
+        edge_start = np.zeros(count + 1, dtype=np.int64)
+        edge_start[1:] = np.cumsum(features.edge_count)
+        unary_q = (unary @ w_unary).sum(axis=1)
+        pair_q = pair @ w_pair
+        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
+        # The lanes with a previous step to learn: its features stacked (four players: six edges each).
+        learning: list[int] = []
+        rewards: list[float] = []
+        previous_unary: list[np.ndarray] = []
+        previous_pair: list[np.ndarray] = []
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            if not learner.training:
+                continue
+            lo, hi = edge_start[k], edge_start[k + 1]
+            previous = learner._pending
+            reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
+            learner._pending = {"decision": decisions[k], "joint": chosen[k], "phi": (unary[k], pair[lo:hi])}
+            if previous is None:
+                continue
+            phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
+            learning.append(k)
+            rewards.append(reward)
+            previous_unary.append(phi_unary)
+            previous_pair.append(phi_pair)
+        if not learning:
+            return
+        rows = np.array(learning)
+        phi_unary, phi_pair = np.stack(previous_unary), np.stack(previous_pair)              # (M, N, Ku), (M, E, Kp)
+        # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them, every lane's in one product.
+        next_q = unary_q[rows] + pair_q.reshape(count, -1)[rows].sum(axis=1)
+        value = (phi_unary @ w_unary).sum(axis=1) + (phi_pair @ w_pair).sum(axis=1)
+        delta = np.array(rewards) + gamma * next_q - value
+        gradient_unary, gradient_pair = phi_unary.sum(axis=1), phi_pair.sum(axis=1)
+        for m, k in enumerate(learning):
+            g_unary, g_pair = gradient_unary[m], gradient_pair[m]
+            norm = float(g_unary @ g_unary + g_pair @ g_pair + 1.0)
+            self.lanes[playing[k]]._traces = {"unary": g_unary, "pair": g_pair}
+            w_unary += (alpha * float(delta[m]) / norm) * g_unary
+            w_pair += (alpha * float(delta[m]) / norm) * g_pair
+
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""
         return read_only_observation(self.views.observe(lane, side))
@@ -408,9 +570,14 @@ class LaneViews:
     def new_tick(self) -> None:
         self._masks = None
 
-    def observe(self, lane: int, side: int) -> dict[str, Any]:
+    def masks(self) -> np.ndarray:
+        """(B, units, actions) the batch's legal masks of this tick (computed once a tick)."""
         if self._masks is None:
             self._masks = self.batch.legal_actions()
+        return self._masks
+
+    def observe(self, lane: int, side: int) -> dict[str, Any]:
+        self.masks()
         b, config = self.batch, self.batch.lane_config(lane)
         st = self.statics[int(b.scenario[lane])]
         view: dict[str, Any] = {"game": self.game.rules_id, "tick": int(b.tick[lane]), "team": side,
@@ -473,6 +640,28 @@ class _GivenDecisions:
         return decision
 
 
+def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsilon: float, first_level: int,
+                 explores: bool | None) -> np.ndarray:
+    """`LinearLearner._choose_joint` from constraint level `first_level` (0: all switched on, 1: the
+    unary ones, 2: none) on, for a lane whose first level's exploration draw is already made
+    (`explores`; None: not yet, it is made here)."""
+    q_unary = learner._unary_values(decision)
+    q_pair = learner._pair_values(decision) if len(decision.edges) else np.zeros((0,) + decision.pair.shape[1:3])
+    active = [c for c in decision.constraints if learner._switched_on(c, switches)]
+    levels = (active, [c for c in active if c.kind == "unary"], [])
+    for level in range(first_level, len(levels)):
+        if level == first_level and explores is not None:
+            explore = explores
+        else:
+            explore = bool(epsilon and learner._rng.random() < epsilon)
+        problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, levels[level], learner.domain.min_choices)
+        found = (selection.sample_feasible(problem, learner._rng) if explore
+                 else selection.solve_exact(problem, rng=learner._rng)[0])
+        if found is not None:
+            return np.asarray(found, dtype=np.int64)
+    return np.zeros(len(decision.units), dtype=np.int64)
+
+
 def _learner_actions(actions: np.ndarray, units: tuple[int, ...]) -> Any:
     """The learner's own actions: an int64 array of one action per unit, as `_sanitized` would give them."""
     if actions.dtype == np.int64 and actions.shape == (len(units),) and np.abs(actions).max(initial=0) < MAX_ACTION:
@@ -494,6 +683,8 @@ def _batched_opponent(game: str, spec: str) -> Any:
         return None
     if spec == "noop":
         return lambda batch: NOOP
+    if game == "soccer":
+        return lambda batch: batched_soccer.aggressive_actions(batch, OPPONENT_SIDE)
     try:
         from arena.vector import rts_aggressive
     except ImportError:  # arena.vector needs gymnasium (an extra): the team then plays lane by lane
