@@ -1,8 +1,9 @@
 """The learners' features for every lane of a batch at once, equal lane by lane to `Domain.decide`.
 
 `RtsBatchFeatures` computes the RTS domain's unary features, top-level and per-agent top-level
-features with numpy over (lanes, marines, actions, enemies), straight from an `RtsBatch`'s arrays
-(no single-engine state or observation is built), and grounds the coordination graphs (each lane's
+features straight from an `RtsBatch`'s arrays (no single-engine state or observation is built), in
+one compiled pass over the lanes (`_fill_unary_terms`; the pure path, `_unary_terms`, is numpy over
+(lanes, marines, actions, enemies), and a test holds the two equal to the bit), and grounds the coordination graphs (each lane's
 nearest-teammate edges, then the pair features of every lane's edges at once) and the constraints
 (every condition and allowed set over the batch, then each lane's instances in the domain's order).  Dead marines and dead enemies are masked (an
 enemy at infinite distance) instead of dropped, and every reduction over them is exact (sums of
@@ -83,99 +84,17 @@ class RtsBatchFeatures:
     def _decisions(self, lanes: np.ndarray) -> list[Decision]:
         d, batch, own, foe = self.domain, self.batch, self.units, self.foes
         scenario = batch.scenario[lanes]
-        x, y = batch.x[lanes].astype(np.float64), batch.y[lanes].astype(np.float64)
-        hp = batch.hp[lanes].astype(np.float64)
-        living = batch.hp[lanes] > 0                                                   # (L, U)
-        max_hp, reach = self.max_hp[scenario], self.reach[scenario]
-        geometry = batch.geometry[scenario]
-        width, height = geometry[:, 0].astype(np.float64), geometry[:, 1].astype(np.float64)
-        alive, foe_alive = living[:, own], living[:, foe]                              # (L, N), (L, F)
-        px, py, fx, fy = x[:, own], y[:, own], x[:, foe], y[:, foe]
-        my_range, foe_range = reach[:, own], reach[:, foe]
-        nx = np.clip(px[:, :, None] + d.dx, 0, (width - 1)[:, None, None])            # (L, N, A)
-        ny = np.clip(py[:, :, None] + d.dy, 0, (height - 1)[:, None, None])
-        d_now = np.where(foe_alive[:, None, :], np.hypot(px[:, :, None] - fx[:, None, :], py[:, :, None] - fy[:, None, :]),
-                         np.inf)                                                       # (L, N, F)
-        d_next = np.where(foe_alive[:, None, None, :],
-                          np.hypot(nx[..., None] - fx[:, None, None, :], ny[..., None] - fy[:, None, None, :]),
-                          np.inf)                                                      # (L, N, A, F)
-        nearest = d_now.argmin(axis=2)                                                 # (L, N), a foe slot
-        dn = np.take_along_axis(d_now, nearest[..., None], axis=2)[..., 0]
-        dn_next = np.take_along_axis(d_next, np.broadcast_to(nearest[:, :, None, None], nx.shape + (1,)), axis=3)[..., 0]
-        ready = batch.cooldown[lanes][:, own] == 0
-        in_range = (d_now <= my_range[:, :, None]).any(axis=2)
-        wounded = hp[:, own] / max_hp[:, own] < 0.4
-        hold = d.is_hold.astype(np.float64)
-        move = 1.0 - hold
-        delta = np.clip((dn_next - dn[..., None]) / 1.5, -1.0, 1.0)
-        threat = (d_next <= foe_range[:, None, None, :]).sum(axis=3) / 4.0
-        reach_after = (d_next <= my_range[:, :, None, None]).any(axis=3)
-        count = alive.sum(axis=1)
-        # Sums of integer-valued coordinates are exact in any order: the mean of the living marines.
-        cx = np.where(alive, px, 0.0).sum(axis=1) / np.maximum(count, 1)
-        cy = np.where(alive, py, 0.0).sum(axis=1) / np.maximum(count, 1)
-        dc = np.hypot(px - cx[:, None], py - cy[:, None])                              # (L, N)
-        dc_next = np.hypot(nx - cx[:, None, None], ny - cy[:, None, None])
-        cohesion = np.where(dc[..., None] > 2.5, np.clip((dc[..., None] - dc_next) / 1.5, -1, 1), 0.0)
-        tx = px.astype(np.int64)[:, :, None] + d.dx
-        ty = py.astype(np.int64)[:, :, None] + d.dy
-        w = width[:, None, None]
-        off_map = (tx < 0) | (tx >= w) | (ty < 0) | (ty >= height[:, None, None])
-        cells = batch.y[lanes] * geometry[:, :1] + batch.x[lanes]                       # (L, U)
-        target = ty * geometry[:, 0, None, None] + tx
-        taken = ((target[..., None] == cells[:, None, None, :]) & living[:, None, None, :]).any(axis=3)
-        blocked = (off_map | taken).astype(np.float64)
-        blocked[:, :, d.is_hold] = 0.0
-        far = dn > my_range + CONTACT
-        near = ~in_range & ~far
-        threatened = (d_now <= foe_range[:, None, :]).sum(axis=2) / 4.0
-
-        # The top level's features, lane by lane as `RtsDomain._top` (over the living marines and enemies).
-        foes_alive = foe_alive.sum(axis=1)
-        either = (count > 0) & (foes_alive > 0)
+        x, y, hp = batch.x[lanes], batch.y[lanes], batch.hp[lanes]
+        (unary, local_top, top, nx, ny, nearest, dn, dn_next, ready, in_range, near, wounded, reach_after, dc,
+         dc_next, either) = (_fill_unary_terms_compiled if COMPILED else _unary_terms)(
+            x, y, hp, batch.cooldown[lanes], self.max_hp[scenario], self.reach[scenario], batch.geometry[scenario],
+            own, foe, d.dx, d.dy, d.is_hold, len(d.unary_names), len(d.local_top_names))
         self.grounded = either
-        gap = np.where(either, np.minimum(1.0, np.where(alive[:, :, None], d_now, np.inf).min(axis=(1, 2)) / 100.0), 1.0)
-        share = np.maximum(count, 1)
-        engaged = np.where(either, (alive & (dn <= my_range)).sum(axis=1) / share, 0.0)
-        far_share = np.where(either, (alive & (dn > my_range + CONTACT)).sum(axis=1) / share, 0.0)
-        near_share = np.where(either, 1.0 - engaged - far_share, 0.0)
-        own_hp = np.where(alive, hp[:, own], 0.0).sum(axis=1) / np.maximum(1.0, max_hp[:, own].sum(axis=1))
-        foe_max = np.where(foe_alive, max_hp[:, foe], 0.0).sum(axis=1)
-        foe_hp = np.where(foe_alive, hp[:, foe], 0.0).sum(axis=1) / np.maximum(1.0, np.where(foes_alive > 0, foe_max, 1.0))
-        top = np.stack([np.ones(len(lanes)), count / max(1, len(own)), foes_alive / max(1, len(foe)), own_hp, foe_hp,
-                        gap, engaged, far_share, near_share], axis=1)
-
-        # Feature by feature into contiguous planes, then one transposing copy: (L, N, A, Ku).
-        f = np.zeros((len(d.unary_names),) + nx.shape)
-        f[0] = hold
-        f[1] = move
-        f[2] = hold * (ready & in_range)[..., None]
-        f[3] = hold * (~ready & in_range)[..., None]
-        f[4] = hold * far[..., None]
-        f[5] = hold * near[..., None]
-        f[6] = move * -delta * far[..., None]
-        f[7] = move * -delta * near[..., None]
-        f[8] = move * delta * (~ready & in_range)[..., None]
-        f[9] = move * delta * wounded[..., None]
-        f[10] = threat
-        f[11] = reach_after
-        f[12] = threat * wounded[..., None]
-        f[13] = move * cohesion
-        f[14] = blocked
-        f[15] = 1.0
-        f[16] = far[..., None]
-        f[17] = near[..., None]
-        f[18] = in_range[..., None]
-        f[19] = wounded[..., None]
-        f[20] = threatened[..., None]
-        f[21] = top[:, 3, None, None]
-        f[22] = top[:, 4, None, None]
-        f[:, ~alive] = 0.0  # a dead marine's features are zero
-        unary = np.ascontiguousarray(np.moveaxis(f, 0, -1))
-        local_top = np.stack([np.ones_like(dc), hp[:, own] / max_hp[:, own], wounded, ready, in_range, near, far,
-                              threatened, np.minimum(1.0, dc / 10.0)], axis=2).astype(np.float64)
+        alive = hp[:, own] > 0
+        px, py = x[:, own].astype(np.float64), y[:, own].astype(np.float64)
+        fx, fy = x[:, foe].astype(np.float64), y[:, foe].astype(np.float64)
+        my_range = self.reach[scenario][:, own]
         bias = np.eye(1, local_top.shape[2])[0]  # a dead marine's local features: the bias alone
-        local_top = np.where(alive[..., None], local_top, bias)
         positions = np.stack([px, py], axis=2)
         n_actions, pair_features = d.n_actions, len(d.pair_names)
         lane_edges = self._all_edges(alive, px, py, either)
@@ -381,3 +300,298 @@ def _fill_pair_features(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np
                 g[e, a, b, 6] = 1.0
                 g[e, a, b, 7] = close_now
                 g[e, a, b, 8] = engaged[e]
+
+
+UnaryTerms = tuple[np.ndarray, ...]
+"""What `_unary_terms` returns: unary (L, N, A, Ku), local_top (L, N, Kl), top (L, 9), nx, ny (L, N, A),
+nearest, dn (L, N), dn_next (L, N, A), ready, in_range, near, wounded (L, N), reach_after, dc (L, N),
+dc_next (L, N, A), grounded (L,) (marines and enemies alive): the features and the terms the pair
+features and the constraints are grounded from."""
+
+
+def _unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldown: np.ndarray, max_hp: np.ndarray,
+                 reach: np.ndarray, geometry: np.ndarray, own: np.ndarray, foe: np.ndarray, dx: np.ndarray,
+                 dy: np.ndarray, is_hold: np.ndarray, unary_features: int, local_features: int) -> UnaryTerms:
+    """The unary, local top-level and top-level features of `own`'s marines in every lane (rows of
+    x, y, hp, cooldown, max_hp, reach and geometry), with numpy over (lanes, marines, actions,
+    enemies): the pure path (`_fill_unary_terms` is the same, compiled, element for element)."""
+    hp = hp_units.astype(np.float64)
+    living = hp_units > 0                                                              # (L, U)
+    width, height = geometry[:, 0].astype(np.float64), geometry[:, 1].astype(np.float64)
+    alive, foe_alive = living[:, own], living[:, foe]                                  # (L, N), (L, F)
+    px, py = x[:, own].astype(np.float64), y[:, own].astype(np.float64)
+    fx, fy = x[:, foe].astype(np.float64), y[:, foe].astype(np.float64)
+    my_range, foe_range = reach[:, own], reach[:, foe]
+    nx = np.clip(px[:, :, None] + dx, 0, (width - 1)[:, None, None])                  # (L, N, A)
+    ny = np.clip(py[:, :, None] + dy, 0, (height - 1)[:, None, None])
+    d_now = np.where(foe_alive[:, None, :], np.hypot(px[:, :, None] - fx[:, None, :], py[:, :, None] - fy[:, None, :]),
+                     np.inf)                                                           # (L, N, F)
+    d_next = np.where(foe_alive[:, None, None, :],
+                      np.hypot(nx[..., None] - fx[:, None, None, :], ny[..., None] - fy[:, None, None, :]),
+                      np.inf)                                                          # (L, N, A, F)
+    nearest = d_now.argmin(axis=2)                                                     # (L, N), a foe slot
+    dn = np.take_along_axis(d_now, nearest[..., None], axis=2)[..., 0]
+    dn_next = np.take_along_axis(d_next, np.broadcast_to(nearest[:, :, None, None], nx.shape + (1,)), axis=3)[..., 0]
+    ready = cooldown[:, own] == 0
+    in_range = (d_now <= my_range[:, :, None]).any(axis=2)
+    wounded = hp[:, own] / max_hp[:, own] < 0.4
+    hold = is_hold.astype(np.float64)
+    move = 1.0 - hold
+    delta = np.clip((dn_next - dn[..., None]) / 1.5, -1.0, 1.0)
+    threat = (d_next <= foe_range[:, None, None, :]).sum(axis=3) / 4.0
+    reach_after = (d_next <= my_range[:, :, None, None]).any(axis=3)
+    count = alive.sum(axis=1)
+    # Sums of integer-valued coordinates are exact in any order: the mean of the living marines.
+    cx = np.where(alive, px, 0.0).sum(axis=1) / np.maximum(count, 1)
+    cy = np.where(alive, py, 0.0).sum(axis=1) / np.maximum(count, 1)
+    dc = np.hypot(px - cx[:, None], py - cy[:, None])                                  # (L, N)
+    dc_next = np.hypot(nx - cx[:, None, None], ny - cy[:, None, None])
+    cohesion = np.where(dc[..., None] > 2.5, np.clip((dc[..., None] - dc_next) / 1.5, -1, 1), 0.0)
+    tx = x[:, own][:, :, None] + dx
+    ty = y[:, own][:, :, None] + dy
+    off_map = (tx < 0) | (tx >= width[:, None, None]) | (ty < 0) | (ty >= height[:, None, None])
+    cells = y * geometry[:, :1] + x                                                    # (L, U)
+    target = ty * geometry[:, 0, None, None] + tx
+    taken = ((target[..., None] == cells[:, None, None, :]) & living[:, None, None, :]).any(axis=3)
+    blocked = (off_map | taken).astype(np.float64)
+    blocked[:, :, is_hold] = 0.0
+    far = dn > my_range + CONTACT
+    near = ~in_range & ~far
+    threatened = (d_now <= foe_range[:, None, :]).sum(axis=2) / 4.0
+
+    # The top level's features, lane by lane as `RtsDomain._top` (over the living marines and enemies).
+    foes_alive = foe_alive.sum(axis=1)
+    either = (count > 0) & (foes_alive > 0)
+    gap = np.where(either, np.minimum(1.0, np.where(alive[:, :, None], d_now, np.inf).min(axis=(1, 2)) / 100.0), 1.0)
+    share = np.maximum(count, 1)
+    engaged = np.where(either, (alive & (dn <= my_range)).sum(axis=1) / share, 0.0)
+    far_share = np.where(either, (alive & (dn > my_range + CONTACT)).sum(axis=1) / share, 0.0)
+    near_share = np.where(either, 1.0 - engaged - far_share, 0.0)
+    own_hp = np.where(alive, hp[:, own], 0.0).sum(axis=1) / np.maximum(1.0, max_hp[:, own].sum(axis=1))
+    foe_max = np.where(foe_alive, max_hp[:, foe], 0.0).sum(axis=1)
+    foe_hp = np.where(foe_alive, hp[:, foe], 0.0).sum(axis=1) / np.maximum(1.0, np.where(foes_alive > 0, foe_max, 1.0))
+    top = np.stack([np.ones(len(x)), count / max(1, len(own)), foes_alive / max(1, len(foe)), own_hp, foe_hp,
+                    gap, engaged, far_share, near_share], axis=1)
+
+    # Feature by feature into contiguous planes, then one transposing copy: (L, N, A, Ku).
+    f = np.zeros((unary_features,) + nx.shape)
+    f[0] = hold
+    f[1] = move
+    f[2] = hold * (ready & in_range)[..., None]
+    f[3] = hold * (~ready & in_range)[..., None]
+    f[4] = hold * far[..., None]
+    f[5] = hold * near[..., None]
+    f[6] = move * -delta * far[..., None]
+    f[7] = move * -delta * near[..., None]
+    f[8] = move * delta * (~ready & in_range)[..., None]
+    f[9] = move * delta * wounded[..., None]
+    f[10] = threat
+    f[11] = reach_after
+    f[12] = threat * wounded[..., None]
+    f[13] = move * cohesion
+    f[14] = blocked
+    f[15] = 1.0
+    f[16] = far[..., None]
+    f[17] = near[..., None]
+    f[18] = in_range[..., None]
+    f[19] = wounded[..., None]
+    f[20] = threatened[..., None]
+    f[21] = top[:, 3, None, None]
+    f[22] = top[:, 4, None, None]
+    f[:, ~alive] = 0.0  # a dead marine's features are zero
+    unary = np.ascontiguousarray(np.moveaxis(f, 0, -1))
+    local_top = np.stack([np.ones_like(dc), hp[:, own] / max_hp[:, own], wounded, ready, in_range, near, far,
+                          threatened, np.minimum(1.0, dc / 10.0)], axis=2).astype(np.float64)
+    local_top = np.where(alive[..., None], local_top, np.eye(1, local_features)[0])
+    return (unary, local_top, top, nx, ny, nearest, dn, dn_next, ready, in_range, near, wounded, reach_after, dc,
+            dc_next, either)
+
+
+def _fill_unary_terms_compiled(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldown: np.ndarray,
+                               max_hp: np.ndarray, reach: np.ndarray, geometry: np.ndarray, own: np.ndarray,
+                               foe: np.ndarray, dx: np.ndarray, dy: np.ndarray, is_hold: np.ndarray,
+                               unary_features: int, local_features: int) -> UnaryTerms:
+    """`_unary_terms` by `_fill_unary_terms`: the outputs allocated here, filled in one compiled pass."""
+    lanes, marines, actions = len(x), len(own), len(dx)
+    terms = (np.zeros((lanes, marines, actions, unary_features)), np.zeros((lanes, marines, local_features)),
+             np.zeros((lanes, 9)), np.empty((lanes, marines, actions)), np.empty((lanes, marines, actions)),
+             np.empty((lanes, marines), dtype=np.int64), np.empty((lanes, marines)), np.empty((lanes, marines, actions)),
+             np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
+             np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
+             np.empty((lanes, marines, actions), dtype=bool), np.empty((lanes, marines)),
+             np.empty((lanes, marines, actions)), np.empty(lanes, dtype=bool))
+    _fill_unary_terms(x, y, hp_units, cooldown, max_hp, reach, geometry, own, foe, dx, dy, is_hold, *terms)
+    return terms
+
+
+def _clip(value: float, low: float, high: float) -> float:
+    """np.clip of one value (NaN stays NaN, as numpy's)."""
+    if value < low:
+        return low
+    if value > high:
+        return high
+    return value
+
+
+_clip_value = kernel(_clip)
+
+
+@kernel
+def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldown: np.ndarray, max_hp: np.ndarray,
+                      reach: np.ndarray, geometry: np.ndarray, own: np.ndarray, foe: np.ndarray, dx: np.ndarray,
+                      dy: np.ndarray, is_hold: np.ndarray, unary: np.ndarray, local_top: np.ndarray, top: np.ndarray,
+                      nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
+                      ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, wounded: np.ndarray,
+                      reach_after: np.ndarray, dc: np.ndarray, dc_next: np.ndarray, grounded: np.ndarray) -> None:
+    """`_unary_terms`, element for element the same arithmetic (the same C library's hypot; sums of
+    integer-valued floats, exact in any order), lane by lane; `unary` and `local_top` come zeroed."""
+    lanes, marines, actions = nx.shape
+    units, foes = x.shape[1], len(foe)
+    d_now = np.empty(foes)
+    d_next = np.empty((actions, foes))
+    for k in range(lanes):
+        width, height = geometry[k, 0], geometry[k, 1]
+        count, foes_alive = 0, 0
+        sum_x, sum_y, own_hp, own_max, foe_hp, foe_max = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for n in range(marines):
+            u = own[n]
+            own_max += max_hp[k, u]
+            if hp_units[k, u] > 0:
+                count += 1
+                sum_x += float(x[k, u])
+                sum_y += float(y[k, u])
+                own_hp += float(hp_units[k, u])
+        for f in range(foes):
+            u = foe[f]
+            if hp_units[k, u] > 0:
+                foes_alive += 1
+                foe_max += max_hp[k, u]
+                foe_hp += float(hp_units[k, u])
+        share = max(count, 1)
+        cx, cy = sum_x / share, sum_y / share
+        either = count > 0 and foes_alive > 0
+        grounded[k] = either
+        closest = np.inf
+        engaged_count, far_count = 0, 0
+        for n in range(marines):
+            u = own[n]
+            px, py = float(x[k, u]), float(y[k, u])
+            my_range = reach[k, u]
+            is_alive = hp_units[k, u] > 0
+            best, best_d, in_reach, threats = 0, np.inf, False, 0
+            for f in range(foes):
+                v = foe[f]
+                if hp_units[k, v] > 0:
+                    d_now[f] = np.hypot(px - float(x[k, v]), py - float(y[k, v]))
+                else:
+                    d_now[f] = np.inf
+                if d_now[f] < best_d:
+                    best, best_d = f, d_now[f]
+                if d_now[f] <= my_range:
+                    in_reach = True
+                if d_now[f] <= reach[k, v]:
+                    threats += 1
+            if is_alive and best_d < closest:
+                closest = best_d
+            nearest[k, n], dn[k, n], in_range[k, n] = best, best_d, in_reach
+            is_ready = cooldown[k, u] == 0
+            ready[k, n] = is_ready
+            is_wounded = float(hp_units[k, u]) / max_hp[k, u] < 0.4
+            wounded[k, n] = is_wounded
+            is_far = best_d > my_range + CONTACT
+            is_near = not in_reach and not is_far
+            near[k, n] = is_near
+            if is_alive and best_d <= my_range:
+                engaged_count += 1
+            if is_alive and is_far:
+                far_count += 1
+            threatened = threats / 4.0
+            centre = np.hypot(px - cx, py - cy)
+            dc[k, n] = centre
+            if is_alive:
+                local_top[k, n, 0] = 1.0
+                local_top[k, n, 1] = float(hp_units[k, u]) / max_hp[k, u]
+                local_top[k, n, 2] = 1.0 if is_wounded else 0.0
+                local_top[k, n, 3] = 1.0 if is_ready else 0.0
+                local_top[k, n, 4] = 1.0 if in_reach else 0.0
+                local_top[k, n, 5] = 1.0 if is_near else 0.0
+                local_top[k, n, 6] = 1.0 if is_far else 0.0
+                local_top[k, n, 7] = threatened
+                local_top[k, n, 8] = min(1.0, centre / 10.0)
+            else:
+                local_top[k, n, 0] = 1.0
+            for a in range(actions):
+                ax = _clip_value(px + dx[a], 0.0, float(width - 1))
+                ay = _clip_value(py + dy[a], 0.0, float(height - 1))
+                nx[k, n, a], ny[k, n, a] = ax, ay
+                reach_next, threat_next = False, 0
+                for f in range(foes):
+                    v = foe[f]
+                    if hp_units[k, v] > 0:
+                        d_next[a, f] = np.hypot(ax - float(x[k, v]), ay - float(y[k, v]))
+                    else:
+                        d_next[a, f] = np.inf
+                    if d_next[a, f] <= my_range:
+                        reach_next = True
+                    if d_next[a, f] <= reach[k, v]:
+                        threat_next += 1
+                reach_after[k, n, a] = reach_next
+                dn_next[k, n, a] = d_next[a, best]
+                centre_next = np.hypot(ax - cx, ay - cy)
+                dc_next[k, n, a] = centre_next
+                if not is_alive:
+                    continue  # a dead marine's features are zero
+                hold = 1.0 if is_hold[a] else 0.0
+                move = 1.0 - hold
+                delta = _clip_value((d_next[a, best] - best_d) / 1.5, -1.0, 1.0)
+                threat = threat_next / 4.0
+                cooling_in_range = 1.0 if (not is_ready) and in_reach else 0.0
+                far_f, near_f = (1.0 if is_far else 0.0), (1.0 if is_near else 0.0)
+                wounded_f = 1.0 if is_wounded else 0.0
+                cohesion = _clip_value((centre - centre_next) / 1.5, -1.0, 1.0) if centre > 2.5 else 0.0
+                tx, ty = x[k, u] + dx[a], y[k, u] + dy[a]
+                blocked = tx < 0 or tx >= width or ty < 0 or ty >= height
+                target = ty * width + tx
+                for w in range(units):
+                    if hp_units[k, w] > 0 and y[k, w] * width + x[k, w] == target:
+                        blocked = True
+                f_row = unary[k, n, a]
+                f_row[0] = hold
+                f_row[1] = move
+                f_row[2] = hold * (1.0 if is_ready and in_reach else 0.0)
+                f_row[3] = hold * cooling_in_range
+                f_row[4] = hold * far_f
+                f_row[5] = hold * near_f
+                f_row[6] = move * -delta * far_f
+                f_row[7] = move * -delta * near_f
+                f_row[8] = move * delta * cooling_in_range
+                f_row[9] = move * delta * wounded_f
+                f_row[10] = threat
+                f_row[11] = 1.0 if reach_next else 0.0
+                f_row[12] = threat * wounded_f
+                f_row[13] = move * cohesion
+                f_row[14] = 0.0 if is_hold[a] else (1.0 if blocked else 0.0)
+                f_row[15] = 1.0
+                f_row[16] = far_f
+                f_row[17] = near_f
+                f_row[18] = 1.0 if in_reach else 0.0
+                f_row[19] = wounded_f
+                f_row[20] = threatened
+        own_share = own_hp / max(1.0, own_max)
+        foe_share = foe_hp / max(1.0, foe_max if foes_alive > 0 else 1.0)
+        top[k, 0] = 1.0
+        top[k, 1] = count / max(1, marines)
+        top[k, 2] = foes_alive / max(1, foes)
+        top[k, 3] = own_share
+        top[k, 4] = foe_share
+        top[k, 5] = min(1.0, closest / 100.0) if either else 1.0
+        engaged = engaged_count / share if either else 0.0
+        far_share = far_count / share if either else 0.0
+        top[k, 6] = engaged
+        top[k, 7] = far_share
+        top[k, 8] = 1.0 - engaged - far_share if either else 0.0
+        for n in range(marines):
+            if hp_units[k, own[n]] > 0:
+                for a in range(actions):
+                    unary[k, n, a, 21] = own_share
+                    unary[k, n, a, 22] = foe_share

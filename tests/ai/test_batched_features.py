@@ -132,3 +132,46 @@ def test_the_compiled_pair_features_equal_the_numpy_planes():
     _pair_feature_planes(planes, *cells, *flags, *per_edge)
     assert np.array_equal(compiled, planes) and np.array_equal(np.signbit(compiled), np.signbit(planes))
     assert 0 < (planes[..., 5] != 0).mean() < 1 and planes[..., 0].any()
+
+
+def test_the_compiled_unary_terms_equal_the_numpy_path():
+    """`_fill_unary_terms` (numba) gives what `_unary_terms` (numpy, the pure path) gives, bit for bit,
+    on random fights with dead marines, dead enemies and lanes where one side is wiped out."""
+    from ai.learners.batched_features import _fill_unary_terms_compiled, _unary_terms
+
+    game = get_game("rts")
+    compared = ungrounded = 0
+    for scenario in ("10v10", "10v13_super"):
+        config = game.make_config(scenario)
+        batch = RtsBatch(config, 8, seed=4)
+        domain = make_domain("rts", config)
+        features = RtsBatchFeatures(domain, batch, 0)
+        policy = np.random.default_rng(3)
+        for tick in range(140):
+            scenarios = batch.scenario
+            for side in (0, 1) if tick % 4 == 0 else ():  # every fourth tick: the interpreted kernel is slow
+                own, foe = np.flatnonzero(batch.unit_team == side), np.flatnonzero(batch.unit_team != side)
+                arguments = (batch.x, batch.y, batch.hp, batch.cooldown, features.max_hp[scenarios],
+                             features.reach[scenarios], batch.geometry[scenarios], own, foe, domain.dx, domain.dy,
+                             domain.is_hold, len(domain.unary_names), len(domain.local_top_names))
+                with np.errstate(invalid="ignore"):
+                    expected = _unary_terms(*arguments)
+                got = _fill_unary_terms_compiled(*arguments)
+                grounded = expected[-1]
+                assert np.array_equal(grounded, got[-1]), (scenario, tick)
+                for index, (want, have) in enumerate(zip(expected, got)):
+                    assert want.shape == have.shape and want.dtype == have.dtype, (scenario, tick, index)
+                    # A lane without both sides alive is never read (its decision is zeros): NaN there is allowed.
+                    want, have = want[grounded], have[grounded]
+                    assert np.array_equal(want, have), (scenario, tick, side, index)
+                    if want.dtype == np.float64:
+                        assert np.array_equal(np.signbit(want), np.signbit(have)), (scenario, tick, side, index)
+                compared += int(grounded.sum())
+                ungrounded += int((~grounded).sum())
+            joint = random_actions(batch, policy)
+            charge = policy.random(joint.shape) > 0.3
+            for side in (0, 1):
+                units = np.flatnonzero(batch.unit_team == side)
+                joint[:, units] = np.where(charge[:, units], rts_aggressive(batch, side), joint[:, units])
+            batch.step(joint)
+    assert compared > 600 and ungrounded > 100, (compared, ungrounded)
