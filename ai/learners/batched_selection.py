@@ -652,12 +652,13 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
     `selection.sample_feasible` of its `CoordinationProblem` (the same elimination over the same
     constraint tables; counts are integers, so any order of their sums and products is exact)."""
     masks = batch.masks[k]
-    rows, columns = np.nonzero(masks)
-    doms = np.split(columns, np.cumsum(np.bincount(rows, minlength=len(masks)))[:-1])
-    if any(d.size == 0 for d in doms):
+    sizes = masks.sum(axis=1).tolist()
+    if 0 in sizes:
         return None
+    columns = np.nonzero(masks)[1]
+    ends = np.cumsum(sizes).tolist()
+    doms = [columns[end - size:end] for size, end in zip(sizes, ends)]  # agent by agent, ascending (np.split's)
     n = len(doms)
-    sizes = [len(d) for d in doms]
     lo, hi = batch.edge_start[k], batch.edge_start[k + 1]
     if not batch.constrained[lo:hi].any():  # every agent is free: one draw each, in agent order
         return np.array([d[int(rng.integers(len(d)))] for d in doms], dtype=np.int64)
