@@ -339,32 +339,53 @@ class BatchedTrainer:
         pair = features.pair[np.arange(len(edges)), joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]
         unary_q = (unary @ w_unary).sum(axis=1)
         pair_q = pair @ w_pair
+        # This tick's unary gradients (its step's update, next tick, takes them) for all lanes at
+        # once, equal to each lane's `phi.sum(axis=0)`; the pair ones lane by lane (`np.add.reduceat`
+        # sums in another order).
+        gradients_unary = unary.sum(axis=1)                                           # (L, Ku)
         gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
-        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
+        learning: list[tuple[int, dict[str, Any], float]] = []  # (row, the previous step, its reward)
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
             if not learner.training:
                 continue
-            lo, hi = edge_start[k], edge_start[k + 1]
-            phi = (unary[k], pair[lo:hi])
             previous = learner._pending
             reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
-            learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": phi}
-            if previous is None:
-                continue
-            # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them.
+            lo, hi = edge_start[k], edge_start[k + 1]
+            gradient_unary = gradients_unary[k]
+            gradient_pair = pair[lo:hi].sum(axis=0) if hi > lo else np.zeros_like(w_pair)
+            learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": (unary[k], pair[lo:hi]),
+                                "gradient": (gradient_unary, gradient_pair,
+                                             float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair
+                                                   + 1.0))}
+            if previous is not None:
+                learning.append((k, previous, reward))
+        if not learning:
+            return
+        # Q(s, a) of every previous step from the weights before this tick's updates, summed as
+        # `LinearLearner._q` sums them: the unary parts in one product (each lane's (N, Ku) block
+        # is multiplied alike), the pair parts lane by lane (a matrix-vector product's rows depend
+        # on the matrix's length, and each lane has its own number of edges).
+        previous_phi = [previous.get("phi") or joint_features(previous["decision"], previous["joint"])
+                        for _, previous, _ in learning]
+        unary_values = (np.stack([phi_unary for phi_unary, _ in previous_phi]) @ w_unary).sum(axis=1)
+        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
+        for m, ((k, previous, reward), (phi_unary, phi_pair)) in enumerate(zip(learning, previous_phi)):
+            lo, hi = edge_start[k], edge_start[k + 1]
             next_q = float(unary_q[k])
             if hi > lo:
                 next_q += float(pair_q[lo:hi].sum())
-            phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
-            value = float((phi_unary @ w_unary).sum())
+            value = float(unary_values[m])
             if len(phi_pair):
                 value += float((phi_pair @ w_pair).sum())
             delta = reward + gamma * next_q - value
-            gradient_unary = phi_unary.sum(axis=0)
-            gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
-            norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
-            learner._traces = {"unary": gradient_unary, "pair": gradient_pair}
+            if "gradient" in previous:
+                gradient_unary, gradient_pair, norm = previous["gradient"]
+            else:
+                gradient_unary = phi_unary.sum(axis=0)
+                gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
+                norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
+            self.lanes[playing[k]]._traces = {"unary": gradient_unary, "pair": gradient_pair}
             updates.append((alpha * delta / norm, gradient_unary, gradient_pair))
         for step, gradient_unary, gradient_pair in updates:
             w_unary += step * gradient_unary
