@@ -67,8 +67,9 @@ class RtsBatchFeatures:
         # The last `decisions` call's constraints as arrays (for the batched problem building):
         self.unary_rules: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         """(L, N, rules) where each unary rule applies, (L, N, rules, A) what it allows, (rules,) its index."""
-        self.pair_instances: list[tuple[int, int, np.ndarray]] = []
-        """The pair constraints as (edge among all lanes' edges in lane order, constraint index, allowed pairs)."""
+        self.pair_instances: PairInstances = _no_pair_instances(domain.n_actions)
+        """The pair constraints as arrays: the edge (among all lanes' edges, in lane order), the
+        constraint index and the allowed action pairs (P, A, A) of each."""
         self.grounded = np.zeros(0, dtype=bool)
         """(L,) the lanes whose decisions ground constraints (living marines and enemies)."""
         self.unary = np.zeros((0, len(self.units), domain.n_actions, len(domain.unary_names)))
@@ -159,8 +160,7 @@ class RtsBatchFeatures:
         both = np.concatenate(lane_edges) if lane_edges else np.zeros((0, 2), dtype=np.int64)
         i, j = both[:, 0], both[:, 1]
         found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
-        instances: list[tuple[int, int, np.ndarray]] = []
-        self.pair_instances = instances
+        self.pair_instances = _no_pair_instances(actions)
         if not len(both):
             return np.zeros((0, actions, actions, len(d.pair_names))), found
         nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
@@ -184,19 +184,22 @@ class RtsBatchFeatures:
         spacing = fighting & (gap >= 2.0)
         aligning = (same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4))
         spacing_allowed = g[..., 4] == 0.0  # crowd: the marines would end up less than 2 cells apart
-        aligned_edges = np.flatnonzero(aligning)
-        aligned = dict(zip(aligned_edges.tolist(), self._aligned(px, py, fx, fy, nearest, lane[aligned_edges],
-                                                                 i[aligned_edges], j[aligned_edges])))
-        for e in np.flatnonzero(spacing | aligning).tolist():
+        spaced_edges, aligned_edges = np.flatnonzero(spacing), np.flatnonzero(aligning)
+        aligned_tables = self._aligned(px, py, fx, fy, nearest, lane[aligned_edges], i[aligned_edges], j[aligned_edges])
+        spaced_tables = spacing_allowed[spaced_edges]
+        self.pair_instances = (np.concatenate([spaced_edges, aligned_edges]),
+                               np.repeat(np.array([CC["keep_spacing"], CC["align"]], dtype=np.int64),
+                                         [len(spaced_edges), len(aligned_edges)]),
+                               np.concatenate([spaced_tables, aligned_tables]))
+        if not self.instances:
+            return g, found
+        aligned = dict(zip(aligned_edges.tolist(), aligned_tables))
+        for e in np.flatnonzero(spacing | aligning).tolist():  # by edge, then in the domain's order
             k, a_i, a_j = int(lane[e]), int(i[e]), int(j[e])
             if spacing[e]:
-                instances.append((e, CC["keep_spacing"], spacing_allowed[e]))
-                if self.instances:
-                    found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
+                found[k].append(ConstraintInstance(CC["keep_spacing"], "pair", (a_i, a_j), spacing_allowed[e]))
             if aligning[e]:
-                instances.append((e, CC["align"], aligned[e]))
-                if self.instances:
-                    found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), aligned[e]))
+                found[k].append(ConstraintInstance(CC["align"], "pair", (a_i, a_j), aligned[e]))
         return g, found
 
     def _aligned(self, px: np.ndarray, py: np.ndarray, fx: np.ndarray, fy: np.ndarray, nearest: np.ndarray,
@@ -300,6 +303,14 @@ def _fill_pair_features(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np
                 g[e, a, b, 6] = 1.0
                 g[e, a, b, 7] = close_now
                 g[e, a, b, 8] = engaged[e]
+
+
+PairInstances = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Pair constraint instances: their edges (P,), constraint indices (P,) and allowed pairs (P, A, A)."""
+
+
+def _no_pair_instances(actions: int) -> PairInstances:
+    return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, actions, actions), dtype=bool)
 
 
 UnaryTerms = tuple[np.ndarray, ...]

@@ -608,7 +608,7 @@ class ProblemBatch:
 
 def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, edge_start: np.ndarray,
                    q_pair: np.ndarray, rules: tuple[np.ndarray, np.ndarray, np.ndarray], unary_on: np.ndarray,
-                   pair_instances: Sequence[tuple[int, int, np.ndarray]], pair_on: np.ndarray,
+                   pair_instances: tuple[np.ndarray, np.ndarray, np.ndarray], pair_on: np.ndarray,
                    min_choices: int) -> ProblemBatch:
     """Every lane's problem at once, as `lane_problem` (so `problem_from`) builds each.
 
@@ -616,8 +616,8 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     ``edge_start[k]:edge_start[k+1]``, sorted, each i < j), `q_pair` (E, A, A); `rules`: where each
     unary rule applies (L, N, R), what it allows (L, N, R, A) and its constraint index (R,), one
     rule per index; `unary_on` (L, N, C) whether each agent's constraint of index c is in force;
-    `pair_instances` (edge, constraint index, allowed (A, A)) on the edges, at most one of a type
-    on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
+    `pair_instances` the pair constraints on the edges as arrays: edge (P,), constraint index (P,)
+    and allowed pairs (P, A, A), at most one of a type on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
     for both its agents)."""
     applies, allowed, rule_cc = rules
     masks = np.array(masks, dtype=bool)
@@ -632,11 +632,9 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
         floor = np.where(keep, np.minimum(min_choices, counts), floor)
     F = np.array(q_pair, dtype=np.float64)
     constrained = np.zeros(len(edges), dtype=bool)
-    if pair_instances:
+    where, kinds, tables = pair_instances
+    if len(where):
         lane_of = np.repeat(np.arange(len(edge_start) - 1), np.diff(edge_start))
-        where = np.array([e for e, _, _ in pair_instances], dtype=np.int64)
-        kinds = np.array([cc for _, cc, _ in pair_instances], dtype=np.int64)
-        tables = np.stack([table for _, _, table in pair_instances])
         lanes, i, j = lane_of[where], edges[where, 0], edges[where, 1]
         applied = pair_on[lanes, i, kinds] & pair_on[lanes, j, kinds] & ~tables.all(axis=(1, 2))
         for cc in np.unique(kinds[applied]).tolist():  # an edge has at most one constraint of each type
