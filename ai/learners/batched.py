@@ -286,7 +286,7 @@ class BatchedTrainer:
             q_unary = np.stack([c.q_unary for c in choices])
         applies, allowed, rule_cc = features.unary_rules
         rules = (applies & features.grounded[:, None, None], allowed, rule_cc)
-        masks = np.stack([d.mask for d in decisions])
+        masks = features.masks
         chosen: dict[int, np.ndarray] = {}
         pending = list(range(len(playing)))
         while pending:
@@ -313,12 +313,18 @@ class BatchedTrainer:
             pending = retry
         if self.batched_sarsa:
             self._learn_batched(playing, decisions, chosen, edges, edge_start)
-        for lane, decision in zip(playing, decisions):
-            learner = self.lanes[lane]
-            choice = chosen[lane]
-            if learner.training and not self.batched_sarsa:
-                learner._learn(decision, choice, terminal=False)
-            joint[lane, self._own] = _learner_actions(game_actions(decision, choice), self.units[LEARNER_SIDE])
+        if not self.batched_sarsa:
+            for lane, decision in zip(playing, decisions):
+                learner = self.lanes[lane]
+                if learner.training:
+                    learner._learn(decision, chosen[lane], terminal=False)
+        # The RTS features play every action as its own number (no `action_codes`): one check for all lanes.
+        actions = np.stack([chosen[lane] for lane in playing])
+        if np.abs(actions).max(initial=0) < MAX_ACTION:
+            joint[np.ix_(playing, self._own)] = actions
+        else:
+            for lane, decision in zip(playing, decisions):
+                joint[lane, self._own] = _learner_actions(game_actions(decision, chosen[lane]), self.units[LEARNER_SIDE])
 
     def _learn_batched(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray],
                        edges: np.ndarray, edge_start: np.ndarray) -> None:

@@ -70,6 +70,8 @@ class RtsBatchFeatures:
         self.pair_instances: PairInstances = _no_pair_instances(domain.n_actions)
         """The pair constraints as arrays: the edge (among all lanes' edges, in lane order), the
         constraint index and the allowed action pairs (P, A, A) of each."""
+        self.masks = np.zeros((0, len(self.units), domain.n_actions), dtype=bool)
+        """(L, N, A) the legal actions of every lane's marines (each decision's mask is a row)."""
         self.grounded = np.zeros(0, dtype=bool)
         """(L,) the lanes whose decisions ground constraints (living marines and enemies)."""
         self.unary = np.zeros((0, len(self.units), domain.n_actions, len(domain.unary_names)))
@@ -104,12 +106,14 @@ class RtsBatchFeatures:
         self.unary, self.pair = unary, pair
         unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
                                                     reach_after, dc, dc_next)
+        masks = np.zeros((len(lanes), len(own), n_actions), dtype=bool)  # a dead marine's: the no-op alone
+        masks[:, :, 0] = True
+        masks[alive] = True
+        self.masks = masks
         decisions = []
         start = 0
         for k in range(len(lanes)):
-            mask = np.zeros((len(own), n_actions), dtype=bool)
-            mask[:, 0] = True
-            mask[alive[k]] = True
+            mask = masks[k]
             if not either[k]:
                 decisions.append(Decision(self.units, mask, np.zeros_like(unary[k]), np.zeros((0, 2), dtype=np.int64),
                                           np.zeros((0, n_actions, n_actions, pair_features)), [], top[k], alive[k],
