@@ -167,27 +167,8 @@ class RtsBatchFeatures:
         self.pair_instances = _no_pair_instances(actions)
         if not len(both):
             return np.zeros((0, actions, actions, len(d.pair_names))), found
-        nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
-        dni, dnj, dnni, dnnj = dn[lane, i], dn[lane, j], dn_next[lane, i], dn_next[lane, j]
-        ri, rj = my_range[lane, i], my_range[lane, j]
-        same_target = nearest[lane, i] == nearest[lane, j]
-        closer_i = (dnni < dni[:, None]).astype(float)
-        closer_j = (dnnj < dnj[:, None]).astype(float)
-        away_i = (dnni > dni[:, None]).astype(float)
-        away_j = (dnnj > dnj[:, None]).astype(float)
-        gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
-        focus = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
-        oncoming = same_target & (dni > ri) & (dni <= ri + 8)
-        engaged = in_range[lane, i] | in_range[lane, j]
-        g = np.empty((len(both), actions, actions, len(d.pair_names)))
-        (_fill_pair_features if COMPILED else _pair_feature_planes)(
-            g, nxi, nxj, nyi, nyj, closer_i, closer_j, away_i, away_j, gap, focus.astype(np.float64),
-            oncoming.astype(np.float64), engaged.astype(np.float64))
-
-        fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
-        spacing = fighting & (gap >= 2.0)
-        aligning = (same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4))
-        spacing_allowed = g[..., 4] == 0.0  # crowd: the marines would end up less than 2 cells apart
+        g, spacing, aligning, spacing_allowed = (_fill_edge_terms_compiled if COMPILED else _edge_terms)(
+            lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range, len(d.pair_names))
         spaced_edges, aligned_edges = np.flatnonzero(spacing), np.flatnonzero(aligning)
         aligned_tables = self._aligned(px, py, fx, fy, nearest, lane[aligned_edges], i[aligned_edges], j[aligned_edges])
         spaced_tables = spacing_allowed[spaced_edges]
@@ -267,11 +248,41 @@ class RtsBatchFeatures:
         return found
 
 
+def _edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,
+                ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray, ready: np.ndarray,
+                in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray,
+                pair_features: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The edges' (marines i and j of lane `lane`) pair features (E, A, A, Kp), whether each
+    grounds `keep_spacing` and `align` (E,), and `keep_spacing`'s allowed pairs (E, A, A), with
+    numpy (the pure path; `_fill_edge_terms` is the same, compiled, element for element)."""
+    actions = nx.shape[2]
+    nxi, nxj, nyi, nyj = nx[lane, i], nx[lane, j], ny[lane, i], ny[lane, j]
+    dni, dnj, dnni, dnnj = dn[lane, i], dn[lane, j], dn_next[lane, i], dn_next[lane, j]
+    ri, rj = my_range[lane, i], my_range[lane, j]
+    same_target = nearest[lane, i] == nearest[lane, j]
+    closer_i = (dnni < dni[:, None]).astype(float)
+    closer_j = (dnnj < dnj[:, None]).astype(float)
+    away_i = (dnni > dni[:, None]).astype(float)
+    away_j = (dnnj > dnj[:, None]).astype(float)
+    gap = np.hypot(px[lane, i] - px[lane, j], py[lane, i] - py[lane, j])
+    focus = same_target & ready[lane, i] & ready[lane, j] & in_range[lane, i] & in_range[lane, j]
+    oncoming = same_target & (dni > ri) & (dni <= ri + 8)
+    engaged = in_range[lane, i] | in_range[lane, j]
+    g = np.empty((len(lane), actions, actions, pair_features))
+    _pair_feature_planes(g, nxi, nxj, nyi, nyj, closer_i, closer_j, away_i, away_j, gap, focus.astype(np.float64),
+                         oncoming.astype(np.float64), engaged.astype(np.float64))
+    fighting = (near[lane, i] | in_range[lane, i]) & (near[lane, j] | in_range[lane, j])
+    spacing = fighting & (gap >= 2.0)
+    aligning = same_target & (ri < dni) & (dni <= ri + 10) & (rj < dnj) & (dnj <= rj + 10) & (gap <= 4)
+    spacing_allowed = g[..., 4] == 0.0  # crowd: the marines would end up less than 2 cells apart
+    return g, spacing, aligning, spacing_allowed
+
+
 def _pair_feature_planes(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
                          closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
                          gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray, engaged: np.ndarray) -> None:
     """The pair features (E, A, A, Kp) into `g` from their terms, with numpy: plane by plane, then
-    one transposing copy (`_fill_pair_features` is the same, compiled, in one pass)."""
+    one transposing copy (`_fill_edge_terms` writes the same, compiled, in one pass)."""
     h = np.zeros((g.shape[3],) + g.shape[:3])
     d_after = np.hypot(nxi[:, :, None] - nxj[:, None, :], nyi[:, :, None] - nyj[:, None, :])
     h[0] = (nxi[:, :, None] == nxj[:, None, :]) & (nyi[:, :, None] == nyj[:, None, :])
@@ -286,27 +297,60 @@ def _pair_feature_planes(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: n
     g[...] = np.moveaxis(h, 0, -1)
 
 
+def _fill_edge_terms_compiled(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray,
+                              nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray,
+                              dn_next: np.ndarray, ready: np.ndarray, in_range: np.ndarray, near: np.ndarray,
+                              my_range: np.ndarray,
+                              pair_features: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`_edge_terms` by `_fill_edge_terms`: the outputs allocated here, filled in one compiled pass."""
+    edges, actions = len(lane), nx.shape[2]
+    g = np.empty((edges, actions, actions, pair_features))
+    spacing, aligning = np.empty(edges, dtype=bool), np.empty(edges, dtype=bool)
+    spacing_allowed = np.empty((edges, actions, actions), dtype=bool)
+    _fill_edge_terms(lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range, g, spacing,
+                     aligning, spacing_allowed)
+    return g, spacing, aligning, spacing_allowed
+
+
 @kernel
-def _fill_pair_features(g: np.ndarray, nxi: np.ndarray, nxj: np.ndarray, nyi: np.ndarray, nyj: np.ndarray,
-                        closer_i: np.ndarray, closer_j: np.ndarray, away_i: np.ndarray, away_j: np.ndarray,
-                        gap: np.ndarray, focus: np.ndarray, oncoming: np.ndarray, engaged: np.ndarray) -> None:
-    """`_pair_feature_planes`, element for element the same arithmetic (numba's hypot is the C
-    library's, as numpy's), written in one pass."""
-    edges, actions = nxi.shape
-    for e in range(edges):
-        close_now = 1.0 if gap[e] < 2.0 else 0.0
-        for a in range(actions):
-            for b in range(actions):
-                d_after = np.hypot(nxi[e, a] - nxj[e, b], nyi[e, a] - nyj[e, b])
-                g[e, a, b, 0] = 1.0 if nxi[e, a] == nxj[e, b] and nyi[e, a] == nyj[e, b] else 0.0
-                g[e, a, b, 1] = focus[e] if a == 0 and b == 0 else 0.0
-                g[e, a, b, 2] = closer_i[e, a] * closer_j[e, b]
-                g[e, a, b, 3] = closer_i[e, a] * away_j[e, b] + away_i[e, a] * closer_j[e, b]
-                g[e, a, b, 4] = 1.0 if d_after < 2.0 else 0.0
-                g[e, a, b, 5] = min(max(d_after - gap[e], -1.0), 1.0) * oncoming[e]
-                g[e, a, b, 6] = 1.0
-                g[e, a, b, 7] = close_now
-                g[e, a, b, 8] = engaged[e]
+def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,
+                     ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray, ready: np.ndarray,
+                     in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray, g: np.ndarray, spacing: np.ndarray,
+                     aligning: np.ndarray, spacing_allowed: np.ndarray) -> None:
+    """`_edge_terms`, element for element the same arithmetic (numba's hypot is the C library's, as
+    numpy's), edge by edge."""
+    actions = nx.shape[2]
+    for e in range(len(lane)):
+        k, a, b = lane[e], i[e], j[e]
+        gap = np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+        same_target = nearest[k, a] == nearest[k, b]
+        ri, rj, dni, dnj = my_range[k, a], my_range[k, b], dn[k, a], dn[k, b]
+        focus = 1.0 if same_target and ready[k, a] and ready[k, b] and in_range[k, a] and in_range[k, b] else 0.0
+        oncoming = 1.0 if same_target and dni > ri and dni <= ri + 8 else 0.0
+        engaged = 1.0 if in_range[k, a] or in_range[k, b] else 0.0
+        close_now = 1.0 if gap < 2.0 else 0.0
+        fighting = (near[k, a] or in_range[k, a]) and (near[k, b] or in_range[k, b])
+        spacing[e] = fighting and gap >= 2.0
+        aligning[e] = same_target and ri < dni and dni <= ri + 10 and rj < dnj and dnj <= rj + 10 and gap <= 4
+        for x in range(actions):
+            closer_i = 1.0 if dn_next[k, a, x] < dni else 0.0
+            away_i = 1.0 if dn_next[k, a, x] > dni else 0.0
+            for y in range(actions):
+                closer_j = 1.0 if dn_next[k, b, y] < dnj else 0.0
+                away_j = 1.0 if dn_next[k, b, y] > dnj else 0.0
+                d_after = np.hypot(nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y])
+                crowd = 1.0 if d_after < 2.0 else 0.0
+                row = g[e, x, y]
+                row[0] = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
+                row[1] = focus if x == 0 and y == 0 else 0.0
+                row[2] = closer_i * closer_j
+                row[3] = closer_i * away_j + away_i * closer_j
+                row[4] = crowd
+                row[5] = min(max(d_after - gap, -1.0), 1.0) * oncoming
+                row[6] = 1.0
+                row[7] = close_now
+                row[8] = engaged
+                spacing_allowed[e, x, y] = crowd == 0.0
 
 
 PairInstances = tuple[np.ndarray, np.ndarray, np.ndarray]

@@ -117,21 +117,33 @@ def test_every_lanes_edges_equal_the_domains_on_random_squads():
     assert compared > 10_000
 
 
-def test_the_compiled_pair_features_equal_the_numpy_planes():
-    """`_fill_pair_features` (numba) writes what `_pair_feature_planes` (numpy, the pure path) does."""
-    from ai.learners.batched_features import _fill_pair_features, _pair_feature_planes
+def test_the_compiled_edge_terms_equal_the_numpy_path():
+    """`_fill_edge_terms` (numba) gives what `_edge_terms` (numpy, the pure path) gives, bit for bit:
+    the pair features, which edges ground `keep_spacing` and `align`, and `keep_spacing`'s tables."""
+    from ai.learners.batched_features import _edge_terms, _fill_edge_terms_compiled
 
     g = np.random.default_rng(1)
-    edges, actions = 40, 9
-    cells = [g.integers(0, 4, (edges, actions)).astype(float) for _ in range(2)]
-    cells = [cells[0], cells[0][::-1].copy(), cells[1], cells[1][:, ::-1].copy()]  # x_i, x_j, y_i, y_j: some coincide
-    flags = [(g.random((edges, actions)) < 0.5).astype(float) for _ in range(4)]
-    per_edge = [g.uniform(0, 4, edges)] + [(g.random(edges) < 0.5).astype(float) for _ in range(3)]
-    compiled, planes = np.full((edges, actions, actions, 9), np.nan), np.full((edges, actions, actions, 9), np.nan)
-    _fill_pair_features(compiled, *cells, *flags, *per_edge)
-    _pair_feature_planes(planes, *cells, *flags, *per_edge)
-    assert np.array_equal(compiled, planes) and np.array_equal(np.signbit(compiled), np.signbit(planes))
-    assert 0 < (planes[..., 5] != 0).mean() < 1 and planes[..., 0].any()
+    lanes, marines, actions = 6, 10, 9
+    domain = RtsDomain()
+    px, py = (g.integers(0, 6, (lanes, marines)).astype(float) for _ in range(2))  # marines share cells often
+    nx = np.clip(px[:, :, None] + domain.dx, 0, 5)
+    ny = np.clip(py[:, :, None] + domain.dy, 0, 5)
+    my_range = g.choice([3.0, 4.0], (lanes, marines))
+    dn = my_range + g.choice([-1.0, 0.0, 0.5, 8.0, 10.0, 12.0], (lanes, marines))  # on every threshold
+    dn_next = dn[:, :, None] + g.choice([-1.0, 0.0, 1.0], (lanes, marines, actions))
+    nearest = g.integers(0, 2, (lanes, marines))
+    ready, in_range, near = (g.random((lanes, marines)) < 0.5 for _ in range(3))
+    pairs = np.array([(k, a, b) for k in range(lanes) for a in range(marines) for b in range(a + 1, marines)
+                      if g.random() < 0.4])
+    arguments = (pairs[:, 0], pairs[:, 1], pairs[:, 2], px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near,
+                 my_range, len(domain.pair_names))
+    expected, got = _edge_terms(*arguments), _fill_edge_terms_compiled(*arguments)
+    for index, (want, have) in enumerate(zip(expected, got)):
+        assert want.shape == have.shape and want.dtype == have.dtype, index
+        assert np.array_equal(want, have) and np.array_equal(np.signbit(want), np.signbit(have)), index
+    features, spacing, aligning, spacing_allowed = expected
+    assert 0 < spacing.mean() < 1 and 0 < aligning.mean() < 1 and 0 < spacing_allowed.mean() < 1
+    assert 0 < (features[..., 5] != 0).mean() < 1 and features[..., 0].any() and features[:, 0, 0, 1].any()
 
 
 def test_the_compiled_unary_terms_equal_the_numpy_path():
