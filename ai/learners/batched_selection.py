@@ -29,6 +29,7 @@ The kernels are plain Python compiled by numba when available (`arena.games.batc
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from itertools import accumulate
 from dataclasses import dataclass
 from typing import Any
 
@@ -654,7 +655,7 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
     if 0 in sizes:
         return None
     columns = np.nonzero(masks)[1]
-    ends = np.cumsum(sizes).tolist()
+    ends = list(accumulate(sizes))
     doms = [columns[end - size:end] for size, end in zip(sizes, ends)]  # agent by agent, ascending (np.split's)
     n = len(doms)
     lo, hi = batch.edge_start[k], batch.edge_start[k + 1]
