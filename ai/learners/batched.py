@@ -321,7 +321,7 @@ class BatchedTrainer:
         # The RTS features play every action as its own number (no `action_codes`): one check for all lanes.
         actions = np.stack([chosen[lane] for lane in playing])
         if np.abs(actions).max(initial=0) < MAX_ACTION:
-            joint[np.ix_(playing, self._own)] = actions
+            joint[np.ix_(np.asarray(playing, dtype=np.int64), self._own)] = actions
         else:
             for lane, decision in zip(playing, decisions):
                 joint[lane, self._own] = _learner_actions(game_actions(decision, chosen[lane]), self.units[LEARNER_SIDE])

@@ -391,14 +391,14 @@ def _unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldown: n
     nearest = d_now.argmin(axis=2)                                                     # (L, N), a foe slot
     dn = np.take_along_axis(d_now, nearest[..., None], axis=2)[..., 0]
     dn_next = np.take_along_axis(d_next, np.broadcast_to(nearest[:, :, None, None], nx.shape + (1,)), axis=3)[..., 0]
-    ready = cooldown[:, own] == 0
-    in_range = (d_now <= my_range[:, :, None]).any(axis=2)
-    wounded = hp[:, own] / max_hp[:, own] < 0.4
+    ready: np.ndarray = cooldown[:, own] == 0
+    in_range = np.asarray((d_now <= my_range[:, :, None]).any(axis=2))
+    wounded: np.ndarray = hp[:, own] / max_hp[:, own] < 0.4
     hold = is_hold.astype(np.float64)
     move = 1.0 - hold
     delta = np.clip((dn_next - dn[..., None]) / 1.5, -1.0, 1.0)
     threat = (d_next <= foe_range[:, None, None, :]).sum(axis=3) / 4.0
-    reach_after = (d_next <= my_range[:, :, None, None]).any(axis=3)
+    reach_after = np.asarray((d_next <= my_range[:, :, None, None]).any(axis=3))
     count = alive.sum(axis=1)
     # Sums of integer-valued coordinates are exact in any order: the mean of the living marines.
     cx = np.where(alive, px, 0.0).sum(axis=1) / np.maximum(count, 1)
