@@ -307,8 +307,10 @@ def _fill_edge_terms_compiled(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px
     g = np.empty((edges, actions, actions, pair_features))
     spacing, aligning = np.empty(edges, dtype=bool), np.empty(edges, dtype=bool)
     spacing_allowed = np.empty((edges, actions, actions), dtype=bool)
-    _fill_edge_terms(lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range, g, spacing,
-                     aligning, spacing_allowed)
+    # Contiguous arguments: one compiled signature, not one per layout numpy happens to give a view.
+    _fill_edge_terms(*(np.ascontiguousarray(a) for a in (lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready,
+                                                         in_range, near, my_range)),
+                     g, spacing, aligning, spacing_allowed)
     return g, spacing, aligning, spacing_allowed
 
 
@@ -479,7 +481,8 @@ def _fill_unary_terms_compiled(x: np.ndarray, y: np.ndarray, hp_units: np.ndarra
              np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
              np.empty((lanes, marines, actions), dtype=bool), np.empty((lanes, marines)),
              np.empty((lanes, marines, actions)), np.empty(lanes, dtype=bool))
-    _fill_unary_terms(x, y, hp_units, cooldown, max_hp, reach, geometry, own, foe, dx, dy, is_hold, *terms)
+    _fill_unary_terms(*(np.ascontiguousarray(a) for a in (x, y, hp_units, cooldown, max_hp, reach, geometry, own, foe,
+                                                          dx, dy, is_hold)), *terms)
     return terms
 
 
