@@ -308,9 +308,9 @@ def _fill_edge_terms_compiled(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px
     spacing, aligning = np.empty(edges, dtype=bool), np.empty(edges, dtype=bool)
     spacing_allowed = np.empty((edges, actions, actions), dtype=bool)
     # Contiguous arguments: one compiled signature, not one per layout numpy happens to give a view.
-    _fill_edge_terms(*(np.ascontiguousarray(a) for a in (lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready,
-                                                         in_range, near, my_range)),
-                     g, spacing, aligning, spacing_allowed)
+    c = np.ascontiguousarray
+    _fill_edge_terms(c(lane), c(i), c(j), c(px), c(py), c(nx), c(ny), c(nearest), c(dn), c(dn_next), c(ready),
+                     c(in_range), c(near), c(my_range), g, spacing, aligning, spacing_allowed)
     return g, spacing, aligning, spacing_allowed
 
 
@@ -481,8 +481,9 @@ def _fill_unary_terms_compiled(x: np.ndarray, y: np.ndarray, hp_units: np.ndarra
              np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
              np.empty((lanes, marines, actions), dtype=bool), np.empty((lanes, marines)),
              np.empty((lanes, marines, actions)), np.empty(lanes, dtype=bool))
-    _fill_unary_terms(*(np.ascontiguousarray(a) for a in (x, y, hp_units, cooldown, max_hp, reach, geometry, own, foe,
-                                                          dx, dy, is_hold)), *terms)
+    c = np.ascontiguousarray  # one compiled signature, whatever layout numpy gave the views
+    _fill_unary_terms(c(x), c(y), c(hp_units), c(cooldown), c(max_hp), c(reach), c(geometry), c(own), c(foe), c(dx),
+                      c(dy), c(is_hold), *terms)
     return terms
 
 
