@@ -137,19 +137,18 @@ class RtsBatchFeatures:
         for count in np.unique(living[grounded & (living >= 2)]).tolist():
             group = np.flatnonzero(grounded & (living == count))
             live = np.nonzero(alive[group])[1].reshape(len(group), count)             # (G, c), ascending
-            lx, ly = np.take_along_axis(px[group], live, 1), np.take_along_axis(py[group], live, 1)
-            gap = np.hypot(lx[:, :, None] - lx[:, None, :], ly[:, :, None] - ly[:, None, :])
-            gap[:, np.arange(count), np.arange(count)] = np.inf
-            order = np.argsort(gap, axis=2)[:, :, :NEIGHBOURS]
-            close = np.take_along_axis(gap, order, 2) <= EDGE_RADIUS
-            chosen = np.zeros((len(group), count, count), dtype=bool)
-            g, r, k = np.nonzero(close)
-            chosen[g, r, order[g, r, k]] = True
-            chosen |= chosen.transpose(0, 2, 1)
-            g, r, m = np.nonzero(np.triu(chosen, 1))                                   # by lane, then (r, m)
-            pairs = np.stack([live[g, r], live[g, m]], axis=1)
-            for k_group, part in zip(group.tolist(), np.split(pairs, np.cumsum(np.bincount(g, minlength=len(group)))[:-1])):
-                edges[k_group] = part
+            if COMPILED:
+                gap = _living_gaps(np.ascontiguousarray(px[group]), np.ascontiguousarray(py[group]), live)
+                # numpy's sort of the same rows as the domain's: it is not stable on this project's
+                # machines (SIMD), so no compiled sort would break the ties as the domain does.
+                order = np.ascontiguousarray(np.argsort(gap, axis=2)[:, :, :NEIGHBOURS])
+                pairs, ends = _nearest_pairs(gap, order, live)
+            else:
+                pairs, ends = _nearest_pairs_numpy(px[group], py[group], live)
+            start = 0
+            for k_group, end in zip(group.tolist(), ends.tolist()):
+                edges[k_group] = pairs[start:end]
+                start = end
         return edges
 
     def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,
@@ -246,6 +245,63 @@ class RtsBatchFeatures:
             cc, _, allowed = rules[r]
             found[k].append(ConstraintInstance(cc, "unary", (agent,), allowed[k, agent]))
         return found
+
+
+def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The edges of lanes with as many living marines (`live` (G, c) their agents, ascending): each
+    living marine to its `NEIGHBOURS` nearest within `EDGE_RADIUS`, as (agent, agent) rows by lane
+    then (i, j), and where each lane's rows end; with numpy (the pure path of `_living_gaps` and
+    `_nearest_pairs`)."""
+    count = live.shape[1]
+    lx, ly = np.take_along_axis(px, live, 1), np.take_along_axis(py, live, 1)
+    gap = np.hypot(lx[:, :, None] - lx[:, None, :], ly[:, :, None] - ly[:, None, :])
+    gap[:, np.arange(count), np.arange(count)] = np.inf
+    order = np.argsort(gap, axis=2)[:, :, :NEIGHBOURS]
+    close = np.take_along_axis(gap, order, 2) <= EDGE_RADIUS
+    chosen = np.zeros((len(live), count, count), dtype=bool)
+    g, r, k = np.nonzero(close)
+    chosen[g, r, order[g, r, k]] = True
+    chosen |= chosen.transpose(0, 2, 1)
+    g, r, m = np.nonzero(np.triu(chosen, 1))                                           # by lane, then (r, m)
+    return np.stack([live[g, r], live[g, m]], axis=1), np.cumsum(np.bincount(g, minlength=len(live)))
+
+
+@kernel
+def _living_gaps(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> np.ndarray:
+    """(G, c, c) the distances between the living marines `live` of each lane, infinite to itself."""
+    lanes, count = live.shape
+    gap = np.empty((lanes, count, count))
+    for g in range(lanes):
+        for r in range(count):
+            for m in range(count):
+                a, b = live[g, r], live[g, m]
+                gap[g, r, m] = np.inf if r == m else np.hypot(px[g, a] - px[g, b], py[g, a] - py[g, b])
+    return gap
+
+
+@kernel
+def _nearest_pairs(gap: np.ndarray, order: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`_nearest_pairs_numpy`'s edges from the distances and numpy's order of each row."""
+    lanes, count = live.shape
+    chosen = np.zeros((count, count), dtype=np.bool_)
+    pairs = np.empty((lanes * count * count, 2), dtype=np.int64)
+    ends = np.empty(lanes, dtype=np.int64)
+    n = 0
+    for g in range(lanes):
+        chosen[:, :] = False
+        for r in range(count):
+            for k in range(order.shape[2]):
+                m = order[g, r, k]
+                if gap[g, r, m] <= EDGE_RADIUS:
+                    chosen[r, m] = True
+                    chosen[m, r] = True
+        for r in range(count):
+            for m in range(r + 1, count):
+                if chosen[r, m]:
+                    pairs[n, 0], pairs[n, 1] = live[g, r], live[g, m]
+                    n += 1
+        ends[g] = n
+    return pairs[:n], ends
 
 
 def _edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,

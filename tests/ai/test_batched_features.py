@@ -117,6 +117,26 @@ def test_every_lanes_edges_equal_the_domains_on_random_squads():
     assert compared > 10_000
 
 
+def test_the_compiled_edges_equal_the_numpy_path(monkeypatch):
+    """`_living_gaps` and `_nearest_pairs` (numba, around numpy's sort) give `_nearest_pairs_numpy`'s edges."""
+    import ai.learners.batched_features as module
+
+    g = np.random.default_rng(2)
+    compared = 0
+    for _ in range(100):
+        alive = g.random((8, 10)) < g.uniform(0.1, 1.0)
+        px, py = g.integers(0, 20, (8, 10)).astype(float), g.integers(0, 20, (8, 10)).astype(float)
+        grounded = g.random(8) < 0.9
+        monkeypatch.setattr(module, "COMPILED", True)
+        compiled = RtsBatchFeatures._all_edges(alive, px, py, grounded)
+        monkeypatch.setattr(module, "COMPILED", False)
+        expected = RtsBatchFeatures._all_edges(alive, px, py, grounded)
+        for want, have in zip(expected, compiled):
+            assert want.dtype == have.dtype == np.int64 and np.array_equal(want.reshape(-1, 2), have.reshape(-1, 2))
+            compared += len(want)
+    assert compared > 1000
+
+
 def test_the_compiled_edge_terms_equal_the_numpy_path():
     """`_fill_edge_terms` (numba) gives what `_edge_terms` (numpy, the pure path) gives, bit for bit:
     the pair features, which edges ground `keep_spacing` and `align`, and `keep_spacing`'s tables."""
