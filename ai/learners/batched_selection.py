@@ -29,6 +29,7 @@ The kernels are plain Python compiled by numba when available (`arena.games.batc
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from itertools import accumulate
 from dataclasses import dataclass
 from typing import Any
 
@@ -608,7 +609,7 @@ class ProblemBatch:
 
 def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, edge_start: np.ndarray,
                    q_pair: np.ndarray, rules: tuple[np.ndarray, np.ndarray, np.ndarray], unary_on: np.ndarray,
-                   pair_instances: Sequence[tuple[int, int, np.ndarray]], pair_on: np.ndarray,
+                   pair_instances: tuple[np.ndarray, np.ndarray, np.ndarray], pair_on: np.ndarray,
                    min_choices: int) -> ProblemBatch:
     """Every lane's problem at once, as `lane_problem` (so `problem_from`) builds each.
 
@@ -616,8 +617,8 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     ``edge_start[k]:edge_start[k+1]``, sorted, each i < j), `q_pair` (E, A, A); `rules`: where each
     unary rule applies (L, N, R), what it allows (L, N, R, A) and its constraint index (R,), one
     rule per index; `unary_on` (L, N, C) whether each agent's constraint of index c is in force;
-    `pair_instances` (edge, constraint index, allowed (A, A)) on the edges, at most one of a type
-    on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
+    `pair_instances` the pair constraints on the edges as arrays: edge (P,), constraint index (P,)
+    and allowed pairs (P, A, A), at most one of a type on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
     for both its agents)."""
     applies, allowed, rule_cc = rules
     masks = np.array(masks, dtype=bool)
@@ -632,11 +633,9 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
         floor = np.where(keep, np.minimum(min_choices, counts), floor)
     F = np.array(q_pair, dtype=np.float64)
     constrained = np.zeros(len(edges), dtype=bool)
-    if pair_instances:
+    where, kinds, tables = pair_instances
+    if len(where):
         lane_of = np.repeat(np.arange(len(edge_start) - 1), np.diff(edge_start))
-        where = np.array([e for e, _, _ in pair_instances], dtype=np.int64)
-        kinds = np.array([cc for _, cc, _ in pair_instances], dtype=np.int64)
-        tables = np.stack([table for _, _, table in pair_instances])
         lanes, i, j = lane_of[where], edges[where, 0], edges[where, 1]
         applied = pair_on[lanes, i, kinds] & pair_on[lanes, j, kinds] & ~tables.all(axis=(1, 2))
         for cc in np.unique(kinds[applied]).tolist():  # an edge has at most one constraint of each type
@@ -652,12 +651,13 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
     `selection.sample_feasible` of its `CoordinationProblem` (the same elimination over the same
     constraint tables; counts are integers, so any order of their sums and products is exact)."""
     masks = batch.masks[k]
-    rows, columns = np.nonzero(masks)
-    doms = np.split(columns, np.cumsum(np.bincount(rows, minlength=len(masks)))[:-1])
-    if any(d.size == 0 for d in doms):
+    sizes = masks.sum(axis=1).tolist()
+    if 0 in sizes:
         return None
+    columns = np.nonzero(masks)[1]
+    ends = list(accumulate(sizes))
+    doms = [columns[end - size:end] for size, end in zip(sizes, ends)]  # agent by agent, ascending (np.split's)
     n = len(doms)
-    sizes = [len(d) for d in doms]
     lo, hi = batch.edge_start[k], batch.edge_start[k + 1]
     if not batch.constrained[lo:hi].any():  # every agent is free: one draw each, in agent order
         return np.array([d[int(rng.integers(len(d)))] for d in doms], dtype=np.int64)

@@ -117,18 +117,93 @@ def test_every_lanes_edges_equal_the_domains_on_random_squads():
     assert compared > 10_000
 
 
-def test_the_compiled_pair_features_equal_the_numpy_planes():
-    """`_fill_pair_features` (numba) writes what `_pair_feature_planes` (numpy, the pure path) does."""
-    from ai.learners.batched_features import _fill_pair_features, _pair_feature_planes
+def test_the_compiled_edges_equal_the_numpy_path(monkeypatch):
+    """`_living_gaps` and `_nearest_pairs` (numba, around numpy's sort) give `_nearest_pairs_numpy`'s edges."""
+    import ai.learners.batched_features as module
+
+    g = np.random.default_rng(2)
+    compared = 0
+    for _ in range(100):
+        alive = g.random((8, 10)) < g.uniform(0.1, 1.0)
+        px, py = g.integers(0, 20, (8, 10)).astype(float), g.integers(0, 20, (8, 10)).astype(float)
+        grounded = g.random(8) < 0.9
+        monkeypatch.setattr(module, "COMPILED", True)
+        compiled = RtsBatchFeatures._all_edges(alive, px, py, grounded)
+        monkeypatch.setattr(module, "COMPILED", False)
+        expected = RtsBatchFeatures._all_edges(alive, px, py, grounded)
+        for want, have in zip(expected, compiled):
+            assert want.dtype == have.dtype == np.int64 and np.array_equal(want.reshape(-1, 2), have.reshape(-1, 2))
+            compared += len(want)
+    assert compared > 1000
+
+
+def test_the_compiled_edge_terms_equal_the_numpy_path():
+    """`_fill_edge_terms` (numba) gives what `_edge_terms` (numpy, the pure path) gives, bit for bit:
+    the pair features, which edges ground `keep_spacing` and `align`, and `keep_spacing`'s tables."""
+    from ai.learners.batched_features import _edge_terms, _fill_edge_terms_compiled
 
     g = np.random.default_rng(1)
-    edges, actions = 40, 9
-    cells = [g.integers(0, 4, (edges, actions)).astype(float) for _ in range(2)]
-    cells = [cells[0], cells[0][::-1].copy(), cells[1], cells[1][:, ::-1].copy()]  # x_i, x_j, y_i, y_j: some coincide
-    flags = [(g.random((edges, actions)) < 0.5).astype(float) for _ in range(4)]
-    per_edge = [g.uniform(0, 4, edges)] + [(g.random(edges) < 0.5).astype(float) for _ in range(3)]
-    compiled, planes = np.full((edges, actions, actions, 9), np.nan), np.full((edges, actions, actions, 9), np.nan)
-    _fill_pair_features(compiled, *cells, *flags, *per_edge)
-    _pair_feature_planes(planes, *cells, *flags, *per_edge)
-    assert np.array_equal(compiled, planes) and np.array_equal(np.signbit(compiled), np.signbit(planes))
-    assert 0 < (planes[..., 5] != 0).mean() < 1 and planes[..., 0].any()
+    lanes, marines, actions = 6, 10, 9
+    domain = RtsDomain()
+    px, py = (g.integers(0, 6, (lanes, marines)).astype(float) for _ in range(2))  # marines share cells often
+    nx = np.clip(px[:, :, None] + domain.dx, 0, 5)
+    ny = np.clip(py[:, :, None] + domain.dy, 0, 5)
+    my_range = g.choice([3.0, 4.0], (lanes, marines))
+    dn = my_range + g.choice([-1.0, 0.0, 0.5, 8.0, 10.0, 12.0], (lanes, marines))  # on every threshold
+    dn_next = dn[:, :, None] + g.choice([-1.0, 0.0, 1.0], (lanes, marines, actions))
+    nearest = g.integers(0, 2, (lanes, marines))
+    ready, in_range, near = (g.random((lanes, marines)) < 0.5 for _ in range(3))
+    pairs = np.array([(k, a, b) for k in range(lanes) for a in range(marines) for b in range(a + 1, marines)
+                      if g.random() < 0.4])
+    arguments = (pairs[:, 0], pairs[:, 1], pairs[:, 2], px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near,
+                 my_range, len(domain.pair_names))
+    expected, got = _edge_terms(*arguments), _fill_edge_terms_compiled(*arguments)
+    for index, (want, have) in enumerate(zip(expected, got)):
+        assert want.shape == have.shape and want.dtype == have.dtype, index
+        assert np.array_equal(want, have) and np.array_equal(np.signbit(want), np.signbit(have)), index
+    features, spacing, aligning, spacing_allowed = expected
+    assert 0 < spacing.mean() < 1 and 0 < aligning.mean() < 1 and 0 < spacing_allowed.mean() < 1
+    assert 0 < (features[..., 5] != 0).mean() < 1 and features[..., 0].any() and features[:, 0, 0, 1].any()
+
+
+def test_the_compiled_unary_terms_equal_the_numpy_path():
+    """`_fill_unary_terms` (numba) gives what `_unary_terms` (numpy, the pure path) gives, bit for bit,
+    on random fights with dead marines, dead enemies and lanes where one side is wiped out."""
+    from ai.learners.batched_features import _fill_unary_terms_compiled, _unary_terms
+
+    game = get_game("rts")
+    compared = ungrounded = 0
+    for scenario in ("10v10", "10v13_super"):
+        config = game.make_config(scenario)
+        batch = RtsBatch(config, 8, seed=4)
+        domain = make_domain("rts", config)
+        features = RtsBatchFeatures(domain, batch, 0)
+        policy = np.random.default_rng(3)
+        for tick in range(140):
+            scenarios = batch.scenario
+            for side in (0, 1) if tick % 4 == 0 else ():  # every fourth tick: the interpreted kernel is slow
+                own, foe = np.flatnonzero(batch.unit_team == side), np.flatnonzero(batch.unit_team != side)
+                arguments = (batch.x, batch.y, batch.hp, batch.cooldown, features.max_hp[scenarios],
+                             features.reach[scenarios], batch.geometry[scenarios], own, foe, domain.dx, domain.dy,
+                             domain.is_hold, len(domain.unary_names), len(domain.local_top_names))
+                with np.errstate(invalid="ignore"):
+                    expected = _unary_terms(*arguments)
+                got = _fill_unary_terms_compiled(*arguments)
+                grounded = expected[-1]
+                assert np.array_equal(grounded, got[-1]), (scenario, tick)
+                for index, (want, have) in enumerate(zip(expected, got)):
+                    assert want.shape == have.shape and want.dtype == have.dtype, (scenario, tick, index)
+                    # A lane without both sides alive is never read (its decision is zeros): NaN there is allowed.
+                    want, have = want[grounded], have[grounded]
+                    assert np.array_equal(want, have), (scenario, tick, side, index)
+                    if want.dtype == np.float64:
+                        assert np.array_equal(np.signbit(want), np.signbit(have)), (scenario, tick, side, index)
+                compared += int(grounded.sum())
+                ungrounded += int((~grounded).sum())
+            joint = random_actions(batch, policy)
+            charge = policy.random(joint.shape) > 0.3
+            for side in (0, 1):
+                units = np.flatnonzero(batch.unit_team == side)
+                joint[:, units] = np.where(charge[:, units], rts_aggressive(batch, side), joint[:, units])
+            batch.step(joint)
+    assert compared > 600 and ungrounded > 100, (compared, ungrounded)
