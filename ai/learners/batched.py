@@ -704,17 +704,31 @@ def _sanitized(reply: Any, units: tuple[int, ...], side: int) -> list[int]:
         return [NOOP] * len(units)
 
 
-def _batched_opponent(game: str, spec: str) -> Any:
-    """The function (batch -> (B, opponent units) actions) of a batched opponent spec, or None."""
-    if spec not in BATCHED_OPPONENTS.get(game, ()):
-        return None
-    if spec == "noop":
-        return lambda batch: NOOP
-    if game == "soccer":
-        return lambda batch: batched_soccer.aggressive_actions(batch, OPPONENT_SIDE)
+def _noop(batch: Any) -> int:
+    return NOOP
+
+
+def _soccer_aggressive(batch: Any) -> np.ndarray:
+    return batched_soccer.aggressive_actions(batch, OPPONENT_SIDE)
+
+
+def _rts_aggressive() -> Any:
+    """The RTS `aggressive` over the batch, or None without `arena.vector` (it needs gymnasium, an
+    extra: the team then plays lane by lane)."""
     try:
         from arena.vector import rts_aggressive
-    except ImportError:  # arena.vector needs gymnasium (an extra): the team then plays lane by lane
+    except ImportError:
         return None
-
     return lambda batch: rts_aggressive(batch, OPPONENT_SIDE)
+
+
+_OPPONENT_MAKERS: dict[str, dict[str, Any]] = {  # game -> spec -> maker; one per BATCHED_OPPONENTS entry
+    "rts": {"aggressive": _rts_aggressive, "noop": lambda: _noop},
+    "soccer": {"aggressive": lambda: _soccer_aggressive, "noop": lambda: _noop},
+}
+
+
+def _batched_opponent(game: str, spec: str) -> Any:
+    """The function (batch -> (B, opponent units) actions) of a batched opponent spec, or None."""
+    make = _OPPONENT_MAKERS.get(game, {}).get(spec)
+    return None if make is None else make()
