@@ -139,9 +139,8 @@ class RtsBatchFeatures:
             live = np.nonzero(alive[group])[1].reshape(len(group), count)             # (G, c), ascending
             if COMPILED:
                 gap = _living_gaps(np.ascontiguousarray(px[group]), np.ascontiguousarray(py[group]), live)
-                # numpy's sort of the same rows as the domain's: it is not stable on this project's
-                # machines (SIMD), so no compiled sort would break the ties as the domain does.
-                order = np.ascontiguousarray(np.argsort(gap, axis=2)[:, :, :NEIGHBOURS])
+                # A stable sort, as the domain's: ties go to the lower index on every machine.
+                order = np.ascontiguousarray(np.argsort(gap, axis=2, kind="stable")[:, :, :NEIGHBOURS])
                 pairs, ends = _nearest_pairs(gap, order, live)
             else:
                 pairs, ends = _nearest_pairs_numpy(px[group], py[group], live)
@@ -256,7 +255,7 @@ def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tu
     lx, ly = np.take_along_axis(px, live, 1), np.take_along_axis(py, live, 1)
     gap = np.hypot(lx[:, :, None] - lx[:, None, :], ly[:, :, None] - ly[:, None, :])
     gap[:, np.arange(count), np.arange(count)] = np.inf
-    order = np.argsort(gap, axis=2)[:, :, :NEIGHBOURS]
+    order = np.argsort(gap, axis=2, kind="stable")[:, :, :NEIGHBOURS]
     close = np.take_along_axis(gap, order, 2) <= EDGE_RADIUS
     chosen = np.zeros((len(live), count, count), dtype=bool)
     g, r, k = np.nonzero(close)

@@ -387,7 +387,9 @@ class RtsDomain:
         np.fill_diagonal(gap, np.inf)
         chosen = set()
         for k in range(count):
-            for m in np.argsort(gap[k])[:NEIGHBOURS].tolist():
+            # Stable: numpy's default sort is SIMD-dependent, so ties would pick other
+            # neighbours (and so other play) on another CPU.
+            for m in np.argsort(gap[k], kind="stable")[:NEIGHBOURS].tolist():
                 if gap[k, m] <= EDGE_RADIUS:
                     chosen.add((min(k, m), max(k, m)))
         if not chosen:
