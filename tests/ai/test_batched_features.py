@@ -13,7 +13,7 @@ from arena.games import get_game
 from arena.games.batch import random_actions
 from arena.games.rts.batch import RtsBatch
 from arena.match.actions import read_only_observation
-from arena.vector import rts_aggressive
+from rts_fights import step_a_fight
 
 
 def _assert_same_decision(expected: Decision, got: Decision, where: str) -> None:
@@ -47,13 +47,7 @@ def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library):
                 compared += 1
                 fights += bool(expected.unary[:, :, 18].any())  # some marine has an enemy in range
                 seen |= {c.cc for c in expected.constraints}
-        # Both squads charge (the batched `aggressive`), a third of the actions random: they meet and fight.
-        joint = random_actions(batch, policy)
-        charge = policy.random(joint.shape) > 0.3
-        for side in (0, 1):
-            units = np.flatnonzero(batch.unit_team == side)
-            joint[:, units] = np.where(charge[:, units], rts_aggressive(batch, side), joint[:, units])
-        batch.step(joint)
+        step_a_fight(batch, policy)
     assert compared > 1000 and fights > 100, (compared, fights)
     assert seen == set(range(len(RtsDomain.constraint_names))), f"constraints never grounded: {seen}"
 
@@ -200,10 +194,5 @@ def test_the_compiled_unary_terms_equal_the_numpy_path():
                         assert np.array_equal(np.signbit(want), np.signbit(have)), (scenario, tick, side, index)
                 compared += int(grounded.sum())
                 ungrounded += int((~grounded).sum())
-            joint = random_actions(batch, policy)
-            charge = policy.random(joint.shape) > 0.3
-            for side in (0, 1):
-                units = np.flatnonzero(batch.unit_team == side)
-                joint[:, units] = np.where(charge[:, units], rts_aggressive(batch, side), joint[:, units])
-            batch.step(joint)
+            step_a_fight(batch, policy)
     assert compared > 600 and ungrounded > 100, (compared, ungrounded)

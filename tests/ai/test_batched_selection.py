@@ -21,9 +21,9 @@ from ai.learners.batched_selection import (build_problems, coordination_problem,
 from ai.learners.domain import ConstraintInstance
 from ai.learners.linear import make_domain, problem_from
 from arena.games import get_game
-from arena.games.batch import COMPILED, random_actions
+from arena.games.batch import COMPILED
 from arena.games.rts.batch import RtsBatch
-from arena.vector import rts_aggressive
+from rts_fights import step_a_fight
 
 ACTIONS = 9
 
@@ -128,12 +128,7 @@ def _fight_states(lanes: int = 6, ticks: int = 120):
     for tick in range(ticks):
         playing = np.flatnonzero(~batch.done).tolist()
         yield tick, features, features.decisions(playing)
-        joint = random_actions(batch, policy)
-        charge = policy.random(joint.shape) > 0.3
-        for side in (0, 1):
-            units = np.flatnonzero(batch.unit_team == side)
-            joint[:, units] = np.where(charge[:, units], rts_aggressive(batch, side), joint[:, units])
-        batch.step(joint)
+        step_a_fight(batch, policy)
 
 
 def test_batched_problems_equal_the_learners_problems_on_real_fights():
