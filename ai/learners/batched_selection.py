@@ -29,11 +29,9 @@ The kernels are plain Python compiled by numba when available (`arena.games.batc
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from itertools import accumulate
 from dataclasses import dataclass
+from itertools import accumulate
 from typing import Any
-
-from math import prod
 
 import numpy as np
 
@@ -657,34 +655,19 @@ def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.nda
     columns = np.nonzero(masks)[1]
     ends = list(accumulate(sizes))
     doms = [columns[end - size:end] for size, end in zip(sizes, ends)]  # agent by agent, ascending (np.split's)
-    n = len(doms)
     lo, hi = batch.edge_start[k], batch.edge_start[k + 1]
     if not batch.constrained[lo:hi].any():  # every agent is free: one draw each, in agent order
         return np.array([d[int(rng.integers(len(d)))] for d in doms], dtype=np.int64)
-    dtype: Any = np.int64 if prod(sizes) < 2**62 else object
     tables: dict[tuple[int, ...], np.ndarray] = {}
     for e in np.flatnonzero(batch.constrained[lo:hi]).tolist():
         i, j = int(batch.pi[lo + e]), int(batch.pj[lo + e])
         allowed = np.isfinite(batch.F[lo + e])[doms[i]][:, doms[j]]
         if not allowed.all():
-            tables[(i, j)] = allowed.astype(dtype)
-    bound = sorted(set().union(*tables))
-    local = {v: r for r, v in enumerate(bound)}
-    free = [v for v in range(n) if v not in local]
-    order, _ = selection._greedy_order(len(bound), [tuple(local[v] for v in scope) for scope in tables],
-                                       [sizes[v] for v in bound], "minfill")
-    total, records = selection._eliminate(tables, sizes, [bound[r] for r in order], "sum", dtype)
-    if int(total) * prod(sizes[v] for v in free) == 0:
+            tables[(i, j)] = allowed
+    _, count, records, dtype, free = selection.count_tables(doms, tables)
+    if count == 0:
         return None
-    vals = [0] * n
-    for v in free:
-        vals[v] = int(rng.integers(len(doms[v])))
-    for x, scope, table in reversed(records):
-        w = table[tuple(slice(None) if v == x else vals[v] for v in scope)]
-        cum = np.cumsum(w.astype(float) if dtype is object else w)
-        u = rng.random() * cum[-1] if dtype is object else rng.integers(cum[-1])
-        vals[x] = min(int(np.searchsorted(cum, u, side="right")), len(cum) - 1)
-    return np.array([doms[i][v] for i, v in enumerate(vals)], dtype=np.int64)
+    return selection.draw_one(doms, records, dtype, free, rng)
 
 
 def coordination_problem(batch: ProblemBatch, k: int, q_unary: np.ndarray,

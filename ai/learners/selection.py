@@ -483,23 +483,43 @@ def solve_exact(
 
 
 def _count_setup(problem: CoordinationProblem):
-    """Sum-product elimination over the 0/1 constraint factors: (domains, count, records, dtype,
-    free agents), or None when some agent has no allowed action.  Agents under no constraint
-    ("free") are left out of the elimination: they multiply the count and are sampled alone."""
+    """Sum-product elimination over the problem's 0/1 constraint factors (`count_tables`), or None
+    when some agent has no allowed action."""
     doms = _domains(problem)
     if doms is None:
         return None
+    return count_tables(doms, _constraint_tables(problem, doms))
+
+
+def count_tables(doms: list[np.ndarray], constraint_tables: dict[tuple[int, ...], np.ndarray]):
+    """Sum-product elimination over 0/1 constraint tables (scope -> allowed, over the agents'
+    domains `doms`): (domains, count, records, dtype, free agents).  Agents under no constraint
+    ("free") are left out of the elimination: they multiply the count and are sampled alone."""
     sizes = [len(d) for d in doms]
     dtype = np.int64 if prod(sizes) < 2**62 else object  # counts never exceed prod(sizes)
-    tables = {s: t.astype(dtype) for s, t in _constraint_tables(problem, doms).items() if not t.all()}
+    tables = {s: t.astype(dtype) for s, t in constraint_tables.items() if not t.all()}
     bound = sorted(set().union(*tables))
     local = {v: k for k, v in enumerate(bound)}
-    free = [v for v in range(problem.n_agents) if v not in local]
+    free = [v for v in range(len(doms)) if v not in local]
     order, _ = _greedy_order(
         len(bound), [tuple(local[v] for v in sc) for sc in tables], [sizes[v] for v in bound], "minfill"
     )
     total, records = _eliminate(tables, sizes, [bound[k] for k in order], "sum", dtype)
     return doms, int(total) * prod(sizes[v] for v in free), records, dtype, free
+
+
+def draw_one(doms: list[np.ndarray], records, dtype, free: list[int], rng: np.random.Generator) -> np.ndarray:
+    """One uniform feasible joint action from a `count_tables` elimination (its count > 0): the
+    free agents first, in order, then the eliminated ones backwards through their records."""
+    vals = [0] * len(doms)
+    for v in free:
+        vals[v] = int(rng.integers(len(doms[v])))
+    for x, scope, table in reversed(records):
+        w = table[tuple(slice(None) if v == x else vals[v] for v in scope)]
+        cum = np.cumsum(w.astype(float) if dtype is object else w)
+        u = rng.random() * cum[-1] if dtype is object else rng.integers(cum[-1])
+        vals[x] = min(int(np.searchsorted(cum, u, side="right")), len(cum) - 1)
+    return np.array([doms[i][v] for i, v in enumerate(vals)], dtype=np.int64)
 
 
 def count_feasible(problem: CoordinationProblem) -> int:
@@ -521,15 +541,7 @@ def sample_feasible(problem: CoordinationProblem, rng: np.random.Generator, size
         return None
     doms, _, records, dtype, free = setup
     if size is None:  # one draw: plain indexing, no batching machinery
-        vals = [0] * problem.n_agents
-        for v in free:
-            vals[v] = int(rng.integers(len(doms[v])))
-        for x, scope, table in reversed(records):
-            w = table[tuple(slice(None) if v == x else vals[v] for v in scope)]
-            cum = np.cumsum(w.astype(float) if dtype is object else w)
-            u = rng.random() * cum[-1] if dtype is object else rng.integers(cum[-1])
-            vals[x] = min(int(np.searchsorted(cum, u, side="right")), len(cum) - 1)
-        return np.array([doms[i][v] for i, v in enumerate(vals)], dtype=np.int64)
+        return draw_one(doms, records, dtype, free, rng)
     k = operator.index(size)
     vals = np.zeros((k, problem.n_agents), dtype=np.int64)
     for v in free:
