@@ -93,6 +93,14 @@ LEARNER_SIDE, OPPONENT_SIDE = 0, 1
 """The learner trains as team 0, as in `ai.learners.train`."""
 
 
+def combined_step_cap(alpha: float, lanes: int) -> float:
+    """The factor on each lane's normalised SARSA step when `lanes` lanes update from the same
+    weights in one tick.  Their steps add up (alpha * lanes of one lane's, for like features), and
+    past one whole normalised step the weights diverge, so the sum is capped there; with
+    alpha * lanes <= 1, and so always with one lane, the steps stay as the per-lane loop makes them."""
+    return 1.0 if alpha * lanes <= 1.0 else 1.0 / (alpha * lanes)
+
+
 def check_envs(envs: Any, learner: str) -> int:
     """`envs` as a lane count, or a one-line `ArenaError` for a bad count or an unsupported learner."""
     if isinstance(envs, bool) or not isinstance(envs, (int, np.integer)) or envs < 1:
@@ -402,6 +410,7 @@ class BatchedTrainer:
                         for _, previous, _ in learning]
         unary_values = (np.stack([phi_unary for phi_unary, _ in previous_phi]) @ w_unary).sum(axis=1)
         updates: list[tuple[float, np.ndarray, np.ndarray]] = []
+        cap = combined_step_cap(alpha, len(learning))
         for m, ((k, previous, reward), (phi_unary, phi_pair)) in enumerate(zip(learning, previous_phi)):
             lo, hi = edge_start[k], edge_start[k + 1]
             next_q = float(unary_q[k])
@@ -418,7 +427,7 @@ class BatchedTrainer:
                 gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
                 norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
             self.lanes[playing[k]]._traces = {"unary": gradient_unary, "pair": gradient_pair}
-            updates.append((alpha * delta / norm, gradient_unary, gradient_pair))
+            updates.append((alpha * delta / norm * cap, gradient_unary, gradient_pair))
         for step, gradient_unary, gradient_pair in updates:
             w_unary += step * gradient_unary
             w_pair += step * gradient_pair
@@ -552,12 +561,13 @@ class BatchedTrainer:
         value = (phi_unary @ w_unary).sum(axis=1) + (phi_pair @ w_pair).sum(axis=1)
         delta = np.array(rewards) + gamma * next_q - value
         gradient_unary, gradient_pair = phi_unary.sum(axis=1), phi_pair.sum(axis=1)
+        cap = combined_step_cap(alpha, len(learning))
         for m, k in enumerate(learning):
             g_unary, g_pair = gradient_unary[m], gradient_pair[m]
             norm = float(g_unary @ g_unary + g_pair @ g_pair + 1.0)
             self.lanes[playing[k]]._traces = {"unary": g_unary, "pair": g_pair}
-            w_unary += (alpha * float(delta[m]) / norm) * g_unary
-            w_pair += (alpha * float(delta[m]) / norm) * g_pair
+            w_unary += (alpha * float(delta[m]) / norm * cap) * g_unary
+            w_pair += (alpha * float(delta[m]) / norm * cap) * g_pair
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""

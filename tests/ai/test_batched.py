@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ai.learners.batched import BATCHED_OPPONENTS, BatchedTrainer
+from ai.learners.batched import BATCHED_OPPONENTS, BatchedTrainer, combined_step_cap
 from ai.learners.config import LearnerConfig
 from ai.learners.distributed import load_learner, make_learner
 from ai.learners.league import Curriculum, LeagueError, Opponent
@@ -57,6 +57,21 @@ def test_several_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
     _assert_same(first, second)
     other = _weights(tmp_path, "two_lanes", **{**common, "envs": 2})
     assert any(not np.array_equal(first[k], other[k]) for k in first), "the lane count changes the update order"
+
+
+@pytest.mark.parametrize("game, scenario", [("soccer", "4v4"), ("rts", "10v10")])
+def test_many_lanes_updating_at_once_do_not_diverge(tmp_path, game, scenario):
+    # 64 lanes each take a normalised step from the same weights in a tick: uncapped, soccer's
+    # weights reached about 1e78 in these 64 episodes.
+    weights = _weights(tmp_path, "wide", game=game, scenario=scenario, learner="cgrl", opponent="aggressive",
+                       episodes=64, seed=1, envs=64, eval_every=64)
+    largest = max(float(np.abs(w).max()) for w in weights.values())
+    assert 0 < largest < 100, largest
+
+
+def test_the_step_cap_binds_only_past_one_whole_step():
+    assert combined_step_cap(0.1, 1) == 1.0 and combined_step_cap(0.1, 10) == 1.0
+    assert combined_step_cap(0.03, 64) * 0.03 * 64 == pytest.approx(1.0)
 
 
 def test_every_episode_plays_its_own_seed_whatever_the_lane_count(tmp_path):
