@@ -166,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every run trains on B lanes of the batched engine (centralized learners; see arena train --envs)")
     p.add_argument("--json", action="store_true")
 
+    p = sub.add_parser("claims", help="the thesis's claims across experiments: a table per claim from their summaries")
+    p.add_argument("folders", nargs="+", help="experiment folders (each holding the summary.json arena experiment wrote)")
+    p.add_argument("--json", action="store_true")
+
     p = sub.add_parser("ratings", help="rate the players of a folder of replays (humans by their name)")
     p.add_argument("replay_dir", nargs="?", default="runs/replays")
     p.add_argument("--game", help="only matches of this game")
@@ -381,6 +385,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
         print(summary_markdown(summary))
         print(f"curves, plot and summary in {args.out}")
+    return 0
+
+
+@command("claims")
+def cmd_claims(args: argparse.Namespace) -> int:
+    from ai.learners.claims import claims_markdown, claims_report, load_summaries
+
+    report = claims_report(load_summaries(args.folders))
+    print(json.dumps(report) if args.json else claims_markdown(report))
     return 0
 
 
