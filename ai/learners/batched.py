@@ -57,6 +57,13 @@ to the team; `noop`); any other team spec is one team
 object per lane, built afresh for each episode and called lane by lane with the single engine's
 observation, as in a match.
 
+Greedy matches (`BatchedTrainer.evaluate`): the lanes play the learner's weights as they stand,
+without exploring or learning, as the evaluation and selection matches of a run do; the lanes are
+then independent, and each lane's result (winner, score, ticks) is the one the match loop gives
+the same match (`ai.learners.train.BatchedMatches` plays a batched run's curve points so).  A
+trainer's lanes all play the learner on one side (`side`: 0 for training, as `ai.learners.train`
+trains; 1 too for evaluation), with the features built for that side and the opponent on the other.
+
 The learners supported are the centralized ones (`BATCHED_LEARNERS`), with any `LearnerConfig`;
 the distributed learners (`DistributedLearner`: per-agent weights, neighbour messages) train one
 match at a time.
@@ -89,8 +96,6 @@ BATCHED_LEARNERS = CENTRALIZED
 """The learners the batched trainer trains (the distributed ones train one match at a time)."""
 BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("aggressive", "noop")}
 """Per game, the opponent specs that act over the whole batch; any other spec plays lane by lane."""
-LEARNER_SIDE, OPPONENT_SIDE = 0, 1
-"""The learner trains as team 0, as in `ai.learners.train`."""
 
 
 def combined_step_cap(alpha: float, lanes: int) -> float:
@@ -114,7 +119,8 @@ def check_envs(envs: Any, learner: str) -> int:
 
 @dataclass
 class EpisodeResult:
-    """One training episode's outcome, seen from the learner (team 0)."""
+    """One episode's outcome, seen from the learner: `score[0]` is the learner's, `winner` 0 the
+    learner (whichever side it played)."""
 
     episode: int
     seed: int
@@ -125,11 +131,18 @@ class EpisodeResult:
 
 class BatchedTrainer:
     """Plays training episodes of `learner` (a centralized `LinearLearner`, trained in place)
-    against `opponent` on `envs` lanes of `game`'s batched engine; see the module's docs."""
+    against `opponent` on `envs` lanes of `game`'s batched engine (`play`), or its greedy matches
+    (`evaluate`), the learner as team `side` in every lane; see the module's docs."""
 
     def __init__(self, game: str, scenario: str, learner: LinearLearner, opponent: str, envs: int,
-                 overrides: dict[str, Any] | None = None, learner_name: str = ""):
+                 overrides: dict[str, Any] | None = None, learner_name: str = "", side: int = 0):
         self.envs = check_envs(envs, learner.kind)
+        if side not in (0, 1):
+            raise ArenaError(f"the learner's side must be 0 or 1, got {side!r}")
+        self.side, self.opponent_side = side, 1 - side
+        """The learner's team in every lane (training plays it as team 0, as `ai.learners.train` does)."""
+        self.training = True
+        """Whether the lanes explore and learn (`play`) or play greedily with the weights frozen (`evaluate`)."""
         if type(learner) is not LinearLearner:
             raise ArenaError(f"the batched trainer trains a centralized LinearLearner, not {type(learner).__name__}")
         self.game = get_game(game)
@@ -143,14 +156,14 @@ class BatchedTrainer:
         self.opponent = opponent
         self.learner_name = learner_name or learner.kind
         self.units = [tuple(self.game.team_units(self.config, side).tolist()) for side in (0, 1)]
-        self._own = np.asarray(self.units[LEARNER_SIDE], dtype=np.int64)
-        self._foe = np.asarray(self.units[OPPONENT_SIDE], dtype=np.int64)
-        self._batched_opponent = _batched_opponent(self.game.name, opponent)
+        self._own = np.asarray(self.units[self.side], dtype=np.int64)
+        self._foe = np.asarray(self.units[self.opponent_side], dtype=np.int64)
+        self._batched_opponent = _batched_opponent(self.game.name, opponent, self.opponent_side)
         if self._batched_opponent is None:
             make_team(opponent, self.game.name)  # a bad spec fails now, in one line, not mid-run
         # The weights exist before any lane copies them (an untrained learner creates them at its
         # first reset, as in a match), and the learner has its domain for `save`.
-        learner.reset(self._info(LEARNER_SIDE, opponent), 0)
+        learner.reset(self._info(self.side, opponent), 0)
         self.lanes = [self._lane_learner() for _ in range(self.envs)]
         domain = make_domain(self.game.name, self.config, learner.config.constraints, learner.config.aim_targets)
         config = learner.config
@@ -163,7 +176,7 @@ class BatchedTrainer:
                               and config.trace_lambda == 0.0)
         """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
         self.views = LaneViews(self.batch)
-        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, LEARNER_SIDE,
+        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, self.side,
                                                            instances=not self.batched_selection)
                          if batched_features.supports(domain) else self._soccer_features(domain))
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
@@ -183,7 +196,7 @@ class BatchedTrainer:
         """The soccer domain's features over the batch (sharing the lane views' legal masks), or None."""
         if not batched_soccer.supports(domain):
             return None
-        return batched_soccer.SoccerBatchFeatures(domain, self.batch, LEARNER_SIDE, legal_masks=self.views.masks)
+        return batched_soccer.SoccerBatchFeatures(domain, self.batch, self.side, legal_masks=self.views.masks)
 
     def _info(self, side: int, opponent: str) -> MatchInfo:
         return MatchInfo(game=self.game.name, rules=self.game.rules_id, scenario=self.scenario, config=self.config,
@@ -198,22 +211,22 @@ class BatchedTrainer:
         return lane
 
     def _start(self, lane: int, episode: int, seed: int) -> None:
-        """Lane `lane` starts training episode `episode`, the match of `seed`."""
+        """Lane `lane` starts episode `episode`, the match of `seed`."""
         state = self.game.initial_state(self.batch.lane_config(lane), seed)
         self.batch.load_lane(lane, state)
         self.batch.seeds[lane] = seed
         self.batch.keys[lane] = philox_key(seed)
         self.lane_episode[lane], self.lane_seed[lane] = episode, seed
         learner = self.lanes[lane]
-        learner.training = True
+        learner.training = self.training
         learner.episode = episode
         # The seeds the match loop gives each side of a match of `seed`.
-        learner.reset(self._info(LEARNER_SIDE, self.opponent), derive_seed(seed, 1 + LEARNER_SIDE))
+        learner.reset(self._info(self.side, self.opponent), derive_seed(seed, 1 + self.side))
         if self.features is not None:
             learner.domain = _GivenDecisions(learner.domain)
         if self._batched_opponent is None:
             team = make_team(self.opponent, self.game.name)
-            team.reset(self._info(OPPONENT_SIDE, self.learner_name), derive_seed(seed, 1 + OPPONENT_SIDE))
+            team.reset(self._info(self.opponent_side, self.learner_name), derive_seed(seed, 1 + self.opponent_side))
             self.lane_opponents[lane] = team
 
     # -- playing ---------------------------------------------------------------------------------
@@ -236,16 +249,29 @@ class BatchedTrainer:
             for lane in playing:
                 learner = self.lanes[lane]
                 done = bool(step.ended[lane])
-                learner.reward(float(step.rewards[lane, LEARNER_SIDE]), step.local_rewards[lane, self._own], done)
+                learner.reward(float(step.rewards[lane, self.side]), step.local_rewards[lane, self._own], done)
                 team = self.lane_opponents[lane]
                 if team is not None and team.learns:
-                    team.reward(float(step.rewards[lane, OPPONENT_SIDE]), step.local_rewards[lane, self._foe], done)
+                    team.reward(float(step.rewards[lane, self.opponent_side]), step.local_rewards[lane, self._foe], done)
                 if done:
                     finished = self._finish(lane, step)
                     results[finished.episode] = finished
                     if queue:
                         self._start(lane, *queue.pop())
         return [results[index] for index, _ in episodes]
+
+    def evaluate(self, seeds: Sequence[int]) -> list[EpisodeResult]:
+        """The learner's greedy matches of `seeds` (no exploration, no learning: the weights as
+        they stand, not written), the learner as this trainer's side; their results in the order
+        of `seeds`, each the match that the match loop plays of its seed (`ai.learners.train.Matches`;
+        tests/ai/test_batched_evaluation.py)."""
+        for lane in self.lanes:  # the learner's weights now, should they have been replaced since
+            lane.weights = self.learner.weights
+        self.training = False
+        try:
+            return self.play(list(enumerate(seeds)))
+        finally:
+            self.training = True
 
     def _act(self, playing: list[int], joint: np.ndarray) -> None:
         """Every playing lane's joint action: the learners in lane order, then the opponents."""
@@ -258,20 +284,20 @@ class BatchedTrainer:
             for lane, decision in zip(playing, self.features.decisions(playing)):
                 learner = self.lanes[lane]
                 learner.domain.given = decision
-                joint[lane, self._own] = _sanitized(learner.act({}), self.units[LEARNER_SIDE], LEARNER_SIDE)
+                joint[lane, self._own] = _sanitized(learner.act({}), self.units[self.side], self.side)
         else:
             for lane in playing:
-                observation = self._observe(lane, LEARNER_SIDE)
-                joint[lane, self._own] = _sanitized(self.lanes[lane].act(observation), self.units[LEARNER_SIDE],
-                                                    LEARNER_SIDE)
+                observation = self._observe(lane, self.side)
+                joint[lane, self._own] = _sanitized(self.lanes[lane].act(observation), self.units[self.side],
+                                                    self.side)
         if self._batched_opponent is not None:
             joint[:, self._foe] = self._batched_opponent(self.batch)
             return
         for lane in playing:
             team = self.lane_opponents[lane]
             assert team is not None
-            joint[lane, self._foe] = _sanitized(team.act(self._observe(lane, OPPONENT_SIDE)), self.units[OPPONENT_SIDE],
-                                                OPPONENT_SIDE)
+            joint[lane, self._foe] = _sanitized(team.act(self._observe(lane, self.opponent_side)),
+                                                self.units[self.opponent_side], self.opponent_side)
 
     def _act_batched(self, playing: list[int], decisions: list[Decision], joint: np.ndarray) -> None:
         """The learners' joint actions, every lane's problem built at once and solved in one max-plus
@@ -358,7 +384,7 @@ class BatchedTrainer:
             joint[np.ix_(np.asarray(playing, dtype=np.int64), self._own)] = actions
         else:
             for lane, decision in zip(playing, decisions):
-                joint[lane, self._own] = _learner_actions(game_actions(decision, chosen[lane]), self.units[LEARNER_SIDE])
+                joint[lane, self._own] = _learner_actions(game_actions(decision, chosen[lane]), self.units[self.side], self.side)
 
     def _learn_batched(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray],
                        edges: np.ndarray, edge_start: np.ndarray) -> None:
@@ -577,8 +603,9 @@ class BatchedTrainer:
         winner = int(step.winner[lane])
         score = (int(step.score[lane, 0]), int(step.score[lane, 1]))
         ticks = int(self.batch.tick[lane])
+        teams = [self.learner_name, self.opponent] if self.side == 0 else [self.opponent, self.learner_name]
         outcome = {"game": self.game.name, "rules": self.game.rules_id, "scenario": self.scenario,
-                   "teams": [self.learner_name, self.opponent], "seed": self.lane_seed[lane],
+                   "teams": teams, "seed": self.lane_seed[lane],
                    "winner": None if winner < 0 else winner, "score": list(score), "ticks": ticks,
                    "end_reason": self.batch.REASONS[int(step.reason[lane])]}
         self.lanes[lane].end(outcome)
@@ -590,7 +617,10 @@ class BatchedTrainer:
         episode = self.lane_episode[lane]
         assert episode is not None
         self.lane_episode[lane] = None
-        self.learner.episode = max(self.learner.episode, episode)
+        if self.training:
+            self.learner.episode = max(self.learner.episode, episode)
+        if self.side == 1:  # seen from the learner
+            score, winner = (score[1], score[0]), (1 - winner if winner >= 0 else winner)
         return EpisodeResult(episode, self.lane_seed[lane], score, None if winner < 0 else winner, ticks)
 
 
@@ -699,11 +729,11 @@ def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsi
     return np.zeros(len(decision.units), dtype=np.int64)
 
 
-def _learner_actions(actions: np.ndarray, units: tuple[int, ...]) -> Any:
+def _learner_actions(actions: np.ndarray, units: tuple[int, ...], side: int) -> Any:
     """The learner's own actions: an int64 array of one action per unit, as `_sanitized` would give them."""
     if actions.dtype == np.int64 and actions.shape == (len(units),) and np.abs(actions).max(initial=0) < MAX_ACTION:
         return actions
-    return _sanitized(actions, units, LEARNER_SIDE)
+    return _sanitized(actions, units, side)
 
 
 def _sanitized(reply: Any, units: tuple[int, ...], side: int) -> list[int]:
@@ -718,27 +748,27 @@ def _noop(batch: Any) -> int:
     return NOOP
 
 
-def _soccer_aggressive(batch: Any) -> np.ndarray:
-    return batched_soccer.aggressive_actions(batch, OPPONENT_SIDE)
+def _soccer_aggressive(side: int) -> Any:
+    return lambda batch: batched_soccer.aggressive_actions(batch, side)
 
 
-def _rts_aggressive() -> Any:
+def _rts_aggressive(side: int) -> Any:
     """The RTS `aggressive` over the batch, or None without `arena.vector` (it needs gymnasium, an
     extra: the team then plays lane by lane)."""
     try:
         from arena.vector import rts_aggressive
     except ImportError:
         return None
-    return lambda batch: rts_aggressive(batch, OPPONENT_SIDE)
+    return lambda batch: rts_aggressive(batch, side)
 
 
-_OPPONENT_MAKERS: dict[str, dict[str, Any]] = {  # game -> spec -> maker; one per BATCHED_OPPONENTS entry
-    "rts": {"aggressive": _rts_aggressive, "noop": lambda: _noop},
-    "soccer": {"aggressive": lambda: _soccer_aggressive, "noop": lambda: _noop},
+_OPPONENT_MAKERS: dict[str, dict[str, Any]] = {  # game -> spec -> maker (of the side); one per BATCHED_OPPONENTS entry
+    "rts": {"aggressive": _rts_aggressive, "noop": lambda side: _noop},
+    "soccer": {"aggressive": _soccer_aggressive, "noop": lambda side: _noop},
 }
 
 
-def _batched_opponent(game: str, spec: str) -> Any:
-    """The function (batch -> (B, opponent units) actions) of a batched opponent spec, or None."""
+def _batched_opponent(game: str, spec: str, side: int) -> Any:
+    """The function (batch -> (B, opponent units) actions) of a batched opponent spec playing `side`, or None."""
     make = _OPPONENT_MAKERS.get(game, {}).get(spec)
-    return None if make is None else make()
+    return None if make is None else make(side)

@@ -25,7 +25,9 @@ independent of one another (no learning happens in them, and each reseeds the le
 a tournament runner (`train(..., runner=...)`: serial, pool or Ray) they are played as
 `GreedyMatchJob`s on its workers, the policy copied into each job, with the results of the
 in-process loop.  The SARSA episodes stay in this process, one after the other: each learns
-from the weights the one before left (docs/league.md says why).
+from the weights the one before left (docs/league.md says why).  A batched run (`envs`) trains
+on lanes of the game's batched engine (`ai.learners.batched`) and plays its evaluation and
+selection matches on lanes too (`BatchedMatches`), with the results of the match loop.
 """
 
 from __future__ import annotations
@@ -89,8 +91,8 @@ class TrainSetup:
     curriculum: Curriculum | None = None
     """The training opponents by phase (None: every episode plays `opponent`)."""
     envs: int | None = None
-    """Train on this many lanes of the game's batched engine at once (`ai.learners.batched`);
-    None: one match at a time through the match loop."""
+    """Train on this many lanes of the game's batched engine at once (`ai.learners.batched`), and
+    play the greedy matches on lanes (`BatchedMatches`); None: one match at a time through the match loop."""
     imitate: str | None = None
     """A teacher's team spec: before training, fit the learner to its play (`ai.learners.imitation`)."""
     imitate_episodes: int = 0
@@ -388,6 +390,59 @@ class Matches:
         return [record for record in records if record is not None]
 
 
+class GreedyMatches(Protocol):
+    """What `_record` needs of where a run's evaluation and selection matches are played
+    (`Matches`, `BatchedMatches`)."""
+
+    def play(self, learner: LinearLearner, games: Sequence[Game], what: str) -> list[dict[str, Any]]:
+        ...
+
+
+EVALUATION_LANES = 64
+"""At most this many lanes play a batched run's greedy matches of one side at once (a memory bound:
+a call with more games refills its lanes as they finish)."""
+
+
+class BatchedMatches:
+    """A batched run's greedy matches (`setup.envs` set), played over lanes of the game's batched
+    engine (`ai.learners.batched.BatchedTrainer.evaluate`): the games of a call with the learner on
+    one side and one opponent all at once (up to `lanes`), each with the result `Matches` gives it
+    (tests/ai/test_batched_evaluation.py).  A trainer per (side, opponent) is kept between calls."""
+
+    def __init__(self, setup: TrainSetup, lanes: int = EVALUATION_LANES):
+        from ai.learners.batched import check_envs
+
+        self.setup, self.lanes = setup, check_envs(lanes, setup.learner)
+        self._trainers: dict[tuple[int, str, int], Any] = {}
+
+    def play(self, learner: LinearLearner, games: Sequence[Game], what: str) -> list[dict[str, Any]]:
+        """Each game's result (``winner``, ``score`` seen from the learner, ``ticks``), in the
+        order of `games`, the learner's weights as they stand (`what` names the call, as in `Matches`)."""
+        learner.training = False
+        groups: dict[tuple[int, str], list[int]] = {}
+        for k, game in enumerate(games):
+            groups.setdefault((game.side, game.opponent), []).append(k)
+        results: list[dict[str, Any]] = [{} for _ in games]
+        for (side, opponent), indices in groups.items():
+            trainer = self._trainer(learner, side, opponent, min(self.lanes, len(indices)))
+            for k, played in zip(indices, trainer.evaluate([games[k].seed for k in indices])):
+                results[k] = {"winner": played.winner, "score": list(played.score), "ticks": played.ticks}
+        return results
+
+    def _trainer(self, learner: LinearLearner, side: int, opponent: str, lanes: int) -> Any:
+        from ai.learners.batched import BatchedTrainer
+
+        key = (side, opponent, lanes)
+        trainer = self._trainers.get(key)
+        if trainer is None or trainer.learner is not learner:
+            overrides = {"max_ticks": self.setup.max_ticks} if self.setup.max_ticks else {}
+            overrides |= side_overrides(self.setup.game, self.setup.scenario, side)
+            trainer = BatchedTrainer(self.setup.game, self.setup.scenario, learner, opponent, lanes, overrides,
+                                     learner_name=self.setup.learner, side=side)
+            self._trainers[key] = trainer
+        return trainer
+
+
 def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int, dict[str, Any]], None] | None = None,
           force: bool = False, runner: JobRunner | None = None) -> dict[str, Any]:
     """Run (or resume) a training run; writes in `setup.out`: `team.npz` (the final policy),
@@ -399,6 +454,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
     the evaluations and selections) are played on its workers, with the same results."""
     check_runner(setup, runner)
     matches = Matches(setup, runner)
+    greedy: GreedyMatches = BatchedMatches(setup) if setup.envs is not None else matches
     out = Path(setup.out)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint, state_file = out / "checkpoint.npz", out / "run.json"
@@ -436,7 +492,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
         learner.save(out / "imitated.npz", extra={"trained": _setup_data(setup), "imitation": state["imitation"]})
         _checkpoint(learner, state, out, 0, _window(), league)
     if not state["curve"] and setup.eval_matches:
-        _record(setup, learner, state, seeds, out, 0, _window(), league, matches)
+        _record(setup, learner, state, seeds, out, 0, _window(), league, greedy)
         if progress:
             progress(0, setup.episodes, state["curve"][-1])
     window = _window(state.get("window"))
@@ -444,7 +500,7 @@ def train(setup: TrainSetup, resume: bool = False, progress: Callable[[int, int,
         raise ArenaError(f"{out} holds a run with envs={state['setup'].get('envs')}: resume it with the same "
                          "--envs, or pass --force to start afresh")
     if setup.envs is not None:
-        window = _train_batched(setup, learner, state, seeds, out, window, league, progress)
+        window = _train_batched(setup, learner, state, seeds, out, window, league, greedy, progress)
     opponents = _Opponents(setup, out)
     if setup.learner_config.fine_tune == "search":
         _search(setup, learner, state, seeds, out, league, window, matches, progress)
@@ -572,11 +628,11 @@ def _imitate(setup: TrainSetup, learner: LinearLearner, seeds: list[int]) -> dic
 
 
 def _train_batched(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]],
-                   out: Path, window: dict[str, Any], league: LeagueState,
+                   out: Path, window: dict[str, Any], league: LeagueState, matches: GreedyMatches,
                    progress: Callable[[int, int, dict[str, Any]], None] | None) -> dict[str, Any]:
     """The training episodes on `setup.envs` lanes of the batched engine, a window of
-    `eval_every` episodes at a time, each window ending as in the per-lane loop (evaluation,
-    checkpoint); returns the open window (none is left open: every window is recorded)."""
+    `eval_every` episodes at a time, each window ending as in the per-lane loop (evaluation on
+    `matches`, checkpoint); returns the open window (none is left open: every window is recorded)."""
     from ai.learners.batched import BatchedTrainer
 
     overrides = {"max_ticks": setup.max_ticks} if setup.max_ticks else {}
@@ -596,7 +652,7 @@ def _train_batched(setup: TrainSetup, learner: LinearLearner, state: dict[str, A
             state.setdefault("episodes", []).append({"episode": result.episode + 1, "phase": 0,
                                                      "opponent": setup.opponent, "score_diff": diff,
                                                      "ticks": result.ticks})
-        _record(setup, learner, state, seeds, out, end, window, league)
+        _record(setup, learner, state, seeds, out, end, window, league, matches)
         window = _window()
         if progress and state["curve"]:
             progress(end, setup.episodes, state["curve"][-1])
@@ -670,9 +726,9 @@ def _checkpoint(learner: LinearLearner, state: dict[str, Any], out: Path, done: 
 
 
 def _record(setup: TrainSetup, learner: LinearLearner, state: dict[str, Any], seeds: dict[str, list[int]], out: Path,
-            done: int, window: dict[str, Any], league: LeagueState, matches: Matches | None = None) -> None:
+            done: int, window: dict[str, Any], league: LeagueState, matches: GreedyMatches | None = None) -> None:
     """Evaluate (when the run evaluates), keep `best.npz`, checkpoint: the end of a window of episodes.
-    The evaluation and selection matches are played together (on `matches`' workers, if any)."""
+    The evaluation and selection matches are played together (on `matches`' workers or lanes, if any)."""
     elapsed = time.perf_counter() - window["start"]
     if setup.eval_matches:
         evaluation = [Game(seed, k % 2, setup.opponent) for k, seed in enumerate(seeds["evaluation"])]
