@@ -12,7 +12,6 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from ai.learners import batched_selection, selection
 from ai.learners.batched_features import RtsBatchFeatures
@@ -23,6 +22,7 @@ from ai.learners.linear import make_domain, problem_from
 from arena.games import get_game
 from arena.games.batch import COMPILED
 from arena.games.rts.batch import RtsBatch
+from arena.testing.skips import missing
 from rts_fights import step_a_fight
 
 ACTIONS = 9
@@ -179,8 +179,10 @@ def test_batched_problems_equal_the_learners_problems_on_real_fights():
     assert compared > 500 and constrained > 40, (compared, constrained)
 
 
-@pytest.mark.skipif(not COMPILED and os.environ.get("CI") != "true", reason="numba is not installed: the kernel is interpreted already")
 def test_the_interpreted_kernel_agrees_too():
+    if not COMPILED:
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): "
+                "the kernel is interpreted already")
     probe = ("import sys; sys.path.insert(0, 'tests/ai'); import test_batched_selection as t\n"
              "from arena.games.batch import COMPILED\nassert not COMPILED\n"
              "print(t.check_random_problems(15, seed=5)['problems'])\n")

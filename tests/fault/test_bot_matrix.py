@@ -59,6 +59,7 @@ from ai.registry import make_team
 from ai.team import Team
 from arena.match import Match, MatchSetup, TimeBudget
 from arena.match.actions import MalformedReply, sanitize_actions
+from arena.testing.skips import missing
 
 BOTS = Path(__file__).parent / "bots"
 
@@ -299,12 +300,12 @@ def test_a_fork_bomb_is_held_at_the_process_cap(policy):
     assert_nothing_left(team.pid)
 
 
-@pytest.mark.skipif(memory_enforcement() is None,
-                    reason="no memory cgroup can be made here (root with the cgroup v1 memory hierarchy writable)")
 @pytest.mark.parametrize("policy", ["forfeit", "noop"])
 def test_children_holding_more_than_the_memory_cap_together_fail_the_bot(policy):
     """Four children of 200 MiB each pass no process's address-space cap, but together they pass
     the bot's memory cap of 512 MiB: the kernel kills one, and the fault names the cap."""
+    if memory_enforcement() is None:
+        missing("no memory cgroup can be made here (root with the cgroup v1 memory hierarchy writable)")
     team = bot("alloc_children", 2)
     result, frames, match = play(team, policy, tick_ms=10_000)
     assert team.memory_cap == "cgroup"

@@ -18,6 +18,7 @@ from arena.games.rts.batch import RtsBatch
 from arena.games.soccer import SHOOT
 from arena.games.soccer.batch import SoccerBatch
 from arena.testing.playthrough import CLOSE_SQUADS
+from arena.testing.skips import missing
 
 # Two squads of 10 packed within firing range of each other: holding, they fight to the end.
 BRAWL = {"squads": [{"count": 10, "unit": "marine", "spawn": [100, 100, 5, 4]},
@@ -34,8 +35,8 @@ def staggered(game: str, scenario: str, ends: tuple[int, ...] = (25, 40, 61, 90)
 
 def test_numba_compiles_the_kernels_and_ci_has_it():
     if not COMPILED:
-        assert os.environ.get("CI") != "true", "CI must run the compiled kernels: install the `batch` extra (numba)"
-        pytest.skip("numba is not installed (the `batch` extra): the kernels run interpreted")
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): the kernels run "
+                "interpreted, and CI must run them compiled")
     from numba.core.registry import CPUDispatcher
 
     from arena.games.rts import batch as rts_batch
