@@ -16,6 +16,13 @@ ticks per second against `aggressive` on `--train-lanes` lanes, and the per-lane
 (`ai.learners.train`, one match at a time through the match loop) in the same run as the
 reference (`train_*_speedup`); `--train-only` measures that alone.
 
+`--eval-only` measures a batched run's greedy matches (`ai.learners.train.BatchedMatches`, the
+evaluation and selection matches of a curve point, 10 + 10, sides alternating): ticks per second
+over lanes (`--eval-lanes`, each: at most that many lanes a side) against the same matches one at a
+time through the match loop (`Matches`), in turn in the same run, with CGRL after
+`--eval-train-episodes` batched training episodes; `eval_*_equal` checks that every lane's result
+is the match loop's.
+
 `--ray` measures instead an experiment's training runs on 2 Ray workers against 1
 (`ray_2_worker_speedup`, see bench/ray_experiment.py); it needs both cores, so nothing is pinned.
 """
@@ -53,6 +60,9 @@ TRAIN_TARGETS = {"train_rts_10v10_ticks_per_s": 10_000, "train_rts_10v10_speedup
                  "train_soccer_4v4_ticks_per_s": 20_000}
 TRAIN_CASES = {"rts_10v10": ("rts", "10v10", None), "soccer_4v4": ("soccer", "4v4", 200)}
 """Training cases: game, scenario, max_ticks (soccer: the experiments' 200)."""
+EVAL_CASES = {"rts_10v10_aggressive": ("rts", "10v10", "aggressive", None),
+              "soccer_4v4_random": ("soccer", "4v4", "random", 200)}
+"""Greedy-match cases: game, scenario, opponent (batched RTS `aggressive`, lane-by-lane soccer `random`), max_ticks."""
 
 
 def pin_to_one_core() -> int:
@@ -290,6 +300,47 @@ def train_profile(lanes: int, episodes: int) -> dict[str, float]:
     return figures
 
 
+def eval_rates(lane_counts: list[int], train_episodes: int, rounds: int) -> dict[str, Any]:
+    """Greedy-match ticks per second of a curve point's 20 matches, over lanes (per lane count) and
+    one match at a time, `rounds` times in turn (medians), each after one warm-up call."""
+    from tempfile import TemporaryDirectory
+
+    from ai.learners.distributed import load_learner
+    from ai.learners.train import BatchedMatches, Game, Matches, TrainSetup, run_seeds, train
+
+    figures: dict[str, Any] = {"eval_train_episodes": train_episodes}
+    for key, (game, scenario, opponent, max_ticks) in EVAL_CASES.items():
+        with TemporaryDirectory() as out:
+            setup = TrainSetup(game, scenario, "cgrl", opponent, train_episodes, 1, Path(out), eval_matches=10,
+                               select_matches=10, max_ticks=max_ticks, envs=min(16, train_episodes))
+            train(TrainSetup(**{**setup.__dict__, "eval_matches": 0, "select_matches": 0}))
+            learner = load_learner(Path(out) / "team.npz")
+        seeds = run_seeds(setup)
+        games = [Game(seed, k % 2, opponent) for use in ("evaluation", "selection") for k, seed in enumerate(seeds[use])]
+        backends: dict[str, Any] = {"per_match": Matches(setup)}
+        backends |= {f"lanes_{lanes}": BatchedMatches(setup, lanes) for lanes in lane_counts}
+        rates: dict[str, list[float]] = {name: [] for name in backends}
+        results: dict[str, Any] = {}
+        for name, backend in backends.items():
+            start = _clock()
+            results[name] = [(r["winner"], list(r["score"]), r["ticks"]) for r in backend.play(learner, games, "warm-up")]
+            figures[f"eval_{key}_{name}_first_call_s"] = round(_clock() - start, 2)
+        for _ in range(rounds):
+            for name, backend in backends.items():
+                start = _clock()
+                played = backend.play(learner, games, "evaluation")
+                rates[name].append(sum(r["ticks"] for r in played) / (_clock() - start))
+        reference = statistics.median(rates["per_match"])
+        figures[f"eval_{key}_per_match_ticks_per_s"] = round(reference)
+        for name in backends:
+            if name != "per_match":
+                figures[f"eval_{key}_{name}_ticks_per_s"] = round(statistics.median(rates[name]))
+                figures[f"eval_{key}_{name}_speedup"] = round(statistics.median(rates[name]) / reference, 2)
+        figures[f"eval_{key}_equal"] = all(results[name] == results["per_match"] for name in results)
+        figures[f"eval_{key}_ticks_per_call"] = sum(ticks for _, _, ticks in results["per_match"])
+    return figures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--lanes", type=int, default=1024, help="lanes per batch (default 1024)")
@@ -312,6 +363,13 @@ def main() -> None:
     parser.add_argument("--train-lanes", type=int, default=64, help="the batched trainer's lanes (default 64)")
     parser.add_argument("--train-episodes", type=int, default=64, help="its training episodes (default 64)")
     parser.add_argument("--loop-episodes", type=int, default=12, help="the per-lane loop's episodes (default 12)")
+    parser.add_argument("--eval-only", action="store_true",
+                        help="measure a batched run's greedy matches over lanes against the match loop, alone")
+    parser.add_argument("--eval-lanes", type=int, nargs="+", default=[4, 16, 64],
+                        help="the lane counts (per side) of the batched greedy matches (default 4 16 64)")
+    parser.add_argument("--eval-train-episodes", type=int, default=16,
+                        help="CGRL's batched training episodes before the greedy matches (default 16)")
+    parser.add_argument("--eval-rounds", type=int, default=3, help="timed calls per backend; the median (default 3)")
     ray_experiment.add_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
@@ -326,6 +384,12 @@ def main() -> None:
                  "and leave ARENA_BATCH_PURE unset")
     figures: dict[str, Any] = {"core": pin_to_one_core(), "clock": args.clock, "lanes": args.lanes,
                                "compiled": COMPILED, "load_average": os.getloadavg()[0]}
+    if args.eval_only:
+        del figures["lanes"]
+        figures.update(eval_rates(args.eval_lanes, args.eval_train_episodes, args.eval_rounds))
+        figures["load_average_after"] = os.getloadavg()[0]
+        print(json.dumps(figures) if args.json else "\n".join(f"{k:52s} {v}" for k, v in figures.items()))
+        return
     if args.train_only:
         del figures["lanes"]
         figures.update(train_rates(args.train_lanes, args.train_episodes, args.loop_episodes))
