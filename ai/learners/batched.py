@@ -434,10 +434,10 @@ class BatchedTrainer:
 
     def _act_soccer(self, playing: list[int], joint: np.ndarray) -> None:
         """Soccer's joint actions (four players, exact elimination): every lane as `LinearLearner.act`
-        makes it, its draws from its own generator in the same order: the lanes that do not explore
-        are solved in one kernel call (`batched_soccer.exact_batch`), those that explore sample in
-        another (`batched_soccer.sample_batch`); a lane whose switched-on constraints do not hold
-        together goes on to the next constraint levels alone (`_choose_lane`)."""
+        makes it, its draws from its own generator in the same order: every lane's exploration
+        draw, exact elimination or exploration's sampling in one kernel call
+        (`batched_soccer.select_batch`); a lane whose switched-on constraints do not hold together
+        goes on to the next constraint levels alone (`_choose_lane`)."""
         features = self.features
         assert isinstance(features, batched_soccer.SoccerBatchFeatures)
         decisions = features.decisions(playing, instances=False)  # (made for the lanes that choose alone)
@@ -445,94 +445,63 @@ class BatchedTrainer:
         assert weights is not None
         kind = self.learner.kind
         count, types = len(playing), len(features.domain.constraint_names)
-        complete = (features.edge_count == len(batched_soccer.COMPLETE_EDGES)) & np.all(
-            features.edges[:, :len(batched_soccer.COMPLETE_EDGES)] == batched_soccer.COMPLETE_EDGES, axis=(1, 2))
+        edge_count = len(batched_soccer.COMPLETE_EDGES)
+        complete = (features.edge_count == edge_count) & np.all(
+            features.edges[:, :edge_count] == batched_soccer.COMPLETE_EDGES, axis=(1, 2))
         on = np.zeros((count, types), dtype=bool)
         switched: list[Any] = []
-        epsilons: list[float] = []
-        queued: list[int] = []
-        exploring: list[int] = []
-        alone: list[tuple[int, bool | None]] = []
+        epsilons = np.zeros(count)
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
-            epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
+            if learner.training:
+                epsilons[k] = learner.config.epsilon_at(learner.episode)
             switches = learner._top_level(decisions[k]) if kind in ("unary", "cgrl") else None
             switched.append(switches)
-            epsilons.append(epsilon)
             if switches:
-                for cc, value in switches.items():
-                    on[k, cc] = value
-            explores = bool(epsilon and learner._rng.random() < epsilon)  # `_select`'s draw, first level
-            if not complete[k]:
-                alone.append((k, explores))
-            else:
-                (exploring if explores else queued).append(k)
-        chosen: dict[int, np.ndarray] = {}
-        if exploring:
-            rows = np.array(exploring)
-            tables = tuple(table[rows] for table in features.constraint_tables)
-            joints, status = batched_soccer.sample_batch(features.lane_masks[rows], on[rows],
-                                                         tables, features.domain.min_choices,
-                                                         [self.lanes[playing[k]]._rng for k in exploring])
-            for r, k in enumerate(exploring):
-                if status[r] == batched_soccer.SOLVED:
-                    chosen[k] = joints[r]
-                else:  # infeasible (no draws made): the next levels; out of words: the lane alone
-                    alone.append((k, None) if status[r] == batched_soccer.INFEASIBLE else (k, True))
-        if queued:
-            rows = np.array(queued)
-            # Payoffs of all queued lanes in two products (bit-equal to each lane's own, as in `_act_batched`).
-            q_unary = features.unary[rows] @ weights["unary"]
-            q_pair = features.pair[rows, :len(batched_soccer.COMPLETE_EDGES)] @ weights["pair"]
-            tables = tuple(table[rows] for table in features.constraint_tables)
-            joints, status = batched_soccer.exact_batch(features.lane_masks[rows], q_unary, q_pair,
-                                                        on[rows], tables, features.domain.min_choices,
-                                                        [self.lanes[playing[k]]._rng for k in queued])
-            for r, k in enumerate(queued):
-                if status[r] == batched_soccer.SOLVED:
-                    chosen[k] = joints[r]
-                elif status[r] == batched_soccer.INFEASIBLE:  # no draws made: on to the unary constraints
-                    alone.append((k, None))
-                else:  # out of pre-drawn words: the generator is as it was, the lane decides alone
-                    alone.append((k, False))
-        for k, explores in alone:
+                on[k, list(switches)] = list(switches.values())
+        # Payoffs of all lanes in two products (bit-equal to each lane's own, as in `_act_batched`).
+        q_unary = features.unary @ weights["unary"]
+        q_pair = features.pair[:, :edge_count] @ weights["pair"]
+        joints, status, explores = batched_soccer.select_batch(
+            features.lane_masks, q_unary, q_pair, on, features.constraint_tables, features.domain.min_choices,
+            [self.lanes[lane]._rng for lane in playing], epsilons, complete)
+        for k in np.flatnonzero(status != batched_soccer.SOLVED).tolist():
             decisions[k].constraints = features.constraint_instances(k)
-            first = 1 if explores is None else 0
-            chosen[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], epsilons[k], first,
-                                     explores)
-        if self.soccer_sarsa:
-            self._learn_soccer(playing, decisions, chosen)
+            # Infeasible: on to the unary constraints, with a new exploration draw; off the
+            # complete graph: every level alone, the first one's draw made.
+            first, explore = (1, None) if status[k] == batched_soccer.INFEASIBLE else (0, bool(explores[k]))
+            joints[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], float(epsilons[k]), first,
+                                     explore)
+        if self.soccer_sarsa and complete.all():
+            self._learn_soccer(playing, decisions, joints)
         else:
             for k, lane in enumerate(playing):
                 learner = self.lanes[lane]
                 if learner.training:
-                    learner._learn(decisions[k], chosen[k], terminal=False)
+                    learner._learn(decisions[k], joints[k], terminal=False)
         # Every joint action is one of the learner's own actions (0 .. A-1): written for all lanes at once.
-        joint[np.array(playing)[:, None], self._own[None, :]] = np.stack([chosen[k] for k in range(count)])
+        joint[np.array(playing)[:, None], self._own[None, :]] = joints
 
-    def _learn_soccer(self, playing: list[int], decisions: list[Decision], chosen: dict[int, np.ndarray]) -> None:
-        """`_learn_batched` for soccer's features: every training lane's SARSA update of its previous
-        step (one-step, team reward, relational weights), this tick's joint features gathered for all
-        lanes at once, each TD error from the weights as they stand before this tick's updates, the
-        updates applied in lane order."""
+    def _learn_soccer(self, playing: list[int], decisions: list[Decision], joints: np.ndarray) -> None:
+        """`_learn_batched` for soccer's features on complete graphs of four players: every training
+        lane's SARSA update of its previous step (one-step, team reward, relational weights), this
+        tick's joint features gathered for all lanes at once, each TD error from the weights as
+        they stand before this tick's updates, the updates applied in lane order."""
         features = self.features
         assert isinstance(features, batched_soccer.SoccerBatchFeatures)
         weights = self.learner.weights
         assert weights is not None
         w_unary, w_pair = weights["unary"], weights["pair"]
-        count, agents = len(playing), len(self._own)
-        joints = np.stack([chosen[k] for k in range(count)])
-        unary = features.unary[np.arange(count)[:, None], np.arange(agents)[None, :], joints]      # (L, N, Ku)
-        lane_of = np.repeat(np.arange(count), features.edge_count)
-        slot = np.concatenate([np.arange(e) for e in features.edge_count.tolist()]) if count else lane_of
-        edges = features.edges[lane_of, slot]
-        pair = features.pair[lane_of, slot, joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]  # (E, Kp)
-        edge_start = np.zeros(count + 1, dtype=np.int64)
-        edge_start[1:] = np.cumsum(features.edge_count)
-        unary_q = (unary @ w_unary).sum(axis=1)
-        pair_q = pair @ w_pair
+        count, agents = joints.shape
+        edges = batched_soccer.COMPLETE_EDGES
+        rows = np.arange(count)[:, None]
+        unary = features.unary[rows, np.arange(agents)[None, :], joints]                          # (L, N, Ku)
+        pair = features.pair[rows, np.arange(len(edges))[None, :], joints[:, edges[:, 0]], joints[:, edges[:, 1]]]
+        # (L, E, Kp); Q(s', a') of every lane summed as `LinearLearner._q` sums it.
+        next_q = (unary @ w_unary).sum(axis=1) + (pair @ w_pair).sum(axis=1)
         gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
-        # The lanes with a previous step to learn: its features stacked (four players: six edges each).
+        # The lanes with a previous step to learn, its features stacked.  (With one-step SARSA a
+        # lane's eligibility trace is never read, so it is not kept.)
         learning: list[int] = []
         rewards: list[float] = []
         previous_unary: list[np.ndarray] = []
@@ -541,10 +510,9 @@ class BatchedTrainer:
             learner = self.lanes[lane]
             if not learner.training:
                 continue
-            lo, hi = edge_start[k], edge_start[k + 1]
             previous = learner._pending
             reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
-            learner._pending = {"decision": decisions[k], "joint": chosen[k], "phi": (unary[k], pair[lo:hi])}
+            learner._pending = {"decision": decisions[k], "joint": joints[k], "phi": (unary[k], pair[k])}
             if previous is None:
                 continue
             phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
@@ -554,20 +522,14 @@ class BatchedTrainer:
             previous_pair.append(phi_pair)
         if not learning:
             return
-        rows = np.array(learning)
         phi_unary, phi_pair = np.stack(previous_unary), np.stack(previous_pair)              # (M, N, Ku), (M, E, Kp)
-        # Q(s', a') and Q(s, a) summed as `LinearLearner._q` sums them, every lane's in one product.
-        next_q = unary_q[rows] + pair_q.reshape(count, -1)[rows].sum(axis=1)
         value = (phi_unary @ w_unary).sum(axis=1) + (phi_pair @ w_pair).sum(axis=1)
-        delta = np.array(rewards) + gamma * next_q - value
+        delta = np.array(rewards) + gamma * next_q[learning] - value
         gradient_unary, gradient_pair = phi_unary.sum(axis=1), phi_pair.sum(axis=1)
-        cap = combined_step_cap(alpha, len(learning))
-        for m, k in enumerate(learning):
-            g_unary, g_pair = gradient_unary[m], gradient_pair[m]
-            norm = float(g_unary @ g_unary + g_pair @ g_pair + 1.0)
-            self.lanes[playing[k]]._traces = {"unary": g_unary, "pair": g_pair}
-            w_unary += (alpha * float(delta[m]) / norm * cap) * g_unary
-            w_pair += (alpha * float(delta[m]) / norm * cap) * g_pair
+        norms = (batched_soccer.row_dots(gradient_unary) + batched_soccer.row_dots(gradient_pair)) + 1.0
+        steps = alpha * delta / norms * combined_step_cap(alpha, len(learning))
+        batched_soccer.apply_in_order(w_unary, steps, gradient_unary)
+        batched_soccer.apply_in_order(w_pair, steps, gradient_pair)
 
     def _observe(self, lane: int, side: int) -> dict[str, Any]:
         """The observation the match loop gives `side` in `lane`'s current state."""

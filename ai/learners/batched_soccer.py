@@ -57,7 +57,8 @@ class SoccerBatchFeatures:
         self.geometry = np.array(geometry, dtype=np.int64)                       # (scenarios, 4)
         self.n_actions = batch.game.num_actions(batch.configs[0])
         n = len(self.units)
-        self.max_edges = n * (n + 1) // 2  # (with fewer than MAX_NEIGHBOURS teammates `decide` links a player to itself)
+        # Each player links its MAX_NEIGHBOURS nearest teammates, and itself when it has fewer.
+        self.max_edges = n * (n + 1) // 2 if n <= MAX_NEIGHBOURS else min(n * (n - 1) // 2, n * MAX_NEIGHBOURS)
         self.max_constraints = 2 * (n - 1) + 1 + 3 * self.max_edges
 
     def decisions(self, lanes: Sequence[int], instances: bool = True) -> list[Decision]:
@@ -452,21 +453,21 @@ def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np
     return c
 
 
-# -- exact elimination over four players, for every lane in one call ----------------------------
+# -- exact elimination and sampling over four players, for every lane in one call ---------------
 # `selection.solve_exact` on a complete coordination graph of four agents eliminates them in the
 # order 0, 1, 2, 3 (every vertex has no fill-in and the same bucket size: min-fill's ties go to
 # the lowest index), each bucket table the sum of the same factors in the same order; its only
 # draws are `rng.integers(ties)` while decoding.  numpy draws those by Lemire's bounded method on
-# the generator's 32-bit outputs (PCG64's `next_uint32`: the spare high half of the last 64-bit
-# output first, else a new output's low half, its high half kept).  Each lane gets `WORDS` raw
-# 64-bit outputs of its generator beforehand, and the generator is rewound to just after those it
-# used (`exact_batch`).
+# the generator's 32-bit outputs, and `rng.random()` as the generator's `next_double`.  The
+# kernels make the same draws from each lane's own generator through numpy's ctypes interface to
+# it (`BitGenerator.ctypes`: its `next_uint32` and `next_double` on the generator's state, the
+# documented way for compiled code to draw from a numpy generator), so every generator ends where
+# the per-lane learner leaves it, spare 32-bit half included, with nothing drawn ahead or rewound.
 AGENTS = 4
-WORDS = 4
-"""64-bit outputs drawn for a lane beforehand (four picks take at most two unless Lemire rejects)."""
-SAMPLE_WORDS = 6
-"""The same for sampling (at most eight 32-bit draws: one per free agent, one per eliminated one)."""
-SOLVED, INFEASIBLE, MORE_WORDS = 0, 1, 2
+SOLVED, INFEASIBLE, ALONE = 0, 1, 2
+"""A lane's outcome in `select_batch`: a joint action; the switched-on constraints do not hold
+together (no draw made but the exploration draw); not the complete graph of four players (the
+exploration draw alone made)."""
 COMPLETE_EDGES = np.array([(i, j) for i in range(AGENTS) for j in range(i + 1, AGENTS)], dtype=np.int64)
 """The coordination graph's edges when every pair of the four players is one (as `decide` lists them)."""
 _LOW32 = np.uint64(0xFFFFFFFF)
@@ -474,44 +475,23 @@ _S32 = np.uint64(32)
 
 
 @kernel
-def _next32(words: np.ndarray, state: np.ndarray) -> int:
-    """PCG64's `next_uint32` over a lane's pre-drawn outputs; `state` is (next word, has a spare,
-    the spare); -1 when the words are used up."""
-    if state[1]:
-        state[1] = 0
-        return int(state[2])
-    if state[0] >= len(words):
-        return -1
-    word = words[state[0]]
-    state[0] += 1
-    state[1] = 1
-    state[2] = np.int64(word >> _S32)
-    return int(word & _LOW32)
-
-
-@kernel
-def _bounded(words: np.ndarray, state: np.ndarray, size: int) -> int:
-    """`Generator.integers(size)` for 1 < size < 2**32 (Lemire's method on 32-bit draws); -1 when out of words."""
+def _bounded(next32: Any, state: int, size: int) -> int:
+    """`Generator.integers(size)` for 1 < size < 2**32 (Lemire's method on the 32-bit draws
+    `next32(state)` of the generator at `state`)."""
     limit = size  # rng + 1 in numpy's terms
-    draw = _next32(words, state)
-    if draw < 0:
-        return -1
-    m = np.uint64(draw) * np.uint64(limit)
+    m = np.uint64(next32(state)) * np.uint64(limit)
     leftover = int(m & _LOW32)
     if leftover < limit:
         threshold = (0xFFFFFFFF - (limit - 1)) % limit
         while leftover < threshold:
-            draw = _next32(words, state)
-            if draw < 0:
-                return -1
-            m = np.uint64(draw) * np.uint64(limit)
+            m = np.uint64(next32(state)) * np.uint64(limit)
             leftover = int(m & _LOW32)
     return int(m >> _S32)
 
 
 @kernel
-def _pick(weights: np.ndarray, words: np.ndarray, state: np.ndarray, tol: float) -> int:
-    """`selection._pick` with a generator: the best entry, ties (within `tol`) drawn uniformly; -1 when out of words."""
+def _pick(weights: np.ndarray, next32: Any, state: int, tol: float) -> int:
+    """`selection._pick` with a generator: the best entry, ties (within `tol`) drawn uniformly."""
     best = weights[0]
     for w in weights:
         best = max(best, w)
@@ -524,9 +504,7 @@ def _pick(weights: np.ndarray, words: np.ndarray, state: np.ndarray, tol: float)
             ties += 1
     if ties == 1:
         return first
-    chosen = _bounded(words, state, ties)
-    if chosen < 0:
-        return -1
+    chosen = _bounded(next32, state, ties)
     for index in range(len(weights)):
         if weights[index] >= best - tol:
             if chosen == 0:
@@ -572,47 +550,41 @@ def _lane_tables(lane: int, masks: np.ndarray, on: np.ndarray, cc: np.ndarray, k
 
 
 @kernel
-def _exact_lanes(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray,
-                 kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
-                 min_choices: int, words: np.ndarray, draw_state: np.ndarray, tol: float, joints: np.ndarray,
-                 status: np.ndarray) -> None:
-    """Per lane: `linear.problem_from`'s problem solved as `selection.solve_exact(problem, rng=...)`
-    solves it (see above)."""
-    lanes, n, actions = masks.shape
-    mask = np.zeros((n, actions), dtype=np.bool_)
-    ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
-    for lane in range(lanes):
-        _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
-        status[lane] = _solve_four(mask, q_unary[lane], q_pair[lane], ok, words[lane], draw_state[lane], tol,
-                                   joints[lane])
-
-
-@kernel
-def _sample_lanes(masks: np.ndarray, on: np.ndarray, cc: np.ndarray, kind: np.ndarray, agents: np.ndarray,
-                  allowed: np.ndarray, constraint_count: np.ndarray, min_choices: int, words: np.ndarray,
-                  draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
-    """Per lane: a joint action drawn from `linear.problem_from`'s feasible set as
-    `selection.sample_feasible(problem, rng)` draws it (see `_sample_four`)."""
+def _select_lanes(next32: Any, next_double: Any, states: np.ndarray, epsilons: np.ndarray, complete: np.ndarray,
+                  masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray,
+                  kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
+                  min_choices: int, tol: float, joints: np.ndarray, status: np.ndarray, explores: np.ndarray) -> None:
+    """Per lane: `LinearLearner._select` at the first constraint level on `linear.problem_from`'s
+    problem: the exploration draw, then `selection.sample_feasible` or `selection.solve_exact`
+    (see above); a lane off the complete graph makes its exploration draw alone."""
     lanes, n, actions = masks.shape
     mask = np.zeros((n, actions), dtype=np.bool_)
     ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
     records = np.zeros((n, actions ** n), dtype=np.int64)
     messages = np.zeros((n, actions ** n), dtype=np.int64)
     for lane in range(lanes):
+        state = int(states[lane])
+        explores[lane] = epsilons[lane] != 0.0 and next_double(state) < epsilons[lane]
+        if not complete[lane]:
+            status[lane] = ALONE
+            continue
         _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
-        status[lane] = _sample_four(mask, ok, words[lane], draw_state[lane], joints[lane], records, messages)
+        if explores[lane]:
+            status[lane] = _sample_four(mask, ok, next32, state, joints[lane], records, messages)
+        else:
+            status[lane] = _solve_four(mask, q_unary[lane], q_pair[lane], ok, next32, state, tol, joints[lane])
 
 
 @kernel
-def _draw_below(words: np.ndarray, state: np.ndarray, size: int) -> int:
-    """`Generator.integers(size)`: no draw for a single value; -1 when out of words."""
+def _draw_below(next32: Any, state: int, size: int) -> int:
+    """`Generator.integers(size)`: no draw for a single value."""
     if size <= 1:
         return 0
-    return _bounded(words, state, size)
+    return _bounded(next32, state, size)
 
 
 @kernel
-def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.ndarray, joint: np.ndarray,
+def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, joint: np.ndarray,
                  records: np.ndarray, messages: np.ndarray) -> int:
     """`selection.sample_feasible` of one four-agent problem into `joint`; its status.
 
@@ -734,9 +706,7 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
     values = np.zeros(n, dtype=np.int64)
     for v in range(n):
         if not bound[v]:
-            values[v] = _draw_below(words, state, sizes[v])
-            if values[v] < 0:
-                return MORE_WORDS
+            values[v] = _draw_below(next32, state, sizes[v])
     for step in range(steps - 1, -1, -1):
         x = order[step]
         base = 0
@@ -746,9 +716,7 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
         total = 0
         for a in range(sizes[x]):
             total += records[step, base + a * stride[x]]
-        u = _draw_below(words, state, total)
-        if u < 0:
-            return MORE_WORDS
+        u = _draw_below(next32, state, total)
         cumulative, chosen = 0, sizes[x] - 1
         for a in range(sizes[x]):
             cumulative += records[step, base + a * stride[x]]
@@ -762,8 +730,8 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
 
 
 @kernel
-def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: np.ndarray, words: np.ndarray,
-                state: np.ndarray, tol: float, joint: np.ndarray) -> int:
+def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: np.ndarray, next32: Any, state: int,
+                tol: float, joint: np.ndarray) -> int:
     """`solve_exact` of one four-agent problem on the complete graph (see above) into `joint`; its status."""
     n, actions = mask.shape
     doms = np.zeros((n, actions), dtype=np.int64)
@@ -829,81 +797,67 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
             best = t3[d]
     if not np.isfinite(0.0 + best):
         return INFEASIBLE
-    c3 = _pick(t3, words, state, tol)
-    if c3 < 0:
-        return MORE_WORDS
-    c2 = _pick(t2[:, c3].copy(), words, state, tol)
-    if c2 < 0:
-        return MORE_WORDS
-    c1 = _pick(t1[:, c2, c3].copy(), words, state, tol)
-    if c1 < 0:
-        return MORE_WORDS
-    c0 = _pick(t0[:, c1, c2, c3].copy(), words, state, tol)
-    if c0 < 0:
-        return MORE_WORDS
+    c3 = _pick(t3, next32, state, tol)
+    c2 = _pick(t2[:, c3].copy(), next32, state, tol)
+    c1 = _pick(t1[:, c2, c3].copy(), next32, state, tol)
+    c0 = _pick(t0[:, c1, c2, c3].copy(), next32, state, tol)
     joint[0], joint[1], joint[2], joint[3] = doms[0, c0], doms[1, c1], doms[2, c2], doms[3, c3]
     return SOLVED
 
 
-def exact_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray,
-                constraint_tables: tuple[np.ndarray, ...], min_choices: int, rngs: Sequence[np.random.Generator],
-                tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
-    """Every lane's joint action as `selection.solve_exact(linear.problem_from(...), rng=rngs[k])`
-    gives it, for four players on the complete graph: masks (L, 4, A), payoffs (L, 4, A) and
-    (L, 6, A, A) on `COMPLETE_EDGES`, the constraint types switched on (L, types), the features'
-    constraint tables (their lanes in the same order).  Returns (joints (L, 4), status (L,)):
-    `SOLVED`, `INFEASIBLE` (no draws made), or `MORE_WORDS` (the lane's generator is as it was:
-    solve it alone).  Each generator ends where `solve_exact` leaves it."""
-    cc, kind, agents, allowed, constraint_count = constraint_tables
-
-    def run(words: np.ndarray, draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
-        _exact_lanes(masks, q_unary, q_pair, on, cc, kind, agents, allowed, constraint_count, min_choices, words,
-                     draw_state, tol, joints, status)
-    return _with_draws(run, rngs, WORDS)
-
-
-def sample_batch(masks: np.ndarray, on: np.ndarray, constraint_tables: tuple[np.ndarray, ...], min_choices: int,
-                 rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-    """`exact_batch` for exploring lanes: each lane's joint action drawn uniformly from its feasible
-    set as `selection.sample_feasible(linear.problem_from(...), rngs[k])` draws it."""
-    cc, kind, agents, allowed, constraint_count = constraint_tables
-
-    def run(words: np.ndarray, draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
-        _sample_lanes(masks, on, cc, kind, agents, allowed, constraint_count, min_choices, words, draw_state, joints,
-                      status)
-    return _with_draws(run, rngs, SAMPLE_WORDS)
-
-
-def _with_draws(run: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None],
-                rngs: Sequence[np.random.Generator], count: int) -> tuple[np.ndarray, np.ndarray]:
-    """`run(words, draw_state, joints, status)` on `count` raw outputs of each lane's generator,
-    drawn beforehand; each generator is then rewound to just after the outputs it used, its spare
-    32-bit half as the kernel left it (or restored whole for a lane that ran out)."""
+def select_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray,
+                 constraint_tables: tuple[np.ndarray, ...], min_choices: int, rngs: Sequence[np.random.Generator],
+                 epsilons: np.ndarray, complete: np.ndarray | None = None,
+                 tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every lane's joint action at the first constraint level as `LinearLearner._select` makes it
+    on `linear.problem_from(...)` with `rngs[k]`: exploring with probability `epsilons[k]` (a
+    `rng.random()` draw when it is not 0) by `selection.sample_feasible`, else by
+    `selection.solve_exact`, for four players on the complete graph: masks (L, 4, A), payoffs
+    (L, 4, A) and (L, 6, A, A) on `COMPLETE_EDGES`, the constraint types switched on (L, types),
+    the features' constraint tables, whether each lane's graph is the complete one (default: all).
+    Returns (joints (L, 4), status (L,): `SOLVED`, `INFEASIBLE` or `ALONE`, explores (L,)), each
+    generator where the per-lane learner leaves it."""
     lanes = len(rngs)
-    snapshots = [rng.bit_generator.state for rng in rngs]
-    words = np.stack([rng.bit_generator.random_raw(count) for rng in rngs]) if lanes else np.zeros((0, count), np.uint64)
-    draw_state = np.zeros((lanes, 3), dtype=np.int64)
-    for k, snapshot in enumerate(snapshots):
-        draw_state[k, 1], draw_state[k, 2] = snapshot["has_uint32"], snapshot["uinteger"]
+    cc, kind, agents, allowed, constraint_count = constraint_tables
     joints = np.zeros((lanes, AGENTS), dtype=np.int64)
     status = np.zeros(lanes, dtype=np.int64)
-    run(words, draw_state, joints, status)
+    explores = np.zeros(lanes, dtype=np.bool_)
+    if not lanes:
+        return joints, status, explores
+    next32, next_double, states = draw_functions(rngs)
+    _select_lanes(next32, next_double, states, np.asarray(epsilons, dtype=np.float64),
+                  np.ones(lanes, dtype=np.bool_) if complete is None else complete, masks, q_unary, q_pair, on, cc,
+                  kind, agents, allowed, constraint_count, min_choices, tol, joints, status, explores)
+    return joints, status, explores
+
+
+def draw_functions(rngs: Sequence[np.random.Generator]) -> tuple[Any, Any, np.ndarray]:
+    """numpy's ctypes functions `next_uint32` and `next_double` of the generators' bit generator
+    (one class: the same C functions for every instance) and each generator's state address."""
+    bit_type = type(rngs[0].bit_generator)
+    states = np.empty(len(rngs), dtype=np.int64)
     for k, rng in enumerate(rngs):
-        generator: Any = rng.bit_generator  # a PCG64 (`advance`)
-        if status[k] == MORE_WORDS:
-            generator.state = snapshots[k]
-            continue
-        unused = count - int(draw_state[k, 0])
-        current = (snapshots[k]["has_uint32"], snapshots[k]["uinteger"])  # `random_raw` leaves the spare half alone
-        if unused:
-            generator.advance(-unused)
-            current = (0, 0)  # `advance` clears the spare half
-        wanted = (int(draw_state[k, 1]), int(draw_state[k, 2]))
-        if current != wanted:
-            state = dict(generator.state)
-            state["has_uint32"], state["uinteger"] = wanted
-            generator.state = state
-    return joints, status
+        bits = rng.bit_generator
+        if type(bits) is not bit_type:
+            raise ValueError(f"the lanes' generators mix bit generators: {bit_type.__name__} and {type(bits).__name__}")
+        states[k] = bits.ctypes.state_address
+    interface = rngs[0].bit_generator.ctypes
+    return interface.next_uint32, interface.next_double, states
+
+
+def row_dots(rows: np.ndarray) -> np.ndarray:
+    """(M,) each row's dot product with itself, as the 1-D `row @ row` computes it: each
+    (1, K) @ (K, 1) product of a batched matmul goes to the same dot routine."""
+    return np.matmul(rows[:, None, :], rows[:, :, None])[:, 0, 0]
+
+
+@kernel
+def apply_in_order(weights: np.ndarray, steps: np.ndarray, gradients: np.ndarray) -> None:
+    """`weights += steps[m] * gradients[m]` for m = 0, 1, ... in turn, on 1-D weights and (M, K)
+    gradients (each product rounded, then added, as numpy's two operations make it)."""
+    for m in range(len(steps)):
+        for i in range(len(weights)):
+            weights[i] = weights[i] + steps[m] * gradients[m, i]
 
 
 # -- the `aggressive` team over the batch -------------------------------------------------------

@@ -77,10 +77,9 @@ def test_the_interpreted_kernel_equals_the_domain_too():
         "from tests.ai.test_batched_soccer import compare_on_random_playouts\n"
         "compared, seen = compare_on_random_playouts('4v4', 'narrowing', 3, 60, 8)\n"
         "assert compared > 300, compared\n"
-        "from tests.ai.test_batched_soccer import compare_exact, compare_sample\n"
-        "outcomes, tied = compare_exact(3)\n"
-        "assert outcomes[0] > 40 and tied > 10, (outcomes, tied)\n"
-        "assert compare_sample(3)[0] > 40\n"
+        "from tests.ai.test_batched_soccer import compare_select\n"
+        "outcomes, tied = compare_select(6, epsilons=(0.0, 0.3, 0.9), incomplete=0.2)\n"
+        "assert min(outcomes.values()) > 5 and tied > 10, (outcomes, tied)\n"
         "print('same')\n"
     )
     root = Path(__file__).resolve().parents[2]
@@ -102,8 +101,9 @@ def test_the_batched_soccer_features_cover_the_domain_without_tactics_only():
 
 
 def test_the_bounded_draws_equal_numpys_integers():
-    """`_bounded` is `Generator.integers(size)` (Lemire on PCG64's 32-bit draws), spare half included."""
-    from ai.learners.batched_soccer import _bounded
+    """`_bounded` is `Generator.integers(size)` (Lemire on PCG64's 32-bit draws), drawn through the
+    generator's ctypes interface, spare half included."""
+    from ai.learners.batched_soccer import _bounded, draw_functions
 
     g = np.random.default_rng(4)
     for trial in range(3000):
@@ -111,13 +111,11 @@ def test_the_bounded_draws_equal_numpys_integers():
         if g.random() < 0.5:
             rng.integers(7, dtype=np.uint32)  # leaves a spare 32-bit half
         size = int(g.integers(2, 12)) if trial % 3 else int(g.integers(2, 2**32 - 1))
-        state = rng.bit_generator.state
-        words = rng.bit_generator.random_raw(8)
-        draw_state = np.array([0, state["has_uint32"], state["uinteger"]], dtype=np.int64)
-        rng.bit_generator.state = state
-        assert _bounded(words, draw_state, size) == rng.integers(size), (trial, size)
-        after = rng.bit_generator.state
-        assert (after["has_uint32"], after["uinteger"]) == (draw_state[1], draw_state[2]), trial
+        copy = np.random.default_rng(0)
+        copy.bit_generator.state = rng.bit_generator.state
+        next32, _, states = draw_functions([rng])
+        assert _bounded(next32, int(states[0]), size) == copy.integers(size), (trial, size)
+        assert rng.bit_generator.state == copy.bit_generator.state, trial
 
 
 def _random_problems(g: np.random.Generator, lanes: int, actions: int = 9, types: int = 6):
@@ -138,51 +136,73 @@ def _random_problems(g: np.random.Generator, lanes: int, actions: int = 9, types
     return masks, q_unary, q_pair, on, (cc, kind, agents, allowed, count)
 
 
-def test_exact_batch_equals_solve_exact_draw_for_draw():
-    """Joint actions, infeasibility and every generator's state after, against `problem_from` + `solve_exact`."""
-    outcomes, tied = compare_exact(40)
-    assert outcomes[0] > 800 and outcomes[1] > 50 and tied > 300, (outcomes, tied)
+def test_select_batch_solves_exactly_as_solve_exact_draw_for_draw():
+    """Greedy lanes: joint actions, infeasibility and every generator's state after, against
+    `problem_from` + `solve_exact`."""
+    outcomes, tied = compare_select(40, epsilons=(0.0,))
+    assert outcomes["exact"] > 800 and outcomes["infeasible"] > 50 and tied > 300, (outcomes, tied)
 
 
-def compare_exact(rounds: int) -> tuple[dict[int, int], int]:
-    """`exact_batch` against `solve_exact` on `rounds` batches of 32 random problems: (outcomes, lanes with ties drawn)."""
-    from ai.learners.batched_soccer import COMPLETE_EDGES, INFEASIBLE, MORE_WORDS, SOLVED, exact_batch
+def test_select_batch_samples_as_sample_feasible_draw_for_draw():
+    """Exploring lanes (min-fill orders over every kind of constraint graph) against `sample_feasible`."""
+    outcomes, _ = compare_select(40, epsilons=(1.0,))
+    assert outcomes["sampled"] > 800 and outcomes["infeasible"] > 50, outcomes
+
+
+def test_select_batch_draws_exploration_as_the_learner():
+    """Mixed lanes: the exploration draw of `LinearLearner._select` (none at epsilon 0), then the
+    elimination or the sampling, and a lane off the complete graph makes that draw alone."""
+    outcomes, _ = compare_select(20, epsilons=(0.0, 0.3, 0.9), incomplete=0.2)
+    assert min(outcomes.values()) > 20, outcomes
+
+
+def compare_select(rounds: int, epsilons: tuple[float, ...],
+                   incomplete: float = 0.0) -> tuple[dict[str, int], int]:
+    """`select_batch` against `LinearLearner._select`'s draw and `solve_exact` or `sample_feasible`
+    on `rounds` batches of 32 random problems: (outcomes, greedy lanes whose tie-breaks drew)."""
+    from ai.learners.batched_soccer import ALONE, COMPLETE_EDGES, INFEASIBLE, select_batch
     from ai.learners.domain import ConstraintInstance
     from ai.learners.linear import problem_from
-    from ai.learners.selection import solve_exact
+    from ai.learners.selection import sample_feasible, solve_exact
 
     g = np.random.default_rng(9)
-    outcomes = {SOLVED: 0, INFEASIBLE: 0, MORE_WORDS: 0}
+    outcomes = {"exact": 0, "sampled": 0, "infeasible": 0, "alone": 0}
     tied = 0
     for round_ in range(rounds):
         lanes = 32
         masks, q_unary, q_pair, on, tables = _random_problems(g, lanes)
         cc, kind, agents, allowed, count = tables
         min_choices = int(g.integers(1, 3))
+        epsilon = g.choice(epsilons, size=lanes)
+        complete = g.random(lanes) >= incomplete
         rngs = [np.random.default_rng([round_, k]) for k in range(lanes)]
         for k, rng in enumerate(rngs):
             if k % 2:
                 rng.integers(3, dtype=np.uint32)  # a spare 32-bit half pending
-        copies = [np.random.default_rng([round_, k]) for k in range(lanes)]
+        copies = [np.random.default_rng(0) for _ in range(lanes)]
         for rng, copy in zip(rngs, copies):
             copy.bit_generator.state = rng.bit_generator.state
-        joints, status = exact_batch(masks, q_unary, q_pair, on, tables, min_choices, rngs)
+        joints, status, explores = select_batch(masks, q_unary, q_pair, on, tables, min_choices, rngs, epsilon,
+                                                complete)
         for k in range(lanes):
-            active = [ConstraintInstance(int(cc[k, c]), "pair" if kind[k, c] else "unary",
-                                         (int(agents[k, c, 0]), int(agents[k, c, 1])) if kind[k, c] else
-                                         (int(agents[k, c, 0]),), allowed[k, c] if kind[k, c] else allowed[k, c, 0])
-                      for c in range(int(count[k])) if on[k, cc[k, c]]]
-            problem = problem_from(masks[k], q_unary[k], COMPLETE_EDGES, q_pair[k], active, min_choices)
-            before = copies[k].bit_generator.state
-            expected, _ = solve_exact(problem, rng=copies[k])
-            tied += copies[k].bit_generator.state != before
-            outcomes[int(status[k])] += 1
-            if status[k] == MORE_WORDS:
-                copies[k].bit_generator.state = before
+            explore = bool(epsilon[k] and copies[k].random() < epsilon[k])
+            assert explores[k] == explore, (round_, k)
+            if not complete[k]:
+                assert status[k] == ALONE, (round_, k)
+                outcomes["alone"] += 1
             else:
+                active = [ConstraintInstance(int(cc[k, c]), "pair" if kind[k, c] else "unary",
+                                             (int(agents[k, c, 0]), int(agents[k, c, 1])) if kind[k, c] else
+                                             (int(agents[k, c, 0]),), allowed[k, c] if kind[k, c] else allowed[k, c, 0])
+                          for c in range(int(count[k])) if on[k, cc[k, c]]]
+                problem = problem_from(masks[k], q_unary[k], COMPLETE_EDGES, q_pair[k], active, min_choices)
+                before = copies[k].bit_generator.state
+                expected = sample_feasible(problem, copies[k]) if explore else solve_exact(problem, rng=copies[k])[0]
+                tied += not explore and copies[k].bit_generator.state != before
                 assert (status[k] == INFEASIBLE) == (expected is None), (round_, k)
                 if expected is not None:
                     assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
+                outcomes["infeasible" if expected is None else "sampled" if explore else "exact"] += 1
             assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
             assert rngs[k].random() == copies[k].random()
     return outcomes, tied
@@ -239,7 +259,7 @@ def test_one_soccer_lane_on_the_kernel_path_equals_the_loop(tmp_path, monkeypatc
     SARSA over the batch), and with one lane it trains exactly as the per-lane loop."""
     from ai.learners import batched, batched_soccer
 
-    calls = {"kernel": 0, "sample": 0, "alone": 0, "opponent": 0, "sarsa": 0}
+    calls = {"kernel": 0, "explored": 0, "alone": 0, "opponent": 0, "sarsa": 0}
 
     def counted(module, name, key):
         function = getattr(module, name)
@@ -249,22 +269,28 @@ def test_one_soccer_lane_on_the_kernel_path_equals_the_loop(tmp_path, monkeypatc
             return function(*args, **kwargs)
         monkeypatch.setattr(module, name, wrapper)
 
-    counted(batched_soccer, "exact_batch", "kernel")
-    counted(batched_soccer, "sample_batch", "sample")
+    counted(batched_soccer, "select_batch", "kernel")
+    select = batched_soccer.select_batch
+
+    def exploring(*args, **kwargs):
+        joints, status, explores = select(*args, **kwargs)
+        calls["explored"] += int(explores.sum())
+        return joints, status, explores
+    monkeypatch.setattr(batched_soccer, "select_batch", exploring)
     counted(batched, "_choose_lane", "alone")
     counted(batched_soccer, "aggressive_actions", "opponent")
     counted(batched.BatchedTrainer, "_learn_soccer", "sarsa")
     common = dict(game="soccer", scenario="4v4", learner="cgrl", opponent="aggressive", episodes=3, seed=4,
                   max_ticks=150)
     per_lane = _weights(tmp_path, "loop", **common)
-    assert calls == {"kernel": 0, "sample": 0, "alone": 0, "opponent": 0, "sarsa": 0}
+    assert calls == {"kernel": 0, "explored": 0, "alone": 0, "opponent": 0, "sarsa": 0}
     batched_weights = _weights(tmp_path, "batched", envs=1, **common)
     assert per_lane.keys() == batched_weights.keys()
     for key in per_lane:
         assert np.array_equal(per_lane[key], batched_weights[key]), key
     assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
     assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
-    assert calls["kernel"] > 300 and calls["sample"] > 30 and calls["opponent"] > 300 and calls["sarsa"] > 300, calls
+    assert calls["kernel"] > 300 and calls["explored"] > 30 and calls["opponent"] > 300 and calls["sarsa"] > 300, calls
 
 
 def test_several_soccer_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
@@ -275,55 +301,6 @@ def test_several_soccer_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
     assert all(np.array_equal(first[k], second[k]) for k in first)
     other = _weights(tmp_path, "two_lanes", **{**common, "envs": 2})
     assert any(not np.array_equal(first[k], other[k]) for k in first), "the lane count changes the update order"
-
-
-def test_sample_batch_equals_sample_feasible_draw_for_draw():
-    """Exploration's joint actions, infeasibility and every generator's state after, against
-    `problem_from` + `sample_feasible` (min-fill orders over every kind of constraint graph)."""
-    outcomes = compare_sample(40)
-    assert outcomes[0] > 800 and outcomes[1] > 50, outcomes
-
-
-def compare_sample(rounds: int) -> dict[int, int]:
-    """`sample_batch` against `sample_feasible` on `rounds` batches of 32 random problems: the outcomes."""
-    from ai.learners.batched_soccer import COMPLETE_EDGES, INFEASIBLE, MORE_WORDS, SOLVED, sample_batch
-    from ai.learners.domain import ConstraintInstance
-    from ai.learners.linear import problem_from
-    from ai.learners.selection import sample_feasible
-
-    g = np.random.default_rng(12)
-    outcomes = {SOLVED: 0, INFEASIBLE: 0, MORE_WORDS: 0}
-    for round_ in range(rounds):
-        lanes = 32
-        masks, q_unary, q_pair, on, tables = _random_problems(g, lanes)
-        cc, kind, agents, allowed, count = tables
-        min_choices = int(g.integers(1, 3))
-        rngs = [np.random.default_rng([round_, k, 1]) for k in range(lanes)]
-        for k, rng in enumerate(rngs):
-            if k % 2:
-                rng.integers(3, dtype=np.uint32)  # a spare 32-bit half pending
-        copies = [np.random.default_rng(0) for _ in range(lanes)]
-        for rng, copy in zip(rngs, copies):
-            copy.bit_generator.state = rng.bit_generator.state
-        joints, status = sample_batch(masks, on, tables, min_choices, rngs)
-        for k in range(lanes):
-            active = [ConstraintInstance(int(cc[k, c]), "pair" if kind[k, c] else "unary",
-                                         (int(agents[k, c, 0]), int(agents[k, c, 1])) if kind[k, c] else
-                                         (int(agents[k, c, 0]),), allowed[k, c] if kind[k, c] else allowed[k, c, 0])
-                      for c in range(int(count[k])) if on[k, cc[k, c]]]
-            problem = problem_from(masks[k], q_unary[k], COMPLETE_EDGES, q_pair[k], active, min_choices)
-            before = copies[k].bit_generator.state
-            expected = sample_feasible(problem, copies[k])
-            outcomes[int(status[k])] += 1
-            if status[k] == MORE_WORDS:
-                copies[k].bit_generator.state = before
-            else:
-                assert (status[k] == INFEASIBLE) == (expected is None), (round_, k)
-                if expected is not None:
-                    assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
-            assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
-            assert rngs[k].random() == copies[k].random()
-    return outcomes
 
 
 @pytest.mark.parametrize("learner, config", [
@@ -342,3 +319,27 @@ def test_one_soccer_lane_equals_the_loop_for_every_learner_setting(tmp_path, lea
     for key in per_lane:
         assert np.array_equal(per_lane[key], batched_weights[key]), key
     assert any(np.abs(w).sum() > 0 for w in per_lane.values())
+
+
+@pytest.mark.parametrize("pure", [False, True])
+def test_the_batched_sarsa_norms_and_in_order_updates_equal_numpys_lane_by_lane(pure):
+    """`_learn_soccer`'s norms (`row_dots`) and in-order updates (`apply_in_order`) are each lane's
+    `g @ g` and `w += step * g` to the bit, compiled and interpreted."""
+    from ai.learners import batched_soccer
+
+    apply = getattr(batched_soccer.apply_in_order, "py_func", None) if pure else batched_soccer.apply_in_order
+    if apply is None:
+        assert os.environ.get("ARENA_BATCH_PURE") or os.environ.get("CI") != "true", "numba is missing on CI"
+        pytest.skip("numba is not installed: the kernel is already the interpreted one")
+    g = np.random.default_rng(11)
+    for trial in range(50):
+        size = int(g.integers(1, 40))
+        gradients = g.standard_normal((int(g.integers(1, 65)), size)) * g.choice([1e-4, 1.0, 1e4], size=(1, size))
+        steps = g.standard_normal(len(gradients)) * 1e-2
+        weights = g.standard_normal(size)
+        expected = weights.copy()
+        for m in range(len(steps)):
+            expected += steps[m] * gradients[m]
+        apply(weights, steps, gradients)
+        assert np.array_equal(weights, expected), trial
+        assert np.array_equal(batched_soccer.row_dots(gradients), [row @ row for row in gradients]), trial
