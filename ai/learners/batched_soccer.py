@@ -626,6 +626,20 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
     for i in range(n - 2, -1, -1):
         stride[i] = stride[i + 1] * span[i + 1]
     total_size = stride[0] * span[0]
+    # Each agent's coordinate at every entry of the dense tables, and each constrained edge's
+    # allowed pairs over the agents' domains (read at every entry).
+    coord = np.zeros((n, total_size), dtype=np.int64)
+    for i in range(n):
+        if bound[i]:
+            for index in range(total_size):
+                coord[i, index] = (index // stride[i]) % span[i]
+    allowed = np.zeros((edges, actions, actions), dtype=np.bool_)
+    for e in range(edges):
+        if constrained[e]:
+            i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
+            for p in range(sizes[i]):
+                for r in range(sizes[j]):
+                    allowed[e, p, r] = ok[e, doms[i, p], doms[j, r]]
     # Min-fill order over the constraint graph of the bound agents (`selection._greedy_order`).
     order = np.zeros(n, dtype=np.int64)
     eliminated = np.zeros(n, dtype=np.bool_)
@@ -679,8 +693,7 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
                 used[e] = True
                 joined |= (1 << i) | (1 << j)
                 for index in range(total_size):
-                    p, r = (index // stride[i]) % span[i], (index // stride[j]) % span[j]
-                    if not ok[e, doms[i, p], doms[j, r]]:
+                    if not allowed[e, coord[i, index], coord[j, index]]:
                         bucket[index] = 0
         for m in range(step):
             if message_alive[m] and message_scope[m] & (1 << x):
@@ -688,9 +701,9 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
                 joined |= message_scope[m]
                 xm = order[m]
                 for index in range(total_size):
-                    bucket[index] *= messages[m, index - ((index // stride[xm]) % span[xm]) * stride[xm]]
+                    bucket[index] *= messages[m, index - coord[xm, index] * stride[xm]]
         for index in range(total_size):
-            if (index // stride[x]) % span[x] == 0:
+            if coord[x, index] == 0:
                 count = 0
                 for a in range(span[x]):
                     count += bucket[index + a * stride[x]]
@@ -762,23 +775,22 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
                 for r in range(sizes[j]):
                     t[e, p, r] = t[e, p, r] + (0.0 if ok[e, doms[i, p], doms[j, r]] else -np.inf)
     e01, e02, e03, e12, e13, e23 = 0, 1, 2, 3, 4, 5
-    t0 = np.empty((s0, s1, s2, s3))
-    m0 = np.full((s1, s2, s3), -np.inf)
+    # The buckets of agents 0 and 1 are not kept: decoding recomputes the one row of each it reads.
+    m0 = np.empty((s1, s2, s3))
     for a in range(s0):
         for b in range(s1):
             for c in range(s2):
+                partial = (u[0, a] + t[e01, a, b]) + t[e02, a, c]
                 for d in range(s3):
-                    v = ((u[0, a] + t[e01, a, b]) + t[e02, a, c]) + t[e03, a, d]
-                    t0[a, b, c, d] = v
+                    v = partial + t[e03, a, d]
                     if a == 0 or v > m0[b, c, d]:
                         m0[b, c, d] = v
-    t1 = np.empty((s1, s2, s3))
-    m1 = np.full((s2, s3), -np.inf)
+    m1 = np.empty((s2, s3))
     for b in range(s1):
         for c in range(s2):
+            partial = u[1, b] + t[e12, b, c]
             for d in range(s3):
-                v = ((u[1, b] + t[e12, b, c]) + t[e13, b, d]) + m0[b, c, d]
-                t1[b, c, d] = v
+                v = (partial + t[e13, b, d]) + m0[b, c, d]
                 if b == 0 or v > m1[c, d]:
                     m1[c, d] = v
     t2 = np.empty((s2, s3))
@@ -799,8 +811,14 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
         return INFEASIBLE
     c3 = _pick(t3, next32, state, tol)
     c2 = _pick(t2[:, c3].copy(), next32, state, tol)
-    c1 = _pick(t1[:, c2, c3].copy(), next32, state, tol)
-    c0 = _pick(t0[:, c1, c2, c3].copy(), next32, state, tol)
+    row1 = np.empty(s1)
+    for b in range(s1):
+        row1[b] = ((u[1, b] + t[e12, b, c2]) + t[e13, b, c3]) + m0[b, c2, c3]
+    c1 = _pick(row1, next32, state, tol)
+    row0 = np.empty(s0)
+    for a in range(s0):
+        row0[a] = ((u[0, a] + t[e01, a, c1]) + t[e02, a, c2]) + t[e03, a, c3]
+    c0 = _pick(row0, next32, state, tol)
     joint[0], joint[1], joint[2], joint[3] = doms[0, c0], doms[1, c1], doms[2, c2], doms[3, c3]
     return SOLVED
 
