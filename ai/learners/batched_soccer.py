@@ -25,6 +25,7 @@ import numpy as np
 from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.soccer_domain import MAX_NEIGHBOURS, SHOOT, SoccerDomain
 from arena.games.batch import kernel
+from arena.games.soccer.batch import line_start, line_step
 from arena.games.soccer.rules import PASS
 
 MOVES = 5
@@ -114,19 +115,11 @@ class SoccerBatchFeatures:
 def _lane_clear(foe_grid: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> bool:
     """No opponent on the Bresenham line from (x0, y0) to (x1, y1), both ends included (as
     `SoccerDomain._lane_clear`); `foe_grid` is indexed (x + 1, y)."""
-    dx, sx = abs(x1 - x0), (1 if x0 < x1 else -1)
-    dy, sy = -abs(y1 - y0), (1 if y0 < y1 else -1)
-    err = dx + dy
+    dx, sx, dy, sy, err = line_start(x0, y0, x1, y1)
     if foe_grid[x0 + 1, y0]:
         return False
     while x0 != x1 or y0 != y1:
-        e2 = 2 * err
-        if e2 >= dy:
-            err += dy
-            x0 += sx
-        if e2 <= dx:
-            err += dx
-            y0 += sy
+        x0, y0, err = line_step(x0, y0, err, dx, sx, dy, sy)
         if foe_grid[x0 + 1, y0]:
             return False
     return True
@@ -584,6 +577,20 @@ def _draw_below(next32: Any, state: int, size: int) -> int:
 
 
 @kernel
+def _domains(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each agent's legal actions in order (N, A, the first `sizes[i]` of row i) and their counts."""
+    n, actions = mask.shape
+    doms = np.zeros((n, actions), dtype=np.int64)
+    sizes = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for action in range(actions):
+            if mask[i, action]:
+                doms[i, sizes[i]] = action
+                sizes[i] += 1
+    return doms, sizes
+
+
+@kernel
 def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, joint: np.ndarray,
                  records: np.ndarray, messages: np.ndarray) -> int:
     """`selection.sample_feasible` of one four-agent problem into `joint`; its status.
@@ -595,15 +602,9 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
     table over the bound agents' domains (constant along the agents outside its scope): the same
     counts in any order of products and sums, hence the same draws."""
     n, actions = mask.shape
-    doms = np.zeros((n, actions), dtype=np.int64)
-    sizes = np.zeros(n, dtype=np.int64)
-    for i in range(n):
-        for action in range(actions):
-            if mask[i, action]:
-                doms[i, sizes[i]] = action
-                sizes[i] += 1
-        if sizes[i] == 0:
-            return INFEASIBLE
+    doms, sizes = _domains(mask)
+    if sizes.min() == 0:
+        return INFEASIBLE
     edges = len(COMPLETE_EDGES)
     constrained = np.zeros(edges, dtype=np.bool_)
     bound = np.zeros(n, dtype=np.bool_)
@@ -747,15 +748,9 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
                 tol: float, joint: np.ndarray) -> int:
     """`solve_exact` of one four-agent problem on the complete graph (see above) into `joint`; its status."""
     n, actions = mask.shape
-    doms = np.zeros((n, actions), dtype=np.int64)
-    sizes = np.zeros(n, dtype=np.int64)
-    for i in range(n):
-        for action in range(actions):
-            if mask[i, action]:
-                doms[i, sizes[i]] = action
-                sizes[i] += 1
-        if sizes[i] == 0:
-            return INFEASIBLE
+    doms, sizes = _domains(mask)
+    if sizes.min() == 0:
+        return INFEASIBLE
     s0, s1, s2, s3 = sizes[0], sizes[1], sizes[2], sizes[3]
     u = np.zeros((n, actions))
     for i in range(n):
@@ -908,9 +903,11 @@ def _on_cells(x: int, y: int, xs: np.ndarray, ys: np.ndarray) -> bool:
 
 @kernel
 def _step_toward(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: np.ndarray, foe_x: np.ndarray,
-                 foe_y: np.ndarray, extra_x: np.ndarray, extra_y: np.ndarray, with_foes: bool) -> int:
+                 foe_y: np.ndarray, extra_x: np.ndarray, extra_y: np.ndarray, with_foes: bool,
+                 into_target: bool) -> int:
     """`Pitch.step_toward`: a step nearer the target (the larger gap's axis first) onto a cell not
-    blocked (own players, opponents when `with_foes`, the extra cells), else STAY."""
+    blocked (own players, but for the target's cell when `into_target`; opponents when
+    `with_foes`; the extra cells), else STAY."""
     gx, gy = tx - x, ty - y
     if gx == 0 and gy == 0:
         return _STAY
@@ -922,8 +919,8 @@ def _step_toward(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: n
         if (a == mx and gx == 0) or (a == my and gy == 0):
             continue
         nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
-        if not (_on_cells(nx, ny, mine_x, mine_y) or (with_foes and _on_cells(nx, ny, foe_x, foe_y))
-                or _on_cells(nx, ny, extra_x, extra_y)):
+        mine = _on_cells(nx, ny, mine_x, mine_y) and not (into_target and nx == tx and ny == ty)
+        if not (mine or (with_foes and _on_cells(nx, ny, foe_x, foe_y)) or _on_cells(nx, ny, extra_x, extra_y)):
             return a
     return _STAY
 
@@ -939,6 +936,7 @@ def _aggressive_lanes(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, done:
     foe_y = np.zeros(f, dtype=np.int64)
     extra_x = np.zeros(4, dtype=np.int64)
     extra_y = np.zeros(4, dtype=np.int64)
+    nowhere = np.zeros(0, dtype=np.int64)
     for lane in range(len(holders)):
         if done[lane]:
             out[lane, :] = _STAY
@@ -980,35 +978,16 @@ def _aggressive_lanes(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, done:
                     aside = y + (1 if 2 * y < height else -1)
                     ball = np.array([bx], dtype=np.int64)
                     action = _step_toward(x, y, x, aside, mine_x, mine_y, foe_x, foe_y, ball,
-                                          np.array([by], dtype=np.int64), True)
+                                          np.array([by], dtype=np.int64), True, False)
                 elif _on_cells(x, y, extra_x, extra_y):
                     action = _STAY
                 else:
-                    action = _step_toward(x, y, bx, by, mine_x, mine_y, foe_x, foe_y, extra_x, extra_y, True)
+                    action = _step_toward(x, y, bx, by, mine_x, mine_y, foe_x, foe_y, extra_x, extra_y, True, False)
             else:
                 # Toward the ball, into the opposing carrier's cell once adjacent (a tackle): only
                 # the own players' cells other than the ball's are blocked.
-                action = _step_toward_past(x, y, bx, by, mine_x, mine_y)
+                action = _step_toward(x, y, bx, by, mine_x, mine_y, foe_x, foe_y, nowhere, nowhere, False, True)
             out[lane, i] = _MIRRORED[action] if side == 1 and action < SHOOT else action
-
-
-@kernel
-def _step_toward_past(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: np.ndarray) -> int:
-    """`Pitch.step_toward` with the own players' cells blocked, except the target's."""
-    gx, gy = tx - x, ty - y
-    if gx == 0 and gy == 0:
-        return _STAY
-    mx = _EAST if gx > 0 else _WEST
-    my = _SOUTH if gy > 0 else _NORTH
-    first, second = (mx, my) if abs(gx) >= abs(gy) else (my, mx)
-    for turn in range(2):
-        a = first if turn == 0 else second
-        if (a == mx and gx == 0) or (a == my and gy == 0):
-            continue
-        nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
-        if not (_on_cells(nx, ny, mine_x, mine_y) and not (nx == tx and ny == ty)):
-            return a
-    return _STAY
 
 
 @kernel

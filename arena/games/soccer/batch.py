@@ -223,6 +223,27 @@ def _shoot(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, shooter: int, playe
 
 
 @kernel
+def line_start(x0: int, y0: int, x1: int, y1: int) -> tuple[int, int, int, int, int]:
+    """The walk of `rules.bresenham` from (x0, y0) to (x1, y1): (dx, sx, dy, sy, err) for `line_step`."""
+    dx, sx = abs(x1 - x0), (1 if x0 < x1 else -1)
+    dy, sy = -abs(y1 - y0), (1 if y0 < y1 else -1)
+    return dx, sx, dy, sy, dx + dy
+
+
+@kernel
+def line_step(x: int, y: int, err: int, dx: int, sx: int, dy: int, sy: int) -> tuple[int, int, int]:
+    """The next cell of a `line_start` walk, from (x, y) short of its end: (x, y, err)."""
+    e2 = 2 * err
+    if e2 >= dy:
+        err += dy
+        x += sx
+    if e2 <= dx:
+        err += dx
+        y += sy
+    return x, y, err
+
+
+@kernel
 def _pass(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, passer: int, slot: int,
           players: int) -> int:
     """`rules._pass` to the `slot`-th other teammate: the first opponent on the Bresenham line
@@ -231,17 +252,9 @@ def _pass(xs: np.ndarray, ys: np.ndarray, team: np.ndarray, passer: int, slot: i
     receiver = base + slot if base + slot < passer else base + slot + 1
     low = players if team[passer] == 0 else 0
     x0, y0, x1, y1 = xs[passer], ys[passer], xs[receiver], ys[receiver]
-    dx, sx = abs(x1 - x0), (1 if x0 < x1 else -1)
-    dy, sy = -abs(y1 - y0), (1 if y0 < y1 else -1)
-    err = dx + dy
+    dx, sx, dy, sy, err = line_start(x0, y0, x1, y1)
     while True:
-        e2 = 2 * err
-        if e2 >= dy:
-            err += dy
-            x0 += sx
-        if e2 <= dx:
-            err += dx
-            y0 += sy
+        x0, y0, err = line_step(x0, y0, err, dx, sx, dy, sy)
         if x0 == x1 and y0 == y1:
             return receiver
         for j in range(low, low + players):
