@@ -861,7 +861,8 @@ def draw_functions(rngs: Sequence[np.random.Generator]) -> tuple[Any, Any, np.nd
 def row_dots(rows: np.ndarray) -> np.ndarray:
     """(M,) each row's dot product with itself, as the 1-D `row @ row` computes it: each
     (1, K) @ (K, 1) product of a batched matmul goes to the same dot routine."""
-    return np.matmul(rows[:, None, :], rows[:, :, None])[:, 0, 0]
+    products: np.ndarray = np.matmul(rows[:, None, :], rows[:, :, None])
+    return products[:, 0, 0]
 
 
 @kernel
