@@ -90,17 +90,22 @@ class SoccerBatchFeatures:
         self.constraint_tables = (cc, kind, agents, allowed, constraint_count)
         x, y = batch.x[rows][:, self.units], batch.y[rows][:, self.units]
         positions = np.stack([x, y], axis=2).astype(np.float64)
-        lane_masks = masks[rows][:, self.units]
+        lane_masks = masks[rows[:, None], self.units[None, :]]  # (C-contiguous for the kernels, whatever the lane count)
         self.lane_masks = lane_masks
         """(L, N, A) the last call's legal masks (each decision's mask is a row)."""
-        alive = np.ones(n, dtype=bool)
-        found: list[Decision] = []
-        for k in range(count):
-            e = int(edge_count[k])
-            constraints = self.constraint_instances(k) if instances else []
-            found.append(Decision(self.units, lane_masks[k], unary[k], edges[k, :e], pair[k, :e], constraints, top[k],
-                                  alive.copy(), positions[k], local_top[k]))
-        return found
+        alive = np.ones(n, dtype=bool)  # every player acts: one read-only array for all the decisions
+        alive.flags.writeable = False
+        if np.all(edge_count == self.max_edges):  # (always with four players: the complete graph)
+            lane_edges, lane_pair = list(edges), list(pair)
+        else:
+            lane_edges = [edges[k, :e] for k, e in enumerate(edge_count.tolist())]
+            lane_pair = [pair[k, :e] for k, e in enumerate(edge_count.tolist())]
+        constraints = [self.constraint_instances(k) if instances else [] for k in range(count)]
+        return [Decision(self.units, mask, lane_unary, lane_edge, lane_pairs, lane_constraints, lane_top, alive,
+                         position, lane_local)
+                for mask, lane_unary, lane_edge, lane_pairs, lane_constraints, lane_top, position, lane_local
+                in zip(list(lane_masks), list(unary), lane_edges, lane_pair, constraints, list(top), list(positions),
+                       list(local_top))]
 
     def constraint_instances(self, k: int) -> list[ConstraintInstance]:
         """The constraints of the k-th lane of the last `decisions` call, in `decide`'s order."""
@@ -772,13 +777,18 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
     e01, e02, e03, e12, e13, e23 = 0, 1, 2, 3, 4, 5
     # The buckets of agents 0 and 1 are not kept: decoding recomputes the one row of each it reads.
     m0 = np.empty((s1, s2, s3))
-    for a in range(s0):
+    for b in range(s1):
+        for c in range(s2):
+            partial = (u[0, 0] + t[e01, 0, b]) + t[e02, 0, c]
+            for d in range(s3):
+                m0[b, c, d] = partial + t[e03, 0, d]
+    for a in range(1, s0):
         for b in range(s1):
             for c in range(s2):
                 partial = (u[0, a] + t[e01, a, b]) + t[e02, a, c]
                 for d in range(s3):
                     v = partial + t[e03, a, d]
-                    if a == 0 or v > m0[b, c, d]:
+                    if v > m0[b, c, d]:
                         m0[b, c, d] = v
     m1 = np.empty((s2, s3))
     for b in range(s1):
