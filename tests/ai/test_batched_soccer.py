@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -68,9 +69,9 @@ def test_batched_soccer_features_equal_the_domain_lane_by_lane(scenario, library
     assert seen == set(range(len(names))), f"constraints never grounded: {seen}"
 
 
-def test_the_interpreted_kernel_equals_the_domain_too():
+def test_the_interpreted_kernel_equals_the_domain_too(tmp_path):
     """Without numba (`ARENA_BATCH_PURE=1`) the kernels run as plain Python: the same decisions,
-    joint actions and draws."""
+    joint actions and draws, the same `aggressive` team, and one lane trains as the loop."""
     probe = (
         "from arena.games.batch import COMPILED\n"
         "assert not COMPILED\n"
@@ -80,11 +81,16 @@ def test_the_interpreted_kernel_equals_the_domain_too():
         "from tests.ai.test_batched_soccer import compare_select\n"
         "outcomes, tied = compare_select(6, epsilons=(0.0, 0.3, 0.9), incomplete=0.2)\n"
         "assert min(outcomes.values()) > 5 and tied > 10, (outcomes, tied)\n"
+        "from tests.ai.test_batched_soccer import compare_aggressive\n"
+        "compared, shots = compare_aggressive('4v4', 120)\n"
+        "assert compared > 1000 and shots > 5, (compared, shots)\n"
+        "from tests.ai.test_batched_soccer import one_lane_equals_the_loop\n"
+        "one_lane_equals_the_loop(__import__('pathlib').Path(sys.argv[1]), episodes=1, max_ticks=40)\n"
         "print('same')\n"
     )
     root = Path(__file__).resolve().parents[2]
-    done = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True,
-                          env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
+    done = subprocess.run([sys.executable, "-c", "import sys\n" + probe, str(tmp_path)], cwd=root, capture_output=True,
+                          text=True, env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
     assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]
 
 
@@ -210,6 +216,12 @@ def compare_select(rounds: int, epsilons: tuple[float, ...],
 
 @pytest.mark.parametrize("scenario", ["4v4", "8v8"])
 def test_the_batched_aggressive_team_equals_the_team_lane_by_lane(scenario):
+    compared, shots = compare_aggressive(scenario, 300)
+    assert compared > 3000 and shots > 20, (compared, shots)
+
+
+def compare_aggressive(scenario: str, ticks: int) -> tuple[int, int]:
+    """`aggressive_actions` against `AggressiveTeam` on 6 lanes, both sides: (lane-sides compared, shots)."""
     from ai.learners.batched_soccer import aggressive_actions
     from ai.soccer.aggressive import AggressiveTeam
     from ai.team import MatchInfo
@@ -227,7 +239,7 @@ def test_the_batched_aggressive_team_equals_the_team_lane_by_lane(scenario):
         teams.append(team)
     policy = np.random.default_rng(2)
     compared, shots = 0, 0
-    for tick in range(300):
+    for tick in range(ticks):
         views.new_tick()
         joint = random_actions(batch, policy)
         for side in (0, 1):
@@ -243,7 +255,7 @@ def test_the_batched_aggressive_team_equals_the_team_lane_by_lane(scenario):
                 keep = policy.random(len(units)) < 0.8
                 joint[:, units] = np.where(keep[None, :], got, joint[:, units])
         batch.step(joint)
-    assert compared > 3000 and shots > 20, (compared, shots)
+    return compared, shots
 
 
 def _weights(tmp_path: Path, name: str, **kwargs) -> dict[str, np.ndarray]:
@@ -280,17 +292,25 @@ def test_one_soccer_lane_on_the_kernel_path_equals_the_loop(tmp_path, monkeypatc
     counted(batched, "_choose_lane", "alone")
     counted(batched_soccer, "aggressive_actions", "opponent")
     counted(batched.BatchedTrainer, "_learn_soccer", "sarsa")
-    common = dict(game="soccer", scenario="4v4", learner="cgrl", opponent="aggressive", episodes=3, seed=4,
-                  max_ticks=150)
-    per_lane = _weights(tmp_path, "loop", **common)
-    assert calls == {"kernel": 0, "explored": 0, "alone": 0, "opponent": 0, "sarsa": 0}
-    batched_weights = _weights(tmp_path, "batched", envs=1, **common)
+    one_lane_equals_the_loop(tmp_path, episodes=3, max_ticks=150,
+                             before_batched=lambda: calls == {key: 0 for key in calls})
+    assert calls["kernel"] > 300 and calls["explored"] > 30 and calls["opponent"] > 300 and calls["sarsa"] > 300, calls
+
+
+def one_lane_equals_the_loop(out: Path, episodes: int, max_ticks: int,
+                             before_batched: Callable[[], bool] = lambda: True) -> None:
+    """Soccer CGRL against `aggressive` trained by the per-lane loop and on one lane: the same
+    weights and episodes (`before_batched` checks what the loop alone left, e.g. no kernel calls)."""
+    common = dict(game="soccer", scenario="4v4", learner="cgrl", opponent="aggressive", episodes=episodes, seed=4,
+                  max_ticks=max_ticks)
+    per_lane = _weights(out, "loop", **common)
+    assert before_batched(), "the per-lane loop took the batched path"
+    batched_weights = _weights(out, "batched", envs=1, **common)
     assert per_lane.keys() == batched_weights.keys()
     for key in per_lane:
         assert np.array_equal(per_lane[key], batched_weights[key]), key
     assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
-    assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
-    assert calls["kernel"] > 300 and calls["explored"] > 30 and calls["opponent"] > 300 and calls["sarsa"] > 300, calls
+    assert (out / "loop" / "episodes.csv").read_text() == (out / "batched" / "episodes.csv").read_text()
 
 
 def test_several_soccer_lanes_are_a_function_of_seed_and_lane_count(tmp_path):
