@@ -448,9 +448,11 @@ class BatchedTrainer:
         edge_count = len(batched_soccer.COMPLETE_EDGES)
         complete = (features.edge_count == edge_count) & np.all(
             features.edges[:, :edge_count] == batched_soccer.COMPLETE_EDGES, axis=(1, 2))
-        on = np.zeros((count, types), dtype=bool)
         switched: list[Any] = []
         epsilons = np.zeros(count)
+        switch_lane: list[int] = []  # every (lane, constraint type, on) of the team switches, flat
+        switch_type: list[int] = []
+        switch_on: list[bool] = []
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
             if learner.training:
@@ -458,7 +460,11 @@ class BatchedTrainer:
             switches = learner._top_level(decisions[k]) if kind in ("unary", "cgrl") else None
             switched.append(switches)
             if switches:
-                on[k, list(switches)] = list(switches.values())
+                switch_lane.extend([k] * len(switches))
+                switch_type.extend(switches)
+                switch_on.extend(switches.values())
+        on = np.zeros((count, types), dtype=bool)
+        on[switch_lane, switch_type] = switch_on
         # Payoffs of all lanes in two products (bit-equal to each lane's own, as in `_act_batched`).
         q_unary = features.unary @ weights["unary"]
         q_pair = features.pair[:, :edge_count] @ weights["pair"]

@@ -632,13 +632,7 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
     for i in range(n - 2, -1, -1):
         stride[i] = stride[i + 1] * span[i + 1]
     total_size = stride[0] * span[0]
-    # Each agent's coordinate at every entry of the dense tables, and each constrained edge's
-    # allowed pairs over the agents' domains (read at every entry).
-    coord = np.zeros((n, total_size), dtype=np.int64)
-    for i in range(n):
-        if bound[i]:
-            for index in range(total_size):
-                coord[i, index] = (index // stride[i]) % span[i]
+    # Each constrained edge's allowed pairs over the agents' domains (read at every entry).
     allowed = np.zeros((edges, actions, actions), dtype=np.bool_)
     for e in range(edges):
         if constrained[e]:
@@ -681,39 +675,66 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
         eliminated[best] = True
         order[steps] = best
         steps += 1
-    # Sum-product elimination: the constraint factors read from `ok` as they are used, the
-    # messages as dense tables; scopes as bit masks.
-    # (`records` and `messages` are work rows of at least `total_size`; a message is kept at the
-    # entries where its eliminated agent's coordinate is 0, as it is constant along that axis.)
+    # Sum-product elimination, each bucket over its own scope only: the entries of the dense
+    # tables where every agent outside the scope is at 0 (the bucket is constant along them).  A
+    # message is read with its own scope's coordinates alone; scopes are bit masks.
+    # (`records` and `messages` are work rows of at least `total_size`.)
     used = np.zeros(edges, dtype=np.bool_)
     message_scope = np.zeros(n, dtype=np.int64)
+    bucket_scope = np.zeros(n, dtype=np.int64)
     message_alive = np.zeros(n, dtype=np.bool_)
+    factors = np.zeros(edges, dtype=np.int64)
+    incoming = np.zeros(n, dtype=np.int64)
+    reach = np.ones(n, dtype=np.int64)
+    at = np.zeros(n, dtype=np.int64)
     for step in range(steps):
         x = order[step]
         bucket = records[step]
-        bucket[:total_size] = 1
         joined = 1 << x
+        nf, nm = 0, 0
         for e in range(edges):
             i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
             if constrained[e] and not used[e] and (i == x or j == x):
                 used[e] = True
                 joined |= (1 << i) | (1 << j)
-                for index in range(total_size):
-                    if not allowed[e, coord[i, index], coord[j, index]]:
-                        bucket[index] = 0
+                factors[nf] = e
+                nf += 1
         for m in range(step):
             if message_alive[m] and message_scope[m] & (1 << x):
                 message_alive[m] = False
                 joined |= message_scope[m]
-                xm = order[m]
-                for index in range(total_size):
-                    bucket[index] *= messages[m, index - coord[xm, index] * stride[xm]]
-        for index in range(total_size):
-            if coord[x, index] == 0:
-                count = 0
-                for a in range(span[x]):
-                    count += bucket[index + a * stride[x]]
-                messages[step, index] = count
+                incoming[nm] = m
+                nm += 1
+        for v in range(n):
+            reach[v] = span[v] if joined & (1 << v) else 1
+        for c0 in range(reach[0]):
+            at[0] = c0
+            for c1 in range(reach[1]):
+                at[1] = c1
+                for c2 in range(reach[2]):
+                    at[2] = c2
+                    for c3 in range(reach[3]):
+                        at[3] = c3
+                        index = c0 * stride[0] + c1 * stride[1] + c2 * stride[2] + c3 * stride[3]
+                        value = 1
+                        for f in range(nf):
+                            e = factors[f]
+                            if not allowed[e, at[COMPLETE_EDGES[e, 0]], at[COMPLETE_EDGES[e, 1]]]:
+                                value = 0
+                        for g in range(nm):
+                            m = incoming[g]
+                            read = 0
+                            for v in range(n):
+                                if message_scope[m] & (1 << v):
+                                    read += at[v] * stride[v]
+                            value *= messages[m, read]
+                        bucket[index] = value
+                        summed = index - at[x] * stride[x]
+                        if at[x] == 0:
+                            messages[step, summed] = value
+                        else:
+                            messages[step, summed] += value
+        bucket_scope[step] = joined
         message_scope[step] = joined & ~(1 << x)
         message_alive[step] = True
     feasible = 1
@@ -730,7 +751,7 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
         x = order[step]
         base = 0
         for v in range(n):
-            if v != x and bound[v]:
+            if v != x and bucket_scope[step] & (1 << v):
                 base += values[v] * stride[v]
         total = 0
         for a in range(sizes[x]):
