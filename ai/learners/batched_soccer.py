@@ -631,7 +631,6 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, join
     stride = np.ones(n, dtype=np.int64)
     for i in range(n - 2, -1, -1):
         stride[i] = stride[i + 1] * span[i + 1]
-    total_size = stride[0] * span[0]
     # Each constrained edge's allowed pairs over the agents' domains (read at every entry).
     allowed = np.zeros((edges, actions, actions), dtype=np.bool_)
     for e in range(edges):
