@@ -166,6 +166,10 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
     mates_d = np.zeros((n, n), dtype=np.int64)
     lane_free = np.ones(n, dtype=np.bool_)
     linked = np.zeros((n, n), dtype=np.bool_)
+    taken = np.zeros(n, dtype=np.bool_)
+    # One opponents' grid for every lane (each clears its cells after use), indexed (x + 1, y).
+    foe_grid = np.zeros((geometry[:, 0].max() + 2, geometry[:, 1].max()), dtype=np.bool_)
+    marking_work = np.zeros((4, max(n, len(foes))), dtype=np.int64)
     for lane in range(lanes):
         width, height, lo, hi = geometry[lane, 0], geometry[lane, 1], geometry[lane, 2], geometry[lane, 3]
         goal_x = width if team == 0 else -1
@@ -174,7 +178,6 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
         holder = holders[lane]
         we_have = unit_team[holder] == team
         hx, hy = xs[lane, holder], ys[lane, holder]
-        foe_grid = np.zeros((width + 2, height), dtype=np.bool_)
         for foe in foes:
             foe_grid[xs[lane, foe] + 1, ys[lane, foe]] = True
         for k in range(n):
@@ -197,7 +200,7 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
             if units[k] == holder:
                 carrier = k
                 _carrier_features(f[lane, k], k, px, py, nx, ny, forward, foe_grid, goal_x, lo, hi, sign, width,
-                                  shoot_range, lane_free)
+                                  height, shoot_range, lane_free)
                 continue
             if we_have:
                 free_now = 1.0 if _lane_clear(foe_grid, hx, hy, px[k], py[k]) else 0.0
@@ -227,7 +230,7 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
         # sort: ties to the lower index; the player itself is at 99, after every teammate).
         linked[:, :] = False
         for k in range(n):
-            taken = np.zeros(n, dtype=np.bool_)
+            taken[:] = False
             for _ in range(min(MAX_NEIGHBOURS, n)):
                 best = -1
                 for m in range(n):
@@ -330,7 +333,7 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
                 c += 1
         if narrowing and not we_have:
             c = _marking(xs[lane], ys[lane], foes, holder, px, py, nx, ny, edges[lane], e, allowed[lane], cc[lane],
-                         kind[lane], agents[lane], c)
+                         kind[lane], agents[lane], c, marking_work)
         constraint_count[lane] = c
         # The top level's features, and each player's local ones.
         pressed = 0.0
@@ -354,6 +357,8 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
             local_top[lane, k, 3] = min(1.0, dist_ball[k] / 10.0)
             local_top[lane, k, 4] = (px[k] if team == 0 else width - 1 - px[k]) / max(1, width - 1)
             local_top[lane, k, 5] = marked
+        for foe in foes:
+            foe_grid[xs[lane, foe] + 1, ys[lane, foe]] = False
 
 
 @kernel
@@ -368,7 +373,7 @@ def _row_clear(foe_grid: np.ndarray, cx: int, cy: int, goal_x: int) -> bool:
 @kernel
 def _carrier_features(row: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, nx: np.ndarray, ny: np.ndarray,
                       forward: np.ndarray, foe_grid: np.ndarray, goal_x: int, lo: int, hi: int, sign: int, width: int,
-                      shoot_range: int, lane_free: np.ndarray) -> None:
+                      height: int, shoot_range: int, lane_free: np.ndarray) -> None:
     """`SoccerDomain._carrier_features` of carrier `k` into `row` (actions, features); `lane_free` per teammate."""
     cx, cy = px[k], py[k]
     d = abs(goal_x - cx)
@@ -401,7 +406,7 @@ def _carrier_features(row: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, n
         near = 0
         for ex, ey in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             ox, oy = tx + ex, ty + ey
-            if -1 <= ox < foe_grid.shape[0] - 1 and 0 <= oy < foe_grid.shape[1] and foe_grid[ox + 1, oy]:
+            if -1 <= ox < width + 1 and 0 <= oy < height and foe_grid[ox + 1, oy]:
                 near += 1
         row[a, 10] = near / 2
         row[a, 11] = 1.0 if foe_grid[tx + 1, ty] else 0.0
@@ -411,8 +416,9 @@ def _carrier_features(row: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, n
 @kernel
 def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np.ndarray, py: np.ndarray,
              nx: np.ndarray, ny: np.ndarray, edges: np.ndarray, edge_count: int, allowed: np.ndarray, cc: np.ndarray,
-             kind: np.ndarray, agents: np.ndarray, c: int) -> int:
-    """`SoccerDomain._marking` of one lane into its constraint tables from slot `c`; the next free slot."""
+             kind: np.ndarray, agents: np.ndarray, c: int, work: np.ndarray) -> int:
+    """`SoccerDomain._marking` of one lane into its constraint tables from slot `c`; the next free
+    slot (`work`: four rows of at least max(players, opponents) integers)."""
     n = len(px)
     others = 0
     for foe in foes:
@@ -420,15 +426,12 @@ def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np
             others += 1
     if others == 0:
         return c
-    ox = np.zeros(others, dtype=np.int64)
-    oy = np.zeros(others, dtype=np.int64)
+    ox, oy, nearest, nearest_d = work[0], work[1], work[2], work[3]
     o = 0
     for foe in foes:
         if foe != holder:
             ox[o], oy[o] = x[foe], y[foe]
             o += 1
-    nearest = np.zeros(n, dtype=np.int64)
-    nearest_d = np.zeros(n, dtype=np.int64)
     for k in range(n):
         best = 0
         for o in range(others):
