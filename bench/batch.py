@@ -247,7 +247,7 @@ TRAIN_PHASES = {
                          ("subset", "batched_selection.py")),
     "selection": (("solve_maxplus", "selection.py"), ("solve_exact", "selection.py"), ("sample_feasible", "selection.py"),
                   ("solve_batch", "batched_selection.py"), ("sample_lane", "batched_selection.py"),
-                  ("exact_batch", "batched_soccer.py"), ("sample_batch", "batched_soccer.py"),
+                  ("select_batch", "batched_soccer.py"),
                   ("_choose_lane", "learners/batched.py")),
     "top_level": (("_top_level", "linear.py"),),
     "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py"), ("_learn_batched", "learners/batched.py"),

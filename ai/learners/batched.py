@@ -28,12 +28,12 @@ by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_s
 
 Soccer's four players (a centralized learner selecting by exact elimination, team-level switches,
 relational weights; `BatchedTrainer.soccer_selection`) take the same three steps with their own
-kernels (`_act_soccer`): every lane's decision from `batched_soccer.SoccerBatchFeatures`, the
-lanes that do not explore solved in one call (`batched_soccer.exact_batch`, each exactly as
-`selection.solve_exact` with its tie-breaks), those that explore sampled in another
-(`batched_soccer.sample_batch`, as `selection.sample_feasible`), a lane whose switched-on
-constraints do not hold together going on to the next levels alone; the SARSA updates as in
-`_learn_batched` (`_learn_soccer`).
+kernels (`_act_soccer`): every lane's decision from `batched_soccer.SoccerBatchFeatures`, then
+in one kernel call (`batched_soccer.select_batch`) every lane's exploration draw and either
+`selection.solve_exact` with its tie-breaks or `selection.sample_feasible`, each lane's draws
+made from its own generator through numpy's ctypes interface to it; a lane whose switched-on
+constraints do not hold together goes on to the next levels alone; the SARSA updates as in
+`_learn_batched` (`_learn_soccer`, the norms and the in-order updates over the batch).
 
 So with B > 1 a lane acts and learns on the bottom-level weights of the start of the tick, not
 on those lanes 0..b-1 have just updated (as A2C-style vectorised training does); each lane's own

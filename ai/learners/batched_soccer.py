@@ -11,8 +11,15 @@ integers as `decide`'s (`_off_line`'s hypot included), so a lane's decision is e
 (tests/ai/test_batched_soccer.py, on random states).
 
 For the domain without the tactic features, with the `narrowing` or `v1` library (`supports`).
-The kernel is plain Python compiled by numba when available (`arena.games.batch.kernel`);
-``ARENA_BATCH_PURE=1`` runs it interpreted (the tests run both).
+
+`select_batch` then chooses the joint action of every lane's four players as
+`LinearLearner._select` chooses it at the first constraint level (the exploration draw, then
+`selection.solve_exact` or `selection.sample_feasible`), drawing from each lane's own generator
+through numpy's ctypes interface to it, so each generator ends as the per-lane learner leaves it;
+`aggressive_actions` plays soccer's `aggressive` team over the batch.
+
+The kernels are plain Python compiled by numba when available (`arena.games.batch.kernel`);
+``ARENA_BATCH_PURE=1`` runs them interpreted (the tests run both).
 """
 
 from __future__ import annotations
@@ -85,7 +92,7 @@ class SoccerBatchFeatures:
                           batch.unit_team, self.units, self.foes, geometry, self.side, self.domain.shoot_range,
                           self.domain.constraints == "narrowing", unary, edges, edge_count, pair, top, local_top,
                           cc, kind, agents, allowed, constraint_count)
-        # The last call's arrays, for the selection over the batch (`exact_batch`).
+        # The last call's arrays, for the selection over the batch (`select_batch`).
         self.unary, self.pair, self.edges, self.edge_count = unary, pair, edges, edge_count
         self.constraint_tables = (cc, kind, agents, allowed, constraint_count)
         x, y = batch.x[rows][:, self.units], batch.y[rows][:, self.units]
