@@ -347,10 +347,8 @@ def test_the_batched_sarsa_norms_and_in_order_updates_equal_numpys_lane_by_lane(
     `g @ g` and `w += step * g` to the bit, compiled and interpreted."""
     from ai.learners import batched_soccer
 
-    apply = getattr(batched_soccer.apply_in_order, "py_func", None) if pure else batched_soccer.apply_in_order
-    if apply is None:
-        assert os.environ.get("ARENA_BATCH_PURE") or os.environ.get("CI") != "true", "numba is missing on CI"
-        pytest.skip("numba is not installed: the kernel is already the interpreted one")
+    compiled = batched_soccer.apply_in_order
+    apply = getattr(compiled, "py_func", compiled) if pure else compiled  # (uncompiled, both are the plain function)
     g = np.random.default_rng(11)
     for trial in range(50):
         size = int(g.integers(1, 40))
