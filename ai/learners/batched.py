@@ -169,7 +169,7 @@ class BatchedTrainer:
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
         self.soccer_selection = (isinstance(self.features, batched_soccer.SoccerBatchFeatures)
                                  and learner.kind in ("cg", "unary", "cgrl") and self.relational
-                                 and learner.team_size == batched_soccer.AGENTS and not learner.per_agent_top
+                                 and self.features.complete_graphs and not learner.per_agent_top
                                  and config.selection in ("auto", "exact"))
         """Whether soccer's four players select by one exact-elimination kernel call per tick (`_act_soccer`)."""
         self.soccer_sarsa = self.soccer_selection and config.reward == "team" and config.trace_lambda == 0.0
@@ -445,9 +445,6 @@ class BatchedTrainer:
         assert weights is not None
         kind = self.learner.kind
         count, types = len(playing), len(features.domain.constraint_names)
-        edge_count = len(batched_soccer.COMPLETE_EDGES)
-        complete = (features.edge_count == edge_count) & np.all(
-            features.edges[:, :edge_count] == batched_soccer.COMPLETE_EDGES, axis=(1, 2))
         switched: list[Any] = []
         epsilons = np.zeros(count)
         switch_lane: list[int] = []  # every (lane, constraint type, on) of the team switches, flat
@@ -467,18 +464,14 @@ class BatchedTrainer:
         on[switch_lane, switch_type] = switch_on
         # Payoffs of all lanes in two products (bit-equal to each lane's own, as in `_act_batched`).
         q_unary = features.unary @ weights["unary"]
-        q_pair = features.pair[:, :edge_count] @ weights["pair"]
+        q_pair = features.pair @ weights["pair"]  # (every lane's graph is `COMPLETE_EDGES`)
         joints, status, explores = batched_soccer.select_batch(
             features.lane_masks, q_unary, q_pair, on, features.constraint_tables, features.domain.min_choices,
-            [self.lanes[lane]._rng for lane in playing], epsilons, complete)
-        for k in np.flatnonzero(status != batched_soccer.SOLVED).tolist():
+            [self.lanes[lane]._rng for lane in playing], epsilons)
+        for k in np.flatnonzero(status == batched_soccer.INFEASIBLE).tolist():
             decisions[k].constraints = features.constraint_instances(k)
-            # Infeasible: on to the unary constraints, with a new exploration draw; off the
-            # complete graph: every level alone, the first one's draw made.
-            first, explore = (1, None) if status[k] == batched_soccer.INFEASIBLE else (0, bool(explores[k]))
-            joints[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], float(epsilons[k]), first,
-                                     explore)
-        if self.soccer_sarsa and complete.all():
+            joints[k] = _choose_lane(self.lanes[playing[k]], decisions[k], switched[k], float(epsilons[k]))
+        if self.soccer_sarsa:
             self._learn_soccer(playing, decisions, joints)
         else:
             for k, lane in enumerate(playing):
@@ -489,7 +482,7 @@ class BatchedTrainer:
         joint[np.array(playing)[:, None], self._own[None, :]] = joints
 
     def _learn_soccer(self, playing: list[int], decisions: list[Decision], joints: np.ndarray) -> None:
-        """`_learn_batched` for soccer's features on complete graphs of four players: every training
+        """`_learn_batched` for soccer's features (complete graphs of four players): every training
         lane's SARSA update of its previous step (one-step, team reward, relational weights), this
         tick's joint features gathered for all lanes at once, each TD error from the weights as
         they stand before this tick's updates, the updates applied in lane order."""
@@ -506,29 +499,31 @@ class BatchedTrainer:
         # (L, E, Kp); Q(s', a') of every lane summed as `LinearLearner._q` sums it.
         next_q = (unary @ w_unary).sum(axis=1) + (pair @ w_pair).sum(axis=1)
         gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
-        # The lanes with a previous step to learn, its features stacked.  (With one-step SARSA a
-        # lane's eligibility trace is never read, so it is not kept.)
+        # The lanes with a previous step to learn.  Each step keeps where its features are: this
+        # call's gathered arrays and its row in them ("phi_of").  (With one-step SARSA a lane's
+        # eligibility trace is never read, so it is not kept.)
         learning: list[int] = []
         rewards: list[float] = []
-        previous_unary: list[np.ndarray] = []
-        previous_pair: list[np.ndarray] = []
+        previous_steps: list[dict[str, Any]] = []
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
             if not learner.training:
                 continue
             previous = learner._pending
             reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
-            learner._pending = {"decision": decisions[k], "joint": joints[k], "phi": (unary[k], pair[k])}
+            learner._pending = {"decision": decisions[k], "joint": joints[k], "phi_of": (unary, pair, k)}
             if previous is None:
                 continue
-            phi_unary, phi_pair = previous.get("phi") or joint_features(previous["decision"], previous["joint"])
             learning.append(k)
             rewards.append(reward)
-            previous_unary.append(phi_unary)
-            previous_pair.append(phi_pair)
+            previous_steps.append(previous)
         if not learning:
             return
-        phi_unary, phi_pair = np.stack(previous_unary), np.stack(previous_pair)              # (M, N, Ku), (M, E, Kp)
+        # Every pending step was made by the last call (each playing lane's is replaced every tick).
+        sources = [step["phi_of"] for step in previous_steps]
+        assert all(source[0] is sources[0][0] for source in sources), "a pending step of an older tick"
+        rows = [source[2] for source in sources]
+        phi_unary, phi_pair = sources[0][0][rows], sources[0][1][rows]                     # (M, N, Ku), (M, E, Kp)
         value = (phi_unary @ w_unary).sum(axis=1) + (phi_pair @ w_pair).sum(axis=1)
         delta = np.array(rewards) + gamma * next_q[learning] - value
         gradient_unary, gradient_pair = phi_unary.sum(axis=1), phi_pair.sum(axis=1)
@@ -645,21 +640,15 @@ class _GivenDecisions:
         return decision
 
 
-def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsilon: float, first_level: int,
-                 explores: bool | None) -> np.ndarray:
-    """`LinearLearner._choose_joint` from constraint level `first_level` (0: all switched on, 1: the
-    unary ones, 2: none) on, for a lane whose first level's exploration draw is already made
-    (`explores`; None: not yet, it is made here)."""
+def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsilon: float) -> np.ndarray:
+    """`LinearLearner._choose_joint` from its second constraint level on (the unary constraints
+    switched on, then none), for a lane whose switched-on constraints do not hold together."""
     q_unary = learner._unary_values(decision)
     q_pair = learner._pair_values(decision) if len(decision.edges) else np.zeros((0,) + decision.pair.shape[1:3])
     active = [c for c in decision.constraints if learner._switched_on(c, switches)]
-    levels = (active, [c for c in active if c.kind == "unary"], [])
-    for level in range(first_level, len(levels)):
-        if level == first_level and explores is not None:
-            explore = explores
-        else:
-            explore = bool(epsilon and learner._rng.random() < epsilon)
-        problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, levels[level], learner.domain.min_choices)
+    for applied in ([c for c in active if c.kind == "unary"], []):
+        explore = bool(epsilon and learner._rng.random() < epsilon)
+        problem = problem_from(decision.mask, q_unary, decision.edges, q_pair, applied, learner.domain.min_choices)
         found = (selection.sample_feasible(problem, learner._rng) if explore
                  else selection.solve_exact(problem, rng=learner._rng)[0])
         if found is not None:

@@ -68,6 +68,9 @@ class SoccerBatchFeatures:
         # Each player links its MAX_NEIGHBOURS nearest teammates, and itself when it has fewer.
         self.max_edges = n * (n + 1) // 2 if n <= MAX_NEIGHBOURS else min(n * (n - 1) // 2, n * MAX_NEIGHBOURS)
         self.max_constraints = 2 * (n - 1) + 1 + 3 * self.max_edges
+        self.complete_graphs = n == AGENTS and MAX_NEIGHBOURS >= AGENTS - 1
+        """Whether every lane's coordination graph is `COMPLETE_EDGES` (four players, each linked
+        to its MAX_NEIGHBOURS nearest teammates: all of them), as `select_batch` needs."""
 
     def decisions(self, lanes: Sequence[int], instances: bool = True) -> list[Decision]:
         """One `Decision` per lane of `lanes`, in that order; without `instances` their constraint
@@ -472,10 +475,9 @@ def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np
 # documented way for compiled code to draw from a numpy generator), so every generator ends where
 # the per-lane learner leaves it, spare 32-bit half included, with nothing drawn ahead or rewound.
 AGENTS = 4
-SOLVED, INFEASIBLE, ALONE = 0, 1, 2
+SOLVED, INFEASIBLE = 0, 1
 """A lane's outcome in `select_batch`: a joint action; the switched-on constraints do not hold
-together (no draw made but the exploration draw); not the complete graph of four players (the
-exploration draw alone made)."""
+together (no draw made but the exploration draw)."""
 COMPLETE_EDGES = np.array([(i, j) for i in range(AGENTS) for j in range(i + 1, AGENTS)], dtype=np.int64)
 """The coordination graph's edges when every pair of the four players is one (as `decide` lists them)."""
 _LOW32 = np.uint64(0xFFFFFFFF)
@@ -558,13 +560,12 @@ def _lane_tables(lane: int, masks: np.ndarray, on: np.ndarray, cc: np.ndarray, k
 
 
 @kernel
-def _select_lanes(next32: Any, next_double: Any, states: np.ndarray, epsilons: np.ndarray, complete: np.ndarray,
-                  masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray,
-                  kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
+def _select_lanes(next32: Any, next_double: Any, states: np.ndarray, epsilons: np.ndarray, masks: np.ndarray,
+                  q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray, kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
                   min_choices: int, tol: float, joints: np.ndarray, status: np.ndarray, explores: np.ndarray) -> None:
     """Per lane: `LinearLearner._select` at the first constraint level on `linear.problem_from`'s
     problem: the exploration draw, then `selection.sample_feasible` or `selection.solve_exact`
-    (see above); a lane off the complete graph makes its exploration draw alone."""
+    (see above)."""
     lanes, n, actions = masks.shape
     mask = np.zeros((n, actions), dtype=np.bool_)
     ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
@@ -573,9 +574,6 @@ def _select_lanes(next32: Any, next_double: Any, states: np.ndarray, epsilons: n
     for lane in range(lanes):
         state = int(states[lane])
         explores[lane] = epsilons[lane] != 0.0 and next_double(state) < epsilons[lane]
-        if not complete[lane]:
-            status[lane] = ALONE
-            continue
         _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
         if explores[lane]:
             status[lane] = _sample_four(mask, ok, next32, state, joints[lane], records, messages)
@@ -860,15 +858,14 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
 
 def select_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray,
                  constraint_tables: tuple[np.ndarray, ...], min_choices: int, rngs: Sequence[np.random.Generator],
-                 epsilons: np.ndarray, complete: np.ndarray | None = None,
-                 tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 epsilons: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every lane's joint action at the first constraint level as `LinearLearner._select` makes it
     on `linear.problem_from(...)` with `rngs[k]`: exploring with probability `epsilons[k]` (a
     `rng.random()` draw when it is not 0) by `selection.sample_feasible`, else by
     `selection.solve_exact`, for four players on the complete graph: masks (L, 4, A), payoffs
     (L, 4, A) and (L, 6, A, A) on `COMPLETE_EDGES`, the constraint types switched on (L, types),
-    the features' constraint tables, whether each lane's graph is the complete one (default: all).
-    Returns (joints (L, 4), status (L,): `SOLVED`, `INFEASIBLE` or `ALONE`, explores (L,)), each
+    the features' constraint tables.  Returns (joints (L, 4), status (L,): `SOLVED` or
+    `INFEASIBLE`, explores (L,)), each
     generator where the per-lane learner leaves it."""
     lanes = len(rngs)
     cc, kind, agents, allowed, constraint_count = constraint_tables
@@ -878,8 +875,7 @@ def select_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on:
     if not lanes:
         return joints, status, explores
     next32, next_double, states = draw_functions(rngs)
-    _select_lanes(next32, next_double, states, np.asarray(epsilons, dtype=np.float64),
-                  np.ones(lanes, dtype=np.bool_) if complete is None else complete, masks, q_unary, q_pair, on, cc,
+    _select_lanes(next32, next_double, states, np.asarray(epsilons, dtype=np.float64), masks, q_unary, q_pair, on, cc,
                   kind, agents, allowed, constraint_count, min_choices, tol, joints, status, explores)
     return joints, status, explores
 

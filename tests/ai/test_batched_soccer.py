@@ -79,7 +79,7 @@ def test_the_interpreted_kernel_equals_the_domain_too(tmp_path):
         "compared, seen = compare_on_random_playouts('4v4', 'narrowing', 3, 60, 8)\n"
         "assert compared > 300, compared\n"
         "from tests.ai.test_batched_soccer import compare_select\n"
-        "outcomes, tied = compare_select(6, epsilons=(0.0, 0.3, 0.9), incomplete=0.2)\n"
+        "outcomes, tied = compare_select(6, epsilons=(0.0, 0.3, 0.9))\n"
         "assert min(outcomes.values()) > 5 and tied > 10, (outcomes, tied)\n"
         "from tests.ai.test_batched_soccer import compare_aggressive\n"
         "compared, shots = compare_aggressive('4v4', 120)\n"
@@ -157,22 +157,21 @@ def test_select_batch_samples_as_sample_feasible_draw_for_draw():
 
 def test_select_batch_draws_exploration_as_the_learner():
     """Mixed lanes: the exploration draw of `LinearLearner._select` (none at epsilon 0), then the
-    elimination or the sampling, and a lane off the complete graph makes that draw alone."""
-    outcomes, _ = compare_select(20, epsilons=(0.0, 0.3, 0.9), incomplete=0.2)
+    elimination or the sampling."""
+    outcomes, _ = compare_select(20, epsilons=(0.0, 0.3, 0.9))
     assert min(outcomes.values()) > 20, outcomes
 
 
-def compare_select(rounds: int, epsilons: tuple[float, ...],
-                   incomplete: float = 0.0) -> tuple[dict[str, int], int]:
+def compare_select(rounds: int, epsilons: tuple[float, ...]) -> tuple[dict[str, int], int]:
     """`select_batch` against `LinearLearner._select`'s draw and `solve_exact` or `sample_feasible`
     on `rounds` batches of 32 random problems: (outcomes, greedy lanes whose tie-breaks drew)."""
-    from ai.learners.batched_soccer import ALONE, COMPLETE_EDGES, INFEASIBLE, select_batch
+    from ai.learners.batched_soccer import COMPLETE_EDGES, INFEASIBLE, select_batch
     from ai.learners.domain import ConstraintInstance
     from ai.learners.linear import problem_from
     from ai.learners.selection import sample_feasible, solve_exact
 
     g = np.random.default_rng(9)
-    outcomes = {"exact": 0, "sampled": 0, "infeasible": 0, "alone": 0}
+    outcomes = {"exact": 0, "sampled": 0, "infeasible": 0}
     tied = 0
     for round_ in range(rounds):
         lanes = 32
@@ -180,7 +179,6 @@ def compare_select(rounds: int, epsilons: tuple[float, ...],
         cc, kind, agents, allowed, count = tables
         min_choices = int(g.integers(1, 3))
         epsilon = g.choice(epsilons, size=lanes)
-        complete = g.random(lanes) >= incomplete
         rngs = [np.random.default_rng([round_, k]) for k in range(lanes)]
         for k, rng in enumerate(rngs):
             if k % 2:
@@ -188,27 +186,22 @@ def compare_select(rounds: int, epsilons: tuple[float, ...],
         copies = [np.random.default_rng(0) for _ in range(lanes)]
         for rng, copy in zip(rngs, copies):
             copy.bit_generator.state = rng.bit_generator.state
-        joints, status, explores = select_batch(masks, q_unary, q_pair, on, tables, min_choices, rngs, epsilon,
-                                                complete)
+        joints, status, explores = select_batch(masks, q_unary, q_pair, on, tables, min_choices, rngs, epsilon)
         for k in range(lanes):
             explore = bool(epsilon[k] and copies[k].random() < epsilon[k])
             assert explores[k] == explore, (round_, k)
-            if not complete[k]:
-                assert status[k] == ALONE, (round_, k)
-                outcomes["alone"] += 1
-            else:
-                active = [ConstraintInstance(int(cc[k, c]), "pair" if kind[k, c] else "unary",
-                                             (int(agents[k, c, 0]), int(agents[k, c, 1])) if kind[k, c] else
-                                             (int(agents[k, c, 0]),), allowed[k, c] if kind[k, c] else allowed[k, c, 0])
-                          for c in range(int(count[k])) if on[k, cc[k, c]]]
-                problem = problem_from(masks[k], q_unary[k], COMPLETE_EDGES, q_pair[k], active, min_choices)
-                before = copies[k].bit_generator.state
-                expected = sample_feasible(problem, copies[k]) if explore else solve_exact(problem, rng=copies[k])[0]
-                tied += not explore and copies[k].bit_generator.state != before
-                assert (status[k] == INFEASIBLE) == (expected is None), (round_, k)
-                if expected is not None:
-                    assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
-                outcomes["infeasible" if expected is None else "sampled" if explore else "exact"] += 1
+            active = [ConstraintInstance(int(cc[k, c]), "pair" if kind[k, c] else "unary",
+                                         (int(agents[k, c, 0]), int(agents[k, c, 1])) if kind[k, c] else
+                                         (int(agents[k, c, 0]),), allowed[k, c] if kind[k, c] else allowed[k, c, 0])
+                      for c in range(int(count[k])) if on[k, cc[k, c]]]
+            problem = problem_from(masks[k], q_unary[k], COMPLETE_EDGES, q_pair[k], active, min_choices)
+            before = copies[k].bit_generator.state
+            expected = sample_feasible(problem, copies[k]) if explore else solve_exact(problem, rng=copies[k])[0]
+            tied += not explore and copies[k].bit_generator.state != before
+            assert (status[k] == INFEASIBLE) == (expected is None), (round_, k)
+            if expected is not None:
+                assert np.array_equal(joints[k], expected), (round_, k, joints[k], expected)
+            outcomes["infeasible" if expected is None else "sampled" if explore else "exact"] += 1
             assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (round_, k)
             assert rngs[k].random() == copies[k].random()
     return outcomes, tied
@@ -361,3 +354,62 @@ def test_the_batched_sarsa_norms_and_in_order_updates_equal_numpys_lane_by_lane(
         apply(weights, steps, gradients)
         assert np.array_equal(weights, expected), trial
         assert np.array_equal(batched_soccer.row_dots(gradients), [row @ row for row in gradients]), trial
+
+
+def test_a_lane_whose_constraints_conflict_goes_on_alone_as_the_learner():
+    """`select_batch` finds a lane's switched-on constraints infeasible (after its exploration
+    draw alone), and `_choose_lane` goes on from the unary level: together the joint action and
+    the generator after it are those of `LinearLearner._choose_joint`."""
+    from ai.learners import batched
+    from ai.learners.batched_soccer import INFEASIBLE, PAIR, UNARY, select_batch
+    from ai.learners.distributed import make_learner
+
+    trainer = batched.BatchedTrainer("soccer", "4v4", make_learner("cgrl", seed=1), "aggressive", 4)
+    features = trainer.features
+    assert isinstance(features, SoccerBatchFeatures)
+    g = np.random.default_rng(3)
+    weights = trainer.learner.weights
+    assert weights is not None
+    weights["unary"][:] = g.choice([0.0, 0.5, -1.0], size=weights["unary"].shape)
+    weights["pair"][:] = g.choice([0.0, 0.25], size=weights["pair"].shape)
+    policy = np.random.default_rng(5)
+    lanes, types = [0, 1, 2, 3], len(features.domain.constraint_names)
+    for k in lanes:
+        trainer._start(k, k, 10 + k)
+    checked, narrowed = 0, 0
+    for tick in range(40):
+        trainer.views.new_tick()
+        decisions = features.decisions(lanes, instances=False)
+        cc, kind, agents, allowed, count = features.constraint_tables
+        rows = np.arange(len(lanes))
+        cc[rows, count], kind[rows, count], agents[rows, count] = 2, PAIR, (0, 1)  # two players who can do nothing together
+        allowed[rows, count] = False
+        count += 1
+        cc[rows, count], kind[rows, count], agents[rows, count, 0] = 4, UNARY, 2  # a player told to stay or go north
+        allowed[rows, count] = False
+        allowed[rows, count, 0, :2] = True
+        count += 1
+        switches = [{c: bool(on) for c, on in enumerate(g.random(types) < 0.7)} | {2: True} for _ in lanes]
+        narrowed += sum(s[4] for s in switches)
+        on = np.array([[s[c] for c in range(types)] for s in switches])
+        epsilons = g.choice([0.0, 0.5, 1.0], size=len(lanes))
+        rngs = [np.random.default_rng([tick, k]) for k in lanes]
+        copies = [np.random.default_rng(0) for _ in lanes]
+        for rng, copy in zip(rngs, copies):
+            copy.bit_generator.state = rng.bit_generator.state
+        q_unary, q_pair = features.unary @ weights["unary"], features.pair @ weights["pair"]
+        _, status, _ = select_batch(features.lane_masks, q_unary, q_pair, on, features.constraint_tables,
+                                    features.domain.min_choices, rngs, epsilons)
+        assert np.all(status == INFEASIBLE), status
+        for k in lanes:
+            learner = trainer.lanes[k]
+            decisions[k].constraints = features.constraint_instances(k)
+            learner._rng = rngs[k]
+            got = batched._choose_lane(learner, decisions[k], switches[k], float(epsilons[k]))
+            learner._rng = copies[k]
+            expected, _ = learner._choose_joint(decisions[k], switches[k], float(epsilons[k]))
+            assert np.array_equal(got, expected), (tick, k)
+            assert rngs[k].bit_generator.state == copies[k].bit_generator.state, (tick, k)
+            checked += 1
+        trainer.batch.step(random_actions(trainer.batch, policy))
+    assert checked == 160 and narrowed > 50, (checked, narrowed)
