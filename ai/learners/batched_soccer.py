@@ -11,8 +11,15 @@ integers as `decide`'s (`_off_line`'s hypot included), so a lane's decision is e
 (tests/ai/test_batched_soccer.py, on random states).
 
 For the domain without the tactic features, with the `narrowing` or `v1` library (`supports`).
-The kernel is plain Python compiled by numba when available (`arena.games.batch.kernel`);
-``ARENA_BATCH_PURE=1`` runs it interpreted (the tests run both).
+
+`select_batch` then chooses the joint action of every lane's four players as
+`LinearLearner._select` chooses it at the first constraint level (the exploration draw, then
+`selection.solve_exact` or `selection.sample_feasible`), drawing from each lane's own generator
+through numpy's ctypes interface to it, so each generator ends as the per-lane learner leaves it;
+`aggressive_actions` plays soccer's `aggressive` team over the batch.
+
+The kernels are plain Python compiled by numba when available (`arena.games.batch.kernel`);
+``ARENA_BATCH_PURE=1`` runs them interpreted (the tests run both).
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import numpy as np
 from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.soccer_domain import MAX_NEIGHBOURS, SHOOT, SoccerDomain
 from arena.games.batch import kernel
+from arena.games.soccer.batch import line_start, line_step
 from arena.games.soccer.rules import PASS
 
 MOVES = 5
@@ -57,8 +65,12 @@ class SoccerBatchFeatures:
         self.geometry = np.array(geometry, dtype=np.int64)                       # (scenarios, 4)
         self.n_actions = batch.game.num_actions(batch.configs[0])
         n = len(self.units)
-        self.max_edges = n * (n + 1) // 2  # (with fewer than MAX_NEIGHBOURS teammates `decide` links a player to itself)
+        # Each player links its MAX_NEIGHBOURS nearest teammates, and itself when it has fewer.
+        self.max_edges = n * (n + 1) // 2 if n <= MAX_NEIGHBOURS else min(n * (n - 1) // 2, n * MAX_NEIGHBOURS)
         self.max_constraints = 2 * (n - 1) + 1 + 3 * self.max_edges
+        self.complete_graphs = n == AGENTS and MAX_NEIGHBOURS >= AGENTS - 1
+        """Whether every lane's coordination graph is `COMPLETE_EDGES` (four players, each linked
+        to its MAX_NEIGHBOURS nearest teammates: all of them), as `select_batch` needs."""
 
     def decisions(self, lanes: Sequence[int], instances: bool = True) -> list[Decision]:
         """One `Decision` per lane of `lanes`, in that order; without `instances` their constraint
@@ -83,22 +95,27 @@ class SoccerBatchFeatures:
                           batch.unit_team, self.units, self.foes, geometry, self.side, self.domain.shoot_range,
                           self.domain.constraints == "narrowing", unary, edges, edge_count, pair, top, local_top,
                           cc, kind, agents, allowed, constraint_count)
-        # The last call's arrays, for the selection over the batch (`exact_batch`).
+        # The last call's arrays, for the selection over the batch (`select_batch`).
         self.unary, self.pair, self.edges, self.edge_count = unary, pair, edges, edge_count
         self.constraint_tables = (cc, kind, agents, allowed, constraint_count)
         x, y = batch.x[rows][:, self.units], batch.y[rows][:, self.units]
         positions = np.stack([x, y], axis=2).astype(np.float64)
-        lane_masks = masks[rows][:, self.units]
+        lane_masks = masks[rows[:, None], self.units[None, :]]  # (C-contiguous for the kernels, whatever the lane count)
         self.lane_masks = lane_masks
         """(L, N, A) the last call's legal masks (each decision's mask is a row)."""
-        alive = np.ones(n, dtype=bool)
-        found: list[Decision] = []
-        for k in range(count):
-            e = int(edge_count[k])
-            constraints = self.constraint_instances(k) if instances else []
-            found.append(Decision(self.units, lane_masks[k], unary[k], edges[k, :e], pair[k, :e], constraints, top[k],
-                                  alive.copy(), positions[k], local_top[k]))
-        return found
+        alive = np.ones(n, dtype=bool)  # every player acts: one read-only array for all the decisions
+        alive.flags.writeable = False
+        if np.all(edge_count == self.max_edges):  # (always with four players: the complete graph)
+            lane_edges, lane_pair = list(edges), list(pair)
+        else:
+            lane_edges = [edges[k, :e] for k, e in enumerate(edge_count.tolist())]
+            lane_pair = [pair[k, :e] for k, e in enumerate(edge_count.tolist())]
+        constraints = [self.constraint_instances(k) if instances else [] for k in range(count)]
+        return [Decision(self.units, mask, lane_unary, lane_edge, lane_pairs, lane_constraints, lane_top, alive,
+                         position, lane_local)
+                for mask, lane_unary, lane_edge, lane_pairs, lane_constraints, lane_top, position, lane_local
+                in zip(list(lane_masks), list(unary), lane_edges, lane_pair, constraints, list(top), list(positions),
+                       list(local_top))]
 
     def constraint_instances(self, k: int) -> list[ConstraintInstance]:
         """The constraints of the k-th lane of the last `decisions` call, in `decide`'s order."""
@@ -113,19 +130,11 @@ class SoccerBatchFeatures:
 def _lane_clear(foe_grid: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> bool:
     """No opponent on the Bresenham line from (x0, y0) to (x1, y1), both ends included (as
     `SoccerDomain._lane_clear`); `foe_grid` is indexed (x + 1, y)."""
-    dx, sx = abs(x1 - x0), (1 if x0 < x1 else -1)
-    dy, sy = -abs(y1 - y0), (1 if y0 < y1 else -1)
-    err = dx + dy
+    dx, sx, dy, sy, err = line_start(x0, y0, x1, y1)
     if foe_grid[x0 + 1, y0]:
         return False
     while x0 != x1 or y0 != y1:
-        e2 = 2 * err
-        if e2 >= dy:
-            err += dy
-            x0 += sx
-        if e2 <= dx:
-            err += dx
-            y0 += sy
+        x0, y0, err = line_step(x0, y0, err, dx, sx, dy, sy)
         if foe_grid[x0 + 1, y0]:
             return False
     return True
@@ -167,6 +176,10 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
     mates_d = np.zeros((n, n), dtype=np.int64)
     lane_free = np.ones(n, dtype=np.bool_)
     linked = np.zeros((n, n), dtype=np.bool_)
+    taken = np.zeros(n, dtype=np.bool_)
+    # One opponents' grid for every lane (each clears its cells after use), indexed (x + 1, y).
+    foe_grid = np.zeros((geometry[:, 0].max() + 2, geometry[:, 1].max()), dtype=np.bool_)
+    marking_work = np.zeros((4, max(n, len(foes))), dtype=np.int64)
     for lane in range(lanes):
         width, height, lo, hi = geometry[lane, 0], geometry[lane, 1], geometry[lane, 2], geometry[lane, 3]
         goal_x = width if team == 0 else -1
@@ -175,7 +188,6 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
         holder = holders[lane]
         we_have = unit_team[holder] == team
         hx, hy = xs[lane, holder], ys[lane, holder]
-        foe_grid = np.zeros((width + 2, height), dtype=np.bool_)
         for foe in foes:
             foe_grid[xs[lane, foe] + 1, ys[lane, foe]] = True
         for k in range(n):
@@ -198,7 +210,7 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
             if units[k] == holder:
                 carrier = k
                 _carrier_features(f[lane, k], k, px, py, nx, ny, forward, foe_grid, goal_x, lo, hi, sign, width,
-                                  shoot_range, lane_free)
+                                  height, shoot_range, lane_free)
                 continue
             if we_have:
                 free_now = 1.0 if _lane_clear(foe_grid, hx, hy, px[k], py[k]) else 0.0
@@ -228,7 +240,7 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
         # sort: ties to the lower index; the player itself is at 99, after every teammate).
         linked[:, :] = False
         for k in range(n):
-            taken = np.zeros(n, dtype=np.bool_)
+            taken[:] = False
             for _ in range(min(MAX_NEIGHBOURS, n)):
                 best = -1
                 for m in range(n):
@@ -331,7 +343,7 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
                 c += 1
         if narrowing and not we_have:
             c = _marking(xs[lane], ys[lane], foes, holder, px, py, nx, ny, edges[lane], e, allowed[lane], cc[lane],
-                         kind[lane], agents[lane], c)
+                         kind[lane], agents[lane], c, marking_work)
         constraint_count[lane] = c
         # The top level's features, and each player's local ones.
         pressed = 0.0
@@ -355,6 +367,8 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
             local_top[lane, k, 3] = min(1.0, dist_ball[k] / 10.0)
             local_top[lane, k, 4] = (px[k] if team == 0 else width - 1 - px[k]) / max(1, width - 1)
             local_top[lane, k, 5] = marked
+        for foe in foes:
+            foe_grid[xs[lane, foe] + 1, ys[lane, foe]] = False
 
 
 @kernel
@@ -369,7 +383,7 @@ def _row_clear(foe_grid: np.ndarray, cx: int, cy: int, goal_x: int) -> bool:
 @kernel
 def _carrier_features(row: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, nx: np.ndarray, ny: np.ndarray,
                       forward: np.ndarray, foe_grid: np.ndarray, goal_x: int, lo: int, hi: int, sign: int, width: int,
-                      shoot_range: int, lane_free: np.ndarray) -> None:
+                      height: int, shoot_range: int, lane_free: np.ndarray) -> None:
     """`SoccerDomain._carrier_features` of carrier `k` into `row` (actions, features); `lane_free` per teammate."""
     cx, cy = px[k], py[k]
     d = abs(goal_x - cx)
@@ -402,7 +416,7 @@ def _carrier_features(row: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, n
         near = 0
         for ex, ey in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             ox, oy = tx + ex, ty + ey
-            if -1 <= ox < foe_grid.shape[0] - 1 and 0 <= oy < foe_grid.shape[1] and foe_grid[ox + 1, oy]:
+            if -1 <= ox < width + 1 and 0 <= oy < height and foe_grid[ox + 1, oy]:
                 near += 1
         row[a, 10] = near / 2
         row[a, 11] = 1.0 if foe_grid[tx + 1, ty] else 0.0
@@ -412,8 +426,9 @@ def _carrier_features(row: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, n
 @kernel
 def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np.ndarray, py: np.ndarray,
              nx: np.ndarray, ny: np.ndarray, edges: np.ndarray, edge_count: int, allowed: np.ndarray, cc: np.ndarray,
-             kind: np.ndarray, agents: np.ndarray, c: int) -> int:
-    """`SoccerDomain._marking` of one lane into its constraint tables from slot `c`; the next free slot."""
+             kind: np.ndarray, agents: np.ndarray, c: int, work: np.ndarray) -> int:
+    """`SoccerDomain._marking` of one lane into its constraint tables from slot `c`; the next free
+    slot (`work`: four rows of at least max(players, opponents) integers)."""
     n = len(px)
     others = 0
     for foe in foes:
@@ -421,15 +436,12 @@ def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np
             others += 1
     if others == 0:
         return c
-    ox = np.zeros(others, dtype=np.int64)
-    oy = np.zeros(others, dtype=np.int64)
+    ox, oy, nearest, nearest_d = work[0], work[1], work[2], work[3]
     o = 0
     for foe in foes:
         if foe != holder:
             ox[o], oy[o] = x[foe], y[foe]
             o += 1
-    nearest = np.zeros(n, dtype=np.int64)
-    nearest_d = np.zeros(n, dtype=np.int64)
     for k in range(n):
         best = 0
         for o in range(others):
@@ -452,21 +464,20 @@ def _marking(x: np.ndarray, y: np.ndarray, foes: np.ndarray, holder: int, px: np
     return c
 
 
-# -- exact elimination over four players, for every lane in one call ----------------------------
+# -- exact elimination and sampling over four players, for every lane in one call ---------------
 # `selection.solve_exact` on a complete coordination graph of four agents eliminates them in the
 # order 0, 1, 2, 3 (every vertex has no fill-in and the same bucket size: min-fill's ties go to
 # the lowest index), each bucket table the sum of the same factors in the same order; its only
 # draws are `rng.integers(ties)` while decoding.  numpy draws those by Lemire's bounded method on
-# the generator's 32-bit outputs (PCG64's `next_uint32`: the spare high half of the last 64-bit
-# output first, else a new output's low half, its high half kept).  Each lane gets `WORDS` raw
-# 64-bit outputs of its generator beforehand, and the generator is rewound to just after those it
-# used (`exact_batch`).
+# the generator's 32-bit outputs, and `rng.random()` as the generator's `next_double`.  The
+# kernels make the same draws from each lane's own generator through numpy's ctypes interface to
+# it (`BitGenerator.ctypes`: its `next_uint32` and `next_double` on the generator's state, the
+# documented way for compiled code to draw from a numpy generator), so every generator ends where
+# the per-lane learner leaves it, spare 32-bit half included, with nothing drawn ahead or rewound.
 AGENTS = 4
-WORDS = 4
-"""64-bit outputs drawn for a lane beforehand (four picks take at most two unless Lemire rejects)."""
-SAMPLE_WORDS = 6
-"""The same for sampling (at most eight 32-bit draws: one per free agent, one per eliminated one)."""
-SOLVED, INFEASIBLE, MORE_WORDS = 0, 1, 2
+SOLVED, INFEASIBLE = 0, 1
+"""A lane's outcome in `select_batch`: a joint action; the switched-on constraints do not hold
+together (no draw made but the exploration draw)."""
 COMPLETE_EDGES = np.array([(i, j) for i in range(AGENTS) for j in range(i + 1, AGENTS)], dtype=np.int64)
 """The coordination graph's edges when every pair of the four players is one (as `decide` lists them)."""
 _LOW32 = np.uint64(0xFFFFFFFF)
@@ -474,44 +485,23 @@ _S32 = np.uint64(32)
 
 
 @kernel
-def _next32(words: np.ndarray, state: np.ndarray) -> int:
-    """PCG64's `next_uint32` over a lane's pre-drawn outputs; `state` is (next word, has a spare,
-    the spare); -1 when the words are used up."""
-    if state[1]:
-        state[1] = 0
-        return int(state[2])
-    if state[0] >= len(words):
-        return -1
-    word = words[state[0]]
-    state[0] += 1
-    state[1] = 1
-    state[2] = np.int64(word >> _S32)
-    return int(word & _LOW32)
-
-
-@kernel
-def _bounded(words: np.ndarray, state: np.ndarray, size: int) -> int:
-    """`Generator.integers(size)` for 1 < size < 2**32 (Lemire's method on 32-bit draws); -1 when out of words."""
+def _bounded(next32: Any, state: int, size: int) -> int:
+    """`Generator.integers(size)` for 1 < size < 2**32 (Lemire's method on the 32-bit draws
+    `next32(state)` of the generator at `state`)."""
     limit = size  # rng + 1 in numpy's terms
-    draw = _next32(words, state)
-    if draw < 0:
-        return -1
-    m = np.uint64(draw) * np.uint64(limit)
+    m = np.uint64(next32(state)) * np.uint64(limit)
     leftover = int(m & _LOW32)
     if leftover < limit:
         threshold = (0xFFFFFFFF - (limit - 1)) % limit
         while leftover < threshold:
-            draw = _next32(words, state)
-            if draw < 0:
-                return -1
-            m = np.uint64(draw) * np.uint64(limit)
+            m = np.uint64(next32(state)) * np.uint64(limit)
             leftover = int(m & _LOW32)
     return int(m >> _S32)
 
 
 @kernel
-def _pick(weights: np.ndarray, words: np.ndarray, state: np.ndarray, tol: float) -> int:
-    """`selection._pick` with a generator: the best entry, ties (within `tol`) drawn uniformly; -1 when out of words."""
+def _pick(weights: np.ndarray, next32: Any, state: int, tol: float) -> int:
+    """`selection._pick` with a generator: the best entry, ties (within `tol`) drawn uniformly."""
     best = weights[0]
     for w in weights:
         best = max(best, w)
@@ -524,9 +514,7 @@ def _pick(weights: np.ndarray, words: np.ndarray, state: np.ndarray, tol: float)
             ties += 1
     if ties == 1:
         return first
-    chosen = _bounded(words, state, ties)
-    if chosen < 0:
-        return -1
+    chosen = _bounded(next32, state, ties)
     for index in range(len(weights)):
         if weights[index] >= best - tol:
             if chosen == 0:
@@ -572,47 +560,51 @@ def _lane_tables(lane: int, masks: np.ndarray, on: np.ndarray, cc: np.ndarray, k
 
 
 @kernel
-def _exact_lanes(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray,
-                 kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
-                 min_choices: int, words: np.ndarray, draw_state: np.ndarray, tol: float, joints: np.ndarray,
-                 status: np.ndarray) -> None:
-    """Per lane: `linear.problem_from`'s problem solved as `selection.solve_exact(problem, rng=...)`
-    solves it (see above)."""
-    lanes, n, actions = masks.shape
-    mask = np.zeros((n, actions), dtype=np.bool_)
-    ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
-    for lane in range(lanes):
-        _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
-        status[lane] = _solve_four(mask, q_unary[lane], q_pair[lane], ok, words[lane], draw_state[lane], tol,
-                                   joints[lane])
-
-
-@kernel
-def _sample_lanes(masks: np.ndarray, on: np.ndarray, cc: np.ndarray, kind: np.ndarray, agents: np.ndarray,
-                  allowed: np.ndarray, constraint_count: np.ndarray, min_choices: int, words: np.ndarray,
-                  draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
-    """Per lane: a joint action drawn from `linear.problem_from`'s feasible set as
-    `selection.sample_feasible(problem, rng)` draws it (see `_sample_four`)."""
+def _select_lanes(next32: Any, next_double: Any, states: np.ndarray, epsilons: np.ndarray, masks: np.ndarray,
+                  q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray, cc: np.ndarray, kind: np.ndarray, agents: np.ndarray, allowed: np.ndarray, constraint_count: np.ndarray,
+                  min_choices: int, tol: float, joints: np.ndarray, status: np.ndarray, explores: np.ndarray) -> None:
+    """Per lane: `LinearLearner._select` at the first constraint level on `linear.problem_from`'s
+    problem: the exploration draw, then `selection.sample_feasible` or `selection.solve_exact`
+    (see above)."""
     lanes, n, actions = masks.shape
     mask = np.zeros((n, actions), dtype=np.bool_)
     ok = np.ones((len(COMPLETE_EDGES), actions, actions), dtype=np.bool_)
     records = np.zeros((n, actions ** n), dtype=np.int64)
     messages = np.zeros((n, actions ** n), dtype=np.int64)
     for lane in range(lanes):
+        state = int(states[lane])
+        explores[lane] = epsilons[lane] != 0.0 and next_double(state) < epsilons[lane]
         _lane_tables(lane, masks, on, cc, kind, agents, allowed, constraint_count, min_choices, mask, ok)
-        status[lane] = _sample_four(mask, ok, words[lane], draw_state[lane], joints[lane], records, messages)
+        if explores[lane]:
+            status[lane] = _sample_four(mask, ok, next32, state, joints[lane], records, messages)
+        else:
+            status[lane] = _solve_four(mask, q_unary[lane], q_pair[lane], ok, next32, state, tol, joints[lane])
 
 
 @kernel
-def _draw_below(words: np.ndarray, state: np.ndarray, size: int) -> int:
-    """`Generator.integers(size)`: no draw for a single value; -1 when out of words."""
+def _draw_below(next32: Any, state: int, size: int) -> int:
+    """`Generator.integers(size)`: no draw for a single value."""
     if size <= 1:
         return 0
-    return _bounded(words, state, size)
+    return _bounded(next32, state, size)
 
 
 @kernel
-def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.ndarray, joint: np.ndarray,
+def _domains(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each agent's legal actions in order (N, A, the first `sizes[i]` of row i) and their counts."""
+    n, actions = mask.shape
+    doms = np.zeros((n, actions), dtype=np.int64)
+    sizes = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for action in range(actions):
+            if mask[i, action]:
+                doms[i, sizes[i]] = action
+                sizes[i] += 1
+    return doms, sizes
+
+
+@kernel
+def _sample_four(mask: np.ndarray, ok: np.ndarray, next32: Any, state: int, joint: np.ndarray,
                  records: np.ndarray, messages: np.ndarray) -> int:
     """`selection.sample_feasible` of one four-agent problem into `joint`; its status.
 
@@ -623,15 +615,9 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
     table over the bound agents' domains (constant along the agents outside its scope): the same
     counts in any order of products and sums, hence the same draws."""
     n, actions = mask.shape
-    doms = np.zeros((n, actions), dtype=np.int64)
-    sizes = np.zeros(n, dtype=np.int64)
-    for i in range(n):
-        for action in range(actions):
-            if mask[i, action]:
-                doms[i, sizes[i]] = action
-                sizes[i] += 1
-        if sizes[i] == 0:
-            return INFEASIBLE
+    doms, sizes = _domains(mask)
+    if sizes.min() == 0:
+        return INFEASIBLE
     edges = len(COMPLETE_EDGES)
     constrained = np.zeros(edges, dtype=np.bool_)
     bound = np.zeros(n, dtype=np.bool_)
@@ -653,7 +639,14 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
     stride = np.ones(n, dtype=np.int64)
     for i in range(n - 2, -1, -1):
         stride[i] = stride[i + 1] * span[i + 1]
-    total_size = stride[0] * span[0]
+    # Each constrained edge's allowed pairs over the agents' domains (read at every entry).
+    allowed = np.zeros((edges, actions, actions), dtype=np.bool_)
+    for e in range(edges):
+        if constrained[e]:
+            i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
+            for p in range(sizes[i]):
+                for r in range(sizes[j]):
+                    allowed[e, p, r] = ok[e, doms[i, p], doms[j, r]]
     # Min-fill order over the constraint graph of the bound agents (`selection._greedy_order`).
     order = np.zeros(n, dtype=np.int64)
     eliminated = np.zeros(n, dtype=np.bool_)
@@ -689,40 +682,66 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
         eliminated[best] = True
         order[steps] = best
         steps += 1
-    # Sum-product elimination: the constraint factors read from `ok` as they are used, the
-    # messages as dense tables; scopes as bit masks.
-    # (`records` and `messages` are work rows of at least `total_size`; a message is kept at the
-    # entries where its eliminated agent's coordinate is 0, as it is constant along that axis.)
+    # Sum-product elimination, each bucket over its own scope only: the entries of the dense
+    # tables where every agent outside the scope is at 0 (the bucket is constant along them).  A
+    # message is read with its own scope's coordinates alone; scopes are bit masks.
+    # (`records` and `messages` are work rows of at least `total_size`.)
     used = np.zeros(edges, dtype=np.bool_)
     message_scope = np.zeros(n, dtype=np.int64)
+    bucket_scope = np.zeros(n, dtype=np.int64)
     message_alive = np.zeros(n, dtype=np.bool_)
+    factors = np.zeros(edges, dtype=np.int64)
+    incoming = np.zeros(n, dtype=np.int64)
+    reach = np.ones(n, dtype=np.int64)
+    at = np.zeros(n, dtype=np.int64)
     for step in range(steps):
         x = order[step]
         bucket = records[step]
-        bucket[:total_size] = 1
         joined = 1 << x
+        nf, nm = 0, 0
         for e in range(edges):
             i, j = COMPLETE_EDGES[e, 0], COMPLETE_EDGES[e, 1]
             if constrained[e] and not used[e] and (i == x or j == x):
                 used[e] = True
                 joined |= (1 << i) | (1 << j)
-                for index in range(total_size):
-                    p, r = (index // stride[i]) % span[i], (index // stride[j]) % span[j]
-                    if not ok[e, doms[i, p], doms[j, r]]:
-                        bucket[index] = 0
+                factors[nf] = e
+                nf += 1
         for m in range(step):
             if message_alive[m] and message_scope[m] & (1 << x):
                 message_alive[m] = False
                 joined |= message_scope[m]
-                xm = order[m]
-                for index in range(total_size):
-                    bucket[index] *= messages[m, index - ((index // stride[xm]) % span[xm]) * stride[xm]]
-        for index in range(total_size):
-            if (index // stride[x]) % span[x] == 0:
-                count = 0
-                for a in range(span[x]):
-                    count += bucket[index + a * stride[x]]
-                messages[step, index] = count
+                incoming[nm] = m
+                nm += 1
+        for v in range(n):
+            reach[v] = span[v] if joined & (1 << v) else 1
+        for c0 in range(reach[0]):
+            at[0] = c0
+            for c1 in range(reach[1]):
+                at[1] = c1
+                for c2 in range(reach[2]):
+                    at[2] = c2
+                    for c3 in range(reach[3]):
+                        at[3] = c3
+                        index = c0 * stride[0] + c1 * stride[1] + c2 * stride[2] + c3 * stride[3]
+                        value = 1
+                        for f in range(nf):
+                            e = factors[f]
+                            if not allowed[e, at[COMPLETE_EDGES[e, 0]], at[COMPLETE_EDGES[e, 1]]]:
+                                value = 0
+                        for g in range(nm):
+                            m = incoming[g]
+                            read = 0
+                            for v in range(n):
+                                if message_scope[m] & (1 << v):
+                                    read += at[v] * stride[v]
+                            value *= messages[m, read]
+                        bucket[index] = value
+                        summed = index - at[x] * stride[x]
+                        if at[x] == 0:
+                            messages[step, summed] = value
+                        else:
+                            messages[step, summed] += value
+        bucket_scope[step] = joined
         message_scope[step] = joined & ~(1 << x)
         message_alive[step] = True
     feasible = 1
@@ -734,21 +753,17 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
     values = np.zeros(n, dtype=np.int64)
     for v in range(n):
         if not bound[v]:
-            values[v] = _draw_below(words, state, sizes[v])
-            if values[v] < 0:
-                return MORE_WORDS
+            values[v] = _draw_below(next32, state, sizes[v])
     for step in range(steps - 1, -1, -1):
         x = order[step]
         base = 0
         for v in range(n):
-            if v != x and bound[v]:
+            if v != x and bucket_scope[step] & (1 << v):
                 base += values[v] * stride[v]
         total = 0
         for a in range(sizes[x]):
             total += records[step, base + a * stride[x]]
-        u = _draw_below(words, state, total)
-        if u < 0:
-            return MORE_WORDS
+        u = _draw_below(next32, state, total)
         cumulative, chosen = 0, sizes[x] - 1
         for a in range(sizes[x]):
             cumulative += records[step, base + a * stride[x]]
@@ -762,19 +777,13 @@ def _sample_four(mask: np.ndarray, ok: np.ndarray, words: np.ndarray, state: np.
 
 
 @kernel
-def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: np.ndarray, words: np.ndarray,
-                state: np.ndarray, tol: float, joint: np.ndarray) -> int:
+def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: np.ndarray, next32: Any, state: int,
+                tol: float, joint: np.ndarray) -> int:
     """`solve_exact` of one four-agent problem on the complete graph (see above) into `joint`; its status."""
     n, actions = mask.shape
-    doms = np.zeros((n, actions), dtype=np.int64)
-    sizes = np.zeros(n, dtype=np.int64)
-    for i in range(n):
-        for action in range(actions):
-            if mask[i, action]:
-                doms[i, sizes[i]] = action
-                sizes[i] += 1
-        if sizes[i] == 0:
-            return INFEASIBLE
+    doms, sizes = _domains(mask)
+    if sizes.min() == 0:
+        return INFEASIBLE
     s0, s1, s2, s3 = sizes[0], sizes[1], sizes[2], sizes[3]
     u = np.zeros((n, actions))
     for i in range(n):
@@ -794,23 +803,27 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
                 for r in range(sizes[j]):
                     t[e, p, r] = t[e, p, r] + (0.0 if ok[e, doms[i, p], doms[j, r]] else -np.inf)
     e01, e02, e03, e12, e13, e23 = 0, 1, 2, 3, 4, 5
-    t0 = np.empty((s0, s1, s2, s3))
-    m0 = np.full((s1, s2, s3), -np.inf)
-    for a in range(s0):
-        for b in range(s1):
-            for c in range(s2):
-                for d in range(s3):
-                    v = ((u[0, a] + t[e01, a, b]) + t[e02, a, c]) + t[e03, a, d]
-                    t0[a, b, c, d] = v
-                    if a == 0 or v > m0[b, c, d]:
-                        m0[b, c, d] = v
-    t1 = np.empty((s1, s2, s3))
-    m1 = np.full((s2, s3), -np.inf)
+    # The buckets of agents 0 and 1 are not kept: decoding recomputes the one row of each it reads.
+    m0 = np.empty((s1, s2, s3))
     for b in range(s1):
         for c in range(s2):
+            partial = (u[0, 0] + t[e01, 0, b]) + t[e02, 0, c]
             for d in range(s3):
-                v = ((u[1, b] + t[e12, b, c]) + t[e13, b, d]) + m0[b, c, d]
-                t1[b, c, d] = v
+                m0[b, c, d] = partial + t[e03, 0, d]
+    for a in range(1, s0):
+        for b in range(s1):
+            for c in range(s2):
+                partial = (u[0, a] + t[e01, a, b]) + t[e02, a, c]
+                for d in range(s3):
+                    v = partial + t[e03, a, d]
+                    if v > m0[b, c, d]:
+                        m0[b, c, d] = v
+    m1 = np.empty((s2, s3))
+    for b in range(s1):
+        for c in range(s2):
+            partial = u[1, b] + t[e12, b, c]
+            for d in range(s3):
+                v = (partial + t[e13, b, d]) + m0[b, c, d]
                 if b == 0 or v > m1[c, d]:
                     m1[c, d] = v
     t2 = np.empty((s2, s3))
@@ -829,81 +842,72 @@ def _solve_four(mask: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, ok: n
             best = t3[d]
     if not np.isfinite(0.0 + best):
         return INFEASIBLE
-    c3 = _pick(t3, words, state, tol)
-    if c3 < 0:
-        return MORE_WORDS
-    c2 = _pick(t2[:, c3].copy(), words, state, tol)
-    if c2 < 0:
-        return MORE_WORDS
-    c1 = _pick(t1[:, c2, c3].copy(), words, state, tol)
-    if c1 < 0:
-        return MORE_WORDS
-    c0 = _pick(t0[:, c1, c2, c3].copy(), words, state, tol)
-    if c0 < 0:
-        return MORE_WORDS
+    c3 = _pick(t3, next32, state, tol)
+    c2 = _pick(t2[:, c3].copy(), next32, state, tol)
+    row1 = np.empty(s1)
+    for b in range(s1):
+        row1[b] = ((u[1, b] + t[e12, b, c2]) + t[e13, b, c3]) + m0[b, c2, c3]
+    c1 = _pick(row1, next32, state, tol)
+    row0 = np.empty(s0)
+    for a in range(s0):
+        row0[a] = ((u[0, a] + t[e01, a, c1]) + t[e02, a, c2]) + t[e03, a, c3]
+    c0 = _pick(row0, next32, state, tol)
     joint[0], joint[1], joint[2], joint[3] = doms[0, c0], doms[1, c1], doms[2, c2], doms[3, c3]
     return SOLVED
 
 
-def exact_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray,
-                constraint_tables: tuple[np.ndarray, ...], min_choices: int, rngs: Sequence[np.random.Generator],
-                tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
-    """Every lane's joint action as `selection.solve_exact(linear.problem_from(...), rng=rngs[k])`
-    gives it, for four players on the complete graph: masks (L, 4, A), payoffs (L, 4, A) and
-    (L, 6, A, A) on `COMPLETE_EDGES`, the constraint types switched on (L, types), the features'
-    constraint tables (their lanes in the same order).  Returns (joints (L, 4), status (L,)):
-    `SOLVED`, `INFEASIBLE` (no draws made), or `MORE_WORDS` (the lane's generator is as it was:
-    solve it alone).  Each generator ends where `solve_exact` leaves it."""
-    cc, kind, agents, allowed, constraint_count = constraint_tables
-
-    def run(words: np.ndarray, draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
-        _exact_lanes(masks, q_unary, q_pair, on, cc, kind, agents, allowed, constraint_count, min_choices, words,
-                     draw_state, tol, joints, status)
-    return _with_draws(run, rngs, WORDS)
-
-
-def sample_batch(masks: np.ndarray, on: np.ndarray, constraint_tables: tuple[np.ndarray, ...], min_choices: int,
-                 rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-    """`exact_batch` for exploring lanes: each lane's joint action drawn uniformly from its feasible
-    set as `selection.sample_feasible(linear.problem_from(...), rngs[k])` draws it."""
-    cc, kind, agents, allowed, constraint_count = constraint_tables
-
-    def run(words: np.ndarray, draw_state: np.ndarray, joints: np.ndarray, status: np.ndarray) -> None:
-        _sample_lanes(masks, on, cc, kind, agents, allowed, constraint_count, min_choices, words, draw_state, joints,
-                      status)
-    return _with_draws(run, rngs, SAMPLE_WORDS)
-
-
-def _with_draws(run: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None],
-                rngs: Sequence[np.random.Generator], count: int) -> tuple[np.ndarray, np.ndarray]:
-    """`run(words, draw_state, joints, status)` on `count` raw outputs of each lane's generator,
-    drawn beforehand; each generator is then rewound to just after the outputs it used, its spare
-    32-bit half as the kernel left it (or restored whole for a lane that ran out)."""
+def select_batch(masks: np.ndarray, q_unary: np.ndarray, q_pair: np.ndarray, on: np.ndarray,
+                 constraint_tables: tuple[np.ndarray, ...], min_choices: int, rngs: Sequence[np.random.Generator],
+                 epsilons: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every lane's joint action at the first constraint level as `LinearLearner._select` makes it
+    on `linear.problem_from(...)` with `rngs[k]`: exploring with probability `epsilons[k]` (a
+    `rng.random()` draw when it is not 0) by `selection.sample_feasible`, else by
+    `selection.solve_exact`, for four players on the complete graph: masks (L, 4, A), payoffs
+    (L, 4, A) and (L, 6, A, A) on `COMPLETE_EDGES`, the constraint types switched on (L, types),
+    the features' constraint tables.  Returns (joints (L, 4), status (L,): `SOLVED` or
+    `INFEASIBLE`, explores (L,)), each
+    generator where the per-lane learner leaves it."""
     lanes = len(rngs)
-    snapshots = [rng.bit_generator.state for rng in rngs]
-    words = np.stack([rng.bit_generator.random_raw(count) for rng in rngs]) if lanes else np.zeros((0, count), np.uint64)
-    draw_state = np.zeros((lanes, 3), dtype=np.int64)
-    for k, snapshot in enumerate(snapshots):
-        draw_state[k, 1], draw_state[k, 2] = snapshot["has_uint32"], snapshot["uinteger"]
+    cc, kind, agents, allowed, constraint_count = constraint_tables
     joints = np.zeros((lanes, AGENTS), dtype=np.int64)
     status = np.zeros(lanes, dtype=np.int64)
-    run(words, draw_state, joints, status)
+    explores = np.zeros(lanes, dtype=np.bool_)
+    if not lanes:
+        return joints, status, explores
+    next32, next_double, states = draw_functions(rngs)
+    _select_lanes(next32, next_double, states, np.asarray(epsilons, dtype=np.float64), masks, q_unary, q_pair, on, cc,
+                  kind, agents, allowed, constraint_count, min_choices, tol, joints, status, explores)
+    return joints, status, explores
+
+
+def draw_functions(rngs: Sequence[np.random.Generator]) -> tuple[Any, Any, np.ndarray]:
+    """numpy's ctypes functions `next_uint32` and `next_double` of the generators' bit generator
+    (one class: the same C functions for every instance) and each generator's state address."""
+    bit_type = type(rngs[0].bit_generator)
+    states = np.empty(len(rngs), dtype=np.int64)
     for k, rng in enumerate(rngs):
-        generator: Any = rng.bit_generator  # a PCG64 (`advance`)
-        if status[k] == MORE_WORDS:
-            generator.state = snapshots[k]
-            continue
-        unused = count - int(draw_state[k, 0])
-        current = (snapshots[k]["has_uint32"], snapshots[k]["uinteger"])  # `random_raw` leaves the spare half alone
-        if unused:
-            generator.advance(-unused)
-            current = (0, 0)  # `advance` clears the spare half
-        wanted = (int(draw_state[k, 1]), int(draw_state[k, 2]))
-        if current != wanted:
-            state = dict(generator.state)
-            state["has_uint32"], state["uinteger"] = wanted
-            generator.state = state
-    return joints, status
+        bits = rng.bit_generator
+        if type(bits) is not bit_type:
+            raise ValueError(f"the lanes' generators mix bit generators: {bit_type.__name__} and {type(bits).__name__}")
+        states[k] = bits.ctypes.state_address
+    interface = rngs[0].bit_generator.ctypes
+    return interface.next_uint32, interface.next_double, states
+
+
+def row_dots(rows: np.ndarray) -> np.ndarray:
+    """(M,) each row's dot product with itself, as the 1-D `row @ row` computes it: each
+    (1, K) @ (K, 1) product of a batched matmul goes to the same dot routine."""
+    products: np.ndarray = np.matmul(rows[:, None, :], rows[:, :, None])
+    return products[:, 0, 0]
+
+
+@kernel
+def apply_in_order(weights: np.ndarray, steps: np.ndarray, gradients: np.ndarray) -> None:
+    """`weights += steps[m] * gradients[m]` for m = 0, 1, ... in turn, on 1-D weights and (M, K)
+    gradients (each product rounded, then added, as numpy's two operations make it)."""
+    for m in range(len(steps)):
+        for i in range(len(weights)):
+            weights[i] = weights[i] + steps[m] * gradients[m, i]
 
 
 # -- the `aggressive` team over the batch -------------------------------------------------------
@@ -936,9 +940,11 @@ def _on_cells(x: int, y: int, xs: np.ndarray, ys: np.ndarray) -> bool:
 
 @kernel
 def _step_toward(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: np.ndarray, foe_x: np.ndarray,
-                 foe_y: np.ndarray, extra_x: np.ndarray, extra_y: np.ndarray, with_foes: bool) -> int:
+                 foe_y: np.ndarray, extra_x: np.ndarray, extra_y: np.ndarray, with_foes: bool,
+                 into_target: bool) -> int:
     """`Pitch.step_toward`: a step nearer the target (the larger gap's axis first) onto a cell not
-    blocked (own players, opponents when `with_foes`, the extra cells), else STAY."""
+    blocked (own players, but for the target's cell when `into_target`; opponents when
+    `with_foes`; the extra cells), else STAY."""
     gx, gy = tx - x, ty - y
     if gx == 0 and gy == 0:
         return _STAY
@@ -950,8 +956,8 @@ def _step_toward(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: n
         if (a == mx and gx == 0) or (a == my and gy == 0):
             continue
         nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
-        if not (_on_cells(nx, ny, mine_x, mine_y) or (with_foes and _on_cells(nx, ny, foe_x, foe_y))
-                or _on_cells(nx, ny, extra_x, extra_y)):
+        mine = _on_cells(nx, ny, mine_x, mine_y) and not (into_target and nx == tx and ny == ty)
+        if not (mine or (with_foes and _on_cells(nx, ny, foe_x, foe_y)) or _on_cells(nx, ny, extra_x, extra_y)):
             return a
     return _STAY
 
@@ -967,6 +973,7 @@ def _aggressive_lanes(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, done:
     foe_y = np.zeros(f, dtype=np.int64)
     extra_x = np.zeros(4, dtype=np.int64)
     extra_y = np.zeros(4, dtype=np.int64)
+    nowhere = np.zeros(0, dtype=np.int64)
     for lane in range(len(holders)):
         if done[lane]:
             out[lane, :] = _STAY
@@ -1008,35 +1015,16 @@ def _aggressive_lanes(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, done:
                     aside = y + (1 if 2 * y < height else -1)
                     ball = np.array([bx], dtype=np.int64)
                     action = _step_toward(x, y, x, aside, mine_x, mine_y, foe_x, foe_y, ball,
-                                          np.array([by], dtype=np.int64), True)
+                                          np.array([by], dtype=np.int64), True, False)
                 elif _on_cells(x, y, extra_x, extra_y):
                     action = _STAY
                 else:
-                    action = _step_toward(x, y, bx, by, mine_x, mine_y, foe_x, foe_y, extra_x, extra_y, True)
+                    action = _step_toward(x, y, bx, by, mine_x, mine_y, foe_x, foe_y, extra_x, extra_y, True, False)
             else:
                 # Toward the ball, into the opposing carrier's cell once adjacent (a tackle): only
                 # the own players' cells other than the ball's are blocked.
-                action = _step_toward_past(x, y, bx, by, mine_x, mine_y)
+                action = _step_toward(x, y, bx, by, mine_x, mine_y, foe_x, foe_y, nowhere, nowhere, False, True)
             out[lane, i] = _MIRRORED[action] if side == 1 and action < SHOOT else action
-
-
-@kernel
-def _step_toward_past(x: int, y: int, tx: int, ty: int, mine_x: np.ndarray, mine_y: np.ndarray) -> int:
-    """`Pitch.step_toward` with the own players' cells blocked, except the target's."""
-    gx, gy = tx - x, ty - y
-    if gx == 0 and gy == 0:
-        return _STAY
-    mx = _EAST if gx > 0 else _WEST
-    my = _SOUTH if gy > 0 else _NORTH
-    first, second = (mx, my) if abs(gx) >= abs(gy) else (my, mx)
-    for turn in range(2):
-        a = first if turn == 0 else second
-        if (a == mx and gx == 0) or (a == my and gy == 0):
-            continue
-        nx, ny = x + _STEP_X[a], y + _STEP_Y[a]
-        if not (_on_cells(nx, ny, mine_x, mine_y) and not (nx == tx and ny == ty)):
-            return a
-    return _STAY
 
 
 @kernel
