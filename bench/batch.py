@@ -252,8 +252,8 @@ TRAIN_PHASES = {
     "top_level": (("_top_level", "linear.py"),),
     "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py"), ("_learn_batched", "learners/batched.py"),
                       ("_learn_soccer", "learners/batched.py")),
-    "opponent": (("rts_aggressive", "vector.py"), ("act", "ai/soccer"), ("act", "ai/rts"),
-                 ("aggressive_actions", "batched_soccer.py")),
+    "opponent": (("rts_aggressive", "vector.py"), ("rts_aggressive", "batched_opponents.py"), ("act", "ai/soccer"),
+                 ("act", "ai/rts"), ("aggressive_actions", "batched_soccer.py")),
 }
 """Where a batched training tick goes: profile entries (function, file) summed by phase (a
 `solve_maxplus` that the batched selection hands back counts twice, in its caller and itself; it is rare)."""

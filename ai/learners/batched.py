@@ -52,7 +52,7 @@ decides from the lane's observation, built from the batch's arrays (`LaneViews`,
 game's `observe`).  Where a batched tick's time goes is in bench/README.md.
 
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
-`arena.vector.rts_aggressive`, soccer's by `batched_soccer.aggressive_actions`, each tested equal
+`batched_opponents.rts_aggressive`, soccer's by `batched_soccer.aggressive_actions`, each tested equal
 to the team; `noop`); any other team spec is one team
 object per lane, built afresh for each episode and called lane by lane with the single engine's
 observation, as in a match.
@@ -71,7 +71,7 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features, batched_selection, batched_soccer, selection
+from ai.learners import batched_features, batched_opponents, batched_selection, batched_soccer, selection
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain, problem_from
@@ -722,18 +722,12 @@ def _soccer_aggressive(batch: Any) -> np.ndarray:
     return batched_soccer.aggressive_actions(batch, OPPONENT_SIDE)
 
 
-def _rts_aggressive() -> Any:
-    """The RTS `aggressive` over the batch, or None without `arena.vector` (it needs gymnasium, an
-    extra: the team then plays lane by lane)."""
-    try:
-        from arena.vector import rts_aggressive
-    except ImportError:
-        return None
-    return lambda batch: rts_aggressive(batch, OPPONENT_SIDE)
+def _rts_aggressive(batch: Any) -> np.ndarray:
+    return batched_opponents.rts_aggressive(batch, OPPONENT_SIDE)
 
 
 _OPPONENT_MAKERS: dict[str, dict[str, Any]] = {  # game -> spec -> maker; one per BATCHED_OPPONENTS entry
-    "rts": {"aggressive": _rts_aggressive, "noop": lambda: _noop},
+    "rts": {"aggressive": lambda: _rts_aggressive, "noop": lambda: _noop},
     "soccer": {"aggressive": lambda: _soccer_aggressive, "noop": lambda: _noop},
 }
 
