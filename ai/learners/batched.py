@@ -71,7 +71,8 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features, batched_opponents, batched_selection, batched_soccer, selection
+from ai.learners import (batched_features, batched_opponents, batched_sarsa, batched_selection, batched_soccer,
+                         selection)
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain, problem_from
@@ -365,7 +366,8 @@ class BatchedTrainer:
         """Every training lane's SARSA update of its previous step, as `LinearLearner._learn` makes it
         (one-step, team reward, relational weights): the joint features of this tick gathered for all
         lanes at once, each TD error from the weights as they stand before this tick's updates, and
-        the updates applied in lane order."""
+        the updates applied in lane order.  Every product and sum is taken over the lanes in calls
+        that round each lane's as its own would (`batched_sarsa`)."""
         features = self.features
         assert features is not None
         weights = self.learner.weights
@@ -377,14 +379,20 @@ class BatchedTrainer:
         unary[~features.grounded] = 0.0
         lane_of = np.repeat(np.arange(count), np.diff(edge_start))
         pair = features.pair[np.arange(len(edges)), joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]
-        unary_q = (unary @ w_unary).sum(axis=1)
-        pair_q = pair @ w_pair
-        # This tick's unary gradients (its step's update, next tick, takes them) for all lanes at
-        # once, equal to each lane's `phi.sum(axis=0)`; the pair ones lane by lane (`np.add.reduceat`
-        # sums in another order).
+        # Q(s', a') of every lane, summed as `LinearLearner._q` sums it: the unary part in one
+        # product (each lane's (N, Ku) block is multiplied alike), the pair part from one product
+        # over all lanes' edges (with one lane: that lane's own product).
+        next_q = (unary @ w_unary).sum(axis=1)
+        with_edges = np.diff(edge_start) > 0  # (a lane without edges adds no pair part, not even a 0.0)
+        next_q[with_edges] += batched_sarsa.row_sums(pair @ w_pair, edge_start)[with_edges]
+        # This tick's gradients and step norms (its step's update, next tick, takes them), each
+        # lane's `phi.sum(axis=0)` and `g @ g`.
         gradients_unary = unary.sum(axis=1)                                           # (L, Ku)
-        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
-        learning: list[tuple[int, dict[str, Any], float]] = []  # (row, the previous step, its reward)
+        gradients_pair = batched_sarsa.segment_sums(pair, edge_start)                 # (L, Kp)
+        norms = batched_sarsa.squared_norms(gradients_unary) + batched_sarsa.squared_norms(gradients_pair) + 1.0
+        rows: list[int] = []  # the lanes with a previous step to learn, and what it left
+        rewards: list[float] = []
+        previous_steps: list[dict[str, Any]] = []
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
             if not learner.training:
@@ -392,45 +400,31 @@ class BatchedTrainer:
             previous = learner._pending
             reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
             lo, hi = edge_start[k], edge_start[k + 1]
-            gradient_unary = gradients_unary[k]
-            gradient_pair = pair[lo:hi].sum(axis=0) if hi > lo else np.zeros_like(w_pair)
             learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": (unary[k], pair[lo:hi]),
-                                "gradient": (gradient_unary, gradient_pair,
-                                             float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair
-                                                   + 1.0))}
+                                "gradient": (gradients_unary[k], gradients_pair[k], float(norms[k]))}
             if previous is not None:
-                learning.append((k, previous, reward))
-        if not learning:
+                rows.append(k)
+                rewards.append(reward)
+                previous_steps.append(previous)
+        if not rows:
             return
-        # Q(s, a) of every previous step from the weights before this tick's updates, summed as
-        # `LinearLearner._q` sums them: the unary parts in one product (each lane's (N, Ku) block
-        # is multiplied alike), the pair parts lane by lane (a matrix-vector product's rows depend
-        # on the matrix's length, and each lane has its own number of edges).
+        # Q(s, a) of every previous step from the weights before this tick's updates, as `_q` sums it.
         previous_phi = [previous.get("phi") or joint_features(previous["decision"], previous["joint"])
-                        for _, previous, _ in learning]
-        unary_values = (np.stack([phi_unary for phi_unary, _ in previous_phi]) @ w_unary).sum(axis=1)
-        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
-        cap = combined_step_cap(alpha, len(learning))
-        for m, ((k, previous, reward), (phi_unary, phi_pair)) in enumerate(zip(learning, previous_phi)):
-            lo, hi = edge_start[k], edge_start[k + 1]
-            next_q = float(unary_q[k])
-            if hi > lo:
-                next_q += float(pair_q[lo:hi].sum())
-            value = float(unary_values[m])
-            if len(phi_pair):
-                value += float((phi_pair @ w_pair).sum())
-            delta = reward + gamma * next_q - value
-            if "gradient" in previous:
-                gradient_unary, gradient_pair, norm = previous["gradient"]
-            else:
-                gradient_unary = phi_unary.sum(axis=0)
-                gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
-                norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
-            self.lanes[playing[k]]._traces = {"unary": gradient_unary, "pair": gradient_pair}
-            updates.append((alpha * delta / norm * cap, gradient_unary, gradient_pair))
-        for step, gradient_unary, gradient_pair in updates:
-            w_unary += step * gradient_unary
-            w_pair += step * gradient_pair
+                        for previous in previous_steps]
+        value = (np.stack([phi_unary for phi_unary, _ in previous_phi]) @ w_unary).sum(axis=1)
+        with_edges = np.array([len(phi_pair) > 0 for _, phi_pair in previous_phi])
+        value[with_edges] += batched_sarsa.segment_values([phi_pair for _, phi_pair in previous_phi], w_pair)[with_edges]
+        gradients = [previous.get("gradient") or _step_gradient(phi) for previous, phi in zip(previous_steps, previous_phi)]
+        step_unary = np.stack([gradient for gradient, _, _ in gradients])
+        step_pair = np.stack([gradient for _, gradient, _ in gradients])
+        step_norms = np.array([norm for _, _, norm in gradients])
+        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
+        delta = np.array(rewards) + gamma * next_q[rows] - value
+        steps = alpha * delta / step_norms * combined_step_cap(alpha, len(rows))
+        for k, g_unary, g_pair in zip(rows, step_unary, step_pair):
+            self.lanes[playing[k]]._traces = {"unary": g_unary, "pair": g_pair}
+        batched_sarsa.apply_steps(w_unary, steps, step_unary)
+        batched_sarsa.apply_steps(w_pair, steps, step_pair)
 
     def _act_soccer(self, playing: list[int], joint: np.ndarray) -> None:
         """Soccer's joint actions (four players, exact elimination): every lane as `LinearLearner.act`
@@ -697,6 +691,14 @@ def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsi
         if found is not None:
             return np.asarray(found, dtype=np.int64)
     return np.zeros(len(decision.units), dtype=np.int64)
+
+
+def _step_gradient(phi: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, float]:
+    """A step's gradients and norm from its joint features (as `LinearLearner._bottom_gradient`)."""
+    phi_unary, phi_pair = phi
+    gradient_unary = phi_unary.sum(axis=0)
+    gradient_pair = phi_pair.sum(axis=0)
+    return gradient_unary, gradient_pair, float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
 
 
 def _learner_actions(actions: np.ndarray, units: tuple[int, ...]) -> Any:
