@@ -17,8 +17,8 @@ by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_s
    problem is built at once from the features' constraint arrays
    (`batched_selection.build_problems`), and the lanes that do not explore are solved in one
    compiled max-plus call (`batched_selection.solve_batch`), each exactly as
-   `selection.solve_maxplus` solves it, with the lane's own draws; an exploring lane samples its
-   feasible set (`batched_selection.sample_lane`, draw for draw as `selection.sample_feasible`);
+   `selection.solve_maxplus` solves it, with the lane's own draws; the exploring lanes sample their
+   feasible sets in another (`batched_explore.sample_batch`, draw for draw as `selection.sample_feasible`);
    a lane with no feasible joint action tries the unary constraints alone, then none, as
    `LinearLearner._choose_joint`;
 3. each lane's SARSA update of its previous step: the TD errors from the weights as they stand
@@ -71,8 +71,8 @@ from typing import Any
 
 import numpy as np
 
-from ai.learners import (batched_features, batched_opponents, batched_sarsa, batched_selection, batched_soccer,
-                         selection)
+from ai.learners import (batched_explore, batched_features, batched_opponents, batched_sarsa, batched_selection,
+                         batched_soccer, selection)
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain, problem_from
@@ -330,14 +330,19 @@ class BatchedTrainer:
                                                      on & (level <= 1)[:, None, None], features.pair_instances,
                                                      on & (level == 0)[:, None, None], min_choices)
             queued: list[int] = []
+            exploring: list[int] = []
             retry: list[int] = []
             for k in pending:
                 choice = choices[k]
-                rng = choice.learner._rng
-                if choice.epsilon and rng.random() < choice.epsilon:
-                    choice.settle(batched_selection.sample_lane(batch, k, rng), chosen, retry, k)
+                if choice.epsilon and choice.learner._rng.random() < choice.epsilon:
+                    exploring.append(k)
                 else:
                     queued.append(k)
+            # The exploring lanes' samples in one call (each lane's draws come from its own generator,
+            # after its exploration draw above, as `sample_feasible` makes them).
+            sampled = batched_explore.sample_batch(batch, exploring, [choices[k].learner._rng for k in exploring])
+            for k, found in zip(exploring, sampled):
+                choices[k].settle(found, chosen, retry, k)
             subset = batch.subset(queued)
             problems = [partial(batched_selection.coordination_problem, subset, r, choices[k].q_unary, choices[k].q_pair)
                         for r, k in enumerate(queued)]
@@ -345,7 +350,7 @@ class BatchedTrainer:
                                                    iterations)
             for k, found in zip(queued, solved):
                 choices[k].settle(found, chosen, retry, k)
-            pending = retry
+            pending = sorted(retry)
         if self.batched_sarsa:
             self._learn_batched(playing, decisions, chosen, edges, edge_start)
         if not self.batched_sarsa:

@@ -165,7 +165,7 @@ def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_engine_too(tmp_pat
 def test_the_batched_path_is_the_one_that_equals_the_loop(tmp_path, monkeypatch):
     """RTS CGRL takes the batched path (one max-plus kernel call for all lanes, batched problems,
     sampling and SARSA), and with one lane that path still trains exactly as the per-lane loop."""
-    from ai.learners import batched, batched_selection
+    from ai.learners import batched, batched_explore, batched_selection
 
     calls = {"kernel": 0, "sample": 0, "sarsa": 0}
 
@@ -176,7 +176,10 @@ def test_the_batched_path_is_the_one_that_equals_the_loop(tmp_path, monkeypatch)
         return wrapper
 
     monkeypatch.setattr(batched_selection, "maxplus_batch", counted("kernel", batched_selection.maxplus_batch))
-    monkeypatch.setattr(batched_selection, "sample_lane", counted("sample", batched_selection.sample_lane))
+    sample_batch = batched_explore.sample_batch
+    monkeypatch.setattr(batched_explore, "sample_batch",
+                        lambda batch, rows, rngs: (calls.__setitem__("sample", calls["sample"] + bool(rows))
+                                                   or sample_batch(batch, rows, rngs)))
     monkeypatch.setattr(batched.BatchedTrainer, "_learn_batched", counted("sarsa", batched.BatchedTrainer._learn_batched))
     common = dict(game="rts", scenario="10v10", learner="cgrl", opponent="aggressive", episodes=2, seed=11)
     per_lane = _weights(tmp_path, "loop", **common)
