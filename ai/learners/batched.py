@@ -343,11 +343,9 @@ class BatchedTrainer:
             sampled = batched_explore.sample_batch(batch, exploring, [choices[k].learner._rng for k in exploring])
             for k, found in zip(exploring, sampled):
                 choices[k].settle(found, chosen, retry, k)
-            subset = batch.subset(queued)
-            problems = [partial(batched_selection.coordination_problem, subset, r, choices[k].q_unary, choices[k].q_pair)
-                        for r, k in enumerate(queued)]
-            solved = batched_selection.solve_batch(subset, [choices[k].learner._rng for k in queued], problems,
-                                                   iterations)
+            solved = batched_selection.solve_batch(batch, [choices[k].learner._rng for k in queued],
+                                                   partial(_queued_problem, batch, queued, choices), iterations,
+                                                   rows=queued)
             for k, found in zip(queued, solved):
                 choices[k].settle(found, chosen, retry, k)
             pending = sorted(retry)
@@ -657,6 +655,13 @@ class _LaneChoice:
             retry.append(index)
         else:
             chosen[self.lane] = np.zeros(len(self.decision.units), dtype=np.int64)
+
+
+def _queued_problem(batch: batched_selection.ProblemBatch, queued: list[int], choices: list[_LaneChoice],
+                    r: int) -> selection.CoordinationProblem:
+    """The `CoordinationProblem` of the r-th queued lane (for `solve_maxplus`, when it takes over)."""
+    k = queued[r]
+    return batched_selection.coordination_problem(batch, k, choices[k].q_unary, choices[k].q_pair)
 
 
 class _GivenDecisions:

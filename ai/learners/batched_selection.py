@@ -425,14 +425,16 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
 
 @kernel
 def maxplus_batch(U0: np.ndarray, edge_start: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray,
-                  constrained: np.ndarray, draw_start: np.ndarray, uniforms: np.ndarray, iterations: int, tol: float,
-                  polish: int, joints: np.ndarray, status: np.ndarray, used: np.ndarray) -> None:
-    """Solve every problem of the batch (see the module's docs): `joints` (P, N), `status` and
-    `used` (the uniforms each took from its slice ``draw_start[p]:draw_start[p+1]``) per problem."""
-    for p in range(U0.shape[0]):
+                  constrained: np.ndarray, rows: np.ndarray, draw_start: np.ndarray, uniforms: np.ndarray,
+                  iterations: int, tol: float, polish: int, joints: np.ndarray, status: np.ndarray,
+                  used: np.ndarray) -> None:
+    """Solve problems ``rows`` of the batch (see the module's docs): for each r, `joints[r]` (N,),
+    `status[r]` and `used[r]` (the uniforms it took from its slice ``draw_start[r]:draw_start[r+1]``)."""
+    for r in range(len(rows)):
+        p = rows[r]
         lo, hi = edge_start[p], edge_start[p + 1]
-        status[p], used[p] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi],
-                                        uniforms[draw_start[p]:draw_start[p + 1]], iterations, tol, polish, joints[p])
+        status[r], used[r] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi],
+                                        uniforms[draw_start[r]:draw_start[r + 1]], iterations, tol, polish, joints[r])
 
 
 @dataclass
@@ -469,51 +471,51 @@ def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1
                          edge_start, np.concatenate([p.pi for p in problems]).astype(np.int64),
                          np.concatenate([p.pj for p in problems]).astype(np.int64), F,
                          np.concatenate([p.constrained for p in problems]).astype(np.bool_))
-    return solve_batch(batch, [p.rng for p in problems], [p.problem for p in problems], iterations, tol, polish)
+    return solve_batch(batch, [p.rng for p in problems], lambda r: problems[r].problem(), iterations, tol, polish)
 
 
 def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
-                problems: Sequence[Callable[[], selection.CoordinationProblem]], iterations: int, tol: float = 1e-9,
-                polish: int = 3) -> list[np.ndarray | None]:
-    """`solve_lanes` of a `ProblemBatch`: problem k draws from ``rngs[k]``; ``problems[k]()`` is its
-    `CoordinationProblem`, built only when `solve_maxplus` has to take over."""
-    count, n, actions = batch.U0.shape
+                problem: Callable[[int], selection.CoordinationProblem], iterations: int, tol: float = 1e-9,
+                polish: int = 3, rows: Sequence[int] | None = None) -> list[np.ndarray | None]:
+    """`solve_lanes` of problems `rows` of a `ProblemBatch` (all of them, in order, by default):
+    the r-th draws from ``rngs[r]``; ``problem(r)`` builds its `CoordinationProblem`, called only
+    when `solve_maxplus` has to take over."""
+    picked = np.arange(len(batch.U0), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
+    count, n, actions = len(picked), batch.U0.shape[1], batch.U0.shape[2]
     found: list[np.ndarray | None] = [None] * count
     if not count:
         return found
     snapshots = [rng.bit_generator.state for rng in rngs]
-    status, used, joints = _run(batch, rngs, UNIFORMS, iterations, tol, polish)
+    status, used, joints = _run(batch, picked, rngs, UNIFORMS, iterations, tol, polish)
     many = (2 * iterations + n + 1) * n * actions
-    for k, (code, took) in enumerate(zip(status.tolist(), used.tolist())):
-        rng, draws = rngs[k], UNIFORMS
+    for r, (code, took) in enumerate(zip(status.tolist(), used.tolist())):
+        rng, draws = rngs[r], UNIFORMS
         if code == MORE_UNIFORMS:
-            rng.bit_generator.state = snapshots[k]
-            alone = batch.lane(k, rng, problems[k])
-            edges = np.array([0, len(alone.pi)], dtype=np.int64)
-            single = ProblemBatch(alone.U0[None], batch.masks[k:k + 1], edges, alone.pi, alone.pj, alone.F,
-                                  alone.constrained)
-            codes, took_again, again = _run(single, [rng], many, iterations, tol, polish)
-            code, took, draws, joints[k] = int(codes[0]), int(took_again[0]), many, again[0]
+            rng.bit_generator.state = snapshots[r]
+            codes, took_again, again = _run(batch, picked[r:r + 1], [rng], many, iterations, tol, polish)
+            code, took, draws, joints[r] = int(codes[0]), int(took_again[0]), many, again[0]
         if code in (SOLVED, INFEASIBLE):
-            _rewind(rng.bit_generator, snapshots[k], draws - took)
-            found[k] = joints[k].copy() if code == SOLVED else None
+            _rewind(rng.bit_generator, snapshots[r], draws - took)
+            found[r] = joints[r].copy() if code == SOLVED else None
         else:
-            rng.bit_generator.state = snapshots[k]
-            found[k], _ = selection.solve_maxplus(problems[k](), rng, iterations=iterations, tol=tol, polish=polish)
+            rng.bit_generator.state = snapshots[r]
+            found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish)
     return found
 
 
-def _run(batch: ProblemBatch, rngs: Sequence[np.random.Generator], draws: int, iterations: int, tol: float,
-         polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`maxplus_batch` over a batch, `draws` uniforms from each problem's generator: (status, used, joints)."""
-    count, n, _ = batch.U0.shape
-    uniforms = np.concatenate([rng.random(draws) for rng in rngs])
+def _run(batch: ProblemBatch, rows: np.ndarray, rngs: Sequence[np.random.Generator], draws: int, iterations: int,
+         tol: float, polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`maxplus_batch` over problems `rows`, `draws` uniforms from each one's generator: (status, used, joints)."""
+    count, n = len(rows), batch.U0.shape[1]
+    uniforms = np.empty(count * draws)
+    for r, rng in enumerate(rngs):
+        rng.random(out=uniforms[r * draws:(r + 1) * draws])
     draw_start = np.arange(count + 1, dtype=np.int64) * draws
     joints = np.zeros((count, n), dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     used = np.zeros(count, dtype=np.int64)
-    maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, draw_start, uniforms,
-                  iterations, tol, polish, joints, status, used)
+    maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, rows, draw_start,
+                  uniforms, iterations, tol, polish, joints, status, used)
     return status, used, joints
 
 
@@ -586,16 +588,6 @@ class ProblemBatch:
     pj: np.ndarray
     F: np.ndarray
     constrained: np.ndarray
-
-    def subset(self, lanes: Sequence[int]) -> ProblemBatch:
-        """The problems of `lanes`, in that order."""
-        pick = np.asarray(lanes, dtype=np.int64)
-        spans = [np.arange(self.edge_start[k], self.edge_start[k + 1]) for k in pick.tolist()]
-        rows = np.concatenate(spans) if spans else np.zeros(0, dtype=np.int64)
-        edge_start = np.zeros(len(pick) + 1, dtype=np.int64)
-        edge_start[1:] = np.cumsum([len(span) for span in spans])
-        return ProblemBatch(self.U0[pick], self.masks[pick], edge_start, self.pi[rows], self.pj[rows], self.F[rows],
-                            self.constrained[rows])
 
     def lane(self, k: int, rng: np.random.Generator,
              problem: Callable[[], selection.CoordinationProblem]) -> LaneProblem:

@@ -87,7 +87,8 @@ def test_a_problem_short_of_uniforms_runs_again_with_enough(monkeypatch):
     calls = []
     monkeypatch.setattr(batched_selection, "UNIFORMS", 90)  # one decode's worth: almost every problem runs twice
     original = batched_selection._run
-    monkeypatch.setattr(batched_selection, "_run", lambda batch, *rest: calls.append(len(batch.U0)) or original(batch, *rest))
+    monkeypatch.setattr(batched_selection, "_run",
+                        lambda batch, rows, *rest: calls.append(len(rows)) or original(batch, rows, *rest))
     check_random_problems(20, seed=1)
     assert len(calls) > 20 and calls.count(1) > 10, calls
 
@@ -170,10 +171,11 @@ def test_batched_problems_equal_the_learners_problems_on_real_fights():
                 assert (drawn is None) == (want is None) and (drawn is None or np.array_equal(drawn, want))
                 assert _same_generators(mine, theirs)
             compared += 1
-        # A subset in another order solves each problem as it is solved alone.
-        order = list(range(count))[::-1]
+        # Some of the problems, in another order, are each solved as alone.
+        order = list(range(count))[::-2]
         problems = [partial(coordination_problem, batch, k, q_unary[k], q_pairs[k]) for k in order]
-        together = solve_batch(batch.subset(order), [np.random.default_rng(k) for k in order], problems, 8)
+        together = solve_batch(batch, [np.random.default_rng(k) for k in order], lambda r: problems[r](), 8,
+                               rows=order)
         alone = [solve_lanes([batch.lane(k, np.random.default_rng(k), problems[r])], 8)[0] for r, k in enumerate(order)]
         assert all((a is None and b is None) or np.array_equal(a, b) for a, b in zip(together, alone))
     assert compared > 500 and constrained > 40, (compared, constrained)
