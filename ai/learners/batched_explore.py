@@ -22,7 +22,7 @@ pure path (``ARENA_BATCH_PURE=1``) is `sample_lane` itself, lane by lane.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -265,12 +265,13 @@ def sample_batch(batch: ProblemBatch, rows: Sequence[int],
             generator.state = snapshots[r]
             found.append(sample_lane(batch, k, rng))
             continue
-        _with_words(generator, snapshots[r], WORDS - int(draw_state[r, 0]), (int(draw_state[r, 1]), int(draw_state[r, 2])))
+        spare = (int(draw_state[r, 1]), int(draw_state[r, 2]))
+        _with_words(generator, snapshots[r], WORDS - int(draw_state[r, 0]), spare)
         found.append(joints[r] if status[r] == SOLVED else None)
     return found
 
 
-def _with_words(generator: Any, snapshot: dict[str, Any], unused: int, spare: tuple[int, int]) -> None:
+def _with_words(generator: Any, snapshot: Mapping[str, Any], unused: int, spare: tuple[int, int]) -> None:
     """Rewind `generator` over its `unused` raw outputs and give it the kernel's spare 32-bit word."""
     current = (snapshot["has_uint32"], snapshot["uinteger"])  # `random_raw` leaves the spare alone
     if unused:

@@ -174,8 +174,8 @@ def test_batched_problems_equal_the_learners_problems_on_real_fights():
         # Some of the problems, in another order, are each solved as alone.
         order = list(range(count))[::-2]
         problems = [partial(coordination_problem, batch, k, q_unary[k], q_pairs[k]) for k in order]
-        together = solve_batch(batch, [np.random.default_rng(k) for k in order], lambda r: problems[r](), 8,
-                               rows=order)
+        together = solve_batch(batch, [np.random.default_rng(k) for k in order],
+                               lambda r, problems=problems: problems[r](), 8, rows=order)
         alone = [solve_lanes([batch.lane(k, np.random.default_rng(k), problems[r])], 8)[0] for r, k in enumerate(order)]
         assert all((a is None and b is None) or np.array_equal(a, b) for a, b in zip(together, alone))
     assert compared > 500 and constrained > 40, (compared, constrained)
