@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from ai.learners import selection
-from arena.games.batch import kernel
+from arena.games.batch import COMPILED, kernel
 
 SOLVED, INFEASIBLE, FALLBACK, MORE_UNIFORMS = 0, 1, 2, 3
 """A problem's status after `maxplus_batch`: a joint action, provably none, `solve_maxplus`'s turn,
@@ -610,6 +610,9 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     `pair_instances` the pair constraints on the edges as arrays: edge (P,), constraint index (P,)
     and allowed pairs (P, A, A), at most one of a type on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
     for both its agents)."""
+    if COMPILED:
+        return _build_problems_compiled(masks, q_unary, edges, edge_start, q_pair, rules, unary_on, pair_instances,
+                                        pair_on, min_choices)
     applies, allowed, rule_cc = rules
     masks = np.array(masks, dtype=bool)
     floor = np.minimum(min_choices, masks.sum(axis=2))
@@ -634,6 +637,81 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
             constrained[where[chosen]] = True
     U0 = np.where(masks, q_unary, NEG_INF)
     return ProblemBatch(U0, masks, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
+
+
+def _build_problems_compiled(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, edge_start: np.ndarray,
+                             q_pair: np.ndarray, rules: tuple[np.ndarray, np.ndarray, np.ndarray],
+                             unary_on: np.ndarray, pair_instances: tuple[np.ndarray, np.ndarray, np.ndarray],
+                             pair_on: np.ndarray, min_choices: int) -> ProblemBatch:
+    """`build_problems` by `_narrow_masks` and `_forbid_pairs` (the numpy above is the pure path)."""
+    applies, allowed, rule_cc = rules
+    c = np.ascontiguousarray  # one compiled signature, whatever layout numpy gave the views
+    narrowed = np.array(masks, dtype=np.bool_)
+    U0 = np.empty(q_unary.shape)
+    _narrow_masks(narrowed, c(q_unary, dtype=np.float64), c(applies, dtype=np.bool_), c(allowed, dtype=np.bool_),
+                  np.argsort(rule_cc, kind="stable").astype(np.int64), c(rule_cc, dtype=np.int64),
+                  c(unary_on, dtype=np.bool_), min_choices, U0)
+    F = np.array(q_pair, dtype=np.float64)
+    constrained = np.zeros(len(edges), dtype=np.bool_)
+    where, kinds, tables = pair_instances
+    if len(where):
+        lane_of = np.repeat(np.arange(len(edge_start) - 1), np.diff(edge_start))
+        _forbid_pairs(c(where, dtype=np.int64), c(kinds, dtype=np.int64), c(tables, dtype=np.bool_), lane_of,
+                      c(edges, dtype=np.int64), c(pair_on, dtype=np.bool_), F, constrained)
+    return ProblemBatch(U0, narrowed, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
+
+
+@kernel
+def _narrow_masks(masks: np.ndarray, q_unary: np.ndarray, applies: np.ndarray, allowed: np.ndarray,
+                  rule_order: np.ndarray, rule_cc: np.ndarray, unary_on: np.ndarray, min_choices: int,
+                  U0: np.ndarray) -> None:
+    """`build_problems`' unary part in place on `masks` (L, N, A), agent by agent: each rule in
+    force, in `rule_order`, narrows the mask when it leaves at least as many actions as the floor
+    (and one); then `U0` the payoffs with -inf on the masked actions."""
+    lanes, agents, actions = masks.shape
+    for k in range(lanes):
+        for n in range(agents):
+            size = 0
+            for a in range(actions):
+                size += masks[k, n, a]
+            floor = min(min_choices, size)
+            for r in rule_order:
+                if not (applies[k, n, r] and unary_on[k, n, rule_cc[r]]):
+                    continue
+                count = 0
+                for a in range(actions):
+                    count += masks[k, n, a] and allowed[k, n, r, a]
+                if count >= floor and count > 0:
+                    for a in range(actions):
+                        masks[k, n, a] = masks[k, n, a] and allowed[k, n, r, a]
+                    floor = min(min_choices, count)
+            for a in range(actions):
+                U0[k, n, a] = q_unary[k, n, a] if masks[k, n, a] else NEG_INF
+
+
+@kernel
+def _forbid_pairs(where: np.ndarray, kinds: np.ndarray, tables: np.ndarray, lane_of: np.ndarray, edges: np.ndarray,
+                  pair_on: np.ndarray, F: np.ndarray, constrained: np.ndarray) -> None:
+    """`build_problems`' pair part in place on `F` and `constrained`: each pair constraint in force
+    for both its agents that forbids some pair puts -inf there (the tables' AND, in any order)."""
+    actions = F.shape[1]
+    for p in range(len(where)):
+        e, kind = where[p], kinds[p]
+        lane, i, j = lane_of[e], edges[e, 0], edges[e, 1]
+        if not (pair_on[lane, i, kind] and pair_on[lane, j, kind]):
+            continue
+        every = True
+        for a in range(actions):
+            for b in range(actions):
+                if not tables[p, a, b]:
+                    every = False
+        if every:
+            continue
+        for a in range(actions):
+            for b in range(actions):
+                if not tables[p, a, b]:
+                    F[e, a, b] = NEG_INF
+        constrained[e] = True
 
 
 def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.ndarray | None:

@@ -190,3 +190,33 @@ def test_the_interpreted_kernel_agrees_too():
     done = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True,
                           env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
     assert done.returncode == 0 and done.stdout.strip() == "45", done.stderr[-2000:]
+
+
+@pytest.mark.skipif(not COMPILED and os.environ.get("CI") != "true", reason="numba is not installed: numpy builds them")
+def test_the_compiled_problem_building_equals_the_numpy_path(monkeypatch):
+    """`build_problems` compiled (`_narrow_masks`, `_forbid_pairs`) and with numpy (the pure path)
+    give the same arrays, -inf and signed zeros included, on real fights under random switches."""
+    g = np.random.default_rng(6)
+    compared = narrowed = forbidden = 0
+    for tick, features, decisions in _fight_states(lanes=8, ticks=100):
+        count, (n, actions) = len(decisions), decisions[0].mask.shape
+        edge_start = np.concatenate([[0], np.cumsum([len(d.edges) for d in decisions])]).astype(np.int64)
+        edges = np.concatenate([d.edges for d in decisions]).reshape(-1, 2)
+        applies, allowed, rule_cc = features.unary_rules
+        q_unary = np.round(g.normal(size=(count, n, actions)), 1)  # rounded: zeros of both signs
+        q_pair = np.round(g.normal(size=(len(edges), actions, actions)), 1)
+        arguments = (np.stack([d.mask for d in decisions]), q_unary, edges, edge_start, q_pair,
+                     (applies & features.grounded[:, None, None], allowed, rule_cc), g.random((count, n, 9)) < 0.7,
+                     features.pair_instances, g.random((count, n, 9)) < 0.7, 2)
+        compiled = build_problems(*arguments)
+        monkeypatch.setattr(batched_selection, "COMPILED", False)
+        numpy_path = build_problems(*arguments)
+        monkeypatch.setattr(batched_selection, "COMPILED", True)
+        for name in ("U0", "masks", "edge_start", "pi", "pj", "F", "constrained"):
+            a, b = getattr(compiled, name), getattr(numpy_path, name)
+            assert a.shape == b.shape and a.dtype == b.dtype, (tick, name)
+            assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b)), (tick, name)
+        compared += count
+        narrowed += int((compiled.masks != arguments[0]).any(axis=2).sum())
+        forbidden += int(compiled.constrained.sum())
+    assert compared > 400 and narrowed > 100 and forbidden > 50, (compared, narrowed, forbidden)
