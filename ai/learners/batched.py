@@ -65,7 +65,7 @@ match at a time.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
 
@@ -168,6 +168,10 @@ class BatchedTrainer:
                                                            instances=not self.batched_selection)
                          if batched_features.supports(domain) else self._soccer_features(domain))
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
+        self.fused = (self.batched_sarsa and isinstance(self.features, batched_features.RtsBatchFeatures)
+                      and self.features.fuses(self.learner.weights["pair"] if self.learner.weights else None))
+        """Whether the RTS pair payoffs come from the features' kernel (the pair features are never
+        built: `RtsBatchFeatures.decisions`; each chosen action pair's from `chosen_pair`)."""
         self.soccer_selection = (isinstance(self.features, batched_soccer.SoccerBatchFeatures)
                                  and learner.kind in ("cg", "unary", "cgrl") and self.relational
                                  and learner.team_size == batched_soccer.AGENTS and not learner.per_agent_top
@@ -237,6 +241,8 @@ class BatchedTrainer:
             for lane in playing:
                 learner = self.lanes[lane]
                 done = bool(step.ended[lane])
+                if done and self.fused:
+                    _with_chosen_pair_features(learner)
                 learner.reward(float(step.rewards[lane, LEARNER_SIDE]), step.local_rewards[lane, self._own], done)
                 team = self.lane_opponents[lane]
                 if team is not None and team.learns:
@@ -252,7 +258,9 @@ class BatchedTrainer:
         """Every playing lane's joint action: the learners in lane order, then the opponents."""
         self.views.new_tick()
         if self.features is not None and self.batched_selection:
-            self._act_batched(playing, self.features.decisions(playing), joint)
+            weights = self.learner.weights
+            pair_weights = weights["pair"] if self.fused and weights is not None else None
+            self._act_batched(playing, self.features.decisions(playing, pair_weights=pair_weights), joint)
         elif self.soccer_selection:
             self._act_soccer(playing, joint)
         elif self.features is not None:
@@ -296,7 +304,7 @@ class BatchedTrainer:
         if self.relational:
             q_unary = features.unary @ weights["unary"]
             q_unary[~features.grounded] = 0.0
-            q_pair = features.pair @ weights["pair"]
+            q_pair = features.q_pair if self.fused and features.q_pair is not None else features.pair @ weights["pair"]
         choices: list[_LaneChoice] = []
         for k, (lane, decision) in enumerate(zip(playing, decisions)):
             learner = self.lanes[lane]
@@ -381,7 +389,8 @@ class BatchedTrainer:
         unary = features.unary[np.arange(count)[:, None], np.arange(agents)[None, :], joints]      # (L, N, Ku)
         unary[~features.grounded] = 0.0
         lane_of = np.repeat(np.arange(count), np.diff(edge_start))
-        pair = features.pair[np.arange(len(edges)), joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]
+        xs, ys = joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]
+        pair = features.chosen_pair(xs, ys) if self.fused else features.pair[np.arange(len(edges)), xs, ys]
         # Q(s', a') of every lane, summed as `LinearLearner._q` sums it: the unary part in one
         # product (each lane's (N, Ku) block is multiplied alike), the pair part from one product
         # over all lanes' edges (with one lane: that lane's own product).
@@ -701,6 +710,19 @@ def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsi
         if found is not None:
             return np.asarray(found, dtype=np.int64)
     return np.zeros(len(decision.units), dtype=np.int64)
+
+
+def _with_chosen_pair_features(learner: LinearLearner) -> None:
+    """Give the decision of a lane's pending step (whose pair features were never built) its chosen
+    action pairs' features, for the learner's own last update (`LinearLearner._learn` reads them
+    through `joint_features`): each edge's row at every action pair."""
+    pending = learner._pending
+    if pending is None:
+        return
+    decision, (_, phi_pair) = pending["decision"], pending["phi"]
+    actions = decision.mask.shape[1]
+    pending["decision"] = replace(decision, pair=np.broadcast_to(phi_pair[:, None, None, :],
+                                                                 (len(phi_pair), actions, actions, phi_pair.shape[1])))
 
 
 def _step_gradient(phi: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, float]:

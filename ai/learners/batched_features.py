@@ -77,14 +77,36 @@ class RtsBatchFeatures:
         self.unary = np.zeros((0, len(self.units), domain.n_actions, len(domain.unary_names)))
         """(L, N, A, Ku) the unary features of every lane (a lane that is not `grounded` has zeros in its decision)."""
         self.pair = np.zeros((0, domain.n_actions, domain.n_actions, len(domain.pair_names)))
-        """(E, A, A, Kp) the pair features of all lanes' edges, in lane order (each decision's are a slice)."""
+        """(E, A, A, Kp) the pair features of all lanes' edges, in lane order (each decision's are a
+        slice); with payoffs asked for (`decisions`), a placeholder of NaN (they are never built)."""
+        self.q_pair: np.ndarray | None = None
+        """(E, A, A) the pair payoffs ``pair @ pair_weights`` when `decisions` was given the weights."""
+        self._edge_inputs: EdgeInputs = ()
 
-    def decisions(self, lanes: Sequence[int]) -> list[Decision]:
-        """One `Decision` per lane of `lanes`, in that order."""
+    def fuses(self, pair_weights: np.ndarray | None) -> bool:
+        """Whether `decisions` with these weights gives the pair payoffs instead of the pair features
+        (relational weights, the domain's 9 actions and 9 pair features, `fused_payoffs`)."""
+        return (pair_weights is not None and pair_weights.shape == (len(self.domain.pair_names),) == (9,)
+                and self.domain.n_actions == 9 and fused_payoffs())
+
+    def decisions(self, lanes: Sequence[int], pair_weights: np.ndarray | None = None) -> list[Decision]:
+        """One `Decision` per lane of `lanes`, in that order.  With `pair_weights` (when `fuses`),
+        the pair payoffs go to `q_pair` and the decisions' pair features are NaN placeholders (a
+        caller gets each chosen action pair's features from `chosen_pair`)."""
         with np.errstate(invalid="ignore"):  # a lane without living enemies: inf - inf, then the early return
-            return self._decisions(np.asarray(lanes, dtype=np.int64))
+            return self._decisions(np.asarray(lanes, dtype=np.int64),
+                                   pair_weights if self.fuses(pair_weights) else None)
 
-    def _decisions(self, lanes: np.ndarray) -> list[Decision]:
+    def chosen_pair(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """(E, Kp) the last `decisions` call's pair features of every edge at the action pair
+        (xs[e], ys[e]) of its two marines: ``pair[e, xs[e], ys[e]]``, without the pair features."""
+        out = np.empty((len(xs), len(self.domain.pair_names)))
+        if len(xs):
+            c = np.ascontiguousarray
+            _chosen_edge_terms(*(c(a) for a in self._edge_inputs), c(xs, dtype=np.int64), c(ys, dtype=np.int64), out)
+        return out
+
+    def _decisions(self, lanes: np.ndarray, pair_weights: np.ndarray | None) -> list[Decision]:
         d, batch, own, foe = self.domain, self.batch, self.units, self.foes
         scenario = batch.scenario[lanes]
         x, y, hp = batch.x[lanes], batch.y[lanes], batch.hp[lanes]
@@ -102,7 +124,7 @@ class RtsBatchFeatures:
         n_actions, pair_features = d.n_actions, len(d.pair_names)
         lane_edges = self._all_edges(alive, px, py, either)
         pair, pair_constraints = self._pair_terms(lane_edges, px, py, fx, fy, nx, ny, nearest, dn, dn_next, ready,
-                                                  in_range, near, my_range)
+                                                  in_range, near, my_range, pair_weights)
         self.unary, self.pair = unary, pair
         unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
                                                     reach_after, dc, dc_next)
@@ -153,9 +175,11 @@ class RtsBatchFeatures:
     def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,
                     fy: np.ndarray, nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray,
                     dn_next: np.ndarray, ready: np.ndarray, in_range: np.ndarray, near: np.ndarray,
-                    my_range: np.ndarray) -> tuple[np.ndarray, list[list[ConstraintInstance]]]:
-        """The pair features (all lanes' edges, in lane order) and each lane's pair constraints, as
-        `RtsDomain._pairs` and the pair part of `RtsDomain._constraints` compute them."""
+                    my_range: np.ndarray,
+                    pair_weights: np.ndarray | None) -> tuple[np.ndarray, list[list[ConstraintInstance]]]:
+        """The pair features (all lanes' edges, in lane order; with `pair_weights`, a placeholder and
+        the payoffs in `q_pair`) and each lane's pair constraints, as `RtsDomain._pairs` and the pair
+        part of `RtsDomain._constraints` compute them."""
         d = self.domain
         actions = d.n_actions
         lane = np.concatenate([np.full(len(e), k, dtype=np.int64) for k, e in enumerate(lane_edges)])
@@ -163,10 +187,17 @@ class RtsBatchFeatures:
         i, j = both[:, 0], both[:, 1]
         found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
         self.pair_instances = _no_pair_instances(actions)
+        self._edge_inputs = (lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range)
+        self.q_pair = None if pair_weights is None else np.zeros((len(both), actions, actions))
         if not len(both):
             return np.zeros((0, actions, actions, len(d.pair_names))), found
-        g, spacing, aligning, spacing_allowed = (_fill_edge_terms_compiled if COMPILED else _edge_terms)(
-            lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range, len(d.pair_names))
+        if pair_weights is not None:
+            _, self.q_pair, spacing, aligning, spacing_allowed = _edge_pass(self._edge_inputs, len(d.pair_names),
+                                                                            pair_weights)
+            g = np.broadcast_to(np.nan, (len(both), actions, actions, len(d.pair_names)))
+        else:
+            g, spacing, aligning, spacing_allowed = (_fill_edge_terms_compiled if COMPILED else _edge_terms)(
+                *self._edge_inputs, len(d.pair_names))
         spaced_edges, aligned_edges = np.flatnonzero(spacing), np.flatnonzero(aligning)
         aligned_tables = self._aligned(px, py, fx, fy, nearest, lane[aligned_edges], i[aligned_edges], j[aligned_edges])
         spaced_tables = spacing_allowed[spaced_edges]
@@ -358,28 +389,121 @@ def _fill_edge_terms_compiled(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px
                               my_range: np.ndarray,
                               pair_features: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`_edge_terms` by `_fill_edge_terms`: the outputs allocated here, filled in one compiled pass."""
-    edges, actions = len(lane), nx.shape[2]
-    g = np.empty((edges, actions, actions, pair_features))
+    g, _, spacing, aligning, spacing_allowed = _edge_pass(
+        (lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range), pair_features, None)
+    return g, spacing, aligning, spacing_allowed
+
+
+EdgeInputs = tuple[np.ndarray, ...]
+"""What the edge kernels read: (lane, i, j) of every edge, then px, py (L, N), nx, ny (L, N, A),
+nearest, dn (L, N), dn_next (L, N, A), ready, in_range, near, my_range (L, N)."""
+
+
+def _edge_pass(inputs: EdgeInputs, pair_features: int,
+               pair_weights: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`_fill_edge_terms` over `inputs`: (pair features (E, A, A, Kp), or none (0, A, A, Kp) when
+    `pair_weights` is given, the payoffs ``features @ pair_weights`` (E, A, A) then (else none),
+    spacing, aligning, spacing's allowed pairs)."""
+    edges, actions = len(inputs[0]), inputs[5].shape[2]
+    fused = pair_weights is not None
+    g = np.empty((0 if fused else edges, actions, actions, pair_features))
+    q = np.empty((edges, actions, actions) if fused else (0, actions, actions))
+    weights = np.zeros(pair_features) if pair_weights is None else np.ascontiguousarray(pair_weights, dtype=np.float64)
     spacing, aligning = np.empty(edges, dtype=bool), np.empty(edges, dtype=bool)
     spacing_allowed = np.empty((edges, actions, actions), dtype=bool)
     # Contiguous arguments: one compiled signature, not one per layout numpy happens to give a view.
-    c = np.ascontiguousarray
-    _fill_edge_terms(c(lane), c(i), c(j), c(px), c(py), c(nx), c(ny), c(nearest), c(dn), c(dn_next), c(ready),
-                     c(in_range), c(near), c(my_range), g, spacing, aligning, spacing_allowed)
-    return g, spacing, aligning, spacing_allowed
+    _fill_edge_terms(*(np.ascontiguousarray(a) for a in inputs), g, spacing, aligning, spacing_allowed, weights, q)
+    return g, q, spacing, aligning, spacing_allowed
+
+
+def inline_kernel(fn: Any) -> Any:
+    """`kernel` for a small helper of other kernels: inlined into each (a call per element costs
+    more than the element's work)."""
+    if COMPILED:
+        import numba
+
+        return numba.njit(inline="always", cache=True, nogil=True)(fn)
+    return fn
+
+
+if COMPILED:
+    from numba import types as _types
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+        """``a * b + c`` rounded once (LLVM's fma), as a fused multiply-add instruction makes it."""
+        signature = _types.float64(_types.float64, _types.float64, _types.float64)
+
+        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+            return builder.fma(*args)
+        return signature, codegen
+else:
+    def _fma(a: float, b: float, c: float) -> float:
+        raise RuntimeError("fused payoffs need numba")  # `fused_payoffs` is False without it
+
+
+@inline_kernel
+def _payoff(v0: float, v1: float, v2: float, v3: float, v4: float, v5: float, v6: float, v7: float, v8: float,
+            w: np.ndarray, last: bool) -> float:
+    """``row @ w`` for one row (v0 .. v8) of a 9 x 9 matrix times a vector as numpy's matmul
+    (OpenBLAS's gemv) rounds it: four partial sums over the first eight terms, fused
+    multiply-adds in rows 0 to 7 and not in the `last` (the kernel's tail row), added in pairs
+    (0 + 2) + (1 + 3), then the ninth term fused.  `fused_payoffs` checks it against numpy
+    before the trainer relies on it."""
+    s0, s1, s2, s3 = v0 * w[0], v1 * w[1], v2 * w[2], v3 * w[3]
+    if last:
+        s0, s1, s2, s3 = s0 + v4 * w[4], s1 + v5 * w[5], s2 + v6 * w[6], s3 + v7 * w[7]
+    else:
+        s0, s1, s2, s3 = _fma(v4, w[4], s0), _fma(v5, w[5], s1), _fma(v6, w[6], s2), _fma(v7, w[7], s3)
+    return _fma(v8, w[8], (s0 + s2) + (s1 + s3))
+
+
+@kernel
+def _payoffs(P: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """`out` (M, 9) = ``P @ w`` for P (M, 9, 9), row by row as `_payoff` rounds it."""
+    for m in range(P.shape[0]):
+        for r in range(P.shape[1]):
+            v = P[m, r]
+            out[m, r] = _payoff(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], w, r == P.shape[1] - 1)
+
+
+_FUSED: list[bool] = []
+
+
+def fused_payoffs() -> bool:
+    """Whether `_payoff` rounds as numpy's matmul does on this machine (checked once, on random
+    9 x 9 x 9 products of features' magnitudes): the trainer then takes the pair payoffs from the
+    edge kernel and never builds the pair features (`RtsBatchFeatures.decisions`)."""
+    if not _FUSED:
+        ok = COMPILED
+        if ok:
+            g = np.random.default_rng(0)
+            for scale in (0, 1, 3):
+                P = np.round(g.standard_normal((400, 9, 9)) * 10.0 ** g.integers(-scale, scale + 1, (400, 9, 1)), 2)
+                w = g.standard_normal(9) * 10.0 ** -scale
+                out = np.empty((400, 9))
+                _payoffs(P, w, out)
+                ok = ok and bool(np.array_equal(out, P @ w))
+        _FUSED.append(ok)
+    return _FUSED[0]
 
 
 @kernel
 def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,
                      ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray, ready: np.ndarray,
                      in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray, g: np.ndarray, spacing: np.ndarray,
-                     aligning: np.ndarray, spacing_allowed: np.ndarray) -> None:
+                     aligning: np.ndarray, spacing_allowed: np.ndarray, w: np.ndarray, q: np.ndarray) -> None:
     """`_edge_terms`, element for element the same arithmetic (numba's hypot is the C library's, as
-    numpy's), edge by edge."""
+    numpy's), edge by edge, for marines on integer-valued cells; the features into `g`, or, when `q` has rows, only their payoffs
+    ``features @ w`` into `q` (as numpy's matmul rounds them, `_payoff`).  `_chosen_edge_terms`
+    repeats the features' formulas for one action pair: change them together."""
     actions = nx.shape[2]
+    fused = q.shape[0] > 0
     for e in range(len(lane)):
         k, a, b = lane[e], i[e], j[e]
-        gap = np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+        gx, gy = px[k, a] - px[k, b], py[k, a] - py[k, b]
+        gap, gap2 = np.hypot(gx, gy), gx * gx + gy * gy
         same_target = nearest[k, a] == nearest[k, b]
         ri, rj, dni, dnj = my_range[k, a], my_range[k, b], dn[k, a], dn[k, b]
         focus = 1.0 if same_target and ready[k, a] and ready[k, b] and in_range[k, a] and in_range[k, b] else 0.0
@@ -395,19 +519,65 @@ def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndar
             for y in range(actions):
                 closer_j = 1.0 if dn_next[k, b, y] < dnj else 0.0
                 away_j = 1.0 if dn_next[k, b, y] > dnj else 0.0
-                d_after = np.hypot(nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y])
-                crowd = 1.0 if d_after < 2.0 else 0.0
-                row = g[e, x, y]
-                row[0] = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
-                row[1] = focus if x == 0 and y == 0 else 0.0
-                row[2] = closer_i * closer_j
-                row[3] = closer_i * away_j + away_i * closer_j
-                row[4] = crowd
-                row[5] = min(max(d_after - gap, -1.0), 1.0) * oncoming
-                row[6] = 1.0
-                row[7] = close_now
-                row[8] = engaged
+                ox, oy = nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y]
+                # On integer-valued cells the distances compare as their (exact) squares: the
+                # distance itself is taken only where its value or a tie matters.
+                after2 = ox * ox + oy * oy
+                crowd = 1.0 if after2 < 4.0 else 0.0
+                same_cell = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
+                focused = focus if x == 0 and y == 0 else 0.0
+                together = closer_i * closer_j
+                split = closer_i * away_j + away_i * closer_j
+                if oncoming != 0.0 or after2 == gap2:
+                    spread = min(max(np.hypot(ox, oy) - gap, -1.0), 1.0) * oncoming
+                else:  # the product with 0 is a zero with the difference's sign
+                    spread = -0.0 if after2 < gap2 else 0.0
+                if fused:
+                    q[e, x, y] = _payoff(same_cell, focused, together, split, crowd, spread, 1.0, close_now, engaged,
+                                         w, y == actions - 1)
+                else:
+                    row = g[e, x, y]
+                    row[0] = same_cell
+                    row[1] = focused
+                    row[2] = together
+                    row[3] = split
+                    row[4] = crowd
+                    row[5] = spread
+                    row[6] = 1.0
+                    row[7] = close_now
+                    row[8] = engaged
                 spacing_allowed[e, x, y] = crowd == 0.0
+
+
+@kernel
+def _chosen_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray,
+                       nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
+                       ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray,
+                       xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> None:
+    """`out[e]`: edge e's pair features at its marines' actions ``xs[e]``, ``ys[e]``, what
+    `_fill_edge_terms` writes at ``g[e, xs[e], ys[e]]`` (its formulas, for one action pair)."""
+    for e in range(len(lane)):
+        k, a, b, x, y = lane[e], i[e], j[e], xs[e], ys[e]
+        gap = np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+        same_target = nearest[k, a] == nearest[k, b]
+        ri, dni, dnj = my_range[k, a], dn[k, a], dn[k, b]
+        closer_i = 1.0 if dn_next[k, a, x] < dni else 0.0
+        away_i = 1.0 if dn_next[k, a, x] > dni else 0.0
+        closer_j = 1.0 if dn_next[k, b, y] < dnj else 0.0
+        away_j = 1.0 if dn_next[k, b, y] > dnj else 0.0
+        d_after = np.hypot(nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y])
+        row = out[e]
+        row[0] = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
+        focus = same_target and ready[k, a] and ready[k, b] and in_range[k, a] and in_range[k, b]
+        row[1] = 1.0 if focus and x == 0 and y == 0 else 0.0
+        row[2] = closer_i * closer_j
+        row[3] = closer_i * away_j + away_i * closer_j
+        row[4] = 1.0 if d_after < 2.0 else 0.0
+        oncoming = 1.0 if same_target and dni > ri and dni <= ri + 8 else 0.0
+        row[5] = min(max(d_after - gap, -1.0), 1.0) * oncoming
+        row[6] = 1.0
+        row[7] = 1.0 if gap < 2.0 else 0.0
+        row[8] = 1.0 if in_range[k, a] or in_range[k, b] else 0.0
 
 
 PairInstances = tuple[np.ndarray, np.ndarray, np.ndarray]

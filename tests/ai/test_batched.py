@@ -164,10 +164,12 @@ def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_engine_too(tmp_pat
 
 def test_the_batched_path_is_the_one_that_equals_the_loop(tmp_path, monkeypatch):
     """RTS CGRL takes the batched path (one max-plus kernel call for all lanes, batched problems,
-    sampling and SARSA), and with one lane that path still trains exactly as the per-lane loop."""
-    from ai.learners import batched, batched_explore, batched_selection
+    sampling and SARSA; compiled, the pair payoffs from the features' kernel without the pair
+    features), and with one lane that path still trains exactly as the per-lane loop."""
+    from ai.learners import batched, batched_explore, batched_features, batched_selection
+    from arena.games.batch import COMPILED
 
-    calls = {"kernel": 0, "sample": 0, "sarsa": 0}
+    calls = {"kernel": 0, "sample": 0, "sarsa": 0, "fused": 0}
 
     def counted(name, function):
         def wrapper(*args, **kwargs):
@@ -181,12 +183,15 @@ def test_the_batched_path_is_the_one_that_equals_the_loop(tmp_path, monkeypatch)
                         lambda batch, rows, rngs: (calls.__setitem__("sample", calls["sample"] + bool(rows))
                                                    or sample_batch(batch, rows, rngs)))
     monkeypatch.setattr(batched.BatchedTrainer, "_learn_batched", counted("sarsa", batched.BatchedTrainer._learn_batched))
+    monkeypatch.setattr(batched_features.RtsBatchFeatures, "chosen_pair",
+                        counted("fused", batched_features.RtsBatchFeatures.chosen_pair))
     common = dict(game="rts", scenario="10v10", learner="cgrl", opponent="aggressive", episodes=2, seed=11)
     per_lane = _weights(tmp_path, "loop", **common)
-    assert calls == {"kernel": 0, "sample": 0, "sarsa": 0}
+    assert calls == {"kernel": 0, "sample": 0, "sarsa": 0, "fused": 0}
     _assert_same(per_lane, _weights(tmp_path, "batched", envs=1, **common))
     assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
     assert calls["kernel"] > 100 and calls["sample"] > 10 and calls["sarsa"] > 100, calls
+    assert (calls["fused"] > 100) == (COMPILED and batched_features.fused_payoffs()), calls
 
 
 def test_payoffs_over_the_batch_equal_each_lanes_own_product():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from ai.learners.domain import Decision
 from ai.learners.linear import make_domain
 from ai.learners.rts_domain import RtsDomain
 from arena.games import get_game
-from arena.games.batch import random_actions
+from arena.games.batch import COMPILED, random_actions
 from arena.games.rts.batch import RtsBatch
 from arena.match.actions import read_only_observation
 from rts_fights import step_a_fight
@@ -196,3 +198,36 @@ def test_the_compiled_unary_terms_equal_the_numpy_path():
                 ungrounded += int((~grounded).sum())
             step_a_fight(batch, policy)
     assert compared > 600 and ungrounded > 100, (compared, ungrounded)
+
+
+@pytest.mark.skipif(not COMPILED and os.environ.get("CI") != "true", reason="numba is not installed: no fused payoffs")
+def test_the_fused_pair_payoffs_equal_numpys_product_of_the_features():
+    """With the pair weights, `decisions` gives the payoffs `pair @ w` of the features it did not
+    build, bit for bit, and `chosen_pair` each edge's features at any action pair; the same
+    constraints and decisions otherwise."""
+    from ai.learners.batched_features import fused_payoffs
+
+    assert fused_payoffs(), "the fused payoffs do not round as numpy's matmul on this machine"
+    game = get_game("rts")
+    config = game.make_config("10v10")
+    batch = RtsBatch(config, 8, seed=13, auto_reset=True)
+    domain = make_domain("rts", config)
+    built, fused = RtsBatchFeatures(domain, batch, 0, instances=False), RtsBatchFeatures(domain, batch, 0, instances=False)
+    policy = np.random.default_rng(8)
+    compared = 0
+    for _ in range(120):
+        lanes = np.flatnonzero(~batch.done).tolist()
+        w = np.round(policy.normal(size=9), int(policy.integers(0, 4))) * 10.0 ** policy.integers(-3, 2)
+        want, got = built.decisions(lanes), fused.decisions(lanes, pair_weights=w)
+        assert built.q_pair is None and fused.q_pair is not None
+        product = built.pair @ w
+        assert np.array_equal(fused.q_pair, product) and np.array_equal(np.signbit(fused.q_pair), np.signbit(product))
+        xs, ys = (policy.integers(0, 9, len(built.pair)) for _ in range(2))
+        assert np.array_equal(fused.chosen_pair(xs, ys), built.pair[np.arange(len(xs)), xs, ys])
+        for a, b in zip(built.pair_instances, fused.pair_instances):
+            assert np.array_equal(a, b)
+        for a, b in zip(want, got):
+            assert np.array_equal(a.edges, b.edges) and np.array_equal(a.unary, b.unary) and np.isnan(b.pair).all()
+        compared += len(product)
+        step_a_fight(batch, policy)
+    assert compared > 3000, compared
