@@ -706,10 +706,25 @@ def _fill_unary_terms_compiled(x: np.ndarray, y: np.ndarray, hp_units: np.ndarra
              np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
              np.empty((lanes, marines, actions), dtype=bool), np.empty((lanes, marines)),
              np.empty((lanes, marines, actions)), np.empty(lanes, dtype=bool))
+    # The integer squared ranges the reaches are the roots of (-1 where one is not: `_within` then
+    # compares the distances themselves).
+    range2 = np.rint(reach * reach)
+    range2[np.sqrt(range2) != reach] = -1.0
     c = np.ascontiguousarray  # one compiled signature, whatever layout numpy gave the views
-    _fill_unary_terms(c(x), c(y), c(hp_units), c(cooldown), c(max_hp), c(reach), c(geometry), c(own), c(foe), c(dx),
-                      c(dy), c(is_hold), *terms)
+    _fill_unary_terms(c(x), c(y), c(hp_units), c(cooldown), c(max_hp), c(reach), range2, c(geometry), c(own), c(foe),
+                      c(dx), c(dy), c(is_hold), *terms)
     return terms
+
+
+@inline_kernel
+def _within(gx: float, gy: float, squared: float, range2: float, reach: float) -> bool:
+    """``np.hypot(gx, gy) <= reach`` for integer-valued offsets (`squared` = gx**2 + gy**2, exact)
+    and ``reach = sqrt(range2)`` of an integer `range2` (-1: none): where the squares differ, the
+    roots of two integers below 2**40 are farther apart than hypot's rounding, so only a tie (or
+    no integer range) needs the distance itself."""
+    if range2 >= 0.0 and squared != range2:
+        return squared < range2
+    return bool(np.hypot(gx, gy) <= reach)
 
 
 def _clip(value: float, low: float, high: float) -> float:
@@ -726,19 +741,28 @@ _clip_value = kernel(_clip)
 
 @kernel
 def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldown: np.ndarray, max_hp: np.ndarray,
-                      reach: np.ndarray, geometry: np.ndarray, own: np.ndarray, foe: np.ndarray, dx: np.ndarray,
+                      reach: np.ndarray, range2: np.ndarray, geometry: np.ndarray, own: np.ndarray, foe: np.ndarray, dx: np.ndarray,
                       dy: np.ndarray, is_hold: np.ndarray, unary: np.ndarray, local_top: np.ndarray, top: np.ndarray,
                       nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
                       ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, wounded: np.ndarray,
                       reach_after: np.ndarray, dc: np.ndarray, dc_next: np.ndarray, grounded: np.ndarray) -> None:
     """`_unary_terms`, element for element the same arithmetic (the same C library's hypot; sums of
-    integer-valued floats, exact in any order), lane by lane; `unary` and `local_top` come zeroed."""
+    integer-valued floats, exact in any order), lane by lane; `unary` and `local_top` come zeroed.
+    `reach` is ``sqrt(range2)`` (-1 where a reach is not a root); whether a step's enemy is within
+    a range is decided on the exact squared distance (`_within`)."""
     lanes, marines, actions = nx.shape
     units, foes = x.shape[1], len(foe)
     d_now = np.empty(foes)
-    d_next = np.empty((actions, foes))
+    foe_x, foe_y, foe_reach, foe_range2 = np.empty(foes), np.empty(foes), np.empty(foes), np.empty(foes)
     for k in range(lanes):
         width, height = geometry[k, 0], geometry[k, 1]
+        living = 0
+        for f in range(foes):
+            v = foe[f]
+            if hp_units[k, v] > 0:
+                foe_x[living], foe_y[living] = float(x[k, v]), float(y[k, v])
+                foe_reach[living], foe_range2[living] = reach[k, v], range2[k, v]
+                living += 1
         count, foes_alive = 0, 0
         sum_x, sum_y, own_hp, own_max, foe_hp, foe_max = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for n in range(marines):
@@ -764,7 +788,7 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
         for n in range(marines):
             u = own[n]
             px, py = float(x[k, u]), float(y[k, u])
-            my_range = reach[k, u]
+            my_range, my_range2 = reach[k, u], range2[k, u]
             is_alive = hp_units[k, u] > 0
             best, best_d, in_reach, threats = 0, np.inf, False, 0
             for f in range(foes):
@@ -813,25 +837,23 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
                 ay = _clip_value(py + dy[a], 0.0, float(height - 1))
                 nx[k, n, a], ny[k, n, a] = ax, ay
                 reach_next, threat_next = False, 0
-                for f in range(foes):
-                    v = foe[f]
-                    if hp_units[k, v] > 0:
-                        d_next[a, f] = np.hypot(ax - float(x[k, v]), ay - float(y[k, v]))
-                    else:
-                        d_next[a, f] = np.inf
-                    if d_next[a, f] <= my_range:
+                for m in range(living):  # the living enemies (a dead one is infinitely far)
+                    gx, gy = ax - foe_x[m], ay - foe_y[m]
+                    squared = gx * gx + gy * gy
+                    if _within(gx, gy, squared, my_range2, my_range):
                         reach_next = True
-                    if d_next[a, f] <= reach[k, v]:
+                    if _within(gx, gy, squared, foe_range2[m], foe_reach[m]):
                         threat_next += 1
                 reach_after[k, n, a] = reach_next
-                dn_next[k, n, a] = d_next[a, best]
+                v = foe[best]
+                dn_next[k, n, a] = np.hypot(ax - float(x[k, v]), ay - float(y[k, v])) if hp_units[k, v] > 0 else np.inf
                 centre_next = np.hypot(ax - cx, ay - cy)
                 dc_next[k, n, a] = centre_next
                 if not is_alive:
                     continue  # a dead marine's features are zero
                 hold = 1.0 if is_hold[a] else 0.0
                 move = 1.0 - hold
-                delta = _clip_value((d_next[a, best] - best_d) / 1.5, -1.0, 1.0)
+                delta = _clip_value((dn_next[k, n, a] - best_d) / 1.5, -1.0, 1.0)
                 threat = threat_next / 4.0
                 cooling_in_range = 1.0 if (not is_ready) and in_reach else 0.0
                 far_f, near_f = (1.0 if is_far else 0.0), (1.0 if is_near else 0.0)
