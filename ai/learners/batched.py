@@ -294,6 +294,7 @@ class BatchedTrainer:
         team = len(self._own)
         on = np.zeros((len(playing), team, constraint_types), dtype=bool)
         team_switches: list[tuple[int, list[int], list[bool]]] = []  # (lane, constraint types, on)
+        allowed = self.learner.allowed_constraints()
         edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
         edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
         edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
@@ -309,7 +310,9 @@ class BatchedTrainer:
         for k, (lane, decision) in enumerate(zip(playing, decisions)):
             learner = self.lanes[lane]
             epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
-            switches = learner._top_level(decision) if kind in ("unary", "cgrl") else None
+            switches = (None if kind not in ("unary", "cgrl")
+                        else learner._top_level(decision) if learner.per_agent_top
+                        else _team_top_level(learner, decision, allowed))
             if isinstance(switches, np.ndarray):
                 on[k] = switches
             elif switches:
@@ -710,6 +713,43 @@ def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsi
         if found is not None:
             return np.asarray(found, dtype=np.int64)
     return np.zeros(len(decision.units), dtype=np.int64)
+
+
+def _team_top_level(learner: LinearLearner, decision: Decision, allowed: list[int]) -> dict[int, bool]:
+    """`learner._top_level(decision)` for a team-level top level (the constraint switches kept for
+    `top_period` ticks, then chosen again and the SMDP update made), the same arithmetic and draws:
+    each ``top[r] @ decision.top`` from one `np.vecdot` (which takes the same dot product per row)
+    instead of one product per constraint type."""
+    state = learner._top
+    if state is None or state["age"] >= learner.config.top_period:
+        weights = learner.weights
+        assert weights is not None
+        values = np.vecdot(weights["top"], decision.top)                    # (1 + C,) each row's `@`
+        # `LinearLearner._choose_switches`:
+        greedy = {c: float(values[c + 1]) >= 0 for c in allowed}
+        switches = dict(greedy)
+        config = learner.config
+        flip = config.epsilon_top / max(1, len(greedy)) if learner.training else 0.0
+        if switches and learner.training and learner._rng.random() < config.epsilon_top:
+            flipped = list(switches)[int(learner._rng.integers(len(switches)))]
+            switches[flipped] = not switches[flipped]
+        centred = {c: float(on) - ((1.0 - flip) if greedy[c] else flip) for c, on in switches.items()}
+        if learner.training and state is not None:  # `LinearLearner._learn_top`, not terminal
+            previous_values = np.vecdot(weights["top"], state["decision"].top)
+            delta = (state["reward"] + state["discount"] * _top_value(values, centred)
+                     - _top_value(previous_values, state["centred"]))
+            learner._update_top(state["decision"], state["centred"], delta)
+            learner._top_decay = state["discount"] * config.trace_lambda
+        state = learner._top = {"decision": decision, "switches": switches, "centred": centred, "age": 0,
+                                "reward": 0.0, "discount": 1.0}
+    state["age"] += 1
+    switched: dict[int, bool] = state["switches"]
+    return switched
+
+
+def _top_value(values: np.ndarray, centred: dict[int, float]) -> float:
+    """`LinearLearner._top_value` from the rows' products `values` (``top[r] @ decision.top``)."""
+    return float(values[0] + sum(x * values[c + 1] for c, x in centred.items()))
 
 
 def _with_chosen_pair_features(learner: LinearLearner) -> None:
