@@ -152,20 +152,22 @@ class RtsBatchFeatures:
     def _all_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.ndarray) -> list[np.ndarray]:
         """`RtsDomain._pairs`'s edges of every lane (none where `grounded` is False): each living
         marine to its `NEIGHBOURS` nearest living teammates within `EDGE_RADIUS` (agent indices,
-        sorted).  The lanes with as many living marines go at once: the same distances, and the
-        same sort of rows of the same length as the domain's."""
+        sorted).  Compiled, lane by lane (`_lane_edges`); with numpy, the lanes with as many living
+        marines at once: the same distances, and the same stable order of each row as the domain's."""
+        if COMPILED:
+            lanes, agents = alive.shape
+            pairs = np.empty((lanes * agents * NEIGHBOURS, 2), dtype=np.int64)
+            ends = np.empty(lanes, dtype=np.int64)
+            c = np.ascontiguousarray
+            _lane_edges(c(alive), c(px, dtype=np.float64), c(py, dtype=np.float64), c(grounded), pairs, ends)
+            starts = np.concatenate([[0], ends[:-1]]).tolist()
+            return [pairs[start:end] for start, end in zip(starts, ends.tolist())]
         edges = [np.zeros((0, 2), dtype=np.int64) for _ in range(len(alive))]
         living = alive.sum(axis=1)
         for count in np.unique(living[grounded & (living >= 2)]).tolist():
             group = np.flatnonzero(grounded & (living == count))
             live = np.nonzero(alive[group])[1].reshape(len(group), count)             # (G, c), ascending
-            if COMPILED:
-                gap = _living_gaps(np.ascontiguousarray(px[group]), np.ascontiguousarray(py[group]), live)
-                # A stable sort, as the domain's: ties go to the lower index on every machine.
-                order = np.ascontiguousarray(np.argsort(gap, axis=2, kind="stable")[:, :, :NEIGHBOURS])
-                pairs, ends = _nearest_pairs(gap, order, live)
-            else:
-                pairs, ends = _nearest_pairs_numpy(px[group], py[group], live)
+            pairs, ends = _nearest_pairs_numpy(px[group], py[group], live)
             start = 0
             for k_group, end in zip(group.tolist(), ends.tolist()):
                 edges[k_group] = pairs[start:end]
@@ -280,8 +282,7 @@ class RtsBatchFeatures:
 def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The edges of lanes with as many living marines (`live` (G, c) their agents, ascending): each
     living marine to its `NEIGHBOURS` nearest within `EDGE_RADIUS`, as (agent, agent) rows by lane
-    then (i, j), and where each lane's rows end; with numpy (the pure path of `_living_gaps` and
-    `_nearest_pairs`)."""
+    then (i, j), and where each lane's rows end; with numpy (the pure path of `_lane_edges`)."""
     count = live.shape[1]
     lx, ly = np.take_along_axis(px, live, 1), np.take_along_axis(py, live, 1)
     gap = np.hypot(lx[:, :, None] - lx[:, None, :], ly[:, :, None] - ly[:, None, :])
@@ -297,41 +298,46 @@ def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tu
 
 
 @kernel
-def _living_gaps(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> np.ndarray:
-    """(G, c, c) the distances between the living marines `live` of each lane, infinite to itself."""
-    lanes, count = live.shape
-    gap = np.empty((lanes, count, count))
-    for g in range(lanes):
-        for r in range(count):
-            for m in range(count):
-                a, b = live[g, r], live[g, m]
-                gap[g, r, m] = np.inf if r == m else np.hypot(px[g, a] - px[g, b], py[g, a] - py[g, b])
-    return gap
-
-
-@kernel
-def _nearest_pairs(gap: np.ndarray, order: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`_nearest_pairs_numpy`'s edges from the distances and numpy's order of each row."""
-    lanes, count = live.shape
-    chosen = np.zeros((count, count), dtype=np.bool_)
-    pairs = np.empty((lanes * count * count, 2), dtype=np.int64)
-    ends = np.empty(lanes, dtype=np.int64)
+def _lane_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.ndarray, pairs: np.ndarray,
+                ends: np.ndarray) -> None:
+    """`_nearest_pairs_numpy`'s edges of every grounded lane into `pairs` (lane by lane, each lane's
+    (i, j) ascending), `ends[k]` where lane k's end: each living marine's `NEIGHBOURS` nearest in
+    a stable order (the lowest index first among equal distances: what a stable argsort's first
+    entries are), kept within `EDGE_RADIUS`."""
+    lanes, agents = alive.shape
+    live = np.empty(agents, dtype=np.int64)
+    gap = np.empty((agents, agents))
+    chosen = np.zeros((agents, agents), dtype=np.bool_)
+    taken = np.zeros(agents, dtype=np.bool_)
     n = 0
-    for g in range(lanes):
-        chosen[:, :] = False
-        for r in range(count):
-            for k in range(order.shape[2]):
-                m = order[g, r, k]
-                if gap[g, r, m] <= EDGE_RADIUS:
-                    chosen[r, m] = True
-                    chosen[m, r] = True
-        for r in range(count):
-            for m in range(r + 1, count):
-                if chosen[r, m]:
-                    pairs[n, 0], pairs[n, 1] = live[g, r], live[g, m]
-                    n += 1
-        ends[g] = n
-    return pairs[:n], ends
+    for k in range(lanes):
+        count = 0
+        for a in range(agents):
+            if alive[k, a]:
+                live[count] = a
+                count += 1
+        if grounded[k] and count >= 2:
+            for r in range(count):
+                for m in range(count):
+                    a, b = live[r], live[m]
+                    gap[r, m] = np.inf if r == m else np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+            chosen[:count, :count] = False
+            for r in range(count):
+                taken[:count] = False
+                for _ in range(min(NEIGHBOURS, count)):
+                    best = -1
+                    for m in range(count):
+                        if not taken[m] and (best < 0 or gap[r, m] < gap[r, best]):
+                            best = m
+                    taken[best] = True
+                    if gap[r, best] <= EDGE_RADIUS:
+                        chosen[r, best] = chosen[best, r] = True
+            for r in range(count):
+                for m in range(r + 1, count):
+                    if chosen[r, m]:
+                        pairs[n, 0], pairs[n, 1] = live[r], live[m]
+                        n += 1
+        ends[k] = n
 
 
 def _edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,

@@ -114,7 +114,7 @@ def test_every_lanes_edges_equal_the_domains_on_random_squads():
 
 
 def test_the_compiled_edges_equal_the_numpy_path(monkeypatch):
-    """`_living_gaps` and `_nearest_pairs` (numba, around numpy's sort) give `_nearest_pairs_numpy`'s edges."""
+    """`_lane_edges` (numba) gives `_nearest_pairs_numpy`'s edges (numpy's stable sort of each row)."""
     import ai.learners.batched_features as module
 
     g = np.random.default_rng(2)
