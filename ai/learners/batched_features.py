@@ -184,7 +184,7 @@ class RtsBatchFeatures:
         part of `RtsDomain._constraints` compute them."""
         d = self.domain
         actions = d.n_actions
-        lane = np.concatenate([np.full(len(e), k, dtype=np.int64) for k, e in enumerate(lane_edges)])
+        lane = np.repeat(np.arange(len(lane_edges), dtype=np.int64), [len(e) for e in lane_edges])
         both = np.concatenate(lane_edges) if lane_edges else np.zeros((0, 2), dtype=np.int64)
         i, j = both[:, 0], both[:, 1]
         found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
@@ -705,7 +705,7 @@ def _fill_unary_terms_compiled(x: np.ndarray, y: np.ndarray, hp_units: np.ndarra
                                unary_features: int, local_features: int) -> UnaryTerms:
     """`_unary_terms` by `_fill_unary_terms`: the outputs allocated here, filled in one compiled pass."""
     lanes, marines, actions = len(x), len(own), len(dx)
-    terms = (np.zeros((lanes, marines, actions, unary_features)), np.zeros((lanes, marines, local_features)),
+    terms = (np.empty((lanes, marines, actions, unary_features)), np.zeros((lanes, marines, local_features)),
              np.zeros((lanes, 9)), np.empty((lanes, marines, actions)), np.empty((lanes, marines, actions)),
              np.empty((lanes, marines), dtype=np.int64), np.empty((lanes, marines)), np.empty((lanes, marines, actions)),
              np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
@@ -753,7 +753,7 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
                       ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, wounded: np.ndarray,
                       reach_after: np.ndarray, dc: np.ndarray, dc_next: np.ndarray, grounded: np.ndarray) -> None:
     """`_unary_terms`, element for element the same arithmetic (the same C library's hypot; sums of
-    integer-valued floats, exact in any order), lane by lane; `unary` and `local_top` come zeroed.
+    integer-valued floats, exact in any order), lane by lane; `local_top` comes zeroed.
     `reach` is ``sqrt(range2)`` (-1 where a reach is not a root); whether a step's enemy is within
     a range is decided on the exact squared distance (`_within`)."""
     lanes, marines, actions = nx.shape
@@ -855,8 +855,10 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
                 dn_next[k, n, a] = np.hypot(ax - float(x[k, v]), ay - float(y[k, v])) if hp_units[k, v] > 0 else np.inf
                 centre_next = np.hypot(ax - cx, ay - cy)
                 dc_next[k, n, a] = centre_next
-                if not is_alive:
-                    continue  # a dead marine's features are zero
+                if not is_alive:  # a dead marine's features are zero
+                    for feature in range(unary.shape[3]):
+                        unary[k, n, a, feature] = 0.0
+                    continue
                 hold = 1.0 if is_hold[a] else 0.0
                 move = 1.0 - hold
                 delta = _clip_value((dn_next[k, n, a] - best_d) / 1.5, -1.0, 1.0)
