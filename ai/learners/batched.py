@@ -94,6 +94,10 @@ LEARNER_SIDE, OPPONENT_SIDE = 0, 1
 """The learner trains as team 0, as in `ai.learners.train`."""
 
 
+_UNREAD = np.zeros(0)
+"""The units' rewards handed to a learner of the team reward (which never reads them)."""
+
+
 def combined_step_cap(alpha: float, lanes: int) -> float:
     """The factor on each lane's normalised SARSA step when `lanes` lanes update from the same
     weights in one tick.  Their steps add up (alpha * lanes of one lane's, for like features), and
@@ -238,12 +242,15 @@ class BatchedTrainer:
             joint[:] = NOOP
             self._act(playing, joint)
             step = self.batch.step(joint)
+            ended, team_rewards = step.ended.tolist(), step.rewards[:, LEARNER_SIDE].tolist()
             for lane in playing:
                 learner = self.lanes[lane]
-                done = bool(step.ended[lane])
+                done = ended[lane]
                 if done and self.fused:
                     _with_chosen_pair_features(learner)
-                learner.reward(float(step.rewards[lane, LEARNER_SIDE]), step.local_rewards[lane, self._own], done)
+                # (the units' rewards are read by a learner of local rewards only)
+                unit_rewards = step.local_rewards[lane, self._own] if learner.local_reward else _UNREAD
+                learner.reward(team_rewards[lane], unit_rewards, done)
                 team = self.lane_opponents[lane]
                 if team is not None and team.learns:
                     team.reward(float(step.rewards[lane, OPPONENT_SIDE]), step.local_rewards[lane, self._foe], done)
@@ -298,6 +305,7 @@ class BatchedTrainer:
         edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
         edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
         edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
+        starts = edge_start.tolist()
         weights = self.learner.weights
         assert weights is not None
         # Every lane's payoffs in two products, bit-equal to each lane's own `decision.unary @ w`
@@ -318,8 +326,7 @@ class BatchedTrainer:
             elif switches:
                 team_switches.append((k, list(switches), list(switches.values())))
             if self.relational:
-                choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k],
-                                           q_pair[edge_start[k]:edge_start[k + 1]]))
+                choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k], q_pair[starts[k]:starts[k + 1]]))
                 continue
             lane_pair = (learner._pair_values(decision) if len(decision.edges)
                          else np.zeros((0,) + decision.pair.shape[1:3]))
@@ -660,7 +667,7 @@ class _LaneChoice:
     def settle(self, found: np.ndarray | None, chosen: dict[int, np.ndarray], retry: list[int], index: int) -> None:
         """Keep a joint action found at this level, or go on to the next level (`retry` gets `index`)."""
         if found is not None:
-            chosen[self.lane] = np.asarray(found, dtype=np.int64)
+            chosen[self.lane] = found if found.dtype == np.int64 else np.asarray(found, dtype=np.int64)
             return
         self.level += 1
         if self.level < 3:
