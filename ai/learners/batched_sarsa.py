@@ -7,6 +7,8 @@ do (tests/ai/test_batched_sarsa.py holds each equal to the per-lane expression, 
 
 - `segment_sums`: each lane's rows of an (E, K) array summed as ``rows.sum(axis=0)`` sums them
   (row after row, in order), compiled (`arena.games.batch.kernel`), the pure path lane by lane;
+- `row_sums`: each lane's entries summed as ``.sum()`` sums them (numpy's pairwise summation),
+  compiled, the pure path the lanes with as many entries stacked;
 - `segment_values`: each lane's ``(rows @ w).sum()``: the lanes with as many rows are stacked into
   one (G, e, K) product (a stacked product multiplies each matrix as the matrix alone) and summed
   along the rows (each row as a 1-D sum);
@@ -21,6 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ai.learners.batched_selection import _pairwise_sum
 from arena.games.batch import COMPILED, kernel
 
 
@@ -56,10 +59,28 @@ def segment_values(blocks: Sequence[np.ndarray], w: np.ndarray) -> np.ndarray:
     return values
 
 
+@kernel
+def _row_sums(values: np.ndarray, start: np.ndarray, sums: np.ndarray) -> bool:
+    """`row_sums` by numpy's pairwise summation of each lane's entries; False (nothing summed) when
+    a lane has more than one block of them (128)."""
+    for k in range(len(start) - 1):
+        if start[k + 1] - start[k] > 128:
+            return False
+    for k in range(len(start) - 1):
+        lo, hi = start[k], start[k + 1]
+        if hi > lo:
+            sums[k] = _pairwise_sum(values[lo:hi], hi - lo)
+    return True
+
+
 def row_sums(values: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """(L,): each lane's ``float(values[start[k]:start[k+1]].sum())`` (0.0 for none): the lanes with
-    as many entries summed as the rows of one (G, e) array (each row as a 1-D sum)."""
+    """(L,): each lane's ``float(values[start[k]:start[k+1]].sum())`` (0.0 for none): compiled, by
+    numpy's pairwise summation (`batched_selection._pairwise_sum`); with numpy, the lanes with as
+    many entries summed as the rows of one (G, e) array (each row as a 1-D sum)."""
     sums = np.zeros(len(start) - 1)
+    if COMPILED and _row_sums(np.ascontiguousarray(values, dtype=np.float64),
+                              np.ascontiguousarray(start, dtype=np.int64), sums):
+        return sums
     counts = np.diff(start)
     for count in np.unique(counts[counts > 0]).tolist():
         lanes = np.flatnonzero(counts == count)

@@ -68,3 +68,11 @@ def test_squared_norms_and_ordered_steps_equal_the_loop(compiled):
         want += step * gradient
     batched_sarsa.apply_steps(w, steps, gradients)
     assert np.array_equal(w, want)
+
+
+def test_row_sums_of_a_lane_past_one_pairwise_block_equal_its_sum(compiled):
+    rng = np.random.default_rng(4)
+    values = rng.standard_normal(300) * 10.0 ** rng.integers(-4, 5, 300)
+    start = np.array([0, 7, 207, 300], dtype=np.int64)  # 200 entries: numpy's pairwise sum splits them
+    sums = batched_sarsa.row_sums(values, start)
+    assert sums.tolist() == [float(values[a:b].sum()) for a, b in zip(start[:-1], start[1:])]
