@@ -244,6 +244,20 @@ class RtsBatchFeatures:
         """Each lane's unary constraints, marine by marine in the order of `RtsDomain._constraints`."""
         d = self.domain
         narrowing = d.constraints == "narrowing"
+        rule_cc = np.array([CC[name] for name in UNARY_RULES], dtype=np.int64)
+        if COMPILED:
+            lanes, agents, actions = dn_next.shape
+            applies = np.empty((lanes, agents, len(UNARY_RULES)), dtype=np.bool_)
+            allowed_by_rule = np.empty((lanes, agents, len(UNARY_RULES), actions), dtype=np.bool_)
+            c = np.ascontiguousarray
+            _fill_unary_rules(c(alive), c(ready), c(in_range), c(dn), c(dn_next), c(my_range), c(wounded),
+                              c(reach_after), c(dc), c(dc_next), c(d.is_hold), narrowing, applies, allowed_by_rule)
+            self.unary_rules = (applies, allowed_by_rule, rule_cc)
+            found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+            if self.instances:
+                for k, agent, r in np.argwhere(applies).tolist():
+                    found[k].append(ConstraintInstance(int(rule_cc[r]), "unary", (agent,), allowed_by_rule[k, agent, r]))
+            return found
         hold_only, moves = d.is_hold, ~d.is_hold
         away, closer = moves & (dn_next > dn[..., None]), moves & (dn_next < dn[..., None])
         keep_range = hold_only | (moves & reach_after & (dn_next >= dn[..., None]))
@@ -270,13 +284,66 @@ class RtsBatchFeatures:
         applies = np.stack([cond for _, cond, _ in rules], axis=2) & alive[..., None]   # (L, N, rules)
         self.unary_rules = (applies, np.stack([np.broadcast_to(allowed, dn_next.shape) for _, _, allowed in rules], axis=2),
                             np.array([cc for cc, _, _ in rules], dtype=np.int64))
-        found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+        assert [cc for cc, _, _ in rules] == rule_cc.tolist()
+        found = [[] for _ in range(len(alive))]  # (typed above)
         if not self.instances:
             return found
         for k, agent, r in np.argwhere(applies).tolist():
             cc, _, allowed = rules[r]
             found[k].append(ConstraintInstance(cc, "unary", (agent,), allowed[k, agent]))
         return found
+
+
+UNARY_RULES = ("fire_when_ready", "kite_when_cooling", "stand_ground", "advance_when_idle", "shelter_wounded",
+               "wait_when_far", "charge_when_near")
+"""The unary constraints in the order `RtsDomain._constraints` grounds them for a marine."""
+
+
+@kernel
+def _fill_unary_rules(alive: np.ndarray, ready: np.ndarray, in_range: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
+                      my_range: np.ndarray, wounded: np.ndarray, reach_after: np.ndarray, dc: np.ndarray,
+                      dc_next: np.ndarray, is_hold: np.ndarray, narrowing: bool, applies: np.ndarray,
+                      allowed: np.ndarray) -> None:
+    """`_unary_constraints`' arrays marine by marine: where each rule of `UNARY_RULES` applies
+    (L, N, R) and what it allows (L, N, R, A), the same comparisons as its numpy."""
+    lanes, agents, actions = dn_next.shape
+    for k in range(lanes):
+        for n in range(agents):
+            d, r, c = dn[k, n], my_range[k, n], dc[k, n]
+            cooling = not ready[k, n] and in_range[k, n]
+            kite = cooling and d < r - 2
+            far = d > r + CONTACT
+            gathering = False
+            best, best_value = 0, np.inf  # (v1) the move that gathers most, the first on ties
+            for a in range(actions):
+                if dc_next[k, n, a] < c - 0.3:
+                    gathering = True
+                    if dc_next[k, n, a] < best_value:
+                        best, best_value = a, dc_next[k, n, a]
+            gathering = gathering and c > 2.5
+            living = alive[k, n]
+            applies[k, n, 0] = living and ready[k, n] and in_range[k, n]
+            applies[k, n, 1] = living and kite
+            applies[k, n, 2] = living and cooling and not kite
+            applies[k, n, 3] = living and d > r + 6
+            applies[k, n, 4] = living and wounded[k, n] and d <= r + 2
+            applies[k, n, 5] = living and far
+            applies[k, n, 6] = living and not far and not in_range[k, n]
+            for a in range(actions):
+                hold, step = is_hold[a], dn_next[k, n, a]
+                away, closer = not hold and step > d, not hold and step < d
+                hold_in_range = hold or (not hold and reach_after[k, n, a] and step >= d) if narrowing else hold
+                if narrowing:
+                    gather = hold or (not hold and (dc_next[k, n, a] < c - 0.3 if gathering else step >= d))
+                else:
+                    gather = a == best if gathering else hold
+                allowed[k, n, 0, a] = hold_in_range
+                allowed[k, n, 1, a] = away
+                allowed[k, n, 2, a] = hold_in_range
+                allowed[k, n, 3, a] = closer
+                allowed[k, n, 4, a] = away
+                allowed[k, n, 5, a] = gather
+                allowed[k, n, 6, a] = closer
 
 
 def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

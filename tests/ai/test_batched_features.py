@@ -231,3 +231,32 @@ def test_the_fused_pair_payoffs_equal_numpys_product_of_the_features():
         compared += len(product)
         step_a_fight(batch, policy)
     assert compared > 3000, compared
+
+
+@pytest.mark.skipif(not COMPILED and os.environ.get("CI") != "true", reason="numba is not installed: numpy only")
+@pytest.mark.parametrize("library", ["narrowing", "v1"])
+def test_the_compiled_unary_rules_equal_the_numpy_path(library, monkeypatch):
+    """`_fill_unary_rules` (numba) gives `_unary_constraints`' numpy arrays: where each rule applies
+    and what it allows, marine by marine, on real fights."""
+    import ai.learners.batched_features as module
+
+    game = get_game("rts")
+    config = game.make_config("10v10")
+    batch = RtsBatch(config, 6, seed=17, auto_reset=True)
+    features = RtsBatchFeatures(make_domain("rts", config, library), batch, 0)
+    policy = np.random.default_rng(9)
+    applied = 0
+    for _ in range(120):
+        lanes = np.flatnonzero(~batch.done).tolist()
+        monkeypatch.setattr(module, "COMPILED", False)
+        features.decisions(lanes)
+        want = features.unary_rules
+        monkeypatch.setattr(module, "COMPILED", True)
+        features.decisions(lanes)
+        got = features.unary_rules
+        assert want is not None and got is not None
+        for a, b in zip(want, got):
+            assert a.shape == b.shape and np.array_equal(a, b)
+        applied += int(got[0].sum())
+        step_a_fight(batch, policy)
+    assert applied > 1000, applied
