@@ -249,7 +249,7 @@ TRAIN_PHASES = {
                   ("sample_batch", "batched_explore.py"),
                   ("exact_batch", "batched_soccer.py"), ("sample_batch", "batched_soccer.py"),
                   ("_choose_lane", "learners/batched.py")),
-    "top_level": (("_top_level", "linear.py"),),
+    "top_level": (("_top_level", "linear.py"), ("_team_top_level", "learners/batched.py")),
     "sarsa_updates": (("_learn", "linear.py"), ("reward", "linear.py"), ("_learn_batched", "learners/batched.py"),
                       ("_learn_soccer", "learners/batched.py")),
     "opponent": (("rts_aggressive", "vector.py"), ("rts_aggressive", "batched_opponents.py"), ("act", "ai/soccer"),

@@ -11,9 +11,12 @@ A tick, on the batched path (the RTS features over the batch, a centralized lear
 by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_selection`):
 
 1. in lane order, each lane's top level keeps or chooses its constraint switches and makes its
-   SMDP update (as `LinearLearner._top_level`);
+   SMDP update (as `LinearLearner._top_level`; a team-level one by `_team_top_level`, the same
+   arithmetic with one `np.vecdot` per decision);
 2. every lane's payoffs come from the bottom level's weights as they stand at the start of the
-   tick (two products over the batch with relational weights), every lane's coordination
+   tick (two products over the batch with relational weights; compiled, the pair payoffs come
+   from the features' edge kernel, which rounds them as numpy's product and never builds the pair
+   features: `RtsBatchFeatures.decisions` with the pair weights, `BatchedTrainer.fused`), every lane's coordination
    problem is built at once from the features' constraint arrays
    (`batched_selection.build_problems`), and the lanes that do not explore are solved in one
    compiled max-plus call (`batched_selection.solve_batch`), each exactly as
@@ -23,8 +26,9 @@ by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_s
    `LinearLearner._choose_joint`;
 3. each lane's SARSA update of its previous step: the TD errors from the weights as they stand
    before this tick's updates, the updates applied in lane order (`_learn_batched`, for
-   one-step SARSA on the team reward with relational weights; `LinearLearner._learn` lane by
-   lane otherwise).
+   one-step SARSA on the team reward with relational weights, its sums and products over the
+   lanes rounded as each lane's own: `batched_sarsa`; `LinearLearner._learn` lane by lane
+   otherwise).
 
 Soccer's four players (a centralized learner selecting by exact elimination, team-level switches,
 relational weights; `BatchedTrainer.soccer_selection`) take the same three steps with their own
