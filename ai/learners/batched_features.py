@@ -10,6 +10,14 @@ enemy at infinite distance) instead of dropped, and every reduction over them is
 integer-valued coordinates and hit points, counts, minima), so the decisions equal
 `RtsDomain.decide` of the lane's observation to the bit (a test, on random states).
 
+Compiled, the edges, the pair features and the unary constraints' arrays are each one kernel
+over the lanes too (`_lane_edges`, `_fill_edge_terms`, `_fill_unary_rules`; numpy the pure path,
+tested equal).  Given the pair weights (`decisions(..., pair_weights=w)`, the batched trainer's
+RTS path), the edge kernel writes the pair payoffs ``pair @ w`` instead of the pair features,
+each rounded as numpy's matmul rounds it (`_payoff`, checked against numpy once by
+`fused_payoffs`), and `chosen_pair` gives any action pair's features afterwards: the (E, 9, 9, 9)
+features are never built.
+
 It covers the RTS domain as `ai.learners.linear.make_domain` builds it without aiming and with the
 `narrowing` or `v1` library (`supports`); the trainer falls back to `decide` lane by lane for
 aiming, the `random` control library and soccer.
