@@ -530,14 +530,14 @@ def _payoff(v0: float, v1: float, v2: float, v3: float, v4: float, v5: float, v6
     """``row @ w`` for one row (v0 .. v8) of a 9 x 9 matrix times a vector as numpy's matmul
     (OpenBLAS's gemv) rounds it: four partial sums over the first eight terms, fused
     multiply-adds in rows 0 to 7 and not in the `last` (the kernel's tail row), added in pairs
-    (0 + 2) + (1 + 3), then the ninth term fused.  `fused_payoffs` checks it against numpy
+    (0 + 2) + (1 + 3), then the ninth term fused, then added to the output's 0.  `fused_payoffs` checks it against numpy
     before the trainer relies on it."""
     s0, s1, s2, s3 = v0 * w[0], v1 * w[1], v2 * w[2], v3 * w[3]
     if last:
         s0, s1, s2, s3 = s0 + v4 * w[4], s1 + v5 * w[5], s2 + v6 * w[6], s3 + v7 * w[7]
     else:
         s0, s1, s2, s3 = _fma(v4, w[4], s0), _fma(v5, w[5], s1), _fma(v6, w[6], s2), _fma(v7, w[7], s3)
-    return _fma(v8, w[8], (s0 + s2) + (s1 + s3))
+    return 0.0 + _fma(v8, w[8], (s0 + s2) + (s1 + s3))  # (added to the zeroed output: -0.0 comes out 0.0)
 
 
 @kernel
@@ -562,10 +562,12 @@ def fused_payoffs() -> bool:
             g = np.random.default_rng(0)
             for scale in (0, 1, 3):
                 P = np.round(g.standard_normal((400, 9, 9)) * 10.0 ** g.integers(-scale, scale + 1, (400, 9, 1)), 2)
+                P[:20] = -0.0 * g.random((20, 9, 9))  # rows of negative zeros: numpy's products are 0.0
                 w = g.standard_normal(9) * 10.0 ** -scale
                 out = np.empty((400, 9))
                 _payoffs(P, w, out)
-                ok = ok and bool(np.array_equal(out, P @ w))
+                want = P @ w
+                ok = ok and bool(np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want)))
         _FUSED.append(ok)
     return _FUSED[0]
 

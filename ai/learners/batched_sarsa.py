@@ -68,8 +68,8 @@ def _row_sums(values: np.ndarray, start: np.ndarray, sums: np.ndarray) -> bool:
             return False
     for k in range(len(start) - 1):
         lo, hi = start[k], start[k + 1]
-        if hi > lo:
-            sums[k] = _pairwise_sum(values[lo:hi], hi - lo)
+        if hi > lo:  # (numpy adds the pairwise sum to its identity: -0.0 sums to 0.0)
+            sums[k] = 0.0 + _pairwise_sum(values[lo:hi], hi - lo)
     return True
 
 

@@ -260,3 +260,18 @@ def test_the_compiled_unary_rules_equal_the_numpy_path(library, monkeypatch):
         applied += int(got[0].sum())
         step_a_fight(batch, policy)
     assert applied > 1000, applied
+
+
+@pytest.mark.skipif(not COMPILED and os.environ.get("CI") != "true", reason="numba is not installed: no fused payoffs")
+def test_the_payoff_rows_round_as_numpys_matmul_zeros_signs_included():
+    from ai.learners.batched_features import _payoffs
+
+    g = np.random.default_rng(12)
+    P = np.round(g.standard_normal((300, 9, 9)), 1) * 10.0 ** g.integers(-4, 5, (300, 9, 1))
+    P[:50] *= -0.0  # rows of signed zeros: numpy's product adds them to a zeroed output
+    P[50:60, :, :8] = 0.0
+    for w in (g.standard_normal(9), -np.abs(g.standard_normal(9)), np.zeros(9)):
+        out = np.empty((300, 9))
+        _payoffs(P, w, out)
+        want = P @ w
+        assert np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want))

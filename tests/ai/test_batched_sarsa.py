@@ -76,3 +76,12 @@ def test_row_sums_of_a_lane_past_one_pairwise_block_equal_its_sum(compiled):
     start = np.array([0, 7, 207, 300], dtype=np.int64)  # 200 entries: numpy's pairwise sum splits them
     sums = batched_sarsa.row_sums(values, start)
     assert sums.tolist() == [float(values[a:b].sum()) for a, b in zip(start[:-1], start[1:])]
+
+
+def test_sums_of_negative_zeros_are_numpys_zeros(compiled):
+    """numpy's sums start from its identity (0.0 + -0.0 is 0.0): so do the helpers'."""
+    zeros = np.full((12, 9), -0.0)
+    start = np.array([0, 1, 3, 12], dtype=np.int64)
+    for got, want in ((batched_sarsa.segment_sums(zeros, start), [zeros[a:b].sum(axis=0) for a, b in zip(start, start[1:])]),
+                      (batched_sarsa.row_sums(zeros[:, 0], start), [zeros[a:b, 0].sum() for a, b in zip(start, start[1:])])):
+        assert np.array_equal(np.signbit(got), np.signbit(np.array(want)))
