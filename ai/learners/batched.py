@@ -11,20 +11,24 @@ A tick, on the batched path (the RTS features over the batch, a centralized lear
 by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_selection`):
 
 1. in lane order, each lane's top level keeps or chooses its constraint switches and makes its
-   SMDP update (as `LinearLearner._top_level`);
+   SMDP update (as `LinearLearner._top_level`; a team-level one by `_team_top_level`, the same
+   arithmetic with one `np.vecdot` per decision);
 2. every lane's payoffs come from the bottom level's weights as they stand at the start of the
-   tick (two products over the batch with relational weights), every lane's coordination
+   tick (two products over the batch with relational weights; compiled, the pair payoffs come
+   from the features' edge kernel, which rounds them as numpy's product and never builds the pair
+   features: `RtsBatchFeatures.decisions` with the pair weights, `BatchedTrainer.fused`), every lane's coordination
    problem is built at once from the features' constraint arrays
    (`batched_selection.build_problems`), and the lanes that do not explore are solved in one
    compiled max-plus call (`batched_selection.solve_batch`), each exactly as
-   `selection.solve_maxplus` solves it, with the lane's own draws; an exploring lane samples its
-   feasible set (`batched_selection.sample_lane`, draw for draw as `selection.sample_feasible`);
+   `selection.solve_maxplus` solves it, with the lane's own draws; the exploring lanes sample their
+   feasible sets in another (`batched_explore.sample_batch`, draw for draw as `selection.sample_feasible`);
    a lane with no feasible joint action tries the unary constraints alone, then none, as
    `LinearLearner._choose_joint`;
 3. each lane's SARSA update of its previous step: the TD errors from the weights as they stand
    before this tick's updates, the updates applied in lane order (`_learn_batched`, for
-   one-step SARSA on the team reward with relational weights; `LinearLearner._learn` lane by
-   lane otherwise).
+   one-step SARSA on the team reward with relational weights, its sums and products over the
+   lanes rounded as each lane's own: `batched_sarsa`; `LinearLearner._learn` lane by lane
+   otherwise).
 
 Soccer's four players (a centralized learner selecting by exact elimination, team-level switches,
 relational weights; `BatchedTrainer.soccer_selection`) take the same three steps with their own
@@ -52,7 +56,7 @@ decides from the lane's observation, built from the batch's arrays (`LaneViews`,
 game's `observe`).  Where a batched tick's time goes is in bench/README.md.
 
 Opponents: `BATCHED_OPPONENTS` act over the whole batch (the RTS `aggressive` by
-`arena.vector.rts_aggressive`, soccer's by `batched_soccer.aggressive_actions`, each tested equal
+`batched_opponents.rts_aggressive`, soccer's by `batched_soccer.aggressive_actions`, each tested equal
 to the team; `noop`); any other team spec is one team
 object per lane, built afresh for each episode and called lane by lane with the single engine's
 observation, as in a match.
@@ -72,13 +76,14 @@ match at a time.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
 
 import numpy as np
 
-from ai.learners import batched_features, batched_selection, batched_soccer, selection
+from ai.learners import (batched_explore, batched_features, batched_opponents, batched_sarsa, batched_selection,
+                         batched_soccer, selection)
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain, problem_from
@@ -96,6 +101,10 @@ BATCHED_LEARNERS = CENTRALIZED
 """The learners the batched trainer trains (the distributed ones train one match at a time)."""
 BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("aggressive", "noop")}
 """Per game, the opponent specs that act over the whole batch; any other spec plays lane by lane."""
+
+
+_UNREAD = np.zeros(0)
+"""The units' rewards handed to a learner of the team reward (which never reads them)."""
 
 
 def combined_step_cap(alpha: float, lanes: int) -> float:
@@ -180,6 +189,10 @@ class BatchedTrainer:
                                                            instances=not self.batched_selection)
                          if batched_features.supports(domain) else self._soccer_features(domain))
         """The learner's features over the batch, or None: each lane's domain decides from its observation."""
+        self.fused = (self.batched_sarsa and isinstance(self.features, batched_features.RtsBatchFeatures)
+                      and self.features.fuses(self.learner.weights["pair"] if self.learner.weights else None))
+        """Whether the RTS pair payoffs come from the features' kernel (the pair features are never
+        built: `RtsBatchFeatures.decisions`; each chosen action pair's from `chosen_pair`)."""
         self.soccer_selection = (isinstance(self.features, batched_soccer.SoccerBatchFeatures)
                                  and learner.kind in ("cg", "unary", "cgrl") and self.relational
                                  and self.features.complete_graphs and not learner.per_agent_top
@@ -246,10 +259,15 @@ class BatchedTrainer:
             joint[:] = NOOP
             self._act(playing, joint)
             step = self.batch.step(joint)
+            ended, team_rewards = step.ended.tolist(), step.rewards[:, self.side].tolist()
             for lane in playing:
                 learner = self.lanes[lane]
-                done = bool(step.ended[lane])
-                learner.reward(float(step.rewards[lane, self.side]), step.local_rewards[lane, self._own], done)
+                done = ended[lane]
+                if done and self.fused:
+                    _with_chosen_pair_features(learner)
+                # (the units' rewards are read by a learner of local rewards only)
+                unit_rewards = step.local_rewards[lane, self._own] if learner.local_reward else _UNREAD
+                learner.reward(team_rewards[lane], unit_rewards, done)
                 team = self.lane_opponents[lane]
                 if team is not None and team.learns:
                     team.reward(float(step.rewards[lane, self.opponent_side]), step.local_rewards[lane, self._foe], done)
@@ -277,7 +295,9 @@ class BatchedTrainer:
         """Every playing lane's joint action: the learners in lane order, then the opponents."""
         self.views.new_tick()
         if self.features is not None and self.batched_selection:
-            self._act_batched(playing, self.features.decisions(playing), joint)
+            weights = self.learner.weights
+            pair_weights = weights["pair"] if self.fused and weights is not None else None
+            self._act_batched(playing, self.features.decisions(playing, pair_weights=pair_weights), joint)
         elif self.soccer_selection:
             self._act_soccer(playing, joint)
         elif self.features is not None:
@@ -311,9 +331,11 @@ class BatchedTrainer:
         team = len(self._own)
         on = np.zeros((len(playing), team, constraint_types), dtype=bool)
         team_switches: list[tuple[int, list[int], list[bool]]] = []  # (lane, constraint types, on)
+        allowed = self.learner.allowed_constraints()
         edge_start = np.zeros(len(playing) + 1, dtype=np.int64)
         edge_start[1:] = np.cumsum([len(d.edges) for d in decisions])
         edges = np.concatenate([d.edges for d in decisions]).astype(np.int64).reshape(-1, 2)
+        starts = edge_start.tolist()
         weights = self.learner.weights
         assert weights is not None
         # Every lane's payoffs in two products, bit-equal to each lane's own `decision.unary @ w`
@@ -321,19 +343,20 @@ class BatchedTrainer:
         if self.relational:
             q_unary = features.unary @ weights["unary"]
             q_unary[~features.grounded] = 0.0
-            q_pair = features.pair @ weights["pair"]
+            q_pair = features.q_pair if self.fused and features.q_pair is not None else features.pair @ weights["pair"]
         choices: list[_LaneChoice] = []
         for k, (lane, decision) in enumerate(zip(playing, decisions)):
             learner = self.lanes[lane]
             epsilon = learner.config.epsilon_at(learner.episode) if learner.training else 0.0
-            switches = learner._top_level(decision) if kind in ("unary", "cgrl") else None
+            switches = (None if kind not in ("unary", "cgrl")
+                        else learner._top_level(decision) if learner.per_agent_top
+                        else _team_top_level(learner, decision, allowed))
             if isinstance(switches, np.ndarray):
                 on[k] = switches
             elif switches:
                 team_switches.append((k, list(switches), list(switches.values())))
             if self.relational:
-                choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k],
-                                           q_pair[edge_start[k]:edge_start[k + 1]]))
+                choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k], q_pair[starts[k]:starts[k + 1]]))
                 continue
             lane_pair = (learner._pair_values(decision) if len(decision.edges)
                          else np.zeros((0,) + decision.pair.shape[1:3]))
@@ -355,22 +378,25 @@ class BatchedTrainer:
                                                      on & (level <= 1)[:, None, None], features.pair_instances,
                                                      on & (level == 0)[:, None, None], min_choices)
             queued: list[int] = []
+            exploring: list[int] = []
             retry: list[int] = []
             for k in pending:
                 choice = choices[k]
-                rng = choice.learner._rng
-                if choice.epsilon and rng.random() < choice.epsilon:
-                    choice.settle(batched_selection.sample_lane(batch, k, rng), chosen, retry, k)
+                if choice.epsilon and choice.learner._rng.random() < choice.epsilon:
+                    exploring.append(k)
                 else:
                     queued.append(k)
-            subset = batch.subset(queued)
-            problems = [partial(batched_selection.coordination_problem, subset, r, choices[k].q_unary, choices[k].q_pair)
-                        for r, k in enumerate(queued)]
-            solved = batched_selection.solve_batch(subset, [choices[k].learner._rng for k in queued], problems,
-                                                   iterations)
+            # The exploring lanes' samples in one call (each lane's draws come from its own generator,
+            # after its exploration draw above, as `sample_feasible` makes them).
+            sampled = batched_explore.sample_batch(batch, exploring, [choices[k].learner._rng for k in exploring])
+            for k, found in zip(exploring, sampled):
+                choices[k].settle(found, chosen, retry, k)
+            solved = batched_selection.solve_batch(batch, [choices[k].learner._rng for k in queued],
+                                                   partial(_queued_problem, batch, queued, choices), iterations,
+                                                   rows=queued)
             for k, found in zip(queued, solved):
                 choices[k].settle(found, chosen, retry, k)
-            pending = retry
+            pending = sorted(retry)
         if self.batched_sarsa:
             self._learn_batched(playing, decisions, chosen, edges, edge_start)
         if not self.batched_sarsa:
@@ -391,7 +417,8 @@ class BatchedTrainer:
         """Every training lane's SARSA update of its previous step, as `LinearLearner._learn` makes it
         (one-step, team reward, relational weights): the joint features of this tick gathered for all
         lanes at once, each TD error from the weights as they stand before this tick's updates, and
-        the updates applied in lane order."""
+        the updates applied in lane order.  Every product and sum is taken over the lanes in calls
+        that round each lane's as its own would (`batched_sarsa`)."""
         features = self.features
         assert features is not None
         weights = self.learner.weights
@@ -402,15 +429,22 @@ class BatchedTrainer:
         unary = features.unary[np.arange(count)[:, None], np.arange(agents)[None, :], joints]      # (L, N, Ku)
         unary[~features.grounded] = 0.0
         lane_of = np.repeat(np.arange(count), np.diff(edge_start))
-        pair = features.pair[np.arange(len(edges)), joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]]
-        unary_q = (unary @ w_unary).sum(axis=1)
-        pair_q = pair @ w_pair
-        # This tick's unary gradients (its step's update, next tick, takes them) for all lanes at
-        # once, equal to each lane's `phi.sum(axis=0)`; the pair ones lane by lane (`np.add.reduceat`
-        # sums in another order).
+        xs, ys = joints[lane_of, edges[:, 0]], joints[lane_of, edges[:, 1]]
+        pair = features.chosen_pair(xs, ys) if self.fused else features.pair[np.arange(len(edges)), xs, ys]
+        # Q(s', a') of every lane, summed as `LinearLearner._q` sums it: the unary part in one
+        # product (each lane's (N, Ku) block is multiplied alike), the pair part from one product
+        # over all lanes' edges (with one lane: that lane's own product).
+        next_q = (unary @ w_unary).sum(axis=1)
+        with_edges = np.diff(edge_start) > 0  # (a lane without edges adds no pair part, not even a 0.0)
+        next_q[with_edges] += batched_sarsa.row_sums(pair @ w_pair, edge_start)[with_edges]
+        # This tick's gradients and step norms (its step's update, next tick, takes them), each
+        # lane's `phi.sum(axis=0)` and `g @ g`.
         gradients_unary = unary.sum(axis=1)                                           # (L, Ku)
-        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
-        learning: list[tuple[int, dict[str, Any], float]] = []  # (row, the previous step, its reward)
+        gradients_pair = batched_sarsa.segment_sums(pair, edge_start)                 # (L, Kp)
+        norms = batched_sarsa.squared_norms(gradients_unary) + batched_sarsa.squared_norms(gradients_pair) + 1.0
+        rows: list[int] = []  # the lanes with a previous step to learn, and what it left
+        rewards: list[float] = []
+        previous_steps: list[dict[str, Any]] = []
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
             if not learner.training:
@@ -418,45 +452,31 @@ class BatchedTrainer:
             previous = learner._pending
             reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
             lo, hi = edge_start[k], edge_start[k + 1]
-            gradient_unary = gradients_unary[k]
-            gradient_pair = pair[lo:hi].sum(axis=0) if hi > lo else np.zeros_like(w_pair)
             learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": (unary[k], pair[lo:hi]),
-                                "gradient": (gradient_unary, gradient_pair,
-                                             float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair
-                                                   + 1.0))}
+                                "gradient": (gradients_unary[k], gradients_pair[k], float(norms[k]))}
             if previous is not None:
-                learning.append((k, previous, reward))
-        if not learning:
+                rows.append(k)
+                rewards.append(reward)
+                previous_steps.append(previous)
+        if not rows:
             return
-        # Q(s, a) of every previous step from the weights before this tick's updates, summed as
-        # `LinearLearner._q` sums them: the unary parts in one product (each lane's (N, Ku) block
-        # is multiplied alike), the pair parts lane by lane (a matrix-vector product's rows depend
-        # on the matrix's length, and each lane has its own number of edges).
+        # Q(s, a) of every previous step from the weights before this tick's updates, as `_q` sums it.
         previous_phi = [previous.get("phi") or joint_features(previous["decision"], previous["joint"])
-                        for _, previous, _ in learning]
-        unary_values = (np.stack([phi_unary for phi_unary, _ in previous_phi]) @ w_unary).sum(axis=1)
-        updates: list[tuple[float, np.ndarray, np.ndarray]] = []
-        cap = combined_step_cap(alpha, len(learning))
-        for m, ((k, previous, reward), (phi_unary, phi_pair)) in enumerate(zip(learning, previous_phi)):
-            lo, hi = edge_start[k], edge_start[k + 1]
-            next_q = float(unary_q[k])
-            if hi > lo:
-                next_q += float(pair_q[lo:hi].sum())
-            value = float(unary_values[m])
-            if len(phi_pair):
-                value += float((phi_pair @ w_pair).sum())
-            delta = reward + gamma * next_q - value
-            if "gradient" in previous:
-                gradient_unary, gradient_pair, norm = previous["gradient"]
-            else:
-                gradient_unary = phi_unary.sum(axis=0)
-                gradient_pair = phi_pair.sum(axis=0) if len(phi_pair) else np.zeros_like(w_pair)
-                norm = float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
-            self.lanes[playing[k]]._traces = {"unary": gradient_unary, "pair": gradient_pair}
-            updates.append((alpha * delta / norm * cap, gradient_unary, gradient_pair))
-        for step, gradient_unary, gradient_pair in updates:
-            w_unary += step * gradient_unary
-            w_pair += step * gradient_pair
+                        for previous in previous_steps]
+        value = (np.stack([phi_unary for phi_unary, _ in previous_phi]) @ w_unary).sum(axis=1)
+        with_edges = np.array([len(phi_pair) > 0 for _, phi_pair in previous_phi])
+        value[with_edges] += batched_sarsa.segment_values([phi_pair for _, phi_pair in previous_phi], w_pair)[with_edges]
+        gradients = [previous.get("gradient") or _step_gradient(phi) for previous, phi in zip(previous_steps, previous_phi)]
+        step_unary = np.stack([gradient for gradient, _, _ in gradients])
+        step_pair = np.stack([gradient for _, gradient, _ in gradients])
+        step_norms = np.array([norm for _, _, norm in gradients])
+        gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
+        delta = np.array(rewards) + gamma * next_q[rows] - value
+        steps = alpha * delta / step_norms * combined_step_cap(alpha, len(rows))
+        for k, g_unary, g_pair in zip(rows, step_unary, step_pair):
+            self.lanes[playing[k]]._traces = {"unary": g_unary, "pair": g_pair}
+        batched_sarsa.apply_steps(w_unary, steps, step_unary)
+        batched_sarsa.apply_steps(w_pair, steps, step_pair)
 
     def _act_soccer(self, playing: list[int], joint: np.ndarray) -> None:
         """Soccer's joint actions (four players, exact elimination): every lane as `LinearLearner.act`
@@ -644,13 +664,20 @@ class _LaneChoice:
     def settle(self, found: np.ndarray | None, chosen: dict[int, np.ndarray], retry: list[int], index: int) -> None:
         """Keep a joint action found at this level, or go on to the next level (`retry` gets `index`)."""
         if found is not None:
-            chosen[self.lane] = np.asarray(found, dtype=np.int64)
+            chosen[self.lane] = found if found.dtype == np.int64 else np.asarray(found, dtype=np.int64)
             return
         self.level += 1
         if self.level < 3:
             retry.append(index)
         else:
             chosen[self.lane] = np.zeros(len(self.decision.units), dtype=np.int64)
+
+
+def _queued_problem(batch: batched_selection.ProblemBatch, queued: list[int], choices: list[_LaneChoice],
+                    r: int) -> selection.CoordinationProblem:
+    """The `CoordinationProblem` of the r-th queued lane (for `solve_maxplus`, when it takes over)."""
+    k = queued[r]
+    return batched_selection.coordination_problem(batch, k, choices[k].q_unary, choices[k].q_pair)
 
 
 class _GivenDecisions:
@@ -686,6 +713,64 @@ def _choose_lane(learner: LinearLearner, decision: Decision, switches: Any, epsi
     return np.zeros(len(decision.units), dtype=np.int64)
 
 
+def _team_top_level(learner: LinearLearner, decision: Decision, allowed: list[int]) -> dict[int, bool]:
+    """`learner._top_level(decision)` for a team-level top level (the constraint switches kept for
+    `top_period` ticks, then chosen again and the SMDP update made), the same arithmetic and draws:
+    each ``top[r] @ decision.top`` from one `np.vecdot` (which takes the same dot product per row)
+    instead of one product per constraint type."""
+    state = learner._top
+    if state is None or state["age"] >= learner.config.top_period:
+        weights = learner.weights
+        assert weights is not None
+        values = np.vecdot(weights["top"], decision.top)                    # (1 + C,) each row's `@`
+        # `LinearLearner._choose_switches`:
+        greedy = {c: float(values[c + 1]) >= 0 for c in allowed}
+        switches = dict(greedy)
+        config = learner.config
+        flip = config.epsilon_top / max(1, len(greedy)) if learner.training else 0.0
+        if switches and learner.training and learner._rng.random() < config.epsilon_top:
+            flipped = list(switches)[int(learner._rng.integers(len(switches)))]
+            switches[flipped] = not switches[flipped]
+        centred = {c: float(on) - ((1.0 - flip) if greedy[c] else flip) for c, on in switches.items()}
+        if learner.training and state is not None:  # `LinearLearner._learn_top`, not terminal
+            previous_values = np.vecdot(weights["top"], state["decision"].top)
+            delta = (state["reward"] + state["discount"] * _top_value(values, centred)
+                     - _top_value(previous_values, state["centred"]))
+            learner._update_top(state["decision"], state["centred"], delta)
+            learner._top_decay = state["discount"] * config.trace_lambda
+        state = learner._top = {"decision": decision, "switches": switches, "centred": centred, "age": 0,
+                                "reward": 0.0, "discount": 1.0}
+    state["age"] += 1
+    switched: dict[int, bool] = state["switches"]
+    return switched
+
+
+def _top_value(values: np.ndarray, centred: dict[int, float]) -> float:
+    """`LinearLearner._top_value` from the rows' products `values` (``top[r] @ decision.top``)."""
+    return float(values[0] + sum(x * values[c + 1] for c, x in centred.items()))
+
+
+def _with_chosen_pair_features(learner: LinearLearner) -> None:
+    """Give the decision of a lane's pending step (whose pair features were never built) its chosen
+    action pairs' features, for the learner's own last update (`LinearLearner._learn` reads them
+    through `joint_features`): each edge's row at every action pair."""
+    pending = learner._pending
+    if pending is None:
+        return
+    decision, (_, phi_pair) = pending["decision"], pending["phi"]
+    actions = decision.mask.shape[1]
+    pending["decision"] = replace(decision, pair=np.broadcast_to(phi_pair[:, None, None, :],
+                                                                 (len(phi_pair), actions, actions, phi_pair.shape[1])))
+
+
+def _step_gradient(phi: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, float]:
+    """A step's gradients and norm from its joint features (as `LinearLearner._bottom_gradient`)."""
+    phi_unary, phi_pair = phi
+    gradient_unary = phi_unary.sum(axis=0)
+    gradient_pair = phi_pair.sum(axis=0)
+    return gradient_unary, gradient_pair, float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
+
+
 def _learner_actions(actions: np.ndarray, units: tuple[int, ...], side: int) -> Any:
     """The learner's own actions: an int64 array of one action per unit, as `_sanitized` would give them."""
     if actions.dtype == np.int64 and actions.shape == (len(units),) and np.abs(actions).max(initial=0) < MAX_ACTION:
@@ -710,13 +795,7 @@ def _soccer_aggressive(side: int) -> Any:
 
 
 def _rts_aggressive(side: int) -> Any:
-    """The RTS `aggressive` over the batch, or None without `arena.vector` (it needs gymnasium, an
-    extra: the team then plays lane by lane)."""
-    try:
-        from arena.vector import rts_aggressive
-    except ImportError:
-        return None
-    return lambda batch: rts_aggressive(batch, side)
+    return lambda batch: batched_opponents.rts_aggressive(batch, side)
 
 
 _OPPONENT_MAKERS: dict[str, dict[str, Any]] = {  # game -> spec -> maker (of the side); one per BATCHED_OPPONENTS entry

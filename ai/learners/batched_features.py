@@ -10,6 +10,14 @@ enemy at infinite distance) instead of dropped, and every reduction over them is
 integer-valued coordinates and hit points, counts, minima), so the decisions equal
 `RtsDomain.decide` of the lane's observation to the bit (a test, on random states).
 
+Compiled, the edges, the pair features and the unary constraints' arrays are each one kernel
+over the lanes too (`_lane_edges`, `_fill_edge_terms`, `_fill_unary_rules`; numpy the pure path,
+tested equal).  Given the pair weights (`decisions(..., pair_weights=w)`, the batched trainer's
+RTS path), the edge kernel writes the pair payoffs ``pair @ w`` instead of the pair features,
+each rounded as numpy's matmul rounds it (`_payoff`, checked against numpy once by
+`fused_payoffs`), and `chosen_pair` gives any action pair's features afterwards: the (E, 9, 9, 9)
+features are never built.
+
 It covers the RTS domain as `ai.learners.linear.make_domain` builds it without aiming and with the
 `narrowing` or `v1` library (`supports`); the trainer falls back to `decide` lane by lane for
 aiming, the `random` control library and soccer.
@@ -77,14 +85,36 @@ class RtsBatchFeatures:
         self.unary = np.zeros((0, len(self.units), domain.n_actions, len(domain.unary_names)))
         """(L, N, A, Ku) the unary features of every lane (a lane that is not `grounded` has zeros in its decision)."""
         self.pair = np.zeros((0, domain.n_actions, domain.n_actions, len(domain.pair_names)))
-        """(E, A, A, Kp) the pair features of all lanes' edges, in lane order (each decision's are a slice)."""
+        """(E, A, A, Kp) the pair features of all lanes' edges, in lane order (each decision's are a
+        slice); with payoffs asked for (`decisions`), a placeholder of NaN (they are never built)."""
+        self.q_pair: np.ndarray | None = None
+        """(E, A, A) the pair payoffs ``pair @ pair_weights`` when `decisions` was given the weights."""
+        self._edge_inputs: EdgeInputs = ()
 
-    def decisions(self, lanes: Sequence[int]) -> list[Decision]:
-        """One `Decision` per lane of `lanes`, in that order."""
+    def fuses(self, pair_weights: np.ndarray | None) -> bool:
+        """Whether `decisions` with these weights gives the pair payoffs instead of the pair features
+        (relational weights, the domain's 9 actions and 9 pair features, `fused_payoffs`)."""
+        return (pair_weights is not None and pair_weights.shape == (len(self.domain.pair_names),) == (9,)
+                and self.domain.n_actions == 9 and fused_payoffs())
+
+    def decisions(self, lanes: Sequence[int], pair_weights: np.ndarray | None = None) -> list[Decision]:
+        """One `Decision` per lane of `lanes`, in that order.  With `pair_weights` (when `fuses`),
+        the pair payoffs go to `q_pair` and the decisions' pair features are NaN placeholders (a
+        caller gets each chosen action pair's features from `chosen_pair`)."""
         with np.errstate(invalid="ignore"):  # a lane without living enemies: inf - inf, then the early return
-            return self._decisions(np.asarray(lanes, dtype=np.int64))
+            return self._decisions(np.asarray(lanes, dtype=np.int64),
+                                   pair_weights if self.fuses(pair_weights) else None)
 
-    def _decisions(self, lanes: np.ndarray) -> list[Decision]:
+    def chosen_pair(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """(E, Kp) the last `decisions` call's pair features of every edge at the action pair
+        (xs[e], ys[e]) of its two marines: ``pair[e, xs[e], ys[e]]``, without the pair features."""
+        out = np.empty((len(xs), len(self.domain.pair_names)))
+        if len(xs):
+            c = np.ascontiguousarray
+            _chosen_edge_terms(*(c(a) for a in self._edge_inputs), c(xs, dtype=np.int64), c(ys, dtype=np.int64), out)
+        return out
+
+    def _decisions(self, lanes: np.ndarray, pair_weights: np.ndarray | None) -> list[Decision]:
         d, batch, own, foe = self.domain, self.batch, self.units, self.foes
         scenario = batch.scenario[lanes]
         x, y, hp = batch.x[lanes], batch.y[lanes], batch.hp[lanes]
@@ -102,7 +132,7 @@ class RtsBatchFeatures:
         n_actions, pair_features = d.n_actions, len(d.pair_names)
         lane_edges = self._all_edges(alive, px, py, either)
         pair, pair_constraints = self._pair_terms(lane_edges, px, py, fx, fy, nx, ny, nearest, dn, dn_next, ready,
-                                                  in_range, near, my_range)
+                                                  in_range, near, my_range, pair_weights)
         self.unary, self.pair = unary, pair
         unary_constraints = self._unary_constraints(alive, ready, in_range, dn, dn_next, my_range, wounded,
                                                     reach_after, dc, dc_next)
@@ -130,20 +160,22 @@ class RtsBatchFeatures:
     def _all_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.ndarray) -> list[np.ndarray]:
         """`RtsDomain._pairs`'s edges of every lane (none where `grounded` is False): each living
         marine to its `NEIGHBOURS` nearest living teammates within `EDGE_RADIUS` (agent indices,
-        sorted).  The lanes with as many living marines go at once: the same distances, and the
-        same sort of rows of the same length as the domain's."""
+        sorted).  Compiled, lane by lane (`_lane_edges`); with numpy, the lanes with as many living
+        marines at once: the same distances, and the same stable order of each row as the domain's."""
+        if COMPILED:
+            lanes, agents = alive.shape
+            pairs = np.empty((lanes * agents * NEIGHBOURS, 2), dtype=np.int64)
+            ends = np.empty(lanes, dtype=np.int64)
+            c = np.ascontiguousarray
+            _lane_edges(c(alive), c(px, dtype=np.float64), c(py, dtype=np.float64), c(grounded), pairs, ends)
+            starts = np.concatenate([[0], ends[:-1]]).tolist()
+            return [pairs[start:end] for start, end in zip(starts, ends.tolist())]
         edges = [np.zeros((0, 2), dtype=np.int64) for _ in range(len(alive))]
         living = alive.sum(axis=1)
         for count in np.unique(living[grounded & (living >= 2)]).tolist():
             group = np.flatnonzero(grounded & (living == count))
             live = np.nonzero(alive[group])[1].reshape(len(group), count)             # (G, c), ascending
-            if COMPILED:
-                gap = _living_gaps(np.ascontiguousarray(px[group]), np.ascontiguousarray(py[group]), live)
-                # A stable sort, as the domain's: ties go to the lower index on every machine.
-                order = np.ascontiguousarray(np.argsort(gap, axis=2, kind="stable")[:, :, :NEIGHBOURS])
-                pairs, ends = _nearest_pairs(gap, order, live)
-            else:
-                pairs, ends = _nearest_pairs_numpy(px[group], py[group], live)
+            pairs, ends = _nearest_pairs_numpy(px[group], py[group], live)
             start = 0
             for k_group, end in zip(group.tolist(), ends.tolist()):
                 edges[k_group] = pairs[start:end]
@@ -153,20 +185,29 @@ class RtsBatchFeatures:
     def _pair_terms(self, lane_edges: list[np.ndarray], px: np.ndarray, py: np.ndarray, fx: np.ndarray,
                     fy: np.ndarray, nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray,
                     dn_next: np.ndarray, ready: np.ndarray, in_range: np.ndarray, near: np.ndarray,
-                    my_range: np.ndarray) -> tuple[np.ndarray, list[list[ConstraintInstance]]]:
-        """The pair features (all lanes' edges, in lane order) and each lane's pair constraints, as
-        `RtsDomain._pairs` and the pair part of `RtsDomain._constraints` compute them."""
+                    my_range: np.ndarray,
+                    pair_weights: np.ndarray | None) -> tuple[np.ndarray, list[list[ConstraintInstance]]]:
+        """The pair features (all lanes' edges, in lane order; with `pair_weights`, a placeholder and
+        the payoffs in `q_pair`) and each lane's pair constraints, as `RtsDomain._pairs` and the pair
+        part of `RtsDomain._constraints` compute them."""
         d = self.domain
         actions = d.n_actions
-        lane = np.concatenate([np.full(len(e), k, dtype=np.int64) for k, e in enumerate(lane_edges)])
+        lane = np.repeat(np.arange(len(lane_edges), dtype=np.int64), [len(e) for e in lane_edges])
         both = np.concatenate(lane_edges) if lane_edges else np.zeros((0, 2), dtype=np.int64)
         i, j = both[:, 0], both[:, 1]
         found: list[list[ConstraintInstance]] = [[] for _ in lane_edges]
         self.pair_instances = _no_pair_instances(actions)
+        self._edge_inputs = (lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range)
+        self.q_pair = None if pair_weights is None else np.zeros((len(both), actions, actions))
         if not len(both):
             return np.zeros((0, actions, actions, len(d.pair_names))), found
-        g, spacing, aligning, spacing_allowed = (_fill_edge_terms_compiled if COMPILED else _edge_terms)(
-            lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range, len(d.pair_names))
+        if pair_weights is not None:
+            _, self.q_pair, spacing, aligning, spacing_allowed = _edge_pass(self._edge_inputs, len(d.pair_names),
+                                                                            pair_weights)
+            g = np.broadcast_to(np.nan, (len(both), actions, actions, len(d.pair_names)))
+        else:
+            g, spacing, aligning, spacing_allowed = (_fill_edge_terms_compiled if COMPILED else _edge_terms)(
+                *self._edge_inputs, len(d.pair_names))
         spaced_edges, aligned_edges = np.flatnonzero(spacing), np.flatnonzero(aligning)
         aligned_tables = self._aligned(px, py, fx, fy, nearest, lane[aligned_edges], i[aligned_edges], j[aligned_edges])
         spaced_tables = spacing_allowed[spaced_edges]
@@ -211,6 +252,20 @@ class RtsBatchFeatures:
         """Each lane's unary constraints, marine by marine in the order of `RtsDomain._constraints`."""
         d = self.domain
         narrowing = d.constraints == "narrowing"
+        rule_cc = np.array([CC[name] for name in UNARY_RULES], dtype=np.int64)
+        if COMPILED:
+            lanes, agents, actions = dn_next.shape
+            applies = np.empty((lanes, agents, len(UNARY_RULES)), dtype=np.bool_)
+            allowed_by_rule = np.empty((lanes, agents, len(UNARY_RULES), actions), dtype=np.bool_)
+            c = np.ascontiguousarray
+            _fill_unary_rules(c(alive), c(ready), c(in_range), c(dn), c(dn_next), c(my_range), c(wounded),
+                              c(reach_after), c(dc), c(dc_next), c(d.is_hold), narrowing, applies, allowed_by_rule)
+            self.unary_rules = (applies, allowed_by_rule, rule_cc)
+            found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+            if self.instances:
+                for k, agent, r in np.argwhere(applies).tolist():
+                    found[k].append(ConstraintInstance(int(rule_cc[r]), "unary", (agent,), allowed_by_rule[k, agent, r]))
+            return found
         hold_only, moves = d.is_hold, ~d.is_hold
         away, closer = moves & (dn_next > dn[..., None]), moves & (dn_next < dn[..., None])
         keep_range = hold_only | (moves & reach_after & (dn_next >= dn[..., None]))
@@ -237,7 +292,8 @@ class RtsBatchFeatures:
         applies = np.stack([cond for _, cond, _ in rules], axis=2) & alive[..., None]   # (L, N, rules)
         self.unary_rules = (applies, np.stack([np.broadcast_to(allowed, dn_next.shape) for _, _, allowed in rules], axis=2),
                             np.array([cc for cc, _, _ in rules], dtype=np.int64))
-        found: list[list[ConstraintInstance]] = [[] for _ in range(len(alive))]
+        assert [cc for cc, _, _ in rules] == rule_cc.tolist()
+        found = [[] for _ in range(len(alive))]  # (typed above)
         if not self.instances:
             return found
         for k, agent, r in np.argwhere(applies).tolist():
@@ -246,11 +302,62 @@ class RtsBatchFeatures:
         return found
 
 
+UNARY_RULES = ("fire_when_ready", "kite_when_cooling", "stand_ground", "advance_when_idle", "shelter_wounded",
+               "wait_when_far", "charge_when_near")
+"""The unary constraints in the order `RtsDomain._constraints` grounds them for a marine."""
+
+
+@kernel
+def _fill_unary_rules(alive: np.ndarray, ready: np.ndarray, in_range: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
+                      my_range: np.ndarray, wounded: np.ndarray, reach_after: np.ndarray, dc: np.ndarray,
+                      dc_next: np.ndarray, is_hold: np.ndarray, narrowing: bool, applies: np.ndarray,
+                      allowed: np.ndarray) -> None:
+    """`_unary_constraints`' arrays marine by marine: where each rule of `UNARY_RULES` applies
+    (L, N, R) and what it allows (L, N, R, A), the same comparisons as its numpy."""
+    lanes, agents, actions = dn_next.shape
+    for k in range(lanes):
+        for n in range(agents):
+            d, r, c = dn[k, n], my_range[k, n], dc[k, n]
+            cooling = not ready[k, n] and in_range[k, n]
+            kite = cooling and d < r - 2
+            far = d > r + CONTACT
+            gathering = False
+            best, best_value = 0, np.inf  # (v1) the move that gathers most, the first on ties
+            for a in range(actions):
+                if dc_next[k, n, a] < c - 0.3:
+                    gathering = True
+                    if dc_next[k, n, a] < best_value:
+                        best, best_value = a, dc_next[k, n, a]
+            gathering = gathering and c > 2.5
+            living = alive[k, n]
+            applies[k, n, 0] = living and ready[k, n] and in_range[k, n]
+            applies[k, n, 1] = living and kite
+            applies[k, n, 2] = living and cooling and not kite
+            applies[k, n, 3] = living and d > r + 6
+            applies[k, n, 4] = living and wounded[k, n] and d <= r + 2
+            applies[k, n, 5] = living and far
+            applies[k, n, 6] = living and not far and not in_range[k, n]
+            for a in range(actions):
+                hold, step = is_hold[a], dn_next[k, n, a]
+                away, closer = not hold and step > d, not hold and step < d
+                hold_in_range = hold or (not hold and reach_after[k, n, a] and step >= d) if narrowing else hold
+                if narrowing:
+                    gather = hold or (not hold and (dc_next[k, n, a] < c - 0.3 if gathering else step >= d))
+                else:
+                    gather = a == best if gathering else hold
+                allowed[k, n, 0, a] = hold_in_range
+                allowed[k, n, 1, a] = away
+                allowed[k, n, 2, a] = hold_in_range
+                allowed[k, n, 3, a] = closer
+                allowed[k, n, 4, a] = away
+                allowed[k, n, 5, a] = gather
+                allowed[k, n, 6, a] = closer
+
+
 def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The edges of lanes with as many living marines (`live` (G, c) their agents, ascending): each
     living marine to its `NEIGHBOURS` nearest within `EDGE_RADIUS`, as (agent, agent) rows by lane
-    then (i, j), and where each lane's rows end; with numpy (the pure path of `_living_gaps` and
-    `_nearest_pairs`)."""
+    then (i, j), and where each lane's rows end; with numpy (the pure path of `_lane_edges`)."""
     count = live.shape[1]
     lx, ly = np.take_along_axis(px, live, 1), np.take_along_axis(py, live, 1)
     gap = np.hypot(lx[:, :, None] - lx[:, None, :], ly[:, :, None] - ly[:, None, :])
@@ -266,41 +373,46 @@ def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tu
 
 
 @kernel
-def _living_gaps(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> np.ndarray:
-    """(G, c, c) the distances between the living marines `live` of each lane, infinite to itself."""
-    lanes, count = live.shape
-    gap = np.empty((lanes, count, count))
-    for g in range(lanes):
-        for r in range(count):
-            for m in range(count):
-                a, b = live[g, r], live[g, m]
-                gap[g, r, m] = np.inf if r == m else np.hypot(px[g, a] - px[g, b], py[g, a] - py[g, b])
-    return gap
-
-
-@kernel
-def _nearest_pairs(gap: np.ndarray, order: np.ndarray, live: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`_nearest_pairs_numpy`'s edges from the distances and numpy's order of each row."""
-    lanes, count = live.shape
-    chosen = np.zeros((count, count), dtype=np.bool_)
-    pairs = np.empty((lanes * count * count, 2), dtype=np.int64)
-    ends = np.empty(lanes, dtype=np.int64)
+def _lane_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.ndarray, pairs: np.ndarray,
+                ends: np.ndarray) -> None:
+    """`_nearest_pairs_numpy`'s edges of every grounded lane into `pairs` (lane by lane, each lane's
+    (i, j) ascending), `ends[k]` where lane k's end: each living marine's `NEIGHBOURS` nearest in
+    a stable order (the lowest index first among equal distances: what a stable argsort's first
+    entries are), kept within `EDGE_RADIUS`."""
+    lanes, agents = alive.shape
+    live = np.empty(agents, dtype=np.int64)
+    gap = np.empty((agents, agents))
+    chosen = np.zeros((agents, agents), dtype=np.bool_)
+    taken = np.zeros(agents, dtype=np.bool_)
     n = 0
-    for g in range(lanes):
-        chosen[:, :] = False
-        for r in range(count):
-            for k in range(order.shape[2]):
-                m = order[g, r, k]
-                if gap[g, r, m] <= EDGE_RADIUS:
-                    chosen[r, m] = True
-                    chosen[m, r] = True
-        for r in range(count):
-            for m in range(r + 1, count):
-                if chosen[r, m]:
-                    pairs[n, 0], pairs[n, 1] = live[g, r], live[g, m]
-                    n += 1
-        ends[g] = n
-    return pairs[:n], ends
+    for k in range(lanes):
+        count = 0
+        for a in range(agents):
+            if alive[k, a]:
+                live[count] = a
+                count += 1
+        if grounded[k] and count >= 2:
+            for r in range(count):
+                for m in range(count):
+                    a, b = live[r], live[m]
+                    gap[r, m] = np.inf if r == m else np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+            chosen[:count, :count] = False
+            for r in range(count):
+                taken[:count] = False
+                for _ in range(min(NEIGHBOURS, count)):
+                    best = -1
+                    for m in range(count):
+                        if not taken[m] and (best < 0 or gap[r, m] < gap[r, best]):
+                            best = m
+                    taken[best] = True
+                    if gap[r, best] <= EDGE_RADIUS:
+                        chosen[r, best] = chosen[best, r] = True
+            for r in range(count):
+                for m in range(r + 1, count):
+                    if chosen[r, m]:
+                        pairs[n, 0], pairs[n, 1] = live[r], live[m]
+                        n += 1
+        ends[k] = n
 
 
 def _edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,
@@ -358,28 +470,123 @@ def _fill_edge_terms_compiled(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px
                               my_range: np.ndarray,
                               pair_features: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`_edge_terms` by `_fill_edge_terms`: the outputs allocated here, filled in one compiled pass."""
-    edges, actions = len(lane), nx.shape[2]
-    g = np.empty((edges, actions, actions, pair_features))
+    g, _, spacing, aligning, spacing_allowed = _edge_pass(
+        (lane, i, j, px, py, nx, ny, nearest, dn, dn_next, ready, in_range, near, my_range), pair_features, None)
+    return g, spacing, aligning, spacing_allowed
+
+
+EdgeInputs = tuple[np.ndarray, ...]
+"""What the edge kernels read: (lane, i, j) of every edge, then px, py (L, N), nx, ny (L, N, A),
+nearest, dn (L, N), dn_next (L, N, A), ready, in_range, near, my_range (L, N)."""
+
+
+def _edge_pass(inputs: EdgeInputs, pair_features: int,
+               pair_weights: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`_fill_edge_terms` over `inputs`: (pair features (E, A, A, Kp), or none (0, A, A, Kp) when
+    `pair_weights` is given, the payoffs ``features @ pair_weights`` (E, A, A) then (else none),
+    spacing, aligning, spacing's allowed pairs)."""
+    edges, actions = len(inputs[0]), inputs[5].shape[2]
+    fused = pair_weights is not None
+    g = np.empty((0 if fused else edges, actions, actions, pair_features))
+    q = np.empty((edges, actions, actions) if fused else (0, actions, actions))
+    weights = np.zeros(pair_features) if pair_weights is None else np.ascontiguousarray(pair_weights, dtype=np.float64)
     spacing, aligning = np.empty(edges, dtype=bool), np.empty(edges, dtype=bool)
     spacing_allowed = np.empty((edges, actions, actions), dtype=bool)
     # Contiguous arguments: one compiled signature, not one per layout numpy happens to give a view.
-    c = np.ascontiguousarray
-    _fill_edge_terms(c(lane), c(i), c(j), c(px), c(py), c(nx), c(ny), c(nearest), c(dn), c(dn_next), c(ready),
-                     c(in_range), c(near), c(my_range), g, spacing, aligning, spacing_allowed)
-    return g, spacing, aligning, spacing_allowed
+    _fill_edge_terms(*(np.ascontiguousarray(a) for a in inputs), g, spacing, aligning, spacing_allowed, weights, q)
+    return g, q, spacing, aligning, spacing_allowed
+
+
+def inline_kernel(fn: Any) -> Any:
+    """`kernel` for a small helper of other kernels: inlined into each (a call per element costs
+    more than the element's work)."""
+    if COMPILED:
+        import numba
+
+        return numba.njit(inline="always", cache=True, nogil=True)(fn)
+    return fn
+
+
+if COMPILED:
+    from numba import types as _types
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+        """``a * b + c`` rounded once (LLVM's fma), as a fused multiply-add instruction makes it."""
+        signature = _types.float64(_types.float64, _types.float64, _types.float64)
+
+        def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+            return builder.fma(*args)
+        return signature, codegen
+else:
+    def _fma(a: float, b: float, c: float) -> float:
+        raise RuntimeError("fused payoffs need numba")  # `fused_payoffs` is False without it
+
+
+@inline_kernel
+def _payoff(v0: float, v1: float, v2: float, v3: float, v4: float, v5: float, v6: float, v7: float, v8: float,
+            w: np.ndarray, last: bool) -> float:
+    """``row @ w`` for one row (v0 .. v8) of a 9 x 9 matrix times a vector as numpy's matmul
+    (OpenBLAS's gemv) rounds it: four partial sums over the first eight terms, fused
+    multiply-adds in rows 0 to 7 and not in the `last` (the kernel's tail row), added in pairs
+    (0 + 2) + (1 + 3), then the ninth term fused, then added to the output's 0.  `fused_payoffs` checks it against numpy
+    before the trainer relies on it."""
+    s0, s1, s2, s3 = v0 * w[0], v1 * w[1], v2 * w[2], v3 * w[3]
+    if last:
+        s0, s1, s2, s3 = s0 + v4 * w[4], s1 + v5 * w[5], s2 + v6 * w[6], s3 + v7 * w[7]
+    else:
+        s0, s1, s2, s3 = _fma(v4, w[4], s0), _fma(v5, w[5], s1), _fma(v6, w[6], s2), _fma(v7, w[7], s3)
+    return 0.0 + _fma(v8, w[8], (s0 + s2) + (s1 + s3))  # (added to the zeroed output: -0.0 comes out 0.0)
+
+
+@kernel
+def _payoffs(P: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """`out` (M, 9) = ``P @ w`` for P (M, 9, 9), row by row as `_payoff` rounds it."""
+    for m in range(P.shape[0]):
+        for r in range(P.shape[1]):
+            v = P[m, r]
+            out[m, r] = _payoff(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], w, r == P.shape[1] - 1)
+
+
+_FUSED: list[bool] = []
+
+
+def fused_payoffs() -> bool:
+    """Whether `_payoff` rounds as numpy's matmul does on this machine (checked once, on random
+    9 x 9 x 9 products of features' magnitudes): the trainer then takes the pair payoffs from the
+    edge kernel and never builds the pair features (`RtsBatchFeatures.decisions`)."""
+    if not _FUSED:
+        ok = COMPILED
+        if ok:
+            g = np.random.default_rng(0)
+            for scale in (0, 1, 3):
+                P = np.round(g.standard_normal((400, 9, 9)) * 10.0 ** g.integers(-scale, scale + 1, (400, 9, 1)), 2)
+                P[:20] = -0.0 * g.random((20, 9, 9))  # rows of negative zeros: numpy's products are 0.0
+                w = g.standard_normal(9) * 10.0 ** -scale
+                out = np.empty((400, 9))
+                _payoffs(P, w, out)
+                want = P @ w
+                ok = ok and bool(np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want)))
+        _FUSED.append(ok)
+    return _FUSED[0]
 
 
 @kernel
 def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,
                      ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray, ready: np.ndarray,
                      in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray, g: np.ndarray, spacing: np.ndarray,
-                     aligning: np.ndarray, spacing_allowed: np.ndarray) -> None:
+                     aligning: np.ndarray, spacing_allowed: np.ndarray, w: np.ndarray, q: np.ndarray) -> None:
     """`_edge_terms`, element for element the same arithmetic (numba's hypot is the C library's, as
-    numpy's), edge by edge."""
+    numpy's), edge by edge, for marines on integer-valued cells; the features into `g`, or, when `q` has rows, only their payoffs
+    ``features @ w`` into `q` (as numpy's matmul rounds them, `_payoff`).  `_chosen_edge_terms`
+    repeats the features' formulas for one action pair: change them together."""
     actions = nx.shape[2]
+    fused = q.shape[0] > 0
     for e in range(len(lane)):
         k, a, b = lane[e], i[e], j[e]
-        gap = np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+        gx, gy = px[k, a] - px[k, b], py[k, a] - py[k, b]
+        gap, gap2 = np.hypot(gx, gy), gx * gx + gy * gy
         same_target = nearest[k, a] == nearest[k, b]
         ri, rj, dni, dnj = my_range[k, a], my_range[k, b], dn[k, a], dn[k, b]
         focus = 1.0 if same_target and ready[k, a] and ready[k, b] and in_range[k, a] and in_range[k, b] else 0.0
@@ -395,19 +602,65 @@ def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndar
             for y in range(actions):
                 closer_j = 1.0 if dn_next[k, b, y] < dnj else 0.0
                 away_j = 1.0 if dn_next[k, b, y] > dnj else 0.0
-                d_after = np.hypot(nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y])
-                crowd = 1.0 if d_after < 2.0 else 0.0
-                row = g[e, x, y]
-                row[0] = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
-                row[1] = focus if x == 0 and y == 0 else 0.0
-                row[2] = closer_i * closer_j
-                row[3] = closer_i * away_j + away_i * closer_j
-                row[4] = crowd
-                row[5] = min(max(d_after - gap, -1.0), 1.0) * oncoming
-                row[6] = 1.0
-                row[7] = close_now
-                row[8] = engaged
+                ox, oy = nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y]
+                # On integer-valued cells the distances compare as their (exact) squares: the
+                # distance itself is taken only where its value or a tie matters.
+                after2 = ox * ox + oy * oy
+                crowd = 1.0 if after2 < 4.0 else 0.0
+                same_cell = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
+                focused = focus if x == 0 and y == 0 else 0.0
+                together = closer_i * closer_j
+                split = closer_i * away_j + away_i * closer_j
+                if oncoming != 0.0 or after2 == gap2:
+                    spread = min(max(np.hypot(ox, oy) - gap, -1.0), 1.0) * oncoming
+                else:  # the product with 0 is a zero with the difference's sign
+                    spread = -0.0 if after2 < gap2 else 0.0
+                if fused:
+                    q[e, x, y] = _payoff(same_cell, focused, together, split, crowd, spread, 1.0, close_now, engaged,
+                                         w, y == actions - 1)
+                else:
+                    row = g[e, x, y]
+                    row[0] = same_cell
+                    row[1] = focused
+                    row[2] = together
+                    row[3] = split
+                    row[4] = crowd
+                    row[5] = spread
+                    row[6] = 1.0
+                    row[7] = close_now
+                    row[8] = engaged
                 spacing_allowed[e, x, y] = crowd == 0.0
+
+
+@kernel
+def _chosen_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray,
+                       nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
+                       ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray,
+                       xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> None:
+    """`out[e]`: edge e's pair features at its marines' actions ``xs[e]``, ``ys[e]``, what
+    `_fill_edge_terms` writes at ``g[e, xs[e], ys[e]]`` (its formulas, for one action pair)."""
+    for e in range(len(lane)):
+        k, a, b, x, y = lane[e], i[e], j[e], xs[e], ys[e]
+        gap = np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+        same_target = nearest[k, a] == nearest[k, b]
+        ri, dni, dnj = my_range[k, a], dn[k, a], dn[k, b]
+        closer_i = 1.0 if dn_next[k, a, x] < dni else 0.0
+        away_i = 1.0 if dn_next[k, a, x] > dni else 0.0
+        closer_j = 1.0 if dn_next[k, b, y] < dnj else 0.0
+        away_j = 1.0 if dn_next[k, b, y] > dnj else 0.0
+        d_after = np.hypot(nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y])
+        row = out[e]
+        row[0] = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
+        focus = same_target and ready[k, a] and ready[k, b] and in_range[k, a] and in_range[k, b]
+        row[1] = 1.0 if focus and x == 0 and y == 0 else 0.0
+        row[2] = closer_i * closer_j
+        row[3] = closer_i * away_j + away_i * closer_j
+        row[4] = 1.0 if d_after < 2.0 else 0.0
+        oncoming = 1.0 if same_target and dni > ri and dni <= ri + 8 else 0.0
+        row[5] = min(max(d_after - gap, -1.0), 1.0) * oncoming
+        row[6] = 1.0
+        row[7] = 1.0 if gap < 2.0 else 0.0
+        row[8] = 1.0 if in_range[k, a] or in_range[k, b] else 0.0
 
 
 PairInstances = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -529,17 +782,32 @@ def _fill_unary_terms_compiled(x: np.ndarray, y: np.ndarray, hp_units: np.ndarra
                                unary_features: int, local_features: int) -> UnaryTerms:
     """`_unary_terms` by `_fill_unary_terms`: the outputs allocated here, filled in one compiled pass."""
     lanes, marines, actions = len(x), len(own), len(dx)
-    terms = (np.zeros((lanes, marines, actions, unary_features)), np.zeros((lanes, marines, local_features)),
+    terms = (np.empty((lanes, marines, actions, unary_features)), np.zeros((lanes, marines, local_features)),
              np.zeros((lanes, 9)), np.empty((lanes, marines, actions)), np.empty((lanes, marines, actions)),
              np.empty((lanes, marines), dtype=np.int64), np.empty((lanes, marines)), np.empty((lanes, marines, actions)),
              np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
              np.empty((lanes, marines), dtype=bool), np.empty((lanes, marines), dtype=bool),
              np.empty((lanes, marines, actions), dtype=bool), np.empty((lanes, marines)),
              np.empty((lanes, marines, actions)), np.empty(lanes, dtype=bool))
+    # The integer squared ranges the reaches are the roots of (-1 where one is not: `_within` then
+    # compares the distances themselves).
+    range2 = np.rint(reach * reach)
+    range2[np.sqrt(range2) != reach] = -1.0
     c = np.ascontiguousarray  # one compiled signature, whatever layout numpy gave the views
-    _fill_unary_terms(c(x), c(y), c(hp_units), c(cooldown), c(max_hp), c(reach), c(geometry), c(own), c(foe), c(dx),
-                      c(dy), c(is_hold), *terms)
+    _fill_unary_terms(c(x), c(y), c(hp_units), c(cooldown), c(max_hp), c(reach), range2, c(geometry), c(own), c(foe),
+                      c(dx), c(dy), c(is_hold), *terms)
     return terms
+
+
+@inline_kernel
+def _within(gx: float, gy: float, squared: float, range2: float, reach: float) -> bool:
+    """``np.hypot(gx, gy) <= reach`` for integer-valued offsets (`squared` = gx**2 + gy**2, exact)
+    and ``reach = sqrt(range2)`` of an integer `range2` (-1: none): where the squares differ, the
+    roots of two integers below 2**40 are farther apart than hypot's rounding, so only a tie (or
+    no integer range) needs the distance itself."""
+    if range2 >= 0.0 and squared != range2:
+        return squared < range2
+    return bool(np.hypot(gx, gy) <= reach)
 
 
 def _clip(value: float, low: float, high: float) -> float:
@@ -556,19 +824,28 @@ _clip_value = kernel(_clip)
 
 @kernel
 def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldown: np.ndarray, max_hp: np.ndarray,
-                      reach: np.ndarray, geometry: np.ndarray, own: np.ndarray, foe: np.ndarray, dx: np.ndarray,
+                      reach: np.ndarray, range2: np.ndarray, geometry: np.ndarray, own: np.ndarray, foe: np.ndarray, dx: np.ndarray,
                       dy: np.ndarray, is_hold: np.ndarray, unary: np.ndarray, local_top: np.ndarray, top: np.ndarray,
                       nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
                       ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, wounded: np.ndarray,
                       reach_after: np.ndarray, dc: np.ndarray, dc_next: np.ndarray, grounded: np.ndarray) -> None:
     """`_unary_terms`, element for element the same arithmetic (the same C library's hypot; sums of
-    integer-valued floats, exact in any order), lane by lane; `unary` and `local_top` come zeroed."""
+    integer-valued floats, exact in any order), lane by lane; `local_top` comes zeroed.
+    `reach` is ``sqrt(range2)`` (-1 where a reach is not a root); whether a step's enemy is within
+    a range is decided on the exact squared distance (`_within`)."""
     lanes, marines, actions = nx.shape
     units, foes = x.shape[1], len(foe)
     d_now = np.empty(foes)
-    d_next = np.empty((actions, foes))
+    foe_x, foe_y, foe_reach, foe_range2 = np.empty(foes), np.empty(foes), np.empty(foes), np.empty(foes)
     for k in range(lanes):
         width, height = geometry[k, 0], geometry[k, 1]
+        living = 0
+        for f in range(foes):
+            v = foe[f]
+            if hp_units[k, v] > 0:
+                foe_x[living], foe_y[living] = float(x[k, v]), float(y[k, v])
+                foe_reach[living], foe_range2[living] = reach[k, v], range2[k, v]
+                living += 1
         count, foes_alive = 0, 0
         sum_x, sum_y, own_hp, own_max, foe_hp, foe_max = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for n in range(marines):
@@ -594,7 +871,7 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
         for n in range(marines):
             u = own[n]
             px, py = float(x[k, u]), float(y[k, u])
-            my_range = reach[k, u]
+            my_range, my_range2 = reach[k, u], range2[k, u]
             is_alive = hp_units[k, u] > 0
             best, best_d, in_reach, threats = 0, np.inf, False, 0
             for f in range(foes):
@@ -643,25 +920,25 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
                 ay = _clip_value(py + dy[a], 0.0, float(height - 1))
                 nx[k, n, a], ny[k, n, a] = ax, ay
                 reach_next, threat_next = False, 0
-                for f in range(foes):
-                    v = foe[f]
-                    if hp_units[k, v] > 0:
-                        d_next[a, f] = np.hypot(ax - float(x[k, v]), ay - float(y[k, v]))
-                    else:
-                        d_next[a, f] = np.inf
-                    if d_next[a, f] <= my_range:
+                for m in range(living):  # the living enemies (a dead one is infinitely far)
+                    gx, gy = ax - foe_x[m], ay - foe_y[m]
+                    squared = gx * gx + gy * gy
+                    if _within(gx, gy, squared, my_range2, my_range):
                         reach_next = True
-                    if d_next[a, f] <= reach[k, v]:
+                    if _within(gx, gy, squared, foe_range2[m], foe_reach[m]):
                         threat_next += 1
                 reach_after[k, n, a] = reach_next
-                dn_next[k, n, a] = d_next[a, best]
+                v = foe[best]
+                dn_next[k, n, a] = np.hypot(ax - float(x[k, v]), ay - float(y[k, v])) if hp_units[k, v] > 0 else np.inf
                 centre_next = np.hypot(ax - cx, ay - cy)
                 dc_next[k, n, a] = centre_next
-                if not is_alive:
-                    continue  # a dead marine's features are zero
+                if not is_alive:  # a dead marine's features are zero
+                    for feature in range(unary.shape[3]):
+                        unary[k, n, a, feature] = 0.0
+                    continue
                 hold = 1.0 if is_hold[a] else 0.0
                 move = 1.0 - hold
-                delta = _clip_value((d_next[a, best] - best_d) / 1.5, -1.0, 1.0)
+                delta = _clip_value((dn_next[k, n, a] - best_d) / 1.5, -1.0, 1.0)
                 threat = threat_next / 4.0
                 cooling_in_range = 1.0 if (not is_ready) and in_reach else 0.0
                 far_f, near_f = (1.0 if is_far else 0.0), (1.0 if is_near else 0.0)

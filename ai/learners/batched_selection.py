@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from ai.learners import selection
-from arena.games.batch import kernel
+from arena.games.batch import COMPILED, kernel
 
 SOLVED, INFEASIBLE, FALLBACK, MORE_UNIFORMS = 0, 1, 2, 3
 """A problem's status after `maxplus_batch`: a joint action, provably none, `solve_maxplus`'s turn,
@@ -425,14 +425,16 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
 
 @kernel
 def maxplus_batch(U0: np.ndarray, edge_start: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray,
-                  constrained: np.ndarray, draw_start: np.ndarray, uniforms: np.ndarray, iterations: int, tol: float,
-                  polish: int, joints: np.ndarray, status: np.ndarray, used: np.ndarray) -> None:
-    """Solve every problem of the batch (see the module's docs): `joints` (P, N), `status` and
-    `used` (the uniforms each took from its slice ``draw_start[p]:draw_start[p+1]``) per problem."""
-    for p in range(U0.shape[0]):
+                  constrained: np.ndarray, rows: np.ndarray, draw_start: np.ndarray, uniforms: np.ndarray,
+                  iterations: int, tol: float, polish: int, joints: np.ndarray, status: np.ndarray,
+                  used: np.ndarray) -> None:
+    """Solve problems ``rows`` of the batch (see the module's docs): for each r, `joints[r]` (N,),
+    `status[r]` and `used[r]` (the uniforms it took from its slice ``draw_start[r]:draw_start[r+1]``)."""
+    for r in range(len(rows)):
+        p = rows[r]
         lo, hi = edge_start[p], edge_start[p + 1]
-        status[p], used[p] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi],
-                                        uniforms[draw_start[p]:draw_start[p + 1]], iterations, tol, polish, joints[p])
+        status[r], used[r] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi],
+                                        uniforms[draw_start[r]:draw_start[r + 1]], iterations, tol, polish, joints[r])
 
 
 @dataclass
@@ -469,51 +471,51 @@ def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1
                          edge_start, np.concatenate([p.pi for p in problems]).astype(np.int64),
                          np.concatenate([p.pj for p in problems]).astype(np.int64), F,
                          np.concatenate([p.constrained for p in problems]).astype(np.bool_))
-    return solve_batch(batch, [p.rng for p in problems], [p.problem for p in problems], iterations, tol, polish)
+    return solve_batch(batch, [p.rng for p in problems], lambda r: problems[r].problem(), iterations, tol, polish)
 
 
 def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
-                problems: Sequence[Callable[[], selection.CoordinationProblem]], iterations: int, tol: float = 1e-9,
-                polish: int = 3) -> list[np.ndarray | None]:
-    """`solve_lanes` of a `ProblemBatch`: problem k draws from ``rngs[k]``; ``problems[k]()`` is its
-    `CoordinationProblem`, built only when `solve_maxplus` has to take over."""
-    count, n, actions = batch.U0.shape
+                problem: Callable[[int], selection.CoordinationProblem], iterations: int, tol: float = 1e-9,
+                polish: int = 3, rows: Sequence[int] | None = None) -> list[np.ndarray | None]:
+    """`solve_lanes` of problems `rows` of a `ProblemBatch` (all of them, in order, by default):
+    the r-th draws from ``rngs[r]``; ``problem(r)`` builds its `CoordinationProblem`, called only
+    when `solve_maxplus` has to take over."""
+    picked = np.arange(len(batch.U0), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
+    count, n, actions = len(picked), batch.U0.shape[1], batch.U0.shape[2]
     found: list[np.ndarray | None] = [None] * count
     if not count:
         return found
     snapshots = [rng.bit_generator.state for rng in rngs]
-    status, used, joints = _run(batch, rngs, UNIFORMS, iterations, tol, polish)
+    status, used, joints = _run(batch, picked, rngs, UNIFORMS, iterations, tol, polish)
     many = (2 * iterations + n + 1) * n * actions
-    for k, (code, took) in enumerate(zip(status.tolist(), used.tolist())):
-        rng, draws = rngs[k], UNIFORMS
+    for r, (code, took) in enumerate(zip(status.tolist(), used.tolist())):
+        rng, draws = rngs[r], UNIFORMS
         if code == MORE_UNIFORMS:
-            rng.bit_generator.state = snapshots[k]
-            alone = batch.lane(k, rng, problems[k])
-            edges = np.array([0, len(alone.pi)], dtype=np.int64)
-            single = ProblemBatch(alone.U0[None], batch.masks[k:k + 1], edges, alone.pi, alone.pj, alone.F,
-                                  alone.constrained)
-            codes, took_again, again = _run(single, [rng], many, iterations, tol, polish)
-            code, took, draws, joints[k] = int(codes[0]), int(took_again[0]), many, again[0]
+            rng.bit_generator.state = snapshots[r]
+            codes, took_again, again = _run(batch, picked[r:r + 1], [rng], many, iterations, tol, polish)
+            code, took, draws, joints[r] = int(codes[0]), int(took_again[0]), many, again[0]
         if code in (SOLVED, INFEASIBLE):
-            _rewind(rng.bit_generator, snapshots[k], draws - took)
-            found[k] = joints[k].copy() if code == SOLVED else None
+            _rewind(rng.bit_generator, snapshots[r], draws - took)
+            found[r] = joints[r].copy() if code == SOLVED else None
         else:
-            rng.bit_generator.state = snapshots[k]
-            found[k], _ = selection.solve_maxplus(problems[k](), rng, iterations=iterations, tol=tol, polish=polish)
+            rng.bit_generator.state = snapshots[r]
+            found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish)
     return found
 
 
-def _run(batch: ProblemBatch, rngs: Sequence[np.random.Generator], draws: int, iterations: int, tol: float,
-         polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`maxplus_batch` over a batch, `draws` uniforms from each problem's generator: (status, used, joints)."""
-    count, n, _ = batch.U0.shape
-    uniforms = np.concatenate([rng.random(draws) for rng in rngs])
+def _run(batch: ProblemBatch, rows: np.ndarray, rngs: Sequence[np.random.Generator], draws: int, iterations: int,
+         tol: float, polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`maxplus_batch` over problems `rows`, `draws` uniforms from each one's generator: (status, used, joints)."""
+    count, n = len(rows), batch.U0.shape[1]
+    uniforms = np.empty(count * draws)
+    for r, rng in enumerate(rngs):
+        rng.random(out=uniforms[r * draws:(r + 1) * draws])
     draw_start = np.arange(count + 1, dtype=np.int64) * draws
     joints = np.zeros((count, n), dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     used = np.zeros(count, dtype=np.int64)
-    maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, draw_start, uniforms,
-                  iterations, tol, polish, joints, status, used)
+    maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, rows, draw_start,
+                  uniforms, iterations, tol, polish, joints, status, used)
     return status, used, joints
 
 
@@ -587,16 +589,6 @@ class ProblemBatch:
     F: np.ndarray
     constrained: np.ndarray
 
-    def subset(self, lanes: Sequence[int]) -> ProblemBatch:
-        """The problems of `lanes`, in that order."""
-        pick = np.asarray(lanes, dtype=np.int64)
-        spans = [np.arange(self.edge_start[k], self.edge_start[k + 1]) for k in pick.tolist()]
-        rows = np.concatenate(spans) if spans else np.zeros(0, dtype=np.int64)
-        edge_start = np.zeros(len(pick) + 1, dtype=np.int64)
-        edge_start[1:] = np.cumsum([len(span) for span in spans])
-        return ProblemBatch(self.U0[pick], self.masks[pick], edge_start, self.pi[rows], self.pj[rows], self.F[rows],
-                            self.constrained[rows])
-
     def lane(self, k: int, rng: np.random.Generator,
              problem: Callable[[], selection.CoordinationProblem]) -> LaneProblem:
         """Problem k alone."""
@@ -618,6 +610,9 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     `pair_instances` the pair constraints on the edges as arrays: edge (P,), constraint index (P,)
     and allowed pairs (P, A, A), at most one of a type on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
     for both its agents)."""
+    if COMPILED:
+        return _build_problems_compiled(masks, q_unary, edges, edge_start, q_pair, rules, unary_on, pair_instances,
+                                        pair_on, min_choices)
     applies, allowed, rule_cc = rules
     masks = np.array(masks, dtype=bool)
     floor = np.minimum(min_choices, masks.sum(axis=2))
@@ -642,6 +637,81 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
             constrained[where[chosen]] = True
     U0 = np.where(masks, q_unary, NEG_INF)
     return ProblemBatch(U0, masks, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
+
+
+def _build_problems_compiled(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, edge_start: np.ndarray,
+                             q_pair: np.ndarray, rules: tuple[np.ndarray, np.ndarray, np.ndarray],
+                             unary_on: np.ndarray, pair_instances: tuple[np.ndarray, np.ndarray, np.ndarray],
+                             pair_on: np.ndarray, min_choices: int) -> ProblemBatch:
+    """`build_problems` by `_narrow_masks` and `_forbid_pairs` (the numpy above is the pure path)."""
+    applies, allowed, rule_cc = rules
+    c = np.ascontiguousarray  # one compiled signature, whatever layout numpy gave the views
+    narrowed = np.array(masks, dtype=np.bool_)
+    U0 = np.empty(q_unary.shape)
+    _narrow_masks(narrowed, c(q_unary, dtype=np.float64), c(applies, dtype=np.bool_), c(allowed, dtype=np.bool_),
+                  np.argsort(rule_cc, kind="stable").astype(np.int64), c(rule_cc, dtype=np.int64),
+                  c(unary_on, dtype=np.bool_), min_choices, U0)
+    F = np.array(q_pair, dtype=np.float64)
+    constrained = np.zeros(len(edges), dtype=np.bool_)
+    where, kinds, tables = pair_instances
+    if len(where):
+        lane_of = np.repeat(np.arange(len(edge_start) - 1), np.diff(edge_start))
+        _forbid_pairs(c(where, dtype=np.int64), c(kinds, dtype=np.int64), c(tables, dtype=np.bool_), lane_of,
+                      c(edges, dtype=np.int64), c(pair_on, dtype=np.bool_), F, constrained)
+    return ProblemBatch(U0, narrowed, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
+
+
+@kernel
+def _narrow_masks(masks: np.ndarray, q_unary: np.ndarray, applies: np.ndarray, allowed: np.ndarray,
+                  rule_order: np.ndarray, rule_cc: np.ndarray, unary_on: np.ndarray, min_choices: int,
+                  U0: np.ndarray) -> None:
+    """`build_problems`' unary part in place on `masks` (L, N, A), agent by agent: each rule in
+    force, in `rule_order`, narrows the mask when it leaves at least as many actions as the floor
+    (and one); then `U0` the payoffs with -inf on the masked actions."""
+    lanes, agents, actions = masks.shape
+    for k in range(lanes):
+        for n in range(agents):
+            size = 0
+            for a in range(actions):
+                size += masks[k, n, a]
+            floor = min(min_choices, size)
+            for r in rule_order:
+                if not (applies[k, n, r] and unary_on[k, n, rule_cc[r]]):
+                    continue
+                count = 0
+                for a in range(actions):
+                    count += masks[k, n, a] and allowed[k, n, r, a]
+                if count >= floor and count > 0:
+                    for a in range(actions):
+                        masks[k, n, a] = masks[k, n, a] and allowed[k, n, r, a]
+                    floor = min(min_choices, count)
+            for a in range(actions):
+                U0[k, n, a] = q_unary[k, n, a] if masks[k, n, a] else NEG_INF
+
+
+@kernel
+def _forbid_pairs(where: np.ndarray, kinds: np.ndarray, tables: np.ndarray, lane_of: np.ndarray, edges: np.ndarray,
+                  pair_on: np.ndarray, F: np.ndarray, constrained: np.ndarray) -> None:
+    """`build_problems`' pair part in place on `F` and `constrained`: each pair constraint in force
+    for both its agents that forbids some pair puts -inf there (the tables' AND, in any order)."""
+    actions = F.shape[1]
+    for p in range(len(where)):
+        e, kind = where[p], kinds[p]
+        lane, i, j = lane_of[e], edges[e, 0], edges[e, 1]
+        if not (pair_on[lane, i, kind] and pair_on[lane, j, kind]):
+            continue
+        every = True
+        for a in range(actions):
+            for b in range(actions):
+                if not tables[p, a, b]:
+                    every = False
+        if every:
+            continue
+        for a in range(actions):
+            for b in range(actions):
+                if not tables[p, a, b]:
+                    F[e, a, b] = NEG_INF
+        constrained[e] = True
 
 
 def sample_lane(batch: ProblemBatch, k: int, rng: np.random.Generator) -> np.ndarray | None:

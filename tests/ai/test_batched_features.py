@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+
 import numpy as np
 import pytest
 
+from ai.learners.batched import BatchedTrainer
 from ai.learners.batched_features import RtsBatchFeatures, supports
+from ai.learners.distributed import make_learner
 from ai.learners.domain import Decision
 from ai.learners.linear import make_domain
 from ai.learners.rts_domain import RtsDomain
 from arena.games import get_game
-from arena.games.batch import random_actions
+from arena.games.batch import COMPILED, random_actions
 from arena.games.rts.batch import RtsBatch
+from arena.testing.skips import missing
 from arena.match.actions import read_only_observation
 from rts_fights import step_a_fight
 
@@ -112,7 +116,7 @@ def test_every_lanes_edges_equal_the_domains_on_random_squads():
 
 
 def test_the_compiled_edges_equal_the_numpy_path(monkeypatch):
-    """`_living_gaps` and `_nearest_pairs` (numba, around numpy's sort) give `_nearest_pairs_numpy`'s edges."""
+    """`_lane_edges` (numba) gives `_nearest_pairs_numpy`'s edges (numpy's stable sort of each row)."""
     import ai.learners.batched_features as module
 
     g = np.random.default_rng(2)
@@ -196,3 +200,87 @@ def test_the_compiled_unary_terms_equal_the_numpy_path():
                 ungrounded += int((~grounded).sum())
             step_a_fight(batch, policy)
     assert compared > 600 and ungrounded > 100, (compared, ungrounded)
+
+
+def test_the_fused_pair_payoffs_equal_numpys_product_of_the_features():
+    """With the pair weights, `decisions` gives the payoffs `pair @ w` of the features it did not
+    build, bit for bit, and `chosen_pair` each edge's features at any action pair; the same
+    constraints and decisions otherwise.  Where the kernel does not round as this machine's
+    matmul, the trainer builds the pair features instead (and the fused path is never used)."""
+    from ai.learners.batched_features import fused_payoffs
+
+    if not COMPILED:
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): no fused payoffs")
+    if not fused_payoffs():
+        learner = make_learner("cgrl")
+        assert not BatchedTrainer("rts", "10v10", learner, "aggressive", 2).fused
+        return
+    game = get_game("rts")
+    config = game.make_config("10v10")
+    batch = RtsBatch(config, 8, seed=13, auto_reset=True)
+    domain = make_domain("rts", config)
+    built, fused = RtsBatchFeatures(domain, batch, 0, instances=False), RtsBatchFeatures(domain, batch, 0, instances=False)
+    policy = np.random.default_rng(8)
+    compared = 0
+    for _ in range(120):
+        lanes = np.flatnonzero(~batch.done).tolist()
+        w = np.round(policy.normal(size=9), int(policy.integers(0, 4))) * 10.0 ** policy.integers(-3, 2)
+        want, got = built.decisions(lanes), fused.decisions(lanes, pair_weights=w)
+        assert built.q_pair is None and fused.q_pair is not None
+        product = built.pair @ w
+        assert np.array_equal(fused.q_pair, product) and np.array_equal(np.signbit(fused.q_pair), np.signbit(product))
+        xs, ys = (policy.integers(0, 9, len(built.pair)) for _ in range(2))
+        assert np.array_equal(fused.chosen_pair(xs, ys), built.pair[np.arange(len(xs)), xs, ys])
+        for a, b in zip(built.pair_instances, fused.pair_instances):
+            assert np.array_equal(a, b)
+        for a, b in zip(want, got):
+            assert np.array_equal(a.edges, b.edges) and np.array_equal(a.unary, b.unary) and np.isnan(b.pair).all()
+        compared += len(product)
+        step_a_fight(batch, policy)
+    assert compared > 3000, compared
+
+
+@pytest.mark.parametrize("library", ["narrowing", "v1"])
+def test_the_compiled_unary_rules_equal_the_numpy_path(library, monkeypatch):
+    """`_fill_unary_rules` (numba) gives `_unary_constraints`' numpy arrays: where each rule applies
+    and what it allows, marine by marine, on real fights."""
+    if not COMPILED:
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): numpy only")
+    import ai.learners.batched_features as module
+
+    game = get_game("rts")
+    config = game.make_config("10v10")
+    batch = RtsBatch(config, 6, seed=17, auto_reset=True)
+    features = RtsBatchFeatures(make_domain("rts", config, library), batch, 0)
+    policy = np.random.default_rng(9)
+    applied = 0
+    for _ in range(120):
+        lanes = np.flatnonzero(~batch.done).tolist()
+        monkeypatch.setattr(module, "COMPILED", False)
+        features.decisions(lanes)
+        want = features.unary_rules
+        monkeypatch.setattr(module, "COMPILED", True)
+        features.decisions(lanes)
+        got = features.unary_rules
+        assert want is not None and got is not None
+        for a, b in zip(want, got):
+            assert a.shape == b.shape and np.array_equal(a, b)
+        applied += int(got[0].sum())
+        step_a_fight(batch, policy)
+    assert applied > 1000, applied
+
+
+def test_the_payoff_rows_round_as_numpys_matmul_zeros_signs_included():
+    if not COMPILED:
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): no fused payoffs")
+    from ai.learners.batched_features import _payoffs
+
+    g = np.random.default_rng(12)
+    P = np.round(g.standard_normal((300, 9, 9)), 1) * 10.0 ** g.integers(-4, 5, (300, 9, 1))
+    P[:50] *= -0.0  # rows of signed zeros: numpy's product adds them to a zeroed output
+    P[50:60, :, :8] = 0.0
+    for w in (g.standard_normal(9), -np.abs(g.standard_normal(9)), np.zeros(9)):
+        out = np.empty((300, 9))
+        _payoffs(P, w, out)
+        want = P @ w
+        assert np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want))

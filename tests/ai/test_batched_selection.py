@@ -87,7 +87,8 @@ def test_a_problem_short_of_uniforms_runs_again_with_enough(monkeypatch):
     calls = []
     monkeypatch.setattr(batched_selection, "UNIFORMS", 90)  # one decode's worth: almost every problem runs twice
     original = batched_selection._run
-    monkeypatch.setattr(batched_selection, "_run", lambda batch, *rest: calls.append(len(batch.U0)) or original(batch, *rest))
+    monkeypatch.setattr(batched_selection, "_run",
+                        lambda batch, rows, *rest: calls.append(len(rows)) or original(batch, rows, *rest))
     check_random_problems(20, seed=1)
     assert len(calls) > 20 and calls.count(1) > 10, calls
 
@@ -170,10 +171,11 @@ def test_batched_problems_equal_the_learners_problems_on_real_fights():
                 assert (drawn is None) == (want is None) and (drawn is None or np.array_equal(drawn, want))
                 assert _same_generators(mine, theirs)
             compared += 1
-        # A subset in another order solves each problem as it is solved alone.
-        order = list(range(count))[::-1]
+        # Some of the problems, in another order, are each solved as alone.
+        order = list(range(count))[::-2]
         problems = [partial(coordination_problem, batch, k, q_unary[k], q_pairs[k]) for k in order]
-        together = solve_batch(batch.subset(order), [np.random.default_rng(k) for k in order], problems, 8)
+        together = solve_batch(batch, [np.random.default_rng(k) for k in order],
+                               lambda r, problems=problems: problems[r](), 8, rows=order)
         alone = [solve_lanes([batch.lane(k, np.random.default_rng(k), problems[r])], 8)[0] for r, k in enumerate(order)]
         assert all((a is None and b is None) or np.array_equal(a, b) for a, b in zip(together, alone))
     assert compared > 500 and constrained > 40, (compared, constrained)
@@ -190,3 +192,34 @@ def test_the_interpreted_kernel_agrees_too():
     done = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True,
                           env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
     assert done.returncode == 0 and done.stdout.strip() == "45", done.stderr[-2000:]
+
+
+def test_the_compiled_problem_building_equals_the_numpy_path(monkeypatch):
+    """`build_problems` compiled (`_narrow_masks`, `_forbid_pairs`) and with numpy (the pure path)
+    give the same arrays, -inf and signed zeros included, on real fights under random switches."""
+    if not COMPILED:
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): numpy builds them")
+    g = np.random.default_rng(6)
+    compared = narrowed = forbidden = 0
+    for tick, features, decisions in _fight_states(lanes=8, ticks=100):
+        count, (n, actions) = len(decisions), decisions[0].mask.shape
+        edge_start = np.concatenate([[0], np.cumsum([len(d.edges) for d in decisions])]).astype(np.int64)
+        edges = np.concatenate([d.edges for d in decisions]).reshape(-1, 2)
+        applies, allowed, rule_cc = features.unary_rules
+        q_unary = np.round(g.normal(size=(count, n, actions)), 1)  # rounded: zeros of both signs
+        q_pair = np.round(g.normal(size=(len(edges), actions, actions)), 1)
+        arguments = (np.stack([d.mask for d in decisions]), q_unary, edges, edge_start, q_pair,
+                     (applies & features.grounded[:, None, None], allowed, rule_cc), g.random((count, n, 9)) < 0.7,
+                     features.pair_instances, g.random((count, n, 9)) < 0.7, 2)
+        compiled = build_problems(*arguments)
+        monkeypatch.setattr(batched_selection, "COMPILED", False)
+        numpy_path = build_problems(*arguments)
+        monkeypatch.setattr(batched_selection, "COMPILED", True)
+        for name in ("U0", "masks", "edge_start", "pi", "pj", "F", "constrained"):
+            a, b = getattr(compiled, name), getattr(numpy_path, name)
+            assert a.shape == b.shape and a.dtype == b.dtype, (tick, name)
+            assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b)), (tick, name)
+        compared += count
+        narrowed += int((compiled.masks != arguments[0]).any(axis=2).sum())
+        forbidden += int(compiled.constrained.sum())
+    assert compared > 400 and narrowed > 100 and forbidden > 50, (compared, narrowed, forbidden)
