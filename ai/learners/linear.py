@@ -39,6 +39,7 @@ switches are the team's choice.
 from __future__ import annotations
 
 import importlib
+import math
 
 import json
 from pathlib import Path
@@ -363,6 +364,19 @@ class LinearLearner(Team):
             return {key: np.where(g != 0, g, traces[key] * decay) for key, g in gradient.items()}
         return {key: traces[key] * decay + g for key, g in gradient.items()}
 
+    @staticmethod
+    def _traced_norm(norm: float, traces: dict[str, np.ndarray], decay: float) -> float:
+        """A step's normaliser with eligibility traces: the normalised-LMS ``|phi|^2 + 1`` of one-step
+        SARSA (`norm`), raised with traces to at least ``|e| |phi| + 1``.  The step moves the weights
+        along the trace e, so a state's value moves by ``step * e . psi``: with this normaliser by at
+        most alpha |delta| for features psi as large as the step's own, however long the trace.
+        With ``|phi|^2 + 1`` alone (or ``e . phi + 1``, which bounds only the step's own state),
+        SARSA(lambda) diverged (gamma 0.99, lambda 0.8: weights past 1e30 within 100 soccer episodes)."""
+        if decay == 0.0:
+            return norm
+        trace_square = sum(float((trace * trace).sum()) for trace in traces.values())
+        return max(norm, math.sqrt(trace_square * (norm - 1.0)) + 1.0)
+
     def _learn_top(self, decision: Decision | None, centred: Any, terminal: bool) -> None:
         """SMDP SARSA(lambda) for the previous top-level choice, now that the next (or the end) is known."""
         previous = self._top
@@ -412,8 +426,9 @@ class LinearLearner(Team):
 
     def _update_bottom(self, decision: Decision, joint: np.ndarray, delta: float) -> None:
         gradient, norm = self._bottom_gradient(decision, joint)
-        self._traces = self._trace_step(self._traces, gradient, self.config.gamma * self.config.trace_lambda)
-        step = self.config.alpha * delta / norm
+        decay = self.config.gamma * self.config.trace_lambda
+        self._traces = self._trace_step(self._traces, gradient, decay)
+        step = self.config.alpha * delta / self._traced_norm(norm, self._traces, decay)
         for key, trace in self._traces.items():
             self.weights[key] += step * trace
 
@@ -423,8 +438,11 @@ class LinearLearner(Team):
         gradients = self._unit_gradients(decision, joint)
         deltas = rewards + self.config.gamma * next_q - self._unit_q(gradients)
         _, norm = self._bottom_gradient(decision, joint)
-        self._traces = self._trace_step(self._traces, gradients, self.config.gamma * self.config.trace_lambda)
-        step = self.config.alpha / norm
+        decay = self.config.gamma * self.config.trace_lambda
+        self._traces = self._trace_step(self._traces, gradients, decay)
+        # Q's own trace is the units' traces summed.
+        summed = {key: trace.sum(axis=0) for key, trace in self._traces.items()}
+        step = self.config.alpha / self._traced_norm(norm, summed, decay)
         for key, trace in self._traces.items():
             self.weights[key] += step * np.tensordot(deltas, trace, axes=1)
 
@@ -462,8 +480,12 @@ class LinearLearner(Team):
         phi = decision.unary[np.arange(len(joint)), joint]          # (N, Ku)
         q = (phi * self.weights["unary"]).sum(axis=1)
         target = reward + (0.0 if next_values is None else gamma * next_values)
-        step = self.config.alpha * (target - q) / ((phi * phi).sum(axis=1) + 1.0)
-        self._traces = self._trace_step(self._traces, {"unary": phi}, gamma * self.config.trace_lambda)
+        decay = gamma * self.config.trace_lambda
+        self._traces = self._trace_step(self._traces, {"unary": phi}, decay)
+        norms = (phi * phi).sum(axis=1) + 1.0
+        if decay != 0.0:  # `_traced_norm`, agent by agent
+            norms = np.maximum(norms, np.sqrt((self._traces["unary"] ** 2).sum(axis=1) * (norms - 1.0)) + 1.0)
+        step = self.config.alpha * (target - q) / norms
         self.weights["unary"] += step[:, None] * self._traces["unary"]
 
     def _top_value(self, decision: Decision, centred: Any) -> float:
@@ -486,7 +508,7 @@ class LinearLearner(Team):
             gradient["top"][rows] = scale[:, None] * decision.top[None, :]
             norm = float(scale @ scale) * float(decision.top @ decision.top) + 1.0
         self._top_traces = self._trace_step(self._top_traces, gradient, self._top_decay)
-        step = self.config.alpha_top * delta / norm
+        step = self.config.alpha_top * delta / self._traced_norm(norm, self._top_traces, self._top_decay)
         for key, trace in self._top_traces.items():
             self.weights[key] += step * trace
 

@@ -148,7 +148,8 @@ def test_traces_carry_a_late_reward_back_to_early_steps():
     for learner in (one_step, traced):
         _episode(learner, steps, [0.0, 0.0, 1.0])
     assert one_step.weights["unary"][:2].tolist() == [0.0, 0.0] and one_step.weights["unary"][2] > 0
-    assert traced.weights["unary"][2] == one_step.weights["unary"][2]
+    # The last step's update goes along a longer trace, so its normaliser is larger (`_traced_norm`).
+    assert 0 < traced.weights["unary"][2] < one_step.weights["unary"][2]
     assert traced.weights["unary"][1] > traced.weights["unary"][0] > 0, "the credit decays with distance"
 
 
@@ -158,8 +159,9 @@ def test_accumulating_traces_credit_a_repeated_feature_more_than_replacing_ones(
     replacing = _learner("cg", 1, trace_lambda=0.8, traces="replacing")
     for learner in (accumulating, replacing):
         _episode(learner, steps, [0.0, 0.0, 1.0])
-    assert accumulating.weights["unary"][0] > replacing.weights["unary"][0] > 0
-    assert accumulating.weights["unary"][1] == replacing.weights["unary"][1]
+    # Relative to the last step's own credit (each normaliser grows with its trace, `_traced_norm`).
+    a, r = accumulating.weights["unary"], replacing.weights["unary"]
+    assert a[0] / a[1] > r[0] / r[1] > 0
 
 
 def test_the_top_level_trace_carries_a_reward_back_over_earlier_choices():
@@ -232,3 +234,18 @@ def test_arena_train_takes_traces_and_local_rewards_and_refuses_bad_ones(tmp_pat
     assert main(args + ["--out", str(tmp_path / "u"), "--set", "reward=global"]) == 2
     error = capsys.readouterr().err.strip()
     assert "reward: must be team or local" in error and "\n" not in error
+
+
+def test_long_accumulating_traces_do_not_make_the_weights_diverge(tmp_path):
+    # gamma 0.99 and lambda 0.8 (a candidate of the experiments' sweep): with the one-step
+    # normaliser alone, cgrl's soccer weights passed 1e30 within these 100 episodes.
+    from arena.cli import main
+    from ai.learners.distributed import load_learner
+
+    out = tmp_path / "run"
+    assert main(["train", "--game", "soccer", "--scenario", "4v4", "--learner", "cgrl", "--opponent", "random",
+                 "--episodes", "100", "--envs", "16", "--eval-every", "100", "--eval-matches", "2", "--select-matches",
+                 "0", "--max-ticks", "200", "--seed", "1", "--out", str(out), "--set", "alpha=0.03", "--set",
+                 "alpha_top=0.03", "--set", "gamma=0.99", "--set", "trace_lambda=0.8"]) == 0
+    weights = load_learner(out / "team.npz").weights
+    assert max(float(np.abs(w).max()) for w in weights.values()) < 100.0
