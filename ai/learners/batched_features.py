@@ -31,7 +31,7 @@ import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.rts_domain import CC, CONTACT, EDGE_RADIUS, NEIGHBOURS, RtsDomain
-from arena.games.batch import COMPILED, kernel
+from arena.games.batch import COMPILED, kernel, take_nearest
 
 
 WRITTEN_FOR = {
@@ -400,11 +400,7 @@ def _lane_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.
             for r in range(count):
                 taken[:count] = False
                 for _ in range(min(NEIGHBOURS, count)):
-                    best = -1
-                    for m in range(count):
-                        if not taken[m] and (best < 0 or gap[r, m] < gap[r, best]):
-                            best = m
-                    taken[best] = True
+                    best = take_nearest(gap[r], taken, count)
                     if gap[r, best] <= EDGE_RADIUS:
                         chosen[r, best] = chosen[best, r] = True
             for r in range(count):

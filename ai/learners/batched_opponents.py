@@ -17,6 +17,7 @@ import numpy as np
 
 from arena.games import NOOP
 from arena.games.batch import kernel
+from arena.games.rts.batch import can_step_to
 from arena.games.rts.rules import DX, DY
 
 _STEP_X = np.array(DX, dtype=np.int64)
@@ -31,7 +32,6 @@ def _aggressive_lanes(x: np.ndarray, y: np.ndarray, hp: np.ndarray, scenario: np
     """`actions` (B, own): each living marine's step to the free neighbouring cell nearest its
     nearest living enemy (the first such move on ties, staying first), or `noop` once that enemy
     is in range, when it is dead or when no enemy lives."""
-    units = x.shape[1]
     for b in range(x.shape[0]):
         s = scenario[b]
         width, height = geometry[s, 0], geometry[s, 1]
@@ -59,16 +59,9 @@ def _aggressive_lanes(x: np.ndarray, y: np.ndarray, hp: np.ndarray, scenario: np
             choice, nearest = 0, far
             for a in range(step_x.shape[0]):
                 cx, cy = mx + step_x[a], my + step_y[a]
-                if a > 0:  # staying is always allowed; a move needs a free cell on the map
-                    if cx < 0 or cx >= width or cy < 0 or cy >= height:
-                        continue
-                    taken = False
-                    for w in range(units):
-                        if hp[b, w] > 0 and x[b, w] == cx and y[b, w] == cy:
-                            taken = True
-                            break
-                    if taken:
-                        continue
+                # Staying is always allowed; a move needs a free cell on the map.
+                if a > 0 and not can_step_to(x, y, hp, b, cx, cy, width, height):
+                    continue
                 d = (cx - tx) ** 2 + (cy - ty) ** 2
                 if d < nearest:
                     choice, nearest = a, d

@@ -31,7 +31,7 @@ import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.soccer_domain import MAX_NEIGHBOURS, SHOOT, SoccerDomain
-from arena.games.batch import kernel
+from arena.games.batch import kernel, take_nearest
 from arena.games.soccer.batch import line_start, line_step
 from arena.games.soccer.rules import PASS
 
@@ -242,11 +242,7 @@ def _soccer_decisions(xs: np.ndarray, ys: np.ndarray, holders: np.ndarray, goals
         for k in range(n):
             taken[:] = False
             for _ in range(min(MAX_NEIGHBOURS, n)):
-                best = -1
-                for m in range(n):
-                    if not taken[m] and (best < 0 or mates_d[k, m] < mates_d[k, best]):
-                        best = m
-                taken[best] = True
+                best = take_nearest(mates_d[k], taken, n)
                 linked[min(k, best), max(k, best)] = True
         e = 0
         for i in range(n):

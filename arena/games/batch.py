@@ -149,6 +149,18 @@ def philox_interval(rs: np.ndarray, top: np.int64) -> np.int64:
 
 
 @kernel
+def take_nearest(distances: np.ndarray, taken: np.ndarray, count: int) -> int:
+    """The index of the smallest of `distances[:count]` not yet `taken` (ties to the lower index),
+    marked taken: one step of a k-nearest selection that keeps a stable sort's order."""
+    best = -1
+    for m in range(count):
+        if not taken[m] and (best < 0 or distances[m] < distances[best]):
+            best = m
+    taken[best] = True
+    return best
+
+
+@kernel
 def philox_shuffle(rs: np.ndarray, values: np.ndarray, count: np.int64) -> None:
     """Shuffle ``values[:count]`` in place as `Generator.shuffle` does (so `permutation(count)`
     equals shuffling ``arange(count)``): Fisher-Yates from the end."""

@@ -83,6 +83,18 @@ class RtsBatch(BatchGame[RtsConfig, RtsState]):
 
 
 @kernel
+def can_step_to(x: np.ndarray, y: np.ndarray, hp: np.ndarray, lane: int, cx: int, cy: int, width: int,
+                height: int) -> bool:
+    """Whether cell (cx, cy) of `lane` is on the map and no living unit stands on it (a move's rule)."""
+    if cx < 0 or cx >= width or cy < 0 or cy >= height:
+        return False
+    for unit in range(hp.shape[1]):
+        if hp[lane, unit] > 0 and x[lane, unit] == cx and y[lane, unit] == cy:
+            return False
+    return True
+
+
+@kernel
 def _validate_lanes(joint: np.ndarray, invalid: np.ndarray, hp: np.ndarray, winner: np.ndarray,
                     team: np.ndarray) -> None:
     """`Rts._validate`: the 9 fixed actions for the living (HOLD only for the dead), and the
@@ -188,14 +200,7 @@ def _step_lanes(joint: np.ndarray, x: np.ndarray, y: np.ndarray, hp: np.ndarray,
                 i = movers[k]
                 nx = x[b, i] + _DX[joint[b, i]]
                 ny = y[b, i] + _DY[joint[b, i]]
-                if nx < 0 or nx >= width or ny < 0 or ny >= height:
-                    continue
-                free = True
-                for j in range(n):
-                    if hp[b, j] > 0 and x[b, j] == nx and y[b, j] == ny:
-                        free = False
-                        break
-                if free:
+                if can_step_to(x, y, hp, b, nx, ny, width, height):
                     x[b, i] = nx
                     y[b, i] = ny
 
