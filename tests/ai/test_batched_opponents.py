@@ -12,6 +12,7 @@ from arena.games.batch import COMPILED, random_actions
 from arena.games.rts.batch import RtsBatch
 from arena.match.actions import read_only_observation
 from arena.testing.playthrough import CLOSE_SQUADS
+from arena.testing.skips import missing
 
 BRAWL = {"squads": [{"count": 10, "unit": "marine", "spawn": [100, 100, 5, 4]},
                     {"count": 10, "unit": "marine", "spawn": [106, 100, 5, 4]}]}
@@ -21,9 +22,8 @@ BRAWL = {"squads": [{"count": 10, "unit": "marine", "spawn": [100, 100, 5, 4]},
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "interpreted"])
 def test_the_compiled_rts_aggressive_answers_as_the_team_in_every_lane(compiled, monkeypatch):
     if compiled and not COMPILED:
-        if __import__("os").environ.get("CI") == "true":
-            pytest.fail("numba must be installed on CI")
-        pytest.skip("numba is not installed: the kernel runs interpreted only")
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): the kernel runs "
+                "interpreted only")
     if not compiled and COMPILED:  # the kernel's own Python, as ARENA_BATCH_PURE=1 runs it
         monkeypatch.setattr(batched_opponents, "_aggressive_lanes", batched_opponents._aggressive_lanes.py_func)
     game = get_game("rts")

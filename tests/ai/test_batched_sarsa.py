@@ -7,15 +7,15 @@ import pytest
 
 from ai.learners import batched_sarsa
 from arena.games.batch import COMPILED
+from arena.testing.skips import missing
 
 
 @pytest.fixture(params=["compiled", "interpreted"])
 def compiled(request, monkeypatch):
     """Each test twice: with the kernels compiled, and with them as ARENA_BATCH_PURE=1 runs them."""
     if request.param == "compiled" and not COMPILED:
-        if __import__("os").environ.get("CI") == "true":
-            pytest.fail("numba must be installed on CI")
-        pytest.skip("numba is not installed: the helpers run interpreted only")
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): the helpers run "
+                "interpreted only")
     if request.param == "interpreted":
         monkeypatch.setattr(batched_sarsa, "COMPILED", False)
     return request.param == "compiled"
