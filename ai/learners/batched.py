@@ -75,7 +75,7 @@ match at a time.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
@@ -442,22 +442,9 @@ class BatchedTrainer:
         gradients_unary = unary.sum(axis=1)                                           # (L, Ku)
         gradients_pair = batched_sarsa.segment_sums(pair, edge_start)                 # (L, Kp)
         norms = batched_sarsa.squared_norms(gradients_unary) + batched_sarsa.squared_norms(gradients_pair) + 1.0
-        rows: list[int] = []  # the lanes with a previous step to learn, and what it left
-        rewards: list[float] = []
-        previous_steps: list[dict[str, Any]] = []
-        for k, lane in enumerate(playing):
-            learner = self.lanes[lane]
-            if not learner.training:
-                continue
-            previous = learner._pending
-            reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
-            lo, hi = edge_start[k], edge_start[k + 1]
-            learner._pending = {"decision": decisions[k], "joint": chosen[lane], "phi": (unary[k], pair[lo:hi]),
-                                "gradient": (gradients_unary[k], gradients_pair[k], float(norms[k]))}
-            if previous is not None:
-                rows.append(k)
-                rewards.append(reward)
-                previous_steps.append(previous)
+        rows, rewards, previous_steps = self._replace_pending(playing, lambda k: {
+            "decision": decisions[k], "joint": chosen[playing[k]], "phi": (unary[k], pair[edge_start[k]:edge_start[k + 1]]),
+            "gradient": (gradients_unary[k], gradients_pair[k], float(norms[k]))})
         if not rows:
             return
         # Q(s, a) of every previous step from the weights before this tick's updates, as `_q` sums it.
@@ -477,6 +464,27 @@ class BatchedTrainer:
             self.lanes[playing[k]]._traces = {"unary": g_unary, "pair": g_pair}
         batched_sarsa.apply_steps(w_unary, steps, step_unary)
         batched_sarsa.apply_steps(w_pair, steps, step_pair)
+
+    def _replace_pending(self, playing: list[int], step_of: Callable[[int], dict[str, Any]],
+                         ) -> tuple[list[int], list[float], list[dict[str, Any]]]:
+        """Each training lane's pending step replaced by this tick's (`step_of(k)` for lane
+        ``playing[k]``), its reward since then taken (the team's: units' rewards are never read);
+        the rows k of the lanes that had a previous step to learn, their rewards and those steps."""
+        rows: list[int] = []
+        rewards: list[float] = []
+        previous_steps: list[dict[str, Any]] = []
+        for k, lane in enumerate(playing):
+            learner = self.lanes[lane]
+            if not learner.training:
+                continue
+            previous = learner._pending
+            reward, learner._reward = learner._reward, 0.0
+            learner._pending = step_of(k)
+            if previous is not None:
+                rows.append(k)
+                rewards.append(reward)
+                previous_steps.append(previous)
+        return rows, rewards, previous_steps
 
     def _act_soccer(self, playing: list[int], joint: np.ndarray) -> None:
         """Soccer's joint actions (four players, exact elimination): every lane as `LinearLearner.act`
@@ -548,21 +556,8 @@ class BatchedTrainer:
         # The lanes with a previous step to learn.  Each step keeps where its features are: this
         # call's gathered arrays and its row in them ("phi_of").  (With one-step SARSA a lane's
         # eligibility trace is never read, so it is not kept.)
-        learning: list[int] = []
-        rewards: list[float] = []
-        previous_steps: list[dict[str, Any]] = []
-        for k, lane in enumerate(playing):
-            learner = self.lanes[lane]
-            if not learner.training:
-                continue
-            previous = learner._pending
-            reward, learner._reward = learner._reward, 0.0  # (the team reward: units' rewards are never read)
-            learner._pending = {"decision": decisions[k], "joint": joints[k], "phi_of": (unary, pair, k)}
-            if previous is None:
-                continue
-            learning.append(k)
-            rewards.append(reward)
-            previous_steps.append(previous)
+        learning, rewards, previous_steps = self._replace_pending(playing, lambda k: {
+            "decision": decisions[k], "joint": joints[k], "phi_of": (unary, pair, k)})
         if not learning:
             return
         # Every pending step was made by the last call (each playing lane's is replaced every tick).
