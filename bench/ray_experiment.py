@@ -6,7 +6,6 @@ Then each round times the same small experiment (`cgrl` on `soccer-4v4-random`: 
 runs of `--ray-episodes` episodes, no step-size sweep), each time in a fresh folder, on:
 
 * a `RayRunner` with 1 worker and with 2: `ray_2_worker_speedup` is the ratio of the medians;
-  the same with each job's worker pinned to a core of its own (`pin_cores`): `ray_pinned_2_worker_speedup`;
 * the references, in the same rounds, so that they see the same load:
   - a `PoolRunner` with 1 and 2 plain worker processes (`pool_2_worker_speedup`): the same
     training runs without Ray, the ceiling of this workload on this machine;
@@ -156,9 +155,7 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
     runners: dict[str, Callable[[], Runner]] = {"ray_1": lambda: RayRunner(workers=1),
-                                                "ray_2": lambda: RayRunner(workers=2),
-                                                "ray_pinned_1": lambda: RayRunner(workers=1, pin_cores=True),
-                                                "ray_pinned_2": lambda: RayRunner(workers=2, pin_cores=True)}
+                                                "ray_2": lambda: RayRunner(workers=2)}
     pools: list[PoolRunner] = []
     if references:
         pools = [PoolRunner(1), PoolRunner(2)]
@@ -205,10 +202,6 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
         "ray_2_worker_speedup_per_round": [round(a["seconds"] / b["seconds"], 2)
                                            for a, b in zip(rounds["ray_1"], rounds["ray_2"])],
         "ray_2_worker_speedup_factors": factors("ray"),
-        "ray_pinned_2_worker_speedup": round(speedup("ray_pinned"), 2),
-        "ray_pinned_2_worker_speedup_per_round": [round(a["seconds"] / b["seconds"], 2)
-                                                  for a, b in zip(rounds["ray_pinned_1"], rounds["ray_pinned_2"])],
-        "ray_pinned_2_worker_speedup_factors": factors("ray_pinned"),
         "ray_curves_identical": identical,
         "ray_target": TARGET,
     }

@@ -95,20 +95,6 @@ def execute_job(job: Job) -> dict[str, Any]:
     return job.execute()
 
 
-_WORKER_CORES: list[int] = []
-"""The cores this worker process could run on before it first pinned itself (`execute_on_core`)."""
-
-
-def execute_on_core(job: Job, slot: int) -> dict[str, Any]:
-    """`execute_job` with this process pinned to core `slot` of those it may use (modulo their
-    count), where the OS lets a process choose (Linux); see `RayRunner`'s `pin_cores`."""
-    if hasattr(os, "sched_setaffinity"):
-        if not _WORKER_CORES:
-            _WORKER_CORES.extend(sorted(os.sched_getaffinity(0)))
-        os.sched_setaffinity(0, {_WORKER_CORES[slot % len(_WORKER_CORES)]})
-    return job.execute()
-
-
 @dataclass(frozen=True)
 class MatchJob:
     """Everything a worker needs to play one scheduled match (picklable plain data)."""
@@ -728,19 +714,13 @@ class RayRunner(Runner):
     the cluster from this checkout.  The tournament folder must be on a filesystem that the
     nodes share, since each worker writes its match's replay there.  A crashed Ray worker is
     retried once (as a new task), then recorded as failed.
-
-    `pin_cores` (one machine): each job in flight gets a slot of its own (0 .. workers - 1) and
-    its worker pins itself to that core for the job, so that two runs side by side do not move
-    between the cores beside Ray's own threads.  Off by default: on a cluster of several nodes
-    the slots are not per node.
     """
 
     name = "ray"
 
     def __init__(self, address: str | None = None, workers: int | None = None, *,
-                 match_timeout_s: float | None = None, pin_cores: bool = False, **init_options: Any):
+                 match_timeout_s: float | None = None, **init_options: Any):
         self.match_timeout_s = match_timeout_s
-        self.pin_cores = pin_cores
         try:
             import ray
         except ImportError:
@@ -756,14 +736,12 @@ class RayRunner(Runner):
             ray.init(**options)
             self._owner = True
         self._task = ray.remote(num_cpus=1, max_retries=0)(execute_job)
-        self._pinned_task = ray.remote(num_cpus=1, max_retries=0)(execute_on_core)
         self.workers = int(workers) if workers else max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:
         ray = self._ray
         pending: deque[tuple[Job, int]] = deque((job, 1) for job in longest_first(jobs))
         running: dict[Any, tuple[Job, int, float]] = {}
-        slots: dict[Any, int] = {}  # with pin_cores: the core slot of each job in flight
         timed_out: set[Any] = set()
         clock = _Clock(self.match_timeout_s)
         try:
@@ -771,19 +749,12 @@ class RayRunner(Runner):
                 while pending and len(running) < self.workers:
                     job, attempt = pending.popleft()
                     _clear_inflight(job)
-                    watched = dataclasses.replace(job, watch=True)  # type: ignore[type-var]
-                    if self.pin_cores:
-                        slot = min(set(range(self.workers)) - set(slots.values()))
-                        ref = self._pinned_task.remote(watched, slot)
-                        slots[ref] = slot
-                    else:
-                        ref = self._task.remote(watched)
+                    ref = self._task.remote(dataclasses.replace(job, watch=True))  # type: ignore[type-var]
                     running[ref] = (job, attempt, time.monotonic())
                 timeout = 0.5 if self.match_timeout_s else None
                 ready, _ = ray.wait(list(running), num_returns=1, timeout=timeout)
                 for ref in ready:
                     job, attempt, _started = running.pop(ref)
-                    slots.pop(ref, None)
                     clock.forget(ref)
                     record: dict[str, Any] | None = None
                     blame: int | None = None

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from arena.testing.skips import missing, require_modules
+from arena.testing.skips import require_modules
 
 HERE = Path(__file__).resolve().parent
 FAULTY = str(HERE / "faulty_teams.py")
@@ -83,49 +82,3 @@ def test_a_hung_ray_task_is_cancelled_after_the_match_timeout(ray_local, tmp_pat
         assert record["failed"].startswith("timed out after 10 s") and record["attempts"] == 2
         assert record["winner"] == "random"
     assert summary["standings"][0]["team"] == "random"
-
-
-def test_pinned_workers_run_the_jobs_in_flight_on_cores_of_their_own(ray_local, tmp_path):
-    import os
-    import sys
-
-    from ray import cloudpickle
-
-    from arena.tournament import RayRunner
-
-    if not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2:
-        missing("no CPU affinity to set on this machine (not Linux, or one core)")
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import this test module
-    runner = RayRunner(workers=2, pin_cores=True)
-    records = list(runner.run([_CoreJob(f"j{k}", str(tmp_path)) for k in range(6)]))
-    runner.close()
-    assert sorted(record["id"] for record in records) == [f"j{k}" for k in range(6)]
-    assert all(record["failed"] is None for record in records), records
-    assert all(len(record["cores"]) == 1 for record in records)
-    # Two jobs whose runs overlapped in time ran on different cores.
-    for a in records:
-        for b in records:
-            if a["id"] < b["id"] and a["start"] < b["end"] and b["start"] < a["end"]:
-                assert a["cores"] != b["cores"], (a, b)
-    assert any(a["start"] < b["end"] and b["start"] < a["end"] for a in records for b in records if a is not b)
-
-
-@dataclass(frozen=True)
-class _CoreJob:
-    """A job that reports the cores its worker may run on, while it holds one for a moment."""
-
-    id: str
-    out_dir: str
-    watch: bool = False
-
-    def execute(self):
-        import os
-        import time
-
-        start = time.time()
-        time.sleep(0.3)
-        return {"id": self.id, "failed": None, "cores": sorted(os.sched_getaffinity(0)), "start": start,
-                "end": time.time()}
-
-    def failure(self, reason, attempts, blame=None):
-        return {"id": self.id, "failed": reason, "attempts": attempts}
