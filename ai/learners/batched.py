@@ -68,9 +68,9 @@ the same match (`ai.learners.train.BatchedMatches` plays a batched run's curve p
 trainer's lanes all play the learner on one side (`side`: 0 for training, as `ai.learners.train`
 trains; 1 too for evaluation), with the features built for that side and the opponent on the other.
 
-The learners supported are the centralized ones (`BATCHED_LEARNERS`), with any `LearnerConfig`;
-the distributed learners (`DistributedLearner`: per-agent weights, neighbour messages) train one
-match at a time.
+The learners supported are the centralized ones, with any `LearnerConfig`; the distributed learners
+(`DistributedLearner`: per-agent weights, neighbour messages) train over lanes in
+`ai.learners.batched_distributed`.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ import numpy as np
 
 from ai.learners import (batched_explore, batched_features, batched_opponents, batched_sarsa, batched_selection,
                          batched_soccer, selection)
-from ai.learners.config import CENTRALIZED, LEARNERS
+from ai.learners.config import CENTRALIZED, DISTRIBUTED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain, problem_from
 from ai.registry import make_team
@@ -97,8 +97,9 @@ from arena.games.soccer.batch import SoccerBatch
 from arena.match.actions import MAX_ACTION, MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
-BATCHED_LEARNERS = CENTRALIZED
-"""The learners the batched trainer trains (the distributed ones train one match at a time)."""
+BATCHED_LEARNERS = CENTRALIZED + DISTRIBUTED
+"""The learners that train over lanes: the centralized ones here, the distributed ones in
+`ai.learners.batched_distributed` (`batched_trainer` builds the trainer that fits)."""
 BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("aggressive", "noop")}
 """Per game, the opponent specs that act over the whole batch; any other spec plays lane by lane."""
 
@@ -136,6 +137,8 @@ class EpisodeResult:
     score: tuple[int, int]
     winner: int | None
     ticks: int
+    messages: int = 0
+    """The messages the learner's agents exchanged (a distributed learner's; 0 for the others)."""
 
 
 class BatchedTrainer:

@@ -430,15 +430,15 @@ class BatchedMatches:
         return results
 
     def _trainer(self, learner: LinearLearner, side: int, opponent: str, lanes: int) -> Any:
-        from ai.learners.batched import BatchedTrainer
+        from ai.learners.batched_distributed import batched_trainer
 
         key = (side, opponent, lanes)
         trainer = self._trainers.get(key)
         if trainer is None or trainer.learner is not learner:
             overrides = {"max_ticks": self.setup.max_ticks} if self.setup.max_ticks else {}
             overrides |= side_overrides(self.setup.game, self.setup.scenario, side)
-            trainer = BatchedTrainer(self.setup.game, self.setup.scenario, learner, opponent, lanes, overrides,
-                                     learner_name=self.setup.learner, side=side)
+            trainer = batched_trainer(self.setup.game, self.setup.scenario, learner, opponent, lanes, overrides,
+                                      learner_name=self.setup.learner, side=side)
             self._trainers[key] = trainer
         return trainer
 
@@ -633,17 +633,18 @@ def _train_batched(setup: TrainSetup, learner: LinearLearner, state: dict[str, A
     """The training episodes on `setup.envs` lanes of the batched engine, a window of
     `eval_every` episodes at a time, each window ending as in the per-lane loop (evaluation on
     `matches`, checkpoint); returns the open window (none is left open: every window is recorded)."""
-    from ai.learners.batched import BatchedTrainer
+    from ai.learners.batched_distributed import batched_trainer
 
     overrides = {"max_ticks": setup.max_ticks} if setup.max_ticks else {}
     assert setup.envs is not None
-    trainer = BatchedTrainer(setup.game, setup.scenario, learner, setup.opponent, setup.envs, overrides,
-                             learner_name=setup.learner)
+    trainer = batched_trainer(setup.game, setup.scenario, learner, setup.opponent, setup.envs, overrides,
+                              learner_name=setup.learner)
     while state["episode"] < setup.episodes:
         start = state["episode"]
         end = min(setup.episodes, (start // setup.eval_every + 1) * setup.eval_every)
         for result in trainer.play([(k, seeds["training"][k]) for k in range(start, end)]):
             diff = result.score[0] - result.score[1]
+            window["messages"] += result.messages
             window["ticks"] += result.ticks
             window["episodes"] += 1
             window["reward"] += diff

@@ -94,8 +94,8 @@ def test_bad_lane_counts_learners_and_leagues_get_one_line(tmp_path):
                 out=tmp_path / "run")
     with pytest.raises(ArenaError, match="envs must be an integer >= 1, got 0"):
         TrainSetup(**base, envs=0)
-    with pytest.raises(ArenaError, match="does not train 'distcgrl'"):
-        TrainSetup(**{**base, "learner": "distcgrl"}, envs=2)
+    with pytest.raises(ArenaError, match="trains a centralized LinearLearner, not DistributedLearner"):
+        BatchedTrainer("rts", "10v10", make_learner("distcgrl"), "aggressive", 2)  # (batched_distributed's)
     league = Curriculum.single((Opponent("aggressive", 1.0), Opponent("noop", 1.0)))
     with pytest.raises(LeagueError, match="one opponent, not a league"):
         TrainSetup(**base, envs=2, curriculum=league)
@@ -122,10 +122,10 @@ def test_arena_train_envs_end_to_end(tmp_path, capsys):
     assert "envs must be an integer >= 1, got 0" in capsys.readouterr().err
 
 
-def test_arena_experiment_envs_refuses_a_learner_it_cannot_batch(tmp_path, capsys):
+def test_arena_experiment_envs_refuses_a_bad_lane_count(tmp_path, capsys):
     assert main(["experiment", "rts-10v10-aggressive-distributed", "--out", str(tmp_path), "--budget", "smoke",
-                 "--envs", "2"]) == 2
-    assert "does not train 'distcgrl'" in capsys.readouterr().err
+                 "--envs", "0"]) == 2
+    assert "envs must be an integer >= 1, got 0" in capsys.readouterr().err
 
 
 def test_arena_experiment_envs_runs_its_runs_batched(tmp_path):

@@ -1,0 +1,161 @@
+"""The distributed learners over lanes (`ai.learners.batched_distributed`, `arena train --envs B`
+with distcgrl or distrel): with one lane they train exactly as the per-lane loop does (weights,
+episodes, messages), with more they are a function of (seed, B), and their greedy matches over
+lanes are the match loop's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ai.learners.batched import BATCHED_OPPONENTS
+from ai.learners.batched_distributed import BatchedDistributedTrainer, batched_trainer
+from ai.learners.config import LearnerConfig
+from ai.learners.distributed import DistributedLearner, load_learner, make_learner
+from ai.learners.train import TrainSetup, _match, side_overrides
+from arena.cli import main
+from arena.games import ArenaError
+
+SEEDS = [21, 22, 23]
+
+
+def _setup(tmp_path: Path, game: str, scenario: str, kind: str, opponent: str, max_ticks: int,
+           config: LearnerConfig) -> TrainSetup:
+    return TrainSetup(game=game, scenario=scenario, learner=kind, opponent=opponent, episodes=len(SEEDS), seed=0,
+                      out=tmp_path, max_ticks=max_ticks, eval_matches=0, learner_config=config)
+
+
+def _per_lane_loop(setup: TrainSetup, seeds: list[int]) -> tuple[DistributedLearner, list[dict[str, Any]]]:
+    """`ai.learners.train`'s loop: one training match after another through the match loop."""
+    learner = make_learner(setup.learner, setup.learner_config)
+    assert isinstance(learner, DistributedLearner)
+    results = []
+    for episode, seed in enumerate(seeds):
+        learner.training, learner.episode = True, episode
+        results.append(_match(setup, learner, seed))
+    return learner, results
+
+
+def _assert_same_weights(a: DistributedLearner, b: DistributedLearner) -> None:
+    assert a.weights is not None and b.weights is not None and a.weights.keys() == b.weights.keys()
+    for key in a.weights:
+        assert np.array_equal(a.weights[key], b.weights[key]), f"weights {key!r} differ"
+
+
+@pytest.mark.parametrize("game, scenario, kind, opponent, max_ticks, base", [
+    ("rts", "10v10", "distcgrl", "aggressive", 150, "cgrl"),     # the batched opponent
+    ("rts", "10v10", "distrel", "unpredictable", 300, "cgrl"),   # a lane-by-lane opponent (slow to close in)
+    ("rts", "10v10", "distrel", "aggressive", 150, "cg"),        # no top level
+    ("soccer", "8v8", "distrel", "aggressive", 120, "cgrl"),
+    ("soccer", "8v8", "distcgrl", "defensive", 120, "cg"),
+    ("soccer", "8v8", "distcgrl", "aggressive", 120, "cgrl"),
+])
+def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, kind, opponent, max_ticks, base):
+    setup = _setup(tmp_path, game, scenario, kind, opponent, max_ticks, LearnerConfig(distributed_base=base))
+    loop, played = _per_lane_loop(setup, SEEDS)
+    learner = make_learner(kind, setup.learner_config)
+    assert isinstance(learner, DistributedLearner)
+    trainer = batched_trainer(game, scenario, learner, opponent, 1, {"max_ticks": max_ticks})
+    assert isinstance(trainer, BatchedDistributedTrainer) and trainer.features is not None  # the batch's features
+    results = trainer.play(list(enumerate(SEEDS)))
+    _assert_same_weights(loop, learner)
+    assert ("top" in learner.weights) == (base == "cgrl")
+    assert [(r.score, r.ticks) for r in results] == [(tuple(m["score"]), m["ticks"]) for m in played]
+    assert learner.network.by_kind == loop.network.by_kind and learner.decisions == loop.decisions
+    assert sum(r.messages for r in results) == loop.network.total > 0
+    assert np.abs(loop.weights["unary"]).sum() > 0, "nothing learned: the test would compare zeros"
+    assert (opponent in BATCHED_OPPONENTS[game]) == (trainer._batched_opponent is not None)
+
+
+def test_one_lane_trains_as_the_loop_when_each_lane_decides_from_its_observation(tmp_path):
+    """A domain the batch's features do not cover (the `random` constraint library) decides lane by lane."""
+    setup = _setup(tmp_path, "rts", "10v10", "distrel", "aggressive", 120, LearnerConfig(constraints="random"))
+    loop, _ = _per_lane_loop(setup, SEEDS[:2])
+    learner = make_learner("distrel", setup.learner_config)
+    trainer = batched_trainer("rts", "10v10", learner, "aggressive", 1, {"max_ticks": 120})
+    assert isinstance(trainer, BatchedDistributedTrainer) and trainer.features is None
+    trainer.play(list(enumerate(SEEDS[:2])))
+    assert isinstance(learner, DistributedLearner)
+    _assert_same_weights(loop, learner)
+    assert learner.network.by_kind == loop.network.by_kind
+
+
+def _lanes_run(kind: str, lanes: int, game: str = "rts", scenario: str = "10v10") -> DistributedLearner:
+    learner = make_learner(kind, LearnerConfig(), seed=0)
+    assert isinstance(learner, DistributedLearner)
+    batched_trainer(game, scenario, learner, "aggressive", lanes, {"max_ticks": 120}).play(
+        [(k, 40 + k) for k in range(5)])
+    return learner
+
+
+@pytest.mark.parametrize("kind, game, scenario", [("distrel", "rts", "10v10"), ("distcgrl", "soccer", "8v8")])
+def test_several_lanes_are_a_function_of_seed_and_lane_count(kind, game, scenario):
+    # Five episodes on three lanes: lanes finish at different ticks, and two idle at the end.
+    first, second = _lanes_run(kind, 3, game, scenario), _lanes_run(kind, 3, game, scenario)
+    _assert_same_weights(first, second)
+    assert first.network.by_kind == second.network.by_kind
+    other = _lanes_run(kind, 2, game, scenario)
+    assert first.weights is not None and other.weights is not None
+    assert any(not np.array_equal(first.weights[k], other.weights[k]) for k in first.weights), \
+        "the lane count changes the update order"
+
+
+@pytest.mark.parametrize("game, scenario, kind, opponent", [
+    ("rts", "10v10", "distrel", "aggressive"), ("soccer", "8v8", "distcgrl", "defensive")])
+def test_greedy_matches_over_lanes_are_the_match_loops(tmp_path, game, scenario, kind, opponent):
+    setup = _setup(tmp_path, game, scenario, kind, opponent, 100, LearnerConfig())
+    learner, _ = _per_lane_loop(setup, SEEDS[:1])  # trained a little: weights that are not the prior's
+    seeds = [31, 32, 33]
+    for side in (0, 1):
+        weights = {key: w.copy() for key, w in learner.weights.items()}
+        overrides = {"max_ticks": 100} | side_overrides(game, scenario, side)
+        trainer = batched_trainer(game, scenario, learner, opponent, 2, overrides, side=side)
+        over_lanes = trainer.evaluate(seeds)
+        learner.training = False
+        one_by_one = [_match(setup, learner, seed, side) for seed in seeds]
+        assert [(r.winner, list(r.score), r.ticks) for r in over_lanes] == \
+            [(m["winner"], m["score"], m["ticks"]) for m in one_by_one]
+        assert all(np.array_equal(weights[k], learner.weights[k]) for k in weights), "greedy play wrote the weights"
+
+
+def test_arena_train_envs_trains_a_distributed_learner_end_to_end(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "--game", "rts", "--scenario", "10v10", "--learner", "distrel", "--opponent", "aggressive",
+            "--episodes", "4", "--eval-every", "2", "--eval-matches", "2", "--select-matches", "0",
+            "--max-ticks", "120", "--out", str(out), "--envs", "2"]
+    assert main(argv) == 0
+    curve = (out / "curve.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in curve[1:]] == ["0", "2", "4"]
+    header = curve[0].split(",")
+    messages = [float(row.split(",")[header.index("messages_per_tick")]) for row in curve[2:]]
+    assert all(m > 0 for m in messages), "the training windows count their messages"
+    assert load_learner(out / "team.npz").kind == "distrel"
+    capsys.readouterr()
+    assert main(argv[:-1] + ["0", "--force"]) == 2
+    assert "envs must be an integer >= 1, got 0" in capsys.readouterr().err
+
+
+def test_arena_experiment_envs_runs_the_distributed_settings_batched(tmp_path):
+    from ai.learners.experiment import plan_experiment
+
+    plan = plan_experiment("rts-10v10-aggressive-distributed", tmp_path, "smoke", None, envs=4)
+    setups = plan.run_setups({})
+    assert {setup.envs for setup in setups} == {4} and {"distcgrl", "distrel"} <= {s.learner for s in setups}
+
+
+def test_bad_input_keeps_its_one_line_errors(tmp_path):
+    base = dict(game="soccer", scenario="8v8", learner="distcgrl", opponent="aggressive", episodes=1, seed=0,
+                out=tmp_path / "run")
+    for bad in (0, -3, 1.5, True):
+        with pytest.raises(ArenaError, match="envs must be an integer >= 1"):
+            TrainSetup(**base, envs=bad)
+    learner = make_learner("distrel")
+    with pytest.raises(ArenaError, match="side must be 0 or 1"):
+        BatchedDistributedTrainer("rts", "10v10", learner, "aggressive", 2, side=2)
+    with pytest.raises(ArenaError, match="trains a DistributedLearner, not LinearLearner"):
+        BatchedDistributedTrainer("rts", "10v10", make_learner("cgrl"), "aggressive", 2)  # type: ignore[arg-type]
+    with pytest.raises(ArenaError):
+        BatchedDistributedTrainer("rts", "10v10", learner, "no-such-team", 2)
