@@ -110,8 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="matches on other seeds per curve point that pick best.npz (default: as many as --eval-matches)")
     p.add_argument("--max-ticks", type=int, help="override the scenario's max_ticks")
     p.add_argument("--envs", type=int, default=None, metavar="B",
-                   help="train on B lanes of the game's batched engine at once (centralized learners, one opponent; "
-                        "B = 1 trains exactly as without it; see ai/learners/batched.py)")
+                   help="train on B lanes of the game's batched engine at once (one opponent; B = 1 trains exactly "
+                        "as without it; see ai/learners/batched.py and batched_distributed.py)")
     p.add_argument("--runner", choices=("serial", "pool", "ray"), default=None,
                    help="play the greedy matches (the search's rounds with --set fine_tune=search, the evaluations) "
                         "on a runner: serial, pool (local processes) or ray; same results (default: in this process)")
@@ -163,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a learner hyperparameter for every learner, e.g. --set constraints=random --set aim_targets=3")
     p.add_argument("--envs", type=int, default=None, metavar="B",
-                   help="every run trains on B lanes of the batched engine (centralized learners; see arena train --envs)")
+                   help="every run trains on B lanes of the batched engine (see arena train --envs)")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("claims", help="the thesis's claims across experiments: a table per claim from their summaries")

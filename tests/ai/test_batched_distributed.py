@@ -5,6 +5,8 @@ lanes are the match loop's."""
 
 from __future__ import annotations
 
+import csv
+import json
 from pathlib import Path
 from typing import Any
 
@@ -159,3 +161,15 @@ def test_bad_input_keeps_its_one_line_errors(tmp_path):
         BatchedDistributedTrainer("rts", "10v10", make_learner("cgrl"), "aggressive", 2)  # type: ignore[arg-type]
     with pytest.raises(ArenaError):
         BatchedDistributedTrainer("rts", "10v10", learner, "no-such-team", 2)
+
+
+@pytest.mark.slow
+def test_arena_experiment_envs_trains_a_distributed_setting_end_to_end(tmp_path):
+    out = tmp_path / "experiment"
+    assert main(["experiment", "rts-10v10-aggressive-distributed", "--out", str(out), "--budget", "smoke",
+                 "--envs", "2", "--workers", "1", "--learners", "distrel"]) == 0
+    runs = sorted((out / "runs" / "distrel").glob("seed*/run.json"))
+    assert runs and all(json.loads(run.read_text())["setup"]["envs"] == 2 for run in runs)
+    for run in runs:
+        rows = list(csv.DictReader((run.parent / "curve.csv").open()))
+        assert all(float(row["messages_per_tick"]) > 0 for row in rows[1:]), "the lanes' messages reach the curve"
