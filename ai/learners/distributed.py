@@ -94,8 +94,13 @@ class CommunicationGraph:
     alive: np.ndarray
 
     @cached_property
-    def pairs(self) -> frozenset[tuple[int, int]]:
-        return frozenset(map(tuple, self.links.tolist()))
+    def adjacency(self) -> np.ndarray:
+        """(N, N) whether two agents are linked (symmetric, False on the diagonal)."""
+        n = len(self.alive)
+        linked = np.zeros((n, n), dtype=bool)
+        linked[self.links[:, 0], self.links[:, 1]] = True
+        linked[self.links[:, 1], self.links[:, 0]] = True
+        return linked
 
     def linked(self, i: int, j: int) -> bool:
         return j in self.neighbours[i]
@@ -147,23 +152,29 @@ class Network:
         self.by_kind: Counter[str] = Counter()
         self.log: list[tuple[int, str, int, int, int]] | None = None
         self.tick = 0
-        self._links: frozenset[tuple[int, int]] = frozenset()
+        self._linked = np.zeros((0, 0), dtype=bool)
 
     def begin(self, graph: CommunicationGraph, tick: int) -> None:
-        self._links, self.tick = graph.pairs, tick
+        self._linked, self.tick = graph.adjacency, tick
 
-    def exchange(self, kind: str, pairs: Iterable[tuple[int, int]], rounds: int = 1) -> None:
-        pairs = [(int(i), int(j)) for i, j in pairs]
-        if rounds <= 0 or not pairs:
+    def exchange(self, kind: str, pairs: Iterable[tuple[int, int]] | np.ndarray, rounds: int = 1) -> None:
+        if rounds <= 0:
             return
-        for i, j in pairs:
-            if (min(i, j), max(i, j)) not in self._links:
-                raise RuntimeError(f"tick {self.tick}: agents {i} and {j} are not linked, {kind} cannot pass")
-        count = 2 * len(pairs) * rounds
+        ends = np.asarray(pairs if isinstance(pairs, np.ndarray) else list(pairs), dtype=np.int64).reshape(-1, 2)
+        if not len(ends):
+            return
+        # One look-up for all pairs (an agent outside the tick's graph is linked to no one).
+        inside = (ends >= 0).all(axis=1) & (ends < len(self._linked)).all(axis=1)
+        linked = inside.copy()
+        linked[inside] = self._linked[ends[inside, 0], ends[inside, 1]]
+        if not linked.all():
+            i, j = ends[int(np.argmin(linked))].tolist()
+            raise RuntimeError(f"tick {self.tick}: agents {i} and {j} are not linked, {kind} cannot pass")
+        count = 2 * len(ends) * rounds
         self.total += count
         self.by_kind[kind] += count
         if self.log is not None:
-            for i, j in pairs:
+            for i, j in ends.tolist():
                 self.log += [(self.tick, kind, i, j, rounds), (self.tick, kind, j, i, rounds)]
 
 
@@ -266,8 +277,9 @@ class DistributedLearner(LinearLearner):
         joint = np.array([int(np.argmax(row)) for row in mask], dtype=np.int64)  # the dead: their only action
         applied: list[ConstraintInstance] = []
         group_of = {agent: g for g, members in enumerate(graph.groups) for agent in members}
+        reach_group = [group_of[i] for i in edges[reach, 0].tolist()]
         for g, members in enumerate(graph.groups):
-            mine = [k for k, e in enumerate(reach.tolist()) if group_of[int(edges[e, 0])] == g]
+            mine = [k for k, group in enumerate(reach_group) if group == g]
             instances = [c for c in active if group_of.get(int(c.agents[0])) == g]
             chosen, used = self._solve_group(list(members), mask, q_unary, edges[reach[mine]] if mine else
                                              np.zeros((0, 2), dtype=np.int64), payoff[mine], instances, epsilon)
