@@ -18,8 +18,8 @@ reference (`train_*_speedup`); `--train-only` measures that alone.
 
 `--train-distributed` measures the distributed learners over lanes instead
 (`ai.learners.batched_distributed`, `arena train --learner distrel --envs B`): distcgrl on RTS 10 v 10
-and distrel on soccer 8 v 8 against `aggressive` on `--dist-lanes` lanes, and the per-lane loop in
-the same run (`train_*_dist*_speedup`).
+and distrel on soccer 8 v 8 against `aggressive` on `--dist-lanes` lanes, and the per-lane loop on
+the same episodes, in turn `--runs` times (`train_*_dist*_speedup`: the median of the rounds' ratios).
 
 `--eval-only` measures a batched run's greedy matches (`ai.learners.train.BatchedMatches`, the
 evaluation and selection matches of a curve point, 10 + 10, sides alternating): ticks per second
@@ -258,35 +258,40 @@ DISTRIBUTED_TRAIN_CASES = {"rts_10v10_distcgrl": ("rts", "10v10", "distcgrl", No
 """Distributed training cases: game, scenario, learner, max_ticks (soccer: the experiments' 200)."""
 
 
-def distributed_train_rates(lanes: int, episodes: int, loop_episodes: int) -> dict[str, float]:
-    """Distributed learners' training ticks per second against `aggressive`: over `lanes` lanes
-    (`episodes` episodes after one to warm up) and in the per-lane loop (`loop_episodes`), in turn."""
+def distributed_train_rates(lanes: int, episodes: int, rounds: int) -> dict[str, float]:
+    """Distributed learners' training ticks per second against `aggressive` over `lanes` lanes and
+    in the per-lane loop, in turn `rounds` times (medians), each from an untrained learner on the
+    same `episodes` training episodes (the run's seeds; the lanes after one episode that warms up
+    the compiled features)."""
     from tempfile import TemporaryDirectory
 
     from ai.learners.batched_distributed import BatchedDistributedTrainer
     from ai.learners.distributed import DistributedLearner, make_learner
-    from ai.learners.train import TrainSetup, train
-    from arena.seeding import derive_seed
+    from ai.learners.train import TrainSetup, run_seeds, train
 
-    figures: dict[str, float] = {"train_distributed_lanes": lanes}
+    figures: dict[str, float] = {"train_distributed_lanes": lanes, "train_distributed_episodes": episodes,
+                                 "train_distributed_rounds": rounds}
     for key, (game, scenario, kind, max_ticks) in DISTRIBUTED_TRAIN_CASES.items():
         overrides = {"max_ticks": max_ticks} if max_ticks else {}
-        learner = make_learner(kind, seed=1)
-        assert isinstance(learner, DistributedLearner)
-        trainer = BatchedDistributedTrainer(game, scenario, learner, "aggressive", lanes, overrides)
-        trainer.play([(0, derive_seed(1, 0))])  # compiles, or loads the cache
-        start = _clock()
-        played = trainer.play([(k, derive_seed(1, 1, k)) for k in range(episodes)])
-        batched = sum(r.ticks for r in played) / (_clock() - start)
+        batched, loop = [], []
         with TemporaryDirectory() as out:
-            setup = TrainSetup(game, scenario, kind, "aggressive", loop_episodes, 1, Path(out), eval_matches=0,
+            setup = TrainSetup(game, scenario, kind, "aggressive", episodes, 1, Path(out), eval_matches=0,
                                max_ticks=max_ticks)
-            start = _clock()
-            summary = train(setup)
-            loop = summary["ticks"] / (_clock() - start)
-        figures[f"train_{key}_ticks_per_s"] = round(batched)
-        figures[f"train_{key}_loop_ticks_per_s"] = round(loop)
-        figures[f"train_{key}_speedup"] = round(batched / loop, 2)
+            seeds = run_seeds(setup)["training"]
+            BatchedDistributedTrainer(game, scenario, make_learner(kind), "aggressive", 1, overrides).play([(0, seeds[0])])
+            for _ in range(rounds):
+                learner = make_learner(kind, setup.learner_config, seed=setup.seed)
+                assert isinstance(learner, DistributedLearner)
+                trainer = BatchedDistributedTrainer(game, scenario, learner, "aggressive", lanes, overrides)
+                start = _clock()
+                played = trainer.play(list(enumerate(seeds)))
+                batched.append(sum(r.ticks for r in played) / (_clock() - start))
+                start = _clock()
+                summary = train(setup, force=True)
+                loop.append(summary["ticks"] / (_clock() - start))
+        figures[f"train_{key}_ticks_per_s"] = round(statistics.median(batched))
+        figures[f"train_{key}_loop_ticks_per_s"] = round(statistics.median(loop))
+        figures[f"train_{key}_speedup"] = round(statistics.median([b / l for b, l in zip(batched, loop)]), 2)
     return figures
 
 
@@ -407,9 +412,8 @@ def main() -> None:
     parser.add_argument("--train-distributed", action="store_true",
                         help="measure the distributed learners over lanes against the per-lane loop alone")
     parser.add_argument("--dist-lanes", type=int, default=16, help="their lanes (default 16)")
-    parser.add_argument("--dist-episodes", type=int, default=32, help="their training episodes (default 32)")
-    parser.add_argument("--dist-loop-episodes", type=int, default=8,
-                        help="the per-lane loop's episodes for them (default 8)")
+    parser.add_argument("--dist-episodes", type=int, default=16,
+                        help="their training episodes, the same over lanes and in the loop (default 16)")
     parser.add_argument("--eval-only", action="store_true",
                         help="measure a batched run's greedy matches over lanes against the match loop, alone")
     parser.add_argument("--eval-lanes", type=int, nargs="+", default=[4, 16, 64],
@@ -439,7 +443,7 @@ def main() -> None:
         return
     if args.train_distributed:
         del figures["lanes"]
-        figures.update(distributed_train_rates(args.dist_lanes, args.dist_episodes, args.dist_loop_episodes))
+        figures.update(distributed_train_rates(args.dist_lanes, args.dist_episodes, args.runs))
         figures["load_average_after"] = os.getloadavg()[0]
         print(json.dumps(figures) if args.json else "\n".join(f"{k:44s} {v}" for k, v in figures.items()))
         return
