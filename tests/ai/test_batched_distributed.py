@@ -173,3 +173,34 @@ def test_arena_experiment_envs_trains_a_distributed_setting_end_to_end(tmp_path)
     for run in runs:
         rows = list(csv.DictReader((run.parent / "curve.csv").open()))
         assert all(float(row["messages_per_tick"]) > 0 for row in rows[1:]), "the lanes' messages reach the curve"
+
+
+@pytest.mark.slow
+def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_kernels_too(tmp_path):
+    """Without numba (`ARENA_BATCH_PURE=1`) the batch's engine and features run as plain Python: same weights."""
+    import os
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, numpy as np\n"
+        "from pathlib import Path\n"
+        "from arena.games.batch import COMPILED\n"
+        "from ai.learners.train import TrainSetup, train\n"
+        "from ai.learners.distributed import load_learner\n"
+        "assert not COMPILED\n"
+        "out = Path(sys.argv[1])\n"
+        "for game, scenario in (('rts', '10v10'), ('soccer', '8v8')):\n"
+        "    w = []\n"
+        "    for name, envs in (('loop', None), ('batched', 1)):\n"
+        "        train(TrainSetup(game, scenario, 'distcgrl', 'aggressive', 1, 5, out / game / name, eval_matches=0,\n"
+        "                         max_ticks=100, envs=envs))\n"
+        "        w.append(load_learner(out / game / name / 'team.npz').weights)\n"
+        "    assert all(np.array_equal(w[0][k], w[1][k]) for k in w[0]), f'{game}: weights differ'\n"
+        "    assert np.abs(w[0]['unary']).sum() > 0, f'{game}: nothing learned'\n"
+        "print('same')\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, "-c", probe, str(tmp_path)], cwd=root, capture_output=True, text=True,
+                          env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
+    assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]
