@@ -84,7 +84,7 @@ import numpy as np
 
 from ai.learners import (batched_explore, batched_features, batched_opponents, batched_sarsa, batched_selection,
                          batched_soccer, selection)
-from ai.learners.config import CENTRALIZED, DISTRIBUTED, LEARNERS
+from ai.learners.config import LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, make_domain, problem_from
 from ai.registry import make_team
@@ -97,7 +97,7 @@ from arena.games.soccer.batch import SoccerBatch
 from arena.match.actions import MAX_ACTION, MalformedReply, read_only_observation, sanitize_actions
 from arena.seeding import derive_seed
 
-BATCHED_LEARNERS = CENTRALIZED + DISTRIBUTED
+BATCHED_LEARNERS = LEARNERS
 """The learners that train over lanes: the centralized ones here, the distributed ones in
 `ai.learners.batched_distributed` (`batched_trainer` builds the trainer that fits)."""
 BATCHED_OPPONENTS = {"rts": ("aggressive", "noop"), "soccer": ("aggressive", "noop")}
@@ -121,9 +121,7 @@ def check_envs(envs: Any, learner: str) -> int:
     if isinstance(envs, bool) or not isinstance(envs, (int, np.integer)) or envs < 1:
         raise ArenaError(f"envs must be an integer >= 1, got {envs!r}")
     if learner not in BATCHED_LEARNERS:
-        known = ", ".join(BATCHED_LEARNERS)
-        kind = "unknown learner" if learner not in LEARNERS else "the batched trainer does not train"
-        raise ArenaError(f"{kind} {learner!r} with --envs (it trains: {known})")
+        raise ArenaError(f"unknown learner {learner!r} with --envs (it trains: {', '.join(BATCHED_LEARNERS)})")
     return int(envs)
 
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ai.learners.batched import BATCHED_OPPONENTS
+from ai.learners.batched import BATCHED_OPPONENTS, check_envs
 from ai.learners.batched_distributed import BatchedDistributedTrainer, batched_trainer
 from ai.learners.config import LearnerConfig
 from ai.learners.distributed import DistributedLearner, load_learner, make_learner
@@ -154,6 +154,9 @@ def test_bad_input_keeps_its_one_line_errors(tmp_path):
     for bad in (0, -3, 1.5, True):
         with pytest.raises(ArenaError, match="envs must be an integer >= 1"):
             TrainSetup(**base, envs=bad)
+    assert check_envs(3, "distrel") == 3 == check_envs(np.int64(3), "distcgrl")
+    with pytest.raises(ArenaError, match="unknown learner 'nonsense' with --envs"):
+        check_envs(2, "nonsense")
     learner = make_learner("distrel")
     with pytest.raises(ArenaError, match="side must be 0 or 1"):
         BatchedDistributedTrainer("rts", "10v10", learner, "aggressive", 2, side=2)
