@@ -16,6 +16,11 @@ ticks per second against `aggressive` on `--train-lanes` lanes, and the per-lane
 (`ai.learners.train`, one match at a time through the match loop) in the same run as the
 reference (`train_*_speedup`); `--train-only` measures that alone.
 
+`--train-distributed` measures the distributed learners over lanes instead
+(`ai.learners.batched_distributed`, `arena train --learner distrel --envs B`): distcgrl on RTS 10 v 10
+and distrel on soccer 8 v 8 against `aggressive` on `--dist-lanes` lanes, and the per-lane loop on
+the same episodes, in turn `--runs` times (`train_*_dist*_speedup`: the median of the rounds' ratios).
+
 `--eval-only` measures a batched run's greedy matches (`ai.learners.train.BatchedMatches`, the
 evaluation and selection matches of a curve point, 10 + 10, sides alternating): ticks per second
 over lanes (`--eval-lanes`, each: at most that many lanes a side) against the same matches one at a
@@ -248,6 +253,48 @@ def train_rates(lanes: int, episodes: int, loop_episodes: int) -> dict[str, floa
     return figures
 
 
+DISTRIBUTED_TRAIN_CASES = {"rts_10v10_distcgrl": ("rts", "10v10", "distcgrl", None),
+                           "soccer_8v8_distrel": ("soccer", "8v8", "distrel", 200)}
+"""Distributed training cases: game, scenario, learner, max_ticks (soccer: the experiments' 200)."""
+
+
+def distributed_train_rates(lanes: int, episodes: int, rounds: int) -> dict[str, float]:
+    """Distributed learners' training ticks per second against `aggressive` over `lanes` lanes and
+    in the per-lane loop, in turn `rounds` times (medians), each from an untrained learner on the
+    same `episodes` training episodes (the run's seeds; the lanes after one episode that warms up
+    the compiled features)."""
+    from tempfile import TemporaryDirectory
+
+    from ai.learners.batched_distributed import BatchedDistributedTrainer
+    from ai.learners.distributed import DistributedLearner, make_learner
+    from ai.learners.train import TrainSetup, run_seeds, train
+
+    figures: dict[str, float] = {"train_distributed_lanes": lanes, "train_distributed_episodes": episodes,
+                                 "train_distributed_rounds": rounds}
+    for key, (game, scenario, kind, max_ticks) in DISTRIBUTED_TRAIN_CASES.items():
+        overrides = {"max_ticks": max_ticks} if max_ticks else {}
+        batched, loop = [], []
+        with TemporaryDirectory() as out:
+            setup = TrainSetup(game, scenario, kind, "aggressive", episodes, 1, Path(out), eval_matches=0,
+                               max_ticks=max_ticks)
+            seeds = run_seeds(setup)["training"]
+            BatchedDistributedTrainer(game, scenario, make_learner(kind), "aggressive", 1, overrides).play([(0, seeds[0])])
+            for _ in range(rounds):
+                learner = make_learner(kind, setup.learner_config, seed=setup.seed)
+                assert isinstance(learner, DistributedLearner)
+                trainer = BatchedDistributedTrainer(game, scenario, learner, "aggressive", lanes, overrides)
+                start = _clock()
+                played = trainer.play(list(enumerate(seeds)))
+                batched.append(sum(r.ticks for r in played) / (_clock() - start))
+                start = _clock()
+                summary = train(setup, force=True)
+                loop.append(summary["ticks"] / (_clock() - start))
+        figures[f"train_{key}_ticks_per_s"] = round(statistics.median(batched))
+        figures[f"train_{key}_loop_ticks_per_s"] = round(statistics.median(loop))
+        figures[f"train_{key}_speedup"] = round(statistics.median([b / l for b, l in zip(batched, loop)]), 2)
+    return figures
+
+
 TRAIN_PHASES = {
     "engine": (("step", "games/batch.py"),),
     "features_batched": (("_decisions", "batched_features.py"), ("decisions", "batched_soccer.py")),
@@ -362,6 +409,11 @@ def main() -> None:
     parser.add_argument("--train-lanes", type=int, default=64, help="the batched trainer's lanes (default 64)")
     parser.add_argument("--train-episodes", type=int, default=64, help="its training episodes (default 64)")
     parser.add_argument("--loop-episodes", type=int, default=12, help="the per-lane loop's episodes (default 12)")
+    parser.add_argument("--train-distributed", action="store_true",
+                        help="measure the distributed learners over lanes against the per-lane loop alone")
+    parser.add_argument("--dist-lanes", type=int, default=16, help="their lanes (default 16)")
+    parser.add_argument("--dist-episodes", type=int, default=16,
+                        help="their training episodes, the same over lanes and in the loop (default 16)")
     parser.add_argument("--eval-only", action="store_true",
                         help="measure a batched run's greedy matches over lanes against the match loop, alone")
     parser.add_argument("--eval-lanes", type=int, nargs="+", default=[4, 16, 64],
@@ -388,6 +440,12 @@ def main() -> None:
         figures.update(eval_rates(args.eval_lanes, args.eval_train_episodes, args.eval_rounds))
         figures["load_average_after"] = os.getloadavg()[0]
         print(json.dumps(figures) if args.json else "\n".join(f"{k:52s} {v}" for k, v in figures.items()))
+        return
+    if args.train_distributed:
+        del figures["lanes"]
+        figures.update(distributed_train_rates(args.dist_lanes, args.dist_episodes, args.runs))
+        figures["load_average_after"] = os.getloadavg()[0]
+        print(json.dumps(figures) if args.json else "\n".join(f"{k:44s} {v}" for k, v in figures.items()))
         return
     if args.train_only:
         del figures["lanes"]
