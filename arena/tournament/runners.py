@@ -714,13 +714,24 @@ class RayRunner(Runner):
     the cluster from this checkout.  The tournament folder must be on a filesystem that the
     nodes share, since each worker writes its match's replay there.  A crashed Ray worker is
     retried once (as a new task), then recorded as failed.
+
+    `worker_niceness` (default 0) is the nice value of the workers that play the jobs.  Ray
+    starts its workers at nice 15 so that they yield the CPU to its daemons; a CPU-bound job in
+    such a worker is preempted by everything else at nice 0, and costs more CPU time than the
+    same job in a plain process (bench/README.md, "Experiments on Ray", session 10).  The value
+    reaches the workers as Ray's own setting (``RAY_worker_niceness`` in the tasks' runtime
+    environment, merged with the job's), so Ray starts workers of their own for these tasks.
+    None keeps Ray's default.
     """
 
     name = "ray"
 
     def __init__(self, address: str | None = None, workers: int | None = None, *,
-                 match_timeout_s: float | None = None, **init_options: Any):
+                 match_timeout_s: float | None = None, worker_niceness: int | None = 0, **init_options: Any):
+        if worker_niceness is not None and (type(worker_niceness) is not int or not 0 <= worker_niceness <= 19):
+            raise ArenaError(f"worker_niceness must be None or a nice value from 0 to 19, got {worker_niceness!r}")
         self.match_timeout_s = match_timeout_s
+        self.worker_niceness = worker_niceness
         try:
             import ray
         except ImportError:
@@ -735,7 +746,10 @@ class RayRunner(Runner):
                 options["address"] = address
             ray.init(**options)
             self._owner = True
-        self._task = ray.remote(num_cpus=1, max_retries=0)(execute_job)
+        task_options: dict[str, Any] = {"num_cpus": 1, "max_retries": 0}
+        if worker_niceness is not None:
+            task_options["runtime_env"] = {"env_vars": {"RAY_worker_niceness": str(worker_niceness)}}
+        self._task = ray.remote(**task_options)(execute_job)
         self.workers = int(workers) if workers else max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def run(self, jobs: Sequence[Job]) -> Iterator[dict[str, Any]]:

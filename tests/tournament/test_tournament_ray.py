@@ -82,3 +82,46 @@ def test_a_hung_ray_task_is_cancelled_after_the_match_timeout(ray_local, tmp_pat
         assert record["failed"].startswith("timed out after 10 s") and record["attempts"] == 2
         assert record["winner"] == "random"
     assert summary["standings"][0]["team"] == "random"
+
+
+def _nice_job_type() -> type:
+    """A job that reports the nice value of the process that runs it (a local class: Ray ships it by value)."""
+    import dataclasses
+    import os
+
+    @dataclasses.dataclass(frozen=True)
+    class NiceJob:
+        id: str
+        out_dir: str
+        watch: bool = False
+
+        def execute(self) -> dict:
+            return {"id": self.id, "failed": None, "nice": os.nice(0), "pid": os.getpid()}
+
+        def failure(self, reason: str, attempts: int, blame: int | None = None) -> dict:
+            return {"id": self.id, "failed": reason, "attempts": attempts}
+
+    return NiceJob
+
+
+def test_ray_workers_run_jobs_at_nice_0_unless_told_to_keep_rays_15(ray_local, tmp_path):
+    from arena.tournament import RayRunner
+
+    job_type = _nice_job_type()
+    jobs = [job_type(f"j{k}", str(tmp_path)) for k in range(4)]
+    default = list(RayRunner().run(jobs))
+    assert sorted(record["id"] for record in default) == ["j0", "j1", "j2", "j3"]
+    assert {record["nice"] for record in default} == {0}
+    kept = list(RayRunner(worker_niceness=None).run(jobs))
+    assert {record["nice"] for record in kept} == {15}  # Ray's own default for its workers
+    assert not {record["pid"] for record in kept} & {record["pid"] for record in default}
+    assert {record["nice"] for record in RayRunner(worker_niceness=5).run(jobs[:1])} == {5}
+
+
+@pytest.mark.parametrize("niceness", [-1, 20, 1.5, True, "0"])
+def test_a_bad_worker_niceness_is_refused_in_one_line(ray_local, niceness):
+    from arena.games.base import ArenaError
+    from arena.tournament import RayRunner
+
+    with pytest.raises(ArenaError, match=r"^worker_niceness must be None or a nice value from 0 to 19, got "):
+        RayRunner(worker_niceness=niceness)
