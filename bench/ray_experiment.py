@@ -7,6 +7,10 @@ runs of `--ray-episodes` episodes, no step-size sweep), each time in a fresh fol
 
 * a `RayRunner` with 1 worker and with 2: `ray_2_worker_speedup` is the ratio of the medians;
 * the references, in the same rounds, so that they see the same load:
+  - a `RayRunner` whose workers keep Ray's own nice value, 15 (`worker_niceness=None`), with 1
+    worker and with 2 (`ray_nice15_2_worker_speedup`): the runner as it was before session 10,
+    whose workers run at nice 0; `ray_N_worker_cpu_vs_nice15` is the runs' CPU time at nice 0
+    over that at nice 15, with N workers (below 1: the runs cost less CPU at nice 0);
   - a `PoolRunner` with 1 and 2 plain worker processes (`pool_2_worker_speedup`): the same
     training runs without Ray, the ceiling of this workload on this machine;
   - a pure CPU loop, twice in one process against once in each of two processes
@@ -21,7 +25,9 @@ reports, from the runs' own records: how many runs were in flight on average
 core each run got (`ray_N_worker_core_share`: CPU time over wall time, 1.0 on an idle machine),
 and where a round's wall time outside the runs went: before the first run started
 (`ray_N_worker_start_s`), with a worker idle while the other still ran (`ray_2_worker_tail_s`),
-and after the last run (`ray_N_worker_summary_s`: the experiment's summary and plot).
+and after the last run (`ray_N_worker_summary_s`: the experiment's summary and plot), and how
+many worker processes the timed rounds used for the first time (`ray_N_new_workers`: each paid
+its imports inside the timings; 0 when the warm-up warmed every worker).
 `ray_2_worker_speedup_factors` splits the speedup into three factors whose product it is (each a
 ratio of medians, so the product matches to rounding): `parallelism` (runs in flight, 2 workers
 over 1: what the runner's schedule gives; 2.0 at best), `core_share` (each run's share of a core,
@@ -66,6 +72,8 @@ from ai.learners.experiment import Budget, run_experiment  # noqa: E402
 from arena.tournament.runners import Job, Runner  # noqa: E402
 
 TARGET = 1.8
+WARM_UP_ROUNDS = 5
+"""At most this many untimed rounds of a runner, until one has used all its workers."""
 TIMING = {"seconds_per_episode", "ticks_per_second"}
 SETTING, LEARNER = "soccer-4v4-random", "cgrl"
 CPU_LOOP = "import sys\nn = int(sys.argv[1]) * int(sys.argv[2])\nx = 0\nfor i in range(n):\n    x += i * i\n"
@@ -111,7 +119,7 @@ def _timed_round(runner: Runner, out: Path, budget: str = "bench") -> dict[str, 
             "core_share": cpu_seconds / run_seconds,
             "start": min(starts) - begin_wall, "summary": begin_wall + seconds - max(ends),
             "tail": max(ends) - min(by_worker.values()) if len(by_worker) > 1 else 0.0,
-            "workers_used": len(by_worker), "curves": _curves(out)}
+            "workers_used": len(by_worker), "workers": set(by_worker), "curves": _curves(out)}
 
 
 def _cpu_loop_ratio(steps: int) -> float:
@@ -153,26 +161,44 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
     matplotlib.use("Agg")
     import matplotlib.pyplot  # noqa: F401
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+    # Ray keeps at most `num_workers_soft_limit` idle workers (default: its CPUs) and replaces the
+    # rest; the runners at nice 0 and at nice 15 use workers of their own (4 or more: Ray may start
+    # one beyond the tasks in flight), and would
+    # otherwise pay new workers' imports inside every timed round.
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
+             _system_config={"num_workers_soft_limit": 8})
     runners: dict[str, Callable[[], Runner]] = {"ray_1": lambda: RayRunner(workers=1),
                                                 "ray_2": lambda: RayRunner(workers=2)}
     pools: list[PoolRunner] = []
     if references:
         pools = [PoolRunner(1), PoolRunner(2)]
-        runners |= {"pool_1": lambda: pools[0], "pool_2": lambda: pools[1]}
+        runners |= {"ray_nice15_1": lambda: RayRunner(workers=1, worker_niceness=None),
+                    "ray_nice15_2": lambda: RayRunner(workers=2, worker_niceness=None),
+                    "pool_1": lambda: pools[0], "pool_2": lambda: pools[1]}
     rounds: dict[str, list[dict[str, Any]]] = {name: [] for name in runners}
+    seen: set[str] = set()
+    """Every worker process that a round has used so far (the warm-up rounds included)."""
     loops: list[float] = []
     reference: list[dict[str, str]] | None = None
     identical = True
     try:
         with tempfile.TemporaryDirectory(prefix="arena-ray-bench-") as scratch:
             for name, make in runners.items():  # warm-up, untimed: imports in every worker
-                _timed_round(make(), Path(scratch) / f"warm-{name}", "bench-warm-up")
+                for attempt in range(WARM_UP_ROUNDS):
+                    # Ray starts a runner's second worker only once a second run is waiting, and
+                    # the warm-up's runs may all be over by then: again until every worker played.
+                    runner = make()
+                    used = _timed_round(runner, Path(scratch) / f"warm-{name}-{attempt}", "bench-warm-up")["workers"]
+                    seen |= used
+                    if len(used) >= runner.workers:
+                        break
             for k in range(runs):
                 for name, make in runners.items():
                     figures = _timed_round(make(), Path(scratch) / f"{name}-r{k}")
                     reference = figures["curves"] if reference is None else reference
                     identical = identical and figures.pop("curves") == reference
+                    workers = figures.pop("workers")
+                    figures["new_workers"], seen = len(workers - seen), seen | workers
                     rounds[name].append(figures)
                 if references:
                     loops.append(_cpu_loop_ratio(cpu_loop_steps))
@@ -206,7 +232,12 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
         "ray_target": TARGET,
     }
     if references:
-        result |= {"pool_2_worker_speedup": round(speedup("pool"), 2),
+        result |= {"ray_nice15_2_worker_speedup": round(speedup("ray_nice15"), 2),
+                   "ray_nice15_2_worker_speedup_factors": factors("ray_nice15"),
+                   **{f"ray_{n}_worker_cpu_vs_nice15": round(median(f"ray_{n}", "cpu_seconds")
+                                                            / median(f"ray_nice15_{n}", "cpu_seconds"), 3)
+                      for n in (1, 2)},
+                   "pool_2_worker_speedup": round(speedup("pool"), 2),
                    "cpu_loop_2_process_speedup": round(statistics.median(loops), 2),
                    "cpu_loop_2_process_speedup_per_round": [round(x, 2) for x in loops],
                    "pool_2_worker_speedup_factors": factors("pool"),
@@ -221,6 +252,9 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
         if name.endswith("_2"):
             result[f"{name}_worker_tail_s"] = round(median(name, "tail"), 3)
             result[f"{name}_workers_used"] = min(f["workers_used"] for f in rounds[name])
+        # Worker processes that a timed round used and no earlier round did: each paid its
+        # imports inside the timings (Ray replaces idle workers beyond its soft limit).
+        result[f"{name}_new_workers"] = sum(f["new_workers"] for f in rounds[name])
     result |= {"autogroup": _autogroup(), "load_average_before": [round(x, 2) for x in load_before],
                "load_average_after": [round(x, 2) for x in os.getloadavg()]}
     return result
@@ -297,7 +331,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-episodes", type=int, default=24, help="training episodes per run (default 24)")
     parser.add_argument("--ray-runs", type=int, default=3, help="rounds of every runner; medians (default 3)")
     parser.add_argument("--no-references", action="store_true",
-                        help="time Ray alone, without the pool and CPU-loop references")
+                        help="time Ray alone, without the references (Ray at nice 15, the pool, the CPU loop)")
 
 
 def from_arguments(args: argparse.Namespace) -> dict[str, Any]:
