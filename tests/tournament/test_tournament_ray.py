@@ -125,3 +125,41 @@ def test_a_bad_worker_niceness_is_refused_in_one_line(ray_local, niceness):
 
     with pytest.raises(ArenaError, match=r"^worker_niceness must be None or a nice value from 0 to 19, got "):
         RayRunner(worker_niceness=niceness)
+
+
+JOB_RUNTIME_ENV_SCRIPT = """
+import dataclasses, json, logging, os
+import ray
+from arena.tournament import RayRunner
+
+@dataclasses.dataclass(frozen=True)
+class EnvJob:
+    id: str
+    out_dir: str
+    watch: bool = False
+
+    def execute(self):
+        return {"id": self.id, "failed": None, "nice": os.nice(0), "env": os.environ.get("ARENA_TEST_JOB_ENV")}
+
+    def failure(self, reason, attempts, blame=None):
+        return {"id": self.id, "failed": reason, "attempts": attempts}
+
+ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
+         runtime_env={"env_vars": {"ARENA_TEST_JOB_ENV": "from the job"}})
+print(json.dumps(list(RayRunner().run([EnvJob("j", ".")]))))
+ray.shutdown()
+"""
+
+
+def test_the_workers_niceness_is_merged_with_the_jobs_runtime_env(tmp_path):
+    # Its own Ray (another process): the module's Ray was started without a runtime env.
+    import json
+    import os
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", JOB_RUNTIME_ENV_SCRIPT], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=180, env={**os.environ, "PYTHONPATH": str(HERE.parent.parent)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    [record] = json.loads(done.stdout.strip().splitlines()[-1])
+    assert record["failed"] is None and record["nice"] == 0 and record["env"] == "from the job"
