@@ -5,15 +5,15 @@ selection for P lanes) and gives, problem by problem, exactly the joint action
 `ai.learners.selection.solve_maxplus` returns for the same problem and generator (its defaults:
 no damping, anytime decoding, decimation, 3 polishing passes), with every float summed in numpy's
 order.  Randomness: `solve_maxplus` only draws ``rng.random(shape)`` arrays (the tie-breaking
-keys of each decode and each repair), so each problem gets a slice of uniforms drawn beforehand
-from its lane's generator (`draw_and_solve`), the kernel reports how many it used, and the
-generator is rewound to just after them (`PCG64.advance`): the lane's generator ends where
-`solve_maxplus` would leave it.
+keys of each decode and each repair), which are the generator's `next_double` one after the
+other, so the kernel draws each key as it needs it from the lane's own generator through numpy's
+ctypes interface to it (`batched_soccer.draw_functions`): the lane's generator ends where
+`solve_maxplus` would leave it, with nothing drawn ahead.
 
 What the kernel does not do it hands back (`FALLBACK`): a problem whose max-plus dead-ends
-(`solve_maxplus` then runs exact elimination or a search), or that needs more uniforms than it
-was given.  `draw_and_solve` then restores the generator and calls `solve_maxplus` itself, so the
-result is the same either way.  Group constraints (three or more agents) are not in the kernel's
+(`solve_maxplus` then runs exact elimination or a search).  `solve_batch` then takes back the
+kernel's draws (`PCG64.advance`) and calls `solve_maxplus` itself, so the result is the same
+either way.  Group constraints (three or more agents) are not in the kernel's
 input: a caller with them uses `solve_maxplus`.
 
 Problem arrays (one batch): ``U0`` (P, N, A) unary payoffs with -inf on masked actions; the
@@ -28,19 +28,18 @@ The kernels are plain Python compiled by numba when available (`arena.games.batc
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from itertools import accumulate
 from typing import Any
 
 import numpy as np
 
-from ai.learners import selection
+from ai.learners import batched_soccer, selection
 from arena.games.batch import COMPILED, kernel
 
-SOLVED, INFEASIBLE, FALLBACK, MORE_UNIFORMS = 0, 1, 2, 3
-"""A problem's status after `maxplus_batch`: a joint action, provably none, `solve_maxplus`'s turn,
-or more uniforms needed than it was given."""
+SOLVED, INFEASIBLE, FALLBACK = 0, 1, 2
+"""A problem's status after `maxplus_batch`: a joint action, provably none, or `solve_maxplus`'s turn."""
 NEG_INF = -np.inf
 
 
@@ -279,9 +278,17 @@ def _polish(U0: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, tol: 
 
 
 @kernel
+def _draw_keys(next_double: Any, state: int, keys: np.ndarray) -> None:
+    """`keys` filled as ``rng.random(keys.shape)`` fills it, from the generator at `state`."""
+    for k in range(keys.shape[0]):
+        keys[k] = next_double(state)
+
+
+@kernel
 def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, constrained: np.ndarray,
-               uniforms: np.ndarray, iterations: int, tol: float, polish: int, out: np.ndarray) -> tuple[int, int]:
-    """One problem: (status, uniforms used), the joint action in `out`."""
+               next_double: Any, state: int, iterations: int, tol: float, polish: int,
+               out: np.ndarray) -> tuple[int, int]:
+    """One problem: (status, uniforms drawn from the generator at `state`), the joint action in `out`."""
     n, A = U0.shape
     E = pi.shape[0]
     O = 2 * E
@@ -329,8 +336,9 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
     margin = np.empty(n)
     scratch = np.empty(max(n, E, 1))
     best = np.empty(n, dtype=np.int64)
+    keys = np.empty(A * n)
     have_best, best_value = False, NEG_INF
-    used, total = 0, uniforms.shape[0]
+    used = 0
     value = NEG_INF
     decoded = False
     for _ in range(iterations):
@@ -340,9 +348,8 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
         MT, new = new, MT
         if not _beliefs(MT, UT, incoming, BT):
             return INFEASIBLE, used
-        if used + A * n > total:
-            return MORE_UNIFORMS, used
-        _decode(BT, uniforms[used:used + A * n], tol, joint, ties)
+        _draw_keys(next_double, state, keys)
+        _decode(BT, keys, tol, joint, ties)
         used += A * n
         decoded = True
         value = _value(U0, pi, pj, F, joint, scratch)
@@ -351,9 +358,8 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
                 best[:] = joint
                 have_best, best_value = True, value
         elif not have_best:
-            if used + A * n > total:
-                return MORE_UNIFORMS, used
-            repaired = _repair(BT, uniforms[used:used + A * n], F, pi, pj, constrained, tol, fixed_joint, margin)
+            _draw_keys(next_double, state, keys)
+            repaired = _repair(BT, keys, F, pi, pj, constrained, tol, fixed_joint, margin)
             used += A * n
             if repaired:
                 fixed_value = _value(U0, pi, pj, F, fixed_joint, scratch)
@@ -401,9 +407,8 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
                 break
             if not _beliefs(MT, UT, incoming, BT):
                 break
-            if used + A * n > total:
-                return MORE_UNIFORMS, used
-            _decode(BT, uniforms[used:used + A * n], tol, joint, ties)
+            _draw_keys(next_double, state, keys)
+            _decode(BT, keys, tol, joint, ties)
             used += A * n
             value = _value(U0, pi, pj, F, joint, scratch)
             if value > NEG_INF:
@@ -425,16 +430,16 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
 
 @kernel
 def maxplus_batch(U0: np.ndarray, edge_start: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray,
-                  constrained: np.ndarray, rows: np.ndarray, draw_start: np.ndarray, uniforms: np.ndarray,
+                  constrained: np.ndarray, rows: np.ndarray, next_double: Any, states: np.ndarray,
                   iterations: int, tol: float, polish: int, joints: np.ndarray, status: np.ndarray,
                   used: np.ndarray) -> None:
     """Solve problems ``rows`` of the batch (see the module's docs): for each r, `joints[r]` (N,),
-    `status[r]` and `used[r]` (the uniforms it took from its slice ``draw_start[r]:draw_start[r+1]``)."""
+    `status[r]` and `used[r]` (the uniforms it drew from the generator at ``states[r]``)."""
     for r in range(len(rows)):
         p = rows[r]
         lo, hi = edge_start[p], edge_start[p + 1]
-        status[r], used[r] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi],
-                                        uniforms[draw_start[r]:draw_start[r + 1]], iterations, tol, polish, joints[r])
+        status[r], used[r] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi], next_double,
+                                        int(states[r]), iterations, tol, polish, joints[r])
 
 
 @dataclass
@@ -449,12 +454,6 @@ class LaneProblem:
     constrained: np.ndarray
     rng: np.random.Generator
     problem: Callable[[], selection.CoordinationProblem]
-
-
-UNIFORMS = 1024
-"""Uniforms drawn per problem before the kernel runs; a problem that needs more runs again with
-as many as `solve_maxplus` can use (a decode per sweep, a repair per sweep, a decode per
-decimation step)."""
 
 
 def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1e-9,
@@ -481,52 +480,36 @@ def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
     the r-th draws from ``rngs[r]``; ``problem(r)`` builds its `CoordinationProblem`, called only
     when `solve_maxplus` has to take over."""
     picked = np.arange(len(batch.U0), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
-    count, n, actions = len(picked), batch.U0.shape[1], batch.U0.shape[2]
-    found: list[np.ndarray | None] = [None] * count
+    count, n = len(picked), batch.U0.shape[1]
     if not count:
-        return found
-    snapshots = [rng.bit_generator.state for rng in rngs]
-    status, used, joints = _run(batch, picked, rngs, UNIFORMS, iterations, tol, polish)
-    many = (2 * iterations + n + 1) * n * actions
-    for r, (code, took) in enumerate(zip(status.tolist(), used.tolist())):
-        rng, draws = rngs[r], UNIFORMS
-        if code == MORE_UNIFORMS:
-            rng.bit_generator.state = snapshots[r]
-            codes, took_again, again = _run(batch, picked[r:r + 1], [rng], many, iterations, tol, polish)
-            code, took, draws, joints[r] = int(codes[0]), int(took_again[0]), many, again[0]
-        if code in (SOLVED, INFEASIBLE):
-            _rewind(rng.bit_generator, snapshots[r], draws - took)
-            found[r] = joints[r].copy() if code == SOLVED else None
-        else:
-            rng.bit_generator.state = snapshots[r]
-            found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish)
-    return found
-
-
-def _run(batch: ProblemBatch, rows: np.ndarray, rngs: Sequence[np.random.Generator], draws: int, iterations: int,
-         tol: float, polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`maxplus_batch` over problems `rows`, `draws` uniforms from each one's generator: (status, used, joints)."""
-    count, n = len(rows), batch.U0.shape[1]
-    uniforms = np.empty(count * draws)
-    for r, rng in enumerate(rngs):
-        rng.random(out=uniforms[r * draws:(r + 1) * draws])
-    draw_start = np.arange(count + 1, dtype=np.int64) * draws
+        return []
     joints = np.zeros((count, n), dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     used = np.zeros(count, dtype=np.int64)
-    maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, rows, draw_start,
-                  uniforms, iterations, tol, polish, joints, status, used)
-    return status, used, joints
+    _, next_double, states = batched_soccer.draw_functions(rngs)
+    maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, picked, next_double,
+                  states, iterations, tol, polish, joints, status, used)
+    found: list[np.ndarray | None] = [None] * count
+    for r in np.flatnonzero(status != INFEASIBLE).tolist():
+        if status[r] == SOLVED:
+            found[r] = joints[r]
+            continue
+        rng = rngs[r]
+        _rewind(rng.bit_generator, int(used[r]))
+        found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish)
+    return found
 
 
-def _rewind(generator: Any, snapshot: Mapping[str, Any], draws: int) -> None:
+def _rewind(generator: Any, draws: int) -> None:
     """Take back the last `draws` doubles drawn from a PCG64 generator; its spare 32-bit word (which
-    `advance` clears and doubles never touch) is put back as the snapshot had it."""
-    if draws:
-        generator.advance(-draws)
-    if snapshot["has_uint32"] and draws:
+    `advance` clears and doubles never touch) is put back as it was."""
+    if not draws:
+        return
+    before = generator.state
+    generator.advance(-draws)
+    if before["has_uint32"]:
         state = generator.state
-        state["has_uint32"], state["uinteger"] = snapshot["has_uint32"], snapshot["uinteger"]
+        state["has_uint32"], state["uinteger"] = before["has_uint32"], before["uinteger"]
         generator.state = state
 
 

@@ -83,16 +83,6 @@ def test_the_kernel_chooses_as_solve_maxplus_on_random_problems():
     assert counts["problems"] == 450 and counts["infeasible"] > 5 and counts["tied"] > 5, counts
 
 
-def test_a_problem_short_of_uniforms_runs_again_with_enough(monkeypatch):
-    calls = []
-    monkeypatch.setattr(batched_selection, "UNIFORMS", 90)  # one decode's worth: almost every problem runs twice
-    original = batched_selection._run
-    monkeypatch.setattr(batched_selection, "_run",
-                        lambda batch, rows, *rest: calls.append(len(rows)) or original(batch, rows, *rest))
-    check_random_problems(20, seed=1)
-    assert len(calls) > 20 and calls.count(1) > 10, calls
-
-
 def test_dead_ends_go_to_solve_maxplus_and_still_agree(monkeypatch):
     """Dense constraints on a complete graph (each pair of actions allowed with probability 1/2):
     max-plus often dead-ends and `solve_maxplus` takes over with its exact fallback."""
