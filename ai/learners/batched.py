@@ -442,21 +442,14 @@ class BatchedTrainer:
         gradients_unary = unary.sum(axis=1)                                           # (L, Ku)
         gradients_pair = batched_sarsa.segment_sums(pair, edge_start)                 # (L, Kp)
         norms = batched_sarsa.squared_norms(gradients_unary) + batched_sarsa.squared_norms(gradients_pair) + 1.0
+        steps_now = _TickSteps(unary, pair, edge_start, gradients_unary, gradients_pair, norms)
         rows, rewards, previous_steps = self._replace_pending(playing, lambda k: {
             "decision": decisions[k], "joint": chosen[playing[k]], "phi": (unary[k], pair[edge_start[k]:edge_start[k + 1]]),
-            "gradient": (gradients_unary[k], gradients_pair[k], float(norms[k]))})
+            "gradient": (gradients_unary[k], gradients_pair[k], float(norms[k])), "made": (steps_now, k)})
         if not rows:
             return
         # Q(s, a) of every previous step from the weights before this tick's updates, as `_q` sums it.
-        previous_phi = [previous.get("phi") or joint_features(previous["decision"], previous["joint"])
-                        for previous in previous_steps]
-        value = (np.stack([phi_unary for phi_unary, _ in previous_phi]) @ w_unary).sum(axis=1)
-        with_edges = np.array([len(phi_pair) > 0 for _, phi_pair in previous_phi])
-        value[with_edges] += batched_sarsa.segment_values([phi_pair for _, phi_pair in previous_phi], w_pair)[with_edges]
-        gradients = [previous.get("gradient") or _step_gradient(phi) for previous, phi in zip(previous_steps, previous_phi)]
-        step_unary = np.stack([gradient for gradient, _, _ in gradients])
-        step_pair = np.stack([gradient for _, gradient, _ in gradients])
-        step_norms = np.array([norm for _, _, norm in gradients])
+        value, step_unary, step_pair, step_norms = _pending_values(previous_steps, w_unary, w_pair)
         gamma, alpha = self.learner.config.gamma, self.learner.config.alpha
         delta = np.array(rewards) + gamma * next_q[rows] - value
         steps = alpha * delta / step_norms * combined_step_cap(alpha, len(rows))
@@ -764,6 +757,58 @@ def _step_gradient(phi: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.n
     gradient_unary = phi_unary.sum(axis=0)
     gradient_pair = phi_pair.sum(axis=0)
     return gradient_unary, gradient_pair, float(gradient_unary @ gradient_unary + gradient_pair @ gradient_pair + 1.0)
+
+
+@dataclass
+class _TickSteps:
+    """One tick's SARSA steps of all lanes as `_learn_batched` makes them (row k: ``playing[k]``'s):
+    the joint features (L, N, Ku) and (E, Kp) (lane k's edges in ``edge_start[k]:edge_start[k+1]``),
+    the gradients (L, Ku), (L, Kp) and the step norms (L,)."""
+
+    unary: np.ndarray
+    pair: np.ndarray
+    edge_start: np.ndarray
+    gradients_unary: np.ndarray
+    gradients_pair: np.ndarray
+    norms: np.ndarray
+
+    def previous_values(self, rows: np.ndarray, w_unary: np.ndarray, w_pair: np.ndarray,
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """`_previous_values` of the steps of `rows`, from these arrays."""
+        value = (self.unary[rows] @ w_unary).sum(axis=1)
+        counts = np.diff(self.edge_start)[rows]
+        for count in np.unique(counts[counts > 0]).tolist():
+            group = np.flatnonzero(counts == count)
+            edges = self.edge_start[rows[group]][:, None] + np.arange(count)[None, :]
+            value[group] += (self.pair[edges] @ w_pair).sum(axis=1)   # each (count, Kp) block as alone
+        return value, self.gradients_unary[rows], self.gradients_pair[rows], self.norms[rows]
+
+
+def _pending_values(steps: list[dict[str, Any]], w_unary: np.ndarray, w_pair: np.ndarray,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`_previous_values` of the pending `steps`; when the last tick's `_learn_batched` made them
+    all, gathered from its arrays' rows (the same values in the same shapes as the steps' own, so
+    the same products and sums, without a list of arrays per lane)."""
+    made: list[tuple[_TickSteps, int] | None] = [step.get("made") for step in steps]
+    before = made[0][0] if made[0] is not None else None
+    rows = [m[1] for m in made if m is not None and m[0] is before]
+    if before is not None and len(rows) == len(made):
+        return before.previous_values(np.array(rows, dtype=np.int64), w_unary, w_pair)
+    return _previous_values(steps, w_unary, w_pair)
+
+
+def _previous_values(steps: list[dict[str, Any]], w_unary: np.ndarray, w_pair: np.ndarray,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The pending `steps`' Q(s, a) from the weights `w_unary`, `w_pair` (as `LinearLearner._q` sums
+    it: the unary part, plus the pair part where there are edges), their gradients (R, Ku), (R, Kp)
+    and step norms (R,)."""
+    phi = [step.get("phi") or joint_features(step["decision"], step["joint"]) for step in steps]
+    value = (np.stack([phi_unary for phi_unary, _ in phi]) @ w_unary).sum(axis=1)
+    with_edges = np.array([len(phi_pair) > 0 for _, phi_pair in phi])
+    value[with_edges] += batched_sarsa.segment_values([phi_pair for _, phi_pair in phi], w_pair)[with_edges]
+    gradients = [step.get("gradient") or _step_gradient(one) for step, one in zip(steps, phi)]
+    return (value, np.stack([gradient for gradient, _, _ in gradients]),
+            np.stack([gradient for _, gradient, _ in gradients]), np.array([norm for _, _, norm in gradients]))
 
 
 def _learner_actions(actions: np.ndarray, units: tuple[int, ...], side: int) -> Any:

@@ -227,3 +227,28 @@ def test_one_lane_on_the_batched_path_equals_the_loop_for_every_learner_setting(
     _assert_same(per_lane, _weights(tmp_path, "batched", envs=1, **common))
     assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
     assert np.abs(per_lane["unary"]).sum() > 0, "the run learned nothing: the test compares zeros"
+
+
+def test_the_last_ticks_steps_gathered_train_as_the_steps_one_by_one(monkeypatch):
+    """The pending steps' values, gradients and norms gathered from the last tick's arrays
+    (`_TickSteps.previous_values`) give the weights that the steps one by one give
+    (`_previous_values`, from each lane's own step), to the bit, over 6 lanes that end at different ticks."""
+    from ai.learners import batched
+    from arena.seeding import derive_seed
+
+    def trained() -> dict[str, np.ndarray]:
+        learner = make_learner("cgrl", seed=3)
+        BatchedTrainer("rts", "10v10", learner, "aggressive", 6).play([(k, derive_seed(3, k)) for k in range(8)])
+        assert learner.weights is not None
+        return learner.weights
+
+    gathered = []
+    previous_values = batched._TickSteps.previous_values
+    monkeypatch.setattr(batched._TickSteps, "previous_values",
+                        lambda self, rows, *w: gathered.append(len(rows)) or previous_values(self, rows, *w))
+    fast = trained()
+    assert len(gathered) > 100 and max(gathered) == 6, gathered
+    monkeypatch.setattr(batched, "_pending_values", batched._previous_values)
+    one_by_one = trained()
+    _assert_same(fast, one_by_one)
+    assert all(np.array_equal(np.signbit(fast[key]), np.signbit(one_by_one[key])) for key in fast)
