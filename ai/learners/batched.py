@@ -497,11 +497,13 @@ class BatchedTrainer:
         switch_lane: list[int] = []  # every (lane, constraint type, on) of the team switches, flat
         switch_type: list[int] = []
         switch_on: list[bool] = []
+        allowed = self.learner.allowed_constraints()
         for k, lane in enumerate(playing):
             learner = self.lanes[lane]
             if learner.training:
                 epsilons[k] = learner.config.epsilon_at(learner.episode)
-            switches = learner._top_level(decisions[k]) if kind in ("unary", "cgrl") else None
+            # (a team-level top level: `soccer_selection` excludes per-agent switches)
+            switches = _team_top_level(learner, decisions[k], allowed) if kind in ("unary", "cgrl") else None
             switched.append(switches)
             if switches:
                 switch_lane.extend([k] * len(switches))
@@ -511,7 +513,7 @@ class BatchedTrainer:
         on[switch_lane, switch_type] = switch_on
         # Payoffs of all lanes in two products (bit-equal to each lane's own, as in `_act_batched`).
         q_unary = features.unary @ weights["unary"]
-        q_pair = features.pair @ weights["pair"]  # (every lane's graph is `COMPLETE_EDGES`)
+        q_pair = batched_soccer.pair_payoffs(features.pair, weights["pair"])  # (every lane's graph is `COMPLETE_EDGES`)
         joints, status, explores = batched_soccer.select_batch(
             features.lane_masks, q_unary, q_pair, on, features.constraint_tables, features.domain.min_choices,
             [self.lanes[lane]._rng for lane in playing], epsilons)

@@ -31,7 +31,7 @@ import numpy as np
 
 from ai.learners.domain import ConstraintInstance, Decision
 from ai.learners.soccer_domain import MAX_NEIGHBOURS, SHOOT, SoccerDomain
-from arena.games.batch import kernel, take_nearest
+from arena.games.batch import COMPILED, kernel, take_nearest
 from arena.games.soccer.batch import line_start, line_step
 from arena.games.soccer.rules import PASS
 
@@ -888,6 +888,48 @@ def draw_functions(rngs: Sequence[np.random.Generator]) -> tuple[Any, Any, np.nd
         states[k] = bits.ctypes.state_address
     interface = rngs[0].bit_generator.ctypes
     return interface.next_uint32, interface.next_double, states
+
+
+@kernel
+def _four_term_payoffs(rows: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """`out[m]` = ``rows[m] @ w`` for (M, 4) rows, as numpy's matmul (OpenBLAS's gemv) rounds a row
+    of four terms: the four products, added (0 + 2) + (1 + 3), then added to the output's 0."""
+    for m in range(rows.shape[0]):
+        out[m] = 0.0 + ((rows[m, 0] * w[0] + rows[m, 2] * w[2]) + (rows[m, 1] * w[1] + rows[m, 3] * w[3]))
+
+
+_FOUR_TERMS: list[bool] = []
+
+
+def four_term_payoffs() -> bool:
+    """Whether `_four_term_payoffs` rounds as numpy's matmul does on this machine (checked once,
+    on random pair features of every magnitude and of negative zeros, in the shape the trainer
+    multiplies): `pair_payoffs` relies on it then."""
+    if not _FOUR_TERMS:
+        ok = COMPILED
+        g = np.random.default_rng(0)
+        for scale in (0, 2, 5) if ok else ():
+            P = np.round(g.standard_normal((8, 6, 9, 9, PAIR_FEATURES)) * 10.0 ** g.integers(-scale, scale + 1, (8, 6, 9, 9, 1)), 3)
+            P[0] = -0.0 * g.random(P.shape[1:])  # rows of negative zeros: numpy's products sum to 0.0
+            P[1, :, :, :, 0] = 1.0
+            w = g.standard_normal(PAIR_FEATURES) * 10.0 ** -scale
+            out = np.empty(P.shape[:-1])
+            _four_term_payoffs(P.reshape(-1, PAIR_FEATURES), w, out.reshape(-1))
+            want = P @ w
+            ok = ok and bool(np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want)))
+        _FOUR_TERMS.append(ok)
+    return _FOUR_TERMS[0]
+
+
+def pair_payoffs(pair: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``pair @ w`` for the pair features (..., PAIR_FEATURES), bit for bit: compiled in one pass
+    when `four_term_payoffs` holds (numpy multiplies each (A, PAIR_FEATURES) matrix in a call of its
+    own), else numpy's product."""
+    if pair.shape[-1] != PAIR_FEATURES or not pair.flags.c_contiguous or not four_term_payoffs():
+        return np.asarray(pair @ w)
+    out = np.empty(pair.shape[:-1])
+    _four_term_payoffs(pair.reshape(-1, PAIR_FEATURES), np.ascontiguousarray(w, dtype=np.float64), out.reshape(-1))
+    return out
 
 
 def row_dots(rows: np.ndarray) -> np.ndarray:

@@ -413,3 +413,35 @@ def test_a_lane_whose_constraints_conflict_goes_on_alone_as_the_learner():
             checked += 1
         trainer.batch.step(random_actions(trainer.batch, policy))
     assert checked == 160 and narrowed > 50, (checked, narrowed)
+
+
+def test_the_compiled_pair_payoffs_equal_numpys_product_on_real_fields():
+    """`batched_soccer.pair_payoffs` gives numpy's ``pair @ w`` to the bit, signs of zeros
+    included, on the pair features of real games: compiled (`_four_term_payoffs`) where it rounds
+    as this machine's matmul (`four_term_payoffs`), numpy's own product elsewhere."""
+    from ai.learners import batched_soccer
+    from arena.games.batch import COMPILED
+    from arena.testing.skips import missing
+
+    if not COMPILED:
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): no compiled payoffs")
+    game = get_game("soccer")
+    config = game.make_config("4v4")
+    batch = SoccerBatch(config, 8, seed=5, auto_reset=True)
+    features = SoccerBatchFeatures(make_domain("soccer", config, "narrowing"), batch, 0)
+    policy, g = np.random.default_rng(6), np.random.default_rng(7)
+    compared = 0
+    for tick in range(60):
+        features.decisions(range(8))
+        w = g.standard_normal(features.pair.shape[-1]) * 10.0 ** g.integers(-3, 3)
+        w[g.random(len(w)) < 0.2] = 0.0
+        want = features.pair @ w
+        if batched_soccer.four_term_payoffs():
+            got = np.empty(want.shape)
+            batched_soccer._four_term_payoffs(features.pair.reshape(-1, features.pair.shape[-1]), w, got.reshape(-1))
+            assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want)), f"tick {tick}"
+        got = batched_soccer.pair_payoffs(features.pair, w)
+        assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want)), f"tick {tick}"
+        compared += got.size
+        batch.step(random_actions(batch, policy))
+    assert compared > 100_000
