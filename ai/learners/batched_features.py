@@ -111,7 +111,8 @@ class RtsBatchFeatures:
         out = np.empty((len(xs), len(self.domain.pair_names)))
         if len(xs):
             c = np.ascontiguousarray
-            _chosen_edge_terms(*(c(a) for a in self._edge_inputs), c(xs, dtype=np.int64), c(ys, dtype=np.int64), out)
+            _chosen_edge_terms(*(c(a) for a in self._edge_inputs), c(xs, dtype=np.int64), c(ys, dtype=np.int64), out,
+                               HYPOT_TABLE)
         return out
 
     def _decisions(self, lanes: np.ndarray, pair_weights: np.ndarray | None) -> list[Decision]:
@@ -167,7 +168,7 @@ class RtsBatchFeatures:
             pairs = np.empty((lanes * agents * NEIGHBOURS, 2), dtype=np.int64)
             ends = np.empty(lanes, dtype=np.int64)
             c = np.ascontiguousarray
-            _lane_edges(c(alive), c(px, dtype=np.float64), c(py, dtype=np.float64), c(grounded), pairs, ends)
+            _lane_edges(c(alive), c(px, dtype=np.float64), c(py, dtype=np.float64), c(grounded), pairs, ends, HYPOT_TABLE)
             starts = np.concatenate([[0], ends[:-1]]).tolist()
             return [pairs[start:end] for start, end in zip(starts, ends.tolist())]
         edges = [np.zeros((0, 2), dtype=np.int64) for _ in range(len(alive))]
@@ -374,7 +375,7 @@ def _nearest_pairs_numpy(px: np.ndarray, py: np.ndarray, live: np.ndarray) -> tu
 
 @kernel
 def _lane_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.ndarray, pairs: np.ndarray,
-                ends: np.ndarray) -> None:
+                ends: np.ndarray, hypot_table: np.ndarray) -> None:
     """`_nearest_pairs_numpy`'s edges of every grounded lane into `pairs` (lane by lane, each lane's
     (i, j) ascending), `ends[k]` where lane k's end: each living marine's `NEIGHBOURS` nearest in
     a stable order (the lowest index first among equal distances: what a stable argsort's first
@@ -395,7 +396,7 @@ def _lane_edges(alive: np.ndarray, px: np.ndarray, py: np.ndarray, grounded: np.
             for r in range(count):
                 for m in range(count):
                     a, b = live[r], live[m]
-                    gap[r, m] = np.inf if r == m else np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+                    gap[r, m] = np.inf if r == m else _hypot_cells(hypot_table, px[k, a] - px[k, b], py[k, a] - py[k, b])
             chosen[:count, :count] = False
             for r in range(count):
                 taken[:count] = False
@@ -489,7 +490,8 @@ def _edge_pass(inputs: EdgeInputs, pair_features: int,
     spacing, aligning = np.empty(edges, dtype=bool), np.empty(edges, dtype=bool)
     spacing_allowed = np.empty((edges, actions, actions), dtype=bool)
     # Contiguous arguments: one compiled signature, not one per layout numpy happens to give a view.
-    _fill_edge_terms(*(np.ascontiguousarray(a) for a in inputs), g, spacing, aligning, spacing_allowed, weights, q)
+    _fill_edge_terms(*(np.ascontiguousarray(a) for a in inputs), g, spacing, aligning, spacing_allowed, weights, q,
+                     HYPOT_TABLE)
     return g, q, spacing, aligning, spacing_allowed
 
 
@@ -572,9 +574,10 @@ def fused_payoffs() -> bool:
 def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray, nx: np.ndarray,
                      ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray, ready: np.ndarray,
                      in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray, g: np.ndarray, spacing: np.ndarray,
-                     aligning: np.ndarray, spacing_allowed: np.ndarray, w: np.ndarray, q: np.ndarray) -> None:
+                     aligning: np.ndarray, spacing_allowed: np.ndarray, w: np.ndarray, q: np.ndarray,
+                     hypot_table: np.ndarray) -> None:
     """`_edge_terms`, element for element the same arithmetic (numba's hypot is the C library's, as
-    numpy's), edge by edge, for marines on integer-valued cells; the features into `g`, or, when `q` has rows, only their payoffs
+    numpy's; looked up in `hypot_table`: `_hypot_cells`), edge by edge, for marines on integer-valued cells; the features into `g`, or, when `q` has rows, only their payoffs
     ``features @ w`` into `q` (as numpy's matmul rounds them, `_payoff`).  `_chosen_edge_terms`
     repeats the features' formulas for one action pair: change them together."""
     actions = nx.shape[2]
@@ -582,7 +585,7 @@ def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndar
     for e in range(len(lane)):
         k, a, b = lane[e], i[e], j[e]
         gx, gy = px[k, a] - px[k, b], py[k, a] - py[k, b]
-        gap, gap2 = np.hypot(gx, gy), gx * gx + gy * gy
+        gap, gap2 = _hypot_cells(hypot_table, gx, gy), gx * gx + gy * gy
         same_target = nearest[k, a] == nearest[k, b]
         ri, rj, dni, dnj = my_range[k, a], my_range[k, b], dn[k, a], dn[k, b]
         focus = 1.0 if same_target and ready[k, a] and ready[k, b] and in_range[k, a] and in_range[k, b] else 0.0
@@ -608,7 +611,7 @@ def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndar
                 together = closer_i * closer_j
                 split = closer_i * away_j + away_i * closer_j
                 if oncoming != 0.0 or after2 == gap2:
-                    spread = min(max(np.hypot(ox, oy) - gap, -1.0), 1.0) * oncoming
+                    spread = min(max(_hypot_cells(hypot_table, ox, oy) - gap, -1.0), 1.0) * oncoming
                 else:  # the product with 0 is a zero with the difference's sign
                     spread = -0.0 if after2 < gap2 else 0.0
                 if fused:
@@ -632,19 +635,19 @@ def _fill_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndar
 def _chosen_edge_terms(lane: np.ndarray, i: np.ndarray, j: np.ndarray, px: np.ndarray, py: np.ndarray,
                        nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
                        ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, my_range: np.ndarray,
-                       xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> None:
+                       xs: np.ndarray, ys: np.ndarray, out: np.ndarray, hypot_table: np.ndarray) -> None:
     """`out[e]`: edge e's pair features at its marines' actions ``xs[e]``, ``ys[e]``, what
     `_fill_edge_terms` writes at ``g[e, xs[e], ys[e]]`` (its formulas, for one action pair)."""
     for e in range(len(lane)):
         k, a, b, x, y = lane[e], i[e], j[e], xs[e], ys[e]
-        gap = np.hypot(px[k, a] - px[k, b], py[k, a] - py[k, b])
+        gap = _hypot_cells(hypot_table, px[k, a] - px[k, b], py[k, a] - py[k, b])
         same_target = nearest[k, a] == nearest[k, b]
         ri, dni, dnj = my_range[k, a], dn[k, a], dn[k, b]
         closer_i = 1.0 if dn_next[k, a, x] < dni else 0.0
         away_i = 1.0 if dn_next[k, a, x] > dni else 0.0
         closer_j = 1.0 if dn_next[k, b, y] < dnj else 0.0
         away_j = 1.0 if dn_next[k, b, y] > dnj else 0.0
-        d_after = np.hypot(nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y])
+        d_after = _hypot_cells(hypot_table, nx[k, a, x] - nx[k, b, y], ny[k, a, x] - ny[k, b, y])
         row = out[e]
         row[0] = 1.0 if nx[k, a, x] == nx[k, b, y] and ny[k, a, x] == ny[k, b, y] else 0.0
         focus = same_target and ready[k, a] and ready[k, b] and in_range[k, a] and in_range[k, b]
@@ -791,7 +794,7 @@ def _fill_unary_terms_compiled(x: np.ndarray, y: np.ndarray, hp_units: np.ndarra
     range2[np.sqrt(range2) != reach] = -1.0
     c = np.ascontiguousarray  # one compiled signature, whatever layout numpy gave the views
     _fill_unary_terms(c(x), c(y), c(hp_units), c(cooldown), c(max_hp), c(reach), range2, c(geometry), c(own), c(foe),
-                      c(dx), c(dy), c(is_hold), *terms)
+                      c(dx), c(dy), c(is_hold), *terms, HYPOT_TABLE)
     return terms
 
 
@@ -804,6 +807,24 @@ def _within(gx: float, gy: float, squared: float, range2: float, reach: float) -
     if range2 >= 0.0 and squared != range2:
         return squared < range2
     return bool(np.hypot(gx, gy) <= reach)
+
+
+HYPOT_CELLS = 256
+"""The integer offsets (0 .. HYPOT_CELLS - 1 on each axis) whose distances `HYPOT_TABLE` holds."""
+_cells = np.arange(HYPOT_CELLS, dtype=np.float64)
+HYPOT_TABLE = np.hypot(_cells[:, None], _cells[None, :])
+"""``np.hypot(i, j)`` of every pair of integer offsets below HYPOT_CELLS, numpy's own values (the
+C library's hypot, which the kernels call too): looked up, not taken again, by `_hypot_cells`."""
+
+
+@inline_kernel
+def _hypot_cells(table: np.ndarray, gx: float, gy: float) -> float:
+    """``np.hypot(gx, gy)`` of integer-valued offsets: the table's value of (|gx|, |gy|) where it
+    holds them (hypot is of the magnitudes alone), else hypot itself."""
+    ax, ay = abs(gx), abs(gy)
+    if ax < table.shape[0] and ay < table.shape[1]:
+        return table[int(ax), int(ay)]
+    return float(np.hypot(gx, gy))
 
 
 def _clip(value: float, low: float, high: float) -> float:
@@ -824,8 +845,10 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
                       dy: np.ndarray, is_hold: np.ndarray, unary: np.ndarray, local_top: np.ndarray, top: np.ndarray,
                       nx: np.ndarray, ny: np.ndarray, nearest: np.ndarray, dn: np.ndarray, dn_next: np.ndarray,
                       ready: np.ndarray, in_range: np.ndarray, near: np.ndarray, wounded: np.ndarray,
-                      reach_after: np.ndarray, dc: np.ndarray, dc_next: np.ndarray, grounded: np.ndarray) -> None:
-    """`_unary_terms`, element for element the same arithmetic (the same C library's hypot; sums of
+                      reach_after: np.ndarray, dc: np.ndarray, dc_next: np.ndarray, grounded: np.ndarray,
+                      hypot_table: np.ndarray) -> None:
+    """`_unary_terms`, element for element the same arithmetic (the same C library's hypot, looked up
+    in `hypot_table` for the integer offsets between cells: `_hypot_cells`; sums of
     integer-valued floats, exact in any order), lane by lane; `local_top` comes zeroed.
     `reach` is ``sqrt(range2)`` (-1 where a reach is not a root); whether a step's enemy is within
     a range is decided on the exact squared distance (`_within`)."""
@@ -873,7 +896,7 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
             for f in range(foes):
                 v = foe[f]
                 if hp_units[k, v] > 0:
-                    d_now[f] = np.hypot(px - float(x[k, v]), py - float(y[k, v]))
+                    d_now[f] = _hypot_cells(hypot_table, px - float(x[k, v]), py - float(y[k, v]))
                 else:
                     d_now[f] = np.inf
                 if d_now[f] < best_d:
@@ -925,7 +948,8 @@ def _fill_unary_terms(x: np.ndarray, y: np.ndarray, hp_units: np.ndarray, cooldo
                         threat_next += 1
                 reach_after[k, n, a] = reach_next
                 v = foe[best]
-                dn_next[k, n, a] = np.hypot(ax - float(x[k, v]), ay - float(y[k, v])) if hp_units[k, v] > 0 else np.inf
+                dn_next[k, n, a] = (_hypot_cells(hypot_table, ax - float(x[k, v]), ay - float(y[k, v]))
+                                    if hp_units[k, v] > 0 else np.inf)
                 centre_next = np.hypot(ax - cx, ay - cy)
                 dc_next[k, n, a] = centre_next
                 if not is_alive:  # a dead marine's features are zero

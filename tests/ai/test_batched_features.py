@@ -284,3 +284,31 @@ def test_the_payoff_rows_round_as_numpys_matmul_zeros_signs_included():
         _payoffs(P, w, out)
         want = P @ w
         assert np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want))
+
+
+def test_the_distance_table_gives_numpys_hypot_of_every_integer_offset():
+    """`_hypot_cells` (the kernels' distances between cells) is ``np.hypot`` to the bit for integer
+    offsets of either sign, inside the table and past it (where it takes hypot itself); the
+    kernels called from Python (``ARENA_BATCH_PURE=1``) and compiled alike."""
+    from ai.learners.batched_features import HYPOT_CELLS, HYPOT_TABLE, _hypot_cells
+
+    if COMPILED:
+        import numba
+
+        @numba.njit
+        def lookups(gx, gy, out):
+            for m in range(len(gx)):
+                out[m] = _hypot_cells(HYPOT_TABLE, gx[m], gy[m])
+    else:
+        def lookups(gx, gy, out):
+            for m in range(len(gx)):
+                out[m] = _hypot_cells(HYPOT_TABLE, gx[m], gy[m])
+    g = np.random.default_rng(0)
+    gx = g.integers(-HYPOT_CELLS - 40, HYPOT_CELLS + 40, 200_000).astype(np.float64)
+    gy = g.integers(-HYPOT_CELLS - 40, HYPOT_CELLS + 40, 200_000).astype(np.float64)
+    gx[:9], gy[:9] = [0.0, -0.0, 0.0, 3.0, -3.0, HYPOT_CELLS - 1, -HYPOT_CELLS, 4095.0, -1.0], [-0.0, 0.0, 0.0, -4.0, 4.0, 0.0, 1.0, 4095.0, -1.0]
+    out = np.empty(len(gx))
+    lookups(gx, gy, out)
+    want = np.hypot(gx, gy)
+    assert np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want))
+    assert (np.abs(gx) >= HYPOT_CELLS).sum() > 1000  # the fallback was taken too
