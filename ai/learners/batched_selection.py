@@ -88,22 +88,37 @@ def _value(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, joint:
 
 @kernel
 def _iterate(MT: np.ndarray, UT: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, src: np.ndarray,
-             excl: np.ndarray, tol: float, new: np.ndarray, CT: np.ndarray) -> tuple[bool, bool]:
-    """One synchronous sweep into `new` (as `_Compiled.iterate`): (dead, converged)."""
+             excl: np.ndarray, tol: float, new: np.ndarray, CT: np.ndarray, changed: np.ndarray,
+             dirty: np.ndarray, changed_new: np.ndarray) -> tuple[bool, bool]:
+    """One synchronous sweep into `new` (as `_Compiled.iterate`): (dead, converged).
+
+    A message is a function of its sender's payoffs and the messages into the sender from its other
+    neighbours, so one whose inputs are bit for bit those of the last sweep is copied, not computed
+    again: `changed` says which columns of `MT` the last sweep changed (bits, not values), `dirty`
+    which agents' payoffs `UT` changed since; `changed_new` gets this sweep's (for the next)."""
     A, E = UT.shape[0], pi.shape[0]
     O = 2 * E
     for a in range(A):
         new[a, O] = 0.0
+    changed_new[O] = False
     if O == 0:
         return False, True
     Dx = excl.shape[0]
+    converged = True
     for d in range(O):
+        stale = dirty[src[d]]
+        for k in range(Dx):
+            stale = stale or changed[excl[k, d]]
+        if not stale:
+            for r in range(A):
+                new[r, d] = MT[r, d]
+            changed_new[d] = False
+            continue
         for a in range(A):
             total = MT[a, excl[0, d]]
             for k in range(1, Dx):
                 total += MT[a, excl[k, d]]
             CT[a, d] = UT[a, src[d]] + total
-    for d in range(O):
         for r in range(A):
             best = NEG_INF
             for s in range(A):
@@ -112,24 +127,19 @@ def _iterate(MT: np.ndarray, UT: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: 
                 if v > best:
                     best = v
             new[r, d] = best
-    dead = False
-    for d in range(O):
         peak = new[0, d]
         for r in range(1, A):
             if new[r, d] > peak:
                 peak = new[r, d]
         if peak == NEG_INF:
-            dead = True
-            continue
+            return True, False
+        moved = False
         for r in range(A):
             new[r, d] -= peak
-    if dead:
-        return True, False
-    converged = True
-    for d in range(O):
-        for r in range(A):
             if abs(new[r, d] - MT[r, d]) > tol:
                 converged = False
+            moved = moved or new[r, d] != MT[r, d] or np.signbit(new[r, d]) != np.signbit(MT[r, d])
+        changed_new[d] = moved
     return False, converged
 
 
@@ -341,11 +351,16 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
     used = 0
     value = NEG_INF
     decoded = False
+    changed, changed_new = np.ones(O + 1, dtype=np.bool_), np.empty(O + 1, dtype=np.bool_)
+    changed[O] = False
+    dirty = np.ones(n, dtype=np.bool_)  # (the first sweep computes every message)
     for _ in range(iterations):
-        dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT)
+        dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT, changed, dirty, changed_new)
         if dead:
             return INFEASIBLE, used
         MT, new = new, MT
+        changed, changed_new = changed_new, changed
+        dirty[:] = False
         if not _beliefs(MT, UT, incoming, BT):
             return INFEASIBLE, used
         _draw_keys(next_double, state, keys)
@@ -395,12 +410,15 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
                     UT[b, i] = NEG_INF
                 UT[a, i] = U0[i, a]
                 fixed[i] = True
+                dirty[i] = True
             dead = False
             for _ in range(max(1, iterations)):
-                dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT)
+                dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT, changed, dirty, changed_new)
                 if dead:
                     break
                 MT, new = new, MT
+                changed, changed_new = changed_new, changed
+                dirty[:] = False
                 if converged:
                     break
             if dead:
