@@ -86,7 +86,7 @@ from ai.learners import (batched_explore, batched_features, batched_opponents, b
                          batched_soccer, selection)
 from ai.learners.config import CENTRALIZED, LEARNERS
 from ai.learners.domain import Decision, game_actions, joint_features
-from ai.learners.linear import LinearLearner, make_domain, problem_from
+from ai.learners.linear import LinearLearner, problem_from
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
 from arena.games import NOOP, get_game, kit_of
@@ -174,7 +174,7 @@ class BatchedTrainer:
         # first reset, as in a match), and the learner has its domain for `save`.
         learner.reset(self._info(self.side, opponent), 0)
         self.lanes = [self._lane_learner() for _ in range(self.envs)]
-        domain = make_domain(self.game.name, self.config, learner.config.constraints, learner.config.aim_targets)
+        domain = learner.domain  # as the learner's reset built it, with every option of its config
         config = learner.config
         self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
             config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))

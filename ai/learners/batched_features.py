@@ -53,9 +53,11 @@ WRITTEN_FOR = {
 
 
 def supports(domain: Any) -> bool:
-    """Whether `RtsBatchFeatures` computes this domain's decisions."""
-    return (type(domain) is RtsDomain and domain.aim == 0 and domain.constraints in ("narrowing", "v1")
-            and all(tuple(getattr(domain, name)) == names for name, names in WRITTEN_FOR.items()))
+    """Whether `RtsBatchFeatures` computes this domain's decisions (the dead marines' feature, last, too)."""
+    if type(domain) is not RtsDomain or domain.aim != 0 or domain.constraints not in ("narrowing", "v1"):
+        return False
+    written = {**WRITTEN_FOR, "unary_names": WRITTEN_FOR["unary_names"] + (("dead",) if domain.dead else ())}
+    return all(tuple(getattr(domain, name)) == names for name, names in written.items())
 
 
 class RtsBatchFeatures:
@@ -124,6 +126,8 @@ class RtsBatchFeatures:
             own, foe, d.dx, d.dy, d.is_hold, len(d.unary_names), len(d.local_top_names))
         self.grounded = either
         alive = hp[:, own] > 0
+        if d.dead:  # the terms leave the dead marines' rows zero
+            unary[..., -1] = ~alive[..., None]
         px, py = x[:, own].astype(np.float64), y[:, own].astype(np.float64)
         fx, fy = x[:, foe].astype(np.float64), y[:, foe].astype(np.float64)
         my_range = self.reach[scenario][:, own]
@@ -145,7 +149,10 @@ class RtsBatchFeatures:
         for k in range(len(lanes)):
             mask = masks[k]
             if not either[k]:
-                decisions.append(Decision(self.units, mask, np.zeros_like(unary[k]), np.zeros((0, 2), dtype=np.int64),
+                idle = np.zeros_like(unary[k])
+                if d.dead:
+                    idle[~alive[k], :, -1] = 1.0
+                decisions.append(Decision(self.units, mask, idle, np.zeros((0, 2), dtype=np.int64),
                                           np.zeros((0, n_actions, n_actions, pair_features)), [], top[k], alive[k],
                                           positions[k], np.tile(bias, (len(own), 1)), None))
                 continue

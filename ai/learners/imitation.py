@@ -89,7 +89,8 @@ class Recorder(Team):
         super().reset(info, seed)
         self.teacher.reset(info, seed)
         config = self.learner.config
-        self.domain = make_domain(info.game, info.config, config.constraints, config.aim_targets, config.tactics)
+        self.domain = make_domain(info.game, info.config, config.constraints, config.aim_targets, config.tactics,
+                                  config.dead_feature)
         self.units = len(info.units)
         self.match += 1
         if self.grounded is None:

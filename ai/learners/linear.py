@@ -102,12 +102,17 @@ def domain_class(game: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
-def make_domain(game: str, config: Any, constraints: str = "narrowing", aim: int = 0, tactics: bool = False) -> Any:
+def make_domain(game: str, config: Any, constraints: str = "narrowing", aim: int = 0, tactics: bool = False,
+                dead: bool = False) -> Any:
     """The learning domain of a game (features and constraints), with a constraint library (see
-    `ai.learners.config.CONSTRAINT_LIBRARIES`) and, in the RTS, `aim` aimed holds per marine and
-    the tactic features (`tactics`)."""
+    `ai.learners.config.CONSTRAINT_LIBRARIES`) and, in the RTS, `aim` aimed holds per marine, the
+    tactic features (`tactics`) and the dead marines' term (`dead`)."""
     library = "narrowing" if constraints == "random" else constraints
-    extra = {"tactics": True} if tactics else {}
+    extra: dict[str, bool] = {"tactics": True} if tactics else {}
+    if dead:
+        if not getattr(domain_class(game), "units_die", False):
+            raise ValueError(f"dead_feature is for games whose units die, not {game}")
+        extra["dead"] = True
     built = domain_class(game).for_config(config, constraints=library, aim=aim, **extra)
     return RandomConstraints(built) if constraints == "random" else built
 
@@ -134,7 +139,7 @@ class LinearLearner(Team):
     def reset(self, info: MatchInfo, seed: int) -> None:
         super().reset(info, seed)
         self.domain = make_domain(info.game, info.config, self.config.constraints, self.config.aim_targets,
-                                  self.config.tactics)
+                                  self.config.tactics, self.config.dead_feature)
         if self.weights is None:
             self.game = info.game
             self.team_size = len(info.units)

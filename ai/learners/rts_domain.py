@@ -82,6 +82,13 @@ each a separate feature whose weight is learned (`TACTIC_UNARY`; `ai.rts.scripte
 
 Aimed holds stand on the marine's cell: they take the cell terms of HOLD.
 
+The dead marines' term (`dead_feature` = true): ``dead`` is 1 for every action of a dead marine
+(and the only feature it has), so a dead marine keeps a learned share of Q instead of none.
+Without it Q sums over the living marines alone, its only constant is a per-living-marine one
+(``live``), and a death takes the marine's share of the value out of Q(s'): on a losing team,
+whose shares are negative, the TD error of the step in which a marine dies is then positive
+(a death reads as relief; measured in docs/results.md, "Why RTS learning fell").
+
 With aiming, the narrowing library has a group constraint too, ``no_overkill``: of the (at most
 3) nearest ready marines that can fire at an enemy, no more fire at it than the shots that kill
 it (HOLD counts as fire at the nearest); a pair constraint when only two can.
@@ -143,19 +150,25 @@ class RtsDomain:
 
     aims = True
     """Marines may hold and fire at one of their `aim` nearest enemies (the rules' targeted hold)."""
+    units_die = True
+    """Marines die: the `dead` feature applies (`dead_feature`)."""
     curve_label = "living marines, own - enemy"
 
     @classmethod
-    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0, tactics: bool = False) -> RtsDomain:
-        """The domain of a game config: its unit types' damage, the constraint library, `aim`, `tactics`."""
+    def for_config(cls, config: Any, constraints: str = "narrowing", aim: int = 0, tactics: bool = False,
+                   dead: bool = False) -> RtsDomain:
+        """The domain of a game config: its unit types' damage, the constraint library, `aim`,
+        `tactics` and the dead marines' term (`dead`)."""
         return cls(constraints=constraints, aim=aim, damage={name: unit.damage for name, unit in config.unit_types.items()},
-                   tactics=tactics)
+                   tactics=tactics, dead=dead)
 
     def __init__(self, constraints: str = "narrowing", aim: int = 0, damage: dict[str, int] | None = None,
-                 tactics: bool = False) -> None:
+                 tactics: bool = False, dead: bool = False) -> None:
         if tactics and not aim:
             raise ValueError("the tactic features need aiming (aim >= 1)")
         self.tactics = tactics
+        self.dead = dead
+        """Whether a dead marine has the `dead` feature (see the module's docs)."""
         self.constraints = constraints
         self.min_choices = 2 if constraints == "narrowing" else 1
         """The fewest actions a unary constraint may leave a unit that has more (see `problem_from`)."""
@@ -172,6 +185,8 @@ class RtsDomain:
                 self.constraint_kinds = RtsDomain.constraint_kinds + ("group",)
         if tactics:
             self.unary_names = self.unary_names + TACTIC_UNARY
+        if dead:
+            self.unary_names = self.unary_names + ("dead",)
         # Where each action leaves the marine, and which are holds (aimed fire holds too).
         self.dx = np.concatenate([DX, np.zeros(aim, dtype=np.int64)])
         self.dy = np.concatenate([DY, np.zeros(aim, dtype=np.int64)])
@@ -190,6 +205,7 @@ class RtsDomain:
         max_hp = np.asarray(obs["max_hp"], dtype=np.float64)
         foes = np.flatnonzero(np.asarray(obs["alive"]) & (np.asarray(obs["unit_team"]) != obs["team"]))
         actions = self.n_actions
+        dead = self.dead
         unary = np.zeros((n, actions, len(self.unary_names)))
         empty_pairs = np.zeros((0, actions, actions, len(self.pair_names)))
         top = self._top(obs, units, alive, foes, x, y, hp, max_hp)
@@ -200,6 +216,8 @@ class RtsDomain:
         if self.aim:
             mask = np.concatenate([mask, np.zeros((n, self.aim), dtype=bool)], axis=1)
             codes = np.tile(np.arange(actions), (n, 1))
+        if dead:
+            unary[~alive, :, -1] = 1.0
         if not alive.any() or not len(foes):
             return Decision(units, mask, unary, np.zeros((0, 2), dtype=np.int64), empty_pairs, [], top, alive, positions,
                             local_top, codes)
@@ -347,7 +365,7 @@ class RtsDomain:
         from ai.rts.scripted import approach_actions, fight_terms
         from ai.rts.tactics import View
 
-        base = len(self.unary_names) - len(TACTIC_UNARY)
+        base = self.unary_names.index(TACTIC_UNARY[0])
         column = {name: base + k for k, name in enumerate(TACTIC_UNARY)}
         view = View.of(obs)
         grid = view.occupied()

@@ -219,6 +219,7 @@ def test_payoffs_over_the_batch_equal_each_lanes_own_product():
     ("unary", LearnerConfig()),
     ("cg", LearnerConfig()),                          # no top level, no constraints
     ("cgrl", LearnerConfig(relational=False, trace_lambda=0.5)),  # per-agent weights, traces: SARSA lane by lane
+    ("cgrl", LearnerConfig(dead_feature=True)),       # the dead marines' term, in the batched features too
 ])
 def test_one_lane_on_the_batched_path_equals_the_loop_for_every_learner_setting(tmp_path, learner, config):
     common = dict(game="rts", scenario="10v10", learner=learner, opponent="aggressive", episodes=1, seed=5,

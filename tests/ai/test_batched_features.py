@@ -32,15 +32,16 @@ def _assert_same_decision(expected: Decision, got: Decision, where: str) -> None
         assert np.array_equal(c.allowed, g.allowed), f"{where}: constraint {c.cc} of {c.agents} allows other actions"
 
 
-@pytest.mark.parametrize("scenario, library", [("10v10", "narrowing"), ("10v13_super", "v1")])
-def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library):
+@pytest.mark.parametrize("scenario, library, dead", [("10v10", "narrowing", False), ("10v13_super", "v1", False),
+                                                     ("10v10", "narrowing", True)])
+def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library, dead):
     game = get_game("rts")
     config = game.make_config(scenario)
     batch = RtsBatch(config, 5, seed=11, auto_reset=True)
     policy = np.random.default_rng(5)
-    domains = [make_domain("rts", config, library) for _ in (0, 1)]
+    domains = [make_domain("rts", config, library, dead=dead) for _ in (0, 1)]
     features = [RtsBatchFeatures(domains[side], batch, side) for side in (0, 1)]
-    compared, fights, seen = 0, 0, set()
+    compared, fights, deaths, seen = 0, 0, 0, set()
     for tick in range(130):
         lanes = np.flatnonzero(~batch.done).tolist()
         for side in (0, 1):
@@ -50,9 +51,10 @@ def test_batched_rts_features_equal_the_domain_lane_by_lane(scenario, library):
                 _assert_same_decision(expected, got, f"tick {tick}, lane {lane}, side {side}")
                 compared += 1
                 fights += bool(expected.unary[:, :, 18].any())  # some marine has an enemy in range
+                deaths += int((~expected.alive).sum())
                 seen |= {c.cc for c in expected.constraints}
         step_a_fight(batch, policy)
-    assert compared > 1000 and fights > 100, (compared, fights)
+    assert compared > 1000 and fights > 100 and deaths > 100, (compared, fights, deaths)
     assert seen == set(range(len(RtsDomain.constraint_names))), f"constraints never grounded: {seen}"
 
 
@@ -62,6 +64,7 @@ def test_the_batched_features_cover_the_default_domain_only():
     assert not supports(make_domain("rts", config, aim=2))
     assert not supports(make_domain("rts", config, "random"))
     assert not supports(make_domain("soccer", get_game("soccer").make_config("4v4")))
+    assert supports(make_domain("rts", config, dead=True))
     grown = make_domain("rts", config)
     grown.unary_names = grown.unary_names + ("a_new_feature",)
     assert not supports(grown), "a domain with a feature this module does not compute must be decided per lane"
