@@ -12,6 +12,7 @@ import pytest
 
 from ai.learners.config import LearnerConfig
 from ai.learners.linear import LinearLearner, make_domain
+from ai.learners.td_errors import main as td_errors_main
 from arena.games import get_game
 from arena.match.actions import read_only_observation
 
@@ -70,12 +71,21 @@ def test_arena_train_learns_a_dead_weight_on_lanes_and_the_team_plays(tmp_path, 
 
     out = tmp_path / "run"
     args = ["train", "--game", "rts", "--scenario", "10v10", "--learner", "cgrl", "--opponent", "aggressive",
-            "--episodes", "4", "--envs", "2", "--eval-matches", "2", "--select-matches", "0", "--out", str(out),
+            "--episodes", "4", "--envs", "2", "--eval-matches", "2", "--select-matches", "0", "--max-ticks", "150",
+            "--out", str(out),
             "--set", "dead_feature=true"]
     assert main(args) == 0
     team = LinearLearner.load(out / "team.npz")
     assert team.config.dead_feature and team.meta["features"]["unary"][-1] == "dead"
-    assert team.weights["unary"][-1] != 0, "marines died in four 10 v 10 matches: the dead weight must have learned"
+    assert team.weights["unary"][-1] != 0, "marines died in four 10 v 10 fights: the dead weight must have learned"
     capsys.readouterr()
     assert main(["tournament", "--game", "rts", "--scenario", "10v10", "--teams", f"cgrl(path={out / 'team.npz'})",
-                 "aggressive", "--games", "2", "--seed", "1"]) == 0
+                 "aggressive", "--games", "2", "--seed", "1", "--max-ticks", "60", "--out", str(tmp_path / "tournament")]) == 0
+    capsys.readouterr()
+    assert td_errors_main([str(out / "team.npz"), "--game", "rts", "--scenario", "10v10", "--opponent", "aggressive",
+                           "--matches", "1"]) == 0
+    table = capsys.readouterr().out
+    assert all(group in table for group in ("| own unit died |", "| other steps |", "| last step |"))
+    assert td_errors_main([str(out / "team.npz"), "--game", "rts", "--scenario", "10v10", "--opponent", "aggressive",
+                           "--matches", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "error: matches must be >= 1, got 0"
