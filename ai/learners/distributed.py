@@ -178,6 +178,8 @@ class DistributedLearner(LinearLearner):
         super().__init__(kind, config, seed)
         if self.config.trace_lambda:
             raise ConfigError("trace_lambda", f"is for the centralized learners; {kind} learns one-step SARSA from local rewards")
+        if self.config.dead_feature:
+            raise ConfigError("dead_feature", f"is for the centralized learners; {kind} keeps per-agent values")
         self.network = Network()
         self.decisions = 0
 

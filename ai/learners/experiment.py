@@ -81,15 +81,19 @@ _SOCCER = (("alpha", 0.03), ("alpha_top", 0.03))
 """Soccer's value estimates oscillate with the default steps; these made `cgrl:soccer_4v4`."""
 _RTS = (("alpha", 0.05), ("alpha_top", 0.02))
 """Smaller steps than the defaults, the top level's smallest: these made `cgrl:rts_10v10`."""
+_RTS_CENTRALIZED = _RTS + (("dead_feature", True),)
+"""The centralized learners' RTS settings: with the dead marines' term, without which the
+learners' values read a death as relief and two of them ended behind their start
+(docs/results.md, "Why RTS learning fell"); the distributed learners keep per-agent values."""
 
 SETTINGS = {
     "soccer-4v4-random": Setting("soccer", "4v4", "random", 1000, max_ticks=200, learner_settings=_SOCCER),
     "soccer-4v4-defensive": Setting("soccer", "4v4", "defensive", 1500, max_ticks=200, learner_settings=_SOCCER),
     "soccer-4v4-aggressive": Setting("soccer", "4v4", "aggressive", 1500, max_ticks=200, learner_settings=_SOCCER),
-    "rts-10v10-aggressive": Setting("rts", "10v10", "aggressive", 800, learner_settings=_RTS),
-    "rts-10v13-unpredictable": Setting("rts", "10v13", "unpredictable", 800, learner_settings=_RTS),
-    "rts-10v13-aggressive": Setting("rts", "10v13", "aggressive", 800, learner_settings=_RTS),
-    "rts-10v13-super": Setting("rts", "10v13_super", "unpredictable", 800, learner_settings=_RTS),
+    "rts-10v10-aggressive": Setting("rts", "10v10", "aggressive", 800, learner_settings=_RTS_CENTRALIZED),
+    "rts-10v13-unpredictable": Setting("rts", "10v13", "unpredictable", 800, learner_settings=_RTS_CENTRALIZED),
+    "rts-10v13-aggressive": Setting("rts", "10v13", "aggressive", 800, learner_settings=_RTS_CENTRALIZED),
+    "rts-10v13-super": Setting("rts", "10v13_super", "unpredictable", 800, learner_settings=_RTS_CENTRALIZED),
 }
 _SOCCER_8V8 = {"max_ticks": 200, "learner_settings": _SOCCER}
 SETTINGS |= {

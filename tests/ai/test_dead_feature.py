@@ -10,10 +10,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ai.learners.config import LearnerConfig
+from ai.learners.config import CENTRALIZED, LearnerConfig
+from ai.learners.distributed import DistributedLearner
+from ai.learners.experiment import SETTINGS
 from ai.learners.linear import LinearLearner, make_domain
 from ai.learners.td_errors import main as td_errors_main
 from arena.games import get_game
+from arena.games.base import ConfigError
 from arena.match.actions import read_only_observation
 
 
@@ -89,3 +92,16 @@ def test_arena_train_learns_a_dead_weight_on_lanes_and_the_team_plays(tmp_path, 
     assert td_errors_main([str(out / "team.npz"), "--game", "rts", "--scenario", "10v10", "--opponent", "aggressive",
                            "--matches", "0"]) == 2
     assert capsys.readouterr().err.strip() == "error: matches must be >= 1, got 0"
+
+
+def test_the_distributed_learners_refuse_the_dead_feature_in_one_line():
+    with pytest.raises(ConfigError, match="dead_feature: is for the centralized learners") as error:
+        DistributedLearner("distrel", LearnerConfig(dead_feature=True))
+    assert "\n" not in str(error.value)
+
+
+def test_the_centralized_rts_experiments_use_the_dead_feature_and_the_others_do_not():
+    for name, setting in SETTINGS.items():
+        settings = dict(setting.learner_settings)
+        centralized_rts = setting.game == "rts" and set(setting.learners) <= set(CENTRALIZED)
+        assert settings.get("dead_feature", False) == centralized_rts, name
