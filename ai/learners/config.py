@@ -66,8 +66,9 @@ class LearnerConfig:
                                  "step and cell-score terms, ai.learners.rts_domain.TACTIC_UNARY, needing "
                                  "aim_targets >= 1; soccer: its plan, pass values, open lanes and marking, "
                                  "ai.learners.soccer_domain.TACTIC_UNARY)")
-    dead_feature: bool = param(False, "RTS: a dead marine keeps a term in Q, its learned `dead` weight, so the team's "
-                                      "value does not lose a marine's share when it dies (see ai.learners.rts_domain)")
+    dead_feature: bool = param(False, "RTS, centralized learners: a dead marine keeps a term in Q, its learned `dead` "
+                                      "weight, so the team's value does not lose a marine's share when it dies (see "
+                                      "ai.learners.rts_domain)")
     fine_tune: str = param("td", "what a training episode teaches the centralized learners: td (their SARSA updates) "
                                  "or search (paired policy search over the bottom level's unary weights: see "
                                  "ai.learners.train; meant to improve on an imitated start)")

@@ -82,16 +82,16 @@ each a separate feature whose weight is learned (`TACTIC_UNARY`; `ai.rts.scripte
 
 Aimed holds stand on the marine's cell: they take the cell terms of HOLD.
 
+With aiming, the narrowing library has a group constraint too, ``no_overkill``: of the (at most
+3) nearest ready marines that can fire at an enemy, no more fire at it than the shots that kill
+it (HOLD counts as fire at the nearest); a pair constraint when only two can.
+
 The dead marines' term (`dead_feature` = true): ``dead`` is 1 for every action of a dead marine
 (and the only feature it has), so a dead marine keeps a learned share of Q instead of none.
 Without it Q sums over the living marines alone, its only constant is a per-living-marine one
 (``live``), and a death takes the marine's share of the value out of Q(s'): on a losing team,
 whose shares are negative, the TD error of the step in which a marine dies is then positive
 (a death reads as relief; measured in docs/results.md, "Why RTS learning fell").
-
-With aiming, the narrowing library has a group constraint too, ``no_overkill``: of the (at most
-3) nearest ready marines that can fire at an enemy, no more fire at it than the shots that kill
-it (HOLD counts as fire at the nearest); a pair constraint when only two can.
 """
 
 from __future__ import annotations
@@ -205,7 +205,6 @@ class RtsDomain:
         max_hp = np.asarray(obs["max_hp"], dtype=np.float64)
         foes = np.flatnonzero(np.asarray(obs["alive"]) & (np.asarray(obs["unit_team"]) != obs["team"]))
         actions = self.n_actions
-        dead = self.dead
         unary = np.zeros((n, actions, len(self.unary_names)))
         empty_pairs = np.zeros((0, actions, actions, len(self.pair_names)))
         top = self._top(obs, units, alive, foes, x, y, hp, max_hp)
@@ -216,7 +215,7 @@ class RtsDomain:
         if self.aim:
             mask = np.concatenate([mask, np.zeros((n, self.aim), dtype=bool)], axis=1)
             codes = np.tile(np.arange(actions), (n, 1))
-        if dead:
+        if self.dead:
             unary[~alive, :, -1] = 1.0
         if not alive.any() or not len(foes):
             return Decision(units, mask, unary, np.zeros((0, 2), dtype=np.int64), empty_pairs, [], top, alive, positions,

@@ -29,11 +29,12 @@ def _observation_with_dead(dead: list[int], side: int = 0) -> dict[str, Any]:
     return read_only_observation(game.observe(replace(state, hp=hp), side))
 
 
-def test_a_dead_marine_has_the_dead_feature_alone_and_the_living_keep_theirs():
+@pytest.mark.parametrize("aim, tactics", [(0, False), (3, True)])  # the tactic features come before `dead`
+def test_a_dead_marine_has_the_dead_feature_alone_and_the_living_keep_theirs(aim, tactics):
     config = get_game("rts").make_config("10v10")
     observation = _observation_with_dead([1, 4])
-    plain = make_domain("rts", config).decide(observation)
-    with_dead = make_domain("rts", config, dead=True).decide(observation)
+    plain = make_domain("rts", config, aim=aim, tactics=tactics).decide(observation)
+    with_dead = make_domain("rts", config, aim=aim, tactics=tactics, dead=True).decide(observation)
     assert with_dead.unary.shape == plain.unary.shape[:2] + (plain.unary.shape[2] + 1,)
     assert np.array_equal(with_dead.unary[..., :-1], plain.unary), "the other features must not change"
     dead = ~with_dead.alive
