@@ -38,6 +38,8 @@ import numpy as np
 from ai.learners import selection
 from arena.games.batch import COMPILED, kernel
 
+STATS = ("sweeps", "polish", "fallback")
+"""The columns of the counts `solve_batch` reports on request (``stats``), `solve_maxplus`'s ``stats`` keys."""
 SOLVED, INFEASIBLE, FALLBACK, MORE_UNIFORMS = 0, 1, 2, 3
 """A problem's status after `maxplus_batch`: a joint action, provably none, `solve_maxplus`'s turn,
 or more uniforms needed than it was given."""
@@ -249,12 +251,15 @@ def _repair(BT: np.ndarray, keys: np.ndarray, F: np.ndarray, pi: np.ndarray, pj:
 
 @kernel
 def _polish(U0: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, tol: float, passes: int,
-            joint: np.ndarray) -> None:
-    """Sequential best response from a feasible joint action, in place (as `_Compiled.polish`)."""
+            joint: np.ndarray) -> int:
+    """Sequential best response from a feasible joint action, in place (as `_Compiled.polish`);
+    the passes it began (what `_Compiled.polish` counts)."""
     n, A = U0.shape
     E = pi.shape[0]
     s = np.empty(A)
+    began = 0
     for _ in range(passes):
+        began += 1
         changed = False
         for i in range(n):
             first = True
@@ -276,12 +281,15 @@ def _polish(U0: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, tol: 
                 changed = True
         if not changed:
             break
+    return began
 
 
 @kernel
 def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, constrained: np.ndarray,
-               uniforms: np.ndarray, iterations: int, tol: float, polish: int, out: np.ndarray) -> tuple[int, int]:
-    """One problem: (status, uniforms used), the joint action in `out`."""
+               uniforms: np.ndarray, iterations: int, tol: float, polish: int, out: np.ndarray,
+               counts: np.ndarray) -> tuple[int, int]:
+    """One problem: (status, uniforms used), the joint action in `out`; `counts` (3,) gains its
+    sweeps and polishing passes as `solve_maxplus`'s ``stats`` counts them (`STATS`)."""
     n, A = U0.shape
     E = pi.shape[0]
     O = 2 * E
@@ -335,6 +343,7 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
     decoded = False
     for _ in range(iterations):
         dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT)
+        counts[0] += 1
         if dead:
             return INFEASIBLE, used
         MT, new = new, MT
@@ -392,6 +401,7 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
             dead = False
             for _ in range(max(1, iterations)):
                 dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT)
+                counts[0] += 1
                 if dead:
                     break
                 MT, new = new, MT
@@ -418,7 +428,7 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
     if not have_best:
         return FALLBACK, used
     if polish > 0:
-        _polish(U0, F, pi, pj, tol, polish, best)
+        counts[1] += _polish(U0, F, pi, pj, tol, polish, best)
     out[:] = best
     return SOLVED, used
 
@@ -427,14 +437,16 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
 def maxplus_batch(U0: np.ndarray, edge_start: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray,
                   constrained: np.ndarray, rows: np.ndarray, draw_start: np.ndarray, uniforms: np.ndarray,
                   iterations: int, tol: float, polish: int, joints: np.ndarray, status: np.ndarray,
-                  used: np.ndarray) -> None:
+                  used: np.ndarray, counts: np.ndarray) -> None:
     """Solve problems ``rows`` of the batch (see the module's docs): for each r, `joints[r]` (N,),
-    `status[r]` and `used[r]` (the uniforms it took from its slice ``draw_start[r]:draw_start[r+1]``)."""
+    `status[r]`, `used[r]` (the uniforms it took from its slice ``draw_start[r]:draw_start[r+1]``)
+    and `counts[r]` (`STATS`: its sweeps and polishing passes added)."""
     for r in range(len(rows)):
         p = rows[r]
         lo, hi = edge_start[p], edge_start[p + 1]
         status[r], used[r] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi],
-                                        uniforms[draw_start[r]:draw_start[r + 1]], iterations, tol, polish, joints[r])
+                                        uniforms[draw_start[r]:draw_start[r + 1]], iterations, tol, polish, joints[r],
+                                        counts[r])
 
 
 @dataclass
@@ -458,9 +470,10 @@ decimation step)."""
 
 
 def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1e-9,
-                polish: int = 3) -> list[np.ndarray | None]:
+                polish: int = 3, stats: np.ndarray | None = None) -> list[np.ndarray | None]:
     """Each problem's joint action (None: infeasible), exactly as `selection.solve_maxplus(problem,
-    rng, iterations=iterations)` returns it, each lane's generator left where that leaves it."""
+    rng, iterations=iterations)` returns it, each lane's generator left where that leaves it;
+    `stats` as `solve_batch`'s."""
     if not problems:
         return []
     actions = problems[0].U0.shape[1]
@@ -471,41 +484,51 @@ def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1
                          edge_start, np.concatenate([p.pi for p in problems]).astype(np.int64),
                          np.concatenate([p.pj for p in problems]).astype(np.int64), F,
                          np.concatenate([p.constrained for p in problems]).astype(np.bool_))
-    return solve_batch(batch, [p.rng for p in problems], lambda r: problems[r].problem(), iterations, tol, polish)
+    return solve_batch(batch, [p.rng for p in problems], lambda r: problems[r].problem(), iterations, tol, polish,
+                       stats=stats)
 
 
 def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
                 problem: Callable[[int], selection.CoordinationProblem], iterations: int, tol: float = 1e-9,
-                polish: int = 3, rows: Sequence[int] | None = None) -> list[np.ndarray | None]:
+                polish: int = 3, rows: Sequence[int] | None = None,
+                stats: np.ndarray | None = None) -> list[np.ndarray | None]:
     """`solve_lanes` of problems `rows` of a `ProblemBatch` (all of them, in order, by default):
     the r-th draws from ``rngs[r]``; ``problem(r)`` builds its `CoordinationProblem`, called only
-    when `solve_maxplus` has to take over."""
+    when `solve_maxplus` has to take over.  `stats`, if given ((rows, 3) integers, columns
+    `STATS`), gains each problem's counts as `solve_maxplus`'s ``stats`` would (its sweeps,
+    polishing passes and fallback), for the distributed learners' message counts."""
     picked = np.arange(len(batch.U0), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
     count, n, actions = len(picked), batch.U0.shape[1], batch.U0.shape[2]
     found: list[np.ndarray | None] = [None] * count
     if not count:
         return found
     snapshots = [rng.bit_generator.state for rng in rngs]
-    status, used, joints = _run(batch, picked, rngs, UNIFORMS, iterations, tol, polish)
+    status, used, joints, counts = _run(batch, picked, rngs, UNIFORMS, iterations, tol, polish)
     many = (2 * iterations + n + 1) * n * actions
     for r, (code, took) in enumerate(zip(status.tolist(), used.tolist())):
         rng, draws = rngs[r], UNIFORMS
         if code == MORE_UNIFORMS:
             rng.bit_generator.state = snapshots[r]
-            codes, took_again, again = _run(batch, picked[r:r + 1], [rng], many, iterations, tol, polish)
-            code, took, draws, joints[r] = int(codes[0]), int(took_again[0]), many, again[0]
+            codes, took_again, again, counted = _run(batch, picked[r:r + 1], [rng], many, iterations, tol, polish)
+            code, took, draws, joints[r], counts[r] = int(codes[0]), int(took_again[0]), many, again[0], counted[0]
         if code in (SOLVED, INFEASIBLE):
             _rewind(rng.bit_generator, snapshots[r], draws - took)
             found[r] = joints[r].copy() if code == SOLVED else None
         else:
             rng.bit_generator.state = snapshots[r]
-            found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish)
+            taken = dict.fromkeys(STATS, 0)
+            found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish,
+                                                  stats=taken)
+            counts[r] = [taken[key] for key in STATS]
+    if stats is not None:
+        stats += counts
     return found
 
 
 def _run(batch: ProblemBatch, rows: np.ndarray, rngs: Sequence[np.random.Generator], draws: int, iterations: int,
-         tol: float, polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`maxplus_batch` over problems `rows`, `draws` uniforms from each one's generator: (status, used, joints)."""
+         tol: float, polish: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`maxplus_batch` over problems `rows`, `draws` uniforms from each one's generator:
+    (status, used, joints, counts)."""
     count, n = len(rows), batch.U0.shape[1]
     uniforms = np.empty(count * draws)
     for r, rng in enumerate(rngs):
@@ -514,9 +537,10 @@ def _run(batch: ProblemBatch, rows: np.ndarray, rngs: Sequence[np.random.Generat
     joints = np.zeros((count, n), dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     used = np.zeros(count, dtype=np.int64)
+    counts = np.zeros((count, len(STATS)), dtype=np.int64)
     maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, rows, draw_start,
-                  uniforms, iterations, tol, polish, joints, status, used)
-    return status, used, joints
+                  uniforms, iterations, tol, polish, joints, status, used, counts)
+    return status, used, joints, counts
 
 
 def _rewind(generator: Any, snapshot: Mapping[str, Any], draws: int) -> None:

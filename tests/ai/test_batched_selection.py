@@ -15,7 +15,7 @@ import numpy as np
 
 from ai.learners import batched_selection, selection
 from ai.learners.batched_features import RtsBatchFeatures
-from ai.learners.batched_selection import (build_problems, coordination_problem, lane_problem, sample_lane,
+from ai.learners.batched_selection import (STATS, build_problems, coordination_problem, lane_problem, sample_lane,
                                            solve_batch, solve_lanes)
 from ai.learners.domain import ConstraintInstance
 from ai.learners.linear import make_domain, problem_from
@@ -54,7 +54,8 @@ def _same_generators(a: np.random.Generator, b: np.random.Generator) -> bool:
 
 
 def check_random_problems(trials: int, seed: int) -> dict[str, int]:
-    """Solve `trials` batches of 3 random problems both ways; counts of what was compared."""
+    """Solve `trials` batches of 3 random problems both ways (the joint actions, the generators and
+    the sweep, polish and fallback counts); counts of what was compared."""
     g = np.random.default_rng(seed)
     counts = {"problems": 0, "infeasible": 0, "tied": 0}
     for _ in range(trials):
@@ -67,10 +68,14 @@ def check_random_problems(trials: int, seed: int) -> dict[str, int]:
             problem = lane_problem(mask, q, edges, q_pair, applied, 2, mine)
             assert problem is not None
             lanes.append(problem)
+            taken = dict.fromkeys(STATS, 0)
             expected.append((selection.solve_maxplus(problem_from(mask, q, edges, q_pair, applied, 2), theirs,
-                                                     iterations=8)[0], theirs))
-        for problem, got, (want, theirs) in zip(lanes, solve_lanes(lanes, 8), expected):
+                                                     iterations=8, stats=taken)[0], theirs, taken))
+        stats = np.zeros((len(lanes), len(STATS)), dtype=np.int64)
+        for problem, got, (want, theirs, taken), counted in zip(lanes, solve_lanes(lanes, 8, stats=stats), expected,
+                                                                 stats.tolist()):
             assert (got is None) == (want is None) and (got is None or np.array_equal(got, want)), (got, want)
+            assert counted == [taken[key] for key in STATS], (counted, taken)
             assert _same_generators(problem.rng, theirs), "the lane's generator is not where solve_maxplus leaves it"
             counts["problems"] += 1
             counts["infeasible"] += want is None
@@ -111,9 +116,11 @@ def test_dead_ends_go_to_solve_maxplus_and_still_agree(monkeypatch):
         mine, theirs = np.random.default_rng(trial), np.random.default_rng(trial)
         problem = lane_problem(mask, q, edges, q_pair, applied, 2, mine)
         assert problem is not None
-        got = solve_lanes([problem], 8)[0]
-        want = original(problem_from(mask, q, edges, q_pair, applied, 2), theirs, iterations=8)[0]
+        stats, taken = np.zeros((1, len(STATS)), dtype=np.int64), dict.fromkeys(STATS, 0)
+        got = solve_lanes([problem], 8, stats=stats)[0]
+        want = original(problem_from(mask, q, edges, q_pair, applied, 2), theirs, iterations=8, stats=taken)[0]
         assert (got is None) == (want is None) and (got is None or np.array_equal(got, want))
+        assert stats[0].tolist() == [taken[key] for key in STATS], (stats, taken)
         assert _same_generators(mine, theirs)
         feasible += want is not None
     assert len(fallbacks) > 5 and feasible > 5, (len(fallbacks), feasible)
