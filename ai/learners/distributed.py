@@ -17,7 +17,9 @@ halves, then every group maximises its value by max-plus (`selection.solve_maxpl
 decimation and feasibility guarantee) over its own agents and links only, under the coordination
 constraints its agents switched on, and the agents announce their actions to their neighbours.
 With probability epsilon a group explores instead: a joint action drawn uniformly from those
-that satisfy its constraints.  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
+that satisfy its constraints.  (The groups' max-plus runs through the compiled batch kernel,
+`batched_selection.solve_lanes`, every group of one size in one call: the same joint actions,
+generator draws and sweep counts as `solve_maxplus` group by group; `kernel_maxplus`.)  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
 updates only its own weights, with its own reward, ``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``,
 by the normalised step of the centralized learners; an agent that dies takes a terminal update.
 (A choice: agent i's "half" of an edge is its own contribution ``w_p^i . phi_ij``, exactly half
@@ -68,7 +70,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from ai.learners import selection
+from ai.learners import batched_selection, selection
 from ai.learners.config import DISTRIBUTED, LearnerConfig
 from ai.learners.domain import ConstraintInstance, Decision, game_actions
 from ai.learners.linear import LinearLearner, narrows, problem_from
@@ -179,9 +181,44 @@ class Network:
 
 
 # -- the learners --------------------------------------------------------------------------------
+@dataclass
+class GroupChoice:
+    """One group of the tick's communication graph as `DistributedLearner.choose_joint` solves it."""
+
+    members: list[int]
+    edges: np.ndarray
+    """Its reachable coordination edges (E, 2), in the team's agent indices."""
+    payoff: np.ndarray
+    """Their pair payoffs (E, A, A)."""
+    instances: list[ConstraintInstance]
+    """The constraint instances in force among its agents."""
+    explore: bool = False
+    """Whether it explores this tick (its leader's draw)."""
+    solved: tuple[np.ndarray | None, np.ndarray, int] | None = None
+    """Its max-plus under all its instances solved ahead (`DistributedLearner.solve_groups`): the
+    joint action (None: infeasible), the pairs that passed messages and the rounds they passed."""
+
+    @property
+    def alone(self) -> bool:
+        """Nothing couples its agents: no edge, no pair constraint."""
+        return not len(self.edges) and all(c.kind == "unary" for c in self.instances)
+
+    def local(self, instances: list[ConstraintInstance]) -> tuple[np.ndarray, list[ConstraintInstance]]:
+        """Its edges and `instances` in its own agent indices (0 .. len(members) - 1)."""
+        index = {agent: k for k, agent in enumerate(self.members)}
+        edges = np.array([[index[int(i)], index[int(j)]] for i, j in self.edges.tolist()], dtype=np.int64)
+        remapped = [ConstraintInstance(c.cc, c.kind, tuple(index[int(a)] for a in c.agents), c.allowed)
+                    for c in instances]
+        return edges.reshape(-1, 2), remapped
+
+
 class DistributedLearner(LinearLearner):
     """`distcgrl` (per-agent propositional weights) or `distrel` (relational, weights shared with
     the neighbours); see the module docs."""
+
+    kernel_maxplus = True
+    """Whether the groups' max-plus runs through the compiled batch kernel (`solve_groups`); False:
+    `selection.solve_maxplus` group by group, the reference it equals (tests/ai/test_batched_distributed.py)."""
 
     def __init__(self, kind: str = "distcgrl", config: LearnerConfig | None = None, seed: int = 0):
         if kind not in DISTRIBUTED:
@@ -278,15 +315,21 @@ class DistributedLearner(LinearLearner):
         applied: list[ConstraintInstance] = []
         group_of = {agent: g for g, members in enumerate(graph.groups) for agent in members}
         reach_group = [group_of[i] for i in edges[reach, 0].tolist()]
+        groups = []
         for g, members in enumerate(graph.groups):
             mine = [k for k, group in enumerate(reach_group) if group == g]
-            instances = [c for c in active if group_of.get(int(c.agents[0])) == g]
-            chosen, used = self._solve_group(list(members), mask, q_unary, edges[reach[mine]] if mine else
-                                             np.zeros((0, 2), dtype=np.int64), payoff[mine], instances, epsilon)
-            joint[list(members)] = chosen
+            groups.append(GroupChoice(list(members), edges[reach[mine]] if mine else np.zeros((0, 2), dtype=np.int64),
+                                      payoff[mine], [c for c in active if group_of.get(int(c.agents[0])) == g]))
+        for group in groups:  # each group's leader draws first, as in `_solve_group`
+            group.explore = bool(epsilon) and self._agent_rngs[group.members[0]].random() < epsilon
+        if self.kernel_maxplus:
+            self.solve_groups([(self, group, mask, q_unary) for group in groups], self.config.maxplus_iterations)
+        for group in groups:
+            chosen, used = self._solve_group(group, mask, q_unary)
+            joint[group.members] = chosen
             applied += used
-            if mine:
-                self.network.exchange("action", edges[reach[mine]])
+            if len(group.edges):
+                self.network.exchange("action", group.edges)
         return joint, applied, reach
 
     @staticmethod
@@ -296,24 +339,54 @@ class DistributedLearner(LinearLearner):
             return False
         return all(graph.linked(a, b) for k, a in enumerate(agents) for b in agents[k + 1:])
 
-    def _solve_group(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray,
-                     payoff: np.ndarray, instances: list[ConstraintInstance], epsilon: float
+    @staticmethod
+    def solve_groups(choices: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]],
+                     iterations: int) -> None:
+        """Solve ahead, in one compiled call per group size, the max-plus under all its instances of
+        every (learner, group, mask, q_unary) whose group neither explores nor is alone and whose
+        problem the kernel takes (`batched_selection.lane_problem`): each draws from its leader's
+        generator exactly as `solve_maxplus` would, so `_solve_group` then goes on as if it had
+        solved it itself (`GroupChoice.solved`).  Groups of several learners (of one config, `iterations`
+        their max-plus sweeps) may come together."""
+        by_size: dict[int, list[tuple[GroupChoice, batched_selection.LaneProblem]]] = {}
+        for learner, group, mask, q_unary in choices:
+            if group.explore or group.alone:
+                continue
+            members = group.members
+            edges, remapped = group.local(group.instances)
+            problem = batched_selection.lane_problem(mask[members], q_unary[members], edges, group.payoff, remapped,
+                                                     learner.domain.min_choices, learner._agent_rngs[members[0]])
+            if problem is not None:
+                by_size.setdefault(len(members), []).append((group, problem))
+        for jobs in by_size.values():
+            stats = np.zeros((len(jobs), len(batched_selection.STATS)), dtype=np.int64)
+            found = batched_selection.solve_lanes([problem for _, problem in jobs], iterations, stats=stats)
+            for (group, problem), joint, rounds in zip(jobs, found, stats.sum(axis=1).tolist()):
+                members = np.asarray(group.members, dtype=np.int64)
+                group.solved = (joint, np.stack([members[problem.pi], members[problem.pj]], axis=1), int(rounds))
+
+    def _solve_group(self, group: GroupChoice, mask: np.ndarray, q_unary: np.ndarray
                      ) -> tuple[np.ndarray, list[ConstraintInstance]]:
         """One group's joint action: max-plus over its links (or its agents alone when nothing
-        couples them), exploring with probability epsilon; constraints that cannot hold together
-        fall back to the unary ones alone, then to none, as in the centralized learners."""
+        couples them), or an exploration draw when it explores; constraints that cannot hold
+        together fall back to the unary ones alone, then to none, as in the centralized learners."""
+        members, instances, explore = group.members, group.instances, group.explore
         leader = self._agent_rngs[members[0]]
-        explore = bool(epsilon) and leader.random() < epsilon
-        if not len(edges) and all(c.kind == "unary" for c in instances):
+        if group.alone:
             return self._alone(members, mask, q_unary, instances, explore), instances
-        local = {agent: k for k, agent in enumerate(members)}
-        local_edges = np.array([[local[int(i)], local[int(j)]] for i, j in edges.tolist()], dtype=np.int64).reshape(-1, 2)
         tiers = (instances, [c for c in instances if c.kind == "unary"], [])
         for k, applied in enumerate(tiers):
             if k and len(applied) == len(tiers[k - 1]):
                 continue
-            remapped = [ConstraintInstance(c.cc, c.kind, tuple(local[int(a)] for a in c.agents), c.allowed) for c in applied]
-            problem = problem_from(mask[members], q_unary[members], local_edges, payoff, remapped, self.domain.min_choices)
+            if k == 0 and group.solved is not None:
+                joint, solved_pairs, rounds = group.solved
+                self.network.exchange("maxplus", solved_pairs, rounds)
+                if joint is not None:
+                    return np.asarray(joint, dtype=np.int64), applied
+                continue
+            local_edges, remapped = group.local(applied)
+            problem = problem_from(mask[members], q_unary[members], local_edges, group.payoff, remapped,
+                                   self.domain.min_choices)
             pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
             if explore:
                 joint = selection.sample_feasible(problem, leader)

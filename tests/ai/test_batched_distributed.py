@@ -85,6 +85,21 @@ def test_one_lane_trains_as_the_loop_when_each_lane_decides_from_its_observation
     assert learner.network.by_kind == loop.network.by_kind
 
 
+@pytest.mark.parametrize("game, scenario, kind, opponent, max_ticks", [
+    ("rts", "10v10", "distcgrl", "aggressive", 150), ("soccer", "8v8", "distrel", "aggressive", 120)])
+def test_the_groups_maxplus_in_the_kernel_equals_solve_maxplus_group_by_group(tmp_path, monkeypatch, game, scenario,
+                                                                               kind, opponent, max_ticks):
+    """`DistributedLearner.kernel_maxplus` (the compiled batch kernel for the groups' max-plus) changes
+    nothing of the per-lane loop: the same weights, matches and messages of every kind."""
+    setup = _setup(tmp_path, game, scenario, kind, opponent, max_ticks, LearnerConfig())
+    fast, fast_played = _per_lane_loop(setup, SEEDS)
+    monkeypatch.setattr(DistributedLearner, "kernel_maxplus", False)
+    reference, reference_played = _per_lane_loop(setup, SEEDS)
+    _assert_same_weights(fast, reference)
+    assert [(m["score"], m["ticks"]) for m in fast_played] == [(m["score"], m["ticks"]) for m in reference_played]
+    assert fast.network.by_kind == reference.network.by_kind and reference.network.by_kind["maxplus"] > 0
+
+
 def _lanes_run(kind: str, lanes: int, game: str = "rts", scenario: str = "10v10") -> DistributedLearner:
     learner = make_learner(kind, LearnerConfig(), seed=0)
     assert isinstance(learner, DistributedLearner)
@@ -180,7 +195,8 @@ def test_arena_experiment_envs_trains_a_distributed_setting_end_to_end(tmp_path)
 
 @pytest.mark.slow
 def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_kernels_too(tmp_path):
-    """Without numba (`ARENA_BATCH_PURE=1`) the batch's engine and features run as plain Python: same weights."""
+    """Without numba (`ARENA_BATCH_PURE=1`) the batch's engine, features and max-plus kernel run as plain
+    Python: the same weights, and the same as `solve_maxplus` group by group."""
     import os
     import subprocess
     import sys
@@ -190,16 +206,17 @@ def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_kernels_too(tmp_pa
         "from pathlib import Path\n"
         "from arena.games.batch import COMPILED\n"
         "from ai.learners.train import TrainSetup, train\n"
-        "from ai.learners.distributed import load_learner\n"
+        "from ai.learners.distributed import DistributedLearner, load_learner\n"
         "assert not COMPILED\n"
         "out = Path(sys.argv[1])\n"
         "for game, scenario in (('rts', '10v10'), ('soccer', '8v8')):\n"
         "    w = []\n"
-        "    for name, envs in (('loop', None), ('batched', 1)):\n"
+        "    for name, envs, kernel in (('loop', None, True), ('batched', 1, True), ('reference', None, False)):\n"
+        "        DistributedLearner.kernel_maxplus = kernel\n"
         "        train(TrainSetup(game, scenario, 'distcgrl', 'aggressive', 1, 5, out / game / name, eval_matches=0,\n"
         "                         max_ticks=100, envs=envs))\n"
         "        w.append(load_learner(out / game / name / 'team.npz').weights)\n"
-        "    assert all(np.array_equal(w[0][k], w[1][k]) for k in w[0]), f'{game}: weights differ'\n"
+        "    assert all(np.array_equal(w[0][k], x[k]) for x in w[1:] for k in w[0]), f'{game}: weights differ'\n"
         "    assert np.abs(w[0]['unary']).sum() > 0, f'{game}: nothing learned'\n"
         "print('same')\n"
     )
