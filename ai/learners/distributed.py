@@ -64,7 +64,7 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -456,19 +456,13 @@ class DistributedLearner(LinearLearner):
         switches[:, pair_cc] = True                                          # alone: irrelevant, on
         bits = (np.arange(2 ** len(pair_cc))[:, None] >> np.arange(len(pair_cc))) & 1
         half = values[:, pair_cc] / np.maximum(1, [len(x) for x in graph.neighbours])[:, None]
-        for members in graph.groups:
-            if len(members) < 2 or not len(pair_cc):
-                continue
-            links = [(i, j) for i, j in graph.links.tolist() if i in members]
-            local = {agent: k for k, agent in enumerate(members)}
-            problem = selection.CoordinationProblem(
-                n_actions=[len(bits)] * len(members), unary=[SWITCH_ON_TIE * bits.sum(axis=1)] * len(members),
-                edges={(local[i], local[j]): (bits * (half[i] + half[j])) @ bits.T for i, j in links})
+        groups = [list(members) for members in graph.groups if len(members) >= 2 and len(pair_cc)]
+        group_links = [[(i, j) for i, j in graph.links.tolist() if i in members] for members in groups]
+        tables = [np.stack([(bits * (half[i] + half[j])) @ bits.T for i, j in links]) for links in group_links]
+        solved = self._solve_switch_groups(groups, group_links, tables, SWITCH_ON_TIE * bits.sum(axis=1))
+        for members, links, (chosen, rounds) in zip(groups, group_links, solved):
             self.network.exchange("top_half", links)
-            stats: dict[str, int] = {}
-            chosen, _ = selection.solve_maxplus(problem, self._agent_rngs[members[0]],
-                                                iterations=self.config.maxplus_iterations, stats=stats)
-            self.network.exchange("top_maxplus", links, stats["sweeps"] + stats["polish"] + stats["fallback"])
+            self.network.exchange("top_maxplus", links, rounds)
             for k, agent in enumerate(members):
                 switches[agent, pair_cc] = bits[chosen[k]].astype(bool)
         greedy = switches.copy()
@@ -489,6 +483,46 @@ class DistributedLearner(LinearLearner):
             if near:
                 agree[agent, pair_cc] = switches[list(near)][:, pair_cc].mean(axis=0)
         return switches, centred, agree
+
+    def _solve_switch_groups(self, groups: list[list[int]], group_links: list[list[tuple[int, int]]],
+                             tables: list[np.ndarray], unary: np.ndarray) -> list[tuple[np.ndarray, int]]:
+        """Each group's pair switches by max-plus over its links (the same `unary` payoff for every
+        agent, `tables` per link), drawing from its leader's generator: the joint of switch patterns
+        and the rounds of messages it took (`solve_maxplus`'s sweeps, polishing passes and fallback).
+        Every group of one size in one call of the compiled batch kernel (`kernel_maxplus`), each
+        exactly as `solve_maxplus` alone."""
+        solved: list[tuple[np.ndarray, int]] = [(np.zeros(0, dtype=np.int64), 0)] * len(groups)
+        by_size: dict[int, list[tuple[int, batched_selection.LaneProblem]]] = {}
+        for g, (members, links, table) in enumerate(zip(groups, group_links, tables)):
+            leader = self._agent_rngs[members[0]]
+            if not self.kernel_maxplus:
+                stats = dict.fromkeys(batched_selection.STATS, 0)
+                chosen, _ = selection.solve_maxplus(self._switch_problem(members, links, table, unary), leader,
+                                                    iterations=self.config.maxplus_iterations, stats=stats)
+                assert chosen is not None  # no constraint: max-plus always finds a joint action
+                solved[g] = (chosen, sum(stats.values()))
+                continue
+            local = {agent: k for k, agent in enumerate(members)}
+            pairs = np.array([[local[i], local[j]] for i, j in links], dtype=np.int64)
+            by_size.setdefault(len(members), []).append((g, batched_selection.LaneProblem(
+                np.tile(unary, (len(members), 1)), pairs[:, 0].copy(), pairs[:, 1].copy(), table,
+                np.zeros(len(links), dtype=bool), leader, partial(self._switch_problem, members, links, table, unary))))
+        for jobs in by_size.values():
+            counts = np.zeros((len(jobs), len(batched_selection.STATS)), dtype=np.int64)
+            found = batched_selection.solve_lanes([problem for _, problem in jobs], self.config.maxplus_iterations,
+                                                  stats=counts)
+            for (g, _), chosen, rounds in zip(jobs, found, counts.sum(axis=1).tolist()):
+                assert chosen is not None
+                solved[g] = (chosen, int(rounds))
+        return solved
+
+    @staticmethod
+    def _switch_problem(members: list[int], links: list[tuple[int, int]], table: np.ndarray,
+                        unary: np.ndarray) -> selection.CoordinationProblem:
+        """A group's switch problem for `solve_maxplus` (see `_solve_switch_groups`)."""
+        local = {agent: k for k, agent in enumerate(members)}
+        return selection.CoordinationProblem(n_actions=[len(unary)] * len(members), unary=[unary] * len(members),
+                                             edges={(local[i], local[j]): t for (i, j), t in zip(links, table)})
 
     def _top_coefficients(self, centred: np.ndarray, agree: np.ndarray) -> np.ndarray:
         """(N, C + 1): how much each row of an agent's top weights counts in its Q_T."""

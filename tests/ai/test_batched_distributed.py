@@ -89,7 +89,7 @@ def test_one_lane_trains_as_the_loop_when_each_lane_decides_from_its_observation
     ("rts", "10v10", "distcgrl", "aggressive", 150), ("soccer", "8v8", "distrel", "aggressive", 120)])
 def test_the_groups_maxplus_in_the_kernel_equals_solve_maxplus_group_by_group(tmp_path, monkeypatch, game, scenario,
                                                                                kind, opponent, max_ticks):
-    """`DistributedLearner.kernel_maxplus` (the compiled batch kernel for the groups' max-plus) changes
+    """`DistributedLearner.kernel_maxplus` (the compiled batch kernel for the groups' max-plus, bottom and top level) changes
     nothing of the per-lane loop: the same weights, matches and messages of every kind."""
     setup = _setup(tmp_path, game, scenario, kind, opponent, max_ticks, LearnerConfig())
     fast, fast_played = _per_lane_loop(setup, SEEDS)
@@ -97,7 +97,8 @@ def test_the_groups_maxplus_in_the_kernel_equals_solve_maxplus_group_by_group(tm
     reference, reference_played = _per_lane_loop(setup, SEEDS)
     _assert_same_weights(fast, reference)
     assert [(m["score"], m["ticks"]) for m in fast_played] == [(m["score"], m["ticks"]) for m in reference_played]
-    assert fast.network.by_kind == reference.network.by_kind and reference.network.by_kind["maxplus"] > 0
+    assert fast.network.by_kind == reference.network.by_kind
+    assert reference.network.by_kind["maxplus"] > 0 and reference.network.by_kind["top_maxplus"] > 0
 
 
 def _lanes_run(kind: str, lanes: int, game: str = "rts", scenario: str = "10v10") -> DistributedLearner:
