@@ -19,7 +19,8 @@ constraints its agents switched on, and the agents announce their actions to the
 With probability epsilon a group explores instead: a joint action drawn uniformly from those
 that satisfy its constraints.  (The groups' max-plus runs through the compiled batch kernel,
 `batched_selection.solve_lanes`, every group of one size in one call: the same joint actions,
-generator draws and sweep counts as `solve_maxplus` group by group; `kernel_maxplus`.)  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
+generator draws and sweep counts as `solve_maxplus` group by group; so do the exploration draws
+and the top level's max-plus; `batch_kernels`.)  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
 updates only its own weights, with its own reward, ``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``,
 by the normalised step of the centralized learners; an agent that dies takes a terminal update.
 (A choice: agent i's "half" of an edge is its own contribution ``w_p^i . phi_ij``, exactly half
@@ -206,7 +207,7 @@ class GroupChoice:
     def local(self, instances: list[ConstraintInstance]) -> tuple[np.ndarray, list[ConstraintInstance]]:
         """Its edges and `instances` in its own agent indices (0 .. len(members) - 1)."""
         index = {agent: k for k, agent in enumerate(self.members)}
-        edges = np.array([[index[int(i)], index[int(j)]] for i, j in self.edges.tolist()], dtype=np.int64)
+        edges = np.searchsorted(self.members, self.edges).astype(np.int64)  # the members are sorted
         remapped = [ConstraintInstance(c.cc, c.kind, tuple(index[int(a)] for a in c.agents), c.allowed)
                     for c in instances]
         return edges.reshape(-1, 2), remapped
@@ -216,9 +217,11 @@ class DistributedLearner(LinearLearner):
     """`distcgrl` (per-agent propositional weights) or `distrel` (relational, weights shared with
     the neighbours); see the module docs."""
 
-    kernel_maxplus = True
-    """Whether the groups' max-plus runs through the compiled batch kernel (`solve_groups`); False:
-    `selection.solve_maxplus` group by group, the reference it equals (tests/ai/test_batched_distributed.py)."""
+    batch_kernels = True
+    """Whether the groups' max-plus (bottom and top level) and exploration draws run through the
+    compiled batch kernels of `batched_selection` (`solve_groups`, `_solve_tier`,
+    `_solve_switch_groups`); False: `selection.solve_maxplus` and `selection.sample_feasible` group
+    by group, the reference they equal (tests/ai/test_batched_distributed.py)."""
 
     def __init__(self, kind: str = "distcgrl", config: LearnerConfig | None = None, seed: int = 0):
         if kind not in DISTRIBUTED:
@@ -322,7 +325,7 @@ class DistributedLearner(LinearLearner):
                                       payoff[mine], [c for c in active if group_of.get(int(c.agents[0])) == g]))
         for group in groups:  # each group's leader draws first, as in `_solve_group`
             group.explore = bool(epsilon) and self._agent_rngs[group.members[0]].random() < epsilon
-        if self.kernel_maxplus:
+        if self.batch_kernels:
             self.solve_groups([(self, group, mask, q_unary) for group in groups], self.config.maxplus_iterations)
         for group in groups:
             chosen, used = self._solve_group(group, mask, q_unary)
@@ -371,7 +374,6 @@ class DistributedLearner(LinearLearner):
         couples them), or an exploration draw when it explores; constraints that cannot hold
         together fall back to the unary ones alone, then to none, as in the centralized learners."""
         members, instances, explore = group.members, group.instances, group.explore
-        leader = self._agent_rngs[members[0]]
         if group.alone:
             return self._alone(members, mask, q_unary, instances, explore), instances
         tiers = (instances, [c for c in instances if c.kind == "unary"], [])
@@ -379,25 +381,44 @@ class DistributedLearner(LinearLearner):
             if k and len(applied) == len(tiers[k - 1]):
                 continue
             if k == 0 and group.solved is not None:
-                joint, solved_pairs, rounds = group.solved
-                self.network.exchange("maxplus", solved_pairs, rounds)
-                if joint is not None:
-                    return np.asarray(joint, dtype=np.int64), applied
-                continue
-            local_edges, remapped = group.local(applied)
-            problem = problem_from(mask[members], q_unary[members], local_edges, group.payoff, remapped,
-                                   self.domain.min_choices)
-            pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
-            if explore:
-                joint = selection.sample_feasible(problem, leader)
-                self.network.exchange("explore", pairs)  # one sweep of counts in, one of samples out
+                (joint, pairs, rounds), kind = group.solved, "maxplus"
             else:
-                stats: dict[str, int] = {}
-                joint, _ = selection.solve_maxplus(problem, leader, iterations=self.config.maxplus_iterations, stats=stats)
-                self.network.exchange("maxplus", pairs, stats["sweeps"] + stats["polish"] + stats["fallback"])
+                joint, pairs, kind, rounds = self._solve_tier(group, applied, mask, q_unary)
+            # max-plus: a round per sweep, polishing pass and fallback; exploring: one (counts in, samples out)
+            self.network.exchange(kind, pairs, rounds)
             if joint is not None:
                 return np.asarray(joint, dtype=np.int64), applied
         return np.array([int(np.argmax(mask[a])) for a in members], dtype=np.int64), []
+
+    def _solve_tier(self, group: GroupChoice, applied: list[ConstraintInstance], mask: np.ndarray,
+                    q_unary: np.ndarray) -> tuple[np.ndarray | None, Any, str, int]:
+        """A group's joint action under the instances `applied` (None: they cannot hold together),
+        the pairs that passed messages, their kind (``explore`` or ``maxplus``) and their rounds;
+        through the batch kernels (`batch_kernels`) when they take the problem."""
+        members, leader = group.members, self._agent_rngs[group.members[0]]
+        local_edges, remapped = group.local(applied)
+        fast = None
+        if self.batch_kernels:
+            fast = batched_selection.lane_problem(mask[members], q_unary[members], local_edges, group.payoff,
+                                                  remapped, self.domain.min_choices, leader)
+        if fast is not None:
+            pairs = np.asarray(members, dtype=np.int64)[np.stack([fast.pi, fast.pj], axis=1)]
+            if group.explore:
+                one = batched_selection.ProblemBatch(fast.U0[None], np.isfinite(fast.U0)[None],
+                                                     np.array([0, len(fast.pi)], dtype=np.int64), fast.pi, fast.pj,
+                                                     fast.F, fast.constrained)
+                return batched_selection.sample_lane(one, 0, leader), pairs, "explore", 1
+            counts = np.zeros((1, len(batched_selection.STATS)), dtype=np.int64)
+            joint = batched_selection.solve_lanes([fast], self.config.maxplus_iterations, stats=counts)[0]
+            return joint, pairs, "maxplus", int(counts.sum())
+        problem = problem_from(mask[members], q_unary[members], local_edges, group.payoff, remapped,
+                               self.domain.min_choices)
+        pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
+        if group.explore:
+            return selection.sample_feasible(problem, leader), pairs, "explore", 1
+        stats = dict.fromkeys(batched_selection.STATS, 0)
+        joint, _ = selection.solve_maxplus(problem, leader, iterations=self.config.maxplus_iterations, stats=stats)
+        return joint, pairs, "maxplus", sum(stats.values())
 
     def _alone(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray,
                instances: list[ConstraintInstance], explore: bool) -> np.ndarray:
@@ -489,13 +510,13 @@ class DistributedLearner(LinearLearner):
         """Each group's pair switches by max-plus over its links (the same `unary` payoff for every
         agent, `tables` per link), drawing from its leader's generator: the joint of switch patterns
         and the rounds of messages it took (`solve_maxplus`'s sweeps, polishing passes and fallback).
-        Every group of one size in one call of the compiled batch kernel (`kernel_maxplus`), each
+        Every group of one size in one call of the compiled batch kernel (`batch_kernels`), each
         exactly as `solve_maxplus` alone."""
         solved: list[tuple[np.ndarray, int]] = [(np.zeros(0, dtype=np.int64), 0)] * len(groups)
         by_size: dict[int, list[tuple[int, batched_selection.LaneProblem]]] = {}
         for g, (members, links, table) in enumerate(zip(groups, group_links, tables)):
             leader = self._agent_rngs[members[0]]
-            if not self.kernel_maxplus:
+            if not self.batch_kernels:
                 stats = dict.fromkeys(batched_selection.STATS, 0)
                 chosen, _ = selection.solve_maxplus(self._switch_problem(members, links, table, unary), leader,
                                                     iterations=self.config.maxplus_iterations, stats=stats)

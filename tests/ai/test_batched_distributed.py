@@ -87,18 +87,19 @@ def test_one_lane_trains_as_the_loop_when_each_lane_decides_from_its_observation
 
 @pytest.mark.parametrize("game, scenario, kind, opponent, max_ticks", [
     ("rts", "10v10", "distcgrl", "aggressive", 150), ("soccer", "8v8", "distrel", "aggressive", 120)])
-def test_the_groups_maxplus_in_the_kernel_equals_solve_maxplus_group_by_group(tmp_path, monkeypatch, game, scenario,
+def test_the_groups_selection_in_the_batch_kernels_equals_the_python_reference(tmp_path, monkeypatch, game, scenario,
                                                                                kind, opponent, max_ticks):
-    """`DistributedLearner.kernel_maxplus` (the compiled batch kernel for the groups' max-plus, bottom and top level) changes
-    nothing of the per-lane loop: the same weights, matches and messages of every kind."""
+    """`DistributedLearner.batch_kernels` (the batch kernels for the groups' max-plus, bottom and top
+    level, and their exploration draws) change nothing of the per-lane loop: the same weights,
+    matches and messages of every kind."""
     setup = _setup(tmp_path, game, scenario, kind, opponent, max_ticks, LearnerConfig())
     fast, fast_played = _per_lane_loop(setup, SEEDS)
-    monkeypatch.setattr(DistributedLearner, "kernel_maxplus", False)
+    monkeypatch.setattr(DistributedLearner, "batch_kernels", False)
     reference, reference_played = _per_lane_loop(setup, SEEDS)
     _assert_same_weights(fast, reference)
     assert [(m["score"], m["ticks"]) for m in fast_played] == [(m["score"], m["ticks"]) for m in reference_played]
     assert fast.network.by_kind == reference.network.by_kind
-    assert reference.network.by_kind["maxplus"] > 0 and reference.network.by_kind["top_maxplus"] > 0
+    assert min(reference.network.by_kind[kind] for kind in ("maxplus", "top_maxplus", "explore")) > 0
 
 
 def _lanes_run(kind: str, lanes: int, game: str = "rts", scenario: str = "10v10") -> DistributedLearner:
@@ -213,7 +214,7 @@ def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_kernels_too(tmp_pa
         "for game, scenario in (('rts', '10v10'), ('soccer', '8v8')):\n"
         "    w = []\n"
         "    for name, envs, kernel in (('loop', None, True), ('batched', 1, True), ('reference', None, False)):\n"
-        "        DistributedLearner.kernel_maxplus = kernel\n"
+        "        DistributedLearner.batch_kernels = kernel\n"
         "        train(TrainSetup(game, scenario, 'distcgrl', 'aggressive', 1, 5, out / game / name, eval_matches=0,\n"
         "                         max_ticks=100, envs=envs))\n"
         "        w.append(load_learner(out / game / name / 'team.npz').weights)\n"
