@@ -30,9 +30,11 @@ A tick:
    the batch steps, and each lane's learner takes its agents' local rewards (a lane that ends
    makes its terminal updates then, in lane order).
 
-The groups' max-plus runs in Python per group (`selection.solve_maxplus`): the batched max-plus
-kernel (`batched_selection.solve_lanes`) stacks problems of one agent count, where a lane's groups
-have any size, and does not report its sweeps, which the message counts need.
+Each lane's groups (bottom and top level) solve their max-plus in the compiled batch kernel,
+every group of one size in one call (`DistributedLearner.solve_groups`, `batched_selection`'s
+``stats`` giving the sweeps the message counts need), and draw their explorations there too:
+exactly `selection.solve_maxplus` and `sample_feasible` group by group.  The lanes still call it
+one after another, so that lane b chooses from the weights lanes 0..b-1 have just updated.
 
 With B = 1 this is exactly the per-lane loop of `ai.learners.train` (the match loop, one match at a
 time): the same weights, episodes and message counts after N episodes (tests/ai/test_batched_distributed.py).

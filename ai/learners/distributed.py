@@ -313,7 +313,7 @@ class DistributedLearner(LinearLearner):
             table = decision.pair[reach]
             payoff = np.einsum("eabk,ek->eab", table, own) + np.einsum("eabk,ek->eab", table, other)
             self.network.exchange("half", edges[reach])
-        active = [c for c in decision.constraints if switches is not None and self._instance_on(c, switches, graph)]
+        active = self._instances_on(decision.constraints, switches, graph)
         joint = np.array([int(np.argmax(row)) for row in mask], dtype=np.int64)  # the dead: their only action
         applied: list[ConstraintInstance] = []
         group_of = {agent: g for g, members in enumerate(graph.groups) for agent in members}
@@ -336,11 +336,19 @@ class DistributedLearner(LinearLearner):
         return joint, applied, reach
 
     @staticmethod
-    def _instance_on(instance: ConstraintInstance, switches: np.ndarray, graph: CommunicationGraph) -> bool:
-        agents = [int(a) for a in instance.agents]
-        if not all(graph.alive[a] and switches[a, instance.cc] for a in agents):
-            return False
-        return all(graph.linked(a, b) for k, a in enumerate(agents) for b in agents[k + 1:])
+    def _instances_on(instances: list[ConstraintInstance], switches: np.ndarray | None,
+                      graph: CommunicationGraph) -> list[ConstraintInstance]:
+        """The instances in force: every agent of one alive and switched it on, and they are all linked."""
+        if switches is None:
+            return []
+        on = (switches & graph.alive[:, None]).tolist()  # plain lists: looked up once per instance and agent
+        active = []
+        for c in instances:
+            agents = [int(a) for a in c.agents]
+            if all(on[a][c.cc] for a in agents) and all(graph.linked(a, b) for k, a in enumerate(agents)
+                                                        for b in agents[k + 1:]):
+                active.append(c)
+        return active
 
     @staticmethod
     def solve_groups(choices: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]],
