@@ -38,6 +38,8 @@ import numpy as np
 from ai.learners import batched_soccer, selection
 from arena.games.batch import COMPILED, kernel
 
+STATS = ("sweeps", "polish", "fallback")
+"""The columns of the counts `solve_batch` reports on request (``stats``), `solve_maxplus`'s ``stats`` keys."""
 SOLVED, INFEASIBLE, FALLBACK = 0, 1, 2
 """A problem's status after `maxplus_batch`: a joint action, provably none, or `solve_maxplus`'s turn."""
 NEG_INF = -np.inf
@@ -258,12 +260,15 @@ def _repair(BT: np.ndarray, keys: np.ndarray, F: np.ndarray, pi: np.ndarray, pj:
 
 @kernel
 def _polish(U0: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, tol: float, passes: int,
-            joint: np.ndarray) -> None:
-    """Sequential best response from a feasible joint action, in place (as `_Compiled.polish`)."""
+            joint: np.ndarray) -> int:
+    """Sequential best response from a feasible joint action, in place (as `_Compiled.polish`);
+    the passes it began (what `_Compiled.polish` counts)."""
     n, A = U0.shape
     E = pi.shape[0]
     s = np.empty(A)
+    began = 0
     for _ in range(passes):
+        began += 1
         changed = False
         for i in range(n):
             first = True
@@ -285,6 +290,7 @@ def _polish(U0: np.ndarray, F: np.ndarray, pi: np.ndarray, pj: np.ndarray, tol: 
                 changed = True
         if not changed:
             break
+    return began
 
 
 @kernel
@@ -297,8 +303,9 @@ def _draw_keys(next_double: Any, state: int, keys: np.ndarray) -> None:
 @kernel
 def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, constrained: np.ndarray,
                next_double: Any, state: int, iterations: int, tol: float, polish: int,
-               out: np.ndarray) -> tuple[int, int]:
-    """One problem: (status, uniforms drawn from the generator at `state`), the joint action in `out`."""
+               out: np.ndarray, counts: np.ndarray) -> tuple[int, int]:
+    """One problem: (status, uniforms drawn from the generator at `state`), the joint action in `out`;
+    `counts` (3,) gains its sweeps and polishing passes as `solve_maxplus`'s ``stats`` counts them (`STATS`)."""
     n, A = U0.shape
     E = pi.shape[0]
     O = 2 * E
@@ -356,6 +363,7 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
     dirty = np.ones(n, dtype=np.bool_)  # (the first sweep computes every message)
     for _ in range(iterations):
         dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT, changed, dirty, changed_new)
+        counts[0] += 1
         if dead:
             return INFEASIBLE, used
         MT, new = new, MT
@@ -414,6 +422,7 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
             dead = False
             for _ in range(max(1, iterations)):
                 dead, converged = _iterate(MT, UT, F, pi, pj, src, excl, tol, new, CT, changed, dirty, changed_new)
+                counts[0] += 1
                 if dead:
                     break
                 MT, new = new, MT
@@ -441,7 +450,7 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
     if not have_best:
         return FALLBACK, used
     if polish > 0:
-        _polish(U0, F, pi, pj, tol, polish, best)
+        counts[1] += _polish(U0, F, pi, pj, tol, polish, best)
     out[:] = best
     return SOLVED, used
 
@@ -450,14 +459,15 @@ def _solve_one(U0: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray, co
 def maxplus_batch(U0: np.ndarray, edge_start: np.ndarray, pi: np.ndarray, pj: np.ndarray, F: np.ndarray,
                   constrained: np.ndarray, rows: np.ndarray, next_double: Any, states: np.ndarray,
                   iterations: int, tol: float, polish: int, joints: np.ndarray, status: np.ndarray,
-                  used: np.ndarray) -> None:
+                  used: np.ndarray, counts: np.ndarray) -> None:
     """Solve problems ``rows`` of the batch (see the module's docs): for each r, `joints[r]` (N,),
-    `status[r]` and `used[r]` (the uniforms it drew from the generator at ``states[r]``)."""
+    `status[r]`, `used[r]` (the uniforms it drew from the generator at ``states[r]``) and
+    `counts[r]` (`STATS`: its sweeps and polishing passes added)."""
     for r in range(len(rows)):
         p = rows[r]
         lo, hi = edge_start[p], edge_start[p + 1]
         status[r], used[r] = _solve_one(U0[p], pi[lo:hi], pj[lo:hi], F[lo:hi], constrained[lo:hi], next_double,
-                                        int(states[r]), iterations, tol, polish, joints[r])
+                                        int(states[r]), iterations, tol, polish, joints[r], counts[r])
 
 
 @dataclass
@@ -475,9 +485,10 @@ class LaneProblem:
 
 
 def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1e-9,
-                polish: int = 3) -> list[np.ndarray | None]:
+                polish: int = 3, stats: np.ndarray | None = None) -> list[np.ndarray | None]:
     """Each problem's joint action (None: infeasible), exactly as `selection.solve_maxplus(problem,
-    rng, iterations=iterations)` returns it, each lane's generator left where that leaves it."""
+    rng, iterations=iterations)` returns it, each lane's generator left where that leaves it;
+    `stats` as `solve_batch`'s."""
     if not problems:
         return []
     actions = problems[0].U0.shape[1]
@@ -488,15 +499,19 @@ def solve_lanes(problems: Sequence[LaneProblem], iterations: int, tol: float = 1
                          edge_start, np.concatenate([p.pi for p in problems]).astype(np.int64),
                          np.concatenate([p.pj for p in problems]).astype(np.int64), F,
                          np.concatenate([p.constrained for p in problems]).astype(np.bool_))
-    return solve_batch(batch, [p.rng for p in problems], lambda r: problems[r].problem(), iterations, tol, polish)
+    return solve_batch(batch, [p.rng for p in problems], lambda r: problems[r].problem(), iterations, tol, polish,
+                       stats=stats)
 
 
 def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
                 problem: Callable[[int], selection.CoordinationProblem], iterations: int, tol: float = 1e-9,
-                polish: int = 3, rows: Sequence[int] | None = None) -> list[np.ndarray | None]:
+                polish: int = 3, rows: Sequence[int] | None = None,
+                stats: np.ndarray | None = None) -> list[np.ndarray | None]:
     """`solve_lanes` of problems `rows` of a `ProblemBatch` (all of them, in order, by default):
     the r-th draws from ``rngs[r]``; ``problem(r)`` builds its `CoordinationProblem`, called only
-    when `solve_maxplus` has to take over."""
+    when `solve_maxplus` has to take over.  `stats`, if given ((rows, 3) integers, columns
+    `STATS`), gains each problem's counts as `solve_maxplus`'s ``stats`` would (its sweeps,
+    polishing passes and fallback), for the distributed learners' message counts."""
     picked = np.arange(len(batch.U0), dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
     count, n = len(picked), batch.U0.shape[1]
     if not count:
@@ -504,9 +519,10 @@ def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
     joints = np.zeros((count, n), dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     used = np.zeros(count, dtype=np.int64)
+    counts = np.zeros((count, len(STATS)), dtype=np.int64)
     _, next_double, states = batched_soccer.draw_functions(rngs)
     maxplus_batch(batch.U0, batch.edge_start, batch.pi, batch.pj, batch.F, batch.constrained, picked, next_double,
-                  states, iterations, tol, polish, joints, status, used)
+                  states, iterations, tol, polish, joints, status, used, counts)
     found: list[np.ndarray | None] = [None] * count
     for r in np.flatnonzero(status != INFEASIBLE).tolist():
         if status[r] == SOLVED:
@@ -514,7 +530,12 @@ def solve_batch(batch: ProblemBatch, rngs: Sequence[np.random.Generator],
             continue
         rng = rngs[r]
         _rewind(rng.bit_generator, int(used[r]))
-        found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish)
+        taken = dict.fromkeys(STATS, 0)
+        found[r], _ = selection.solve_maxplus(problem(r), rng, iterations=iterations, tol=tol, polish=polish,
+                                              stats=taken)
+        counts[r] = [taken[key] for key in STATS]
+    if stats is not None:
+        stats += counts
     return found
 
 

@@ -17,7 +17,10 @@ halves, then every group maximises its value by max-plus (`selection.solve_maxpl
 decimation and feasibility guarantee) over its own agents and links only, under the coordination
 constraints its agents switched on, and the agents announce their actions to their neighbours.
 With probability epsilon a group explores instead: a joint action drawn uniformly from those
-that satisfy its constraints.  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
+that satisfy its constraints.  (The groups' max-plus runs through the compiled batch kernel,
+`batched_selection.solve_lanes`, every group of one size in one call: the same joint actions,
+generator draws and sweep counts as `solve_maxplus` group by group; so do the exploration draws
+and the top level's max-plus; `batch_kernels`.)  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
 updates only its own weights, with its own reward, ``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``,
 by the normalised step of the centralized learners; an agent that dies takes a terminal update.
 (A choice: agent i's "half" of an edge is its own contribution ``w_p^i . phi_ij``, exactly half
@@ -62,13 +65,13 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
-from ai.learners import selection
+from ai.learners import batched_selection, selection
 from ai.learners.config import DISTRIBUTED, LearnerConfig
 from ai.learners.domain import ConstraintInstance, Decision, game_actions
 from ai.learners.linear import LinearLearner, narrows, problem_from
@@ -179,9 +182,46 @@ class Network:
 
 
 # -- the learners --------------------------------------------------------------------------------
+@dataclass
+class GroupChoice:
+    """One group of the tick's communication graph as `DistributedLearner.choose_joint` solves it."""
+
+    members: list[int]
+    edges: np.ndarray
+    """Its reachable coordination edges (E, 2), in the team's agent indices."""
+    payoff: np.ndarray
+    """Their pair payoffs (E, A, A)."""
+    instances: list[ConstraintInstance]
+    """The constraint instances in force among its agents."""
+    explore: bool = False
+    """Whether it explores this tick (its leader's draw)."""
+    solved: tuple[np.ndarray | None, np.ndarray, int] | None = None
+    """Its max-plus under all its instances solved ahead (`DistributedLearner.solve_groups`): the
+    joint action (None: infeasible), the pairs that passed messages and the rounds they passed."""
+
+    @property
+    def alone(self) -> bool:
+        """Nothing couples its agents: no edge, no pair constraint."""
+        return not len(self.edges) and all(c.kind == "unary" for c in self.instances)
+
+    def local(self, instances: list[ConstraintInstance]) -> tuple[np.ndarray, list[ConstraintInstance]]:
+        """Its edges and `instances` in its own agent indices (0 .. len(members) - 1)."""
+        index = {agent: k for k, agent in enumerate(self.members)}
+        edges = np.searchsorted(self.members, self.edges).astype(np.int64)  # the members are sorted
+        remapped = [ConstraintInstance(c.cc, c.kind, tuple(index[int(a)] for a in c.agents), c.allowed)
+                    for c in instances]
+        return edges.reshape(-1, 2), remapped
+
+
 class DistributedLearner(LinearLearner):
     """`distcgrl` (per-agent propositional weights) or `distrel` (relational, weights shared with
     the neighbours); see the module docs."""
+
+    batch_kernels = True
+    """Whether the groups' max-plus (bottom and top level) and exploration draws run through the
+    compiled batch kernels of `batched_selection` (`solve_groups`, `_solve_tier`,
+    `_solve_switch_groups`); False: `selection.solve_maxplus` and `selection.sample_feasible` group
+    by group, the reference they equal (tests/ai/test_batched_distributed.py)."""
 
     def __init__(self, kind: str = "distcgrl", config: LearnerConfig | None = None, seed: int = 0):
         if kind not in DISTRIBUTED:
@@ -275,58 +315,120 @@ class DistributedLearner(LinearLearner):
             table = decision.pair[reach]
             payoff = np.einsum("eabk,ek->eab", table, own) + np.einsum("eabk,ek->eab", table, other)
             self.network.exchange("half", edges[reach])
-        active = [c for c in decision.constraints if switches is not None and self._instance_on(c, switches, graph)]
+        active = self._instances_on(decision.constraints, switches, graph)
         joint = np.array([int(np.argmax(row)) for row in mask], dtype=np.int64)  # the dead: their only action
         applied: list[ConstraintInstance] = []
         group_of = {agent: g for g, members in enumerate(graph.groups) for agent in members}
         reach_group = [group_of[i] for i in edges[reach, 0].tolist()]
+        groups = []
         for g, members in enumerate(graph.groups):
             mine = [k for k, group in enumerate(reach_group) if group == g]
-            instances = [c for c in active if group_of.get(int(c.agents[0])) == g]
-            chosen, used = self._solve_group(list(members), mask, q_unary, edges[reach[mine]] if mine else
-                                             np.zeros((0, 2), dtype=np.int64), payoff[mine], instances, epsilon)
-            joint[list(members)] = chosen
+            groups.append(GroupChoice(list(members), edges[reach[mine]] if mine else np.zeros((0, 2), dtype=np.int64),
+                                      payoff[mine], [c for c in active if group_of.get(int(c.agents[0])) == g]))
+        for group in groups:  # each group's leader draws first, as in `_solve_group`
+            group.explore = bool(epsilon) and self._agent_rngs[group.members[0]].random() < epsilon
+        if self.batch_kernels:
+            self.solve_groups([(self, group, mask, q_unary) for group in groups], self.config.maxplus_iterations)
+        for group in groups:
+            chosen, used = self._solve_group(group, mask, q_unary)
+            joint[group.members] = chosen
             applied += used
-            if mine:
-                self.network.exchange("action", edges[reach[mine]])
+            if len(group.edges):
+                self.network.exchange("action", group.edges)
         return joint, applied, reach
 
     @staticmethod
-    def _instance_on(instance: ConstraintInstance, switches: np.ndarray, graph: CommunicationGraph) -> bool:
-        agents = [int(a) for a in instance.agents]
-        if not all(graph.alive[a] and switches[a, instance.cc] for a in agents):
-            return False
-        return all(graph.linked(a, b) for k, a in enumerate(agents) for b in agents[k + 1:])
+    def _instances_on(instances: list[ConstraintInstance], switches: np.ndarray | None,
+                      graph: CommunicationGraph) -> list[ConstraintInstance]:
+        """The instances in force: every agent of one alive and switched it on, and they are all linked."""
+        if switches is None:
+            return []
+        on = (switches & graph.alive[:, None]).tolist()  # plain lists: looked up once per instance and agent
+        active = []
+        for c in instances:
+            agents = [int(a) for a in c.agents]
+            if all(on[a][c.cc] for a in agents) and all(graph.linked(a, b) for k, a in enumerate(agents)
+                                                        for b in agents[k + 1:]):
+                active.append(c)
+        return active
 
-    def _solve_group(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray, edges: np.ndarray,
-                     payoff: np.ndarray, instances: list[ConstraintInstance], epsilon: float
+    @staticmethod
+    def solve_groups(choices: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]],
+                     iterations: int) -> None:
+        """Solve ahead, in one compiled call per group size, the max-plus under all its instances of
+        every (learner, group, mask, q_unary) whose group neither explores nor is alone and whose
+        problem the kernel takes (`batched_selection.lane_problem`): each draws from its leader's
+        generator exactly as `solve_maxplus` would, so `_solve_group` then goes on as if it had
+        solved it itself (`GroupChoice.solved`).  Groups of several learners (of one config, `iterations`
+        their max-plus sweeps) may come together."""
+        by_size: dict[int, list[tuple[GroupChoice, batched_selection.LaneProblem]]] = {}
+        for learner, group, mask, q_unary in choices:
+            if group.explore or group.alone:
+                continue
+            members = group.members
+            edges, remapped = group.local(group.instances)
+            problem = batched_selection.lane_problem(mask[members], q_unary[members], edges, group.payoff, remapped,
+                                                     learner.domain.min_choices, learner._agent_rngs[members[0]])
+            if problem is not None:
+                by_size.setdefault(len(members), []).append((group, problem))
+        for jobs in by_size.values():
+            stats = np.zeros((len(jobs), len(batched_selection.STATS)), dtype=np.int64)
+            found = batched_selection.solve_lanes([problem for _, problem in jobs], iterations, stats=stats)
+            for (group, problem), joint, rounds in zip(jobs, found, stats.sum(axis=1).tolist()):
+                members = np.asarray(group.members, dtype=np.int64)
+                group.solved = (joint, np.stack([members[problem.pi], members[problem.pj]], axis=1), int(rounds))
+
+    def _solve_group(self, group: GroupChoice, mask: np.ndarray, q_unary: np.ndarray
                      ) -> tuple[np.ndarray, list[ConstraintInstance]]:
         """One group's joint action: max-plus over its links (or its agents alone when nothing
-        couples them), exploring with probability epsilon; constraints that cannot hold together
-        fall back to the unary ones alone, then to none, as in the centralized learners."""
-        leader = self._agent_rngs[members[0]]
-        explore = bool(epsilon) and leader.random() < epsilon
-        if not len(edges) and all(c.kind == "unary" for c in instances):
+        couples them), or an exploration draw when it explores; constraints that cannot hold
+        together fall back to the unary ones alone, then to none, as in the centralized learners."""
+        members, instances, explore = group.members, group.instances, group.explore
+        if group.alone:
             return self._alone(members, mask, q_unary, instances, explore), instances
-        local = {agent: k for k, agent in enumerate(members)}
-        local_edges = np.array([[local[int(i)], local[int(j)]] for i, j in edges.tolist()], dtype=np.int64).reshape(-1, 2)
         tiers = (instances, [c for c in instances if c.kind == "unary"], [])
         for k, applied in enumerate(tiers):
             if k and len(applied) == len(tiers[k - 1]):
                 continue
-            remapped = [ConstraintInstance(c.cc, c.kind, tuple(local[int(a)] for a in c.agents), c.allowed) for c in applied]
-            problem = problem_from(mask[members], q_unary[members], local_edges, payoff, remapped, self.domain.min_choices)
-            pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
-            if explore:
-                joint = selection.sample_feasible(problem, leader)
-                self.network.exchange("explore", pairs)  # one sweep of counts in, one of samples out
+            if k == 0 and group.solved is not None:
+                (joint, pairs, rounds), kind = group.solved, "maxplus"
             else:
-                stats: dict[str, int] = {}
-                joint, _ = selection.solve_maxplus(problem, leader, iterations=self.config.maxplus_iterations, stats=stats)
-                self.network.exchange("maxplus", pairs, stats["sweeps"] + stats["polish"] + stats["fallback"])
+                joint, pairs, kind, rounds = self._solve_tier(group, applied, mask, q_unary)
+            # max-plus: a round per sweep, polishing pass and fallback; exploring: one (counts in, samples out)
+            self.network.exchange(kind, pairs, rounds)
             if joint is not None:
                 return np.asarray(joint, dtype=np.int64), applied
         return np.array([int(np.argmax(mask[a])) for a in members], dtype=np.int64), []
+
+    def _solve_tier(self, group: GroupChoice, applied: list[ConstraintInstance], mask: np.ndarray,
+                    q_unary: np.ndarray) -> tuple[np.ndarray | None, Any, str, int]:
+        """A group's joint action under the instances `applied` (None: they cannot hold together),
+        the pairs that passed messages, their kind (``explore`` or ``maxplus``) and their rounds;
+        through the batch kernels (`batch_kernels`) when they take the problem."""
+        members, leader = group.members, self._agent_rngs[group.members[0]]
+        local_edges, remapped = group.local(applied)
+        fast = None
+        if self.batch_kernels:
+            fast = batched_selection.lane_problem(mask[members], q_unary[members], local_edges, group.payoff,
+                                                  remapped, self.domain.min_choices, leader)
+        if fast is not None:
+            pairs = np.asarray(members, dtype=np.int64)[np.stack([fast.pi, fast.pj], axis=1)]
+            if group.explore:
+                one = batched_selection.ProblemBatch(fast.U0[None], np.isfinite(fast.U0)[None],
+                                                     np.array([0, len(fast.pi)], dtype=np.int64), fast.pi, fast.pj,
+                                                     fast.F, fast.constrained)
+                return batched_selection.sample_lane(one, 0, leader), pairs, "explore", 1
+            counts = np.zeros((1, len(batched_selection.STATS)), dtype=np.int64)
+            joint = batched_selection.solve_lanes([fast], self.config.maxplus_iterations, stats=counts)[0]
+            return joint, pairs, "maxplus", int(counts.sum())
+        problem = problem_from(mask[members], q_unary[members], local_edges, group.payoff, remapped,
+                               self.domain.min_choices)
+        pairs = [(members[i], members[j]) for i, j in set(problem.edges) | set(problem.pair_constraints)]
+        if group.explore:
+            return selection.sample_feasible(problem, leader), pairs, "explore", 1
+        stats = dict.fromkeys(batched_selection.STATS, 0)
+        joint, _ = selection.solve_maxplus(problem, leader, iterations=self.config.maxplus_iterations, stats=stats)
+        return joint, pairs, "maxplus", sum(stats.values())
 
     def _alone(self, members: list[int], mask: np.ndarray, q_unary: np.ndarray,
                instances: list[ConstraintInstance], explore: bool) -> np.ndarray:
@@ -385,19 +487,13 @@ class DistributedLearner(LinearLearner):
         switches[:, pair_cc] = True                                          # alone: irrelevant, on
         bits = (np.arange(2 ** len(pair_cc))[:, None] >> np.arange(len(pair_cc))) & 1
         half = values[:, pair_cc] / np.maximum(1, [len(x) for x in graph.neighbours])[:, None]
-        for members in graph.groups:
-            if len(members) < 2 or not len(pair_cc):
-                continue
-            links = [(i, j) for i, j in graph.links.tolist() if i in members]
-            local = {agent: k for k, agent in enumerate(members)}
-            problem = selection.CoordinationProblem(
-                n_actions=[len(bits)] * len(members), unary=[SWITCH_ON_TIE * bits.sum(axis=1)] * len(members),
-                edges={(local[i], local[j]): (bits * (half[i] + half[j])) @ bits.T for i, j in links})
+        groups = [list(members) for members in graph.groups if len(members) >= 2 and len(pair_cc)]
+        group_links = [[(i, j) for i, j in graph.links.tolist() if i in members] for members in groups]
+        tables = [np.stack([(bits * (half[i] + half[j])) @ bits.T for i, j in links]) for links in group_links]
+        solved = self._solve_switch_groups(groups, group_links, tables, SWITCH_ON_TIE * bits.sum(axis=1))
+        for members, links, (chosen, rounds) in zip(groups, group_links, solved):
             self.network.exchange("top_half", links)
-            stats: dict[str, int] = {}
-            chosen, _ = selection.solve_maxplus(problem, self._agent_rngs[members[0]],
-                                                iterations=self.config.maxplus_iterations, stats=stats)
-            self.network.exchange("top_maxplus", links, stats["sweeps"] + stats["polish"] + stats["fallback"])
+            self.network.exchange("top_maxplus", links, rounds)
             for k, agent in enumerate(members):
                 switches[agent, pair_cc] = bits[chosen[k]].astype(bool)
         greedy = switches.copy()
@@ -418,6 +514,46 @@ class DistributedLearner(LinearLearner):
             if near:
                 agree[agent, pair_cc] = switches[list(near)][:, pair_cc].mean(axis=0)
         return switches, centred, agree
+
+    def _solve_switch_groups(self, groups: list[list[int]], group_links: list[list[tuple[int, int]]],
+                             tables: list[np.ndarray], unary: np.ndarray) -> list[tuple[np.ndarray, int]]:
+        """Each group's pair switches by max-plus over its links (the same `unary` payoff for every
+        agent, `tables` per link), drawing from its leader's generator: the joint of switch patterns
+        and the rounds of messages it took (`solve_maxplus`'s sweeps, polishing passes and fallback).
+        Every group of one size in one call of the compiled batch kernel (`batch_kernels`), each
+        exactly as `solve_maxplus` alone."""
+        solved: list[tuple[np.ndarray, int]] = [(np.zeros(0, dtype=np.int64), 0)] * len(groups)
+        by_size: dict[int, list[tuple[int, batched_selection.LaneProblem]]] = {}
+        for g, (members, links, table) in enumerate(zip(groups, group_links, tables)):
+            leader = self._agent_rngs[members[0]]
+            if not self.batch_kernels:
+                stats = dict.fromkeys(batched_selection.STATS, 0)
+                chosen, _ = selection.solve_maxplus(self._switch_problem(members, links, table, unary), leader,
+                                                    iterations=self.config.maxplus_iterations, stats=stats)
+                assert chosen is not None  # no constraint: max-plus always finds a joint action
+                solved[g] = (chosen, sum(stats.values()))
+                continue
+            local = {agent: k for k, agent in enumerate(members)}
+            pairs = np.array([[local[i], local[j]] for i, j in links], dtype=np.int64)
+            by_size.setdefault(len(members), []).append((g, batched_selection.LaneProblem(
+                np.tile(unary, (len(members), 1)), pairs[:, 0].copy(), pairs[:, 1].copy(), table,
+                np.zeros(len(links), dtype=bool), leader, partial(self._switch_problem, members, links, table, unary))))
+        for jobs in by_size.values():
+            counts = np.zeros((len(jobs), len(batched_selection.STATS)), dtype=np.int64)
+            found = batched_selection.solve_lanes([problem for _, problem in jobs], self.config.maxplus_iterations,
+                                                  stats=counts)
+            for (g, _), chosen, rounds in zip(jobs, found, counts.sum(axis=1).tolist()):
+                assert chosen is not None
+                solved[g] = (chosen, int(rounds))
+        return solved
+
+    @staticmethod
+    def _switch_problem(members: list[int], links: list[tuple[int, int]], table: np.ndarray,
+                        unary: np.ndarray) -> selection.CoordinationProblem:
+        """A group's switch problem for `solve_maxplus` (see `_solve_switch_groups`)."""
+        local = {agent: k for k, agent in enumerate(members)}
+        return selection.CoordinationProblem(n_actions=[len(unary)] * len(members), unary=[unary] * len(members),
+                                             edges={(local[i], local[j]): t for (i, j), t in zip(links, table)})
 
     def _top_coefficients(self, centred: np.ndarray, agree: np.ndarray) -> np.ndarray:
         """(N, C + 1): how much each row of an agent's top weights counts in its Q_T."""
