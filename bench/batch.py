@@ -435,17 +435,12 @@ def main() -> None:
                  "and leave ARENA_BATCH_PURE unset")
     figures: dict[str, Any] = {"core": pin_to_one_core(), "clock": args.clock, "lanes": args.lanes,
                                "compiled": COMPILED, "load_average": os.getloadavg()[0]}
-    if args.eval_only:
+    if args.eval_only or args.train_distributed:
         del figures["lanes"]
-        figures.update(eval_rates(args.eval_lanes, args.eval_train_episodes, args.eval_rounds))
+        figures.update(eval_rates(args.eval_lanes, args.eval_train_episodes, args.eval_rounds) if args.eval_only
+                       else distributed_train_rates(args.dist_lanes, args.dist_episodes, args.runs))
         figures["load_average_after"] = os.getloadavg()[0]
         print(json.dumps(figures) if args.json else "\n".join(f"{k:52s} {v}" for k, v in figures.items()))
-        return
-    if args.train_distributed:
-        del figures["lanes"]
-        figures.update(distributed_train_rates(args.dist_lanes, args.dist_episodes, args.runs))
-        figures["load_average_after"] = os.getloadavg()[0]
-        print(json.dumps(figures) if args.json else "\n".join(f"{k:44s} {v}" for k, v in figures.items()))
         return
     if args.train_only:
         del figures["lanes"]

@@ -139,10 +139,13 @@ class EpisodeResult:
     """The messages the learner's agents exchanged (a distributed learner's; 0 for the others)."""
 
 
-class BatchedTrainer:
-    """Plays training episodes of `learner` (a centralized `LinearLearner`, trained in place)
-    against `opponent` on `envs` lanes of `game`'s batched engine (`play`), or its greedy matches
-    (`evaluate`), the learner as team `side` in every lane; see the module's docs."""
+class LaneTrainer:
+    """What every batched trainer shares: `learner` (trained in place) against `opponent` on
+    `envs` lanes of `game`'s batched engine, one learner object per lane sharing the learner's
+    weight arrays, the episodes queued onto the lanes as lanes finish (`play`), greedy matches
+    (`evaluate`), the opponents, and each episode's result.  A subclass chooses the learners'
+    joint actions (`_act`) and may hook a lane's start (`_reset_lane`), its reward (`_reward`) and
+    its messages (`_episode_messages`)."""
 
     def __init__(self, game: str, scenario: str, learner: LinearLearner, opponent: str, envs: int,
                  overrides: dict[str, Any] | None = None, learner_name: str = "", side: int = 0):
@@ -153,8 +156,6 @@ class BatchedTrainer:
         """The learner's team in every lane (training plays it as team 0, as `ai.learners.train` does)."""
         self.training = True
         """Whether the lanes explore and learn (`play`) or play greedily with the weights frozen (`evaluate`)."""
-        if type(learner) is not LinearLearner:
-            raise ArenaError(f"the batched trainer trains a centralized LinearLearner, not {type(learner).__name__}")
         self.game = get_game(game)
         batch_type = kit_of(self.game).batch_engine()
         if batch_type is None:
@@ -175,51 +176,24 @@ class BatchedTrainer:
         # first reset, as in a match), and the learner has its domain for `save`.
         learner.reset(self._info(self.side, opponent), 0)
         self.lanes = [self._lane_learner() for _ in range(self.envs)]
-        domain = learner.domain  # as the learner's reset built it, with every option of its config
-        config = learner.config
-        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
-            config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
-        """Whether the learners' joint actions come from one max-plus kernel call per tick (`_act_batched`)."""
-        self.relational = learner.weights is not None and learner.weights["unary"].ndim == learner.weights["pair"].ndim == 1
-        """Whether one weight per feature serves every agent and edge (the payoffs are then two products over the batch)."""
-        self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"
-                              and config.trace_lambda == 0.0)
-        """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
         self.views = LaneViews(self.batch)
-        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, self.side,
-                                                           instances=not self.batched_selection)
-                         if batched_features.supports(domain) else self._soccer_features(domain))
-        """The learner's features over the batch, or None: each lane's domain decides from its observation."""
-        self.fused = (self.batched_sarsa and isinstance(self.features, batched_features.RtsBatchFeatures)
-                      and self.features.fuses(self.learner.weights["pair"] if self.learner.weights else None))
-        """Whether the RTS pair payoffs come from the features' kernel (the pair features are never
-        built: `RtsBatchFeatures.decisions`; each chosen action pair's from `chosen_pair`)."""
-        self.soccer_selection = (isinstance(self.features, batched_soccer.SoccerBatchFeatures)
-                                 and learner.kind in ("cg", "unary", "cgrl") and self.relational
-                                 and self.features.complete_graphs and not learner.per_agent_top
-                                 and config.selection in ("auto", "exact"))
-        """Whether soccer's four players select by one exact-elimination kernel call per tick (`_act_soccer`)."""
-        self.soccer_sarsa = self.soccer_selection and config.reward == "team" and config.trace_lambda == 0.0
-        """Whether soccer's SARSA updates of all lanes are made together (`_learn_soccer`)."""
+        self.features: Any = None
+        """The learner's decisions over the batch (`batched_features.RtsBatchFeatures` or
+        `batched_soccer.SoccerBatchFeatures`, set by the subclass), or None: each lane's domain
+        decides from its observation."""
         self.lane_opponents: list[Team | None] = [None] * self.envs
         self.lane_episode: list[int | None] = [None] * self.envs
         self.lane_seed = [0] * self.envs
 
     # -- set-up ----------------------------------------------------------------------------------
-    def _soccer_features(self, domain: Any) -> batched_soccer.SoccerBatchFeatures | None:
-        """The soccer domain's features over the batch (sharing the lane views' legal masks), or None."""
-        if not batched_soccer.supports(domain):
-            return None
-        return batched_soccer.SoccerBatchFeatures(domain, self.batch, self.side, legal_masks=self.views.masks)
-
     def _info(self, side: int, opponent: str) -> MatchInfo:
         return MatchInfo(game=self.game.name, rules=self.game.rules_id, scenario=self.scenario, config=self.config,
                          team=side, units=self.units[side], num_actions=self.game.num_actions(self.config),
                          action_names=self.game.action_names(self.config), opponent=opponent)
 
     def _lane_learner(self) -> LinearLearner:
-        """A learner for one lane that shares the learner's weight arrays (updated in place)."""
-        lane = LinearLearner(self.learner.kind, self.learner.config)
+        """A learner for one lane, of the learner's class, that shares its weight arrays (updated in place)."""
+        lane = type(self.learner)(self.learner.kind, self.learner.config)
         lane.weights = self.learner.weights
         lane.game, lane.team_size = self.learner.game, self.learner.team_size
         return lane
@@ -234,6 +208,7 @@ class BatchedTrainer:
         learner = self.lanes[lane]
         learner.training = self.training
         learner.episode = episode
+        self._reset_lane(learner)
         # The seeds the match loop gives each side of a match of `seed`.
         learner.reset(self._info(self.side, self.opponent), derive_seed(seed, 1 + self.side))
         if self.features is not None:
@@ -242,6 +217,9 @@ class BatchedTrainer:
             team = make_team(self.opponent, self.game.name)
             team.reset(self._info(self.opponent_side, self.learner_name), derive_seed(seed, 1 + self.opponent_side))
             self.lane_opponents[lane] = team
+
+    def _reset_lane(self, learner: LinearLearner) -> None:
+        """A lane's learner before its episode's reset (nothing here)."""
 
     # -- playing ---------------------------------------------------------------------------------
     def play(self, episodes: Sequence[tuple[int, int]]) -> list[EpisodeResult]:
@@ -259,16 +237,12 @@ class BatchedTrainer:
             playing = [lane for lane, e in enumerate(self.lane_episode) if e is not None]
             joint[:] = NOOP
             self._act(playing, joint)
+            self._act_opponents(playing, joint)
             step = self.batch.step(joint)
             ended, team_rewards = step.ended.tolist(), step.rewards[:, self.side].tolist()
             for lane in playing:
-                learner = self.lanes[lane]
                 done = ended[lane]
-                if done and self.fused:
-                    _with_chosen_pair_features(learner)
-                # (the units' rewards are read by a learner of local rewards only)
-                unit_rewards = step.local_rewards[lane, self._own] if learner.local_reward else _UNREAD
-                learner.reward(team_rewards[lane], unit_rewards, done)
+                self._reward(lane, team_rewards[lane], step, done)
                 team = self.lane_opponents[lane]
                 if team is not None and team.learns:
                     team.reward(float(step.rewards[lane, self.opponent_side]), step.local_rewards[lane, self._foe], done)
@@ -293,7 +267,111 @@ class BatchedTrainer:
             self.training = True
 
     def _act(self, playing: list[int], joint: np.ndarray) -> None:
-        """Every playing lane's joint action: the learners in lane order, then the opponents."""
+        """The learner's joint action in every playing lane, written into `joint`."""
+        raise NotImplementedError
+
+    def _act_opponents(self, playing: list[int], joint: np.ndarray) -> None:
+        """The opponent's joint action in every playing lane: over the batch, or team by team."""
+        if self._batched_opponent is not None:
+            joint[:, self._foe] = self._batched_opponent(self.batch)
+            return
+        for lane in playing:
+            team = self.lane_opponents[lane]
+            assert team is not None
+            joint[lane, self._foe] = _sanitized(team.act(self._observe(lane, self.opponent_side)),
+                                                self.units[self.opponent_side], self.opponent_side)
+
+    def _reward(self, lane: int, team_reward: float, step: Any, done: bool) -> None:
+        """Hand lane `lane`'s learner its reward of the tick (its units' rewards too)."""
+        self.lanes[lane].reward(team_reward, step.local_rewards[lane, self._own], done)
+
+    def _observe(self, lane: int, side: int) -> dict[str, Any]:
+        """The observation the match loop gives `side` in `lane`'s current state."""
+        return read_only_observation(self.views.observe(lane, side))
+
+    def _finish(self, lane: int, step: Any) -> EpisodeResult:
+        winner = int(step.winner[lane])
+        score = (int(step.score[lane, 0]), int(step.score[lane, 1]))
+        ticks = int(self.batch.tick[lane])
+        teams = [self.learner_name, self.opponent] if self.side == 0 else [self.opponent, self.learner_name]
+        outcome = {"game": self.game.name, "rules": self.game.rules_id, "scenario": self.scenario,
+                   "teams": teams, "seed": self.lane_seed[lane],
+                   "winner": None if winner < 0 else winner, "score": list(score), "ticks": ticks,
+                   "end_reason": self.batch.REASONS[int(step.reason[lane])]}
+        self.lanes[lane].end(outcome)
+        messages = self._episode_messages(self.lanes[lane])
+        team = self.lane_opponents[lane]
+        if team is not None:
+            team.end(outcome)
+            team.close()
+            self.lane_opponents[lane] = None
+        episode = self.lane_episode[lane]
+        assert episode is not None
+        self.lane_episode[lane] = None
+        if self.training:
+            self.learner.episode = max(self.learner.episode, episode)
+        if self.side == 1:  # seen from the learner
+            score, winner = (score[1], score[0]), (1 - winner if winner >= 0 else winner)
+        return EpisodeResult(episode, self.lane_seed[lane], score, None if winner < 0 else winner, ticks, messages)
+
+    def _episode_messages(self, learner: LinearLearner) -> int:
+        """The messages a finished lane's learner sent in its episode (a centralized learner sends none)."""
+        return 0
+
+
+class BatchedTrainer(LaneTrainer):
+    """Plays training episodes of `learner` (a centralized `LinearLearner`, trained in place)
+    against `opponent` on `envs` lanes of `game`'s batched engine (`play`), or its greedy matches
+    (`evaluate`), the learner as team `side` in every lane; see the module's docs."""
+
+    def __init__(self, game: str, scenario: str, learner: LinearLearner, opponent: str, envs: int,
+                 overrides: dict[str, Any] | None = None, learner_name: str = "", side: int = 0):
+        if type(learner) is not LinearLearner:
+            raise ArenaError(f"the batched trainer trains a centralized LinearLearner, not {type(learner).__name__}")
+        super().__init__(game, scenario, learner, opponent, envs, overrides, learner_name, side)
+        domain = learner.domain  # as the learner's reset built it, with every option of its config
+        config = learner.config
+        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
+            config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
+        """Whether the learners' joint actions come from one max-plus kernel call per tick (`_act_batched`)."""
+        self.relational = learner.weights is not None and learner.weights["unary"].ndim == learner.weights["pair"].ndim == 1
+        """Whether one weight per feature serves every agent and edge (the payoffs are then two products over the batch)."""
+        self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"
+                              and config.trace_lambda == 0.0)
+        """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
+        self.features = (batched_features.RtsBatchFeatures(domain, self.batch, self.side,
+                                                           instances=not self.batched_selection)
+                         if batched_features.supports(domain) else self._soccer_features(domain))
+        self.fused = (self.batched_sarsa and isinstance(self.features, batched_features.RtsBatchFeatures)
+                      and self.features.fuses(self.learner.weights["pair"] if self.learner.weights else None))
+        """Whether the RTS pair payoffs come from the features' kernel (the pair features are never
+        built: `RtsBatchFeatures.decisions`; each chosen action pair's from `chosen_pair`)."""
+        self.soccer_selection = (isinstance(self.features, batched_soccer.SoccerBatchFeatures)
+                                 and learner.kind in ("cg", "unary", "cgrl") and self.relational
+                                 and self.features.complete_graphs and not learner.per_agent_top
+                                 and config.selection in ("auto", "exact"))
+        """Whether soccer's four players select by one exact-elimination kernel call per tick (`_act_soccer`)."""
+        self.soccer_sarsa = self.soccer_selection and config.reward == "team" and config.trace_lambda == 0.0
+        """Whether soccer's SARSA updates of all lanes are made together (`_learn_soccer`)."""
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def _soccer_features(self, domain: Any) -> batched_soccer.SoccerBatchFeatures | None:
+        """The soccer domain's features over the batch (sharing the lane views' legal masks), or None."""
+        if not batched_soccer.supports(domain):
+            return None
+        return batched_soccer.SoccerBatchFeatures(domain, self.batch, self.side, legal_masks=self.views.masks)
+
+    def _reward(self, lane: int, team_reward: float, step: Any, done: bool) -> None:
+        learner = self.lanes[lane]
+        if done and self.fused:
+            _with_chosen_pair_features(learner)
+        # (the units' rewards are read by a learner of local rewards only)
+        unit_rewards = step.local_rewards[lane, self._own] if learner.local_reward else _UNREAD
+        learner.reward(team_reward, unit_rewards, done)
+
+    # -- playing ---------------------------------------------------------------------------------
+    def _act(self, playing: list[int], joint: np.ndarray) -> None:
+        """Every playing lane's joint action of the learner, over the batch or in lane order."""
         self.views.new_tick()
         if self.features is not None and self.batched_selection:
             weights = self.learner.weights
@@ -311,14 +389,6 @@ class BatchedTrainer:
                 observation = self._observe(lane, self.side)
                 joint[lane, self._own] = _sanitized(self.lanes[lane].act(observation), self.units[self.side],
                                                     self.side)
-        if self._batched_opponent is not None:
-            joint[:, self._foe] = self._batched_opponent(self.batch)
-            return
-        for lane in playing:
-            team = self.lane_opponents[lane]
-            assert team is not None
-            joint[lane, self._foe] = _sanitized(team.act(self._observe(lane, self.opponent_side)),
-                                                self.units[self.opponent_side], self.opponent_side)
 
     def _act_batched(self, playing: list[int], decisions: list[Decision], joint: np.ndarray) -> None:
         """The learners' joint actions, every lane's problem built at once and solved in one max-plus
@@ -568,35 +638,6 @@ class BatchedTrainer:
         steps = alpha * delta / norms * combined_step_cap(alpha, len(learning))
         batched_soccer.apply_in_order(w_unary, steps, gradient_unary)
         batched_soccer.apply_in_order(w_pair, steps, gradient_pair)
-
-    def _observe(self, lane: int, side: int) -> dict[str, Any]:
-        """The observation the match loop gives `side` in `lane`'s current state."""
-        return read_only_observation(self.views.observe(lane, side))
-
-    def _finish(self, lane: int, step: Any) -> EpisodeResult:
-        winner = int(step.winner[lane])
-        score = (int(step.score[lane, 0]), int(step.score[lane, 1]))
-        ticks = int(self.batch.tick[lane])
-        teams = [self.learner_name, self.opponent] if self.side == 0 else [self.opponent, self.learner_name]
-        outcome = {"game": self.game.name, "rules": self.game.rules_id, "scenario": self.scenario,
-                   "teams": teams, "seed": self.lane_seed[lane],
-                   "winner": None if winner < 0 else winner, "score": list(score), "ticks": ticks,
-                   "end_reason": self.batch.REASONS[int(step.reason[lane])]}
-        self.lanes[lane].end(outcome)
-        team = self.lane_opponents[lane]
-        if team is not None:
-            team.end(outcome)
-            team.close()
-            self.lane_opponents[lane] = None
-        episode = self.lane_episode[lane]
-        assert episode is not None
-        self.lane_episode[lane] = None
-        if self.training:
-            self.learner.episode = max(self.learner.episode, episode)
-        if self.side == 1:  # seen from the learner
-            score, winner = (score[1], score[0]), (1 - winner if winner >= 0 else winner)
-        return EpisodeResult(episode, self.lane_seed[lane], score, None if winner < 0 else winner, ticks)
-
 
 class LaneViews:
     """Each lane's observation, as the game's `observe` of the lane's single-engine state gives it,
