@@ -7,10 +7,10 @@ runs of `--ray-episodes` episodes, no step-size sweep), each time in a fresh fol
 
 * a `RayRunner` with 1 worker and with 2: `ray_2_worker_speedup` is the ratio of the medians;
 * the references, in the same rounds, so that they see the same load:
-  - a `RayRunner` whose workers keep Ray's own nice value, 15 (`worker_niceness=None`), with 1
-    worker and with 2 (`ray_nice15_2_worker_speedup`): the runner as it was before session 10,
-    whose workers run at nice 0; `ray_N_worker_cpu_vs_nice15` is the runs' CPU time at nice 0
-    over that at nice 15, with N workers (below 1: the runs cost less CPU at nice 0);
+  - a `RayRunner` whose workers run at nice 0 (`worker_niceness=0`), with 1 worker and with 2
+    (`ray_nice0_2_worker_speedup`), beside the default runner's, whose workers keep Ray's own
+    nice 15; `ray_N_worker_cpu_vs_nice0` is the runs' CPU time at nice 15 over that at nice 0,
+    with N workers (below 1: the runs cost less CPU at nice 15);
   - a `PoolRunner` with 1 and 2 plain worker processes (`pool_2_worker_speedup`): the same
     training runs without Ray, the ceiling of this workload on this machine;
   - a pure CPU loop, twice in one process against once in each of two processes
@@ -162,7 +162,7 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
     import matplotlib.pyplot  # noqa: F401
 
     # Ray keeps at most `num_workers_soft_limit` idle workers (default: its CPUs) and replaces the
-    # rest; the runners at nice 0 and at nice 15 use workers of their own (4 or more: Ray may start
+    # rest; the runners at nice 15 and at nice 0 use workers of their own (4 or more: Ray may start
     # one beyond the tasks in flight), and would
     # otherwise pay new workers' imports inside every timed round.
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
@@ -172,8 +172,8 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
     pools: list[PoolRunner] = []
     if references:
         pools = [PoolRunner(1), PoolRunner(2)]
-        runners |= {"ray_nice15_1": lambda: RayRunner(workers=1, worker_niceness=None),
-                    "ray_nice15_2": lambda: RayRunner(workers=2, worker_niceness=None),
+        runners |= {"ray_nice0_1": lambda: RayRunner(workers=1, worker_niceness=0),
+                    "ray_nice0_2": lambda: RayRunner(workers=2, worker_niceness=0),
                     "pool_1": lambda: pools[0], "pool_2": lambda: pools[1]}
     rounds: dict[str, list[dict[str, Any]]] = {name: [] for name in runners}
     seen: set[str] = set()
@@ -232,10 +232,10 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
         "ray_target": TARGET,
     }
     if references:
-        result |= {"ray_nice15_2_worker_speedup": round(speedup("ray_nice15"), 2),
-                   "ray_nice15_2_worker_speedup_factors": factors("ray_nice15"),
-                   **{f"ray_{n}_worker_cpu_vs_nice15": round(median(f"ray_{n}", "cpu_seconds")
-                                                            / median(f"ray_nice15_{n}", "cpu_seconds"), 3)
+        result |= {"ray_nice0_2_worker_speedup": round(speedup("ray_nice0"), 2),
+                   "ray_nice0_2_worker_speedup_factors": factors("ray_nice0"),
+                   **{f"ray_{n}_worker_cpu_vs_nice0": round(median(f"ray_{n}", "cpu_seconds")
+                                                           / median(f"ray_nice0_{n}", "cpu_seconds"), 3)
                       for n in (1, 2)},
                    "pool_2_worker_speedup": round(speedup("pool"), 2),
                    "cpu_loop_2_process_speedup": round(statistics.median(loops), 2),
@@ -331,7 +331,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-episodes", type=int, default=24, help="training episodes per run (default 24)")
     parser.add_argument("--ray-runs", type=int, default=3, help="rounds of every runner; medians (default 3)")
     parser.add_argument("--no-references", action="store_true",
-                        help="time Ray alone, without the references (Ray at nice 15, the pool, the CPU loop)")
+                        help="time Ray alone, without the references (Ray at nice 0, the pool, the CPU loop)")
 
 
 def from_arguments(args: argparse.Namespace) -> dict[str, Any]:

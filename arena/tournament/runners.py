@@ -715,19 +715,19 @@ class RayRunner(Runner):
     nodes share, since each worker writes its match's replay there.  A crashed Ray worker is
     retried once (as a new task), then recorded as failed.
 
-    `worker_niceness` (default 0) is the nice value of the workers that play the jobs.  Ray
-    starts its workers at nice 15 so that they yield the CPU to its daemons; a CPU-bound job in
-    such a worker is preempted by everything else at nice 0, and costs more CPU time than the
-    same job in a plain process (bench/README.md, "Experiments on Ray", session 10).  The value
-    reaches the workers as Ray's own setting (``RAY_worker_niceness`` in the tasks' runtime
-    environment, merged with the job's), so Ray starts workers of their own for these tasks.
-    None keeps Ray's default.
+    `worker_niceness` is the nice value of the workers that play the jobs; None (the default)
+    keeps Ray's own, 15, at which its workers yield the CPU to its daemons and to everything else
+    at nice 0.  On an idle machine that is the faster choice; on a busy one a CPU-bound job at 15
+    loses the CPU to other work, and 0 (a plain process pool's) keeps its share (bench/README.md,
+    "Experiments on Ray", session 10).  A value reaches the workers as Ray's own setting
+    (``RAY_worker_niceness`` in the tasks' runtime environment, merged with the job's), so Ray
+    starts workers of their own for these tasks.
     """
 
     name = "ray"
 
     def __init__(self, address: str | None = None, workers: int | None = None, *,
-                 match_timeout_s: float | None = None, worker_niceness: int | None = 0, **init_options: Any):
+                 match_timeout_s: float | None = None, worker_niceness: int | None = None, **init_options: Any):
         if worker_niceness is not None and (type(worker_niceness) is not int or not 0 <= worker_niceness <= 19):
             raise ArenaError(f"worker_niceness must be None or a nice value from 0 to 19, got {worker_niceness!r}")
         self.match_timeout_s = match_timeout_s

@@ -104,17 +104,17 @@ def _nice_job_type() -> type:
     return NiceJob
 
 
-def test_ray_workers_run_jobs_at_nice_0_unless_told_to_keep_rays_15(ray_local, tmp_path):
+def test_ray_workers_keep_rays_nice_15_unless_told_another(ray_local, tmp_path):
     from arena.tournament import RayRunner
 
     job_type = _nice_job_type()
     jobs = [job_type(f"j{k}", str(tmp_path)) for k in range(4)]
     default = list(RayRunner().run(jobs))
     assert sorted(record["id"] for record in default) == ["j0", "j1", "j2", "j3"]
-    assert {record["nice"] for record in default} == {0}
-    kept = list(RayRunner(worker_niceness=None).run(jobs))
-    assert {record["nice"] for record in kept} == {15}  # Ray's own default for its workers
-    assert not {record["pid"] for record in kept} & {record["pid"] for record in default}
+    assert {record["nice"] for record in default} == {15}  # Ray's own default for its workers
+    told = list(RayRunner(worker_niceness=0).run(jobs))
+    assert {record["nice"] for record in told} == {0}
+    assert not {record["pid"] for record in told} & {record["pid"] for record in default}
     assert {record["nice"] for record in RayRunner(worker_niceness=5).run(jobs[:1])} == {5}
 
 
@@ -146,7 +146,7 @@ class EnvJob:
 
 ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
          runtime_env={"env_vars": {"ARENA_TEST_JOB_ENV": "from the job"}})
-print(json.dumps(list(RayRunner().run([EnvJob("j", ".")]))))
+print(json.dumps(list(RayRunner(worker_niceness=0).run([EnvJob("j", ".")]))))
 ray.shutdown()
 """
 
