@@ -75,6 +75,7 @@ The learners supported are the centralized ones, with any `LearnerConfig`; the d
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import partial
@@ -139,7 +140,7 @@ class EpisodeResult:
     """The messages the learner's agents exchanged (a distributed learner's; 0 for the others)."""
 
 
-class LaneTrainer:
+class LaneTrainer(ABC):
     """What every batched trainer shares: `learner` (trained in place) against `opponent` on
     `envs` lanes of `game`'s batched engine, one learner object per lane sharing the learner's
     weight arrays, the episodes queued onto the lanes as lanes finish (`play`), greedy matches
@@ -266,9 +267,9 @@ class LaneTrainer:
         finally:
             self.training = True
 
+    @abstractmethod
     def _act(self, playing: list[int], joint: np.ndarray) -> None:
         """The learner's joint action in every playing lane, written into `joint`."""
-        raise NotImplementedError
 
     def _act_opponents(self, playing: list[int], joint: np.ndarray) -> None:
         """The opponent's joint action in every playing lane: over the batch, or team by team."""
