@@ -69,6 +69,8 @@ class Setting:
     """Episode length, if shorter than the scenario's (the budget's own limit wins)."""
     learner_settings: tuple[tuple[str, Any], ...] = ()
     """`LearnerConfig` fields that differ from the defaults, the same for every learner."""
+    centralized_settings: tuple[tuple[str, Any], ...] = ()
+    """More fields for the centralized learners only (settings the distributed ones refuse)."""
     learners: tuple[str, ...] = CENTRALIZED
     """The learners compared (the default of `run_experiment`)."""
 
@@ -81,19 +83,20 @@ _SOCCER = (("alpha", 0.03), ("alpha_top", 0.03))
 """Soccer's value estimates oscillate with the default steps; these made `cgrl:soccer_4v4`."""
 _RTS = (("alpha", 0.05), ("alpha_top", 0.02))
 """Smaller steps than the defaults, the top level's smallest: these made `cgrl:rts_10v10`."""
-_RTS_CENTRALIZED = _RTS + (("dead_feature", True),)
-"""The centralized learners' RTS settings: with the dead marines' term, without which the
-learners' values read a death as relief and two of them ended behind their start
-(docs/results.md, "Why RTS learning fell"); the distributed learners keep per-agent values."""
+_DEAD_TERM = (("dead_feature", True),)
+"""What the RTS settings give their centralized learners only: the dead marines' term, without which their values read
+a death as relief and two of them ended behind their start (docs/results.md); the distributed
+learners keep per-agent values and refuse it."""
+_RTS_SETTINGS: dict[str, Any] = {"learner_settings": _RTS, "centralized_settings": _DEAD_TERM}
 
 SETTINGS = {
     "soccer-4v4-random": Setting("soccer", "4v4", "random", 1000, max_ticks=200, learner_settings=_SOCCER),
     "soccer-4v4-defensive": Setting("soccer", "4v4", "defensive", 1500, max_ticks=200, learner_settings=_SOCCER),
     "soccer-4v4-aggressive": Setting("soccer", "4v4", "aggressive", 1500, max_ticks=200, learner_settings=_SOCCER),
-    "rts-10v10-aggressive": Setting("rts", "10v10", "aggressive", 800, learner_settings=_RTS_CENTRALIZED),
-    "rts-10v13-unpredictable": Setting("rts", "10v13", "unpredictable", 800, learner_settings=_RTS_CENTRALIZED),
-    "rts-10v13-aggressive": Setting("rts", "10v13", "aggressive", 800, learner_settings=_RTS_CENTRALIZED),
-    "rts-10v13-super": Setting("rts", "10v13_super", "unpredictable", 800, learner_settings=_RTS_CENTRALIZED),
+    "rts-10v10-aggressive": Setting("rts", "10v10", "aggressive", 800, **_RTS_SETTINGS),
+    "rts-10v13-unpredictable": Setting("rts", "10v13", "unpredictable", 800, **_RTS_SETTINGS),
+    "rts-10v13-aggressive": Setting("rts", "10v13", "aggressive", 800, **_RTS_SETTINGS),
+    "rts-10v13-super": Setting("rts", "10v13_super", "unpredictable", 800, **_RTS_SETTINGS),
 }
 _SOCCER_8V8 = {"max_ticks": 200, "learner_settings": _SOCCER}
 SETTINGS |= {
@@ -101,12 +104,12 @@ SETTINGS |= {
     # relational TD; then the distributed learners alone, relational against propositional.
     "soccer-8v8-defensive": Setting("soccer", "8v8", "defensive", 1000, **_SOCCER_8V8, learners=CENTRALIZED_VS_DISTRIBUTED),
     "soccer-8v8-aggressive": Setting("soccer", "8v8", "aggressive", 1000, **_SOCCER_8V8, learners=CENTRALIZED_VS_DISTRIBUTED),
-    "rts-10v10-unpredictable": Setting("rts", "10v10", "unpredictable", 800, learner_settings=_RTS,
+    "rts-10v10-unpredictable": Setting("rts", "10v10", "unpredictable", 800, **_RTS_SETTINGS,
                                        learners=CENTRALIZED_VS_DISTRIBUTED),
-    "rts-10v10-aggressive-distributed": Setting("rts", "10v10", "aggressive", 800, learner_settings=_RTS,
+    "rts-10v10-aggressive-distributed": Setting("rts", "10v10", "aggressive", 800, **_RTS_SETTINGS,
                                                 learners=CENTRALIZED_VS_DISTRIBUTED),
     "soccer-8v8-relational": Setting("soccer", "8v8", "defensive", 1000, **_SOCCER_8V8, learners=RELATIONAL_VS_PROPOSITIONAL),
-    "rts-10v10-relational": Setting("rts", "10v10", "unpredictable", 800, learner_settings=_RTS,
+    "rts-10v10-relational": Setting("rts", "10v10", "unpredictable", 800, **_RTS_SETTINGS,
                                     learners=RELATIONAL_VS_PROPOSITIONAL),
 }
 
@@ -340,6 +343,8 @@ class Plan:
     budget: Budget
     base: LearnerConfig
     """The setting's learner config, before the sweep scales its step sizes."""
+    centralized_base: LearnerConfig
+    """The same for the centralized learners (with the setting's `centralized_settings`)."""
     episodes: int
     credit: tuple[tuple[float, float], ...] = ()
     """The (gamma, trace_lambda) pairs the sweep tries (none when the user set either)."""
@@ -351,6 +356,10 @@ class Plan:
         pairs: list[tuple[float | None, float | None]] = [
             (g, lam) for g, lam in self.credit if learner in CENTRALIZED or lam == 0.0] or [(None, None)]
         return [SweepPoint(factor, g, lam) for factor in self.budget.sweep_factors for g, lam in pairs]
+
+    def base_of(self, learner: str) -> LearnerConfig:
+        """`learner`'s config before the sweep: the centralized learners' own, or every learner's."""
+        return self.centralized_base if learner in CENTRALIZED else self.base
 
     def _setup(self, learner: str, seed: int, folder: Path, config: LearnerConfig, length: int,
                evaluate: bool) -> TrainSetup:
@@ -364,14 +373,15 @@ class Plan:
         """Per (learner, candidate), the sweep's runs: training episodes only, on the first training seeds."""
         length = max(1, round(self.episodes * self.budget.sweep_share))
         return {(learner, point): [self._setup(learner, seed, self.out / "sweep" / learner / point.folder / f"seed{seed}",
-                                               point.config(self.base), length, evaluate=False)
+                                               point.config(self.base_of(learner)), length, evaluate=False)
                                    for seed in range(1, self.budget.sweep_seeds + 1)]
                 for learner in self.learners if len(points := self.sweep_points(learner)) > 1 for point in points}
 
     def run_setups(self, sweep: dict[str, Any]) -> list[TrainSetup]:
         """Every learner x seed, with the step sizes the sweep chose."""
         return [self._setup(learner, seed, self.out / "runs" / learner / f"seed{seed}",
-                            SweepPoint.chosen(sweep[learner]).config(self.base) if learner in sweep else self.base,
+                            SweepPoint.chosen(sweep[learner]).config(self.base_of(learner)) if learner in sweep
+                            else self.base_of(learner),
                             self.episodes, evaluate=True)
                 for learner in self.learners for seed in range(1, self.budget.seeds + 1)]
 
@@ -401,12 +411,14 @@ def plan_experiment(name: str, out: str | Path, budget: str = "full", learners: 
     from arena.games.config import config_from_data
 
     base = config_from_data(LearnerConfig, {**dict(setting.learner_settings), **(learner_settings or {})})
+    centralized_base = config_from_data(LearnerConfig, {**dict(setting.learner_settings), **dict(setting.centralized_settings),
+                                                        **(learner_settings or {})})
     if base.aim_targets and not domain_class(setting.game).aims:
         raise ArenaError(f"aim_targets is for games whose units aim, not {setting.game}")
     episodes = plan.episodes or max(1, round(setting.episodes * plan.share))
     # A discount or trace decay the user set is kept: the sweep then tries step sizes only.
     credit = () if {"gamma", "trace_lambda"} & set(learner_settings or {}) else plan.sweep_credit
-    return Plan(name, Path(out), learners, plan, base, episodes, credit, envs)
+    return Plan(name, Path(out), learners, plan, base, centralized_base, episodes, credit, envs)
 
 
 def run_experiment(name: str, out: str | Path, *, budget: str = "full", workers: int | None = None,

@@ -227,6 +227,20 @@ def test_an_experiment_can_set_the_constraint_library_and_aiming_for_every_learn
     assert "alpah" in capsys.readouterr().err
 
 
+def test_the_rts_settings_give_the_dead_marines_term_to_the_centralized_learners_only(tmp_path):
+    plan = plan_experiment("rts-10v10-aggressive-distributed", tmp_path, budget="smoke")
+    setups = plan.run_setups({}) + [s for group in plan.sweep_setups().values() for s in group]
+    assert {s.learner for s in setups} == {"cgrl", "distcgrl", "distrel"}
+    for setup in setups:
+        assert setup.learner_config.dead_feature == (setup.learner == "cgrl"), setup.learner
+        assert setup.learner_config.alpha_top in (0.02, 0.04)  # every learner's setting, swept
+    for setup in plan_experiment("rts-10v13-super", tmp_path, budget="smoke").run_setups({}):
+        assert setup.learner_config.dead_feature
+    # The user's --set still wins over the setting's.
+    plan = plan_experiment("rts-10v10-aggressive", tmp_path, budget="smoke", learner_settings={"dead_feature": False})
+    assert not any(s.learner_config.dead_feature for s in plan.run_setups({}))
+
+
 def test_arena_train_overwrites_a_run_only_with_force(tmp_path, capsys):
     args = ["train", "--game", "soccer", "--scenario", "4v4", "--learner", "cg", "--opponent", "random", "--episodes", "1",
             "--eval-matches", "2", "--select-matches", "1", "--max-ticks", "20", "--out", str(tmp_path / "run"), "--json"]
