@@ -64,7 +64,7 @@ its current neighbours', received over the live links).
 from __future__ import annotations
 
 from collections import Counter, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property, partial
 from pathlib import Path
 from typing import Any, Iterable
@@ -213,6 +213,70 @@ class GroupChoice:
         return edges.reshape(-1, 2), remapped
 
 
+@dataclass
+class GroupsPlan:
+    """A tick's groups up to their max-plus (`DistributedLearner.plan_groups`)."""
+
+    mask: np.ndarray
+    q_unary: np.ndarray
+    """(N, A) every agent's unary payoffs."""
+    reach: np.ndarray
+    """The coordination edges (indices into the decision's) whose agents can talk."""
+    groups: list[GroupChoice]
+
+
+@dataclass
+class SwitchPlan:
+    """A top-level choice of switches up to its groups' max-plus (`DistributedLearner._plan_switches`)."""
+
+    graph: CommunicationGraph
+    psi: np.ndarray
+    """(N, K) every agent's local top-level features."""
+    switches: np.ndarray
+    """(N, C) the unary switches chosen (the pair switches on until their groups' choice)."""
+    pair_cc: np.ndarray
+    bits: np.ndarray
+    """(P, C_pair) every pattern of the pair switches."""
+    groups: list[list[int]]
+    """The groups of two agents or more (with pair constraint types to switch)."""
+    group_links: list[list[tuple[int, int]]]
+    tables: list[np.ndarray]
+    """Per group, (links, P, P) the switch payoffs of its links."""
+    unary: np.ndarray
+    """(P,) every agent's preference for a pattern (`SWITCH_ON_TIE` per switch on)."""
+    solved: list[tuple[np.ndarray, int]] = field(default_factory=list)
+    """Per group, its agents' patterns and the max-plus rounds they took (`DistributedLearner.solve_switches`)."""
+
+
+@dataclass
+class TickChoice:
+    """One learner's tick between the phases of its choice (`DistributedLearner.begin_tick`)."""
+
+    decision: Decision
+    graph: CommunicationGraph
+    tick: int
+    epsilon: float
+    switch_plan: SwitchPlan | None = None
+    """The top level's new choice of switches, when one is due this tick."""
+    previous_top: dict[str, Any] | None = None
+    """The top-level choice the new one replaces (its SMDP update is this tick's)."""
+    new_top: dict[str, Any] | None = None
+    joint: np.ndarray | None = None
+    reach: np.ndarray | None = None
+
+
+@dataclass
+class TickUpdates:
+    """A tick's learning, its TD errors taken (`DistributedLearner.tick_updates`), to apply."""
+
+    graph: CommunicationGraph
+    tick: int
+    top: tuple[dict[str, Any], np.ndarray] | None = None
+    """The previous top-level choice and every agent's SMDP TD error of it."""
+    bottom: tuple[dict[str, Any], np.ndarray] | None = None
+    """The previous step and every agent's SARSA TD error of it."""
+
+
 class DistributedLearner(LinearLearner):
     """`distcgrl` (per-agent propositional weights) or `distrel` (relational, weights shared with
     the neighbours); see the module docs."""
@@ -220,7 +284,7 @@ class DistributedLearner(LinearLearner):
     batch_kernels = True
     """Whether the groups' max-plus (bottom and top level) and exploration draws run through the
     compiled batch kernels of `batched_selection` (`solve_groups`, `_solve_tier`,
-    `_solve_switch_groups`); False: `selection.solve_maxplus` and `selection.sample_feasible` group
+    `solve_switches`); False: `selection.solve_maxplus` and `selection.sample_feasible` group
     by group, the reference they equal (tests/ai/test_batched_distributed.py)."""
 
     def __init__(self, kind: str = "distcgrl", config: LearnerConfig | None = None, seed: int = 0):
@@ -282,26 +346,95 @@ class DistributedLearner(LinearLearner):
     # -- choosing --------------------------------------------------------------------------------
     def act(self, observation: dict[str, Any]) -> np.ndarray:
         decision = self.domain.decide(observation)
+        choice = self.begin_tick(decision, int(observation.get("tick", self.decisions)))
+        if choice.switch_plan is not None:
+            self.solve_switches([(self, choice.switch_plan)])
+        switches = self.settle_top(choice)
+        choice.joint, _, choice.reach = self.choose_joint(decision, choice.graph, switches, choice.epsilon)
+        self.apply_updates(self.tick_updates(choice))
+        return game_actions(decision, choice.joint)
+
+    # The phases of a tick (`act` runs them for one learner; `BatchedDistributedTrainer` runs each
+    # for all its lanes before the next, so that the kernels solve every lane's groups together):
+    # `begin_tick`, `solve_switches`, `settle_top`, `plan_groups`, `solve_groups`, `finish_groups`,
+    # `tick_updates` (the TD errors from the weights as they stand) and `apply_updates`.
+    def begin_tick(self, decision: Decision, tick: int) -> TickChoice:
+        """A tick's choice begins: the communication graph, and the top level's switch problems if
+        a new choice of switches is due (from the top weights as they stand)."""
         alive = np.ones(len(decision.units), dtype=bool) if decision.alive is None else np.asarray(decision.alive, bool)
         graph = communication_graph(decision.positions, alive, self.radius)
-        tick = int(observation.get("tick", self.decisions))
         self.network.begin(graph, tick)
         epsilon = self.config.epsilon_at(self.episode) if self.training else 0.0
-        switches = self._top_level(decision, graph) if self.two_level else None
-        joint, _, reach = self.choose_joint(decision, graph, switches, epsilon)
-        if self.training:
-            self._learn_bottom(self._step_record(decision, graph, joint, reach), terminal=False)
-            if self.relational and tick % self.config.share_every == 0:
-                self._share(graph)
+        choice = TickChoice(decision, graph, tick, epsilon)
+        if self.two_level and (self._top is None or self._top["age"] >= self.config.top_period):
+            psi = self._local_top(decision, graph)
+            choice.switch_plan = self._plan_switches(graph, psi)
+        return choice
+
+    def settle_top(self, choice: TickChoice) -> np.ndarray | None:
+        """Every agent's switches this tick (None without a top level): a new choice from the solved
+        switch problems (its exploration flips drawn; its SMDP update left to `tick_updates`), or
+        the current one kept another tick."""
+        if not self.two_level:
+            return None
+        plan = choice.switch_plan
+        if plan is not None:
+            switches, centred, agree = self._settle_switches(plan)
+            choice.new_top = {"psi": plan.psi, "centred": centred, "agree": agree, "alive": choice.graph.alive}
+            choice.previous_top = self._top
+            self._top = {"psi": plan.psi, "switches": switches, "centred": centred, "agree": agree,
+                         "alive": choice.graph.alive.copy(), "age": 0, "reward": np.zeros(len(plan.psi)),
+                         "discount": 1.0}
+        assert self._top is not None
+        self._top["age"] += 1
+        top_switches: np.ndarray = self._top["switches"]
+        return top_switches
+
+    def tick_updates(self, choice: TickChoice) -> TickUpdates:
+        """The tick's learning, its TD errors from the weights as they stand now (its updates are
+        made by `apply_updates`): the top level's SMDP error of the choice a new one replaces, and
+        the SARSA error of the previous step, whose place this tick's step takes."""
+        updates = TickUpdates(choice.graph, choice.tick)
+        if not self.training:
+            return updates
+        assert choice.joint is not None and choice.reach is not None
+        if choice.new_top is not None and choice.previous_top is not None:
+            updates.top = (choice.previous_top, self._top_delta(choice.previous_top, choice.new_top))
+        step = self._step_record(choice.decision, choice.graph, choice.joint, choice.reach)
+        updates.bottom = self._bottom_delta(step, terminal=False)
+        return updates
+
+    def apply_updates(self, updates: TickUpdates, bottom_scale: float = 1.0, top_scale: float = 1.0) -> None:
+        """A tick's updates (`tick_updates`), each step times its scale (below 1 when several lanes
+        update from the same weights: `ai.learners.batched.combined_step_cap`): the top level's,
+        the bottom level's, then `distrel`'s sharing every `share_every` ticks."""
+        if updates.top is not None:
+            previous, delta = updates.top
+            self._update_top(previous, delta if top_scale == 1.0 else delta * top_scale)
+        if updates.bottom is not None:
+            previous, delta = updates.bottom
+            self._update_bottom_agents(previous, delta if bottom_scale == 1.0 else delta * bottom_scale)
+        if self.training and self.relational and updates.tick % self.config.share_every == 0:
+            self._share(updates.graph)
         self.decisions += 1
         self.messages = self.network.total
-        return game_actions(decision, joint)
 
     def choose_joint(self, decision: Decision, graph: CommunicationGraph, switches: np.ndarray | None,
                      epsilon: float) -> tuple[np.ndarray, list[ConstraintInstance], np.ndarray]:
         """The joint action, the constraint instances it was chosen under, and the coordination
         edges (indices into ``decision.edges``) whose agents could talk.  Each group of the
         communication graph chooses by itself, from its agents' weights only."""
+        plan = self.plan_groups(decision, graph, switches, epsilon)
+        if self.batch_kernels:
+            self.solve_groups([(self, group, plan.mask, plan.q_unary) for group in plan.groups],
+                              self.config.maxplus_iterations)
+        joint, applied = self.finish_groups(plan)
+        return joint, applied, plan.reach
+
+    def plan_groups(self, decision: Decision, graph: CommunicationGraph, switches: np.ndarray | None,
+                    epsilon: float) -> GroupsPlan:
+        """The groups' problems (payoffs from the bottom weights as they stand, their halves
+        exchanged), the constraint instances in force and each group's exploration draw."""
         self.network.begin(graph, self.network.tick)
         w = self.weights
         mask = np.asarray(decision.mask, dtype=bool)
@@ -316,8 +449,6 @@ class DistributedLearner(LinearLearner):
             payoff = np.einsum("eabk,ek->eab", table, own) + np.einsum("eabk,ek->eab", table, other)
             self.network.exchange("half", edges[reach])
         active = self._instances_on(decision.constraints, switches, graph)
-        joint = np.array([int(np.argmax(row)) for row in mask], dtype=np.int64)  # the dead: their only action
-        applied: list[ConstraintInstance] = []
         group_of = {agent: g for g, members in enumerate(graph.groups) for agent in members}
         reach_group = [group_of[i] for i in edges[reach, 0].tolist()]
         groups = []
@@ -327,15 +458,21 @@ class DistributedLearner(LinearLearner):
                                       payoff[mine], [c for c in active if group_of.get(int(c.agents[0])) == g]))
         for group in groups:  # each group's leader draws first, as in `_solve_group`
             group.explore = bool(epsilon) and self._agent_rngs[group.members[0]].random() < epsilon
-        if self.batch_kernels:
-            self.solve_groups([(self, group, mask, q_unary) for group in groups], self.config.maxplus_iterations)
-        for group in groups:
+        return GroupsPlan(mask, q_unary, reach, groups)
+
+    def finish_groups(self, plan: GroupsPlan) -> tuple[np.ndarray, list[ConstraintInstance]]:
+        """The joint action of a planned tick (its groups solved ahead by `solve_groups`, or here)
+        and the instances it was chosen under; the groups announce their actions."""
+        mask, q_unary = plan.mask, plan.q_unary
+        joint = np.array([int(np.argmax(row)) for row in mask], dtype=np.int64)  # the dead: their only action
+        applied: list[ConstraintInstance] = []
+        for group in plan.groups:
             chosen, used = self._solve_group(group, mask, q_unary)
             joint[group.members] = chosen
             applied += used
             if len(group.edges):
                 self.network.exchange("action", group.edges)
-        return joint, applied, reach
+        return joint, applied
 
     @staticmethod
     def _instances_on(instances: list[ConstraintInstance], switches: np.ndarray | None,
@@ -452,18 +589,6 @@ class DistributedLearner(LinearLearner):
         return chosen
 
     # -- the top level ---------------------------------------------------------------------------
-    def _top_level(self, decision: Decision, graph: CommunicationGraph) -> np.ndarray:
-        """Every agent's constraint switches (N, C): kept `top_period` ticks, then chosen again."""
-        if self._top is None or self._top["age"] >= self.config.top_period:
-            psi = self._local_top(decision, graph)
-            switches, centred, agree = self._choose_switches_among_neighbours(graph, psi)
-            if self.training:
-                self._learn_top({"psi": psi, "centred": centred, "agree": agree, "alive": graph.alive}, terminal=False)
-            self._top = {"psi": psi, "switches": switches, "centred": centred, "agree": agree,
-                         "alive": graph.alive.copy(), "age": 0, "reward": np.zeros(len(psi)), "discount": 1.0}
-        self._top["age"] += 1
-        return self._top["switches"]
-
     def _local_top(self, decision: Decision, graph: CommunicationGraph) -> np.ndarray:
         n, kt = len(decision.units), len(decision.top)
         psi = np.zeros((n, len(self.top_feature_names())))
@@ -480,6 +605,13 @@ class DistributedLearner(LinearLearner):
         that the agent's policy turns them on) and, for pair switches, the share of the agent's
         neighbours that switched them on.  Unary switches: each agent alone; pair switches:
         max-plus in each group, over its links."""
+        plan = self._plan_switches(graph, psi)
+        self.solve_switches([(self, plan)])
+        return self._settle_switches(plan)
+
+    def _plan_switches(self, graph: CommunicationGraph, psi: np.ndarray) -> SwitchPlan:
+        """A choice of switches up to its groups' max-plus: the unary switches (each agent alone,
+        from the top weights as they stand) and every group's switch problem."""
         kinds = np.array(self.domain.constraint_kinds)
         pair_cc = np.flatnonzero(kinds == "pair")
         values = np.einsum("nck,nk->nc", self.weights["top"][:, 1:], psi)     # (N, C)
@@ -490,8 +622,15 @@ class DistributedLearner(LinearLearner):
         groups = [list(members) for members in graph.groups if len(members) >= 2 and len(pair_cc)]
         group_links = [[(i, j) for i, j in graph.links.tolist() if i in members] for members in groups]
         tables = [np.stack([(bits * (half[i] + half[j])) @ bits.T for i, j in links]) for links in group_links]
-        solved = self._solve_switch_groups(groups, group_links, tables, SWITCH_ON_TIE * bits.sum(axis=1))
-        for members, links, (chosen, rounds) in zip(groups, group_links, solved):
+        return SwitchPlan(graph, psi, switches, pair_cc, bits, groups, group_links, tables,
+                          SWITCH_ON_TIE * bits.sum(axis=1))
+
+    def _settle_switches(self, plan: SwitchPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_choose_switches_among_neighbours`'s result from a solved plan: the groups' messages,
+        the exploration flips, the centred indicators and the neighbours' agreement."""
+        graph, switches, pair_cc, bits = plan.graph, plan.switches, plan.pair_cc, plan.bits
+        kinds = self.domain.constraint_kinds
+        for members, links, (chosen, rounds) in zip(plan.groups, plan.group_links, plan.solved):
             self.network.exchange("top_half", links)
             self.network.exchange("top_maxplus", links, rounds)
             for k, agent in enumerate(members):
@@ -515,42 +654,44 @@ class DistributedLearner(LinearLearner):
                 agree[agent, pair_cc] = switches[list(near)][:, pair_cc].mean(axis=0)
         return switches, centred, agree
 
-    def _solve_switch_groups(self, groups: list[list[int]], group_links: list[list[tuple[int, int]]],
-                             tables: list[np.ndarray], unary: np.ndarray) -> list[tuple[np.ndarray, int]]:
-        """Each group's pair switches by max-plus over its links (the same `unary` payoff for every
-        agent, `tables` per link), drawing from its leader's generator: the joint of switch patterns
-        and the rounds of messages it took (`solve_maxplus`'s sweeps, polishing passes and fallback).
-        Every group of one size in one call of the compiled batch kernel (`batch_kernels`), each
-        exactly as `solve_maxplus` alone."""
-        solved: list[tuple[np.ndarray, int]] = [(np.zeros(0, dtype=np.int64), 0)] * len(groups)
-        by_size: dict[int, list[tuple[int, batched_selection.LaneProblem]]] = {}
-        for g, (members, links, table) in enumerate(zip(groups, group_links, tables)):
-            leader = self._agent_rngs[members[0]]
-            if not self.batch_kernels:
-                stats = dict.fromkeys(batched_selection.STATS, 0)
-                chosen, _ = selection.solve_maxplus(self._switch_problem(members, links, table, unary), leader,
-                                                    iterations=self.config.maxplus_iterations, stats=stats)
-                assert chosen is not None  # no constraint: max-plus always finds a joint action
-                solved[g] = (chosen, sum(stats.values()))
-                continue
-            local = {agent: k for k, agent in enumerate(members)}
-            pairs = np.array([[local[i], local[j]] for i, j in links], dtype=np.int64)
-            by_size.setdefault(len(members), []).append((g, batched_selection.LaneProblem(
-                np.tile(unary, (len(members), 1)), pairs[:, 0].copy(), pairs[:, 1].copy(), table,
-                np.zeros(len(links), dtype=bool), leader, partial(self._switch_problem, members, links, table, unary))))
-        for jobs in by_size.values():
+    @staticmethod
+    def solve_switches(plans: list[tuple[DistributedLearner, SwitchPlan]]) -> None:
+        """Each plan's groups' pair switches by max-plus over their links (the same unary payoff for
+        every agent, a table per link), drawing from the group leader's generator: the joint of
+        switch patterns and the rounds of messages it took (`solve_maxplus`'s sweeps, polishing
+        passes and fallback), into ``plan.solved``.  Every group of one size (of all the plans:
+        several learners' may come together) in one call of the compiled batch kernel
+        (`batch_kernels`), each exactly as `solve_maxplus` alone."""
+        by_size: dict[tuple[int, int], list[tuple[SwitchPlan, int, batched_selection.LaneProblem]]] = {}
+        for learner, plan in plans:
+            plan.solved = [(np.zeros(0, dtype=np.int64), 0)] * len(plan.groups)
+            iterations = learner.config.maxplus_iterations
+            for g, (members, links, table) in enumerate(zip(plan.groups, plan.group_links, plan.tables)):
+                leader = learner._agent_rngs[members[0]]
+                if not learner.batch_kernels:
+                    stats = dict.fromkeys(batched_selection.STATS, 0)
+                    chosen, _ = selection.solve_maxplus(learner._switch_problem(members, links, table, plan.unary),
+                                                        leader, iterations=iterations, stats=stats)
+                    assert chosen is not None  # no constraint: max-plus always finds a joint action
+                    plan.solved[g] = (chosen, sum(stats.values()))
+                    continue
+                local = {agent: k for k, agent in enumerate(members)}
+                pairs = np.array([[local[i], local[j]] for i, j in links], dtype=np.int64)
+                by_size.setdefault((len(members), iterations), []).append((plan, g, batched_selection.LaneProblem(
+                    np.tile(plan.unary, (len(members), 1)), pairs[:, 0].copy(), pairs[:, 1].copy(), table,
+                    np.zeros(len(links), dtype=bool), leader,
+                    partial(learner._switch_problem, members, links, table, plan.unary))))
+        for (_, iterations), jobs in by_size.items():
             counts = np.zeros((len(jobs), len(batched_selection.STATS)), dtype=np.int64)
-            found = batched_selection.solve_lanes([problem for _, problem in jobs], self.config.maxplus_iterations,
-                                                  stats=counts)
-            for (g, _), chosen, rounds in zip(jobs, found, counts.sum(axis=1).tolist()):
+            found = batched_selection.solve_lanes([problem for _, _, problem in jobs], iterations, stats=counts)
+            for (plan, g, _), chosen, rounds in zip(jobs, found, counts.sum(axis=1).tolist()):
                 assert chosen is not None
-                solved[g] = (chosen, int(rounds))
-        return solved
+                plan.solved[g] = (chosen, int(rounds))
 
     @staticmethod
     def _switch_problem(members: list[int], links: list[tuple[int, int]], table: np.ndarray,
                         unary: np.ndarray) -> selection.CoordinationProblem:
-        """A group's switch problem for `solve_maxplus` (see `_solve_switch_groups`)."""
+        """A group's switch problem for `solve_maxplus` (see `solve_switches`)."""
         local = {agent: k for k, agent in enumerate(members)}
         return selection.CoordinationProblem(n_actions=[len(unary)] * len(members), unary=[unary] * len(members),
                                              edges={(local[i], local[j]): t for (i, j), t in zip(links, table)})
@@ -571,8 +712,17 @@ class DistributedLearner(LinearLearner):
         previous = self._top
         if previous is None:
             return
-        after = np.zeros(len(previous["psi"])) if terminal else self._top_values(choice) * choice["alive"]
-        delta = previous["reward"] + previous["discount"] * after - self._top_values(previous)
+        self._update_top(previous, self._top_delta(previous, None if terminal else choice))
+
+    def _top_delta(self, previous: dict[str, Any], choice: dict[str, Any] | None) -> np.ndarray:
+        """Every agent's SMDP TD error of its `previous` top-level choice, followed by `choice`
+        (None: the end), from the top weights as they stand."""
+        after = np.zeros(len(previous["psi"])) if choice is None else self._top_values(choice) * choice["alive"]
+        delta: np.ndarray = previous["reward"] + previous["discount"] * after - self._top_values(previous)
+        return delta
+
+    def _update_top(self, previous: dict[str, Any], delta: np.ndarray) -> None:
+        """Every agent's normalised top-level step of its `previous` choice for its TD error `delta`."""
         coef = self._top_coefficients(previous["centred"], previous["agree"])
         psi = previous["psi"]
         step = self.config.alpha_top * delta / ((coef ** 2).sum(axis=1) * (psi ** 2).sum(axis=1) + 1.0)
@@ -606,13 +756,22 @@ class DistributedLearner(LinearLearner):
 
     def _learn_bottom(self, step: dict[str, Any] | None, terminal: bool) -> None:
         """Agent-based SARSA(0) for the previous step, now that the next one (or the end) is known."""
+        learned = self._bottom_delta(step, terminal)
+        if learned is not None:
+            self._update_bottom_agents(*learned)
+
+    def _bottom_delta(self, step: dict[str, Any] | None, terminal: bool
+                      ) -> tuple[dict[str, Any], np.ndarray] | None:
+        """The previous step and every agent's SARSA TD error of it (None: no previous step), from
+        the weights as they stand, its rewards taken; `step` becomes the pending one."""
         previous = self._pending
         rewards, self._rewards = self._rewards, np.zeros_like(self._rewards)
-        if previous is not None:
-            after = np.zeros(len(rewards)) if terminal else self._agent_values(step) * step["alive"]
-            delta = (rewards + self.config.gamma * after - self._agent_values(previous)) * previous["alive"]
-            self._update_bottom_agents(previous, delta)
         self._pending = None if terminal else step
+        if previous is None:
+            return None
+        after = np.zeros(len(rewards)) if terminal or step is None else self._agent_values(step) * step["alive"]
+        delta = (rewards + self.config.gamma * after - self._agent_values(previous)) * previous["alive"]
+        return previous, delta
 
     def _update_bottom_agents(self, step: dict[str, Any], delta: np.ndarray) -> None:
         w = self.weights
