@@ -5,6 +5,7 @@ lanes are the match loop's."""
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 from pathlib import Path
@@ -13,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ai.learners.batched import BATCHED_OPPONENTS, check_envs
+from ai.learners.batched import BATCHED_OPPONENTS, _sanitized, check_envs
 from ai.learners.batched_distributed import BatchedDistributedTrainer, batched_trainer
 from ai.learners.config import LearnerConfig
 from ai.learners.distributed import DistributedLearner, load_learner, make_learner
@@ -120,6 +121,81 @@ def test_several_lanes_are_a_function_of_seed_and_lane_count(kind, game, scenari
     assert first.weights is not None and other.weights is not None
     assert any(not np.array_equal(first.weights[k], other.weights[k]) for k in first.weights), \
         "the lane count changes the update order"
+
+
+def _copy_lane(lane: Any) -> DistributedLearner:
+    """A copy of a lane's learner as it stands (its weights copied too), taking decisions as the lane does."""
+    given = lane.domain  # the batch hands the lane its decisions (`batched._GivenDecisions`)
+    lane.domain = given.inner
+    try:
+        twin = copy.deepcopy(lane)
+    finally:
+        lane.domain = given
+    twin.domain = type(given)(twin.domain)
+    assert isinstance(twin, DistributedLearner)
+    return twin
+
+
+@pytest.mark.parametrize("kind", ["distcgrl", "distrel"])
+def test_several_lanes_choose_and_learn_from_the_weights_of_the_start_of_the_tick(kind):
+    """Two lanes: at every tick, lane 1's joint action and messages are those its learner makes
+    alone from a copy of the weights before lane 0's updates, and (distcgrl: no sharing) the
+    weights after the tick are the start's plus each lane's own update from them; one learner
+    playing the lanes in turn (lane 1 after lane 0's updates) would choose and learn otherwise."""
+    learner = make_learner(kind, LearnerConfig(alpha=0.5), seed=0)  # large steps: choices that move
+    assert isinstance(learner, DistributedLearner) and learner.config.alpha * 2 <= 1  # no step cap with 2 lanes
+    trainer = batched_trainer("rts", "10v10", learner, "aggressive", 2, {"max_ticks": 80})
+    trainer.play([(0, 38), (1, 39)])  # weights that are not the prior's
+    assert isinstance(trainer, BatchedDistributedTrainer) and trainer.features is not None
+    features, real_act = trainer.features, trainer._act
+    made: list[Any] = []
+    recorded = features.decisions
+    features.decisions = lambda playing: made.append(recorded(playing)) or made[-1]  # type: ignore[method-assign]
+    ticks = other_choice = other_learning = 0
+
+    def act_and_check(playing: list[int], joint: np.ndarray) -> None:
+        nonlocal ticks, other_choice, other_learning
+        if playing != [0, 1]:
+            return real_act(playing, joint)
+        start = {key: w.copy() for key, w in learner.weights.items()}
+        alone_0, alone_1, after_0 = (_copy_lane(trainer.lanes[k]) for k in (0, 1, 1))
+        tick = int(trainer.batch.tick[1])
+        real_act(playing, joint)
+        decisions = copy.deepcopy(made[-1])
+        own = trainer.units[0]
+
+        def alone(lane: DistributedLearner, decision: Any) -> list[int]:
+            lane.domain.given = decision
+            return _sanitized(lane.act({"tick": tick}), own, 0)
+
+        alone(alone_0, copy.deepcopy(decisions[0]))
+        assert alone(alone_1, copy.deepcopy(decisions[1])) == joint[1, trainer._own].tolist()
+        assert alone_1.network.by_kind == trainer.lanes[1].network.by_kind
+        after_0.weights = {key: w.copy() for key, w in alone_0.weights.items()}  # lane 0's updates made
+        other_choice += alone(after_0, decisions[1]) != joint[1, trainer._own].tolist()
+        ticks += 1
+        if kind == "distcgrl":
+            for key, w in learner.weights.items():
+                expected = start[key] + (alone_0.weights[key] - start[key]) + (alone_1.weights[key] - start[key])
+                assert np.allclose(w, expected, rtol=0, atol=1e-12), f"{key}: not the start's plus each lane's update"
+                other_learning += not np.allclose(w, after_0.weights[key], rtol=0, atol=1e-9)
+
+    trainer._act = act_and_check  # type: ignore[method-assign]
+    trainer.play([(0, 40), (1, 41)])
+    assert ticks > 20
+    assert other_choice > 0, "lane 0's updates never changed lane 1's choice: the test would not tell"
+    assert kind != "distcgrl" or other_learning > 0
+
+
+def test_several_lanes_selection_in_the_batch_kernels_equals_the_python_reference(monkeypatch):
+    """Every lane's groups solved together in the batch kernels (bottom and top level) are, lane
+    by lane, `solve_maxplus` and `sample_feasible` group by group: the same weights and messages."""
+    fast = _lanes_run("distcgrl", 3)
+    monkeypatch.setattr(DistributedLearner, "batch_kernels", False)
+    reference = _lanes_run("distcgrl", 3)
+    _assert_same_weights(fast, reference)
+    assert fast.network.by_kind == reference.network.by_kind
+    assert min(fast.network.by_kind[kind] for kind in ("maxplus", "top_maxplus", "explore")) > 0
 
 
 @pytest.mark.parametrize("game, scenario, kind, opponent", [
