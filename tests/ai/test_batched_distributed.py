@@ -18,7 +18,7 @@ from ai.learners.batched import BATCHED_OPPONENTS, _sanitized, check_envs
 from ai.learners.batched_distributed import BatchedDistributedTrainer, batched_trainer
 from ai.learners.config import LearnerConfig
 from ai.learners.distributed import DistributedLearner, load_learner, make_learner
-from ai.learners.train import TrainSetup, _match, side_overrides
+from ai.learners.train import TrainSetup, _match, side_overrides, train
 from arena.cli import main
 from arena.games import ArenaError
 
@@ -274,7 +274,8 @@ def test_arena_experiment_envs_trains_a_distributed_setting_end_to_end(tmp_path)
 @pytest.mark.slow
 def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_kernels_too(tmp_path):
     """Without numba (`ARENA_BATCH_PURE=1`) the batch's engine, features and max-plus kernel run as plain
-    Python: the same weights, and the same as `solve_maxplus` group by group."""
+    Python: the same weights, and the same as `solve_maxplus` group by group; on three lanes too,
+    whose weights are the compiled kernels' three lanes'."""
     import os
     import subprocess
     import sys
@@ -296,9 +297,21 @@ def test_one_lane_equals_the_per_lane_loop_on_the_interpreted_kernels_too(tmp_pa
         "        w.append(load_learner(out / game / name / 'team.npz').weights)\n"
         "    assert all(np.array_equal(w[0][k], x[k]) for x in w[1:] for k in w[0]), f'{game}: weights differ'\n"
         "    assert np.abs(w[0]['unary']).sum() > 0, f'{game}: nothing learned'\n"
+        "    w = []\n"
+        "    for name, kernel in (('lanes', True), ('lanes-reference', False)):\n"
+        "        DistributedLearner.batch_kernels = kernel\n"
+        "        train(TrainSetup(game, scenario, 'distcgrl', 'aggressive', 4, 5, out / game / name, eval_matches=0,\n"
+        "                         max_ticks=100, envs=3))\n"
+        "        w.append(load_learner(out / game / name / 'team.npz').weights)\n"
+        "    assert all(np.array_equal(w[0][k], w[1][k]) for k in w[0]), f'{game}: lanes differ from the reference'\n"
         "print('same')\n"
     )
     root = Path(__file__).resolve().parents[2]
     done = subprocess.run([sys.executable, "-c", probe, str(tmp_path)], cwd=root, capture_output=True, text=True,
                           env={**os.environ, "ARENA_BATCH_PURE": "1"}, timeout=300)
     assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]
+    for game, scenario in (("rts", "10v10"), ("soccer", "8v8")):
+        train(TrainSetup(game, scenario, "distcgrl", "aggressive", 4, 5, tmp_path / game / "compiled", eval_matches=0,
+                         max_ticks=100, envs=3))
+        _assert_same_weights(load_learner(tmp_path / game / "compiled" / "team.npz"),
+                             load_learner(tmp_path / game / "lanes" / "team.npz"))
