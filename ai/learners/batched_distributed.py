@@ -75,7 +75,7 @@ import numpy as np
 
 from ai.learners import batched_features, batched_soccer
 from ai.learners.batched import BatchedTrainer, LaneTrainer, _sanitized, combined_step_cap
-from ai.learners.distributed import DistributedLearner, Network
+from ai.learners.distributed import DistributedLearner, Network, communication_graphs
 from ai.learners.domain import game_actions
 from ai.learners.linear import LinearLearner
 from arena.games.base import ArenaError
@@ -126,7 +126,11 @@ class BatchedDistributedTrainer(LaneTrainer):
         else:
             decisions = [lane.domain.decide(self._observe(k, side)) for k, lane in zip(playing, lanes)]
         ticks = self.batch.tick.tolist()
-        choices = [lane.begin_tick(decision, int(ticks[k])) for k, lane, decision in zip(playing, lanes, decisions)]
+        graphs = communication_graphs(np.stack([np.asarray(d.positions, dtype=np.float64) for d in decisions]),
+                                      np.stack([lane.alive_of(d) for lane, d in zip(lanes, decisions)]),
+                                      lanes[0].radius)
+        choices = [lane.begin_tick(decision, int(ticks[k]), graph)
+                   for k, lane, decision, graph in zip(playing, lanes, decisions, graphs)]
         DistributedLearner.solve_switches([(lane, choice.switch_plan) for lane, choice in zip(lanes, choices)
                                            if choice.switch_plan is not None])
         plans = [lane.plan_groups(choice.decision, choice.graph, lane.settle_top(choice), choice.epsilon)

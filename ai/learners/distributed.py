@@ -116,17 +116,35 @@ def communication_graph(positions: np.ndarray, alive: np.ndarray, radius: float)
     n = len(alive)
     if positions.shape != (n, 2):
         raise ValueError(f"positions: shape {positions.shape}, expected ({n}, 2)")
-    live = np.flatnonzero(alive)
-    offset = positions[live][:, None, :] - positions[live][None, :, :]
-    gap = np.hypot(offset[..., 0], offset[..., 1])
-    a, b = np.nonzero(np.triu(gap <= radius, k=1))
-    links = np.stack([live[a], live[b]], axis=1).reshape(-1, 2).astype(np.int64)
+    return communication_graphs(positions[None], alive[None], radius)[0]
+
+
+def communication_graphs(positions: np.ndarray, alive: np.ndarray, radius: float) -> list[CommunicationGraph]:
+    """`communication_graph` of several lanes at once, (L, N, 2) positions and (L, N) alive: the
+    distances of all lanes in one pass of numpy, then each lane's neighbours and groups."""
+    alive = np.asarray(alive, dtype=bool)
+    positions = np.asarray(positions, dtype=np.float64)
+    lanes, n = alive.shape
+    if positions.shape != (lanes, n, 2):
+        raise ValueError(f"positions: shape {positions.shape}, expected ({lanes}, {n}, 2)")
+    offset = positions[:, :, None, :] - positions[:, None, :, :]
+    near = np.hypot(offset[..., 0], offset[..., 1]) <= radius
+    near &= alive[:, :, None] & alive[:, None, :]
+    lane, a, b = np.nonzero(np.triu(near, k=1))  # per lane, (i, j) in order: the links sorted
+    links = np.stack([a, b], axis=1).astype(np.int64)
+    starts = np.searchsorted(lane, np.arange(lanes + 1)).tolist()
+    return [_graph(links[starts[k]:starts[k + 1]], alive[k]) for k in range(lanes)]
+
+
+def _graph(links: np.ndarray, alive: np.ndarray) -> CommunicationGraph:
+    """The graph of one lane's sorted `links` among its live agents: neighbours and groups."""
+    n = len(alive)
     neighbours: list[list[int]] = [[] for _ in range(n)]
     for i, j in links.tolist():
         neighbours[i].append(j)
         neighbours[j].append(i)
     groups, seen = [], set()
-    for start in live.tolist():
+    for start in np.flatnonzero(alive).tolist():
         if start in seen:
             continue
         seen.add(start)
@@ -206,6 +224,8 @@ class GroupChoice:
 
     def local(self, instances: list[ConstraintInstance]) -> tuple[np.ndarray, list[ConstraintInstance]]:
         """Its edges and `instances` in its own agent indices (0 .. len(members) - 1)."""
+        if self.members[-1] == len(self.members) - 1:  # (sorted, distinct) agents 0 .. n - 1: their own indices
+            return self.edges.astype(np.int64).reshape(-1, 2), list(instances)
         index = {agent: k for k, agent in enumerate(self.members)}
         edges = np.searchsorted(self.members, self.edges).astype(np.int64)  # the members are sorted
         remapped = [ConstraintInstance(c.cc, c.kind, tuple(index[int(a)] for a in c.agents), c.allowed)
@@ -358,11 +378,12 @@ class DistributedLearner(LinearLearner):
     # for all its lanes before the next, so that the kernels solve every lane's groups together):
     # `begin_tick`, `solve_switches`, `settle_top`, `plan_groups`, `solve_groups`, `finish_groups`,
     # `tick_updates` (the TD errors from the weights as they stand) and `apply_updates`.
-    def begin_tick(self, decision: Decision, tick: int) -> TickChoice:
-        """A tick's choice begins: the communication graph, and the top level's switch problems if
-        a new choice of switches is due (from the top weights as they stand)."""
-        alive = np.ones(len(decision.units), dtype=bool) if decision.alive is None else np.asarray(decision.alive, bool)
-        graph = communication_graph(decision.positions, alive, self.radius)
+    def begin_tick(self, decision: Decision, tick: int, graph: CommunicationGraph | None = None) -> TickChoice:
+        """A tick's choice begins: the communication graph (unless given: `communication_graphs`
+        of several lanes), and the top level's switch problems if a new choice of switches is due
+        (from the top weights as they stand)."""
+        if graph is None:
+            graph = communication_graph(decision.positions, self.alive_of(decision), self.radius)
         self.network.begin(graph, tick)
         epsilon = self.config.epsilon_at(self.episode) if self.training else 0.0
         choice = TickChoice(decision, graph, tick, epsilon)
@@ -370,6 +391,11 @@ class DistributedLearner(LinearLearner):
             psi = self._local_top(decision, graph)
             choice.switch_plan = self._plan_switches(graph, psi)
         return choice
+
+    @staticmethod
+    def alive_of(decision: Decision) -> np.ndarray:
+        """Which of a decision's agents are alive (all, when it does not say)."""
+        return np.ones(len(decision.units), dtype=bool) if decision.alive is None else np.asarray(decision.alive, bool)
 
     def settle_top(self, choice: TickChoice) -> np.ndarray | None:
         """Every agent's switches this tick (None without a top level): a new choice from the solved
