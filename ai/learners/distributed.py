@@ -520,26 +520,31 @@ class DistributedLearner(LinearLearner):
                      iterations: int) -> None:
         """Solve ahead, in one compiled call per group size, the max-plus under all its instances of
         every (learner, group, mask, q_unary) whose group neither explores nor is alone and whose
-        problem the kernel takes (`batched_selection.lane_problem`): each draws from its leader's
-        generator exactly as `solve_maxplus` would, so `_solve_group` then goes on as if it had
-        solved it itself (`GroupChoice.solved`).  Groups of several learners (of one config, `iterations`
-        their max-plus sweeps) may come together."""
-        by_size: dict[int, list[tuple[GroupChoice, batched_selection.LaneProblem]]] = {}
+        problem the kernel takes (no group constraint; its edges sorted, none repeated, as
+        `batched_selection.lane_problem` requires): each draws from its leader's generator exactly
+        as `solve_maxplus` would, so `_solve_group` then goes on as if it had solved it itself
+        (`GroupChoice.solved`).  Groups of several learners (of one config, `iterations` their
+        max-plus sweeps) may come together; their problems are built together (`_group_batch`)."""
+        by_size: dict[tuple[int, int], list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]]] = {}
         for learner, group, mask, q_unary in choices:
-            if group.explore or group.alone:
+            if not (group.explore or group.alone):
+                by_size.setdefault((len(group.members), learner.domain.min_choices), []).append(
+                    (learner, group, mask, q_unary))
+        for (_, min_choices), jobs in by_size.items():
+            built = _group_batch(jobs, min_choices)
+            if built is None:
                 continue
-            members = group.members
-            edges, remapped = group.local(group.instances)
-            problem = batched_selection.lane_problem(mask[members], q_unary[members], edges, group.payoff, remapped,
-                                                     learner.domain.min_choices, learner._agent_rngs[members[0]])
-            if problem is not None:
-                by_size.setdefault(len(members), []).append((group, problem))
-        for jobs in by_size.values():
-            stats = np.zeros((len(jobs), len(batched_selection.STATS)), dtype=np.int64)
-            found = batched_selection.solve_lanes([problem for _, problem in jobs], iterations, stats=stats)
-            for (group, problem), joint, rounds in zip(jobs, found, stats.sum(axis=1).tolist()):
+            batch, solvable = built
+            rngs = [learner._agent_rngs[group.members[0]] for learner, group, _, _ in solvable]
+            stats = np.zeros((len(solvable), len(batched_selection.STATS)), dtype=np.int64)
+            found = batched_selection.solve_batch(batch, rngs, partial(_group_problem, solvable, min_choices),
+                                                  iterations, stats=stats)
+            starts = batch.edge_start.tolist()
+            for r, ((_, group, _, _), joint, rounds) in enumerate(zip(solvable, found, stats.sum(axis=1).tolist())):
                 members = np.asarray(group.members, dtype=np.int64)
-                group.solved = (joint, np.stack([members[problem.pi], members[problem.pj]], axis=1), int(rounds))
+                pairs = np.stack([members[batch.pi[starts[r]:starts[r + 1]]], members[batch.pj[starts[r]:starts[r + 1]]]],
+                                 axis=1)
+                group.solved = (joint, pairs, int(rounds))
 
     def _solve_group(self, group: GroupChoice, mask: np.ndarray, q_unary: np.ndarray
                      ) -> tuple[np.ndarray, list[ConstraintInstance]]:
@@ -855,6 +860,90 @@ class DistributedLearner(LinearLearner):
         local = {"top_features": list(self.top_feature_names()), "messages_per_tick":
                  round(self.network.total / max(1, self.decisions), 3)}
         super().save(path, extra={"distributed": local, **(extra or {})})
+
+
+def _group_batch(jobs: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]], min_choices: int,
+                 ) -> tuple[batched_selection.ProblemBatch, list[tuple[DistributedLearner, GroupChoice, np.ndarray,
+                                                                        np.ndarray]]] | None:
+    """The kernel's problems of groups of one size (each `batched_selection.lane_problem` of the
+    group under all its instances: the same masks, edges and constraint tables), built with numpy
+    over all of them, and the groups they are (those the kernel takes, in order; None: none)."""
+    n = len(jobs[0][1].members)
+    solvable, unary, pair, edges = [], [], [], []
+    for learner, group, mask, q_unary in jobs:
+        members = group.members
+        local = None if members[-1] == n - 1 else {agent: k for k, agent in enumerate(members)}
+        g = len(solvable)
+        mine_unary, mine_pair = [], []
+        for c in group.instances:
+            agents = [int(a) for a in c.agents] if local is None else [local[int(a)] for a in c.agents]
+            if c.kind == "unary":
+                mine_unary.append((g, agents[0], c.cc, c.allowed))
+            elif len(agents) != 2:
+                break  # a group constraint: `solve_maxplus` alone takes it
+            else:
+                mine_pair.append((g, agents[0], agents[1], c.allowed))
+        else:
+            local_edges = group.edges if local is None else np.searchsorted(members, group.edges)
+            codes = (local_edges[:, 0] * n + local_edges[:, 1]).tolist() if len(local_edges) else []
+            if (len(local_edges) and (local_edges[:, 0] >= local_edges[:, 1]).any()) or len(set(codes)) != len(codes):
+                continue  # edges the kernel's canonical form does not take
+            solvable.append((learner, group, mask, q_unary))
+            unary += mine_unary
+            pair += mine_pair
+            edges.append(np.asarray(codes, dtype=np.int64) + g * n * n)
+    if not solvable:
+        return None
+    count = len(solvable)
+    masks = np.stack([mask[group.members] for _, group, mask, _ in solvable]).astype(bool)     # (G, n, A)
+    values = np.stack([q_unary[group.members] for _, group, _, q_unary in solvable])          # (G, n, A)
+    actions = masks.shape[2]
+    if unary:
+        # Each agent's unary instances in constraint order, the k-th of every agent in one pass.
+        g_of, agent, cc = (np.array(column, dtype=np.int64) for column in list(zip(*unary))[:3])
+        allowed = np.stack([np.asarray(c[3], dtype=bool) for c in unary])
+        order = np.lexsort((np.arange(len(unary)), cc, agent, g_of))
+        row = (g_of * n + agent)[order]
+        first = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+        rank = np.arange(len(row)) - np.repeat(first, np.diff(np.r_[first, len(row)]))
+        flat = masks.reshape(count * n, actions)
+        for k in range(int(rank.max()) + 1):
+            at = order[rank == k]
+            rows = row[rank == k]
+            current = flat[rows]
+            narrowed = current & allowed[at]
+            kept = (narrowed.sum(axis=1) >= np.minimum(min_choices, current.sum(axis=1))) & narrowed.any(axis=1)
+            flat[rows[kept]] = narrowed[kept]
+    edge_codes = np.concatenate(edges)
+    pair_codes = np.zeros(0, dtype=np.int64)
+    if pair:
+        g_of, i, j = (np.array(column, dtype=np.int64) for column in list(zip(*pair))[:3])
+        tables = np.stack([np.asarray(c[3], dtype=bool) for c in pair])
+        swap = i > j
+        tables[swap] = tables[swap].transpose(0, 2, 1)
+        pair_codes = g_of * n * n + np.minimum(i, j) * n + np.maximum(i, j)
+    keys = np.unique(np.concatenate([edge_codes, pair_codes]))     # per group, its pairs (i < j) sorted
+    F = np.zeros((len(keys), actions, actions))
+    F[np.searchsorted(keys, edge_codes)] = np.concatenate([group.payoff for _, group, _, _ in solvable])
+    constrained = np.zeros(len(keys), dtype=bool)
+    if pair:
+        allowed_pairs = np.ones((len(keys), actions, actions), dtype=bool)
+        np.logical_and.at(allowed_pairs, np.searchsorted(keys, pair_codes), tables)
+        constrained = ~allowed_pairs.all(axis=(1, 2))
+        F[~allowed_pairs] = batched_selection.NEG_INF
+    U0 = np.where(masks, values, batched_selection.NEG_INF)
+    edge_start = np.searchsorted(keys // (n * n), np.arange(count + 1)).astype(np.int64)
+    within = keys % (n * n)
+    batch = batched_selection.ProblemBatch(U0, np.isfinite(U0), edge_start, within // n, within % n, F, constrained)
+    return batch, solvable
+
+
+def _group_problem(solvable: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]], min_choices: int,
+                   r: int) -> selection.CoordinationProblem:
+    """The r-th solvable group's `CoordinationProblem` (for `solve_maxplus`, when it takes over)."""
+    _, group, mask, q_unary = solvable[r]
+    edges, remapped = group.local(group.instances)
+    return problem_from(mask[group.members], q_unary[group.members], edges, group.payoff, remapped, min_choices)
 
 
 def make_learner(kind: str, config: LearnerConfig | None = None, seed: int = 0) -> LinearLearner:
