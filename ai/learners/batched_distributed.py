@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 
 from ai.learners import batched_features, batched_soccer
-from ai.learners.batched import BatchedTrainer, LaneTrainer, _sanitized, combined_step_cap
+from ai.learners.batched import BatchedTrainer, LaneTrainer, _learner_actions, combined_step_cap
 from ai.learners.distributed import DistributedLearner, Network, communication_graphs
 from ai.learners.domain import game_actions
 from ai.learners.linear import LinearLearner
@@ -141,7 +141,7 @@ class BatchedDistributedTrainer(LaneTrainer):
         for k, lane, choice, plan in zip(playing, lanes, choices, plans):
             choice.joint, _ = lane.finish_groups(plan)
             choice.reach = plan.reach
-            joint[k, self._own] = _sanitized(game_actions(choice.decision, choice.joint), own_units, side)
+            joint[k, self._own] = _learner_actions(game_actions(choice.decision, choice.joint), own_units, side)
         # Every TD error from the weights of the start of the tick, then the updates in lane order.
         updates = [lane.tick_updates(choice) for lane, choice in zip(lanes, choices)]
         config = self.learner.config

@@ -185,9 +185,12 @@ class Network:
         if not len(ends):
             return
         # One look-up for all pairs (an agent outside the tick's graph is linked to no one).
-        inside = (ends >= 0).all(axis=1) & (ends < len(self._linked)).all(axis=1)
-        linked = inside.copy()
-        linked[inside] = self._linked[ends[inside, 0], ends[inside, 1]]
+        if ends.min() >= 0 and ends.max() < len(self._linked):
+            linked = self._linked[ends[:, 0], ends[:, 1]]
+        else:
+            inside = (ends >= 0).all(axis=1) & (ends < len(self._linked)).all(axis=1)
+            linked = inside.copy()
+            linked[inside] = self._linked[ends[inside, 0], ends[inside, 1]]
         if not linked.all():
             i, j = ends[int(np.argmin(linked))].tolist()
             raise RuntimeError(f"tick {self.tick}: agents {i} and {j} are not linked, {kind} cannot pass")
@@ -214,8 +217,9 @@ class GroupChoice:
     explore: bool = False
     """Whether it explores this tick (its leader's draw)."""
     solved: tuple[np.ndarray | None, np.ndarray, int] | None = None
-    """Its max-plus under all its instances solved ahead (`DistributedLearner.solve_groups`): the
-    joint action (None: infeasible), the pairs that passed messages and the rounds they passed."""
+    """Its max-plus (or, exploring, its draw) under all its instances made ahead
+    (`DistributedLearner.solve_groups`): the joint action (None: infeasible), the pairs that passed
+    messages and the rounds they passed."""
 
     @property
     def alone(self) -> bool:
@@ -519,15 +523,17 @@ class DistributedLearner(LinearLearner):
     def solve_groups(choices: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]],
                      iterations: int) -> None:
         """Solve ahead, in one compiled call per group size, the max-plus under all its instances of
-        every (learner, group, mask, q_unary) whose group neither explores nor is alone and whose
-        problem the kernel takes (no group constraint; its edges sorted, none repeated, as
-        `batched_selection.lane_problem` requires): each draws from its leader's generator exactly
-        as `solve_maxplus` would, so `_solve_group` then goes on as if it had solved it itself
-        (`GroupChoice.solved`).  Groups of several learners (of one config, `iterations` their
-        max-plus sweeps) may come together; their problems are built together (`_group_batch`)."""
+        every (learner, group, mask, q_unary) whose group is not alone and whose problem the kernel
+        takes (no group constraint; its edges sorted, none repeated, as
+        `batched_selection.lane_problem` requires), or draw its exploration from that problem
+        (`batched_selection.sample_lane`) when it explores: each draws from its leader's generator
+        exactly as `solve_maxplus` (or `sample_feasible`) would, so `_solve_group` then goes on as
+        if it had solved it itself (`GroupChoice.solved`).  Groups of several learners (of one
+        config, `iterations` their max-plus sweeps) may come together; their problems are built
+        together (`_group_batch`)."""
         by_size: dict[tuple[int, int], list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]]] = {}
         for learner, group, mask, q_unary in choices:
-            if not (group.explore or group.alone):
+            if not group.alone:
                 by_size.setdefault((len(group.members), learner.domain.min_choices), []).append(
                     (learner, group, mask, q_unary))
         for (_, min_choices), jobs in by_size.items():
@@ -535,12 +541,17 @@ class DistributedLearner(LinearLearner):
             if built is None:
                 continue
             batch, solvable = built
-            rngs = [learner._agent_rngs[group.members[0]] for learner, group, _, _ in solvable]
-            stats = np.zeros((len(solvable), len(batched_selection.STATS)), dtype=np.int64)
-            found = batched_selection.solve_batch(batch, rngs, partial(_group_problem, solvable, min_choices),
-                                                  iterations, stats=stats)
             starts = batch.edge_start.tolist()
-            for r, ((_, group, _, _), joint, rounds) in enumerate(zip(solvable, found, stats.sum(axis=1).tolist())):
+            rngs = [learner._agent_rngs[group.members[0]] for learner, group, _, _ in solvable]
+            maxplus = [r for r, (_, group, _, _) in enumerate(solvable) if not group.explore]
+            stats = np.zeros((len(maxplus), len(batched_selection.STATS)), dtype=np.int64)
+            found = batched_selection.solve_batch(batch, [rngs[r] for r in maxplus],
+                                                  partial(_group_problem, [solvable[r] for r in maxplus], min_choices),
+                                                  iterations, rows=maxplus, stats=stats)
+            solved = dict(zip(maxplus, zip(found, stats.sum(axis=1).tolist())))
+            for r, (_, group, _, _) in enumerate(solvable):
+                # exploring: one round (counts in, samples out)
+                joint, rounds = (batched_selection.sample_lane(batch, r, rngs[r]), 1) if group.explore else solved[r]
                 members = np.asarray(group.members, dtype=np.int64)
                 pairs = np.stack([members[batch.pi[starts[r]:starts[r + 1]]], members[batch.pj[starts[r]:starts[r + 1]]]],
                                  axis=1)
@@ -559,7 +570,7 @@ class DistributedLearner(LinearLearner):
             if k and len(applied) == len(tiers[k - 1]):
                 continue
             if k == 0 and group.solved is not None:
-                (joint, pairs, rounds), kind = group.solved, "maxplus"
+                (joint, pairs, rounds), kind = group.solved, "explore" if explore else "maxplus"
             else:
                 joint, pairs, kind, rounds = self._solve_tier(group, applied, mask, q_unary)
             # max-plus: a round per sweep, polishing pass and fallback; exploring: one (counts in, samples out)
