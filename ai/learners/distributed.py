@@ -470,7 +470,7 @@ class DistributedLearner(LinearLearner):
         mask = np.asarray(decision.mask, dtype=bool)
         q_unary = np.einsum("nak,nk->na", decision.unary, w["unary"])
         edges = np.asarray(decision.edges, dtype=np.int64).reshape(-1, 2)
-        reach = np.array([e for e, (i, j) in enumerate(edges.tolist()) if graph.linked(i, j)], dtype=np.int64)
+        reach = np.flatnonzero(graph.adjacency[edges[:, 0], edges[:, 1]]).astype(np.int64)
         payoff = np.zeros((0,) + mask.shape[1:] * 2)
         if len(reach):
             i, j = edges[reach, 0], edges[reach, 1]
@@ -479,13 +479,18 @@ class DistributedLearner(LinearLearner):
             payoff = np.einsum("eabk,ek->eab", table, own) + np.einsum("eabk,ek->eab", table, other)
             self.network.exchange("half", edges[reach])
         active = self._instances_on(decision.constraints, switches, graph)
-        group_of = {agent: g for g, members in enumerate(graph.groups) for agent in members}
-        reach_group = [group_of[i] for i in edges[reach, 0].tolist()]
+        group_of = np.full(len(mask), -1, dtype=np.int64)  # (the dead are in no group)
+        for g, members in enumerate(graph.groups):
+            group_of[list(members)] = g
+        reach_group = group_of[edges[reach, 0]]
+        instances: list[list[ConstraintInstance]] = [[] for _ in graph.groups]
+        for c, g in zip(active, group_of[[int(c.agents[0]) for c in active]].tolist()):
+            if g >= 0:  # (an instance in force has live agents, so always)
+                instances[g].append(c)
         groups = []
         for g, members in enumerate(graph.groups):
-            mine = [k for k, group in enumerate(reach_group) if group == g]
-            groups.append(GroupChoice(list(members), edges[reach[mine]] if mine else np.zeros((0, 2), dtype=np.int64),
-                                      payoff[mine], [c for c in active if group_of.get(int(c.agents[0])) == g]))
+            mine = np.flatnonzero(reach_group == g)
+            groups.append(GroupChoice(list(members), edges[reach[mine]], payoff[mine], instances[g]))
         for group in groups:  # each group's leader draws first, as in `_solve_group`
             group.explore = bool(epsilon) and self._agent_rngs[group.members[0]].random() < epsilon
         return GroupsPlan(mask, q_unary, reach, groups)
@@ -511,10 +516,11 @@ class DistributedLearner(LinearLearner):
         if switches is None:
             return []
         on = (switches & graph.alive[:, None]).tolist()  # plain lists: looked up once per instance and agent
+        linked = graph.adjacency.tolist()
         active = []
         for c in instances:
             agents = [int(a) for a in c.agents]
-            if all(on[a][c.cc] for a in agents) and all(graph.linked(a, b) for k, a in enumerate(agents)
+            if all(on[a][c.cc] for a in agents) and all(linked[a][b] for k, a in enumerate(agents)
                                                         for b in agents[k + 1:]):
                 active.append(c)
         return active
