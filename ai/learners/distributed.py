@@ -488,7 +488,11 @@ class DistributedLearner(LinearLearner):
             if g >= 0:  # (an instance in force has live agents, so always)
                 instances[g].append(c)
         groups = []
+        with_edges = np.bincount(reach_group, minlength=len(graph.groups)).tolist()
         for g, members in enumerate(graph.groups):
+            if not with_edges[g]:  # (most groups of soccer's players)
+                groups.append(GroupChoice(list(members), edges[:0], payoff[:0], instances[g]))
+                continue
             mine = np.flatnonzero(reach_group == g)
             groups.append(GroupChoice(list(members), edges[reach[mine]], payoff[mine], instances[g]))
         for group in groups:  # each group's leader draws first, as in `_solve_group`
