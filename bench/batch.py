@@ -20,6 +20,11 @@ reference (`train_*_speedup`); `--train-only` measures that alone.
 (`ai.learners.batched_distributed`, `arena train --learner distrel --envs B`): distcgrl on RTS 10 v 10
 and distrel on soccer 8 v 8 against `aggressive` on `--dist-lanes` lanes, and the per-lane loop on
 the same episodes, in turn `--runs` times (`train_*_dist*_speedup`: the median of the rounds' ratios).
+Training over lanes plays other matches than the loop once B > 1 (its lanes learn from the weights
+of the start of a tick), so it also reports its messages per tick (`train_*_messages_per_tick`,
+the work a tick takes: compare them across versions) and, as work that is the same in every
+version, the untrained learner's greedy matches of the same seeds over the lanes
+(`train_*_greedy_ticks_per_s`: each lane is the match loop's match).
 
 `--eval-only` measures a batched run's greedy matches (`ai.learners.train.BatchedMatches`, the
 evaluation and selection matches of a curve point, 10 + 10, sides alternating): ticks per second
@@ -262,7 +267,8 @@ def distributed_train_rates(lanes: int, episodes: int, rounds: int) -> dict[str,
     """Distributed learners' training ticks per second against `aggressive` over `lanes` lanes and
     in the per-lane loop, in turn `rounds` times (medians), each from an untrained learner on the
     same `episodes` training episodes (the run's seeds; the lanes after one episode that warms up
-    the compiled features)."""
+    the compiled features); with the lanes' messages per tick and the untrained learner's greedy
+    matches of those seeds over the lanes (the same matches in every version)."""
     from tempfile import TemporaryDirectory
 
     from ai.learners.batched_distributed import BatchedDistributedTrainer
@@ -273,7 +279,7 @@ def distributed_train_rates(lanes: int, episodes: int, rounds: int) -> dict[str,
                                  "train_distributed_rounds": rounds}
     for key, (game, scenario, kind, max_ticks) in DISTRIBUTED_TRAIN_CASES.items():
         overrides = {"max_ticks": max_ticks} if max_ticks else {}
-        batched, loop = [], []
+        batched, loop, greedy, messages = [], [], [], []
         with TemporaryDirectory() as out:
             setup = TrainSetup(game, scenario, kind, "aggressive", episodes, 1, Path(out), eval_matches=0,
                                max_ticks=max_ticks)
@@ -286,12 +292,19 @@ def distributed_train_rates(lanes: int, episodes: int, rounds: int) -> dict[str,
                 start = _clock()
                 played = trainer.play(list(enumerate(seeds)))
                 batched.append(sum(r.ticks for r in played) / (_clock() - start))
+                messages.append(sum(r.messages for r in played) / sum(r.ticks for r in played))
+                untrained = make_learner(kind, setup.learner_config, seed=setup.seed)
+                matches = BatchedDistributedTrainer(game, scenario, untrained, "aggressive", lanes, overrides)
+                start = _clock()
+                greedy.append(sum(r.ticks for r in matches.evaluate(seeds)) / (_clock() - start))
                 start = _clock()
                 summary = train(setup, force=True)
                 loop.append(summary["ticks"] / (_clock() - start))
         figures[f"train_{key}_ticks_per_s"] = round(statistics.median(batched))
         figures[f"train_{key}_loop_ticks_per_s"] = round(statistics.median(loop))
         figures[f"train_{key}_speedup"] = round(statistics.median([b / l for b, l in zip(batched, loop)]), 2)
+        figures[f"train_{key}_messages_per_tick"] = round(statistics.median(messages), 1)
+        figures[f"train_{key}_greedy_ticks_per_s"] = round(statistics.median(greedy))
     return figures
 
 
