@@ -18,9 +18,11 @@ decimation and feasibility guarantee) over its own agents and links only, under 
 constraints its agents switched on, and the agents announce their actions to their neighbours.
 With probability epsilon a group explores instead: a joint action drawn uniformly from those
 that satisfy its constraints.  (The groups' max-plus runs through the compiled batch kernel,
-`batched_selection.solve_lanes`, every group of one size in one call: the same joint actions,
-generator draws and sweep counts as `solve_maxplus` group by group; so do the exploration draws
-and the top level's max-plus; `batch_kernels`.)  Learning is Kok and Vlassis's agent-based SARSA(0): agent i
+`batched_selection.solve_batch`, every group of one size in one call, their problems built
+together: the same joint actions, generator draws and sweep counts as `solve_maxplus` group by
+group; so do the exploration draws and the top level's max-plus; `batch_kernels`.  A tick runs
+in phases, `act` for one learner, `ai.learners.batched_distributed` each phase for all lanes.)
+Learning is Kok and Vlassis's agent-based SARSA(0): agent i
 updates only its own weights, with its own reward, ``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``,
 by the normalised step of the centralized learners; an agent that dies takes a terminal update.
 (A choice: agent i's "half" of an edge is its own contribution ``w_p^i . phi_ij``, exactly half
