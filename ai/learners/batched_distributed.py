@@ -118,9 +118,7 @@ class BatchedDistributedTrainer(LaneTrainer):
         of the tick, each phase for all lanes before the next (see the module's docs)."""
         self.views.new_tick()
         own_units, side = self.units[self.side], self.side
-        learners = [self.lanes[lane] for lane in playing]
-        assert all(isinstance(learner, DistributedLearner) for learner in learners)
-        lanes: list[DistributedLearner] = learners  # type: ignore[assignment]
+        lanes = [self._lane(lane) for lane in playing]
         if self.features is not None:
             decisions = self.features.decisions(playing)
         else:
@@ -149,6 +147,11 @@ class BatchedDistributedTrainer(LaneTrainer):
         top_scale = combined_step_cap(config.alpha_top, sum(u.top is not None for u in updates))
         for lane, update in zip(lanes, updates):
             lane.apply_updates(update, bottom_scale, top_scale)
+
+    def _lane(self, lane: int) -> DistributedLearner:
+        learner = self.lanes[lane]
+        assert isinstance(learner, DistributedLearner)
+        return learner
 
     def _episode_messages(self, lane: LinearLearner) -> int:
         """Add a finished lane's messages and decisions to the learner's (as its own matches add them)."""
