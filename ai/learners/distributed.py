@@ -492,7 +492,7 @@ class DistributedLearner(LinearLearner):
         groups = []
         with_edges = np.bincount(reach_group, minlength=len(graph.groups)).tolist()
         for g, members in enumerate(graph.groups):
-            if not with_edges[g]:  # (most groups of soccer's players)
+            if not with_edges[g]:  # (a lone agent, say): empty views, no look-up
                 groups.append(GroupChoice(list(members), edges[:0], payoff[:0], instances[g]))
                 continue
             mine = np.flatnonzero(reach_group == g)
@@ -937,6 +937,7 @@ def _group_batch(jobs: list[tuple[DistributedLearner, GroupChoice, np.ndarray, n
             narrowed = current & allowed[at]
             kept = (narrowed.sum(axis=1) >= np.minimum(min_choices, current.sum(axis=1))) & narrowed.any(axis=1)
             flat[rows[kept]] = narrowed[kept]
+        masks = flat.reshape(masks.shape)
     edge_codes = np.concatenate(edges)
     pair_codes = np.zeros(0, dtype=np.int64)
     if pair:
