@@ -3,7 +3,8 @@
 One local Ray cluster with two CPUs is started once, and the runners are warmed up off the clock
 (an untimed round of the same experiment on each, so every worker has imported the learners).
 Then each round times the same small experiment (`cgrl` on `soccer-4v4-random`: `--ray-seeds`
-runs of `--ray-episodes` episodes, no step-size sweep), each time in a fresh folder, on:
+runs of `--ray-episodes` episodes, no step-size sweep; with `--ray-envs B` every run trains on B
+lanes of the batched engine, as `arena experiment --envs B` runs), each time in a fresh folder, on:
 
 * a `RayRunner` with 1 worker and with 2: `ray_2_worker_speedup` is the ratio of the medians;
 * the references, in the same rounds, so that they see the same load:
@@ -101,11 +102,12 @@ def _curves(out: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(handle)]
 
 
-def _timed_round(runner: Runner, out: Path, budget: str = "bench") -> dict[str, Any]:
-    """One experiment on `runner`: its wall time, and where the time outside the runs went."""
+def _timed_round(runner: Runner, out: Path, budget: str = "bench", envs: int | None = None) -> dict[str, Any]:
+    """One experiment on `runner` (every run on `envs` lanes, if given): its wall time, and where
+    the time outside the runs went."""
     recording = RecordingRunner(runner)
     begin_wall, begin = time.time(), time.perf_counter()
-    run_experiment(SETTING, out, budget=budget, learners=(LEARNER,), runner=recording)
+    run_experiment(SETTING, out, budget=budget, learners=(LEARNER,), runner=recording, envs=envs)
     seconds = time.perf_counter() - begin
     records = recording.records
     starts = [record["started"] for record in records]
@@ -144,8 +146,9 @@ def _autogroup() -> bool | None:
 
 
 def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: int = 3,
-                cpu_loop_steps: int = 30_000_000, references: bool = True) -> dict[str, Any]:
-    """Wall-clock seconds of the same experiment on 1 and 2 Ray workers (and on the references)."""
+                cpu_loop_steps: int = 30_000_000, references: bool = True, envs: int | None = None) -> dict[str, Any]:
+    """Wall-clock seconds of the same experiment on 1 and 2 Ray workers (and on the references);
+    with `envs`, every run trains on that many lanes of the batched engine."""
     import ray
 
     from arena.tournament import PoolRunner, RayRunner
@@ -188,13 +191,13 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
                     # Ray starts a runner's second worker only once a second run is waiting, and
                     # the warm-up's runs may all be over by then: again until every worker played.
                     runner = make()
-                    used = _timed_round(runner, Path(scratch) / f"warm-{name}-{attempt}", "bench-warm-up")["workers"]
+                    used = _timed_round(runner, Path(scratch) / f"warm-{name}-{attempt}", "bench-warm-up", envs)["workers"]
                     seen |= used
                     if len(used) >= runner.workers:
                         break
             for k in range(runs):
                 for name, make in runners.items():
-                    figures = _timed_round(make(), Path(scratch) / f"{name}-r{k}")
+                    figures = _timed_round(make(), Path(scratch) / f"{name}-r{k}", envs=envs)
                     reference = figures["curves"] if reference is None else reference
                     identical = identical and figures.pop("curves") == reference
                     workers = figures.pop("workers")
@@ -223,7 +226,7 @@ def ray_speedup(seeds: int = 4, episodes: int = 24, max_ticks: int = 100, runs: 
 
     result: dict[str, Any] = {
         "ray_setting": SETTING, "ray_learner": LEARNER, "ray_runs_per_experiment": seeds,
-        "ray_episodes_per_run": episodes, "ray_max_ticks": max_ticks, "ray_rounds": runs,
+        "ray_episodes_per_run": episodes, "ray_max_ticks": max_ticks, "ray_rounds": runs, "ray_envs": envs,
         "ray_2_worker_speedup": round(speedup("ray"), 2),
         "ray_2_worker_speedup_per_round": [round(a["seconds"] / b["seconds"], 2)
                                            for a, b in zip(rounds["ray_1"], rounds["ray_2"])],
@@ -330,6 +333,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray-seeds", type=int, default=4, help="training runs of the Ray experiment (even; default 4)")
     parser.add_argument("--ray-episodes", type=int, default=24, help="training episodes per run (default 24)")
     parser.add_argument("--ray-runs", type=int, default=3, help="rounds of every runner; medians (default 3)")
+    parser.add_argument("--ray-envs", type=int, default=None,
+                        help="train every run on this many lanes of the batched engine (arena experiment --envs)")
     parser.add_argument("--no-references", action="store_true",
                         help="time Ray alone, without the references (Ray at nice 0, the pool, the CPU loop)")
 
@@ -338,7 +343,7 @@ def from_arguments(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "search", False):
         return search_speedup(matches=args.search_matches, runs=args.ray_runs)
     return ray_speedup(seeds=args.ray_seeds, episodes=args.ray_episodes, runs=args.ray_runs,
-                       references=not args.no_references)
+                       references=not args.no_references, envs=args.ray_envs)
 
 
 def main() -> None:
