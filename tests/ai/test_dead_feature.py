@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ai.learners.config import CENTRALIZED, LearnerConfig
+from ai.learners.config import LearnerConfig
 from ai.learners.distributed import DistributedLearner
 from ai.learners.experiment import SETTINGS
 from ai.learners.linear import LinearLearner, make_domain
@@ -101,8 +101,7 @@ def test_the_distributed_learners_refuse_the_dead_feature_in_one_line():
     assert "\n" not in str(error.value)
 
 
-def test_the_centralized_rts_experiments_use_the_dead_feature_and_the_others_do_not():
+def test_the_rts_experiments_give_the_dead_feature_to_their_centralized_learners_only():
     for name, setting in SETTINGS.items():
-        settings = dict(setting.learner_settings)
-        centralized_rts = setting.game == "rts" and set(setting.learners) <= set(CENTRALIZED)
-        assert settings.get("dead_feature", False) == centralized_rts, name
+        assert "dead_feature" not in dict(setting.learner_settings), name  # the distributed learners refuse it
+        assert dict(setting.centralized_settings).get("dead_feature", False) == (setting.game == "rts"), name
