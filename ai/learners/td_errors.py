@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ai.learners.config import CENTRALIZED
 from ai.learners.domain import Decision
 from ai.learners.linear import LinearLearner
 from ai.registry import make_team
@@ -69,6 +70,9 @@ def td_errors(team_file: str, game: str, scenario: str, opponent: str, matches: 
         raise ArenaError(f"matches must be >= 1, got {matches}")
     learner = _RecordingLearner.load(team_file)
     assert isinstance(learner, _RecordingLearner)  # `load` builds its own class
+    if learner.kind not in CENTRALIZED:
+        raise ArenaError(f"{team_file} is a {learner.kind} team: the TD errors are the centralized learners' "
+                         f"({', '.join(CENTRALIZED)}), whose one Q sums the team's terms")
     gamma = learner.config.gamma
     groups: dict[str, list[float]] = {"own unit died": [], "other steps": [], "last step": []}
     start_values, start_returns = [], []

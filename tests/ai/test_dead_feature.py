@@ -95,6 +95,18 @@ def test_arena_train_learns_a_dead_weight_on_lanes_and_the_team_plays(tmp_path, 
     assert capsys.readouterr().err.strip() == "error: matches must be >= 1, got 0"
 
 
+def test_td_errors_refuses_a_distributed_team_in_one_line(tmp_path, capsys):
+    from arena.cli import main
+
+    assert main(["train", "--game", "rts", "--scenario", "10v10", "--learner", "distcgrl", "--opponent", "aggressive",
+                 "--episodes", "1", "--max-ticks", "10", "--eval-every", "0", "--out", str(tmp_path / "run")]) == 0
+    team = tmp_path / "run" / "team.npz"
+    capsys.readouterr()
+    assert td_errors_main([str(team), "--game", "rts", "--scenario", "10v10", "--opponent", "aggressive"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("error: ") and "is a distcgrl team" in error and "\n" not in error
+
+
 def test_the_distributed_learners_refuse_the_dead_feature_in_one_line():
     with pytest.raises(ConfigError, match="dead_feature: is for the centralized learners") as error:
         DistributedLearner("distrel", LearnerConfig(dead_feature=True))
