@@ -653,16 +653,6 @@ class DistributedLearner(LinearLearner):
         psi[~graph.alive] = 0.0
         return psi
 
-    def _choose_switches_among_neighbours(self, graph: CommunicationGraph, psi: np.ndarray
-                                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every agent's switches (N, C), their centred indicators (on or off minus the probability
-        that the agent's policy turns them on) and, for pair switches, the share of the agent's
-        neighbours that switched them on.  Unary switches: each agent alone; pair switches:
-        max-plus in each group, over its links."""
-        plan = self._plan_switches(graph, psi)
-        self.solve_switches([(self, plan)])
-        return self._settle_switches(plan)
-
     def _plan_switches(self, graph: CommunicationGraph, psi: np.ndarray) -> SwitchPlan:
         """A choice of switches up to its groups' max-plus: the unary switches (each agent alone,
         from the top weights as they stand) and every group's switch problem."""
@@ -680,8 +670,10 @@ class DistributedLearner(LinearLearner):
                           SWITCH_ON_TIE * bits.sum(axis=1))
 
     def _settle_switches(self, plan: SwitchPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """`_choose_switches_among_neighbours`'s result from a solved plan: the groups' messages,
-        the exploration flips, the centred indicators and the neighbours' agreement."""
+        """Every agent's switches (N, C) from a solved plan, their centred indicators (on or off minus
+        the probability that the agent's policy turns them on) and, for pair switches, the share of
+        the agent's neighbours that switched them on; the groups' messages are counted and the
+        exploration flips drawn here."""
         graph, switches, pair_cc, bits = plan.graph, plan.switches, plan.pair_cc, plan.bits
         kinds = self.domain.constraint_kinds
         for members, links, (chosen, rounds) in zip(plan.groups, plan.group_links, plan.solved):

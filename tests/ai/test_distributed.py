@@ -159,6 +159,13 @@ def test_the_top_level_keeps_the_agents_value_out_of_switches_they_never_flip(ki
     assert np.array_equal(learner.weights["top"][:, 1:], prior[:, 1:])
 
 
+def choose_switches(learner, graph, psi):
+    """One agent team's top-level choice of switches, as `DistributedLearner.act` makes it."""
+    plan = learner._plan_switches(graph, psi)
+    learner.solve_switches([(learner, plan)])
+    return learner._settle_switches(plan)
+
+
 def test_top_level_exploration_flips_one_switch_per_agent():
     rts, config, state = rts_state(*NEAR_AND_FAR)
     learner = DistributedLearner("distcgrl", LearnerConfig(epsilon_top=1.0), seed=3)
@@ -167,10 +174,10 @@ def test_top_level_exploration_flips_one_switch_per_agent():
     graph = communication_graph(decision.positions, decision.alive, learner.radius)
     learner.network.begin(graph, tick=0)
     psi = learner._local_top(decision, graph)
-    greedy, centred_greedy, _ = learner._choose_switches_among_neighbours(graph, psi)
+    greedy, centred_greedy, _ = choose_switches(learner, graph, psi)
     assert np.array_equal(centred_greedy, np.zeros_like(centred_greedy))  # greedy: on with probability 1
     learner.training = True
-    explored, centred, _ = learner._choose_switches_among_neighbours(graph, psi)
+    explored, centred, _ = choose_switches(learner, graph, psi)
     assert ((explored != greedy).sum(axis=1) == 1).all()
     flip = 1.0 / greedy.shape[1]
     assert np.allclose(centred, explored - np.where(greedy, 1 - flip, flip))
