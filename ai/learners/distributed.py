@@ -442,10 +442,10 @@ class DistributedLearner(LinearLearner):
         the bottom level's, then `distrel`'s sharing every `share_every` ticks."""
         if updates.top is not None:
             previous, delta = updates.top
-            self._update_top(previous, delta if top_scale == 1.0 else delta * top_scale)
+            self._update_top(previous, delta * top_scale)
         if updates.bottom is not None:
             previous, delta = updates.bottom
-            self._update_bottom_agents(previous, delta if bottom_scale == 1.0 else delta * bottom_scale)
+            self._update_bottom_agents(previous, delta * bottom_scale)
         if self.training and self.relational and updates.tick % self.config.share_every == 0:
             self._share(updates.graph)
         self.decisions += 1
