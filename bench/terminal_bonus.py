@@ -1,12 +1,15 @@
 """The distributed learners and the RTS's terminal bonus (issue 16): `distcgrl` on RTS 10 v 10
-against `aggressive`, trained on lanes with the game's `win_bonus` as it is (10, given to every
-marine's local reward at the end) and with other values, each evaluated greedily as it goes.
+against `aggressive`, trained on lanes with several sizes of the terminal bonus in its marines'
+local rewards, each evaluated greedily as it goes.
 
-Only the training matches change: the evaluation matches are the game's own (the measure, living
-marines own minus enemy at the end, does not read the bonus). Every variant of a seed trains on
-the same episodes and plays the same evaluation matches.
+The game gives each marine its team's `win_bonus` shared among the team's marines (10 / 10 = 1
+by default); `--bonus B` sets `win_bonus` of the training matches to B, so each marine gets
+B / 10: `--bonus 100` gives every marine the whole default bonus, as the game did before it
+shared it. Only the training matches change: the evaluation matches are the game's own (the
+measure, living marines own minus enemy at the end, does not read the bonus). Every variant of a
+seed trains on the same episodes and plays the same evaluation matches.
 
-    python bench/terminal_bonus.py --seeds 201 202 203 --bonus 10 1 0 [--json]
+    python bench/terminal_bonus.py --seeds 201 202 203 --bonus 100 10 0 [--json]
 """
 
 from __future__ import annotations
@@ -49,7 +52,8 @@ def curve(bonus: float, seed: int, episodes: int, points: int, lanes: int) -> li
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[201, 202, 203])
-    parser.add_argument("--bonus", type=float, nargs="+", default=[10.0, 1.0, 0.0], help="win_bonus of the training matches")
+    parser.add_argument("--bonus", type=float, nargs="+", default=[100.0, 10.0, 0.0],
+                        help="win_bonus of the training matches (each marine gets a tenth)")
     parser.add_argument("--episodes", type=int, default=320)
     parser.add_argument("--points", type=int, default=4, help="evaluations after the start")
     parser.add_argument("--lanes", type=int, default=16)

@@ -26,8 +26,8 @@ With lambda 0 (the default) the trace is phi: one-step SARSA, exactly the rule b
 
 Rewards (`reward`).  ``team``: one TD error from the team reward.  ``local``: each unit's own
 reward (the game's ``local_rewards``: in the RTS the damage the marine dealt minus the damage it
-took, plus the win bonus; in soccer every player gets the team's reward) drives a TD error per
-unit at the bottom level: unit i's share of the joint value is
+took, plus its share of the team's win bonus; in soccer every player gets the team's reward)
+drives a TD error per unit at the bottom level: unit i's share of the joint value is
 ``Q_i = q_i(a_i) + 1/2 sum_(edges e at i) q_e`` (so that sum_i Q_i = Q), and
 ``delta_i = r_i + gamma Q_i(s', a') - Q_i(s, a)``; a unit term learns from its own unit's error,
 an edge from the mean of its two units' errors (Kok and Vlassis's agent-based update), with the

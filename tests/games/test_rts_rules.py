@@ -171,6 +171,17 @@ def test_rewards_count_damage_and_the_terminal_bonus():
     assert RTS.rewards(final, done, events).tolist() == [10.0, -10.0]
 
 
+def test_local_rewards_share_the_terminal_bonus_among_a_teams_marines():
+    # Unit 0 and unit 2 trade 6 hp; unit 1 stands far off; team 0 (two marines) wins.
+    units = [(0, 10, 10, 40, 0), (0, 10, 200, 40, 0), (1, 20, 10, 6, 0)]
+    state = make_state(units)
+    done, events = step(state, [HOLD] * 3)
+    assert done.outcome.winner == 0
+    assert RTS.local_rewards(state, done, events).tolist() == [10 / 2, 10 / 2, -10.0]
+    # The team reward keeps the whole bonus, and a team's shares add up to it.
+    assert RTS.rewards(state, done, events).tolist() == [10.0, -10.0]
+
+
 def test_super_marines_hit_harder_and_last_longer():
     squads = [{"count": 1, "unit": "marine", "spawn": [0, 0, 20, 20]},
               {"count": 1, "unit": "super_marine", "spawn": [100, 0, 20, 20]}]

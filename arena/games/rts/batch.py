@@ -14,7 +14,7 @@ import numpy as np
 from arena.games.base import NOOP
 from arena.games.batch import NOT_OVER, RNG_WORDS, BatchGame, BatchStep, kernel, philox_shuffle, rng_for_tick
 from arena.games.rts import RTS_V1, RtsConfig, RtsState
-from arena.games.rts.rules import DX, DY, NUM_ACTIONS, TARGETED_HOLD
+from arena.games.rts.rules import DX, DY, NUM_ACTIONS, TARGETED_HOLD, local_win_bonus
 
 _DX = np.array(DX, dtype=np.int64)
 _DY = np.array(DY, dtype=np.int64)
@@ -44,7 +44,9 @@ class RtsBatch(BatchGame[RtsConfig, RtsState]):
         self._reload = np.stack([s.reload for s in statics]).astype(np.int64)
         self.geometry = np.array([(c.width, c.height, c.max_ticks) for c in self.configs], dtype=np.int64)
         """Per scenario (see `configs`): width, height, max_ticks."""
-        self._reward_scales = np.array([(c.reward_hp_scale, c.win_bonus) for c in self.configs], dtype=np.float64)
+        self._reward_scales = np.array([(c.reward_hp_scale, c.win_bonus, *local_win_bonus(c)) for c in self.configs],
+                                       dtype=np.float64)
+        """Per scenario: the damage divisor, the team's terminal bonus and each team's marines' share of it."""
         self._rng = np.zeros(RNG_WORDS, dtype=np.uint64)
         self._scratch = np.zeros((4, self.num_units), dtype=np.int64)
 
@@ -242,4 +244,5 @@ def _step_lanes(joint: np.ndarray, x: np.ndarray, y: np.ndarray, hp: np.ndarray,
                 rewards[b, won] += bonus
                 rewards[b, 1 - won] -= bonus
                 for i in range(n):
-                    local_rewards[b, i] += bonus if team[i] == won else -bonus
+                    share = reward_scales[s, 2 + team[i]]
+                    local_rewards[b, i] += share if team[i] == won else -share

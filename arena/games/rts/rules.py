@@ -75,6 +75,14 @@ class RtsState:
     outcome: Outcome | None
 
 
+def local_win_bonus(config: RtsConfig) -> tuple[float, float]:
+    """Per team, the terminal bonus in each of its marines' local rewards: the team's bonus shared
+    among its marines.  The whole bonus to every marine would dwarf what one marine deals or takes
+    in a fight (its hit points count 1), and per-marine learners then miss their own part
+    (bench/terminal_bonus.py)."""
+    return config.win_bonus / config.squads[0].count, config.win_bonus / config.squads[1].count
+
+
 @functools.lru_cache(maxsize=64)
 def _static(config: RtsConfig) -> RtsStatic:
     """The static facts of a config, cached: rebuilding a state from data (a replay's seeks, the
@@ -339,14 +347,17 @@ class Rts(Game[RtsConfig, RtsState]):
         for event in events:
             if event["type"] == "shot":
                 dealt[event["unit"]] += event["damage"]
-        reward: np.ndarray = (dealt - taken) / state.config.reward_hp_scale + self._terminal_bonus(state)[state.static.team]
+        bonus = self._terminal_bonus(state, local_win_bonus(state.config))
+        reward: np.ndarray = (dealt - taken) / state.config.reward_hp_scale + bonus[state.static.team]
         return reward
 
-    def _terminal_bonus(self, state: RtsState) -> np.ndarray:
+    def _terminal_bonus(self, state: RtsState, amounts: tuple[float, float] | None = None) -> np.ndarray:
+        """Per team, at a decided end: +its amount to the winner, -its amount to the loser (default: win_bonus)."""
         bonus = np.zeros(2)
         if state.outcome is not None and state.outcome.winner is not None:
-            bonus[state.outcome.winner] = state.config.win_bonus
-            bonus[1 - state.outcome.winner] = -state.config.win_bonus
+            won = state.outcome.winner
+            amount = amounts or (state.config.win_bonus, state.config.win_bonus)
+            bonus[won], bonus[1 - won] = amount[won], -amount[1 - won]
         return bonus
 
     def statistics(self, events: list[Event], stats: dict[str, Any] | None) -> dict[str, Any]:
