@@ -332,9 +332,10 @@ class BatchedTrainer(LaneTrainer):
         super().__init__(game, scenario, learner, opponent, envs, overrides, learner_name, side)
         domain = learner.domain  # as the learner's reset built it, with every option of its config
         config = learner.config
-        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (
+        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and batched_features.supports(domain) and (
             config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
-        """Whether the learners' joint actions come from one max-plus kernel call per tick (`_act_batched`)."""
+        """Whether the learners' joint actions come from one max-plus kernel call per tick over the
+        RTS features' rule tables (`_act_batched`)."""
         self.relational = learner.weights is not None and learner.weights["unary"].ndim == learner.weights["pair"].ndim == 1
         """Whether one weight per feature serves every agent and edge (the payoffs are then two products over the batch)."""
         self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"

@@ -34,6 +34,7 @@ def _assert_same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
     ("soccer", "4v4", "aggressive", 2, 120),     # the batched soccer `aggressive`, selection in one kernel call
     ("soccer", "4v4", "defensive", 2, 120),      # a lane-by-lane soccer opponent
     ("rts", "10v13", "unpredictable", 1, 150),   # a lane-by-lane RTS opponent, squads of two sizes
+    ("soccer", "8v8", "defensive", 1, 60),       # soccer's eight players: selection by one max-plus kernel call
 ])
 def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, opponent, episodes, max_ticks):
     common = dict(game=game, scenario=scenario, learner="cgrl", opponent=opponent, episodes=episodes, seed=7,
