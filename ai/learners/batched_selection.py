@@ -627,11 +627,13 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
 
     `masks`, `q_unary` (L, N, A); `edges` (E, 2) all lanes' edges in lane order (lane k's in
     ``edge_start[k]:edge_start[k+1]``, sorted, each i < j), `q_pair` (E, A, A); `rules`: where each
-    unary rule applies (L, N, R), what it allows (L, N, R, A) and its constraint index (R,), one
-    rule per index; `unary_on` (L, N, C) whether each agent's constraint of index c is in force;
-    `pair_instances` the pair constraints on the edges as arrays: edge (P,), constraint index (P,)
-    and allowed pairs (P, A, A), at most one of a type on an edge, and `pair_on` (L, N, C) as `unary_on` (a pair constraint is in force when it is
-    for both its agents)."""
+    unary rule applies (L, N, R), what it allows (L, N, R, A) and its constraint index (R,) (an
+    agent's rules narrow its mask in the order of their index, rules of one index in rule order);
+    `unary_on` (L, N, C) whether each agent's constraint of index c is in force; `pair_instances`
+    the pair constraints on the edges as arrays: edge (P,), constraint index (P,) and allowed pairs
+    (P, A, A) (several on one edge allow what all of them allow), and `pair_on` (L, N, C) as
+    `unary_on` (a pair constraint is in force when it is for both its agents).  A pair constraint
+    on agents with no coordination edge goes on an edge of zero payoff, as in `lane_problem`."""
     if COMPILED:
         return _build_problems_compiled(masks, q_unary, edges, edge_start, q_pair, rules, unary_on, pair_instances,
                                         pair_on, min_choices)
@@ -653,10 +655,10 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
         lane_of = np.repeat(np.arange(len(edge_start) - 1), np.diff(edge_start))
         lanes, i, j = lane_of[where], edges[where, 0], edges[where, 1]
         applied = pair_on[lanes, i, kinds] & pair_on[lanes, j, kinds] & ~tables.all(axis=(1, 2))
-        for cc in np.unique(kinds[applied]).tolist():  # an edge has at most one constraint of each type
-            chosen = applied & (kinds == cc)
-            F[where[chosen]] = np.where(tables[chosen], F[where[chosen]], NEG_INF)
-            constrained[where[chosen]] = True
+        forbidden = np.zeros(F.shape, dtype=bool)
+        np.logical_or.at(forbidden, where[applied], ~tables[applied])  # (an edge's constraints: their tables' AND)
+        F[forbidden] = NEG_INF
+        constrained[where[applied]] = True
     U0 = np.where(masks, q_unary, NEG_INF)
     return ProblemBatch(U0, masks, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
 
