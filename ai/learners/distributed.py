@@ -881,15 +881,21 @@ def _group_batch(jobs: list[tuple[DistributedLearner, GroupChoice, np.ndarray, n
                  ) -> tuple[batched_selection.ProblemBatch, list[tuple[DistributedLearner, GroupChoice, np.ndarray,
                                                                         np.ndarray]]] | None:
     """The kernel's problems of groups of one size (each `batched_selection.lane_problem` of the
-    group under all its instances: the same masks, edges and constraint tables), built with numpy
-    over all of them, and the groups they are (those the kernel takes, in order; None: none)."""
+    group under all its instances: the same masks, edges and constraint tables), built together by
+    `batched_selection.build_problems`, and the groups they are (those the kernel takes, in order;
+    None: none).  A group's problem has an edge on every pair of its agents that a coordination
+    edge or a pair constraint joins (of zero payoff without a coordination edge)."""
     n = len(jobs[0][1].members)
-    solvable, unary, pair, edges = [], [], [], []
+    solvable: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]] = []
+    unary: list[tuple[int, int, int, np.ndarray]] = []            # (group, agent, constraint index, allowed)
+    pair: list[tuple[int, int, int, int, np.ndarray]] = []        # (group, agent, agent, constraint index, allowed)
+    edges: list[np.ndarray] = []
     for learner, group, mask, q_unary in jobs:
         members = group.members
         local = None if members[-1] == n - 1 else {agent: k for k, agent in enumerate(members)}
         g = len(solvable)
-        mine_unary, mine_pair = [], []
+        mine_unary: list[tuple[int, int, int, np.ndarray]] = []
+        mine_pair: list[tuple[int, int, int, int, np.ndarray]] = []
         for c in group.instances:
             agents = [int(a) for a in c.agents] if local is None else [local[int(a)] for a in c.agents]
             if c.kind == "unary":
@@ -897,7 +903,7 @@ def _group_batch(jobs: list[tuple[DistributedLearner, GroupChoice, np.ndarray, n
             elif len(agents) != 2:
                 break  # a group constraint: `solve_maxplus` alone takes it
             else:
-                mine_pair.append((g, agents[0], agents[1], c.allowed))
+                mine_pair.append((g, agents[0], agents[1], c.cc, c.allowed))
         else:
             local_edges = group.edges if local is None else np.searchsorted(members, group.edges)
             codes = (local_edges[:, 0] * n + local_edges[:, 1]).tolist() if len(local_edges) else []
@@ -910,48 +916,51 @@ def _group_batch(jobs: list[tuple[DistributedLearner, GroupChoice, np.ndarray, n
     if not solvable:
         return None
     count = len(solvable)
-    masks = np.stack([mask[group.members] for _, group, mask, _ in solvable]).astype(bool)     # (G, n, A)
+    masks = np.stack([mask[group.members] for _, group, mask, _ in solvable])                  # (G, n, A)
     values = np.stack([q_unary[group.members] for _, group, _, q_unary in solvable])          # (G, n, A)
     actions = masks.shape[2]
-    if unary:
-        # Each agent's unary instances in constraint order, the k-th of every agent in one pass.
-        g_of, agent, cc = (np.array(column, dtype=np.int64) for column in list(zip(*unary))[:3])
-        allowed = np.stack([np.asarray(c[3], dtype=bool) for c in unary])
-        order = np.lexsort((np.arange(len(unary)), cc, agent, g_of))
-        row = (g_of * n + agent)[order]
-        first = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
-        rank = np.arange(len(row)) - np.repeat(first, np.diff(np.r_[first, len(row)]))
-        flat = masks.reshape(count * n, actions)
-        for k in range(int(rank.max()) + 1):
-            at = order[rank == k]
-            rows = row[rank == k]
-            current = flat[rows]
-            narrowed = current & allowed[at]
-            kept = (narrowed.sum(axis=1) >= np.minimum(min_choices, current.sum(axis=1))) & narrowed.any(axis=1)
-            flat[rows[kept]] = narrowed[kept]
-        masks = flat.reshape(masks.shape)
     edge_codes = np.concatenate(edges)
-    pair_codes = np.zeros(0, dtype=np.int64)
+    pair_codes, pair_cc = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    tables = np.zeros((0, actions, actions), dtype=bool)
     if pair:
-        g_of, i, j = (np.array(column, dtype=np.int64) for column in list(zip(*pair))[:3])
-        tables = np.stack([np.asarray(c[3], dtype=bool) for c in pair])
+        g_of, i, j, pair_cc = (np.array(column, dtype=np.int64) for column in list(zip(*pair))[:4])
+        tables = np.stack([np.asarray(c[4], dtype=bool) for c in pair])
         swap = i > j
         tables[swap] = tables[swap].transpose(0, 2, 1)
         pair_codes = g_of * n * n + np.minimum(i, j) * n + np.maximum(i, j)
     keys = np.unique(np.concatenate([edge_codes, pair_codes]))     # per group, its pairs (i < j) sorted
-    F = np.zeros((len(keys), actions, actions))
-    F[np.searchsorted(keys, edge_codes)] = np.concatenate([group.payoff for _, group, _, _ in solvable])
-    constrained = np.zeros(len(keys), dtype=bool)
-    if pair:
-        allowed_pairs = np.ones((len(keys), actions, actions), dtype=bool)
-        np.logical_and.at(allowed_pairs, np.searchsorted(keys, pair_codes), tables)
-        constrained = ~allowed_pairs.all(axis=(1, 2))
-        F[~allowed_pairs] = batched_selection.NEG_INF
-    U0 = np.where(masks, values, batched_selection.NEG_INF)
+    q_pair = np.zeros((len(keys), actions, actions))
+    q_pair[np.searchsorted(keys, edge_codes)] = np.concatenate([group.payoff for _, group, _, _ in solvable])
     edge_start = np.searchsorted(keys // (n * n), np.arange(count + 1)).astype(np.int64)
     within = keys % (n * n)
-    batch = batched_selection.ProblemBatch(U0, np.isfinite(U0), edge_start, within // n, within % n, F, constrained)
-    return batch, solvable
+    types = 1 + max([c[2] for c in unary] + [c[3] for c in pair], default=0)
+    in_force = np.ones((count, n, types), dtype=bool)  # (a group's instances are those in force, `_instances_on`)
+    return batched_selection.build_problems(masks, values, np.stack([within // n, within % n], axis=1), edge_start,
+                                            q_pair, _unary_rules(unary, count, n, actions), in_force,
+                                            (np.searchsorted(keys, pair_codes), pair_cc, tables), in_force,
+                                            min_choices), solvable
+
+
+def _unary_rules(unary: list[tuple[int, int, int, np.ndarray]], count: int, n: int, actions: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`batched_selection.build_problems`' rules of the unary instances (group, agent, constraint
+    index, allowed) of `count` groups of `n` agents: an agent's k-th instance of an index is rule
+    (index, k), so that its instances narrow its mask in the order of their index, then their own."""
+    if not unary:
+        return (np.zeros((count, n, 0), dtype=bool), np.ones((count, n, 0, actions), dtype=bool),
+                np.zeros(0, dtype=np.int64))
+    g_of, agent, cc = (np.array(column, dtype=np.int64) for column in list(zip(*unary))[:3])
+    order = np.lexsort((np.arange(len(unary)), cc, agent, g_of))
+    run = ((g_of * n + agent) * (cc.max() + 1) + cc)[order]     # one (group, agent, index) per run
+    first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
+    repeat = np.empty(len(unary), dtype=np.int64)
+    repeat[order] = np.arange(len(run)) - np.repeat(first, np.diff(np.r_[first, len(run)]))
+    rule_keys, rule = np.unique(cc * len(unary) + repeat, return_inverse=True)
+    applies = np.zeros((count, n, len(rule_keys)), dtype=bool)
+    applies[g_of, agent, rule] = True
+    allowed = np.ones((count, n, len(rule_keys), actions), dtype=bool)
+    allowed[g_of, agent, rule] = np.stack([np.asarray(c[3], dtype=bool) for c in unary])
+    return applies, allowed, rule_keys // len(unary)
 
 
 def _group_problem(solvable: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]], min_choices: int,

@@ -14,10 +14,15 @@ from typing import Any
 import numpy as np
 import pytest
 
+from ai.learners import batched_selection
 from ai.learners.batched import BATCHED_OPPONENTS, _sanitized, check_envs
 from ai.learners.batched_distributed import BatchedDistributedTrainer, batched_trainer
 from ai.learners.config import LearnerConfig
-from ai.learners.distributed import DistributedLearner, load_learner, make_learner
+from ai.learners.distributed import DistributedLearner, GroupChoice, _group_batch, load_learner, make_learner
+from ai.learners.domain import ConstraintInstance
+from ai.learners.linear import narrows
+from arena.games.batch import COMPILED
+from arena.testing.skips import missing
 from ai.learners.train import TrainSetup, _match, side_overrides, train
 from arena.cli import main
 from arena.games import ArenaError
@@ -101,6 +106,90 @@ def test_the_groups_selection_in_the_batch_kernels_equals_the_python_reference(t
     assert [(m["score"], m["ticks"]) for m in fast_played] == [(m["score"], m["ticks"]) for m in reference_played]
     assert fast.network.by_kind == reference.network.by_kind
     assert min(reference.network.by_kind[kind] for kind in ("maxplus", "top_maxplus", "explore")) > 0
+
+
+def _random_groups(g: np.random.Generator, team: int = 12, size: int = 4, actions: int = 7
+                   ) -> tuple[np.ndarray, np.ndarray, list[GroupChoice]]:
+    """A team's mask and unary payoffs and groups of `size` of its agents (some the agents 0 ..
+    size - 1, whose indices are their own) with edges (now and then one reversed or repeated, which
+    the kernel does not take), unary instances (several of one index on an agent, narrow ones the
+    floor refuses) and pair instances on edges and on pairs that are no edge, either way round,
+    several of one index on a pair, some allowing every pair; now and then a group constraint."""
+    mask = g.random((team, actions)) < 0.7
+    mask[:, 0] = True
+    q_unary = np.round(g.normal(size=(team, actions)), 1)
+    groups = []
+    for _ in range(40):
+        members = list(range(size)) if g.random() < 0.3 else sorted(g.choice(team, size, replace=False).tolist())
+        pairs = [(a, b) for k, a in enumerate(members) for b in members[k + 1:]]
+        edges = [pair for pair in pairs if g.random() < 0.4]
+        if edges and g.random() < 0.05:
+            edges[0] = edges[0][::-1]
+        if edges and g.random() < 0.05:
+            edges.append(edges[-1])
+        instances = [ConstraintInstance(int(g.integers(2, 5)), "unary", (agent,), g.random(actions) < g.uniform(0.1, 0.7))
+                     for agent in members for _ in range(int(g.integers(0, 3)))]
+        for a, b in pairs:
+            for _ in range(int(g.integers(0, 3)) if g.random() < 0.4 else 0):
+                allowed = np.ones((actions, actions), dtype=bool) if g.random() < 0.15 else g.random((actions,) * 2) < 0.6
+                instances.append(ConstraintInstance(int(g.integers(0, 2)), "pair", (a, b) if g.random() < 0.5 else (b, a),
+                                                    allowed))
+        if g.random() < 0.05:
+            instances.append(ConstraintInstance(0, "group", tuple(members[:3]), np.ones((actions,) * 3, dtype=bool)))
+        g.shuffle(instances)
+        payoff = np.round(g.normal(size=(len(edges), actions, actions)), 1)
+        group = GroupChoice(members, np.array(edges, dtype=np.int64).reshape(-1, 2), payoff, instances)
+        if not group.alone:
+            groups.append(group)
+    return mask, q_unary, groups
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_groups_problems_built_together_are_each_groups_lane_problem(monkeypatch, compiled):
+    """`_group_batch` (the groups' problems in one `build_problems`, compiled and numpy) gives, group
+    by group, `batched_selection.lane_problem` of the group under all its instances, the problem
+    `_solve_tier` builds alone: the same masks, payoffs, edges (a pair constraint's pair with no
+    coordination edge among them) and constraint tables; the groups the kernel cannot take left out."""
+    if compiled and not COMPILED:
+        missing("numba is not installed (the optional batch extra: pip install -e '.[batch]'): numpy builds them")
+    monkeypatch.setattr(batched_selection, "COMPILED", compiled)
+    g = np.random.default_rng(8)
+    learner = make_learner("distcgrl")
+    seen = dict.fromkeys(("groups", "left_out", "refused", "no_edge", "repeated_pair"), 0)
+    for _ in range(30):
+        mask, q_unary, groups = _random_groups(g)
+        jobs = [(learner, group, mask, q_unary) for group in groups]
+        expected = []
+        for group in groups:
+            local_edges, remapped = group.local(group.instances)
+            expected.append(batched_selection.lane_problem(mask[group.members], q_unary[group.members], local_edges,
+                                                           group.payoff, remapped, 2, None))
+        built = _group_batch(jobs, 2)
+        assert built is not None
+        batch, solvable = built
+        assert [job[1] for job in solvable] == [group for group, want in zip(groups, expected) if want is not None]
+        wanted = [want for want in expected if want is not None]
+        for r, (want, (_, group, _, _)) in enumerate(zip(wanted, solvable)):
+            got = batch.lane(r, g, lambda: None)
+            for name in ("U0", "pi", "pj", "F", "constrained"):
+                a, b = getattr(got, name), getattr(want, name)
+                assert a.shape == b.shape and np.array_equal(a, b), name
+                assert np.array_equal(np.signbit(a), np.signbit(b)), name
+            assert np.array_equal(batch.masks[r], np.isfinite(want.U0))
+            edges = {tuple(sorted(e)) for e in group.edges.tolist()}
+            pairs = [(tuple(sorted(c.agents)), c.cc) for c in group.instances if c.kind == "pair"]
+            seen["no_edge"] += sum(pair not in edges for pair, _ in pairs)
+            seen["repeated_pair"] += len(pairs) - len(set(pairs))
+            for agent in group.members:
+                allowed = mask[agent]
+                for c in sorted((c for c in group.instances if c.kind == "unary" and c.agents[0] == agent),
+                                key=lambda c: c.cc):
+                    narrowed = narrows(allowed, c.allowed, 2)
+                    seen["refused"] += narrowed is None
+                    allowed = allowed if narrowed is None else narrowed
+        seen["groups"] += len(solvable)
+        seen["left_out"] += len(groups) - len(solvable)
+    assert min(seen.values()) > 10, seen
 
 
 def _lanes_run(kind: str, lanes: int, game: str = "rts", scenario: str = "10v10") -> DistributedLearner:
