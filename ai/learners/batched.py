@@ -7,8 +7,10 @@ seed.  Every lane has its own `LinearLearner` that shares the one learner's weig
 keeps its own episode state (the pending step, the top level's choice, eligibility traces and
 the generator the match's seed gives it).
 
-A tick, on the batched path (the RTS features over the batch, a centralized learner that selects
-by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_selection`):
+A tick, on the batched path (the RTS or soccer features over the batch, a centralized learner that
+selects by max-plus: more than 5 agents, as CGRL's 10 marines or soccer's 8 players;
+`BatchedTrainer.batched_selection`; soccer's decisions in the path's arrays through
+`batched_soccer_maxplus.SoccerMaxplusFeatures`):
 
 1. in lane order, each lane's top level keeps or chooses its constraint switches and makes its
    SMDP update (as `LinearLearner._top_level`; a team-level one by `_team_top_level`, the same
@@ -16,9 +18,10 @@ by max-plus: more than 5 agents, as CGRL's 10 marines; `BatchedTrainer.batched_s
 2. every lane's payoffs come from the bottom level's weights as they stand at the start of the
    tick (two products over the batch with relational weights; compiled, the pair payoffs come
    from the features' edge kernel, which rounds them as numpy's product and never builds the pair
-   features: `RtsBatchFeatures.decisions` with the pair weights, `BatchedTrainer.fused`), every lane's coordination
-   problem is built at once from the features' constraint arrays
-   (`batched_selection.build_problems`), and the lanes that do not explore are solved in one
+   features: `RtsBatchFeatures.decisions` with the pair weights, `BatchedTrainer.fused`), every
+   lane's coordination problem is built at once from the features' constraint arrays
+   (`batched_selection.build_problems`, on each lane's coordination graph with the pairs of its
+   pair constraints in force: `problem_graph`), and the lanes that do not explore are solved in one
    compiled max-plus call (`batched_selection.solve_batch`), each exactly as
    `selection.solve_maxplus` solves it, with the lane's own draws; the exploring lanes sample their
    feasible sets in another (`batched_explore.sample_batch`, draw for draw as `selection.sample_feasible`);
@@ -44,8 +47,8 @@ on those lanes 0..b-1 have just updated (as A2C-style vectorised training does);
 draws come from its own generator in the order the learner makes them, so a run is a function
 of (seed, B).  With B = 1 it is exactly the per-lane loop of `ai.learners.train` (the match
 loop, one match at a time): the same weights and episodes after N episodes (a test).  On the
-other path (soccer with more than 4 players, aiming, the `random` library, per-agent switches)
-the lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
+other path (aiming, the `random` library, soccer's four players with per-agent switches, its eight
+selecting by exact elimination) the lanes act and learn one after the other, lane b with the weights lanes 0..b-1 have just
 updated, also a function of (seed, B).
 
 Features: the RTS domain's decisions come for all lanes at once from the batch's arrays
@@ -85,8 +88,9 @@ import numpy as np
 
 from ai.learners import (batched_explore, batched_features, batched_opponents, batched_sarsa, batched_selection,
                          batched_soccer, selection)
+from ai.learners.batched_soccer_maxplus import SoccerMaxplusFeatures
 from ai.learners.config import LEARNERS
-from ai.learners.domain import Decision, game_actions, joint_features
+from ai.learners.domain import ConstraintInstance, Decision, game_actions, joint_features
 from ai.learners.linear import LinearLearner, problem_from
 from ai.registry import make_team
 from ai.team import MatchInfo, Team
@@ -332,10 +336,12 @@ class BatchedTrainer(LaneTrainer):
         super().__init__(game, scenario, learner, opponent, envs, overrides, learner_name, side)
         domain = learner.domain  # as the learner's reset built it, with every option of its config
         config = learner.config
-        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and batched_features.supports(domain) and (
-            config.selection == "maxplus" or (config.selection == "auto" and learner.team_size > 5)))
+        rts = batched_features.supports(domain)
+        self.batched_selection = (learner.kind in ("cg", "unary", "cgrl") and (rts or batched_soccer.supports(domain))
+                                  and (config.selection == "maxplus"
+                                       or (config.selection == "auto" and learner.team_size > 5)))
         """Whether the learners' joint actions come from one max-plus kernel call per tick over the
-        RTS features' rule tables (`_act_batched`)."""
+        features' rule tables (`_act_batched`: the RTS's, or soccer's through `SoccerMaxplusFeatures`)."""
         self.relational = learner.weights is not None and learner.weights["unary"].ndim == learner.weights["pair"].ndim == 1
         """Whether one weight per feature serves every agent and edge (the payoffs are then two products over the batch)."""
         self.batched_sarsa = (self.batched_selection and self.relational and config.reward == "team"
@@ -343,7 +349,7 @@ class BatchedTrainer(LaneTrainer):
         """Whether the bottom level's SARSA updates of all lanes are made together (`_learn_batched`)."""
         self.features = (batched_features.RtsBatchFeatures(domain, self.batch, self.side,
                                                            instances=not self.batched_selection)
-                         if batched_features.supports(domain) else self._soccer_features(domain))
+                         if rts else self._soccer_features(domain))
         self.fused = (self.batched_sarsa and isinstance(self.features, batched_features.RtsBatchFeatures)
                       and self.features.fuses(self.learner.weights["pair"] if self.learner.weights else None))
         """Whether the RTS pair payoffs come from the features' kernel (the pair features are never
@@ -357,11 +363,13 @@ class BatchedTrainer(LaneTrainer):
         """Whether soccer's SARSA updates of all lanes are made together (`_learn_soccer`)."""
 
     # -- set-up ----------------------------------------------------------------------------------
-    def _soccer_features(self, domain: Any) -> batched_soccer.SoccerBatchFeatures | None:
-        """The soccer domain's features over the batch (sharing the lane views' legal masks), or None."""
+    def _soccer_features(self, domain: Any) -> batched_soccer.SoccerBatchFeatures | SoccerMaxplusFeatures | None:
+        """The soccer domain's features over the batch (sharing the lane views' legal masks; in the
+        max-plus path's arrays on the batched path), or None."""
         if not batched_soccer.supports(domain):
             return None
-        return batched_soccer.SoccerBatchFeatures(domain, self.batch, self.side, legal_masks=self.views.masks)
+        features = batched_soccer.SoccerBatchFeatures(domain, self.batch, self.side, legal_masks=self.views.masks)
+        return SoccerMaxplusFeatures(features) if self.batched_selection else features
 
     def _reward(self, lane: int, team_reward: float, step: Any, done: bool) -> None:
         learner = self.lanes[lane]
@@ -377,8 +385,11 @@ class BatchedTrainer(LaneTrainer):
         self.views.new_tick()
         if self.features is not None and self.batched_selection:
             weights = self.learner.weights
-            pair_weights = weights["pair"] if self.fused and weights is not None else None
-            self._act_batched(playing, self.features.decisions(playing, pair_weights=pair_weights), joint)
+            if self.fused and weights is not None:
+                decisions = self.features.decisions(playing, pair_weights=weights["pair"])
+            else:
+                decisions = self.features.decisions(playing)
+            self._act_batched(playing, decisions, joint)
         elif self.soccer_selection:
             self._act_soccer(playing, joint)
         elif self.features is not None:
@@ -429,11 +440,13 @@ class BatchedTrainer(LaneTrainer):
             elif switches:
                 team_switches.append((k, list(switches), list(switches.values())))
             if self.relational:
-                choices.append(_LaneChoice(lane, learner, decision, epsilon, q_unary[k], q_pair[starts[k]:starts[k + 1]]))
+                choices.append(_LaneChoice(lane, learner, decision, epsilon, switches, q_unary[k],
+                                           q_pair[starts[k]:starts[k + 1]]))
                 continue
             lane_pair = (learner._pair_values(decision) if len(decision.edges)
                          else np.zeros((0,) + decision.pair.shape[1:3]))
-            choices.append(_LaneChoice(lane, learner, decision, epsilon, learner._unary_values(decision), lane_pair))
+            choices.append(_LaneChoice(lane, learner, decision, epsilon, switches, learner._unary_values(decision),
+                                       lane_pair))
         if team_switches:  # a team's switch holds for each of its agents
             rows, types, values = (np.array(column) for column in zip(*team_switches))
             on[rows[:, None], :, types] = values[:, :, None]
@@ -443,13 +456,19 @@ class BatchedTrainer(LaneTrainer):
         applies, allowed, rule_cc = features.unary_rules
         rules = (applies & features.grounded[:, None, None], allowed, rule_cc)
         masks = features.masks
+        # A soccer lane's fallback problem is `problem_from`'s, of its instances: the batch's problem
+        # has the same max-plus arrays but, past max-plus, not always the same elimination.
+        instances = features.constraint_instances if isinstance(features, SoccerMaxplusFeatures) else None
         chosen: dict[int, np.ndarray] = {}
         pending = list(range(len(playing)))
         while pending:
             level = np.array([choice.level for choice in choices])
-            batch = batched_selection.build_problems(masks, q_unary, edges, edge_start, q_pair, rules,
-                                                     on & (level <= 1)[:, None, None], features.pair_instances,
-                                                     on & (level == 0)[:, None, None], min_choices)
+            pair_on = on & (level == 0)[:, None, None]
+            graph_edges, graph_start, graph_payoffs, pair_instances = features.problem_graph(edges, edge_start, q_pair,
+                                                                                             pair_on)
+            batch = batched_selection.build_problems(masks, q_unary, graph_edges, graph_start, graph_payoffs, rules,
+                                                     on & (level <= 1)[:, None, None], pair_instances, pair_on,
+                                                     min_choices)
             queued: list[int] = []
             exploring: list[int] = []
             retry: list[int] = []
@@ -465,8 +484,8 @@ class BatchedTrainer(LaneTrainer):
             for k, found in zip(exploring, sampled):
                 choices[k].settle(found, chosen, retry, k)
             solved = batched_selection.solve_batch(batch, [choices[k].learner._rng for k in queued],
-                                                   partial(_queued_problem, batch, queued, choices), iterations,
-                                                   rows=queued)
+                                                   partial(_queued_problem, batch, queued, choices, instances,
+                                                           min_choices), iterations, rows=queued)
             for k, found in zip(queued, solved):
                 choices[k].settle(found, chosen, retry, k)
             pending = sorted(retry)
@@ -477,7 +496,8 @@ class BatchedTrainer(LaneTrainer):
                 learner = self.lanes[lane]
                 if learner.training:
                     learner._learn(decision, chosen[lane], terminal=False)
-        # The RTS features play every action as its own number (no `action_codes`): one check for all lanes.
+        # The batch's features (RTS, soccer) play every action as its own number (no `action_codes`):
+        # one check for all lanes.
         actions = np.stack([chosen[lane] for lane in playing])
         if np.abs(actions).max(initial=0) < MAX_ACTION:
             joint[np.ix_(np.asarray(playing, dtype=np.int64), self._own)] = actions
@@ -684,13 +704,15 @@ class LaneViews:
 
 @dataclass
 class _LaneChoice:
-    """A lane's joint-action choice in progress: its payoffs, and the constraint set it is at: all
-    those switched on, then the unary ones alone, then none (as `LinearLearner._choose_joint`)."""
+    """A lane's joint-action choice in progress: its top level's switches, its payoffs (`q_pair` on
+    the decision's edges), and the constraint set it is at: all those switched on, then the unary
+    ones alone, then none (as `LinearLearner._choose_joint`)."""
 
     lane: int
     learner: LinearLearner
     decision: Decision
     epsilon: float
+    switches: dict[int, bool] | np.ndarray | None
     q_unary: np.ndarray
     q_pair: np.ndarray
     level: int = 0
@@ -708,10 +730,20 @@ class _LaneChoice:
 
 
 def _queued_problem(batch: batched_selection.ProblemBatch, queued: list[int], choices: list[_LaneChoice],
+                    instances: Callable[[int], list[ConstraintInstance]] | None, min_choices: int,
                     r: int) -> selection.CoordinationProblem:
-    """The `CoordinationProblem` of the r-th queued lane (for `solve_maxplus`, when it takes over)."""
+    """The `CoordinationProblem` of the r-th queued lane (for `solve_maxplus`, when it takes over):
+    `problem_from`'s, of the lane's constraint instances in force at its level, when `instances`
+    (k -> lane k's instances) lists them; else problem k of `batch` rebuilt (the RTS's, whose
+    problem graphs are the coordination graphs)."""
     k = queued[r]
-    return batched_selection.coordination_problem(batch, k, choices[k].q_unary, choices[k].q_pair)
+    choice = choices[k]
+    if instances is None:
+        return batched_selection.coordination_problem(batch, k, choice.q_unary, choice.q_pair)
+    active = [c for c in instances(k) if LinearLearner._switched_on(c, choice.switches)]
+    applied = (active, [c for c in active if c.kind == "unary"], [])[choice.level]
+    decision = choice.decision
+    return problem_from(decision.mask, choice.q_unary, decision.edges, choice.q_pair, applied, min_choices)
 
 
 class _GivenDecisions:

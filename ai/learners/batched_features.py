@@ -107,6 +107,13 @@ class RtsBatchFeatures:
             return self._decisions(np.asarray(lanes, dtype=np.int64),
                                    pair_weights if self.fuses(pair_weights) else None)
 
+    def problem_graph(self, edges: np.ndarray, edge_start: np.ndarray, q_pair: np.ndarray, pair_on: np.ndarray,
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, PairInstances]:
+        """Every lane's problem graph (see `batched_soccer_maxplus.SoccerMaxplusFeatures.problem_graph`):
+        the coordination edges and payoffs as they are, whatever is in force (`pair_on`), since
+        every RTS pair constraint is on an edge; and `pair_instances`."""
+        return edges, edge_start, q_pair, self.pair_instances
+
     def chosen_pair(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """(E, Kp) the last `decisions` call's pair features of every edge at the action pair
         (xs[e], ys[e]) of its two marines: ``pair[e, xs[e], ys[e]]``, without the pair features."""

@@ -663,6 +663,30 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     return ProblemBatch(U0, masks, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
 
 
+def unary_rules(lane: np.ndarray, agent: np.ndarray, cc: np.ndarray, allowed: np.ndarray, count: int, n: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`build_problems`' rules of unary constraint instances, given as arrays: each one's lane,
+    agent and constraint index (P,) and allowed actions (P, A), of `count` lanes of `n` agents.  An
+    agent's k-th instance of an index (in the arrays' order) is rule (index, k), so that its
+    instances narrow its mask in the order of their index, then their own (as `problem_from`'s
+    stable sort)."""
+    actions = allowed.shape[1]
+    if not len(lane):
+        return (np.zeros((count, n, 0), dtype=bool), np.ones((count, n, 0, actions), dtype=bool),
+                np.zeros(0, dtype=np.int64))
+    order = np.lexsort((np.arange(len(lane)), cc, agent, lane))
+    run = ((lane * n + agent) * (cc.max() + 1) + cc)[order]     # one (lane, agent, index) per run
+    first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
+    repeat = np.empty(len(lane), dtype=np.int64)
+    repeat[order] = np.arange(len(run)) - np.repeat(first, np.diff(np.r_[first, len(run)]))
+    rule_keys, rule = np.unique(cc * len(lane) + repeat, return_inverse=True)
+    applies = np.zeros((count, n, len(rule_keys)), dtype=bool)
+    applies[lane, agent, rule] = True
+    rule_allowed = np.ones((count, n, len(rule_keys), actions), dtype=bool)
+    rule_allowed[lane, agent, rule] = allowed
+    return applies, rule_allowed, rule_keys // len(lane)
+
+
 def _build_problems_compiled(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, edge_start: np.ndarray,
                              q_pair: np.ndarray, rules: tuple[np.ndarray, np.ndarray, np.ndarray],
                              unary_on: np.ndarray, pair_instances: tuple[np.ndarray, np.ndarray, np.ndarray],

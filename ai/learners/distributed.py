@@ -935,32 +935,13 @@ def _group_batch(jobs: list[tuple[DistributedLearner, GroupChoice, np.ndarray, n
     within = keys % (n * n)
     types = 1 + max([c[2] for c in unary] + [c[3] for c in pair], default=0)
     in_force = np.ones((count, n, types), dtype=bool)  # (a group's instances are those in force, `_instances_on`)
+    group_of, agent, unary_cc = (np.array([c[k] for c in unary], dtype=np.int64) for k in range(3))
+    allowed = np.array([c[3] for c in unary], dtype=bool).reshape(len(unary), actions)
+    rules = batched_selection.unary_rules(group_of, agent, unary_cc, allowed, count, n)
     return batched_selection.build_problems(masks, values, np.stack([within // n, within % n], axis=1), edge_start,
-                                            q_pair, _unary_rules(unary, count, n, actions), in_force,
+                                            q_pair, rules, in_force,
                                             (np.searchsorted(keys, pair_codes), pair_cc, tables), in_force,
                                             min_choices), solvable
-
-
-def _unary_rules(unary: list[tuple[int, int, int, np.ndarray]], count: int, n: int, actions: int
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`batched_selection.build_problems`' rules of the unary instances (group, agent, constraint
-    index, allowed) of `count` groups of `n` agents: an agent's k-th instance of an index is rule
-    (index, k), so that its instances narrow its mask in the order of their index, then their own."""
-    if not unary:
-        return (np.zeros((count, n, 0), dtype=bool), np.ones((count, n, 0, actions), dtype=bool),
-                np.zeros(0, dtype=np.int64))
-    g_of, agent, cc = (np.array(column, dtype=np.int64) for column in list(zip(*unary))[:3])
-    order = np.lexsort((np.arange(len(unary)), cc, agent, g_of))
-    run = ((g_of * n + agent) * (cc.max() + 1) + cc)[order]     # one (group, agent, index) per run
-    first = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
-    repeat = np.empty(len(unary), dtype=np.int64)
-    repeat[order] = np.arange(len(run)) - np.repeat(first, np.diff(np.r_[first, len(run)]))
-    rule_keys, rule = np.unique(cc * len(unary) + repeat, return_inverse=True)
-    applies = np.zeros((count, n, len(rule_keys)), dtype=bool)
-    applies[g_of, agent, rule] = True
-    allowed = np.ones((count, n, len(rule_keys), actions), dtype=bool)
-    allowed[g_of, agent, rule] = np.stack([np.asarray(c[3], dtype=bool) for c in unary])
-    return applies, allowed, rule_keys // len(unary)
 
 
 def _group_problem(solvable: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]], min_choices: int,
