@@ -36,12 +36,21 @@ def _assert_same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
     ("rts", "10v13", "unpredictable", 1, 150),   # a lane-by-lane RTS opponent, squads of two sizes
     ("soccer", "8v8", "defensive", 1, 60),       # soccer's eight players: selection by one max-plus kernel call
 ])
-def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, game, scenario, opponent, episodes, max_ticks):
+def test_one_lane_trains_exactly_as_the_per_lane_loop(tmp_path, monkeypatch, game, scenario, opponent, episodes,
+                                                     max_ticks):
+    from ai.learners import batched_selection
+
+    kernel_calls: list[int] = []
+    kernel = batched_selection.maxplus_batch
+    monkeypatch.setattr(batched_selection, "maxplus_batch", lambda *args: kernel_calls.append(1) or kernel(*args))
     common = dict(game=game, scenario=scenario, learner="cgrl", opponent=opponent, episodes=episodes, seed=7,
                   max_ticks=max_ticks)
     per_lane = _weights(tmp_path, "loop", **common)
+    assert not kernel_calls
     batched = _weights(tmp_path, "batched", envs=1, **common)
     _assert_same(per_lane, batched)
+    # Ten marines and eight players select by the max-plus kernel (soccer's four by `select_batch`'s exact elimination).
+    assert (len(kernel_calls) > 30) == (game == "rts" or scenario == "8v8"), len(kernel_calls)
     # The same episodes: each one's opponent, score difference and length.
     assert (tmp_path / "loop" / "episodes.csv").read_text() == (tmp_path / "batched" / "episodes.csv").read_text()
     assert any(np.abs(w).sum() > 0 for w in per_lane.values()), "the run learned nothing: the test compares zeros"
