@@ -68,7 +68,8 @@ CASES: dict[str, tuple[str, str, type[BatchGame]]] = {
 TARGETS = {"rts_10v10_agent_steps_per_s": 1_000_000, "soccer_4v4_agent_steps_per_s": 2_000_000}
 TRAIN_TARGETS = {"train_rts_10v10_ticks_per_s": 10_000, "train_rts_10v10_speedup": 15,
                  "train_soccer_4v4_ticks_per_s": 20_000}
-TRAIN_CASES = {"rts_10v10": ("rts", "10v10", None), "soccer_4v4": ("soccer", "4v4", 200)}
+TRAIN_CASES = {"rts_10v10": ("rts", "10v10", None), "soccer_4v4": ("soccer", "4v4", 200),
+               "soccer_8v8": ("soccer", "8v8", 200)}
 """Training cases: game, scenario, max_ticks (soccer: the experiments' 200)."""
 EVAL_CASES = {"rts_10v10_aggressive": ("rts", "10v10", "aggressive", None),
               "soccer_4v4_random": ("soccer", "4v4", "random", 200)}
