@@ -458,7 +458,7 @@ class BatchedTrainer(LaneTrainer):
         masks = features.masks
         # A soccer lane's fallback problem is `problem_from`'s, of its instances: the batch's problem
         # has the same max-plus arrays but, past max-plus, not always the same elimination.
-        instances = features.constraint_instances if isinstance(features, SoccerMaxplusFeatures) else None
+        lane_instances = features.constraint_instances if isinstance(features, SoccerMaxplusFeatures) else None
         chosen: dict[int, np.ndarray] = {}
         pending = list(range(len(playing)))
         while pending:
@@ -484,7 +484,7 @@ class BatchedTrainer(LaneTrainer):
             for k, found in zip(exploring, sampled):
                 choices[k].settle(found, chosen, retry, k)
             solved = batched_selection.solve_batch(batch, [choices[k].learner._rng for k in queued],
-                                                   partial(_queued_problem, batch, queued, choices, instances,
+                                                   partial(_queued_problem, batch, queued, choices, lane_instances,
                                                            min_choices), iterations, rows=queued)
             for k, found in zip(queued, solved):
                 choices[k].settle(found, chosen, retry, k)

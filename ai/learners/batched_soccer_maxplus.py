@@ -57,7 +57,7 @@ class SoccerMaxplusFeatures:
         self.masks, self.unary = features.lane_masks, features.unary
         self.grounded = np.ones(count, dtype=bool)
         listed = np.arange(features.pair.shape[1])[None, :] < features.edge_count[:, None]
-        self.pair = features.pair[listed] if not listed.all() else features.pair.reshape((-1,) + self.pair.shape[1:])
+        self.pair = features.pair.reshape((-1,) + self.pair.shape[1:]) if listed.all() else features.pair[listed]
         cc, kind, agents, allowed, constraint_count = features.constraint_tables
         lane, c = np.nonzero(np.arange(cc.shape[1])[None, :] < constraint_count[:, None])  # in `decide`'s order
         unary = kind[lane, c] == UNARY

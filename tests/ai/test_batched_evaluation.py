@@ -34,6 +34,7 @@ CASES = [  # game, scenario, learner, opponent, max_ticks
     ("rts", "10v10", "independent", "aggressive", 150),  # the batch's features, each lane choosing alone
     ("soccer", "4v4", "cgrl", "aggressive", 120),   # batched opponent, exact elimination over the batch
     ("soccer", "4v4", "unary", "random", 120),      # lane-by-lane opponent
+    ("soccer", "8v8", "cgrl", "defensive", 100),    # eight players: max-plus over the batch, on either side
 ]
 
 
