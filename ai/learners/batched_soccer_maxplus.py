@@ -27,6 +27,7 @@ from ai.learners.batched_selection import unary_rules
 from ai.learners.batched_soccer import PAIR_FEATURES, UNARY, SoccerBatchFeatures
 from ai.learners.domain import ConstraintInstance, Decision
 
+
 class SoccerMaxplusFeatures:
     """`SoccerBatchFeatures`' decisions with the batch-wide arrays of the batched max-plus path (see the module's docs)."""
 
