@@ -663,6 +663,30 @@ def build_problems(masks: np.ndarray, q_unary: np.ndarray, edges: np.ndarray, ed
     return ProblemBatch(U0, masks, edge_start, edges[:, 0].copy(), edges[:, 1].copy(), F, constrained)
 
 
+def ordered_pairs(i: np.ndarray, j: np.ndarray, tables: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pair constraints over agents (i, j) with allowed tables (P, A, A) over (a_i, a_j), as
+    `build_problems` takes them: the lower agent first, each table transposed where i > j."""
+    tables = tables.copy()
+    swap = i > j
+    tables[swap] = tables[swap].transpose(0, 2, 1)
+    return np.minimum(i, j), np.maximum(i, j), tables
+
+
+def with_constraint_edges(edge_codes: np.ndarray, payoffs: np.ndarray, pair_codes: np.ndarray, lanes: int, n: int
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Problem graphs of `lanes` lanes of `n` agents from their coordination edges (codes
+    ``(lane * n + i) * n + j``, i < j, each once) with their `payoffs` (E, A, A), and the pairs
+    `pair_codes` that pair constraints join: a pair without an edge becomes an edge of zero payoff
+    (as in `lane_problem`).  Returns the edges (E', 2) in lane order, each lane's sorted, their
+    starts (lanes + 1,), their payoffs, and the edge of each pair code."""
+    keys = np.union1d(edge_codes, pair_codes)
+    graph_payoffs = np.zeros((len(keys),) + payoffs.shape[1:])
+    graph_payoffs[np.searchsorted(keys, edge_codes)] = payoffs
+    pairs = keys % (n * n)
+    starts = np.searchsorted(keys // (n * n), np.arange(lanes + 1)).astype(np.int64)
+    return np.stack([pairs // n, pairs % n], axis=1), starts, graph_payoffs, np.searchsorted(keys, pair_codes)
+
+
 def unary_rules(lane: np.ndarray, agent: np.ndarray, cc: np.ndarray, allowed: np.ndarray, count: int, n: int
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`build_problems`' rules of unary constraint instances, given as arrays: each one's lane,

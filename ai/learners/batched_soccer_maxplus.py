@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ai.learners.batched_features import PairInstances
-from ai.learners.batched_selection import unary_rules
+from ai.learners.batched_selection import ordered_pairs, unary_rules, with_constraint_edges
 from ai.learners.batched_soccer import PAIR_FEATURES, UNARY, SoccerBatchFeatures
 from ai.learners.domain import ConstraintInstance, Decision
 
@@ -67,10 +67,8 @@ class SoccerMaxplusFeatures:
                                        count, n)
         p_lane, p_c = lane[~unary], c[~unary]
         i, j = agents[p_lane, p_c, 0], agents[p_lane, p_c, 1]
-        tables = allowed[p_lane, p_c]
-        swap = i > j
-        tables[swap] = tables[swap].transpose(0, 2, 1)
-        self._pairs = (p_lane, np.minimum(i, j), np.maximum(i, j), cc[p_lane, p_c], tables)
+        low, high, tables = ordered_pairs(i, j, allowed[p_lane, p_c])
+        self._pairs = (p_lane, low, high, cc[p_lane, p_c], tables)
         return decisions
 
     def constraint_instances(self, k: int) -> list[ConstraintInstance]:
@@ -90,12 +88,7 @@ class SoccerMaxplusFeatures:
         codes = ((lane * n + i) * n + j)[in_force]
         lanes = len(edge_start) - 1
         edge_codes = (np.repeat(np.arange(lanes), np.diff(edge_start)) * n + edges[:, 0]) * n + edges[:, 1]
-        keys = np.union1d(edge_codes, codes)      # lane by lane, each lane's pairs (i, j) in order
-        instances = (np.searchsorted(keys, codes), cc[in_force], tables[in_force])
-        if len(keys) == len(edge_codes):  # (every constraint in force is on an edge)
-            return edges, edge_start, q_pair, instances
-        payoffs = np.zeros((len(keys),) + q_pair.shape[1:])
-        payoffs[np.searchsorted(keys, edge_codes)] = q_pair
-        pairs = keys % (n * n)
-        starts = np.searchsorted(keys // (n * n), np.arange(lanes + 1)).astype(np.int64)
-        return np.stack([pairs // n, pairs % n], axis=1), starts, payoffs, instances
+        if np.isin(codes, edge_codes).all():  # every constraint in force is on an edge: the graphs as they are
+            return edges, edge_start, q_pair, (np.searchsorted(edge_codes, codes), cc[in_force], tables[in_force])
+        graph_edges, starts, payoffs, pair_edges = with_constraint_edges(edge_codes, q_pair, codes, lanes, n)
+        return graph_edges, starts, payoffs, (pair_edges, cc[in_force], tables[in_force])

@@ -924,24 +924,18 @@ def _group_batch(jobs: list[tuple[DistributedLearner, GroupChoice, np.ndarray, n
     tables = np.zeros((0, actions, actions), dtype=bool)
     if pair:
         g_of, i, j, pair_cc = (np.array(column, dtype=np.int64) for column in list(zip(*pair))[:4])
-        tables = np.stack([np.asarray(c[4], dtype=bool) for c in pair])
-        swap = i > j
-        tables[swap] = tables[swap].transpose(0, 2, 1)
-        pair_codes = g_of * n * n + np.minimum(i, j) * n + np.maximum(i, j)
-    keys = np.unique(np.concatenate([edge_codes, pair_codes]))     # per group, its pairs (i < j) sorted
-    q_pair = np.zeros((len(keys), actions, actions))
-    q_pair[np.searchsorted(keys, edge_codes)] = np.concatenate([group.payoff for _, group, _, _ in solvable])
-    edge_start = np.searchsorted(keys // (n * n), np.arange(count + 1)).astype(np.int64)
-    within = keys % (n * n)
+        low, high, tables = batched_selection.ordered_pairs(i, j, np.stack([np.asarray(c[4], dtype=bool) for c in pair]))
+        pair_codes = g_of * n * n + low * n + high
+    payoffs = np.concatenate([group.payoff for _, group, _, _ in solvable])
+    graph_edges, edge_start, q_pair, pair_edges = batched_selection.with_constraint_edges(edge_codes, payoffs, pair_codes,
+                                                                                        count, n)
     types = 1 + max([c[2] for c in unary] + [c[3] for c in pair], default=0)
     in_force = np.ones((count, n, types), dtype=bool)  # (a group's instances are those in force, `_instances_on`)
     group_of, agent, unary_cc = (np.array([c[k] for c in unary], dtype=np.int64) for k in range(3))
     allowed = np.array([c[3] for c in unary], dtype=bool).reshape(len(unary), actions)
     rules = batched_selection.unary_rules(group_of, agent, unary_cc, allowed, count, n)
-    return batched_selection.build_problems(masks, values, np.stack([within // n, within % n], axis=1), edge_start,
-                                            q_pair, rules, in_force,
-                                            (np.searchsorted(keys, pair_codes), pair_cc, tables), in_force,
-                                            min_choices), solvable
+    return batched_selection.build_problems(masks, values, graph_edges, edge_start, q_pair, rules, in_force,
+                                            (pair_edges, pair_cc, tables), in_force, min_choices), solvable
 
 
 def _group_problem(solvable: list[tuple[DistributedLearner, GroupChoice, np.ndarray, np.ndarray]], min_choices: int,
