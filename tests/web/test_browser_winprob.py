@@ -84,7 +84,8 @@ def test_the_bar_follows_a_live_match_and_its_summary_appears_at_the_end(server,
     for column in ("damage dealt", "damage taken", "kills", "shots", "hit rate"):
         assert column in text, column
     assert "marine 0 (blue)" in text
-    assert view_panels(page)["summaryOpen"] is True
+    # The hook is a snapshot taken when the view draws, so it may trail the DOM by a frame.
+    page.wait_for_function("window.arenaView.panels.summaryOpen === true")
     # The turning points are listed; live they cannot seek.
     assert page.is_visible("#turning-points")
     assert page.locator("#turning-points button.tp-jump").count() >= 1
