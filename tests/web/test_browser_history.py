@@ -66,7 +66,9 @@ def test_a_late_spectator_sees_the_timeline_from_the_first_tick_and_a_reconnect_
     # Drop the spectator's socket: the page reconnects and gets the header and the history again.
     page.evaluate("window.__sockets[window.__sockets.length - 1].close()")
     page.wait_for_function("window.__sockets.length >= 2")
-    page.wait_for_selector("#summary-panel:not([hidden])")  # the match is over: every frame is in
+    # The match is over, so every frame is in, once the view has drawn since: the hook it reads is
+    # a snapshot taken at each draw.
+    page.wait_for_function("window.arenaView.panels.summaryOpen === true")
     final = timeline(page)
     assert live.result is not None
     history = live.channel.history
