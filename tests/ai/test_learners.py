@@ -168,6 +168,20 @@ def test_the_shipped_teams_load_by_name_and_beat_aggressive(game, scenario, spec
     assert wins >= least, f"the shipped team won {wins} of {matches} against aggressive"
 
 
+def test_the_shipped_soccer_team_beats_scripted():
+    """24 matches, sides alternating, wins 1 and draws 1/2: the shipped team takes 17 points; its
+    start, the imitation of `scripted` (level with it), takes 10.5 on the same matches."""
+    from arena.match import TimeBudget
+
+    points = 0.0
+    for seed in range(24):
+        side = seed % 2
+        teams = ["cgrl:soccer_4v4", "scripted"] if side == 0 else ["scripted", "cgrl:soccer_4v4"]
+        result = play_match("soccer", teams, scenario="4v4", seed=10_000 + seed, budget=TimeBudget(enforce=False))
+        points += 0.5 if result["winner"] is None else float(result["winner"] == side)
+    assert points >= 15, f"the shipped team took {points} of 24 points against scripted"
+
+
 def test_keep_spacing_forbids_stepping_next_to_a_teammate_and_stand_ground_holds():
     # Two marines 3 cells apart, both near an enemy to the east (out of range, within contact).
     rts, state = rts_state([(0, 100, 120, 40), (0, 100, 123, 40), (1, 122, 121, 40)])
